@@ -1,0 +1,52 @@
+"""nf-pin: the neuro-fuzzy adaptive controller of Sun, Sun, Li & Li (2003) on Pinocchio arms.
+
+Sections of the paper and where they live:
+
+- Eqs. (3)-(5), the arm: :mod:`nf_pin.arm`
+- Properties 1-2, Remark 2, G^-1 = M, condition (30): :mod:`nf_pin.properties`
+- Sec. 2.4, T-S identification (GK clustering, least squares): :mod:`nf_pin.fuzzy`
+- Sec. 3, the NF adaptive controller and baselines: :mod:`nf_pin.controllers`
+- Sec. 4, the closed loop and scenarios: :mod:`nf_pin.simulation`
+- Figures and meshcat animations: :mod:`nf_pin.visual`; the command line: :mod:`nf_pin.cli`
+"""
+
+from nf_pin.arm import BUILTIN_ARMS, Arm, validate_urdf
+from nf_pin.controllers import (
+    ComputedTorqueController,
+    Controller,
+    PDController,
+    PDGravityController,
+    Reference,
+)
+from nf_pin.exceptions import (
+    InvalidInputError,
+    ModelFileError,
+    NfPinError,
+    OutputError,
+    SimulationDiverged,
+    UnknownArmError,
+    URDFError,
+)
+from nf_pin.simulation import (
+    SCENARIOS,
+    ConstantDisturbance,
+    Metrics,
+    Scenario,
+    SimulationResult,
+    SinusoidTrajectory,
+    paper_initial_state,
+    paper_scenario,
+    paper_trajectory,
+    simulate,
+    tracking_metrics,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Arm", "BUILTIN_ARMS", "ComputedTorqueController", "ConstantDisturbance", "Controller",
+    "InvalidInputError", "Metrics", "ModelFileError", "NfPinError", "OutputError", "PDController",
+    "PDGravityController", "Reference", "SCENARIOS", "Scenario", "SimulationDiverged",
+    "SimulationResult", "SinusoidTrajectory", "URDFError", "UnknownArmError", "paper_initial_state",
+    "paper_scenario", "paper_trajectory", "simulate", "tracking_metrics", "validate_urdf",
+]

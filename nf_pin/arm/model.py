@@ -1,0 +1,342 @@
+"""The arm: a fixed-base URDF manipulator whose dynamics Pinocchio computes.
+
+Eq. (3) of the paper, ``M(q) q'' + C(q, q') q' + G(q) + F(q, q') = u``, with every term from
+Pinocchio: ``M`` by CRBA, ``C`` by :func:`pinocchio.computeCoriolisMatrix` (the
+Christoffel-consistent factorisation of Property 2), ``G`` by
+:func:`pinocchio.computeGeneralizedGravity`, forward dynamics by ABA and inverse dynamics by
+RNEA. ``F`` is an optional user term (friction, unmodelled effects) added on top.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from nf_pin.exceptions import InvalidInputError, URDFError, UnknownArmError
+
+__all__ = ["Arm", "BUILTIN_ARMS"]
+
+_REPO_URDF_DIR = Path(__file__).resolve().parents[2] / "urdf"
+#: Arms shipped with nf-pin, by name -> URDF file.
+SHIPPED_URDFS = {"two_link": _REPO_URDF_DIR / "two_link.urdf"}
+#: example-robot-data models whose extra (non-arm) joints are locked at their neutral value.
+_LOCKED_BY_DEFAULT = {"panda": ("panda_finger_joint1", "panda_finger_joint2")}
+#: Built-in names documented for users (any other example-robot-data name works too).
+BUILTIN_ARMS = ("two_link", "ur5", "panda")
+_TOOL_FRAME_CANDIDATES = ("tool", "tool0", "panda_hand_tcp", "panda_hand", "ee_link", "end_effector")
+
+Friction = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass(eq=False)
+class Arm:
+    """A fixed-base n-DOF arm with its Pinocchio model.
+
+    Build one with :meth:`Arm.from_urdf` or :meth:`Arm.load`; do not call the constructor.
+
+    Attributes
+    ----------
+    model : pinocchio.Model
+        The kinematic/dynamic model (``nq == nv == n``).
+    name : str
+        A short name (built-in name or URDF robot name).
+    visual_model : pinocchio.GeometryModel or None
+        Visual geometry (meshes or primitives) when the URDF's geometry could be loaded.
+    tool_frame : str
+        The frame at the tool tip (payloads attach there).
+    friction : callable or None
+        Optional ``F(q, v) -> (n,)`` term of Eq. (3), e.g. viscous friction or a disturbance.
+    source : Path or None
+        The URDF file the arm was read from.
+    payload : float
+        Extra point mass (kg) added at the tool frame by :meth:`with_payload`.
+    """
+
+    model: pin.Model
+    name: str
+    visual_model: pin.GeometryModel | None = None
+    tool_frame: str = ""
+    friction: Friction | None = None
+    source: Path | None = None
+    payload: float = 0.0
+    data: pin.Data = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.model.nq != self.model.nv:
+            raise URDFError(
+                f"arm '{self.name}' has nq={self.model.nq} != nv={self.model.nv} (a continuous, spherical "
+                "or free-flyer joint): nf-pin handles fixed-base arms with revolute and prismatic joints")
+        if self.model.nv == 0:
+            raise URDFError(f"arm '{self.name}' has no movable joint: nothing to control")
+        self.data = self.model.createData()
+        if not self.tool_frame:
+            self.tool_frame = _guess_tool_frame(self.model)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(cls, path: str | Path, *, locked_joints: Sequence[str] = (),
+                  package_dirs: Sequence[str | Path] | None = None, name: str | None = None) -> "Arm":
+        """Load an arm from a URDF file.
+
+        The file is validated with yourdfpy first (see :func:`nf_pin.arm.urdf.validate_urdf`), so a
+        broken file gives a one-line :class:`URDFError` instead of a parser trace. ``continuous``
+        joints are read as ``revolute`` joints with limits [-pi, pi] (their angle is one
+        coordinate, as the paper's q is). Joints named in ``locked_joints`` are fixed at their
+        neutral position (for example a gripper's fingers).
+        """
+        from nf_pin.arm.urdf import validate_urdf
+
+        path = Path(path)
+        urdf = validate_urdf(path)
+        xml = _revolute_xml(urdf, path)
+        dirs = [str(d) for d in (package_dirs or [])] + [str(path.parent)]
+        try:
+            model = pin.buildModelFromXML(xml)
+        except Exception as exc:  # pragma: no cover - validate_urdf catches what we know of
+            raise URDFError(f"Pinocchio could not build a model from {path}: {exc}") from None
+        try:
+            visual = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL, package_dirs=dirs)
+        except Exception:
+            visual = None  # meshes not found: the arm still works; meshcat draws simple shapes
+        robot_name = name or urdf.robot.name or path.stem
+        return cls._finish(model, visual, robot_name, locked_joints, source=path)
+
+    @classmethod
+    def load(cls, name: str) -> "Arm":
+        """Load a built-in arm by name, or any URDF when ``name`` is a path to one.
+
+        ``two_link`` is the arm shipped in ``urdf/two_link.urdf`` (the project's version of the
+        paper's arm); ``ur5``, ``panda`` (arm only: finger joints locked) and any other fixed-base
+        example-robot-data model are loaded from example-robot-data.
+        """
+        if not isinstance(name, (str, Path)) or not str(name):
+            raise UnknownArmError("arm name must be a non-empty string (a built-in name or a URDF path)")
+        key = str(name)
+        if key in SHIPPED_URDFS:
+            return cls.from_urdf(SHIPPED_URDFS[key], name=key)
+        if key.endswith(".urdf") or Path(key).exists():
+            return cls.from_urdf(key)
+        import example_robot_data as erd
+
+        known = sorted(set(erd.robots_loader.ROBOTS) | set(SHIPPED_URDFS))
+        if key not in erd.robots_loader.ROBOTS:
+            raise UnknownArmError(
+                f"unknown arm '{key}': use a path to a .urdf file or one of {', '.join(BUILTIN_ARMS)} "
+                f"(example-robot-data also has: {', '.join(k for k in known if k not in BUILTIN_ARMS)})")
+        robot = erd.load(key)
+        model = robot.model
+        if model.njoints > 1 and model.joints[1].shortname() in ("JointModelFreeFlyer", "JointModelPlanar"):
+            raise UnknownArmError(f"'{key}' is a floating-base robot; nf-pin needs a fixed-base arm (try ur5, panda)")
+        urdf_path = getattr(robot, "urdf", None)
+        return cls._finish(model, robot.visual_model, key, _LOCKED_BY_DEFAULT.get(key, ()),
+                           source=Path(urdf_path) if urdf_path else None)
+
+    @classmethod
+    def _finish(cls, model, visual, name, locked_joints, *, source) -> "Arm":
+        locked_joints = tuple(locked_joints)
+        if locked_joints:
+            ids = []
+            for j in locked_joints:
+                if not model.existJointName(j):
+                    raise URDFError(f"cannot lock joint '{j}': arm '{name}' has no such joint")
+                ids.append(model.getJointId(j))
+            q_ref = pin.neutral(model)
+            if visual is not None:
+                model, visual = pin.buildReducedModel(model, visual, ids, q_ref)
+            else:
+                model = pin.buildReducedModel(model, ids, q_ref)
+        return cls(model=model, name=name, visual_model=visual, source=source)
+
+    def with_payload(self, mass: float, *, frame: str | None = None) -> "Arm":
+        """A new arm with an extra point mass ``mass`` (kg) at ``frame`` (default: the tool frame).
+
+        For ``two_link`` this adds the mass at the tip of link 2, so
+        ``Arm.load("two_link").with_payload(4.0)`` is the paper's m2 = 10.25 kg case (Fig. 4).
+        """
+        mass = _finite_scalar(mass, "payload mass")
+        if mass < 0:
+            raise InvalidInputError(f"payload mass must be >= 0 kg, got {mass}")
+        frame = frame or self.tool_frame
+        if not self.model.existFrame(frame):
+            raise InvalidInputError(f"arm '{self.name}' has no frame '{frame}' to attach a payload to")
+        model = pin.Model(self.model)
+        f = model.frames[model.getFrameId(frame)]
+        point = pin.Inertia(mass, f.placement.translation.copy(), np.zeros((3, 3)))
+        model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + point
+        return Arm(model=model, name=self.name, visual_model=self.visual_model, tool_frame=self.tool_frame,
+                   friction=self.friction, source=self.source, payload=self.payload + mass)
+
+    def with_friction(self, friction: Friction | None) -> "Arm":
+        """A new arm whose Eq. (3) includes the term ``F(q, v)`` (``None`` removes it)."""
+        if friction is not None and not callable(friction):
+            raise InvalidInputError("friction must be a callable F(q, v) -> array of n torques, or None")
+        return Arm(model=self.model, name=self.name, visual_model=self.visual_model, tool_frame=self.tool_frame,
+                   friction=friction, source=self.source, payload=self.payload)
+
+    # ------------------------------------------------------------------ description
+    @property
+    def n(self) -> int:
+        """Number of joints (degrees of freedom)."""
+        return self.model.nv
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the movable joints, in the order of q."""
+        return [self.model.names[j] for j in range(1, self.model.njoints) if self.model.joints[j].nv > 0]
+
+    @property
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) joint limits; unbounded or absent limits read as [-pi, pi]."""
+        lo = np.array(self.model.lowerPositionLimit, dtype=float)
+        hi = np.array(self.model.upperPositionLimit, dtype=float)
+        bad = ~np.isfinite(lo) | ~np.isfinite(hi) | (hi <= lo) | (np.abs(lo) > 1e6) | (np.abs(hi) > 1e6)
+        lo[bad], hi[bad] = -np.pi, np.pi
+        return lo, hi
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """Joint velocity limits from the URDF (rad/s or m/s)."""
+        return np.array(self.model.velocityLimit, dtype=float)
+
+    @property
+    def effort_limits(self) -> np.ndarray:
+        """Joint effort limits from the URDF (N m or N)."""
+        return np.array(self.model.effortLimit, dtype=float)
+
+    @property
+    def is_revolute(self) -> np.ndarray:
+        """Boolean per joint: True for revolute joints, False for prismatic ones."""
+        out = []
+        for j in range(1, self.model.njoints):
+            jm = self.model.joints[j]
+            if jm.nv == 0:
+                continue
+            out.append("JointModelP" not in jm.shortname())
+        return np.array(out, dtype=bool)
+
+    def random_configurations(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """``count`` configurations drawn uniformly within the joint limits, shape (count, n)."""
+        lo, hi = self.position_limits
+        return rng.uniform(lo, hi, size=(int(count), self.n))
+
+    def check_vector(self, value, label: str) -> np.ndarray:
+        """``value`` as a float array of shape (n,), or a one-line :class:`InvalidInputError`."""
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"{label} must be a vector of {self.n} numbers") from None
+        if arr.shape != (self.n,):
+            raise InvalidInputError(
+                f"{label} must have {self.n} entries (one per joint of '{self.name}'), got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise InvalidInputError(f"{label} has non-finite entries: {arr.tolist()}")
+        return arr
+
+    # ------------------------------------------------------------------ dynamics, Eq. (3)
+    def mass_matrix(self, q) -> np.ndarray:
+        """Joint-space inertia matrix ``M(q)`` (CRBA), full and symmetric."""
+        q = self.check_vector(q, "q")
+        M = pin.crba(self.model, self.data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def coriolis_matrix(self, q, v) -> np.ndarray:
+        """Coriolis matrix ``C(q, v)`` built from the Christoffel symbols (Property 2)."""
+        q, v = self.check_vector(q, "q"), self.check_vector(v, "v")
+        return pin.computeCoriolisMatrix(self.model, self.data, q, v).copy()
+
+    def gravity(self, q) -> np.ndarray:
+        """Gravity torque ``G(q)``."""
+        q = self.check_vector(q, "q")
+        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+    def nonlinear_effects(self, q, v) -> np.ndarray:
+        """``C(q, v) v + G(q)`` (RNEA with zero acceleration), without ``F``."""
+        q, v = self.check_vector(q, "q"), self.check_vector(v, "v")
+        return pin.nonLinearEffects(self.model, self.data, q, v).copy()
+
+    def external_torque(self, q, v) -> np.ndarray:
+        """The ``F(q, v)`` term of Eq. (3) (zeros when the arm has none)."""
+        if self.friction is None:
+            return np.zeros(self.n)
+        f = np.asarray(self.friction(q, v), dtype=float)
+        if f.shape != (self.n,):
+            raise InvalidInputError(f"friction F(q, v) must return {self.n} torques, got shape {f.shape}")
+        return f
+
+    def forward_dynamics(self, q, v, tau) -> np.ndarray:
+        """Joint accelerations ``q''`` of Eq. (3) for torque ``tau`` (ABA)."""
+        q, v, tau = self.check_vector(q, "q"), self.check_vector(v, "v"), self.check_vector(tau, "tau")
+        if self.friction is not None:
+            tau = tau - self.external_torque(q, v)
+        return pin.aba(self.model, self.data, q, v, tau).copy()
+
+    def inverse_dynamics(self, q, v, a) -> np.ndarray:
+        """Torque ``u`` that produces acceleration ``a`` at state (q, v) (RNEA, plus ``F``)."""
+        q, v, a = self.check_vector(q, "q"), self.check_vector(v, "v"), self.check_vector(a, "a")
+        tau = pin.rnea(self.model, self.data, q, v, a).copy()
+        if self.friction is not None:
+            tau += self.external_torque(q, v)
+        return tau
+
+    def state_derivative(self, x, u) -> np.ndarray:
+        """State form of Eqs. (4)-(5): ``x' = A x + f(x) + B(x) u`` with ``x = (q, q')``."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (2 * self.n,):
+            raise InvalidInputError(f"state x must have {2 * self.n} entries (q then v), got shape {x.shape}")
+        q, v = x[: self.n], x[self.n:]
+        return np.concatenate([self.check_vector(v, "v"), self.forward_dynamics(q, v, u)])
+
+    def tool_position(self, q) -> np.ndarray:
+        """Position of the tool frame in the world, (3,)."""
+        q = self.check_vector(q, "q")
+        fid = self.model.getFrameId(self.tool_frame)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[fid].translation.copy()
+
+    def describe(self) -> dict:
+        """A JSON-ready summary: name, joints, limits, masses, payload."""
+        lo, hi = self.position_limits
+        return {
+            "name": self.name, "n": self.n, "joint_names": self.joint_names,
+            "position_limits": [lo.tolist(), hi.tolist()],
+            "link_masses": [float(self.model.inertias[j].mass) for j in range(1, self.model.njoints)],
+            "payload": self.payload, "tool_frame": self.tool_frame,
+            "source": str(self.source) if self.source else None,
+        }
+
+
+def _guess_tool_frame(model: pin.Model) -> str:
+    for cand in _TOOL_FRAME_CANDIDATES:
+        if model.existFrame(cand):
+            return cand
+    return model.frames[len(model.frames) - 1].name
+
+
+def _finite_scalar(value, label: str) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{label} must be a number, got {value!r}") from None
+    if not np.isfinite(out):
+        raise InvalidInputError(f"{label} must be finite, got {out}")
+    return out
+
+
+def _revolute_xml(urdf, path: Path) -> str:
+    """The URDF as XML, with ``continuous`` joints turned into ``revolute`` ones in [-pi, pi]."""
+    text = path.read_text()
+    if not any(j.type == "continuous" for j in urdf.robot.joints):
+        return text
+    import yourdfpy
+
+    for joint in urdf.robot.joints:
+        if joint.type == "continuous":
+            joint.type = "revolute"
+            limit = joint.limit or yourdfpy.Limit(effort=1e3, velocity=1e2)
+            limit.lower, limit.upper = -np.pi, np.pi
+            joint.limit = limit
+    return urdf.write_xml_string()

@@ -1,0 +1,85 @@
+"""Reading and validating a user's URDF with yourdfpy before Pinocchio sees it.
+
+Pinocchio's URDF parser answers a broken file with a C++ message on stderr and a generic
+``ValueError``; here every problem becomes a one-line :class:`~nf_pin.exceptions.URDFError` that
+names the file and what to fix.
+"""
+
+from __future__ import annotations
+
+import logging
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+from nf_pin.exceptions import URDFError
+
+__all__ = ["validate_urdf"]
+
+_SUPPORTED_JOINTS = {"revolute", "prismatic", "fixed", "continuous"}
+
+
+def validate_urdf(path: str | Path):
+    """Parse ``path`` with yourdfpy and check that it describes a fixed-base serial arm.
+
+    Checks, in order: the file exists and is XML with a ``<robot>`` root; yourdfpy parses it;
+    every joint's parent and child link exist; no link has two parent joints; there is at least
+    one movable joint; joint types are ones an arm can have (no ``floating``/``planar``).
+
+    Returns
+    -------
+    yourdfpy.URDF
+        The parsed description (no meshes loaded).
+
+    Raises
+    ------
+    URDFError
+        With a one-line message naming the file and the problem.
+    """
+    import yourdfpy
+
+    p = Path(path)
+    if not p.exists():
+        raise URDFError(f"URDF file not found: {p} (give a path to an existing .urdf file or a built-in arm name)")
+    if not p.is_file():
+        raise URDFError(f"{p} is not a file (give a path to a .urdf file)")
+    try:
+        root = ET.parse(p).getroot()
+    except ET.ParseError as exc:
+        raise URDFError(f"{p} is not a URDF: not well-formed XML ({exc})") from None
+    except OSError as exc:
+        raise URDFError(f"cannot read {p}: {exc.strerror}") from None
+    if root.tag != "robot":
+        raise URDFError(f"{p} is not a URDF: its root element is <{root.tag}>, expected <robot>")
+
+    logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
+    try:
+        urdf = yourdfpy.URDF.load(str(p), build_scene_graph=False, load_meshes=False,
+                                  build_collision_scene_graph=False, load_collision_meshes=False)
+    except Exception as exc:  # yourdfpy raises assorted types on malformed content
+        raise URDFError(f"{p} could not be parsed as URDF: {exc}") from None
+
+    robot = urdf.robot
+    links = {link.name for link in robot.links}
+    if not links:
+        raise URDFError(f"{p} defines no <link>: a URDF arm needs links and joints")
+    children: dict[str, str] = {}
+    for joint in robot.joints:
+        if joint.parent not in links:
+            raise URDFError(f"{p}: joint '{joint.name}' has parent link '{joint.parent}', which is not defined")
+        if joint.child not in links:
+            raise URDFError(f"{p}: joint '{joint.name}' has child link '{joint.child}', which is not defined")
+        if joint.child in children:
+            raise URDFError(
+                f"{p}: link '{joint.child}' is the child of two joints ('{children[joint.child]}' and "
+                f"'{joint.name}'): a URDF must be a tree")
+        children[joint.child] = joint.name
+        if joint.type not in _SUPPORTED_JOINTS:
+            raise URDFError(
+                f"{p}: joint '{joint.name}' is of type '{joint.type}'; nf-pin handles fixed-base arms "
+                "with revolute, continuous, prismatic and fixed joints")
+    roots = links - set(children)
+    if len(roots) != 1:
+        raise URDFError(f"{p}: expected one root link, found {len(roots)} ({', '.join(sorted(roots))})")
+    if not any(j.type != "fixed" for j in robot.joints):
+        raise URDFError(f"{p} has no movable joint: nothing to control")
+    return urdf

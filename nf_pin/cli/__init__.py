@@ -1,0 +1,1 @@
+"""The ``nf-pin`` command line: one module per sub-command."""

@@ -1,0 +1,60 @@
+"""``nf-pin``: the command-line interface.
+
+Each sub-command lives in its own module of :mod:`nf_pin.cli` with two functions,
+``add_arguments(parser)`` and ``run(args) -> int``. Errors a user can cause (any
+:class:`~nf_pin.exceptions.NfPinError`, or a bad argument) print one line to stderr and exit 2,
+without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from nf_pin.exceptions import NfPinError
+
+#: sub-command -> (module, one-line help)
+COMMANDS = {
+    "verify": ("nf_pin.cli.verify", "check the paper's assumptions (Properties 1-2, Remark 2, G^-1 = M, (30)) on an arm"),
+    "identify": ("nf_pin.cli.identify", "identify a dynamic T-S fuzzy model of an arm (GK clustering + least squares)"),
+    "simulate": ("nf_pin.cli.simulate", "run one controller on one scenario of the paper"),
+    "animate": ("nf_pin.cli.animate", "write a self-contained meshcat HTML animation of a run"),
+    "reproduce": ("nf_pin.cli.reproduce", "reproduce the paper's Figs. 2-4: identification, all controllers, report"),
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2 (argparse's own convention)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="nf-pin", description="Neuro-fuzzy adaptive control by dynamic inversion on Pinocchio arms.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        mod = importlib.import_module(module)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except NfPinError as exc:
+        print(f"nf-pin {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"nf-pin {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

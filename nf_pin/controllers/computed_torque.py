@@ -1,0 +1,41 @@
+"""Computed torque with a Pinocchio model: the reference a perfect model gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from nf_pin.controllers.base import Controller, Reference
+from nf_pin.controllers.pd import PAPER_R, gain_matrix
+
+__all__ = ["ComputedTorqueController"]
+
+
+class ComputedTorqueController(Controller):
+    r"""Computed torque (inverse dynamics) control.
+
+    .. math:: u = \mathrm{RNEA}(q, \dot q, \ddot q_d - K_d \dot e - K_p e) + F(q, \dot q)
+
+    with ``Kp = r^2`` and ``Kd = 2 r`` (critically damped error dynamics at rate r, the paper's
+    r = 12 by default). ``model_arm`` is the arm whose model the controller uses: the plant itself
+    for the "exact model" reference, or the nominal arm to see what model error costs.
+    """
+
+    name = "computed-torque"
+
+    def __init__(self, model_arm, *, r=PAPER_R, kp=None, kd=None) -> None:
+        self.arm = model_arm
+        rr = gain_matrix(r, model_arm.n, "r")
+        self.kp = gain_matrix(kp, model_arm.n, "kp") if kp is not None else rr ** 2
+        self.kd = gain_matrix(kd, model_arm.n, "kd") if kd is not None else 2 * rr
+
+    def evaluate(self, t, q, v, ref: Reference, z):
+        a = ref.a - self.kd * (v - ref.v) - self.kp * (q - ref.q)
+        u = pin.rnea(self.arm.model, self.arm.data, q, v, a).copy()
+        if self.arm.friction is not None:
+            u += self.arm.external_torque(q, v)
+        return u, z[:0]
+
+    def parameters(self) -> dict:
+        return {"name": self.name, "kp": self.kp.tolist(), "kd": self.kd.tolist(),
+                "model": f"{self.arm.name} (payload {self.arm.payload:g} kg)"}

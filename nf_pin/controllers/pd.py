@@ -1,0 +1,72 @@
+"""PD baselines: the NF controller's feedback part alone, and with gravity compensation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nf_pin.controllers.base import Controller, Reference
+from nf_pin.exceptions import InvalidInputError
+
+__all__ = ["PDController", "PDGravityController", "gain_matrix"]
+
+#: Sec. 4, Eq. (36): r = diag(12, 12), K = diag(100, 80) for the two-link arm.
+PAPER_R = (12.0, 12.0)
+PAPER_K = (100.0, 80.0)
+
+
+def gain_matrix(value, n: int, label: str) -> np.ndarray:
+    """A diagonal gain as an (n,) vector of positive numbers.
+
+    ``value`` may be a scalar, a length-n sequence, or None-free; the paper's two-joint gains are
+    extended to n joints by repeating their last entry.
+    """
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if arr.ndim != 1:
+        raise InvalidInputError(f"{label} must be a scalar or a vector of {n} diagonal entries")
+    if arr.size == 1:
+        arr = np.full(n, arr[0])
+    elif arr.size != n:
+        if arr.size == 2 and n != 2:  # the paper's values, repeated
+            arr = np.concatenate([arr, np.full(n - 2, arr[-1])]) if n > 2 else arr[:n]
+        else:
+            raise InvalidInputError(f"{label} must have {n} diagonal entries, got {arr.size}")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InvalidInputError(f"{label} must be positive and finite, got {arr.tolist()}")
+    return arr
+
+
+class PDController(Controller):
+    r"""PD on the tracking error, the feedback part of Eq. (25) alone.
+
+    .. math:: u = -K (r e + \dot e), \quad e = q - q_d
+
+    i.e. ``u = -K C (x - x_d)`` with ``C = [r, I]``: Kp = K r, Kd = K.
+    """
+
+    name = "pd"
+
+    def __init__(self, n: int, *, K=PAPER_K, r=PAPER_R) -> None:
+        self.n = n
+        self.K = gain_matrix(K, n, "K")
+        self.r = gain_matrix(r, n, "r")
+
+    def evaluate(self, t, q, v, ref: Reference, z):
+        s = self.r * (q - ref.q) + (v - ref.v)
+        return -self.K * s, z[:0]
+
+    def parameters(self) -> dict:
+        return {"name": self.name, "K": self.K.tolist(), "r": self.r.tolist()}
+
+
+class PDGravityController(PDController):
+    r"""PD plus gravity compensation from the nominal model: ``u = G_hat(q) - K (r e + e')``."""
+
+    name = "pd-gravity"
+
+    def __init__(self, arm, *, K=PAPER_K, r=PAPER_R) -> None:
+        super().__init__(arm.n, K=K, r=r)
+        self.arm = arm
+
+    def evaluate(self, t, q, v, ref: Reference, z):
+        u, dz = super().evaluate(t, q, v, ref, z)
+        return u + self.arm.gravity(q), dz

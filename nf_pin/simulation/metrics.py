@@ -1,0 +1,68 @@
+"""The one metrics function: tracking and torque figures of a run."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+__all__ = ["Metrics", "tracking_metrics"]
+
+
+@dataclass
+class Metrics:
+    """Per-joint figures of a run (lists, one value per joint).
+
+    ``*_first10`` cover t < 10 s, ``*_last10`` cover t >= T - 10 s (the windows of the paper's
+    panels (a) and (b)); for runs shorter than 10 s both windows are the whole run.
+    """
+
+    scenario: str
+    controller: str
+    arm: str
+    duration: float
+    steps: int
+    wall_s: float
+    diverged: bool
+    neurons: int | None
+    rms_first10: list
+    max_first10: list
+    rms_last10: list
+    max_last10: list
+    tau_rms: list
+    tau_max: list
+    weights_norm_end: float | None
+    message: str = ""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _rms(x: np.ndarray) -> list:
+    return np.sqrt(np.mean(x ** 2, axis=0)).tolist() if len(x) else [float("nan")] * x.shape[1]
+
+
+def _max(x: np.ndarray) -> list:
+    return np.max(np.abs(x), axis=0).tolist() if len(x) else [float("nan")] * x.shape[1]
+
+
+def tracking_metrics(result, *, window: float = 10.0) -> Metrics:
+    """Metrics of a :class:`~nf_pin.simulation.simulator.SimulationResult`.
+
+    RMS and max of ``|q - q_d|`` over the first and the last ``window`` seconds, RMS and max
+    of the control torque over the whole run, and the NF weights' norm at the end (when the
+    controller records ``weights_norm``). A diverged run's windows are taken on what was run.
+    """
+    t, e, tau = result.t, result.error, result.tau
+    t_end = float(t[-1]) if len(t) else 0.0
+    first = t < min(window, max(t_end, 1e-12)) if t_end > window else np.ones_like(t, dtype=bool)
+    last = t >= t_end - window if t_end > window else np.ones_like(t, dtype=bool)
+    w = result.internals.get("weights_norm")
+    return Metrics(
+        scenario=result.scenario, controller=result.controller, arm=result.arm, duration=result.duration,
+        steps=result.steps, wall_s=result.wall_s, diverged=result.diverged, neurons=result.neurons,
+        rms_first10=_rms(e[first]), max_first10=_max(e[first]),
+        rms_last10=_rms(e[last]), max_last10=_max(e[last]),
+        tau_rms=_rms(tau), tau_max=_max(tau),
+        weights_norm_end=float(w[-1]) if w is not None and len(w) else None, message=result.message,
+    )

@@ -1,0 +1,117 @@
+"""The paper's three experiments (Figs. 2-4) as scenarios on any arm."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nf_pin.exceptions import InvalidInputError
+from nf_pin.simulation.trajectory import SinusoidTrajectory, paper_initial_state, paper_trajectory
+
+__all__ = ["ConstantDisturbance", "Scenario", "paper_scenario", "SCENARIOS",
+           "FIG3_DISTURBANCE", "FIG3_ONSET", "FIG4_EXTRA_PAYLOAD"]
+
+SCENARIOS = ("fig2", "fig3", "fig4")
+#: Fig. 3: 100 N m added at both joints from t >= 3 s.
+FIG3_DISTURBANCE = 100.0
+FIG3_ONSET = 3.0
+#: Fig. 4: m2 = 10.25 kg instead of 6.25 kg, i.e. 4 kg more at the tool tip.
+FIG4_EXTRA_PAYLOAD = 4.0
+
+
+@dataclass(frozen=True)
+class ConstantDisturbance:
+    """A constant torque ``torque`` added to the applied torque from ``onset`` on (Fig. 3)."""
+
+    torque: np.ndarray
+    onset: float = 0.0
+
+    def at(self, t):
+        """Disturbance torque at time(s) ``t``: (n,) or (T, n)."""
+        t = np.asarray(t, dtype=float)
+        on = (t >= self.onset).astype(float)
+        return on[..., None] * self.torque if t.ndim else on * self.torque
+
+    def to_dict(self) -> dict:
+        return {"torque": self.torque.tolist(), "onset": self.onset}
+
+
+@dataclass
+class Scenario:
+    """What is simulated: the real arm (payload included), the task and the disturbances.
+
+    Attributes
+    ----------
+    name : str
+    plant : Arm
+        The arm actually simulated. Controllers are built on a nominal arm and are not told
+        about a payload change (Fig. 4).
+    trajectory : SinusoidTrajectory
+    q0, v0 : (n,) arrays
+        Initial state (Eq. (32) for the two-link arm).
+    duration : float
+        Simulated seconds.
+    disturbance : ConstantDisturbance or None
+    """
+
+    name: str
+    plant: object
+    trajectory: SinusoidTrajectory
+    q0: np.ndarray
+    v0: np.ndarray
+    duration: float
+    disturbance: ConstantDisturbance | None = None
+    description: str = ""
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "arm": self.plant.name, "payload": self.plant.payload,
+                "duration": self.duration, "q0": self.q0.tolist(), "v0": self.v0.tolist(),
+                "trajectory": self.trajectory.to_dict(),
+                "disturbance": self.disturbance.to_dict() if self.disturbance else None,
+                "description": self.description}
+
+
+def scenario_disturbance(arm) -> np.ndarray:
+    """Fig. 3's constant disturbance per joint: 100 N m, capped at 20 % of the effort limit.
+
+    For ``two_link`` (effort limits 5000 N m) this is the paper's 100 N m at both joints.
+    """
+    effort = arm.effort_limits
+    cap = np.where(np.isfinite(effort) & (effort > 0), 0.2 * effort, FIG3_DISTURBANCE)
+    return np.minimum(FIG3_DISTURBANCE, cap)
+
+
+def paper_scenario(name: str, arm, *, duration: float = 50.0) -> Scenario:
+    """Scenario ``fig2``, ``fig3`` or ``fig4`` on ``arm`` (the nominal arm).
+
+    - ``fig2``: the nominal arm (two_link: m2 = 6.25 kg);
+    - ``fig3``: as fig2 plus a constant disturbance torque at every joint from t >= 3 s
+      (two_link: 100 N m, see :func:`scenario_disturbance`);
+    - ``fig4``: 4 kg more at the tool tip (two_link: m2 = 10.25 kg).
+
+    Trajectory and initial state: :func:`paper_trajectory`, :func:`paper_initial_state`.
+    """
+    if name not in SCENARIOS:
+        raise InvalidInputError(f"unknown scenario '{name}': use one of {', '.join(SCENARIOS)}")
+    try:
+        duration = float(duration)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"duration must be a number of seconds, got {duration!r}") from None
+    if not np.isfinite(duration) or duration <= 0:
+        raise InvalidInputError(f"duration must be a positive number of seconds, got {duration}")
+    traj = paper_trajectory(arm)
+    q0, v0 = paper_initial_state(arm, traj)
+    plant, disturbance = arm, None
+    if name == "fig2":
+        desc = f"nominal arm (payload {arm.payload:g} kg extra)"
+    elif name == "fig3":
+        disturbance = ConstantDisturbance(scenario_disturbance(arm), FIG3_ONSET)
+        desc = (f"constant disturbance {np.round(disturbance.torque, 3).tolist()} N m at the joints "
+                f"from t >= {FIG3_ONSET:g} s")
+    else:
+        plant = arm.with_payload(FIG4_EXTRA_PAYLOAD)
+        desc = f"{FIG4_EXTRA_PAYLOAD:g} kg extra payload at '{arm.tool_frame}', unknown to the controller"
+    return Scenario(name=name, plant=plant, trajectory=traj, q0=q0, v0=v0, duration=duration,
+                    disturbance=disturbance, description=desc)
