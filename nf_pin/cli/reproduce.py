@@ -1,0 +1,48 @@
+"""``nf-pin reproduce``: the paper's Figs. 2-4 with one command."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from nf_pin.cli.common import positive_float, positive_int, print_json
+
+
+def add_arguments(p) -> None:
+    from nf_pin.reproduce import DEFAULT_CONTROLLERS, SCENARIO_NAMES
+
+    p.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results/)")
+    p.add_argument("--duration", type=positive_float, default=50.0, help="simulated seconds per run (default 50)")
+    p.add_argument("--arm", default="two_link", help="built-in arm name or URDF path (default two_link)")
+    p.add_argument("--controllers", nargs="+", default=list(DEFAULT_CONTROLLERS), metavar="NAME",
+                   help=f"controllers to run (default: {' '.join(DEFAULT_CONTROLLERS)})")
+    p.add_argument("--scenarios", nargs="+", default=list(SCENARIO_NAMES), metavar="NAME",
+                   help="scenarios to run (default: fig2 fig3 fig4)")
+    p.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step in seconds (default 0.001)")
+    p.add_argument("--jobs", type=positive_int, default=min(2, os.cpu_count() or 1),
+                   help="worker processes (default: both cores)")
+    p.add_argument("--no-animation", action="store_true", help="skip the meshcat HTML animations")
+    p.add_argument("--fps", type=positive_float, default=30.0, help="animation frame rate (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="identification and verification seed")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--json", action="store_true", help="print the metrics table as JSON")
+
+
+def run(args) -> int:
+    from nf_pin.reproduce import ReproduceConfig, reproduce
+
+    cfg = ReproduceConfig(out=args.out, duration=args.duration, arm=args.arm, controllers=tuple(args.controllers),
+                          scenarios=tuple(args.scenarios), dt=args.dt, jobs=args.jobs,
+                          animate=not args.no_animation, fps=args.fps, seed=args.seed)
+    res = reproduce(cfg, progress=not args.quiet)
+    if args.json:
+        print_json(res.to_dict())
+        return 0
+    print(f"wrote {len(res.files)} files into {res.out}/ in {res.wall_s:.1f} s")
+    print(f"{'scenario':8} {'controller':16} {'RMS last 10 s (rad)':>28} {'max |tau| (N m)':>24}  diverged")
+    for m in res.metrics:
+        rms = ", ".join(f"{x:.3g}" for x in m["rms_last10"])
+        tau = ", ".join(f"{x:.4g}" for x in m["tau_max"])
+        print(f"{m['scenario']:8} {m['controller']:16} {rms:>28} {tau:>24}  {'yes' if m['diverged'] else 'no'}")
+    print(f"report: {res.out / 'report.md'}")
+    return 0

@@ -1,0 +1,183 @@
+"""``report.md`` of ``nf-pin reproduce``: what was run, the table, the figures, and the claims.
+
+The comparison with the paper's claims is computed from the measured metrics; each claim gets a
+verdict ("holds", "does not hold", "not testable here") and the numbers behind it.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_report", "claim_verdicts"]
+
+_BASELINES = ("pd", "pd-gravity", "slotine-li", "rbf-nn")
+
+
+def _norm(values) -> float:
+    return float(np.linalg.norm(np.asarray(values, dtype=float)))
+
+
+def _fmt(values, digits: int = 3) -> str:
+    return ", ".join(f"{v:.{digits}g}" for v in values)
+
+
+def _index(metrics) -> dict:
+    return {(m.scenario, m.controller): m for m in metrics}
+
+
+def claim_verdicts(metrics, *, nf: str = "nf") -> list[dict]:
+    """The paper's claims checked against the measured metrics.
+
+    Returns a list of ``{"claim", "verdict", "evidence"}`` dicts.
+    """
+    idx = _index(metrics)
+    out = []
+    nf_runs = [m for m in metrics if m.controller == nf]
+    neurons = nf_runs[0].neurons if nf_runs else None
+    rbf = next((m for m in metrics if m.controller == "rbf-nn"), None)
+    out.append({
+        "claim": "The NF controller needs 56 neurons, fewer than the 142 (static NN [20]) and 154 (dynamic NN [18]).",
+        "verdict": "holds (count)" if neurons is not None and neurons < 142 else "does not hold",
+        "evidence": (f"NF basis functions n_a = (3n+1)m = {neurons}. "
+                     + (f"Our RBF-NN baseline uses {rbf.neurons} neurons. " if rbf and rbf.neurons else "")
+                     + "The NN controllers of [18], [20] are described in the paper only by their neuron counts, "
+                       "so their performance cannot be reproduced; the count itself is arithmetic."),
+    })
+
+    def robust(scen: str, what: str) -> dict:
+        base = idx.get(("fig2", nf))
+        cur = idx.get((scen, nf))
+        if base is None or cur is None:
+            return {"claim": f"Robustness against {what}.", "verdict": "not run", "evidence": ""}
+        ratio = _norm(cur.rms_last10) / max(_norm(base.rms_last10), 1e-15)
+        others = {c: idx[(scen, c)] for c in _BASELINES if (scen, c) in idx}
+        better = [c for c, m in others.items() if not m.diverged and _norm(m.rms_last10) < _norm(cur.rms_last10)]
+        ev = (f"{scen}: NF last-10 s RMS error ({_fmt(cur.rms_last10)}) rad is {ratio:.2f}x its fig2 value "
+              f"({_fmt(base.rms_last10)}). Baselines in {scen}: "
+              + "; ".join(f"{c} {_fmt(m.rms_last10)}" + (" (diverged)" if m.diverged else "")
+                          for c, m in others.items()) + ".")
+        if cur.diverged:
+            verdict = "does not hold (NF diverged)"
+        elif better:
+            verdict = f"does not hold against {', '.join(better)}"
+        else:
+            verdict = "holds against the baselines run here"
+        return {"claim": f"'The dynamic NF controller has a better robustness against {what}' (Figs. 3-4).",
+                "verdict": verdict, "evidence": ev}
+
+    out.append(robust("fig3", "constant disturbances"))
+    out.append(robust("fig4", "payload variations"))
+
+    nf2, nn2 = idx.get(("fig2", nf)), idx.get(("fig2", "rbf-nn"))
+    if nf2 is not None and nn2 is not None:
+        first = _norm(nf2.rms_first10) < _norm(nn2.rms_first10)
+        last = _norm(nf2.rms_last10) < _norm(nn2.rms_last10)
+        verdict = ("holds against our RBF-NN baseline in both windows" if first and last else
+                   "holds against our RBF-NN baseline in the " + ("first" if first else "last") + " 10 s only"
+                   if first or last else "does not hold against our RBF-NN baseline")
+        out.append({
+            "claim": "'The control results shown in Fig. 2 are superior to those of the adaptive controllers using "
+                     "static and dynamic NNs [20, 18]'.",
+            "verdict": verdict,
+            "evidence": (f"fig2 RMS error, first 10 s: NF {_fmt(nf2.rms_first10)} vs RBF-NN {_fmt(nn2.rms_first10)}; "
+                         f"last 10 s: NF {_fmt(nf2.rms_last10)} vs RBF-NN {_fmt(nn2.rms_last10)} rad. "
+                         "Our RBF-NN is a stand-in for [20]; the paper's NN controllers are not specified."),
+        })
+    return out
+
+
+def _metrics_table(metrics, n: int) -> list[str]:
+    lines = ["| scenario | controller | neurons | RMS first 10 s (rad) | RMS last 10 s (rad) | max last 10 s (rad) "
+             "| max torque (N m) | diverged |",
+             "|---|---|---|---|---|---|---|---|"]
+    for m in metrics:
+        lines.append(f"| {m.scenario} | {m.controller} | {m.neurons if m.neurons is not None else '-'} | "
+                     f"{_fmt(m.rms_first10)} | {_fmt(m.rms_last10)} | {_fmt(m.max_last10)} | "
+                     f"{_fmt(m.tau_max, 4)} | {'yes' if m.diverged else 'no'} |")
+    return lines
+
+
+def write_report(path: Path, *, config, arm, metrics, extras, properties, identification) -> Path:
+    """Write ``report.md`` (atomically) and return its path."""
+    path = Path(path)
+    d = arm.describe()
+    L: list[str] = []
+    L.append(f"# nf-pin reproduction of Sun, Sun, Li & Li (2003) on `{arm.name}`")
+    L.append("")
+    L.append(f"Produced by `nf-pin reproduce --out {config.out} --duration {config.duration:g} --arm {config.arm}` "
+             f"on {_dt.date.today().isoformat()}.")
+    L.append("")
+    L.append("## What was run")
+    L.append("")
+    L.append(f"- Arm: `{arm.name}`, n = {arm.n} joints ({', '.join(d['joint_names'])}), link masses "
+             f"{_fmt(d['link_masses'], 4)} kg, tool frame `{arm.tool_frame}`, source `{d['source']}`.")
+    L.append(f"- Scenarios: {', '.join(config.scenarios)}; {config.duration:g} s each, RK4 at dt = {config.dt:g} s.")
+    from nf_pin.simulation import paper_scenario
+
+    for s in config.scenarios:
+        L.append(f"  - `{s}`: {paper_scenario(s, arm, duration=config.duration).description}.")
+    L.append(f"- Controllers: {', '.join(config.controllers)}.")
+    if identification:
+        L.append(f"- T-S model (Sec. 4.1): {config.rules} rules, kappa = {config.kappa:g}, fit = {config.fit}; "
+                 + ", ".join(f"{k} = {v}" for k, v in identification.items() if k not in ("rules", "kappa", "fit")) + ".")
+    for key, ex in sorted(extras.items()):
+        if key[1].startswith("nf") and key[0] == config.scenarios[0] and ex.get("parameters"):
+            L.append(f"- `{key[1]}` settings: `{ex['parameters']}`")
+    L.append("")
+    L.append("## Metrics")
+    L.append("")
+    L.extend(_metrics_table(metrics, arm.n))
+    L.append("")
+    L.append("Per joint values are listed q1, q2, ...; `metrics.csv` and `metrics.json` hold the same numbers.")
+    L.append("")
+    L.append("## Figures")
+    L.append("")
+    for s in config.scenarios:
+        L.append(f"### {s}")
+        L.append("")
+        L.append(f"![{s}: NF tracking error, (a) first 10 s, (b) last 10 s]({s}.png)")
+        L.append("")
+        L.append(f"![{s}: error norm of every controller]({'comparison_' + s}.png)")
+        L.append("")
+        L.append(f"![{s}: torques]({'torques_' + s}.png)")
+        L.append("")
+        if config.animate:
+            L.append(f"Animation (offline, self-contained): [{s}.html]({s}.html)")
+            L.append("")
+    L.append("## The paper's assumptions on this arm")
+    L.append("")
+    L.append("| property | holds | explanation |")
+    L.append("|---|---|---|")
+    for p in properties.to_dict()["properties"]:
+        L.append(f"| {p['name']} | {'yes' if p['holds'] else '**no**'} | {p.get('explanation', '')} |")
+    L.append("")
+    L.append("### Gain condition (30) along the NF runs")
+    L.append("")
+    any_gc = False
+    for (s, c), ex in sorted(extras.items()):
+        gc = ex.get("gain_condition")
+        if not gc:
+            continue
+        any_gc = True
+        if "error" in gc:
+            L.append(f"- {s} / {c}: could not be evaluated ({gc['error']}).")
+        else:
+            L.append(f"- {s} / {c}: K_m = {gc.get('K_m', float('nan')):.4g} vs M_G + 3/2 V_max (1 + 1/r_m) = "
+                     f"{gc.get('rhs', float('nan')):.4g} (M_G = {gc.get('M_G', float('nan')):.4g}, V_max = "
+                     f"{gc.get('V_max', float('nan')):.4g}): **{'holds' if gc.get('holds') else 'does not hold'}**.")
+    if not any_gc:
+        L.append("- No NF run in this reproduction.")
+    L.append("")
+    L.append("## The paper's claims, measured")
+    L.append("")
+    for v in claim_verdicts(metrics):
+        L.append(f"- {v['claim']} **{v['verdict']}.** {v['evidence']}")
+    L.append("")
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("\n".join(L) + "\n")
+    os.replace(tmp, path)
+    return path
