@@ -25,18 +25,27 @@ implementations (e.g. pyFUME) use ``1/m``, which is only correct by accident
 when ``d == m`` and makes every centre collapse onto the data mean in higher
 dimensions.
 
-Numerics: everything is vectorised over samples; the only Python loop runs
-over the (few) clusters.  Peak extra memory is two ``N x d`` work buffers plus
-a handful of ``c x N`` arrays.  Determinants are computed from the (clipped)
-eigenvalues in the log domain, so ill-conditioned or singular clusters in
-14-D do not under/overflow, and a sample lying exactly on a centre gets full
-membership (shared among coinciding centres) instead of NaN.
+Numerics and cost: the samples are processed in blocks of a few hundred rows
+(two threads on large data sets, fixed split so results are reproducible); no
+``N x c x d x d`` or ``N x c x d`` array is ever formed.  Per iteration, one
+blocked GEMM pass accumulates all the weighted first and second moments about
+the data mean, and one more gives all squared distances; peak extra memory is
+two ``N x (d+1)`` copies of the centred data (row- and column-major), a few
+``c x N`` arrays and block buffers of ``512 x c d``.  A cluster whose covariance would lose more than ~8 digits to the
+moment expansion (ill-conditioned relative to its offset from the data mean,
+e.g. a cluster in a subspace) is recomputed from explicitly centred data.
+Determinants are computed from the (clipped) eigenvalues in the log domain, so
+singular or ill-conditioned clusters in 14-D do not under/overflow, and a
+sample lying exactly on a centre gets full membership (shared among coinciding
+centres) instead of NaN.
 """
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -48,6 +57,22 @@ _EPS = np.finfo(float).eps
 # A weight row whose largest entry is below this is rescaled before use, so
 # that u**m of far-away samples cannot underflow into denormals.
 _RESCALE_BELOW = 1e-100
+# Memberships below this are set to exactly 0.  They carry no information in
+# double precision, and u**m and its products with the data would otherwise be
+# denormal numbers, which make the arithmetic ~10x slower.  Columns still sum
+# to 1 within c * 1e-150.
+_U_FLOOR = 1e-150
+# Weights u**m below this are set to 0 (only reachable for m > 2).
+_W_FLOOR = 1e-290
+# Rows per block of the blocked kernels (block buffers stay in cache).
+_BLOCK = 512
+# From this many samples on, the blocked kernels run on two fixed halves of
+# the data in two threads (numpy and BLAS release the GIL).  The split does
+# not depend on the number of CPUs, so results are bit-identical everywhere.
+_PARALLEL_MIN_N = 16384
+# Relative accuracy wanted for the smallest covariance eigenvalue before the
+# moment expansion is replaced by an explicitly centred computation.
+_EXPANSION_RTOL = 1e-8
 
 
 # ---------------------------------------------------------------------------
@@ -231,10 +256,14 @@ def _memberships(D2: np.ndarray, m: float) -> np.ndarray:
     :math:`r_{ik} = D_{ik}^2 / \min_j D_{jk}^2 \ge 1` and
     :math:`p = 1/(m-1)`, which cannot overflow.  A column with a zero
     distance gives membership 1, shared equally among the clusters at zero
-    distance, and 0 elsewhere.
+    distance, and 0 elsewhere.  Memberships below ``_U_FLOOR`` (1e-150) are
+    set to 0.
     """
     p = 1.0 / (m - 1.0)
     dmin = D2.min(axis=0)
+    if not np.isfinite(dmin).all():  # overflowed distances (absurd data scales)
+        D2 = np.where(np.isfinite(dmin), D2, 1.0)
+        dmin = np.where(np.isfinite(dmin), dmin, 1.0)
     zero = dmin <= 0.0
     any_zero = bool(zero.any())
     if any_zero:
@@ -251,15 +280,19 @@ def _memberships(D2: np.ndarray, m: float) -> np.ndarray:
         cols = np.flatnonzero(zero)
         hit = (D2[:, cols] <= 0.0).astype(float)
         R[:, cols] = hit / hit.sum(axis=0)
+    if R.min() < _U_FLOOR:  # flush: see _U_FLOOR
+        np.putmask(R, R < _U_FLOOR, 0.0)
     return R
 
 
-def _weights(U: np.ndarray, m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Return (W, sqrt(W)) with W = U**m, using cheap paths for m = 2."""
+def _weights(U: np.ndarray, m: float) -> np.ndarray:
+    """``W = U**m`` with a cheap path for ``m = 2``."""
     if m == 2.0:
-        return U * U, U
-    sqrtW = np.power(U, 0.5 * m)
-    return sqrtW * sqrtW, sqrtW
+        return U * U  # >= 1e-300 or 0 thanks to _U_FLOOR
+    W = np.power(U, m)
+    if m > 2.0:
+        np.putmask(W, W < _W_FLOOR, 0.0)
+    return W
 
 
 def _logdet_root(lam: np.ndarray) -> float:
@@ -278,7 +311,7 @@ def _data_covariance(Z: np.ndarray) -> np.ndarray:
 
 
 def _abs_floor(F0: np.ndarray) -> float:
-    """Absolute eigenvalue floor, far below any physically meaningful scale.
+    """Absolute eigenvalue floor, far below any meaningful scale of the data.
 
     Only engages for clusters whose covariance is (numerically) zero, e.g. a
     cluster of exact duplicates; it keeps ``F_i`` invertible.
@@ -297,26 +330,125 @@ def _regularise(F: np.ndarray, gamma: float, g0: float, beta: float, floor_abs: 
         F = Q \Lambda Q^T, \quad
         \lambda_j \leftarrow \max(\lambda_j, \lambda_{\max}/\beta)
 
-    Returns the clipped eigenvalues (ascending) and eigenvectors.
+    (plus an absolute floor, see :func:`_abs_floor`).  Returns the clipped
+    eigenvalues (ascending) and the eigenvectors.
     """
     d = F.shape[0]
     if gamma > 0.0:
         F = (1.0 - gamma) * F + (gamma * g0) * np.eye(d)
     lam, Q = np.linalg.eigh(F)
-    lam_max = lam[-1] if lam.size else 0.0
+    lam_max = lam[-1]
     floor = lam_max / beta if (np.isfinite(lam_max) and lam_max > 0.0) else 0.0
     floor = max(floor, floor_abs)
     return np.maximum(lam, floor), Q
 
 
-def _weighted_row(sqrtW_i: np.ndarray, W_i: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Rescale one weight row if it is tiny (centre/covariance are scale-invariant)."""
-    wmax = float(W_i.max()) if W_i.size else 0.0
-    if 0.0 < wmax < _RESCALE_BELOW:
-        smax = float(sqrtW_i.max())
-        sqrtW_i = sqrtW_i / smax
-        W_i = sqrtW_i * sqrtW_i
-    return sqrtW_i, W_i, float(W_i.sum())
+class _Kernels:
+    """Blocked, optionally two-threaded passes over the (centred) samples."""
+
+    def __init__(self, Z: np.ndarray, c: int) -> None:
+        n, d = Z.shape
+        self.n, self.d, self.c = n, d, c
+        self.mean = Z.mean(axis=0)
+        Za = np.empty((n, d + 1))
+        np.subtract(Z, self.mean, out=Za[:, :d])
+        Za[:, d] = 1.0
+        self.Za = Za  # centred data augmented with a column of ones
+        self.ZaT = np.ascontiguousarray(Za.T)  # the same, transposed (long inner loops)
+        self.Zg = Za[:, :d]
+        self.block = max(1, min(_BLOCK, n))
+        if n >= _PARALLEL_MIN_N:
+            half = -(-n // 2 // self.block) * self.block
+            self.parts = [(0, half), (half, n)]
+        else:
+            self.parts = [(0, n)]
+        workers = min(len(self.parts), os.cpu_count() or 1)
+        self.pool = ThreadPoolExecutor(workers) if workers > 1 else None
+        self.GT = np.kron(np.eye(c), np.ones((1, d)))  # c x (c d) block-sum matrix
+        self._T = [np.empty((self.block, c, d)) for _ in self.parts]
+        self._Y = [np.empty((c * d, self.block)) for _ in self.parts]
+        self._tmp = [np.empty((d + 1, c * d)) for _ in self.parts]
+        self._X: tuple[np.ndarray, np.ndarray] | None = None
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True)
+            self.pool = None
+
+    def _run(self, fn: Callable[[int], Any]) -> list[Any]:
+        if self.pool is None:
+            return [fn(j) for j in range(len(self.parts))]
+        futures = [self.pool.submit(fn, j) for j in range(len(self.parts))]
+        return [f.result() for f in futures]  # fixed order: deterministic sums
+
+    def moments(self, W: np.ndarray) -> np.ndarray:
+        r"""Weighted moments about the data mean for all clusters at once.
+
+        Returns ``S`` of shape (c, d+1, d) with
+        :math:`S_i[:d] = \sum_k w_{ik} \tilde z_k \tilde z_k^T` and
+        :math:`S_i[d] = \sum_k w_{ik} \tilde z_k`, where
+        :math:`\tilde z_k = z_k - \bar z`.
+        """
+        c, d, B, Za = self.c, self.d, self.block, self.Za
+
+        def part(j: int) -> np.ndarray:
+            lo, hi = self.parts[j]
+            T, tmp = self._T[j], self._tmp[j]
+            S = np.zeros((d + 1, c * d))
+            for a in range(lo, hi, B):
+                b = min(a + B, hi)
+                n = b - a
+                zb = Za[a:b]
+                tb = T[:n]
+                np.multiply(zb[:, None, :d], W[:, a:b].T[:, :, None], out=tb)
+                np.matmul(zb.T, tb.reshape(n, c * d), out=tmp)
+                S += tmp
+            return S
+
+        S = sum(self._run(part))
+        return S.reshape(d + 1, c, d).transpose(1, 0, 2)
+
+    def sqdist(self, Ma: np.ndarray, D2: np.ndarray) -> None:
+        r"""``D2[i, k] = || [z~_k, 1] @ Ma[:, i d:(i+1) d] ||^2`` for all i, k."""
+        B, ZaT, GT = self.block, self.ZaT, self.GT
+        MaT = np.ascontiguousarray(Ma.T)
+
+        def part(j: int) -> None:
+            lo, hi = self.parts[j]
+            Y = self._Y[j]
+            for a in range(lo, hi, B):
+                b = min(a + B, hi)
+                y = Y[:, : b - a] if b - a == B else np.empty((Y.shape[0], b - a))
+                np.matmul(MaT, ZaT[:, a:b], out=y)
+                np.multiply(y, y, out=y)
+                np.matmul(GT, y, out=D2[:, a:b])
+
+        self._run(part)
+
+    def centred_cov(self, w: np.ndarray, v: np.ndarray, s: float) -> np.ndarray:
+        r""":math:`\sum_k w_k (z_k - v)(z_k - v)^T / s` from explicitly centred data."""
+        if self._X is None:
+            self._X = (np.empty((self.n, self.d)), np.empty((self.n, self.d)))
+        X, X2 = self._X
+        np.subtract(self.Zg, v, out=X)
+        np.multiply(X, w[:, None], out=X2)
+        F = (X2.T @ X) / s
+        return 0.5 * (F + F.T)
+
+
+def _rescale_rows(W: np.ndarray) -> np.ndarray:
+    """Divide rows whose largest weight is tiny by that weight (copy if needed).
+
+    Centres and covariances are invariant to a per-cluster weight scale; this
+    keeps far-away clusters' sums away from denormals.
+    """
+    wmax = W.max(axis=1)
+    tiny = (wmax > 0.0) & (wmax < _RESCALE_BELOW)
+    if not tiny.any():
+        return W
+    W = W.copy()
+    W[tiny] /= wmax[tiny, None]
+    return W
 
 
 def _kmeanspp_partition(Z: np.ndarray, c: int, m: float, rng: np.random.Generator) -> np.ndarray:
@@ -370,6 +502,38 @@ def _initial_partition(init: Any, Z: np.ndarray, c: int, m: float, seed: Any) ->
     return _check_init(init, c, n)
 
 
+def _iterate(
+    U: np.ndarray,
+    m: float,
+    tol: float,
+    max_iter: int,
+    step: Callable[[np.ndarray, bool], None],
+    D2: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, int, bool, list[float]]:
+    """Alternating optimisation loop shared by GK and FCM.
+
+    ``step(W, want_d2)`` updates the prototypes from the weights ``W = U**m``
+    and (if asked) fills ``D2``.  Returns the final partition, its weights,
+    the number of iterations, the convergence flag and the objective history.
+    """
+    W = _weights(U, m)
+    objective: list[float] = []
+    converged = False
+    n_iter = 0
+    for n_iter in range(1, max_iter + 1):
+        step(W, True)
+        U_new = _memberships(D2, m)
+        W = _weights(U_new, m)
+        objective.append(float(np.einsum("ij,ij->", W, D2)))
+        diff = np.subtract(U_new, U, out=U)  # U is ours: reuse as buffer
+        delta = float(np.max(np.abs(diff, out=diff)))
+        U = U_new
+        if delta < tol:
+            converged = True
+            break
+    return U, W, n_iter, converged, objective
+
+
 # ---------------------------------------------------------------------------
 # Gustafson–Kessel
 # ---------------------------------------------------------------------------
@@ -408,7 +572,7 @@ def gustafson_kessel(
        :math:`\lambda_{i,\max}/\beta` is raised to :math:`\lambda_{i,\max}/\beta`;
     4. distances with the norm-inducing matrix
        :math:`A_i = [\rho_i \det F_i]^{1/d} F_i^{-1}` (``d`` = data
-       dimension), i.e.
+       dimension, so :math:`\det A_i = \rho_i`), i.e.
        :math:`D_{ik}^2 = [\rho_i \det F_i]^{1/d} \,
        \| \Lambda_i^{-1/2} Q_i^T (z_k - v_i) \|^2`;
     5. memberships
@@ -421,8 +585,9 @@ def gustafson_kessel(
     from the clipped eigenvalues, so it neither under- nor overflows.
 
     With ``gamma = 0`` and ``beta = inf`` every step is an exact minimiser of
-    ``J`` in its block of variables, so the objective history is
-    non-increasing.
+    ``J`` in its block of variables, so the objective history
+    :math:`J(U^{(l)}, V^{(l)}, A^{(l)})` is non-increasing (the default
+    ``beta = 1e15`` practically never binds on non-degenerate data).
 
     Parameters
     ----------
@@ -438,7 +603,7 @@ def gustafson_kessel(
         Weight of the scaled identity matrix mixed into each covariance.
     beta : float >= 1, default 1e15
         Maximal condition number of each covariance (``inf`` disables the
-        clipping except for an absolute floor far below machine scale that
+        clipping except for an absolute floor far below the data scale that
         keeps an exactly singular :math:`F_i` invertible).
     tol : float, default 1e-6
         Termination tolerance on the partition change.
@@ -453,7 +618,8 @@ def gustafson_kessel(
         probability proportional to the squared distance to the nearest
         chosen centre, best of ``2 + ln c`` candidates), converted into a
         partition with the FCM membership formula.  ``'random'``: uniform
-        random memberships with normalised columns (Babuška's toolbox).
+        random memberships with normalised columns (as in Babuška's
+        toolbox).
     seed : int, numpy.random.Generator or None, optional
         Seed of ``np.random.default_rng`` for the initialisation; the same
         seed gives the same result.
@@ -474,8 +640,9 @@ def gustafson_kessel(
 
     Notes
     -----
-    Cost per iteration is :math:`O(c N d^2)` flops with two ``N x d`` work
-    buffers; no ``N x c x d x d`` tensor is formed.
+    Cost per iteration is :math:`O(c N d^2)` flops in two blocked passes over
+    the data (see the module docstring); at ``N = 50 000``, ``d = 14``,
+    ``c = 8`` one iteration takes about 20 ms on two cores.
     """
     Z, c, m, tol, max_iter = _common_checks(Z, n_clusters, m, tol, max_iter)
     n, d = Z.shape
@@ -487,59 +654,53 @@ def gustafson_kessel(
     if not (beta >= 1.0):
         raise InvalidInputError(f"beta (maximal condition number) must be >= 1; got {beta}.")
 
+    U0 = _initial_partition(init, Z, c, m, seed)
     F0 = _data_covariance(Z)
     g0 = _logdet_root(np.linalg.eigvalsh(F0)) if gamma > 0.0 else 0.0
     floor_abs = _abs_floor(F0)
     log_rho_d = np.log(rho_arr) / d
-    mean_z = Z.mean(axis=0)
 
-    U = _initial_partition(init, Z, c, m, seed)
-    W, sqrtW = _weights(U, m)
-
-    buf1 = np.empty_like(Z)
-    buf2 = np.empty_like(Z)
-    V = np.tile(mean_z, (c, 1))
+    ker = _Kernels(Z, c)
+    Vg = np.zeros((c, d))  # centres relative to the data mean
     covs = np.empty((c, d, d))
+    Ma = np.empty((d + 1, c * d))
     D2 = np.empty((c, n))
 
-    def update_prototypes(W: np.ndarray, sqrtW: np.ndarray, want_d2: bool) -> None:
+    def step(W: np.ndarray, want_d2: bool) -> None:
+        Wr = _rescale_rows(W)
+        s_all = Wr.sum(axis=1)
+        S = ker.moments(Wr)
         for i in range(c):
-            sw, w, s = _weighted_row(sqrtW[i], W[i])
+            s = float(s_all[i])
             if s > 0.0 and np.isfinite(s):
-                V[i] = (w @ Z) / s
-                np.subtract(Z, V[i], out=buf1)
-                np.multiply(buf1, sw[:, None], out=buf2)
-                F = (buf2.T @ buf2) / s
+                v = S[i, d] / s
+                F = S[i, :d] / s - np.outer(v, v)
                 F = 0.5 * (F + F.T)
+                lam, Q = _regularise(F, gamma, g0, beta, floor_abs)
+                err = 64.0 * _EPS * (float(v @ v) + abs(float(np.trace(F))))
+                if err > _EXPANSION_RTOL * lam[0]:
+                    F = ker.centred_cov(Wr[i], v, s)
+                    lam, Q = _regularise(F, gamma, g0, beta, floor_abs)
+                Vg[i] = v
             else:  # empty cluster: keep the previous centre, use the data covariance
-                np.subtract(Z, V[i], out=buf1)
-                F = F0
-            lam, Q = _regularise(F, gamma, g0, beta, floor_abs)
+                lam, Q = _regularise(F0, gamma, g0, beta, floor_abs)
             covs[i] = (Q * lam) @ Q.T
             if want_d2:
-                # (rho det F)^(1/d) via logs; D2 = scale * ||Lambda^-1/2 Q^T zc||^2
-                log_scale = log_rho_d[i] + np.mean(np.log(lam))
-                M = Q * np.sqrt(np.exp(log_scale) / lam)
-                np.matmul(buf1, M, out=buf2)
-                np.einsum("ij,ij->i", buf2, buf2, out=D2[i])
+                # A_i = (rho_i det F_i)^(1/d) F_i^-1 = M M^T with M = Q diag(sqrt(scale/lam))
+                scale = np.exp(log_rho_d[i] + np.mean(np.log(lam)))
+                M = Q * np.sqrt(scale / lam)
+                Ma[:d, i * d : (i + 1) * d] = M
+                Ma[d, i * d : (i + 1) * d] = -(Vg[i] @ M)
+        if want_d2:
+            ker.sqdist(Ma, D2)
 
-    objective: list[float] = []
-    converged = False
-    n_iter = 0
-    for n_iter in range(1, max_iter + 1):
-        update_prototypes(W, sqrtW, want_d2=True)
-        U_new = _memberships(D2, m)
-        W, sqrtW = _weights(U_new, m)
-        objective.append(float(np.einsum("ij,ij->", W, D2)))
-        delta = float(np.max(np.abs(U_new - U)))
-        U = U_new
-        if delta < tol:
-            converged = True
-            break
-
-    update_prototypes(W, sqrtW, want_d2=False)
+    try:
+        U, W, n_iter, converged, objective = _iterate(U0, m, tol, max_iter, step, D2)
+        step(W, False)
+    finally:
+        ker.close()
     return GKResult(
-        centers=V.copy(),
+        centers=Vg + ker.mean,
         partition=U,
         covariances=covs.copy(),
         n_iter=n_iter,
@@ -598,47 +759,37 @@ def fuzzy_c_means(
     """
     Z, c, m, tol, max_iter = _common_checks(Z, n_clusters, m, tol, max_iter)
     n, d = Z.shape
-    U = _initial_partition(init, Z, c, m, seed)
-    W, sqrtW = _weights(U, m)
-    buf = np.empty_like(Z)
-    V = np.tile(Z.mean(axis=0), (c, 1))
+    U0 = _initial_partition(init, Z, c, m, seed)
+    ker = _Kernels(Z, c)
+    Vg = np.zeros((c, d))
+    Ma = np.zeros((d + 1, c * d))
+    for i in range(c):
+        Ma[:d, i * d : (i + 1) * d] = np.eye(d)
     D2 = np.empty((c, n))
 
-    def centres(W: np.ndarray, sqrtW: np.ndarray) -> None:
+    def step(W: np.ndarray, want_d2: bool) -> None:
+        Wr = _rescale_rows(W)
+        s_all = Wr.sum(axis=1)
+        ok = (s_all > 0.0) & np.isfinite(s_all)
+        num = Wr @ ker.Zg
+        Vg[ok] = num[ok] / s_all[ok, None]  # empty clusters keep their centre
+        if want_d2:
+            Ma[d] = -Vg.ravel()
+            ker.sqdist(Ma, D2)
+
+    try:
+        U, W, n_iter, converged, objective = _iterate(U0, m, tol, max_iter, step, D2)
+        step(W, False)
+        Wr = _rescale_rows(W)
+        covs = np.zeros((c, d, d))
         for i in range(c):
-            _, w, s = _weighted_row(sqrtW[i], W[i])
+            s = float(Wr[i].sum())
             if s > 0.0 and np.isfinite(s):
-                V[i] = (w @ Z) / s
-
-    objective: list[float] = []
-    converged = False
-    n_iter = 0
-    for n_iter in range(1, max_iter + 1):
-        centres(W, sqrtW)
-        for i in range(c):
-            np.subtract(Z, V[i], out=buf)
-            np.einsum("ij,ij->i", buf, buf, out=D2[i])
-        U_new = _memberships(D2, m)
-        W, sqrtW = _weights(U_new, m)
-        objective.append(float(np.einsum("ij,ij->", W, D2)))
-        delta = float(np.max(np.abs(U_new - U)))
-        U = U_new
-        if delta < tol:
-            converged = True
-            break
-
-    centres(W, sqrtW)
-    covs = np.zeros((c, d, d))
-    buf2 = np.empty_like(Z)
-    for i in range(c):
-        sw, _, s = _weighted_row(sqrtW[i], W[i])
-        if s > 0.0 and np.isfinite(s):
-            np.subtract(Z, V[i], out=buf)
-            np.multiply(buf, sw[:, None], out=buf2)
-            F = (buf2.T @ buf2) / s
-            covs[i] = 0.5 * (F + F.T)
+                covs[i] = ker.centred_cov(Wr[i], Vg[i], s)
+    finally:
+        ker.close()
     return GKResult(
-        centers=V.copy(),
+        centers=Vg + ker.mean,
         partition=U,
         covariances=covs,
         n_iter=n_iter,

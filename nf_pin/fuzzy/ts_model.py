@@ -201,7 +201,10 @@ class TSModel:
         self._refresh()
 
     def _refresh(self) -> None:
-        """Recompute the derived controller quantities (call after changing B_bar / A_bar / b_bar)."""
+        """Recompute the derived quantities (call after changing any parameter array in place)."""
+        self._inv_widths = 1.0 / self.widths
+        self._stacked = np.concatenate([self.A_bar, self.B_bar, self.b_bar[:, :, None]], axis=2).reshape(
+            self.n_rules * self.n, 3 * self.n + 1)
         try:
             self._G_inv = np.linalg.inv(self.B_bar)
         except np.linalg.LinAlgError:
@@ -258,7 +261,13 @@ class TSModel:
 
         Never 0/0: far from every centre the nearest rule (in the width-scaled norm) wins.
         """
-        lm = self.log_memberships(z)
+        z_arr = np.asarray(z, dtype=float)
+        if z_arr.shape == (self.p,):  # fast path for one point (controllers call this per RK4 stage)
+            d = (z_arr - self.centers) * self._inv_widths
+            lm = -np.sum(d * d, axis=1)
+            e = np.exp(lm - lm.max())
+            return e / e.sum()
+        lm = self.log_memberships(z_arr)
         lm = lm - lm.max(axis=-1, keepdims=True)
         e = np.exp(lm)
         return e / e.sum(axis=-1, keepdims=True)
@@ -268,6 +277,11 @@ class TSModel:
         """Predicted ``q'' = sum_i theta_i(z) (A_bar_i x + B_bar_i u + b_bar_i)``: (n,) or (N, n)."""
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
+        n = self.n
+        if x.shape == (2 * n,) and u.shape == (n,):  # fast path for one state
+            theta = self.firing(x if self.premise == "x" else x[:n])
+            xu1 = np.concatenate([x, u, (1.0,)])
+            return theta @ (self._stacked @ xu1).reshape(self.n_rules, n)
         if u.shape[-1] != self.n or u.shape[:-1] != x.shape[:-1]:
             raise InvalidInputError(f"u must have shape {x.shape[:-1] + (self.n,)} to match x, got {u.shape}")
         theta = self.firing(self.premise_of(x))

@@ -1,0 +1,139 @@
+"""``nf-pin identify ARM --out MODEL.npz``: Sec. 2.4's T-S model of an arm, with its checks.
+
+Collects excited-PD data with the one simulator, clusters them (Gustafson-Kessel), fits the
+consequents by least squares (Eq. (10) global, or local), writes the model (``.npz``, see
+:class:`nf_pin.fuzzy.TSModel`) and prints the VAF, the G_i checks and G^-1 vs M.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from nf_pin.cli.common import load_arm, nonnegative_float, positive_float, positive_int, print_json
+from nf_pin.exceptions import OutputError
+
+__all__ = ["add_arguments", "run", "check_writable"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from nf_pin.fuzzy.identify import FITS, PAPER_KAPPA, PAPER_RULES
+
+    parser.add_argument("arm", metavar="ARM", help="built-in arm name (two_link, ur5, panda) or a URDF path")
+    parser.add_argument("--out", required=True, metavar="PATH", help="where to write the model (.npz)")
+    parser.add_argument("--rules", type=positive_int, default=PAPER_RULES, help="number of rules m (default 8)")
+    parser.add_argument("--samples", type=positive_int, default=400, help="identification samples N (default 400)")
+    parser.add_argument("--dt", type=positive_float, default=0.02, help="sampling period in s (default 0.02)")
+    parser.add_argument("--kappa", type=positive_float, default=PAPER_KAPPA,
+                        help="width scale of Eq. (12) (default 9.8)")
+    parser.add_argument("--fit", choices=FITS, default="global",
+                        help="consequents by global least squares, Eq. (10), or local weighted LS (default global)")
+    parser.add_argument("--bias", action="store_true", help="fit the offsets b_i too (the paper leaves them out)")
+    parser.add_argument("--ridge", type=nonnegative_float, default=0.0, help="Tikhonov weight (default 0)")
+    parser.add_argument("--excitation", type=nonnegative_float, default=0.1,
+                        help="excitation torque RMS as a fraction of the task torque RMS (default 0.1)")
+    parser.add_argument("--estimate-derivatives", action="store_true",
+                        help="estimate q' and q'' from the sampled q (Savitzky-Golay) instead of the simulator's")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the excitation and of GK (default 0)")
+    parser.add_argument("--json", action="store_true", help="print a JSON summary instead of text")
+
+
+def check_writable(path) -> Path:
+    """Fail early with :class:`OutputError` when ``path`` cannot be written."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"--out {path} is a directory; give a file name such as {path / 'model.npz'}")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputError(f"cannot write --out {path}: directory {parent} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".check", dir=parent)
+    except OSError as exc:
+        raise OutputError(f"cannot write --out {path}: {exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(tmp)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise OutputError(f"cannot write --out {path}: the file exists and is read-only")
+    return path
+
+
+def run(args: argparse.Namespace) -> int:
+    from nf_pin.fuzzy.identify import identify
+
+    out = check_writable(args.out)
+    arm = load_arm(args.arm)
+    res = identify(arm, rules=args.rules, kappa=args.kappa, fit=args.fit, bias=args.bias, ridge=args.ridge,
+                   seed=args.seed, samples=args.samples, dt=args.dt, excitation=args.excitation,
+                   estimate_derivatives=args.estimate_derivatives)
+    res.model.save(out)
+    summary = summarize(res, out)
+    if args.json:
+        print_json(summary)
+    else:
+        print(format_summary(summary))
+    return 0
+
+
+def summarize(res, out) -> dict:
+    """The JSON summary of an :class:`~nf_pin.fuzzy.identify.IdentificationResult`."""
+    g = res.g_report
+    gi = res.g_inverse_vs_m
+    return {
+        "arm": res.model.info.get("arm"), "n": res.model.n, "rules": res.model.n_rules, "neurons": res.model.neurons,
+        "fit": res.settings["fit"], "bias": res.settings["bias"], "kappa": res.settings["kappa"],
+        "ridge": res.settings["ridge"], "samples": res.settings["samples"], "dt": res.settings["dt"],
+        "seed": res.settings["seed"], "estimate_derivatives": res.settings["estimate_derivatives"],
+        "vaf": None if res.vaf_validation is None else res.vaf_validation.tolist(),
+        "vaf_train": res.vaf_train.tolist(),
+        "vaf_validation_true": None if res.vaf_validation_true is None else res.vaf_validation_true.tolist(),
+        "g_inverse_vs_m": None if gi is None else gi.mean,
+        "g_inverse_vs_m_max": None if gi is None else gi.max,
+        "g_symmetric": g.symmetric, "g_positive_definite": g.positive_definite,
+        "g_max_asymmetry": float(np.max(g.asymmetry)),
+        "g_positive_definite_rules": int(np.sum(g.positive_definite_rules)),
+        "effective_rules": res.firing["effective_rules"], "mean_max_theta": res.firing["mean_max_theta"],
+        "free_run": None if res.free_run is None else res.free_run.to_dict(),
+        "closed_loop": None if res.closed_loop is None else res.closed_loop.to_dict(),
+        "gk_converged": bool(res.clustering.converged), "gk_iterations": int(res.clustering.n_iter),
+        "wall_s": res.wall_s, "out": str(out),
+    }
+
+
+def _nums(values, fmt="{:.3f}") -> str:
+    return " ".join(fmt.format(v) for v in values)
+
+
+def format_summary(s: dict) -> str:
+    """Readable lines of :func:`summarize`'s dict."""
+    lines = [
+        f"{s['arm']}: {s['rules']} rules, {s['fit']} fit, kappa {s['kappa']:g}, "
+        f"{'b_i fitted' if s['bias'] else 'b_i = 0 (not fitted, Sec. 4.2)'}; {s['samples']} samples every {s['dt']:g} s"
+        + (" (derivatives estimated from q)" if s["estimate_derivatives"] else ""),
+        f"neurons (3n+1)m        : {s['neurons']}",
+        f"VAF of q'' (train)     : {_nums(s['vaf_train'])}",
+    ]
+    if s["vaf"] is not None:
+        lines.append(f"VAF of q'' (validation): {_nums(s['vaf'])}")
+    lines.append(f"G_i symmetric          : {'yes' if s['g_symmetric'] else 'no'} "
+                 f"(max relative asymmetry {s['g_max_asymmetry']:.3g})")
+    lines.append(f"G_i positive definite  : {'yes' if s['g_positive_definite'] else 'no'} "
+                 f"({s['g_positive_definite_rules']} of {s['rules']} rules)")
+    if s["g_inverse_vs_m"] is not None:
+        lines.append(f"sum theta_i G_i^-1 vs M: mean {100 * s['g_inverse_vs_m']:.1f} %, "
+                     f"max {100 * s['g_inverse_vs_m_max']:.1f} % (relative Frobenius error, validation states)")
+    lines.append(f"firing theta           : {s['effective_rules']:.2f} effective rules of {s['rules']} "
+                 f"(mean max theta {s['mean_max_theta']:.3f})")
+    cl, fr = s["closed_loop"], s["free_run"]
+    if cl is not None:
+        lines.append(f"free run, closed loop  : RMS q error {_nums(cl['rms'], '{:.4g}')} rad"
+                     + (f" (diverged at t = {cl['t_diverged']:.3g} s)" if cl["diverged"] else ""))
+    if fr is not None:
+        floor = f"; the arm replayed: {_nums(fr['replay_rms'], '{:.3g}')}" if fr["replay_rms"] is not None else ""
+        lines.append(f"free run, recorded u   : RMS q error {_nums(fr['rms'], '{:.3g}')} rad"
+                     + (f" (diverged at t = {fr['t_diverged']:.3g} s)" if fr["diverged"] else "") + floor)
+    lines.append(f"wrote {s['out']}")
+    return "\n".join(lines)

@@ -1,0 +1,55 @@
+"""``nf-pin sweep SPEC.toml --out DIR``: a parameter sweep on a dask cluster (see docs/sweep.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from nf_pin.cli.common import positive_int, print_json
+
+
+def add_arguments(p) -> None:
+    p.add_argument("spec", type=Path, help="sweep spec (TOML), e.g. experiments/sweep_payload_disturbance.toml")
+    p.add_argument("--out", type=Path, required=True, help="output folder (re-run into it to resume)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run on an existing dask cluster, e.g. tcp://host:8786 (default: a LocalCluster)")
+    where.add_argument("--serial", action="store_true",
+                       help="run the points one after another in this process (no dask), to measure the speed-up")
+    p.add_argument("--workers", type=positive_int, metavar="N",
+                   help="LocalCluster worker processes (default: one per core)")
+    p.add_argument("--csv", action="store_true", help="also write results.csv")
+    p.add_argument("--force", action="store_true", help="reuse an --out folder made by a different spec")
+    p.add_argument("--limit", type=positive_int, metavar="N", help="run at most N of the points not done yet")
+    p.add_argument("--no-figure", action="store_true", help="do not write summary.png")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def run(args) -> int:
+    from nf_pin.exceptions import InvalidInputError
+    from nf_pin.sweep import load_spec, run_sweep
+
+    if args.workers is not None and (args.scheduler or args.serial):
+        raise InvalidInputError("--workers sizes the LocalCluster: it does not apply with --scheduler or --serial")
+    spec = load_spec(args.spec)
+    report = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, serial=args.serial,
+                       force=args.force, csv=args.csv, limit=args.limit, figure=not args.no_figure,
+                       progress=not args.quiet)
+    if args.json:
+        print_json(report.to_dict())
+        return 0
+    if report.computed:
+        ppm = report.points_per_minute
+        where = "serially" if report.mode == "serial" else f"on {report.workers} worker{'s' * (report.workers != 1)}"
+        print(f"{report.computed} points run {where} in {report.compute_s:.1f} s: "
+              f"{ppm:.1f} points/min (set-up {report.setup_s:.1f} s); "
+              f"{report.ok} ok, {report.diverged} diverged, {report.failed} failed")
+    else:
+        print("nothing to run: every point is already done")
+    if report.reused:
+        print(f"{report.reused} points reused from {report.out}")
+    if report.pending:
+        print(f"{report.pending} of {report.total} points not done yet: run the same command again to continue")
+    for f in report.files:
+        print(f"wrote {f}")
+    return 0

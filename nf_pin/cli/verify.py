@@ -1,0 +1,103 @@
+"""``nf-pin verify ARM``: check the paper's assumptions on an arm.
+
+Runs :func:`nf_pin.properties.verify_properties` (Properties 1-2, Remark 2, ``G^-1 = M``) and,
+when gains are given, the Theorem's condition (30) with ``M_G`` at the velocity bound::
+
+    nf-pin verify two_link
+    nf-pin verify ur5 --samples 500 --velocity-bound 2 --json
+    nf-pin verify two_link --K 60 60 --r 5 5 --v-max 3.2
+
+Exit status: 0 when every property holds, 1 when one does not, 2 on bad input. A
+``gain_condition`` without ``--v-max`` that could still hold is undecided (``V_max`` is measured
+along a controller run, ``nf-pin simulate``) and does not count as a failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from nf_pin.cli.common import load_arm, nonnegative_float, positive_float, positive_int, print_json
+from nf_pin.exceptions import InvalidInputError
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``nf-pin verify``."""
+    parser.add_argument("arm", help="built-in arm (two_link, ur5, panda, any example-robot-data arm) or a URDF path")
+    parser.add_argument("--samples", type=positive_int, default=200, help="random states to test (default: 200)")
+    parser.add_argument("--velocity-bound", type=positive_float, default=None, metavar="V",
+                        help="bound on every |q'_k| (rad/s or m/s) for the velocities and M_G "
+                             "(default: the URDF velocity limits, at most 10)")
+    parser.add_argument("--seed", type=_nonnegative_int, default=0, help="random seed (default: 0)")
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument("--K", nargs="+", type=positive_float, default=None, metavar="K_i",
+                        help="feedback gain K of Eq. (25): one value or one per joint (diagonal); adds gain_condition")
+    parser.add_argument("--r", nargs="+", type=positive_float, default=None, metavar="r_i",
+                        help="metric gain r of Eq. (13): one value or one per joint (diagonal)")
+    parser.add_argument("--v-max", type=nonnegative_float, default=None, metavar="V_MAX",
+                        help="sup_t ||V|| of Eqs. (27)-(28) from a controller run, for condition (30)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Verify, print a table or JSON; 0 if everything holds, 1 otherwise."""
+    from nf_pin.properties import verify_properties
+
+    if (args.K is None) != (args.r is None):
+        raise InvalidInputError("condition (30) needs both gains: pass --K and --r together")
+    if args.v_max is not None and args.K is None:
+        raise InvalidInputError("--v-max is used by condition (30): pass --K and --r with it")
+    arm = load_arm(args.arm)
+    report = verify_properties(arm, samples=args.samples, velocity_bound=args.velocity_bound, seed=args.seed)
+    if args.K is not None:
+        report = report.with_gain_condition(args.K, args.r, args.v_max)
+    if args.json:
+        print_json(report.to_dict())
+    else:
+        print(format_report(report))
+    return 0 if report.all_hold else 1
+
+
+def format_report(report) -> str:
+    """The report as an aligned table: name, holds (yes / NO / n/a), value, explanation."""
+    bound = ", ".join(f"{v:g}" for v in report.velocity_bound)
+    lines = [f"arm '{report.arm}' (n = {report.n}): {report.samples} samples, seed {report.seed}, "
+             f"velocity bound |q'_k| <= [{bound}]", ""]
+    rows = [("property", "holds", "value", "explanation")]
+    for p in report.properties:
+        rows.append((p.name, {True: "yes", False: "NO", None: "n/a"}[p.holds], _format_value(p.value), p.explanation))
+    widths = [max(len(row[i]) for row in rows) for i in range(3)]
+    for row in rows:
+        lines.append("  ".join(cell.ljust(w) for cell, w in zip(row[:3], widths)) + "  " + row[3])
+    failed = [p.name for p in report.properties if p.holds is False]
+    lines.append("")
+    lines.append("all properties hold" if not failed else f"does not hold: {', '.join(failed)}")
+    return "\n".join(lines)
+
+
+def _format_value(value, prefix: str = "") -> str:
+    if isinstance(value, dict):
+        parts = []
+        for key, v in value.items():
+            if v is None or isinstance(v, bool) or key in ("lhs", "holds"):
+                continue  # holds is its own column; lhs repeats K_m
+            parts.append(_format_value(v, f"{prefix}{key}.") if isinstance(v, dict) else f"{prefix}{key}={_number(v)}")
+        return ", ".join(parts)
+    return _number(value)
+
+
+def _number(v) -> str:
+    try:
+        return f"{float(v):.4g}"
+    except (TypeError, ValueError):
+        return str(v)
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
+    return value

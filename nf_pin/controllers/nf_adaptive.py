@@ -1,0 +1,555 @@
+r"""The dynamic-inversion neuro-fuzzy (NF) adaptive controller, Sec. 3 of the paper, Eqs. (20)-(29).
+
+Notation (``n`` joints, ``m`` rules; ``r``, ``r_0``, ``K``, ``eta`` diagonal, stored as vectors):
+
+- plant state ``x = (q, q')``, desired ``x_d = (q_d, q_d')``, ``C = [r, I]`` (n x 2n),
+  ``\bar A = [[0, I], [0, 0]]`` (Eqs. (5), (13));
+- NF-system state ``\hat x = (\hat q, \hat q')`` (Eq. (20)), its tracking metric
+  ``S_0 = C (\hat x - x_d) = r (\hat q - q_d) + (\hat q' - q_d')`` (Eq. (21));
+- ``\hat h = C \bar A \hat x + r_0 S_0 - C \dot x_d = r (\hat q' - q_d') + r_0 S_0 - q_d''``
+  (after Eq. (22); ``C \bar A \hat x = r \hat q'``);
+- firing strengths ``\theta = \theta(z)`` of the identified T-S model (Eq. (9)), with the premise
+  ``z`` taken from ``\hat x`` (``premise="nf"``, the paper's "input to the nonlinear components
+  is its own state") or from ``x`` (``premise="plant"``);
+- regressor ``Y = (\theta \otimes \hat h, \theta \otimes \hat x, \theta)`` of length
+  ``n_a = (3n+1) m`` (Eq. (28), ordered to match ``W``, see below);
+- weights ``\hat W = (\hat G_1^{-1} .. \hat G_m^{-1} | \hat A_1 .. \hat A_m | \hat b_1 .. \hat b_m)``
+  (n x n_a, Eq. (28)), so that
+  ``\hat W Y = \sum_i \theta_i \hat G_i^{-1} \hat h + \sum_i \theta_i (\hat A_i \hat x + \hat b_i)``.
+
+The controller, equation by equation:
+
+- Dynamic inversion, Eq. (24): ``u_I = -\hat W Y``.
+- Control law, Eq. (25): ``u = u_I - K C \tilde x`` with ``\tilde x = x - \hat x``; the PD part
+  is ``u_p = -K S_e`` with ``S_e = C \tilde x`` (Eq. (26)).
+- NF system, Eqs. (20)-(23): the NF system is driven by ``u - u_p = u_I``; then Eq. (22) reads
+  ``G_F^{-1} \tilde S_0 = \hat W Y + u_I = 0``, i.e. ``\dot S_0 = -r_0 S_0`` (Eq. (23)), whatever
+  ``\hat W`` is. With the robot structure of (20) (upper block ``d/dt \hat q = \hat q'``) this
+  is, exactly, ``d/dt \hat q = \hat q'``, ``d/dt \hat q' = q_d'' - r (\hat q' - q_d') - r_0 S_0
+  = -\hat h``. That is how ``\hat x`` is integrated here: an exact consequence of (22)-(24), not
+  an approximation. ``\hat q - q_d`` obeys ``e'' + (r + r_0) e' + r r_0 e = 0`` (poles ``-r``,
+  ``-r_0``): with ``r_0 = 0.12`` the NF reference reaches ``x_d`` with an 8.3 s time constant.
+- Learning law, Eq. (29): ``d/dt \hat W = \eta (S_e Y^T + \sigma (W_0 - \hat W))``, ``\eta``
+  multiplying from the left, with Eq. (37) ``\eta_j = c_j / (\|Y\|_\infty + 0.5)``. The sign
+  is the one that cancels ``S_e^T \tilde W Y`` in the Lyapunov derivative (A.2), with
+  ``\tilde W = W - \hat W``: ``d/dt \tfrac12 tr(\tilde W^T \eta^{-1} \tilde W) =
+  -tr(\dot{\hat W}^T \eta^{-1} \tilde W) = -S_e^T \tilde W Y - \sigma tr((W_0 - \hat W)^T \tilde W)``.
+
+The controller state is ``z = (\hat x, vec(\hat W))`` (2n + n n_a numbers, ``vec`` row-major).
+The arithmetic of one evaluation lives in :func:`nf_law`, a pure function over arrays (ready for
+a JIT); :class:`NFAdaptiveController` only holds the parameters.
+
+Choices the paper leaves open are parameters: ``sigma``, ``xhat0``, ``premise``,
+``rate_scale``, ``W0``, ``bias0``; see :class:`NFAdaptiveController` and ``docs/controller.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nf_pin.controllers.base import Controller, Reference
+from nf_pin.controllers.pd import PAPER_K, PAPER_R, gain_matrix
+from nf_pin.exceptions import InvalidInputError
+
+__all__ = [
+    "NFAdaptiveController", "nf_law", "firing_strengths", "PAPER_R0", "PAPER_RATES", "DEFAULT_SIGMA",
+    "XHAT0_CHOICES", "PREMISE_CHOICES", "RecordedRun", "simulate_recording", "LyapunovTrace",
+    "lyapunov_along", "fit_true_weights", "v_matrix", "v_max_along", "gain_condition_for_run",
+]
+
+#: Eq. (36): r_0 = 0.12 I.
+PAPER_R0 = 0.12
+#: Eq. (37): eta_j = c_j / (||Y||_inf + 0.5), c = (222.5, 221.3) for the two-link arm.
+PAPER_RATES = (222.5, 221.3)
+#: Eq. (37)'s offset in the rate normalisation.
+RATE_OFFSET = 0.5
+#: sigma of the sigma-modification in Eq. (29) (not given by the paper; chosen by measurement,
+#: see docs/controller.md).
+DEFAULT_SIGMA = 1e-3
+XHAT0_CHOICES = ("plant", "desired")
+PREMISE_CHOICES = ("nf", "plant")
+BIAS0_CHOICES = ("zero", "model")
+
+
+# ---------------------------------------------------------------------------------------------
+# the arithmetic: pure functions over arrays
+# ---------------------------------------------------------------------------------------------
+def firing_strengths(z: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray) -> np.ndarray:
+    r"""Normalised firing strengths ``\theta_i(z)``, Eqs. (9) and (11).
+
+    ``\mu_i = \exp(-\sum_j (z_j - c_{ij})^2 / \delta_{ij}^2)``, ``\theta = \mu / \sum \mu``,
+    computed as a softmax of the log memberships (never 0/0 far from every centre), as
+    :meth:`nf_pin.fuzzy.TSModel.firing` does. ``inv_widths = 1 / \delta`` (m x p).
+    """
+    d = (z[None, :] - centers) * inv_widths
+    logmu = -np.sum(d * d, axis=1)
+    e = np.exp(logmu - np.max(logmu))
+    return e / np.sum(e)
+
+
+def nf_law(q: np.ndarray, v: np.ndarray, qd: np.ndarray, vd: np.ndarray, ad: np.ndarray,
+           xhat: np.ndarray, W: np.ndarray, W0: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
+           r: np.ndarray, r0: np.ndarray, K: np.ndarray, rates: np.ndarray, sigma: float,
+           premise_plant: bool, premise_q_only: bool, learn: float = 1.0):
+    r"""One evaluation of the NF controller: torque and the derivatives of its state.
+
+    Parameters
+    ----------
+    q, v : (n,) plant position and velocity.
+    qd, vd, ad : (n,) desired position, velocity, acceleration.
+    xhat : (2n,) NF-system state ``(\hat q, \hat q')``.
+    W, W0 : (n, n_a) current weights ``\hat W`` and the sigma-modification anchor ``W_0``.
+    centers, inv_widths : (m, p) membership centres and reciprocal widths.
+    r, r0, K, rates : (n,) diagonals of ``r``, ``r_0``, ``K`` and the ``c_j`` of Eq. (37)
+        (``rate_scale`` already applied).
+    sigma : float, Eq. (29).
+    premise_plant : bool, premise from ``x`` (True) or from ``\hat x`` (False).
+    premise_q_only : bool, premise is the position part only (a T-S model with ``premise="q"``).
+    learn : float, multiplies ``d/dt \hat W`` (1 = Eq. (29); -1 flips the law's sign, for tests;
+        0 freezes the weights).
+
+    Returns
+    -------
+    u : (n,) torque, Eq. (25).
+    xhat_dot : (2n,) ``(\hat q', -\hat h)``, Eq. (23) with (20).
+    W_dot : (n, n_a) Eq. (29).
+    """
+    n = q.shape[0]
+    qh = xhat[:n]
+    vh = xhat[n:]
+    S0 = r * (qh - qd) + (vh - vd)                       # Eq. (21)
+    hhat = r * (vh - vd) + r0 * S0 - ad                  # h-hat after Eq. (22)
+    Se = r * (q - qh) + (v - vh)                         # Eq. (26)
+    if premise_plant:
+        zfull = np.concatenate((q, v))
+    else:
+        zfull = xhat
+    z = zfull[:n] if premise_q_only else zfull
+    theta = firing_strengths(z, centers, inv_widths)     # Eq. (9)
+    Y = np.concatenate((np.kron(theta, hhat), np.kron(theta, xhat), theta))  # Eq. (28)
+    uI = -(W @ Y)                                        # Eq. (24)
+    u = uI - K * Se                                      # Eq. (25)
+    eta = rates / (np.max(np.abs(Y)) + RATE_OFFSET)      # Eq. (37)
+    W_dot = (learn * eta)[:, None] * (Se[:, None] * Y[None, :] + sigma * (W0 - W))  # Eq. (29)
+    xhat_dot = np.concatenate((vh, -hhat))               # Eqs. (20), (23)
+    return u, xhat_dot, W_dot
+
+
+def regressor(theta: np.ndarray, hhat: np.ndarray, xhat: np.ndarray) -> np.ndarray:
+    r"""``Y = (\theta \otimes \hat h, \theta \otimes \hat x, \theta)``, Eq. (28) in ``W``'s order.
+
+    Vectorised over leading axes: ``theta`` (..., m), ``hhat`` (..., n), ``xhat`` (..., 2n).
+    """
+    lead = theta.shape[:-1]
+    a = (theta[..., :, None] * hhat[..., None, :]).reshape(lead + (-1,))
+    b = (theta[..., :, None] * xhat[..., None, :]).reshape(lead + (-1,))
+    return np.concatenate((a, b, theta), axis=-1)
+
+
+# ---------------------------------------------------------------------------------------------
+# the controller
+# ---------------------------------------------------------------------------------------------
+class NFAdaptiveController(Controller):
+    r"""Dynamic-inversion NF adaptive controller, Eqs. (20)-(29), on any n-joint arm.
+
+    Parameters
+    ----------
+    model : nf_pin.fuzzy.TSModel
+        The identified dynamic T-S model: its antecedents (centres, widths) are the NF system's,
+        and :meth:`~nf_pin.fuzzy.TSModel.controller_weights` gives ``\hat W(0)`` (Eq. (35)).
+    r, K : diagonal gains of Eqs. (13), (25); the paper's (12, 12) and (100, 80) by default
+        (two values are extended to n joints by repeating the last).
+    r0 : diagonal of ``r_0`` (Eq. (23)); 0.12 (Eq. (36)).
+    rates : the ``c_j`` of Eq. (37), ``\eta_j = rate_scale \cdot c_j / (\|Y\|_\infty + 0.5)``;
+        (222.5, 221.3), extended to n joints by repeating the last value.
+    rate_scale : float
+        Multiplies every ``\eta_j`` (1 = the paper).
+    sigma : float
+        The sigma-modification of Eq. (29) (the paper gives no value; see ``docs/controller.md``).
+    W0 : "initial" or (n, n_a) array
+        The anchor of the sigma-modification; ``"initial"`` = ``\hat W(0)`` (reading note 5).
+    bias0 : "zero" or "model"
+        ``\hat b_i(0) = 0`` as in Sec. 4.2 (default), or the model's identified ``b_i``.
+    xhat0 : "plant" or "desired"
+        ``\hat x(0) = x(0)`` (smooth start; ``r_0`` then shapes how ``\hat x`` reaches ``x_d``)
+        or ``\hat x(0) = x_d(0)`` (then ``\hat x \equiv x_d`` and ``r_0`` plays no role).
+    premise : "nf" or "plant"
+        Premise variables of ``\theta``: the NF system's own state ``\hat x`` or the plant's ``x``.
+    name : str
+        Name in tables (``nf`` or ``nf-paper`` from the factory).
+
+    Notes
+    -----
+    :attr:`neurons` is ``n_a = (3n + 1) m`` (56 for the two-link arm with 8 rules, Sec. 4.2).
+    """
+
+    name = "nf"
+
+    def __init__(self, model, *, r=PAPER_R, K=PAPER_K, r0=PAPER_R0, rates=PAPER_RATES, rate_scale=1.0,
+                 sigma=DEFAULT_SIGMA, W0="initial", bias0="zero", xhat0="plant", premise="nf",
+                 name: str = "nf", variant: str = "") -> None:
+        for attr in ("n", "n_rules", "centers", "widths", "controller_weights"):
+            if not hasattr(model, attr):
+                raise InvalidInputError(
+                    f"model must be a T-S model (nf_pin.fuzzy.TSModel); it has no '{attr}'")
+        n, m = int(model.n), int(model.n_rules)
+        self.model = model
+        self.n, self.m = n, m
+        self.r = gain_matrix(r, n, "r")
+        self.K = gain_matrix(K, n, "K")
+        self.r0 = gain_matrix(r0, n, "r0")
+        self.rates = gain_matrix(rates, n, "rates")
+        self.rate_scale = _finite(rate_scale, "rate_scale", minimum=0.0)
+        self.sigma = _finite(sigma, "sigma", minimum=0.0)
+        if xhat0 not in XHAT0_CHOICES:
+            raise InvalidInputError(f"xhat0 must be one of {', '.join(XHAT0_CHOICES)}, got {xhat0!r}")
+        if premise not in PREMISE_CHOICES:
+            raise InvalidInputError(f"premise must be one of {', '.join(PREMISE_CHOICES)}, got {premise!r}")
+        if bias0 not in BIAS0_CHOICES:
+            raise InvalidInputError(f"bias0 must be one of {', '.join(BIAS0_CHOICES)}, got {bias0!r}")
+        self.xhat0, self.premise, self.bias0 = xhat0, premise, bias0
+        self.name, self.variant = str(name), str(variant)
+        self.n_a = (3 * n + 1) * m
+        self.neurons = self.n_a
+
+        self.centers = np.ascontiguousarray(model.centers, dtype=float)
+        widths = np.asarray(model.widths, dtype=float)
+        p = self.centers.shape[1]
+        if p == 2 * n:
+            self.premise_q_only = False
+        elif p == n:
+            self.premise_q_only = True
+        else:
+            raise InvalidInputError(f"the T-S model has {p} premise variables; the NF controller takes "
+                                    f"z = x (2n = {2 * n}) or z = q (n = {n})")
+        self.inv_widths = np.ascontiguousarray(1.0 / widths)
+
+        W_init = np.array(model.controller_weights(), dtype=float)
+        if W_init.shape != (n, self.n_a):
+            raise InvalidInputError(f"model.controller_weights() has shape {W_init.shape}, expected {(n, self.n_a)}")
+        if not np.all(np.isfinite(W_init)):
+            raise InvalidInputError("the T-S model's controller weights are not finite (a singular G_i?)")
+        if bias0 == "zero":
+            W_init[:, 3 * n * m:] = 0.0  # Sec. 4.2: b_i(0) = 0, learned on line
+        self.W_init = W_init
+        if isinstance(W0, str):
+            if W0 != "initial":
+                raise InvalidInputError(f"W0 must be 'initial' or an array of shape {(n, self.n_a)}, got {W0!r}")
+            self.W0 = W_init.copy()
+        else:
+            W0 = np.array(W0, dtype=float)
+            if W0.shape != (n, self.n_a) or not np.all(np.isfinite(W0)):
+                raise InvalidInputError(f"W0 must be a finite array of shape {(n, self.n_a)}, got shape {W0.shape}")
+            self.W0 = W0
+        self._learn = 1.0  # -1 flips the learning law's sign (tests); 0 freezes the weights
+
+    # ------------------------------------------------------------------ Controller interface
+    @property
+    def state_size(self) -> int:
+        """``2n + n n_a``: the NF state ``\\hat x`` then ``vec(\\hat W)`` (row-major)."""
+        return 2 * self.n + self.n * self.n_a
+
+    def initial_state(self, q0, v0, ref0: Reference) -> np.ndarray:
+        if self.xhat0 == "plant":
+            xhat = np.concatenate([q0, v0])
+        else:
+            xhat = np.concatenate([ref0.q, ref0.v])
+        return np.concatenate([xhat, self.W_init.ravel()])
+
+    def split_state(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(\\hat x, \\hat W)`` from the state ``z`` (views); also for (T, nz) stacks."""
+        z = np.asarray(z)
+        two_n = 2 * self.n
+        return z[..., :two_n], z[..., two_n:].reshape(z.shape[:-1] + (self.n, self.n_a))
+
+    def evaluate(self, t, q, v, ref: Reference, z):
+        xhat, W = self.split_state(z)
+        u, xhat_dot, W_dot = nf_law(q, v, ref.q, ref.v, ref.a, xhat, W, self.W0, self.centers, self.inv_widths,
+                                    self.r, self.r0, self.K, self.rate_scale * self.rates, self.sigma,
+                                    self.premise == "plant", self.premise_q_only, self._learn)
+        return u, np.concatenate([xhat_dot, W_dot.ravel()])
+
+    def internals(self, z) -> dict[str, float]:
+        _, W = self.split_state(z)
+        return {"weights_norm": float(np.linalg.norm(W)),
+                "weights_change": float(np.linalg.norm(W - self.W_init))}
+
+    def parameters(self) -> dict:
+        return {"name": self.name, "variant": self.variant, "r": self.r.tolist(), "K": self.K.tolist(),
+                "r0": self.r0.tolist(), "rates": self.rates.tolist(), "rate_scale": self.rate_scale,
+                "sigma": self.sigma, "xhat0": self.xhat0, "premise": self.premise, "bias0": self.bias0,
+                "rules": self.m, "neurons": self.neurons,
+                "model": dict(getattr(self.model, "info", {}) or {})}
+
+    # ------------------------------------------------------------------ quantities along a run
+    def signals(self, q, v, qd, vd, ad, Z):
+        r"""Vectorised ``S_0``, ``S_e``, ``\theta``, ``\hat h``, ``Y``, ``\eta`` along a run.
+
+        All inputs are stacked over time: (T, n) and ``Z`` (T, nz). Returns a dict of arrays.
+        """
+        xhat, W = self.split_state(Z)
+        n = self.n
+        qh, vh = xhat[:, :n], xhat[:, n:]
+        S0 = self.r * (qh - qd) + (vh - vd)
+        hhat = self.r * (vh - vd) + self.r0 * S0 - ad
+        Se = self.r * (q - qh) + (v - vh)
+        zfull = np.concatenate([q, v], axis=1) if self.premise == "plant" else xhat
+        zp = zfull[:, :n] if self.premise_q_only else zfull
+        d = (zp[:, None, :] - self.centers) * self.inv_widths
+        logmu = -np.sum(d * d, axis=2)
+        e = np.exp(logmu - logmu.max(axis=1, keepdims=True))
+        theta = e / e.sum(axis=1, keepdims=True)
+        Y = regressor(theta, hhat, xhat)
+        eta = self.rate_scale * self.rates[None, :] / (np.max(np.abs(Y), axis=1, keepdims=True) + RATE_OFFSET)
+        return {"xhat": xhat, "W": W, "S0": S0, "Se": Se, "hhat": hhat, "theta": theta, "Y": Y, "eta": eta,
+                "q_e": q - qh, "v_e": v - vh}
+
+
+def _finite(value, label: str, *, minimum: float | None = None) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{label} must be a number, got {value!r}") from None
+    if not np.isfinite(out) or (minimum is not None and out < minimum):
+        bound = f" >= {minimum:g}" if minimum is not None else ""
+        raise InvalidInputError(f"{label} must be a finite number{bound}, got {out}")
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# runs with the controller state recorded
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class RecordedRun:
+    """A simulation with the controller's state ``z`` recorded on the same grid as the result.
+
+    Attributes
+    ----------
+    result : SimulationResult
+    states : (T, nz) array
+        ``z`` at ``result.t``.
+    scenario : Scenario
+    """
+
+    result: object
+    states: np.ndarray
+    scenario: object
+
+
+class _StateRecorder(Controller):
+    """Wraps a controller and keeps ``z`` each time the simulator records (it calls ``internals``)."""
+
+    def __init__(self, inner: Controller) -> None:
+        self.inner = inner
+        self.name, self.neurons = inner.name, inner.neurons
+        self.states: list[np.ndarray] = []
+
+    def initial_state(self, q0, v0, ref0):
+        return self.inner.initial_state(q0, v0, ref0)
+
+    def evaluate(self, t, q, v, ref, z):
+        return self.inner.evaluate(t, q, v, ref, z)
+
+    def internals(self, z):
+        self.states.append(np.array(z, dtype=float))
+        return self.inner.internals(z)
+
+    def parameters(self):
+        return self.inner.parameters()
+
+
+def simulate_recording(scenario, controller: Controller, **simulate_options) -> RecordedRun:
+    """:func:`~nf_pin.simulation.simulate` with the controller state ``z(t)`` recorded too."""
+    from nf_pin.simulation import simulate
+
+    rec = _StateRecorder(controller)
+    result = simulate(scenario, rec, **simulate_options)
+    T = len(result.t)
+    states = np.array(rec.states[:T]) if rec.states else np.zeros((T, 0))
+    return RecordedRun(result=result, states=states, scenario=scenario)
+
+
+# ---------------------------------------------------------------------------------------------
+# the Lyapunov function of Eq. (A.1)
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class LyapunovTrace:
+    r"""The terms of Eq. (A.1) along a run.
+
+    ``V = \tfrac12 S_e^T M(q) S_e + \tfrac12 S_0^T S_0 + q_e^T K r q_e
+    + \tfrac12 tr(\tilde W^T \eta^{-1} \tilde W)`` with ``G^{-1} = M(q)`` (the Appendix, "from
+    (5)"), ``\tilde W = W - \hat W`` and ``\eta`` of Eq. (37) at each instant.
+
+    Attributes
+    ----------
+    t : (T,) times.
+    se, s0, qe, weights : (T,) the four terms, in the order of (A.1).
+    total : (T,) their sum ``V``.
+    W_ref : (n, n_a) the ``W`` used for the (unknown) true weights.
+    W_ref_kind : str, how ``W_ref`` was obtained.
+    """
+
+    t: np.ndarray
+    se: np.ndarray
+    s0: np.ndarray
+    qe: np.ndarray
+    weights: np.ndarray
+    total: np.ndarray
+    W_ref: np.ndarray
+    W_ref_kind: str
+
+    def to_dict(self) -> dict:
+        return {"t": self.t.tolist(), "se": self.se.tolist(), "s0": self.s0.tolist(), "qe": self.qe.tolist(),
+                "weights": self.weights.tolist(), "total": self.total.tolist(), "W_ref_kind": self.W_ref_kind}
+
+
+def _desired_acceleration(run: RecordedRun) -> np.ndarray:
+    _, _, ad = run.scenario.trajectory.evaluate(run.result.t)
+    return ad
+
+
+def fit_true_weights(controller: NFAdaptiveController, run: RecordedRun, *, ridge: float = 1e-6) -> np.ndarray:
+    r"""The constant ``W`` that best explains the plant along the run, in the NF structure.
+
+    For the real robot, Eqs. (16)-(19) with ``G^{-1} = M(q)`` and ``\sum \theta_i (A_i x + b_i)
+    = -C(q, q') q' - G(q) + d`` (plant dynamics plus the scenario's disturbance ``d``): ``W`` is
+    the least-squares solution (with a small ridge, relative to the regressor scale) of
+    ``W (\theta \otimes h, \theta \otimes x, \theta) = M(q) h - C(q, q') q' - G(q) + d`` over the
+    run's samples, ``h = C \bar A x + r S - C \dot x_d``, ``\theta`` at the controller's premise.
+    This is the "true W" of the Theorem restricted to the states the run visited; the paper
+    presupposes such a ``W`` but cannot give it.
+    """
+    res, sc = run.result, run.scenario
+    plant = sc.plant
+    q, v, qd, vd = res.q, res.v, res.q_desired, res.v_desired
+    ad = _desired_acceleration(run)
+    sig = controller.signals(q, v, qd, vd, ad, run.states)
+    r = controller.r
+    S = r * (q - qd) + (v - vd)
+    h = r * (v - vd) + r * S - ad
+    X = np.concatenate([q, v], axis=1)
+    Phi = regressor(sig["theta"], h, X)
+    target = np.empty_like(q)
+    for k in range(len(q)):
+        target[k] = plant.mass_matrix(q[k]) @ h[k] - plant.nonlinear_effects(q[k], v[k])
+    if plant.friction is not None:
+        target -= np.stack([plant.external_torque(a, b) for a, b in zip(q, v)])
+    if sc.disturbance is not None:
+        target += sc.disturbance.at(res.t)
+    lam = ridge * float(np.mean(Phi ** 2)) * len(Phi)
+    A = Phi.T @ Phi + lam * np.eye(Phi.shape[1])
+    return np.linalg.solve(A, Phi.T @ target).T
+
+
+def lyapunov_along(controller: NFAdaptiveController, run: RecordedRun, *, W_ref="fit") -> LyapunovTrace:
+    r"""Eq. (A.1) along a recorded run.
+
+    The true ``W`` is unknown. ``W_ref`` chooses its proxy: ``"fit"`` (default) the least-squares
+    ``W`` of :func:`fit_true_weights` (the best constant weights for the plant on the run's
+    states), ``"final"`` the last ``\hat W`` of the run (the weight term then ends at 0 by
+    construction), or an (n, n_a) array (e.g. the final ``\hat W`` of a longer run).
+    """
+    res = run.result
+    q, v, qd, vd = res.q, res.v, res.q_desired, res.v_desired
+    ad = _desired_acceleration(run)
+    sig = controller.signals(q, v, qd, vd, ad, run.states)
+    if isinstance(W_ref, str):
+        if W_ref == "fit":
+            Wr, kind = fit_true_weights(controller, run), "least-squares fit of the plant on the run"
+        elif W_ref == "final":
+            Wr, kind = sig["W"][-1].copy(), "final W-hat of the run"
+        else:
+            raise InvalidInputError(f"W_ref must be 'fit', 'final' or an array, got {W_ref!r}")
+    else:
+        Wr, kind = np.asarray(W_ref, dtype=float), "given"
+        if Wr.shape != (controller.n, controller.n_a):
+            raise InvalidInputError(f"W_ref must have shape {(controller.n, controller.n_a)}, got {Wr.shape}")
+    plant = run.scenario.plant
+    Se, S0, qe = sig["Se"], sig["S0"], sig["q_e"]
+    M = np.stack([plant.mass_matrix(qk) for qk in q])
+    se_term = 0.5 * np.einsum("ti,tij,tj->t", Se, M, Se)
+    s0_term = 0.5 * np.sum(S0 ** 2, axis=1)
+    qe_term = np.sum(qe * controller.K * controller.r * qe, axis=1)
+    Wt = Wr[None] - sig["W"]
+    w_term = 0.5 * np.sum(np.sum(Wt ** 2, axis=2) / sig["eta"], axis=1)
+    return LyapunovTrace(t=res.t.copy(), se=se_term, s0=s0_term, qe=qe_term, weights=w_term,
+                         total=se_term + s0_term + qe_term + w_term, W_ref=Wr, W_ref_kind=kind)
+
+
+# ---------------------------------------------------------------------------------------------
+# the gain condition (30)
+# ---------------------------------------------------------------------------------------------
+def v_matrix(controller: NFAdaptiveController, theta: np.ndarray, W: np.ndarray) -> np.ndarray:
+    r"""``V = \sum_i \theta_i V_i``, ``V_i = G_i^{-1} (C \bar A + r C) + A_i`` (Eqs. (27)-(28)).
+
+    ``C \bar A + r C = [r^2, 2r]`` for diagonal ``r``. ``theta`` (T, m), ``W`` (n, n_a) or
+    (T, n, n_a) (the estimates ``\hat G_i^{-1}``, ``\hat A_i`` read from it). Returns (T, n, 2n).
+    """
+    n, m = controller.n, controller.m
+    W = np.asarray(W, dtype=float)
+    if W.ndim == 2:
+        W = W[None]
+    Ginv = W[:, :, : n * m].reshape(W.shape[0], n, m, n).transpose(0, 2, 1, 3)          # (T|1, m, n, n)
+    A = W[:, :, n * m: 3 * n * m].reshape(W.shape[0], n, m, 2 * n).transpose(0, 2, 1, 3)  # (T|1, m, n, 2n)
+    CA_rC = np.concatenate([np.diag(controller.r ** 2), np.diag(2 * controller.r)], axis=1)  # (n, 2n)
+    Vi = Ginv @ CA_rC + A
+    return np.einsum("ti,tijk->tjk", theta, np.broadcast_to(Vi, (theta.shape[0],) + Vi.shape[1:]))
+
+
+def v_max_along(controller: NFAdaptiveController, run_or_states, *, weights: str = "initial") -> float:
+    r"""``V_max = \max_t \|V(t)\|_F`` of Eq. (30) along a run.
+
+    ``run_or_states`` is a :class:`RecordedRun` (premise from the recorded ``\hat x`` or ``x``,
+    per the controller's ``premise``) or an array (T, 2n) of premise states ``x``. ``weights``:
+    ``"initial"`` uses ``\hat W(0)`` (the identified model), ``"current"`` the recorded
+    ``\hat W(t)`` (RecordedRun only). The Theorem's ``V`` is built from the true, unknown
+    ``G_i^{-1}``, ``A_i``; the estimates stand in for them.
+    """
+    if isinstance(run_or_states, RecordedRun):
+        res = run_or_states.result
+        ad = _desired_acceleration(run_or_states)
+        sig = controller.signals(res.q, res.v, res.q_desired, res.v_desired, ad, run_or_states.states)
+        theta = sig["theta"]
+        if weights == "current":
+            W = sig["W"]
+        elif weights == "initial":
+            W = controller.W_init
+        else:
+            raise InvalidInputError(f"weights must be 'initial' or 'current', got {weights!r}")
+    else:
+        X = np.atleast_2d(np.asarray(run_or_states, dtype=float))
+        if X.ndim != 2 or X.shape[1] != 2 * controller.n:
+            raise InvalidInputError(f"states must have shape (T, {2 * controller.n}), got {X.shape}")
+        if weights != "initial":
+            raise InvalidInputError("weights='current' needs a RecordedRun (the weights along the run)")
+        zp = X[:, : controller.n] if controller.premise_q_only else X
+        d = (zp[:, None, :] - controller.centers) * controller.inv_widths
+        logmu = -np.sum(d * d, axis=2)
+        e = np.exp(logmu - logmu.max(axis=1, keepdims=True))
+        theta = e / e.sum(axis=1, keepdims=True)
+        W = controller.W_init
+    V = v_matrix(controller, theta, W)
+    return float(np.max(np.linalg.norm(V, axis=(1, 2))))
+
+
+def gain_condition_for_run(arm, controller: NFAdaptiveController, run: RecordedRun, *, weights: str = "initial"):
+    r"""Eq. (30) for one run: ``K_m > M_G + 3/2 V_max (1 + 1/r_m)``.
+
+    ``V_max`` from :func:`v_max_along`; ``M_G = \tfrac12 \sup \|\dot M\|`` from
+    :func:`nf_pin.properties.inertia_rate_bound` on ``arm`` under the run's velocity bound
+    ``\max_t |q'_j|``; then :func:`nf_pin.properties.gain_condition.gain_condition`.
+    Returns the :class:`~nf_pin.properties.gain_condition.GainCondition`.
+    """
+    from nf_pin.properties.gain_condition import gain_condition
+
+    try:
+        from nf_pin.properties import inertia_rate_bound
+    except ImportError as exc:  # pragma: no cover - the properties package is written separately
+        raise InvalidInputError(f"nf_pin.properties.inertia_rate_bound is not available: {exc}") from None
+    v_bound = np.max(np.abs(run.result.v), axis=0)
+    bound = inertia_rate_bound(arm, v_bound)
+    M_G = float(getattr(bound, "M_G", bound))
+    V_max = v_max_along(controller, run, weights=weights)
+    return gain_condition(controller.K, controller.r, M_G, V_max)

@@ -1,0 +1,147 @@
+r"""An adaptive RBF neural-network controller: the kind of static-NN baseline the paper compares to.
+
+The paper compares against a static NN controller ([20], 142 neurons) and a dynamic NN one
+([18], 154 neurons), described only by their neuron counts; both start from "totally unknown"
+weights. This baseline is a Ge-Lee-Harris-style structured RBF network (S. S. Ge, T. H. Lee,
+C. J. Harris, *Adaptive Neural Network Control of Robotic Manipulators*, 1998, ch. 4), on the
+paper's metric (13) as the sliding variable:
+
+.. math::
+    e = q - q_d, \quad s = \dot e + r e, \quad \dot q_r = \dot q_d - r e, \quad
+    \ddot q_r = \ddot q_d - r \dot e,
+
+The network approximates ``M(q) \ddot q_r + C(q, \dot q) \dot q_r + G(q)``. Each entry of
+``M``, of the Christoffel array ``\Gamma_{ijk}`` (``C(q, \dot q) \dot q_r = \sum_{jk}
+\Gamma_{ijk}(q) \dot q_j \dot q_{r,k}``, Property 2) and of ``G`` is a function of ``q``, each
+expanded on the same ``N`` Gaussian RBFs ``\phi_k(q) = \exp(-\|q - c_k\|^2 / w^2)``. So, with
+``\psi = (\ddot q_r, \dot q \otimes \dot q_r, 1)`` (length ``L = n + n^2 + 1``),
+
+.. math::
+    u_j = \sum_k \phi_k(q)\, \hat w_{jk}^T \psi - K_j s_j, \qquad
+    \dot{\hat w}_{jk} = -\Gamma (\phi_k(q) \psi\, s_j + \sigma \hat w_{jk}),
+
+with ``\hat w(0) = 0``. The Lyapunov function ``\tfrac12 s^T M s + \tfrac1{2\Gamma} \|\tilde w\|^2``
+gives ``\dot V = -s^T K s - \sigma \dots`` plus the network's approximation error (the usual
+sigma-modification argument). :attr:`neurons` is the number of RBF centres ``N`` (default 142,
+the size of the paper's static NN [20]; the NF controller has 56).
+
+Centres lie on the desired path: ``N`` samples of ``q_d(t)`` over one period, so that the
+network covers where the arm is asked to go on any n-joint arm (a tensor grid would need
+``N^{1/n}`` points per joint); width ``w`` defaults to twice the mean spacing of consecutive
+centres, at least 0.05.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nf_pin.controllers.base import Controller, Reference
+from nf_pin.controllers.pd import PAPER_K, PAPER_R, gain_matrix
+from nf_pin.exceptions import InvalidInputError
+
+__all__ = ["RBFNNController", "rbf_law", "path_centers", "DEFAULT_CENTERS", "DEFAULT_GAMMA", "DEFAULT_SIGMA"]
+
+#: Neurons of the paper's static NN controller [20].
+DEFAULT_CENTERS = 142
+#: Adaptation gain and sigma-modification (chosen by measurement, docs/controller.md).
+DEFAULT_GAMMA = 1.0
+DEFAULT_SIGMA = 1e-3
+#: One period of the paper's trajectory (31) (integer angular frequencies).
+DEFAULT_SPAN = 2 * np.pi
+
+
+def path_centers(trajectory, count: int, *, span: float = DEFAULT_SPAN) -> np.ndarray:
+    """``count`` RBF centres ``q_d(t_k)``, ``t_k`` evenly over ``[0, span)``: (count, n)."""
+    t = np.arange(int(count)) * (float(span) / int(count))
+    q, _, _ = trajectory.evaluate(t)
+    return np.asarray(q, dtype=float)
+
+
+def rbf_law(q, v, qd, vd, ad, W, centers, inv_width2, lam, K, gamma, sigma):
+    r"""One evaluation: torque and ``d/dt \hat W`` (W: (n, N, L)). Pure function over arrays."""
+    e = q - qd
+    ed = v - vd
+    s = ed + lam * e
+    vr = vd - lam * e
+    ar = ad - lam * ed
+    d = q[None, :] - centers
+    phi = np.exp(-np.sum(d * d, axis=1) * inv_width2)               # (N,)
+    psi = np.concatenate((ar, np.outer(v, vr).ravel(), np.ones(1)))  # (L,)
+    basis = np.outer(phi, psi)                                       # (N, L)
+    u = np.einsum("jkl,kl->j", W, basis) - K * s
+    W_dot = -gamma * (s[:, None, None] * basis[None] + sigma * W)
+    return u, W_dot
+
+
+class RBFNNController(Controller):
+    r"""Structured adaptive RBF network controller (module docstring), zero initial weights.
+
+    Parameters
+    ----------
+    arm : Arm
+        The nominal arm (only its number of joints is used: the network knows no model).
+    centers : (N, n) array, optional
+        RBF centres; default :func:`path_centers` of ``trajectory``.
+    trajectory : SinusoidTrajectory, optional
+        Where to put the default centres (the paper's trajectory (31) of ``arm`` when omitted).
+    n_centers : int
+        Number of default centres (142).
+    width : float, optional
+        Gaussian width ``w`` (rad).
+    K, r : the paper's gains (100, 80) and (12, 12): ``-K s`` is the NF controller's PD part.
+    gamma, sigma : adaptation gain and sigma-modification.
+    """
+
+    name = "rbf-nn"
+
+    def __init__(self, arm, *, centers=None, trajectory=None, n_centers: int = DEFAULT_CENTERS, width=None,
+                 K=PAPER_K, r=PAPER_R, gamma=DEFAULT_GAMMA, sigma=DEFAULT_SIGMA) -> None:
+        n = arm.n
+        self.n = n
+        self.K = gain_matrix(K, n, "K")
+        self.r = gain_matrix(r, n, "r")
+        if centers is None:
+            if isinstance(n_centers, bool) or int(n_centers) < 1:
+                raise InvalidInputError(f"n_centers must be a whole number >= 1, got {n_centers!r}")
+            if trajectory is None:
+                from nf_pin.simulation.trajectory import paper_trajectory
+
+                trajectory = paper_trajectory(arm)
+            centers = path_centers(trajectory, int(n_centers))
+        centers = np.array(centers, dtype=float)
+        if centers.ndim != 2 or centers.shape[1] != n or centers.shape[0] < 1 or not np.all(np.isfinite(centers)):
+            raise InvalidInputError(f"centers must be a finite (N, {n}) array, got shape {centers.shape}")
+        self.centers = centers
+        if width is None:
+            gaps = np.linalg.norm(np.diff(centers, axis=0), axis=1) if len(centers) > 1 else np.ones(1)
+            width = max(2.0 * float(np.mean(gaps)), 0.05)
+        width = float(width)
+        if not np.isfinite(width) or width <= 0:
+            raise InvalidInputError(f"width must be a positive number, got {width}")
+        self.width = width
+        self.inv_width2 = 1.0 / width ** 2
+        self.gamma = float(gamma)
+        self.sigma = float(sigma)
+        if not (np.isfinite(self.gamma) and self.gamma >= 0 and np.isfinite(self.sigma) and self.sigma >= 0):
+            raise InvalidInputError(f"gamma and sigma must be numbers >= 0, got {gamma!r}, {sigma!r}")
+        self.L = n + n * n + 1
+        self.neurons = int(centers.shape[0])
+        self.shape = (n, self.neurons, self.L)
+
+    def initial_state(self, q0, v0, ref0: Reference) -> np.ndarray:
+        return np.zeros(int(np.prod(self.shape)))  # "totally unknown" initial weights
+
+    def evaluate(self, t, q, v, ref: Reference, z):
+        W = z.reshape(self.shape)
+        u, W_dot = rbf_law(q, v, ref.q, ref.v, ref.a, W, self.centers, self.inv_width2, self.r, self.K,
+                           self.gamma, self.sigma)
+        return u, W_dot.ravel()
+
+    def internals(self, z) -> dict[str, float]:
+        w = float(np.linalg.norm(z))
+        return {"weights_norm": w, "weights_change": w}
+
+    def parameters(self) -> dict:
+        return {"name": self.name, "K": self.K.tolist(), "r": self.r.tolist(), "neurons": self.neurons,
+                "width": self.width, "gamma": self.gamma, "sigma": self.sigma, "basis_per_neuron": self.L,
+                "weights": int(np.prod(self.shape))}

@@ -1,0 +1,124 @@
+r"""Slotine-Li adaptive control with Pinocchio's joint-torque regressor: a model-based baseline.
+
+Slotine & Li (1987), with the paper's metric (13) as the sliding variable:
+
+.. math::
+    e = q - q_d, \quad s = \dot e + \Lambda e, \quad \dot q_r = \dot q_d - \Lambda e, \quad
+    \ddot q_r = \ddot q_d - \Lambda \dot e,
+
+    u = Y_s(q, \dot q, \dot q_r, \ddot q_r)\, \hat\pi - K_D s, \qquad
+    \dot{\hat\pi} = -\Gamma Y_s^T s,
+
+where ``Y_s \pi = M(q) \ddot q_r + C(q, \dot q) \dot q_r + g(q)`` and ``\pi`` stacks the 10
+dynamic parameters of every body (``pinocchio.Inertia.toDynamicParameters``: m, m c, I).
+Pinocchio's :func:`pinocchio.computeJointTorqueRegressor` gives ``Y(q, v, a)`` with
+``Y \pi = M a + C(q, v) v + g``. The Christoffel form ``C(q, x) y = \Gamma_q(x, y)`` is a
+symmetric bilinear form (Property 2), so with ``h(w) = C(q, w) w``,
+``C(q, v) v_r = \tfrac14 [h(v + v_r) - h(v - v_r)]`` and
+
+.. math::
+    Y_s = Y(q, 0, \ddot q_r) + \tfrac14 [Y(q, v + \dot q_r, 0) - Y(q, v - \dot q_r, 0)]
+
+(the ``g`` parts cancel in the difference). ``V = \tfrac12 s^T M s + \tfrac12 \tilde\pi^T
+\Gamma^{-1} \tilde\pi`` gives ``\dot V = -s^T K_D s`` on the exact-structure plant.
+
+``\hat\pi(0)`` is the nominal arm's parameters: the controller knows the nominal model and, in
+Fig. 4's scenario, adapts to the payload it is not told about. Works on any URDF arm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from nf_pin.controllers.base import Controller, Reference
+from nf_pin.controllers.pd import PAPER_K, PAPER_R, gain_matrix
+from nf_pin.exceptions import InvalidInputError
+
+__all__ = ["SlotineLiController", "dynamic_parameters", "slotine_li_regressor", "DEFAULT_GAMMA"]
+
+#: Adaptation gain Gamma = gamma I (chosen by measurement on fig4, see docs/controller.md).
+DEFAULT_GAMMA = 1.0
+
+
+def dynamic_parameters(model: pin.Model) -> np.ndarray:
+    """The stacked dynamic parameters ``pi`` (10 per body) of a Pinocchio model."""
+    return np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, model.njoints)])
+
+
+def slotine_li_regressor(model: pin.Model, data: pin.Data, q, v, v_r, a_r) -> np.ndarray:
+    r"""``Y_s`` with ``Y_s \pi = M(q) a_r + C(q, v) v_r + g(q)``, (n, 10 nb)."""
+    zero = np.zeros(model.nv)
+    Y = pin.computeJointTorqueRegressor(model, data, q, zero, a_r).copy()
+    Yp = pin.computeJointTorqueRegressor(model, data, q, v + v_r, zero).copy()
+    Ym = pin.computeJointTorqueRegressor(model, data, q, v - v_r, zero)
+    Y += 0.25 * (Yp - Ym)
+    return Y
+
+
+class SlotineLiController(Controller):
+    r"""Slotine-Li adaptive controller on the nominal arm's structure (module docstring).
+
+    Parameters
+    ----------
+    arm : Arm
+        The nominal arm (its structure gives the regressor; its parameters ``\hat\pi(0)``).
+    Lambda : diagonal of ``\Lambda`` (the paper's ``r``, (12, 12) by default).
+    K_D : diagonal of ``K_D`` (the paper's ``K``, (100, 80) by default), so that
+        ``-K_D s`` is the NF controller's PD part.
+    gamma : scalar or (10 nb,) diagonal of ``\Gamma``.
+    theta0 : "nominal" (``\hat\pi(0)`` = the nominal arm's parameters), "zeros", or an array.
+    """
+
+    name = "slotine-li"
+
+    def __init__(self, arm, *, Lambda=PAPER_R, K_D=PAPER_K, gamma=DEFAULT_GAMMA, theta0="nominal") -> None:
+        self.arm = arm
+        self.model = arm.model
+        self.data = arm.model.createData()  # own workspace: the plant may be this very arm
+        n = arm.n
+        self.n = n
+        self.Lambda = gain_matrix(Lambda, n, "Lambda")
+        self.K_D = gain_matrix(K_D, n, "K_D")
+        self.pi_nominal = dynamic_parameters(self.model)
+        p = self.pi_nominal.size
+        g = np.atleast_1d(np.asarray(gamma, dtype=float))
+        if g.size == 1:
+            g = np.full(p, g[0])
+        if g.shape != (p,) or not np.all(np.isfinite(g)) or np.any(g < 0):
+            raise InvalidInputError(f"gamma must be a number >= 0 or {p} of them (one per dynamic parameter)")
+        self.gamma = g
+        if isinstance(theta0, str):
+            if theta0 == "nominal":
+                self.pi0 = self.pi_nominal.copy()
+            elif theta0 == "zeros":
+                self.pi0 = np.zeros(p)
+            else:
+                raise InvalidInputError(f"theta0 must be 'nominal', 'zeros' or an array of {p} numbers, got {theta0!r}")
+        else:
+            t0 = np.asarray(theta0, dtype=float)
+            if t0.shape != (p,) or not np.all(np.isfinite(t0)):
+                raise InvalidInputError(f"theta0 must have {p} finite entries (10 per body), got shape {t0.shape}")
+            self.pi0 = t0.copy()
+        self.theta0_kind = theta0 if isinstance(theta0, str) else "given"
+
+    def initial_state(self, q0, v0, ref0: Reference) -> np.ndarray:
+        return self.pi0.copy()
+
+    def evaluate(self, t, q, v, ref: Reference, z):
+        e, ed = q - ref.q, v - ref.v
+        s = ed + self.Lambda * e
+        v_r = ref.v - self.Lambda * e
+        a_r = ref.a - self.Lambda * ed
+        Ys = slotine_li_regressor(self.model, self.data, q, v, v_r, a_r)
+        u = Ys @ z - self.K_D * s
+        return u, -self.gamma * (Ys.T @ s)
+
+    def internals(self, z) -> dict[str, float]:
+        return {"weights_norm": float(np.linalg.norm(z)),
+                "weights_change": float(np.linalg.norm(z - self.pi0))}
+
+    def parameters(self) -> dict:
+        return {"name": self.name, "Lambda": self.Lambda.tolist(), "K_D": self.K_D.tolist(),
+                "gamma": self.gamma.tolist() if np.ptp(self.gamma) else float(self.gamma[0]),
+                "theta0": self.theta0_kind, "parameters": int(self.pi0.size)}

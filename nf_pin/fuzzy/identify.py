@@ -1,0 +1,602 @@
+r"""Sec. 2.4 on any arm: GK product-space clustering, Eq. (12) premises, Eq. (10) least squares.
+
+Steps (``docs/identification.md`` has the equations and our readings):
+
+1. **Data** (:func:`~nf_pin.fuzzy.data.collect_data`): N samples of ``x = (q, q')``, ``u`` and
+   ``q''``.
+2. **Clustering**: Gustafson-Kessel with fuzzifier ``m`` (the paper's w = 2) in the product
+   space ``Z = [x, u, q'']`` (Babuska & Verbruggen 1997: clusters are local linear regimes of
+   the regression ``q'' = f(x, u)``, the hyper-planes the consequents then fit), columns
+   standardised (GK is scale-invariant; this only conditions the numerics).
+   ``clustering_space="premise"`` clusters ``z`` alone.
+3. **Premise, Eq. (12)**: the partition ``mu_it`` projected onto the premise ``z`` (= x):
+   ``c_ij = sum_t mu_it z_j(t) / sum_t mu_it``,
+   ``delta_ij = kappa sqrt(sum_t mu_it (z_j(t) - c_ij)^2 / sum_t mu_it)`` (the division inside
+   the root: a weighted standard deviation), Gaussians of Eq. (11).
+4. **Consequents**: ``theta_i(z(t))`` from those Gaussians (so that the model fitted is the
+   model used), then global least squares, Eq. (10), on the rows
+   ``(theta (x) x, theta (x) u[, theta])`` -> ``q''`` for all rules at once (``fit="global"``),
+   or weighted least squares one rule at a time with weights ``theta_i`` (``fit="local"``).
+   ``bias=False`` (default) leaves ``b_bar_i = 0`` as Sec. 4.2 does. ``ridge`` adds Tikhonov
+   regularisation on unit-RMS columns. ``consequent_weights="partition"`` uses the GK
+   memberships instead of the Gaussians (the paper's literal order: LS first, premise after).
+5. **Checks**: VAF on the training data and on a separate validation run (another excitation
+   seed), the G_i report, ``sum theta_i G_i^{-1}`` vs ``M(q)`` on the validation states, and a
+   free run of the model driven by the recorded torques.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nf_pin.exceptions import InvalidInputError
+from nf_pin.fuzzy.clustering import GKResult, gustafson_kessel
+from nf_pin.fuzzy.data import IdentificationData, collect_data
+from nf_pin.fuzzy.ts_model import GInverseError, GReport, TSModel
+
+__all__ = ["IdentificationResult", "FreeRunResult", "identify", "fit_consequents", "premise_parameters",
+           "vaf", "free_run", "parameter_count", "FREE_RUN_MODES", "FITS", "CLUSTERING_SPACES", "PAPER_RULES", "PAPER_KAPPA"]
+
+FITS = ("global", "local")
+CLUSTERING_SPACES = ("product", "premise")
+CONSEQUENT_WEIGHTS = ("gaussian", "partition")
+#: Sec. 4.1: 8 rules, w = 2, kappa = 9.8, 400 samples every 0.02 s.
+PAPER_RULES = 8
+PAPER_KAPPA = 9.8
+PAPER_FUZZIFIER = 2.0
+#: GK iteration cap (its own default, 200, stops two-link runs just short of tol = 1e-6).
+GK_MAX_ITER = 1000
+#: Free-run divergence bounds (as the simulator's).
+_FREE_RUN_Q_BOUND = 100.0
+_FREE_RUN_V_BOUND = 1000.0
+#: RK4 step of the closed-loop free run (s), when the sampling period is a multiple of it.
+_FREE_RUN_STEP = 2e-3
+
+
+# ---------------------------------------------------------------------------- small pieces
+def vaf(y, yhat) -> np.ndarray:
+    """Variance accounted for, per column: ``max(0, 1 - var(y - yhat) / var(y))`` in [0, 1]."""
+    y = np.atleast_2d(np.asarray(y, dtype=float))
+    yhat = np.atleast_2d(np.asarray(yhat, dtype=float))
+    if y.shape != yhat.shape:
+        raise InvalidInputError(f"vaf needs arrays of the same shape, got {y.shape} and {yhat.shape}")
+    var_y = np.var(y, axis=0)
+    ratio = np.var(y - yhat, axis=0) / np.where(var_y > 0, var_y, np.inf)
+    out = np.clip(1.0 - ratio, 0.0, 1.0)
+    return np.where(np.isfinite(out), out, 0.0)
+
+
+def parameter_count(n: int, rules: int, *, fit: str = "global", bias: bool = False) -> int:
+    """Unknowns of one least-squares problem per joint acceleration.
+
+    Global, Eq. (10): ``m (3n [+1])`` columns of the regressor; local: ``3n [+1]`` per rule.
+    Each problem needs at least as many samples as unknowns.
+    """
+    per_rule = 3 * n + (1 if bias else 0)
+    return rules * per_rule if fit == "global" else per_rule
+
+
+def premise_parameters(z, partition, kappa: float) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (12): centres and widths of the Gaussians (11) from memberships ``mu_it``.
+
+    Parameters
+    ----------
+    z : (N, p) array
+        Premise variables along the data.
+    partition : (m, N) array
+        Memberships ``mu_it`` (the GK partition).
+    kappa : float
+        Width scale factor (9.8 in Sec. 4.1).
+
+    Returns
+    -------
+    centers, widths : (m, p) arrays
+        Widths floored at ``1e-6`` of the data's spread (or 1e-12), so that a rule whose
+        samples share one value of ``z_j`` still has a proper Gaussian.
+    """
+    z = np.asarray(z, dtype=float)
+    U = np.asarray(partition, dtype=float)
+    w = U / U.sum(axis=1, keepdims=True)
+    centers = w @ z
+    var = np.einsum("it,itj->ij", w, (z[None, :, :] - centers[:, None, :]) ** 2)
+    widths = kappa * np.sqrt(np.maximum(var, 0.0))
+    floor = np.maximum(1e-6 * np.std(z, axis=0), 1e-12)
+    return centers, np.maximum(widths, floor)
+
+
+def _regressor(theta: np.ndarray, x: np.ndarray, u: np.ndarray, bias: bool) -> np.ndarray:
+    """Rows ``(theta (x) x, theta (x) u[, theta])`` of Eq. (8)-(10), shape (N, m (3n [+1]))."""
+    N, m = theta.shape
+    blocks = [(theta[:, :, None] * x[:, None, :]).reshape(N, -1), (theta[:, :, None] * u[:, None, :]).reshape(N, -1)]
+    if bias:
+        blocks.append(theta)
+    return np.hstack(blocks)
+
+
+def _solve(Phi: np.ndarray, Y: np.ndarray, ridge: float) -> np.ndarray:
+    """Least squares on unit-RMS columns, with Tikhonov term ``ridge N ||beta_scaled||^2``."""
+    N, k = Phi.shape
+    scale = np.sqrt(np.mean(Phi ** 2, axis=0))
+    scale = np.where(scale > 0, scale, 1.0)
+    P = Phi / scale
+    if ridge > 0:
+        P = np.vstack([P, np.sqrt(ridge * N) * np.eye(k)])
+        Y = np.vstack([Y, np.zeros((k, Y.shape[1]))])
+    beta, *_ = np.linalg.lstsq(P, Y, rcond=None)
+    return beta / scale[:, None]
+
+
+def fit_consequents(theta, x, u, y, *, fit: str = "global", bias: bool = False,
+                    ridge: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Consequent parameters of the lower block of Eq. (6) from data.
+
+    ``fit="global"``: Eq. (10), one least-squares problem
+    ``q''(t) ~ sum_i theta_i(t) (A_bar_i x(t) + B_bar_i u(t) [+ b_bar_i])`` for all rules.
+    ``fit="local"``: for each rule ``i`` separately,
+    ``min sum_t theta_i(t) ||q''(t) - A_bar_i x(t) - B_bar_i u(t) [- b_bar_i]||^2``.
+
+    Parameters
+    ----------
+    theta : (N, m) array
+        Normalised firing strengths along the data.
+    x : (N, 2n), u : (N, n), y : (N, n) arrays
+        States, torques, accelerations.
+    fit, bias, ridge
+        See above; ``ridge >= 0`` (on unit-RMS regressor columns).
+
+    Returns
+    -------
+    A_bar (m, n, 2n), B_bar (m, n, n), b_bar (m, n)
+    """
+    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    x, u, y = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (x, u, y))
+    N, m = theta.shape
+    n = u.shape[1]
+    if x.shape != (N, 2 * n) or u.shape != (N, n) or y.shape != (N, n):
+        raise InvalidInputError(f"fit_consequents: shapes theta {theta.shape}, x {x.shape}, u {u.shape}, y {y.shape} "
+                                "disagree (expected (N, m), (N, 2n), (N, n), (N, n))")
+    if fit not in FITS:
+        raise InvalidInputError(f"fit must be one of {', '.join(FITS)}, got {fit!r}")
+    ridge = float(ridge)
+    if not np.isfinite(ridge) or ridge < 0:
+        raise InvalidInputError(f"ridge must be >= 0, got {ridge}")
+    need = parameter_count(n, m, fit=fit, bias=bias)
+    if N < need:
+        raise InvalidInputError(f"{N} samples are fewer than the {need} parameters to fit per joint acceleration "
+                                f"({fit} fit, {m} rules, n = {n}{', bias' if bias else ''}): collect more samples "
+                                "or use fewer rules")
+    A_bar = np.empty((m, n, 2 * n))
+    B_bar = np.empty((m, n, n))
+    b_bar = np.zeros((m, n))
+    if fit == "global":
+        beta = _solve(_regressor(theta, x, u, bias), y, ridge)  # (cols, n)
+        A_bar[:] = beta[: 2 * n * m].reshape(m, 2 * n, n).transpose(0, 2, 1)
+        B_bar[:] = beta[2 * n * m: 3 * n * m].reshape(m, n, n).transpose(0, 2, 1)
+        if bias:
+            b_bar[:] = beta[3 * n * m:]
+    else:
+        cols = [x, u] + ([np.ones((N, 1))] if bias else [])
+        R = np.hstack(cols)
+        for i in range(m):
+            sw = np.sqrt(theta[:, i])[:, None]
+            beta = _solve(sw * R, sw * y, ridge)
+            A_bar[i] = beta[: 2 * n].T
+            B_bar[i] = beta[2 * n: 3 * n].T
+            if bias:
+                b_bar[i] = beta[3 * n]
+    return A_bar, B_bar, b_bar
+
+
+# ---------------------------------------------------------------------------- free run
+@dataclass
+class FreeRunResult:
+    """The T-S model integrated open loop with the recorded torques, against the arm's run.
+
+    Attributes
+    ----------
+    t : (T,) array
+        Times reached (up to divergence).
+    q_model : (T, n) array
+        The model's joint positions.
+    q_arm : (T, n) array
+        The recorded positions of the arm.
+    rms : (n,) array
+        RMS of ``q_model - q_arm`` over ``t``.
+    replay_rms : (n,) array or None
+        Same for the true arm replayed with the same (interpolated) torques: the error the
+        open-loop replay itself causes, a floor for :attr:`rms`.
+    diverged : bool
+    t_diverged : float or None
+    message : str
+    """
+
+    t: np.ndarray
+    q_model: np.ndarray
+    q_arm: np.ndarray
+    rms: np.ndarray
+    replay_rms: np.ndarray | None = None
+    diverged: bool = False
+    t_diverged: float | None = None
+    message: str = ""
+
+    def to_dict(self) -> dict:
+        return {"rms": self.rms.tolist(), "replay_rms": None if self.replay_rms is None else self.replay_rms.tolist(),
+                "diverged": self.diverged, "t_diverged": self.t_diverged, "message": self.message,
+                "duration": float(self.t[-1] - self.t[0]) if self.t.size else 0.0}
+
+
+def _integrate(f, x0: np.ndarray, t: np.ndarray, u: np.ndarray, substeps: int):
+    """RK4 with u linearly interpolated between samples; stops on divergence."""
+    n = u.shape[1]
+    xs = [x0.copy()]
+    x = x0.copy()
+    message = ""
+    for k in range(t.size - 1):
+        h = (t[k + 1] - t[k]) / substeps
+        for s in range(substeps):
+            a0, a1 = s / substeps, (s + 0.5) / substeps
+            a2 = (s + 1) / substeps
+            u0 = (1 - a0) * u[k] + a0 * u[k + 1]
+            u1 = (1 - a1) * u[k] + a1 * u[k + 1]
+            u2 = (1 - a2) * u[k] + a2 * u[k + 1]
+            k1 = f(x, u0)
+            k2 = f(x + 0.5 * h * k1, u1)
+            k3 = f(x + 0.5 * h * k2, u1)
+            k4 = f(x + h * k3, u2)
+            x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+        if not np.all(np.isfinite(x)) or np.max(np.abs(x[:n])) > _FREE_RUN_Q_BOUND \
+                or np.max(np.abs(x[n:])) > _FREE_RUN_V_BOUND:
+            message = f"free run left the bounds |q| <= {_FREE_RUN_Q_BOUND:g}, |q'| <= {_FREE_RUN_V_BOUND:g} " \
+                      f"at t = {t[k + 1]:.3g} s"
+            return np.array(xs), message
+        xs.append(x.copy())
+    return np.array(xs), message
+
+
+FREE_RUN_MODES = ("open-loop", "closed-loop")
+
+
+def free_run(model: TSModel, data: IdentificationData, *, arm=None, mode: str = "open-loop",
+             substeps: int = 4) -> FreeRunResult:
+    """Simulate the T-S model (Eq. (7)) against the arm's recorded run ``data``.
+
+    ``mode="open-loop"``: integrate from ``x(0)`` with the recorded torques ``u`` (linear
+    between samples, RK4 with ``substeps`` per sample period). With ``arm`` given, the arm is
+    replayed the same way (``replay_rms``): an arm under gravity is a (chaotic) multiple
+    pendulum, so even the exact model drifts open loop; that drift is the floor.
+
+    ``mode="closed-loop"``: run the controller that produced the data (PD + the same seeded
+    excitation, ``data.controller``) on the model instead of the arm, RK4 at 2 ms (or the
+    data's simulation step) from the scenario's initial state, and compare q at the sample times. This is the
+    free run that stays meaningful over seconds.
+
+    A diverging model is reported (``diverged``, ``t_diverged``), never raised.
+    """
+    if data.n != model.n:
+        raise InvalidInputError(f"data have {data.n} joints, the model {model.n}")
+    if mode not in FREE_RUN_MODES:
+        raise InvalidInputError(f"free-run mode must be one of {', '.join(FREE_RUN_MODES)}, got {mode!r}")
+    n = model.n
+    t, u = data.t, data.u
+    if mode == "closed-loop":
+        if data.controller is None or data.scenario is None:
+            raise InvalidInputError("a closed-loop free run needs data collected by collect_data (controller, scenario)")
+        with np.errstate(all="ignore"):
+            ts, xs, message = _closed_loop(model, data)
+        T = xs.shape[0]
+        err = xs[:, :n] - data.q[:T]
+        diverged = bool(message)
+        return FreeRunResult(t=ts, q_model=xs[:, :n], q_arm=data.q[:T].copy(),
+                             rms=np.sqrt(np.mean(err ** 2, axis=0)), diverged=diverged,
+                             t_diverged=float(ts[-1]) if diverged else None, message=message)
+
+    def f_model(x, uu):
+        return model.state_derivative(x, uu)
+
+    with np.errstate(all="ignore"):
+        xs, message = _integrate(f_model, data.x[0], t, u, substeps)
+    T = xs.shape[0]
+    err = xs[:, :n] - data.q[:T]
+    rms = np.sqrt(np.mean(err ** 2, axis=0))
+    replay = None
+    if arm is not None:
+        def f_arm(x, uu):
+            return np.concatenate([x[n:], arm.forward_dynamics(x[:n], x[n:], uu)])
+
+        try:
+            xa, _ = _integrate(f_arm, data.x[0], t, u, substeps)
+            replay = np.sqrt(np.mean((xa[:, :n] - data.q[: xa.shape[0]]) ** 2, axis=0))
+        except InvalidInputError:  # the replay itself went non-finite
+            replay = None
+    diverged = bool(message)
+    return FreeRunResult(t=t[:T].copy(), q_model=xs[:, :n], q_arm=data.q[:T].copy(), rms=rms, replay_rms=replay,
+                         diverged=diverged, t_diverged=float(t[T - 1]) if diverged else None, message=message)
+
+
+def _closed_loop(model: TSModel, data: IdentificationData):
+    """RK4 of (model, controller) at the data's simulation step; states at the sample times."""
+    from nf_pin.controllers.base import Reference
+
+    sc, ctrl = data.scenario, data.controller
+    n = model.n
+    h = float(data.info.get("simulation_dt", 1e-3))
+    per = int(round(float(data.info.get("dt", data.t[1] - data.t[0])) / h))
+    if per % 2 == 0 and h < _FREE_RUN_STEP:  # the model is smooth: 2 ms RK4 steps are plenty
+        h, per = 2 * h, per // 2
+    skip = int(round(float(data.info.get("start_time", 0.0)) / (per * h)))
+    steps = (skip + data.samples - 1) * per
+    t_half = np.arange(2 * steps + 1) * (h / 2)
+    qd, vd, ad = sc.trajectory.evaluate(t_half)
+    dist = sc.disturbance.at(t_half) if sc.disturbance is not None else np.zeros((t_half.size, n))
+    x = np.concatenate([sc.q0, sc.v0])
+    zc = np.asarray(ctrl.initial_state(sc.q0, sc.v0, Reference(qd[0], vd[0], ad[0])), dtype=float)
+
+    def f(k, X):
+        xx, z = X[: 2 * n], X[2 * n:]
+        uu, dz = ctrl.evaluate(t_half[k], xx[:n], xx[n:], Reference(qd[k], vd[k], ad[k]), z)
+        # the disturbance enters the arm like a torque; the model sees it through B_bar
+        return np.concatenate([model.state_derivative(xx, uu + dist[k]), dz])
+
+    X = np.concatenate([x, zc])
+    out_t, out_x = [], []
+    if skip == 0:
+        out_t.append(0.0)
+        out_x.append(X[: 2 * n].copy())
+    for i in range(steps):
+        k = 2 * i
+        k1 = f(k, X)
+        k2 = f(k + 1, X + 0.5 * h * k1)
+        k3 = f(k + 1, X + 0.5 * h * k2)
+        k4 = f(k + 2, X + h * k3)
+        X = X + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+        xx = X[: 2 * n]
+        if not np.all(np.isfinite(X)) or np.max(np.abs(xx[:n])) > _FREE_RUN_Q_BOUND \
+                or np.max(np.abs(xx[n:])) > _FREE_RUN_V_BOUND:
+            msg = (f"closed-loop free run left the bounds |q| <= {_FREE_RUN_Q_BOUND:g}, "
+                   f"|q'| <= {_FREE_RUN_V_BOUND:g} at t = {t_half[k + 2]:.3g} s")
+            if not out_t:
+                out_t.append(float(data.t[0]))
+                out_x.append(data.x[0].copy())
+            return np.array(out_t), np.array(out_x), msg
+        if (i + 1) % per == 0 and (i + 1) // per >= skip:
+            out_t.append(t_half[k + 2])
+            out_x.append(xx.copy())
+    return np.array(out_t), np.array(out_x), ""
+
+
+# ---------------------------------------------------------------------------- identify
+@dataclass
+class IdentificationResult:
+    """What :func:`identify` found, and how good it is.
+
+    Attributes
+    ----------
+    model : TSModel
+    data, validation : IdentificationData
+        Training data and the separate validation run (None when not available).
+    clustering : GKResult
+    vaf_train, vaf_validation : (n,) arrays
+        VAF of each joint acceleration, on the training and validation data (against the
+        derivatives the data carry: true, or estimated from q).
+    vaf_validation_true : (n,) array or None
+        Validation VAF against the simulator's true q'' (when the data know it).
+    g_report : GReport
+    g_inverse_vs_m : GInverseError or None
+        On the validation states (needs the arm).
+    free_run : FreeRunResult or None
+        Open-loop free run on the validation run (recorded torques).
+    closed_loop : FreeRunResult or None
+        Closed-loop free run on the validation run (the data's controller driving the model).
+    firing : dict
+        How selective theta is along the training data: mean of ``max_i theta_i`` and the mean
+        effective number of rules ``exp(entropy(theta))`` (m when theta is uniform, 1 when one
+        rule fires alone).
+    settings : dict
+    """
+
+    model: TSModel
+    data: IdentificationData
+    validation: IdentificationData | None
+    clustering: GKResult
+    vaf_train: np.ndarray
+    vaf_validation: np.ndarray | None
+    vaf_validation_true: np.ndarray | None
+    g_report: GReport
+    g_inverse_vs_m: GInverseError | None
+    free_run: FreeRunResult | None
+    closed_loop: FreeRunResult | None = None
+    firing: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)
+    wall_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary."""
+        return {
+            "settings": self.settings, "rules": self.model.n_rules, "n": self.model.n, "neurons": self.model.neurons,
+            "vaf_train": self.vaf_train.tolist(),
+            "vaf_validation": None if self.vaf_validation is None else self.vaf_validation.tolist(),
+            "vaf_validation_true": None if self.vaf_validation_true is None else self.vaf_validation_true.tolist(),
+            "g_report": self.g_report.to_dict(),
+            "g_inverse_vs_m": None if self.g_inverse_vs_m is None else self.g_inverse_vs_m.to_dict(),
+            "free_run": None if self.free_run is None else self.free_run.to_dict(),
+            "closed_loop": None if self.closed_loop is None else self.closed_loop.to_dict(),
+            "firing": self.firing,
+            "clustering": {"method": self.clustering.method, "n_iter": int(self.clustering.n_iter),
+                           "converged": bool(self.clustering.converged),
+                           "objective": float(self.clustering.objective[-1]) if self.clustering.objective.size else None},
+            "data": self.data.to_dict(), "validation": None if self.validation is None else self.validation.to_dict(),
+            "model": self.model.to_dict(), "wall_s": self.wall_s,
+        }
+
+
+def _firing_stats(theta: np.ndarray) -> dict:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ent = -np.sum(np.where(theta > 0, theta * np.log(theta), 0.0), axis=1)
+    return {"mean_max_theta": float(np.mean(theta.max(axis=1))), "effective_rules": float(np.mean(np.exp(ent))),
+            "rules": int(theta.shape[1])}
+
+
+def _check_settings(rules, kappa, fit, m, ridge, clustering_space, consequent_weights, premise, seed):
+    if isinstance(rules, bool) or not isinstance(rules, (int, np.integer)) or rules < 1:
+        raise InvalidInputError(f"rules must be a whole number >= 1, got {rules!r}")
+    try:
+        kappa = float(kappa)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"kappa must be a number, got {kappa!r}") from None
+    if not np.isfinite(kappa) or kappa <= 0:
+        raise InvalidInputError(f"kappa (the width scale of Eq. (12)) must be positive, got {kappa}")
+    if fit not in FITS:
+        raise InvalidInputError(f"fit must be one of {', '.join(FITS)}, got {fit!r}")
+    m = float(m)
+    if not np.isfinite(m) or m <= 1:
+        raise InvalidInputError(f"fuzzifier m (the paper's w) must be > 1, got {m}")
+    ridge = float(ridge)
+    if not np.isfinite(ridge) or ridge < 0:
+        raise InvalidInputError(f"ridge must be >= 0, got {ridge}")
+    if clustering_space not in CLUSTERING_SPACES:
+        raise InvalidInputError(f"clustering_space must be one of {', '.join(CLUSTERING_SPACES)}, got {clustering_space!r}")
+    if consequent_weights not in CONSEQUENT_WEIGHTS:
+        raise InvalidInputError(f"consequent_weights must be one of {', '.join(CONSEQUENT_WEIGHTS)}, "
+                                f"got {consequent_weights!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidInputError(f"seed must be a whole number >= 0, got {seed!r}")
+    if premise not in ("x", "q"):
+        raise InvalidInputError(f"premise must be 'x' or 'q', got {premise!r}")
+    return int(rules), kappa, m, ridge
+
+
+def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPPA, fit: str = "global",
+             bias: bool = False, ridge: float = 0.0, m: float = PAPER_FUZZIFIER, seed: int = 0,
+             samples: int = 400, dt: float = 0.02, clustering_space: str = "product",
+             consequent_weights: str = "gaussian", premise: str = "x", excitation: float = 0.1,
+             estimate_derivatives: bool = False, scenario: str = "fig2", arm=None,
+             validation_data: IdentificationData | None = None, free_run_check: bool = True,
+             gk_options: dict | None = None) -> IdentificationResult:
+    """Identify the dynamic T-S model of Sec. 2.4 (module docstring for the steps).
+
+    Parameters
+    ----------
+    arm_or_data : Arm or IdentificationData
+        An arm (data are collected with :func:`collect_data`, seed ``seed``; validation with
+        seed ``seed + 1``), or ready-made data (pass ``arm=`` for the G^-1 vs M check and the
+        validation run).
+    rules : int
+        Number of rules m (8 in Sec. 4.1).
+    kappa : float
+        Width scale of Eq. (12) (9.8 in Sec. 4.1).
+    fit : {"global", "local"}
+        Eq. (10) global least squares, or local weighted least squares.
+    bias : bool
+        Fit ``b_bar_i`` (the paper does not, Sec. 4.2).
+    ridge : float
+        Tikhonov weight on unit-RMS regressor columns.
+    m : float
+        GK fuzzifier (the paper's w = 2).
+    seed : int
+        Seed of the excitation and of the GK initialisation.
+    samples, dt, excitation, estimate_derivatives, scenario
+        Passed to :func:`collect_data`.
+    clustering_space : {"product", "premise"}
+        Cluster ``[x, u, q'']`` (default) or the premise ``z`` alone.
+    consequent_weights : {"gaussian", "partition"}
+        Weights of the least squares: theta from the fitted Gaussians (default), or the GK
+        partition itself.
+    premise : {"x", "q"}
+        Premise variables: the state (default, Sec. 4.1) or the joint positions.
+    validation_data : IdentificationData, optional
+        Overrides the validation run.
+    free_run_check : bool
+        Run the open-loop free run on the validation data.
+    gk_options : dict, optional
+        Extra keyword arguments of :func:`gustafson_kessel` (``gamma``, ``beta``, ``tol``, ...).
+
+    Raises
+    ------
+    InvalidInputError
+        Bad settings, or fewer samples than parameters to fit.
+    """
+    start = time.perf_counter()
+    rules, kappa, m, ridge = _check_settings(rules, kappa, fit, m, ridge, clustering_space, consequent_weights,
+                                             premise, seed)
+    if isinstance(arm_or_data, IdentificationData):
+        data = arm_or_data
+        n = data.n
+    else:
+        arm = arm_or_data
+        n = arm.n
+        data = None
+    if arm is not None and arm.n != n:
+        raise InvalidInputError(f"arm '{arm.name}' has {arm.n} joints, the data {n}")
+    N = data.samples if data is not None else int(samples)
+    need = parameter_count(n, rules, fit=fit, bias=bias)
+    if N < need:
+        raise InvalidInputError(f"{N} samples are fewer than the {need} parameters to fit per joint acceleration "
+                                f"({fit} fit, {rules} rules, n = {n}{', bias' if bias else ''}): use more samples "
+                                "or fewer rules")
+    if N < rules:
+        raise InvalidInputError(f"{N} samples are fewer than the {rules} rules to cluster")
+    collect = dict(samples=samples, dt=dt, excitation=excitation, scenario=scenario,
+                   estimate_derivatives=estimate_derivatives)
+    if data is None:
+        data = collect_data(arm, seed=seed, **collect)
+    validation = validation_data
+    if validation is None and arm is not None:
+        validation = collect_data(arm, seed=seed + 1, **collect)
+
+    # 2. clustering
+    if premise == "x":
+        z = data.x
+    else:
+        z = data.q
+    y = data.acceleration
+    Zc = np.hstack([data.x, data.u, y]) if clustering_space == "product" else z
+    mu, sd = Zc.mean(axis=0), Zc.std(axis=0)
+    Zs = (Zc - mu) / np.where(sd > 0, sd, 1.0)
+    gk_kwargs = {"max_iter": GK_MAX_ITER}
+    gk_kwargs.update(gk_options or {})
+    gk = gustafson_kessel(Zs, rules, m=m, seed=seed, **gk_kwargs)
+
+    # 3. premise, Eq. (12)
+    centers, widths = premise_parameters(z, gk.partition, kappa)
+    model0 = TSModel(centers=centers, widths=widths, A_bar=np.zeros((rules, n, 2 * n)),
+                     B_bar=np.broadcast_to(np.eye(n), (rules, n, n)).copy(), premise=premise)
+    theta_model = model0.firing(z)
+    theta_fit = theta_model if consequent_weights == "gaussian" else gk.partition.T
+
+    # 4. consequents, Eq. (10) or local
+    A_bar, B_bar, b_bar = fit_consequents(theta_fit, data.x, data.u, y, fit=fit, bias=bias, ridge=ridge)
+    settings = {"rules": rules, "kappa": kappa, "fit": fit, "bias": bool(bias), "ridge": ridge, "m": m,
+                "seed": int(seed), "samples": N, "dt": float(data.info.get("dt", dt)),
+                "clustering_space": clustering_space, "consequent_weights": consequent_weights,
+                "premise": premise, "excitation": data.info.get("excitation", excitation),
+                "estimate_derivatives": bool(data.estimated), "scenario": data.info.get("scenario", scenario)}
+    info = dict(settings)
+    info.update(arm=(arm.name if arm is not None else data.info.get("arm")), training=data.source,
+                validation=None if validation is None else validation.source)
+    model = TSModel(centers=centers, widths=widths, A_bar=A_bar, B_bar=B_bar, b_bar=b_bar, premise=premise,
+                    info=info)
+
+    # 5. checks
+    vaf_train = vaf(y, model.acceleration(data.x, data.u))
+    vaf_val = vaf_val_true = ginv = fr = fr_closed = None
+    if validation is not None:
+        pred = model.acceleration(validation.x, validation.u)
+        vaf_val = vaf(validation.acceleration, pred)
+        if validation.acceleration_true is not None:
+            vaf_val_true = vaf(validation.acceleration_true, pred)
+        if arm is not None:
+            ginv = model.g_inverse_vs_m(arm, validation.x)
+        if free_run_check:
+            fr = free_run(model, validation, arm=arm, mode="open-loop")
+            if validation.controller is not None:
+                fr_closed = free_run(model, validation, mode="closed-loop")
+    model.info["vaf_train"] = vaf_train.tolist()
+    if vaf_val is not None:
+        model.info["vaf_validation"] = vaf_val.tolist()
+    return IdentificationResult(model=model, data=data, validation=validation, clustering=gk, vaf_train=vaf_train,
+                                vaf_validation=vaf_val, vaf_validation_true=vaf_val_true, g_report=model.g_report(),
+                                g_inverse_vs_m=ginv, free_run=fr, closed_loop=fr_closed, firing=_firing_stats(theta_model),
+                                settings=settings, wall_s=time.perf_counter() - start)

@@ -1,0 +1,307 @@
+"""Run a sweep on a dask.distributed cluster (or serially): :func:`run_sweep`.
+
+Without a scheduler address a :class:`distributed.LocalCluster` is started (one single-threaded
+worker process per core) and closed at the end; with one, the sweep runs on that cluster.
+Points are submitted with ``retries=2`` (a point whose worker died is run again elsewhere),
+and every finished point is written at once as its own Parquet part (see
+:mod:`nf_pin.sweep.store`), so an interrupted sweep loses nothing computed and a re-run skips
+the points done. The T-S models of NF controllers are identified once on the client
+(:mod:`nf_pin.sweep.models`) and scattered to the workers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from nf_pin.exceptions import NfPinError
+from nf_pin.sweep.models import sweep_models
+from nf_pin.sweep.point import failed_row, run_point
+from nf_pin.sweep.spec import SweepSpec
+from nf_pin.sweep.store import ResultStore
+
+__all__ = ["SweepReport", "SweepRunError", "run_sweep"]
+
+
+class SweepRunError(NfPinError):
+    """The sweep could not run: no cluster, workers without nf-pin, ..."""
+
+
+@dataclass
+class SweepReport:
+    """What a sweep did.
+
+    Attributes
+    ----------
+    out : Path
+    total : int
+        Points of the spec.
+    reused : int
+        Points found done in ``out`` (resume) and not run again.
+    computed : int
+        Points run by this call (ok + diverged + failed).
+    ok, diverged, failed : int
+        Status counts of the points run by this call.
+    pending : int
+        Points of the spec still not done (``--limit``, or failed ones to retry).
+    compute_s : float
+        Seconds from the first point submitted to the last one written.
+    setup_s : float
+        Seconds of cluster start-up (or connection) and model identification.
+    workers : int
+        Worker processes used (1 when serial).
+    mode : str
+        ``local-cluster``, ``scheduler`` or ``serial``.
+    files : list of Path
+    """
+
+    out: Path
+    total: int
+    reused: int = 0
+    computed: int = 0
+    ok: int = 0
+    diverged: int = 0
+    failed: int = 0
+    pending: int = 0
+    compute_s: float = 0.0
+    setup_s: float = 0.0
+    workers: int = 0
+    mode: str = ""
+    files: list = field(default_factory=list)
+
+    @property
+    def points_per_minute(self) -> float:
+        """Throughput of this call: points computed per minute of computing (set-up excluded)."""
+        return 60.0 * self.computed / self.compute_s if self.compute_s > 0 else float("nan")
+
+    def to_dict(self) -> dict:
+        return {"out": str(self.out), "total": self.total, "reused": self.reused, "computed": self.computed,
+                "ok": self.ok, "diverged": self.diverged, "failed": self.failed, "pending": self.pending,
+                "compute_s": self.compute_s, "setup_s": self.setup_s, "workers": self.workers, "mode": self.mode,
+                "points_per_minute": self.points_per_minute, "files": [str(f) for f in self.files]}
+
+
+def run_sweep(spec: SweepSpec, out, *, scheduler: str | None = None, workers: int | None = None, client=None,
+              serial: bool = False, force: bool = False, csv: bool = False, limit: int | None = None,
+              figure: bool = True, progress: bool | None = None, log: Callable[[str], None] | None = None,
+              on_row: Callable[[dict], None] | None = None) -> SweepReport:
+    """Run the points of ``spec`` not yet done in ``out`` and write the results table.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    out : path
+        Output folder (created; reopened to resume; refused if made by another spec unless ``force``).
+    scheduler : str, optional
+        Address of a running dask scheduler (``tcp://host:8786``); default: a LocalCluster.
+    workers : int, optional
+        LocalCluster worker processes (default: one per core).
+    client : distributed.Client, optional
+        Run on this client instead (neither started nor closed here).
+    serial : bool
+        Run the points one after another in this process (no dask), e.g. to measure the speed-up.
+    force : bool
+        Take over a folder made by a different spec.
+    csv : bool
+        Also write ``results.csv``.
+    limit : int, optional
+        Run at most this many of the points not done (the rest stays for a later run).
+    figure : bool
+        Write ``summary.png``.
+    progress : bool, optional
+        Progress output on stderr: a tqdm bar on a terminal, plain lines otherwise (default:
+        on); False for none.
+    log : callable, optional
+        Receives one-line messages (default: print to stderr).
+    on_row : callable, optional
+        Called on the client with every row as soon as it is written.
+
+    Returns
+    -------
+    SweepReport
+    """
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    t_setup = time.perf_counter()
+    store = ResultStore.open(out, spec, force=force)
+    points = spec.points()
+    done = store.done(points)
+    pending = [p for p in points if p.point_id not in done]
+    if limit is not None:
+        pending = pending[:max(0, int(limit))]
+    report = SweepReport(out=store.out, total=len(points), reused=len(done))
+    if done:
+        log(f"resuming in {store.out}: {len(done)} of {len(points)} points already done")
+
+    bar = _Progress(len(points), len(done), enabled=progress is not False and bool(pending))
+    counts = {"ok": 0, "diverged": 0, "failed": 0}
+
+    def finished(row: dict) -> None:
+        store.write_row(row)
+        counts[row["status"]] = counts.get(row["status"], 0) + 1
+        bar.update(row)
+        if on_row is not None:
+            on_row(row)
+
+    try:
+        if pending:
+            models, errors = sweep_models(pending, store.models, log=log)
+            for p in [p for p in pending if p.model_key in errors]:
+                finished(failed_row(p, errors[p.model_key]))
+            pending = [p for p in pending if p.model_key not in errors]
+            if pending and serial:
+                report.mode, report.workers = "serial", 1
+                report.setup_s = time.perf_counter() - t_setup
+                t0 = bar.start = time.perf_counter()
+                for p in pending:
+                    finished(run_point(p, models.get(p.model_key)))
+                report.compute_s = time.perf_counter() - t0
+            elif pending:
+                with _dask_client(scheduler, workers, client) as (cl, mode):
+                    _prepare_workers(cl, spec.arm, log)
+                    report.mode = mode
+                    report.workers = len(cl.scheduler_info().get("workers", {}))
+                    report.setup_s = time.perf_counter() - t_setup
+                    t0 = bar.start = time.perf_counter()
+                    _run_on_client(cl, pending, models, finished)
+                    report.compute_s = time.perf_counter() - t0
+    finally:
+        bar.close()
+        report.ok, report.diverged, report.failed = counts["ok"], counts["diverged"], counts["failed"]
+        report.computed = sum(counts.values())
+        table = store.consolidate(points, csv_too=csv)
+        report.files = [store.out / "results.parquet"] + ([store.out / "results.csv"] if csv else [])
+        statuses = table.column("status").to_pylist()
+        report.pending = len(points) - sum(s in ("ok", "diverged") for s in statuses)
+    if figure and table.num_rows:
+        try:
+            from nf_pin.sweep.figure import summary_figure
+
+            report.files.append(summary_figure(spec, table, store.out / "summary.png"))
+        except Exception as exc:  # the table is safe; a figure problem must not hide it
+            log(f"summary figure not written: {type(exc).__name__}: {exc}")
+    return report
+
+
+def _run_on_client(client, pending, models, finished) -> None:
+    """Submit every pending point and write each row as its future completes."""
+    from distributed import as_completed
+
+    shared = {key: client.scatter(m, broadcast=True, hash=False) for key, m in models.items()}
+    futures = {}
+    for p in pending:
+        fut = client.submit(run_point, p, shared.get(p.model_key), key=f"nf-pin-sweep-{p.point_id}", retries=2)
+        futures[fut] = p
+    try:
+        for fut in as_completed(list(futures)):
+            p = futures[fut]
+            if fut.status == "finished":
+                row = fut.result()
+            else:  # the worker died more often than the scheduler allows, the task was cancelled, ...
+                try:
+                    exc = fut.exception()
+                    why = f"{type(exc).__name__}: {exc}"
+                except BaseException as err:  # CancelledError
+                    why = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
+                row = failed_row(p, why)
+            finished(row)
+            fut.release()
+    finally:
+        left = [f for f in futures if f.status == "pending"]
+        if left:
+            client.cancel(left)
+
+
+@contextlib.contextmanager
+def _dask_client(scheduler, workers, client):
+    """Yield (client, mode): the given client, one connected to ``scheduler``, or a LocalCluster's."""
+    if client is not None:
+        yield client, "client"
+        return
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            cl = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise SweepRunError(f"cannot connect to the dask scheduler at {scheduler}: {exc}") from None
+        try:
+            yield cl, "scheduler"
+        finally:
+            cl.close()
+        return
+    n = int(workers or os.cpu_count() or 1)
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                           silence_logs=logging.ERROR)
+    try:
+        cl = Client(cluster)
+        try:
+            yield cl, "local-cluster"
+        finally:
+            cl.close()
+    finally:
+        cluster.close()
+
+
+def _prepare_workers(client, arm: str, log) -> None:
+    """Wait for a first worker; check that the workers run nf-pin and load the arm there once.
+
+    Loading the arm first (URDF parsing, imports: a few seconds per process) keeps set-up out
+    of the measured throughput.
+    """
+    if not client.scheduler_info().get("workers"):
+        log("the scheduler has no worker yet: waiting for one (start `dask worker <scheduler address>`)")
+        client.wait_for_workers(1)
+    try:
+        client.run(_worker_ready, arm)
+    except Exception as exc:
+        raise SweepRunError(f"the dask workers cannot run nf-pin ({type(exc).__name__}: {exc}): install nf-pin "
+                            "in the workers' environment") from None
+
+
+def _worker_ready(arm: str) -> bool:
+    from nf_pin.sweep.point import _nominal_arm
+
+    _nominal_arm(arm)
+    return True
+
+
+class _Progress:
+    """A tqdm bar (points done / total, failures) on a terminal, plain lines otherwise."""
+
+    def __init__(self, total: int, initial: int, *, enabled: bool) -> None:
+        self.total, self.done, self.failed, self.diverged = total, initial, 0, 0
+        self.enabled = enabled
+        self.bar = None
+        self.start = time.perf_counter()
+        self.last_line = 0.0
+        if enabled and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=initial, unit="pt", desc="sweep", file=sys.stderr,
+                            dynamic_ncols=True)
+
+    def update(self, row: dict) -> None:
+        self.done += 1
+        self.failed += row["status"] == "failed"
+        self.diverged += row["status"] == "diverged"
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.set_postfix(failed=self.failed, diverged=self.diverged, refresh=False)
+            self.bar.update(1)
+            return
+        now = time.perf_counter()
+        if now - self.last_line >= 2.0 or self.done == self.total:
+            self.last_line = now
+            print(f"sweep: {self.done}/{self.total} points done, {self.failed} failed, {self.diverged} diverged "
+                  f"({now - self.start:.0f} s)", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()

@@ -1,0 +1,324 @@
+"""Figures of simulation runs: the paper's tracking-error panels, comparisons, torques.
+
+Every function takes :class:`~nf_pin.simulation.simulator.SimulationResult` objects and either
+writes a PNG (atomically, see :func:`~nf_pin.visual.style.write_atomically`) and returns its
+path, or, with ``path=None``, returns the :class:`~matplotlib.figure.Figure`. All use the one
+figure style of :mod:`nf_pin.visual.style`.
+
+Long runs (50 s at 1 ms is 50,001 samples per joint) are thinned for drawing by
+:func:`envelope_indices`: each line keeps at most ``max_points`` samples, chosen as the minimum
+and the maximum of consecutive buckets, so peaks (the max |error|, a torque spike) survive
+exactly. A diverged run (shorter than planned) is drawn up to where it stopped, and the stop is
+marked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from nf_pin.exceptions import InvalidInputError
+from nf_pin.visual.style import (
+    DIVERGED_COLOR,
+    FIGURE_WIDTH,
+    controller_color,
+    controller_label,
+    figure_style,
+    joint_color,
+    joint_label,
+    joint_linestyle,
+    new_figure,
+    save_figure,
+)
+
+__all__ = ["MAX_POINTS", "envelope_indices", "plot_comparison", "plot_torques", "plot_tracking_error"]
+
+#: Default most samples drawn per line.
+MAX_POINTS = 5000
+#: Floor of the error norm on log axes (an exact zero has no logarithm).
+_LOG_FLOOR = 1e-12
+
+
+def envelope_indices(y, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Indices of the samples of ``y`` to draw: a min/max envelope of at most ``max_points``.
+
+    ``y`` is cut into ``max_points // 2`` buckets of consecutive samples; from each bucket the
+    index of its minimum and of its maximum are kept (in time order), plus the first and last
+    sample. The drawn line therefore reaches every local extreme the full series reaches at the
+    plot's resolution, and ``max(y)``, ``min(y)`` (hence ``max |y|``) are kept exactly.
+
+    Parameters
+    ----------
+    y : (T,) array
+    max_points : int
+        At least 4.
+
+    Returns
+    -------
+    (K,) int array, sorted, unique, K <= max_points + 2.
+    """
+    y = np.asarray(y, dtype=float)
+    if y.ndim != 1:
+        raise InvalidInputError(f"envelope_indices needs a 1-D series, got shape {y.shape}")
+    max_points = int(max_points)
+    if max_points < 4:
+        raise InvalidInputError(f"max_points must be >= 4, got {max_points}")
+    n = y.size
+    if n <= max_points:
+        return np.arange(n)
+    buckets = max_points // 2
+    size = -(-n // buckets)  # ceil
+    pad = buckets * size - n
+    # Pad with the last value: it can only tie with a sample that is already in the last bucket.
+    padded = np.concatenate([y, np.full(pad, y[-1])]).reshape(buckets, size)
+    bad = ~np.isfinite(padded)  # non-finite samples are never picked as extremes
+    i_min = np.where(bad, np.inf, padded).argmin(axis=1)
+    i_max = np.where(bad, -np.inf, padded).argmax(axis=1)
+    offset = np.arange(buckets) * size
+    idx = np.concatenate([[0, n - 1], np.minimum(i_min + offset, n - 1), np.minimum(i_max + offset, n - 1)])
+    return np.unique(idx)
+
+
+# --------------------------------------------------------------------------------------- inputs
+def _as_runs(results) -> list[tuple[str, object]]:
+    """(label, result) pairs from one result, a sequence of results, or a mapping label -> result."""
+    if isinstance(results, Mapping):
+        pairs = [(str(k), v) for k, v in results.items()]
+    elif isinstance(results, Sequence) and not isinstance(results, (str, bytes)):
+        pairs = [(None, r) for r in results]
+    else:
+        pairs = [(None, results)]
+    if not pairs:
+        raise InvalidInputError("no simulation result to plot")
+    out = []
+    for label, r in pairs:
+        for attr in ("t", "q", "q_desired", "tau"):
+            if not hasattr(r, attr):
+                raise InvalidInputError(f"expected SimulationResult objects, got {type(r).__name__}")
+        if np.asarray(r.t).size == 0:
+            raise InvalidInputError(f"run '{label or r.controller}' has no samples to plot")
+        out.append((label, r))
+    # default labels: the controller's, with the scenario when two runs share a controller
+    names = [r.controller for _, r in out]
+    labelled = []
+    for label, r in out:
+        if label is None:
+            label = controller_label(r.controller)
+            if names.count(r.controller) > 1 and r.scenario:
+                label = f"{label}, {r.scenario}"
+        labelled.append((label, r))
+    return labelled
+
+
+def _stop_time(result) -> float | None:
+    """Time at which a diverged run stopped (its last sample), else None."""
+    return float(result.t[-1]) if getattr(result, "diverged", False) else None
+
+
+def _mark_stop(ax, t_stop: float, *, label: bool = True) -> None:
+    ax.axvline(t_stop, color=DIVERGED_COLOR, lw=0.9, ls=(0, (4, 2)), zorder=3)
+    if label:
+        lo, hi = ax.get_xlim()
+        left = t_stop < lo + 0.5 * (hi - lo)  # text on the side with room
+        ax.annotate(f"diverged, stopped\nat t = {t_stop:.3g} s", xy=(t_stop, 1.0), xycoords=("data", "axes fraction"),
+                    xytext=(4 if left else -4, -4), textcoords="offset points", ha="left" if left else "right",
+                    va="top", color=DIVERGED_COLOR, fontsize=7.5)
+
+
+def _line(ax, x, y, **kw):
+    """``ax.plot`` that still shows a series of one sample (as a dot)."""
+    if len(x) == 1:
+        kw.setdefault("marker", "o")
+        kw.setdefault("ms", 3)
+    return ax.plot(x, y, **kw)
+
+
+def _finish(fig, path):
+    if path is None:
+        return fig
+    return save_figure(fig, path)
+
+
+def _run_title(result) -> str:
+    parts = [controller_label(result.controller)]
+    if result.scenario:
+        parts.append(f"scenario {result.scenario}")
+    if result.arm:
+        parts.append(f"arm {result.arm}")
+    return ", ".join(parts)
+
+
+def _where(runs) -> str:
+    """``": scenario fig2, arm two_link"`` for what the runs share, else ``""``."""
+    parts = []
+    for attr, name in (("scenario", "scenario"), ("arm", "arm")):
+        values = {getattr(r, attr, "") for _, r in runs}
+        if len(values) == 1 and (value := values.pop()):
+            parts.append(f"{name} {value}")
+    return (": " + ", ".join(parts)) if parts else ""
+
+
+# --------------------------------------------------------------------------------------- figures
+def plot_tracking_error(result, path=None, *, title: str | None = None, window: float = 10.0,
+                        max_points: int = MAX_POINTS, unit: str = "rad"):
+    r"""The paper's Figs. 2-4: tracking error of every joint, first and last ``window`` seconds.
+
+    Panel (a) shows :math:`e_j(t) = q_j(t) - q_{d,j}(t)` for :math:`t \le` ``window``, panel (b)
+    the last ``window`` seconds of the run; q1 solid, q2 dotted (further joints dashed,
+    dash-dot, ...). A run not longer than ``window`` gets one panel. A diverged run's panel (b)
+    ends where it stopped, marked in red.
+
+    Parameters
+    ----------
+    result : SimulationResult
+    path : str or Path, optional
+        PNG to write; ``None`` returns the figure instead.
+    title : str, optional
+        Figure title (default: controller, scenario and arm).
+    window : float
+        Seconds per panel (10 s in the paper).
+    max_points : int
+        Most samples drawn per line (see :func:`envelope_indices`).
+    unit : str
+        Unit of the joint coordinates, for the axis label.
+
+    Returns
+    -------
+    Path or Figure
+    """
+    [(_, result)] = _as_runs([result])
+    window = float(window)
+    if not np.isfinite(window) or window <= 0:
+        raise InvalidInputError(f"window must be a positive number of seconds, got {window}")
+    t = np.asarray(result.t, dtype=float)
+    e = np.asarray(result.error, dtype=float)
+    n = e.shape[1]
+    t0, t_end = float(t[0]), float(t[-1])
+    t_stop = _stop_time(result)
+    base = controller_color(result.controller)
+    if t_end - t0 > window:
+        panels = [(f"(a) first {window:g} s", t0, t0 + window),
+                  (f"(b) last {window:g} s" + (" before the run diverged" if t_stop is not None else ""),
+                   t_end - window, t_end)]
+    else:
+        panels = [(f"(a) whole run, {t_end - t0:.3g} s", t0, t_end)]
+    with figure_style():
+        fig, axes = new_figure(len(panels), 1, height=2.3 * len(panels) + 0.5)
+        for ax, (label, lo, hi) in zip(axes[:, 0], panels):
+            sel = np.flatnonzero((t >= lo) & (t <= hi))
+            for j in range(n):
+                keep = sel[envelope_indices(e[sel, j], max_points)]
+                style = joint_linestyle(j)
+                _line(ax, t[keep], e[keep, j], ls=style, color=joint_color(base, j, n),
+                      lw=1.3 if style == ":" else 1.0, label=_joint_legend(j, style))
+            ax.axhline(0.0, color="0.3", lw=0.5)
+            ax.set_xlim(lo, hi if hi > lo else lo + 1e-3)
+            ax.set_title(label, loc="left")
+            ax.set_ylabel(f"$e = q - q_d$ ({unit})")
+            if t_stop is not None and lo <= t_stop <= hi:
+                _mark_stop(ax, t_stop)
+        axes[-1, 0].set_xlabel("time t (s)")
+        fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=min(n, 4))
+        fig.suptitle(title if title is not None else f"Tracking error: {_run_title(result)}")
+    return _finish(fig, path)
+
+
+def _joint_legend(j: int, style) -> str:
+    """``q1 (solid)``, ``q2 (dotted)``, ... as in the paper's captions; the name alone past q4."""
+    names = {"-": "solid", ":": "dotted", "--": "dashed", "-.": "dash-dot"}
+    return f"{joint_label(j)} ({names[style]})" if isinstance(style, str) and style in names else joint_label(j)
+
+
+def plot_comparison(results, path=None, *, title: str | None = None, max_points: int = MAX_POINTS):
+    r"""Error norm :math:`\lVert q(t) - q_d(t) \rVert_2` over time, log scale, one line per run.
+
+    Parameters
+    ----------
+    results : SimulationResult, sequence of them, or mapping label -> SimulationResult
+        Runs to compare (labels default to the controllers' names).
+    path : str or Path, optional
+        PNG to write; ``None`` returns the figure.
+    title : str, optional
+    max_points : int
+        Most samples drawn per line.
+
+    Returns
+    -------
+    Path or Figure
+    """
+    runs = _as_runs(results)
+    with figure_style():
+        fig, axes = new_figure(1, 1, height=3.2)
+        ax = axes[0, 0]
+        for label, r in runs:
+            t = np.asarray(r.t, dtype=float)
+            norm = np.linalg.norm(np.asarray(r.error, dtype=float), axis=1)
+            keep = envelope_indices(norm, max_points)
+            shown = np.maximum(norm[keep], _LOG_FLOOR)
+            color = controller_color(r.controller)
+            t_stop = _stop_time(r)
+            if t_stop is not None:
+                label = f"{label} (diverged at t = {t_stop:.3g} s)"
+            _line(ax, t[keep], shown, color=color, label=label)
+            if t_stop is not None:
+                ax.plot([t_stop], [shown[-1]], marker="x", ms=7, mew=1.6, color=DIVERGED_COLOR, zorder=4)
+                _mark_stop(ax, t_stop, label=False)
+        ax.set_yscale("log")
+        ax.set_xlabel("time t (s)")
+        ax.set_ylabel(r"$\Vert q - q_d \Vert_2$")
+        ax.legend(loc="best")
+        if title is None:
+            title = "Tracking error norm" + _where(runs)
+        ax.set_title(title, loc="left")
+    return _finish(fig, path)
+
+
+def plot_torques(results_or_result, path=None, *, title: str | None = None, max_points: int = MAX_POINTS,
+                 unit: str = "N m"):
+    r"""Control torque :math:`u_j(t)` of every joint, one panel per joint, one line per run.
+
+    Parameters
+    ----------
+    results_or_result : SimulationResult, sequence of them, or mapping label -> SimulationResult
+        All runs must be on arms with the same number of joints.
+    path : str or Path, optional
+        PNG to write; ``None`` returns the figure.
+    title : str, optional
+    max_points : int
+        Most samples drawn per line.
+    unit : str
+        Unit of the joint efforts, for the axis labels.
+
+    Returns
+    -------
+    Path or Figure
+    """
+    runs = _as_runs(results_or_result)
+    sizes = {np.asarray(r.tau).shape[1] for _, r in runs}
+    if len(sizes) != 1:
+        raise InvalidInputError(f"runs have different numbers of joints {sorted(sizes)}: plot them separately")
+    n = sizes.pop()
+    with figure_style():
+        fig, axes = new_figure(n, 1, height=0.4 + 1.45 * n, width=FIGURE_WIDTH, sharex=True)
+        for label, r in runs:
+            t = np.asarray(r.t, dtype=float)
+            tau = np.asarray(r.tau, dtype=float)
+            color = controller_color(r.controller)
+            t_stop = _stop_time(r)
+            for j in range(n):
+                keep = envelope_indices(tau[:, j], max_points)
+                _line(axes[j, 0], t[keep], tau[keep, j], color=color, lw=0.9,
+                      label=label + (f" (diverged at t = {t_stop:.3g} s)" if t_stop is not None else ""))
+                if t_stop is not None:
+                    axes[j, 0].plot([t_stop], [tau[-1, j]], marker="x", ms=6, mew=1.4, color=DIVERGED_COLOR)
+                    _mark_stop(axes[j, 0], t_stop, label=False)
+        for j in range(n):
+            axes[j, 0].set_ylabel(f"$u_{{{j + 1}}}$ ({unit})")
+        axes[-1, 0].set_xlabel("time t (s)")
+        fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=min(len(runs), 3))
+        if title is None:
+            title = "Control torques" + (f": {_run_title(runs[0][1])}" if len(runs) == 1 else _where(runs))
+        fig.suptitle(title)
+    return _finish(fig, path)

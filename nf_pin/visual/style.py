@@ -1,0 +1,220 @@
+"""The one figure style of nf-pin, and the one way its visual outputs are written.
+
+Every figure (the CLI's, the experiments', the tests') is drawn inside :func:`figure_style` on a
+:func:`new_figure`, so fonts, sizes, resolution, controller colours and joint line styles are the
+same everywhere:
+
+- one colour per controller (:data:`CONTROLLER_COLORS`, Okabe-Ito colour-blind-safe palette),
+  the desired trajectory in :data:`DESIRED_COLOR`;
+- one line style per joint, as in the paper's Figs. 2-4: q1 solid, q2 dotted, then dashed,
+  dash-dot and finer dash patterns (:func:`joint_linestyle`);
+- figures are :class:`matplotlib.figure.Figure` objects rendered by the Agg canvas, never pyplot,
+  so plotting works headless, in threads, and leaves the user's pyplot backend alone.
+
+Outputs are written atomically (:func:`write_atomically`: a temporary file in the target
+directory, then :func:`os.replace`), so a reader never sees half a PNG or half an HTML page, and
+:func:`check_output_path` lets a command refuse an unwritable path before it simulates anything.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import contextlib
+import os
+import tempfile
+import zlib
+from pathlib import Path
+from typing import Callable, Iterator
+
+import matplotlib
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_hex, to_rgb
+from matplotlib.figure import Figure
+
+from nf_pin.exceptions import OutputError
+
+__all__ = [
+    "CONTROLLER_COLORS", "DESIRED_COLOR", "DIVERGED_COLOR", "DPI", "FIGURE_WIDTH", "RC_PARAMS",
+    "check_output_path", "controller_color", "controller_label", "figure_style", "joint_color",
+    "joint_label", "joint_linestyle", "new_figure", "save_figure", "write_atomically",
+]
+
+#: Colour of each controller, by the name the CLI and the tables use.
+CONTROLLER_COLORS = {
+    "nf": "#D55E00",               # vermillion: the paper's dynamic NF controller
+    "pd": "#0072B2",               # blue
+    "pd-gravity": "#56B4E9",       # sky blue
+    "computed-torque": "#555555",  # dark grey: the model-based ideal
+    "slotine-li": "#CC79A7",       # reddish purple
+    "rbf-nn": "#E69F00",           # orange
+}
+#: Labels used in legends (the paper's and the literature's names).
+CONTROLLER_LABELS = {
+    "nf": "dynamic NF (Sun et al. 2003)",
+    "pd": "PD",
+    "pd-gravity": "PD + gravity",
+    "computed-torque": "computed torque",
+    "slotine-li": "Slotine-Li adaptive",
+    "rbf-nn": "RBF neural network",
+}
+#: The desired trajectory: reference lines in plots, ghost arm and tip path in animations.
+DESIRED_COLOR = "#009E73"
+#: Where a diverged run stopped.
+DIVERGED_COLOR = "#C00000"
+#: Colours for controllers not listed above, picked by a stable hash of the name.
+_EXTRA_COLORS = ("#882255", "#117733", "#332288", "#999933", "#44AA99", "#AA4499", "#661100")
+
+#: Joint line styles: the paper's q1 solid, q2 dotted, then further joints.
+_JOINT_LINESTYLES = ("-", ":", "--", "-.", (0, (5, 1, 1, 1, 1, 1)), (0, (8, 2)), (0, (1, 3)),
+                     (0, (3, 1, 3, 1, 1, 1)))
+
+#: Resolution of saved PNGs, and the width of a one-column figure (inches).
+DPI = 150
+FIGURE_WIDTH = 6.4
+
+RC_PARAMS = {
+    "font.family": "DejaVu Sans",
+    "font.size": 9.0,
+    "axes.titlesize": 9.5,
+    "axes.labelsize": 9.0,
+    "xtick.labelsize": 8.0,
+    "ytick.labelsize": 8.0,
+    "legend.fontsize": 7.5,
+    "legend.frameon": False,
+    "figure.titlesize": 10.5,
+    "figure.dpi": DPI,
+    "savefig.dpi": DPI,
+    "savefig.bbox": "tight",
+    "savefig.pad_inches": 0.05,
+    "axes.grid": True,
+    "grid.linewidth": 0.4,
+    "grid.alpha": 0.35,
+    "axes.linewidth": 0.7,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "lines.linewidth": 1.1,
+    "xtick.direction": "out",
+    "ytick.direction": "out",
+    "axes.formatter.limits": (-3, 4),
+    "axes.formatter.use_mathtext": True,
+    "mathtext.default": "regular",
+    "path.simplify": True,
+    "agg.path.chunksize": 10000,
+}
+
+
+@contextlib.contextmanager
+def figure_style() -> Iterator[None]:
+    """Context in which every nf-pin figure is built and saved (:data:`RC_PARAMS`).
+
+    Matplotlib reads rcParams when artists are created and when a figure is drawn, so both the
+    plotting and the saving happen inside this context.
+    """
+    with matplotlib.rc_context(RC_PARAMS):
+        yield
+
+
+def new_figure(nrows: int = 1, ncols: int = 1, *, height: float = 3.0, width: float = FIGURE_WIDTH,
+               sharex: bool = False, squeeze: bool = False):
+    """A :class:`~matplotlib.figure.Figure` on the Agg canvas and its axes (call inside :func:`figure_style`)."""
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=squeeze)
+    return fig, axes
+
+
+def controller_color(name: str) -> str:
+    """Colour of controller ``name`` (a stable colour for names not in :data:`CONTROLLER_COLORS`)."""
+    name = str(name)
+    if name in CONTROLLER_COLORS:
+        return CONTROLLER_COLORS[name]
+    return _EXTRA_COLORS[zlib.crc32(name.encode()) % len(_EXTRA_COLORS)]
+
+
+def controller_label(name: str) -> str:
+    """Legend label of controller ``name``."""
+    return CONTROLLER_LABELS.get(str(name), str(name) or "controller")
+
+
+def joint_linestyle(j: int):
+    """Line style of joint ``j`` (0-based): q1 solid, q2 dotted, q3 dashed, q4 dash-dot, ..."""
+    return _JOINT_LINESTYLES[int(j) % len(_JOINT_LINESTYLES)]
+
+
+def joint_color(base: str, j: int, n: int) -> str:
+    """Colour of joint ``j`` of ``n`` on a plot of one controller.
+
+    Two joints (the paper's arm) share the controller's colour and differ by line style alone;
+    with more joints, the colour's lightness also steps from dark (q1) to light (qn), so the
+    joints stay apart once the line styles repeat.
+    """
+    if n <= 2:
+        return to_hex(base)
+    h, l, s = colorsys.rgb_to_hls(*to_rgb(base))
+    lo, hi = max(0.12, l - 0.25), min(0.78, l + 0.3)
+    lightness = lo + (hi - lo) * j / (n - 1)
+    return to_hex(colorsys.hls_to_rgb(h, lightness, s))
+
+
+def joint_label(j: int) -> str:
+    """Axis/legend label of joint ``j`` (0-based): ``q1``, ``q2``, ..."""
+    return f"$q_{{{j + 1}}}$"
+
+
+def check_output_path(path, *, suffix: str | tuple[str, ...] | None = None) -> Path:
+    """``path`` as a :class:`~pathlib.Path` that can be written, or a one-line :class:`OutputError`.
+
+    The directory must exist and be writable, and ``path`` must not be a directory. Call this
+    before any expensive work, so a long simulation is not lost to a typo in ``--out``.
+    """
+    if path is None or str(path) == "":
+        raise OutputError("no output path given")
+    p = Path(path).expanduser()
+    if suffix is not None:
+        allowed = (suffix,) if isinstance(suffix, str) else tuple(suffix)
+        if p.suffix.lower() not in allowed:
+            raise OutputError(f"output '{p}' should end in {' or '.join(allowed)}")
+    if p.is_dir():
+        raise OutputError(f"output '{p}' is a directory; give a file name")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputError(f"cannot write '{p}': directory '{parent}' does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot write '{p}': directory '{parent}' is not writable")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise OutputError(f"cannot write '{p}': the file exists and is read-only")
+    return p
+
+
+def write_atomically(path, write: Callable[[object], None] | bytes | str) -> Path:
+    """Write ``path`` all at once: into a temporary file beside it, then :func:`os.replace`.
+
+    ``write`` is the content (``bytes`` or ``str``, UTF-8) or a callable given the open binary
+    temporary file. On any failure the temporary file is removed and the target is untouched.
+    """
+    p = check_output_path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent if str(p.parent) else ".")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            if callable(write):
+                write(fh)
+            else:
+                fh.write(write.encode("utf-8") if isinstance(write, str) else write)
+        os.chmod(tmp, 0o644)  # mkstemp creates the file 0600; outputs are meant to be shared
+        os.replace(tmp, p)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write '{p}': {exc.strerror or exc}") from None
+        raise
+    return p
+
+
+def save_figure(fig: Figure, path) -> Path:
+    """Save ``fig`` as a PNG at ``path``, atomically, with the house resolution; returns the path."""
+    def _write(fh) -> None:
+        with figure_style():
+            fig.savefig(fh, format="png", dpi=DPI)
+
+    return write_atomically(path, _write)

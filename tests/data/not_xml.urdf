@@ -1,0 +1,2 @@
+this is not XML at all
+{"robot": "two_link"}

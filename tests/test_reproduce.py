@@ -1,0 +1,98 @@
+"""`nf-pin reproduce` end to end on a short duration: every file, and atomic replacement."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+EXPECTED = ["fig2.png", "fig3.png", "fig4.png", "comparison_fig2.png", "comparison_fig3.png",
+            "comparison_fig4.png", "torques_fig2.png", "torques_fig3.png", "torques_fig4.png",
+            "metrics.json", "metrics.csv", "report.md", "fig2.html", "fig3.html", "fig4.html", "model.npz"]
+
+
+def _cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "nf_pin.cli.main", *args], capture_output=True, text=True,
+                          timeout=kw.pop("timeout", 600), **kw)
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro") / "results"
+    proc = _cli("reproduce", "--out", str(out), "--duration", "2", "--fps", "10")
+    assert proc.returncode == 0, proc.stderr
+    return out, proc
+
+
+def test_reproduce_writes_every_file(short_run):
+    out, proc = short_run
+    names = sorted(p.name for p in out.iterdir())
+    for name in EXPECTED:
+        assert name in names, f"{name} missing from {names}"
+    for name in EXPECTED:
+        assert (out / name).stat().st_size > 0, name
+    for png in [n for n in EXPECTED if n.endswith(".png")]:
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # no temporary folder left beside the results
+    leftovers = [p.name for p in out.parent.iterdir() if p.name.startswith(".results")]
+    assert leftovers == []
+
+
+def test_metrics_cover_every_scenario_and_controller(short_run):
+    out, _ = short_run
+    data = json.loads((out / "metrics.json").read_text())
+    pairs = {(r["scenario"], r["controller"]) for r in data["runs"]}
+    from nf_pin.reproduce import DEFAULT_CONTROLLERS
+
+    assert pairs == {(s, c) for s in ("fig2", "fig3", "fig4") for c in DEFAULT_CONTROLLERS}
+    for r in data["runs"]:
+        assert len(r["rms_last10"]) == 2 and all(x >= 0 for x in r["rms_last10"])
+    rows = (out / "metrics.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + len(pairs)
+    report = (out / "report.md").read_text()
+    for needle in ("## Metrics", "## The paper's claims, measured", "Gain condition (30)", "fig2.png", "56"):
+        assert needle in report, needle
+
+
+def test_interrupted_run_leaves_previous_results_intact(short_run):
+    out, _ = short_run
+    before = {p.name: (p.stat().st_mtime_ns, p.stat().st_size) for p in out.iterdir()}
+    proc = subprocess.Popen([sys.executable, "-m", "nf_pin.cli.main", "reproduce", "--out", str(out),
+                             "--duration", "30", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        partial = []
+        while time.time() < deadline and not partial:
+            partial = [p for p in out.parent.iterdir() if p.name.startswith(".results.partial-")]
+            time.sleep(0.2)
+        assert partial, "the run never started writing its temporary folder"
+        time.sleep(1.0)
+        assert proc.poll() is None, "the run finished before it could be interrupted"
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    after = {p.name: (p.stat().st_mtime_ns, p.stat().st_size) for p in out.iterdir()}
+    assert after == before
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".results.partial-")]
+
+
+def test_bad_input_exits_2(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    for args in (["--arm", "no_such_arm"], ["--duration", "-1"], ["--controllers", "bogus"],
+                 ["--out", str(blocker)]):
+        proc = _cli("reproduce", "--out", str(tmp_path / "r"), *args, timeout=120) if "--out" not in args else \
+            _cli("reproduce", *args, timeout=120)
+        assert proc.returncode == 2, (args, proc.stderr)
+        assert "Traceback" not in proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr

@@ -1,0 +1,238 @@
+"""`nf-pin sweep`: spec validation, a 2-worker LocalCluster sweep, resume, a killed worker, failures.
+
+Short simulations (0.5-1.5 s) and the PD baselines keep this module well under a minute and
+independent of identification speed; one NF point runs when the NF controller is installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import threading
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from nf_pin.exceptions import NfPinError, OutputError
+from nf_pin.sweep import SweepSpecError, load_spec, run_sweep
+from nf_pin.sweep.spec import SweepSpec
+
+distributed = pytest.importorskip("distributed")
+
+GRID = """
+arm = "two_link"
+scenario = "fig3"
+duration = {duration}
+controllers = ["pd", "pd-gravity"]
+
+[parameters]
+payload = [0.0, 4.0]
+disturbance = {{start = 0.0, stop = 100.0, num = 2}}
+onset = 0.5
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _cli_run(argv: list[str]) -> int:
+    """`nf-pin sweep ...` through the module's own parser (as nf_pin.cli.main will call it)."""
+    from nf_pin.cli import sweep
+
+    parser = argparse.ArgumentParser(prog="nf-pin sweep")
+    sweep.add_arguments(parser)
+    return sweep.run(parser.parse_args(argv))
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A 2-worker LocalCluster (one process per core, one thread each), shared by the module."""
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                  silence_logs=logging.ERROR) as cluster, distributed.Client(cluster) as cl:
+        yield cl
+
+
+# ---------------------------------------------------------------------- spec
+def test_points_are_deterministic_with_stable_ids(tmp_path):
+    spec = load_spec(_write(tmp_path, GRID.format(duration=1.0)))
+    points = spec.points()
+    assert len(points) == 2 * 2 * 2  # payload x disturbance x controllers
+    again = load_spec(_write(tmp_path, "# a comment\n" + GRID.format(duration=1.0), "other.toml")).points()
+    assert [p.point_id for p in points] == [p.point_id for p in again]
+    assert len({p.point_id for p in points}) == len(points)
+    assert points[0].parameters == {"payload": 0.0, "disturbance": 0.0, "onset": 0.5}
+    longer = load_spec(_write(tmp_path, GRID.format(duration=2.0), "longer.toml"))
+    assert not {p.point_id for p in points} & {p.point_id for p in longer.points()}
+    assert spec.spec_hash != longer.spec_hash
+
+
+def test_random_mode_is_seeded(tmp_path):
+    text = ('arm = "two_link"\nscenario = "fig2"\nduration = 1.0\ncontrollers = ["pd"]\nmode = "random"\n'
+            'samples = 5\nseed = 3\n[parameters]\npayload = {low = 0.0, high = 8.0}\nK = {low = 10.0, high = 1000.0, log = true}\n')
+    a, b = (load_spec(_write(tmp_path, text, f"{i}.toml")).points() for i in range(2))
+    assert [p.parameters for p in a] == [p.parameters for p in b] and len(a) == 5
+    assert all(0.0 <= p.parameters["payload"] <= 8.0 and 10.0 <= p.parameters["K"] <= 1000.0 for p in a)
+
+
+@pytest.mark.parametrize("change, words", [
+    (("payload = [0.0, 4.0]", "payloadd = [0.0, 4.0]"), ["parameters.payloadd", "unknown parameter", "payload"]),
+    (("payload = [0.0, 4.0]", "payload = []"), ["parameters.payload", "empty range"]),
+    (("num = 2", "num = 0"), ["parameters.disturbance", "empty range"]),
+    (('arm = "two_link"', 'arm = "no_such_arm"'), ["arm", "no_such_arm"]),
+    (('"pd-gravity"]', '"pd-gravit"]'), ["controllers", "pd-gravit", "pd-gravity"]),
+    (("onset = 0.5", 'onset = "soon"'), ["parameters.onset", "number"]),
+    (("payload = [0.0, 4.0]", "payload = [-1.0]"), ["parameters.payload", ">= 0"]),
+    (("duration = 1.0", "duration = 1.0\nsamples = 3"), ["samples", "random"]),
+    (("onset = 0.5", "onset = {low = 0.0, high = 1.0}"), ["parameters.onset", "random"]),
+])
+def test_malformed_spec_is_rejected_before_any_point_runs(tmp_path, change, words):
+    path = _write(tmp_path, GRID.format(duration=1.0).replace(*change))
+    out = tmp_path / "out"
+    with pytest.raises(SweepSpecError) as info:
+        _cli_run([str(path), "--out", str(out), "--serial"])
+    message = str(info.value)
+    assert "\n" not in message and str(path) in message, message
+    for w in words:
+        assert w in message, message
+    assert not out.exists()  # nothing ran, nothing was written
+
+
+def test_bad_toml_and_missing_file(tmp_path):
+    with pytest.raises(SweepSpecError, match="invalid TOML"):
+        load_spec(_write(tmp_path, "arm = \n"))
+    with pytest.raises(SweepSpecError, match="does not exist"):
+        load_spec(tmp_path / "nope.toml")
+
+
+# ---------------------------------------------------------------------- cluster, resume
+def test_sweep_on_cluster_writes_table_and_resumes(tmp_path, client, capsys):
+    path = _write(tmp_path, GRID.format(duration=1.0))
+    out = tmp_path / "out"
+    # an interrupted first run (only 5 points), on the cluster through --scheduler
+    assert _cli_run([str(path), "--out", str(out), "--scheduler", client.scheduler_info()["address"], "--limit", "5",
+                     "--quiet"]) == 0
+    assert "points/min" in capsys.readouterr().out
+    assert len(list((out / "parts").glob("*.parquet"))) == 5
+    first = {r["point_id"]: r["finished_at"] for r in pq.read_table(out / "results.parquet").to_pylist()}
+
+    spec = load_spec(path)
+    report = run_sweep(spec, out, client=client, csv=True, progress=False)
+    assert (report.reused, report.computed, report.failed, report.pending) == (5, 3, 0, 0)
+    table = pq.read_table(out / "results.parquet")
+    rows = table.to_pylist()
+    assert [r["point_id"] for r in rows] == [p.point_id for p in spec.points()]
+    assert all(r["status"] == "ok" and r["rms_last10_norm"] > 0 for r in rows)
+    workers = set(client.scheduler_info()["workers"])
+    assert {r["worker"] for r in rows} <= workers
+    for r in rows:  # the 5 points of the first run were not computed again
+        if r["point_id"] in first:
+            assert r["finished_at"] == first[r["point_id"]]
+    assert (out / "results.csv").read_text().count("\n") == 9
+    assert (out / "summary.png").stat().st_size > 0
+
+    again = run_sweep(spec, out, client=client, progress=False)
+    assert (again.reused, again.computed) == (8, 0)
+    assert [r["finished_at"] for r in pq.read_table(out / "results.parquet").to_pylist()] == \
+           [r["finished_at"] for r in rows]
+
+
+def test_other_spec_is_refused_unless_forced(tmp_path):
+    out = tmp_path / "out"
+    a = load_spec(_write(tmp_path, GRID.format(duration=0.3), "a.toml"))
+    run_sweep(a, out, serial=True, progress=False, figure=False, limit=1)
+    b = load_spec(_write(tmp_path, GRID.format(duration=0.4), "b.toml"))
+    with pytest.raises(OutputError) as info:
+        run_sweep(b, out, serial=True, progress=False)
+    assert "different spec" in str(info.value) and "--force" in str(info.value) and "\n" not in str(info.value)
+    report = run_sweep(b, out, serial=True, progress=False, figure=False, force=True, limit=1)
+    assert report.computed == 1 and report.reused == 0
+
+
+def test_failed_and_diverged_points_are_rows(tmp_path):
+    text = GRID.format(duration=1.0) + "\n[options.pd]\nK = -5.0\n[options.pd-gravity]\nK = 0.001\n"
+    text = text.replace("stop = 100.0", "stop = 4000.0").replace("onset = 0.5", "onset = 0.0")
+    spec = load_spec(_write(tmp_path, text))
+    out = tmp_path / "out"
+    report = run_sweep(spec, out, serial=True, progress=False)
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    assert len(rows) == 8 and report.failed == 4
+    pd_rows = [r for r in rows if r["controller"] == "pd"]
+    assert all(r["status"] == "failed" and "K must be positive" in r["message"] for r in pd_rows)
+    heavy = [r for r in rows if r["controller"] == "pd-gravity" and r["disturbance"] == 4000.0]
+    assert heavy and all(r["status"] == "diverged" and "diverged" in r["message"] for r in heavy)
+    # a re-run retries the failed points only
+    again = run_sweep(spec, out, serial=True, progress=False, figure=False)
+    assert (again.reused, again.computed, again.failed) == (4, 4, 4)
+    assert len(pq.read_table(out / "results.parquet")) == 8
+
+
+def test_own_local_cluster(tmp_path):
+    text = GRID.format(duration=0.5).replace("payload = [0.0, 4.0]", "payload = 0.0")
+    spec = load_spec(_write(tmp_path, text))
+    report = run_sweep(spec, tmp_path / "out", workers=1, progress=False, figure=False)
+    assert report.mode == "local-cluster" and report.workers == 1 and report.computed == 4 and report.failed == 0
+
+
+def test_one_nf_point(tmp_path, client):
+    import nf_pin.controllers as controllers
+
+    if not hasattr(controllers, "make_controller"):
+        from nf_pin.sweep.spec import _has_class
+
+        if not _has_class("NFAdaptiveController"):
+            pytest.skip("the NF controller is not installed")
+    from nf_pin.sweep.models import identify_function
+
+    if identify_function() is None:
+        pytest.skip("T-S identification is not installed")
+    text = 'arm = "two_link"\nscenario = "fig2"\nduration = 0.5\ncontrollers = ["nf"]\n'
+    spec = load_spec(_write(tmp_path, text))
+    out = tmp_path / "out"
+    report = run_sweep(spec, out, client=client, progress=False, figure=False)
+    assert report.computed == 1 and report.failed == 0, pq.read_table(out / "results.parquet").to_pylist()
+    [row] = pq.read_table(out / "results.parquet").to_pylist()
+    assert row["status"] == "ok" and row["neurons"] and row["worker"] in client.scheduler_info()["workers"]
+    assert len(list((out / "models").glob("ts_*.npz"))) == 1  # identified once, on the client
+
+
+def test_killed_worker_loses_and_duplicates_nothing(tmp_path, client):
+    """SIGKILL a worker while it runs a point: the point runs again elsewhere, one row per point."""
+    spec = load_spec(_write(tmp_path, GRID.format(duration=1.5)))
+    killed: dict = {}
+    lock = threading.Lock()
+
+    def kill_a_busy_worker(row):
+        with lock:
+            if killed:
+                return
+            busy = {w: keys for w, keys in client.processing().items() if keys}
+            if not busy:
+                return
+            addr, keys = next(iter(busy.items()))
+            pid = client.run(os.getpid, workers=[addr])[addr]
+            os.kill(pid, signal.SIGKILL)
+            killed.update(addr=addr, keys=set(keys))
+
+    out = tmp_path / "out"
+    report = run_sweep(spec, out, client=client, progress=False, figure=False, on_row=kill_a_busy_worker)
+    assert killed, "no worker was busy to be killed"
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    ids = [r["point_id"] for r in rows]
+    assert sorted(ids) == sorted(p.point_id for p in spec.points()) and len(set(ids)) == len(ids)
+    assert all(r["status"] == "ok" for r in rows), [r["message"] for r in rows if r["status"] != "ok"]
+    assert report.computed == len(rows) and report.failed == 0
+    assert killed["addr"] not in client.scheduler_info()["workers"]  # it died (its nanny started another)
+    assert len(list((out / "parts").glob("*.parquet"))) == len(rows)
+
+
+def test_spec_dataclass_round_trip(tmp_path):
+    spec = load_spec(_write(tmp_path, GRID.format(duration=1.0)))
+    assert isinstance(spec, SweepSpec) and spec.to_dict()["parameters"]["disturbance"] == {"values": [0.0, 100.0]}
+    with pytest.raises(NfPinError):
+        SweepSpec.from_dict({"duration": 1.0, "controllers": ["pd"], "parameters": {"sigma": 0.1}})
