@@ -223,12 +223,13 @@ def test_singular_and_duplicate_clusters_stay_finite(gamma, beta):
             assert lam.min() > 0.0 and lam.max() / lam.min() <= beta * (1 + 1e-6)
     dup = np.argmax(res.partition[:, -1])
     assert res.partition[dup, truth == 2].min() > 0.99
-    if gamma > 0.0 or beta <= 100.0 or not np.isfinite(beta):
+    if gamma > 0.0 or beta <= 100.0:
         assert hard_accuracy(res.labels, truth) == 1.0
     else:
-        # gamma = 0, beta = 1e15: the zero-volume duplicate cluster is inflated to unit
-        # volume as a 1e15-conditioned needle, which can capture the odd point lying along
-        # it -- the degeneracy the identity mixing (gamma > 0) of Babuska et al. 2002 cures.
+        # gamma = 0, beta >= 1e15: the zero-volume duplicate cluster is inflated to unit
+        # volume with the shape of its (rounding-level) contamination, a 1e15-conditioned
+        # needle that can capture the odd point lying along it -- the degeneracy the
+        # identity mixing (gamma > 0) of Babuska, van der Veen & Kaymak (2002) cures.
         assert hard_accuracy(res.labels, truth) >= 0.99
 
 

@@ -180,6 +180,36 @@ def test_ur5_meshes_are_embedded(ur5, ur5_html):
     assert _urls(text) <= set(INERT_URL_STRINGS)
 
 
+def test_stl_meshes_are_embedded_with_their_scale(tmp_path, two_link_run):
+    import example_robot_data
+
+    stl = Path(example_robot_data.getModelPath("cassie_description/meshes/knee.stl")) / "cassie_description/meshes/knee.stl"
+    if not stl.is_file():
+        pytest.skip(f"no STL mesh to test with at {stl}")
+    urdf = tmp_path / "stl_arm.urdf"
+    urdf.write_text(f"""<robot name="stl_arm">
+  <link name="base"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="100" velocity="10"/></joint>
+  <link name="l1"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/>
+    </inertial><visual><geometry><mesh filename="{stl}" scale="0.5 0.5 0.5"/></geometry></visual></link>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="tool"/><origin xyz="0.3 0 0"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="100" velocity="10"/></joint>
+  <link name="tool"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/>
+    </inertial></link>
+</robot>""")
+    arm = Arm.from_urdf(urdf)
+    assert arm.visual_model is not None and arm.n == 2
+    html_path = export_animation(arm, two_link_run, tmp_path / "stl.html")  # any 2-joint run will do
+    commands = _commands(html_path.read_text())
+    [mesh] = [c for c in commands if c["type"] == "set_object" and "/actual/" in c["path"]]
+    [geometry] = mesh["object"]["geometries"]
+    assert geometry["format"] == "stl" and bytes(geometry["data"].data) == stl.read_bytes()
+    first = next(c for c in commands if c["type"] == "set_transform" and c["path"] == mesh["path"])
+    matrix = np.array(first["matrix"]).reshape(4, 4).T
+    assert np.allclose(np.linalg.norm(matrix[:3, :3], axis=0), 0.5)  # the URDF's mesh scale
+
+
 # --------------------------------------------------------------------------------- browser
 def _arm_pixels(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Masks of two_link's blue link 1 and orange link 2 (URDF colours, lit)."""

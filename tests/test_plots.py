@@ -130,6 +130,8 @@ def test_bad_inputs(runs, tmp_path):
         plot_torques(["not a result"])
     with pytest.raises(OutputError, match="does not exist"):
         plot_torques(runs, tmp_path / "missing" / "t.png")
+    with pytest.raises(OutputError, match=r"\.png"):
+        plot_comparison(runs, tmp_path / "c.jpg")
 
 
 def test_atomic_write_leaves_the_old_file_on_failure(tmp_path):

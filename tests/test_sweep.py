@@ -74,7 +74,8 @@ def test_points_are_deterministic_with_stable_ids(tmp_path):
 
 def test_random_mode_is_seeded(tmp_path):
     text = ('arm = "two_link"\nscenario = "fig2"\nduration = 1.0\ncontrollers = ["pd"]\nmode = "random"\n'
-            'samples = 5\nseed = 3\n[parameters]\npayload = {low = 0.0, high = 8.0}\nK = {low = 10.0, high = 1000.0, log = true}\n')
+            'samples = 5\nseed = 3\n[parameters]\npayload = {low = 0.0, high = 8.0}\n'
+            'K = {low = 10.0, high = 1000.0, log = true}\n')
     a, b = (load_spec(_write(tmp_path, text, f"{i}.toml")).points() for i in range(2))
     assert [p.parameters for p in a] == [p.parameters for p in b] and len(a) == 5
     assert all(0.0 <= p.parameters["payload"] <= 8.0 and 10.0 <= p.parameters["K"] <= 1000.0 for p in a)
@@ -180,17 +181,11 @@ def test_own_local_cluster(tmp_path):
 
 
 def test_one_nf_point(tmp_path, client):
-    import nf_pin.controllers as controllers
-
-    if not hasattr(controllers, "make_controller"):
-        from nf_pin.sweep.spec import _has_class
-
-        if not _has_class("NFAdaptiveController"):
-            pytest.skip("the NF controller is not installed")
     from nf_pin.sweep.models import identify_function
+    from nf_pin.sweep.spec import make_controller_function
 
-    if identify_function() is None:
-        pytest.skip("T-S identification is not installed")
+    if make_controller_function() is None or identify_function() is None:
+        pytest.skip("the NF controller or the T-S identification is not installed")
     text = 'arm = "two_link"\nscenario = "fig2"\nduration = 0.5\ncontrollers = ["nf"]\n'
     spec = load_spec(_write(tmp_path, text))
     out = tmp_path / "out"
@@ -198,7 +193,7 @@ def test_one_nf_point(tmp_path, client):
     assert report.computed == 1 and report.failed == 0, pq.read_table(out / "results.parquet").to_pylist()
     [row] = pq.read_table(out / "results.parquet").to_pylist()
     assert row["status"] == "ok" and row["neurons"] and row["worker"] in client.scheduler_info()["workers"]
-    assert len(list((out / "models").glob("ts_*.npz"))) == 1  # identified once, on the client
+    assert len(list((out / "models").glob("*.npz"))) == 1  # identified once, on the client
 
 
 def test_killed_worker_loses_and_duplicates_nothing(tmp_path, client):
@@ -236,3 +231,18 @@ def test_spec_dataclass_round_trip(tmp_path):
     assert isinstance(spec, SweepSpec) and spec.to_dict()["parameters"]["disturbance"] == {"values": [0.0, 100.0]}
     with pytest.raises(NfPinError):
         SweepSpec.from_dict({"duration": 1.0, "controllers": ["pd"], "parameters": {"sigma": 0.1}})
+
+
+def test_per_joint_values_are_list_columns(tmp_path):
+    text = ('arm = "two_link"\nscenario = "fig2"\nduration = 0.2\ncontrollers = ["pd", "computed-torque"]\n'
+            '[parameters]\nK = [[100.0, 80.0], 50.0]\nr = [6.0, 12.0]\n')
+    spec = load_spec(_write(tmp_path, text))
+    assert len(spec.points()) == 2 * 2 + 2  # computed torque ignores K: one point per r
+    out = tmp_path / "out"
+    run_sweep(spec, out, serial=True, progress=False)
+    table = pq.read_table(out / "results.parquet")
+    assert str(table.schema.field("K").type) == "list<element: double>"
+    ks = [r["K"] for r in table.to_pylist() if r["controller"] == "pd"]
+    assert [100.0, 80.0] in ks and [50.0, 50.0] in ks
+    assert all(r["K"] is None for r in table.to_pylist() if r["controller"] == "computed-torque")
+    assert (out / "summary.png").stat().st_size > 0

@@ -1,7 +1,28 @@
-"""Controllers: the paper's dynamic-inversion NF adaptive controller and the baselines."""
+"""Controllers: the paper's dynamic-inversion NF adaptive controller and the baselines.
+
+Build any of them by name with :func:`make_controller` (names in :data:`CONTROLLERS`).
+"""
 
 from nf_pin.controllers.base import Controller, Reference
 from nf_pin.controllers.computed_torque import ComputedTorqueController
+from nf_pin.controllers.factory import CONTROLLERS, NF_DEFAULT, NF_PAPER, make_controller, nf_model
+from nf_pin.controllers.nf_adaptive import (
+    LyapunovTrace,
+    NFAdaptiveController,
+    RecordedRun,
+    gain_condition_for_run,
+    lyapunov_along,
+    nf_law,
+    simulate_recording,
+    v_max_along,
+)
 from nf_pin.controllers.pd import PDController, PDGravityController
+from nf_pin.controllers.rbf_nn import RBFNNController
+from nf_pin.controllers.slotine_li import SlotineLiController
 
-__all__ = ["ComputedTorqueController", "Controller", "PDController", "PDGravityController", "Reference"]
+__all__ = [
+    "CONTROLLERS", "ComputedTorqueController", "Controller", "LyapunovTrace", "NFAdaptiveController", "NF_DEFAULT",
+    "NF_PAPER", "PDController", "PDGravityController", "RBFNNController", "RecordedRun", "Reference",
+    "SlotineLiController", "gain_condition_for_run", "lyapunov_along", "make_controller", "nf_law", "nf_model",
+    "simulate_recording", "v_max_along",
+]

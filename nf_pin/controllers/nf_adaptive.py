@@ -57,6 +57,7 @@ __all__ = [
     "NFAdaptiveController", "nf_law", "firing_strengths", "PAPER_R0", "PAPER_RATES", "DEFAULT_SIGMA",
     "XHAT0_CHOICES", "PREMISE_CHOICES", "RecordedRun", "simulate_recording", "LyapunovTrace",
     "lyapunov_along", "fit_true_weights", "v_matrix", "v_max_along", "gain_condition_for_run",
+    "nf_reference", "regressor",
 ]
 
 #: Eq. (36): r_0 = 0.12 I.
@@ -128,11 +129,12 @@ def nf_law(q: np.ndarray, v: np.ndarray, qd: np.ndarray, vd: np.ndarray, ad: np.
         zfull = xhat
     z = zfull[:n] if premise_q_only else zfull
     theta = firing_strengths(z, centers, inv_widths)     # Eq. (9)
-    Y = np.concatenate((np.kron(theta, hhat), np.kron(theta, xhat), theta))  # Eq. (28)
+    # Eq. (28): (theta (x) h-hat, theta (x) x-hat, theta); outer().ravel() is np.kron for vectors
+    Y = np.concatenate((np.outer(theta, hhat).ravel(), np.outer(theta, xhat).ravel(), theta))
     uI = -(W @ Y)                                        # Eq. (24)
     u = uI - K * Se                                      # Eq. (25)
     eta = rates / (np.max(np.abs(Y)) + RATE_OFFSET)      # Eq. (37)
-    W_dot = (learn * eta)[:, None] * (Se[:, None] * Y[None, :] + sigma * (W0 - W))  # Eq. (29)
+    W_dot = (learn * eta)[:, None] * (np.outer(Se, Y) + sigma * (W0 - W))  # Eq. (29)
     xhat_dot = np.concatenate((vh, -hhat))               # Eqs. (20), (23)
     return u, xhat_dot, W_dot
 
@@ -410,15 +412,18 @@ def _desired_acceleration(run: RecordedRun) -> np.ndarray:
     return ad
 
 
-def fit_true_weights(controller: NFAdaptiveController, run: RecordedRun, *, ridge: float = 1e-6) -> np.ndarray:
+def fit_true_weights(controller: NFAdaptiveController, run: RecordedRun, *, ridge: float = 1e-3) -> np.ndarray:
     r"""The constant ``W`` that best explains the plant along the run, in the NF structure.
 
     For the real robot, Eqs. (16)-(19) with ``G^{-1} = M(q)`` and ``\sum \theta_i (A_i x + b_i)
     = -C(q, q') q' - G(q) + d`` (plant dynamics plus the scenario's disturbance ``d``): ``W`` is
-    the least-squares solution (with a small ridge, relative to the regressor scale) of
+    the least-squares solution of
     ``W (\theta \otimes h, \theta \otimes x, \theta) = M(q) h - C(q, q') q' - G(q) + d`` over the
-    run's samples, ``h = C \bar A x + r S - C \dot x_d``, ``\theta`` at the controller's premise.
-    This is the "true W" of the Theorem restricted to the states the run visited; the paper
+    run's samples, ``h = C \bar A x + r S - C \dot x_d``, ``\theta`` at the controller's premise,
+    regularised towards the identified weights ``\hat W(0)`` (ridge ``ridge`` relative to the
+    mean squared regressor entry: the regressor columns are nearly collinear when rules overlap,
+    and the plain least-squares ``W`` is then huge and arbitrary). This is the "true W" of the
+    Theorem restricted to the states the run visited, the one nearest the model; the paper
     presupposes such a ``W`` but cannot give it.
     """
     res, sc = run.result, run.scenario
@@ -440,7 +445,7 @@ def fit_true_weights(controller: NFAdaptiveController, run: RecordedRun, *, ridg
         target += sc.disturbance.at(res.t)
     lam = ridge * float(np.mean(Phi ** 2)) * len(Phi)
     A = Phi.T @ Phi + lam * np.eye(Phi.shape[1])
-    return np.linalg.solve(A, Phi.T @ target).T
+    return np.linalg.solve(A, Phi.T @ target + lam * controller.W_init.T).T
 
 
 def lyapunov_along(controller: NFAdaptiveController, run: RecordedRun, *, W_ref="fit") -> LyapunovTrace:
@@ -498,58 +503,105 @@ def v_matrix(controller: NFAdaptiveController, theta: np.ndarray, W: np.ndarray)
     return np.einsum("ti,tijk->tjk", theta, np.broadcast_to(Vi, (theta.shape[0],) + Vi.shape[1:]))
 
 
-def v_max_along(controller: NFAdaptiveController, run_or_states, *, weights: str = "initial") -> float:
-    r"""``V_max = \max_t \|V(t)\|_F`` of Eq. (30) along a run.
+def nf_reference(controller: NFAdaptiveController, t, q_desired, v_desired, xhat_start) -> np.ndarray:
+    r"""The NF state ``\hat x(t)`` in closed form, from ``\hat x(0)`` and the desired trajectory.
 
-    ``run_or_states`` is a :class:`RecordedRun` (premise from the recorded ``\hat x`` or ``x``,
-    per the controller's ``premise``) or an array (T, 2n) of premise states ``x``. ``weights``:
-    ``"initial"`` uses ``\hat W(0)`` (the identified model), ``"current"`` the recorded
-    ``\hat W(t)`` (RecordedRun only). The Theorem's ``V`` is built from the true, unknown
-    ``G_i^{-1}``, ``A_i``; the estimates stand in for them.
+    Eq. (23) with (20) makes ``e = \hat q - q_d`` obey ``e'' + (r + r_0) e' + r r_0 e = 0`` per
+    joint, whatever the plant and the weights do, so ``\hat x`` of a run is known from
+    ``\hat x(0)`` (``x(0)`` or ``x_d(0)``, per ``xhat0``) alone: ``e = a e^{-r t} + b e^{-r_0 t}``
+    (``(e_0 + (e_0' + r e_0) t) e^{-r t}`` when ``r = r_0``). ``t`` (T,), ``q_desired``,
+    ``v_desired`` (T, n), ``xhat_start`` (2n,). Returns (T, 2n).
     """
+    t = np.asarray(t, dtype=float)[:, None] - float(np.asarray(t, dtype=float)[0])
+    n = controller.n
+    e0 = xhat_start[:n] - q_desired[0]
+    de0 = xhat_start[n:] - v_desired[0]
+    l1, l2 = -controller.r, -controller.r0
+    same = np.isclose(l1, l2)
+    diff = np.where(same, 1.0, l1 - l2)
+    a = np.where(same, 0.0, (de0 - l2 * e0) / diff)
+    b = e0 - a
+    e = a * np.exp(l1 * t) + b * np.exp(l2 * t)
+    de = a * l1 * np.exp(l1 * t) + b * l2 * np.exp(l2 * t)
+    if np.any(same):  # repeated root -r
+        c = de0 - l1 * e0
+        e_r = (e0 + c * t) * np.exp(l1 * t)
+        de_r = (c + l1 * (e0 + c * t)) * np.exp(l1 * t)
+        e = np.where(same, e_r, e)
+        de = np.where(same, de_r, de)
+    return np.concatenate([q_desired + e, v_desired + de], axis=1)
+
+
+def _premise_and_weights(controller: NFAdaptiveController, run_or_states, weights: str):
+    """Firing strengths along a run (T, m) and the weights to read V_i from."""
+    if weights not in ("initial", "current", "final"):
+        raise InvalidInputError(f"weights must be 'initial', 'current' or 'final', got {weights!r}")
     if isinstance(run_or_states, RecordedRun):
         res = run_or_states.result
         ad = _desired_acceleration(run_or_states)
         sig = controller.signals(res.q, res.v, res.q_desired, res.v_desired, ad, run_or_states.states)
-        theta = sig["theta"]
+        W = {"initial": controller.W_init, "current": sig["W"], "final": sig["W"][-1]}[weights]
+        return sig["theta"], W
+    if hasattr(run_or_states, "q_desired"):  # a SimulationResult: x-hat in closed form
+        res = run_or_states
         if weights == "current":
-            W = sig["W"]
-        elif weights == "initial":
-            W = controller.W_init
+            raise InvalidInputError("weights='current' needs a RecordedRun (simulate_recording)")
+        x0 = (np.concatenate([res.q[0], res.v[0]]) if controller.xhat0 == "plant"
+              else np.concatenate([res.q_desired[0], res.v_desired[0]]))
+        if controller.premise == "plant":
+            X = np.concatenate([res.q, res.v], axis=1)
         else:
-            raise InvalidInputError(f"weights must be 'initial' or 'current', got {weights!r}")
+            X = nf_reference(controller, res.t, res.q_desired, res.v_desired, x0)
+        W = controller.W_init
+        if weights == "final":
+            if res.final_state is None:
+                raise InvalidInputError("the result has no final state to read the final weights from")
+            W = controller.split_state(res.final_state[2 * controller.n:])[1]
     else:
         X = np.atleast_2d(np.asarray(run_or_states, dtype=float))
         if X.ndim != 2 or X.shape[1] != 2 * controller.n:
             raise InvalidInputError(f"states must have shape (T, {2 * controller.n}), got {X.shape}")
         if weights != "initial":
-            raise InvalidInputError("weights='current' needs a RecordedRun (the weights along the run)")
-        zp = X[:, : controller.n] if controller.premise_q_only else X
-        d = (zp[:, None, :] - controller.centers) * controller.inv_widths
-        logmu = -np.sum(d * d, axis=2)
-        e = np.exp(logmu - logmu.max(axis=1, keepdims=True))
-        theta = e / e.sum(axis=1, keepdims=True)
+            raise InvalidInputError("an array of premise states only goes with weights='initial'")
         W = controller.W_init
+    zp = X[:, : controller.n] if controller.premise_q_only else X
+    d = (zp[:, None, :] - controller.centers) * controller.inv_widths
+    logmu = -np.sum(d * d, axis=2)
+    e = np.exp(logmu - logmu.max(axis=1, keepdims=True))
+    return e / e.sum(axis=1, keepdims=True), W
+
+
+def v_max_along(controller: NFAdaptiveController, run_or_states, *, weights: str = "initial") -> float:
+    r"""``V_max = \max_t \|V(t)\|_F`` of Eq. (30) along a run.
+
+    ``run_or_states``: a :class:`RecordedRun`, a plain
+    :class:`~nf_pin.simulation.SimulationResult` (``\hat x(t)`` then comes from
+    :func:`nf_reference`, exact), or an array (T, 2n) of premise states. ``weights``:
+    ``"initial"`` = ``\hat W(0)`` (the identified model), ``"current"`` = the recorded
+    ``\hat W(t)`` (RecordedRun only), ``"final"`` = the last ``\hat W``. The Theorem's ``V`` is
+    built from the true, unknown ``G_i^{-1}``, ``A_i``; the estimates stand in for them.
+    """
+    theta, W = _premise_and_weights(controller, run_or_states, weights)
     V = v_matrix(controller, theta, W)
     return float(np.max(np.linalg.norm(V, axis=(1, 2))))
 
 
-def gain_condition_for_run(arm, controller: NFAdaptiveController, run: RecordedRun, *, weights: str = "initial"):
+def gain_condition_for_run(arm, controller: NFAdaptiveController, run, *, weights: str = "initial",
+                           samples: int = 100):
     r"""Eq. (30) for one run: ``K_m > M_G + 3/2 V_max (1 + 1/r_m)``.
 
-    ``V_max`` from :func:`v_max_along`; ``M_G = \tfrac12 \sup \|\dot M\|`` from
-    :func:`nf_pin.properties.inertia_rate_bound` on ``arm`` under the run's velocity bound
-    ``\max_t |q'_j|``; then :func:`nf_pin.properties.gain_condition.gain_condition`.
-    Returns the :class:`~nf_pin.properties.gain_condition.GainCondition`.
+    ``run`` is a :class:`RecordedRun` or a plain ``SimulationResult``. ``V_max`` from
+    :func:`v_max_along`; ``M_G = \tfrac12 \sup \|\dot M\|`` from
+    :func:`nf_pin.properties.verify_properties` (entry ``inertia_rate_bound``) on ``arm`` under
+    the run's velocity bound ``\max_t |q'_j|`` (Remark 2 needs one, reading note 8); then
+    :func:`nf_pin.properties.gain_condition`. Returns the ``GainCondition``.
     """
-    from nf_pin.properties.gain_condition import gain_condition
+    from nf_pin.properties import gain_condition, verify_properties
 
-    try:
-        from nf_pin.properties import inertia_rate_bound
-    except ImportError as exc:  # pragma: no cover - the properties package is written separately
-        raise InvalidInputError(f"nf_pin.properties.inertia_rate_bound is not available: {exc}") from None
-    v_bound = np.max(np.abs(run.result.v), axis=0)
-    bound = inertia_rate_bound(arm, v_bound)
-    M_G = float(getattr(bound, "M_G", bound))
+    result = run.result if isinstance(run, RecordedRun) else run
+    v_bound = np.max(np.abs(result.v), axis=0)
+    v_bound = np.where(v_bound > 0, v_bound, 1e-9)
+    report = verify_properties(arm, samples=samples, velocity_bound=v_bound)
+    M_G = float(report["inertia_rate_bound"].value["M_G_at_velocity_bound"])
     V_max = v_max_along(controller, run, weights=weights)
     return gain_condition(controller.K, controller.r, M_G, V_max)

@@ -344,18 +344,22 @@ def _regularise(F: np.ndarray, gamma: float, g0: float, beta: float, floor_abs: 
 
 
 class _Kernels:
-    """Blocked, optionally two-threaded passes over the (centred) samples."""
+    """Blocked, optionally two-threaded passes over the (centred) samples.
+
+    The data are kept once, centred and transposed, with a row of ones
+    appended: ``ZaT = [Z - mean, 1]^T`` of shape (d+1, N), so that every
+    elementwise operation runs along a long contiguous axis.
+    """
 
     def __init__(self, Z: np.ndarray, c: int) -> None:
         n, d = Z.shape
         self.n, self.d, self.c = n, d, c
         self.mean = Z.mean(axis=0)
-        Za = np.empty((n, d + 1))
-        np.subtract(Z, self.mean, out=Za[:, :d])
-        Za[:, d] = 1.0
-        self.Za = Za  # centred data augmented with a column of ones
-        self.ZaT = np.ascontiguousarray(Za.T)  # the same, transposed (long inner loops)
-        self.Zg = Za[:, :d]
+        ZaT = np.empty((d + 1, n))
+        np.subtract(Z.T, self.mean[:, None], out=ZaT[:d])
+        ZaT[d] = 1.0
+        self.ZaT = ZaT
+        self.Zg = ZaT[:d].T  # (N, d) view of the centred data
         self.block = max(1, min(_BLOCK, n))
         if n >= _PARALLEL_MIN_N:
             half = -(-n // 2 // self.block) * self.block
@@ -364,10 +368,13 @@ class _Kernels:
             self.parts = [(0, n)]
         workers = min(len(self.parts), os.cpu_count() or 1)
         self.pool = ThreadPoolExecutor(workers) if workers > 1 else None
+        d1 = d + 1
+        self.n_prod = d1 * (d1 + 1) // 2  # products z~_j z~_l, j <= l, of the augmented sample
+        self.offsets = np.r_[0, np.cumsum(np.arange(d1, 0, -1))]
         self.GT = np.kron(np.eye(c), np.ones((1, d)))  # c x (c d) block-sum matrix
-        self._T = [np.empty((self.block, c, d)) for _ in self.parts]
+        self._P = [np.empty((self.n_prod, self.block)) for _ in self.parts]
         self._Y = [np.empty((c * d, self.block)) for _ in self.parts]
-        self._tmp = [np.empty((d + 1, c * d)) for _ in self.parts]
+        self._tmp = [np.empty((c, self.n_prod)) for _ in self.parts]
         self._X: tuple[np.ndarray, np.ndarray] | None = None
 
     def close(self) -> None:
@@ -384,29 +391,35 @@ class _Kernels:
     def moments(self, W: np.ndarray) -> np.ndarray:
         r"""Weighted moments about the data mean for all clusters at once.
 
-        Returns ``S`` of shape (c, d+1, d) with
-        :math:`S_i[:d] = \sum_k w_{ik} \tilde z_k \tilde z_k^T` and
-        :math:`S_i[d] = \sum_k w_{ik} \tilde z_k`, where
-        :math:`\tilde z_k = z_k - \bar z`.
+        Returns ``S`` of shape (c, d+1, d+1) with
+        :math:`S_i = \sum_k w_{ik} a_k a_k^T`, :math:`a_k = [z_k - \bar z; 1]`,
+        i.e. the second moments, the first moments (last column) and the
+        weight sum (corner).  Per block, the ``(d+1)(d+2)/2`` distinct products
+        of every sample are formed once and contracted with all clusters'
+        weights in one GEMM.
         """
-        c, d, B, Za = self.c, self.d, self.block, self.Za
+        c, d1, B, ZaT, offs = self.c, self.d + 1, self.block, self.ZaT, self.offsets
 
         def part(j: int) -> np.ndarray:
             lo, hi = self.parts[j]
-            T, tmp = self._T[j], self._tmp[j]
-            S = np.zeros((d + 1, c * d))
+            P, tmp = self._P[j], self._tmp[j]
+            S = np.zeros((c, self.n_prod))
             for a in range(lo, hi, B):
                 b = min(a + B, hi)
-                n = b - a
-                zb = Za[a:b]
-                tb = T[:n]
-                np.multiply(zb[:, None, :d], W[:, a:b].T[:, :, None], out=tb)
-                np.matmul(zb.T, tb.reshape(n, c * d), out=tmp)
+                zb = ZaT[:, a:b]
+                p = P[:, : b - a]
+                for r in range(d1):
+                    np.multiply(zb[r:], zb[r], out=p[offs[r] : offs[r + 1]])
+                np.matmul(W[:, a:b], p.T, out=tmp)
                 S += tmp
             return S
 
-        S = sum(self._run(part))
-        return S.reshape(d + 1, c, d).transpose(1, 0, 2)
+        packed = sum(self._run(part))
+        S = np.empty((c, d1, d1))
+        for r in range(d1):
+            S[:, r, r:] = packed[:, offs[r] : offs[r + 1]]
+            S[:, r:, r] = packed[:, offs[r] : offs[r + 1]]
+        return S
 
     def sqdist(self, Ma: np.ndarray, D2: np.ndarray) -> None:
         r"""``D2[i, k] = || [z~_k, 1] @ Ma[:, i d:(i+1) d] ||^2`` for all i, k."""
@@ -668,13 +681,12 @@ def gustafson_kessel(
 
     def step(W: np.ndarray, want_d2: bool) -> None:
         Wr = _rescale_rows(W)
-        s_all = Wr.sum(axis=1)
         S = ker.moments(Wr)
         for i in range(c):
-            s = float(s_all[i])
+            s = float(S[i, d, d])  # sum of the weights
             if s > 0.0 and np.isfinite(s):
-                v = S[i, d] / s
-                F = S[i, :d] / s - np.outer(v, v)
+                v = S[i, :d, d] / s
+                F = S[i, :d, :d] / s - np.outer(v, v)
                 F = 0.5 * (F + F.T)
                 lam, Q = _regularise(F, gamma, g0, beta, floor_abs)
                 err = 64.0 * _EPS * (float(v @ v) + abs(float(np.trace(F))))

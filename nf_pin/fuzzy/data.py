@@ -50,7 +50,7 @@ SG_ORDER = 4
 _GAIN_RATE = 0.1
 
 
-@dataclass
+@dataclass(eq=False)
 class IdentificationData:
     """Sampled I/O data of an arm: the ``(x(t), u(t), x'(t))`` of Eq. (10).
 

@@ -204,12 +204,13 @@ class FreeRunResult:
     q_arm : (T, n) array
         The recorded positions of the arm.
     rms : (n,) array
-        RMS of ``q_model - q_arm`` over ``t``.
+        RMS of ``q_model - q_arm`` over ``t`` (over the part run before a divergence).
     replay_rms : (n,) array or None
         Same for the true arm replayed with the same (interpolated) torques: the error the
         open-loop replay itself causes, a floor for :attr:`rms`.
     diverged : bool
     t_diverged : float or None
+        When the model's state left the bounds (|q| <= 100, |q'| <= 1000) or became non-finite.
     message : str
     """
 
@@ -251,9 +252,9 @@ def _integrate(f, x0: np.ndarray, t: np.ndarray, u: np.ndarray, substeps: int):
                 or np.max(np.abs(x[n:])) > _FREE_RUN_V_BOUND:
             message = f"free run left the bounds |q| <= {_FREE_RUN_Q_BOUND:g}, |q'| <= {_FREE_RUN_V_BOUND:g} " \
                       f"at t = {t[k + 1]:.3g} s"
-            return np.array(xs), message
+            return np.array(xs), message, float(t[k + 1])
         xs.append(x.copy())
-    return np.array(xs), message
+    return np.array(xs), message, None
 
 
 FREE_RUN_MODES = ("open-loop", "closed-loop")
@@ -285,19 +286,19 @@ def free_run(model: TSModel, data: IdentificationData, *, arm=None, mode: str = 
         if data.controller is None or data.scenario is None:
             raise InvalidInputError("a closed-loop free run needs data collected by collect_data (controller, scenario)")
         with np.errstate(all="ignore"):
-            ts, xs, message = _closed_loop(model, data)
+            ts, xs, message, t_left = _closed_loop(model, data)
         T = xs.shape[0]
         err = xs[:, :n] - data.q[:T]
         diverged = bool(message)
         return FreeRunResult(t=ts, q_model=xs[:, :n], q_arm=data.q[:T].copy(),
                              rms=np.sqrt(np.mean(err ** 2, axis=0)), diverged=diverged,
-                             t_diverged=float(ts[-1]) if diverged else None, message=message)
+                             t_diverged=t_left, message=message)
 
     def f_model(x, uu):
         return model.state_derivative(x, uu)
 
     with np.errstate(all="ignore"):
-        xs, message = _integrate(f_model, data.x[0], t, u, substeps)
+        xs, message, t_left = _integrate(f_model, data.x[0], t, u, substeps)
     T = xs.shape[0]
     err = xs[:, :n] - data.q[:T]
     rms = np.sqrt(np.mean(err ** 2, axis=0))
@@ -307,13 +308,13 @@ def free_run(model: TSModel, data: IdentificationData, *, arm=None, mode: str = 
             return np.concatenate([x[n:], arm.forward_dynamics(x[:n], x[n:], uu)])
 
         try:
-            xa, _ = _integrate(f_arm, data.x[0], t, u, substeps)
+            xa, _, _ = _integrate(f_arm, data.x[0], t, u, substeps)
             replay = np.sqrt(np.mean((xa[:, :n] - data.q[: xa.shape[0]]) ** 2, axis=0))
         except InvalidInputError:  # the replay itself went non-finite
             replay = None
     diverged = bool(message)
     return FreeRunResult(t=t[:T].copy(), q_model=xs[:, :n], q_arm=data.q[:T].copy(), rms=rms, replay_rms=replay,
-                         diverged=diverged, t_diverged=float(t[T - 1]) if diverged else None, message=message)
+                         diverged=diverged, t_diverged=t_left, message=message)
 
 
 def _closed_loop(model: TSModel, data: IdentificationData):
@@ -360,11 +361,11 @@ def _closed_loop(model: TSModel, data: IdentificationData):
             if not out_t:
                 out_t.append(float(data.t[0]))
                 out_x.append(data.x[0].copy())
-            return np.array(out_t), np.array(out_x), msg
+            return np.array(out_t), np.array(out_x), msg, float(t_half[k + 2])
         if (i + 1) % per == 0 and (i + 1) // per >= skip:
             out_t.append(t_half[k + 2])
             out_x.append(xx.copy())
-    return np.array(out_t), np.array(out_x), ""
+    return np.array(out_t), np.array(out_x), "", None
 
 
 # ---------------------------------------------------------------------------- identify

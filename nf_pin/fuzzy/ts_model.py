@@ -164,6 +164,10 @@ class TSModel:
         ``"x"`` (z = (q, q'), default) or ``"q"`` (z = q).
     info : dict
         JSON-ready description (arm, kappa, fit, training data, ...), saved with the model.
+
+    The derived arrays (``G_inv``, the stacked consequents, ``1/widths``) are computed at
+    construction; after changing a parameter array in place call ``_refresh()``, or build a
+    new model (the controller keeps its own weights and does not modify the model).
     """
 
     centers: np.ndarray

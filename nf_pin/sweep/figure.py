@@ -8,8 +8,10 @@ per-joint RMS errors of the last 10 s,
           = \Big(\tfrac{1}{T}\int_{t_f - 10}^{t_f} \|q - q_d\|^2\, dt\Big)^{1/2},
 
 and, when other parameters are swept too, the worst (largest) value over them. Diverged cells
-are grey with "div", failed ones are marked "fail", points not run yet are left blank. A
-random-mode sweep is drawn as a scatter plot coloured the same way.
+are grey with "div", failed ones are marked "fail", points not run yet are left blank. An axis
+parameter a controller does not use (``K`` for computed torque) is collapsed to one cell. A
+random-mode sweep is drawn as a scatter plot coloured the same way (a per-joint value at its
+mean over the joints).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nf_pin.sweep.spec import MODEL_CONTROLLERS, SweepSpec
+from nf_pin.sweep.spec import CONTROLLER_PARAMETERS, MODEL_CONTROLLERS, PLANT_PARAMETERS, SweepSpec
 
 __all__ = ["summary_figure"]
 
@@ -28,8 +30,11 @@ _LABELS = {"payload": "payload (kg)", "disturbance": "disturbance (N m)", "onset
            "identification_seed": "identification seed"}
 
 
-def _key(v):
-    return tuple(v) if isinstance(v, list) else v
+def _key(v, n: int):
+    """A value as the table stores it: per-joint columns hold n entries, a scalar repeated."""
+    if isinstance(v, (list, tuple)):
+        return tuple(float(a) for a in v)
+    return v if n == 0 else (float(v),) * n
 
 
 def _fmt(v) -> str:
@@ -65,32 +70,47 @@ def summary_figure(spec: SweepSpec, table, path: Path) -> Path:
         image = None
         for ax, ctrl in zip(axes[0], ctrls):
             mine = [r for r in rows if r["controller"] == ctrl]
-            if spec.mode == "random" and x is not None:
-                image = _scatter(ax, mine, x, y, cmap, norm)
+            cx, cy = (a if a is not None and _uses(ctrl, a) else None for a in (x, y))
+            if spec.mode == "random" and cx is not None:
+                image = _scatter(ax, mine, cx, cy, cmap, norm)
             else:
-                image = _heatmap(ax, spec, mine, x, y, cmap, norm)
+                image = _heatmap(ax, spec, mine, cx, cy, cmap, norm)
             ax.set_title(controller_label(ctrl))
-            ax.set_xlabel(_LABELS.get(x, x) if x else "")
-            ax.set_ylabel(_LABELS.get(y, y) if y else "")
+            ax.set_xlabel(_axis_label(x, cx, ctrl))
+            ax.set_ylabel(_axis_label(y, cy, ctrl))
         if image is not None:
             fig.colorbar(image, ax=list(axes[0]), label=r"last-10 s RMS of $\|q - q_d\|$ (rad)")
         others = [k for k in spec.swept_parameters() if k not in (x, y)]
         title = f"{spec.name or 'sweep'}: {spec.arm}, {spec.scenario} base, {spec.duration:g} s"
-        if others:
+        if others and spec.mode == "grid":
             title += f" (worst over {', '.join(others)})"
         fig.suptitle(title)
     return save_figure(fig, path)
 
 
+def _uses(ctrl: str, name: str) -> bool:
+    return name in PLANT_PARAMETERS or name in CONTROLLER_PARAMETERS[ctrl]
+
+
+def _axis_label(name, used, ctrl) -> str:
+    if name is None:
+        return ""
+    label = _LABELS.get(name, name)
+    return label if used else f"{label}: not used by {ctrl}"
+
+
 def _heatmap(ax, spec, rows, x, y, cmap, norm):
     xs = list(spec.parameters[x].values) if x else [None]
     ys = list(spec.parameters[y].values) if y else [None]
+    vec = spec.vector_parameters()
+    nx, ny = (spec.n if a in vec else 0 for a in (x, y))
+    xkeys, ykeys = [_key(v, nx) for v in xs], [_key(v, ny) for v in ys]
     value = np.full((len(ys), len(xs)), np.nan)
     state = np.full((len(ys), len(xs)), "", dtype=object)
     for r in rows:
         try:
-            i = ys.index(_key(r.get(y))) if y else 0
-            j = xs.index(_key(r.get(x))) if x else 0
+            i = ykeys.index(_key(r.get(y), ny)) if y else 0
+            j = xkeys.index(_key(r.get(x), nx)) if x else 0
         except ValueError:
             continue
         if r["status"] == "ok" and r["rms_last10_norm"] is not None:
@@ -119,8 +139,8 @@ def _heatmap(ax, spec, rows, x, y, cmap, norm):
 
 
 def _scatter(ax, rows, x, y, cmap, norm):
-    def scalar(v):
-        return float(np.linalg.norm(v)) if isinstance(v, list) else (np.nan if v is None else float(v))
+    def scalar(v):  # a per-joint value is placed at its mean over the joints
+        return float(np.mean(v)) if isinstance(v, list) else (np.nan if v is None else float(v))
 
     ok = [r for r in rows if r["status"] == "ok" and r["rms_last10_norm"] is not None]
     bad = [r for r in rows if r["status"] != "ok"]

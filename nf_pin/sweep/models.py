@@ -1,12 +1,13 @@
 """The T-S models of a sweep: identified once per (arm, identification settings), on the client.
 
-Each model is saved as ``out/models/ts_<key>.npz`` (:meth:`TSModel.save`), so a resumed sweep
-loads it instead of identifying again, and handed to the workers once (``client.scatter``), not
-recomputed per point.
+Each model is cached in ``out/models/`` (by :func:`nf_pin.controllers.factory.nf_model`, keyed
+by the arm's dynamics and the settings), so a resumed sweep loads it instead of identifying
+again, and handed to the workers once (``client.scatter``), not recomputed per point.
 """
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 __all__ = ["sweep_models", "identify_function"]
@@ -31,9 +32,9 @@ def identify_function():
 def sweep_models(points, models_dir: Path, *, log=print) -> tuple[dict, dict]:
     """The T-S models of the points that need one (NF controllers).
 
-    Loads ``models_dir/ts_<key>.npz`` when it exists, else runs
-    :func:`nf_pin.fuzzy.identify` on the nominal arm with the point's identification settings
-    and saves the model there.
+    Each is :func:`nf_pin.controllers.factory.nf_model` on the nominal arm with the point's
+    identification settings, cached in ``models_dir``: identified and saved there the first
+    time, read back by a resumed sweep.
 
     Returns
     -------
@@ -50,23 +51,15 @@ def sweep_models(points, models_dir: Path, *, log=print) -> tuple[dict, dict]:
     if not needed:
         return {}, {}
     from nf_pin.arm import Arm
-    from nf_pin.fuzzy import TSModel
+    from nf_pin.controllers.factory import nf_model
 
-    identify = identify_function()
     models, errors = {}, {}
-    models_dir = Path(models_dir)
-    models_dir.mkdir(parents=True, exist_ok=True)
     for key, p in needed.items():
-        path = models_dir / f"ts_{key}.npz"
         settings = ", ".join(f"{k}={v}" for k, v in p.identification.items())
         try:
-            if path.exists():
-                models[key] = TSModel.load(path)
-                continue
-            log(f"identifying the T-S model of {p.arm} ({settings}) ...")
-            model = identify(Arm.load(p.arm), **p.identification).model
-            model.save(path)
-            models[key] = model
+            start = time.perf_counter()
+            models[key] = nf_model(Arm.load(p.arm), cache=Path(models_dir), **p.identification)
+            log(f"T-S model of {p.arm} ready in {time.perf_counter() - start:.1f} s ({settings})")
         except Exception as exc:  # one bad identification must not stop the other points
             errors[key] = f"identification ({settings}) failed: {type(exc).__name__}: {exc}"
             log(errors[key])

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from nf_pin.sweep.spec import SweepPoint
+from nf_pin.sweep.spec import OPTION_NAMES, PLANT_PARAMETERS, SweepPoint, make_controller_function
 from nf_pin.sweep.store import utc_now
 
 __all__ = ["run_point", "failed_row", "build_controller", "point_scenario"]
@@ -61,37 +61,22 @@ def point_scenario(point: SweepPoint):
 
 
 def build_controller(point: SweepPoint, model=None, scenario=None):
-    """The point's controller on the nominal arm, with its swept parameters and fixed options.
+    """The point's controller, by :func:`nf_pin.controllers.make_controller`, on the nominal arm.
 
-    ``scenario`` (default: :func:`point_scenario`) is passed on to ``make_controller`` as
-    ``nf-pin simulate`` and ``nf-pin reproduce`` do.
-
-    Uses :func:`nf_pin.controllers.make_controller` when the install has it (every controller
-    name), else builds ``pd``, ``pd-gravity``, ``computed-torque`` and ``nf`` from their classes.
+    Its options are the spec's ``[options.<controller>]`` and the point's controller parameters
+    (renamed per :data:`~nf_pin.sweep.spec.OPTION_NAMES`); ``scenario`` (default:
+    :func:`point_scenario`) is passed on as ``nf-pin simulate`` and ``nf-pin reproduce`` do.
     """
-    import nf_pin.controllers as controllers
-
     arm = _nominal_arm(point.arm)
+    names = OPTION_NAMES.get(point.controller, {})
     options = dict(point.options)
     for k, v in point.parameters.items():
-        if k in ("payload", "disturbance", "onset", "identification_seed"):
+        if k in PLANT_PARAMETERS or k == "identification_seed":
             continue
-        options[k] = list(v) if isinstance(v, tuple) else v
-    make = getattr(controllers, "make_controller", None)
-    if make is not None:
-        scenario = point_scenario(point) if scenario is None else scenario
-        return make(point.controller, arm, scenario=scenario, model=model, **options)
-    if point.controller == "pd":
-        return controllers.PDController(arm.n, **options)
-    if point.controller == "pd-gravity":
-        return controllers.PDGravityController(arm, **options)
-    if point.controller == "computed-torque":
-        return controllers.ComputedTorqueController(arm, **options)
-    if point.controller == "nf":
-        from nf_pin.controllers.nf_adaptive import NFAdaptiveController
-
-        return NFAdaptiveController(model, **options)
-    raise RuntimeError(f"controller {point.controller!r} needs nf_pin.controllers.make_controller")
+        options[names.get(k, k)] = list(v) if isinstance(v, tuple) else v
+    scenario = point_scenario(point) if scenario is None else scenario
+    make = make_controller_function()
+    return make(point.controller, arm, scenario=scenario, model=model, **options)
 
 
 def _where() -> str:
@@ -139,11 +124,12 @@ def run_point(point: SweepPoint, model=None) -> dict:
         The row: point id and parameters, ``status`` (``ok``, ``diverged``, ``failed``),
         ``message``, the metrics of :func:`~nf_pin.simulation.tracking_metrics`, their norms over
         the joints, ``sim_wall_s`` (integration loop), ``wall_s`` (the whole point),
-        ``worker`` and ``finished_at``.
+        ``cpu_s`` (CPU seconds of the worker process over the point), ``worker`` and
+        ``finished_at``.
     """
     from nf_pin.simulation import simulate, tracking_metrics
 
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     worker = _where()
     try:
         scenario = point_scenario(point)
@@ -151,7 +137,9 @@ def run_point(point: SweepPoint, model=None) -> dict:
         result = simulate(scenario, controller, dt=point.dt, duration=point.duration)
         m = tracking_metrics(result)
     except Exception as exc:  # a failed point is a row, never a crashed sweep
-        return failed_row(point, f"{type(exc).__name__}: {exc}", worker=worker, wall_s=time.perf_counter() - start)
+        row = failed_row(point, f"{type(exc).__name__}: {exc}", worker=worker, wall_s=time.perf_counter() - start)
+        row["cpu_s"] = time.process_time() - cpu
+        return row
     row = _base_row(point)
     w = m.weights_norm_end
     row.update(
@@ -160,6 +148,7 @@ def run_point(point: SweepPoint, model=None) -> dict:
         rms_last10=list(m.rms_last10), max_last10=list(m.max_last10), rms_first10=list(m.rms_first10),
         max_first10=list(m.max_first10), tau_rms=list(m.tau_rms), tau_max=list(m.tau_max),
         weights_norm_end=None if w is None or not math.isfinite(w) else float(w), neurons=m.neurons,
-        steps=m.steps, sim_wall_s=m.wall_s, wall_s=time.perf_counter() - start, worker=worker,
+        steps=m.steps, sim_wall_s=m.wall_s, wall_s=time.perf_counter() - start, cpu_s=time.process_time() - cpu,
+        worker=worker,
         finished_at=utc_now())
     return row

@@ -84,7 +84,8 @@ class SweepReport:
         return {"out": str(self.out), "total": self.total, "reused": self.reused, "computed": self.computed,
                 "ok": self.ok, "diverged": self.diverged, "failed": self.failed, "pending": self.pending,
                 "compute_s": self.compute_s, "setup_s": self.setup_s, "workers": self.workers, "mode": self.mode,
-                "points_per_minute": self.points_per_minute, "files": [str(f) for f in self.files]}
+                "points_per_minute": self.points_per_minute if self.compute_s > 0 else None,
+                "files": [str(f) for f in self.files]}
 
 
 def run_sweep(spec: SweepSpec, out, *, scheduler: str | None = None, workers: int | None = None, client=None,

@@ -34,15 +34,14 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from nf_pin.exceptions import InvalidInputError, NfPinError
 
 __all__ = [
-    "CONTROLLER_NAMES", "MODEL_CONTROLLERS", "PARAMETERS", "PLANT_PARAMETERS", "SweepPoint", "SweepSpec",
-    "SweepSpecError", "load_spec",
+    "CONTROLLER_NAMES", "CONTROLLER_PARAMETERS", "MODEL_CONTROLLERS", "OPTION_NAMES", "PARAMETERS",
+    "PLANT_PARAMETERS", "SweepPoint", "SweepSpec", "SweepSpecError", "load_spec", "make_controller_function",
 ]
 
 #: Parameters of the simulated plant, used by every controller.
@@ -66,7 +65,8 @@ _INT_PARAMETERS = ("identification_seed",)
 _BOUNDS = {"payload": (0.0, False), "onset": (0.0, False), "K": (0.0, True), "r": (0.0, True),
            "r0": (0.0, True), "rate_scale": (0.0, False), "sigma": (0.0, False), "identification_seed": (0, False)}
 
-#: Controllers a sweep can run, and the parameters each one uses (beyond the plant's).
+#: Controllers a sweep can run (the names of :func:`nf_pin.controllers.make_controller`), and the
+#: parameters each one uses beyond the plant's.
 _NF = ("K", "r", "r0", "rate_scale", "sigma", "identification_seed")
 CONTROLLER_PARAMETERS: dict[str, tuple[str, ...]] = {
     "nf": _NF,
@@ -75,14 +75,14 @@ CONTROLLER_PARAMETERS: dict[str, tuple[str, ...]] = {
     "pd-gravity": ("K", "r"),
     "computed-torque": ("r",),
     "slotine-li": ("K", "r"),
-    "rbf-nn": ("K", "r", "rate_scale", "sigma"),
+    "rbf-nn": ("K", "r", "sigma"),
 }
 CONTROLLER_NAMES = tuple(CONTROLLER_PARAMETERS)
 #: Controllers built on an identified T-S model (identified once per settings, on the client).
 MODEL_CONTROLLERS = ("nf", "nf-paper")
-#: Controllers nf-pin can build without :func:`nf_pin.controllers.make_controller` (class name).
-_DIRECT = {"pd": "PDController", "pd-gravity": "PDGravityController", "computed-torque": "ComputedTorqueController",
-           "nf": "NFAdaptiveController"}
+#: Constructor keyword of a swept parameter, where the controller names it otherwise
+#: (Slotine-Li's ``Lambda`` plays the role of ``r``, ``K_D`` that of ``K``).
+OPTION_NAMES = {"slotine-li": {"K": "K_D", "r": "Lambda"}}
 
 _TOP_KEYS = ("arm", "scenario", "duration", "dt", "controllers", "mode", "samples", "seed",
              "parameters", "identification", "options", "figure", "name", "description")
@@ -141,7 +141,8 @@ class SweepPoint:
     options : dict
         Fixed controller options from ``[options.<controller>]``.
     identification : dict or None
-        T-S identification settings (seed included) for NF controllers, else ``None``.
+        Every T-S identification setting of NF controllers (the variant's defaults from
+        :mod:`nf_pin.controllers.factory`, the spec's ``[identification]``, the seed), else ``None``.
     """
 
     point_id: str
@@ -184,7 +185,8 @@ class SweepSpec:
     samples, seed : int or None
         Random mode only.
     identification : dict
-        T-S identification settings (``rules``, ``kappa``, ``fit``, ``seed``) for NF controllers.
+        T-S identification settings of the spec (``rules``, ``kappa``, ``fit``, ``seed``, ...),
+        overriding the NF variant's own (``nf``: nf-pin's default, ``nf-paper``: the paper's).
     options : dict of str -> dict
         Fixed options per controller.
     figure : tuple of str or None
@@ -275,7 +277,7 @@ class SweepSpec:
                 params = {k: v for k, v in combo.items() if k in used}
                 ident = None
                 if ctrl in MODEL_CONTROLLERS:
-                    ident = dict(self.identification)
+                    ident = {**_variant_identification(ctrl), **self.identification}
                     if "identification_seed" in params:
                         ident["seed"] = params["identification_seed"]
                 options = dict(self.options.get(ctrl, {}))
@@ -482,7 +484,8 @@ def _validate(data: dict, where: str, source: Path | None) -> SweepSpec:
             _fail(where, "figure", "expected a table with x = \"<parameter>\" and optionally y = \"<parameter>\"")
         for k in ("x", "y"):
             if k in fig_raw and fig_raw[k] not in params:
-                _fail(where, f"figure.{k}", f"{fig_raw[k]!r} is not one of this spec's parameters ({', '.join(params)})")
+                _fail(where, f"figure.{k}",
+                      f"{fig_raw[k]!r} is not one of this spec's parameters ({', '.join(params)})")
         if fig_raw.get("y") == fig_raw["x"]:
             _fail(where, "figure.y", "must differ from figure.x")
         figure = (fig_raw["x"], fig_raw.get("y"))
@@ -502,13 +505,9 @@ def _validate(data: dict, where: str, source: Path | None) -> SweepSpec:
 
 
 def _check_available(where: str, controller: str) -> None:
-    import nf_pin.controllers as controllers
-
-    if not hasattr(controllers, "make_controller"):
-        cls = _DIRECT.get(controller)
-        if cls is None or not _has_class(cls):
-            _fail(where, "controllers", f"controller {controller!r} is not available in this install "
-                                        "(nf_pin.controllers.make_controller is missing)")
+    if make_controller_function() is None:
+        _fail(where, "controllers", f"controller {controller!r} cannot be built: this install lacks "
+                                    "nf_pin.controllers.make_controller")
     if controller in MODEL_CONTROLLERS:
         from nf_pin.sweep.models import identify_function
 
@@ -517,17 +516,31 @@ def _check_available(where: str, controller: str) -> None:
                                         "install lacks")
 
 
-def _has_class(name: str) -> bool:
+def make_controller_function():
+    """:func:`nf_pin.controllers.make_controller`, or None when this install has no factory."""
     import importlib
 
     import nf_pin.controllers as controllers
 
-    if hasattr(controllers, name):
-        return True
+    fn = getattr(controllers, "make_controller", None)
+    if fn is not None:
+        return fn
     try:
-        return hasattr(importlib.import_module("nf_pin.controllers.nf_adaptive"), name)
-    except ImportError:
-        return False
+        return importlib.import_module("nf_pin.controllers.factory").make_controller
+    except (ImportError, AttributeError):
+        return None
+
+
+def _variant_identification(controller: str) -> dict:
+    """The identification settings the factory uses for an NF variant (``nf`` or ``nf-paper``)."""
+    import importlib
+
+    try:
+        factory = importlib.import_module("nf_pin.controllers.factory")
+        variant = {"nf": "NF_DEFAULT", "nf-paper": "NF_PAPER"}[controller]
+        return dict(getattr(factory, variant)["identify"])
+    except (ImportError, AttributeError, KeyError):
+        return {}
 
 
 def _parse_identification(where: str, raw: dict) -> dict:
@@ -539,14 +552,14 @@ def _parse_identification(where: str, raw: dict) -> dict:
         params = list(inspect.signature(identify).parameters.values())[1:]  # after the arm
         known = tuple(p.name for p in params if p.kind in (inspect.Parameter.KEYWORD_ONLY,
                                                            inspect.Parameter.POSITIONAL_OR_KEYWORD)
-                      and p.name not in ("arm", "validation_data", "gk_options"))
+                      and p.name not in ("arm", "validation_data", "gk_options", "free_run_check"))
     out = {}
     for k, v in raw.items():
         if k not in known:
             _fail(where, f"identification.{k}", f"unknown setting{_suggest(k, known)}; known: {', '.join(known)}")
         if not _plain_value(v):
             _fail(where, f"identification.{k}", f"expected a number, string, boolean or list of numbers, got {v!r}")
-        out[k] = v
+        out[k] = float(v) if k == "kappa" and _is_number(v) else v
     if "rules" in out and (not isinstance(out["rules"], int) or isinstance(out["rules"], bool) or out["rules"] < 1):
         _fail(where, "identification.rules", f"expected a whole number >= 1, got {out['rules']!r}")
     if "seed" in out and (not isinstance(out["seed"], int) or isinstance(out["seed"], bool) or out["seed"] < 0):
@@ -612,7 +625,7 @@ def _parse_range(where, key, name, value, mode, n) -> ParameterRange:
                 if step <= 0:
                     _fail(where, key, f"step must be > 0, got {step}")
                 count = int(math.floor((stop - start) / step + 1e-9)) + 1
-                vals = [start + i * step for i in range(count)] if integer else [_round(start + i * step) for i in range(count)]
+                vals = [start + i * step if integer else _round(start + i * step) for i in range(count)]
             for x in vals:
                 _check_bound(where, key, name, x)
             return ParameterRange(name, values=tuple(vals))
@@ -652,7 +665,9 @@ def _parse_range(where, key, name, value, mode, n) -> ParameterRange:
 
 def _draw(rng_spec: ParameterRange, rng: np.random.Generator):
     if rng_spec.values is not None:
-        return rng_spec.values[int(rng.integers(len(rng_spec.values)))] if len(rng_spec.values) > 1 else rng_spec.values[0]
+        if len(rng_spec.values) == 1:
+            return rng_spec.values[0]
+        return rng_spec.values[int(rng.integers(len(rng_spec.values)))]
     if rng_spec.name in _INT_PARAMETERS:
         return int(rng.integers(int(rng_spec.low), int(rng_spec.high) + 1))
     if rng_spec.log:

@@ -4,7 +4,7 @@ Layout of ``out/``::
 
     sweep.json          the normalized spec and its hash (a different spec is refused)
     parts/<id>.parquet  one row per finished point, written atomically as it finishes
-    models/ts_<key>.npz the identified T-S models (one per arm + identification settings)
+    models/*.npz        the identified T-S models (one per arm + identification settings)
     results.parquet     every point of the spec, one row each, in point order
     results.csv         the same with --csv (per-joint lists as JSON arrays)
     summary.png         the heat map of :mod:`nf_pin.sweep.figure`
@@ -42,7 +42,7 @@ _RESULT_COLUMNS = [
     ("rms_last10_norm", pa.float64()), ("rms_first10_norm", pa.float64()),
     ("rms_last10", _LIST), ("max_last10", _LIST), ("rms_first10", _LIST), ("max_first10", _LIST),
     ("tau_rms", _LIST), ("tau_max", _LIST), ("weights_norm_end", pa.float64()), ("neurons", pa.int64()),
-    ("steps", pa.int64()), ("sim_wall_s", pa.float64()), ("wall_s", pa.float64()),
+    ("steps", pa.int64()), ("sim_wall_s", pa.float64()), ("wall_s", pa.float64()), ("cpu_s", pa.float64()),
     ("worker", pa.string()), ("finished_at", pa.timestamp("ms", tz="UTC")),
 ]
 

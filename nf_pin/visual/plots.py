@@ -24,6 +24,7 @@ from nf_pin.visual.style import (
     DIVERGED_COLOR,
     FIGURE_WIDTH,
     controller_color,
+    check_output_path,
     controller_label,
     figure_style,
     joint_color,
@@ -98,15 +99,15 @@ def _as_runs(results) -> list[tuple[str, object]]:
             if not hasattr(r, attr):
                 raise InvalidInputError(f"expected SimulationResult objects, got {type(r).__name__}")
         if np.asarray(r.t).size == 0:
-            raise InvalidInputError(f"run '{label or r.controller}' has no samples to plot")
+            raise InvalidInputError(f"run '{label or getattr(r, 'controller', '')}' has no samples to plot")
         out.append((label, r))
     # default labels: the controller's, with the scenario when two runs share a controller
-    names = [r.controller for _, r in out]
+    names = [getattr(r, "controller", "") for _, r in out]
     labelled = []
-    for label, r in out:
+    for (label, r), name in zip(out, names):
         if label is None:
-            label = controller_label(r.controller)
-            if names.count(r.controller) > 1 and r.scenario:
+            label = controller_label(name)
+            if names.count(name) > 1 and getattr(r, "scenario", ""):
                 label = f"{label}, {r.scenario}"
         labelled.append((label, r))
     return labelled
@@ -133,6 +134,16 @@ def _line(ax, x, y, **kw):
         kw.setdefault("marker", "o")
         kw.setdefault("ms", 3)
     return ax.plot(x, y, **kw)
+
+
+def _check_path(path) -> None:
+    """Refuse a path that cannot be written before any drawing (PNG files only)."""
+    if path is not None:
+        check_output_path(path, suffix=".png")
+
+
+def _error(result) -> np.ndarray:
+    return np.asarray(result.q, dtype=float) - np.asarray(result.q_desired, dtype=float)
 
 
 def _finish(fig, path):
@@ -189,15 +200,16 @@ def plot_tracking_error(result, path=None, *, title: str | None = None, window: 
     Path or Figure
     """
     [(_, result)] = _as_runs([result])
+    _check_path(path)
     window = float(window)
     if not np.isfinite(window) or window <= 0:
         raise InvalidInputError(f"window must be a positive number of seconds, got {window}")
     t = np.asarray(result.t, dtype=float)
-    e = np.asarray(result.error, dtype=float)
+    e = _error(result)
     n = e.shape[1]
     t0, t_end = float(t[0]), float(t[-1])
     t_stop = _stop_time(result)
-    base = controller_color(result.controller)
+    base = controller_color(getattr(result, "controller", ""))
     if t_end - t0 > window:
         panels = [(f"(a) first {window:g} s", t0, t0 + window),
                   (f"(b) last {window:g} s" + (" before the run diverged" if t_stop is not None else ""),
@@ -249,12 +261,13 @@ def plot_comparison(results, path=None, *, title: str | None = None, max_points:
     Path or Figure
     """
     runs = _as_runs(results)
+    _check_path(path)
     with figure_style():
         fig, axes = new_figure(1, 1, height=3.2)
         ax = axes[0, 0]
         for label, r in runs:
             t = np.asarray(r.t, dtype=float)
-            norm = np.linalg.norm(np.asarray(r.error, dtype=float), axis=1)
+            norm = np.linalg.norm(_error(r), axis=1)
             keep = envelope_indices(norm, max_points)
             shown = np.maximum(norm[keep], _LOG_FLOOR)
             color = controller_color(r.controller)
@@ -296,6 +309,7 @@ def plot_torques(results_or_result, path=None, *, title: str | None = None, max_
     Path or Figure
     """
     runs = _as_runs(results_or_result)
+    _check_path(path)
     sizes = {np.asarray(r.tau).shape[1] for _, r in runs}
     if len(sizes) != 1:
         raise InvalidInputError(f"runs have different numbers of joints {sorted(sizes)}: plot them separately")

@@ -1,0 +1,104 @@
+"""``nf-pin simulate ARM --scenario fig2 --controller nf``: one controller on one scenario.
+
+Prints the tracking figures of the run (the one metrics function,
+:func:`nf_pin.simulation.tracking_metrics`), as text or as JSON (``--json``). Exit status: 0 when
+the run completed, 1 when it diverged (the message goes to stderr; the JSON is still printed,
+with ``"diverged": true``), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from nf_pin.cli.common import load_arm, positive_float, print_json
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from nf_pin.controllers.factory import CONTROLLERS
+    from nf_pin.simulation import SCENARIOS
+
+    parser.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a path to a URDF file")
+    parser.add_argument("--scenario", choices=SCENARIOS, default="fig2",
+                        help="fig2: nominal arm; fig3: +100 N m at every joint from t >= 3 s; "
+                             "fig4: 4 kg payload unknown to the controller (default fig2)")
+    parser.add_argument("--controller", choices=CONTROLLERS, default="nf", help="controller (default nf)")
+    parser.add_argument("--duration", type=positive_float, default=50.0, metavar="T",
+                        help="simulated seconds (default 50)")
+    parser.add_argument("--dt", type=positive_float, default=1e-3, metavar="DT", help="RK4 step in s (default 0.001)")
+    parser.add_argument("--model", metavar="PATH",
+                        help="T-S model file from `nf-pin identify` for nf / nf-paper (default: identify one, cached)")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+
+
+def _figures(result, metrics, scenario, controller, setup_s: float) -> dict:
+    out = metrics.to_dict()
+    out.update(scenario=scenario.name, controller=controller.name, arm=scenario.plant.name,
+               duration=result.duration, dt=result.dt, steps=result.steps, wall_s=result.wall_s,
+               setup_s=setup_s, neurons=controller.neurons, diverged=bool(result.diverged),
+               message=result.message, parameters=controller.parameters(),
+               scenario_description=scenario.description)
+    return out
+
+
+def _print_text(fig: dict) -> None:
+    def fmt(values):
+        return "  ".join(f"{v:10.3e}" for v in values)
+
+    status = "DIVERGED" if fig["diverged"] else "completed"
+    neurons = "-" if fig["neurons"] is None else str(fig["neurons"])
+    print(f"{fig['controller']} on {fig['arm']}, scenario {fig['scenario']} ({fig['scenario_description']})")
+    print(f"  {fig['duration']:g} s, {fig['steps']} RK4 steps of {fig['dt']:g} s, {status}; "
+          f"loop {fig['wall_s']:.1f} s wall; neurons {neurons}")
+    print("                          " + "  ".join(f"{'joint ' + str(j + 1):>10}" for j in range(len(fig["rms_last10"]))))
+    print(f"  RMS |e|, first 10 s  : {fmt(fig['rms_first10'])}  rad")
+    print(f"  RMS |e|, last 10 s   : {fmt(fig['rms_last10'])}  rad")
+    print(f"  max |e|, last 10 s   : {fmt(fig['max_last10'])}  rad")
+    print(f"  RMS torque           : {fmt(fig['tau_rms'])}  N m")
+    print(f"  max |torque|         : {fmt(fig['tau_max'])}  N m")
+    if fig.get("weights_norm_end") is not None:
+        print(f"  ||W|| at the end     : {fig['weights_norm_end']:.4g}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from nf_pin.controllers.factory import make_controller
+    from nf_pin.simulation import paper_scenario, simulate, tracking_metrics
+
+    start = time.perf_counter()
+    arm = load_arm(args.arm)
+    scenario = paper_scenario(args.scenario, arm, duration=args.duration)
+    options = {}
+    if args.model is not None:
+        if args.controller not in ("nf", "nf-paper"):
+            print(f"nf-pin simulate: note: --model is used by nf / nf-paper only, not by {args.controller}",
+                  file=sys.stderr)
+        else:
+            options["model"] = args.model
+    controller = make_controller(args.controller, arm, scenario=scenario, **options)
+    setup = time.perf_counter() - start
+    result = simulate(scenario, controller, dt=args.dt, record_every=max(1, int(round(1e-2 / args.dt))))
+    fig = _figures(result, tracking_metrics(result), scenario, controller, setup)
+    if args.json:
+        print_json(_json_safe(fig))
+    else:
+        _print_text(fig)
+    if result.diverged:
+        print(f"nf-pin simulate: {result.message}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _json_safe(obj):
+    """NaN/inf (a run that diverged before a window filled) -> null, so that the JSON stays valid."""
+    import math
+
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj

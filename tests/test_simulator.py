@@ -1,0 +1,138 @@
+"""The one simulator against closed-form trajectories, and its divergence detection."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nf_pin.arm import Arm
+from nf_pin.controllers import ComputedTorqueController, Controller, PDController
+from nf_pin.exceptions import InvalidInputError
+from nf_pin.simulation import ConstantDisturbance, Scenario, SinusoidTrajectory, paper_scenario, simulate
+
+# A 1-DOF arm turning about the vertical axis: gravity does no work, q'' = u / I_zz exactly.
+_TURNTABLE = """<?xml version="1.0"?>
+<robot name="turntable">
+  <link name="base"/>
+  <joint name="yaw" type="revolute">
+    <parent link="base"/><child link="arm"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="10"/>
+  </joint>
+  <link name="arm">
+    <inertial>
+      <origin xyz="0.5 0 0" rpy="0 0 0"/><mass value="2.0"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+    </inertial>
+  </link>
+</robot>
+"""
+#: I_zz about the joint: m l^2 + I_c = 2 * 0.25 + 0.01.
+_TURNTABLE_INERTIA = 0.51
+
+
+class _ConstantTorque(Controller):
+    name = "constant"
+
+    def __init__(self, tau) -> None:
+        self.tau = np.asarray(tau, dtype=float)
+
+    def evaluate(self, t, q, v, ref, z):
+        return self.tau.copy(), z[:0]
+
+
+class _PositiveFeedback(Controller):
+    """A huge negative PD gain: u = +k (q - q_d)."""
+
+    name = "unstable"
+
+    def evaluate(self, t, q, v, ref, z):
+        return 1e6 * (q - ref.q), z[:0]
+
+
+def _still_trajectory(n: int) -> SinusoidTrajectory:
+    return SinusoidTrajectory(offset=np.zeros(n), amplitude=np.zeros(n), omegas=np.ones((n, 1)),
+                              phases=np.zeros((n, 1)))
+
+
+@pytest.fixture(scope="module")
+def turntable(tmp_path_factory) -> Arm:
+    path = tmp_path_factory.mktemp("urdf") / "turntable.urdf"
+    path.write_text(_TURNTABLE)
+    return Arm.load(str(path))
+
+
+def test_constant_torque_gives_the_parabola(turntable):
+    """q(t) = q0 + v0 t + u t^2 / (2 I): RK4 is exact on polynomials of degree <= 4."""
+    assert turntable.mass_matrix([0.3])[0, 0] == pytest.approx(_TURNTABLE_INERTIA, rel=1e-12)
+    sc = Scenario(name="parabola", plant=turntable, trajectory=_still_trajectory(1), q0=np.array([0.2]),
+                  v0=np.array([-0.5]), duration=2.0)
+    res = simulate(sc, _ConstantTorque([0.3]), dt=1e-2)
+    t = res.t
+    q_exact = 0.2 - 0.5 * t + 0.3 * t ** 2 / (2 * _TURNTABLE_INERTIA)
+    v_exact = -0.5 + 0.3 * t / _TURNTABLE_INERTIA
+    assert not res.diverged and res.steps == 200 and t[-1] == pytest.approx(2.0)
+    np.testing.assert_allclose(res.q[:, 0], q_exact, atol=1e-12)
+    np.testing.assert_allclose(res.v[:, 0], v_exact, atol=1e-12)
+
+
+def test_disturbance_switches_on_at_its_onset(turntable):
+    """d = 0.4 N m from t >= 1 s on top of zero torque: q'' = d / I after the onset, 0 before.
+
+    The onset falls on a step boundary. The disturbance is right-continuous and sampled at the
+    RK4 stage times, so the last stage of the step that ends at the onset already sees it: that
+    step gains the velocity ``dt d / (6 I)`` (an impulse error ``d dt / 6``, 0.017 N m s for
+    Fig. 3's 100 N m at 1 ms). After it the motion is exactly the parabola plus that drift.
+    """
+    I, d, dt = _TURNTABLE_INERTIA, 0.4, 1e-2
+    sc = Scenario(name="kick", plant=turntable, trajectory=_still_trajectory(1), q0=np.zeros(1), v0=np.zeros(1),
+                  duration=2.0, disturbance=ConstantDisturbance(np.array([d]), onset=1.0))
+    res = simulate(sc, _ConstantTorque([0.0]), dt=dt)
+    t, q, v = res.t, res.q[:, 0], res.v[:, 0]
+    before, after = t < 1.0 - 1e-9, t >= 1.0 - 1e-9
+    np.testing.assert_array_equal(q[before], 0.0)
+    np.testing.assert_array_equal(v[before], 0.0)
+    kick = dt * d / (6 * I)
+    s = t[after] - 1.0
+    np.testing.assert_allclose(q[after], d * s ** 2 / (2 * I) + kick * s, atol=1e-13)
+    np.testing.assert_allclose(v[after], d * s / I + kick, atol=1e-12)
+    np.testing.assert_array_equal(res.tau, 0.0)  # tau is the control torque, without the disturbance
+
+
+def test_computed_torque_follows_the_exact_error_dynamics(two_link):
+    """Exact model: e'' + 2 r e' + r^2 e = 0, e(t) = (e0 + (e0' + r e0) t) exp(-r t), per joint."""
+    sc = paper_scenario("fig2", two_link, duration=2.0)
+    r = 12.0
+    res = simulate(sc, ComputedTorqueController(sc.plant, r=r), dt=1e-3, record_every=5)
+    qd0, vd0, _ = sc.trajectory.evaluate(0.0)
+    e0, de0 = sc.q0 - qd0, sc.v0 - vd0
+    t = res.t[:, None]
+    e_exact = (e0 + (de0 + r * e0) * t) * np.exp(-r * t)
+    np.testing.assert_allclose(res.error, e_exact, atol=1e-9)
+
+
+def test_recording_grid_and_internals(two_link):
+    sc = paper_scenario("fig2", two_link, duration=0.5)
+    res = simulate(sc, PDController(2), dt=1e-3, record_every=7)
+    assert res.steps == 500
+    np.testing.assert_allclose(np.diff(res.t), 7e-3, atol=1e-12)
+    assert len(res.t) == len(res.q) == len(res.tau) == 500 // 7 + 1
+    np.testing.assert_allclose(res.q_desired, sc.trajectory.evaluate(res.t)[0], atol=1e-12)
+
+
+def test_a_diverging_run_is_detected_and_reported(two_link):
+    sc = paper_scenario("fig2", two_link, duration=5.0)
+    res = simulate(sc, _PositiveFeedback(), dt=1e-3)
+    assert res.diverged
+    assert "diverged" in res.message and "bound" in res.message or "non-finite" in res.message
+    assert res.steps < 5000
+    assert np.all(np.isfinite(res.q)) and len(res.t) == len(res.q)  # what was run, up to the blow-up
+
+
+def test_bad_steps_are_refused(two_link):
+    sc = paper_scenario("fig2", two_link, duration=1.0)
+    for dt in (0.0, -1e-3, float("nan"), 2.0):
+        with pytest.raises(InvalidInputError):
+            simulate(sc, PDController(2), dt=dt)
+    with pytest.raises(InvalidInputError):
+        simulate(sc, PDController(2), record_every=0)
