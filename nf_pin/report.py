@@ -121,12 +121,20 @@ def write_report(path: Path, *, config, arm, metrics, extras, properties, identi
     for s in config.scenarios:
         L.append(f"  - `{s}`: {paper_scenario(s, arm, duration=config.duration).description}.")
     L.append(f"- Controllers: {', '.join(config.controllers)}.")
-    if identification:
-        L.append(f"- T-S model (Sec. 4.1): {config.rules} rules, kappa = {config.kappa:g}, fit = {config.fit}; "
-                 + ", ".join(f"{k} = {v}" for k, v in identification.items() if k not in ("rules", "kappa", "fit")) + ".")
+    for c, ident in identification.items():
+        st = ident.get("settings", {})
+        vaf = ident.get("vaf_validation")
+        gm = ident.get("g_inverse_vs_m") or {}
+        gr = ident.get("g_report") or {}
+        L.append(f"- T-S model of `{c}` (Sec. 4.1): {st.get('rules')} rules, kappa = {st.get('kappa')}, "
+                 f"fit = {st.get('fit')}, bias = {st.get('bias')}, {ident.get('neurons')} neurons; validation VAF "
+                 f"{_fmt(vaf) if vaf else '-'}; ||sum theta G_i^-1 - M|| / ||M|| mean {gm.get('mean', float('nan')):.3g}, "
+                 f"max {gm.get('max', float('nan')):.3g}; G_i symmetric: {gr.get('symmetric', '-')}, "
+                 f"positive definite: {gr.get('positive_definite', '-')}.")
     for key, ex in sorted(extras.items()):
         if key[1].startswith("nf") and key[0] == config.scenarios[0] and ex.get("parameters"):
-            L.append(f"- `{key[1]}` settings: `{ex['parameters']}`")
+            shown = {k: v for k, v in ex["parameters"].items() if k not in ("model", "name")}
+            L.append(f"- `{key[1]}` settings: " + ", ".join(f"{k} = {v}" for k, v in shown.items()) + ".")
     L.append("")
     L.append("## Metrics")
     L.append("")

@@ -22,6 +22,12 @@ import numpy as np
 
 from nf_pin.exceptions import InvalidInputError, OutputError
 
+def _variant_specs() -> dict:
+    """NF controller name -> its identification and controller settings."""
+    from nf_pin.controllers import NF_DEFAULT, NF_PAPER
+
+    return {"nf": NF_DEFAULT, "nf-paper": NF_PAPER}
+
 __all__ = ["ReproduceConfig", "ReproduceResult", "reproduce", "DEFAULT_CONTROLLERS", "run_job"]
 
 #: The NF controller (default variant and the paper's method as written) and the baselines.
@@ -51,9 +57,8 @@ class ReproduceConfig:
     fps : float
         Animation frame rate (frames are decimated, time is not).
     seed : int
-        Identification and verification seed.
-    rules, kappa, fit :
-        Identification settings for the NF controller's model (Sec. 4.1).
+        Identification and verification seed. Each NF variant identifies its own T-S model with
+        its own settings (``nf_pin.controllers.NF_PAPER``, ``NF_DEFAULT``).
     """
 
     out: Path = Path("results")
@@ -66,9 +71,6 @@ class ReproduceConfig:
     animate: bool = True
     fps: float = 30.0
     seed: int = 0
-    rules: int = 8
-    kappa: float = 9.8
-    fit: str = "global"
     verify_samples: int = 100
 
     def validate(self) -> None:
@@ -119,7 +121,7 @@ def run_job(arm_spec: str, scenario: str, controller: str, duration: float, dt: 
 
     arm = Arm.load(arm_spec)
     sc = paper_scenario(scenario, arm, duration=duration)
-    model = TSModel.load(model_path) if (model_path and controller.startswith("nf")) else None
+    model = TSModel.load(model_path) if model_path else None
     ctrl = make_controller(controller, arm, scenario=sc, model=model)
     result = simulate(sc, ctrl, dt=dt)
     extra = {}
@@ -235,14 +237,23 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
         report = verify_properties(arm, samples=config.verify_samples, seed=config.seed)
         bar.step("verified the paper's assumptions")
 
-        ident = identify(arm, rules=config.rules, kappa=config.kappa, fit=config.fit, seed=config.seed)
-        model_path = tmp / "model.npz"
-        ident.model.save(model_path)
-        bar.step(f"identified the T-S model ({config.rules} rules)")
+        # One T-S model per NF variant in the run, identified with that variant's settings
+        # (the paper's method as written for nf-paper, nf-pin's default for nf).
+        idents, model_paths = {}, {}
+        specs = _variant_specs()
+        for c in config.controllers:
+            if c in specs:
+                settings = dict(specs[c]["identify"])
+                idents[c] = identify(arm, seed=config.seed, free_run_check=False, **settings)
+                model_paths[c] = tmp / f"model_{c}.npz"
+                idents[c].model.save(model_paths[c])
+        ident = next(iter(idents.values()), None)
+        bar.step("identified the T-S model(s): " + (", ".join(idents) or "none needed"))
 
         results: dict[tuple[str, str], object] = {}
         extras: dict[tuple[str, str], dict] = {}
-        args = [(config.arm, s, c, config.duration, config.dt, str(model_path)) for s, c in jobs]
+        args = [(config.arm, s, c, config.duration, config.dt,
+                 str(model_paths[c]) if c in model_paths else None) for s, c in jobs]
         if config.jobs > 1:
             with ProcessPoolExecutor(max_workers=config.jobs) as pool:
                 futures = {pool.submit(run_job, *a): (a[1], a[2]) for a in args}
@@ -257,7 +268,7 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
                 bar.step(f"{key[0]} {key[1]}" + (" (diverged)" if results[key].diverged else ""))
 
         metrics = [tracking_metrics(results[(s, c)]) for s, c in jobs]
-        files = _write_outputs(tmp, config, arm, results, extras, metrics, report, ident, bar)
+        files = _write_outputs(tmp, config, arm, results, extras, metrics, report, idents, bar)
         bar.close()
         _commit_output(tmp, config.out)
     except BaseException:
@@ -266,20 +277,20 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
     wall = time.perf_counter() - start
     out = Path(config.out)
     return ReproduceResult(out=out, files=[out / f.name for f in files], metrics=[m.to_dict() for m in metrics],
-                           wall_s=wall, identification=_jsonable(_ident_summary(ident)))
+                           wall_s=wall, identification={c: _jsonable(_ident_summary(i)) for c, i in idents.items()})
 
 
 def _ident_summary(ident) -> dict:
     d = ident.to_dict() if hasattr(ident, "to_dict") else {}
-    keep = ("rules", "neurons", "fit", "kappa", "vaf_train", "vaf_validation", "vaf", "g_inverse_vs_m",
-            "g_symmetric", "g_positive_definite", "free_run")
+    keep = ("settings", "rules", "neurons", "vaf_train", "vaf_validation", "g_inverse_vs_m", "g_report")
     return {k: d[k] for k in keep if k in d}
 
 
-def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, ident, bar) -> list:
+def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, idents, bar) -> list:
     from nf_pin.visual.plots import plot_comparison, plot_torques, plot_tracking_error
 
-    files = [tmp / "model.npz"]
+    files = [tmp / f"model_{c}.npz" for c in idents]
+    identification = {c: _jsonable(_ident_summary(i)) for c, i in idents.items()}
     for s in config.scenarios:
         main = "nf" if "nf" in config.controllers else config.controllers[0]
         title = f"{s}: {results[(s, main)].controller} on {arm.name}"
@@ -299,7 +310,7 @@ def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, ide
     rows = [m.to_dict() for m in metrics]
     for row, (key) in zip(rows, [(m.scenario, m.controller) for m in metrics]):
         row["gain_condition"] = extras.get(key, {}).get("gain_condition")
-    payload = {"config": config.to_dict(), "arm": arm.describe(), "identification": _jsonable(_ident_summary(ident)),
+    payload = {"config": config.to_dict(), "arm": arm.describe(), "identification": identification,
                "properties": report.to_dict(), "runs": rows,
                "controller_parameters": {f"{s}/{c}": extras[(s, c)].get("parameters") for s, c in extras}}
     (tmp / "metrics.json").write_text(json.dumps(_jsonable(payload), indent=2))
@@ -308,7 +319,7 @@ def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, ide
     from nf_pin.report import write_report
 
     files.append(write_report(tmp / "report.md", config=config, arm=arm, metrics=metrics, extras=extras,
-                              properties=report, identification=_ident_summary(ident)))
+                              properties=report, identification=identification))
     return files
 
 

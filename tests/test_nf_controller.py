@@ -7,6 +7,8 @@ controller, not the identification. One test goes through the real identificatio
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -54,7 +56,7 @@ def oracle(two_link) -> TSModel:
 
 # ------------------------------------------------------------------ structure, Eqs. (24)-(28)
 def test_56_neurons_and_the_state_layout(oracle, two_link):
-    c = NFAdaptiveController(oracle)
+    c = NFAdaptiveController(oracle, xhat0="plant", bias0="zero")
     assert c.neurons == c.n_a == (3 * 2 + 1) * 8 == 56
     assert c.state_size == 4 + 2 * 56
     sc = paper_scenario("fig2", two_link, duration=1.0)
@@ -124,8 +126,8 @@ def test_learning_law_cancels_the_cross_term_of_the_lyapunov_derivative(oracle):
     W_hat = W0 + rng.normal(size=W0.shape)
     W_true = W0 + rng.normal(size=W0.shape)
     sigma = 0.3
-    _, _, W_dot = nf_law(q, v, qd, vd, ad, xhat, W_hat, W0, c.centers, c.inv_widths, c.r, c.r0, c.K, c.rates,
-                         sigma, False, False)
+    _, _, W_dot = nf_law(q, v, qd, vd, ad, xhat, W_hat, W0, c.centers, c.inv_widths, c.r, c.r0, c.K,
+                         c.rate_scale * c.rates, sigma, False, False)
     sig = c.signals(q[None], v[None], qd[None], vd[None], ad[None],
                     np.concatenate([xhat, W_hat.ravel()])[None])
     Y, eta, Se = sig["Y"][0], sig["eta"][0], sig["Se"][0]
@@ -137,32 +139,36 @@ def test_learning_law_cancels_the_cross_term_of_the_lyapunov_derivative(oracle):
 
 # ------------------------------------------------------------------ closed loop
 @pytest.fixture(scope="module")
-def fig3_runs(two_link, oracle):
-    """Fig. 3 (100 N m from t >= 3 s), 6 s: the learning law as written, frozen, and sign-flipped."""
-    sc = paper_scenario("fig3", two_link, duration=6.0)
+def fig4_runs(two_link, oracle):
+    """Fig. 4 (4 kg payload the model does not know), from the desired state, 4 s: the learning law
+    as written, frozen, and sign-flipped. Starting on the trajectory keeps the start-up transient
+    (1 rad of initial error) from dominating the short window."""
+    sc = paper_scenario("fig4", two_link, duration=4.0)
+    qd0, vd0, _ = sc.trajectory.evaluate(0.0)
+    sc = dataclasses.replace(sc, q0=qd0, v0=vd0)
     out = {}
     for label, learn in (("law", 1.0), ("frozen", 0.0), ("flipped", -1.0)):
-        c = NFAdaptiveController(oracle, bias0="model", xhat0="desired")
+        c = NFAdaptiveController(oracle, bias0="model", xhat0="desired", rate_scale=0.1)
         c._learn = learn
         res = simulate(sc, c, dt=2e-3, record_every=5)
-        late = res.t >= 4.0
+        late = res.t >= 2.0
         out[label] = (res, np.sqrt(np.mean(res.error[late] ** 2, axis=0)))
     return out
 
 
-def test_the_learning_law_sign_helps_and_its_flip_hurts(fig3_runs):
-    rms = {k: v[1] for k, v in fig3_runs.items()}
-    assert not any(v[0].diverged for v in fig3_runs.values())
-    # Eq. (29) learns the unknown constant torque: better than frozen weights, on both joints
-    assert np.all(rms["law"] < 0.8 * rms["frozen"]), rms
-    # the flipped sign makes it worse than both
-    assert np.all(rms["flipped"] > rms["frozen"]) and np.all(rms["flipped"] > 1.5 * rms["law"]), rms
+def test_the_learning_law_sign_helps_and_its_flip_hurts(fig4_runs):
+    rms = {k: v[1] for k, v in fig4_runs.items()}
+    assert not any(v[0].diverged for v in fig4_runs.values())
+    # Eq. (29) learns the payload: better than frozen weights, on both joints ...
+    assert np.all(rms["law"] < 0.85 * rms["frozen"]), rms
+    # ... and the flipped sign is worse than both
+    assert np.all(rms["flipped"] > 1.2 * rms["frozen"]) and np.all(rms["flipped"] > 1.5 * rms["law"]), rms
 
 
 def test_lyapunov_function_is_bounded_and_decreases(two_link, oracle):
     """V of Eq. (A.1) along a 5 s fig2 run, with both proxies for the unknown true W."""
     sc = paper_scenario("fig2", two_link, duration=5.0)
-    c = NFAdaptiveController(oracle, bias0="model", rate_scale=0.1)
+    c = NFAdaptiveController(oracle, bias0="model", rate_scale=0.1, xhat0="plant")
     run = simulate_recording(sc, c, dt=2e-3, record_every=5)
     assert not run.result.diverged and run.states.shape == (len(run.result.t), c.state_size)
     for W_ref in ("fit", "final"):
@@ -179,7 +185,7 @@ def test_lyapunov_function_is_bounded_and_decreases(two_link, oracle):
 
 def test_nf_reference_is_the_integrated_nf_state(two_link, oracle):
     sc = paper_scenario("fig2", two_link, duration=1.0)
-    c = NFAdaptiveController(oracle)
+    c = NFAdaptiveController(oracle, xhat0="plant")
     run = simulate_recording(sc, c, dt=2e-3, record_every=10)
     res = run.result
     xh = nf_reference(c, res.t, res.q_desired, res.v_desired, np.concatenate([sc.q0, sc.v0]))
@@ -189,6 +195,16 @@ def test_nf_reference_is_the_integrated_nf_state(two_link, oracle):
     gc = gain_condition_for_run(two_link, c, res, samples=30)
     # (30) needs K_m > M_G + 3/2 V_max (1 + 1/r_m); V ~ M [r^2, 2r] + A is in the thousands
     assert not gc.holds and gc.V_max > 1e3
+
+
+def test_defaults_and_the_paper_variant(oracle, two_link):
+    c = NFAdaptiveController(oracle)
+    assert (c.rate_scale, c.xhat0, c.premise, c.bias0, c.sigma) == (0.1, "desired", "nf", "model", 1e-3)
+    np.testing.assert_array_equal(c.r0, [0.12, 0.12])
+    np.testing.assert_array_equal(c.rates, [222.5, 221.3])
+    np.testing.assert_array_equal(c.W_init, oracle.controller_weights())  # b_i(0) from the model
+    assert c.initial_state(np.ones(2), np.ones(2), Reference(np.zeros(2), np.zeros(2), np.zeros(2)))[:4].tolist() \
+        == [0.0, 0.0, 0.0, 0.0]  # x_hat(0) = x_d(0)
 
 
 def test_desired_start_keeps_xhat_on_the_trajectory(two_link, oracle):
@@ -202,7 +218,9 @@ def test_any_number_of_joints():
     """Nothing is specific to two joints: a UR5 (6 joints) with a 3-rule oracle model."""
     arm = Arm.load("ur5")
     model = oracle_model(arm, rules=3)
-    c = NFAdaptiveController(model, bias0="model", xhat0="desired")
+    # The paper's K = (100, 80) is too stiff for RK4 at 1-2 ms on the UR5's light wrist (even PD
+    # diverges); a softer PD part keeps the test about the controller's structure.
+    c = NFAdaptiveController(model, bias0="model", xhat0="desired", K=2.0, r=5.0)
     assert c.neurons == (3 * 6 + 1) * 3 and c.K.shape == (6,) and c.rates[-1] == 221.3
     res = simulate(paper_scenario("fig2", arm, duration=0.3), c, dt=2e-3)
     assert not res.diverged and res.q.shape[1] == 6

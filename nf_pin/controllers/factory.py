@@ -46,7 +46,7 @@ NF_PAPER = {
 #: nf-pin's default (see docs/controller.md for the measurements behind every deviation).
 NF_DEFAULT = {
     "identify": {"rules": 8, "kappa": 4.0, "fit": "local", "bias": True},
-    "controller": {"rate_scale": 0.1, "xhat0": "plant", "premise": "nf", "bias0": "model"},
+    "controller": {"rate_scale": 0.1, "xhat0": "desired", "premise": "nf", "bias0": "model"},
 }
 _VARIANTS = {"nf": ("default", NF_DEFAULT), "nf-paper": ("paper", NF_PAPER)}
 #: Environment variable overriding the model cache folder.

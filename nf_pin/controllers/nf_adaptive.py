@@ -69,6 +69,12 @@ RATE_OFFSET = 0.5
 #: sigma of the sigma-modification in Eq. (29) (not given by the paper; chosen by measurement,
 #: see docs/controller.md).
 DEFAULT_SIGMA = 1e-3
+#: nf-pin's default multiplier of the rates (37). The paper's rates (rate_scale = 1) make the
+#: learning loop unstable on the two-link arm (docs/controller.md, "Learning rate"); 0.1 keeps it
+#: well inside the bound.
+DEFAULT_RATE_SCALE = 0.1
+#: nf-pin's default NF start: x-hat(0) = x_d(0) (docs/controller.md, "x-hat(0)").
+DEFAULT_XHAT0 = "desired"
 XHAT0_CHOICES = ("plant", "desired")
 PREMISE_CHOICES = ("nf", "plant")
 BIAS0_CHOICES = ("zero", "model")
@@ -167,16 +173,19 @@ class NFAdaptiveController(Controller):
     rates : the ``c_j`` of Eq. (37), ``\eta_j = rate_scale \cdot c_j / (\|Y\|_\infty + 0.5)``;
         (222.5, 221.3), extended to n joints by repeating the last value.
     rate_scale : float
-        Multiplies every ``\eta_j`` (1 = the paper).
+        Multiplies every ``\eta_j``: 1 = the paper; default 0.1 (the paper's rates destabilise
+        the learning loop on the two-link arm, see ``docs/controller.md``).
     sigma : float
-        The sigma-modification of Eq. (29) (the paper gives no value; see ``docs/controller.md``).
+        The sigma-modification of Eq. (29) (the paper gives no value; 1e-3, see ``docs/controller.md``).
     W0 : "initial" or (n, n_a) array
         The anchor of the sigma-modification; ``"initial"`` = ``\hat W(0)`` (reading note 5).
-    bias0 : "zero" or "model"
-        ``\hat b_i(0) = 0`` as in Sec. 4.2 (default), or the model's identified ``b_i``.
-    xhat0 : "plant" or "desired"
-        ``\hat x(0) = x(0)`` (smooth start; ``r_0`` then shapes how ``\hat x`` reaches ``x_d``)
-        or ``\hat x(0) = x_d(0)`` (then ``\hat x \equiv x_d`` and ``r_0`` plays no role).
+    bias0 : "model" or "zero"
+        ``\hat b_i(0)``: the model's identified ``b_i`` (default; zeros for a model identified
+        without them, as the paper's is), or zeros whatever the model says (Sec. 4.2).
+    xhat0 : "desired" or "plant"
+        ``\hat x(0) = x_d(0)`` (default; then ``\hat x \equiv x_d`` and ``r_0`` plays no role) or
+        ``\hat x(0) = x(0)`` (smooth start; ``r_0`` then shapes how ``\hat x`` reaches ``x_d``,
+        the paper's reading, ``nf-paper``).
     premise : "nf" or "plant"
         Premise variables of ``\theta``: the NF system's own state ``\hat x`` or the plant's ``x``.
     name : str
@@ -189,9 +198,9 @@ class NFAdaptiveController(Controller):
 
     name = "nf"
 
-    def __init__(self, model, *, r=PAPER_R, K=PAPER_K, r0=PAPER_R0, rates=PAPER_RATES, rate_scale=1.0,
-                 sigma=DEFAULT_SIGMA, W0="initial", bias0="zero", xhat0="plant", premise="nf",
-                 name: str = "nf", variant: str = "") -> None:
+    def __init__(self, model, *, r=PAPER_R, K=PAPER_K, r0=PAPER_R0, rates=PAPER_RATES,
+                 rate_scale=DEFAULT_RATE_SCALE, sigma=DEFAULT_SIGMA, W0="initial", bias0="model",
+                 xhat0=DEFAULT_XHAT0, premise="nf", name: str = "nf", variant: str = "default") -> None:
         for attr in ("n", "n_rules", "centers", "widths", "controller_weights"):
             if not hasattr(model, attr):
                 raise InvalidInputError(

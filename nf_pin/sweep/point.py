@@ -148,7 +148,7 @@ def run_point(point: SweepPoint, model=None) -> dict:
         rms_last10=list(m.rms_last10), max_last10=list(m.max_last10), rms_first10=list(m.rms_first10),
         max_first10=list(m.max_first10), tau_rms=list(m.tau_rms), tau_max=list(m.tau_max),
         weights_norm_end=None if w is None or not math.isfinite(w) else float(w), neurons=m.neurons,
-        steps=m.steps, sim_wall_s=m.wall_s, wall_s=time.perf_counter() - start, cpu_s=time.process_time() - cpu,
-        worker=worker,
+        steps=m.steps, sim_wall_s=m.wall_s, wall_s=time.perf_counter() - start,
+        cpu_s=time.process_time() - cpu, worker=worker,
         finished_at=utc_now())
     return row

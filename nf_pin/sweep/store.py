@@ -36,6 +36,8 @@ FORMAT_VERSION = 1
 #: ``ok``: ran to the end; ``diverged``: the simulator stopped it; ``failed``: an error (see ``message``).
 STATUSES = ("ok", "diverged", "failed")
 _LIST = pa.list_(pa.float64())
+#: Columns a part must have to be read back (the others may be missing from older parts).
+_KEY_COLUMNS = ("point_id", "index", "controller", "status")
 #: Columns after the parameters: (name, type).
 _RESULT_COLUMNS = [
     ("status", pa.string()), ("message", pa.string()),
@@ -163,6 +165,9 @@ class ResultStore:
             return None
         try:
             table = pq.read_table(path)
+            for f in self.schema:  # a column added since the part was written: null
+                if f.name not in table.column_names and f.nullable and f.name not in _KEY_COLUMNS:
+                    table = table.append_column(f.name, pa.nulls(table.num_rows, f.type))
             table = table.select(self.schema.names).cast(self.schema)
         except (OSError, ValueError, KeyError, pa.ArrowException):
             return None
