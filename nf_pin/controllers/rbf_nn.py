@@ -43,8 +43,9 @@ __all__ = ["RBFNNController", "rbf_law", "path_centers", "DEFAULT_CENTERS", "DEF
 
 #: Neurons of the paper's static NN controller [20].
 DEFAULT_CENTERS = 142
-#: Adaptation gain and sigma-modification (chosen by measurement, docs/controller.md).
-DEFAULT_GAMMA = 1.0
+#: Adaptation gain (from 10, 30, 100, 300 the error falls with gamma; 100 is the documented
+#: choice, docs/controller.md) and sigma-modification.
+DEFAULT_GAMMA = 100.0
 DEFAULT_SIGMA = 1e-3
 #: One period of the paper's trajectory (31) (integer angular frequencies).
 DEFAULT_SPAN = 2 * np.pi

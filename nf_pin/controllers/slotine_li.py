@@ -37,8 +37,8 @@ from nf_pin.exceptions import InvalidInputError
 
 __all__ = ["SlotineLiController", "dynamic_parameters", "slotine_li_regressor", "DEFAULT_GAMMA"]
 
-#: Adaptation gain Gamma = gamma I (chosen by measurement on fig4, see docs/controller.md).
-DEFAULT_GAMMA = 1.0
+#: Adaptation gain Gamma = gamma I (best of 0.03, 0.1, 0.3 on fig2-4 at 20 s; docs/controller.md).
+DEFAULT_GAMMA = 0.1
 
 
 def dynamic_parameters(model: pin.Model) -> np.ndarray:

@@ -149,28 +149,31 @@ def run_sweep(spec: SweepSpec, out, *, scheduler: str | None = None, workers: in
         if on_row is not None:
             on_row(row)
 
+    def run_all(cl) -> None:  # identification on the client, then every pending point (cl None: here)
+        nonlocal pending
+        models, errors = sweep_models(pending, store.models, log=log)
+        for p in [p for p in pending if p.model_key in errors]:
+            finished(failed_row(p, errors[p.model_key]))
+        pending = [p for p in pending if p.model_key not in errors]
+        report.setup_s = time.perf_counter() - t_setup
+        t0 = bar.start = time.perf_counter()
+        if cl is None:
+            for p in pending:
+                finished(run_point(p, models.get(p.model_key)))
+        elif pending:
+            _run_on_client(cl, pending, models, finished)
+        report.compute_s = time.perf_counter() - t0
+
     try:
-        if pending:
-            models, errors = sweep_models(pending, store.models, log=log)
-            for p in [p for p in pending if p.model_key in errors]:
-                finished(failed_row(p, errors[p.model_key]))
-            pending = [p for p in pending if p.model_key not in errors]
-            if pending and serial:
-                report.mode, report.workers = "serial", 1
-                report.setup_s = time.perf_counter() - t_setup
-                t0 = bar.start = time.perf_counter()
-                for p in pending:
-                    finished(run_point(p, models.get(p.model_key)))
-                report.compute_s = time.perf_counter() - t0
-            elif pending:
-                with _dask_client(scheduler, workers, client) as (cl, mode):
-                    _prepare_workers(cl, spec.arm, log)
-                    report.mode = mode
-                    report.workers = len(cl.scheduler_info().get("workers", {}))
-                    report.setup_s = time.perf_counter() - t_setup
-                    t0 = bar.start = time.perf_counter()
-                    _run_on_client(cl, pending, models, finished)
-                    report.compute_s = time.perf_counter() - t0
+        if pending and serial:
+            report.mode, report.workers = "serial", 1
+            run_all(None)
+        elif pending:
+            with _dask_client(scheduler, workers, client) as (cl, mode):
+                _prepare_workers(cl, spec.arm, log)
+                report.mode = mode
+                report.workers = len(cl.scheduler_info().get("workers", {}))
+                run_all(cl)
     finally:
         bar.close()
         report.ok, report.diverged, report.failed = counts["ok"], counts["diverged"], counts["failed"]
