@@ -82,11 +82,28 @@ def _arm_fingerprint(arm) -> str:
     return h.hexdigest()[:16]
 
 
+def _identification_fingerprint() -> str:
+    """A hash of the identification code (data, clustering, least squares, model), so that a
+    changed nf-pin identifies again instead of reusing a model the old code made."""
+    import importlib
+
+    h = hashlib.sha256()
+    for name in ("clustering", "data", "identify", "ts_model"):
+        # import_module: ``nf_pin.fuzzy.identify`` is also the name of a function
+        module = importlib.import_module(f"nf_pin.fuzzy.{name}")
+        try:
+            h.update(Path(module.__file__).read_bytes())
+        except (OSError, TypeError, AttributeError):
+            h.update(name.encode())
+    return h.hexdigest()[:16]
+
+
 def nf_model(arm, *, cache: bool | str | Path = True, **identify_options):
     """The T-S model of ``arm`` for the NF controller: identified, or read from the cache.
 
     ``identify_options`` go to :func:`nf_pin.fuzzy.identify.identify`. ``cache``: True (the
-    default folder :func:`cache_dir`), False (always identify), or a folder. A friction callable
+    default folder :func:`cache_dir`), False (always identify), or a folder. The cache key hashes
+    the arm's dynamics, the settings and the identification code itself. A friction callable
     cannot be fingerprinted; an arm with one is identified afresh each time.
     """
     from nf_pin.fuzzy.identify import identify
@@ -99,7 +116,7 @@ def nf_model(arm, *, cache: bool | str | Path = True, **identify_options):
     path = None
     if cache is not False and arm.friction is None:
         folder = cache_dir() if cache is True else Path(cache)
-        key = json.dumps({"v": _CACHE_VERSION, "arm": _arm_fingerprint(arm),
+        key = json.dumps({"v": _CACHE_VERSION, "arm": _arm_fingerprint(arm), "code": _identification_fingerprint(),
                           "identify": {k: identify_options[k] for k in sorted(identify_options)}},
                          sort_keys=True, default=str)
         digest = hashlib.sha256(key.encode()).hexdigest()[:20]

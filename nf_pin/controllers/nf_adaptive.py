@@ -30,7 +30,8 @@ The controller, equation by equation:
   an approximation. ``\hat q - q_d`` obeys ``e'' + (r + r_0) e' + r r_0 e = 0`` (poles ``-r``,
   ``-r_0``): with ``r_0 = 0.12`` the NF reference reaches ``x_d`` with an 8.3 s time constant.
 - Learning law, Eq. (29): ``d/dt \hat W = \eta (S_e Y^T + \sigma (W_0 - \hat W))``, ``\eta``
-  multiplying from the left, with Eq. (37) ``\eta_j = c_j / (\|Y\|_\infty + 0.5)``. The sign
+  multiplying from the left, with Eq. (37) ``\eta_j = c_j / (\|Y\|_\infty + 0.5)`` (times
+  ``rate_scale``; ``\|Y\|_\infty`` = the largest ``|Y_k|`` at the current instant). The sign
   is the one that cancels ``S_e^T \tilde W Y`` in the Lyapunov derivative (A.2), with
   ``\tilde W = W - \hat W``: ``d/dt \tfrac12 tr(\tilde W^T \eta^{-1} \tilde W) =
   -tr(\dot{\hat W}^T \eta^{-1} \tilde W) = -S_e^T \tilde W Y - \sigma tr((W_0 - \hat W)^T \tilde W)``.
@@ -41,6 +42,12 @@ a JIT); :class:`NFAdaptiveController` only holds the parameters.
 
 Choices the paper leaves open are parameters: ``sigma``, ``xhat0``, ``premise``,
 ``rate_scale``, ``W0``, ``bias0``; see :class:`NFAdaptiveController` and ``docs/controller.md``.
+The class defaults are nf-pin's default variant (``rate_scale = 0.1``, ``xhat0 = "desired"``);
+``nf_pin.controllers.factory.NF_PAPER`` holds the paper's method as written.
+
+Also here: :func:`simulate_recording` (a run with ``z(t)`` recorded), :func:`lyapunov_along`
+(the terms of Eq. (A.1) along a run), :func:`nf_reference` (``\hat x(t)`` in closed form),
+:func:`v_max_along` and :func:`gain_condition_for_run` (the Theorem's condition (30)).
 """
 
 from __future__ import annotations
@@ -55,6 +62,7 @@ from nf_pin.exceptions import InvalidInputError
 
 __all__ = [
     "NFAdaptiveController", "nf_law", "firing_strengths", "PAPER_R0", "PAPER_RATES", "DEFAULT_SIGMA",
+    "DEFAULT_RATE_SCALE", "DEFAULT_XHAT0",
     "XHAT0_CHOICES", "PREMISE_CHOICES", "RecordedRun", "simulate_recording", "LyapunovTrace",
     "lyapunov_along", "fit_true_weights", "v_matrix", "v_max_along", "gain_condition_for_run",
     "nf_reference", "regressor",
@@ -70,10 +78,10 @@ RATE_OFFSET = 0.5
 #: see docs/controller.md).
 DEFAULT_SIGMA = 1e-3
 #: nf-pin's default multiplier of the rates (37). The paper's rates (rate_scale = 1) make the
-#: learning loop unstable on the two-link arm (docs/controller.md, "Learning rate"); 0.1 keeps it
+#: learning loop unstable on the two-link arm (docs/controller.md, Sec. 4); 0.1 keeps it
 #: well inside the bound.
 DEFAULT_RATE_SCALE = 0.1
-#: nf-pin's default NF start: x-hat(0) = x_d(0) (docs/controller.md, "x-hat(0)").
+#: nf-pin's default NF start: x-hat(0) = x_d(0) (docs/controller.md, Sec. 5).
 DEFAULT_XHAT0 = "desired"
 XHAT0_CHOICES = ("plant", "desired")
 PREMISE_CHOICES = ("nf", "plant")
@@ -281,6 +289,10 @@ class NFAdaptiveController(Controller):
                                     self.r, self.r0, self.K, self.rate_scale * self.rates, self.sigma,
                                     self.premise == "plant", self.premise_q_only, self._learn)
         return u, np.concatenate([xhat_dot, W_dot.ravel()])
+
+    def lyapunov(self, run, *, W_ref="fit") -> "LyapunovTrace":
+        """The terms of Eq. (A.1) along a :class:`RecordedRun` (see :func:`lyapunov_along`)."""
+        return lyapunov_along(self, run, W_ref=W_ref)
 
     def internals(self, z) -> dict[str, float]:
         _, W = self.split_state(z)

@@ -20,24 +20,27 @@ Veen & Kaymak (2002):
   Algorithms*, Plenum, 1981 (fuzzy c-means).
 
 Note on the norm-inducing matrix: the determinant is raised to the power
-``1/d`` with ``d`` the *data dimension*, so that ``det(A_i) = rho_i``.  Some
-implementations (e.g. pyFUME) use ``1/m``, which is only correct by accident
-when ``d == m`` and makes every centre collapse onto the data mean in higher
-dimensions.
+``1/d`` with ``d`` the *data dimension*, so that ``det(A_i) = rho_i``.  An
+exponent ``1/m`` (a bug reported in pyFUME's GK) is only right by accident
+when ``d == m`` and makes the centres collapse onto the data mean in 8-D or
+14-D data.
 
-Numerics and cost: the samples are processed in blocks of a few hundred rows
-(two threads on large data sets, fixed split so results are reproducible); no
-``N x c x d x d`` or ``N x c x d`` array is ever formed.  Per iteration, one
-blocked GEMM pass accumulates all the weighted first and second moments about
-the data mean, and one more gives all squared distances; peak extra memory is
-two ``N x (d+1)`` copies of the centred data (row- and column-major), a few
-``c x N`` arrays and block buffers of ``512 x c d``.  A cluster whose covariance would lose more than ~8 digits to the
-moment expansion (ill-conditioned relative to its offset from the data mean,
-e.g. a cluster in a subspace) is recomputed from explicitly centred data.
-Determinants are computed from the (clipped) eigenvalues in the log domain, so
-singular or ill-conditioned clusters in 14-D do not under/overflow, and a
-sample lying exactly on a centre gets full membership (shared among coinciding
-centres) instead of NaN.
+Numerics and cost: the samples are processed in blocks of 512 (in two
+threads on two fixed halves of large data sets, so results do not depend on
+the CPU count); no ``N x c x d x d`` or ``N x c x d`` array is formed.  Per
+iteration, one blocked pass forms the ``(d+1)(d+2)/2`` distinct products of
+every (centred, augmented) sample and contracts them with all clusters'
+weights in one GEMM -- giving all weight sums, first and second moments about
+the data mean -- and one more pass gives all squared distances with one GEMM
+against the stacked norm factors.  Peak extra memory: one ``(d+1) x N`` copy
+of the centred data, a few ``c x N`` arrays and ``O(512 (c d + d^2))`` block
+buffers.  A cluster whose covariance would lose more than ~8 significant
+digits of its smallest eigenvalue to this moment expansion (ill-conditioned
+relative to its offset from the data mean, e.g. a cluster in a subspace) is
+recomputed from explicitly centred data.  Determinants are computed from the
+(clipped) eigenvalues in the log domain, so singular or ill-conditioned
+clusters in 14-D do not under/overflow, and a sample lying exactly on a
+centre gets full membership (shared among coinciding centres) instead of NaN.
 """
 
 from __future__ import annotations
@@ -655,7 +658,9 @@ def gustafson_kessel(
     -----
     Cost per iteration is :math:`O(c N d^2)` flops in two blocked passes over
     the data (see the module docstring); at ``N = 50 000``, ``d = 14``,
-    ``c = 8`` one iteration takes about 20 ms on two cores.
+    ``c = 8`` one iteration takes about 20-25 ms on an idle two-core machine.
+    Memberships below 1e-150 are set to exactly 0 (they would otherwise make
+    the arithmetic crawl through denormal numbers).
     """
     Z, c, m, tol, max_iter = _common_checks(Z, n_clusters, m, tol, max_iter)
     n, d = Z.shape
