@@ -12,11 +12,17 @@ Sections of the paper and where they live:
 
 from nf_pin.arm import BUILTIN_ARMS, Arm, validate_urdf
 from nf_pin.controllers import (
+    CONTROLLERS,
     ComputedTorqueController,
     Controller,
+    NFAdaptiveController,
     PDController,
     PDGravityController,
+    RBFNNController,
     Reference,
+    SlotineLiController,
+    gain_condition_for_run,
+    make_controller,
 )
 from nf_pin.exceptions import (
     InvalidInputError,
@@ -27,6 +33,8 @@ from nf_pin.exceptions import (
     UnknownArmError,
     URDFError,
 )
+from nf_pin.fuzzy import TSModel, collect_data, fuzzy_c_means, gustafson_kessel, identify
+from nf_pin.properties import gain_condition, verify_properties
 from nf_pin.simulation import (
     SCENARIOS,
     ConstantDisturbance,
@@ -44,9 +52,11 @@ from nf_pin.simulation import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "Arm", "BUILTIN_ARMS", "ComputedTorqueController", "ConstantDisturbance", "Controller",
-    "InvalidInputError", "Metrics", "ModelFileError", "NfPinError", "OutputError", "PDController",
-    "PDGravityController", "Reference", "SCENARIOS", "Scenario", "SimulationDiverged",
-    "SimulationResult", "SinusoidTrajectory", "URDFError", "UnknownArmError", "paper_initial_state",
-    "paper_scenario", "paper_trajectory", "simulate", "tracking_metrics", "validate_urdf",
+    "Arm", "BUILTIN_ARMS", "CONTROLLERS", "ComputedTorqueController", "ConstantDisturbance", "Controller",
+    "InvalidInputError", "Metrics", "ModelFileError", "NFAdaptiveController", "NfPinError", "OutputError",
+    "PDController", "PDGravityController", "RBFNNController", "Reference", "SCENARIOS", "Scenario",
+    "SimulationDiverged", "SimulationResult", "SinusoidTrajectory", "SlotineLiController", "TSModel",
+    "URDFError", "UnknownArmError", "collect_data", "fuzzy_c_means", "gain_condition", "gain_condition_for_run",
+    "gustafson_kessel", "identify", "make_controller", "paper_initial_state", "paper_scenario",
+    "paper_trajectory", "simulate", "tracking_metrics", "validate_urdf", "verify_properties",
 ]

@@ -122,11 +122,14 @@ class Arm:
             return cls.from_urdf(key)
         import example_robot_data as erd
 
-        known = sorted(set(erd.robots_loader.ROBOTS) | set(SHIPPED_URDFS))
         if key not in erd.robots_loader.ROBOTS:
+            import difflib
+
+            close = difflib.get_close_matches(key, list(erd.robots_loader.ROBOTS) + list(SHIPPED_URDFS), n=3)
+            hint = f" (did you mean {', '.join(close)}?)" if close else ""
             raise UnknownArmError(
-                f"unknown arm '{key}': use a path to a .urdf file or one of {', '.join(BUILTIN_ARMS)} "
-                f"(example-robot-data also has: {', '.join(k for k in known if k not in BUILTIN_ARMS)})")
+                f"unknown arm '{key}'{hint}: use a path to a .urdf file, one of {', '.join(BUILTIN_ARMS)}, or another "
+                "example-robot-data arm name (e.g. ur3, ur10, xarm7, z1, kinova)")
         robot = erd.load(key)
         model = robot.model
         if model.njoints > 1 and model.joints[1].shortname() in ("JointModelFreeFlyer", "JointModelPlanar"):
