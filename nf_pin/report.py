@@ -7,10 +7,11 @@ verdict ("holds", "does not hold", "not testable here") and the numbers behind i
 from __future__ import annotations
 
 import datetime as _dt
-import os
 from pathlib import Path
 
 import numpy as np
+
+from nf_pin.atomic import write_atomically
 
 __all__ = ["write_report", "claim_verdicts"]
 
@@ -185,7 +186,4 @@ def write_report(path: Path, *, config, arm, metrics, extras, properties, identi
     for v in claim_verdicts(metrics):
         L.append(f"- {v['claim']} **{v['verdict']}.** {v['evidence']}")
     L.append("")
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text("\n".join(L) + "\n")
-    os.replace(tmp, path)
-    return path
+    return write_atomically(path, "\n".join(L) + "\n")

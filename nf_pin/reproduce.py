@@ -247,7 +247,6 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
                 idents[c] = identify(arm, seed=config.seed, free_run_check=False, **settings)
                 model_paths[c] = tmp / f"model_{c}.npz"
                 idents[c].model.save(model_paths[c])
-        ident = next(iter(idents.values()), None)
         bar.step("identified the T-S model(s): " + (", ".join(idents) or "none needed"))
 
         results: dict[tuple[str, str], object] = {}

@@ -38,14 +38,13 @@ File format (:meth:`TSModel.save`): a NumPy ``.npz`` archive (no pickles) holdin
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from nf_pin.atomic import write_atomically
 from nf_pin.exceptions import InvalidInputError, ModelFileError, OutputError
 
 __all__ = ["TSModel", "GReport", "GInverseError", "PREMISES", "FORMAT_NAME", "FORMAT_VERSION"]
@@ -388,22 +387,15 @@ class TSModel:
             meta_json = json.dumps(meta, allow_nan=False, default=_json_default)
         except (TypeError, ValueError) as exc:
             raise InvalidInputError(f"model info is not JSON-serialisable: {exc}") from None
-        directory = path.parent if str(path.parent) else Path(".")
+
+        def _write(fh) -> None:
+            np.savez(fh, centers=self.centers, widths=self.widths, A_bar=self.A_bar, B_bar=self.B_bar,
+                     b_bar=self.b_bar, meta=np.array(meta_json))
+
         try:
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-        except OSError as exc:
-            raise OutputError(f"cannot write the model to {path}: {exc.strerror or exc}") from None
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, centers=self.centers, widths=self.widths, A_bar=self.A_bar, B_bar=self.B_bar,
-                         b_bar=self.b_bar, meta=np.array(meta_json))
-            os.replace(tmp, path)
-        except OSError as exc:
-            _unlink_quietly(tmp)
-            raise OutputError(f"cannot write the model to {path}: {exc.strerror or exc}") from None
-        except BaseException:
-            _unlink_quietly(tmp)
-            raise
+            write_atomically(path, _write)
+        except OutputError as exc:
+            raise OutputError(f"cannot write the model: {exc}") from None
         return path
 
     @classmethod
@@ -466,8 +458,3 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def _unlink_quietly(path) -> None:
-    try:
-        os.unlink(path)
-    except OSError:
-        pass

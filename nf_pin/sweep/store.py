@@ -18,14 +18,13 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from nf_pin.atomic import write_atomically
 from nf_pin.exceptions import OutputError
 from nf_pin.sweep.spec import PARAMETERS, SweepSpec
 
@@ -69,30 +68,8 @@ def table_schema(spec: SweepSpec) -> pa.Schema:
 
 
 def atomic_write(path: Path, write) -> Path:
-    """Call ``write(tmp_path)`` then move ``tmp_path`` onto ``path`` (same folder, ``os.replace``)."""
-    path = Path(path)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        os.close(fd)
-    except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except OSError as exc:
-        _unlink(tmp)
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    except BaseException:
-        _unlink(tmp)
-        raise
-    return path
-
-
-def _unlink(path) -> None:
-    try:
-        os.unlink(path)
-    except OSError:
-        pass
+    """Call ``write(fh)`` on an open binary file that then replaces ``path`` (:func:`write_atomically`)."""
+    return write_atomically(Path(path), write)
 
 
 class ResultStore:
@@ -135,7 +112,7 @@ class ResultStore:
         meta = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "spec_hash": spec.spec_hash,
                 "source": str(spec.source) if spec.source else None, "points": len(spec.points()),
                 "spec": spec.to_dict()}
-        atomic_write(meta_path, lambda tmp: Path(tmp).write_text(json.dumps(meta, indent=2) + "\n"))
+        atomic_write(meta_path, (json.dumps(meta, indent=2) + "\n").encode())
         return store
 
     # ------------------------------------------------------------------ parts
@@ -145,7 +122,7 @@ class ResultStore:
     def write_row(self, row: dict) -> Path:
         """Write one finished point as ``parts/<point_id>.parquet`` (atomically; replaces an older one)."""
         table = pa.Table.from_pylist([self._conform(row)], schema=self.schema)
-        return atomic_write(self.part_path(row["point_id"]), lambda tmp: pq.write_table(table, tmp))
+        return atomic_write(self.part_path(row["point_id"]), lambda fh: pq.write_table(table, fh))
 
     def _conform(self, row: dict) -> dict:
         out = {}
@@ -207,21 +184,24 @@ class ResultStore:
         index = {p.point_id: p.index for p in points}  # a reused part (--force) may come from another order
         table = table.set_column(table.schema.get_field_index("index"), "index",
                                  pa.array([index[i] for i in table.column("point_id").to_pylist()], pa.int64()))
-        atomic_write(self.out / "results.parquet", lambda tmp: pq.write_table(table, tmp))
+        atomic_write(self.out / "results.parquet", lambda fh: pq.write_table(table, fh))
         if csv_too:
-            atomic_write(self.out / "results.csv", lambda tmp: _write_csv(table, tmp))
+            atomic_write(self.out / "results.csv", lambda fh: _write_csv(table, fh))
         return table
 
 
-def _write_csv(table: pa.Table, path) -> None:
-    """CSV of the table; list columns as JSON arrays, timestamps in ISO 8601, nulls empty."""
+def _write_csv(table: pa.Table, fh) -> None:
+    """CSV of the table into the binary file ``fh``; list columns as JSON arrays, ISO 8601 times."""
+    import io
+
     names = table.column_names
-    rows = table.to_pylist()
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(names)
-        for r in rows:
-            w.writerow([_csv_cell(r[k]) for k in names])
+    text = io.TextIOWrapper(fh, encoding="utf-8", newline="")
+    w = csv.writer(text)
+    w.writerow(names)
+    for r in table.to_pylist():
+        w.writerow([_csv_cell(r[k]) for k in names])
+    text.flush()
+    text.detach()
 
 
 def _csv_cell(v):
