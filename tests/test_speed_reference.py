@@ -1,15 +1,19 @@
 """The optimised closed loop reproduces the straightforward one to floating-point noise.
 
-``tests/data/reference_nf_fig2.npz`` was recorded from the straightforward numpy loop (nf-pin
-before Issue 6: per-stage ``NFAdaptiveController.evaluate`` in numpy, ``np.concatenate`` of the
-stage derivatives), with the T-S models saved beside it (``reference_nf_model.npz``, the
-default identification of ``two_link``; ``reference_nf_model_panda.npz``, of ``panda``), so
-that these tests do not depend on identification. Records are decimated (every 10th step).
-Runs, ``(tag, arm, scenario, controller, duration, options)``, are listed in :data:`RUNS`.
+``tests/data/reference_nf_fig2.npz`` was recorded with the straightforward numpy loop (the
+simulator and ``NFAdaptiveController.evaluate`` of commit f51a1ba: per-stage numpy NF law,
+``np.concatenate`` of the stage derivatives), before any optimisation, from controllers made by
+``make_controller`` with explicit gains and the T-S models saved beside it
+(``reference_nf_model.npz``: ``nf_model(two_link, **NF_DEFAULT["identify"])``;
+``reference_nf_model_panda.npz``: the same on ``panda``), so that these tests do not depend on
+identification. Records are decimated (every 10th step). The runs are :data:`RUNS`; the NF ones
+cover both premises, both ``x-hat(0)`` choices, the paper's rates, a disturbance (fig3) and a
+7-joint arm; the baselines pin the ``Controller.evaluate`` path.
 
-Also here: the compiled NF kernel against the readable :func:`nf_law` on random inputs (every
-premise variant and learning sign), and the frozen baseline of ``benchmarks/reference_loop.py``
-against the same records, so the benchmarks compare against the code that made them.
+Also here: the compiled kernels against the readable numpy laws (``nf_law``, ``rbf_law``) at
+random inputs, the divergence stop of the compiled path against the ``evaluate`` path, and the
+frozen baseline of ``benchmarks/reference_loop.py`` against the same records (the benchmarks
+compare against the code that made them).
 """
 
 from __future__ import annotations
@@ -21,8 +25,14 @@ import numpy as np
 import pytest
 
 from nf_pin.arm import Arm
-from nf_pin.controllers import make_controller, nf_law
-from nf_pin.controllers.base import Reference
+from nf_pin.controllers import (
+    Controller,
+    NFAdaptiveController,
+    PDController,
+    RBFNNController,
+    SlotineLiController,
+    nf_law,
+)
 from nf_pin.fuzzy import TSModel
 from nf_pin.simulation import paper_scenario, simulate
 
@@ -31,10 +41,17 @@ REPO = DATA.parents[1]
 RTOL, ATOL = 1e-9, 1e-10
 EVERY = 10
 
-#: (tag, arm, scenario, controller, duration s, model file or None, controller options)
+#: The settings of ``make_controller("nf", ...)`` when the references were recorded
+#: (``NF_DEFAULT["controller"]``), spelled out so that the factory's defaults may evolve.
+NF_SETTINGS = {"rate_scale": 0.1, "xhat0": "desired", "premise": "nf", "bias0": "model"}
+
+#: (tag, arm, scenario, controller, duration s, model file or None, controller options). The
+#: controllers are built from their classes with explicit gains (the factory's per-arm defaults
+#: may change; these runs pin the simulator and the controllers' arithmetic).
 RUNS = [
     ("nf_fig2", "two_link", "fig2", "nf", 2.0, "reference_nf_model.npz", {}),
     ("nf_fig3", "two_link", "fig3", "nf", 3.5, "reference_nf_model.npz", {}),
+    # x-hat(0) = x(0), premise = the plant's state, the paper's rates (37)
     ("nfpaper_fig2", "two_link", "fig2", "nf", 1.0, "reference_nf_model.npz",
      {"xhat0": "plant", "premise": "plant", "rate_scale": 1.0}),
     ("pd_ur5_fig2", "ur5", "fig2", "pd", 0.5, None, {"K": 10.0, "r": 5.0}),
@@ -53,17 +70,24 @@ def reference():
 def _setup(arm_name, scenario, controller, duration, model_file, options):
     arm = Arm.load(arm_name)
     sc = paper_scenario(scenario, arm, duration=duration)
-    if model_file is not None:
-        options = dict(options, model=TSModel.load(DATA / model_file))
-    return sc, make_controller(controller, arm, scenario=sc, **options)
+    if controller == "nf":
+        ctrl = NFAdaptiveController(TSModel.load(DATA / model_file), **{**NF_SETTINGS, **options})
+    elif controller == "pd":
+        ctrl = PDController(arm.n, **options)
+    elif controller == "slotine-li":
+        ctrl = SlotineLiController(arm, **options)
+    else:
+        ctrl = RBFNNController(arm, trajectory=sc.trajectory, **options)
+    return sc, ctrl
 
 
-def _assert_close(tag, got, ref, reference):
-    for key in ("t", "q", "v", "tau", "weights_norm", "weights_change", "final_state"):
+def _assert_close(tag, got, reference, what="run"):
+    for key, val in got.items():
         name = f"{tag}_{key}"
-        if name in reference:
-            np.testing.assert_allclose(got[key], reference[name], rtol=RTOL, atol=ATOL,
-                                       err_msg=f"run {tag}: {key} differs from the recorded reference")
+        assert name in reference, f"no recorded {key} for {tag}"
+        ref = reference[name][: len(val)] if key != "final_state" else reference[name]
+        np.testing.assert_allclose(val, ref, rtol=RTOL, atol=ATOL,
+                                   err_msg=f"{what} {tag}: {key} differs from the recorded reference")
 
 
 @pytest.mark.parametrize("run", RUNS, ids=[r[0] for r in RUNS])
@@ -73,8 +97,9 @@ def test_the_simulator_reproduces_the_recorded_runs(run, reference):
     res = simulate(sc, c, dt=1e-3, record_every=EVERY)
     assert not res.diverged, res.message
     assert res.steps == int(round(spec[3] / 1e-3))
+    assert len(res.t) == len(reference[f"{tag}_t"])
     got = {"t": res.t, "q": res.q, "v": res.v, "tau": res.tau, "final_state": res.final_state, **res.internals}
-    _assert_close(tag, got, None, reference)
+    _assert_close(tag, got, reference)
 
 
 @pytest.mark.parametrize("run", [r for r in RUNS if r[3] == "nf"], ids=[r[0] for r in RUNS if r[3] == "nf"])
@@ -86,8 +111,117 @@ def test_the_benchmark_baseline_reproduces_the_recorded_runs(run, reference):
     sc, c = _setup(*setup)
     t, q, v, tau, internals, steps, _ = mod.simulate_reference(sc, mod.ReferenceNF(c), dt=1e-3, record_every=EVERY)
     # the baseline stops recording after the last full step; the library also records the end state
-    got = {"t": t, "q": q, "v": v, "tau": tau, **internals}
-    for key, val in got.items():
-        name = f"{tag}_{key}"
-        np.testing.assert_allclose(val, reference[name][: len(val)], rtol=RTOL, atol=ATOL,
-                                   err_msg=f"baseline run {tag}: {key} differs from the recorded reference")
+    assert steps == int(round(setup[3] / 1e-3))
+    _assert_close(tag, {"t": t, "q": q, "v": v, "tau": tau, **internals}, reference, "baseline run")
+
+
+# ------------------------------------------------------------------ compiled kernels vs numpy
+def _q_premise(model: TSModel) -> TSModel:
+    n = model.n
+    return TSModel(centers=model.centers[:, :n], widths=model.widths[:, :n], A_bar=model.A_bar,
+                   B_bar=model.B_bar, b_bar=model.b_bar, premise="q")
+
+
+@pytest.mark.parametrize("premise", ["nf", "plant"])
+@pytest.mark.parametrize("premise_q", [False, True])
+@pytest.mark.parametrize("learn", [1.0, -1.0, 0.0])
+@pytest.mark.parametrize("model_file", ["reference_nf_model.npz", "reference_nf_model_panda.npz"])
+def test_the_nf_kernel_is_nf_law(premise, premise_q, learn, model_file):
+    """``_kernels.nf_law_into`` against the readable ``nf_law`` at seeded random states."""
+    from nf_pin.controllers import _kernels
+
+    model = TSModel.load(DATA / model_file)
+    if premise_q:
+        model = _q_premise(model)
+    c = NFAdaptiveController(model, premise=premise, sigma=0.01, rate_scale=0.3)
+    c._learn = learn
+    ker = c.kernel()
+    n = c.n
+    rng = np.random.default_rng(7)
+    for trial in range(5):
+        q, v, qd, vd, ad = (rng.normal(size=n) for _ in range(5))
+        xhat = rng.normal(size=2 * n)
+        W = c.W_init * (1 + 0.1 * rng.normal(size=c.W_init.shape))
+        u, xhat_dot, W_dot = nf_law(q, v, qd, vd, ad, xhat, W, c.W0, c.centers, c.inv_widths, c.r, c.r0, c.K,
+                                    c.rate_scale * c.rates, c.sigma, premise == "plant", c.premise_q_only, learn)
+        x = np.concatenate([q, v, xhat, W.ravel()])
+        uk, dx = np.zeros(n), np.full(x.size, np.nan)
+        _kernels.nf_law_into(x, np.stack([qd, vd, ad]), *ker.params, uk, dx)
+        where = f"{model_file}, premise={premise}, q-only={premise_q}, learn={learn}, trial {trial}"
+        np.testing.assert_allclose(uk, u, rtol=1e-12, atol=1e-10 * np.abs(u).max(), err_msg=where)
+        np.testing.assert_array_equal(dx[:n], v, err_msg=where)
+        np.testing.assert_allclose(dx[2 * n:4 * n], xhat_dot, rtol=1e-13, atol=1e-13, err_msg=where)
+        np.testing.assert_allclose(dx[4 * n:], W_dot.ravel(), rtol=1e-12, atol=1e-12 * np.abs(W_dot).max(),
+                                   err_msg=where)
+
+
+def test_the_rbf_kernel_is_rbf_law():
+    from nf_pin.controllers import _kernels
+    from nf_pin.controllers.rbf_nn import rbf_law
+
+    arm = Arm.load("two_link")
+    c = RBFNNController(arm)
+    ker = _kernels.rbf_kernel(c)
+    rng = np.random.default_rng(11)
+    for trial in range(5):
+        q, v, qd, vd, ad = (rng.normal(size=2) for _ in range(5))
+        W = rng.normal(size=c.shape)
+        u, W_dot = rbf_law(q, v, qd, vd, ad, W, c.centers, c.inv_width2, c.r, c.K, c.gamma, c.sigma)
+        x = np.concatenate([q, v, W.ravel()])
+        uk, dx = np.zeros(2), np.full(x.size, np.nan)
+        _kernels.rbf_law_into(x, np.stack([qd, vd, ad]), *ker.params, uk, dx)
+        np.testing.assert_allclose(uk, u, rtol=1e-12, atol=1e-12 * np.abs(u).max(), err_msg=f"trial {trial}")
+        np.testing.assert_array_equal(dx[:2], v)
+        np.testing.assert_allclose(dx[4:], W_dot.ravel(), rtol=1e-12, atol=1e-12 * np.abs(W_dot).max())
+
+
+def test_an_rbf_controller_with_the_kernel_reproduces_the_recorded_run(reference):
+    """How ``RBFNNController.kernel`` would be wired: the compiled run equals the numpy one."""
+    from nf_pin.controllers import _kernels
+
+    class CompiledRBF(RBFNNController):
+        def kernel(self):
+            return _kernels.rbf_kernel(self)
+
+    tag, arm_name, scenario, _, duration, _, options = next(r for r in RUNS if r[0] == "rbf_fig3")
+    arm = Arm.load(arm_name)
+    sc = paper_scenario(scenario, arm, duration=duration)
+    res = simulate(sc, CompiledRBF(arm, trajectory=sc.trajectory, **options), dt=1e-3, record_every=EVERY)
+    got = {"t": res.t, "q": res.q, "v": res.v, "tau": res.tau, "final_state": res.final_state, **res.internals}
+    _assert_close(tag, got, reference, "compiled rbf-nn run")
+
+
+class _Evaluated(Controller):
+    """A controller seen only through ``evaluate`` / ``internals``: the simulator's other path."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.name, self.neurons = inner, inner.name, inner.neurons
+
+    def initial_state(self, q0, v0, ref0):
+        return self.inner.initial_state(q0, v0, ref0)
+
+    def evaluate(self, t, q, v, ref, z):
+        return self.inner.evaluate(t, q, v, ref, z)
+
+    def internals(self, z):
+        return self.inner.internals(z)
+
+
+@pytest.mark.parametrize("K", [1e4, 3e4])
+def test_the_compiled_path_stops_a_diverging_run_as_the_evaluate_path_does(K):
+    arm = Arm.load("two_link")
+    sc = paper_scenario("fig2", arm, duration=1.0)
+    c = NFAdaptiveController(TSModel.load(DATA / "reference_nf_model.npz"), K=K)
+    fast, slow = simulate(sc, c), simulate(sc, _Evaluated(c))
+    assert fast.diverged and slow.diverged and fast.steps == slow.steps < 10
+    assert fast.message == slow.message and "velocity bound" in fast.message
+    np.testing.assert_allclose(fast.q, slow.q, rtol=RTOL, atol=ATOL)
+    np.testing.assert_allclose(fast.final_state, slow.final_state, rtol=1e-9)
+
+
+def test_the_evaluate_path_reproduces_the_recorded_nf_run(reference):
+    tag, *spec = RUNS[0]
+    sc, c = _setup(*spec)
+    res = simulate(sc, _Evaluated(c), dt=1e-3, record_every=EVERY)
+    got = {"t": res.t, "q": res.q, "v": res.v, "tau": res.tau, "final_state": res.final_state, **res.internals}
+    _assert_close(tag, got, reference, "evaluate-path run")

@@ -10,7 +10,15 @@
 - ``slotine-li``: Slotine-Li adaptive control from the nominal arm's parameters;
 - ``rbf-nn``: the structured RBF network with zero initial weights.
 
-``arm`` is always the *nominal* arm (what the controller is allowed to know). The NF controllers
+``arm`` is always the *nominal* arm (what the controller is allowed to know). Gains the caller does
+not give come from :func:`nf_pin.controllers.gains.default_gains` on ``arm`` (the paper's
+``K = (100, 80)``, ``r = (12, 12)`` on ``two_link``, scaled by inertia on other arms): ``K``, ``r``
+for ``pd``, ``pd-gravity``, ``nf``, ``nf-paper`` and ``rbf-nn``, ``K_D``, ``Lambda`` for
+``slotine-li``, the learning-rate constants ``rates`` (Eq. (37)) of the NF controllers, and on
+arms other than ``two_link`` the adaptation gain ``gamma`` of ``rbf-nn`` and ``slotine-li``
+(their default times :attr:`~nf_pin.controllers.gains.GainRule.adaptation_scale`; unscaled they
+diverge on the Panda's and UR5's light wrists). ``computed-torque`` keeps its
+``Kp = r^2``, ``Kd = 2r`` with ``r = 12`` (its loop is normalised by the model's inertia). The NF controllers
 take a T-S model ``model`` (a :class:`~nf_pin.fuzzy.TSModel` or a path to a saved one); without
 one they identify it on ``arm`` with the variant's identification settings, and cache the result
 under :func:`cache_dir` keyed by the arm's dynamics and those settings.
@@ -26,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from nf_pin.controllers.computed_torque import ComputedTorqueController
+from nf_pin.controllers.gains import gain_rule
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController
 from nf_pin.controllers.pd import PDController, PDGravityController
 from nf_pin.controllers.rbf_nn import RBFNNController
@@ -147,6 +156,30 @@ def _load_model(model):
     raise InvalidInputError(f"model must be a TSModel or a path to a saved one, got {type(model).__name__}")
 
 
+#: Option names of the PD part's gains (K, r) per controller; the NF controllers also take ``rates``,
+#: the adaptive baselines ``gamma``.
+_GAIN_NAMES = {"pd": ("K", "r"), "pd-gravity": ("K", "r"), "nf": ("K", "r"), "nf-paper": ("K", "r"),
+               "rbf-nn": ("K", "r"), "slotine-li": ("K_D", "Lambda")}
+
+
+def _with_default_gains(name: str, arm, options: dict) -> dict:
+    """``options`` completed with the arm's default gains (:mod:`nf_pin.controllers.gains`)."""
+    if name not in _GAIN_NAMES:
+        return options
+    k_name, r_name = _GAIN_NAMES[name]
+    rule = gain_rule(arm)
+    defaults = {k_name: rule.K, r_name: rule.r}
+    if name in _VARIANTS:
+        defaults["rates"] = rule.rates
+    elif not rule.paper_arm:  # the baselines' adaptation gains, scaled by the lightest joint
+        from nf_pin.controllers import rbf_nn, slotine_li
+
+        module = rbf_nn if name == "rbf-nn" else slotine_li if name == "slotine-li" else None
+        if module is not None:
+            defaults["gamma"] = module.DEFAULT_GAMMA * rule.adaptation_scale
+    return {**{k: v for k, v in defaults.items() if k not in options}, **options}
+
+
 def make_controller(name: str, arm, *, scenario=None, model=None, **options):
     """A controller by name (module docstring); ``options`` go to its constructor.
 
@@ -163,6 +196,7 @@ def make_controller(name: str, arm, *, scenario=None, model=None, **options):
         raise InvalidInputError(f"unknown controller {name!r}: use one of {', '.join(CONTROLLERS)}")
     if scenario is not None and scenario.plant.n != arm.n:
         raise InvalidInputError(f"scenario arm has {scenario.plant.n} joints, the nominal arm {arm.n}")
+    options = _with_default_gains(name, arm, options)
     try:
         if name in _VARIANTS:
             variant, spec = _VARIANTS[name]

@@ -38,7 +38,9 @@ The controller, equation by equation:
 
 The controller state is ``z = (\hat x, vec(\hat W))`` (2n + n n_a numbers, ``vec`` row-major).
 The arithmetic of one evaluation lives in :func:`nf_law`, a pure function over arrays (ready for
-a JIT); :class:`NFAdaptiveController` only holds the parameters.
+a JIT); :class:`NFAdaptiveController` only holds the parameters. The simulator runs the same arithmetic
+compiled (numba, ``nf_pin/controllers/_kernels.py``, citing the same equations) through
+:meth:`NFAdaptiveController.kernel`; ``tests/test_speed_reference.py`` holds the two together.
 
 Choices the paper leaves open are parameters: ``sigma``, ``xhat0``, ``premise``,
 ``rate_scale``, ``W0``, ``bias0``; see :class:`NFAdaptiveController` and ``docs/controller.md``.
@@ -289,6 +291,24 @@ class NFAdaptiveController(Controller):
                                     self.r, self.r0, self.K, self.rate_scale * self.rates, self.sigma,
                                     self.premise == "plant", self.premise_q_only, self._learn)
         return u, np.concatenate([xhat_dot, W_dot.ravel()])
+
+    def kernel(self):
+        r"""The compiled fast path of :meth:`evaluate` for the simulator (a ``StageKernel``).
+
+        The same arithmetic as :func:`nf_law` (Eqs. (20)-(29), (37)), compiled with numba in
+        :func:`nf_pin.controllers._kernels.nf_law_into`, on the parameters as they are now
+        (``_learn`` included). The simulator calls it once per run.
+        """
+        from nf_pin.controllers import _kernels
+
+        gains = np.ascontiguousarray(np.stack([self.r, self.r0, self.K, self.rate_scale * self.rates]))
+        flags = np.array([self.sigma, float(self._learn), 1.0 if self.premise == "plant" else 0.0])
+        work = np.zeros(_kernels.nf_workspace_size(self.n, self.m))
+        return _kernels.StageKernel(
+            stage=_kernels.nf_stage,
+            params=(np.ascontiguousarray(self.W0, dtype=float), self.centers, self.inv_widths, gains, flags, work),
+            internals=_kernels.nf_internals, internal_names=("weights_norm", "weights_change"),
+            internal_params=(self.n, np.ascontiguousarray(self.W_init, dtype=float)))
 
     def lyapunov(self, run, *, W_ref="fit") -> "LyapunovTrace":
         """The terms of Eq. (A.1) along a :class:`RecordedRun` (see :func:`lyapunov_along`)."""

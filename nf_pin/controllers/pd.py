@@ -1,4 +1,9 @@
-"""PD baselines: the NF controller's feedback part alone, and with gravity compensation."""
+"""PD baselines: the NF controller's feedback part alone, and with gravity compensation.
+
+The class defaults are the paper's two-link gains (36); :func:`nf_pin.controllers.make_controller`
+passes every arm its own (:func:`nf_pin.controllers.gains.default_gains`: the paper's on
+``two_link``, scaled by inertia elsewhere, since K = 80 on a 0.02 kg m^2 wrist is beyond RK4 at 1 ms).
+"""
 
 from __future__ import annotations
 
@@ -40,7 +45,9 @@ class PDController(Controller):
 
     .. math:: u = -K (r e + \dot e), \quad e = q - q_d
 
-    i.e. ``u = -K C (x - x_d)`` with ``C = [r, I]``: Kp = K r, Kd = K.
+    i.e. ``u = -K C (x - x_d)`` with ``C = [r, I]``: Kp = K r, Kd = K. ``K``, ``r`` default to
+    the paper's two-link values; use :func:`nf_pin.controllers.gains.default_gains` (what
+    ``make_controller("pd", arm)`` does) for any other arm.
     """
 
     name = "pd"

@@ -32,9 +32,12 @@ iteration, one blocked pass forms the ``(d+1)(d+2)/2`` distinct products of
 every (centred, augmented) sample and contracts them with all clusters'
 weights in one GEMM -- giving all weight sums, first and second moments about
 the data mean -- and one more pass gives all squared distances with one GEMM
-against the stacked norm factors.  Peak extra memory: one ``(d+1) x N`` copy
-of the centred data, a few ``c x N`` arrays and ``O(512 (c d + d^2))`` block
-buffers.  A cluster whose covariance would lose more than ~8 significant
+against the stacked norm factors.  Every block is centred on the fly into a
+block buffer, so the data are never copied: peak extra memory is a few
+``c x N`` arrays (partition, weights, distances and the membership update)
+plus ``O(512 (c d + d^2) + c d^2)`` block buffers and covariances, i.e.
+``O(N c + c d^2)``; the k-means++ seeding, the data covariance and the
+finiteness check are blocked too.  A cluster whose covariance would lose more than ~8 significant
 digits of its smallest eigenvalue to this moment expansion (ill-conditioned
 relative to its offset from the data mean, e.g. a cluster in a subspace) is
 recomputed from explicitly centred data.  Determinants are computed from the
@@ -76,6 +79,9 @@ _PARALLEL_MIN_N = 16384
 # Relative accuracy wanted for the smallest covariance eigenvalue before the
 # moment expansion is replaced by an explicitly centred computation.
 _EXPANSION_RTOL = 1e-8
+# Floats per block of the passes that only stream over the data once
+# (finiteness check, data covariance, k-means++ distances).
+_CHECK_FLOATS = 1 << 16
 
 
 # ---------------------------------------------------------------------------
@@ -167,10 +173,12 @@ def _as_data(Z: Any) -> np.ndarray:
         raise InvalidInputError(f"Z must be a 2-D (N, d) array with samples as rows; got shape {arr.shape}.")
     if arr.shape[0] < 1 or arr.shape[1] < 1:
         raise InvalidInputError(f"Z must have at least one sample and one feature; got shape {arr.shape}.")
-    if not np.all(np.isfinite(arr)):
-        bad = int(np.count_nonzero(~np.isfinite(arr)))
+    arr = np.ascontiguousarray(arr)
+    rows = max(1, _CHECK_FLOATS // arr.shape[1])
+    bad = sum(int(np.count_nonzero(~np.isfinite(arr[a : a + rows]))) for a in range(0, arr.shape[0], rows))
+    if bad:
         raise InvalidInputError(f"Z contains {bad} non-finite value(s) (NaN or inf); clean the data first.")
-    return np.ascontiguousarray(arr)
+    return arr
 
 
 def _check_int(name: str, value: Any, lo: int, hi: int | None = None) -> int:
@@ -306,10 +314,17 @@ def _logdet_root(lam: np.ndarray) -> float:
 
 
 def _data_covariance(Z: np.ndarray) -> np.ndarray:
+    """``cov(Z)`` (rows are samples, ``1/(N-1)``), accumulated over row blocks (no centred copy)."""
     n, d = Z.shape
     if n < 2:
         return np.zeros((d, d))
-    F0 = np.cov(Z, rowvar=False).reshape(d, d)
+    mean = Z.mean(axis=0)
+    rows = max(1, _CHECK_FLOATS // d)
+    F0 = np.zeros((d, d))
+    for a in range(0, n, rows):
+        X = Z[a : a + rows] - mean
+        F0 += X.T @ X
+    F0 /= n - 1
     return 0.5 * (F0 + F0.T)
 
 
@@ -349,20 +364,17 @@ def _regularise(F: np.ndarray, gamma: float, g0: float, beta: float, floor_abs: 
 class _Kernels:
     """Blocked, optionally two-threaded passes over the (centred) samples.
 
-    The data are kept once, centred and transposed, with a row of ones
-    appended: ``ZaT = [Z - mean, 1]^T`` of shape (d+1, N), so that every
-    elementwise operation runs along a long contiguous axis.
+    The data are not copied: each block of samples is centred and transposed
+    into a block buffer with a row of ones appended, ``[Z_b - mean, 1]^T`` of
+    shape (d+1, B), so that every elementwise operation runs along a
+    contiguous axis.
     """
 
     def __init__(self, Z: np.ndarray, c: int) -> None:
         n, d = Z.shape
         self.n, self.d, self.c = n, d, c
+        self.Z = Z
         self.mean = Z.mean(axis=0)
-        ZaT = np.empty((d + 1, n))
-        np.subtract(Z.T, self.mean[:, None], out=ZaT[:d])
-        ZaT[d] = 1.0
-        self.ZaT = ZaT
-        self.Zg = ZaT[:d].T  # (N, d) view of the centred data
         self.block = max(1, min(_BLOCK, n))
         if n >= _PARALLEL_MIN_N:
             half = -(-n // 2 // self.block) * self.block
@@ -378,7 +390,7 @@ class _Kernels:
         self._P = [np.empty((self.n_prod, self.block)) for _ in self.parts]
         self._Y = [np.empty((c * d, self.block)) for _ in self.parts]
         self._tmp = [np.empty((c, self.n_prod)) for _ in self.parts]
-        self._X: tuple[np.ndarray, np.ndarray] | None = None
+        self._Zb = [np.ones((d1, self.block)) for _ in self.parts]  # last row stays 1
 
     def close(self) -> None:
         if self.pool is not None:
@@ -391,6 +403,12 @@ class _Kernels:
         futures = [self.pool.submit(fn, j) for j in range(len(self.parts))]
         return [f.result() for f in futures]  # fixed order: deterministic sums
 
+    def _centred_block(self, j: int, a: int, b: int) -> np.ndarray:
+        """``[Z[a:b] - mean, 1]^T``, (d+1, b-a), in part ``j``'s block buffer."""
+        zb = self._Zb[j][:, : b - a]
+        np.subtract(self.Z[a:b].T, self.mean[:, None], out=zb[: self.d])
+        return zb
+
     def moments(self, W: np.ndarray) -> np.ndarray:
         r"""Weighted moments about the data mean for all clusters at once.
 
@@ -401,7 +419,7 @@ class _Kernels:
         of every sample are formed once and contracted with all clusters'
         weights in one GEMM.
         """
-        c, d1, B, ZaT, offs = self.c, self.d + 1, self.block, self.ZaT, self.offsets
+        c, d1, B, offs = self.c, self.d + 1, self.block, self.offsets
 
         def part(j: int) -> np.ndarray:
             lo, hi = self.parts[j]
@@ -409,7 +427,7 @@ class _Kernels:
             S = np.zeros((c, self.n_prod))
             for a in range(lo, hi, B):
                 b = min(a + B, hi)
-                zb = ZaT[:, a:b]
+                zb = self._centred_block(j, a, b)
                 p = P[:, : b - a]
                 for r in range(d1):
                     np.multiply(zb[r:], zb[r], out=p[offs[r] : offs[r + 1]])
@@ -426,7 +444,7 @@ class _Kernels:
 
     def sqdist(self, Ma: np.ndarray, D2: np.ndarray) -> None:
         r"""``D2[i, k] = || [z~_k, 1] @ Ma[:, i d:(i+1) d] ||^2`` for all i, k."""
-        B, ZaT, GT = self.block, self.ZaT, self.GT
+        B, GT = self.block, self.GT
         MaT = np.ascontiguousarray(Ma.T)
 
         def part(j: int) -> None:
@@ -435,20 +453,38 @@ class _Kernels:
             for a in range(lo, hi, B):
                 b = min(a + B, hi)
                 y = Y[:, : b - a] if b - a == B else np.empty((Y.shape[0], b - a))
-                np.matmul(MaT, ZaT[:, a:b], out=y)
+                np.matmul(MaT, self._centred_block(j, a, b), out=y)
                 np.multiply(y, y, out=y)
                 np.matmul(GT, y, out=D2[:, a:b])
 
         self._run(part)
 
+    def first_moments(self, W: np.ndarray) -> np.ndarray:
+        r""":math:`\sum_k w_{ik} (z_k - \bar z)` for all clusters, (c, d)."""
+        B = self.block
+
+        def part(j: int) -> np.ndarray:
+            lo, hi = self.parts[j]
+            out = np.zeros((self.c, self.d))
+            for a in range(lo, hi, B):
+                b = min(a + B, hi)
+                out += W[:, a:b] @ self._centred_block(j, a, b)[: self.d].T
+            return out
+
+        return sum(self._run(part))
+
     def centred_cov(self, w: np.ndarray, v: np.ndarray, s: float) -> np.ndarray:
-        r""":math:`\sum_k w_k (z_k - v)(z_k - v)^T / s` from explicitly centred data."""
-        if self._X is None:
-            self._X = (np.empty((self.n, self.d)), np.empty((self.n, self.d)))
-        X, X2 = self._X
-        np.subtract(self.Zg, v, out=X)
-        np.multiply(X, w[:, None], out=X2)
-        F = (X2.T @ X) / s
+        r""":math:`\sum_k w_k (z_k - v)(z_k - v)^T / s` from explicitly centred data.
+
+        ``v`` is relative to the data mean; blocks of ``_CHECK_FLOATS`` floats.
+        """
+        rows = max(1, _CHECK_FLOATS // self.d)
+        F = np.zeros((self.d, self.d))
+        for a in range(0, self.n, rows):
+            X = self.Z[a : a + rows] - self.mean
+            X -= v
+            F += (X * w[a : a + rows, None]).T @ X
+        F /= s
         return 0.5 * (F + F.T)
 
 
@@ -467,23 +503,50 @@ def _rescale_rows(W: np.ndarray) -> np.ndarray:
     return W
 
 
+def _column_std(Z: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """``Z.std(axis=0)`` over row blocks: the same sequential sums, without an N x d temporary."""
+    n, d = Z.shape
+    rows = max(1, _CHECK_FLOATS // d)
+    acc = np.zeros((1, d))
+    for a in range(0, n, rows):
+        x = Z[a : a + rows] - mu
+        np.multiply(x, x, out=x)
+        acc = np.add.reduce(np.concatenate([acc, x]), axis=0, keepdims=True)
+    return np.sqrt(acc[0] / n)
+
+
 def _kmeanspp_partition(Z: np.ndarray, c: int, m: float, rng: np.random.Generator) -> np.ndarray:
     """Greedy k-means++ seeding on standardised data, turned into an FCM partition."""
     n, d = Z.shape
     mu = Z.mean(axis=0)
-    sd = Z.std(axis=0)
+    sd = _column_std(Z, mu)
     sd[~(sd > 0.0)] = 1.0
-    X = (Z - mu) / sd
     n_trials = 2 + int(np.log(c))
-    buf = np.empty_like(X)
+    rows = max(1, _CHECK_FLOATS // d)
+    buf = np.empty((2, min(rows, n), d))
 
-    def sqdist(x: np.ndarray) -> np.ndarray:
-        np.subtract(X, x, out=buf)
-        return np.einsum("ij,ij->i", buf, buf)
+    def sample(k: int) -> np.ndarray:
+        return (Z[k] - mu) / sd
+
+    def sqdist(xs: np.ndarray) -> np.ndarray:
+        """Squared distances of every standardised sample to each row of ``xs``: (len(xs), N).
+
+        The data are standardised block by block (no N x d copy), once for all of ``xs``.
+        """
+        out = np.empty((len(xs), n))
+        for a in range(0, n, rows):
+            b = min(a + rows, n)
+            xb, tmp = buf[0, : b - a], buf[1, : b - a]
+            np.subtract(Z[a:b], mu, out=xb)
+            np.divide(xb, sd, out=xb)
+            for i, x in enumerate(xs):
+                np.subtract(xb, x, out=tmp)
+                out[i, a:b] = np.einsum("ij,ij->i", tmp, tmp)
+        return out
 
     centres = np.empty((c, d))
-    centres[0] = X[rng.integers(n)]
-    closest = sqdist(centres[0])
+    centres[0] = sample(rng.integers(n))
+    closest = sqdist(centres[:1])[0]
     for j in range(1, c):
         total = closest.sum()
         if not (total > 0.0):  # fewer distinct points than clusters
@@ -493,17 +556,15 @@ def _kmeanspp_partition(Z: np.ndarray, c: int, m: float, rng: np.random.Generato
             idx = np.searchsorted(cdf, rng.random(n_trials) * cdf[-1], side="right")
             idx = np.minimum(idx, n - 1)
         best_pot, best_idx, best_closest = np.inf, int(idx[0]), closest
-        for t in idx:
-            cand = np.minimum(closest, sqdist(X[t]))
+        dists = sqdist(np.array([sample(t) for t in idx]))
+        for t, dist in zip(idx, dists):
+            cand = np.minimum(closest, dist)
             pot = float(cand.sum())
             if pot < best_pot:
                 best_pot, best_idx, best_closest = pot, int(t), cand
-        centres[j] = X[best_idx]
+        centres[j] = sample(best_idx)
         closest = best_closest
-    D2 = np.empty((c, n))
-    for i in range(c):
-        D2[i] = sqdist(centres[i])
-    return _memberships(D2, m)
+    return _memberships(sqdist(centres), m)
 
 
 def _initial_partition(init: Any, Z: np.ndarray, c: int, m: float, seed: Any) -> np.ndarray:
@@ -672,7 +733,6 @@ def gustafson_kessel(
     if not (beta >= 1.0):
         raise InvalidInputError(f"beta (maximal condition number) must be >= 1; got {beta}.")
 
-    U0 = _initial_partition(init, Z, c, m, seed)
     F0 = _data_covariance(Z)
     g0 = _logdet_root(np.linalg.eigvalsh(F0)) if gamma > 0.0 else 0.0
     floor_abs = _abs_floor(F0)
@@ -712,7 +772,9 @@ def gustafson_kessel(
             ker.sqdist(Ma, D2)
 
     try:
-        U, W, n_iter, converged, objective = _iterate(U0, m, tol, max_iter, step, D2)
+        # no reference to the initial partition is kept here: _iterate reuses it as a buffer
+        U, W, n_iter, converged, objective = _iterate(_initial_partition(init, Z, c, m, seed), m, tol, max_iter,
+                                                      step, D2)
         step(W, False)
     finally:
         ker.close()
@@ -776,7 +838,6 @@ def fuzzy_c_means(
     """
     Z, c, m, tol, max_iter = _common_checks(Z, n_clusters, m, tol, max_iter)
     n, d = Z.shape
-    U0 = _initial_partition(init, Z, c, m, seed)
     ker = _Kernels(Z, c)
     Vg = np.zeros((c, d))
     Ma = np.zeros((d + 1, c * d))
@@ -788,14 +849,16 @@ def fuzzy_c_means(
         Wr = _rescale_rows(W)
         s_all = Wr.sum(axis=1)
         ok = (s_all > 0.0) & np.isfinite(s_all)
-        num = Wr @ ker.Zg
+        num = ker.first_moments(Wr)
         Vg[ok] = num[ok] / s_all[ok, None]  # empty clusters keep their centre
         if want_d2:
             Ma[d] = -Vg.ravel()
             ker.sqdist(Ma, D2)
 
     try:
-        U, W, n_iter, converged, objective = _iterate(U0, m, tol, max_iter, step, D2)
+        # no reference to the initial partition is kept here: _iterate reuses it as a buffer
+        U, W, n_iter, converged, objective = _iterate(_initial_partition(init, Z, c, m, seed), m, tol, max_iter,
+                                                      step, D2)
         step(W, False)
         Wr = _rescale_rows(W)
         covs = np.zeros((c, d, d))

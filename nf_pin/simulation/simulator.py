@@ -8,6 +8,21 @@ the torque ``u`` and ``z'``; the arm's acceleration comes from Pinocchio's ABA o
 
 where ``d`` is the scenario's disturbance torque. The simulator stops as soon as the state is
 non-finite or leaves the documented bounds, and says so (``diverged = True``).
+
+One loop, on preallocated buffers: per RK4 stage the controller, then ``pin.aba`` for ``q''``;
+per step one compiled call (numba, :func:`nf_pin.controllers._kernels.rk4_finish`) combines
+the stages and checks the state. A stage evaluates the controller one of two ways:
+
+- a controller with a ``kernel()`` method (the NF controller) gives a compiled stage function
+  (:class:`nf_pin.controllers._kernels.StageKernel`) that forms the stage state and writes the
+  torque and ``z'`` into the buffers in one call;
+- any other controller is called through :meth:`Controller.evaluate`, with views of the
+  stage-state buffer as ``q``, ``q'``, ``z`` (valid during the call: copy them to keep them),
+  and compiled bookkeeping around it (``rk4_stage_begin``, ``rk4_stage_end``).
+
+Compilation (or loading from numba's cache) happens before the timed loop. The arithmetic is
+that of the straightforward numpy loop (``benchmarks/reference_loop.py``): the same numbers to
+floating-point noise (``tests/test_speed_reference.py``).
 """
 
 from __future__ import annotations
@@ -138,52 +153,101 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
     else:
         d_all = np.zeros((t_half.size, n))
 
-    model, data = plant.model, plant.data
-    friction = plant.friction
+    from nf_pin.controllers._kernels import rk4_finish, rk4_stage_begin, rk4_stage_end  # numba: import on use
+
     q0 = plant.check_vector(scenario.q0, "initial position q0")
     v0 = plant.check_vector(scenario.v0, "initial velocity v0")
     ref0 = Reference(qd_all[0], vd_all[0], ad_all[0])
     z0 = np.asarray(controller.initial_state(q0, v0, ref0), dtype=float)
     X = np.concatenate([q0, v0, z0])
+    N = X.size
 
-    def f(k: int, Xs: np.ndarray):
-        q, v, z = Xs[:n], Xs[n:2 * n], Xs[2 * n:]
-        ref = Reference(qd_all[k], vd_all[k], ad_all[k])
-        u, dz = controller.evaluate(t_half[k], q, v, ref, z)
-        tau = u + d_all[k]
-        if friction is not None:
-            tau = tau - plant.external_torque(q, v)
-        a = pin.aba(model, data, q, v, tau)
-        return np.concatenate([v, a, dz]), u
+    # Preallocated buffers: K (4, N) the stage derivatives (q', q'', z'), Xs the stage state (q, q'
+    # and z are views of it, handed to the controller and to ABA as they are), U (4, n) the stage
+    # torques, tau the torque given to ABA, R[k] = (q_d, q_d', q_d'', d) at half-step index k.
+    K = np.zeros((4, N))
+    Xs = np.empty(N)
+    U = np.zeros((4, n))
+    tau = np.zeros(n)
+    R = np.ascontiguousarray(np.stack([qd_all, vd_all, ad_all, d_all], axis=1), dtype=float)
+    qs, vs, zs = Xs[:n], Xs[n:2 * n], Xs[2 * n:]
+    model, data, friction, aba = plant.model, plant.data, plant.friction, pin.aba
+    pb, vb = float(position_bound), float(velocity_bound)
+
+    make_kernel = getattr(controller, "kernel", None)
+    kernel = make_kernel() if callable(make_kernel) else None
+    if kernel is not None:
+        kstage, params = kernel.stage, tuple(kernel.params)
+
+        def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
+            """RK4 stage s at half-step k: the controller's compiled stage, then ABA; returns q''."""
+            kstage(s, k, dt, X, K, a, Xs, U, tau, R, *params)
+            if friction is not None:
+                tau[:] = tau - plant.external_torque(qs, vs)
+            return aba(model, data, qs, vs, tau)
+    else:
+        evaluate = controller.evaluate
+
+        def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
+            """RK4 stage s at half-step k through ``controller.evaluate``, then ABA; returns q''."""
+            rk4_stage_begin(s, dt, X, K, a, Xs, n)
+            u, dz = evaluate(t_half[k], qs, vs, Reference(qd_all[k], vd_all[k], ad_all[k]), zs)
+            if u.__class__ is not np.ndarray or dz.__class__ is not np.ndarray:
+                u, dz = np.asarray(u, dtype=float), np.asarray(dz, dtype=float)
+            if not rk4_stage_end(s, K, u, dz, R[k, 3], U, tau):
+                raise InvalidInputError(f"controller {controller.name!r} returned u of shape {np.shape(u)} and z' "
+                                        f"of shape {np.shape(dz)}; expected ({n},) and ({N - 2 * n},)")
+            if friction is not None:
+                tau[:] = tau - plant.external_torque(qs, vs)
+            return aba(model, data, qs, vs, tau)
 
     n_rec = steps // record_every + 1
     rec_t = np.empty(n_rec)
     rec_x = np.empty((n_rec, 2 * n))
     rec_tau = np.empty((n_rec, n))
+    compiled_internals = kernel is not None and kernel.internals is not None
+    if compiled_internals:
+        internals_fn, internal_params = kernel.internals, tuple(kernel.internal_params)
+        rec_int = np.empty((n_rec, len(kernel.internal_names)))
     internals: dict[str, list] = {}
+
+    def record(r: int, k: int) -> None:
+        """Sample r: the state at the start of the step and the torque of its first stage."""
+        rec_t[r] = t_half[k]
+        rec_x[r] = X[:2 * n]
+        rec_tau[r] = U[0]
+        if compiled_internals:
+            internals_fn(X, rec_int[r], *internal_params)
+        else:
+            for key, val in controller.internals(X[2 * n:].copy()).items():
+                internals.setdefault(key, []).append(val)
+
+    # compile, or load from numba's cache, outside the timed loop (on scratch copies)
+    a = np.zeros(n)
+    rk4_stage_begin(0, dt, X.copy(), K.copy(), a, Xs.copy(), n)
+    rk4_stage_end(0, K.copy(), U[0].copy(), np.zeros(N - 2 * n), R[0, 3], U.copy(), tau.copy())
+    rk4_finish(dt, X.copy(), K.copy(), a, U.copy(), pb, vb)
+    if kernel is not None:
+        kstage(0, 0, dt, X.copy(), K.copy(), a, Xs.copy(), U.copy(), tau.copy(), R, *params)
+    if compiled_internals:
+        internals_fn(X, rec_int[0], *internal_params)
+
     diverged, message = False, ""
     n_done = 0
     every_progress = max(1, steps // 100)
-
     start = time.perf_counter()
     for i in range(steps):
         k = 2 * i
-        k1, u = f(k, X)
+        a = stage(0, k, a)
         if i % record_every == 0:
-            r = i // record_every
-            rec_t[r] = t_half[k]
-            rec_x[r] = X[:2 * n]
-            rec_tau[r] = u
-            for key, val in controller.internals(X[2 * n:]).items():
-                internals.setdefault(key, []).append(val)
-        k2, _ = f(k + 1, X + (dt / 2) * k1)
-        k3, _ = f(k + 1, X + (dt / 2) * k2)
-        k4, _ = f(k + 2, X + dt * k3)
-        X = X + (dt / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+            record(i // record_every, k)
+        a = stage(1, k + 1, a)
+        a = stage(2, k + 1, a)
+        a = stage(3, k + 2, a)
         n_done = i + 1
-        bad = _check_state(X, n, position_bound, velocity_bound)
-        if bad or not np.all(np.isfinite(u)):
+        if rk4_finish(dt, X, K, a, U, pb, vb):  # X += dt/6 (k1 + 2 k2 + 2 k3 + k4), then the bounds
             diverged = True
+            bad = _check_state(X, n, position_bound, velocity_bound)
             message = (f"simulation diverged at t = {t_half[2 * n_done]:.4g} s "
                        f"({bad or 'non-finite control torque'}); stopped")
             break
@@ -194,21 +258,21 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
     if not diverged:
         # record the final state too when it falls on the grid
         if steps % record_every == 0:
-            r = steps // record_every
-            _, u = f(2 * steps, X)
-            rec_t[r], rec_x[r], rec_tau[r] = t_half[2 * steps], X[:2 * n], u
-            for key, val in controller.internals(X[2 * n:]).items():
-                internals.setdefault(key, []).append(val)
-            n_rec_used = r + 1
+            stage(0, 2 * steps, a)
+            record(steps // record_every, 2 * steps)
+            n_rec_used = steps // record_every + 1
         else:
             n_rec_used = (steps - 1) // record_every + 1
     else:
         n_rec_used = (n_done - 1) // record_every + 1
+    if compiled_internals:
+        internals = {key: rec_int[:n_rec_used, j].copy() for j, key in enumerate(kernel.internal_names)}
+    else:
+        internals = {key: np.asarray(val[:n_rec_used], dtype=float) for key, val in internals.items()}
     idx = np.round(rec_t[:n_rec_used] / (dt / 2)).astype(int)
     return SimulationResult(
         t=rec_t[:n_rec_used].copy(), q=rec_x[:n_rec_used, :n].copy(), v=rec_x[:n_rec_used, n:].copy(),
-        q_desired=qd_all[idx], v_desired=vd_all[idx], tau=rec_tau[:n_rec_used].copy(),
-        internals={k: np.asarray(v[:n_rec_used], dtype=float) for k, v in internals.items()},
+        q_desired=qd_all[idx], v_desired=vd_all[idx], tau=rec_tau[:n_rec_used].copy(), internals=internals,
         diverged=diverged, message=message, steps=n_done, wall_s=wall, dt=dt, duration=T,
         controller=controller.name, scenario=scenario.name, arm=plant.name, neurons=controller.neurons,
         final_state=X.copy())

@@ -1,0 +1,205 @@
+r"""Default gains for any arm: the paper's (36)-(37) on its arm, carried over by inertia elsewhere.
+
+The paper's gains ``r = diag(12, 12)``, ``K = diag(100, 80)`` (Eq. (36)) and learning rates
+``c = (222.5, 221.3)`` (Eq. (37)) are numbers for its two-link arm (``M_11 = 35.02``,
+``M_22 = 6.26 kg m^2`` at ``q = 0`` for the shipped ``urdf/two_link.urdf``). On a UR5 or Panda
+wrist (``M_jj ~ 0.01 kg m^2``) ``K = 80`` makes the velocity loop ``K/M ~ 5000 /s``: RK4 at 1 ms
+is unstable (``|\lambda| h > 2.785``) and even PD diverges within a few steps.
+
+**The rule.** Decoupled, joint ``j`` under the PD part ``u = -K (\dot e + r e)`` obeys
+``M_jj \ddot e + K_j \dot e + K_j r_j e = 0``, i.e. ``\lambda^2 + a_j \lambda + a_j r_j = 0``
+with ``a_j = K_j / M_jj`` (1/s): the loop depends on the arm only through ``a_j`` and ``r_j``.
+Every joint of another arm gets the same ``a`` and ``r``:
+
+.. math::
+
+    K_j = \min\Big(\bar a \, \max\big(M_{jj}(q_h),\ m_{min}\big),\ \frac{\rho}{h\,(M^{-1}(q_h))_{jj}}\Big),
+    \qquad \bar a = \frac{K^{paper}_2}{M^{paper}_{22}} = \frac{80}{6.26} = 12.78\ /s, \qquad r_j = 12,
+
+- ``q_h`` = ``paper_trajectory(arm).offset``, the home configuration the trajectory (31) swings
+  about; ``M_jj(q_h)`` the joint's inertia with the others locked.
+- ``\bar a`` is the paper's joint-2 design: poles ``-6.4 \pm 10.7j`` (natural frequency
+  ``\sqrt{\bar a r} = 12.4`` rad/s, three times the trajectory's fastest 4 rad/s; damping 0.52).
+  It satisfies ``K \ge M r`` (``\bar a \ge r``), under which the NF learning loop
+  ``M s^3 + K s^2 + (K r + k_I) s + k_I r`` is stable for *any* learning gain ``k_I``
+  (Routh, ``docs/controller.md`` Sec. 4). The paper's joint 1 (``a = 100/35.02 = 2.86 < r``,
+  damping 0.24) is the joint on which the paper's rates destabilise the learning; copying it
+  to every joint of a UR5 or Panda leaves PD tracking errors of 0.5-1 rad (measured, 30 s).
+- ``m_{min} = 10^{-3} \max_k M_{kk}(q_h)``: a floor, so that a (nearly) massless joint still
+  gets a gain at most 1000 times below the stiffest joint's (the cap wins over the floor).
+- the cap ``K_j (M^{-1})_{jj} h \le \rho = 0.25``: ``K_j (M^{-1})_{jj}`` is the joint's fastest
+  velocity-loop rate with the other joints free (``h`` = 1 ms, the simulator's step). On the
+  Panda at home joints 1 and 3 are coaxial (``1/(M^{-1})_{11} = 0.037`` against
+  ``M_11 = 0.73 kg m^2``) and the cap is what keeps them in check. With it, the coupled PD loop
+  linearised along the trajectory has ``\max |\lambda| h`` = 0.06 (UR5) and 0.57 (Panda): a
+  factor of 5 or more inside RK4's stability region (real-axis limit 2.785).
+- ``r_j = 12`` on every arm: ``r`` is the rate (1/s) of the sliding variable ``s = \dot e + r e``,
+  independent of inertia, and the trajectory has the same frequencies on every arm. Its own RK4
+  constraint, ``\sqrt{a r} h \ll 2.8`` (complex poles) or ``a h \ll 2.8`` (real poles), holds by
+  a factor > 100 for ``a \le 250 /s``: nothing to change.
+
+**The paper's arm.** The shipped ``two_link`` (the URDF of ``Arm.load("two_link")``, with or
+without a payload: Fig. 4 keeps the paper's gains) gets exactly the paper's ``K = (100, 80)``,
+``r = (12, 12)`` and ``c = (222.5, 221.3)``. This is an override, not the rule: the rule would give
+its joint 1 ``K_1 = 12.78 \cdot 35.02 = 447.6``. Every other arm (another URDF, or a renamed or
+rescaled copy of the two-link) follows the rule, which is proportional to inertia (``K_j`` to
+``M_jj``, the cap to ``1/(M^{-1})_{jj}``) and therefore monotone in it.
+
+**Learning rates (37).** The learning law adds to joint ``j`` an integral of ``S_e`` with gain
+``k_I \approx \eta_j \|Y\|^2``; the loop above depends on the arm through ``K/M`` and ``k_I/M``.
+Keeping ``k_I/M`` at the paper's joint-2 value needs ``\eta_j \propto K_j`` (``\propto M_jj``), and
+``\|Y\|^2 = \|\theta\|^2 (\|\hat h\|^2 + \|\hat x\|^2 + 1)`` grows with the number of joints (the
+regressor stacks every joint's signals; ``\|Y\|_\infty`` in (37) does not). Hence
+
+.. math::
+
+    c_j = \frac{c^{paper}_2}{K^{paper}_2} K_j \, \frac{\Phi^{paper}}{\Phi(arm)}, \qquad
+    \Phi = \overline{\|\ddot q_d\|^2 + \|q_d\|^2 + \|\dot q_d\|^2 + 1}
+
+with ``\Phi`` the mean over one 2 pi s period of the desired trajectory (``\|Y\|^2 / \|\theta\|^2``
+along ``\hat x = x_d``): UR5 ``\Phi^{paper}/\Phi = 0.34``, Panda 0.43. ``rate_scale`` multiplies
+these as it multiplies the paper's.
+
+**Adaptation gains of the baselines.** The same argument applies to the RBF network's ``Γ``
+(``-K s`` plus an integral ``Γ \|\phi\psi\|^2 \int s``) and to Slotine-Li's ``Γ`` (``Γ Y_s Y_s^T``):
+stable ``Γ`` scales with the inertia, and both take one scalar, so the lightest joint decides:
+:attr:`GainRule.adaptation_scale` ``= \min_j K_j / K^{paper}_2`` (UR5 2.7e-3, Panda 1.1e-3; 1 for
+the paper's arm) multiplies their defaults (``Γ = 100``, ``0.1``). Unscaled, both diverge on the
+Panda (Slotine-Li at 5 ms, RBF at 0.2 s) and the RBF network on the UR5 (0.09 s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["GainRule", "default_gains", "default_learning_rates", "gain_rule", "is_paper_arm",
+           "RATIO", "RK4_MARGIN", "INERTIA_FLOOR", "DEFAULT_DT"]
+
+#: ``a = K / M`` of the paper's joint 2 (1/s), given to every joint of another arm.
+RATIO = 80.0 / 6.26
+#: ``K_j (M^{-1})_{jj} h <= RK4_MARGIN``.
+RK4_MARGIN = 0.25
+#: RK4 step the cap is computed for (the simulator's default, s).
+DEFAULT_DT = 1e-3
+#: ``m_min = INERTIA_FLOOR * max_k M_kk(q_home)``.
+INERTIA_FLOOR = 1e-3
+
+
+@dataclass(frozen=True)
+class GainRule:
+    """The default gains of one arm and the quantities behind them ((n,) arrays unless said).
+
+    Attributes
+    ----------
+    K, r : the PD part's gains (``u_p = -K (\\dot e + r e)``).
+    rates : the learning-rate constants ``c_j`` of Eq. (37).
+    adaptation_scale : float
+        Multiplier of the RBF network's and Slotine-Li's default adaptation gains.
+    inertia : ``M_jj(q_home)``.
+    free_inertia : ``1 / (M^{-1}(q_home))_jj``.
+    cap : the RK4 cap on ``K_j``.
+    bound : per joint ``"floor"``, ``"cap"``, ``"paper"`` (the paper's arm) or ``""`` (the rule).
+    trajectory_factor : float
+        ``Phi^paper / Phi(arm)``.
+    q_home : the configuration the inertias are taken at.
+    paper_arm : bool
+        True for the shipped two-link arm (the paper's gains).
+    """
+
+    K: np.ndarray
+    r: np.ndarray
+    rates: np.ndarray
+    adaptation_scale: float
+    inertia: np.ndarray
+    free_inertia: np.ndarray
+    cap: np.ndarray
+    bound: tuple
+    trajectory_factor: float
+    q_home: np.ndarray
+    paper_arm: bool
+
+    def to_dict(self) -> dict:
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
+
+
+def _trajectory_power(trajectory) -> float:
+    """``Phi``: mean of ``|q_d''|^2 + |q_d|^2 + |q_d'|^2 + 1`` over one 2 pi s period."""
+    t = np.linspace(0.0, 2 * np.pi, 400, endpoint=False)
+    q, v, a = trajectory.evaluate(t)
+    return float(np.mean(np.sum(a * a, 1) + np.sum(q * q, 1) + np.sum(v * v, 1) + 1.0))
+
+
+@lru_cache(maxsize=1)
+def _paper_power() -> float:
+    from nf_pin.arm import Arm
+    from nf_pin.simulation.trajectory import paper_trajectory
+
+    return _trajectory_power(paper_trajectory(Arm.load("two_link")))
+
+
+def is_paper_arm(arm) -> bool:
+    """The shipped two-link arm (``Arm.load("two_link")``, payload or not): the paper's gains."""
+    from nf_pin.arm.model import SHIPPED_URDFS
+
+    source = getattr(arm, "source", None)
+    try:
+        same_file = source is not None and Path(source).resolve() == Path(SHIPPED_URDFS["two_link"]).resolve()
+    except OSError:  # pragma: no cover - an unreadable path is not the shipped one
+        same_file = False
+    return arm.n == 2 and arm.name == "two_link" and same_file
+
+
+def gain_rule(arm, *, dt: float = DEFAULT_DT) -> GainRule:
+    """The default gains of ``arm`` with the quantities behind them (module docstring).
+
+    Parameters
+    ----------
+    arm : Arm
+        The *nominal* arm (what the controller may know).
+    dt : float
+        RK4 step the cap is computed for (1 ms).
+    """
+    from nf_pin.controllers.nf_adaptive import PAPER_RATES
+    from nf_pin.controllers.pd import PAPER_K, PAPER_R
+    from nf_pin.simulation.trajectory import paper_trajectory
+
+    n = arm.n
+    traj = paper_trajectory(arm)
+    q_home = np.asarray(traj.offset, dtype=float)
+    M = arm.mass_matrix(q_home)
+    inertia = np.diag(M).copy()
+    free = 1.0 / np.diag(np.linalg.inv(M))
+    cap = RK4_MARGIN * free / float(dt)
+    r = np.full(n, float(PAPER_R[0]))
+    if is_paper_arm(arm):
+        return GainRule(K=np.array(PAPER_K, dtype=float), r=np.array(PAPER_R, dtype=float),
+                        rates=np.array(PAPER_RATES, dtype=float), adaptation_scale=1.0, inertia=inertia,
+                        free_inertia=free, cap=cap, bound=("paper",) * n, trajectory_factor=1.0, q_home=q_home,
+                        paper_arm=True)
+    m_min = INERTIA_FLOOR * float(np.max(inertia))
+    K = RATIO * np.maximum(inertia, m_min)
+    bound = tuple("cap" if K[j] > cap[j] else ("floor" if inertia[j] < m_min else "") for j in range(n))
+    K = np.minimum(K, cap)
+    factor = _paper_power() / _trajectory_power(traj)
+    rates = (PAPER_RATES[1] / PAPER_K[1]) * K * factor
+    return GainRule(K=K, r=r, rates=rates, adaptation_scale=float(np.min(K) / PAPER_K[1]), inertia=inertia,
+                    free_inertia=free, cap=cap, bound=bound, trajectory_factor=float(factor), q_home=q_home,
+                    paper_arm=False)
+
+
+def default_gains(arm) -> tuple[np.ndarray, np.ndarray]:
+    """``(K, r)`` of the PD part for ``arm``: the paper's (100, 80), (12, 12) on ``two_link``,
+    ``K_j = 12.78 M_jj(q_home)`` (capped for RK4) and ``r = 12`` on any other arm (module
+    docstring; :func:`gain_rule` for the quantities behind them)."""
+    rule = gain_rule(arm)
+    return rule.K, rule.r
+
+
+def default_learning_rates(arm) -> np.ndarray:
+    """The ``c_j`` of Eq. (37) for ``arm``: (222.5, 221.3) on ``two_link``, proportional to
+    ``K_j`` and to the trajectory's share of ``\\|Y\\|^2`` on any other arm (module docstring)."""
+    return gain_rule(arm).rates

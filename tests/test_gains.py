@@ -1,0 +1,165 @@
+"""Default gains for any arm (nf_pin.controllers.gains): the paper's on two_link, scaled elsewhere."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from nf_pin.arm import Arm
+from nf_pin.controllers import make_controller
+from nf_pin.controllers.gains import RATIO, RK4_MARGIN, default_gains, default_learning_rates, gain_rule, is_paper_arm
+from nf_pin.fuzzy import TSModel
+from nf_pin.simulation import paper_scenario, paper_trajectory, simulate, tracking_metrics
+
+from conftest import REPO
+
+
+@pytest.fixture(scope="module")
+def arms():
+    return {name: Arm.load(name) for name in ("two_link", "ur5", "panda")}
+
+
+def _scaled(arm: Arm, factor: float) -> Arm:
+    """``arm`` with every body's mass and inertia multiplied by ``factor`` (M scales by it)."""
+    model = pin.Model(arm.model)
+    for j in range(1, model.njoints):
+        I = model.inertias[j]
+        model.inertias[j] = pin.Inertia(factor * I.mass, I.lever.copy(), factor * I.inertia)
+    return Arm(model=model, name=f"{arm.name}x{factor:g}", tool_frame=arm.tool_frame)
+
+
+def _closed_loop_radius(arm, K, r, q) -> float:
+    """Spectral radius of the PD loop linearised at q: x' = [[0, I], [-M^-1 K r, -M^-1 K]] x."""
+    n = arm.n
+    Minv = np.linalg.inv(arm.mass_matrix(q))
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ np.diag(K * r), -Minv @ np.diag(K)]])
+    return float(np.abs(np.linalg.eigvals(A)).max())
+
+
+def test_two_link_gets_exactly_the_papers_gains_and_rates(arms):
+    K, r = default_gains(arms["two_link"])
+    assert K.tolist() == [100.0, 80.0] and r.tolist() == [12.0, 12.0]
+    assert default_learning_rates(arms["two_link"]).tolist() == [222.5, 221.3]
+    rule = gain_rule(arms["two_link"])
+    assert rule.paper_arm and rule.adaptation_scale == 1.0
+    # the payload of Fig. 4 does not change them (the paper keeps its gains)
+    assert default_gains(arms["two_link"].with_payload(4.0))[0].tolist() == [100.0, 80.0]
+    # ... and so does every controller the factory builds for it
+    arm = arms["two_link"]
+    model = TSModel.load(REPO / "tests" / "data" / "reference_nf_model.npz")
+    for name in ("pd", "pd-gravity", "rbf-nn"):
+        c = make_controller(name, arm, n_centers=5) if name == "rbf-nn" else make_controller(name, arm)
+        assert c.K.tolist() == [100.0, 80.0] and c.r.tolist() == [12.0, 12.0], name
+    assert make_controller("rbf-nn", arm, n_centers=5).gamma == 100.0
+    sl = make_controller("slotine-li", arm)
+    assert sl.K_D.tolist() == [100.0, 80.0] and sl.Lambda.tolist() == [12.0, 12.0]
+    assert sl.gamma.tolist() == [0.1] * 20
+    for name in ("nf", "nf-paper"):
+        c = make_controller(name, arm, model=model)
+        assert c.K.tolist() == [100.0, 80.0] and c.r.tolist() == [12.0, 12.0], name
+        assert c.rates.tolist() == [222.5, 221.3], name
+    ct = make_controller("computed-torque", arm)
+    assert ct.kp.tolist() == [144.0, 144.0] and ct.kd.tolist() == [24.0, 24.0]
+
+
+def test_explicit_gains_override_the_defaults(arms):
+    arm = arms["ur5"]
+    c = make_controller("pd", arm, K=3.0)
+    assert c.K.tolist() == [3.0] * 6 and c.r.tolist() == [12.0] * 6
+    sl = make_controller("slotine-li", arm, Lambda=5.0)
+    np.testing.assert_array_equal(sl.K_D, default_gains(arm)[0])
+    assert sl.Lambda.tolist() == [5.0] * 6
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_other_arms_get_the_papers_joint_2_loop_within_the_rk4_cap(arms, name):
+    """K_j = (80 / 6.26) M_jj(q_home) unless the RK4 cap binds; r = 12; rates and gammas follow K."""
+    arm = arms[name]
+    rule = gain_rule(arm)
+    assert not rule.paper_arm and not is_paper_arm(arm)
+    home = paper_trajectory(arm).offset
+    np.testing.assert_array_equal(rule.q_home, home)
+    M = arm.mass_matrix(home)
+    free = [j for j in range(arm.n) if rule.bound[j] == ""]
+    capped = [j for j in range(arm.n) if rule.bound[j] == "cap"]
+    assert len(free) >= arm.n - 2, rule.bound
+    np.testing.assert_allclose(rule.K[free], RATIO * np.diag(M)[free], rtol=1e-12)
+    np.testing.assert_allclose(rule.K[capped], rule.cap[capped], rtol=1e-12)
+    assert RATIO == pytest.approx(80.0 / 6.26) and RATIO > 12.0  # K >= M r: learning loop stable for any rate
+    assert rule.r.tolist() == [12.0] * arm.n
+    # the cap: fastest velocity-loop rate with the other joints free <= 0.25 / (1 ms)
+    assert np.all(rule.K / rule.free_inertia * 1e-3 <= RK4_MARGIN * (1 + 1e-12))
+    # the coupled PD loop stays well inside RK4's stability region (|lambda| h < 2.785) along the path
+    t = np.linspace(0.0, 2 * np.pi, 60)
+    qd, _, _ = paper_trajectory(arm).evaluate(t)
+    worst = max(_closed_loop_radius(arm, rule.K, rule.r, q) for q in qd) * 1e-3
+    assert worst < 0.7, f"{name}: max |lambda| dt = {worst:.3f} along the trajectory"
+    # the paper's gains are not: that is why the rule exists
+    paper_K = np.where(np.arange(arm.n) % 2 == 0, 100.0, 80.0)
+    assert _closed_loop_radius(arm, paper_K, rule.r, home) * 1e-3 > 2.785
+    # learning rates proportional to K (paper's c_2 / K_2), times the trajectory's share of ||Y||^2
+    np.testing.assert_allclose(rule.rates, 221.3 / 80.0 * rule.K * rule.trajectory_factor, rtol=1e-12)
+    assert 0.2 < rule.trajectory_factor < 0.6
+    np.testing.assert_array_equal(make_controller("nf", arm, model=_fake_model(arm)).rates, rule.rates)
+    assert make_controller("rbf-nn", arm, n_centers=5).gamma == pytest.approx(100.0 * rule.adaptation_scale)
+    assert make_controller("slotine-li", arm).gamma[0] == pytest.approx(0.1 * rule.adaptation_scale)
+    assert rule.adaptation_scale == pytest.approx(rule.K.min() / 80.0)
+
+
+def _fake_model(arm):
+    """The smallest T-S model the NF controller accepts: one rule, G = I, no A, b (no identification)."""
+    n = arm.n
+    return TSModel(centers=np.zeros((1, 2 * n)), widths=np.ones((1, 2 * n)), A_bar=np.zeros((1, n, 2 * n)),
+                   B_bar=np.eye(n)[None], b_bar=np.zeros((1, n)))
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_pd_with_default_gains_does_not_diverge_on_fig2(arms, name):
+    arm = arms[name]
+    sc = paper_scenario("fig2", arm, duration=2.0)
+    res = simulate(sc, make_controller("pd", arm, scenario=sc), record_every=10)
+    assert not res.diverged, f"{name}: {res.message}"
+    m = tracking_metrics(res)
+    assert max(m.max_first10) < 3.0, f"{name}: max |e| = {m.max_first10}"
+    # the paper's gains diverge within a fraction of a second (the reason for default_gains)
+    bad = simulate(sc, make_controller("pd", arm, scenario=sc, K=(100.0, 80.0), r=12.0), duration=0.2)
+    assert bad.diverged, f"{name}: the paper's gains were expected to diverge"
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
+def test_the_rule_is_monotone_in_inertia(arms, name):
+    """Rescaled arms (the two-link too: a rescaled copy is not the paper's arm) scale K and the rates."""
+    arm = _scaled(arms[name], 1.0)  # a renamed copy: the rule, not the paper's override
+    base = gain_rule(arm)
+    assert not base.paper_arm
+    previous = None
+    for factor in (0.25, 0.5, 1.0, 2.0, 4.0):
+        rule = gain_rule(_scaled(arm, factor))
+        if previous is not None:
+            assert np.all(rule.K > previous.K), f"{name} x{factor}: K {rule.K} vs {previous.K}"
+            assert np.all(rule.rates > previous.rates), f"{name} x{factor}"
+        # scaling every inertia scales K and the rates by the same factor (no bound binds)
+        np.testing.assert_allclose(rule.K, factor * base.K, rtol=1e-9, err_msg=f"{name} x{factor}")
+        np.testing.assert_allclose(rule.rates, factor * base.rates, rtol=1e-9, err_msg=f"{name} x{factor}")
+        assert rule.adaptation_scale == pytest.approx(factor * base.adaptation_scale, rel=1e-9)
+        np.testing.assert_array_equal(rule.r, base.r)
+        previous = rule
+    # more payload (M grows in the positive semidefinite order): no gain decreases
+    for mass in (1.0, 4.0):
+        heavier = gain_rule(arm.with_payload(mass))
+        assert np.all(heavier.K >= base.K - 1e-12), f"{name} +{mass} kg: {heavier.K} < {base.K}"
+
+
+def test_floor_and_cap_bind_when_they_should(arms):
+    """A near-massless last body gets the floor, and the cap keeps its loop RK4-stable."""
+    arm = arms["ur5"]
+    model = pin.Model(arm.model)
+    j = model.njoints - 1
+    I = model.inertias[j]
+    model.inertias[j] = pin.Inertia(1e-6 * I.mass, I.lever.copy(), 1e-6 * I.inertia)
+    light = Arm(model=model, name="ur5-light-wrist", tool_frame=arm.tool_frame)
+    rule = gain_rule(light)
+    assert rule.K[-1] > 0
+    assert rule.bound[-1] == "cap"
+    assert rule.K[-1] / rule.free_inertia[-1] * 1e-3 <= RK4_MARGIN * (1 + 1e-12)
