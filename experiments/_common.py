@@ -85,14 +85,22 @@ def _jsonable(obj):
 
 
 # --------------------------------------------------------------------------------- command line
-def parser(name: str, description: str, *, duration: float = DEFAULT_DURATION,
-           scenarios: tuple = SCENARIOS) -> argparse.ArgumentParser:
+def _resolve(args, name: str, arm: str):
+    """Fill in the default ``--out`` (``experiments/out/<name>[_<arm>]``) after parsing."""
+    if args.out is None:
+        args.out = OUT_ROOT / (name if args.arm == arm else f"{name}_{Path(str(args.arm)).stem}")
+    return args
+
+
+def parser(name: str, description: str, *, duration: float = DEFAULT_DURATION, scenarios: tuple = SCENARIOS,
+           arm: str = "two_link") -> argparse.ArgumentParser:
     """The command line every script shares: ``[--duration T] [--out DIR] [--jobs N] ...``."""
     p = argparse.ArgumentParser(prog=f"experiments/{name}.py", description=description)
+    p.add_argument("--arm", default=arm, help=f"built-in arm name or URDF path (default {arm})")
     p.add_argument("--duration", type=float, default=duration,
                    help=f"simulated seconds per run (default {duration:g})")
-    p.add_argument("--out", type=Path, default=OUT_ROOT / name,
-                   help=f"output folder (default experiments/out/{name}/)")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default experiments/out/{name}/, or {name}_ARM/ with another --arm)")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                    help="worker processes (default 2: the machine's cores)")
     p.add_argument("--scenarios", nargs="+", default=list(scenarios), choices=SCENARIOS, metavar="NAME",
@@ -298,7 +306,8 @@ def print_quality(quality: dict) -> None:
 # --------------------------------------------------------------------------------- entry points
 def ablation_main(name: str, description: str, variants, argv=None, *, arm: str = "two_link") -> int:
     """``main()`` of an ablation script: run, print the table, write figures, table and JSON."""
-    args = parser(name, description).parse_args(argv)
+    args = _resolve(parser(name, description, arm=arm).parse_args(argv), name, arm)
+    arm = args.arm
     start = time.perf_counter()
     print(f"{name}: {len(variants)} variants x {len(args.scenarios)} scenarios, {args.duration:g} s each, "
           f"{args.jobs} workers -> {args.out}", flush=True)
@@ -319,12 +328,13 @@ def reproduce_main(name: str, description: str, argv=None, *, arm: str = "two_li
     """``main()`` of a figure or n-DOF script: :func:`nf_pin.reproduce.reproduce` and the table."""
     from nf_pin.reproduce import DEFAULT_CONTROLLERS, ReproduceConfig, reproduce
 
-    p = parser(name, description, scenarios=tuple(scenarios))
+    p = parser(name, description, scenarios=tuple(scenarios), arm=arm)
     p.add_argument("--controllers", nargs="+", default=list(controllers or DEFAULT_CONTROLLERS), metavar="NAME",
                    help=f"controllers (default {' '.join(controllers or DEFAULT_CONTROLLERS)})")
     p.add_argument("--no-animation", action="store_true", help="skip the meshcat HTML animations")
     p.add_argument("--fps", type=float, default=30.0, help="animation frame rate (default 30)")
-    args = p.parse_args(argv)
+    args = _resolve(p.parse_args(argv), name, arm)
+    arm = args.arm
     print(f"{name}: reproduce on {arm}, {' '.join(args.controllers)} x {' '.join(args.scenarios)}, "
           f"{args.duration:g} s -> {args.out}", flush=True)
     cfg = ReproduceConfig(out=args.out, duration=args.duration, arm=arm, controllers=tuple(args.controllers),

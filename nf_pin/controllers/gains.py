@@ -31,7 +31,7 @@ Every joint of another arm gets the same ``a`` and ``r``:
   velocity-loop rate with the other joints free (``h`` = 1 ms, the simulator's step). On the
   Panda at home joints 1 and 3 are coaxial (``1/(M^{-1})_{11} = 0.037`` against
   ``M_11 = 0.73 kg m^2``) and the cap is what keeps them in check. With it, the coupled PD loop
-  linearised along the trajectory has ``\max |\lambda| h`` = 0.06 (UR5) and 0.57 (Panda): a
+  linearised along the trajectory has ``\max |\lambda| h`` = 0.11 (UR5) and 0.56 (Panda): a
   factor of 5 or more inside RK4's stability region (real-axis limit 2.785).
 - ``r_j = 12`` on every arm: ``r`` is the rate (1/s) of the sliding variable ``s = \dot e + r e``,
   independent of inertia, and the trajectory has the same frequencies on every arm. Its own RK4
