@@ -5,6 +5,7 @@ Usage::
     .venv/bin/python benchmarks/run.py            # full run (a few minutes); writes benchmarks/results.md
     .venv/bin/python benchmarks/run.py --quick    # < 1 minute; writes nothing unless --out is given
     .venv/bin/python benchmarks/run.py --json     # also print the results as JSON
+    .venv/bin/python benchmarks/run.py --reproduce  # also time `nf-pin reproduce` (about a minute more)
 
 Cases (all timings are best-of-k: the minimum over k repeats):
 
@@ -296,8 +297,27 @@ def targets(res: dict) -> list[str]:
         r = gk[0]
         out.append(f"GK N = 50k, d = 14, c = 8: {r['ms_per_iter']:.1f} ms/iteration <= {GK_TARGET_MS:g} ms: "
                    f"{mark(r['ms_per_iter'] <= GK_TARGET_MS)}; peak {r['peak_mb']:.1f} MB = "
-                   f"{r['peak_over_Nc']:.1f} x (N c doubles), flat in N and d (table)")
+                   f"{r['peak_over_Nc']:.1f} x (N c doubles), not growing with N or d (table: no N d term)")
+    rep = res.get("reproduce")
+    if rep:
+        out.append(f"`nf-pin reproduce` (50 s, 7 controllers x 3 scenarios, 2 jobs): {rep['wall_s']:.1f} s wall "
+                   f"< 120 s: {mark(rep['wall_s'] < 120)} (load average {rep['load_before']:.2f} before, "
+                   f"{rep['load_after']:.2f} after; other processes at the start: {rep['other_python']})")
     return out
+
+
+def reproduce_case() -> dict:
+    """Wall time of ``nf-pin reproduce`` at its defaults (into a temporary folder)."""
+    exe = Path(sys.executable).with_name("nf-pin")
+    others = subprocess.run(["pgrep", "-c", "python"], capture_output=True, text=True).stdout.strip()
+    with tempfile.TemporaryDirectory() as tmp:
+        load0 = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        subprocess.run([str(exe), "reproduce", "--out", str(Path(tmp) / "repro50"), "--quiet"], check=True,
+                       cwd=str(REPO), capture_output=True)
+        wall = time.perf_counter() - t0
+    return {"wall_s": wall, "load_before": load0, "load_after": os.getloadavg()[0],
+            "other_python": max(0, int(others or 1) - 1)}
 
 
 def write_markdown(path: Path, res: dict, command: str) -> None:
@@ -321,6 +341,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a < 1 minute version (fewer repeats, shorter runs)")
     ap.add_argument("--json", action="store_true", help="also print the results as JSON")
+    ap.add_argument("--reproduce", action="store_true",
+                    help="also time `nf-pin reproduce` at its defaults (about a minute)")
     ap.add_argument("--out", type=Path, default=None,
                     help="markdown report (default benchmarks/results.md for a full run, none for --quick)")
     args = ap.parse_args(argv)
@@ -331,6 +353,7 @@ def main(argv=None) -> int:
     res["baselines"] = baseline_cases(args.quick)
     res["compile"] = None if args.quick else compile_case()
     res["gk"] = gk_cases(args.quick)
+    res["reproduce"] = reproduce_case() if args.reproduce else None
     res["machine"]["loadavg_end"] = list(os.getloadavg())
     res["wall_s"] = time.perf_counter() - t0
     m = res["machine"]

@@ -137,7 +137,8 @@ def identify_models(arm, variants, folder: Path) -> dict:
         key = json.dumps(settings, sort_keys=True, default=str)
         if key not in by_key:
             folder.mkdir(parents=True, exist_ok=True)
-            path = folder / f"model-{hashlib.sha256(key.encode()).hexdigest()[:10]}.npz"
+            safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in str(arm.name))[:40]
+            path = folder / f"model-{safe}-{hashlib.sha256(key.encode()).hexdigest()[:10]}.npz"
             start = time.perf_counter()
             nf_model(arm, **settings).save(path)
             print(f"  T-S model {settings} -> {path.name} ({time.perf_counter() - start:.1f} s)", flush=True)

@@ -58,7 +58,13 @@ regressor stacks every joint's signals; ``\|Y\|_\infty`` in (37) does not). Henc
 
 with ``\Phi`` the mean over one 2 pi s period of the desired trajectory (``\|Y\|^2 / \|\theta\|^2``
 along ``\hat x = x_d``): UR5 ``\Phi^{paper}/\Phi = 0.34``, Panda 0.43. ``rate_scale`` multiplies
-these as it multiplies the paper's.
+these as it multiplies the paper's. This is the conservative choice, measured in
+``docs/experiments.md`` (``experiments/ablation_ndof_rates.py``, 50 s): it never diverged on
+either arm, but on the UR5 the paper's unscaled ``c`` tracks 2-100x better (with ``K \ge M r``
+the learning loop tolerates any rate), while on the Panda the unscaled ``c`` is better on the
+three light wrist joints and up to 8x worse on joints 1-4 (joints 1 and 3 are capped and their
+inertia varies 5-11x along the path, so ``K \ge M r`` fails away from home), and diverges on
+Fig. 4 with ``rate_scale = 1``.
 
 **Adaptation gains of the baselines.** The same argument applies to the RBF network's ``Γ``
 (``-K s`` plus an integral ``Γ \|\phi\psi\|^2 \int s``) and to Slotine-Li's ``Γ`` (``Γ Y_s Y_s^T``):
