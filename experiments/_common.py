@@ -220,7 +220,7 @@ def run_variants(variants, *, arm: str = "two_link", scenarios=SCENARIOS, durati
 
 
 def _progress(job, output, start) -> None:
-    (variant, scenario), (metrics, result, _) = job, output
+    (variant, scenario), (_, result, _) = job, output
     state = f"diverged at {result.t[-1]:.3g} s" if result.diverged else f"{result.wall_s:.1f} s"
     print(f"  [{time.perf_counter() - start:6.1f} s] {scenario} {variant.label}: {state}", flush=True)
 

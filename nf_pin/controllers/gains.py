@@ -62,9 +62,9 @@ these as it multiplies the paper's. This is the conservative choice, measured in
 ``docs/experiments.md`` (``experiments/ablation_ndof_rates.py``, 50 s): it never diverged on
 either arm, but on the UR5 the paper's unscaled ``c`` tracks 2-100x better (with ``K \ge M r``
 the learning loop tolerates any rate), while on the Panda the unscaled ``c`` is better on the
-three light wrist joints and up to 8x worse on joints 1-4 (joints 1 and 3 are capped and their
-inertia varies 5-11x along the path, so ``K \ge M r`` fails away from home), and diverges on
-Fig. 4 with ``rate_scale = 1``.
+wrist joints in Figs. 2-3 and up to 8x worse on joints 1-4 (there ``K < M r`` somewhere along
+the path: joints 1 and 3 are capped, and ``M_jj`` exceeds its home value by up to 3.3x), and
+diverges on Fig. 4 with ``rate_scale = 1``.
 
 **Adaptation gains of the baselines.** The same argument applies to the RBF network's ``Γ``
 (``-K s`` plus an integral ``Γ \|\phi\psi\|^2 \int s``) and to Slotine-Li's ``Γ`` (``Γ Y_s Y_s^T``):
