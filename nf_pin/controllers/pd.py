@@ -8,6 +8,7 @@ passes every arm its own (:func:`nf_pin.controllers.gains.default_gains`: the pa
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from nf_pin.controllers.base import Controller, Reference
 from nf_pin.exceptions import InvalidInputError
@@ -76,4 +77,5 @@ class PDGravityController(PDController):
 
     def evaluate(self, t, q, v, ref: Reference, z):
         u, dz = super().evaluate(t, q, v, ref, z)
-        return u + self.arm.gravity(q), dz
+        # Pinocchio directly: q comes from the simulator, already checked (Arm.gravity re-validates).
+        return u + pin.computeGeneralizedGravity(self.arm.model, self.arm.data, q), dz

@@ -138,6 +138,12 @@ class RBFNNController(Controller):
                            self.gamma, self.sigma)
         return u, W_dot.ravel()
 
+    def kernel(self):
+        """The compiled form of :meth:`evaluate` for the simulator's fast path (same law)."""
+        from nf_pin.controllers._kernels import rbf_kernel
+
+        return rbf_kernel(self)
+
     def internals(self, z) -> dict[str, float]:
         w = float(np.linalg.norm(z))
         return {"weights_norm": w, "weights_change": w}
