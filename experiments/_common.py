@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nf_pin.serialize import jsonable
+
 EXPERIMENTS = Path(__file__).resolve().parent
 #: Default output root: ``experiments/out/<name>/`` (gitignored).
 OUT_ROOT = EXPERIMENTS / "out"
@@ -50,7 +52,7 @@ class Variant:
     options: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        return {"label": self.label, "controller": self.controller, "options": _jsonable(self.options)}
+        return {"label": self.label, "controller": self.controller, "options": jsonable(self.options)}
 
 
 @dataclass
@@ -66,22 +68,8 @@ class VariantRun:
 
     def to_dict(self) -> dict:
         return {"label": self.variant.label, "controller": self.variant.controller,
-                "options": _jsonable(self.variant.options), "model": self.model,
-                "metrics": _jsonable(self.metrics.to_dict()), "parameters": _jsonable(self.parameters)}
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    if isinstance(obj, (str, int, float, bool)) or obj is None:
-        return obj
-    return str(obj)
+                "options": jsonable(self.variant.options), "model": self.model,
+                "metrics": jsonable(self.metrics.to_dict()), "parameters": jsonable(self.parameters)}
 
 
 # --------------------------------------------------------------------------------- command line
@@ -158,7 +146,7 @@ def model_quality(arm, path: Path) -> dict:
     q, v, _ = paper_trajectory(arm).evaluate(t)
     err = model.g_inverse_vs_m(arm, np.hstack([q, v]))
     g = model.g_report()
-    return {"file": path.name, "info": _jsonable(getattr(model, "info", {}) or {}),
+    return {"file": path.name, "info": jsonable(getattr(model, "info", {}) or {}),
             "g_inverse_vs_m_mean": err.mean, "g_inverse_vs_m_max": err.max,
             "g_positive_definite_rules": int(np.sum(g.positive_definite_rules)), "rules": int(model.n_rules),
             "g_max_asymmetry": float(np.max(g.asymmetry)),
@@ -179,7 +167,7 @@ def run_one(arm_spec: str, scenario: str, controller: str, options: dict, durati
         opts["model"] = model_path
     ctrl = make_controller(controller, arm, scenario=sc, **opts)
     result = simulate(sc, ctrl, dt=dt)
-    return tracking_metrics(result), result, _jsonable(ctrl.parameters())
+    return tracking_metrics(result), result, jsonable(ctrl.parameters())
 
 
 def run_variants(variants, *, arm: str = "two_link", scenarios=SCENARIOS, duration: float = DEFAULT_DURATION,
@@ -274,7 +262,7 @@ def write_variant_outputs(name: str, description: str, runs, quality: dict, out:
                "scenarios": list(scenarios), "variants": list({r.variant.label: r.variant.to_dict()
                                                                for r in runs}.values()),
                "models": quality, "runs": [r.to_dict() for r in runs]}
-    files.append(Path(write_atomically(out / "results.json", json.dumps(_jsonable(payload), indent=2))))
+    files.append(Path(write_atomically(out / "results.json", json.dumps(jsonable(payload), indent=2))))
     return files
 
 
@@ -359,6 +347,6 @@ def reproduce_main(name: str, description: str, argv=None, *, arm: str = "two_li
     extra = [write_atomically(args.out / "table.md", f"# {name}\n\n{description}\n\nRMS |q - q_d| per joint (rad), "
                               f"{arm}, {args.duration:g} s, RK4 {args.dt * 1e3:g} ms.\n\n{table}\n")]
     if quality:
-        extra.append(write_atomically(args.out / "model_quality.json", json.dumps(_jsonable(quality), indent=2)))
+        extra.append(write_atomically(args.out / "model_quality.json", json.dumps(jsonable(quality), indent=2)))
     print(f"wrote {len(res.files) + len(extra)} files into {res.out}/ in {res.wall_s:.1f} s")
     return 0

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from nf_pin.exceptions import InvalidInputError, OutputError
+from nf_pin.serialize import jsonable
 
 def _variant_specs() -> dict:
     """NF controller name -> its identification and controller settings."""
@@ -132,22 +133,8 @@ def run_job(arm_spec: str, scenario: str, controller: str, duration: float, dt: 
             extra["gain_condition"] = gain_condition_for_run(sc.plant, ctrl, result).to_dict()
         except Exception as exc:  # the report says why the condition could not be evaluated
             extra["gain_condition"] = {"error": f"{type(exc).__name__}: {exc}"}
-    extra["parameters"] = _jsonable(ctrl.parameters())
+    extra["parameters"] = jsonable(ctrl.parameters())
     return result, extra
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    if isinstance(obj, (str, int, float, bool)) or obj is None:
-        return obj
-    return str(obj)
 
 
 # --------------------------------------------------------------------------- progress
@@ -276,7 +263,7 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
     wall = time.perf_counter() - start
     out = Path(config.out)
     return ReproduceResult(out=out, files=[out / f.name for f in files], metrics=[m.to_dict() for m in metrics],
-                           wall_s=wall, identification={c: _jsonable(_ident_summary(i)) for c, i in idents.items()})
+                           wall_s=wall, identification={c: jsonable(_ident_summary(i)) for c, i in idents.items()})
 
 
 def _ident_summary(ident) -> dict:
@@ -289,7 +276,7 @@ def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, ide
     from nf_pin.visual.plots import plot_comparison, plot_torques, plot_tracking_error
 
     files = [tmp / f"model_{c}.npz" for c in idents]
-    identification = {c: _jsonable(_ident_summary(i)) for c, i in idents.items()}
+    identification = {c: jsonable(_ident_summary(i)) for c, i in idents.items()}
     for s in config.scenarios:
         main = "nf" if "nf" in config.controllers else config.controllers[0]
         title = f"{s}: {results[(s, main)].controller} on {arm.name}"
@@ -312,7 +299,7 @@ def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, ide
     payload = {"config": config.to_dict(), "arm": arm.describe(), "identification": identification,
                "properties": report.to_dict(), "runs": rows,
                "controller_parameters": {f"{s}/{c}": extras[(s, c)].get("parameters") for s, c in extras}}
-    (tmp / "metrics.json").write_text(json.dumps(_jsonable(payload), indent=2))
+    (tmp / "metrics.json").write_text(json.dumps(jsonable(payload), indent=2))
     files.append(tmp / "metrics.json")
     files.append(_write_csv(tmp / "metrics.csv", metrics, arm.n))
     from nf_pin.report import write_report
