@@ -7,7 +7,7 @@ import json
 import math
 import sys
 
-__all__ = ["positive_float", "positive_int", "nonnegative_float", "load_arm", "print_json"]
+__all__ = ["positive_float", "positive_int", "nonnegative_int", "nonnegative_float", "load_arm", "print_json"]
 
 
 def positive_float(text: str) -> float:
@@ -30,14 +30,22 @@ def nonnegative_float(text: str) -> float:
     return value
 
 
-def positive_int(text: str) -> int:
+def _whole_number(text: str, minimum: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got '{text}'")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= {minimum}, got '{text}'")
     return value
+
+
+def positive_int(text: str) -> int:
+    return _whole_number(text, 1)
+
+
+def nonnegative_int(text: str) -> int:
+    return _whole_number(text, 0)
 
 
 def load_arm(spec: str):

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 
-from nf_pin.cli.common import load_arm, nonnegative_float, positive_float, positive_int, print_json
+from nf_pin.cli.common import load_arm, nonnegative_float, nonnegative_int, positive_float, positive_int, print_json
 from nf_pin.exceptions import InvalidInputError
 
 __all__ = ["add_arguments", "run"]
@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--velocity-bound", type=positive_float, default=None, metavar="V",
                         help="bound on every |q'_k| (rad/s or m/s) for the velocities and M_G "
                              "(default: the URDF velocity limits, at most 10)")
-    parser.add_argument("--seed", type=_nonnegative_int, default=0, help="random seed (default: 0)")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="random seed (default: 0)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.add_argument("--K", nargs="+", type=positive_float, default=None, metavar="K_i",
                         help="feedback gain K of Eq. (25): one value or one per joint (diagonal); adds gain_condition")
@@ -93,11 +93,3 @@ def _number(v) -> str:
         return str(v)
 
 
-def _nonnegative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
-    return value
