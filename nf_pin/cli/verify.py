@@ -91,5 +91,3 @@ def _number(v) -> str:
         return f"{float(v):.4g}"
     except (TypeError, ValueError):
         return str(v)
-
-
