@@ -136,3 +136,31 @@ def test_bad_steps_are_refused(two_link):
             simulate(sc, PDController(2), dt=dt)
     with pytest.raises(InvalidInputError):
         simulate(sc, PDController(2), record_every=0)
+
+
+def test_sampled_data_controller_holds_its_torque_over_the_control_period():
+    """control_period: one evaluation per period, torque held (ZOH); close to continuous time."""
+    from nf_pin import Arm, PDController, paper_scenario, simulate, tracking_metrics
+
+    arm = Arm.load("two_link")
+    sc = paper_scenario("fig2", arm, duration=2.0)
+    cont = simulate(sc, PDController(2))
+    samp = simulate(sc, PDController(2), control_period=0.02)
+    tau = samp.tau[:60]
+    for start in (0, 20, 40):
+        assert np.all(tau[start:start + 20] == tau[start]), f"torque not held over samples {start}..{start + 19}"
+    assert np.any(tau[20] != tau[19]) and np.any(tau[40] != tau[39])
+    # a sampling period equal to dt is close to (not equal to) the continuous-time controller
+    fine = simulate(sc, PDController(2), control_period=sc.duration / 2000)
+    e_c, e_f = np.array(tracking_metrics(cont).rms_last10), np.array(tracking_metrics(fine).rms_last10)
+    assert np.allclose(e_c, e_f, rtol=2e-2)
+    assert not np.allclose(e_c, tracking_metrics(samp).rms_last10, rtol=1e-6)
+
+
+def test_control_period_must_be_a_multiple_of_dt():
+    from nf_pin import Arm, InvalidInputError, PDController, paper_scenario, simulate
+
+    sc = paper_scenario("fig2", Arm.load("two_link"), duration=0.1)
+    for bad in (0.0015, -0.02, 0.0, float("nan")):
+        with pytest.raises(InvalidInputError, match="control_period"):
+            simulate(sc, PDController(2), control_period=bad)

@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dt", type=positive_float, default=1e-3, metavar="DT", help="RK4 step in s (default 0.001)")
     parser.add_argument("--model", metavar="PATH",
                         help="T-S model file from `nf-pin identify` for nf / nf-paper (default: identify one, cached)")
+    parser.add_argument("--control-period", type=positive_float, default=None, metavar="TS",
+                        help="sampled-data controller: evaluate every TS s (a multiple of --dt), hold the torque "
+                             "(default: continuous-time, evaluated at every RK4 stage)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -79,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
             options["model"] = args.model
     controller = make_controller(args.controller, arm, scenario=scenario, **options)
     setup = time.perf_counter() - start
-    result = simulate(scenario, controller, dt=args.dt, record_every=max(1, int(round(1e-2 / args.dt))))
+    result = simulate(scenario, controller, dt=args.dt, record_every=max(1, int(round(1e-2 / args.dt))),
+                      control_period=args.control_period)
     fig = _figures(result, tracking_metrics(result), scenario, controller, setup)
     if args.json:
         print_json(_json_safe(fig))

@@ -106,7 +106,8 @@ class SimulationResult:
 
 def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: float | None = None,
              record_every: int = 1, position_bound: float = POSITION_BOUND,
-             velocity_bound: float = VELOCITY_BOUND, progress=None) -> SimulationResult:
+             velocity_bound: float = VELOCITY_BOUND, progress=None,
+             control_period: float | None = None) -> SimulationResult:
     """Run ``controller`` on ``scenario`` with fixed-step RK4.
 
     Parameters
@@ -124,6 +125,13 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
         Divergence bounds on |q| and |q'|.
     progress : callable, optional
         Called as ``progress(fraction_done)`` about a hundred times along the run.
+    control_period : float, optional
+        ``None`` (default): the controller is continuous-time, evaluated at every RK4 stage.
+        Otherwise a sampled-data controller (the paper leaves its sampling open; Sec. 3.1 quotes
+        Slotine's ``lambda <= 0.25 / delta``, i.e. delta ~ 0.02 s for r = 12): the controller is
+        evaluated every ``control_period`` seconds (a whole multiple of ``dt``), its torque is held
+        (zero-order hold) and its state advances with the held derivative (forward Euler over the
+        period), while the arm and the disturbance are integrated with RK4 at ``dt``.
 
     Returns
     -------
@@ -144,6 +152,15 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
     if record_every < 1:
         raise InvalidInputError(f"record_every must be >= 1, got {record_every}")
     steps = int(round(T / dt))
+    hold = 0
+    if control_period is not None:
+        try:
+            period = float(control_period)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"control_period must be a number of seconds, got {control_period!r}") from None
+        hold = int(round(period / dt)) if np.isfinite(period) and period > 0 else 0
+        if hold < 1 or abs(hold * dt - period) > 1e-9 * max(1.0, period):
+            raise InvalidInputError(f"control_period must be a positive whole multiple of dt = {dt:g} s, got {period:g}")
 
     # The reference at every RK4 stage time t0 + k dt/2, computed once, vectorized.
     t_half = np.arange(2 * steps + 1) * (dt / 2)
@@ -175,7 +192,8 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
     pb, vb = float(position_bound), float(velocity_bound)
 
     make_kernel = getattr(controller, "kernel", None)
-    kernel = make_kernel() if callable(make_kernel) else None
+    # A sampled-data controller runs through evaluate (the compiled stages are continuous-time).
+    kernel = make_kernel() if callable(make_kernel) and not hold else None
     if kernel is not None:
         kstage, params = kernel.stage, tuple(kernel.params)
 
@@ -187,13 +205,19 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
             return aba(model, data, qs, vs, tau)
     else:
         evaluate = controller.evaluate
+        held: list = []  # sampled-data mode: the (u, z') of the last sampling instant
 
         def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
             """RK4 stage s at half-step k through ``controller.evaluate``, then ABA; returns q''."""
             rk4_stage_begin(s, dt, X, K, a, Xs, n)
-            u, dz = evaluate(t_half[k], qs, vs, Reference(qd_all[k], vd_all[k], ad_all[k]), zs)
-            if u.__class__ is not np.ndarray or dz.__class__ is not np.ndarray:
-                u, dz = np.asarray(u, dtype=float), np.asarray(dz, dtype=float)
+            if hold and held and not (s == 0 and (k // 2) % hold == 0):
+                u, dz = held
+            else:
+                u, dz = evaluate(t_half[k], qs, vs, Reference(qd_all[k], vd_all[k], ad_all[k]), zs)
+                if u.__class__ is not np.ndarray or dz.__class__ is not np.ndarray:
+                    u, dz = np.asarray(u, dtype=float), np.asarray(dz, dtype=float)
+                if hold:
+                    held[:] = [u.copy(), dz.copy()]
             if not rk4_stage_end(s, K, u, dz, R[k, 3], U, tau):
                 raise InvalidInputError(f"controller {controller.name!r} returned u of shape {np.shape(u)} and z' "
                                         f"of shape {np.shape(dz)}; expected ({n},) and ({N - 2 * n},)")
