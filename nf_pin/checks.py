@@ -9,12 +9,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from typing import TypeGuard
 
 import numpy as np
 
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["number", "whole_number", "one_of"]
+__all__ = ["is_number", "number", "whole_number", "one_of"]
+
+
+def is_number(x) -> TypeGuard[int | float]:
+    """A plain int or float (not a bool, not a string): the test the declarative sweep rules share."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 def number(value, label: str, *, minimum: float | None = None, strict: bool = False, unit: str = "") -> float:

@@ -14,8 +14,9 @@ import dataclasses
 import difflib
 import math
 from dataclasses import dataclass
-from typing import Any, NoReturn, TypeGuard
+from typing import Any, NoReturn
 
+from nf_pin.checks import is_number
 from nf_pin.exceptions import InvalidInputError
 
 __all__ = ["REQUIRED", "Rule", "SweepSpecError", "fail", "read_table", "rule", "suggest"]
@@ -39,9 +40,6 @@ def suggest(word: str, known) -> str:
     close = difflib.get_close_matches(str(word), [str(k) for k in known], n=1)
     return f" (did you mean '{close[0]}'?)" if close else ""
 
-
-def _is_number(x) -> TypeGuard[int | float]:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 @dataclass(frozen=True)
@@ -93,7 +91,7 @@ class Rule:
         kind = self.kind
         if kind in ("choice", "choices"):
             return self._check_choices(where, key, value)
-        ok = {"number": _is_number(value) and math.isfinite(float(value)),
+        ok = {"number": is_number(value) and math.isfinite(float(value)),
               "whole": isinstance(value, int) and not isinstance(value, bool),
               "name": isinstance(value, str) and bool(value),
               "text": isinstance(value, str),
@@ -102,13 +100,13 @@ class Rule:
               and len(set(value)) == len(value),
               "bool": isinstance(value, bool),
               "table": isinstance(value, dict),
-              "plain": isinstance(value, (str, bool)) or _is_number(value)
-              or (isinstance(value, list) and all(_is_number(x) for x in value))}[kind]
+              "plain": isinstance(value, (str, bool)) or is_number(value)
+              or (isinstance(value, list) and all(is_number(x) for x in value))}[kind]
         if ok and self.low is not None:
             ok = value > self.low or (not self.strict and value == self.low)
         if not ok:
             expected = self.describe()
-            if kind == "number" and _is_number(value) and not math.isfinite(value):
+            if kind == "number" and is_number(value) and not math.isfinite(value):
                 expected = expected.replace("a number", "a finite number", 1)
             fail(where, key, f"must be {expected}, got {value!r}")
         return float(value) if kind == "number" else tuple(value) if kind == "names" else value

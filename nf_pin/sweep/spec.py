@@ -44,12 +44,12 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeGuard
 
 import numpy as np
 import tomllib
 
 from nf_pin.arm import Arm
+from nf_pin.checks import is_number
 from nf_pin.controllers.registry import CONTROLLERS
 from nf_pin.exceptions import NfPinError, SizeLimitError
 from nf_pin.limits import SWEEP_POINTS, Limit, check_steps
@@ -479,8 +479,8 @@ def _parse_plant(where: str, table: dict, n: int) -> dict:
     out: dict = {}
     if "torque_limit" in table:
         lim = plant.torque_limit
-        ok = (lim in ("urdf", "none") or (_is_number(lim) and math.isfinite(lim) and lim > 0)
-              or (isinstance(lim, list) and len(lim) == n and all(_is_number(x) and math.isfinite(x) and x > 0
+        ok = (lim in ("urdf", "none") or (is_number(lim) and math.isfinite(lim) and lim > 0)
+              or (isinstance(lim, list) and len(lim) == n and all(is_number(x) and math.isfinite(x) and x > 0
                                                                   for x in lim)))
         if not ok:
             fail(where, "plant.torque_limit", f"must be 'urdf', 'none', a number > 0 or {n} numbers > 0 (one per "
@@ -515,7 +515,7 @@ def _parse_identification(where: str, raw: dict) -> dict:
         if k not in known:
             fail(where, key, f"unknown setting{suggest(k, known)}; known: {', '.join(known)}")
         v = _IDENTIFICATION_RULES.get(k, _PLAIN).check(where, key, v)
-        out[k] = float(v) if k == "kappa" and _is_number(v) else v
+        out[k] = float(v) if k == "kappa" and is_number(v) else v
     out.setdefault("seed", 0)
     return {k: out[k] for k in sorted(out)}
 
@@ -537,9 +537,6 @@ def _parse_options(where: str, raw: dict, ctrls: tuple, params: dict) -> dict:
         options[c] = {k: table[k] for k in sorted(table)}
     return options
 
-
-def _is_number(x) -> TypeGuard[int | float]:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 def _parse_value(where: str, key: str, param: Parameter, value, n: int):
