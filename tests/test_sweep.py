@@ -288,6 +288,12 @@ def test_failed_and_diverged_points_are_rows(tmp_path):
     assert all(r["status"] == "failed" and "K must be positive" in r["message"] for r in pd_rows)
     heavy = [r for r in rows if r["controller"] == "pd-gravity" and r["disturbance"] == 4000.0]
     assert heavy and all(r["status"] == "diverged" and "diverged" in r["message"] for r in heavy)
+    # the verdict and the effort check of each run are columns (an ok point may still not be a usable result)
+    limits = Arm.load("two_link").effort_limits
+    for r in (r for r in rows if r["status"] != "failed"):
+        assert r["tracking"] == ("diverged" if r["status"] == "diverged" else "not judged")  # 1 s: too short to judge
+        assert r["effort_ratio_max"] == pytest.approx(max(t / lim for t, lim in zip(r["tau_max"], limits)))
+    assert report.not_tracking == 0 and report.over_effort == 0
     # a re-run retries the failed points only
     again = run_sweep(spec, out, serial=True, progress=False, figure=False)
     assert (again.reused, again.computed, again.failed) == (4, 4, 4)

@@ -52,6 +52,9 @@ def run(args) -> int:
         print(f"{report.computed} points run {where} in {report.compute_s:.1f} s: "
               f"{ppm:.1f} points/min (set-up {report.setup_s:.1f} s); "
               f"{report.ok} ok, {report.diverged} diverged, {report.failed} failed")
+        if report.not_tracking or report.over_effort:
+            print(f"of the {report.ok} ok points, {report.not_tracking} failed to track and {report.over_effort} "
+                  "asked more torque than the URDF effort limits (columns tracking, effort_ratio_max)")
     else:
         print("nothing to run: every point is already done")
     if report.reused:

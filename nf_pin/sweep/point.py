@@ -80,7 +80,11 @@ def run_point(point: SweepPoint, model=None) -> dict:
     -------
     dict
         The row: point id and parameters, ``status`` (``ok``, ``diverged``, ``failed``),
-        ``message``, the metrics of :func:`~nf_pin.simulation.tracking_metrics`, their norms over
+        ``message``, ``tracking`` (the verdict of :func:`~nf_pin.simulation.metrics.tracking_status`:
+        a point that ran to the end may still have ``failed to track``) and ``tracking_reason``,
+        ``effort_ratio_max`` (largest ``max |tau_j| / effort limit_j``; above 1 the arm cannot apply
+        the torque; null without URDF limits), ``saturated_fraction`` (with a torque limit),
+        the metrics of :func:`~nf_pin.simulation.tracking_metrics`, their norms over
         the joints, ``sim_wall_s`` (integration loop), ``wall_s`` (the whole point),
         ``cpu_s`` (CPU seconds of the worker process over the point), ``worker`` and
         ``finished_at``.
@@ -97,6 +101,10 @@ def run_point(point: SweepPoint, model=None) -> dict:
     w = m.weights_norm_end
     row.update(
         status="diverged" if m.diverged else "ok", message=m.message,
+        tracking=m.status, tracking_reason=m.status_reason,
+        effort_ratio_max=None if not m.effort_ratio or all(r is None for r in m.effort_ratio)
+        else float(max(r for r in m.effort_ratio if r is not None)),
+        saturated_fraction=m.saturated_fraction,
         rms_last10_norm=_norm(m.rms_last10), rms_first10_norm=_norm(m.rms_first10),
         rms_last10=list(m.rms_last10), max_last10=list(m.max_last10), rms_first10=list(m.rms_first10),
         max_first10=list(m.max_first10), tau_rms=list(m.tau_rms), tau_max=list(m.tau_max),

@@ -50,6 +50,9 @@ class SweepReport:
         Points run by this call (ok + diverged + failed).
     ok, diverged, failed : int
         Status counts of the points run by this call.
+    not_tracking, over_effort : int
+        Of the ``ok`` points run by this call: those that ran to the end but failed to track, and
+        those whose torque went above the URDF effort limits (results a user cannot trust).
     pending : int
         Points of the spec still not done (``--limit``, or failed ones to retry).
     compute_s : float
@@ -70,6 +73,8 @@ class SweepReport:
     ok: int = 0
     diverged: int = 0
     failed: int = 0
+    not_tracking: int = 0
+    over_effort: int = 0
     pending: int = 0
     compute_s: float = 0.0
     setup_s: float = 0.0
@@ -84,7 +89,8 @@ class SweepReport:
 
     def to_dict(self) -> dict:
         return {"out": str(self.out), "total": self.total, "reused": self.reused, "computed": self.computed,
-                "ok": self.ok, "diverged": self.diverged, "failed": self.failed, "pending": self.pending,
+                "ok": self.ok, "diverged": self.diverged, "failed": self.failed,
+                "not_tracking": self.not_tracking, "over_effort": self.over_effort, "pending": self.pending,
                 "compute_s": self.compute_s, "setup_s": self.setup_s, "workers": self.workers, "mode": self.mode,
                 "points_per_minute": self.points_per_minute if self.compute_s > 0 else None,
                 "files": [str(f) for f in self.files]}
@@ -144,10 +150,14 @@ def run_sweep(spec: SweepSpec, out, *, scheduler: str | None = None, workers: in
     bar = Progress(len(points), initial=len(done), unit="pt", desc="sweep", interval=2.0,
                    enabled=progress is not False and bool(pending))
     counts = {"ok": 0, "diverged": 0, "failed": 0}
+    untrusted = {"not_tracking": 0, "over_effort": 0}
 
     def finished(row: dict) -> None:
         store.write_row(row)
         counts[row["status"]] = counts.get(row["status"], 0) + 1
+        if row["status"] == "ok":
+            untrusted["not_tracking"] += row.get("tracking") == "failed to track"
+            untrusted["over_effort"] += (row.get("effort_ratio_max") or 0.0) > 1.0
         bar.step(f"point {row.get('index', '')}", failed=counts["failed"], diverged=counts["diverged"])
         if on_row is not None:
             on_row(row)
@@ -178,6 +188,7 @@ def run_sweep(spec: SweepSpec, out, *, scheduler: str | None = None, workers: in
         bar.close()
         report.ok, report.diverged, report.failed = counts["ok"], counts["diverged"], counts["failed"]
         report.computed = sum(counts.values())
+        report.not_tracking, report.over_effort = untrusted["not_tracking"], untrusted["over_effort"]
         table = store.consolidate(points, csv_too=csv)
         report.files = [store.out / "results.parquet"] + ([store.out / "results.csv"] if csv else [])
         statuses = table.column("status").to_pylist()
