@@ -444,21 +444,26 @@ def test_effort_check_against_hand_numbers():
 
 @pytest.mark.slow
 def test_simulate_reports_torques_above_the_urdf_limits(capsys):
-    """ur10 under PD asks several times its URDF effort limits: JSON, text and one stderr warning say so."""
+    """ur10 under PD asks several times its URDF effort limits: JSON, text and one stderr line say so, and the
+    exit status is 1 (a torque the arm cannot produce); saturated at the limits, the same run exits 0."""
     from nf_pin import Arm
 
     arm = Arm.load("ur10")
     code = main(["simulate", "ur10", "--controller", "pd", "--duration", "0.5", "--json"])
     out, err = capsys.readouterr()
-    assert code == 0, err
+    assert code == 1, err
     data = json.loads(out)
     ratio = np.asarray(data["tau_max"]) / arm.effort_limits  # independently, from the arm's own limits
     assert data["effort_ratio"] == pytest.approx(ratio.tolist())
     assert data["effort_limit_exceeded"]["joints"] == [int(j) + 1 for j in np.flatnonzero(ratio > 1)]
     assert data["effort_limit_exceeded"]["max_ratio"] == pytest.approx(ratio.max()) and ratio.max() > 2
     assert err.count("\n") == 1 and "effort limit" in err
-    main(["simulate", "ur10", "--controller", "pd", "--duration", "0.5"])
+    assert main(["simulate", "ur10", "--controller", "pd", "--duration", "0.5"]) == 1
     assert "EFFORT LIMIT EXCEEDED" in capsys.readouterr().out
+    code = main(["simulate", "ur10", "--controller", "pd", "--duration", "0.5", "--torque-limit", "urdf", "--json"])
+    out, err = capsys.readouterr()
+    assert code == 0 and not json.loads(out).get("effort_limit_exceeded"), err
+    assert json.loads(out)["saturated_fraction"] > 0  # the limits were reached: the saturation is real
 
 
 def test_a_model_of_another_arm_is_refused(two_link, tmp):

@@ -6,8 +6,9 @@ the run tracked, 1 when it diverged or failed to track (``"status"`` in the JSON
 ``"failed to track"``, the criterion of :func:`nf_pin.simulation.metrics.tracking_status`; the
 message goes to stderr; the JSON is still printed), 2 on bad input (a run longer than
 :data:`nf_pin.limits.STEPS`, a T-S model identified on another arm or for the other NF variant
-without ``--force``, ...). Torques above the URDF effort
-limits are reported (``effort_limit_exceeded`` in the JSON, a line in the text and on stderr).
+without ``--force``, ...). A run whose torque went above the URDF effort limits is not a result a
+real arm can give: it is reported (``effort_limit_exceeded`` in the JSON, a line in the text, one
+line on stderr) and exits 1 too; ``--torque-limit urdf`` runs the arm saturated at its limits instead.
 """
 
 from __future__ import annotations
@@ -138,12 +139,15 @@ def run(args: argparse.Namespace) -> int:
         print_json(fig)
     else:
         _print_text(fig)
-    if fig.get("effort_limit_exceeded"):
-        print(f"nf-pin simulate: warning: {effort_note(fig['effort_limit_exceeded'])}", file=sys.stderr)
+    code = 0
     if result.diverged:
         print(f"nf-pin simulate: {result.message}", file=sys.stderr)
-        return 1
-    if fig["status"] == "failed to track":  # bounded but not tracking (metrics.tracking_status): not a usable result
+        code = 1
+    elif fig["status"] == "failed to track":  # bounded but not tracking (metrics.tracking_status): not a usable result
         print(f"nf-pin simulate: failed to track: {fig['status_reason']}", file=sys.stderr)
-        return 1
-    return 0
+        code = 1
+    if fig.get("effort_limit_exceeded"):  # a torque the arm cannot produce: not a usable result either
+        print(f"nf-pin simulate: {effort_note(fig['effort_limit_exceeded'])} (--torque-limit urdf saturates it)",
+              file=sys.stderr)
+        code = 1
+    return code
