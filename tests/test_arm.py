@@ -260,3 +260,23 @@ def test_errors_are_value_errors(two_link):
         assert issubclass(cls, NfPinError) and issubclass(cls, ValueError)
     with pytest.raises(ValueError):
         two_link.with_payload(-1.0)
+
+
+def test_shipped_urdfs_are_package_data():
+    """The arms loaded by name live inside the package and match pyproject's package-data globs (a wheel,
+    not only an editable install, carries them); the repository's urdf/ links to the same files."""
+    import fnmatch
+    from pathlib import Path
+
+    import tomllib
+
+    import nf_pin
+    from nf_pin.arm.model import SHIPPED_URDFS
+
+    root = Path(nf_pin.__file__).resolve().parent
+    globs = tomllib.loads((root.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["nf_pin"]
+    for name, path in SHIPPED_URDFS.items():
+        rel = path.resolve().relative_to(root).as_posix()  # raises if the file is outside the package
+        assert any(fnmatch.fnmatch(rel, g) for g in globs), (name, rel, globs)
+        link = root.parent / "urdf" / path.name
+        assert link.resolve() == path.resolve(), f"urdf/{path.name} must link to {rel}"

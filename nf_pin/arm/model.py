@@ -32,9 +32,11 @@ from nf_pin.exceptions import InvalidInputError, UnknownArmError, URDFError
 
 __all__ = ["Arm", "BUILTIN_ARMS"]
 
-_REPO_URDF_DIR = Path(__file__).resolve().parents[2] / "urdf"
+#: The URDF files installed with the package (``nf_pin/arm/shipped``; the repository's top-level ``urdf/``
+#: links to them, so a non-editable install finds them too).
+SHIPPED_URDF_DIR = Path(__file__).resolve().parent / "shipped"
 #: Arms shipped with nf-pin, by name -> URDF file.
-SHIPPED_URDFS = {"two_link": _REPO_URDF_DIR / "two_link.urdf"}
+SHIPPED_URDFS = {"two_link": SHIPPED_URDF_DIR / "two_link.urdf"}
 #: example-robot-data models whose extra (non-arm) joints are locked at their neutral value.
 _LOCKED_BY_DEFAULT = {"panda": ("panda_finger_joint1", "panda_finger_joint2")}
 #: Built-in names documented for users (any other example-robot-data name works too).
