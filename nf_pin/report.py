@@ -217,11 +217,11 @@ def _metrics_table(metrics, n: int) -> list[str]:
     return lines
 
 
-def plant_description(config) -> str:
-    """One line on the simulated plant beyond Eq. (3)'s rigid body: saturation, noise, friction."""
-    limit = getattr(config, "torque_limit", None)
-    noise = getattr(config, "noise", None)
-    viscous, coulomb = getattr(config, "friction_viscous", None), getattr(config, "friction_coulomb", None)
+def plant_description(settings) -> str:
+    """One line on the simulated plant beyond Eq. (3)'s rigid body (a
+    :class:`~nf_pin.simulation.PlantSettings`): saturation, noise, friction."""
+    limit, noise = settings.torque_limit, settings.noise
+    viscous, coulomb = settings.friction_viscous, settings.friction_coulomb
     parts = [("no actuator saturation" if limit in (None, "none") else
               f"actuator saturation at {'the URDF effort limits' if limit == 'urdf' else str(limit) + ' N m'}"),
              "no measurement noise" if not noise else f"measurement noise std {noise:g} (rad, rad/s) on q, q'",
@@ -271,7 +271,7 @@ def write_report(path: Path, *, config, arm, metrics, extras, properties, identi
     for s in config.scenarios:
         L.append(f"  - `{s}`: {paper_scenario(s, arm, duration=config.duration).description}.")
     L.append(f"- Controllers: {', '.join(config.controllers)}.")
-    L.append(f"- {plant_description(config)}")
+    L.append(f"- {plant_description(config.plant)}")
     for c, ident in identification.items():
         st = ident.get("settings", {})
         vaf = ident.get("vaf_validation")

@@ -15,7 +15,6 @@ import io
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -28,7 +27,7 @@ from nf_pin.properties import verify_properties
 from nf_pin.report import claim_verdicts, write_report
 from nf_pin.runner import Failure, Job, ProcessExecutor, Progress, run_batch
 from nf_pin.serialize import dumps, jsonable
-from nf_pin.simulation import SCENARIOS, paper_scenario, resolve_torque_limit, with_friction
+from nf_pin.simulation import SCENARIOS, PlantSettings, paper_scenario
 from nf_pin.visual.meshcat_export import export_animation
 from nf_pin.visual.plots import plot_comparison, plot_torques, plot_tracking_error
 from nf_pin.visual.report_page import write_report_page
@@ -66,10 +65,10 @@ class ReproduceConfig:
     seed : int
         Identification and verification seed. Each NF variant identifies its own T-S model with
         its own settings (``nf_pin.controllers.NF_PAPER``, ``NF_DEFAULT``).
-    torque_limit, noise, noise_seed, friction_viscous, friction_coulomb : optional
-        The realistic plant of :mod:`nf_pin.simulation.plant` (actuator saturation, measurement
-        noise, joint friction), none of it by default: the paper simulates Eq. (3) without them,
-        and ``report.md`` says which were used.
+    plant : PlantSettings
+        The realistic plant (:class:`~nf_pin.simulation.PlantSettings`: actuator saturation,
+        measurement noise, joint friction), none of it by default: the paper simulates Eq. (3)
+        without them, and ``report.md`` says which were used.
     lock_joints : tuple of str
         Joints of ``arm`` fixed at their neutral position (:meth:`Arm.load`'s ``locked_joints``,
         ``--lock-joints``), for the identification, every run and the report.
@@ -86,11 +85,7 @@ class ReproduceConfig:
     fps: float = 30.0
     seed: int = 0
     verify_samples: int = 100
-    torque_limit: str | float | tuple | None = None
-    noise: float | None = None
-    noise_seed: int = 0
-    friction_viscous: float | tuple | None = None
-    friction_coulomb: float | tuple | None = None
+    plant: PlantSettings = field(default_factory=PlantSettings)
     lock_joints: tuple = ()
 
     def validate(self) -> None:
@@ -106,11 +101,10 @@ class ReproduceConfig:
         bad = [c for c in self.controllers if c not in CONTROLLERS]
         if bad or not self.controllers:
             raise InvalidInputError(f"unknown controller(s) {bad}: use {', '.join(CONTROLLERS)}")
-        if self.noise is not None and (not np.isfinite(self.noise) or self.noise < 0):
-            raise InvalidInputError(f"noise must be a standard deviation >= 0, got {self.noise}")
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
+        d.update(d.pop("plant").to_dict())  # the plant's settings stay top-level keys of metrics.json
         d["out"] = str(self.out)
         d["controllers"], d["scenarios"] = list(self.controllers), list(self.scenarios)
         d["lock_joints"] = list(self.lock_joints)
@@ -133,12 +127,9 @@ class ReproduceResult:
 
 
 def _jobs(config: ReproduceConfig, model_paths: dict) -> list[Job]:
-    plant: dict[str, Any] = {"torque_limit": config.torque_limit, "noise": config.noise,
-                             "noise_seed": config.noise_seed, "friction_viscous": config.friction_viscous,
-                             "friction_coulomb": config.friction_coulomb}
     return [Job(arm=config.arm, lock_joints=tuple(config.lock_joints), scenario=s, controller=c,
                 duration=config.duration, dt=config.dt, model=str(model_paths[c]) if c in model_paths else None,
-                gain_condition=c in model_paths, **plant)
+                gain_condition=c in model_paths, plant=config.plant)
             for s in config.scenarios for c in config.controllers]
 
 
@@ -155,8 +146,7 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
     """
     config.validate()
     arm = Arm.load(config.arm, locked_joints=config.lock_joints)  # fails fast on a bad arm, before any work
-    resolve_torque_limit(config.torque_limit, arm)  # ... and on bad plant settings
-    with_friction(arm, config.friction_viscous, config.friction_coulomb)
+    config.plant.check(arm)  # ... and on bad plant settings
     folder = OwnedFolder(config.out, kind="reproduce")
     start = time.perf_counter()
     with folder.staging() as tmp:

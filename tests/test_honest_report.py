@@ -11,7 +11,7 @@ import pytest
 from nf_pin import make_controller, paper_scenario, simulate
 from nf_pin.report import _metrics_table, claim_verdicts, plant_description
 from nf_pin.reproduce import ReproduceConfig, _write_csv
-from nf_pin.simulation import tracking_metrics
+from nf_pin.simulation import PlantSettings, tracking_metrics
 from nf_pin.visual.plots import plot_torques
 
 
@@ -108,9 +108,9 @@ def test_torque_figure_draws_diverged_runs_apart_on_a_readable_scale(short_runs)
 
 
 def test_report_says_which_plant_was_simulated():
-    paper = plant_description(ReproduceConfig())
+    paper = plant_description(ReproduceConfig().plant)
     assert "no actuator saturation" in paper and "no measurement noise" in paper and "no friction" in paper
     assert "the paper's setting" in paper
-    real = plant_description(ReproduceConfig(torque_limit="urdf", noise=1e-3, friction_viscous=2.0))
+    real = plant_description(PlantSettings(torque_limit="urdf", noise=1e-3, friction_viscous=2.0))
     assert "URDF effort limits" in real and "std 0.001" in real and "F_v = 2.0" in real
     assert "the paper's setting" not in real

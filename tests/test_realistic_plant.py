@@ -20,7 +20,7 @@ from nf_pin.cli.main import main
 from nf_pin.controllers.base import Controller
 from nf_pin.controllers.pd import PDGravityController
 from nf_pin.exceptions import InvalidInputError
-from nf_pin.simulation import resolve_torque_limit, tracking_metrics, with_friction
+from nf_pin.simulation import PlantSettings, resolve_torque_limit, tracking_metrics, with_friction
 from nf_pin.sweep.point import point_job
 from nf_pin.sweep.schema import SweepSpecError
 from nf_pin.sweep.spec import SweepSpec
@@ -143,12 +143,12 @@ def test_torque_limit_specs(two_link):
 
 
 def test_job_carries_the_plant_to_the_simulator():
-    job = Job(arm="two_link", scenario="fig3", controller="pd-gravity", duration=2.0, torque_limit=(400.0, 150.0),
-              noise=1e-3, noise_seed=2, friction_viscous=5.0)
+    job = Job(arm="two_link", scenario="fig3", controller="pd-gravity", duration=2.0,
+              plant=PlantSettings(torque_limit=(400.0, 150.0), noise=1e-3, noise_seed=2, friction_viscous=5.0))
     out = run_job(job)
     assert out.metrics.torque_limit == [400.0, 150.0] and 0 < out.metrics.saturated_fraction < 1
     assert out.result.noise == 1e-3 and out.result.noise_seed == 2
-    plain = run_job(dataclasses.replace(job, torque_limit=None, noise=None, friction_viscous=None))
+    plain = run_job(dataclasses.replace(job, plant=PlantSettings()))
     assert plain.metrics.saturated_fraction is None and plain.result.noise == 0.0
     assert np.abs(out.result.q - plain.result.q).max() > 1e-3
 
@@ -171,6 +171,20 @@ def test_cli_simulate_plant_options(capsys):
         assert code == 2 and len(err.strip().splitlines()) <= 2 and "Traceback" not in err, (bad, err)
 
 
+def test_plant_settings_refuse_bad_values_in_one_line(two_link):
+    """PlantSettings checks its numbers when made and the arm-dependent ones in check(); lists become tuples."""
+    for bad in ({"noise": -1.0}, {"noise": float("nan")}, {"noise": "loud"}, {"noise_seed": -1}, {"noise_seed": 1.5}):
+        with pytest.raises(InvalidInputError) as exc:
+            PlantSettings(**bad)
+        assert len(str(exc.value).splitlines()) == 1 and next(iter(bad)) in str(exc.value)
+    for bad in ({"torque_limit": (1.0, 2.0, 3.0)}, {"friction_viscous": (1.0, 2.0, 3.0)}):
+        with pytest.raises(InvalidInputError):
+            PlantSettings(**bad).check(two_link)
+    assert PlantSettings(torque_limit=[1.0, 2.0]).torque_limit == (1.0, 2.0)
+    assert PlantSettings.of({"noise": 1e-3, "payload": 4.0}) == PlantSettings(noise=1e-3)
+    assert PlantSettings(friction_viscous=[2.0, 1.0]).to_dict()["friction_viscous"] == [2.0, 1.0]
+
+
 def test_friction_and_noise_need_valid_values(two_link, fig3):
     with pytest.raises(InvalidInputError):
         simulate(fig3, PDGravityController(two_link), noise=-1.0)
@@ -186,7 +200,7 @@ def test_sweep_spec_takes_the_plant_settings(two_link):
     points = spec.points()
     assert len(points) == 2 and len({p.point_id for p in points}) == 2
     job = point_job(points[1])
-    assert (job.torque_limit, job.noise, job.noise_seed, job.friction_viscous) == ("urdf", 1e-3, 3, (2.0, 1.0))
+    assert job.plant == PlantSettings(torque_limit="urdf", noise=1e-3, noise_seed=3, friction_viscous=(2.0, 1.0))
     out = run_job(job)
     assert out.metrics.torque_limit == two_link.effort_limits.tolist() and out.result.noise == 1e-3
     assert out.metrics.saturated_fraction == 0.0  # two_link's 5000 N m are never reached on fig3

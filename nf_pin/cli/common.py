@@ -3,23 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import sys
 
 from nf_pin.arm import Arm
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.serialize import dumps
-from nf_pin.simulation.plant import (
-    describe_torque_limit,
-    parse_friction,
-    parse_torque_limit,
-    resolve_torque_limit,
-    with_friction,
-)
+from nf_pin.simulation.plant import PlantSettings, describe_torque_limit, parse_friction, parse_torque_limit
 
 __all__ = ["positive_float", "positive_int", "nonnegative_int", "nonnegative_float", "load_arm", "print_json",
-           "add_lock_joints", "add_plant_arguments", "plant_from_arguments", "plant_json"]
+           "add_lock_joints", "add_plant_arguments", "plant_settings", "plant_from_arguments", "plant_json"]
 
 
 def positive_float(text: str) -> float:
@@ -112,20 +105,17 @@ def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
                              "number or V1,V2,... per joint (N m s/rad, N m; default none)")
 
 
+def plant_settings(args) -> PlantSettings:
+    """The :class:`~nf_pin.simulation.PlantSettings` of ``--torque-limit``, ``--noise(-seed)``, ``--friction``."""
+    viscous, coulomb = args.friction if args.friction is not None else (None, None)
+    return PlantSettings(torque_limit=args.torque_limit, noise=args.noise, noise_seed=args.noise_seed,
+                         friction_viscous=viscous, friction_coulomb=coulomb)
+
+
 def plant_from_arguments(args, scenario):
     """``(scenario, simulate_keywords)``: the scenario's plant with ``--friction``, and the keyword
     arguments of :func:`~nf_pin.simulation.simulate` for ``--torque-limit`` and ``--noise``."""
-    plant = scenario.plant
-    if args.friction is not None:
-        plant = with_friction(plant, *args.friction)
-        scenario = dataclasses.replace(scenario, plant=plant)
-    out: dict = {}
-    limit = resolve_torque_limit(args.torque_limit, plant)
-    if limit is not None:
-        out["torque_limit"] = limit
-    if args.noise:
-        out.update(noise=args.noise, noise_seed=args.noise_seed)
-    return scenario, out
+    return plant_settings(args).apply(scenario)
 
 
 def plant_json(args) -> dict:

@@ -5,7 +5,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from nf_pin.cli.common import add_lock_joints, add_plant_arguments, positive_float, positive_int, print_json
+from nf_pin.cli.common import (
+    add_lock_joints,
+    add_plant_arguments,
+    plant_settings,
+    positive_float,
+    positive_int,
+    print_json,
+)
 from nf_pin.limits import check_steps
 from nf_pin.reproduce import DEFAULT_CONTROLLERS, SCENARIO_NAMES, ReproduceConfig, reproduce
 from nf_pin.simulation.metrics import window_label
@@ -36,10 +43,7 @@ def run(args) -> int:
     cfg = ReproduceConfig(out=args.out, duration=args.duration, arm=args.arm, controllers=tuple(args.controllers),
                           scenarios=tuple(args.scenarios), dt=args.dt, jobs=args.jobs,
                           animate=not args.no_animation, fps=args.fps, seed=args.seed,
-                          torque_limit=args.torque_limit, noise=args.noise, noise_seed=args.noise_seed,
-                          friction_viscous=args.friction[0] if args.friction else None,
-                          friction_coulomb=args.friction[1] if args.friction else None,
-                          lock_joints=tuple(args.lock_joints))
+                          plant=plant_settings(args), lock_joints=tuple(args.lock_joints))
     res = reproduce(cfg, progress=not args.quiet)
     if args.json:
         print_json(res.to_dict())

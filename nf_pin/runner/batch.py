@@ -39,15 +39,14 @@ from nf_pin.serialize import jsonable
 from nf_pin.simulation import (
     ConstantDisturbance,
     Metrics,
+    PlantSettings,
     RecordedRun,
     Scenario,
     SimulationResult,
     gain_condition_for_run,
     paper_scenario,
-    resolve_torque_limit,
     simulate,
     tracking_metrics,
-    with_friction,
 )
 
 __all__ = ["Job", "JobOutcome", "run_job", "job_scenario", "run_batch", "SerialExecutor", "ProcessExecutor",
@@ -87,11 +86,10 @@ class Job:
         Also evaluate the Theorem's condition (30) along the run (NF controllers).
     simulate_options : dict
         Further keyword arguments of :func:`~nf_pin.simulation.simulate` (``control_period``, ...).
-    torque_limit, noise, noise_seed, friction_viscous, friction_coulomb : optional
-        The realistic plant (:mod:`nf_pin.simulation.plant`), none of it by default (the paper's
-        setting): actuator saturation (``"urdf"``, ``"none"``, a number or one per joint),
-        measurement noise std on ``(q, q')`` seen by the controller (seeded by ``noise_seed``),
-        viscous and Coulomb joint friction (a number or one per joint) in the plant only.
+    plant : PlantSettings
+        The realistic plant (:class:`~nf_pin.simulation.PlantSettings`: actuator saturation,
+        measurement noise seen by the controller, joint friction in the plant only), none of it by
+        default (the paper's setting).
     """
 
     arm: str
@@ -107,11 +105,7 @@ class Job:
     label: str = ""
     gain_condition: bool = False
     simulate_options: dict = field(default_factory=dict)
-    torque_limit: str | float | tuple | None = None
-    noise: float | None = None
-    noise_seed: int = 0
-    friction_viscous: float | tuple | None = None
-    friction_coulomb: float | tuple | None = None
+    plant: PlantSettings = field(default_factory=PlantSettings)
     lock_joints: tuple = ()
 
     @property
@@ -175,14 +169,13 @@ def _base_scenario(arm: str, lock_joints: tuple, scenario: str, duration: float)
 
 
 def job_scenario(job: Job) -> Scenario:
-    """The job's scenario: the base paper scenario on the nominal arm with the job's plant changes."""
+    """The job's scenario: the base paper scenario on the nominal arm with the job's payload and
+    disturbance (the realistic plant's friction comes in :func:`run_job`, through ``job.plant``)."""
     arm = nominal_arm(job.arm, job.lock_joints)
     base = _base_scenario(job.arm, tuple(job.lock_joints), job.scenario, float(job.duration))
     changes: dict = {}
     if job.payload is not None:
         changes["plant"] = arm.with_payload(job.payload)
-    if job.friction_viscous is not None or job.friction_coulomb is not None:
-        changes["plant"] = with_friction(changes.get("plant", base.plant), job.friction_viscous, job.friction_coulomb)
     if job.disturbance is not None or job.onset is not None:
         old = base.disturbance
         torque = job.disturbance if job.disturbance is not None else (old.torque if old is not None else 0.0)
@@ -190,19 +183,6 @@ def job_scenario(job: Job) -> Scenario:
         changes["disturbance"] = ConstantDisturbance(np.broadcast_to(np.asarray(torque, float), (arm.n,)).copy(),
                                                      float(onset))
     return dataclasses.replace(base, **changes) if changes else base
-
-
-def plant_options(job: Job, plant) -> dict:
-    """The job's saturation and noise as keyword arguments of :func:`~nf_pin.simulation.simulate`
-    (only those set: a paper job calls the simulator as it always did)."""
-    out: dict = {}
-    limit = resolve_torque_limit(job.torque_limit, plant)
-    if limit is not None:
-        out["torque_limit"] = limit
-    if job.noise:
-        out["noise"] = float(job.noise)
-        out["noise_seed"] = int(job.noise_seed)
-    return out
 
 
 def where() -> str:
@@ -225,11 +205,11 @@ def build_controller(job: Job, scenario: Scenario | None = None, model=None) -> 
 def run_job(job: Job, model=None) -> JobOutcome:
     """Run one job (module docstring). ``model``: a T-S model object overriding ``job.model``."""
     start, cpu = time.perf_counter(), time.process_time()
-    scenario = job_scenario(job)
+    scenario, plant_keywords = job.plant.apply(job_scenario(job))
     controller = build_controller(job, scenario, model)
     # condition (30) reads the NF state along the run (x-hat, W-hat): record it for those jobs only
     record = job.gain_condition and isinstance(controller, NFAdaptiveController)
-    result = simulate(scenario, controller, dt=job.dt, duration=job.duration, **plant_options(job, scenario.plant),
+    result = simulate(scenario, controller, dt=job.dt, duration=job.duration, **plant_keywords,
                       record_controller_state=record, **job.simulate_options)
     gc = None
     if job.gain_condition:

@@ -13,16 +13,23 @@ built on the nominal arm and are not told):
   term of Eq. (3) (:func:`with_friction`).
 
 The CLI spellings are parsed here once (:func:`parse_torque_limit`, :func:`parse_friction`).
+:class:`PlantSettings` holds the four of them for one run: the CLI, ``nf-pin reproduce``'s
+config, the batch runner's :class:`~nf_pin.runner.Job` and sweep points all carry this one object.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 import numpy as np
 
 from nf_pin.arm import JointFriction
+from nf_pin.checks import number, whole_number
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["resolve_torque_limit", "parse_torque_limit", "parse_friction", "with_friction", "describe_torque_limit"]
+__all__ = ["PlantSettings", "resolve_torque_limit", "parse_torque_limit", "parse_friction", "with_friction",
+           "describe_torque_limit"]
 
 
 def parse_torque_limit(text: str):
@@ -99,3 +106,60 @@ def with_friction(arm, viscous=None, coulomb=None):
     if viscous is None and coulomb is None:
         return arm
     return arm.with_friction(JointFriction.per_joint(arm.n, viscous or 0.0, coulomb or 0.0))
+
+
+@dataclass(frozen=True)
+class PlantSettings:
+    """The realistic plant of one run; every field None (or 0) is the paper's plant.
+
+    Attributes
+    ----------
+    torque_limit : ``"urdf"``, ``"none"``, None, a number or one per joint (N m): actuator saturation.
+    noise : float or None, the measurement noise std on ``(q, q')`` seen by the controller.
+    noise_seed : int, its seed.
+    friction_viscous, friction_coulomb : a number or one per joint, or None: the plant's joint friction.
+    """
+
+    torque_limit: str | float | tuple | None = None
+    noise: float | None = None
+    noise_seed: int = 0
+    friction_viscous: float | tuple | None = None
+    friction_coulomb: float | tuple | None = None
+
+    def __post_init__(self) -> None:
+        if self.noise is not None:
+            object.__setattr__(self, "noise", number(self.noise, "noise (a standard deviation)", minimum=0.0))
+        object.__setattr__(self, "noise_seed", whole_number(self.noise_seed, "noise_seed"))
+        for name in ("torque_limit", "friction_viscous", "friction_coulomb"):
+            value = getattr(self, name)
+            if isinstance(value, list):  # hashable, as the job that carries it
+                object.__setattr__(self, name, tuple(value))
+
+    @classmethod
+    def of(cls, mapping) -> PlantSettings:
+        """The settings among ``mapping``'s keys (the others are not the plant's)."""
+        return cls(**{f.name: mapping[f.name] for f in dataclasses.fields(cls) if f.name in mapping})
+
+    def check(self, arm) -> None:
+        """Refuse settings that do not fit ``arm`` (one line), before any work is done."""
+        resolve_torque_limit(self.torque_limit, arm)
+        with_friction(arm, self.friction_viscous, self.friction_coulomb)
+
+    def apply(self, scenario):
+        """``(scenario, simulate_keywords)``: the scenario with the friction in its plant, and the
+        keyword arguments of :func:`~nf_pin.simulation.simulate` for the saturation and the noise
+        (only those set: a paper run calls the simulator as it always did)."""
+        if self.friction_viscous is not None or self.friction_coulomb is not None:
+            scenario = dataclasses.replace(
+                scenario, plant=with_friction(scenario.plant, self.friction_viscous, self.friction_coulomb))
+        out: dict = {}
+        limit = resolve_torque_limit(self.torque_limit, scenario.plant)
+        if limit is not None:
+            out["torque_limit"] = limit
+        if self.noise:
+            out.update(noise=float(self.noise), noise_seed=int(self.noise_seed))
+        return scenario, out
+
+    def to_dict(self) -> dict:
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in dataclasses.fields(self)}

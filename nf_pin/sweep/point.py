@@ -16,6 +16,7 @@ import numpy as np
 
 from nf_pin.runner import Job, job_scenario, run_job
 from nf_pin.runner.batch import where
+from nf_pin.simulation import PlantSettings
 from nf_pin.sweep.spec import OPTION_NAMES, PLANT_PARAMETERS, SweepPoint
 from nf_pin.sweep.store import utc_now
 
@@ -37,8 +38,11 @@ def point_job(point: SweepPoint) -> Job:
         elif k != "identification_seed":
             options[names.get(k, k)] = list(v) if isinstance(v, tuple) else v
     plant.update(point.plant)  # [plant]: torque_limit, noise_seed
+    settings = PlantSettings.of(plant)  # saturation, noise, friction; the rest changes the scenario
+    changes = {k: v for k, v in plant.items() if k not in settings.to_dict()}
     return Job(arm=point.arm, lock_joints=tuple(point.lock_joints), scenario=point.scenario,
-               controller=point.controller, options=options, duration=point.duration, dt=point.dt, **plant)
+               controller=point.controller, options=options, duration=point.duration, dt=point.dt,
+               plant=settings, **changes)
 
 
 def point_scenario(point: SweepPoint):
