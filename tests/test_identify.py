@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import subprocess
 import sys
@@ -173,7 +174,7 @@ def test_cli_json_summary(tmp_path, capsys):
 
 
 def test_cli_checks_out_before_the_work(tmp_path, monkeypatch):
-    ident = sys.modules["nf_pin.cli.identify"]
+    ident = importlib.import_module("nf_pin.cli.identify")  # the module (the package re-exports names over it)
 
     monkeypatch.setattr(ident, "identify", lambda *a, **k: pytest.fail("identify ran before --out was checked"))
     cli, args = _cli(["two_link", "--out", str(tmp_path / "missing_dir" / "m.npz")])

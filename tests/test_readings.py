@@ -105,7 +105,10 @@ def test_g_i_and_g_inverse_vs_m_of_the_literal_and_default_fits(two_link):
     dflt = identify(two_link, free_run_check=False, **NF_DEFAULT["identify"])
     assert int(lit.g_report.positive_definite_rules.sum()) in (4, 5, 6)
     assert 0.45 < lit.g_inverse_vs_m.mean < 0.85
-    assert min(lit.vaf_validation) > 0.98
+    # without excitation the validation is the next window of the same run (a second seed would repeat
+    # the training data): the literal fit explains its training window but not the next one
+    assert "after the training window" in lit.settings["validation"]
+    assert min(lit.vaf_train) > 0.98 and 0.4 < min(lit.vaf_validation) < 0.7 and max(lit.vaf_validation) < 0.9
     assert int(root.g_report.positive_definite_rules.sum()) <= 3
     assert root.g_inverse_vs_m.mean > 0.9
     assert int(dflt.g_report.positive_definite_rules.sum()) == 8

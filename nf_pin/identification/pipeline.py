@@ -508,8 +508,15 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
     if data is None:
         data = collect(seed)
     validation = validation_data
+    validation_source = "given" if validation is not None else None
     if validation is None and arm is not None:
-        validation = collect(seed + 1)
+        if float(data.info.get("excitation", 1.0)) > 0.0 or np.any(np.asarray(data.info.get("excitation_rms", 1.0))):
+            validation, validation_source = collect(seed + 1), f"a second excited run (seed {seed + 1})"
+        else:  # no excitation: the PD process is deterministic and another seed would repeat the training run
+            validation = collect_data(arm, seed=seed, samples=samples, dt=dt, excitation=0.0, scenario=scenario,
+                                      estimate_derivatives=estimate_derivatives, start_time=data.samples * dt)
+            validation_source = (f"the {data.samples} samples after the training window of the same run (no "
+                                 "excitation: a second seed would repeat the training data)")
 
     # 2. clustering
     if premise == "x":
@@ -556,7 +563,8 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
                 "width_formula": width_formula, "fit_target": fit_target,
                 "consequent_constraint": consequent_constraint, "spd_fit": bool(constrained), "design": design,
                 "premise": premise, "excitation": data.info.get("excitation", excitation),
-                "estimate_derivatives": bool(data.estimated), "scenario": data.info.get("scenario", scenario)}
+                "estimate_derivatives": bool(data.estimated), "scenario": data.info.get("scenario", scenario),
+                "validation": validation_source}
     info = dict(settings)
     info.update(arm=(arm.name if arm is not None else data.info.get("arm")), training=data.source,
                 validation=None if validation is None else validation.source)
