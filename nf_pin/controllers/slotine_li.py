@@ -23,7 +23,10 @@ symmetric bilinear form (Property 2), so with ``h(w) = C(q, w) w``,
 \Gamma^{-1} \tilde\pi`` gives ``\dot V = -s^T K_D s`` on the exact-structure plant.
 
 ``\hat\pi(0)`` is the nominal arm's parameters: the controller knows the nominal model and, in
-Fig. 4's scenario, adapts to the payload it is not told about. Works on any URDF arm.
+Fig. 4's scenario, adapts to the payload it is not told about. Works on any URDF arm. The
+simulator runs the compiled form (:meth:`SlotineLiController.kernel`): on arms of revolute and
+prismatic joints the whole law in one numba call on the compiled regressor
+(:mod:`nf_pin.controllers.kernels.regressor`), on any other model Pinocchio's regressors.
 """
 
 from __future__ import annotations
@@ -32,7 +35,16 @@ import numpy as np
 import pinocchio as pin
 
 from nf_pin.controllers.base import Controller, Kernel, Reference
-from nf_pin.controllers.kernels.slotine_li import SLParams, sl_internals, sl_prepare, sl_stage
+from nf_pin.controllers.kernels.regressor import kinematic_tree
+from nf_pin.controllers.kernels.slotine_li import (
+    SLParams,
+    SLPinocchioParams,
+    sl_internals,
+    sl_pinocchio_prepare,
+    sl_pinocchio_stage,
+    sl_stage,
+    sl_work_size,
+)
 from nf_pin.controllers.pd import PAPER_K, PAPER_R, gain_matrix
 from nf_pin.exceptions import InvalidInputError
 
@@ -125,16 +137,33 @@ class SlotineLiController(Controller):
     def kernel(self) -> Kernel | None:
         r"""The compiled form of :meth:`evaluate` (``nf_pin/controllers/kernels/slotine_li.py``).
 
-        Two regressor calls per evaluation instead of :func:`slotine_li_regressor`'s three:
-        ``Y_s = Y(q, (v + v_r)/2, a_r) - Y_0(q, (v - v_r)/2, 0)`` with ``Y_0`` the regressor of a
-        zero-gravity copy of the model (the polarisation of ``C(q, w) w``; equal to
-        :func:`slotine_li_regressor` to rounding, ``tests/test_kernels.py``).
+        ``Y_s = Y(q, (v + v_r)/2, a_r) - Y_0(q, (v - v_r)/2, 0)`` with ``Y_0`` the regressor without
+        gravity (the polarisation of ``C(q, w) w``; equal to :func:`slotine_li_regressor` to rounding,
+        ``tests/test_kernels.py``). Two ways, chosen here on the nominal arm's joints:
+
+        - every joint revolute or prismatic (what :class:`~nf_pin.arm.Arm` builds from a URDF;
+          :data:`~nf_pin.controllers.kernels.regressor.SUPPORTED_JOINTS`): the whole law in one
+          compiled call on the compiled regressor (:func:`~nf_pin.controllers.kernels.slotine_li.sl_stage`);
+        - any other joint (:func:`~nf_pin.controllers.kernels.regressor.kinematic_tree` returns None):
+          the two regressors from Pinocchio at every stage (:meth:`pinocchio_kernel`).
         """
         if not self._evaluates_as(SlotineLiController):
             return None
+        tree = kinematic_tree(self.model)
+        if tree is None:  # a joint the compiled regressor does not handle: Pinocchio's regressors
+            return self.pinocchio_kernel()
+        params = SLParams(Lambda=self.Lambda, K_D=self.K_D, gamma=self.gamma, tree=tree,
+                          work=np.zeros(sl_work_size(self.n)))
+        return Kernel(law=sl_stage, params=params, internals=sl_internals,
+                      internal_names=("weights_norm", "weights_change"), internal_params=self.pi0)
+
+    def pinocchio_kernel(self) -> Kernel:
+        """The compiled law on Pinocchio's regressors: two ``computeJointTorqueRegressor`` calls per stage
+        from the kernel's ``dynamics`` (:meth:`kernel` for a model with joints the compiled regressor does
+        not handle; any model works)."""
         n = self.n
-        params = SLParams(Lambda=self.Lambda, K_D=self.K_D, gamma=self.gamma, s=np.zeros(n),
-                          v_sum=np.zeros(n), v_diff=np.zeros(n), a_r=np.zeros(n), zero=np.zeros(n))
+        params = SLPinocchioParams(Lambda=self.Lambda, K_D=self.K_D, gamma=self.gamma, s=np.zeros(n),
+                                   v_sum=np.zeros(n), v_diff=np.zeros(n), a_r=np.zeros(n), zero=np.zeros(n))
         model, data = self.model, self.data
         model0 = zero_gravity_model(model)
         data0 = model0.createData()
@@ -144,8 +173,9 @@ class SlotineLiController(Controller):
         def dynamics(q, v):
             return regressor(model, data, q, v_sum, a_r), regressor(model0, data0, q, v_diff, zero)
 
-        return Kernel(law=sl_stage, params=params, prepare=sl_prepare, dynamics=dynamics, internals=sl_internals,
-                      internal_names=("weights_norm", "weights_change"), internal_params=self.pi0)
+        return Kernel(law=sl_pinocchio_stage, params=params, prepare=sl_pinocchio_prepare, dynamics=dynamics,
+                      internals=sl_internals, internal_names=("weights_norm", "weights_change"),
+                      internal_params=self.pi0)
 
     def internals(self, z) -> dict[str, float]:
         return {"weights_norm": float(np.linalg.norm(z)),
