@@ -33,7 +33,7 @@ class Kernel:
 
     1. ``prepare(s, k, B, R, params)`` (if given): writes into ``params``' buffers what
        ``dynamics`` reads;
-    2. ``dyn = dynamics(q, q')`` (if given; else an empty array): the Pinocchio calls of the law
+    2. ``dyn = dynamics(q, q')`` (if given; else None): the Pinocchio calls of the law
        (gravity, RNEA, the regressor), from Python; it must return the same types at every call;
     3. ``law(s, k, B, R, dyn, params)``: from ``X_s`` and ``R[k]``, writes the torque into
        ``U[s]``, ``z'`` into ``K[s, 2n:]`` and ``U[s] + d`` into ``tau``. ``law = None`` makes a

@@ -11,8 +11,9 @@ non-finite or leaves the documented bounds, and says so (``diverged = True``).
 
 One loop, on preallocated buffers, with the RK4 arithmetic of :mod:`nf_pin.simulation.integrator`
 compiled (numba): per RK4 stage the stage state (``rk4_stage_state``), the controller, then
-``pin.aba`` for ``q''``; per step one call combines the stages and checks the state
-(``rk4_finish``). A stage evaluates the controller one of two ways:
+``pin.aba`` for ``q''``; per step one call combines the stages, checks the state
+(``rk4_finish``) and writes the next step's first stage state. A stage evaluates the controller
+one of two ways:
 
 - when :meth:`Controller.kernel` returns a :class:`~nf_pin.controllers.base.Kernel` (NF, RBF-NN,
   PD, PD + gravity, computed torque, Slotine-Li), its compiled law, with the Pinocchio calls the
@@ -32,6 +33,7 @@ floating-point noise (``tests/test_speed_reference.py``).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numba as nb
@@ -313,6 +315,7 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
         measured_state = _entry(_stage_state_measured, 0, dt, B, a, n, W, 0, saved)
 
     kernel = controller.kernel()
+    step_fn: Callable[[int, np.ndarray], np.ndarray] | None = None  # the fast path's whole step
     held: list = []  # sampled-data mode: the (u, z') of the last sampling instant
     if kernel is not None:
         p = kernel.params if kernel.with_dt is None else kernel.with_dt(dt)
@@ -320,7 +323,7 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
         dynamics = kernel.dynamics
         if prepare is not None:
             prepare(0, 0, B, R, p)
-        no_dyn = np.zeros(0)
+        no_dyn = None  # what a law without `dynamics` gets (None: nothing to unbox at each call)
         dyn0 = no_dyn if dynamics is None else dynamics(qs, vs)
         if kernel.law is not None:
             law = _entry(kernel.law, 0, 0, B, R, dyn0, p)
@@ -338,6 +341,23 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
                 state(s, dt, B, a, n)
                 law(s, k, B, R, no_dyn, p)
                 return aba(model, data, qs, vs, tau)
+
+            def fast_step(k: int, a: np.ndarray) -> np.ndarray:
+                """The four stages of the step from half-step k in one Python call; the first stage's
+                state is the one the previous ``finish`` (or the start of the run) wrote."""
+                law(0, k, B, R, no_dyn, p)
+                a = aba(model, data, qs, vs, tau)
+                state(1, dt, B, a, n)
+                law(1, k + 1, B, R, no_dyn, p)
+                a = aba(model, data, qs, vs, tau)
+                state(2, dt, B, a, n)
+                law(2, k + 1, B, R, no_dyn, p)
+                a = aba(model, data, qs, vs, tau)
+                state(3, dt, B, a, n)
+                law(3, k + 2, B, R, no_dyn, p)
+                return aba(model, data, qs, vs, tau)
+
+            step_fn = fast_step
         elif kernel.law is None and dynamics is not None and not hold and friction is None \
                 and scenario.disturbance is None and not realistic:
             def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
@@ -415,16 +435,23 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
             for key, val in controller.internals(X[2 * n:].copy()).items():
                 python_values.setdefault(key, []).append(val)
 
-    diverged, message = False, ""
-    n_done = 0
-    every_progress = max(1, steps // 100)
-    start = time.perf_counter()
-    for i in range(steps):
-        k = 2 * i
+    def four_stages(k: int, a: np.ndarray) -> np.ndarray:
+        """The four RK4 stages of the step from half-step k; returns the last stage's q''."""
         a = stage(0, k, a)
         a = stage(1, k + 1, a)
         a = stage(2, k + 1, a)
-        a = stage(3, k + 2, a)
+        return stage(3, k + 2, a)
+
+    step = four_stages if step_fn is None else step_fn  # one Python call per step on the fast path
+
+    diverged, message = False, ""
+    n_done = 0
+    every_progress = max(1, steps // 100)
+    state(0, dt, B, a, n)  # stage 0's state of the first step (then ``finish`` writes it for the next)
+    start = time.perf_counter()
+    for i in range(steps):
+        k = 2 * i
+        a = step(k, a)
         n_done = i + 1
         r = -1
         if i % record_every == 0:  # sample r: the state at the start of the step, its first stage's torque
@@ -535,14 +562,17 @@ def _actuate(s, k, B, R, limits, saved, n, restore):
 @nb.njit(cache=True)
 def _finish(dt, B, a, n, position_bound, velocity_bound, rec_x, rec_tau, r):
     """Record sample ``r`` (unless ``r < 0``: ``(q, q')`` at the start of the step, the first stage's
-    torque), then :func:`~nf_pin.simulation.integrator.rk4_finish`; True when the run must stop."""
-    X, _, K, U, _ = stage_buffers(B, n)
+    torque), then :func:`~nf_pin.simulation.integrator.rk4_finish`; True when the run must stop.
+    Then the next step's first stage state, as :func:`_stage_state` at ``s = 0`` writes it."""
+    X, Xs, K, U, _ = stage_buffers(B, n)
     if r >= 0:
         for j in range(2 * n):
             rec_x[r, j] = X[j]
         for j in range(n):
             rec_tau[r, j] = U[0, j]
-    return rk4_finish(dt, X, K, a, U, position_bound, velocity_bound)
+    stop = rk4_finish(dt, X, K, a, U, position_bound, velocity_bound)
+    rk4_stage_state(0, dt, X, K, a, Xs, n)
+    return stop
 
 
 def _check_state(X: np.ndarray, n: int, position_bound: float, velocity_bound: float) -> str:
