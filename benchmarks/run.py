@@ -55,6 +55,7 @@ import reference_loop  # noqa: E402  (the frozen baseline beside this file)
 
 from nf_pin import NFAdaptiveController, make_controller  # noqa: E402
 from nf_pin.arm import Arm  # noqa: E402
+from nf_pin.controllers.kernels.regressor import kinematic_tree  # noqa: E402
 from nf_pin.fuzzy import TSModel, gustafson_kessel  # noqa: E402
 from nf_pin.fuzzy.clustering import _initial_partition  # noqa: E402
 from nf_pin.simulation import paper_scenario, simulate  # noqa: E402
@@ -122,14 +123,18 @@ def floor_per_step(arm, steps: int) -> float:
 
 def dynamics_floor_per_step(arm, name: str, steps: int) -> float:
     """The Pinocchio calls a controller's step cannot avoid, from Python: 4 ABA plus, per stage,
-    gravity (pd-gravity), RNEA (computed-torque) or two joint-torque regressors (slotine-li)."""
+    gravity (pd-gravity) or RNEA (computed-torque); slotine-li none on an arm of revolute and
+    prismatic joints (its regressor is compiled, ``kernels/regressor.py``), two joint-torque
+    regressors on any other (the Pinocchio path it falls back to)."""
     model, data = arm.model, arm.data
     data2 = model.createData()
     z = np.zeros(arm.n)
     aba = pin.aba
+    regressor = [(pin.computeJointTorqueRegressor, (model, data2, z, z, z))] * 2
+    sl_calls = [] if kinematic_tree(model) is not None else regressor
     calls = {"pd-gravity": [(pin.computeGeneralizedGravity, (model, data2, z))],
              "computed-torque": [(pin.rnea, (model, data2, z, z, z))],
-             "slotine-li": [(pin.computeJointTorqueRegressor, (model, data2, z, z, z))] * 2}.get(name, [])
+             "slotine-li": sl_calls}.get(name, [])
     t0 = time.perf_counter()
     for _ in range(steps):
         for _ in range(4):
@@ -363,7 +368,10 @@ def write_markdown(path: Path, res: dict, command: str) -> None:
         f"{tuple(round(x, 2) for x in m['loadavg_end'])}.", "",
         "Floor = 4 `pin.aba` calls per step from Python, nothing else; own floor = the Pinocchio calls the "
         "controller's step cannot avoid, from Python (4 ABA, plus 4 gravity for pd-gravity, 4 RNEA for "
-        "computed-torque, 8 joint-torque regressors for slotine-li); reference = the straightforward numpy "
+        "computed-torque; for slotine-li the 4 ABA alone: its joint-torque regressor is compiled, "
+        "`nf_pin/controllers/kernels/regressor.py`, and the whole law is one compiled call per stage; on a "
+        "model with other joints than revolute and prismatic ones it falls back to 8 Pinocchio regressor "
+        "calls per step); reference = the straightforward numpy "
         "loop of `benchmarks/reference_loop.py` (the code before the compiled path), measured in the same run; "
         "speed-up = reference / library; x floor = library / floor. ur5 and panda: `K = 10`, `r = 5` (the "
         "paper's gains make RK4 at 1 ms diverge on their light wrist joints).", "",
