@@ -7,7 +7,12 @@ simulator and ``NFAdaptiveController.evaluate`` of commit f51a1ba: per-stage num
 (``reference_nf_model.npz``: ``nf_model(two_link, **NF_DEFAULT["identify"])``;
 ``reference_nf_model_panda.npz``: the same on ``panda``), so that these tests do not depend on
 identification. Records are decimated (every 10th step). ``nfdefault_fig3`` (the default variant
-of Issue 12, with the accuracy options) was added later, recorded through ``Controller.evaluate``.
+of Issue 12, with the accuracy options) was added later, recorded through ``Controller.evaluate``;
+its resolved settings (the task-nominal ``W(0)``, the whitened ``Gamma``, the leak) are stored
+beside it (``reference_nfdefault_settings.npz``): ``W(0)`` is an ill-conditioned least-squares fit
+whose last digits depend on the CPU's BLAS kernels (1.9e-7 relative between an Intel Xeon and an AMD
+EPYC, invisible in ``q`` but not in the recorded weights), and these tests pin the simulator and
+the law, not LAPACK's rounding (re-recorded so on 2026-12-18).
 The runs are :data:`RUNS`; the NF ones
 cover both premises, both ``x-hat(0)`` choices, the paper's rates, a disturbance (fig3) and a
 7-joint arm; the baselines (PD, Slotine-Li, RBF-NN, recorded through ``Controller.evaluate``) now run
@@ -34,7 +39,6 @@ from nf_pin.controllers import (
     SlotineLiController,
 )
 from nf_pin.controllers.nf_accuracy import accuracy_settings
-from nf_pin.controllers.registry import NF_ACCURACY
 from nf_pin.fuzzy import TSModel
 from nf_pin.simulation import paper_scenario, simulate
 
@@ -48,6 +52,10 @@ EVERY = 10
 #: The settings of ``make_controller("nf", ...)`` when the references were recorded
 #: (``NF_DEFAULT["controller"]``), spelled out so that the factory's defaults may evolve.
 NF_SETTINGS = {"rate_scale": 0.1, "xhat0": "desired", "premise": "nf", "bias0": "model"}
+
+#: The scalar settings of the Issue 12 recipe when ``nfdefault_fig3`` was recorded (its arrays are in
+#: ``reference_nfdefault_settings.npz``), spelled out so that the registry's default may evolve.
+NFDEFAULT_RECIPE = {"sigma": 3e-3, "rate_factors": (1.0, 10.0), "warmup": (5.0, 0.01)}
 
 #: (tag, arm, scenario, controller, duration s, model file or None, controller options). The
 #: controllers are built from their classes with explicit gains (the factory's per-arm defaults
@@ -81,8 +89,9 @@ def _setup(arm_name, scenario, controller, duration, model_file, options):
         ctrl = NFAdaptiveController(TSModel.load(DATA / model_file), **{**NF_SETTINGS, **options})
     elif controller == "nf-default":
         model = TSModel.load(DATA / model_file)
-        settings = accuracy_settings(model, arm, sc.trajectory, {**NF_SETTINGS, **NF_ACCURACY, **options})
-        ctrl = NFAdaptiveController(model, **settings)
+        with np.load(DATA / "reference_nfdefault_settings.npz") as npz:  # the recipe's arrays, as recorded
+            arrays = {k: npz[k] for k in npz.files}
+        ctrl = NFAdaptiveController(model, **{**NF_SETTINGS, **NFDEFAULT_RECIPE, **arrays, **options})
     elif controller == "pd":
         ctrl = PDController(arm.n, **options)
     elif controller == "slotine-li":
@@ -148,3 +157,18 @@ def test_the_evaluate_path_reproduces_the_recorded_nf_run(reference):
     res = simulate(sc, Evaluated(c), dt=1e-3, record_every=EVERY)
     got = {"t": res.t, "q": res.q, "v": res.v, "tau": res.tau, "final_state": res.final_state, **res.internals}
     _assert_close(tag, got, reference, "evaluate-path run")
+
+
+def test_the_stored_recipe_arrays_are_what_accuracy_settings_computes():
+    """The arrays nfdefault_fig3 runs on are the recipe's, to the CPU-dependent rounding of its
+    ill-conditioned fits (relative 1e-5 is far above it, far below any change of the recipe)."""
+    arm = Arm.load("two_link")
+    sc = paper_scenario("fig3", arm, duration=3.5)
+    model = TSModel.load(DATA / "reference_nf_model.npz")
+    recipe = {"initial_weights": "task-nominal", "task_ridge": 1e-6, "gamma": "whiten", "gamma_eps": 1e-3,
+              "gamma_bias": 30.0, "leak": (1.0, 0.3, 1e-3)}
+    settings = accuracy_settings(model, arm, sc.trajectory, {**NF_SETTINGS, **NFDEFAULT_RECIPE, **recipe})
+    with np.load(DATA / "reference_nfdefault_settings.npz") as npz:
+        for key in npz.files:
+            scale = np.abs(npz[key]).max()
+            np.testing.assert_allclose(settings[key], npz[key], rtol=1e-5, atol=1e-5 * scale, err_msg=key)
