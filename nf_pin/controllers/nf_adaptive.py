@@ -66,8 +66,10 @@ import numpy as np
 from nf_pin.checks import number
 from nf_pin.controllers.base import Controller, Kernel, Reference
 from nf_pin.controllers.kernels.nf import (
+    COMPOSITE_SCALE_CODES,
     RATE_NORM_CODES,
     NFParams,
+    composite_workspace_size,
     nf_internals,
     nf_stage,
     nf_workspace_size,
@@ -80,7 +82,9 @@ from nf_pin.fuzzy.membership import firing_strengths
 __all__ = [
     "NFAdaptiveController", "nf_law", "firing_strengths", "PAPER_R0", "PAPER_RATES", "DEFAULT_SIGMA",
     "DEFAULT_RATE_SCALE", "DEFAULT_XHAT0", "XHAT0_CHOICES", "PREMISE_CHOICES", "RATE_NORMS", "XHAT_DYNAMICS",
-    "W0_CHOICES", "rate_norm_value", "ts_model_acceleration", "regressor", "shaped_bracket",
+    "W0_CHOICES", "rate_norm_value", "ts_model_acceleration", "regressor", "shaped_bracket", "premise_rate",
+    "composite_law", "composite_filters0", "composite_sizes", "COMPOSITE_SCALES", "COMPOSITE_BRACKETS",
+    "COMPOSITE_KEYS",
 ]
 
 #: Eq. (36): r_0 = 0.12 I.
@@ -111,6 +115,13 @@ BIAS0_CHOICES = ("zero", "model")
 #: Where the leak sits against the regressor-side gain Gamma (Issue 12): ``(S_e Y^T + \sigma (W_0 - W) \Sigma) \Gamma``
 #: ("inside") or ``S_e (\Gamma Y)^T + \sigma (W_0 - W) \Sigma`` ("outside").
 LEAK_SIDES = ("inside", "outside")
+#: The composite law's row gain ``g_j`` (Issue 12): the law's ``\eta_j \phi(t)`` (rates (37), rate factors,
+#: warm-up), the warm-up ``\phi(t)`` alone, or 1.
+COMPOSITE_SCALES = ("eta", "warmup", "none")
+#: The composite law's prediction (Issue 12, :func:`composite_law`): the plant regressor with the current weights
+#: ("current"), or the law's regressor with a constant bracket model, the identified weights (35) or W-hat(0).
+COMPOSITE_BRACKETS = ("current", "identified", "initial")
+COMPOSITE_KEYS = ("lam", "kappa", "nu", "gamma", "scale", "bracket", "memory")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -255,6 +266,98 @@ def shaped_bracket(Se, Y, W0, W, sigma: float, gamma=None, leak=None, outside: b
     return G if gamma is None else G @ gamma
 
 
+def premise_rate(z: np.ndarray, zdot: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray):
+    r"""``(\theta(z), d\theta/dt)`` for a premise moving as ``z'`` (the composite law, Issue 12).
+
+    ``\theta = softmax(\log \mu)``, ``\log \mu_i = -\sum_k ((z_k - c_{ik}) / \delta_{ik})^2`` (Eqs. (9), (11)), so
+    ``d/dt \log \mu_i = -2 \sum_k (z_k - c_{ik}) z'_k / \delta_{ik}^2`` and
+    ``\theta'_i = \theta_i (d/dt \log \mu_i - \sum_l \theta_l d/dt \log \mu_l)``.
+    """
+    theta = firing_strengths(z, centers, inv_widths)
+    lmu_dot = -2.0 * np.sum((z - centers) * inv_widths ** 2 * zdot, axis=1)
+    return theta, theta * (lmu_dot - theta @ lmu_dot)
+
+
+def composite_sizes(n: int, m: int, memory: bool = False) -> tuple[int, ...]:
+    r"""Sizes of the composite law's filter states ``(F_1, F_2, F_x, F_\theta, F_u, F_h, F_{\hat x})``:
+    ``(nm, nm, 2nm, m, n, nm, 2nm)``; with ``memory`` also ``(R, Q)``: ``(n_a^2, n n_a)``."""
+    na = (3 * n + 1) * m
+    return (n * m, n * m, 2 * n * m, m, n, n * m, 2 * n * m) + ((na * na, n * na) if memory else ())
+
+
+def composite_filters0(theta0: np.ndarray, v0: np.ndarray, memory: bool = False) -> np.ndarray:
+    r"""The filter states at ``t = 0``: ``F_1(0) = \theta(0) \otimes q'(0)``, the others 0 (zero-state ``H``,
+    empty memory)."""
+    n, m = v0.shape[0], theta0.shape[0]
+    return np.concatenate([np.outer(theta0, v0).ravel(), np.zeros(sum(composite_sizes(n, m, memory)) - n * m)])
+
+
+def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa: float, nu: float, gamma_c, gain,
+                  W_c=None, beta: float = 0.0):
+    r"""The torque-prediction-error term of the composite law (Issue 12; Slotine & Li 1989) and its filters.
+
+    The structure claims ``u + d = M q'' + C q' + g = -W Y_p``, ``Y_p = (\theta \otimes (-q''), \theta \otimes x,
+    \theta)`` (Eq. (28)'s order; ``\theta`` at the NF state). Filtered by ``H = \lambda / (s + \lambda)``
+    (zero initial state, which commutes with a constant ``W``), without ``q''``: with ``P = \theta \otimes q'``,
+    ``F_1' = \lambda (P - F_1)``, ``F_1(0) = P(0)``, ``F_2' = \lambda (\theta' \otimes q' - F_2)``, ``F_2(0) = 0``,
+    ``H[\theta \otimes q''] = \lambda (P - F_1) - F_2`` exactly. ``F_x = H[\theta \otimes x]``,
+    ``F_\theta = H[\theta]``,
+    ``F_u = H[u]``; ``Y_f = (-(\lambda (P - F_1) - F_2), F_x, F_\theta)`` is ``H[Y_p]``, and ``Y_l = (F_h, F_{\hat x},
+    F_\theta)`` with ``F_h = H[\theta \otimes \hat h]``, ``F_{\hat x} = H[\theta \otimes \hat x]`` is ``H[Y]``, the
+    law's own
+    regressor (28) filtered.
+
+    - ``W_c`` None (the plant regressor): ``\epsilon = F_u + \hat W Y_f`` (``= -\tilde W Y_f`` + residuals), the
+      update along ``Y_f``;
+    - ``W_c`` a constant (n, n_a) "bracket model": ``\epsilon = F_u + \hat W Y_l + W_c (Y_f - Y_l)``, the update along
+      ``Y_l``: the torque the law's regressor needs, estimated from the plant's with ``W_c`` carrying the
+      difference ``H[Y_p - Y]`` (the error dynamics).
+
+    Returns ``(\Delta \dot{\hat W}, F', \epsilon)``: the term ``-\kappa g_j \epsilon_j (\Gamma_c Y_r)^T / N``,
+    ``N = 1 + \nu Y_r^T \Gamma_c Y_r`` (``Y_r`` the update's regressor), to add to row ``j`` of Eq. (29)'s
+    ``\dot{\hat W}`` (``gain`` = ``g``, (n,)), and the filters' derivatives. ``gamma_c`` None: ``\Gamma_c = I``.
+    ``F`` is the filters of :func:`composite_sizes`, flat.
+
+    ``beta`` > 0: the integral (memory) form instead of the instantaneous ``\epsilon``:
+    ``R' = -\beta R + Y_r Y_r^T / N``,
+    ``Q' = -\beta Q + \tau_r Y_r^T / N`` with ``\tau_r = \epsilon - \hat W Y_r`` (the estimated torque), and the term
+    ``-\kappa g_j (\hat W R + Q)_j \Gamma_c``: the gradient of
+    ``\int e^{-\beta (t - s)} |\hat W(t) Y_r(s) + \tau_r(s)|^2
+    / N ds``, so that the estimate moves toward the least-squares fit over the memory, not after each instant's
+    error (``F`` then ends with ``R``, ``Q``, row-major).
+    """
+    n, m = q.shape[0], theta.shape[0]
+    memory = beta > 0
+    ends = np.cumsum(composite_sizes(n, m, memory))
+    parts = np.split(F, ends[:-1])
+    F1, F2, Fx, Fth, Fu, Fh, Fxh = parts[:7]
+    P = np.outer(theta, v).ravel()
+    Yf = np.concatenate((-(lam * (P - F1) - F2), Fx, Fth))
+    if W_c is None:
+        Yr = Yf
+        eps = Fu + W @ Yf
+    else:
+        Yr = np.concatenate((Fh, Fxh, Fth))
+        eps = Fu + W @ Yr + W_c @ (Yf - Yr)
+    GY = Yr if gamma_c is None else gamma_c @ Yr
+    norm = 1.0 + nu * float(Yr @ GY)
+    x = np.concatenate((q, v))
+    F_dot = [lam * (P - F1), lam * (np.outer(theta_dot, v).ravel() - F2),
+             lam * (np.outer(theta, x).ravel() - Fx), lam * (theta - Fth), lam * (u - Fu),
+             lam * (np.outer(theta, hhat).ravel() - Fh), lam * (np.outer(theta, xhat).ravel() - Fxh)]
+    if memory:
+        na = Yr.shape[0]
+        R, Q = parts[7].reshape(na, na), parts[8].reshape(n, na)
+        E = W @ R + Q
+        dW = -(kappa * np.asarray(gain))[:, None] * (E if gamma_c is None else E @ gamma_c)
+        F_dot += [(-beta * R + np.outer(Yr, Yr) / norm).ravel(),
+                  (-beta * Q + np.outer(eps - W @ Yr, Yr) / norm).ravel()]
+    else:
+        g = kappa * np.asarray(gain) / norm
+        dW = -(g * eps)[:, None] * GY[None, :]
+    return dW, np.concatenate(F_dot), eps
+
+
 def regressor(theta: np.ndarray, hhat: np.ndarray, xhat: np.ndarray) -> np.ndarray:
     r"""``Y = (\theta \otimes \hat h, \theta \otimes \hat x, \theta)``, Eq. (28) in ``W``'s order.
 
@@ -334,7 +437,8 @@ class NFAdaptiveController(Controller):
                  xhat0=DEFAULT_XHAT0, premise="nf", rate_norm="max_entry", xhat_dynamics="reference",
                  name: str = "nf", variant: str = "default",
                  initial_weights=None, gamma=None, leak=None, warmup=None, rate_factors=None,
-                 leak_side: str = "inside", emod_ref=None, emod_floor=0.0, accuracy: dict | None = None) -> None:
+                 leak_side: str = "inside", emod_ref=None, emod_floor=0.0, composite=None,
+                 accuracy: dict | None = None) -> None:
         for attr in ("n", "n_rules", "centers", "widths", "controller_weights"):
             if not hasattr(model, attr):
                 raise InvalidInputError(
@@ -393,6 +497,7 @@ class NFAdaptiveController(Controller):
         self.emod_floor = number(emod_floor, "emod_floor", minimum=0.0)
         if self.emod_floor > 1:
             raise InvalidInputError(f"emod_floor must be in [0, 1], got {self.emod_floor}")
+        self._composite_option(composite)
         W_init = self.W_init
         self.W0_choice = W0 if isinstance(W0, str) else "array"
         if isinstance(W0, str):
@@ -444,6 +549,54 @@ class NFAdaptiveController(Controller):
             self.warmup = (tw, phi0)
         self.accuracy = dict(accuracy or {})
 
+    def _composite_option(self, composite) -> None:
+        """Check and store the composite law's settings (Issue 12; :func:`composite_law`)."""
+        self.composite: dict | None = None
+        self.gamma_c = None
+        self.W_c: np.ndarray | None = None  # the bracket model (None: the plant regressor with the current W)
+        if composite is None:
+            return
+        if not isinstance(composite, dict) or not set(composite) <= set(COMPOSITE_KEYS):
+            raise InvalidInputError(f"composite must be a dict with keys among {', '.join(COMPOSITE_KEYS)}, "
+                                    f"got {composite!r}")
+        if self.premise == "plant":
+            raise InvalidInputError("the composite law needs the premise at the NF state (premise='nf'): "
+                                    "theta(x) would need q''")
+        c = {"lam": number(composite.get("lam", 20.0), "composite lam", minimum=0.0, strict=True),
+             "kappa": number(composite.get("kappa", 0.0), "composite kappa", minimum=0.0),
+             "nu": number(composite.get("nu", 1.0), "composite nu", minimum=0.0),
+             "gamma": composite.get("gamma", "law"), "scale": composite.get("scale", "warmup"),
+             "bracket": composite.get("bracket", "current"),
+             "memory": number(composite.get("memory", 0.0), "composite memory", minimum=0.0)}
+        b = c["bracket"]
+        if isinstance(b, str):
+            if b not in COMPOSITE_BRACKETS:
+                raise InvalidInputError(f"composite bracket must be one of {', '.join(COMPOSITE_BRACKETS)} or an "
+                                        f"array, got {b!r}")
+            if b != "current":
+                self.W_c = (self.W_model if b == "identified" else self.W_init).copy()
+        else:
+            Wc = np.array(b, dtype=float)
+            if Wc.shape != (self.n, self.n_a) or not np.all(np.isfinite(Wc)):
+                raise InvalidInputError(f"composite bracket must be a finite array of shape {(self.n, self.n_a)}")
+            self.W_c, c["bracket"] = Wc, "array"
+        if c["scale"] not in COMPOSITE_SCALES:
+            raise InvalidInputError(f"composite scale must be one of {', '.join(COMPOSITE_SCALES)}, got {c['scale']!r}")
+        g = c["gamma"]
+        if isinstance(g, str):
+            if g not in ("law", "identity"):
+                raise InvalidInputError(f"composite gamma must be 'law', 'identity' or an array, got {g!r}")
+            self.gamma_c = self.gamma if g == "law" else None
+        else:
+            G = np.array(g, dtype=float)
+            if G.shape != (self.n_a, self.n_a) or not np.all(np.isfinite(G)):
+                raise InvalidInputError(f"composite gamma must be a finite array of shape {(self.n_a, self.n_a)}")
+            G = 0.5 * (G + G.T)
+            if np.linalg.eigvalsh(G)[0] <= 0:
+                raise InvalidInputError("composite gamma must be positive definite")
+            self.gamma_c, c["gamma"] = np.ascontiguousarray(G), "array"
+        self.composite = c
+
     def rate_factor(self, t: float) -> float:
         r"""The warm-up ``\phi(t)`` of the rates (1 without one; ``kernels.nf.warmup_factor``)."""
         return 1.0 if self.warmup is None else float(warmup_factor(float(t), *self.warmup))
@@ -451,8 +604,10 @@ class NFAdaptiveController(Controller):
     # ------------------------------------------------------------------ Controller interface
     @property
     def state_size(self) -> int:
-        """``2n + n n_a``: the NF state ``\\hat x`` then ``vec(\\hat W)`` (row-major)."""
-        return 2 * self.n + self.n * self.n_a
+        """``2n + n n_a``: the NF state ``\\hat x`` then ``vec(\\hat W)`` (row-major); then the composite law's
+        filters (:func:`composite_sizes`) when it is on."""
+        c = self.composite
+        return 2 * self.n + self.n * self.n_a + (sum(composite_sizes(self.n, self.m, c["memory"] > 0)) if c else 0)
 
     def initial_state(self, q0, v0, ref0: Reference) -> np.ndarray:
         self._y_sup = np.zeros(1)
@@ -460,13 +615,17 @@ class NFAdaptiveController(Controller):
             xhat = np.concatenate([q0, v0])
         else:
             xhat = np.concatenate([ref0.q, ref0.v])
-        return np.concatenate([xhat, self.W_init.ravel()])
+        if self.composite is None:
+            return np.concatenate([xhat, self.W_init.ravel()])
+        theta0 = firing_strengths(xhat[:self.n] if self.premise_q_only else xhat, self.centers, self.inv_widths)
+        return np.concatenate([xhat, self.W_init.ravel(), composite_filters0(theta0, np.asarray(v0, dtype=float),
+                                                                             self.composite["memory"] > 0)])
 
     def split_state(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(\\hat x, \\hat W)`` from the state ``z`` (views); also for (T, nz) stacks."""
         z = np.asarray(z)
         two_n = 2 * self.n
-        return z[..., :two_n], z[..., two_n:].reshape(z.shape[:-1] + (self.n, self.n_a))
+        return z[..., :two_n], z[..., two_n:two_n + self.n * self.n_a].reshape(z.shape[:-1] + (self.n, self.n_a))
 
     def evaluate(self, t, q, v, ref: Reference, z):
         xhat, W = self.split_state(z)
@@ -476,7 +635,29 @@ class NFAdaptiveController(Controller):
                                     self.leak, self.rate_factor(t), self.leak_side == "outside",
                                     self.emod_ref or 0.0, self.emod_floor,
                                     rate_norm=self.rate_norm, y_sup=self._y_sup, xhat_dynamics=self.xhat_dynamics)
-        return u, np.concatenate([xhat_dot, W_dot.ravel()])
+        if self.composite is None:
+            return u, np.concatenate([xhat_dot, W_dot.ravel()])
+        dW, F_dot, _ = self._composite(t, q, v, ref, z, xhat, W, u, xhat_dot)
+        return u, np.concatenate([xhat_dot, (W_dot + dW).ravel(), F_dot])
+
+    def _composite(self, t, q, v, ref: Reference, z, xhat, W, u, xhat_dot):
+        """:func:`composite_law` at one evaluation, with the row gains of ``composite["scale"]``."""
+        c, n = self.composite, self.n
+        assert c is not None
+        zp, zp_dot = (xhat[:n], xhat_dot[:n]) if self.premise_q_only else (xhat, xhat_dot)
+        theta, theta_dot = premise_rate(zp, zp_dot, self.centers, self.inv_widths)
+        gain = np.full(n, self._learn)
+        if c["scale"] != "none":
+            gain = gain * self.rate_factor(t)
+        S0 = self.r * (xhat[:n] - ref.q) + (xhat[n:] - ref.v)
+        hhat = self.r * (xhat[n:] - ref.v) + self.r0 * S0 - ref.a
+        if c["scale"] == "eta":  # the law's eta_j of Eq. (37) (rate_scale, rate factors)
+            Y = regressor(theta, hhat, xhat)
+            gain = gain * self.rate_scale * self.rates * self.rate_factors / (
+                rate_norm_value(Y, self.rate_norm, self._y_sup) + RATE_OFFSET)
+        F = np.asarray(z)[2 * n + n * self.n_a:]
+        return composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, c["lam"], c["kappa"], c["nu"], self.gamma_c,
+                             gain, self.W_c, c["memory"])
 
     def kernel(self) -> Kernel | None:
         r"""The compiled form of :meth:`evaluate` for the simulator (:class:`~nf_pin.controllers.base.Kernel`).
@@ -508,6 +689,14 @@ class NFAdaptiveController(Controller):
                        leak_outside=self.leak_side == "outside", gy=np.zeros(self.n_a))
         if self.warmup is not None:
             out.update(warmup_time=self.warmup[0], warmup_phi0=self.warmup[1], phi=np.ones(1))
+        c = self.composite
+        if c is not None:
+            out.update(composite=True, c_lam=c["lam"], c_kappa=c["kappa"], c_nu=c["nu"],
+                       c_gamma=np.eye(1) if self.gamma_c is None else self.gamma_c,
+                       c_scale=COMPOSITE_SCALE_CODES[c["scale"]],
+                       c_work=np.zeros(composite_workspace_size(self.n, self.m)),
+                       c_bracket=self.W_c is not None, c_beta=c["memory"],
+                       c_Wc=np.zeros((1, 1)) if self.W_c is None else np.ascontiguousarray(self.W_c))
         return out
 
     def internals(self, z) -> dict[str, float]:
@@ -523,6 +712,7 @@ class NFAdaptiveController(Controller):
                 "accuracy": {**self.accuracy, "warmup": self.warmup, "rate_factors": self.rate_factors.tolist(),
                              **({"leak_side": "outside"} if self.leak_side == "outside" else {}),
                              **({"emod_ref": self.emod_ref, "emod_floor": self.emod_floor} if self.emod_ref else {}),
+                             **({"composite": dict(self.composite)} if self.composite else {}),
                              "initial_weights_change": float(np.linalg.norm(self.W_init - self.W_model))},
                 "rules": self.m, "neurons": self.neurons,
                 "model": dict(getattr(self.model, "info", {}) or {})}

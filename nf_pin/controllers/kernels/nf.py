@@ -16,10 +16,13 @@ import numpy as np
 from nf_pin.controllers.kernels.layout import stage_buffers
 
 __all__ = ["NFParams", "nf_workspace_size", "nf_law_into", "nf_stage", "nf_internals", "nf_shaped_row",
-           "nf_gamma_y", "nf_outside_row", "warmup_factor", "RATE_NORM_CODES"]
+           "nf_gamma_y", "nf_outside_row", "nf_composite_into", "composite_workspace_size", "warmup_factor",
+           "RATE_NORM_CODES", "COMPOSITE_SCALE_CODES"]
 
 #: :attr:`NFParams.rate_norm`: the reading of ``||Y||_inf`` in Eq. (37) (``nf_adaptive.RATE_NORMS``).
 RATE_NORM_CODES = {"max_entry": 0, "l2": 1, "sup": 2}
+#: :attr:`NFParams.c_scale`: the composite law's row gain (``nf_adaptive.COMPOSITE_SCALES``).
+COMPOSITE_SCALE_CODES = {"eta": 0, "warmup": 1, "none": 2}
 
 
 class NFParams(NamedTuple):
@@ -53,6 +56,16 @@ class NFParams(NamedTuple):
     gy: np.ndarray = np.zeros(1)          #: (n_a,) Gamma Y, written once per evaluation when ``leak_outside``
     emod_ref: float = 0.0                 #: e-modification: row j's sigma times min(1, |S_e,j| / emod_ref) (0: off)
     emod_floor: float = 0.0               #: ... but at least emod_floor (0 <= floor <= 1)
+    composite: bool = False               #: add the torque-prediction-error term (:func:`nf_composite_into`)
+    c_lam: float = 0.0                    #: its filter's lambda (1/s)
+    c_kappa: float = 0.0                  #: its gain kappa
+    c_nu: float = 0.0                     #: its normalisation nu
+    c_gamma: np.ndarray = np.eye(1)       #: (n_a, n_a) Gamma_c, exactly symmetric; 1 x 1: identity
+    c_scale: int = 0                      #: row gain, :data:`COMPOSITE_SCALE_CODES`
+    c_work: np.ndarray = np.zeros(1)      #: (:func:`composite_workspace_size`,) scratch
+    c_bracket: bool = False               #: predict along the law's regressor with the bracket model ``c_Wc``
+    c_Wc: np.ndarray = np.zeros((1, 1))   #: (n, n_a) the bracket model W_c (read when ``c_bracket``)
+    c_beta: float = 0.0                   #: > 0: the integral (memory) form, forgetting rate beta (1/s)
 
 
 def nf_workspace_size(n: int, m: int) -> int:
@@ -157,6 +170,14 @@ def nf_law_into(x, ref, p, u, dz):
         sg = sigma * max(p.emod_floor, min(1.0, abs(se) / p.emod_ref)) if p.emod_ref > 0.0 else sigma  # e-mod
         if p.warmup_time > 0.0:                                           # warm-up phi(t) (Issue 12)
             g = g * p.phi[0]
+        if p.composite:                                                   # the composite law's row gain
+            cg = p.c_work[2 * m + 2 * na + n:]
+            if p.c_scale == 0:
+                cg[j] = g
+            elif p.c_scale == 1:
+                cg[j] = learn * p.phi[0] if p.warmup_time > 0.0 else learn
+            else:
+                cg[j] = learn
         if p.shaped and p.leak_outside:                                   # Gamma Y, leak outside
             nf_outside_row(dz, drow, x, wrow, W0[j], p.gy, se, g, sg, p.leak)
         elif p.shaped:                                                    # Gamma, Sigma (Issue 12)
@@ -181,6 +202,153 @@ def nf_law_into(x, ref, p, u, dz):
             _solve_small(Gm, rhs, sol, n)
             for j in range(n):
                 dz[n + j] += theta[i] * sol[j]
+    if p.composite:  # the torque-prediction-error term and its filters (Issue 12)
+        nf_composite_into(x, dz, u, theta, hhat, p, n)
+
+
+def composite_workspace_size(n: int, m: int) -> int:
+    """Scratch floats of :func:`nf_composite_into`: ``d log mu`` and ``\\theta'`` (2m), ``Y_r`` and ``\\Gamma_c Y_r``
+    (2 n_a), ``\\epsilon`` (n), the row gains (n), ``Y_f`` (n_a)."""
+    return 2 * m + 4 * (3 * n + 1) * m + 2 * n
+
+
+@nb.njit(cache=True)
+def nf_composite_into(x, dz, u, theta, hhat, p, n):
+    r"""The composite law (``nf_adaptive.composite_law``): add ``-\kappa g_j \epsilon_j (\Gamma_c Y_r)^T / (1 + \nu
+    Y_r^T \Gamma_c Y_r)`` to row ``j`` of ``\dot{\hat W}`` in ``dz`` and write the filters' derivatives.
+
+    ``x = (q, q', \hat x, vec \hat W, F_1, F_2, F_x, F_\theta, F_u, F_h, F_{\hat x})``; ``dz`` holds ``\hat x'`` and
+    the rows of Eq. (29) already; ``theta`` the premise's firing strengths at ``\hat x``, ``hhat`` the law's
+    ``\hat h``; the row gains ``g_j`` were written into ``p.c_work`` by :func:`nf_law_into`. ``Y_r = Y_f`` and
+    ``\epsilon = F_u + \hat W Y_f`` (the plant regressor), or with ``p.c_bracket`` ``Y_r = Y_l`` and
+    ``\epsilon = F_u + \hat W Y_l + W_c (Y_f - Y_l)``.
+    """
+    centers, inv_widths = p.centers, p.inv_widths
+    m, pz = centers.shape
+    na = (3 * n + 1) * m
+    nm = n * m
+    cw = p.c_work
+    lmud = cw[0:m]
+    thd = cw[m:2 * m]
+    Yr = cw[2 * m:2 * m + na]
+    GY = cw[2 * m + na:2 * m + 2 * na]
+    eps = cw[2 * m + 2 * na:2 * m + 2 * na + n]
+    cg = cw[2 * m + 2 * na + n:2 * m + 2 * na + 2 * n]
+    Yf = cw[2 * m + 2 * na + 2 * n:2 * m + 3 * na + 2 * n]
+    Erow = cw[2 * m + 3 * na + 2 * n:2 * m + 4 * na + 2 * n]
+    xh0, w0 = 2 * n, 4 * n
+    fo = 4 * n + n * na                    # offset of the filters in x
+    dfo = 2 * n + n * na                   # ... and in dz
+    lam = p.c_lam
+    # theta' from z' = x-hat' (the first pz entries of dz): theta_i (d log mu_i - sum_l theta_l d log mu_l)
+    mean = 0.0
+    for i in range(m):
+        acc = 0.0
+        for k in range(pz):
+            w = inv_widths[i, k]
+            acc += (x[xh0 + k] - centers[i, k]) * (w * w) * dz[k]
+        lmud[i] = -2.0 * acc
+        mean += theta[i] * lmud[i]
+    for i in range(m):
+        thd[i] = theta[i] * (lmud[i] - mean)
+    # Y_f = (-(lambda (P - F1) - F2), F_x, F_theta), P = theta (x) q'; filter derivatives
+    f1, f2, fx, ft, fu = fo, fo + nm, fo + 2 * nm, fo + 4 * nm, fo + 4 * nm + m
+    d1, d2, dx, dt_, du = dfo, dfo + nm, dfo + 2 * nm, dfo + 4 * nm, dfo + 4 * nm + m
+    fh, fxh = fu + n, fu + n + nm          # H[theta (x) h-hat], H[theta (x) x-hat]
+    dh, dxh = du + n, du + n + nm
+    for i in range(m):
+        for j in range(n):
+            l = i * n + j
+            g1 = theta[i] * x[n + j] - x[f1 + l]
+            Yf[l] = -(lam * g1 - x[f2 + l])
+            dz[d1 + l] = lam * g1
+            dz[d2 + l] = lam * (thd[i] * x[n + j] - x[f2 + l])
+        for j in range(2 * n):
+            l = i * 2 * n + j
+            Yf[nm + l] = x[fx + l]
+            dz[dx + l] = lam * (theta[i] * x[j] - x[fx + l])
+        Yf[3 * nm + i] = x[ft + i]
+        dz[dt_ + i] = lam * (theta[i] - x[ft + i])
+    for j in range(n):
+        dz[du + j] = lam * (u[j] - x[fu + j])
+    for i in range(m):                     # the law's regressor (28), filtered: Y_l = (F_h, F_x-hat, F_theta)
+        for j in range(n):
+            l = i * n + j
+            dz[dh + l] = lam * (theta[i] * hhat[j] - x[fh + l])
+        for j in range(2 * n):
+            l = i * 2 * n + j
+            dz[dxh + l] = lam * (theta[i] * x[xh0 + j] - x[fxh + l])
+    if p.c_bracket:
+        for l in range(nm):
+            Yr[l] = x[fh + l]
+        for l in range(2 * nm):
+            Yr[nm + l] = x[fxh + l]
+        for i in range(m):
+            Yr[3 * nm + i] = x[ft + i]
+    else:
+        for l in range(na):
+            Yr[l] = Yf[l]
+    nf_gamma_y(p.c_gamma, Yr, GY)
+    s = 0.0
+    for l in range(na):
+        s += Yr[l] * GY[l]
+    norm = 1.0 + p.c_nu * s
+    for j in range(n):
+        wrow = w0 + j * na
+        acc = x[fu + j]
+        for l in range(na):
+            acc += x[wrow + l] * Yr[l]
+        if p.c_bracket:
+            for l in range(na):
+                acc += p.c_Wc[j, l] * (Yf[l] - Yr[l])
+        eps[j] = acc
+    if p.c_beta > 0.0:  # the integral form: R' = -beta R + Y_r Y_r^T / N, Q' = -beta Q + tau_r Y_r^T / N
+        nf_memory_into(x, dz, Yr, eps, cg, Erow, GY, p, n, fo + 7 * nm + m + n, dfo + 7 * nm + m + n, norm)
+        return
+    for j in range(n):
+        gj = p.c_kappa * cg[j] / norm * eps[j]
+        drow = 2 * n + j * na
+        for l in range(na):
+            dz[drow + l] -= gj * GY[l]
+
+
+@nb.njit(cache=True)
+def nf_memory_into(x, dz, Yr, eps, cg, Erow, out, p, n, fR, dR, norm):
+    r"""The composite law's integral form (``nf_adaptive.composite_law`` with ``beta`` > 0): ``R`` at ``x[fR:]``
+    (n_a x n_a, then ``Q``, n x n_a, row-major), their derivatives into ``dz[dR:]``, and ``-\kappa g_j (\hat W R + Q)_j
+    \Gamma_c`` added to row ``j`` of ``\dot{\hat W}``; ``Erow``, ``out`` (n_a,) scratch."""
+    na = Yr.shape[0]
+    beta = p.c_beta
+    fQ, dQ = fR + na * na, dR + na * na
+    w0 = 4 * n
+    for k in range(na):
+        yk = Yr[k] / norm
+        row = fR + k * na
+        drow = dR + k * na
+        for l in range(na):
+            dz[drow + l] = -beta * x[row + l] + yk * Yr[l]
+    for j in range(n):
+        wrow = w0 + j * na
+        acc = 0.0
+        for l in range(na):
+            acc += x[wrow + l] * Yr[l]
+        tau_r = (eps[j] - acc) / norm                 # the estimated torque, over N
+        for l in range(na):
+            dz[dQ + j * na + l] = -beta * x[fQ + j * na + l] + tau_r * Yr[l]
+        for l in range(na):                        # E_j = W_j R + Q_j: rows k of R added in k order
+            Erow[l] = 0.0
+        for k in range(na):
+            wk = x[wrow + k]
+            row = fR + k * na
+            for l in range(na):
+                Erow[l] += wk * x[row + l]
+        for l in range(na):
+            Erow[l] += x[fQ + j * na + l]
+        nf_gamma_y(p.c_gamma, Erow, out)              # E_j Gamma_c (Gamma_c symmetric)
+        gj = p.c_kappa * cg[j]
+        drow = 2 * n + j * na
+        for l in range(na):
+            dz[drow + l] -= gj * out[l]
 
 
 @nb.njit(cache=True)
