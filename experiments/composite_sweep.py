@@ -21,10 +21,12 @@ def main() -> None:
     args = sys.argv[1:]
     scen = ["fig2", "fig3", "fig4"]
     dur = 50.0
-    if args and args[0].startswith("--scen="):
-        scen = args.pop(0).split("=", 1)[1].split(",")
-    if args and args[0].startswith("--dur="):
-        dur = float(args.pop(0).split("=", 1)[1])
+    while args and args[0].startswith("--"):
+        key, val = args.pop(0).split("=", 1)
+        if key == "--scen":
+            scen = val.split(",")
+        elif key == "--dur":
+            dur = float(val)
     arm = Arm.load("two_link")
     for a in args:
         opts = json.loads(a)

@@ -39,7 +39,7 @@ TASK_SAMPLES = 1257
 #: of the identified model or of the nominal arm.
 INITIAL_WEIGHTS = ("identified", "task-model", "task-nominal")
 #: The settings :func:`accuracy_settings` resolves (the rest go to the constructor as they are).
-ACCURACY_KEYS = ("initial_weights", "task_ridge", "gamma", "gamma_eps", "gamma_bias", "leak")
+ACCURACY_KEYS = ("initial_weights", "task_ridge", "gamma", "gamma_eps", "gamma_bias", "gamma_common", "leak")
 
 
 def task_regressor(controller: NFAdaptiveController, trajectory, *, period: float = 2 * np.pi,
@@ -178,6 +178,11 @@ def accuracy_settings(model, arm, trajectory, settings: dict) -> dict:
         else:  # I plus the bias-block gain
             settings["gamma"] = np.eye(base.n_a) + np.diag(block_values(base, (0.0, 0.0, float(bias))))
         record.update(gamma=g, gamma_eps=eps, gamma_bias=bias)
+        common = float(spec.get("gamma_common", 0.0))
+        if common:  # the common-mode bias direction (all b_i together: sum theta_i = 1 is always excited)
+            ones = block_values(base, (0.0, 0.0, 1.0))
+            settings["gamma"] = settings["gamma"] + common * np.outer(ones, ones)
+            record.update(gamma_common=common)
     elif g is not None:
         settings["gamma"], record["gamma"] = g, "array"
     leak = spec.get("leak")
@@ -187,6 +192,11 @@ def accuracy_settings(model, arm, trajectory, settings: dict) -> dict:
             record["leak_blocks"] = leak_arr.tolist()
             leak_arr = block_values(base, leak_arr)
         settings["leak"] = leak_arr
+    comp = settings.get("composite")
+    if isinstance(comp, dict) and isinstance(comp.get("gamma"), str) and comp["gamma"] == "whiten":
+        # the composite law's own Gamma_c: the whitened task covariance without the bias-block gain
+        settings["composite"] = {**comp, "gamma": task_gamma(base, Y, eps=spec.get("gamma_eps", 1e-3))}
+        record["composite_gamma"] = "whiten"
     record["task"] = "paper trajectory" if trajectory is None else "scenario trajectory"
     settings["accuracy"] = {**record, **settings.get("accuracy", {})}
     return settings

@@ -73,6 +73,7 @@ from nf_pin.controllers.kernels.nf import (
     nf_internals,
     nf_stage,
     nf_workspace_size,
+    onset_factor,
     warmup_factor,
 )
 from nf_pin.controllers.pd import PAPER_K, PAPER_R, gain_matrix
@@ -115,13 +116,13 @@ BIAS0_CHOICES = ("zero", "model")
 #: Where the leak sits against the regressor-side gain Gamma (Issue 12): ``(S_e Y^T + \sigma (W_0 - W) \Sigma) \Gamma``
 #: ("inside") or ``S_e (\Gamma Y)^T + \sigma (W_0 - W) \Sigma`` ("outside").
 LEAK_SIDES = ("inside", "outside")
-#: The composite law's row gain ``g_j`` (Issue 12): the law's ``\eta_j \phi(t)`` (rates (37), rate factors,
-#: warm-up), the warm-up ``\phi(t)`` alone, or 1.
+#: The composite law's row gain ``g_j`` (Issue 12): the law's ``\eta_j \phi(t)`` (rates (37) and the warm-up,
+#: without the rate factors), the warm-up ``\phi(t)`` alone, or 1.
 COMPOSITE_SCALES = ("eta", "warmup", "none")
 #: The composite law's prediction (Issue 12, :func:`composite_law`): the plant regressor with the current weights
 #: ("current"), or the law's regressor with a constant bracket model, the identified weights (35) or W-hat(0).
-COMPOSITE_BRACKETS = ("current", "identified", "initial")
-COMPOSITE_KEYS = ("lam", "kappa", "nu", "gamma", "scale", "bracket", "memory")
+COMPOSITE_BRACKETS = ("current", "identified", "initial", "learned", "inertia", "no-position")
+COMPOSITE_KEYS = ("lam", "kappa", "nu", "gamma", "scale", "bracket", "memory", "kappa_c", "nu_c", "onset")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -278,22 +279,30 @@ def premise_rate(z: np.ndarray, zdot: np.ndarray, centers: np.ndarray, inv_width
     return theta, theta * (lmu_dot - theta @ lmu_dot)
 
 
-def composite_sizes(n: int, m: int, memory: bool = False) -> tuple[int, ...]:
+def composite_sizes(n: int, m: int, memory: bool = False, learned: bool = False) -> tuple[int, ...]:
     r"""Sizes of the composite law's filter states ``(F_1, F_2, F_x, F_\theta, F_u, F_h, F_{\hat x})``:
-    ``(nm, nm, 2nm, m, n, nm, 2nm)``; with ``memory`` also ``(R, Q)``: ``(n_a^2, n n_a)``."""
+    ``(nm, nm, 2nm, m, n, nm, 2nm)``; with ``learned`` also the bracket weights ``W_c`` (n n_a); with ``memory``
+    also ``(R, Q)``: ``(n_a^2, n n_a)``."""
     na = (3 * n + 1) * m
-    return (n * m, n * m, 2 * n * m, m, n, n * m, 2 * n * m) + ((na * na, n * na) if memory else ())
+    return ((n * m, n * m, 2 * n * m, m, n, n * m, 2 * n * m) + ((n * na,) if learned else ())
+            + ((na * na, n * na) if memory else ()))
 
 
-def composite_filters0(theta0: np.ndarray, v0: np.ndarray, memory: bool = False) -> np.ndarray:
+def composite_filters0(theta0: np.ndarray, v0: np.ndarray, memory: bool = False, W_c0=None) -> np.ndarray:
     r"""The filter states at ``t = 0``: ``F_1(0) = \theta(0) \otimes q'(0)``, the others 0 (zero-state ``H``,
-    empty memory)."""
+    empty memory), the learned bracket ``W_c(0) = W_c0`` (when given)."""
     n, m = v0.shape[0], theta0.shape[0]
-    return np.concatenate([np.outer(theta0, v0).ravel(), np.zeros(sum(composite_sizes(n, m, memory)) - n * m)])
+    sizes = composite_sizes(n, m, memory, W_c0 is not None)
+    F = np.zeros(sum(sizes))
+    F[:n * m] = np.outer(theta0, v0).ravel()
+    if W_c0 is not None:
+        at = sum(sizes[:7])
+        F[at:at + W_c0.size] = np.ravel(W_c0)
+    return F
 
 
 def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa: float, nu: float, gamma_c, gain,
-                  W_c=None, beta: float = 0.0):
+                  W_c=None, beta: float = 0.0, kappa_c: float = 0.0, nu_c: float = 1.0):
     r"""The torque-prediction-error term of the composite law (Issue 12; Slotine & Li 1989) and its filters.
 
     The structure claims ``u + d = M q'' + C q' + g = -W Y_p``, ``Y_p = (\theta \otimes (-q''), \theta \otimes x,
@@ -327,10 +336,12 @@ def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa
     error (``F`` then ends with ``R``, ``Q``, row-major).
     """
     n, m = q.shape[0], theta.shape[0]
-    memory = beta > 0
-    ends = np.cumsum(composite_sizes(n, m, memory))
+    memory, learned = beta > 0, kappa_c > 0
+    ends = np.cumsum(composite_sizes(n, m, memory, learned))
     parts = np.split(F, ends[:-1])
     F1, F2, Fx, Fth, Fu, Fh, Fxh = parts[:7]
+    if learned:
+        W_c = parts[7].reshape(n, -1)
     P = np.outer(theta, v).ravel()
     Yf = np.concatenate((-(lam * (P - F1) - F2), Fx, Fth))
     if W_c is None:
@@ -345,9 +356,13 @@ def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa
     F_dot = [lam * (P - F1), lam * (np.outer(theta_dot, v).ravel() - F2),
              lam * (np.outer(theta, x).ravel() - Fx), lam * (theta - Fth), lam * (u - Fu),
              lam * (np.outer(theta, hhat).ravel() - Fh), lam * (np.outer(theta, xhat).ravel() - Fxh)]
+    if learned:  # the bracket's own weights: W_c' = -kappa_c g_j eps_j Y_t^T / (1 + nu_c |Y_t|^2), Y_t = Y_f - Y_l
+        Yt = Yf - Yr
+        gc = kappa_c * np.asarray(gain) / (1.0 + nu_c * float(Yt @ Yt))
+        F_dot.append((-(gc * eps)[:, None] * Yt[None, :]).ravel())
     if memory:
         na = Yr.shape[0]
-        R, Q = parts[7].reshape(na, na), parts[8].reshape(n, na)
+        R, Q = parts[-2].reshape(na, na), parts[-1].reshape(n, na)
         E = W @ R + Q
         dW = -(kappa * np.asarray(gain))[:, None] * (E if gamma_c is None else E @ gamma_c)
         F_dot += [(-beta * R + np.outer(Yr, Yr) / norm).ravel(),
@@ -567,14 +582,34 @@ class NFAdaptiveController(Controller):
              "nu": number(composite.get("nu", 1.0), "composite nu", minimum=0.0),
              "gamma": composite.get("gamma", "law"), "scale": composite.get("scale", "warmup"),
              "bracket": composite.get("bracket", "current"),
-             "memory": number(composite.get("memory", 0.0), "composite memory", minimum=0.0)}
+             "memory": number(composite.get("memory", 0.0), "composite memory", minimum=0.0),
+             "kappa_c": number(composite.get("kappa_c", 0.0), "composite kappa_c", minimum=0.0),
+             "nu_c": number(composite.get("nu_c", 1.0), "composite nu_c", minimum=0.0), "onset": None}
+        if composite.get("onset") is not None:
+            try:
+                t0, t1 = (float(a) for a in composite["onset"])
+            except (TypeError, ValueError):
+                raise InvalidInputError(f"composite onset must be (t0, t1), got {composite['onset']!r}") from None
+            if not (np.isfinite(t1) and 0 <= t0 < t1):
+                raise InvalidInputError(f"composite onset must be 0 <= t0 < t1, got {composite['onset']!r}")
+            c["onset"] = (t0, t1)
         b = c["bracket"]
         if isinstance(b, str):
             if b not in COMPOSITE_BRACKETS:
                 raise InvalidInputError(f"composite bracket must be one of {', '.join(COMPOSITE_BRACKETS)} or an "
                                         f"array, got {b!r}")
             if b != "current":
-                self.W_c = (self.W_model if b == "identified" else self.W_init).copy()
+                self.W_c = (self.W_model if b in ("identified", "learned", "inertia", "no-position")
+                            else self.W_init).copy()
+            n_, m_ = self.n, self.m
+            if b in ("inertia", "no-position"):  # zero the position columns of the A blocks (and all of A, b)
+                for i in range(m_):
+                    at = n_ * m_ + 2 * n_ * i
+                    self.W_c[:, at:at + (2 * n_ if b == "inertia" else n_)] = 0.0
+                if b == "inertia":
+                    self.W_c[:, 3 * n_ * m_:] = 0.0
+            if b == "learned" and not c["kappa_c"] > 0:
+                raise InvalidInputError("composite bracket 'learned' needs kappa_c > 0")
         else:
             Wc = np.array(b, dtype=float)
             if Wc.shape != (self.n, self.n_a) or not np.all(np.isfinite(Wc)):
@@ -607,7 +642,10 @@ class NFAdaptiveController(Controller):
         """``2n + n n_a``: the NF state ``\\hat x`` then ``vec(\\hat W)`` (row-major); then the composite law's
         filters (:func:`composite_sizes`) when it is on."""
         c = self.composite
-        return 2 * self.n + self.n * self.n_a + (sum(composite_sizes(self.n, self.m, c["memory"] > 0)) if c else 0)
+        if c is None:
+            return 2 * self.n + self.n * self.n_a
+        return 2 * self.n + self.n * self.n_a + sum(composite_sizes(self.n, self.m, c["memory"] > 0,
+                                                                    c["bracket"] == "learned"))
 
     def initial_state(self, q0, v0, ref0: Reference) -> np.ndarray:
         self._y_sup = np.zeros(1)
@@ -618,8 +656,10 @@ class NFAdaptiveController(Controller):
         if self.composite is None:
             return np.concatenate([xhat, self.W_init.ravel()])
         theta0 = firing_strengths(xhat[:self.n] if self.premise_q_only else xhat, self.centers, self.inv_widths)
-        return np.concatenate([xhat, self.W_init.ravel(), composite_filters0(theta0, np.asarray(v0, dtype=float),
-                                                                             self.composite["memory"] > 0)])
+        c = self.composite
+        F0 = composite_filters0(theta0, np.asarray(v0, dtype=float), c["memory"] > 0,
+                                self.W_c if c["bracket"] == "learned" else None)
+        return np.concatenate([xhat, self.W_init.ravel(), F0])
 
     def split_state(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(\\hat x, \\hat W)`` from the state ``z`` (views); also for (T, nz) stacks."""
@@ -649,15 +689,17 @@ class NFAdaptiveController(Controller):
         gain = np.full(n, self._learn)
         if c["scale"] != "none":
             gain = gain * self.rate_factor(t)
+        if c["onset"] is not None:
+            gain = gain * float(onset_factor(float(t), *c["onset"]))
         S0 = self.r * (xhat[:n] - ref.q) + (xhat[n:] - ref.v)
         hhat = self.r * (xhat[n:] - ref.v) + self.r0 * S0 - ref.a
-        if c["scale"] == "eta":  # the law's eta_j of Eq. (37) (rate_scale, rate factors)
+        if c["scale"] == "eta":  # the law's eta_j of Eq. (37) (rate_scale; not the rate factors)
             Y = regressor(theta, hhat, xhat)
-            gain = gain * self.rate_scale * self.rates * self.rate_factors / (
-                rate_norm_value(Y, self.rate_norm, self._y_sup) + RATE_OFFSET)
+            gain = gain * self.rate_scale * self.rates / (rate_norm_value(Y, self.rate_norm, self._y_sup) + RATE_OFFSET)
         F = np.asarray(z)[2 * n + n * self.n_a:]
         return composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, c["lam"], c["kappa"], c["nu"], self.gamma_c,
-                             gain, self.W_c, c["memory"])
+                             gain, self.W_c, c["memory"], c["kappa_c"] if c["bracket"] == "learned" else 0.0,
+                             c["nu_c"])
 
     def kernel(self) -> Kernel | None:
         r"""The compiled form of :meth:`evaluate` for the simulator (:class:`~nf_pin.controllers.base.Kernel`).
@@ -696,6 +738,10 @@ class NFAdaptiveController(Controller):
                        c_scale=COMPOSITE_SCALE_CODES[c["scale"]],
                        c_work=np.zeros(composite_workspace_size(self.n, self.m)),
                        c_bracket=self.W_c is not None, c_beta=c["memory"],
+                       c_learned=c["bracket"] == "learned", c_kappa_c=c["kappa_c"], c_nu_c=c["nu_c"],
+                       c_rowscale=1.0 / self.rate_factors,
+                       **({"c_onset0": c["onset"][0], "c_onset1": c["onset"][1], "c_phi": np.ones(1)}
+                          if c["onset"] else {}),
                        c_Wc=np.zeros((1, 1)) if self.W_c is None else np.ascontiguousarray(self.W_c))
         return out
 

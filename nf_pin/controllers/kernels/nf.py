@@ -16,7 +16,7 @@ import numpy as np
 from nf_pin.controllers.kernels.layout import stage_buffers
 
 __all__ = ["NFParams", "nf_workspace_size", "nf_law_into", "nf_stage", "nf_internals", "nf_shaped_row",
-           "nf_gamma_y", "nf_outside_row", "nf_composite_into", "composite_workspace_size", "warmup_factor",
+           "nf_gamma_y", "nf_outside_row", "nf_composite_into", "onset_factor", "composite_workspace_size", "warmup_factor",
            "RATE_NORM_CODES", "COMPOSITE_SCALE_CODES"]
 
 #: :attr:`NFParams.rate_norm`: the reading of ``||Y||_inf`` in Eq. (37) (``nf_adaptive.RATE_NORMS``).
@@ -66,6 +66,13 @@ class NFParams(NamedTuple):
     c_bracket: bool = False               #: predict along the law's regressor with the bracket model ``c_Wc``
     c_Wc: np.ndarray = np.zeros((1, 1))   #: (n, n_a) the bracket model W_c (read when ``c_bracket``)
     c_beta: float = 0.0                   #: > 0: the integral (memory) form, forgetting rate beta (1/s)
+    c_rowscale: np.ndarray = np.ones(1)   #: (n,) 1 / rate factors: the "eta" row gain without them
+    c_onset0: float = 0.0                 #: the composite term's onset: 0 before t0, ramps to 1 at t1 (t1 0: none)
+    c_onset1: float = 0.0
+    c_phi: np.ndarray = np.ones(1)        #: (1,) its current factor, written by :func:`nf_stage`
+    c_learned: bool = False               #: the bracket W_c is learned (a state after the filters), not c_Wc
+    c_kappa_c: float = 0.0                #: its gain
+    c_nu_c: float = 1.0                   #: its normalisation
 
 
 def nf_workspace_size(n: int, m: int) -> int:
@@ -173,11 +180,13 @@ def nf_law_into(x, ref, p, u, dz):
         if p.composite:                                                   # the composite law's row gain
             cg = p.c_work[2 * m + 2 * na + n:]
             if p.c_scale == 0:
-                cg[j] = g
+                cg[j] = g * p.c_rowscale[j]                               # eta_j phi without the rate factor
             elif p.c_scale == 1:
                 cg[j] = learn * p.phi[0] if p.warmup_time > 0.0 else learn
             else:
                 cg[j] = learn
+            if p.c_onset1 > 0.0:
+                cg[j] = cg[j] * p.c_phi[0]
         if p.shaped and p.leak_outside:                                   # Gamma Y, leak outside
             nf_outside_row(dz, drow, x, wrow, W0[j], p.gy, se, g, sg, p.leak)
         elif p.shaped:                                                    # Gamma, Sigma (Issue 12)
@@ -298,12 +307,28 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
         acc = x[fu + j]
         for l in range(na):
             acc += x[wrow + l] * Yr[l]
-        if p.c_bracket:
+        if p.c_learned:                    # the learned bracket, a state after the filters
+            fc = fo + 7 * nm + m + n + j * na
+            for l in range(na):
+                acc += x[fc + l] * (Yf[l] - Yr[l])
+        elif p.c_bracket:
             for l in range(na):
                 acc += p.c_Wc[j, l] * (Yf[l] - Yr[l])
         eps[j] = acc
+    mem = fo + 7 * nm + m + n              # offset of the memory (R, Q) in x, after the learned bracket if any
+    if p.c_learned:                        # W_c' = -kappa_c g_j eps_j Y_t^T / (1 + nu_c |Y_t|^2), Y_t = Y_f - Y_l
+        st = 0.0
+        for l in range(na):
+            d = Yf[l] - Yr[l]
+            st += d * d
+        for j in range(n):
+            gc = p.c_kappa_c * cg[j] / (1.0 + p.c_nu_c * st)
+            dc = dfo + 7 * nm + m + n + j * na
+            for l in range(na):
+                dz[dc + l] = -(gc * eps[j]) * (Yf[l] - Yr[l])
+        mem += n * na
     if p.c_beta > 0.0:  # the integral form: R' = -beta R + Y_r Y_r^T / N, Q' = -beta Q + tau_r Y_r^T / N
-        nf_memory_into(x, dz, Yr, eps, cg, Erow, GY, p, n, fo + 7 * nm + m + n, dfo + 7 * nm + m + n, norm)
+        nf_memory_into(x, dz, Yr, eps, cg, Erow, GY, p, n, mem, mem - fo + dfo, norm)
         return
     for j in range(n):
         gj = p.c_kappa * cg[j] / norm * eps[j]
@@ -390,6 +415,8 @@ def nf_stage(s, k, B, R, dyn, p):
     u = U[s]
     if p.warmup_time > 0.0:
         p.phi[0] = warmup_factor(k * p.half_dt, p.warmup_time, p.warmup_phi0)
+    if p.c_onset1 > 0.0:
+        p.c_phi[0] = onset_factor(k * p.half_dt, p.c_onset0, p.c_onset1)
     nf_law_into(x, ref, p, u, K[s, 2 * n:])
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
@@ -446,6 +473,16 @@ def nf_outside_row(dz, drow, x, wrow, W0j, gy, se, g, sigma, leak):
     (:func:`nf_gamma_y`), into ``dz[drow:drow + n_a]`` (``nf_adaptive.shaped_bracket`` with ``outside``)."""
     for l in range(gy.shape[0]):
         dz[drow + l] = g * (se * gy[l] + sigma * ((W0j[l] - x[wrow + l]) * leak[l]))
+
+
+@nb.njit(cache=True)
+def onset_factor(t, t0, t1):
+    r"""``\psi(t) = \min(1, \max(0, (t - t_0) / (t_1 - t_0)))``: the composite term's onset (0 before ``t_0``)."""
+    if t >= t1:
+        return 1.0
+    if t <= t0:
+        return 0.0
+    return (t - t0) / (t1 - t0)
 
 
 @nb.njit(cache=True)
