@@ -14,22 +14,24 @@ from _common import Variant, ablation_main
 
 #: The default variant with every accuracy option off: Eq. (29) with sigma = 1e-3, the identified W(0).
 OFF = {"initial_weights": "identified", "gamma": None, "leak": None, "sigma": 1e-3, "rate_factors": None,
-       "warmup": None}
+       "warmup": None, "composite": None}
+#: The recipe of Sec. 11 (the default before the composite law of Sec. 12): NF_ACCURACY alone.
+RECIPE = {"composite": None, "sigma": 3e-3, "rate_factors": (1.0, 10.0)}
 
 VARIANTS = [
     Variant("law (29), identified W(0) (nf before Issue 12)", "nf", OFF),
     Variant("(29) + task-nominal W(0)", "nf", {**OFF, "initial_weights": "task-nominal"}),
     Variant("(29) + task-model W(0)", "nf", {**OFF, "initial_weights": "task-model"}),
     Variant("(29) + Gamma whitened", "nf", {**OFF, "gamma": "whiten", "gamma_bias": 0.0}),
-    Variant("recipe (nf default: task-nominal W(0))", "nf"),
-    Variant("recipe, task-model W(0)", "nf", {"initial_weights": "task-model"}),
-    Variant("recipe, identified W(0)", "nf", {"initial_weights": "identified"}),
-    Variant("recipe, no warm-up", "nf", {"warmup": None}),
-    Variant("recipe, leak Sigma = I", "nf", {"leak": None}),
-    Variant("recipe, no bias-block gain", "nf", {"gamma_bias": 0.0}),
-    Variant("recipe, Gamma = I + bias block", "nf", {"gamma": "identity"}),
-    Variant("recipe, joint-2 rate x1", "nf", {"rate_factors": None}),
-    Variant("recipe, sigma = 1e-3", "nf", {"sigma": 1e-3}),
+    Variant("recipe (nf default: task-nominal W(0))", "nf", RECIPE),
+    Variant("recipe, task-model W(0)", "nf", {**RECIPE, "initial_weights": "task-model"}),
+    Variant("recipe, identified W(0)", "nf", {**RECIPE, "initial_weights": "identified"}),
+    Variant("recipe, no warm-up", "nf", {**RECIPE, "warmup": None}),
+    Variant("recipe, leak Sigma = I", "nf", {**RECIPE, "leak": None}),
+    Variant("recipe, no bias-block gain", "nf", {**RECIPE, "gamma_bias": 0.0}),
+    Variant("recipe, Gamma = I + bias block", "nf", {**RECIPE, "gamma": "identity"}),
+    Variant("recipe, joint-2 rate x1", "nf", {**RECIPE, "rate_factors": None}),
+    Variant("recipe, sigma = 1e-3", "nf", {**RECIPE, "sigma": 1e-3}),
 ]
 
 if __name__ == "__main__":

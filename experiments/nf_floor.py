@@ -30,7 +30,7 @@ from nf_pin.runner import ProcessExecutor
 
 #: The default variant without the accuracy options: Eq. (29) as written, sigma 1e-3, the identified W(0).
 LAW = {"initial_weights": "identified", "gamma": None, "leak": None, "sigma": 1e-3, "rate_factors": None,
-       "warmup": None}
+       "warmup": None, "composite": None}
 
 
 def floor_weights(arm, name: str, duration: float, ridge: float):

@@ -39,7 +39,7 @@ from nf_pin.controllers.nf_accuracy import (
     task_weights,
 )
 from nf_pin.controllers.nf_adaptive import nf_law
-from nf_pin.controllers.registry import NF_ACCURACY
+from nf_pin.controllers.registry import NF_ACCURACY, NF_COMPOSITE
 from nf_pin.simulation import lyapunov_along, simulate_recording
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -268,8 +268,9 @@ def test_the_default_nf_is_the_recipe(arm):
     plain = make_controller("nf", arm, scenario=sc, initial_weights="identified", gamma=None, leak=None,
                             rate_factors=None, warmup=None)
     np.testing.assert_array_equal(c.rates, plain.rates)  # the paper's c_j, times rate_factors in the law
-    np.testing.assert_array_equal(c.rate_factors, NF_ACCURACY["rate_factors"])
-    assert c.sigma == NF_ACCURACY["sigma"] and c.warmup == NF_ACCURACY["warmup"]
+    # on the paper's arm the composite law's settings (Sec. 12) override the recipe's sigma and rate factors
+    np.testing.assert_array_equal(c.rate_factors, NF_COMPOSITE["rate_factors"])
+    assert c.sigma == NF_COMPOSITE["sigma"] and c.warmup == NF_ACCURACY["warmup"]
     np.testing.assert_array_equal(c.leak[-c.m:], NF_ACCURACY["leak"][2])
     assert np.linalg.eigvalsh(c.gamma)[0] > 0
     assert not np.allclose(c.W_init, c.W_model) and np.array_equal(c.W0, c.W_init)
@@ -304,10 +305,15 @@ class EvaluatePath(NFAdaptiveController):
         return super().evaluate(t, q, v, ref, z)
 
 
-@pytest.mark.parametrize("extra", [{}, {"leak_side": "outside"}, {"emod_ref": 0.7, "sigma": 1e-2, "emod_floor": 0.3}])
+RECIPE = {"composite": None, "sigma": 3e-3, "rate_factors": (1.0, 10.0)}  # Sec. 11, the default before Sec. 12
+
+
+@pytest.mark.parametrize("extra", [RECIPE, {**RECIPE, "leak_side": "outside"},
+                                   {**RECIPE, "emod_ref": 0.7, "sigma": 1e-2, "emod_floor": 0.3}, {}])
 def test_compiled_and_evaluate_runs_agree_with_the_recipe(arm, extra):
-    """0.8 s of fig3 with the default recipe: warm-up phi(t) (the kernel's clock from Kernel.with_dt), Gamma, Sigma;
-    and with the leak outside Gamma, and with the e-modification."""
+    """0.8 s of fig3 with the recipe: warm-up phi(t) (the kernel's clock from Kernel.with_dt), Gamma, Sigma;
+    and with the leak outside Gamma, with the e-modification, and the default (the composite law of Sec. 12,
+    whose onset ramp has its clock from Kernel.with_dt too)."""
     sc = paper_scenario("fig3", arm, duration=0.8)
     c = make_controller("nf", arm, scenario=sc, **extra)
     e = EvaluatePath.__new__(EvaluatePath)
@@ -320,8 +326,8 @@ def test_compiled_and_evaluate_runs_agree_with_the_recipe(arm, extra):
 
 @pytest.mark.slow
 def test_the_default_nf_reaches_the_issue_goal_on_fig2(arm):
-    """Issue 12's goal, fig2: last-10 s RMS at most 1e-3 rad per joint (measured 1.7e-4 / 6.5e-5), below
-    slotine-li (4.4e-3 / 2.8e-3)."""
+    """Issue 12's goal, fig2: last-10 s RMS at most 1e-3 rad per joint (measured 5.7e-5 / 7.1e-5; the recipe of
+    Sec. 11 1.7e-4 / 6.5e-5), below slotine-li (4.4e-3 / 2.8e-3)."""
     sc = paper_scenario("fig2", arm, duration=50.0)
     m = tracking_metrics(simulate(sc, make_controller("nf", arm, scenario=sc)))
     assert max(m.rms_last10) < 1e-3 and min(m.rms_last10) > 1e-6

@@ -39,7 +39,7 @@ TASK_SAMPLES = 1257
 #: of the identified model or of the nominal arm.
 INITIAL_WEIGHTS = ("identified", "task-model", "task-nominal")
 #: The settings :func:`accuracy_settings` resolves (the rest go to the constructor as they are).
-ACCURACY_KEYS = ("initial_weights", "task_ridge", "gamma", "gamma_eps", "gamma_bias", "gamma_common", "leak")
+ACCURACY_KEYS = ("initial_weights", "task_ridge", "gamma", "gamma_eps", "gamma_bias", "leak")
 
 
 def task_regressor(controller: NFAdaptiveController, trajectory, *, period: float = 2 * np.pi,
@@ -178,11 +178,6 @@ def accuracy_settings(model, arm, trajectory, settings: dict) -> dict:
         else:  # I plus the bias-block gain
             settings["gamma"] = np.eye(base.n_a) + np.diag(block_values(base, (0.0, 0.0, float(bias))))
         record.update(gamma=g, gamma_eps=eps, gamma_bias=bias)
-        common = float(spec.get("gamma_common", 0.0))
-        if common:  # the common-mode bias direction (all b_i together: sum theta_i = 1 is always excited)
-            ones = block_values(base, (0.0, 0.0, 1.0))
-            settings["gamma"] = settings["gamma"] + common * np.outer(ones, ones)
-            record.update(gamma_common=common)
     elif g is not None:
         settings["gamma"], record["gamma"] = g, "array"
     leak = spec.get("leak")

@@ -49,6 +49,9 @@ compiled (numba, ``nf_pin/controllers/kernels/nf.py``, citing the same equations
 :meth:`NFAdaptiveController.kernel`; ``tests/test_kernels.py`` holds the two (and :meth:`signals`)
 together at seeded random models, states and weights.
 
+The composite law (Issue 12, docs/controller.md Sec. 12; the default on the paper's arm) adds a
+torque-prediction-error term to (29): :func:`composite_law`, its filters appended to ``z``.
+
 Choices the paper leaves open are parameters: ``sigma``, ``xhat0``, ``premise``,
 ``rate_scale``, ``W0``, ``bias0``, ``rate_norm``, ``xhat_dynamics``; see :class:`NFAdaptiveController`,
 ``docs/controller.md`` and ``docs/readings.md`` (the quote and the literal value of each).
@@ -121,8 +124,8 @@ LEAK_SIDES = ("inside", "outside")
 COMPOSITE_SCALES = ("eta", "warmup", "none")
 #: The composite law's prediction (Issue 12, :func:`composite_law`): the plant regressor with the current weights
 #: ("current"), or the law's regressor with a constant bracket model, the identified weights (35) or W-hat(0).
-COMPOSITE_BRACKETS = ("current", "identified", "initial", "learned", "inertia", "no-position")
-COMPOSITE_KEYS = ("lam", "kappa", "nu", "gamma", "scale", "bracket", "memory", "kappa_c", "nu_c", "onset")
+COMPOSITE_BRACKETS = ("current", "identified")
+COMPOSITE_KEYS = ("lam", "kappa", "nu", "gamma", "scale", "bracket", "memory", "onset")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -279,30 +282,25 @@ def premise_rate(z: np.ndarray, zdot: np.ndarray, centers: np.ndarray, inv_width
     return theta, theta * (lmu_dot - theta @ lmu_dot)
 
 
-def composite_sizes(n: int, m: int, memory: bool = False, learned: bool = False) -> tuple[int, ...]:
-    r"""Sizes of the composite law's filter states ``(F_1, F_2, F_x, F_\theta, F_u, F_h, F_{\hat x})``:
-    ``(nm, nm, 2nm, m, n, nm, 2nm)``; with ``learned`` also the bracket weights ``W_c`` (n n_a); with ``memory``
-    also ``(R, Q)``: ``(n_a^2, n n_a)``."""
+def composite_sizes(n: int, m: int, memory: bool = False) -> tuple[int, ...]:
+    r"""Sizes of the composite law's states ``(F_1, F_2, F_x, F_\theta, F_u, F_h, F_{\hat x})``:
+    ``(nm, nm, 2nm, m, n, nm, 2nm)``; with ``memory`` also ``(R, Q)``: ``(n_a (n_a + 1) / 2, n n_a)`` (``R`` symmetric,
+    its upper triangle packed row by row)."""
     na = (3 * n + 1) * m
-    return ((n * m, n * m, 2 * n * m, m, n, n * m, 2 * n * m) + ((n * na,) if learned else ())
-            + ((na * na, n * na) if memory else ()))
+    return (n * m, n * m, 2 * n * m, m, n, n * m, 2 * n * m) + ((na * (na + 1) // 2, n * na) if memory else ())
 
 
-def composite_filters0(theta0: np.ndarray, v0: np.ndarray, memory: bool = False, W_c0=None) -> np.ndarray:
-    r"""The filter states at ``t = 0``: ``F_1(0) = \theta(0) \otimes q'(0)``, the others 0 (zero-state ``H``,
-    empty memory), the learned bracket ``W_c(0) = W_c0`` (when given)."""
+def composite_filters0(theta0: np.ndarray, v0: np.ndarray, memory: bool = False) -> np.ndarray:
+    r"""The composite law's states at ``t = 0``: ``F_1(0) = \theta(0) \otimes q'(0)``, the others 0 (zero-state ``H``,
+    an empty memory)."""
     n, m = v0.shape[0], theta0.shape[0]
-    sizes = composite_sizes(n, m, memory, W_c0 is not None)
-    F = np.zeros(sum(sizes))
+    F = np.zeros(sum(composite_sizes(n, m, memory)))
     F[:n * m] = np.outer(theta0, v0).ravel()
-    if W_c0 is not None:
-        at = sum(sizes[:7])
-        F[at:at + W_c0.size] = np.ravel(W_c0)
     return F
 
 
 def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa: float, nu: float, gamma_c, gain,
-                  W_c=None, beta: float = 0.0, kappa_c: float = 0.0, nu_c: float = 1.0):
+                  W_c=None, beta: float = 0.0):
     r"""The torque-prediction-error term of the composite law (Issue 12; Slotine & Li 1989) and its filters.
 
     The structure claims ``u + d = M q'' + C q' + g = -W Y_p``, ``Y_p = (\theta \otimes (-q''), \theta \otimes x,
@@ -336,12 +334,10 @@ def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa
     error (``F`` then ends with ``R``, ``Q``, row-major).
     """
     n, m = q.shape[0], theta.shape[0]
-    memory, learned = beta > 0, kappa_c > 0
-    ends = np.cumsum(composite_sizes(n, m, memory, learned))
+    memory = beta > 0
+    ends = np.cumsum(composite_sizes(n, m, memory))
     parts = np.split(F, ends[:-1])
     F1, F2, Fx, Fth, Fu, Fh, Fxh = parts[:7]
-    if learned:
-        W_c = parts[7].reshape(n, -1)
     P = np.outer(theta, v).ravel()
     Yf = np.concatenate((-(lam * (P - F1) - F2), Fx, Fth))
     if W_c is None:
@@ -351,21 +347,21 @@ def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa
         Yr = np.concatenate((Fh, Fxh, Fth))
         eps = Fu + W @ Yr + W_c @ (Yf - Yr)
     GY = Yr if gamma_c is None else gamma_c @ Yr
-    norm = 1.0 + nu * float(Yr @ GY)
+    norm = 1.0 + nu * float(Yr @ GY) if nu > 0 or not memory else 1.0
     x = np.concatenate((q, v))
     F_dot = [lam * (P - F1), lam * (np.outer(theta_dot, v).ravel() - F2),
              lam * (np.outer(theta, x).ravel() - Fx), lam * (theta - Fth), lam * (u - Fu),
              lam * (np.outer(theta, hhat).ravel() - Fh), lam * (np.outer(theta, xhat).ravel() - Fxh)]
-    if learned:  # the bracket's own weights: W_c' = -kappa_c g_j eps_j Y_t^T / (1 + nu_c |Y_t|^2), Y_t = Y_f - Y_l
-        Yt = Yf - Yr
-        gc = kappa_c * np.asarray(gain) / (1.0 + nu_c * float(Yt @ Yt))
-        F_dot.append((-(gc * eps)[:, None] * Yt[None, :]).ravel())
     if memory:
         na = Yr.shape[0]
-        R, Q = parts[-2].reshape(na, na), parts[-1].reshape(n, na)
+        iu = np.triu_indices(na)
+        R = np.zeros((na, na))
+        R[iu] = parts[-2]
+        R = R + np.triu(R, 1).T
+        Q = parts[-1].reshape(n, na)
         E = W @ R + Q
         dW = -(kappa * np.asarray(gain))[:, None] * (E if gamma_c is None else E @ gamma_c)
-        F_dot += [(-beta * R + np.outer(Yr, Yr) / norm).ravel(),
+        F_dot += [(-beta * R + np.outer(Yr, Yr) / norm)[iu],
                   (-beta * Q + np.outer(eps - W @ Yr, Yr) / norm).ravel()]
     else:
         g = kappa * np.asarray(gain) / norm
@@ -438,6 +434,15 @@ class NFAdaptiveController(Controller):
     emod_floor : in [0, 1]: the e-modification's factor is at least this (0: the leak can vanish).
     rate_factors : per joint, multiply the rates ``c_j`` (Eq. (37) leaves their normalisation open; the
         last value repeats); None: 1.
+    composite : None or a dict, the composite law (Issue 12, docs/controller.md Sec. 12; :func:`composite_law`):
+        ``lam`` (the filter ``H = lam / (s + lam)``, 20), ``kappa`` (0), ``nu`` (the normalisation, 1), ``gamma``
+        (``"law"``: the law's Gamma, which the proof needs; ``"identity"``; or an (n_a, n_a) SPD array),
+        ``scale`` (the row gain: ``"warmup"`` phi(t), ``"eta"`` eta_j phi(t) without the rate factors, ``"none"``),
+        ``bracket`` (``"current"``: the plant regressor with the current weights; ``"identified"``: the law's
+        regressor, the identified weights (35) as the model of the error dynamics; or an (n, n_a) array),
+        ``memory`` (beta > 0: the integral form with forgetting rate beta, 1/s; 0: the gradient form),
+        ``onset`` (``(t0, t1)``: the term is 0 before t0 and full from t1; None: from 0). Needs the premise at
+        the NF state (``premise="nf"``). Its filters (and memory) are appended to the controller state.
     accuracy : dict, how those arrays were made (recorded in :meth:`parameters`).
 
     Notes
@@ -582,9 +587,7 @@ class NFAdaptiveController(Controller):
              "nu": number(composite.get("nu", 1.0), "composite nu", minimum=0.0),
              "gamma": composite.get("gamma", "law"), "scale": composite.get("scale", "warmup"),
              "bracket": composite.get("bracket", "current"),
-             "memory": number(composite.get("memory", 0.0), "composite memory", minimum=0.0),
-             "kappa_c": number(composite.get("kappa_c", 0.0), "composite kappa_c", minimum=0.0),
-             "nu_c": number(composite.get("nu_c", 1.0), "composite nu_c", minimum=0.0), "onset": None}
+             "memory": number(composite.get("memory", 0.0), "composite memory", minimum=0.0), "onset": None}
         if composite.get("onset") is not None:
             try:
                 t0, t1 = (float(a) for a in composite["onset"])
@@ -598,18 +601,8 @@ class NFAdaptiveController(Controller):
             if b not in COMPOSITE_BRACKETS:
                 raise InvalidInputError(f"composite bracket must be one of {', '.join(COMPOSITE_BRACKETS)} or an "
                                         f"array, got {b!r}")
-            if b != "current":
-                self.W_c = (self.W_model if b in ("identified", "learned", "inertia", "no-position")
-                            else self.W_init).copy()
-            n_, m_ = self.n, self.m
-            if b in ("inertia", "no-position"):  # zero the position columns of the A blocks (and all of A, b)
-                for i in range(m_):
-                    at = n_ * m_ + 2 * n_ * i
-                    self.W_c[:, at:at + (2 * n_ if b == "inertia" else n_)] = 0.0
-                if b == "inertia":
-                    self.W_c[:, 3 * n_ * m_:] = 0.0
-            if b == "learned" and not c["kappa_c"] > 0:
-                raise InvalidInputError("composite bracket 'learned' needs kappa_c > 0")
+            if b == "identified":
+                self.W_c = self.W_model.copy()
         else:
             Wc = np.array(b, dtype=float)
             if Wc.shape != (self.n, self.n_a) or not np.all(np.isfinite(Wc)):
@@ -644,8 +637,7 @@ class NFAdaptiveController(Controller):
         c = self.composite
         if c is None:
             return 2 * self.n + self.n * self.n_a
-        return 2 * self.n + self.n * self.n_a + sum(composite_sizes(self.n, self.m, c["memory"] > 0,
-                                                                    c["bracket"] == "learned"))
+        return 2 * self.n + self.n * self.n_a + sum(composite_sizes(self.n, self.m, c["memory"] > 0))
 
     def initial_state(self, q0, v0, ref0: Reference) -> np.ndarray:
         self._y_sup = np.zeros(1)
@@ -657,8 +649,7 @@ class NFAdaptiveController(Controller):
             return np.concatenate([xhat, self.W_init.ravel()])
         theta0 = firing_strengths(xhat[:self.n] if self.premise_q_only else xhat, self.centers, self.inv_widths)
         c = self.composite
-        F0 = composite_filters0(theta0, np.asarray(v0, dtype=float), c["memory"] > 0,
-                                self.W_c if c["bracket"] == "learned" else None)
+        F0 = composite_filters0(theta0, np.asarray(v0, dtype=float), c["memory"] > 0)
         return np.concatenate([xhat, self.W_init.ravel(), F0])
 
     def split_state(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -698,8 +689,7 @@ class NFAdaptiveController(Controller):
             gain = gain * self.rate_scale * self.rates / (rate_norm_value(Y, self.rate_norm, self._y_sup) + RATE_OFFSET)
         F = np.asarray(z)[2 * n + n * self.n_a:]
         return composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, c["lam"], c["kappa"], c["nu"], self.gamma_c,
-                             gain, self.W_c, c["memory"], c["kappa_c"] if c["bracket"] == "learned" else 0.0,
-                             c["nu_c"])
+                             gain, self.W_c, c["memory"])
 
     def kernel(self) -> Kernel | None:
         r"""The compiled form of :meth:`evaluate` for the simulator (:class:`~nf_pin.controllers.base.Kernel`).
@@ -738,7 +728,7 @@ class NFAdaptiveController(Controller):
                        c_scale=COMPOSITE_SCALE_CODES[c["scale"]],
                        c_work=np.zeros(composite_workspace_size(self.n, self.m)),
                        c_bracket=self.W_c is not None, c_beta=c["memory"],
-                       c_learned=c["bracket"] == "learned", c_kappa_c=c["kappa_c"], c_nu_c=c["nu_c"],
+                       c_rfull=np.zeros((self.n_a, self.n_a) if c["memory"] > 0 else (1, 1)),
                        c_rowscale=1.0 / self.rate_factors,
                        **({"c_onset0": c["onset"][0], "c_onset1": c["onset"][1], "c_phi": np.ones(1)}
                           if c["onset"] else {}),

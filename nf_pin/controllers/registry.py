@@ -29,7 +29,7 @@ from nf_pin.controllers.slotine_li import SlotineLiController
 from nf_pin.exceptions import InvalidInputError
 
 __all__ = ["ControllerSpec", "CONTROLLERS", "CONTROLLER_NAMES", "MODEL_CONTROLLERS", "NF_PAPER", "NF_DEFAULT",
-           "NF_ACCURACY", "controller_spec"]
+           "NF_ACCURACY", "NF_COMPOSITE", "controller_spec"]
 
 #: The paper's method as written, every open point at its most literal reading (docs/readings.md
 #: quotes the sentence each rests on): 8 rules, w = 2, kappa = 9.8, Eq. (12) as printed, global
@@ -53,10 +53,21 @@ NF_PAPER = {
 NF_ACCURACY = {"initial_weights": "task-nominal", "task_ridge": 1e-6, "gamma": "whiten", "gamma_eps": 1e-3,
                "gamma_bias": 30.0, "leak": (1.0, 0.3, 1e-3), "sigma": 3e-3, "rate_factors": (1.0, 10.0),
                "warmup": (5.0, 0.01)}
-#: nf-pin's default (see docs/controller.md for the measurements behind every deviation).
+#: The composite law of the default variant on the paper's two-link arm (Issue 12; docs/controller.md Sec. 12):
+#: the torque-prediction-error term in its integral form (memory 1/beta = 0.67 s) along the law's own regressor
+#: filtered (lambda = 100 /s), the identified weights (35) as the model of the error dynamics, the law's Gamma,
+#: kappa = 135 (a third of the RK4 limit at 1 ms), on from 1 s to full at 3 s; with it the leak is nearly off
+#: (sigma = 1e-6: the Theorem needs sigma > 0, 3e-3 costs the payload's accuracy) and joint 2's rate is x20
+#: (the first 10 s). Merged over NF_ACCURACY on the paper's arm only (the builder), like Gamma and the rate factors.
+NF_COMPOSITE = {"composite": {"lam": 100.0, "kappa": 135.0, "nu": 0.0, "gamma": "law", "scale": "warmup",
+                              "bracket": "identified", "memory": 1.5, "onset": (1.0, 3.0)},
+                "sigma": 1e-6, "rate_factors": (1.0, 20.0)}
+#: nf-pin's default (see docs/controller.md for the measurements behind every deviation); ``paper_arm``: the
+#: settings added on the paper's two-link arm.
 NF_DEFAULT = {
     "identify": {"rules": 8, "kappa": 4.0, "fit": "local", "bias": True},
     "controller": {"rate_scale": 0.1, "xhat0": "desired", "premise": "nf", "bias0": "model", **NF_ACCURACY},
+    "paper_arm": NF_COMPOSITE,
 }
 
 #: ``build(arm, scenario, model, options)``: ``arm`` the nominal arm, ``scenario`` the run's
@@ -113,8 +124,9 @@ class ControllerSpec:
 
 def _nf_builder(name: str, variant_name: str, variant: dict) -> Builder:
     def build(arm, scenario, model, options):
-        settings = {**variant["controller"], **options}
-        if not is_paper_arm(arm):  # joint 2's x10 and the whitened Gamma are the two-link arm's (docs/controller.md)
+        paper_arm = is_paper_arm(arm)
+        settings = {**variant["controller"], **(variant.get("paper_arm", {}) if paper_arm else {}), **options}
+        if not paper_arm:  # joint 2's rate factor and the whitened Gamma are the two-link arm's (docs/controller.md)
             for key in ("rate_factors", "gamma", "gamma_bias"):
                 if key not in options:
                     settings.pop(key, None)

@@ -16,7 +16,8 @@ import numpy as np
 from nf_pin.controllers.kernels.layout import stage_buffers
 
 __all__ = ["NFParams", "nf_workspace_size", "nf_law_into", "nf_stage", "nf_internals", "nf_shaped_row",
-           "nf_gamma_y", "nf_outside_row", "nf_composite_into", "onset_factor", "composite_workspace_size", "warmup_factor",
+           "nf_gamma_y", "nf_outside_row", "nf_composite_into", "nf_memory_into", "onset_factor",
+           "composite_workspace_size", "warmup_factor",
            "RATE_NORM_CODES", "COMPOSITE_SCALE_CODES"]
 
 #: :attr:`NFParams.rate_norm`: the reading of ``||Y||_inf`` in Eq. (37) (``nf_adaptive.RATE_NORMS``).
@@ -66,13 +67,11 @@ class NFParams(NamedTuple):
     c_bracket: bool = False               #: predict along the law's regressor with the bracket model ``c_Wc``
     c_Wc: np.ndarray = np.zeros((1, 1))   #: (n, n_a) the bracket model W_c (read when ``c_bracket``)
     c_beta: float = 0.0                   #: > 0: the integral (memory) form, forgetting rate beta (1/s)
+    c_rfull: np.ndarray = np.zeros((1, 1))  #: (n_a, n_a) scratch: the memory's R unpacked (c_beta > 0)
     c_rowscale: np.ndarray = np.ones(1)   #: (n,) 1 / rate factors: the "eta" row gain without them
     c_onset0: float = 0.0                 #: the composite term's onset: 0 before t0, ramps to 1 at t1 (t1 0: none)
     c_onset1: float = 0.0
     c_phi: np.ndarray = np.ones(1)        #: (1,) its current factor, written by :func:`nf_stage`
-    c_learned: bool = False               #: the bracket W_c is learned (a state after the filters), not c_Wc
-    c_kappa_c: float = 0.0                #: its gain
-    c_nu_c: float = 1.0                   #: its normalisation
 
 
 def nf_workspace_size(n: int, m: int) -> int:
@@ -297,36 +296,23 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
     else:
         for l in range(na):
             Yr[l] = Yf[l]
-    nf_gamma_y(p.c_gamma, Yr, GY)
-    s = 0.0
-    for l in range(na):
-        s += Yr[l] * GY[l]
-    norm = 1.0 + p.c_nu * s
+    norm = 1.0
+    if p.c_nu > 0.0 or p.c_beta <= 0.0:    # Gamma_c Y_r: the gradient form's direction, or the normalisation
+        nf_gamma_y(p.c_gamma, Yr, GY)
+        s = 0.0
+        for l in range(na):
+            s += Yr[l] * GY[l]
+        norm = 1.0 + p.c_nu * s
     for j in range(n):
         wrow = w0 + j * na
         acc = x[fu + j]
         for l in range(na):
             acc += x[wrow + l] * Yr[l]
-        if p.c_learned:                    # the learned bracket, a state after the filters
-            fc = fo + 7 * nm + m + n + j * na
-            for l in range(na):
-                acc += x[fc + l] * (Yf[l] - Yr[l])
-        elif p.c_bracket:
+        if p.c_bracket:
             for l in range(na):
                 acc += p.c_Wc[j, l] * (Yf[l] - Yr[l])
         eps[j] = acc
-    mem = fo + 7 * nm + m + n              # offset of the memory (R, Q) in x, after the learned bracket if any
-    if p.c_learned:                        # W_c' = -kappa_c g_j eps_j Y_t^T / (1 + nu_c |Y_t|^2), Y_t = Y_f - Y_l
-        st = 0.0
-        for l in range(na):
-            d = Yf[l] - Yr[l]
-            st += d * d
-        for j in range(n):
-            gc = p.c_kappa_c * cg[j] / (1.0 + p.c_nu_c * st)
-            dc = dfo + 7 * nm + m + n + j * na
-            for l in range(na):
-                dz[dc + l] = -(gc * eps[j]) * (Yf[l] - Yr[l])
-        mem += n * na
+    mem = fo + 7 * nm + m + n              # offset of the memory (R, Q) in x
     if p.c_beta > 0.0:  # the integral form: R' = -beta R + Y_r Y_r^T / N, Q' = -beta Q + tau_r Y_r^T / N
         nf_memory_into(x, dz, Yr, eps, cg, Erow, GY, p, n, mem, mem - fo + dfo, norm)
         return
@@ -340,18 +326,24 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
 @nb.njit(cache=True)
 def nf_memory_into(x, dz, Yr, eps, cg, Erow, out, p, n, fR, dR, norm):
     r"""The composite law's integral form (``nf_adaptive.composite_law`` with ``beta`` > 0): ``R`` at ``x[fR:]``
-    (n_a x n_a, then ``Q``, n x n_a, row-major), their derivatives into ``dz[dR:]``, and ``-\kappa g_j (\hat W R + Q)_j
-    \Gamma_c`` added to row ``j`` of ``\dot{\hat W}``; ``Erow``, ``out`` (n_a,) scratch."""
+    (symmetric n_a x n_a, its upper triangle packed row by row: ``n_a (n_a + 1) / 2`` numbers, then ``Q``,
+    n x n_a, row-major), their derivatives into ``dz[dR:]``, and ``-\kappa g_j (\hat W R + Q)_j \Gamma_c`` added to
+    row ``j`` of ``\dot{\hat W}``; ``Erow``, ``out`` (n_a,) scratch."""
     na = Yr.shape[0]
     beta = p.c_beta
-    fQ, dQ = fR + na * na, dR + na * na
+    npk = na * (na + 1) // 2
+    fQ, dQ = fR + npk, dR + npk
     w0 = 4 * n
-    for k in range(na):
+    Rfull = p.c_rfull
+    at = 0
+    for k in range(na):                            # R' = -beta R + Y_r Y_r^T / N on the upper triangle; R unpacked
         yk = Yr[k] / norm
-        row = fR + k * na
-        drow = dR + k * na
-        for l in range(na):
-            dz[drow + l] = -beta * x[row + l] + yk * Yr[l]
+        for l in range(k, na):
+            r_kl = x[fR + at]
+            Rfull[k, l] = r_kl
+            Rfull[l, k] = r_kl
+            dz[dR + at] = -beta * r_kl + yk * Yr[l]
+            at += 1
     for j in range(n):
         wrow = w0 + j * na
         acc = 0.0
@@ -360,15 +352,13 @@ def nf_memory_into(x, dz, Yr, eps, cg, Erow, out, p, n, fR, dR, norm):
         tau_r = (eps[j] - acc) / norm                 # the estimated torque, over N
         for l in range(na):
             dz[dQ + j * na + l] = -beta * x[fQ + j * na + l] + tau_r * Yr[l]
-        for l in range(na):                        # E_j = W_j R + Q_j: rows k of R added in k order
-            Erow[l] = 0.0
+        for l in range(na):                        # E_j = W_j R + Q_j: rows k of the full R added in k order
+            Erow[l] = x[fQ + j * na + l]
         for k in range(na):
             wk = x[wrow + k]
-            row = fR + k * na
+            rk = Rfull[k]
             for l in range(na):
-                Erow[l] += wk * x[row + l]
-        for l in range(na):
-            Erow[l] += x[fQ + j * na + l]
+                Erow[l] += wk * rk[l]
         nf_gamma_y(p.c_gamma, Erow, out)              # E_j Gamma_c (Gamma_c symmetric)
         gj = p.c_kappa * cg[j]
         drow = 2 * n + j * na
