@@ -187,6 +187,11 @@ def accuracy_settings(model, arm, trajectory, settings: dict) -> dict:
             record["leak_blocks"] = leak_arr.tolist()
             leak_arr = block_values(base, leak_arr)
         settings["leak"] = leak_arr
+    comp = settings.get("composite")
+    if isinstance(comp, dict) and isinstance(comp.get("gamma"), str) and comp["gamma"] == "whiten":
+        # the composite law's own Gamma_c: the whitened task covariance without the bias-block gain
+        settings["composite"] = {**comp, "gamma": task_gamma(base, Y, eps=spec.get("gamma_eps", 1e-3))}
+        record["composite_gamma"] = "whiten"
     record["task"] = "paper trajectory" if trajectory is None else "scenario trajectory"
     settings["accuracy"] = {**record, **settings.get("accuracy", {})}
     return settings
