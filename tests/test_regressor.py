@@ -11,6 +11,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -69,16 +71,20 @@ def synthetic_model(seed: int = 0, extra_joint=None) -> pin.Model:
     return model
 
 
-def models():
-    """(label, pin.Model) of every model the compiled regressor must match Pinocchio on."""
-    out = [(name, Arm.load(name).model) for name in ARMS]
-    out.append(("panda+payload", Arm.load("panda").with_payload(1.5).model))
-    out.append(("prismatic_arm", Arm.from_urdf(REPO / "urdf" / "prismatic_arm.urdf").model))
-    out.append(("synthetic", synthetic_model()))
-    return out
+#: Every model the compiled regressor must match Pinocchio on, by label (loaded when a test asks,
+#: not when pytest collects this file).
+MODEL_LABELS = (*ARMS, "panda+payload", "prismatic_arm", "synthetic")
 
 
-MODELS = models()
+@functools.cache
+def model_of(label: str) -> pin.Model:
+    if label in ARMS:
+        return Arm.load(label).model
+    if label == "panda+payload":
+        return Arm.load("panda").with_payload(1.5).model
+    if label == "prismatic_arm":
+        return Arm.from_urdf(REPO / "urdf" / "prismatic_arm.urdf").model
+    return synthetic_model(1) if label == "synthetic-1" else synthetic_model()
 
 
 def _close(got, expected, rtol=1e-10, what=""):
@@ -87,7 +93,8 @@ def _close(got, expected, rtol=1e-10, what=""):
 
 
 def test_the_trees_cover_every_arm_and_refuse_other_joints():
-    for label, model in MODELS:
+    for label in MODEL_LABELS:
+        model = model_of(label)
         tree = kinematic_tree(model)
         assert tree is not None, label
         assert tree.joints.shape == (model.njoints - 1, 3)
@@ -117,8 +124,9 @@ def test_the_body_regressor_and_its_products_are_pinocchios():
         assert not out[:3].any()
 
 
-@pytest.mark.parametrize("label,model", MODELS, ids=[m[0] for m in MODELS])
-def test_the_compiled_regressor_is_pinocchios(label, model):
+@pytest.mark.parametrize("label", MODEL_LABELS)
+def test_the_compiled_regressor_is_pinocchios(label):
+    model = model_of(label)
     tree, data = kinematic_tree(model), model.createData()
     rng = np.random.default_rng(7)
     for trial in range(10):
@@ -128,14 +136,10 @@ def test_the_compiled_regressor_is_pinocchios(label, model):
         _close(joint_torque_regressor(tree, q, v, a), expected, 1e-10, f"{label}, trial {trial}")
 
 
-_SYNTHETIC = synthetic_model(1)
-_PANDA = Arm.load("panda").model
-
-
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(which=st.sampled_from(["synthetic", "panda"]), data=st.data())
 def test_the_compiled_regressor_is_pinocchios_at_any_state(which, data):
-    model = _SYNTHETIC if which == "synthetic" else _PANDA
+    model = model_of("synthetic-1" if which == "synthetic" else "panda")
     n = model.nv
     vec = st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=n, max_size=n).map(np.array)
     q = data.draw(st.lists(st.floats(-50, 50, allow_nan=False), min_size=n, max_size=n).map(np.array), "q")
@@ -144,14 +148,16 @@ def test_the_compiled_regressor_is_pinocchios_at_any_state(which, data):
     _close(joint_torque_regressor(kinematic_tree(model), q, v, a), expected, 1e-10, which)
 
 
-def _sl_arms():
-    return [Arm.load("two_link").with_payload(0.7), Arm.load("panda"),
-            Arm.from_urdf(REPO / "urdf" / "prismatic_arm.urdf"), Arm(model=synthetic_model(2), name="synthetic")]
+def _sl_arm(name: str) -> Arm:
+    return {"two_link": lambda: Arm.load("two_link").with_payload(0.7), "panda": lambda: Arm.load("panda"),
+            "prismatic_arm": lambda: Arm.from_urdf(REPO / "urdf" / "prismatic_arm.urdf"),
+            "synthetic": lambda: Arm(model=synthetic_model(2), name="synthetic")}[name]()
 
 
-@pytest.mark.parametrize("arm", _sl_arms(), ids=lambda a: a.name)
-def test_the_compiled_slotine_li_law_is_evaluate(arm):
+@pytest.mark.parametrize("name", ["two_link", "panda", "prismatic_arm", "synthetic"])
+def test_the_compiled_slotine_li_law_is_evaluate(name):
     """The one-call law on the compiled regressor against evaluate (three Pinocchio regressors)."""
+    arm = _sl_arm(name)
     n = arm.n
     rng = np.random.default_rng(11)
     c = SlotineLiController(arm, Lambda=rng.uniform(1, 10, n), K_D=rng.uniform(1, 10, n),

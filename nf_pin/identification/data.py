@@ -32,7 +32,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from nf_pin.checks import number, whole_number
 from nf_pin.controllers.base import Controller, Reference
@@ -280,6 +279,8 @@ def collect_data(arm, *, samples: int = 400, dt: float = 0.02, excitation: float
     x = np.hstack([q, v])
     xdot_true = np.hstack([v, a_true])
     if estimate_derivatives:
+        from scipy.signal import savgol_filter  # only here: scipy.signal costs 0.9 s to import, every process paid it
+
         v_est = savgol_filter(q, SG_WINDOW, SG_ORDER, deriv=1, delta=dt, axis=0, mode="interp")
         a_est = savgol_filter(q, SG_WINDOW, SG_ORDER, deriv=2, delta=dt, axis=0, mode="interp")
         x = np.hstack([q, v_est])

@@ -59,7 +59,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from scipy.optimize import minimize
 
 from nf_pin.checks import whole_number
 from nf_pin.exceptions import InvalidInputError
@@ -579,6 +578,8 @@ def _refined_max(fun: Callable[[np.ndarray], float], Q: np.ndarray, values: np.n
     if not np.isfinite(start):
         return start
     lo, hi = arm.position_limits
+    from scipy.optimize import minimize  # only here: scipy.optimize costs 0.3 s to import in every process
+
     res = minimize(lambda q: -fun(q), Q[best], method="Nelder-Mead", bounds=list(zip(lo, hi)),
                    options={"xatol": 1e-7, "fatol": 1e-12 * max(start, 1e-300), "maxfev": 300 * arm.n})
     return max(start, float(-res.fun))
