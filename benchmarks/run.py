@@ -324,8 +324,9 @@ def targets(res: dict) -> list[str]:
         out.append(f"two_link NF step {two['us_per_step']:.1f} us <= 50 us: {mark(two['us_per_step'] <= 50)}; "
                    f"{two['realtime_x']:.0f}x real time >= 20x: {mark(two['realtime_x'] >= 20)}; "
                    f"{two['speedup']:.1f}x the straightforward loop >= 8x: {mark(two['speedup'] >= 8)}; "
-                   f"{two['x_floor']:.2f}x the floor (4 ABA); <= 13.4 us (before the baselines were compiled): "
-                   f"{mark(two['us_per_step'] <= 13.4)}")
+                   f"{two['x_floor']:.2f}x the floor (4 ABA) <= 4.0x (Issue 10: 13.4 us on the Xeon whose floor "
+                   f"was 3.3 us; a ratio, since the floor itself moves with the machine): "
+                   f"{mark(two['x_floor'] <= 4.0)}")
     panda = loops.get("panda")
     if panda:
         out.append(f"panda NF step {panda['us_per_step']:.1f} us <= 150 us: {mark(panda['us_per_step'] <= 150)}")

@@ -265,7 +265,7 @@ def test_the_nf_kernel_is_nf_law_for_every_reading(c):
         np.testing.assert_allclose(dze, dz, rtol=1e-11, atol=1e-11 * np.abs(dz).max(), err_msg=where)
         np.testing.assert_allclose(ue, uk, rtol=1e-12, atol=1e-10 * np.abs(u).max(), err_msg=where)
         if c.rate_norm == "sup":
-            assert p.y_sup[0] == pytest.approx(y_sup[0], rel=1e-13) and c._y_sup[0] == y_sup[0] > 0
+            assert p.state[0] == pytest.approx(y_sup[0], rel=1e-13) and c._y_sup[0] == y_sup[0] > 0
 
 
 class _Evaluated(NFAdaptiveController):

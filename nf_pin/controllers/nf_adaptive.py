@@ -702,9 +702,10 @@ class NFAdaptiveController(Controller):
             return None
         params = NFParams(
             W0=np.ascontiguousarray(self.W0, dtype=float), centers=self.centers, inv_widths=self.inv_widths,
-            r=self.r, r0=self.r0, K=self.K, rates=self.rate_scale * self.rates * self.rate_factors, sigma=self.sigma,
-            learn=float(self._learn), premise_plant=self.premise == "plant", rate_offset=RATE_OFFSET,
-            rate_norm=RATE_NORM_CODES[self.rate_norm], ts_model=self.xhat_dynamics == "ts_model", y_sup=np.zeros(1),
+            gains=np.stack([self.r, self.r0, self.K, self.rate_scale * self.rates * self.rate_factors]).astype(float),
+            sigma=self.sigma, learn=float(self._learn), premise_plant=self.premise == "plant", rate_offset=RATE_OFFSET,
+            rate_norm=RATE_NORM_CODES[self.rate_norm], ts_model=self.xhat_dynamics == "ts_model",
+            state=np.array([0.0, 1.0, 1.0]),  # sup |Y| so far, phi(t), the composite onset's factor
             work=np.zeros(nf_workspace_size(self.n, self.m)), emod_ref=float(self.emod_ref or 0.0),
             emod_floor=self.emod_floor, **self._accuracy_params())
         return Kernel(law=nf_stage, params=params, internals=nf_internals,
@@ -717,10 +718,10 @@ class NFAdaptiveController(Controller):
         out: dict = {}
         if self.gamma is not None or self.leak is not None:
             out.update(shaped=True, gamma=np.eye(1) if self.gamma is None else self.gamma,  # 1 x 1: Gamma = I
-                       leak=np.ones(self.n_a) if self.leak is None else self.leak, gbuf=np.zeros(self.n_a),
-                       leak_outside=self.leak_side == "outside", gy=np.zeros(self.n_a))
+                       leak=np.ones(self.n_a) if self.leak is None else self.leak,
+                       leak_outside=self.leak_side == "outside")
         if self.warmup is not None:
-            out.update(warmup_time=self.warmup[0], warmup_phi0=self.warmup[1], phi=np.ones(1))
+            out.update(warmup_time=self.warmup[0], warmup_phi0=self.warmup[1])
         c = self.composite
         if c is not None:
             out.update(composite=True, c_lam=c["lam"], c_kappa=c["kappa"], c_nu=c["nu"],
@@ -730,8 +731,7 @@ class NFAdaptiveController(Controller):
                        c_bracket=self.W_c is not None, c_beta=c["memory"],
                        c_rfull=np.zeros((self.n_a, self.n_a) if c["memory"] > 0 else (1, 1)),
                        c_rowscale=1.0 / self.rate_factors,
-                       **({"c_onset0": c["onset"][0], "c_onset1": c["onset"][1], "c_phi": np.ones(1)}
-                          if c["onset"] else {}),
+                       **({"c_onset0": c["onset"][0], "c_onset1": c["onset"][1]} if c["onset"] else {}),
                        c_Wc=np.zeros((1, 1)) if self.W_c is None else np.ascontiguousarray(self.W_c))
         return out
 

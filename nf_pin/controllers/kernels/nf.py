@@ -32,29 +32,25 @@ class NFParams(NamedTuple):
     W0: np.ndarray           #: (n, n_a) sigma-modification anchor of Eq. (29)
     centers: np.ndarray      #: (m, p) membership centres
     inv_widths: np.ndarray   #: (m, p) reciprocal widths
-    r: np.ndarray            #: (n,) Eq. (13)
-    r0: np.ndarray           #: (n,) Eq. (23)
-    K: np.ndarray            #: (n,) Eq. (25)
-    rates: np.ndarray        #: (n,) the c_j of Eq. (37), rate_scale applied
+    gains: np.ndarray        #: (4, n) rows r (Eq. (13)), r_0 (Eq. (23)), K (Eq. (25)), the c_j of Eq. (37) (rate_scale
+                             #: applied): one array, since each array argument costs ~70 ns per call to unbox
     sigma: float             #: Eq. (29)
     learn: float             #: 1 = Eq. (29), -1 flipped, 0 frozen
     premise_plant: bool      #: premise from the plant's x (True) or from x-hat (False)
     rate_offset: float       #: Eq. (37)'s 0.5 (``nf_adaptive.RATE_OFFSET``)
     rate_norm: int           #: ||Y||_inf of (37), :data:`RATE_NORM_CODES`: 0 largest entry, 1 |Y|, 2 running sup
     ts_model: bool           #: x-hat by Eq. (20) driven by u_I (True) or Eq. (23) imposed (False)
-    y_sup: np.ndarray        #: (1,) the running sup of |Y| (rate_norm 2), kept across calls: fresh per run
-    work: np.ndarray         #: (:func:`nf_workspace_size`,) scratch
+    state: np.ndarray        #: (3,) kept across calls, fresh per run: the running sup of |Y| (rate_norm 2), the
+                             #: warm-up's phi(t) and the composite onset's factor, both written by :func:`nf_stage`
+    work: np.ndarray         #: (:func:`nf_workspace_size`,) scratch, with Gamma's (2 n_a) at its end
     # the accuracy options (Issue 12, docs/controller.md "Accuracy options"); the defaults are Eq. (29)
     shaped: bool = False     #: use the regressor-side gain Gamma and the leak Sigma (:func:`nf_shaped_row`)
     gamma: np.ndarray = np.eye(1)         #: (n_a, n_a) Gamma, exactly symmetric (read when ``shaped``)
     leak: np.ndarray = np.ones(1)         #: (n_a,) diagonal of the leak Sigma (read when ``shaped``)
-    gbuf: np.ndarray = np.zeros(1)        #: (n_a,) scratch of :func:`nf_shaped_row`
     warmup_time: float = 0.0              #: T_w of the rate warm-up phi(t) (0: none)
     warmup_phi0: float = 1.0              #: phi(0)
     half_dt: float = 0.0                  #: dt / 2 (set by ``Kernel.with_dt``): time of half-step k is k half_dt
-    phi: np.ndarray = np.ones(1)          #: (1,) the current phi(t), written by :func:`nf_stage`
     leak_outside: bool = False            #: the leak outside Gamma (:func:`nf_outside_row`; read when ``shaped``)
-    gy: np.ndarray = np.zeros(1)          #: (n_a,) Gamma Y, written once per evaluation when ``leak_outside``
     emod_ref: float = 0.0                 #: e-modification: row j's sigma times min(1, |S_e,j| / emod_ref) (0: off)
     emod_floor: float = 0.0               #: ... but at least emod_floor (0 <= floor <= 1)
     composite: bool = False               #: add the torque-prediction-error term (:func:`nf_composite_into`)
@@ -71,13 +67,22 @@ class NFParams(NamedTuple):
     c_rowscale: np.ndarray = np.ones(1)   #: (n,) 1 / rate factors: the "eta" row gain without them
     c_onset0: float = 0.0                 #: the composite term's onset: 0 before t0, ramps to 1 at t1 (t1 0: none)
     c_onset1: float = 0.0
-    c_phi: np.ndarray = np.ones(1)        #: (1,) its current factor, written by :func:`nf_stage`
 
 
+@nb.njit(cache=True)
 def nf_workspace_size(n: int, m: int) -> int:
     """Scratch floats :func:`nf_law_into` needs: ``S_0, \\hat h, S_e`` (3n), ``\\theta`` (m), ``Y`` (n_a),
-    and for the ``ts_model`` x-hat an n x n matrix, two n-vectors (the solve) and ``u_I`` (n)."""
-    return 3 * n + m + (3 * n + 1) * m + n * n + 3 * n
+    for the ``ts_model`` x-hat an n x n matrix, two n-vectors (the solve) and ``u_I`` (n); then, at the
+    end, the shaped rows' ``Gamma Y`` and scratch (2 n_a; :func:`nf_gamma_buffers`)."""
+    return 3 * n + m + (3 * n + 1) * m + n * n + 3 * n + 2 * (3 * n + 1) * m
+
+
+@nb.njit(cache=True)
+def nf_gamma_buffers(work, n, m):
+    """The two (n_a,) scratch vectors of the shaped rows at the end of ``work``: ``Gamma Y`` and a buffer."""
+    na = (3 * n + 1) * m
+    end = work.shape[0]
+    return work[end - 2 * na:end - na], work[end - na:end]
 
 
 @nb.njit(cache=True)
@@ -99,7 +104,7 @@ def nf_law_into(x, ref, p, u, dz):
     m, pz = centers.shape
     na = (3 * n + 1) * m
     nm = n * m
-    r, r0, Kg, rates = p.r, p.r0, p.K, p.rates
+    r, r0, Kg, rates = p.gains[0], p.gains[1], p.gains[2], p.gains[3]
     sigma, learn = p.sigma, p.learn
     S0 = work[0:n]
     hhat = work[n:2 * n]
@@ -158,11 +163,12 @@ def nf_law_into(x, ref, p, u, dz):
             acc += Y[l] * Y[l]
         ymax = np.sqrt(acc)
         if p.rate_norm == 2:
-            ymax = max(p.y_sup[0], ymax)
-            p.y_sup[0] = ymax
+            ymax = max(p.state[0], ymax)
+            p.state[0] = ymax
 
+    gy, gbuf = nf_gamma_buffers(work, n, m)
     if p.shaped and p.leak_outside:                                       # Gamma Y once (Issue 12)
-        nf_gamma_y(p.gamma, Y, p.gy)
+        nf_gamma_y(p.gamma, Y, gy)
     for j in range(n):
         wrow = w0 + j * na
         drow = dw0 + j * na
@@ -175,21 +181,21 @@ def nf_law_into(x, ref, p, u, dz):
         se = Se[j]
         sg = sigma * max(p.emod_floor, min(1.0, abs(se) / p.emod_ref)) if p.emod_ref > 0.0 else sigma  # e-mod
         if p.warmup_time > 0.0:                                           # warm-up phi(t) (Issue 12)
-            g = g * p.phi[0]
+            g = g * p.state[1]
         if p.composite:                                                   # the composite law's row gain
             cg = p.c_work[2 * m + 2 * na + n:]
             if p.c_scale == 0:
                 cg[j] = g * p.c_rowscale[j]                               # eta_j phi without the rate factor
             elif p.c_scale == 1:
-                cg[j] = learn * p.phi[0] if p.warmup_time > 0.0 else learn
+                cg[j] = learn * p.state[1] if p.warmup_time > 0.0 else learn
             else:
                 cg[j] = learn
             if p.c_onset1 > 0.0:
-                cg[j] = cg[j] * p.c_phi[0]
+                cg[j] = cg[j] * p.state[2]
         if p.shaped and p.leak_outside:                                   # Gamma Y, leak outside
-            nf_outside_row(dz, drow, x, wrow, W0[j], p.gy, se, g, sg, p.leak)
+            nf_outside_row(dz, drow, x, wrow, W0[j], gy, se, g, sg, p.leak)
         elif p.shaped:                                                    # Gamma, Sigma (Issue 12)
-            nf_shaped_row(dz, drow, x, wrow, W0[j], Y, se, g, sg, p.leak, p.gamma, p.gbuf)
+            nf_shaped_row(dz, drow, x, wrow, W0[j], Y, se, g, sg, p.leak, p.gamma, gbuf)
         else:
             for l in range(na):                                           # Eq. (29)
                 dz[drow + l] = g * (se * Y[l] + sg * (W0[j, l] - x[wrow + l]))
@@ -404,9 +410,9 @@ def nf_stage(s, k, B, R, dyn, p):
     ref = R[k]
     u = U[s]
     if p.warmup_time > 0.0:
-        p.phi[0] = warmup_factor(k * p.half_dt, p.warmup_time, p.warmup_phi0)
+        p.state[1] = warmup_factor(k * p.half_dt, p.warmup_time, p.warmup_phi0)
     if p.c_onset1 > 0.0:
-        p.c_phi[0] = onset_factor(k * p.half_dt, p.c_onset0, p.c_onset1)
+        p.state[2] = onset_factor(k * p.half_dt, p.c_onset0, p.c_onset1)
     nf_law_into(x, ref, p, u, K[s, 2 * n:])
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
