@@ -96,13 +96,15 @@ def table(checks: dict, runs: dict, scenarios, duration: float, nf_label: str = 
                 lines.append(f"{head} {sc} | failed: {nf if isinstance(nf, str) else pd} | | |")
                 continue
             a, b = np.asarray(nf["rms_last10"]), np.asarray(pd["rms_last10"])
-            better = a < b
+            # a diverged run's "last 10 s" is the stretch before it stopped: never a score to compare
+            better = np.full(a.size, not nf["diverged"]) if nf["diverged"] or pd["diverged"] else a < b
             cells = ", ".join(f"**{_g(x)}**" if w else _g(x) for x, w in zip(a, better))
+            pd_cells = ", ".join(_g(x) for x in b)
             if nf["diverged"]:
                 cells = f"div. at {nf['t_end']:.3g} s"
-                better = np.zeros_like(better)
-            lines.append(f"{head} {sc} | {int(np.sum(better))} of {a.size} | ({cells}) | "
-                         f"({', '.join(_g(x) for x in b)}) |")
+            if pd["diverged"]:
+                pd_cells = f"div. at {pd['t_end']:.3g} s"
+            lines.append(f"{head} {sc} | {int(np.sum(better))} of {a.size} | ({cells}) | ({pd_cells}) |")
     return "\n".join(lines)
 
 

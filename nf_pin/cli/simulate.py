@@ -32,6 +32,7 @@ from nf_pin.limits import check_steps
 from nf_pin.runner import make_controller
 from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metrics
 from nf_pin.simulation.metrics import window_label
+from nf_pin.simulation.scenarios import FIG3_SCALINGS
 
 __all__ = ["add_arguments", "run"]
 
@@ -39,8 +40,11 @@ __all__ = ["add_arguments", "run"]
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a path to a URDF file")
     parser.add_argument("--scenario", choices=SCENARIOS, default="fig2",
-                        help="fig2: nominal arm; fig3: +100 N m at every joint from t >= 3 s; "
-                             "fig4: 4 kg payload unknown to the controller (default fig2)")
+                        help="fig2: nominal arm; fig3: +100 N m at every joint from t >= 3 s (capped per joint, "
+                             "see --disturbance-scaling); fig4: 4 kg payload unknown to the controller (default fig2)")
+    parser.add_argument("--disturbance-scaling", choices=FIG3_SCALINGS, default="task",
+                        help="fig3's disturbance on other arms: at most 20 %% of the effort limit and the joint's "
+                             "peak task torque (task, default) or the effort cap alone (effort)")
     parser.add_argument("--controller", choices=CONTROLLER_NAMES, default="nf", help="controller (default nf)")
     parser.add_argument("--duration", type=positive_float, default=50.0, metavar="T",
                         help="simulated seconds (default 50)")
@@ -115,7 +119,8 @@ def run(args: argparse.Namespace) -> int:
     check_steps(args.duration, args.dt, names=("--duration", "--dt"))  # before loading or identifying anything
     start = time.perf_counter()
     arm = load_arm(args.arm, lock_joints=args.lock_joints)
-    scenario = paper_scenario(args.scenario, arm, duration=args.duration)
+    scenario = paper_scenario(args.scenario, arm, duration=args.duration,
+                              disturbance_scaling=args.disturbance_scaling)
     options = {}
     if args.model is not None:
         if not CONTROLLERS[args.controller].needs_model:

@@ -7,17 +7,27 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nf_pin.arm import Arm
-from nf_pin.checks import number
+from nf_pin.checks import number, one_of
 from nf_pin.controllers.trajectory import SinusoidTrajectory, paper_initial_state, paper_trajectory
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["ConstantDisturbance", "Scenario", "paper_scenario", "SCENARIOS",
-           "FIG3_DISTURBANCE", "FIG3_ONSET", "FIG4_EXTRA_PAYLOAD"]
+__all__ = ["ConstantDisturbance", "Scenario", "paper_scenario", "scenario_disturbance", "task_peak_torque",
+           "SCENARIOS", "FIG3_DISTURBANCE", "FIG3_ONSET", "FIG3_SCALINGS", "FIG3_TASK_FRACTION",
+           "FIG4_EXTRA_PAYLOAD"]
 
 SCENARIOS = ("fig2", "fig3", "fig4")
 #: Fig. 3: 100 N m added at both joints from t >= 3 s.
 FIG3_DISTURBANCE = 100.0
 FIG3_ONSET = 3.0
+#: How Fig. 3's disturbance is carried to another arm (:func:`scenario_disturbance`): ``"task"`` (default)
+#: caps it at the joint's peak task torque as well as at 20 % of its effort limit; ``"effort"`` at the
+#: effort limit only (nf-pin before issue 13's fig3 measurements).
+FIG3_SCALINGS = ("task", "effort")
+#: ``"task"`` scaling: the disturbance is at most this fraction of the joint's peak task torque. The
+#: paper's 100 N m is 0.30 and 0.91 of the two-link arm's peaks (338, 110 N m): the cap does not bind there.
+FIG3_TASK_FRACTION = 1.0
+#: Samples of one 2 pi s period of the trajectory (31) for the peak task torque.
+_TASK_SAMPLES = 600
 #: Fig. 4: m2 = 10.25 kg instead of 6.25 kg, i.e. 4 kg more at the tool tip.
 FIG4_EXTRA_PAYLOAD = 4.0
 
@@ -75,22 +85,46 @@ class Scenario:
                 "description": self.description}
 
 
-def scenario_disturbance(arm) -> np.ndarray:
-    """Fig. 3's constant disturbance per joint: 100 N m, capped at 20 % of the effort limit.
+def task_peak_torque(arm, trajectory=None) -> np.ndarray:
+    """``max_t |tau_d,j(t)|``: the peak torque the task needs per joint, (n,).
 
-    For ``two_link`` (effort limits 5000 N m) this is the paper's 100 N m at both joints.
+    ``tau_d = M(q_d) q_d'' + C(q_d, q_d') q_d' + g(q_d)`` (RNEA of the nominal arm) along the
+    desired trajectory (default :func:`paper_trajectory`) over one 2 pi s period (the period of Eq. (31)).
     """
+    traj = paper_trajectory(arm) if trajectory is None else trajectory
+    t = np.linspace(0.0, 2 * np.pi, _TASK_SAMPLES, endpoint=False)
+    q, v, a = traj.evaluate(t)
+    tau = np.stack([arm.inverse_dynamics(qq, vv, aa) for qq, vv, aa in zip(q, v, a)])
+    return np.max(np.abs(tau), axis=0)
+
+
+def scenario_disturbance(arm, scaling: str = "task") -> np.ndarray:
+    """Fig. 3's constant disturbance per joint: 100 N m, capped at 20 % of the effort limit and
+    (``scaling="task"``, the default) at the joint's peak task torque (:func:`task_peak_torque`).
+
+    For ``two_link`` (effort limits 5000 N m, peak task torques 338 and 110 N m) this is the paper's
+    100 N m at both joints. Why the task cap: a URDF's effort limit says what the motor can give,
+    not what the joint carries; on light wrists (and on URDFs with placeholder limits, e.g. 1000 N m
+    on finger_edu's 0.005 kg m^2 joints) 20 % of it accelerates the joint at 10^4-10^5 rad/s^2, and
+    PD with the arm's gains diverges at the onset as NF does (z1, bravo7_no_ee, finger_edu;
+    docs/experiments.md Sec. 6). Capped at the task's own peak, the disturbance is as hard for each
+    joint as the paper's is for its joint 2 (0.91 of the peak).
+    """
+    one_of(scaling, "fig3 disturbance scaling", FIG3_SCALINGS)
     effort = arm.effort_limits
     cap = np.where(np.isfinite(effort) & (effort > 0), 0.2 * effort, FIG3_DISTURBANCE)
-    return np.minimum(FIG3_DISTURBANCE, cap)
+    d = np.minimum(FIG3_DISTURBANCE, cap)
+    if scaling == "task":
+        d = np.minimum(d, FIG3_TASK_FRACTION * task_peak_torque(arm))
+    return d
 
 
-def paper_scenario(name: str, arm, *, duration: float = 50.0) -> Scenario:
+def paper_scenario(name: str, arm, *, duration: float = 50.0, disturbance_scaling: str = "task") -> Scenario:
     """Scenario ``fig2``, ``fig3`` or ``fig4`` on ``arm`` (the nominal arm).
 
     - ``fig2``: the nominal arm (two_link: m2 = 6.25 kg);
     - ``fig3``: as fig2 plus a constant disturbance torque at every joint from t >= 3 s
-      (two_link: 100 N m, see :func:`scenario_disturbance`);
+      (two_link: 100 N m; other arms: :func:`scenario_disturbance` with ``disturbance_scaling``);
     - ``fig4``: 4 kg more at the tool tip (two_link: m2 = 10.25 kg).
 
     Trajectory and initial state: :func:`paper_trajectory`, :func:`paper_initial_state`.
@@ -98,13 +132,14 @@ def paper_scenario(name: str, arm, *, duration: float = 50.0) -> Scenario:
     if name not in SCENARIOS:
         raise InvalidInputError(f"unknown scenario '{name}': use one of {', '.join(SCENARIOS)}")
     duration = number(duration, "duration", minimum=0, strict=True, unit="s")
+    one_of(disturbance_scaling, "fig3 disturbance scaling", FIG3_SCALINGS)
     traj = paper_trajectory(arm)
     q0, v0 = paper_initial_state(arm, traj)
     plant, disturbance = arm, None
     if name == "fig2":
         desc = f"nominal arm (payload {arm.payload:g} kg extra)"
     elif name == "fig3":
-        disturbance = ConstantDisturbance(scenario_disturbance(arm), FIG3_ONSET)
+        disturbance = ConstantDisturbance(scenario_disturbance(arm, disturbance_scaling), FIG3_ONSET)
         desc = (f"constant disturbance {np.round(disturbance.torque, 3).tolist()} N m at the joints "
                 f"from t >= {FIG3_ONSET:g} s")
     else:
