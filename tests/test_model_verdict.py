@@ -20,6 +20,7 @@ from nf_pin.fuzzy.fit import fit_consequents
 from nf_pin.fuzzy.spd import fit_spd_consequents, project_spd
 from nf_pin.identification import identify
 from nf_pin.identification.design import NDOF_DESIGN, PAPER_ARM_DESIGN, design_for
+from nf_pin.identification.verdict import model_verdict
 
 
 def _run_cli(argv, capsys):
@@ -150,19 +151,25 @@ def test_identify_refuses_spd_with_a_global_fit():
 
 @pytest.mark.slow
 def test_ndof_design_on_ur3_in_a_band():
-    """UR3 with the nf default settings: the n-DOF design gives SPD G_i and G^-1 within a band of M.
+    """UR3 with the nf default settings: the n-DOF design's grey-box model passes the checks.
 
-    Measured: excitation 1.0 chosen, 8 of 8 PD, G^-1 vs M 30 %, smallest VAF 0.93 (docs/experiments.md
-    Sec. 6; the band allows for BLAS rounding, not for a different method). The unconstrained local
-    fit of the same data is not PD (the reason the design constrains it).
+    Measured (docs/identification.md "n-DOF arms"): excitation 0.1 chosen on the selection run, prior weight
+    0.003, 8 of 8 PD, G^-1 vs M 14 %, smallest VAF 0.987. Without the prior (``consequent_prior="none"``, the
+    design before): excitation 1.0, the SPD fit, G^-1 vs M 30 %, smallest VAF 0.93, not usable. The bands
+    allow for BLAS rounding, not for a different method. The unconstrained local fit is not PD.
     """
     arm = Arm.load("ur3")
     assert design_for(arm) is NDOF_DESIGN
     res = identify(arm, rules=8, kappa=4.0, fit="local", bias=True, free_run_check=False)
-    assert res.settings["design"] == "n-dof" and res.settings["spd_fit"]
-    assert res.g_report.positive_definite
-    assert 0.2 < res.g_inverse_vs_m.mean < 0.4 and 0.85 < np.min(res.vaf_validation) < 0.97
-    assert res.settings["excitation"] == 1.0 and set(res.settings["excitation_candidates"]) == {"1", "0.3", "0.1"}
+    assert res.settings["design"] == "n-dof" and res.settings["consequent_prior"] == "nominal"
+    assert res.g_report.positive_definite and res.settings["excitation"] == 0.1
+    assert 0.05 < res.g_inverse_vs_m.mean < 0.25 and np.min(res.vaf_validation) > 0.95
+    assert set(res.settings["excitation_selection"]) == {"1", "0.3", "0.1"}
+    assert model_verdict(res).usable
+    old = identify(arm, rules=8, kappa=4.0, fit="local", bias=True, free_run_check=False, consequent_prior="none")
+    assert old.settings["spd_fit"] and old.settings["excitation"] == 1.0 and old.g_report.positive_definite
+    assert 0.2 < old.g_inverse_vs_m.mean < 0.4 and 0.85 < np.min(old.vaf_validation) < 0.97
+    assert not model_verdict(old).usable
     free = identify(arm, rules=8, kappa=4.0, fit="local", bias=True, free_run_check=False,
-                    excitation=res.settings["excitation"], consequent_constraint="none")
+                    excitation=old.settings["excitation"], consequent_constraint="none", consequent_prior="none")
     assert not free.g_report.positive_definite

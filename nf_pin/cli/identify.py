@@ -22,6 +22,7 @@ from nf_pin.fuzzy.spd import CONSEQUENT_CONSTRAINTS
 from nf_pin.identification import identify
 from nf_pin.identification.data import SIMULATION_DT
 from nf_pin.identification.pipeline import CLUSTERING_SPACES
+from nf_pin.identification.prior import CONSEQUENT_PRIORS
 from nf_pin.identification.verdict import model_verdict
 from nf_pin.limits import IDENTIFICATION_SAMPLES, STEPS
 from nf_pin.runner import suited_controllers
@@ -62,6 +63,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="G_i as least squares gives them (none), symmetric positive definite by construction "
                              "(spd), or spd only when a G_i is not PD (auto) (default: none on the paper's arm, auto "
                              "on other arms with a local fit)")
+    parser.add_argument("--consequent-prior", choices=CONSEQUENT_PRIORS, default=None,
+                        help="fit the consequents from the data alone (none) or pulled toward the nominal arm's local "
+                             "model at each rule's centre, G_i^-1 toward M(c_i) (nominal; a grey-box model) (default: "
+                             "none on the paper's arm, the n-DOF design's on other arms; docs/identification.md)")
+    parser.add_argument("--prior-weight", type=nonnegative_float, default=None,
+                        help="weight of the pull toward the prior (default: chosen by cross-validation on the "
+                             "training data)")
     add_lock_joints(parser)
     parser.add_argument("--json", action="store_true", help="print a JSON summary instead of text")
 
@@ -70,12 +78,14 @@ def variant_settings(args: argparse.Namespace) -> dict:
     """The ``--for`` variant's identification settings (default nf-paper's), the flags given overriding them.
 
     Only flags without a default value (``None`` unless given) override: ``--rules``, ``--kappa``,
-    ``--fit``, ``--bias``, ``--excitation``, ``--clustering-space``, ``--consequent-constraint``.
+    ``--fit``, ``--bias``, ``--excitation``, ``--clustering-space``, ``--consequent-constraint``,
+    ``--consequent-prior``, ``--prior-weight``.
     """
     settings = dict(CONTROLLERS[args.variant or "nf-paper"].variant["identify"])  # type: ignore[index]
     given = {"rules": args.rules, "kappa": args.kappa, "fit": args.fit, "bias": args.bias,
              "excitation": args.excitation, "clustering_space": args.clustering_space,
-             "consequent_constraint": args.consequent_constraint}
+             "consequent_constraint": args.consequent_constraint, "consequent_prior": args.consequent_prior,
+             "prior_weight": args.prior_weight}
     settings.update({k: v for k, v in given.items() if v is not None})
     return settings
 
@@ -136,6 +146,8 @@ def summarize(res, out) -> dict:
         "clustering_space": res.settings.get("clustering_space"),
         "consequent_constraint": res.settings.get("consequent_constraint"),
         "excitation": res.settings.get("excitation"),
+        "consequent_prior": res.settings.get("consequent_prior"),
+        "prior_weight": res.settings.get("prior_weight"),
         "verdict": model_verdict(res).to_dict(),
     }
 
@@ -172,6 +184,9 @@ def format_summary(s: dict) -> str:
         floor = f"; the arm replayed: {_nums(fr['replay_rms'], '{:.3g}')}" if fr["replay_rms"] is not None else ""
         lines.append(f"free run, recorded u   : RMS q error {_nums(fr['rms'], '{:.3g}')} rad"
                      + (f" (diverged at t = {fr['t_diverged']:.3g} s)" if fr["diverged"] else "") + floor)
+    if s.get("consequent_prior") == "nominal":
+        lines.append(f"consequent prior       : the nominal arm's local model at each centre (G_i^-1 toward M(c_i)), "
+                     f"weight {s['prior_weight']:g}: a grey-box model, G^-1 vs M is not independent of the arm")
     v = s["verdict"]
     lines.append("verdict                : " + ("usable for the NF controller" if v["usable"] else
                                                "NOT usable for the NF controller: " + "; ".join(v["reasons"])))

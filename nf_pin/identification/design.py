@@ -44,6 +44,8 @@ NDOF_EXCITATION = 1.0
 #: The excitation levels the n-DOF design tries when the caller sets none (the strongest whose model
 #: has PD G_i and smallest validation VAF >= 0.8 is kept; else the best VAF).
 NDOF_EXCITATION_CANDIDATES = (1.0, 0.3, 0.1)
+#: The n-DOF design's consequent prior (``nf_pin.identification.prior``).
+NDOF_CONSEQUENT_PRIOR = "nominal"
 
 
 @dataclass(frozen=True)
@@ -55,13 +57,15 @@ class IdentificationDesign:
     clustering_space: str
     consequent_constraint: str
     excitation_candidates: tuple = ()
+    consequent_prior: str = "none"
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
 PAPER_ARM_DESIGN = IdentificationDesign("paper-arm", 0.1, "product", "none")
-NDOF_DESIGN = IdentificationDesign("n-dof", NDOF_EXCITATION, "premise", "auto", NDOF_EXCITATION_CANDIDATES)
+NDOF_DESIGN = IdentificationDesign("n-dof", NDOF_EXCITATION, "premise", "auto", NDOF_EXCITATION_CANDIDATES,
+                                   NDOF_CONSEQUENT_PRIOR)
 
 
 def design_for(arm) -> IdentificationDesign:
@@ -71,10 +75,11 @@ def design_for(arm) -> IdentificationDesign:
     return NDOF_DESIGN
 
 
-def resolve_design(arm, *, excitation, clustering_space, consequent_constraint):
-    """The three settings with every ``None`` replaced by the arm's design; also the design's name."""
+def resolve_design(arm, *, excitation, clustering_space, consequent_constraint, consequent_prior=None):
+    """The four settings with every ``None`` replaced by the arm's design; also the design's name."""
     d = design_for(arm)
     return (d.excitation if excitation is None else excitation,
             d.clustering_space if clustering_space is None else clustering_space,
             d.consequent_constraint if consequent_constraint is None else consequent_constraint,
+            d.consequent_prior if consequent_prior is None else consequent_prior,
             d.name)

@@ -17,7 +17,9 @@ from pathlib import Path
 
 import nf_pin.fuzzy
 import nf_pin.identification.data
+import nf_pin.identification.design
 import nf_pin.identification.pipeline
+import nf_pin.identification.prior
 from nf_pin.exceptions import InvalidInputError, ModelFileError, OutputError
 from nf_pin.fuzzy.ts_model import TSModel
 from nf_pin.identification.pipeline import IdentificationResult, arm_fingerprint, identify
@@ -31,7 +33,7 @@ _CACHE_VERSION = 2
 #: The keyword options of :func:`~nf_pin.identification.identify` a cached model is keyed by.
 IDENTIFY_OPTIONS = ("rules", "kappa", "fit", "bias", "ridge", "m", "seed", "samples", "dt", "clustering_space",
                     "consequent_weights", "premise", "consequent_constraint", "excitation", "estimate_derivatives",
-                    "scenario", "width_formula", "fit_target")
+                    "scenario", "width_formula", "fit_target", "consequent_prior", "prior_weight")
 
 
 def load_model(model) -> TSModel | None:
@@ -63,7 +65,8 @@ def _code_fingerprint() -> str:
     """A hash of the identification code (the fuzzy package, data collection, identify)."""
     h = hashlib.sha256()
     files = sorted(Path(nf_pin.fuzzy.__file__).parent.rglob("*.py"))
-    files += [Path(nf_pin.identification.data.__file__), Path(nf_pin.identification.pipeline.__file__)]
+    files += [Path(str(mod.__file__)) for mod in (nf_pin.identification.data, nf_pin.identification.design,
+                                                  nf_pin.identification.pipeline, nf_pin.identification.prior)]
     for f in files:
         h.update(f.name.encode())
         h.update(f.read_bytes())

@@ -53,10 +53,12 @@ from nf_pin.fuzzy.fit import (
     premise_parameters,
     vaf,
 )
+from nf_pin.fuzzy.prior import fit_prior_consequents, select_weight
 from nf_pin.fuzzy.spd import CONSEQUENT_CONSTRAINTS, fit_spd_consequents
 from nf_pin.fuzzy.ts_model import GInverseDeviation, GReport, TSModel
 from nf_pin.identification.data import IdentificationData, collect_data
 from nf_pin.identification.design import design_for, resolve_design
+from nf_pin.identification.prior import CONSEQUENT_PRIORS, nominal_prior
 from nf_pin.limits import IDENTIFICATION_SAMPLES
 from nf_pin.simulation.integrator import integrate, rk4_step
 
@@ -392,7 +394,8 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
              width_formula: str = "root", fit_target: str = "forward", consequent_constraint: str | None = None,
              estimate_derivatives: bool = False, scenario: str = "fig2", arm=None,
              validation_data: IdentificationData | None = None, free_run_check: bool = True,
-             gk_options: dict | None = None) -> IdentificationResult:
+             gk_options: dict | None = None, consequent_prior: str | None = None,
+             prior_weight: float | None = None) -> IdentificationResult:
     """Identify the dynamic T-S model of Sec. 2.4 (module docstring for the steps).
 
     Parameters
@@ -443,6 +446,15 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
         Run the open-loop free run on the validation data.
     gk_options : dict, optional
         Extra keyword arguments of :func:`gustafson_kessel` (``gamma``, ``beta``, ``tol``, ...).
+    consequent_prior : {"none", "nominal"} or None
+        ``"nominal"``: the consequents are fitted in the inverse form of Eq. (22) with each ``G_i^{-1}``
+        symmetric positive definite and pulled toward the nominal arm's local model at the rule's
+        centre (:mod:`nf_pin.identification.prior`, :mod:`nf_pin.fuzzy.prior`; local fits with b only;
+        ``consequent_constraint`` is then moot). None (default): the arm's design.
+    prior_weight : float, optional
+        The pull's weight; None (default): the one whose fit predicts a third run (excitation seed
+        ``seed + 2``; the validation run ``seed + 1`` stays for the checks) best
+        (:func:`~nf_pin.fuzzy.prior.select_weight`).
 
     Raises
     ------
@@ -462,16 +474,36 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
             res = identify(**{**call, "excitation": level})
             score = float(np.min(res.vaf_validation)) if res.vaf_validation is not None else -1.0
             tried.append((score, level, res))
-        passing = [item for item in tried if item[2].g_report.positive_definite and item[0] >= DESIGN_MIN_VAF]
-        best = max(passing, key=lambda item: item[1])[2] if passing else max(tried, key=lambda item: item[0])[2]
+        if all(item[2].settings.get("prior_selection_score") is not None for item in tried):
+            # consequents near the physics: every G_i is PD by construction; keep the level whose model predicts
+            # its selection run (seed + 2) best, the score that chose its weight (the stronger level on a tie)
+            best = max(tried, key=lambda item: (item[2].settings["prior_selection_score"], item[1]))[2]
+        else:
+            passing = [item for item in tried if item[2].g_report.positive_definite and item[0] >= DESIGN_MIN_VAF]
+            best = max(passing, key=lambda item: item[1])[2] if passing else max(tried, key=lambda item: item[0])[2]
         best.settings["excitation_candidates"] = {f"{lv:g}": sc for sc, lv, _ in tried}
+        if best.settings.get("prior_selection_score") is not None:
+            best.settings["excitation_selection"] = {f"{lv:g}": r.settings["prior_selection_score"]
+                                                     for _, lv, r in tried}
         best.model.info["excitation_candidates"] = best.settings["excitation_candidates"]
         best.wall_s = time.perf_counter() - start
         return best
     # unset settings from the arm: the paper's on its arm, the n-DOF design elsewhere (identification/design.py)
-    excitation, clustering_space, consequent_constraint, design = resolve_design(
+    prior_given = consequent_prior is not None
+    excitation, clustering_space, consequent_constraint, consequent_prior, design = resolve_design(
         arm if isinstance(arm_or_data, IdentificationData) else arm_or_data, excitation=excitation,
-        clustering_space=clustering_space, consequent_constraint=consequent_constraint)
+        clustering_space=clustering_space, consequent_constraint=consequent_constraint,
+        consequent_prior=consequent_prior)
+    one_of(consequent_prior, "consequent_prior", CONSEQUENT_PRIORS)
+    if consequent_prior == "nominal" and not prior_given and (fit != "local" or not bias or fit_target != "forward"):
+        consequent_prior = "none"  # the design's prior is for local fits with b (as its "auto" constraint)
+    if consequent_prior == "nominal":
+        if arm is None and isinstance(arm_or_data, IdentificationData):
+            raise InvalidInputError("consequent_prior='nominal' needs the arm (pass arm=)")
+        if fit != "local" or not bias or fit_target != "forward":
+            raise InvalidInputError("consequent_prior='nominal' needs fit='local', bias=True and fit_target='forward'")
+    if prior_weight is not None:
+        prior_weight = number(prior_weight, "prior_weight", minimum=0)
     if consequent_constraint not in CONSEQUENT_CONSTRAINTS:
         raise InvalidInputError(f"consequent_constraint must be one of {', '.join(CONSEQUENT_CONSTRAINTS)}, "
                                 f"got {consequent_constraint!r}")
@@ -535,9 +567,22 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
     fitter = fit_consequents if fit_target == "forward" else fit_inverse_consequents
     A_bar, B_bar, b_bar = fitter(theta_fit, data.x, data.u, y, fit=fit, bias=bias, ridge=ridge)
     free = TSModel(centers=centers, widths=widths, A_bar=A_bar, B_bar=B_bar, b_bar=b_bar, premise=premise)
-    constrained = consequent_constraint == "spd" or (
+    prior_info: dict = {}
+    if consequent_prior == "nominal":  # near the nominal arm's local model at each centre (identification/prior.py)
+        prior = nominal_prior(arm, centers, theta_fit, data.x, premise)
+        scores = None
+        if prior_weight is None:  # chosen on a third run (seed + 2): the validation run (seed + 1) only judges
+            sel = collect(seed + 2)
+            theta_sel = model0.firing(sel.x if premise == "x" else sel.q)
+            prior_weight, scores = select_weight(theta_fit, data.x, data.u, y, prior,
+                                                 (theta_sel, sel.x, sel.u, sel.acceleration))
+        A_bar, B_bar, b_bar = fit_prior_consequents(theta_fit, data.x, data.u, y, prior, prior_weight)
+        prior_info = {"prior_weight": float(prior_weight), "prior_source": prior.source,
+                      "prior_selection": None if scores is None else {f"{w:g}": v for w, v in scores.items()},
+                      "prior_selection_score": None if scores is None else float(scores[prior_weight])}
+    constrained = consequent_prior == "none" and (consequent_constraint == "spd" or (
         consequent_constraint == "auto" and fit == "local" and fit_target == "forward"
-        and not free.g_report().positive_definite)
+        and not free.g_report().positive_definite))
     if constrained:  # G_i symmetric positive definite by construction (fuzzy/spd.py)
         spd = fit_spd_consequents(theta_fit, data.x, data.u, y, bias=bias)
         if consequent_constraint == "auto" and validation is not None:
@@ -555,6 +600,7 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
                 "clustering_space": clustering_space, "consequent_weights": consequent_weights,
                 "width_formula": width_formula, "fit_target": fit_target,
                 "consequent_constraint": consequent_constraint, "spd_fit": bool(constrained), "design": design,
+                "consequent_prior": consequent_prior, **prior_info,
                 "premise": premise, "excitation": data.info.get("excitation", excitation),
                 "estimate_derivatives": bool(data.estimated), "scenario": data.info.get("scenario", scenario)}
     info = dict(settings)

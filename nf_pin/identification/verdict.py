@@ -7,7 +7,9 @@ its derivation and proof need what the paper states without checking:
   symmetric", after Eq. (15); reading note 9);
 - ``G^{-1} = M(q)`` "from (5)" (Appendix): measured as the mean relative Frobenius error of
   ``sum_i theta_i G_i^{-1}`` against the arm's ``M(q)`` along the validation states (the arm is
-  used here to *judge* the model, never to build it);
+  used here to *judge* the model; when the model was identified with ``consequent_prior="nominal"``
+  the arm's ``M`` also shaped it, and the verdict says so: ``checks["prior"]``, and
+  ``checks["g_inverse_vs_m"]["independent"] = False``);
 - a model that predicts the dynamics: validation VAF of every joint acceleration.
 
 A model failing any one is reported as not usable, with every reason, and ``nf-pin identify``
@@ -50,11 +52,14 @@ class Verdict:
 
     def line(self) -> str:
         """One line for the terminal."""
+        prior = self.checks.get("prior")
+        note = (f" [grey-box: G_i^-1 pulled toward the nominal arm's M(c_i), weight {prior['weight']:g}; G^-1 vs M "
+                "is not independent of the arm]" if prior else "")
         if self.usable:
             limit = 100 * self.checks["g_inverse_vs_m"]["threshold"]
             return (f"verdict: usable for the NF controller (every G_i PD, G^-1 within {limit:.0f} % of M, "
-                    f"VAF >= {self.checks['vaf']['threshold']:g})")
-        return "verdict: NOT usable for the NF controller: " + "; ".join(self.reasons)
+                    f"VAF >= {self.checks['vaf']['threshold']:g}){note}")
+        return "verdict: NOT usable for the NF controller: " + "; ".join(self.reasons) + note
 
 
 def model_verdict(result, *, max_g_inverse_error: float = MAX_G_INVERSE_ERROR, min_vaf: float = MIN_VAF) -> Verdict:
@@ -85,6 +90,11 @@ def model_verdict(result, *, max_g_inverse_error: float = MAX_G_INVERSE_ERROR, m
     elif not ok:
         reasons.append(f"sum theta_i G_i^-1 is {100 * value:.0f} % off M(q) on average along the validation states "
                        f"(at most {100 * max_g_inverse_error:.0f} %)")
+    settings = getattr(result, "settings", None) or {}
+    if settings.get("consequent_prior") == "nominal":  # a grey-box model: the arm's M shaped G_i^-1
+        checks["g_inverse_vs_m"]["independent"] = False
+        checks["prior"] = {"kind": "nominal", "weight": float(settings.get("prior_weight", float("nan"))),
+                           "source": settings.get("prior_source", "")}
     v = result.vaf_validation
     vals = None if v is None else [float(a) for a in v]
     ok = vals is not None and all(a >= min_vaf for a in vals)
