@@ -241,7 +241,9 @@ def select_weight(theta, x, u, y, prior: LocalPrior, held_out, *, weights=PRIOR_
     (closer to the prior).
     """
     theta, x, u, y = _check(theta, x, u, y, prior)
-    theta_h, x_h, u_h, y_h = _check(*held_out, prior)
+    if len(held_out) != 4:
+        raise InvalidInputError("held_out must be (theta, x, u, q'') of the held-out run")
+    theta_h, x_h, u_h, y_h = _check(held_out[0], held_out[1], held_out[2], held_out[3], prior)
     weights = tuple(float(w) for w in weights)
     if not weights or any(not np.isfinite(w) or w < 0 for w in weights):
         raise InvalidInputError(f"prior weights must be numbers >= 0, got {weights}")
