@@ -1,6 +1,7 @@
 """Issue 12: quick sweep of the composite law's settings on the compiled path (fig2/3/4 as `nf-pin simulate`).
 
-    PYTHONPATH=. nice -n 10 .venv/bin/python experiments/composite_sweep.py '{"composite": {"kappa": 100}}' ...
+    nice -n 10 .venv/bin/python experiments/composite_sweep.py --scenarios fig4 --duration 50 \\
+        '{"composite": {"kappa": 100}}' ...
 
 Each argument is a JSON dict of `make_controller("nf", ...)` options (on the default variant); one JSON line per
 (options, scenario): first-10 s and last-10 s RMS (rad), peak torque, sum of squares of the last 10 s.
@@ -9,27 +10,26 @@ Each argument is a JSON dict of `make_controller("nf", ...)` options (on the def
 from __future__ import annotations
 
 import json
-import sys
 import time
 
 import numpy as np
+from _common import parser
 
 from nf_pin import Arm, make_controller, paper_scenario, simulate, tracking_metrics
 
 
 def main() -> None:
-    args = sys.argv[1:]
-    scen = ["fig2", "fig3", "fig4"]
-    dur = 50.0
-    while args and args[0].startswith("--"):
-        key, val = args.pop(0).split("=", 1)
-        if key == "--scen":
-            scen = val.split(",")
-        elif key == "--dur":
-            dur = float(val)
-    arm = Arm.load("two_link")
-    for a in args:
-        opts = json.loads(a)
+    ap = parser("composite_sweep", __doc__.splitlines()[0])
+    ap.add_argument("options", nargs="+", metavar="JSON", help='make_controller("nf", ...) options, e.g. '
+                    '\'{"composite": {"kappa": 100}}\' (one line of output per options and scenario)')
+    a = ap.parse_args()
+    scen, dur = a.scenarios, a.duration
+    try:
+        args = [json.loads(o) for o in a.options]
+    except json.JSONDecodeError as exc:
+        ap.error(f"an option is not JSON: {exc}")
+    arm = Arm.load(a.arm)
+    for opts in args:
         for s in scen:
             sc = paper_scenario(s, arm, duration=dur)
             c = make_controller("nf", arm, scenario=sc, **opts)
