@@ -32,7 +32,7 @@ from nf_pin.limits import check_steps
 from nf_pin.runner import make_controller
 from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metrics
 from nf_pin.simulation.metrics import window_label
-from nf_pin.simulation.scenarios import FIG3_SCALINGS
+from nf_pin.simulation.scenarios import FIG3_SCALINGS, FIG4_SCALINGS
 
 __all__ = ["add_arguments", "run"]
 
@@ -41,10 +41,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a path to a URDF file")
     parser.add_argument("--scenario", choices=SCENARIOS, default="fig2",
                         help="fig2: nominal arm; fig3: +100 N m at every joint from t >= 3 s (capped per joint, "
-                             "see --disturbance-scaling); fig4: 4 kg payload unknown to the controller (default fig2)")
+                             "see --disturbance-scaling); fig4: 4 kg payload unknown to the controller (scaled per "
+                             "arm, see --payload-scaling) (default fig2)")
     parser.add_argument("--disturbance-scaling", choices=FIG3_SCALINGS, default="task",
                         help="fig3's disturbance on other arms: at most 20 %% of the effort limit and the joint's "
                              "peak task torque (task, default) or the effort cap alone (effort)")
+    parser.add_argument("--payload-scaling", choices=FIG4_SCALINGS, default="inertia",
+                        help="fig4's payload on other arms: the mass that raises the largest joint inertia at home "
+                             "as the paper's 4 kg does on its arm, at most 4 kg (inertia, default), or 4 kg (fixed)")
     parser.add_argument("--controller", choices=CONTROLLER_NAMES, default="nf", help="controller (default nf)")
     parser.add_argument("--duration", type=positive_float, default=50.0, metavar="T",
                         help="simulated seconds (default 50)")
@@ -120,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     arm = load_arm(args.arm, lock_joints=args.lock_joints)
     scenario = paper_scenario(args.scenario, arm, duration=args.duration,
-                              disturbance_scaling=args.disturbance_scaling)
+                              disturbance_scaling=args.disturbance_scaling, payload_scaling=args.payload_scaling)
     options = {}
     if args.model is not None:
         if not CONTROLLERS[args.controller].needs_model:

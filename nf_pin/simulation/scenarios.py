@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -11,9 +12,9 @@ from nf_pin.checks import number, one_of
 from nf_pin.controllers.trajectory import SinusoidTrajectory, paper_initial_state, paper_trajectory
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["ConstantDisturbance", "Scenario", "paper_scenario", "scenario_disturbance", "task_peak_torque",
-           "SCENARIOS", "FIG3_DISTURBANCE", "FIG3_ONSET", "FIG3_SCALINGS", "FIG3_TASK_FRACTION",
-           "FIG4_EXTRA_PAYLOAD"]
+__all__ = ["ConstantDisturbance", "Scenario", "paper_scenario", "scenario_disturbance", "scenario_payload",
+           "task_peak_torque", "paper_inertia_ratio", "SCENARIOS", "FIG3_DISTURBANCE", "FIG3_ONSET", "FIG3_SCALINGS",
+           "FIG3_TASK_FRACTION", "FIG4_EXTRA_PAYLOAD", "FIG4_SCALINGS"]
 
 SCENARIOS = ("fig2", "fig3", "fig4")
 #: Fig. 3: 100 N m added at both joints from t >= 3 s.
@@ -30,6 +31,10 @@ FIG3_TASK_FRACTION = 1.0
 _TASK_SAMPLES = 600
 #: Fig. 4: m2 = 10.25 kg instead of 6.25 kg, i.e. 4 kg more at the tool tip.
 FIG4_EXTRA_PAYLOAD = 4.0
+#: How Fig. 4's payload is carried to another arm (:func:`scenario_payload`): ``"inertia"`` (default) the mass
+#: that raises the arm's joint inertias at home as much as the paper's 4 kg raises the two-link's (at most
+#: 4 kg); ``"fixed"``: 4 kg on every arm (nf-pin before issue 13's fig4 measurements).
+FIG4_SCALINGS = ("inertia", "fixed")
 
 
 @dataclass(frozen=True)
@@ -119,13 +124,48 @@ def scenario_disturbance(arm, scaling: str = "task") -> np.ndarray:
     return d
 
 
-def paper_scenario(name: str, arm, *, duration: float = 50.0, disturbance_scaling: str = "task") -> Scenario:
+def _largest_inertia_ratio(arm, mass: float) -> float:
+    """``max_j M_jj(q_h)`` with ``mass`` at the tool over ``M_jj(q_h)`` without (q_h: the trajectory's home)."""
+    q_home = paper_trajectory(arm).offset
+    return float(np.max(np.diag(arm.with_payload(mass).mass_matrix(q_home)) / np.diag(arm.mass_matrix(q_home))))
+
+
+@lru_cache(maxsize=1)
+def paper_inertia_ratio() -> float:
+    """How much the paper's 4 kg raises the two-link arm's largest joint inertia at home: 1.639 (joint 2)."""
+    return _largest_inertia_ratio(Arm.load("two_link"), FIG4_EXTRA_PAYLOAD)
+
+
+def scenario_payload(arm, scaling: str = "inertia") -> float:
+    """Fig. 4's extra payload at the tool (kg): 4 kg on ``two_link``.
+
+    ``scaling="inertia"`` (default): the mass ``p <= 4 kg`` whose largest relative increase of a joint inertia
+    at home, ``max_j M_jj(q_h; p) / M_jj(q_h)``, is the paper's (1.64, its joint 2; a point mass adds
+    ``p J^T J`` to ``M``, so ``p = 4 (1.64 - 1) / (r_4 - 1)`` with ``r_4`` the ratio 4 kg gives). Why: 4 kg
+    multiplies a joint inertia at home by 1.8 on the UR5 but by 6.6 on the UR10's wrist, 25 on kinova's,
+    166 on finger_edu's (0.34 kg of arm), where both PD and NF lose track (kinova's joint 6 spins: 3.6 rad
+    RMS under PD) and which joint NF still wins is chaotic (docs/experiments.md Sec. 6).
+    ``scaling="fixed"``: 4 kg on every arm.
+    """
+    one_of(scaling, "fig4 payload scaling", FIG4_SCALINGS)
+    if scaling == "fixed":
+        return FIG4_EXTRA_PAYLOAD
+    r4 = _largest_inertia_ratio(arm, FIG4_EXTRA_PAYLOAD)
+    target = paper_inertia_ratio()
+    if r4 <= target:
+        return FIG4_EXTRA_PAYLOAD
+    return FIG4_EXTRA_PAYLOAD * (target - 1.0) / (r4 - 1.0)
+
+
+def paper_scenario(name: str, arm, *, duration: float = 50.0, disturbance_scaling: str = "task",
+                   payload_scaling: str = "inertia") -> Scenario:
     """Scenario ``fig2``, ``fig3`` or ``fig4`` on ``arm`` (the nominal arm).
 
     - ``fig2``: the nominal arm (two_link: m2 = 6.25 kg);
     - ``fig3``: as fig2 plus a constant disturbance torque at every joint from t >= 3 s
       (two_link: 100 N m; other arms: :func:`scenario_disturbance` with ``disturbance_scaling``);
-    - ``fig4``: 4 kg more at the tool tip (two_link: m2 = 10.25 kg).
+    - ``fig4``: a payload at the tool tip unknown to the controller (two_link: 4 kg, m2 = 10.25 kg; other arms:
+      :func:`scenario_payload` with ``payload_scaling``).
 
     Trajectory and initial state: :func:`paper_trajectory`, :func:`paper_initial_state`.
     """
@@ -133,6 +173,7 @@ def paper_scenario(name: str, arm, *, duration: float = 50.0, disturbance_scalin
         raise InvalidInputError(f"unknown scenario '{name}': use one of {', '.join(SCENARIOS)}")
     duration = number(duration, "duration", minimum=0, strict=True, unit="s")
     one_of(disturbance_scaling, "fig3 disturbance scaling", FIG3_SCALINGS)
+    one_of(payload_scaling, "fig4 payload scaling", FIG4_SCALINGS)
     traj = paper_trajectory(arm)
     q0, v0 = paper_initial_state(arm, traj)
     plant, disturbance = arm, None
@@ -143,7 +184,8 @@ def paper_scenario(name: str, arm, *, duration: float = 50.0, disturbance_scalin
         desc = (f"constant disturbance {np.round(disturbance.torque, 3).tolist()} N m at the joints "
                 f"from t >= {FIG3_ONSET:g} s")
     else:
-        plant = arm.with_payload(FIG4_EXTRA_PAYLOAD)
-        desc = f"{FIG4_EXTRA_PAYLOAD:g} kg extra payload at '{arm.tool_frame}', unknown to the controller"
+        mass = scenario_payload(arm, payload_scaling)
+        plant = arm.with_payload(mass)
+        desc = f"{mass:.4g} kg extra payload at '{arm.tool_frame}', unknown to the controller"
     return Scenario(name=name, plant=plant, trajectory=traj, q0=q0, v0=v0, duration=duration,
                     disturbance=disturbance, description=desc)

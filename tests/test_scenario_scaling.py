@@ -1,4 +1,4 @@
-"""Fig. 3's disturbance carried to other arms: the paper's 100 N m on two_link, capped per joint elsewhere."""
+"""Figs. 3-4 carried to other arms: the paper's 100 N m and 4 kg on two_link, scaled per arm elsewhere."""
 
 from __future__ import annotations
 
@@ -12,7 +12,14 @@ from nf_pin.controllers.gains import default_gains
 from nf_pin.controllers.trajectory import paper_trajectory
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.simulation import paper_scenario, simulate
-from nf_pin.simulation.scenarios import FIG3_SCALINGS, scenario_disturbance, task_peak_torque
+from nf_pin.simulation.scenarios import (
+    FIG3_SCALINGS,
+    FIG4_SCALINGS,
+    paper_inertia_ratio,
+    scenario_disturbance,
+    scenario_payload,
+    task_peak_torque,
+)
 
 
 @pytest.mark.parametrize("scaling", FIG3_SCALINGS)
@@ -59,3 +66,28 @@ def test_finger_edu_pd_diverges_at_the_onset_with_the_effort_scaling_only():
             for s in FIG3_SCALINGS}
     assert runs["effort"].diverged and 3.0 <= runs["effort"].t[-1] < 3.1
     assert not runs["task"].diverged
+
+
+# ------------------------------------------------------------------ fig4's payload
+@pytest.mark.parametrize("scaling", FIG4_SCALINGS)
+def test_two_link_keeps_the_papers_4_kg(two_link, scaling):
+    sc = paper_scenario("fig4", two_link, payload_scaling=scaling)
+    assert scenario_payload(two_link, scaling) == 4.0 and sc.plant.payload == 4.0
+    assert paper_inertia_ratio() == pytest.approx(1.639, abs=1e-3)  # joint 2: M_22 6.26 -> 10.26 kg m^2
+
+
+@pytest.mark.parametrize("name", ["ur10", "kinova"])
+def test_inertia_scaling_gives_the_papers_largest_inertia_increase(name):
+    """Independent of the linearity the function assumes: the scaled mass, put on the arm, gives the ratio."""
+    arm = Arm.load(name)
+    p = scenario_payload(arm)
+    assert 0.0 < p < 4.0 and scenario_payload(arm, "fixed") == 4.0
+    home = paper_trajectory(arm).offset
+    ratio = np.diag(arm.with_payload(p).mass_matrix(home)) / np.diag(arm.mass_matrix(home))
+    assert np.max(ratio) == pytest.approx(paper_inertia_ratio(), rel=1e-9)
+    assert paper_scenario("fig4", arm).plant.payload == pytest.approx(p)
+
+
+def test_bad_payload_scaling_is_one_line(two_link):
+    with pytest.raises(InvalidInputError, match="fig4 payload scaling must be one of inertia, fixed"):
+        paper_scenario("fig4", two_link, payload_scaling="mass")
