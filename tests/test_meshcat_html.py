@@ -235,6 +235,7 @@ def _only_page_requests(page, url: str) -> None:
     assert not foreign, f"the page requested {foreign}"
 
 
+@pytest.mark.slow  # 5-6 s: the fast tier keeps its minute (the full suite runs it)
 def test_two_link_renders_and_seeks(two_link_html, tmp_path):
     exe = find_chromium()
     url = two_link_html.as_uri()

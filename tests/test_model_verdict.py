@@ -43,6 +43,7 @@ def test_usable_two_link_model_exits_0(tmp_path, capsys):
     assert min(v["checks"]["vaf"]["value"]) >= 0.9
 
 
+@pytest.mark.slow  # 5-6 s: the fast tier keeps its minute (the full suite runs it)
 def test_paper_method_two_link_exits_1_with_reasons(tmp_path, capsys):
     # the paper's own settings (global LS, b = 0, kappa 9.8): 1 of 8 G_i PD, G^-1 133 % off M
     code, s = _run_cli(["two_link", "--out", str(tmp_path / "m.npz"), "--json"], capsys)
