@@ -109,6 +109,18 @@ def _solve(Phi: np.ndarray, Y: np.ndarray, ridge: float) -> np.ndarray:
     return beta / scale[:, None]
 
 
+def consequent_data(theta, x, u, y, who: str):
+    """``(theta, x, u, y)`` as 2-D float arrays of the shapes every consequent fit needs,
+    ``(N, m), (N, 2n), (N, n), (N, n)``, or a one-line error naming ``who``."""
+    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    x, u, y = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (x, u, y))
+    N, n = theta.shape[0], u.shape[1]
+    if x.shape != (N, 2 * n) or u.shape != (N, n) or y.shape != (N, n):
+        raise InvalidInputError(f"{who}: shapes theta {theta.shape}, x {x.shape}, u {u.shape}, y {y.shape} "
+                                "disagree (expected (N, m), (N, 2n), (N, n), (N, n))")
+    return theta, x, u, y
+
+
 def fit_consequents(theta, x, u, y, *, fit: str = "global", bias: bool = False,
                     ridge: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Consequent parameters of the lower block of Eq. (6) from data.
@@ -131,13 +143,9 @@ def fit_consequents(theta, x, u, y, *, fit: str = "global", bias: bool = False,
     -------
     A_bar (m, n, 2n), B_bar (m, n, n), b_bar (m, n)
     """
-    theta = np.atleast_2d(np.asarray(theta, dtype=float))
-    x, u, y = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (x, u, y))
+    theta, x, u, y = consequent_data(theta, x, u, y, "fit_consequents")
     N, m = theta.shape
     n = u.shape[1]
-    if x.shape != (N, 2 * n) or u.shape != (N, n) or y.shape != (N, n):
-        raise InvalidInputError(f"fit_consequents: shapes theta {theta.shape}, x {x.shape}, u {u.shape}, y {y.shape} "
-                                "disagree (expected (N, m), (N, 2n), (N, n), (N, n))")
     if fit not in FITS:
         raise InvalidInputError(f"fit must be one of {', '.join(FITS)}, got {fit!r}")
     ridge = float(ridge)

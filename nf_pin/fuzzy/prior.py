@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nf_pin.exceptions import InvalidInputError
-from nf_pin.fuzzy.fit import vaf
+from nf_pin.fuzzy.fit import consequent_data, vaf
 from nf_pin.fuzzy.spd import _sym_basis, project_spd
 
 __all__ = ["LocalPrior", "fit_prior_consequents", "select_weight", "PRIOR_WEIGHTS", "PRIOR_EIG_FLOOR"]
@@ -167,13 +167,8 @@ def _unpack(beta, n, xc, M0, eig_floor):
 
 
 def _check(theta, x, u, y, prior):
-    theta = np.atleast_2d(np.asarray(theta, dtype=float))
-    x, u, y = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (x, u, y))
-    N, m = theta.shape
-    n = u.shape[1]
-    if x.shape != (N, 2 * n) or u.shape != (N, n) or y.shape != (N, n):
-        raise InvalidInputError(f"prior fit: shapes theta {theta.shape}, x {x.shape}, u {u.shape}, y {y.shape} "
-                                "disagree (expected (N, m), (N, 2n), (N, n), (N, n))")
+    theta, x, u, y = consequent_data(theta, x, u, y, "prior fit")
+    m, n = theta.shape[1], u.shape[1]
     if prior.M.shape != (m, n, n):
         raise InvalidInputError(f"the prior has {prior.M.shape[0]} rules of {prior.M.shape[1]} joints, the data "
                                 f"{m} rules of {n} joints")

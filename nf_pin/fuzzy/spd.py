@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from nf_pin.exceptions import InvalidInputError
+from nf_pin.fuzzy.fit import consequent_data
 
 __all__ = ["fit_spd_consequents", "project_spd", "CONSEQUENT_CONSTRAINTS", "DEFAULT_PRIOR", "DEFAULT_EIG_FLOOR",
            "SPD_FORMS"]
@@ -183,13 +184,9 @@ def fit_spd_consequents(theta, x, u, y, *, bias: bool = False, prior: float = DE
     A_bar (m, n, 2n), B_bar (m, n, n), b_bar (m, n)
         Forward storage: ``B_bar_i = M_i^{-1}`` symmetric positive definite.
     """
-    theta = np.atleast_2d(np.asarray(theta, dtype=float))
-    x, u, y = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (x, u, y))
+    theta, x, u, y = consequent_data(theta, x, u, y, "fit_spd_consequents")
     N, m = theta.shape
     n = u.shape[1]
-    if x.shape != (N, 2 * n) or u.shape != (N, n) or y.shape != (N, n):
-        raise InvalidInputError(f"fit_spd_consequents: shapes theta {theta.shape}, x {x.shape}, u {u.shape}, "
-                                f"y {y.shape} disagree (expected (N, m), (N, 2n), (N, n), (N, n))")
     if form not in SPD_FORMS:
         raise InvalidInputError(f"form must be one of {', '.join(SPD_FORMS)}, got {form!r}")
     prior, eig_floor = float(prior), float(eig_floor)
