@@ -26,6 +26,7 @@ from nf_pin.controllers.rbf_nn import DEFAULT_GAMMA as RBF_GAMMA
 from nf_pin.controllers.rbf_nn import RBFNNController
 from nf_pin.controllers.slotine_li import DEFAULT_GAMMA as SLOTINE_LI_GAMMA
 from nf_pin.controllers.slotine_li import SlotineLiController
+from nf_pin.controllers.slotine_li_composite import SlotineLiCompositeController
 from nf_pin.exceptions import InvalidInputError
 
 __all__ = ["ControllerSpec", "CONTROLLERS", "CONTROLLER_NAMES", "MODEL_CONTROLLERS", "NF_PAPER", "NF_DEFAULT",
@@ -181,6 +182,10 @@ _SPECS = (
     ControllerSpec("slotine-li", "Slotine-Li adaptive", "#CC79A7",
                    "Slotine-Li adaptive control from the nominal arm's parameters",
                    lambda arm, scenario, model, options: SlotineLiController(arm, **options),
+                   gain_names=("K_D", "Lambda"), adaptation_gain=SLOTINE_LI_GAMMA),
+    ControllerSpec("slotine-li-composite", "composite Slotine-Li adaptive", "#882255",
+                   "Slotine-Li with the filtered-torque prediction error in the update (Slotine & Li 1989)",
+                   lambda arm, scenario, model, options: SlotineLiCompositeController(arm, **options),
                    gain_names=("K_D", "Lambda"), adaptation_gain=SLOTINE_LI_GAMMA),
     ControllerSpec("rbf-nn", "RBF neural network", "#E69F00",
                    "a structured RBF network (142 neurons on two_link), zero initial weights", _rbf,
