@@ -1,0 +1,95 @@
+"""Each controller's tuning search space, declared once, keyed by the registry's names.
+
+``nf-pin tune`` (:mod:`nf_pin.tuning`) samples every parameter of :data:`SEARCH_SPACES` ``[name]`` as a
+log-uniform *factor* ``f`` in ``[low, high]`` on the option's resolved default: the value handed to
+``make_controller(name, arm, option=...)`` is ``f`` times what the controller would use without it
+(the gain rule's per-joint ``K``, ``r`` / ``K_D``, ``Lambda``, the arm-scaled adaptation gain, or the
+constructor's default :attr:`Factor.fallback`). A per-joint array keeps its shape: one factor scales
+every joint (the search stays a few dimensions whatever the arm, and the default's ratio between
+joints, which the gain rule sets from the arm's inertias, is kept). ``f = 1`` everywhere is the
+default controller; the tuner evaluates it first. docs/tuning.md lists these spaces (a test holds
+the page to this table).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from nf_pin.controllers.dnn import DEFAULT_RATE_SCALE as DNN_RATE_SCALE
+from nf_pin.controllers.nf_adaptive import DEFAULT_RATE_SCALE as NF_RATE_SCALE
+from nf_pin.controllers.pd import PAPER_K, PAPER_R
+from nf_pin.controllers.rbf_nn import DEFAULT_GAMMA as RBF_GAMMA
+from nf_pin.controllers.slotine_li import DEFAULT_GAMMA as SL_GAMMA
+from nf_pin.controllers.slotine_li_composite import DEFAULT_LAMBDA_F, DEFAULT_RHO
+from nf_pin.exceptions import InvalidInputError
+
+__all__ = ["Factor", "SEARCH_SPACES", "search_space", "TUNABLE", "markdown_table"]
+
+
+@dataclass(frozen=True)
+class Factor:
+    """One tuned option: ``option = f * default`` with ``f`` log-uniform in ``[low, high]``.
+
+    Attributes
+    ----------
+    option : str
+        The ``make_controller`` keyword (the preset's ``[settings]`` key).
+    low, high : float
+        The factor's range (``low < 1 < high``: the default is inside).
+    fallback : float or tuple
+        The default when the gain rule gives none for this arm (the constructor's default).
+    description : str
+    """
+
+    option: str
+    low: float
+    high: float
+    fallback: float | tuple
+    description: str = ""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _gains(k: str, r: str) -> tuple[Factor, Factor]:
+    return (Factor(k, 0.25, 4.0, PAPER_K, "PD part's stiffness (gain rule, per joint)"),
+            Factor(r, 0.25, 4.0, PAPER_R, "sliding-surface slope (gain rule, per joint)"))
+
+
+#: name -> the factors ``nf-pin tune`` searches (module docstring).
+SEARCH_SPACES: dict[str, tuple[Factor, ...]] = {
+    "pd": _gains("K", "r"),
+    "pd-gravity": _gains("K", "r"),
+    "slotine-li": _gains("K_D", "Lambda") + (
+        Factor("gamma", 0.1, 10.0, SL_GAMMA, "adaptation gain Gamma = gamma I (arm-scaled)"),),
+    "slotine-li-composite": _gains("K_D", "Lambda") + (
+        Factor("gamma", 0.1, 10.0, SL_GAMMA, "adaptation gain Gamma = gamma I (arm-scaled)"),
+        Factor("lambda_f", 0.25, 5.0, DEFAULT_LAMBDA_F, "torque filter bandwidth (1/s)"),
+        Factor("R", 0.1, 10.0, DEFAULT_RHO, "prediction-error weight R = rho I")),
+    "rbf-nn": _gains("K", "r") + (
+        Factor("gamma", 0.1, 10.0, RBF_GAMMA, "weight adaptation gain (arm-scaled)"),),
+    "dnn": _gains("K", "r") + (
+        Factor("rate_scale", 0.1, 10.0, DNN_RATE_SCALE, "multiplier of the learning rates (37)"),),
+    "nf": _gains("K", "r") + (
+        Factor("rate_scale", 0.1, 10.0, NF_RATE_SCALE, "multiplier of the learning rates (37)"),),
+}
+#: The controllers ``nf-pin tune`` accepts.
+TUNABLE: tuple[str, ...] = tuple(SEARCH_SPACES)
+
+
+def search_space(name: str) -> tuple[Factor, ...]:
+    """The factors of controller ``name``; a one-line :class:`InvalidInputError` naming the tunable ones."""
+    try:
+        return SEARCH_SPACES[name]
+    except (KeyError, TypeError):
+        raise InvalidInputError(f"controller {name!r} has no search space: tune one of {', '.join(TUNABLE)}") from None
+
+
+def markdown_table() -> str:
+    """The search spaces as the Markdown table of docs/tuning.md (one row per controller and option)."""
+    rows = ["| controller | option | factor range (log-uniform) | default when the gain rule gives none | what |",
+            "| --- | --- | --- | --- | --- |"]
+    for name, space in SEARCH_SPACES.items():
+        for f in space:
+            rows.append(f"| {name} | `{f.option}` | {f.low:g} - {f.high:g} | {f.fallback} | {f.description} |")
+    return "\n".join(rows)

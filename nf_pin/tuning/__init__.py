@@ -1,0 +1,19 @@
+"""Fair tuning of any controller of the registry on a seeded suite of train tasks (``nf-pin tune``).
+
+- :func:`tune`: Optuna's seeded TPE over the controller's declared search space
+  (:mod:`nf_pin.controllers.search_space`), trials in parallel on the batch runner;
+- :func:`train_tasks`: where the train tasks come from;
+- :func:`objective`: the tasks' 90th-percentile error, :data:`PENALTY` for a run that did not track;
+- :func:`write_preset`: the preset file (``controller``, ``[settings]``) the tuned settings go to.
+
+docs/tuning.md describes the objective, the budget and the search spaces.
+"""
+
+from nf_pin.tuning.objective import PENALTY, PERCENTILE, objective, run_error
+from nf_pin.tuning.preset import preset_text, write_preset
+from nf_pin.tuning.study import TrialResult, TuningResult, resolved_defaults, settings_for, tune
+from nf_pin.tuning.tasks import SPLITS, TrainTask, paper_variants, train_tasks
+
+__all__ = ["PENALTY", "PERCENTILE", "SPLITS", "TrainTask", "TrialResult", "TuningResult", "objective",
+           "paper_variants", "preset_text", "resolved_defaults", "run_error", "settings_for", "train_tasks", "tune",
+           "write_preset"]

@@ -1,0 +1,176 @@
+r"""Fair tuning: one trial budget, one objective, a seeded TPE search over a declared space, trials in parallel.
+
+:func:`tune` searches the factors of :data:`~nf_pin.controllers.search_space.SEARCH_SPACES` ``[controller]``
+with Optuna's TPE sampler (seeded; ``constant_liar`` so that the trials of one batch spread out). Trial 0
+is the default controller (every factor 1). The trials go out in batches as wide as the executor
+(:class:`~nf_pin.runner.ProcessExecutor` or :class:`~nf_pin.runner.DaskExecutor`): ``study.ask()`` for the
+batch, every (trial, task) pair as one job of :func:`~nf_pin.runner.run_batch`, then ``study.tell`` with
+:func:`~nf_pin.tuning.objective.objective` of the trial's task errors. The same ``trials`` for every
+controller is the fairness: each gets the same number of evaluations of the same tasks.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nf_pin.controllers.registry import controller_spec
+from nf_pin.controllers.search_space import Factor, search_space
+from nf_pin.exceptions import InvalidInputError
+from nf_pin.identification.models import nf_model
+from nf_pin.runner import ProcessExecutor, default_options, nominal_arm, run_batch
+from nf_pin.serialize import jsonable
+from nf_pin.tuning.objective import PENALTY, objective, run_error
+from nf_pin.tuning.tasks import TrainTask
+
+__all__ = ["TrialResult", "TuningResult", "tune", "resolved_defaults", "settings_for"]
+
+
+@dataclass
+class TrialResult:
+    """One trial: its factors, the settings they give, each task's error and status, the objective."""
+
+    number: int
+    factors: dict
+    settings: dict
+    errors: list
+    statuses: list
+    value: float
+
+    def to_dict(self) -> dict:
+        return jsonable({"number": self.number, "factors": self.factors, "settings": self.settings,
+                         "errors": self.errors, "statuses": self.statuses, "value": self.value})
+
+
+@dataclass
+class TuningResult:
+    """What :func:`tune` found.
+
+    Attributes
+    ----------
+    controller, arm : str
+    trials : list of TrialResult
+        In the order they were asked; ``trials[0]`` is the default controller.
+    tasks : list of TrainTask
+    duration : float
+    seed : int
+    space : tuple of Factor
+    wall_s : float
+    workers : int
+    """
+
+    controller: str
+    arm: str
+    trials: list
+    tasks: list
+    duration: float
+    seed: int
+    space: tuple = ()
+    wall_s: float = 0.0
+    workers: int = 1
+    defaults: dict = field(default_factory=dict)
+
+    @property
+    def best(self) -> TrialResult:
+        """The trial of the lowest objective (the earliest of equal ones)."""
+        return min(self.trials, key=lambda t: (t.value, t.number))
+
+    @property
+    def default(self) -> TrialResult:
+        return self.trials[0]
+
+    @property
+    def trusted(self) -> bool:
+        """False when the best trial still lost a task (its objective carries :data:`PENALTY`)."""
+        return self.best.value < PENALTY * 0.1 and all(s == "tracking" for s in self.best.statuses)
+
+    def __repr__(self) -> str:
+        return (f"TuningResult({self.controller} on {self.arm}: {len(self.trials)} trials x {len(self.tasks)} tasks, "
+                f"best {self.best.value:.4g} (default {self.default.value:.4g}))")
+
+    def summary(self) -> str:
+        lines = [repr(self)]
+        for t in self.trials:
+            mark = " <- best" if t.number == self.best.number else ""
+            fac = ", ".join(f"{k} x{v:.3g}" for k, v in t.factors.items())
+            lines.append(f"  trial {t.number}: {t.value:.4g} ({fac}){mark}")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        return jsonable({"controller": self.controller, "arm": self.arm, "duration": self.duration, "seed": self.seed,
+                         "workers": self.workers, "wall_s": self.wall_s, "objective": "p90 of max-joint last-10 s RMS",
+                         "penalty": PENALTY, "space": [f.to_dict() for f in self.space],
+                         "tasks": [t.to_dict() for t in self.tasks], "defaults": self.defaults,
+                         "best": self.best.to_dict(), "default": self.default.to_dict(),
+                         "trials": [t.to_dict() for t in self.trials], "trusted": self.trusted})
+
+
+def resolved_defaults(controller: str, arm, space: tuple[Factor, ...]) -> dict:
+    """Each tuned option's default on ``arm``: the gain rule's (:func:`~nf_pin.runner.default_options`), the
+    NF variant's setting, or the factor's :attr:`~nf_pin.controllers.search_space.Factor.fallback`."""
+    given = default_options(controller, arm)
+    variant = (controller_spec(controller).variant or {}).get("controller", {})
+    out = {}
+    for f in space:
+        value = given.get(f.option, variant.get(f.option, f.fallback))
+        out[f.option] = np.asarray(value, dtype=float).tolist()
+    return out
+
+
+def settings_for(factors: dict, defaults: dict) -> dict:
+    """The options of the factors: ``factor * default`` (a list for a per-joint default, else a float)."""
+    out = {}
+    for name, f in factors.items():
+        base = np.asarray(defaults[name], dtype=float)
+        value = base * float(f)
+        out[name] = value.tolist() if value.ndim else float(value)
+    return out
+
+
+def tune(controller: str, arm: str, tasks: list[TrainTask], *, trials: int, duration: float = 50.0, seed: int = 0,
+         executor=None, lock_joints=(), on_trial: Callable[[TrialResult], None] | None = None) -> TuningResult:
+    """Tune ``controller`` on ``arm`` (a built-in name or URDF path) over ``tasks`` with ``trials`` trials
+    (module docstring). ``executor``: the batch runner's (default: two processes)."""
+    import optuna  # heavy (0.6 s to import): loaded only when tuning
+
+    space = search_space(controller)
+    if int(trials) < 1:
+        raise InvalidInputError(f"--trials must be at least 1, got {trials}")
+    if not tasks:
+        raise InvalidInputError("no train tasks to tune on")
+    spec = controller_spec(controller)
+    nominal = nominal_arm(arm, lock_joints)
+    defaults = resolved_defaults(controller, nominal, space)
+    if spec.needs_model:  # identify once here (or find it in the cache), not in every worker at once
+        nf_model(nominal, **(spec.variant or {})["identify"])
+    executor = executor or ProcessExecutor(2)
+    width = max(1, int(executor.workers or 1))
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    sampler = optuna.samplers.TPESampler(seed=int(seed), constant_liar=True)
+    study = optuna.create_study(direction="minimize", sampler=sampler)
+    study.enqueue_trial({f.option: 1.0 for f in space})  # trial 0: the default controller
+    start = time.perf_counter()
+    results: list[TrialResult] = []
+    while len(results) < int(trials):
+        batch = [study.ask() for _ in range(min(width, int(trials) - len(results)))]
+        factors = [{f.option: trial.suggest_float(f.option, f.low, f.high, log=True) for f in space}
+                   for trial in batch]
+        settings = [settings_for(fac, defaults) for fac in factors]
+        calls = [(task.job(arm, controller, s, duration, lock_joints),) for s in settings for task in tasks]
+        keys = [f"tune-{controller}-{trial.number}-{i}" for trial in batch for i in range(len(tasks))]
+        outcomes = run_batch(calls, executor=executor, keys=keys)
+        for b, trial in enumerate(batch):
+            runs = [run_error(o) for o in outcomes[b * len(tasks):(b + 1) * len(tasks)]]
+            errors = [e for e, _ in runs]
+            res = TrialResult(number=trial.number, factors=factors[b], settings=settings[b], errors=errors,
+                              statuses=[s for _, s in runs], value=objective(errors))
+            study.tell(trial, res.value)
+            results.append(res)
+            if on_trial is not None:
+                on_trial(res)
+    return TuningResult(controller=controller, arm=arm, trials=results, tasks=list(tasks), duration=float(duration),
+                        seed=int(seed), space=space, wall_s=time.perf_counter() - start, workers=width,
+                        defaults=defaults)
