@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -63,13 +64,13 @@ def _table(name: str, values: dict) -> list[str]:
     return lines
 
 
-def preset_text(controller: str, settings: dict, header: list[str] = ()) -> str:
+def preset_text(controller: str, settings: dict, header: Sequence[str] = ()) -> str:
     """The preset's text: ``header`` as comments, ``controller``, then ``[settings]``."""
     lines = [f"# {h}" if h else "#" for h in header]
     lines += [f"controller = {toml_value(controller)}", "", *_table("settings", settings)]
     return "\n".join(lines) + "\n"
 
 
-def write_preset(path, controller: str, settings: dict, header: list[str] = ()) -> Path:
+def write_preset(path, controller: str, settings: dict, header: Sequence[str] = ()) -> Path:
     """Write the preset to ``path`` atomically (:func:`preset_text`)."""
     return write_atomically(Path(path), preset_text(controller, settings, header))
