@@ -82,6 +82,15 @@ def _kernel_evaluate(c, q, v, ref, z, d):
     return U[1].copy(), K[1, 2 * n:].copy(), tau.copy()
 
 
+def _pattern(model) -> np.ndarray:
+    """(n, 10 n) True where joint j supports body i: where Y_M, Y_h and so Phi (from Phi(0) = lambda_f Y_M) live."""
+    mask = np.zeros((model.nv, 10 * (model.njoints - 1)), dtype=bool)
+    for i in range(1, model.njoints):
+        for j in model.supports[i][1:]:
+            mask[model.joints[j].idx_v, 10 * (i - 1):10 * i] = True
+    return mask
+
+
 @pytest.mark.parametrize("arm_name", ARMS + ("prismatic",))
 def test_the_compiled_law_is_the_readable_one(arm_name, prismatic_urdf):
     arm = _arm(arm_name, prismatic_urdf)
@@ -96,6 +105,7 @@ def test_the_compiled_law_is_the_readable_one(arm_name, prismatic_urdf):
         ref = Reference(qd, vd, ad)
         z = c.initial_state(q, v, ref)
         z = z * (1 + 0.2 * rng.normal(size=z.size)) + 0.1 * rng.normal(size=z.size)  # every part of z nonzero
+        z[c.pi0.size + n:] *= _pattern(c.model).ravel()  # Phi on its pattern (the state never leaves it)
         u, dz = c.evaluate(0.0, q, v, ref, z)
         uk, dzk, tau = _kernel_evaluate(c, q, v, ref, z, d)
         where = f"{arm_name} trial {trial}"
@@ -137,6 +147,8 @@ def test_the_filtered_torque_is_predicted_exactly_on_the_exact_plant():
         worst = max(worst, float(np.abs(W @ pi - tau_f).max()))
         scale = max(scale, float(np.abs(tau_f).max()))
     assert scale > 50.0 and worst < 1e-6 * scale, (worst, scale)
+    off = ~_pattern(arm.model)
+    assert all(np.all(c.split(z)[2][off] == 0.0) for z in res.controller_states)  # Phi stays on its pattern
 
 
 def test_the_compiled_run_is_the_evaluate_run():

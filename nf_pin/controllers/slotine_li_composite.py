@@ -182,7 +182,7 @@ class SlotineLiCompositeController(SlotineLiController):
         sl = SLParams(Lambda=self.Lambda, K_D=self.K_D, gamma=self.gamma, tree=tree,
                       work=np.zeros(regressor_work_size(n)))
         params = SLCParams(sl=sl, lambda_f=self.lambda_f, R=self.R, YM=np.zeros((n, p)), Yh=np.zeros((n, p)),
-                           blocks=np.zeros((2, 6, 10)), eps=np.zeros(n), zero=np.zeros(n), zero6=np.zeros(6))
+                           axes=np.zeros((n, n, 12)), eps=np.zeros(n))
         return Kernel(law=slc_stage, params=params, internals=sl_internals,
                       internal_names=("weights_norm", "weights_change"), internal_params=self.pi0)
 

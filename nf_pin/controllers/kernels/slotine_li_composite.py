@@ -16,7 +16,7 @@ with ``Y_M \pi = M(q) \dot q`` and ``Y_h \pi = g(q) - C(q, \dot q)^T \dot q``. T
 :func:`~nf_pin.controllers.kernels.slotine_li.sl_law_into` as it is; :func:`momentum_regressors_into`
 forms ``Y_M`` and ``Y_h`` with the recursions of :mod:`~nf_pin.controllers.kernels.regressor`:
 per body ``i`` the momentum block ``Y_b(0, v_i)`` (``I_i v_i = Y_b(0, v_i) \pi_i``) and the gravity
-block ``Y_b(0, a^g_i)`` (``a^g`` the accelerations of the base's ``-g`` alone), carried to every
+block ``Y_b(0, a^g_i)`` (``a^g`` the accelerations of the base's ``-g`` alone), seen from every
 ancestor ``j`` (``{}^{j}X_i^*``), where
 
 .. math::
@@ -25,8 +25,11 @@ ancestor ``j`` (``{}^{j}X_i^*``), where
     c_j = v_j \times S_j
 
 (``(C^T \dot q)_j = \partial T / \partial q_j = c_j^T H_j``, ``H_j`` the momentum of the subtree of
-``j``). Cost O(n^2) per stage (two ``n \times p`` matrices, the filter ``\Phi``), against O(n) for the
-tracking part; ``tests/test_slotine_li_composite.py`` holds it equal to the reference.
+``j``), each row formed as ``({}^{i}X_j S_j)^T Y_b`` (the ancestors' axes carried down to body ``i``, one
+motion transform per pair: no 6 x 10 block is moved). The velocities ``v_i`` are the sum of the tracking
+law's two velocity passes (``u + w = \dot q``). Cost O(n^2) per stage (the regressors' pattern: joint ``j``
+an ancestor of body ``i``), against O(n) for the tracking part; ``tests/test_slotine_li_composite.py``
+holds it equal to the reference.
 """
 
 from __future__ import annotations
@@ -40,13 +43,11 @@ from nf_pin.controllers.kernels.layout import stage_buffers
 from nf_pin.controllers.kernels.regressor import (
     A2,
     REVOLUTE,
-    SIGMA,
     V2,
     A,
     KinematicTree,
     V,
-    act_force,
-    body_features,
+    act_inv,
     joint_transforms,
     load,
     motion_pass,
@@ -54,7 +55,6 @@ from nf_pin.controllers.kernels.regressor import (
     regressor_views,
     regressor_work_size,
     store,
-    write_body_regressor,
 )
 from nf_pin.controllers.kernels.slotine_li import SLParams, sl_law_into
 
@@ -67,12 +67,10 @@ class SLCParams(NamedTuple):
     sl: SLParams          #: the tracking part (gains, the arm's tree, its scratch)
     lambda_f: float       #: the filter's bandwidth lambda_f (1/s)
     R: np.ndarray         #: (n,) diagonal of the prediction-error weight R
-    YM: np.ndarray        #: (n, p) scratch: Y_M
+    YM: np.ndarray        #: (n, p) scratch: Y_M (the entries off its pattern stay 0)
     Yh: np.ndarray        #: (n, p) scratch: Y_h
-    blocks: np.ndarray    #: (2, 6, 10) scratch: the body's momentum and gravity blocks
+    axes: np.ndarray      #: (n, n, 12) scratch: S_j and c_j of every ancestor j in body i's frame
     eps: np.ndarray       #: (n,) scratch: the prediction error
-    zero: np.ndarray      #: (n,) zeros
-    zero6: np.ndarray     #: (6,) zeros (the base's acceleration of a pass without gravity)
 
 
 def slc_state_size(n: int) -> int:
@@ -93,51 +91,84 @@ def _cross_axis(tree, j, v):
     return (wk[0], wk[1], wk[2], 0.0, 0.0, 0.0)
 
 
+@nb.njit(cache=True, inline="always")
+def _axis(tree, j):
+    """``S_j`` as a 6-tuple: ``(0, k)`` revolute, ``(k, 0)`` prismatic."""
+    k0, k1, k2 = tree.frames[j, 0], tree.frames[j, 1], tree.frames[j, 2]
+    if tree.joints[j, 1] == REVOLUTE:
+        return (0.0, 0.0, 0.0, k0, k1, k2)
+    return (k0, k1, k2, 0.0, 0.0, 0.0)
+
+
+@nb.njit(cache=True, inline="always")
+def _row(p0, p1, p2, al0, al1, al2, m):
+    r"""``Y_b^T m`` (10-tuple) for features ``(a' = p, \alpha = al, \omega\omega^T = 0)``: the body regressor
+    :func:`~nf_pin.controllers.kernels.regressor.body_regressor_transpose` without its velocity products (a
+    body's momentum ``I v = Y_b(0, v) \pi`` and its weight ``Y_b(0, a^g) \pi`` have none)."""
+    f0, f1, f2, n0, n1, n2 = m
+    return (p0 * f0 + p1 * f1 + p2 * f2,
+            al2 * f1 - al1 * f2 - p2 * n1 + p1 * n2,
+            -al2 * f0 + al0 * f2 + p2 * n0 - p0 * n2,
+            al1 * f0 - al0 * f1 - p1 * n0 + p0 * n1,
+            al0 * n0,
+            al1 * n0 + al0 * n1,
+            al1 * n1,
+            al2 * n0 + al0 * n2,
+            al2 * n1 + al1 * n2,
+            al2 * n2)
+
+
 @nb.njit(cache=True)
-def momentum_regressors_into(tree, W, v, zero, zero6, YM, Yh, blocks):
-    r"""``Y_M`` (``Y_M \pi = M(q) \dot q``) and ``Y_h`` (``Y_h \pi = g(q) - C(q, \dot q)^T \dot q``) into
-    ``YM``, ``Yh`` (n, 10 n) (module docstring). Needs the placements in ``W``
-    (:func:`~nf_pin.controllers.kernels.regressor.joint_transforms`); overwrites its slots ``V``, ``A``,
-    ``V2``, ``A2`` and ``SIGMA``."""
+def momentum_regressors_into(tree, W, YM, Yh, axes):
+    r"""The entries of ``Y_M`` (``Y_M \pi = M(q) \dot q``) and ``Y_h`` (``Y_h \pi = g(q) - C(q, \dot q)^T \dot q``)
+    on their pattern (joint ``j`` an ancestor of body ``i``, or ``i`` itself) into ``YM``, ``Yh`` (n, 10 n).
+
+    Needs the placements in ``W`` and the body velocities ``v_i`` in its slot ``V``; overwrites slot ``A2``
+    with the accelerations of gravity alone. The rows are formed from the other side of the module
+    docstring's product: ``S_j^T {}^{j}X_i^* Y_b = ({}^{i}X_j S_j)^T Y_b``, so that body ``i`` carries the
+    axes ``S_j`` and ``c_j = v_j \times S_j`` of its ancestors into its own frame (``axes[i, j]``, one
+    motion transform each) and each block row is a transposed body regressor
+    (:func:`~nf_pin.controllers.kernels.regressor.body_regressor_transpose`, on the features).
+    """
     J = tree.joints
     nb_ = J.shape[0]
-    motion_pass(tree, W, v, zero, zero6, V, A)                       # v_i
-    motion_pass(tree, W, zero, zero, tree.base_acceleration, V2, A2)  # a^g_i (v = 0)
+    g = tree.base_acceleration
+    base = (g[0], g[1], g[2], g[3], g[4], g[5])
     for i in range(nb_):
-        store(W, i, SIGMA, _cross_axis(tree, i, load(W, i, V)))     # c_i = v_i x S_i
-    for r in range(YM.shape[0]):
-        for c in range(YM.shape[1]):
-            YM[r, c] = 0.0
-            Yh[r, c] = 0.0
-    none = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    bm, bg = blocks[0], blocks[1]
-    for i in range(nb_):
-        write_body_regressor(body_features(none, load(W, i, V)), bm)
-        write_body_regressor(body_features(none, load(W, i, A2)), bg)
+        par = J[i, 0]
+        X = placement(W, i)
+        ag = act_inv(X, base) if par < 0 else act_inv(X, load(W, par, A2))
+        store(W, i, A2, ag)
+        vi = load(W, i, V)
+        Si, ci = _axis(tree, i), _cross_axis(tree, i, vi)
+        for r in range(6):
+            axes[i, i, r] = Si[r]
+            axes[i, i, 6 + r] = ci[r]
+        j = par
+        while j >= 0:  # the ancestors' axes, from the parent's frame into this body's
+            a = act_inv(X, (axes[par, j, 0], axes[par, j, 1], axes[par, j, 2], axes[par, j, 3], axes[par, j, 4],
+                            axes[par, j, 5]))
+            b = act_inv(X, (axes[par, j, 6], axes[par, j, 7], axes[par, j, 8], axes[par, j, 9], axes[par, j, 10],
+                            axes[par, j, 11]))
+            for r in range(6):
+                axes[i, j, r] = a[r]
+                axes[i, j, 6 + r] = b[r]
+            j = J[j, 0]
+        l0, l1, l2, w0, w1, w2 = vi      # I_i v_i = Y_b(0, v_i) pi_i: features (v_lin, omega, 0)
+        g0, g1, g2 = ag[0], ag[1], ag[2]  # Y_b(0, a^g_i): features (a^g_lin, 0, 0) (gravity has no angular part)
         j = i
-        while True:
+        while j >= 0:
             jv = J[j, 2]
-            k0, k1, k2 = tree.frames[j, 0], tree.frames[j, 1], tree.frames[j, 2]
-            cj = load(W, j, SIGMA)
-            o = 3 if J[j, 1] == REVOLUTE else 0   # S_j^T f: the moment (revolute) or the force (prismatic)
-            for c in range(10):
-                sm = k0 * bm[o, c] + k1 * bm[o + 1, c] + k2 * bm[o + 2, c]
-                sg = k0 * bg[o, c] + k1 * bg[o + 1, c] + k2 * bg[o + 2, c]
-                cm = (cj[0] * bm[0, c] + cj[1] * bm[1, c] + cj[2] * bm[2, c] + cj[3] * bm[3, c]
-                      + cj[4] * bm[4, c] + cj[5] * bm[5, c])
-                YM[jv, 10 * i + c] = sm
-                Yh[jv, 10 * i + c] = sg - cm
-            par = J[j, 0]
-            if par < 0:
-                break
-            X = placement(W, j)
-            for c in range(10):
-                f = act_force(X, (bm[0, c], bm[1, c], bm[2, c], bm[3, c], bm[4, c], bm[5, c]))
-                h = act_force(X, (bg[0, c], bg[1, c], bg[2, c], bg[3, c], bg[4, c], bg[5, c]))
-                for r in range(6):
-                    bm[r, c] = f[r]
-                    bg[r, c] = h[r]
-            j = par
+            S = (axes[i, j, 0], axes[i, j, 1], axes[i, j, 2], axes[i, j, 3], axes[i, j, 4], axes[i, j, 5])
+            c = (axes[i, j, 6], axes[i, j, 7], axes[i, j, 8], axes[i, j, 9], axes[i, j, 10], axes[i, j, 11])
+            m = _row(l0, l1, l2, w0, w1, w2, S)
+            h = _row(g0, g1, g2, 0.0, 0.0, 0.0, S)
+            k = _row(l0, l1, l2, w0, w1, w2, c)
+            o = 10 * i
+            for col in range(10):
+                YM[jv, o + col] = m[col]
+                Yh[jv, o + col] = h[col] - k[col]
+            j = J[j, 0]
 
 
 def momentum_regressors(tree: KinematicTree, q, v) -> tuple[np.ndarray, np.ndarray]:
@@ -147,15 +178,17 @@ def momentum_regressors(tree: KinematicTree, q, v) -> tuple[np.ndarray, np.ndarr
     W = regressor_views(work, n)
     f = np.ascontiguousarray
     joint_transforms(tree, f(q, dtype=float), W)
+    motion_pass(tree, W, f(v, dtype=float), np.zeros(n), np.zeros(6), V, A)
     YM, Yh = np.zeros((n, 10 * n)), np.zeros((n, 10 * n))
-    momentum_regressors_into(tree, W, f(v, dtype=float), np.zeros(n), np.zeros(6), YM, Yh, np.zeros((2, 6, 10)))
+    momentum_regressors_into(tree, W, YM, Yh, np.zeros((n, n, 12)))
     return YM, Yh
 
 
 @nb.njit(cache=True)
 def slc_stage(s, k, B, R, dyn, p):
     r"""The :class:`~nf_pin.controllers.base.Kernel` ``law`` of composite Slotine-Li at RK4 stage ``s``
-    (module docstring; no ``dynamics``)."""
+    (module docstring; no ``dynamics``). The products with ``W`` run over the regressors' pattern only
+    (``\Phi`` keeps it: it starts on it and is driven by ``Y_M`` and ``Y_h``)."""
     n = R.shape[2]
     _, x, K, U, tau = stage_buffers(B, n)
     ref = R[k]
@@ -163,28 +196,43 @@ def slc_stage(s, k, B, R, dyn, p):
     npar = 10 * n
     z0 = 2 * n
     dz = K[s]
+    tree = p.sl.tree
+    J = tree.joints
     sl_law_into(x, ref, p.sl, u, dz[z0:z0 + npar])    # u = Y_s pi - K_D s; -Gamma Y_s^T s; the placements
     W = regressor_views(p.sl.work, n)
-    momentum_regressors_into(p.sl.tree, W, x[n:2 * n], p.zero, p.zero6, p.YM, p.Yh, p.blocks)
+    for i in range(n):  # v_i = v_i(u) + v_i(w): the tracking law's two velocity passes, u + w = q'
+        a, b = load(W, i, V), load(W, i, V2)
+        store(W, i, V, (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], a[4] + b[4], a[5] + b[5]))
+    YM, Yh, eps = p.YM, p.Yh, p.eps
+    momentum_regressors_into(tree, W, YM, Yh, p.axes)
     lam = p.lambda_f
     t0 = z0 + npar          # tau_f
     f0 = t0 + n             # Phi, row-major
-    YM, Yh, eps = p.YM, p.Yh, p.eps
+    for c in range(f0, f0 + n * npar):
+        dz[c] = 0.0
     for j in range(n):
-        acc = 0.0
-        row = f0 + j * npar
-        for l in range(npar):
-            acc += (lam * YM[j, l] - x[row + l]) * x[z0 + l]
-        eps[j] = p.R[j] * (acc - x[t0 + j])               # R (W pi - tau_f)
-    gamma = p.sl.gamma
-    for l in range(npar):
-        acc = 0.0
-        for j in range(n):
-            acc += (lam * YM[j, l] - x[f0 + j * npar + l]) * eps[j]
-        dz[z0 + l] -= gamma[l] * acc                        # - Gamma W^T R eps
+        eps[j] = 0.0
+    for i in range(n):      # W pi and Phi' on the pattern (row jv, body i's block)
+        j = i
+        while j >= 0:
+            jv = J[j, 2]
+            row = f0 + jv * npar
+            for c in range(10 * i, 10 * i + 10):
+                w = lam * YM[jv, c] - x[row + c]       # W = lambda_f Y_M - Phi, kept in YM's place
+                YM[jv, c] = w
+                eps[jv] += w * x[z0 + c]
+                dz[row + c] = lam * (w - Yh[jv, c])     # Phi' = lambda_f (lambda_f Y_M - Y_h - Phi)
+            j = J[j, 0]
     for j in range(n):
+        eps[j] = p.R[j] * (eps[j] - x[t0 + j])             # R (W pi - tau_f)
         dz[t0 + j] = lam * (u[j] - x[t0 + j])
         tau[j] = u[j] + ref[3, j]
-        row = f0 + j * npar
-        for l in range(npar):
-            dz[row + l] = lam * (lam * YM[j, l] - Yh[j, l] - x[row + l])
+    gamma = p.sl.gamma
+    for i in range(n):      # - Gamma W^T R eps
+        j = i
+        while j >= 0:
+            jv = J[j, 2]
+            e = eps[jv]
+            for c in range(10 * i, 10 * i + 10):
+                dz[z0 + c] -= gamma[c] * YM[jv, c] * e
+            j = J[j, 0]
