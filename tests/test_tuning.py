@@ -199,8 +199,9 @@ def test_the_docs_list_the_search_spaces():
 
 
 @pytest.mark.slow
-def test_a_study_on_dask_is_the_study_on_processes():
-    """A real Dask LocalCluster (two workers): the same trials as on the process pool."""
+def test_a_study_on_dask_is_the_study_on_processes(tmp_path):
+    """A real Dask LocalCluster (two workers): the same trials as on the process pool, and through the CLI's
+    ``--scheduler`` the same preset."""
     from distributed import Client, LocalCluster  # dask is loaded by the test that needs a cluster
 
     tasks = paper_variants("two_link", "train", 2, 1)
@@ -208,5 +209,10 @@ def test_a_study_on_dask_is_the_study_on_processes():
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster) as client:
         dask = tune("slotine-li", "two_link", tasks, trials=2, duration=3.0, seed=2, executor=DaskExecutor(client))
+        for where, extra in (("dask", ["--scheduler", cluster.scheduler_address]), ("local", [])):
+            assert main(["tune", "slotine-li", "two_link", "--trials", "2", "--n", "2", "--seed", "1",
+                         "--duration", "3", "--out", str(tmp_path / f"{where}.toml"), *extra]) == 0
     assert dask.workers == 2
+    presets = [tomllib.loads((tmp_path / f"{w}.toml").read_text()) for w in ("dask", "local")]
+    assert presets[0] == presets[1] and presets[0]["controller"] == "slotine-li"
     assert [t.value for t in dask.trials] == pytest.approx([t.value for t in local.trials], rel=1e-12)

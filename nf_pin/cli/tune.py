@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     tasks = parser.add_argument_group("train tasks")
     tasks.add_argument("--split", choices=("train",), default="train",
                        help="the seeded suite to tune on (train only: the test split is for judging)")
-    tasks.add_argument("--n", type=positive_int, default=8, metavar="M", help="train tasks (default 8)")
+    tasks.add_argument("--n", type=positive_int, default=None, metavar="M", help="train tasks (default 8)")
     tasks.add_argument("--seed", type=int, default=0, metavar="S",
                        help="seed of the train suite and of the TPE sampler (default 0)")
     tasks.add_argument("--tasks", type=Path, metavar="DIR", help="task files to tune on instead of a seeded suite")
@@ -96,8 +96,9 @@ def run(args) -> int:
         raise InvalidInputError("--workers sizes the local process pool: it does not apply with --scheduler")
     if args.workers is not None:
         LOCAL_WORKERS.check(args.workers, asked=f"--workers {args.workers}", fix="use fewer --workers")
-    if args.tasks is not None and args.n != 8:
+    if args.tasks is not None and args.n is not None:
         raise InvalidInputError("give either --tasks DIR or --split/--n/--seed, not both")
+    args.n = args.n if args.n is not None else 8
     if args.duration < MIN_JUDGED_DURATION:
         raise InvalidInputError(f"--duration {args.duration:g}: a run shorter than {MIN_JUDGED_DURATION:g} s is not "
                                 "judged (the initial error has not settled); give --duration 10 or more")
