@@ -51,7 +51,8 @@ def test_every_search_space_is_a_registry_controller_with_the_default_inside():
 
 
 @pytest.mark.filterwarnings("ignore:the T-S model has no arm fingerprint")
-@pytest.mark.parametrize("name", ["pd", "pd-gravity", "slotine-li", "slotine-li-composite", "rbf-nn", "dnn", "nf"])
+@pytest.mark.parametrize("name", ["pd", "pd-gravity", "slotine-li", "slotine-li-composite", "rbf-nn", "dnn",
+                                  pytest.param("nf", marks=pytest.mark.slow)])  # nf: 3 s (two NF builds)
 def test_every_factor_is_an_option_the_controller_takes(name, two_link):
     """The corners of the space build: every option name is a real constructor option, and it lands."""
     space = search_space(name)
