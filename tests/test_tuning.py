@@ -7,6 +7,7 @@ slow tier); a trial's objective is held against the same runs made directly with
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -158,8 +159,13 @@ def test_a_study_is_reproducible_and_its_default_trial_is_the_direct_run():
 def test_tune_cli_writes_a_preset_make_controller_takes(tmp_path, capsys):
     out = tmp_path / "pd.toml"
     code = main(["tune", "pd", "two_link", "--trials", "2", "--split", "train", "--n", "2", "--duration", "6",
-                 "--out", str(out)])
+                 "--out", str(out), "--json"])
     assert code == 0
+    captured = capsys.readouterr()
+    study = json.loads(captured.out)
+    assert study["controller"] == "pd" and len(study["trials"]) == 2 and len(study["tasks"]) == 2
+    assert study["trusted"] and study["out"] == str(out) and study["penalty"] == PENALTY
+    assert study["best"]["value"] == min(t["value"] for t in study["trials"])
     text = out.read_text()
     data = tomllib.loads(text)
     assert data["controller"] == "pd" and set(data["settings"]) == {"K", "r"}
@@ -169,8 +175,8 @@ def test_tune_cli_writes_a_preset_make_controller_takes(tmp_path, capsys):
     assert re.search(r"# date: 20\d\d-\d\d-\d\dT", text)
     c = make_controller("pd", Arm.load("two_link"), **data["settings"])
     np.testing.assert_allclose(c.K, data["settings"]["K"])
-    err = capsys.readouterr().err
-    assert "trial 0: p90 error" in err and "trial 1: p90 error" in err
+    assert data["settings"] == study["best"]["settings"]
+    assert "trial 0: p90 error" in captured.err and "trial 1: p90 error" in captured.err
 
 
 @pytest.mark.parametrize("argv,message", [

@@ -106,14 +106,12 @@ def run(args) -> int:
     out = check_output_path(args.out, suffix=".toml")
     tasks = train_tasks(args.arm, split=args.split, n=args.n, seed=args.seed, tasks_dir=args.tasks,
                         lock_joints=args.lock_joints)
-    quiet = args.json
 
-    def report(trial) -> None:
-        if not quiet:
-            fac = ", ".join(f"{k} x{v:.3g}" for k, v in trial.factors.items())
-            lost = sum(s != "tracking" for s in trial.statuses)
-            print(f"trial {trial.number}: p{PERCENTILE:g} error {trial.value:.4g}"
-                  f"{f' ({lost} task(s) lost)' if lost else ''} [{fac}]", file=sys.stderr, flush=True)
+    def report(trial) -> None:  # one line per trial on stderr (stdout keeps the JSON clean)
+        fac = ", ".join(f"{k} x{v:.3g}" for k, v in trial.factors.items())
+        lost = sum(s != "tracking" for s in trial.statuses)
+        print(f"trial {trial.number}: p{PERCENTILE:g} error {trial.value:.4g}"
+              f"{f' ({lost} task(s) lost)' if lost else ''} [{fac}]", file=sys.stderr, flush=True)
 
     with _executor(args) as executor:
         result = tune(args.controller, args.arm, tasks, trials=args.trials, duration=args.duration, seed=args.seed,
