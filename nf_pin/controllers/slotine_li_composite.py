@@ -49,7 +49,9 @@ velocity); ``M \dot q = S_j^T H_j`` row by row. ``tests/test_slotine_li_composit
 **Stability.** ``V = \tfrac12 s^T M s + \tfrac12 \tilde\pi^T \Gamma^{-1} \tilde\pi`` gives
 ``\dot V = -s^T K_D s - \tilde\pi^T W^T R W \tilde\pi \le 0`` on the exact-structure plant without
 disturbance: the prediction term adds a second dissipation, which makes ``\tilde\pi`` converge along a
-persistently exciting run (plain Slotine-Li only drives ``s`` to zero).
+persistently exciting run (plain Slotine-Li only drives ``s`` to zero). ``\tau_f`` filters the controller's
+own torque ``u``; a disturbance, a friction the model lacks or the clipped part of a saturated torque enter
+the prediction error as model errors.
 
 ``\hat\pi(0)`` is the nominal arm's parameters (as for Slotine-Li); ``R = \rho I`` (or per joint) weighs the
 prediction error, in (rad/s) / (N m) so that ``W^T R \epsilon`` is commensurate with ``Y_s^T s``. The state
