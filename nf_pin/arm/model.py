@@ -209,6 +209,32 @@ class Arm:
         return Arm(model=model, name=self.name, visual_model=self.visual_model, tool_frame=self.tool_frame,
                    friction=self.friction, source=self.source, payload=self.payload + mass, builtin=self.builtin)
 
+    def with_mass_scale(self, scale) -> Arm:
+        """A new arm whose links' masses and rotational inertias about their COM are times ``scale``.
+
+        ``scale``: one number for every link, or one per joint (the link the joint moves, with the
+        bodies fixed to it). The COM stays where it is: link ``i``'s spatial inertia becomes
+        ``(s_i m_i, c_i, s_i I_i)``; a payload already added (:meth:`with_payload`) is part of its
+        link and is scaled too, so scale first.
+        """
+        values = np.atleast_1d(np.asarray(scale, dtype=float)).ravel()
+        if values.size == 1:
+            values = np.full(self.n, values[0])
+        if values.shape != (self.n,):
+            raise InvalidInputError(f"mass scale needs one value or {self.n} (one per link of '{self.name}'), "
+                                    f"got {values.size}")
+        if not np.all(np.isfinite(values) & (values > 0)):
+            raise InvalidInputError(f"mass scale must be finite numbers > 0, got {values.tolist()}")
+        model = pin.Model(self.model)
+        for j in range(1, model.njoints):
+            if model.joints[j].nv == 0:
+                continue
+            s = float(values[model.joints[j].idx_v])
+            old = model.inertias[j]
+            model.inertias[j] = pin.Inertia(s * old.mass, old.lever.copy(), s * old.inertia.copy())
+        return Arm(model=model, name=self.name, visual_model=self.visual_model, tool_frame=self.tool_frame,
+                   friction=self.friction, source=self.source, payload=self.payload, builtin=self.builtin)
+
     def with_friction(self, friction: Friction | None) -> Arm:
         """A new arm whose Eq. (3) includes the term ``F(q, v)`` (``None`` removes it)."""
         if friction is not None and not callable(friction):

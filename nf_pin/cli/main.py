@@ -25,6 +25,8 @@ COMMANDS = {
     "reproduce": ("nf_pin.cli.reproduce", "reproduce the paper's Figs. 2-4: identification, all controllers, report"),
     "readings": ("nf_pin.cli.readings", "the paper as written and each of its ambiguities changed: the readings study"),
     "sweep": ("nf_pin.cli.sweep", "run a parameter sweep (payload, disturbance, gains, ...) on Dask"),
+    "tasks": ("nf_pin.cli.tasks", "write a seeded train or test suite of task files (docs/tasks.md)"),
+    "bench": ("nf_pin.cli.bench", "the league: every controller on every task of a suite (docs/league.md)"),
 }
 
 

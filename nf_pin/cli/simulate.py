@@ -23,9 +23,11 @@ from nf_pin.cli.common import (
     load_arm,
     plant_from_arguments,
     plant_json,
+    plant_settings,
     positive_float,
     print_json,
 )
+from nf_pin.cli.tasks import add_task_argument, read_task
 from nf_pin.controllers.nf_accuracy import regressor_condition
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController
 from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
@@ -51,8 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fig4's payload on other arms: the mass that raises the largest joint inertia at home "
                              "as the paper's 4 kg does on its arm, at most 4 kg (inertia, default), or 4 kg (fixed)")
     parser.add_argument("--controller", choices=CONTROLLER_NAMES, default="nf", help="controller (default nf)")
-    parser.add_argument("--duration", type=positive_float, default=50.0, metavar="T",
-                        help="simulated seconds (default 50)")
+    add_task_argument(parser)
+    parser.add_argument("--duration", type=positive_float, default=None, metavar="T",
+                        help="simulated seconds (default 50, or the task's)")
     parser.add_argument("--dt", type=positive_float, default=1e-3, metavar="DT", help="RK4 step in s (default 0.001)")
     parser.add_argument("--model", metavar="PATH",
                         help="T-S model file from `nf-pin identify` for nf / nf-paper (default: identify one, cached)")
@@ -121,11 +124,16 @@ def effort_note(exceeded: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    check_steps(args.duration, args.dt, names=("--duration", "--dt"))  # before loading or identifying anything
+    task = read_task(args)
+    duration = args.duration if args.duration is not None else task.duration if task is not None else 50.0
+    check_steps(duration, args.dt, names=("--duration", "--dt"))  # before loading or identifying anything
     start = time.perf_counter()
     arm = load_arm(args.arm, lock_joints=args.lock_joints)
-    scenario = paper_scenario(args.scenario, arm, duration=args.duration,
-                              disturbance_scaling=args.disturbance_scaling, payload_scaling=args.payload_scaling)
+    if task is not None:
+        scenario = task.scenario(arm, duration=duration, where=args.task)
+    else:
+        scenario = paper_scenario(args.scenario, arm, duration=duration,
+                                  disturbance_scaling=args.disturbance_scaling, payload_scaling=args.payload_scaling)
     options = {}
     if args.model is not None:
         if not CONTROLLERS[args.controller].needs_model:
@@ -136,7 +144,10 @@ def run(args: argparse.Namespace) -> int:
     if "model" in options:
         options["force"] = args.force
     controller = make_controller(args.controller, arm, scenario=scenario, **options)
-    scenario, plant = plant_from_arguments(args, scenario)  # the realistic plant: after the controller, unknown to it
+    if task is not None:  # the task's realistic plant, the flags given over it
+        scenario, plant = task.plant_settings(plant_settings(args)).apply(scenario)
+    else:
+        scenario, plant = plant_from_arguments(args, scenario)  # the realistic plant: after the controller, unknown to it
     setup = time.perf_counter() - start
     result = simulate(scenario, controller, dt=args.dt, record_every=max(1, int(round(1e-2 / args.dt))),
                       control_period=args.control_period,
@@ -144,6 +155,8 @@ def run(args: argparse.Namespace) -> int:
     metrics = tracking_metrics(result, effort_limits=scenario.plant.effort_limits)
     fig = _figures(result, metrics, scenario, controller, setup)
     fig.update(plant_json(args))
+    if task is not None:
+        fig["task"] = task.to_dict()
     if args.json:
         print_json(fig)
     else:

@@ -48,8 +48,9 @@ from nf_pin.simulation import (
     simulate,
     tracking_metrics,
 )
+from nf_pin.tasks import Task
 
-__all__ = ["Job", "JobOutcome", "run_job", "job_scenario", "run_batch", "SerialExecutor", "ProcessExecutor",
+__all__ = ["Job", "JobOutcome", "run_job", "job_scenario", "job_plant", "run_batch", "SerialExecutor", "ProcessExecutor",
            "DaskExecutor", "Failure", "nominal_arm", "where", "DEFAULT_ONSET"]
 
 #: Disturbance onset when a job sets ``disturbance`` on a base scenario without one (Fig. 3's 3 s).
@@ -68,7 +69,8 @@ class Job:
         Joints of ``arm`` fixed at their neutral position (:meth:`Arm.load`'s ``locked_joints``,
         the CLI's ``--lock-joints``), added to those the name locks already.
     scenario : str
-        Base scenario (``fig2``, ``fig3``, ``fig4``; :func:`~nf_pin.simulation.paper_scenario`).
+        Base scenario (``fig2``, ``fig3``, ``fig4``; :func:`~nf_pin.simulation.paper_scenario`), or the
+        task's name when ``task`` is set.
     controller : str
         A name of the controller registry.
     options : dict
@@ -89,7 +91,11 @@ class Job:
     plant : PlantSettings
         The realistic plant (:class:`~nf_pin.simulation.PlantSettings`: actuator saturation,
         measurement noise seen by the controller, joint friction in the plant only), none of it by
-        default (the paper's setting).
+        default (the paper's setting). With a ``task``, the fields set here override the task's.
+    task : dict or None
+        A task file's content (:meth:`nf_pin.tasks.Task.to_dict`): the base scenario is
+        :meth:`Task.scenario <nf_pin.tasks.Task.scenario>` on the nominal arm instead of ``scenario``'s,
+        and the task's noise, friction and torque limit are the plant (:func:`job_plant`).
     """
 
     arm: str
@@ -107,6 +113,7 @@ class Job:
     simulate_options: dict = field(default_factory=dict)
     plant: PlantSettings = field(default_factory=PlantSettings)
     lock_joints: tuple = ()
+    task: dict | None = None
 
     @property
     def name(self) -> str:
@@ -169,10 +176,13 @@ def _base_scenario(arm: str, lock_joints: tuple, scenario: str, duration: float)
 
 
 def job_scenario(job: Job) -> Scenario:
-    """The job's scenario: the base paper scenario on the nominal arm with the job's payload and
-    disturbance (the realistic plant's friction comes in :func:`run_job`, through ``job.plant``)."""
+    """The job's scenario: the base paper scenario (or the job's task) on the nominal arm with the job's
+    payload and disturbance (the realistic plant's friction comes in :func:`run_job`, through :func:`job_plant`)."""
     arm = nominal_arm(job.arm, job.lock_joints)
-    base = _base_scenario(job.arm, tuple(job.lock_joints), job.scenario, float(job.duration))
+    if job.task is not None:
+        base = Task.from_dict(job.task).scenario(arm, duration=float(job.duration))
+    else:
+        base = _base_scenario(job.arm, tuple(job.lock_joints), job.scenario, float(job.duration))
     changes: dict = {}
     if job.payload is not None:
         changes["plant"] = arm.with_payload(job.payload)
@@ -183,6 +193,12 @@ def job_scenario(job: Job) -> Scenario:
         changes["disturbance"] = ConstantDisturbance(np.broadcast_to(np.asarray(torque, float), (arm.n,)).copy(),
                                                      float(onset))
     return dataclasses.replace(base, **changes) if changes else base
+
+
+def job_plant(job: Job) -> PlantSettings:
+    """The job's realistic plant: ``job.plant``, over the task's when the job has one
+    (:meth:`nf_pin.tasks.Task.plant_settings`: a field of ``job.plant`` that is set wins)."""
+    return job.plant if job.task is None else Task.from_dict(job.task).plant_settings(job.plant)
 
 
 def where() -> str:
@@ -205,7 +221,7 @@ def build_controller(job: Job, scenario: Scenario | None = None, model=None) -> 
 def run_job(job: Job, model=None) -> JobOutcome:
     """Run one job (module docstring). ``model``: a T-S model object overriding ``job.model``."""
     start, cpu = time.perf_counter(), time.process_time()
-    scenario, plant_keywords = job.plant.apply(job_scenario(job))
+    scenario, plant_keywords = job_plant(job).apply(job_scenario(job))
     controller = build_controller(job, scenario, model)
     # condition (30) reads the NF state along the run (x-hat, W-hat): record it for those jobs only
     record = job.gain_condition and isinstance(controller, NFAdaptiveController)

@@ -12,7 +12,7 @@ from nf_pin.checks import number, one_of
 from nf_pin.controllers.trajectory import SinusoidTrajectory, paper_initial_state, paper_trajectory
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["ConstantDisturbance", "Scenario", "paper_scenario", "scenario_disturbance", "scenario_payload",
+__all__ = ["ConstantDisturbance", "StepDisturbance", "Scenario", "paper_scenario", "scenario_disturbance", "scenario_payload",
            "task_peak_torque", "paper_inertia_ratio", "SCENARIOS", "FIG3_DISTURBANCE", "FIG3_ONSET", "FIG3_SCALINGS",
            "FIG3_TASK_FRACTION", "FIG4_EXTRA_PAYLOAD", "FIG4_SCALINGS"]
 
@@ -54,6 +54,43 @@ class ConstantDisturbance:
         return {"torque": self.torque.tolist(), "onset": self.onset}
 
 
+@dataclass(frozen=True)
+class StepDisturbance:
+    """Torque steps that add up: step ``s`` adds ``torques[s]`` for ``onsets[s] <= t < untils[s]`` (a task's
+    ``[[plant.disturbance]]`` entries; one step without an end is :class:`ConstantDisturbance`'s torque)."""
+
+    torques: np.ndarray
+    onsets: np.ndarray
+    untils: np.ndarray
+
+    def at(self, t):
+        """Disturbance torque at time(s) ``t``: (n,) or (T, n)."""
+        t = np.asarray(t, dtype=float)
+        total = None
+        for torque, onset, until in zip(self.torques, self.onsets, self.untils):
+            on = ((t >= onset) & (t < until)).astype(float)
+            term = on[..., None] * torque if t.ndim else on * torque
+            total = term if total is None else total + term
+        if total is None:
+            return np.zeros(t.shape + (self.torques.shape[-1],))
+        return total
+
+    @property
+    def onset(self) -> float:
+        """The first step's onset (s): what a display marks as "disturbance on"."""
+        return float(np.min(self.onsets))
+
+    @property
+    def torque(self) -> np.ndarray:
+        """The torque of the step that starts first (N m), for displays."""
+        return np.asarray(self.torques[int(np.argmin(self.onsets))], dtype=float)
+
+    def to_dict(self) -> dict:
+        return {"steps": [{"torque": np.asarray(tq).tolist(), "onset": float(on),
+                           "until": float(un) if np.isfinite(un) else None}
+                          for tq, on, un in zip(self.torques, self.onsets, self.untils)]}
+
+
 @dataclass
 class Scenario:
     """What is simulated: the real arm (payload included), the task and the disturbances.
@@ -69,7 +106,8 @@ class Scenario:
         Initial state (Eq. (32) for the two-link arm).
     duration : float
         Simulated seconds.
-    disturbance : ConstantDisturbance or None
+    disturbance : ConstantDisturbance, StepDisturbance or None
+        Any object with ``at(t)`` (vectorised over ``t``) and ``to_dict()``.
     """
 
     name: str
@@ -78,7 +116,7 @@ class Scenario:
     q0: np.ndarray
     v0: np.ndarray
     duration: float
-    disturbance: ConstantDisturbance | None = None
+    disturbance: ConstantDisturbance | StepDisturbance | None = None
     description: str = ""
     extra: dict = field(default_factory=dict)
 

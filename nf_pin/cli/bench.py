@@ -1,0 +1,9 @@
+"""placeholder"""
+
+
+def add_arguments(p):
+    pass
+
+
+def run(args):
+    return 2
