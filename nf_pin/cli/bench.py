@@ -1,9 +1,98 @@
-"""placeholder"""
+"""``nf-pin bench ARM --split test --n N --seed S --controllers C ... --out DIR``: the league.
+
+Every controller on every task (a folder of task files, ``--task`` files, or a suite drawn as
+``nf-pin tasks`` draws it), through the batch runner (two processes, or ``--scheduler`` a Dask
+cluster), resumable (the same command continues an interrupted league), with a progress bar. Writes
+``league.md``, ``league.csv`` and ``league.png`` into ``--out`` (docs/league.md); ``--json`` prints
+``{"controllers": [...], "runs": [...]}``. Exit status 0; 1 when a run failed (an error, not a
+result) or is not done; 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
+from nf_pin.controllers.registry import CONTROLLER_NAMES
+from nf_pin.exceptions import InvalidInputError
+from nf_pin.league import DEFAULT_CONTROLLERS, LeagueSpec, run_league, write_league
+from nf_pin.limits import check_steps
+from nf_pin.tasks import SPLITS, SuiteOptions, load_task, load_tasks, make_suite
+
+__all__ = ["add_arguments", "run"]
 
 
-def add_arguments(p):
-    pass
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a path to a URDF file")
+    p.add_argument("--tasks", default=None, metavar="DIR", help="a folder of task files (e.g. from `nf-pin tasks`)")
+    p.add_argument("--task", nargs="+", default=None, metavar="FILE",
+                   help="task files (fig2.toml, fig3.toml, fig4.toml are shipped)")
+    p.add_argument("--split", choices=SPLITS, default=None, help="draw the suite here (as `nf-pin tasks`)")
+    p.add_argument("--n", type=positive_int, default=None, metavar="N", help="tasks of the drawn suite")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the drawn suite (default 0)")
+    p.add_argument("--controllers", nargs="+", default=list(DEFAULT_CONTROLLERS), choices=CONTROLLER_NAMES,
+                   metavar="NAME", help=f"controllers (default: {' '.join(DEFAULT_CONTROLLERS)})")
+    p.add_argument("--preset", nargs="+", default=(), metavar="FILE",
+                   help="preset files (controller settings): a row per preset beside the defaults")
+    p.add_argument("--duration", type=positive_float, default=None, metavar="T",
+                   help="simulated seconds of every run (default: each task's, 50 s for a drawn suite)")
+    p.add_argument("--dt", type=positive_float, default=1e-3, metavar="DT", help="RK4 step in s (default 0.001)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (new, empty, or this league's: resumes)")
+    p.add_argument("--workers", type=positive_int, default=2, metavar="K", help="worker processes (default 2)")
+    p.add_argument("--scheduler", default=None, metavar="ADDR", help="run on this Dask scheduler (tcp://host:8786)")
+    p.add_argument("--force", action="store_true", help="take over an --out folder of a different league")
+    add_lock_joints(p)
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--json", action="store_true", help='print {"controllers": [...], "runs": [...]} as JSON')
 
 
-def run(args):
-    return 2
+def _tasks(args, arm) -> list:
+    given = [x for x in (args.tasks, args.task, args.split) if x is not None]
+    if len(given) != 1:
+        raise InvalidInputError("give one source of tasks: --tasks DIR, --task FILE ..., or --split SPLIT --n N")
+    if args.split is not None:
+        if args.n is None:
+            raise InvalidInputError("--split needs --n N (the number of tasks to draw)")
+        if args.seed < 0:
+            raise InvalidInputError(f"--seed must be a whole number >= 0, got {args.seed}")
+        return make_suite(arm, args.split, args.n, args.seed,
+                          options=SuiteOptions(duration=args.duration if args.duration is not None else 50.0))
+    if args.n is not None:
+        raise InvalidInputError("--n is for a drawn suite (--split); with --tasks or --task every file runs")
+    return load_tasks(args.tasks) if args.tasks is not None else [load_task(f) for f in args.task]
+
+
+def run(args) -> int:
+    arm = load_arm(args.arm, lock_joints=args.lock_joints)
+    tasks = _tasks(args, arm)
+    for t in tasks:
+        t.check(arm, where=t.name)
+        check_steps(args.duration if args.duration is not None else t.duration, args.dt,
+                    names=("--duration", "--dt"))
+    spec = LeagueSpec(arm=args.arm, tasks=tuple(tasks), controllers=tuple(args.controllers), n=arm.n,
+                      duration=args.duration, dt=args.dt, presets=tuple(args.preset),
+                      lock_joints=tuple(args.lock_joints))
+    res = run_league(spec, args.out, workers=args.workers, scheduler=args.scheduler, force=args.force,
+                     progress=not args.quiet, write=write_league)
+    if args.json:
+        print_json({"controllers": res.controllers, "runs": res.runs, "files": [str(f) for f in res.files],
+                    "computed": res.computed, "reused": res.reused, "compute_s": res.compute_s})
+    else:
+        print(f"{len(spec.controllers)} controllers x {len(tasks)} tasks on {arm.name}: {res.computed} runs in "
+              f"{res.compute_s:.1f} s on {res.workers} worker(s), {res.reused} reused; wrote {res.out}/league.md")
+        print(f"{'controller':24} {'info':8} {'tracking':>8} {'diverged':>8} {'median':>9} {'p90':>9} {'worst':>9}")
+        for c in res.controllers:
+            def f(v):
+                return "-" if v is None else f"{v:9.3g}"
+            print(f"{c['controller']:24} {c['information']:8} {100 * c['tracking_fraction']:7.0f}% "
+                  f"{100 * c['diverged_fraction']:7.0f}% {f(c['median'])} {f(c['p90'])} {f(c['worst'])}")
+    code = 0
+    if res.failed:
+        print(f"nf-pin bench: {res.failed} run(s) failed (errors, see league.csv's message column)", file=sys.stderr)
+        code = 1
+    if res.pending:
+        print(f"nf-pin bench: {res.pending} of {res.total} runs not done: run the same command again",
+              file=sys.stderr)
+        code = 1
+    return code

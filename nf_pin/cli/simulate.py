@@ -147,7 +147,8 @@ def run(args: argparse.Namespace) -> int:
     if task is not None:  # the task's realistic plant, the flags given over it
         scenario, plant = task.plant_settings(plant_settings(args)).apply(scenario)
     else:
-        scenario, plant = plant_from_arguments(args, scenario)  # the realistic plant: after the controller, unknown to it
+        # the realistic plant: after the controller, unknown to it
+        scenario, plant = plant_from_arguments(args, scenario)
     setup = time.perf_counter() - start
     result = simulate(scenario, controller, dt=args.dt, record_every=max(1, int(round(1e-2 / args.dt))),
                       control_period=args.control_period,

@@ -50,8 +50,8 @@ from nf_pin.simulation import (
 )
 from nf_pin.tasks import Task
 
-__all__ = ["Job", "JobOutcome", "run_job", "job_scenario", "job_plant", "run_batch", "SerialExecutor", "ProcessExecutor",
-           "DaskExecutor", "Failure", "nominal_arm", "where", "DEFAULT_ONSET"]
+__all__ = ["Job", "JobOutcome", "run_job", "job_scenario", "job_plant", "run_batch", "SerialExecutor",
+           "ProcessExecutor", "DaskExecutor", "Failure", "nominal_arm", "where", "DEFAULT_ONSET"]
 
 #: Disturbance onset when a job sets ``disturbance`` on a base scenario without one (Fig. 3's 3 s).
 DEFAULT_ONSET = 3.0

@@ -12,9 +12,9 @@ from nf_pin.checks import number, one_of
 from nf_pin.controllers.trajectory import SinusoidTrajectory, paper_initial_state, paper_trajectory
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["ConstantDisturbance", "StepDisturbance", "Scenario", "paper_scenario", "scenario_disturbance", "scenario_payload",
-           "task_peak_torque", "paper_inertia_ratio", "SCENARIOS", "FIG3_DISTURBANCE", "FIG3_ONSET", "FIG3_SCALINGS",
-           "FIG3_TASK_FRACTION", "FIG4_EXTRA_PAYLOAD", "FIG4_SCALINGS"]
+__all__ = ["ConstantDisturbance", "StepDisturbance", "Scenario", "paper_scenario", "scenario_disturbance",
+           "scenario_payload", "task_peak_torque", "paper_inertia_ratio", "SCENARIOS", "FIG3_DISTURBANCE", "FIG3_ONSET",
+           "FIG3_SCALINGS", "FIG3_TASK_FRACTION", "FIG4_EXTRA_PAYLOAD", "FIG4_SCALINGS"]
 
 SCENARIOS = ("fig2", "fig3", "fig4")
 #: Fig. 3: 100 N m added at both joints from t >= 3 s.

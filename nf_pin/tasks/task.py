@@ -271,7 +271,10 @@ class TaskPlant:
             v = getattr(self, f.name)
             if v == f.default:
                 continue
-            out[f.name] = [s.to_dict() for s in v] if f.name == "disturbance" else list(v) if isinstance(v, tuple) else v
+            if f.name == "disturbance":
+                out[f.name] = [s.to_dict() for s in v]
+            else:
+                out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
 
 

@@ -1,0 +1,360 @@
+"""The league: every controller on every task of a suite, through the one batch runner.
+
+A :class:`LeagueSpec` is an arm, a list of tasks (:mod:`nf_pin.tasks`) and controllers (registry
+names); each (task, controller) pair is one :class:`~nf_pin.runner.Job` carrying the task. The runs go
+through :func:`~nf_pin.runner.run_batch` (a process pool, or Dask with ``scheduler``), and each finished
+run is one Parquet part of the sweep's store (:class:`nf_pin.sweep.store.ResultStore`: the same folder
+layout, resume and consolidation as ``nf-pin sweep``), so an interrupted league loses nothing computed
+and a re-run skips what is done. The T-S models of the NF controllers are identified once, on the
+client (:func:`nf_pin.sweep.models.sweep_models`).
+
+The per-run error is the largest joint's RMS tracking error over the last 10 s
+(:func:`~nf_pin.simulation.tracking_metrics`); a run that did not track (diverged, failed to
+track, or failed) counts as infinite. Per controller: the fractions that tracked, diverged and beat
+PD on the same task, the median, 90th percentile and worst error, and the median microseconds per RK4
+step (:func:`summarise`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from nf_pin.controllers.registry import CONTROLLERS
+from nf_pin.exceptions import InvalidInputError
+from nf_pin.runner import DaskExecutor, Failure, Job, ProcessExecutor, Progress, run_batch, run_job
+from nf_pin.runner.batch import where
+from nf_pin.sweep.models import sweep_models
+from nf_pin.sweep.store import ResultStore, utc_now
+from nf_pin.tasks import Task
+
+__all__ = ["INFORMATION", "INFORMATION_LEVELS", "LeagueSpec", "LeaguePoint", "LeagueResult", "run_league",
+           "summarise", "run_error", "league_point_row", "DEFAULT_CONTROLLERS"]
+
+#: What each controller knows (by registry name): ``data`` (an identified T-S model or nothing beyond
+#: the measured state), ``nominal`` (the nominal arm's model), ``exact`` (the true plant, payload included).
+INFORMATION = {
+    "pd": "data", "nf-paper": "data", "nf-identified": "data", "rbf-nn": "data", "dnn": "data",
+    "pd-gravity": "nominal", "computed-torque-nominal": "nominal", "slotine-li": "nominal",
+    "slotine-li-composite": "nominal", "nf": "nominal",
+    "computed-torque": "exact",
+}
+INFORMATION_LEVELS = ("data", "nominal", "exact")
+#: The league's default controllers: the registry's but the NF controller as written (``nf-paper``).
+DEFAULT_CONTROLLERS = tuple(c for c in CONTROLLERS if c != "nf-paper")
+
+
+@dataclass(frozen=True)
+class LeaguePoint:
+    """One run of the league: ``task`` x ``controller``, as the batch runner's ``job``.
+
+    ``model_key`` / ``identification`` / ``arm`` / ``lock_joints``: what :func:`sweep_models` reads
+    to identify the NF controllers' models once.
+    """
+
+    point_id: str
+    index: int
+    task: str
+    controller: str
+    job: Job
+    model_key: str | None = None
+    identification: dict = field(default_factory=dict)
+    arm: str = ""
+    lock_joints: tuple = ()
+
+
+@dataclass
+class LeagueSpec:
+    """What a league runs (module docstring).
+
+    Attributes
+    ----------
+    arm : str
+        Built-in arm name or URDF path (the nominal arm).
+    tasks : tuple of Task
+    controllers : tuple of str
+        Registry names.
+    n : int
+        The arm's joints.
+    duration : float or None
+        Overrides every task's duration.
+    dt : float
+    presets : tuple of str
+        Preset files (``--preset``): a row per preset beside the defaults.
+    lock_joints : tuple of str
+    """
+
+    arm: str
+    tasks: tuple
+    controllers: tuple
+    n: int
+    duration: float | None = None
+    dt: float = 1e-3
+    presets: tuple = ()
+    lock_joints: tuple = ()
+    source = None
+    #: No swept parameter: the store's table has the common columns and the results only.
+    parameters: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        unknown = [c for c in self.controllers if c not in CONTROLLERS]
+        if unknown:
+            raise InvalidInputError(f"unknown controller(s) {', '.join(unknown)}: use {', '.join(CONTROLLERS)}")
+        if not self.controllers or len(set(self.controllers)) != len(self.controllers):
+            raise InvalidInputError(f"--controllers needs distinct names, got {list(self.controllers)}")
+        if not self.tasks:
+            raise InvalidInputError("the league has no task")
+        names = [t.name for t in self.tasks]
+        if len(set(names)) != len(names):
+            raise InvalidInputError(f"two tasks share a name: {sorted({n for n in names if names.count(n) > 1})}")
+        if self.presets:
+            raise InvalidInputError("presets need the preset loader (--preset of the controller settings); this "
+                                    "build runs the default settings only: drop --preset")
+
+    def vector_parameters(self) -> set:
+        return set()
+
+    def to_dict(self) -> dict:
+        return {"kind": "league", "arm": self.arm, "lock_joints": list(self.lock_joints),
+                "controllers": list(self.controllers), "duration": self.duration, "dt": self.dt,
+                "presets": list(self.presets), "tasks": [t.to_dict() for t in self.tasks]}
+
+    @property
+    def spec_hash(self) -> str:
+        return _hash(self.to_dict())
+
+    def run_duration(self, task: Task) -> float:
+        return float(self.duration if self.duration is not None else task.duration)
+
+    def points(self) -> list[LeaguePoint]:
+        out = []
+        for task in self.tasks:
+            for c in self.controllers:
+                job = Job(arm=self.arm, scenario=task.name, controller=c, duration=self.run_duration(task),
+                          dt=self.dt, lock_joints=tuple(self.lock_joints), task=task.to_dict())
+                pid = _hash({"arm": self.arm, "lock_joints": list(self.lock_joints), "controller": c,
+                             "task": task.to_dict(), "duration": job.duration, "dt": self.dt})
+                spec = CONTROLLERS[c]
+                ident = dict((spec.variant or {}).get("identify", {})) if spec.needs_model else {}
+                out.append(LeaguePoint(point_id=pid, index=len(out), task=task.name, controller=c, job=job,
+                                       model_key=c if spec.needs_model else None, identification=ident,
+                                       arm=self.arm, lock_joints=tuple(self.lock_joints)))
+        return out
+
+
+def _hash(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=_json_default).encode()).hexdigest()[:16]
+
+
+def _json_default(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)
+    raise TypeError(f"not JSON: {v!r}")
+
+
+# ------------------------------------------------------------------------------ one run
+def _base_row(point: LeaguePoint) -> dict:
+    return {"point_id": point.point_id, "index": point.index, "controller": point.controller, "arm": point.arm,
+            "scenario": point.task, "duration": point.job.duration, "dt": point.job.dt}
+
+
+def _failed_row(point: LeaguePoint, message: str, **extra) -> dict:
+    row = _base_row(point)
+    row.update(status="failed", message=" ".join(str(message).split())[:2000], finished_at=utc_now(), **extra)
+    return row
+
+
+def league_point_row(point: LeaguePoint, model=None) -> dict:
+    """Run one (task, controller) job and return its row of the store's table (never raises)."""
+    start, cpu = time.perf_counter(), time.process_time()
+    try:
+        outcome = run_job(point.job, model)
+    except Exception as exc:  # a failed run is a row, never a crashed league
+        return _failed_row(point, f"{type(exc).__name__}: {exc}", worker=where(), wall_s=time.perf_counter() - start,
+                           cpu_s=time.process_time() - cpu)
+    m = outcome.metrics
+    ratios = [r for r in (m.effort_ratio or []) if r is not None]
+    row = _base_row(point)
+    row.update(status="diverged" if m.diverged else "ok", message=m.message, tracking=m.status,
+               tracking_reason=m.status_reason, effort_ratio_max=max(ratios) if ratios else None,
+               saturated_fraction=m.saturated_fraction,
+               rms_last10_norm=float(np.linalg.norm(m.rms_last10)),
+               rms_first10_norm=float(np.linalg.norm(m.rms_first10)),
+               rms_last10=list(m.rms_last10), max_last10=list(m.max_last10), rms_first10=list(m.rms_first10),
+               max_first10=list(m.max_first10), tau_rms=list(m.tau_rms), tau_max=list(m.tau_max),
+               weights_norm_end=m.weights_norm_end if m.weights_norm_end is not None
+               and math.isfinite(m.weights_norm_end) else None,
+               neurons=m.neurons, steps=m.steps, sim_wall_s=m.wall_s, wall_s=time.perf_counter() - start,
+               cpu_s=time.process_time() - cpu, worker=outcome.worker, finished_at=utc_now())
+    return row
+
+
+# ------------------------------------------------------------------------------ the table
+def run_error(row: dict) -> float:
+    """The league's error of one run: ``max_j`` RMS ``|q_j - q_d,j|`` over the last 10 s (rad), ``inf`` when
+    the run did not track (diverged, failed to track, or failed). A run too short to be judged (< 2 s)
+    counts by its error."""
+    if row.get("status") != "ok" or row.get("tracking") == "failed to track" or not row.get("rms_last10"):
+        return math.inf
+    value = float(max(row["rms_last10"]))
+    return value if math.isfinite(value) else math.inf
+
+
+def _quantile(sorted_values: list, q: float) -> float:
+    """Linear-interpolation quantile that stays ``inf`` where an infinite value is involved."""
+    pos = q * (len(sorted_values) - 1)
+    lo, hi = math.floor(pos), math.ceil(pos)
+    a, b = sorted_values[lo], sorted_values[hi]
+    if math.isinf(a) or math.isinf(b):
+        return math.inf if (math.isinf(b) and pos > lo) or math.isinf(a) else a
+    return a + (b - a) * (pos - lo)
+
+
+def summarise(rows: list[dict], controllers, tasks) -> list[dict]:
+    """One row per controller (module docstring); ``rows`` the runs' table rows."""
+    by = {(r["scenario"], r["controller"]): r for r in rows}
+    pd_err = {t: run_error(by[(t, "pd")]) for t in tasks if (t, "pd") in by}
+    out = []
+    for c in controllers:
+        runs = [by[(t, c)] for t in tasks if (t, c) in by]
+        errs = sorted(run_error(r) for r in runs)
+        n = len(runs)
+        steps = [r["sim_wall_s"] / r["steps"] * 1e6 for r in runs if r.get("steps") and r.get("sim_wall_s")]
+        beats = [run_error(by[(t, c)]) < pd_err[t] for t in tasks if (t, c) in by and t in pd_err]
+        out.append({
+            "controller": c, "information": INFORMATION.get(c, "unknown"), "runs": n, "tasks": len(tasks),
+            "tracking_fraction": sum(math.isfinite(e) for e in errs) / n if n else None,
+            "diverged_fraction": sum(r["status"] == "diverged" for r in runs) / n if n else None,
+            "failed_fraction": sum(r["status"] == "failed" for r in runs) / n if n else None,
+            "beats_pd_fraction": None if c == "pd" or not beats else sum(beats) / len(beats),
+            "median": _quantile(errs, 0.5) if n else None, "p90": _quantile(errs, 0.9) if n else None,
+            "worst": errs[-1] if n else None,
+            "us_per_step": float(np.median(steps)) if steps else None,
+        })
+    return out
+
+
+@dataclass
+class LeagueResult:
+    """What a league gave: a row per controller, a row per run, and what was computed.
+
+    Attributes
+    ----------
+    controllers : list of dict
+        :func:`summarise`'s rows.
+    runs : list of dict
+        ``task``, ``controller``, ``status`` (``ok``, ``diverged``, ``failed``), ``tracking``,
+        ``error`` (:func:`run_error`), ``rms_last10`` (per joint, rad), ``us_per_step``, ``message``.
+    """
+
+    out: Path
+    controllers: list
+    runs: list
+    total: int
+    reused: int = 0
+    computed: int = 0
+    failed: int = 0
+    pending: int = 0
+    compute_s: float = 0.0
+    workers: int = 1
+    files: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {"controllers": self.controllers, "runs": self.runs, "out": str(self.out), "total": self.total,
+                "reused": self.reused, "computed": self.computed, "failed": self.failed, "pending": self.pending,
+                "compute_s": self.compute_s, "workers": self.workers, "files": [str(f) for f in self.files]}
+
+    def __repr__(self) -> str:
+        return (f"LeagueResult({len(self.controllers)} controllers x {self.total // max(len(self.controllers), 1)} "
+                f"tasks in {self.out}: {self.computed} run, {self.reused} reused, {self.failed} failed)")
+
+
+def _run_rows(rows: list[dict]) -> list[dict]:
+    out = []
+    for r in rows:
+        err = run_error(r)
+        out.append({"task": r["scenario"], "controller": r["controller"], "status": r["status"],
+                    "tracking": r.get("tracking"), "error": err, "rms_last10": r.get("rms_last10"),
+                    "us_per_step": r["sim_wall_s"] / r["steps"] * 1e6 if r.get("steps") and r.get("sim_wall_s")
+                    else None, "message": r.get("message") or ""})
+    return out
+
+
+def run_league(spec: LeagueSpec, out, *, workers: int = 2, scheduler: str | None = None, executor=None,
+               force: bool = False, progress: bool = True, log: Callable[[str], None] | None = None,
+               write: Callable | None = None) -> LeagueResult:
+    """Run the points of ``spec`` not yet done in ``out``, then write the league's files (``write``:
+    :func:`nf_pin.league.outputs.write_league` by the caller; None writes only the store's table).
+
+    ``executor``: any executor of :mod:`nf_pin.runner.batch`; default a pool of ``workers`` processes, or
+    a Dask client of ``scheduler`` (``tcp://host:8786``).
+    """
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    store = ResultStore.open(out, spec, force=force)
+    points = spec.points()
+    done = store.done(points)
+    pending = [p for p in points if p.point_id not in done]
+    if done:
+        log(f"resuming in {store.out}: {len(done)} of {len(points)} runs already done")
+    bar = Progress(len(points), initial=len(done), unit="run", desc="bench", interval=2.0,
+                   enabled=progress and bool(pending))
+    counts = {"ok": 0, "diverged": 0, "failed": 0}
+
+    def finished(row: dict) -> None:
+        store.write_row(row)
+        counts[row["status"]] = counts.get(row["status"], 0) + 1
+        bar.step(f"{row['scenario']} {row['controller']}", failed=counts["failed"], diverged=counts["diverged"])
+
+    client = None
+    t0 = time.perf_counter()
+    n_workers = 1
+    try:
+        if pending:
+            models, errors = sweep_models(pending, store.models, log=log)
+            for p in [p for p in pending if p.model_key in errors]:
+                finished(_failed_row(p, errors[p.model_key]))
+            pending = [p for p in pending if p.model_key not in errors]
+            if executor is None and scheduler:
+                from distributed import Client  # dask.distributed is heavy: loaded only to run on a cluster
+
+                try:
+                    client = Client(scheduler, timeout="20s")
+                except (OSError, TimeoutError) as exc:
+                    raise InvalidInputError(f"cannot connect to the dask scheduler at {scheduler}: {exc}") from None
+                executor = DaskExecutor(client, retries=2, key_prefix="nf-pin-bench")
+            executor = executor or ProcessExecutor(workers)
+            n_workers = executor.workers
+            shared = {k: executor.scatter(m) for k, m in models.items()}
+            calls = [(p, shared.get(p.model_key)) for p in pending]
+            t0 = time.perf_counter()
+
+            def on_result(i: int, value) -> None:
+                finished(_failed_row(pending[i], str(value)) if isinstance(value, Failure) else value)
+
+            run_batch(calls, fn=league_point_row, executor=executor, on_result=on_result,
+                      keys=[p.point_id for p in pending])
+    finally:
+        bar.close()
+        if client is not None:
+            client.close()
+    compute_s = time.perf_counter() - t0
+    table = store.consolidate(points)
+    rows = table.to_pylist()
+    task_names = [t.name for t in spec.tasks]
+    result = LeagueResult(out=store.out, controllers=summarise(rows, spec.controllers, task_names),
+                          runs=_run_rows(rows), total=len(points), reused=len(done), computed=sum(counts.values()),
+                          failed=sum(r["status"] == "failed" for r in rows),
+                          pending=len(points) - sum(r["status"] in ("ok", "diverged") for r in rows),
+                          compute_s=compute_s if sum(counts.values()) else 0.0, workers=n_workers,
+                          files=[store.out / "results.parquet"])
+    if write is not None:
+        result.files += write(spec, result, store.out)
+    return result

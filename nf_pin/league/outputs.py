@@ -1,0 +1,130 @@
+"""The league's files: ``league.csv`` (a row per task x controller), ``league.md`` (a row per controller)
+and ``league.png`` (per controller the distribution of the per-task error, log scale, a marker per run
+that did not track). Each is written atomically (:func:`nf_pin.atomic.write_atomically`)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from nf_pin.atomic import write_atomically
+from nf_pin.visual.style import (
+    DIVERGED_COLOR,
+    controller_color,
+    controller_label,
+    figure_style,
+    new_figure,
+    save_figure,
+)
+
+__all__ = ["write_league", "league_csv", "league_markdown", "league_figure", "CSV_COLUMNS"]
+
+CSV_COLUMNS = ("task", "controller", "information", "status", "tracking", "error", "rms_last10", "us_per_step",
+               "message")
+
+
+def _num(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float) and math.isinf(v):
+        return "inf"
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def league_csv(result) -> str:
+    """The runs, one row per task x controller (``error``: :func:`~nf_pin.league.league.run_error`, rad)."""
+    info = {c["controller"]: c["information"] for c in result.controllers}
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for r in result.runs:
+        w.writerow([r["task"], r["controller"], info.get(r["controller"], ""), r["status"], r.get("tracking") or "",
+                    _num(r["error"]), json.dumps(r["rms_last10"]) if r.get("rms_last10") is not None else "",
+                    _num(r["us_per_step"]), r["message"]])
+    return buf.getvalue()
+
+
+def _fmt(v, pct: bool = False) -> str:
+    if v is None:
+        return "-"
+    if pct:
+        return f"{100 * v:.0f} %"
+    if math.isinf(v):
+        return "inf"
+    return f"{v:.3g}"
+
+
+def league_markdown(spec, result) -> str:
+    """The league table: a row per controller, best median first (ties: the order given)."""
+    tasks = len(spec.tasks)
+    dur = f"{spec.duration:g} s" if spec.duration is not None else "each task's duration"
+    lines = [f"# League on {spec.arm}: {len(spec.controllers)} controllers x {tasks} tasks", "",
+             f"Runs of {dur} at dt = {spec.dt:g} s. Error: the largest joint's RMS tracking error over the last "
+             "10 s (rad); a run that did not track (diverged, failed to track, failed) counts as infinite. "
+             "`beats PD`: the fraction of tasks where the error is below PD's on the same task. "
+             "`information`: what the controller knows (data, nominal arm, exact plant).", "",
+             "| controller | information | tracking | diverged | beats PD | median | p90 | worst | us/step |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    order = sorted(result.controllers, key=lambda c: (c["median"] is None, c["median"] if c["median"] is not None
+                                                      else 0.0, c["p90"] if c["p90"] is not None else 0.0))
+    for c in order:
+        lines.append(f"| {c['controller']} | {c['information']} | {_fmt(c['tracking_fraction'], True)} | "
+                     f"{_fmt(c['diverged_fraction'], True)} | {_fmt(c['beats_pd_fraction'], True)} | "
+                     f"{_fmt(c['median'])} | {_fmt(c['p90'])} | {_fmt(c['worst'])} | {_fmt(c['us_per_step'])} |")
+    failed = [r for r in result.runs if r["status"] == "failed"]
+    if failed:
+        lines += ["", f"**{len(failed)} run(s) failed** (an error, not a result): "
+                      + "; ".join(f"{r['task']} / {r['controller']}: {r['message'][:120]}" for r in failed[:5])]
+    if result.pending:
+        lines += ["", f"**{result.pending} of {result.total} runs are not done**: run the same command again."]
+    lines += ["", "![per-task errors](league.png)", ""]
+    return "\n".join(lines)
+
+
+def league_figure(spec, result, path: Path) -> Path:
+    """Per controller the per-task errors (log scale, one dot per task, a box of the quartiles); a red
+    cross above the axis per run that did not track."""
+    by_ctrl: dict = {c: [] for c in spec.controllers}
+    for r in result.runs:
+        by_ctrl.setdefault(r["controller"], []).append(r["error"])
+    finite = [e for errs in by_ctrl.values() for e in errs if math.isfinite(e) and e > 0]
+    lo, hi = (min(finite), max(finite)) if finite else (1e-3, 1.0)
+    top = hi * 3.0
+    with figure_style():
+        fig, axes = new_figure(height=3.2, width=max(6.4, 0.8 * len(by_ctrl) + 1.5))
+        ax = axes[0, 0]
+        rng = np.random.default_rng(0)  # horizontal jitter of the dots only
+        for i, (c, errs) in enumerate(by_ctrl.items()):
+            good = np.array([e for e in errs if math.isfinite(e) and e > 0])
+            bad = sum(not math.isfinite(e) for e in errs)
+            if good.size:
+                ax.boxplot([good], positions=[i], widths=0.5, showfliers=False,
+                           medianprops={"color": controller_color(c)}, boxprops={"color": "#444444"})
+                ax.scatter(i + rng.uniform(-0.15, 0.15, good.size), good, s=10, color=controller_color(c),
+                           alpha=0.8, zorder=3)
+            if bad:
+                ax.scatter(i + np.linspace(-0.15, 0.15, bad) if bad > 1 else [i], [top] * bad, marker="x",
+                           color=DIVERGED_COLOR, s=25, zorder=4)
+        ax.set_yscale("log")
+        ax.set_ylim(lo / 3.0, top * 2.0)
+        ax.axhline(top, color=DIVERGED_COLOR, lw=0.5, ls=":")
+        ax.text(len(by_ctrl) - 0.5, top, "did not track", color=DIVERGED_COLOR, ha="right", va="bottom", fontsize=7)
+        ax.set_xticks(range(len(by_ctrl)), [controller_label(c) for c in by_ctrl], rotation=30, ha="right",
+                      fontsize=7)
+        ax.set_ylabel("max-joint RMS |e|, last 10 s (rad)")
+        ax.set_title(f"League on {spec.arm}: {len(spec.tasks)} tasks", fontsize=9)
+        return save_figure(fig, path)
+
+
+def write_league(spec, result, out) -> list[Path]:
+    """Write league.csv, league.md and league.png into ``out``; returns their paths."""
+    out = Path(out)
+    files = [write_atomically(out / "league.csv", league_csv(result)),
+             write_atomically(out / "league.md", league_markdown(spec, result))]
+    files.append(league_figure(spec, result, out / "league.png"))
+    return files
