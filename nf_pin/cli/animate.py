@@ -15,6 +15,7 @@ from pathlib import Path
 
 from nf_pin.atomic import check_output_path
 from nf_pin.cli.common import add_lock_joints, load_arm, positive_float
+from nf_pin.cli.tasks import add_task_argument, read_task
 from nf_pin.controllers.registry import CONTROLLER_NAMES
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import check_steps
@@ -30,6 +31,7 @@ def add_arguments(p) -> None:
     p.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a URDF path")
     add_lock_joints(p)
     p.add_argument("--scenario", choices=SCENARIOS, default="fig2", help="the paper's experiment (default fig2)")
+    add_task_argument(p)
     p.add_argument("--controller", default="pd", choices=CONTROLLER_NAMES, metavar="NAME",
                    help=f"controller: {', '.join(CONTROLLER_NAMES)} (default pd)")
     p.add_argument("--duration", type=positive_float, default=None,
@@ -53,8 +55,11 @@ def run(args) -> int:
         raise InvalidInputError(f"--fps must be at most {MAX_FPS:g}, got {args.fps:g}")
     if args.duration is not None:
         check_steps(args.duration, args.dt, names=("--duration", "--dt"))  # before loading or identifying anything
+    task = read_task(args)
     arm = load_arm(args.arm, lock_joints=args.lock_joints)
-    if args.duration is None:
+    if task is not None:
+        scenario = task.scenario(arm, duration=args.duration, where=args.task)
+    elif args.duration is None:
         scenario = paper_scenario(args.scenario, arm)
     else:
         scenario = paper_scenario(args.scenario, arm, duration=args.duration)
@@ -62,16 +67,19 @@ def run(args) -> int:
         raise InvalidInputError(f"--dt {args.dt:g} s is longer than the run ({scenario.duration:g} s)")
     check_steps(scenario.duration, args.dt, names=("--duration", "--dt"))
     controller = make_controller(args.controller, arm, scenario=scenario, model=args.model, force=args.force)
-    result = simulate(scenario, controller, dt=args.dt)
+    plant: dict = {}
+    if task is not None:  # the task's realistic plant (noise, friction, torque limit), unknown to the controller
+        scenario, plant = task.plant_settings().apply(scenario)
+    result = simulate(scenario, controller, dt=args.dt, **plant)
     if args.report:  # the one-page report of this run
-        path = write_report_page(out, arm=arm, results={(args.scenario, result.controller or args.controller): result},
-                                 scenarios={args.scenario: scenario}, metrics=[tracking_metrics(result)],
+        path = write_report_page(out, arm=arm, results={(scenario.name, result.controller or args.controller): result},
+                                 scenarios={scenario.name: scenario}, metrics=[tracking_metrics(result)],
                                  title=args.title)
     else:
         path = export_animation(arm, result, out, fps=args.fps, show_desired=not args.no_desired, title=args.title,
                                 disturbance=scenario.disturbance, progress=lambda text: print(text, file=sys.stderr))
     size = path.stat().st_size / 1e6
-    print(f"wrote {path} ({size:.1f} MB, {float(result.t[-1]):g} s of {arm.name} / {args.scenario} / "
+    print(f"wrote {path} ({size:.1f} MB, {float(result.t[-1]):g} s of {arm.name} / {scenario.name} / "
           f"{result.controller or args.controller} at {args.fps:g} fps); open {path.name}#t=SECONDS to start paused")
     if result.diverged:
         print(f"note: {result.message}; the animation ends there", file=sys.stderr)
