@@ -18,7 +18,7 @@ from nf_pin.controllers.registry import CONTROLLER_NAMES
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.league import DEFAULT_CONTROLLERS, LeagueSpec, run_league, write_league
 from nf_pin.limits import check_steps
-from nf_pin.tasks import SPLITS, SuiteOptions, load_task, load_tasks, make_suite
+from nf_pin.tasks import SPLITS, load_task, load_tasks, make_suite
 
 __all__ = ["add_arguments", "run"]
 
@@ -28,7 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tasks", default=None, metavar="DIR", help="a folder of task files (e.g. from `nf-pin tasks`)")
     p.add_argument("--task", nargs="+", default=None, metavar="FILE",
                    help="task files (fig2.toml, fig3.toml, fig4.toml are shipped)")
-    p.add_argument("--split", choices=SPLITS, default=None, help="draw the suite here (as `nf-pin tasks`)")
+    p.add_argument("--split", choices=SPLITS, default=None,
+                   help="draw the suite here, as `nf-pin tasks ARM --split SPLIT --n N --seed S` writes it")
     p.add_argument("--n", type=positive_int, default=None, metavar="N", help="tasks of the drawn suite")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the drawn suite (default 0)")
     p.add_argument("--controllers", nargs="+", default=list(DEFAULT_CONTROLLERS), choices=CONTROLLER_NAMES,
@@ -56,8 +57,8 @@ def _tasks(args, arm) -> list:
             raise InvalidInputError("--split needs --n N (the number of tasks to draw)")
         if args.seed < 0:
             raise InvalidInputError(f"--seed must be a whole number >= 0, got {args.seed}")
-        return make_suite(arm, args.split, args.n, args.seed,
-                          options=SuiteOptions(duration=args.duration if args.duration is not None else 50.0))
+        # the suite `nf-pin tasks ARM --split S --n N --seed S` writes (50 s tasks); --duration sets the runs' length
+        return make_suite(arm, args.split, args.n, args.seed)
     if args.n is not None:
         raise InvalidInputError("--n is for a drawn suite (--split); with --tasks or --task every file runs")
     return load_tasks(args.tasks) if args.tasks is not None else [load_task(f) for f in args.task]

@@ -25,6 +25,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -33,6 +34,7 @@ from nf_pin.exceptions import InvalidInputError
 from nf_pin.runner import DaskExecutor, Failure, Job, ProcessExecutor, Progress, run_batch, run_job
 from nf_pin.runner.batch import where
 from nf_pin.sweep.models import sweep_models
+from nf_pin.sweep.spec import SweepSpec
 from nf_pin.sweep.store import ResultStore, utc_now
 from nf_pin.tasks import Task
 
@@ -135,7 +137,7 @@ class LeagueSpec:
         return float(self.duration if self.duration is not None else task.duration)
 
     def points(self) -> list[LeaguePoint]:
-        out = []
+        out: list[LeaguePoint] = []
         for task in self.tasks:
             for c in self.controllers:
                 job = Job(arm=self.arm, scenario=task.name, controller=c, duration=self.run_duration(task),
@@ -298,7 +300,8 @@ def run_league(spec: LeagueSpec, out, *, workers: int = 2, scheduler: str | None
     a Dask client of ``scheduler`` (``tcp://host:8786``).
     """
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
-    store = ResultStore.open(out, spec, force=force)
+    # the store reads a spec's spec_hash, source, to_dict(), n, parameters and vector_parameters(): a league has them
+    store = ResultStore.open(out, cast(SweepSpec, spec), force=force)
     points = spec.points()
     done = store.done(points)
     pending = [p for p in points if p.point_id not in done]

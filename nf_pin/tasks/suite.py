@@ -116,7 +116,9 @@ def make_suite(arm, split: str, n: int, seed: int, *, options: SuiteOptions | No
             until = onset + rng.uniform(0.1, 1.0) * (T - onset) if rng.uniform() < 0.5 else math.inf
             steps.append(DisturbanceStep(torque=tuple(_r(x) for x in torque), onset=_r(onset),
                                          until=until if math.isinf(until) else max(_r(until), _r(onset) + 1e-6)))
-        noise, noise_seed, viscous, coulomb = 0.0, 0, 0.0, 0.0
+        noise, noise_seed = 0.0, 0
+        viscous: float | tuple = 0.0
+        coulomb: float | tuple = 0.0
         if options.plant_effects:
             noise = _r(rng.uniform(*NOISE_STD))
             noise_seed = int(rng.integers(0, 2 ** 31))

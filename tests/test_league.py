@@ -1,0 +1,136 @@
+"""The league (`nf-pin bench`): files and row counts, numbers equal to direct simulate() calls, resume,
+the per-controller summary, the JSON, Dask."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from nf_pin.cli.main import main
+from nf_pin.league import INFORMATION, LeagueSpec, run_error, run_league, summarise, write_league
+from nf_pin.runner import SerialExecutor, make_controller
+from nf_pin.simulation import simulate, tracking_metrics
+from nf_pin.tasks import load_task, make_suite
+
+CONTROLLERS = ("pd", "slotine-li")
+
+
+def _direct(two_link, task, controller: str, duration: float):
+    """The run as a user writes it by hand: the task's scenario, the controller on the nominal arm, simulate()."""
+    scenario = task.scenario(two_link, duration=duration)
+    ctrl = make_controller(controller, two_link, scenario=scenario)
+    scenario, keywords = task.plant_settings().apply(scenario)
+    result = simulate(scenario, ctrl, dt=1e-3, **keywords)
+    return tracking_metrics(result, effort_limits=scenario.plant.effort_limits)
+
+
+@pytest.mark.slow
+def test_bench_writes_the_three_files_with_the_numbers_of_direct_runs(tmp_path, capsys, two_link):
+    out = tmp_path / "league"
+    argv = ["bench", "two_link", "--split", "test", "--n", "2", "--seed", "4", "--controllers", *CONTROLLERS,
+            "--duration", "2.5", "--out", str(out), "--json", "--quiet"]
+    code = main(argv)
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0
+    for name in ("league.md", "league.csv", "league.png"):
+        assert (out / name).stat().st_size > 0
+    assert (out / "league.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with open(out / "league.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 2 * len(CONTROLLERS)
+    assert len(data["runs"]) == 4 and [c["controller"] for c in data["controllers"]] == list(CONTROLLERS)
+    tasks = make_suite(two_link, "test", 2, 4)
+    for row in rows:
+        task = next(t for t in tasks if t.name == row["task"])
+        m = _direct(two_link, task, row["controller"], 2.5)
+        assert json.loads(row["rms_last10"]) == m.rms_last10
+        assert row["tracking"] == m.status
+        expected = max(m.rms_last10) if m.status != "failed to track" else math.inf
+        assert float(row["error"]) == expected
+        assert row["information"] == INFORMATION[row["controller"]]
+    md = (out / "league.md").read_text()
+    assert all(f"| {c} |" in md for c in CONTROLLERS)
+    # resumable: the same command computes nothing again and writes the same table
+    before = (out / "league.csv").read_bytes()
+    assert main(argv) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["computed"] == 0 and again["reused"] == 4
+    assert (out / "league.csv").read_bytes() == before
+
+
+@pytest.mark.slow
+def test_a_league_resumes_the_runs_it_has_not_done(tmp_path, two_link):
+    tasks = tuple(make_suite(two_link, "train", 2, 0))
+    first = LeagueSpec(arm="two_link", tasks=tasks[:1], controllers=("pd",), n=2, duration=0.5)
+    spec = LeagueSpec(arm="two_link", tasks=tasks, controllers=("pd",), n=2, duration=0.5)
+    run_league(first, tmp_path / "l", executor=SerialExecutor(), progress=False)
+    with pytest.raises(Exception, match="different spec"):  # another league in the folder: refused
+        run_league(spec, tmp_path / "l", executor=SerialExecutor(), progress=False)
+    res = run_league(spec, tmp_path / "l", executor=SerialExecutor(), progress=False, force=True, write=write_league)
+    assert res.reused == 1 and res.computed == 1 and len(res.runs) == 2
+    assert {f.name for f in res.files} >= {"league.md", "league.csv", "league.png"}
+
+
+def _row(task, controller, status="ok", tracking="tracking", rms=(0.1, 0.2), steps=1000, wall=0.02):
+    return {"scenario": task, "controller": controller, "status": status, "tracking": tracking,
+            "rms_last10": list(rms), "steps": steps, "sim_wall_s": wall}
+
+
+def test_summary_counts_runs_that_did_not_track_as_infinite():
+    rows = [_row("a", "pd", rms=(0.3, 0.1)), _row("b", "pd", tracking="failed to track", rms=(2.0, 1.0)),
+            _row("c", "pd", rms=(0.5, 0.4)), _row("d", "pd", status="diverged", tracking="diverged"),
+            _row("a", "nf", rms=(0.01, 0.02)), _row("b", "nf", rms=(0.05, 0.01)),
+            _row("c", "nf", status="diverged", tracking="diverged"), _row("d", "nf", status="failed", tracking=None,
+                                                                          rms=())]
+    assert run_error(rows[0]) == 0.3 and math.isinf(run_error(rows[1])) and math.isinf(run_error(rows[3]))
+    pd, nf = summarise(rows, ("pd", "nf"), ["a", "b", "c", "d"])
+    assert pd["tracking_fraction"] == 0.5 and pd["diverged_fraction"] == 0.25 and pd["beats_pd_fraction"] is None
+    # pd's errors sorted: 0.3, 0.5, inf, inf -> median between 0.5 and inf
+    assert math.isinf(pd["median"]) and math.isinf(pd["p90"]) and math.isinf(pd["worst"])
+    assert nf["tracking_fraction"] == 0.5 and nf["diverged_fraction"] == 0.25 and nf["failed_fraction"] == 0.25
+    # nf beats pd on a (0.02 < 0.3) and b (0.05 < inf), not on c (inf vs 0.5) nor d (inf vs inf)
+    assert nf["beats_pd_fraction"] == 0.5
+    assert nf["us_per_step"] == pytest.approx(20.0)
+    assert nf["information"] == "nominal" and pd["information"] == "data"
+    finite = summarise([_row(t, "pd", rms=(v, 0.0)) for t, v in zip("abcde", (1.0, 2.0, 3.0, 4.0, 5.0))],
+                       ("pd",), list("abcde"))[0]
+    assert finite["median"] == pytest.approx(float(np.median([1, 2, 3, 4, 5])))
+    assert finite["p90"] == pytest.approx(float(np.percentile([1, 2, 3, 4, 5], 90)))
+    assert finite["worst"] == 5.0
+
+
+def test_information_names_only_the_three_levels():
+    assert set(INFORMATION.values()) == {"data", "nominal", "exact"}
+    assert INFORMATION["computed-torque"] == "exact" and INFORMATION["nf"] == "nominal"
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--preset", "pd.toml", "--split", "test", "--n", "1"], "presets need"),
+    (["--n", "1"], "one source of tasks"),
+    (["--split", "test"], "--split needs --n"),
+    (["--tasks", "no-such-folder"], "not a folder"),
+])
+def test_bad_bench_arguments_are_one_line(tmp_path, capsys, argv, words):
+    code = main(["bench", "two_link", *argv, "--controllers", "pd", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_bench_runs_on_a_dask_scheduler(tmp_path, capsys, two_link):
+    from distributed import LocalCluster  # a real scheduler and worker process
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
+        code = main(["bench", "two_link", "--task", "fig2.toml", "fig3.toml", "--controllers", "pd",
+                     "--duration", "1", "--out", str(tmp_path / "d"), "--scheduler", cluster.scheduler_address,
+                     "--json", "--quiet"])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0 and len(data["runs"]) == 2
+    for run in data["runs"]:
+        m = _direct(two_link, load_task(f"{run['task']}.toml"), "pd", 1.0)
+        assert run["rms_last10"] == m.rms_last10
