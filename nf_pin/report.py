@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 
 from nf_pin.atomic import write_atomically
-from nf_pin.simulation import paper_scenario
 from nf_pin.simulation.metrics import window_label
 
 __all__ = ["write_report", "claim_verdicts", "MIN_CLAIM_DURATION", "plant_description"]
@@ -269,7 +268,7 @@ def write_report(path: Path, *, config, arm, metrics, extras, properties, identi
              f"{_fmt(d['link_masses'], 4)} kg, tool frame `{arm.tool_frame}`, source `{d['source']}`.")
     L.append(f"- Scenarios: {', '.join(config.scenarios)}; {config.duration:g} s each, RK4 at dt = {config.dt:g} s.")
     for s in config.scenarios:
-        L.append(f"  - `{s}`: {paper_scenario(s, arm, duration=config.duration).description}.")
+        L.append(f"  - `{s}`: {config.scenario(s, arm).description}.")
     L.append(f"- Controllers: {', '.join(config.controllers)}.")
     L.append(f"- {plant_description(config.plant)}")
     for c, ident in identification.items():

@@ -27,7 +27,7 @@ from nf_pin.properties import verify_properties
 from nf_pin.report import claim_verdicts, write_report
 from nf_pin.runner import Failure, Job, ProcessExecutor, Progress, run_batch
 from nf_pin.serialize import dumps, jsonable
-from nf_pin.simulation import SCENARIOS, PlantSettings, paper_scenario
+from nf_pin.simulation import SCENARIOS, PlantSettings, Scenario, paper_scenario
 from nf_pin.visual.meshcat_export import export_animation
 from nf_pin.visual.plots import plot_comparison, plot_torques, plot_tracking_error
 from nf_pin.visual.report_page import write_report_page
@@ -72,6 +72,9 @@ class ReproduceConfig:
     lock_joints : tuple of str
         Joints of ``arm`` fixed at their neutral position (:meth:`Arm.load`'s ``locked_joints``,
         ``--lock-joints``), for the identification, every run and the report.
+    tasks : tuple of Task
+        Task files (``--task``, :mod:`nf_pin.tasks`) run as scenarios named by the tasks' names
+        (list them in ``scenarios``).
     """
 
     out: Path = Path("results")
@@ -87,6 +90,14 @@ class ReproduceConfig:
     verify_samples: int = 100
     plant: PlantSettings = field(default_factory=PlantSettings)
     lock_joints: tuple = ()
+    tasks: tuple = ()
+
+    def scenario(self, name: str, arm) -> Scenario:
+        """The scenario ``name``: the task of that name, or the paper's (:func:`paper_scenario`)."""
+        task = {t.name: t for t in self.tasks}.get(name)
+        if task is not None:
+            return task.scenario(arm, duration=self.duration)
+        return paper_scenario(name, arm, duration=self.duration)
 
     def validate(self) -> None:
         if not np.isfinite(self.duration) or self.duration <= 0:
@@ -95,9 +106,10 @@ class ReproduceConfig:
             raise InvalidInputError(f"dt must be positive and at most the duration, got {self.dt}")
         if self.jobs < 1:
             raise InvalidInputError(f"jobs must be >= 1, got {self.jobs}")
-        bad = [s for s in self.scenarios if s not in SCENARIO_NAMES]
+        known = SCENARIO_NAMES + tuple(t.name for t in self.tasks)
+        bad = [s for s in self.scenarios if s not in known]
         if bad or not self.scenarios:
-            raise InvalidInputError(f"unknown scenario(s) {bad}: use {', '.join(SCENARIO_NAMES)}")
+            raise InvalidInputError(f"unknown scenario(s) {bad}: use {', '.join(known)}")
         bad = [c for c in self.controllers if c not in CONTROLLERS]
         if bad or not self.controllers:
             raise InvalidInputError(f"unknown controller(s) {bad}: use {', '.join(CONTROLLERS)}")
@@ -108,6 +120,7 @@ class ReproduceConfig:
         d["out"] = str(self.out)
         d["controllers"], d["scenarios"] = list(self.controllers), list(self.scenarios)
         d["lock_joints"] = list(self.lock_joints)
+        d["tasks"] = [t.to_dict() for t in self.tasks]
         return d
 
 
@@ -127,9 +140,10 @@ class ReproduceResult:
 
 
 def _jobs(config: ReproduceConfig, model_paths: dict) -> list[Job]:
+    tasks = {t.name: t.to_dict() for t in config.tasks}
     return [Job(arm=config.arm, lock_joints=tuple(config.lock_joints), scenario=s, controller=c,
                 duration=config.duration, dt=config.dt, model=str(model_paths[c]) if c in model_paths else None,
-                gain_condition=c in model_paths, plant=config.plant)
+                gain_condition=c in model_paths, plant=config.plant, task=tasks.get(s))
             for s in config.scenarios for c in config.controllers]
 
 
@@ -147,6 +161,8 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
     config.validate()
     arm = Arm.load(config.arm, locked_joints=config.lock_joints)  # fails fast on a bad arm, before any work
     config.plant.check(arm)  # ... and on bad plant settings
+    for task in config.tasks:  # ... and on a task that does not fit the arm
+        task.check(arm, where=task.name)
     folder = OwnedFolder(config.out, kind="reproduce")
     start = time.perf_counter()
     with folder.staging() as tmp:
@@ -200,14 +216,14 @@ def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, ide
     for s in config.scenarios:
         main = "nf" if "nf" in config.controllers else config.controllers[0]
         title = f"{s}: {results[(s, main)].controller} on {arm.name}"
-        disturbance = paper_scenario(s, arm, duration=config.duration).disturbance
+        disturbance = config.scenario(s, arm).disturbance
         onset = disturbance.onset if disturbance is not None else None
         files.append(Path(plot_tracking_error(results[(s, main)], tmp / f"{s}.png", title=title, onset=onset)))
         scen_results = [results[(s, c)] for c in config.controllers]
         files.append(Path(plot_comparison(scen_results, tmp / f"comparison_{s}.png", onset=onset)))
         files.append(Path(plot_torques(scen_results, tmp / f"torques_{s}.png", onset=onset)))
         if config.animate:
-            sc = paper_scenario(s, arm, duration=config.duration)
+            sc = config.scenario(s, arm)
             files.append(Path(export_animation(sc.plant, results[(s, main)], tmp / f"{s}.html", fps=config.fps,
                                                title=title, disturbance=sc.disturbance)))
             bar.note(f"animation {s}.html written")
@@ -226,7 +242,7 @@ def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, ide
     files.append(write_report_page(
         tmp / "report.html", arm=arm,
         results={(s, c): results[(s, c)] for s in config.scenarios for c in config.controllers},
-        scenarios={s: paper_scenario(s, arm, duration=config.duration) for s in config.scenarios}, metrics=metrics,
+        scenarios={s: config.scenario(s, arm) for s in config.scenarios}, metrics=metrics,
         properties=report, claims=claim_verdicts(metrics), extras=extras, identification=identification,
         title=f"nf-pin reproduction of Sun, Sun, Li & Li (2003) on {arm.name}"))
     bar.note("report.html written")

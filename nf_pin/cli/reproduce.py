@@ -16,6 +16,7 @@ from nf_pin.cli.common import (
 from nf_pin.limits import check_steps
 from nf_pin.reproduce import DEFAULT_CONTROLLERS, SCENARIO_NAMES, ReproduceConfig, reproduce
 from nf_pin.simulation.metrics import window_label
+from nf_pin.tasks import load_task
 
 
 def add_arguments(p) -> None:
@@ -27,6 +28,8 @@ def add_arguments(p) -> None:
                    help=f"controllers to run (default: {' '.join(DEFAULT_CONTROLLERS)})")
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIO_NAMES), metavar="NAME",
                    help="scenarios to run (default: fig2 fig3 fig4)")
+    p.add_argument("--task", nargs="+", default=None, metavar="FILE",
+                   help="task files (docs/tasks.md) to run instead of --scenarios, each named by its task name")
     p.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step in seconds (default 0.001)")
     p.add_argument("--jobs", type=positive_int, default=min(2, os.cpu_count() or 1),
                    help="worker processes (default: both cores)")
@@ -40,10 +43,13 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     check_steps(args.duration, args.dt, names=("--duration", "--dt"))  # before identifying anything
+    tasks = tuple(load_task(f) for f in args.task or ())
+    if tasks:
+        args.scenarios = [t.name for t in tasks]
     cfg = ReproduceConfig(out=args.out, duration=args.duration, arm=args.arm, controllers=tuple(args.controllers),
                           scenarios=tuple(args.scenarios), dt=args.dt, jobs=args.jobs,
                           animate=not args.no_animation, fps=args.fps, seed=args.seed,
-                          plant=plant_settings(args), lock_joints=tuple(args.lock_joints))
+                          plant=plant_settings(args), lock_joints=tuple(args.lock_joints), tasks=tasks)
     res = reproduce(cfg, progress=not args.quiet)
     if args.json:
         print_json(res.to_dict())
