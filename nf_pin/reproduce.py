@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import csv
 import io
+import os
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,11 +25,14 @@ from nf_pin.atomic import OwnedFolder, write_atomically
 from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
 from nf_pin.exceptions import InvalidInputError, NfPinError
 from nf_pin.identification import identify
+from nf_pin.league import LeagueSpec, run_league, write_league
+from nf_pin.league.outputs import league_html
 from nf_pin.properties import verify_properties
 from nf_pin.report import claim_verdicts, write_report
 from nf_pin.runner import Failure, Job, ProcessExecutor, Progress, run_batch
 from nf_pin.serialize import dumps, jsonable
 from nf_pin.simulation import SCENARIOS, PlantSettings, Scenario, paper_scenario
+from nf_pin.tasks import make_suite
 from nf_pin.visual.meshcat_export import export_animation
 from nf_pin.visual.plots import plot_comparison, plot_torques, plot_tracking_error
 from nf_pin.visual.report_page import write_report_page
@@ -75,6 +80,9 @@ class ReproduceConfig:
     tasks : tuple of Task
         Task files (``--task``, :mod:`nf_pin.tasks`) run as scenarios named by the tasks' names
         (list them in ``scenarios``).
+    bench : int
+        Also run a league (:mod:`nf_pin.league`) of the controllers on this many test tasks
+        (``make_suite(arm, "test", bench, seed)``), added to report.md and report.html; 0: none.
     """
 
     out: Path = Path("results")
@@ -91,6 +99,7 @@ class ReproduceConfig:
     plant: PlantSettings = field(default_factory=PlantSettings)
     lock_joints: tuple = ()
     tasks: tuple = ()
+    bench: int = 0
 
     def scenario(self, name: str, arm) -> Scenario:
         """The scenario ``name``: the task of that name, or the paper's (:func:`paper_scenario`)."""
@@ -197,11 +206,35 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
                   for j, o in zip(jobs, outcomes)}
         metrics = [o.metrics for o in outcomes]
         _write_outputs(tmp, config, arm, results, extras, metrics, report, idents, bar)
+        if config.bench:
+            _write_league(tmp, config, arm, bar)
         bar.close()
         files = folder.commit(tmp)
     wall = time.perf_counter() - start
     return ReproduceResult(out=folder.out, files=files, metrics=[m.to_dict() for m in metrics],
                            wall_s=wall, identification={c: jsonable(_ident_summary(i)) for c, i in idents.items()})
+
+
+def _write_league(tmp: Path, config: ReproduceConfig, arm, bar) -> None:
+    """The league of ``config.bench`` test tasks: league.md/csv/png beside the report, its table in both reports."""
+    spec = LeagueSpec(arm=config.arm, tasks=tuple(make_suite(arm, "test", config.bench, config.seed)),
+                      controllers=tuple(config.controllers), n=arm.n, duration=config.duration, dt=config.dt,
+                      lock_joints=tuple(config.lock_joints))
+    store = tmp / ".league-store"  # parts and table of the batch; only the league's files are kept
+    result = run_league(spec, store, executor=ProcessExecutor(config.jobs), progress=False, log=bar.note,
+                        write=write_league)
+    if result.failed:
+        raise NfPinError(f"the league had {result.failed} failed run(s): see {config.out}/league.csv")
+    for name in ("league.md", "league.csv", "league.png"):
+        os.replace(store / name, tmp / name)
+    shutil.rmtree(store, ignore_errors=True)
+    md = (tmp / "report.md").read_text()
+    table = (tmp / "league.md").read_text().replace("# League", "## League", 1)
+    write_atomically(tmp / "report.md", md.rstrip("\n") + "\n\n" + table)
+    page = (tmp / "report.html").read_text()
+    section = league_html(spec, result, tmp / "league.png")
+    write_atomically(tmp / "report.html", page.replace("</body>", section + "\n</body>", 1))
+    bar.note(f"league of {config.bench} test tasks written")
 
 
 def _ident_summary(ident) -> dict:

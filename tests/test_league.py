@@ -134,3 +134,25 @@ def test_bench_runs_on_a_dask_scheduler(tmp_path, capsys, two_link):
     for run in data["runs"]:
         m = _direct(two_link, load_task(f"{run['task']}.toml"), "pd", 1.0)
         assert run["rms_last10"] == m.rms_last10
+
+
+@pytest.mark.slow
+def test_reproduce_runs_task_files_and_adds_a_league_to_the_reports(tmp_path, capsys, two_link):
+    out = tmp_path / "r"
+    code = main(["reproduce", "--task", "fig3.toml", "--controllers", "pd", "slotine-li", "--duration", "2.5",
+                 "--no-animation", "--bench", "2", "--out", str(out), "--quiet", "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0
+    runs = {m["controller"]: m for m in data["metrics"]}
+    assert {m["scenario"] for m in data["metrics"]} == {"fig3"}
+    assert runs["pd"]["rms_last10"] == _direct(two_link, load_task("fig3"), "pd", 2.5).rms_last10
+    md = (out / "report.md").read_text()
+    assert "## League on two_link: 2 controllers x 2 tasks" in md and "| slotine-li | nominal |" in md
+    assert md.count('id="league"') == 0 and (out / "report.html").read_text().count('id="league"') == 1
+    with open(out / "league.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4
+    task = make_suite(two_link, "test", 2, 0)[0]
+    row = next(r for r in rows if r["task"] == task.name and r["controller"] == "slotine-li")
+    assert json.loads(row["rms_last10"]) == _direct(two_link, task, "slotine-li", 2.5).rms_last10
+    assert not any(p.name.startswith(".league") for p in out.iterdir())

@@ -28,6 +28,9 @@ def add_arguments(p) -> None:
                    help=f"controllers to run (default: {' '.join(DEFAULT_CONTROLLERS)})")
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIO_NAMES), metavar="NAME",
                    help="scenarios to run (default: fig2 fig3 fig4)")
+    p.add_argument("--bench", type=positive_int, default=None, metavar="N",
+                   help="also run a league of the controllers on N test tasks (nf-pin tasks ARM --split test --n N "
+                        "--seed SEED), added to report.md and report.html (docs/league.md)")
     p.add_argument("--task", nargs="+", default=None, metavar="FILE",
                    help="task files (docs/tasks.md) to run instead of --scenarios, each named by its task name")
     p.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step in seconds (default 0.001)")
@@ -49,7 +52,8 @@ def run(args) -> int:
     cfg = ReproduceConfig(out=args.out, duration=args.duration, arm=args.arm, controllers=tuple(args.controllers),
                           scenarios=tuple(args.scenarios), dt=args.dt, jobs=args.jobs,
                           animate=not args.no_animation, fps=args.fps, seed=args.seed,
-                          plant=plant_settings(args), lock_joints=tuple(args.lock_joints), tasks=tasks)
+                          plant=plant_settings(args), lock_joints=tuple(args.lock_joints), tasks=tasks,
+                          bench=args.bench or 0)
     res = reproduce(cfg, progress=not args.quiet)
     if args.json:
         print_json(res.to_dict())

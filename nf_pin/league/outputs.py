@@ -4,7 +4,9 @@ that did not track). Each is written atomically (:func:`nf_pin.atomic.write_atom
 
 from __future__ import annotations
 
+import base64
 import csv
+import html
 import io
 import json
 import math
@@ -22,7 +24,7 @@ from nf_pin.visual.style import (
     save_figure,
 )
 
-__all__ = ["write_league", "league_csv", "league_markdown", "league_figure", "CSV_COLUMNS"]
+__all__ = ["write_league", "league_csv", "league_markdown", "league_figure", "league_html", "CSV_COLUMNS"]
 
 CSV_COLUMNS = ("task", "controller", "information", "status", "tracking", "error", "rms_last10", "us_per_step",
                "message")
@@ -59,6 +61,27 @@ def _fmt(v, pct: bool = False) -> str:
     return f"{v:.3g}"
 
 
+def _ranked(result) -> list:
+    return sorted(result.controllers, key=lambda c: (c["median"] is None, c["median"] if c["median"] is not None
+                                                     else 0.0, c["p90"] if c["p90"] is not None else 0.0))
+
+
+def league_html(spec, result, png: Path) -> str:
+    """The league table and figure as an HTML section (the PNG inline), for a report page."""
+    head = ("controller", "information", "tracking", "diverged", "beats PD", "median", "p90", "worst", "us/step")
+    rows = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in (
+            c["controller"], c["information"], _fmt(c["tracking_fraction"], True), _fmt(c["diverged_fraction"], True),
+            _fmt(c["beats_pd_fraction"], True), _fmt(c["median"]), _fmt(c["p90"]), _fmt(c["worst"]),
+            _fmt(c["us_per_step"]))) + "</tr>" for c in _ranked(result))
+    image = base64.b64encode(Path(png).read_bytes()).decode()
+    return (f'<section id="league"><h2>League: {len(spec.controllers)} controllers x {len(spec.tasks)} test tasks '
+            f"on {html.escape(spec.arm)}</h2><p>Error: the largest joint's RMS tracking error over the last 10 s "
+            "(rad); a run that did not track counts as infinite (docs/league.md).</p><table><thead><tr>"
+            + "".join(f"<th>{h}</th>" for h in head) + f"</tr></thead><tbody>{rows}</tbody></table>"
+            f'<img alt="per-task errors" src="data:image/png;base64,{image}"></section>')
+
+
 def league_markdown(spec, result) -> str:
     """The league table: a row per controller, best median first (ties: the order given)."""
     tasks = len(spec.tasks)
@@ -70,9 +93,7 @@ def league_markdown(spec, result) -> str:
              "`information`: what the controller knows (data, nominal arm, exact plant).", "",
              "| controller | information | tracking | diverged | beats PD | median | p90 | worst | us/step |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
-    order = sorted(result.controllers, key=lambda c: (c["median"] is None, c["median"] if c["median"] is not None
-                                                      else 0.0, c["p90"] if c["p90"] is not None else 0.0))
-    for c in order:
+    for c in _ranked(result):
         lines.append(f"| {c['controller']} | {c['information']} | {_fmt(c['tracking_fraction'], True)} | "
                      f"{_fmt(c['diverged_fraction'], True)} | {_fmt(c['beats_pd_fraction'], True)} | "
                      f"{_fmt(c['median'])} | {_fmt(c['p90'])} | {_fmt(c['worst'])} | {_fmt(c['us_per_step'])} |")
