@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from nf_pin.cli.main import main
-from nf_pin.league import INFORMATION, LeagueSpec, run_error, run_league, summarise, write_league
+from nf_pin.league import INFORMATION, LeagueSpec, league_preset, run_error, run_league, summarise, write_league
 from nf_pin.runner import SerialExecutor, make_controller
 from nf_pin.simulation import simulate, tracking_metrics
 from nf_pin.tasks import load_task, make_suite
@@ -109,7 +109,7 @@ def test_information_names_only_the_three_levels():
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["--preset", "pd.toml", "--split", "test", "--n", "1"], "presets need"),
+    (["--preset", "no-such-preset.toml", "--split", "test", "--n", "1"], "does not exist"),
     (["--n", "1"], "one source of tasks"),
     (["--split", "test"], "--split needs --n"),
     (["--tasks", "no-such-folder"], "not a folder"),
@@ -156,3 +156,35 @@ def test_reproduce_runs_task_files_and_adds_a_league_to_the_reports(tmp_path, ca
     row = next(r for r in rows if r["task"] == task.name and r["controller"] == "slotine-li")
     assert json.loads(row["rms_last10"]) == _direct(two_link, task, "slotine-li", 2.5).rms_last10
     assert not any(p.name.startswith(".league") for p in out.iterdir())
+
+
+@pytest.mark.parametrize("text, words", [
+    ('controller = "pd"\n[settings]\nKk = 1.0\n', "unexpected keyword argument 'Kk'"),
+    ('controller = "nf"\n[settings]\nsigma = 1e-6\n', "need the NF settings resolver"),
+    ('controller = "pdd"\n[settings]\n', "controller: must be one of"),
+    ('controler = "pd"\n', "unknown key"),
+])
+def test_a_bad_preset_is_one_line_before_any_run(tmp_path, capsys, text, words):
+    preset = tmp_path / "p.toml"
+    preset.write_text(text)
+    code = main(["bench", "two_link", "--split", "test", "--n", "1", "--controllers", "pd", "--preset", str(preset),
+                 "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and str(preset) in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_a_preset_is_a_row_beside_the_defaults_with_its_settings(tmp_path, two_link):
+    preset = tmp_path / "pd-tuned.toml"
+    preset.write_text('controller = "pd"\n[settings]\nK = [150.0, 120.0]\nr = [10.0, 10.0]\n')
+    tasks = tuple(make_suite(two_link, "test", 1, 0))
+    spec = LeagueSpec(arm="two_link", tasks=tasks, controllers=("pd",), n=2, duration=1.5,
+                      presets=(league_preset(preset),))
+    res = run_league(spec, tmp_path / "l", executor=SerialExecutor(), progress=False)
+    assert [c["controller"] for c in res.controllers] == ["pd", "pd@pd-tuned"]
+    runs = {r["controller"]: r for r in res.runs}
+    scenario = tasks[0].scenario(two_link, duration=1.5)
+    tuned = make_controller("pd", two_link, scenario=scenario, K=[150.0, 120.0], r=[10.0, 10.0])
+    m = tracking_metrics(simulate(scenario, tuned, dt=1e-3))
+    assert runs["pd@pd-tuned"]["rms_last10"] == m.rms_last10 != runs["pd"]["rms_last10"]

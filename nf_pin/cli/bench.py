@@ -16,8 +16,9 @@ import sys
 from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
 from nf_pin.controllers.registry import CONTROLLER_NAMES
 from nf_pin.exceptions import InvalidInputError
-from nf_pin.league import DEFAULT_CONTROLLERS, LeagueSpec, run_league, write_league
+from nf_pin.league import DEFAULT_CONTROLLERS, LeagueSpec, league_preset, run_league, write_league
 from nf_pin.limits import check_steps
+from nf_pin.runner import make_controller
 from nf_pin.tasks import SPLITS, load_task, load_tasks, make_suite
 
 __all__ = ["add_arguments", "run"]
@@ -35,7 +36,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controllers", nargs="+", default=list(DEFAULT_CONTROLLERS), choices=CONTROLLER_NAMES,
                    metavar="NAME", help=f"controllers (default: {' '.join(DEFAULT_CONTROLLERS)})")
     p.add_argument("--preset", nargs="+", default=(), metavar="FILE",
-                   help="preset files (controller settings): a row per preset beside the defaults")
+                   help="preset files (controller = NAME, [settings]): a row NAME@FILE-STEM per preset beside the "
+                        "defaults (baseline controllers; NF presets need the settings resolver)")
     p.add_argument("--duration", type=positive_float, default=None, metavar="T",
                    help="simulated seconds of every run (default: each task's, 50 s for a drawn suite)")
     p.add_argument("--dt", type=positive_float, default=1e-3, metavar="DT", help="RK4 step in s (default 0.001)")
@@ -71,8 +73,14 @@ def run(args) -> int:
         t.check(arm, where=t.name)
         check_steps(args.duration if args.duration is not None else t.duration, args.dt,
                     names=("--duration", "--dt"))
+    presets = tuple(league_preset(f) for f in args.preset)
+    for p in presets:  # a setting the controller does not take: one line now, not a failed run per task
+        try:
+            make_controller(p.controller, arm, scenario=tasks[0].scenario(arm), **p.options)
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"{p.source}: {exc}") from None
     spec = LeagueSpec(arm=args.arm, tasks=tuple(tasks), controllers=tuple(args.controllers), n=arm.n,
-                      duration=args.duration, dt=args.dt, presets=tuple(args.preset),
+                      duration=args.duration, dt=args.dt, presets=presets,
                       lock_joints=tuple(args.lock_joints))
     res = run_league(spec, args.out, workers=args.workers, scheduler=args.scheduler, force=args.force,
                      progress=not args.quiet, write=write_league)
@@ -80,7 +88,7 @@ def run(args) -> int:
         print_json({"controllers": res.controllers, "runs": res.runs, "files": [str(f) for f in res.files],
                     "computed": res.computed, "reused": res.reused, "compute_s": res.compute_s})
     else:
-        print(f"{len(spec.controllers)} controllers x {len(tasks)} tasks on {arm.name}: {res.computed} runs in "
+        print(f"{len(spec.rows)} controllers x {len(tasks)} tasks on {arm.name}: {res.computed} runs in "
               f"{res.compute_s:.1f} s on {res.workers} worker(s), {res.reused} reused; wrote {res.out}/league.md")
         print(f"{'controller':24} {'info':8} {'tracking':>8} {'diverged':>8} {'median':>9} {'p90':>9} {'worst':>9}")
         for c in res.controllers:

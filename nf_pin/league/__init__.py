@@ -5,13 +5,16 @@ from nf_pin.league.league import (
     DEFAULT_CONTROLLERS,
     INFORMATION,
     LeaguePoint,
+    LeaguePreset,
     LeagueResult,
     LeagueSpec,
+    league_preset,
     run_error,
     run_league,
     summarise,
 )
 from nf_pin.league.outputs import write_league
 
-__all__ = ["DEFAULT_CONTROLLERS", "INFORMATION", "LeaguePoint", "LeagueResult", "LeagueSpec", "run_error",
+__all__ = ["DEFAULT_CONTROLLERS", "INFORMATION", "LeaguePoint", "LeaguePreset", "LeagueResult", "LeagueSpec",
+           "league_preset", "run_error",
            "run_league", "summarise", "write_league"]

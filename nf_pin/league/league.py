@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import cast
 
 import numpy as np
+import tomllib
 
 from nf_pin.controllers.registry import CONTROLLERS
 from nf_pin.exceptions import InvalidInputError
@@ -38,8 +39,8 @@ from nf_pin.sweep.spec import SweepSpec
 from nf_pin.sweep.store import ResultStore, utc_now
 from nf_pin.tasks import Task
 
-__all__ = ["INFORMATION", "INFORMATION_LEVELS", "LeagueSpec", "LeaguePoint", "LeagueResult", "run_league",
-           "summarise", "run_error", "league_point_row", "DEFAULT_CONTROLLERS"]
+__all__ = ["INFORMATION", "INFORMATION_LEVELS", "LeagueSpec", "LeaguePoint", "LeaguePreset", "league_preset",
+           "LeagueResult", "run_league", "summarise", "run_error", "league_point_row", "DEFAULT_CONTROLLERS"]
 
 #: What each controller knows (by registry name): ``data`` (an identified T-S model or nothing beyond
 #: the measured state), ``nominal`` (the nominal arm's model), ``exact`` (the true plant, payload included).
@@ -52,6 +53,51 @@ INFORMATION = {
 INFORMATION_LEVELS = ("data", "nominal", "exact")
 #: The league's default controllers: the registry's but the NF controller as written (``nf-paper``).
 DEFAULT_CONTROLLERS = tuple(c for c in CONTROLLERS if c != "nf-paper")
+
+
+@dataclass(frozen=True)
+class LeaguePreset:
+    """A league row with tuned settings: ``label`` (``<controller>@<file stem>``), the registry ``controller``
+    and its constructor ``options`` (:func:`league_preset`)."""
+
+    label: str
+    controller: str
+    options: dict
+    source: str = ""
+
+    def to_dict(self) -> dict:
+        return {"label": self.label, "controller": self.controller, "options": self.options, "source": self.source}
+
+
+def league_preset(path) -> LeaguePreset:
+    """The preset file ``path`` as a league row.
+
+    The preset format: a top-level ``controller = "NAME"`` and a table ``[settings]``; for a baseline
+    controller the settings are its constructor options (``make_controller(name, arm, **settings)``), used
+    here as they are. The NF controllers' settings are the settings object's partial dict, which its
+    resolver reads: until the league hands them to it, an NF preset is a one-line error.
+    """
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InvalidInputError(f"preset file {p} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidInputError(f"cannot read preset file {p}: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidInputError(f"{p}: invalid TOML: {str(exc).splitlines()[0]}") from None
+    unknown = sorted(set(data) - {"controller", "settings", "command", "description", "objective", "trials"})
+    if unknown:
+        raise InvalidInputError(f"{p}: {unknown[0]}: unknown key; a preset holds controller = \"NAME\" and [settings]")
+    name, settings = data.get("controller"), data.get("settings", {})
+    if name not in CONTROLLERS:
+        raise InvalidInputError(f"{p}: controller: must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+    if not isinstance(settings, dict):
+        raise InvalidInputError(f"{p}: settings: must be a table [settings]")
+    if CONTROLLERS[name].needs_model:
+        raise InvalidInputError(f"{p}: presets of {name} need the NF settings resolver (--preset of the NF "
+                                "settings); the league runs baseline presets only in this build")
+    return LeaguePreset(label=f"{name}@{p.stem}", controller=name, options=dict(settings), source=str(p))
 
 
 @dataclass(frozen=True)
@@ -89,8 +135,8 @@ class LeagueSpec:
     duration : float or None
         Overrides every task's duration.
     dt : float
-    presets : tuple of str
-        Preset files (``--preset``): a row per preset beside the defaults.
+    presets : tuple of LeaguePreset
+        Tuned settings (``--preset FILE``, :func:`league_preset`): a row per preset beside the defaults.
     lock_joints : tuple of str
     """
 
@@ -117,9 +163,9 @@ class LeagueSpec:
         names = [t.name for t in self.tasks]
         if len(set(names)) != len(names):
             raise InvalidInputError(f"two tasks share a name: {sorted({n for n in names if names.count(n) > 1})}")
-        if self.presets:
-            raise InvalidInputError("presets need the preset loader (--preset of the controller settings); this "
-                                    "build runs the default settings only: drop --preset")
+        labels = [p.label for p in self.presets]
+        if len(set(labels)) != len(labels) or set(labels) & set(self.controllers):
+            raise InvalidInputError(f"two presets (or a preset and a controller) share the name: {labels}")
 
     def vector_parameters(self) -> set:
         return set()
@@ -127,7 +173,7 @@ class LeagueSpec:
     def to_dict(self) -> dict:
         return {"kind": "league", "arm": self.arm, "lock_joints": list(self.lock_joints),
                 "controllers": list(self.controllers), "duration": self.duration, "dt": self.dt,
-                "presets": list(self.presets), "tasks": [t.to_dict() for t in self.tasks]}
+                "presets": [p.to_dict() for p in self.presets], "tasks": [t.to_dict() for t in self.tasks]}
 
     @property
     def spec_hash(self) -> str:
@@ -136,17 +182,27 @@ class LeagueSpec:
     def run_duration(self, task: Task) -> float:
         return float(self.duration if self.duration is not None else task.duration)
 
+    @property
+    def rows(self) -> tuple:
+        """The league's rows: the controllers with their default settings, then the presets' labels."""
+        return tuple(self.controllers) + tuple(p.label for p in self.presets)
+
     def points(self) -> list[LeaguePoint]:
         out: list[LeaguePoint] = []
+        entries = [(c, c, {}) for c in self.controllers] + [(p.label, p.controller, p.options) for p in self.presets]
         for task in self.tasks:
-            for c in self.controllers:
-                job = Job(arm=self.arm, scenario=task.name, controller=c, duration=self.run_duration(task),
-                          dt=self.dt, lock_joints=tuple(self.lock_joints), task=task.to_dict())
-                pid = _hash({"arm": self.arm, "lock_joints": list(self.lock_joints), "controller": c,
-                             "task": task.to_dict(), "duration": job.duration, "dt": self.dt})
+            for label, c, options in entries:
+                job = Job(arm=self.arm, scenario=task.name, controller=c, options=dict(options),
+                          duration=self.run_duration(task), dt=self.dt, lock_joints=tuple(self.lock_joints),
+                          task=task.to_dict(), label=label if label != c else "")
+                key = {"arm": self.arm, "lock_joints": list(self.lock_joints), "controller": c,
+                       "task": task.to_dict(), "duration": job.duration, "dt": self.dt}
+                if options:
+                    key["options"] = options
+                pid = _hash(key)
                 spec = CONTROLLERS[c]
                 ident = dict((spec.variant or {}).get("identify", {})) if spec.needs_model else {}
-                out.append(LeaguePoint(point_id=pid, index=len(out), task=task.name, controller=c, job=job,
+                out.append(LeaguePoint(point_id=pid, index=len(out), task=task.name, controller=label, job=job,
                                        model_key=c if spec.needs_model else None, identification=ident,
                                        arm=self.arm, lock_joints=tuple(self.lock_joints)))
         return out
@@ -232,7 +288,7 @@ def summarise(rows: list[dict], controllers, tasks) -> list[dict]:
         steps = [r["sim_wall_s"] / r["steps"] * 1e6 for r in runs if r.get("steps") and r.get("sim_wall_s")]
         beats = [run_error(by[(t, c)]) < pd_err[t] for t in tasks if (t, c) in by and t in pd_err]
         out.append({
-            "controller": c, "information": INFORMATION.get(c, "unknown"), "runs": n, "tasks": len(tasks),
+            "controller": c, "information": INFORMATION.get(c.split("@")[0], "unknown"), "runs": n, "tasks": len(tasks),
             "tracking_fraction": sum(math.isfinite(e) for e in errs) / n if n else None,
             "diverged_fraction": sum(r["status"] == "diverged" for r in runs) / n if n else None,
             "failed_fraction": sum(r["status"] == "failed" for r in runs) / n if n else None,
@@ -352,7 +408,7 @@ def run_league(spec: LeagueSpec, out, *, workers: int = 2, scheduler: str | None
     table = store.consolidate(points)
     rows = table.to_pylist()
     task_names = [t.name for t in spec.tasks]
-    result = LeagueResult(out=store.out, controllers=summarise(rows, spec.controllers, task_names),
+    result = LeagueResult(out=store.out, controllers=summarise(rows, spec.rows, task_names),
                           runs=_run_rows(rows), total=len(points), reused=len(done), computed=sum(counts.values()),
                           failed=sum(r["status"] == "failed" for r in rows),
                           pending=len(points) - sum(r["status"] in ("ok", "diverged") for r in rows),

@@ -75,7 +75,7 @@ def league_html(spec, result, png: Path) -> str:
             _fmt(c["beats_pd_fraction"], True), _fmt(c["median"]), _fmt(c["p90"]), _fmt(c["worst"]),
             _fmt(c["us_per_step"]))) + "</tr>" for c in _ranked(result))
     image = base64.b64encode(Path(png).read_bytes()).decode()
-    return (f'<section id="league"><h2>League: {len(spec.controllers)} controllers x {len(spec.tasks)} test tasks '
+    return (f'<section id="league"><h2>League: {len(spec.rows)} controllers x {len(spec.tasks)} test tasks '
             f"on {html.escape(spec.arm)}</h2><p>Error: the largest joint's RMS tracking error over the last 10 s "
             "(rad); a run that did not track counts as infinite (docs/league.md).</p><table><thead><tr>"
             + "".join(f"<th>{h}</th>" for h in head) + f"</tr></thead><tbody>{rows}</tbody></table>"
@@ -86,7 +86,7 @@ def league_markdown(spec, result) -> str:
     """The league table: a row per controller, best median first (ties: the order given)."""
     tasks = len(spec.tasks)
     dur = f"{spec.duration:g} s" if spec.duration is not None else "each task's duration"
-    lines = [f"# League on {spec.arm}: {len(spec.controllers)} controllers x {tasks} tasks", "",
+    lines = [f"# League on {spec.arm}: {len(spec.rows)} controllers x {tasks} tasks", "",
              f"Runs of {dur} at dt = {spec.dt:g} s. Error: the largest joint's RMS tracking error over the last "
              "10 s (rad); a run that did not track (diverged, failed to track, failed) counts as infinite. "
              "`beats PD`: the fraction of tasks where the error is below PD's on the same task. "
@@ -110,7 +110,7 @@ def league_markdown(spec, result) -> str:
 def league_figure(spec, result, path: Path) -> Path:
     """Per controller the per-task errors (log scale, one dot per task, a box of the quartiles); a red
     cross above the axis per run that did not track."""
-    by_ctrl: dict = {c: [] for c in spec.controllers}
+    by_ctrl: dict = {c: [] for c in spec.rows}
     for r in result.runs:
         by_ctrl.setdefault(r["controller"], []).append(r["error"])
     finite = [e for errs in by_ctrl.values() for e in errs if math.isfinite(e) and e > 0]
@@ -123,10 +123,11 @@ def league_figure(spec, result, path: Path) -> Path:
         for i, (c, errs) in enumerate(by_ctrl.items()):
             good = np.array([e for e in errs if math.isfinite(e) and e > 0])
             bad = sum(not math.isfinite(e) for e in errs)
+            color = controller_color(c.split("@")[0])
             if good.size:
                 ax.boxplot([good], positions=[i], widths=0.5, showfliers=False,
-                           medianprops={"color": controller_color(c)}, boxprops={"color": "#444444"})
-                ax.scatter(i + rng.uniform(-0.15, 0.15, good.size), good, s=10, color=controller_color(c),
+                           medianprops={"color": color}, boxprops={"color": "#444444"})
+                ax.scatter(i + rng.uniform(-0.15, 0.15, good.size), good, s=10, color=color,
                            alpha=0.8, zorder=3)
             if bad:
                 ax.scatter(i + np.linspace(-0.15, 0.15, bad) if bad > 1 else [i], [top] * bad, marker="x",
@@ -135,7 +136,9 @@ def league_figure(spec, result, path: Path) -> Path:
         ax.set_ylim(lo / 3.0, top * 2.0)
         ax.axhline(top, color=DIVERGED_COLOR, lw=0.5, ls=":")
         ax.text(len(by_ctrl) - 0.5, top, "did not track", color=DIVERGED_COLOR, ha="right", va="bottom", fontsize=7)
-        ax.set_xticks(range(len(by_ctrl)), [controller_label(c) for c in by_ctrl], rotation=30, ha="right",
+        labels = [controller_label(c) if "@" not in c else f"{controller_label(c.split('@')[0])} ({c.split('@')[1]})"
+                  for c in by_ctrl]
+        ax.set_xticks(range(len(by_ctrl)), labels, rotation=30, ha="right",
                       fontsize=7)
         ax.set_ylabel("max-joint RMS |e|, last 10 s (rad)")
         ax.set_title(f"League on {spec.arm}: {len(spec.tasks)} tasks", fontsize=9)
