@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from nf_pin.runner import SerialExecutor, make_controller
 from nf_pin.simulation import simulate, tracking_metrics
 from nf_pin.tasks import load_task, make_suite
 
+REPO = Path(__file__).resolve().parents[1]
 CONTROLLERS = ("pd", "slotine-li")
 
 
@@ -60,6 +62,13 @@ def test_bench_writes_the_three_files_with_the_numbers_of_direct_runs(tmp_path, 
     again = json.loads(capsys.readouterr().out)
     assert again["computed"] == 0 and again["reused"] == 4
     assert (out / "league.csv").read_bytes() == before
+    # the suite nf-pin tasks writes is the suite bench draws: its files are this league, nothing to run
+    assert main(["tasks", "two_link", "--split", "test", "--n", "2", "--seed", "4", "--out", str(tmp_path / "s")]) == 0
+    capsys.readouterr()
+    files = ["bench", "two_link", "--tasks", str(tmp_path / "s"), "--controllers", *CONTROLLERS, "--duration", "2.5",
+             "--out", str(out), "--json", "--quiet"]
+    assert main(files) == 0
+    assert json.loads(capsys.readouterr().out)["computed"] == 0
 
 
 @pytest.mark.slow
@@ -125,14 +134,16 @@ def test_bad_bench_arguments_are_one_line(tmp_path, capsys, argv, words):
 def test_bench_runs_on_a_dask_scheduler(tmp_path, capsys, two_link):
     from distributed import LocalCluster  # a real scheduler and worker process
 
+    held_back = REPO / "tests" / "data" / "tasks" / "slow-heavy.toml"  # every table: noise, friction, saturation, steps
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
-        code = main(["bench", "two_link", "--task", "fig2.toml", "fig3.toml", "--controllers", "pd",
+        code = main(["bench", "two_link", "--task", str(held_back), "fig3.toml", "--controllers", "pd",
                      "--duration", "1", "--out", str(tmp_path / "d"), "--scheduler", cluster.scheduler_address,
                      "--json", "--quiet"])
     data = json.loads(capsys.readouterr().out)
     assert code == 0 and len(data["runs"]) == 2
     for run in data["runs"]:
-        m = _direct(two_link, load_task(f"{run['task']}.toml"), "pd", 1.0)
+        task = load_task(held_back if run["task"] == "slow-heavy" else f"{run['task']}.toml")
+        m = _direct(two_link, task, "pd", 1.0)
         assert run["rms_last10"] == m.rms_last10
 
 

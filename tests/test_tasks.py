@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,40 +29,8 @@ from nf_pin.tasks import (
 )
 
 #: A task written by hand in the schema of docs/tasks.md, every table used (a "held-back" file).
-HELD_BACK = """
-[task]
-name = "slow-heavy"
-arm = "two_link"
-duration = 3.0
-
-[reference]
-offset = [0.2, -0.3]
-amplitude = [0.4, 0.3]
-omegas = [[0.7, 1.9], [2.1, 3.3]]
-phases = [[0.0, 0.5], [1.5708, 1.5708]]
-
-[initial]
-dq = [0.6, -0.3]
-dv = [-1.0, 0.5]
-
-[plant]
-payload = 1.5
-mass_scale = [1.2, 0.9]
-noise = 1e-4
-noise_seed = 7
-friction_viscous = 2.0
-friction_coulomb = [1.0, 0.5]
-torque_limit = [900.0, 300.0]
-
-[[plant.disturbance]]
-torque = [40.0, -20.0]
-onset = 0.5
-until = 2.0
-
-[[plant.disturbance]]
-torque = [10.0, 10.0]
-onset = 1.0
-"""
+HELD_BACK_FILE = Path(__file__).resolve().parent / "data" / "tasks" / "slow-heavy.toml"
+HELD_BACK = HELD_BACK_FILE.read_text()
 
 
 def _cli_json(capsys, argv) -> dict:
@@ -302,3 +271,22 @@ def test_write_suite_reads_back_the_tasks(tmp_path, two_link):
         (tmp_path / "dup" / name).write_text(tasks[0].to_toml())
     with pytest.raises(TaskFileError, match="names must differ"):
         load_tasks(tmp_path / "dup")
+
+
+_finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
+_positive = st.floats(min_value=1e-6, max_value=1e3, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=40, deadline=None)
+@given(offset=st.lists(_finite, min_size=2, max_size=2), omegas=st.lists(_positive, min_size=2, max_size=2),
+       payload=_positive, scale=st.one_of(_positive, st.lists(_positive, min_size=2, max_size=2)),
+       torque=st.lists(_finite, min_size=2, max_size=2), onset=_positive, length=_positive)
+def test_any_task_round_trips_exactly_through_its_file(offset, omegas, payload, scale, torque, onset, length):
+    task = Task.from_dict({
+        "task": {"name": "t", "duration": 10.0},
+        "reference": {"offset": offset, "amplitude": [0.1, 0.2], "omegas": [[w] for w in omegas]},
+        "plant": {"payload": payload, "mass_scale": scale,
+                  "disturbance": [{"torque": torque, "onset": onset, "until": onset + length}]}})
+    again = parse_task(task.to_toml())
+    assert again == task
+    assert again.plant.disturbance[0].torque == tuple(torque) and again.reference.offset == tuple(offset)
