@@ -290,3 +290,13 @@ def test_any_task_round_trips_exactly_through_its_file(offset, omegas, payload, 
     again = parse_task(task.to_toml())
     assert again == task
     assert again.plant.disturbance[0].torque == tuple(torque) and again.reference.offset == tuple(offset)
+
+
+@pytest.mark.slow
+def test_animate_runs_a_task_file(tmp_path, capsys):
+    out = tmp_path / "run.html"
+    code = main(["animate", "two_link", "--task", str(HELD_BACK_FILE), "--controller", "pd", "--duration", "1",
+                 "--fps", "5", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0 and out.stat().st_size > 10_000
+    assert "two_link / slow-heavy / pd" in text and "1 s of" in text
