@@ -76,6 +76,8 @@ def test_held_back_task_file_runs_as_the_same_task_built_in_python(tmp_path, cap
     assert fig["tau_max"] == m.tau_max
     assert fig["saturated_fraction"] == m.saturated_fraction
     assert fig["scenario"] == "slow-heavy" and fig["duration"] == 3.0
+    assert fig["noise"] == 1e-4 and fig["noise_seed"] == 7 and fig["torque_limit_spec"] == "900,300"
+    assert fig["friction"] == {"viscous": 2.0, "coulomb": [1.0, 0.5]}
 
 
 @pytest.mark.parametrize("name", SHIPPED_TASKS)

@@ -17,7 +17,7 @@ from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positiv
 from nf_pin.controllers.registry import CONTROLLER_NAMES
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.league import DEFAULT_CONTROLLERS, LeagueSpec, league_preset, run_league, write_league
-from nf_pin.limits import check_steps
+from nf_pin.limits import LOCAL_WORKERS, SWEEP_POINTS, check_steps
 from nf_pin.runner import make_controller
 from nf_pin.tasks import SPLITS, load_task, load_tasks, make_suite
 
@@ -67,6 +67,10 @@ def _tasks(args, arm) -> list:
 
 
 def run(args) -> int:
+    LOCAL_WORKERS.check(args.workers, asked=f"--workers {args.workers}", fix="use fewer workers")
+    if args.n is not None:
+        SWEEP_POINTS.check(args.n * (len(args.controllers) + len(args.preset)), asked=f"--n {args.n} tasks x "
+                           f"{len(args.controllers) + len(args.preset)} controllers", fix="draw fewer tasks")
     arm = load_arm(args.arm, lock_joints=args.lock_joints)
     tasks = _tasks(args, arm)
     for t in tasks:

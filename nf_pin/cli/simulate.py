@@ -27,7 +27,7 @@ from nf_pin.cli.common import (
     positive_float,
     print_json,
 )
-from nf_pin.cli.tasks import add_task_argument, read_task
+from nf_pin.cli.tasks import add_task_argument, read_task, settings_json
 from nf_pin.controllers.nf_accuracy import regressor_condition
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController
 from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
@@ -145,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
         options["force"] = args.force
     controller = make_controller(args.controller, arm, scenario=scenario, **options)
     if task is not None:  # the task's realistic plant, the flags given over it
-        scenario, plant = task.plant_settings(plant_settings(args)).apply(scenario)
+        settings = task.plant_settings(plant_settings(args))
+        scenario, plant = settings.apply(scenario)
     else:
         # the realistic plant: after the controller, unknown to it
         scenario, plant = plant_from_arguments(args, scenario)
@@ -155,9 +156,10 @@ def run(args: argparse.Namespace) -> int:
                       record_controller_state=isinstance(controller, NFAdaptiveController), **plant)
     metrics = tracking_metrics(result, effort_limits=scenario.plant.effort_limits)
     fig = _figures(result, metrics, scenario, controller, setup)
-    fig.update(plant_json(args))
     if task is not None:
-        fig["task"] = task.to_dict()
+        fig.update(settings_json(settings), task=task.to_dict())
+    else:
+        fig.update(plant_json(args))
     if args.json:
         print_json(fig)
     else:

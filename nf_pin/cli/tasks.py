@@ -10,9 +10,11 @@ import argparse
 
 from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
 from nf_pin.exceptions import InvalidInputError
+from nf_pin.limits import SWEEP_POINTS
+from nf_pin.simulation.plant import PlantSettings, describe_torque_limit
 from nf_pin.tasks import SPLITS, SuiteOptions, Task, load_task, make_suite, write_suite
 
-__all__ = ["add_arguments", "run", "add_task_argument", "read_task"]
+__all__ = ["add_arguments", "run", "add_task_argument", "read_task", "settings_json"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -34,6 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     if args.seed < 0:
         raise InvalidInputError(f"--seed must be a whole number >= 0, got {args.seed}")
+    SWEEP_POINTS.check(args.n, asked=f"--n {args.n}", fix="draw fewer tasks")
     arm = load_arm(args.arm, lock_joints=args.lock_joints)
     tasks = make_suite(arm, args.split, args.n, args.seed,
                        options=SuiteOptions(duration=args.duration, plant_effects=args.plant_effects))
@@ -64,3 +67,12 @@ def read_task(args) -> Task | None:
     if getattr(args, "task", None) is None:
         return None
     return load_task(args.task)
+
+
+def settings_json(settings: PlantSettings) -> dict:
+    """The realistic plant of a run for ``--json``, with the keys of :func:`nf_pin.cli.common.plant_json`."""
+    friction = None
+    if settings.friction_viscous is not None or settings.friction_coulomb is not None:
+        friction = {"viscous": settings.friction_viscous, "coulomb": settings.friction_coulomb}
+    return {"torque_limit_spec": describe_torque_limit(settings.torque_limit), "noise": settings.noise or 0.0,
+            "noise_seed": settings.noise_seed if settings.noise else None, "friction": friction}
