@@ -328,13 +328,13 @@ class Task:
         for key in data:
             if key not in _TABLES:
                 _fail(where, key, f"unknown table{_suggest(key, _TABLES)}; known tables: {', '.join(_TABLES)}")
-        head = _read(_TaskHead, data.get("task", {}), where, "task.")
+        head = _read(cls, data.get("task", {}), where, "task.")  # the [task] keys: the fields with a Key
         try:
-            return cls(name=head.name, arm=head.arm, duration=head.duration,
-                       reference=_read(TaskReference, data["reference"], where, "reference.")
-                       if "reference" in data else None,
-                       initial=_read(TaskInitial, data.get("initial", {}), where, "initial."),
-                       plant=_read(TaskPlant, data.get("plant", {}), where, "plant."))
+            return dataclasses.replace(
+                head, reference=_read(TaskReference, data["reference"], where, "reference.")
+                if "reference" in data else None,
+                initial=_read(TaskInitial, data.get("initial", {}), where, "initial."),
+                plant=_read(TaskPlant, data.get("plant", {}), where, "plant."))
         except TaskFileError as exc:
             if where and not str(exc).startswith(where):
                 raise TaskFileError(f"{where}: {exc}") from None
@@ -476,13 +476,6 @@ class Task:
 
     def __repr__(self) -> str:
         return f"Task({self.name or 'unnamed'}: {self.duration:g} s, {self.describe()})"
-
-
-@dataclass(frozen=True)
-class _TaskHead:
-    name: str = _key("", kind="text")
-    arm: str | None = _key(None, kind="text")
-    duration: float = _key(50.0, kind="number", low=0.0, strict=True, unit="s")
 
 
 _TABLES = ("task", "reference", "initial", "plant")
