@@ -171,7 +171,7 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
     arm = Arm.load(config.arm, locked_joints=config.lock_joints)  # fails fast on a bad arm, before any work
     config.plant.check(arm)  # ... and on bad plant settings
     for task in config.tasks:  # ... and on a task that does not fit the arm
-        task.check(arm, where=task.name)
+        task.check(arm, where=task.name, duration=config.duration)
     folder = OwnedFolder(config.out, kind="reproduce")
     start = time.perf_counter()
     with folder.staging() as tmp:

@@ -74,7 +74,7 @@ def run(args) -> int:
     arm = load_arm(args.arm, lock_joints=args.lock_joints)
     tasks = _tasks(args, arm)
     for t in tasks:
-        t.check(arm, where=t.name)
+        t.check(arm, where=t.name, duration=args.duration)
         check_steps(args.duration if args.duration is not None else t.duration, args.dt,
                     names=("--duration", "--dt"))
     presets = tuple(league_preset(f) for f in args.preset)

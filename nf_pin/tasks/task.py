@@ -345,9 +345,10 @@ class Task:
         return _toml(self.to_dict())
 
     # -------------------------------------------------------------- the arm
-    def check(self, arm, *, where: str = "") -> None:
+    def check(self, arm, *, where: str = "", duration: float | None = None) -> None:
         """The rules that need the arm: one value per joint, the reference inside the joint limits and
-        under the URDF velocity limits (sampled every 1 ms over the duration). One line, naming the key."""
+        under the URDF velocity limits (sampled every 1 ms over ``duration``, default the task's). One line,
+        naming the key."""
         n, name = arm.n, arm.name
 
         def joints(key: str, value, rows: bool = False) -> None:
@@ -367,7 +368,7 @@ class Task:
                 if np.shape(ref.phases) != np.shape(ref.omegas):
                     _fail(where, "reference.phases", f"must have the shape of reference.omegas "
                                                      f"{np.shape(ref.omegas)}, got {np.shape(ref.phases)}")
-            self._check_reference(arm, where)
+            self._check_reference(arm, where, self.duration if duration is None else float(duration))
         joints("initial.dq", self.initial.dq)
         joints("initial.dv", self.initial.dv)
         p = self.plant
@@ -382,10 +383,10 @@ class Task:
         except InvalidInputError as exc:
             _fail(where, "plant", str(exc))
 
-    def _check_reference(self, arm, where: str) -> None:
+    def _check_reference(self, arm, where: str, duration: float) -> None:
         assert self.reference is not None
         traj = self.reference.trajectory()
-        t = np.arange(0.0, self.duration + _CHECK_STEP, _CHECK_STEP)
+        t = np.arange(0.0, duration + _CHECK_STEP, _CHECK_STEP)
         q, v, _ = traj.evaluate(t)
         lower, upper = arm.position_limits
         span = np.maximum(upper - lower, 1.0)
@@ -404,6 +405,7 @@ class Task:
                                           "frequencies")
 
     def trajectory(self, arm) -> SinusoidTrajectory:
+        """The desired trajectory on ``arm``: the file's reference, or the arm's Eq. (31)."""
         return paper_trajectory(arm) if self.reference is None else self.reference.trajectory()
 
     def scenario(self, arm, *, duration: float | None = None, where: str = "") -> Scenario:
@@ -415,7 +417,7 @@ class Task:
         the simulator's realistic plant: :meth:`plant_settings`, applied by the caller (the CLI, the
         batch runner) as for ``--scenario``.
         """
-        self.check(arm, where=where)
+        self.check(arm, where=where, duration=duration)
         traj = self.trajectory(arm)
         if self.initial.dq is None and self.initial.dv is None:
             q0, v0 = paper_initial_state(arm, traj)
