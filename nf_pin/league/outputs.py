@@ -1,6 +1,6 @@
 """The league's files: ``league.csv`` (a row per task x controller), ``league.md`` (a row per controller)
 and ``league.png`` (per controller the distribution of the per-task error, log scale, a marker per run
-that did not track). Each is written atomically (:func:`nf_pin.atomic.write_atomically`)."""
+that did not track: :func:`league_figure`). Each is written atomically (:func:`nf_pin.atomic.write_atomically`)."""
 
 from __future__ import annotations
 
@@ -107,39 +107,53 @@ def league_markdown(spec, result) -> str:
     return "\n".join(lines)
 
 
+def _missed(run) -> float | None:
+    """The max-joint RMS of a bounded run that failed to track (drawn at its value), else None."""
+    rms = run.get("rms_last10")
+    if run["status"] == "ok" and run.get("tracking") == "failed to track" and rms:
+        value = float(max(rms))
+        return value if math.isfinite(value) and value > 0 else None
+    return None
+
+
 def league_figure(spec, result, path: Path) -> Path:
-    """Per controller the per-task errors (log scale, one dot per task, a box of the quartiles); a red
-    cross above the axis per run that did not track."""
-    by_ctrl: dict = {c: [] for c in spec.rows}
+    """Per controller the per-task errors (log scale): a dot per task that tracked and a box of their
+    quartiles, an open red circle at its error per run that failed to track, a red cross above the axis
+    per run that diverged or failed."""
+    runs: dict = {c: [] for c in spec.rows}
     for r in result.runs:
-        by_ctrl.setdefault(r["controller"], []).append(r["error"])
-    finite = [e for errs in by_ctrl.values() for e in errs if math.isfinite(e) and e > 0]
-    lo, hi = (min(finite), max(finite)) if finite else (1e-3, 1.0)
+        runs.setdefault(r["controller"], []).append(r)
+    values = [e for rs in runs.values() for r in rs for e in (r["error"], _missed(r))
+              if e is not None and math.isfinite(e) and e > 0]
+    lo, hi = (min(values), max(values)) if values else (1e-3, 1.0)
     top = hi * 3.0
     with figure_style():
-        fig, axes = new_figure(height=3.2, width=max(6.4, 0.8 * len(by_ctrl) + 1.5))
+        fig, axes = new_figure(height=3.2, width=max(6.4, 0.8 * len(runs) + 1.5))
         ax = axes[0, 0]
         rng = np.random.default_rng(0)  # horizontal jitter of the dots only
-        for i, (c, errs) in enumerate(by_ctrl.items()):
-            good = np.array([e for e in errs if math.isfinite(e) and e > 0])
-            bad = sum(not math.isfinite(e) for e in errs)
+        for i, (c, rs) in enumerate(runs.items()):
+            good = np.array([r["error"] for r in rs if math.isfinite(r["error"]) and r["error"] > 0])
+            missed = np.array([m for m in map(_missed, rs) if m is not None])
+            lost = sum(r["status"] in ("diverged", "failed") for r in rs)
             color = controller_color(c.split("@")[0])
             if good.size:
                 ax.boxplot([good], positions=[i], widths=0.5, showfliers=False,
                            medianprops={"color": color}, boxprops={"color": "#444444"})
-                ax.scatter(i + rng.uniform(-0.15, 0.15, good.size), good, s=10, color=color,
-                           alpha=0.8, zorder=3)
-            if bad:
-                ax.scatter(i + np.linspace(-0.15, 0.15, bad) if bad > 1 else [i], [top] * bad, marker="x",
+                ax.scatter(i + rng.uniform(-0.15, 0.15, good.size), good, s=10, color=color, alpha=0.8, zorder=3)
+            if missed.size:
+                ax.scatter(i + rng.uniform(-0.15, 0.15, missed.size), missed, s=22, facecolors="none",
+                           edgecolors=DIVERGED_COLOR, linewidths=0.9, zorder=4)
+            if lost:
+                ax.scatter(i + np.linspace(-0.15, 0.15, lost) if lost > 1 else [i], [top] * lost, marker="x",
                            color=DIVERGED_COLOR, s=25, zorder=4)
         ax.set_yscale("log")
         ax.set_ylim(lo / 3.0, top * 2.0)
         ax.axhline(top, color=DIVERGED_COLOR, lw=0.5, ls=":")
-        ax.text(len(by_ctrl) - 0.5, top, "did not track", color=DIVERGED_COLOR, ha="right", va="bottom", fontsize=7)
+        ax.text(len(runs) - 0.5, top, "x diverged / failed;  o failed to track", color=DIVERGED_COLOR, ha="right",
+                va="bottom", fontsize=7)
         labels = [controller_label(c) if "@" not in c else f"{controller_label(c.split('@')[0])} ({c.split('@')[1]})"
-                  for c in by_ctrl]
-        ax.set_xticks(range(len(by_ctrl)), labels, rotation=30, ha="right",
-                      fontsize=7)
+                  for c in runs]
+        ax.set_xticks(range(len(runs)), labels, rotation=30, ha="right", fontsize=7)
         ax.set_ylabel("max-joint RMS |e|, last 10 s (rad)")
         ax.set_title(f"League on {spec.arm}: {len(spec.tasks)} tasks", fontsize=9)
         return save_figure(fig, path)
