@@ -71,7 +71,6 @@ def test_bench_writes_the_three_files_with_the_numbers_of_direct_runs(tmp_path, 
     assert json.loads(capsys.readouterr().out)["computed"] == 0
 
 
-@pytest.mark.slow
 def test_a_league_resumes_the_runs_it_has_not_done(tmp_path, two_link):
     tasks = tuple(make_suite(two_link, "train", 2, 0))
     first = LeagueSpec(arm="two_link", tasks=tasks[:1], controllers=("pd",), n=2, duration=0.5)
@@ -185,7 +184,6 @@ def test_a_bad_preset_is_one_line_before_any_run(tmp_path, capsys, text, words):
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.slow
 def test_a_preset_is_a_row_beside_the_defaults_with_its_settings(tmp_path, two_link):
     preset = tmp_path / "pd-tuned.toml"
     preset.write_text('controller = "pd"\n[settings]\nK = [150.0, 120.0]\nr = [10.0, 10.0]\n')
