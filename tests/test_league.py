@@ -1,0 +1,199 @@
+"""The league (`nf-pin bench`): files and row counts, numbers equal to direct simulate() calls, resume,
+the per-controller summary, the JSON, Dask."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nf_pin.cli.main import main
+from nf_pin.league import INFORMATION, LeagueSpec, league_preset, run_error, run_league, summarise, write_league
+from nf_pin.runner import SerialExecutor, make_controller
+from nf_pin.simulation import simulate, tracking_metrics
+from nf_pin.tasks import load_task, make_suite
+
+REPO = Path(__file__).resolve().parents[1]
+CONTROLLERS = ("pd", "slotine-li")
+
+
+def _direct(two_link, task, controller: str, duration: float):
+    """The run as a user writes it by hand: the task's scenario, the controller on the nominal arm, simulate()."""
+    scenario = task.scenario(two_link, duration=duration)
+    ctrl = make_controller(controller, two_link, scenario=scenario)
+    scenario, keywords = task.plant_settings().apply(scenario)
+    result = simulate(scenario, ctrl, dt=1e-3, **keywords)
+    return tracking_metrics(result, effort_limits=scenario.plant.effort_limits)
+
+
+@pytest.mark.slow
+def test_bench_writes_the_three_files_with_the_numbers_of_direct_runs(tmp_path, capsys, two_link):
+    out = tmp_path / "league"
+    argv = ["bench", "two_link", "--split", "test", "--n", "2", "--seed", "4", "--controllers", *CONTROLLERS,
+            "--duration", "2.5", "--out", str(out), "--json", "--quiet"]
+    code = main(argv)
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0
+    for name in ("league.md", "league.csv", "league.png"):
+        assert (out / name).stat().st_size > 0
+    assert (out / "league.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with open(out / "league.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 2 * len(CONTROLLERS)
+    assert len(data["runs"]) == 4 and [c["controller"] for c in data["controllers"]] == list(CONTROLLERS)
+    tasks = make_suite(two_link, "test", 2, 4)
+    for row in rows:
+        task = next(t for t in tasks if t.name == row["task"])
+        m = _direct(two_link, task, row["controller"], 2.5)
+        assert json.loads(row["rms_last10"]) == m.rms_last10
+        assert row["tracking"] == m.status
+        expected = max(m.rms_last10) if m.status != "failed to track" else math.inf
+        assert float(row["error"]) == expected
+        assert row["information"] == INFORMATION[row["controller"]]
+    md = (out / "league.md").read_text()
+    assert all(f"| {c} |" in md for c in CONTROLLERS)
+    # resumable: the same command computes nothing again and writes the same table
+    before = (out / "league.csv").read_bytes()
+    assert main(argv) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["computed"] == 0 and again["reused"] == 4
+    assert (out / "league.csv").read_bytes() == before
+    # the suite nf-pin tasks writes is the suite bench draws: its files are this league, nothing to run
+    assert main(["tasks", "two_link", "--split", "test", "--n", "2", "--seed", "4", "--out", str(tmp_path / "s")]) == 0
+    capsys.readouterr()
+    files = ["bench", "two_link", "--tasks", str(tmp_path / "s"), "--controllers", *CONTROLLERS, "--duration", "2.5",
+             "--out", str(out), "--json", "--quiet"]
+    assert main(files) == 0
+    assert json.loads(capsys.readouterr().out)["computed"] == 0
+
+
+def test_a_league_resumes_the_runs_it_has_not_done(tmp_path, two_link):
+    tasks = tuple(make_suite(two_link, "train", 2, 0))
+    first = LeagueSpec(arm="two_link", tasks=tasks[:1], controllers=("pd",), n=2, duration=0.5)
+    spec = LeagueSpec(arm="two_link", tasks=tasks, controllers=("pd",), n=2, duration=0.5)
+    run_league(first, tmp_path / "l", executor=SerialExecutor(), progress=False)
+    with pytest.raises(Exception, match="different spec"):  # another league in the folder: refused
+        run_league(spec, tmp_path / "l", executor=SerialExecutor(), progress=False)
+    res = run_league(spec, tmp_path / "l", executor=SerialExecutor(), progress=False, force=True, write=write_league)
+    assert res.reused == 1 and res.computed == 1 and len(res.runs) == 2
+    assert {f.name for f in res.files} >= {"league.md", "league.csv", "league.png"}
+
+
+def _row(task, controller, status="ok", tracking="tracking", rms=(0.1, 0.2), steps=1000, wall=0.02):
+    return {"scenario": task, "controller": controller, "status": status, "tracking": tracking,
+            "rms_last10": list(rms), "steps": steps, "sim_wall_s": wall}
+
+
+def test_summary_counts_runs_that_did_not_track_as_infinite():
+    rows = [_row("a", "pd", rms=(0.3, 0.1)), _row("b", "pd", tracking="failed to track", rms=(2.0, 1.0)),
+            _row("c", "pd", rms=(0.5, 0.4)), _row("d", "pd", status="diverged", tracking="diverged"),
+            _row("a", "nf", rms=(0.01, 0.02)), _row("b", "nf", rms=(0.05, 0.01)),
+            _row("c", "nf", status="diverged", tracking="diverged"), _row("d", "nf", status="failed", tracking=None,
+                                                                          rms=())]
+    assert run_error(rows[0]) == 0.3 and math.isinf(run_error(rows[1])) and math.isinf(run_error(rows[3]))
+    pd, nf = summarise(rows, ("pd", "nf"), ["a", "b", "c", "d"])
+    assert pd["tracking_fraction"] == 0.5 and pd["diverged_fraction"] == 0.25 and pd["beats_pd_fraction"] is None
+    # pd's errors sorted: 0.3, 0.5, inf, inf -> median between 0.5 and inf
+    assert math.isinf(pd["median"]) and math.isinf(pd["p90"]) and math.isinf(pd["worst"])
+    assert nf["tracking_fraction"] == 0.5 and nf["diverged_fraction"] == 0.25 and nf["failed_fraction"] == 0.25
+    # nf beats pd on a (0.02 < 0.3) and b (0.05 < inf), not on c (inf vs 0.5) nor d (inf vs inf)
+    assert nf["beats_pd_fraction"] == 0.5
+    assert nf["us_per_step"] == pytest.approx(20.0)
+    assert nf["information"] == "nominal" and pd["information"] == "data"
+    finite = summarise([_row(t, "pd", rms=(v, 0.0)) for t, v in zip("abcde", (1.0, 2.0, 3.0, 4.0, 5.0))],
+                       ("pd",), list("abcde"))[0]
+    assert finite["median"] == pytest.approx(float(np.median([1, 2, 3, 4, 5])))
+    assert finite["p90"] == pytest.approx(float(np.percentile([1, 2, 3, 4, 5], 90)))
+    assert finite["worst"] == 5.0
+
+
+def test_information_names_only_the_three_levels():
+    assert set(INFORMATION.values()) == {"data", "nominal", "exact"}
+    assert INFORMATION["computed-torque"] == "exact" and INFORMATION["nf"] == "nominal"
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--preset", "no-such-preset.toml", "--split", "test", "--n", "1"], "does not exist"),
+    (["--n", "1"], "one source of tasks"),
+    (["--split", "test"], "--split needs --n"),
+    (["--tasks", "no-such-folder"], "not a folder"),
+])
+def test_bad_bench_arguments_are_one_line(tmp_path, capsys, argv, words):
+    code = main(["bench", "two_link", *argv, "--controllers", "pd", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_bench_runs_on_a_dask_scheduler(tmp_path, capsys, two_link):
+    from distributed import LocalCluster  # a real scheduler and worker process
+
+    held_back = REPO / "tests" / "data" / "tasks" / "slow-heavy.toml"  # every table: noise, friction, saturation, steps
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
+        code = main(["bench", "two_link", "--task", str(held_back), "fig3.toml", "--controllers", "pd",
+                     "--duration", "1", "--out", str(tmp_path / "d"), "--scheduler", cluster.scheduler_address,
+                     "--json", "--quiet"])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0 and len(data["runs"]) == 2
+    for run in data["runs"]:
+        task = load_task(held_back if run["task"] == "slow-heavy" else f"{run['task']}.toml")
+        m = _direct(two_link, task, "pd", 1.0)
+        assert run["rms_last10"] == m.rms_last10
+
+
+@pytest.mark.slow
+def test_reproduce_runs_task_files_and_adds_a_league_to_the_reports(tmp_path, capsys, two_link):
+    out = tmp_path / "r"
+    code = main(["reproduce", "--task", "fig3.toml", "--controllers", "pd", "slotine-li", "--duration", "2.5",
+                 "--no-animation", "--bench", "2", "--out", str(out), "--quiet", "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0
+    runs = {m["controller"]: m for m in data["metrics"]}
+    assert {m["scenario"] for m in data["metrics"]} == {"fig3"}
+    assert runs["pd"]["rms_last10"] == _direct(two_link, load_task("fig3"), "pd", 2.5).rms_last10
+    md = (out / "report.md").read_text()
+    assert "## League on two_link: 2 controllers x 2 tasks" in md and "| slotine-li | nominal |" in md
+    assert md.count('id="league"') == 0 and (out / "report.html").read_text().count('id="league"') == 1
+    with open(out / "league.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4
+    task = make_suite(two_link, "test", 2, 0)[0]
+    row = next(r for r in rows if r["task"] == task.name and r["controller"] == "slotine-li")
+    assert json.loads(row["rms_last10"]) == _direct(two_link, task, "slotine-li", 2.5).rms_last10
+    assert not any(p.name.startswith(".league") for p in out.iterdir())
+
+
+@pytest.mark.parametrize("text, words", [
+    ('controller = "pd"\n[settings]\nKk = 1.0\n', "unexpected keyword argument 'Kk'"),
+    ('controller = "nf"\n[settings]\nsigma = 1e-6\n', "need the NF settings resolver"),
+    ('controller = "pdd"\n[settings]\n', "controller: must be one of"),
+    ('controler = "pd"\n', "unknown key"),
+])
+def test_a_bad_preset_is_one_line_before_any_run(tmp_path, capsys, text, words):
+    preset = tmp_path / "p.toml"
+    preset.write_text(text)
+    code = main(["bench", "two_link", "--split", "test", "--n", "1", "--controllers", "pd", "--preset", str(preset),
+                 "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and str(preset) in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_preset_is_a_row_beside_the_defaults_with_its_settings(tmp_path, two_link):
+    preset = tmp_path / "pd-tuned.toml"
+    preset.write_text('controller = "pd"\n[settings]\nK = [150.0, 120.0]\nr = [10.0, 10.0]\n')
+    tasks = tuple(make_suite(two_link, "test", 1, 0))
+    spec = LeagueSpec(arm="two_link", tasks=tasks, controllers=("pd",), n=2, duration=1.5,
+                      presets=(league_preset(preset),))
+    res = run_league(spec, tmp_path / "l", executor=SerialExecutor(), progress=False)
+    assert [c["controller"] for c in res.controllers] == ["pd", "pd@pd-tuned"]
+    runs = {r["controller"]: r for r in res.runs}
+    scenario = tasks[0].scenario(two_link, duration=1.5)
+    tuned = make_controller("pd", two_link, scenario=scenario, K=[150.0, 120.0], r=[10.0, 10.0])
+    m = tracking_metrics(simulate(scenario, tuned, dt=1e-3))
+    assert runs["pd@pd-tuned"]["rms_last10"] == m.rms_last10 != runs["pd"]["rms_last10"]
