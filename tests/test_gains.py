@@ -133,8 +133,10 @@ def test_pd_with_default_gains_does_not_diverge_on_fig2(arms, name):
 
 @pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
 def test_the_rule_is_monotone_in_inertia(arms, name):
-    """Rescaled arms (the two-link too: a rescaled copy is not the paper's arm) scale K and the rates."""
-    arm = _scaled(arms[name], 1.0)  # a renamed copy: the rule, not the paper's override
+    """Rescaled arms (the two-link too: a rescaled copy has other dynamics than the paper's arm) scale K and the
+    rates; an unscaled copy has the paper arm's physics and its gains, whatever its name."""
+    assert gain_rule(_scaled(arms[name], 1.0)).paper_arm == (name == "two_link")
+    arm = _scaled(arms[name], 1.01)  # 1 % heavier: another arm, the rule, not the paper's override
     base = gain_rule(arm)
     assert not base.paper_arm
     previous = None

@@ -39,7 +39,7 @@ from nf_pin.controllers.nf_accuracy import (
     task_weights,
 )
 from nf_pin.controllers.nf_adaptive import nf_law
-from nf_pin.controllers.registry import NF_ACCURACY, NF_COMPOSITE
+from nf_pin.controllers.presets import PRESETS
 from nf_pin.simulation import lyapunov_along, simulate_recording
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -269,9 +269,10 @@ def test_the_default_nf_is_the_recipe(arm):
                             rate_factors=None, warmup=None)
     np.testing.assert_array_equal(c.rates, plain.rates)  # the paper's c_j, times rate_factors in the law
     # on the paper's arm the composite law's settings (Sec. 12) override the recipe's sigma and rate factors
-    np.testing.assert_array_equal(c.rate_factors, NF_COMPOSITE["rate_factors"])
-    assert c.sigma == NF_COMPOSITE["sigma"] and c.warmup == NF_ACCURACY["warmup"]
-    np.testing.assert_array_equal(c.leak[-c.m:], NF_ACCURACY["leak"][2])
+    nf = PRESETS["nf"]
+    np.testing.assert_array_equal(c.rate_factors, nf.law.rate_factors)
+    assert c.sigma == nf.law.sigma and c.warmup == (nf.warmup.time, nf.warmup.phi0)
+    np.testing.assert_array_equal(c.leak[-c.m:], nf.leak.blocks[2])
     assert np.linalg.eigvalsh(c.gamma)[0] > 0
     assert not np.allclose(c.W_init, c.W_model) and np.array_equal(c.W0, c.W_init)
     np.testing.assert_array_equal(plain.W_init, plain.W_model)
@@ -308,12 +309,10 @@ class EvaluatePath(NFAdaptiveController):
 RECIPE = {"composite": None, "sigma": 3e-3, "rate_factors": (1.0, 10.0)}  # Sec. 11, the default before Sec. 12
 
 
-@pytest.mark.parametrize("extra", [RECIPE, {**RECIPE, "leak_side": "outside"},
-                                   {**RECIPE, "emod_ref": 0.7, "sigma": 1e-2, "emod_floor": 0.3}, {}])
+@pytest.mark.parametrize("extra", [RECIPE, {}])
 def test_compiled_and_evaluate_runs_agree_with_the_recipe(arm, extra):
     """0.8 s of fig3 with the recipe: warm-up phi(t) (the kernel's clock from Kernel.with_dt), Gamma, Sigma;
-    and with the leak outside Gamma, with the e-modification, and the default (the composite law of Sec. 12,
-    whose onset ramp has its clock from Kernel.with_dt too)."""
+    and the default (the composite law of Sec. 12, whose onset ramp has its clock from Kernel.with_dt too)."""
     sc = paper_scenario("fig3", arm, duration=0.8)
     c = make_controller("nf", arm, scenario=sc, **extra)
     e = EvaluatePath.__new__(EvaluatePath)

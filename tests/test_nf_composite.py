@@ -27,9 +27,9 @@ from nf_pin import (
     paper_scenario,
     simulate,
 )
-from nf_pin.controllers.nf_accuracy import accuracy_settings
+from nf_pin.controllers.nf_accuracy import accuracy_settings, constructor_settings
 from nf_pin.controllers.nf_adaptive import composite_law, composite_sizes, firing_strengths, premise_rate
-from nf_pin.controllers.registry import NF_ACCURACY, NF_COMPOSITE
+from nf_pin.controllers.presets import NF_OTHER_ARM, PRESETS
 
 DATA = Path(__file__).resolve().parent / "data"
 #: the default variant's controller settings (NF_DEFAULT["controller"] without the accuracy options)
@@ -220,10 +220,11 @@ def test_bad_composite_options_are_refused_in_one_line(model, bad):
 def test_the_default_nf_has_the_composite_law_on_the_paper_arm_only(arm):
     sc = paper_scenario("fig2", arm, duration=1.0)
     c = make_controller("nf", arm, scenario=sc)
-    assert c.composite is not None and c.composite["memory"] == NF_COMPOSITE["composite"]["memory"] > 0
-    assert c.sigma == NF_COMPOSITE["sigma"] and c.rate_factors.tolist() == list(NF_COMPOSITE["rate_factors"])
+    nf = PRESETS["nf"]
+    assert c.composite is not None and c.composite["memory"] == nf.composite.memory > 0
+    assert c.sigma == nf.law.sigma and c.rate_factors.tolist() == list(nf.law.rate_factors)
     assert c.gamma_c is c.gamma and np.array_equal(c.W_c, c.W_model)  # the law's Gamma; the identified bracket
-    assert c.parameters()["accuracy"]["composite"]["kappa"] == NF_COMPOSITE["composite"]["kappa"]
+    assert c.parameters()["accuracy"]["composite"]["kappa"] == nf.composite.kappa
     assert c.state_size == 2 * c.n + c.n * c.n_a + sum(composite_sizes(c.n, c.m, True))
     assert make_controller("nf-paper", arm, scenario=sc).composite is None
     assert make_controller("nf", arm, scenario=sc, composite=None).composite is None
@@ -232,11 +233,11 @@ def test_the_default_nf_has_the_composite_law_on_the_paper_arm_only(arm):
     one_rule = TSModel(centers=np.zeros((1, 2 * n)), widths=np.ones((1, 2 * n)), A_bar=np.zeros((1, n, 2 * n)),
                        B_bar=np.eye(n)[None], b_bar=np.zeros((1, n)))
     other = make_controller("nf", ur5, model=one_rule)
-    assert other.composite is None and other.sigma == NF_ACCURACY["sigma"]
+    assert other.composite is None and other.sigma == NF_OTHER_ARM["nf"]["sigma"]
 
 
 def _default_settings(model, arm, sc, **options):
-    return accuracy_settings(model, arm, sc.trajectory, {**NF_SETTINGS, **NF_ACCURACY, **NF_COMPOSITE, **options})
+    return accuracy_settings(model, arm, sc.trajectory, {**constructor_settings(PRESETS["nf"]), **options})
 
 
 @pytest.mark.slow  # two 12 s runs

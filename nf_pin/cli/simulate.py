@@ -73,8 +73,8 @@ def _figures(result, metrics, scenario, controller, setup_s: float) -> dict:
                setup_s=setup_s, neurons=controller.neurons, diverged=bool(result.diverged),
                message=result.message, parameters=controller.parameters(),
                scenario_description=scenario.description)
-    if callable(getattr(controller, "settings", None)):  # the NF controllers: every reading (docs/readings.md)
-        out["settings"] = controller.settings()
+    if controller.resolved_settings is not None:  # what the run used: `nf-pin config` prints the same object
+        out["settings"] = controller.resolved_settings.to_dict()
     if isinstance(controller, NFAdaptiveController):  # cond(Y) along the run (Issue 12, docs/controller.md)
         out["regressor_condition"] = regressor_condition(controller, result, scenario.trajectory)
     return out

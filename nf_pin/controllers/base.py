@@ -89,10 +89,14 @@ class Controller(ABC):
         Short name used by the CLI and in tables (``nf``, ``pd``, ...).
     neurons : int or None
         Number of adaptive basis functions ("neurons") for NN/NF controllers, else ``None``.
+    resolved_settings : NFSettings, BaselineSettings or None
+        The settings the controller was built from (:func:`nf_pin.controllers.resolve.resolve`; set
+        by the factory), printed with every run; None for a controller built by hand.
     """
 
     name: str = "controller"
     neurons: int | None = None
+    resolved_settings: Any = None
 
     def initial_state(self, q0: np.ndarray, v0: np.ndarray, ref0: Reference) -> np.ndarray:
         """Controller state ``z(0)`` for the arm starting at (q0, v0); empty by default."""

@@ -38,12 +38,13 @@ Every joint of another arm gets the same ``a`` and ``r``:
   constraint, ``\sqrt{a r} h \ll 2.8`` (complex poles) or ``a h \ll 2.8`` (real poles), holds by
   a factor > 100 for ``a \le 250 /s``: nothing to change.
 
-**The paper's arm.** The shipped ``two_link`` (the URDF of ``Arm.load("two_link")``, with or
-without a payload: Fig. 4 keeps the paper's gains) gets exactly the paper's ``K = (100, 80)``,
-``r = (12, 12)`` and ``c = (222.5, 221.3)``. This is an override, not the rule: the rule would give
-its joint 1 ``K_1 = 12.78 \cdot 35.02 = 447.6``. Every other arm (another URDF, or a renamed or
-rescaled copy of the two-link) follows the rule, which is proportional to inertia (``K_j`` to
-``M_jj``, the cap to ``1/(M^{-1})_{jj}``) and therefore monotone in it.
+**The paper's arm.** An arm whose dynamics are those of the paper's two-link arm
+(:func:`is_paper_arm`: two joints, ``M(q)`` and ``G(q)`` of :func:`paper_arm_dynamics` at three
+configurations, the payload at the tip counted in ``m_2``; however the arm was loaded) gets exactly
+the paper's ``K = (100, 80)``, ``r = (12, 12)`` and ``c = (222.5, 221.3)``. This is an override, not
+the rule: the rule would give its joint 1 ``K_1 = 12.78 \cdot 35.02 = 447.6``. Every other arm
+(another URDF, or a rescaled copy of the two-link) follows the rule, which is proportional to
+inertia (``K_j`` to ``M_jj``, the cap to ``1/(M^{-1})_{jj}``) and therefore monotone in it.
 
 **Learning rates (37).** The learning law adds to joint ``j`` an integral of ``S_e`` with gain
 ``k_I \approx \eta_j \|Y\|^2``; the loop above depends on the arm through ``K/M`` and ``k_I/M``.
@@ -86,7 +87,8 @@ from nf_pin.controllers.nf_adaptive import PAPER_RATES
 from nf_pin.controllers.pd import PAPER_K, PAPER_R
 from nf_pin.controllers.trajectory import paper_trajectory
 
-__all__ = ["GainRule", "default_gains", "default_learning_rates", "gain_rule", "is_paper_arm",
+__all__ = ["GainRule", "default_gains", "default_learning_rates", "gain_rule", "is_paper_arm", "paper_arm_dynamics",
+           "PAPER_ARM",
            "RATIO", "RK4_MARGIN", "INERTIA_FLOOR", "DEFAULT_DT"]
 
 #: ``a = K / M`` of the paper's joint 2 (1/s), given to every joint of another arm.
@@ -117,7 +119,7 @@ class GainRule:
         ``Phi^paper / Phi(arm)``.
     q_home : the configuration the inertias are taken at.
     paper_arm : bool
-        True for the shipped two-link arm (the paper's gains).
+        True for an arm with the paper's two-link dynamics (:func:`is_paper_arm`: the paper's gains).
     """
 
     K: np.ndarray
@@ -148,13 +150,53 @@ def _paper_power() -> float:
     return _trajectory_power(paper_trajectory(Arm.load("two_link")))
 
 
-def is_paper_arm(arm) -> bool:
-    """The shipped two-link arm (``Arm.load("two_link")``, payload or not): the paper's gains.
+#: The paper's two-link arm as nf-pin fixes it (urdf/two_link.urdf): link lengths (m), the point masses
+#: at the end of each link (kg), their centroidal inertia about the joint axes (kg m^2), gravity (m/s^2).
+PAPER_ARM = {"l1": 1.0, "l2": 1.0, "m1": 10.0, "m2": 6.25, "I1": 0.01, "I2": 0.01, "g": 9.81}
+#: Configurations (rad) at which an arm's M(q) and G(q) are compared with the paper arm's.
+_PROBES = ((0.0, 0.0), (0.7, -1.1), (-2.3, 2.9))
+#: Relative tolerance of that comparison (the URDF's numbers are exact decimals: only rounding differs).
+_PROBE_RTOL = 1e-9
 
-    Decided by :attr:`Arm.builtin <nf_pin.arm.Arm>`, which only :meth:`Arm.load` sets: a copy of
-    the URDF loaded from a path of the user's is "another arm" and follows the rule.
+
+def paper_arm_dynamics(q, payload: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    r"""``(M(q), G(q))`` of the paper's two-link arm (:data:`PAPER_ARM`, ``m_2`` plus ``payload`` at the tip).
+
+    Point masses at the link ends plus a centroidal inertia ``I_k`` about the (parallel) joint axes:
+    ``M_{11} = I_1 + I_2 + m_1 l_1^2 + m_2 (l_1^2 + l_2^2 + 2 l_1 l_2 \cos q_2)``,
+    ``M_{12} = I_2 + m_2 (l_2^2 + l_1 l_2 \cos q_2)``, ``M_{22} = I_2 + m_2 l_2^2``;
+    ``G = ((m_1 + m_2) g l_1 \cos q_1 + m_2 g l_2 \cos(q_1 + q_2),\ m_2 g l_2 \cos(q_1 + q_2))``.
     """
-    return arm.n == 2 and getattr(arm, "builtin", None) == "two_link"
+    p = PAPER_ARM
+    l1, l2, m1, m2, g = p["l1"], p["l2"], p["m1"], p["m2"] + float(payload), p["g"]
+    q1, q2 = float(q[0]), float(q[1])
+    c2 = np.cos(q2)
+    m12 = p["I2"] + m2 * (l2 ** 2 + l1 * l2 * c2)
+    M = np.array([[p["I1"] + p["I2"] + m1 * l1 ** 2 + m2 * (l1 ** 2 + l2 ** 2 + 2 * l1 * l2 * c2), m12],
+                  [m12, p["I2"] + m2 * l2 ** 2]])
+    G = np.array([(m1 + m2) * g * l1 * np.cos(q1) + m2 * g * l2 * np.cos(q1 + q2), m2 * g * l2 * np.cos(q1 + q2)])
+    return M, G
+
+
+def is_paper_arm(arm) -> bool:
+    """True when ``arm``'s dynamics are the paper's two-link arm's: the paper's gains apply.
+
+    Decided from the physics alone: two joints, and ``M(q)``, ``G(q)`` (Pinocchio's CRBA and
+    gravity) equal to :func:`paper_arm_dynamics` with ``m_2`` plus the arm's payload at three
+    configurations (relative tolerance 1e-9). ``Arm.load("two_link")``, a copy of its URDF loaded
+    by path and either with a payload agree; a rescaled or edited copy does not. Friction (not
+    part of the model the gains are designed for) is not looked at.
+    """
+    if getattr(arm, "n", None) != 2:
+        return False
+    payload = float(getattr(arm, "payload", 0.0) or 0.0)
+    for q in _PROBES:
+        qa = np.array(q, dtype=float)
+        M, G = paper_arm_dynamics(qa, payload)
+        if not (np.allclose(arm.mass_matrix(qa), M, rtol=_PROBE_RTOL, atol=1e-9 * float(np.max(np.abs(M))))
+                and np.allclose(arm.gravity(qa), G, rtol=_PROBE_RTOL, atol=1e-9 * float(np.max(np.abs(G))))):
+            return False
+    return True
 
 
 def gain_rule(arm, *, dt: float = DEFAULT_DT) -> GainRule:

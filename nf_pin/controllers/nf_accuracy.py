@@ -26,12 +26,14 @@ from __future__ import annotations
 import numpy as np
 
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController, regressor
+from nf_pin.controllers.settings import NFSettings
 from nf_pin.controllers.trajectory import paper_trajectory
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.membership import firing_strengths
 
 __all__ = ["TASK_SAMPLES", "INITIAL_WEIGHTS", "ACCURACY_KEYS", "task_regressor", "nominal_torque", "model_torque",
-           "task_weights", "task_gamma", "block_values", "accuracy_settings", "regressor_condition"]
+           "task_weights", "task_gamma", "block_values", "accuracy_settings", "regressor_condition",
+           "constructor_settings", "build_nf_controller"]
 
 #: Samples of one period of the task (2 pi s for the paper's trajectory, Eq. (31)): 5 ms apart.
 TASK_SAMPLES = 1257
@@ -195,6 +197,51 @@ def accuracy_settings(model, arm, trajectory, settings: dict) -> dict:
     record["task"] = "paper trajectory" if trajectory is None else "scenario trajectory"
     settings["accuracy"] = {**record, **settings.get("accuracy", {})}
     return settings
+
+
+def constructor_settings(settings: NFSettings) -> dict:
+    """The :class:`NFAdaptiveController` keyword arguments plus :data:`ACCURACY_KEYS` of ``settings``.
+
+    The law's fields pass as they are (``rate_factors`` only when set); each present term becomes
+    the options :func:`accuracy_settings` resolves along the task: :class:`~nf_pin.controllers.settings.TaskWeights`
+    ``initial_weights = "task-" + target``, ``task_ridge``; :class:`~nf_pin.controllers.settings.RegressorGain`
+    ``gamma``, ``gamma_eps``, ``gamma_bias``; :class:`~nf_pin.controllers.settings.LeakShaping` ``leak`` (three
+    block values); :class:`~nf_pin.controllers.settings.Warmup` ``warmup = (T_w, phi_0)``;
+    :class:`~nf_pin.controllers.settings.Composite` the ``composite`` dict (``bracket = "identified"``,
+    ``nu = 0``).
+    """
+    law = settings.law
+    out: dict = {k: getattr(law, k) for k in ("rate_scale", "rate_norm", "xhat_dynamics", "xhat0", "premise", "sigma",
+                                             "W0", "bias0", "r0")}
+    for k in ("K", "r", "rates", "rate_factors"):
+        if getattr(law, k) is not None:
+            out[k] = getattr(law, k)
+    if settings.initial_weights is not None:
+        out.update(initial_weights=f"task-{settings.initial_weights.target}", task_ridge=settings.initial_weights.ridge)
+    if settings.gamma is not None:
+        out.update(gamma=settings.gamma.kind, gamma_eps=settings.gamma.eps, gamma_bias=settings.gamma.bias)
+    if settings.leak is not None:
+        out["leak"] = settings.leak.blocks
+    if settings.warmup is not None:
+        out["warmup"] = (settings.warmup.time, settings.warmup.phi0)
+    c = settings.composite
+    if c is not None:
+        out["composite"] = {"lam": c.lam, "kappa": c.kappa, "nu": 0.0, "gamma": c.gamma, "scale": c.scale,
+                            "bracket": "identified", "memory": c.memory, "onset": c.onset}
+    return out
+
+
+def build_nf_controller(model, settings: NFSettings, arm, trajectory=None, *, name: str | None = None,
+                        variant: str = "") -> NFAdaptiveController:
+    """The NF controller of ``settings`` on ``model``: its terms built along ``trajectory`` on the nominal ``arm``.
+
+    ``trajectory`` None: the arm's paper trajectory (Eq. (31)). The controller keeps ``settings``
+    (:attr:`NFAdaptiveController.resolved_settings`, printed with every run).
+    """
+    kwargs = accuracy_settings(model, arm, trajectory, constructor_settings(settings))
+    controller = NFAdaptiveController(model, name=name or settings.controller, variant=variant, **kwargs)
+    controller.resolved_settings = settings
+    return controller
 
 
 def regressor_condition(controller: NFAdaptiveController, result, trajectory) -> float:

@@ -1,20 +1,14 @@
-"""Build any controller by name, with the arm's default gains and, for NF, its T-S model.
+"""Build any controller by name, from the settings the resolver gives on the arm.
 
-``make_controller(name, arm, scenario=..., model=..., **options)`` is the one place the CLI, the
-experiments, reproduce, the sweeps and the tests get a controller. The names and what each one
-is come from the registry (:data:`nf_pin.controllers.registry.CONTROLLERS`).
+``make_controller(name, arm, scenario=..., model=..., preset=..., **options)`` is the one place the
+CLI, the experiments, reproduce, the sweeps and the tests get a controller. The names and what each
+one is come from the registry (:data:`nf_pin.controllers.registry.CONTROLLERS`); its settings come
+from the one resolver, :func:`nf_pin.controllers.resolve.resolve` (the gain rule on the arm's
+physics, the NF presets, then ``preset`` and ``options`` as partial settings, field by field).
 
-``arm`` is always the *nominal* arm (what the controller is allowed to know). Gains the caller does
-not give come from the one gain rule, :func:`nf_pin.controllers.gains.gain_rule` on ``arm`` (the
-paper's ``K = (100, 80)``, ``r = (12, 12)`` on ``two_link``, scaled by inertia on other arms): the
-PD part's ``(K, r)`` under the names of :attr:`ControllerSpec.gain_names` (``K_D``, ``Lambda``
-for ``slotine-li``), the learning-rate constants ``rates`` (Eq. (37)) of the NF controllers, and
-on arms other than ``two_link`` the adaptation gain ``gamma`` of the adaptive baselines (their
-default times :attr:`~nf_pin.controllers.gains.GainRule.adaptation_scale`; unscaled they diverge
-on the Panda's and UR5's light wrists). ``computed-torque`` keeps its ``Kp = r^2``, ``Kd = 2r``
-with ``r = 12`` (its loop is normalised by the model's inertia). The NF controllers take a T-S
-model ``model`` (anything :func:`nf_pin.identification.load_model` reads); without one they
-identify it on ``arm`` with the variant's identification settings, through the cache of
+``arm`` is always the *nominal* arm (what the controller is allowed to know). The NF controllers
+take a T-S model ``model`` (anything :func:`nf_pin.identification.load_model` reads); without one
+they identify it on ``arm`` with the settings' ``identify`` table, through the cache of
 :func:`nf_pin.identification.nf_model`. A model given by the caller must have been identified on
 ``arm``: :func:`check_model` compares the arm fingerprint in its metadata and refuses another
 arm's model (unless ``force=True``, ``--force`` in the CLI), and a model identified for the other
@@ -23,23 +17,21 @@ NF variant (:func:`suited_controllers`: the paper's fit handed to ``nf``).
 
 from __future__ import annotations
 
-import inspect
 import math
 import warnings
 
 from nf_pin.controllers.base import Controller
-from nf_pin.controllers.gains import gain_rule
 from nf_pin.controllers.registry import CONTROLLERS, MODEL_CONTROLLERS, controller_spec
+from nf_pin.controllers.resolve import resolve
+from nf_pin.controllers.settings import IdentifySettings, NFSettings
 from nf_pin.exceptions import InvalidInputError, ModelMismatchError
-from nf_pin.identification import identify
 from nf_pin.identification.models import arm_fingerprint, load_model, nf_model
 
 __all__ = ["make_controller", "default_options", "check_model", "suited_controllers"]
 
 
 #: identify()'s defaults: they stand in for a setting an older model file does not record.
-_IDENTIFY_DEFAULTS = {k: p.default for k, p in inspect.signature(identify).parameters.items()
-                      if p.default is not inspect.Parameter.empty}
+_IDENTIFY_DEFAULTS = IdentifySettings().to_dict()
 
 
 def _same(a, b) -> bool:
@@ -55,10 +47,8 @@ def suited_controllers(ts) -> tuple[str, ...]:
     variant of the registry whose ``"identify"`` settings (:data:`~nf_pin.controllers.registry.NF_DEFAULT`,
     :data:`~nf_pin.controllers.registry.NF_PAPER`) all equal the model's recorded settings
     (``ts.info``, written by :func:`~nf_pin.identification.identify`; identify's defaults stand in
-    for a setting an older file lacks). A model carries its variant's assumptions: before issue
-    12's accuracy options, ``nf`` with the paper's global fit (kappa 9.8, b_i = 0) missed by
-    8.2 / 4.8 rad on fig2 (last 10 s of 50); with them (W(0) from the nominal arm) it tracks on
-    fig2 / fig3 and is near the bound on fig4 (tracking ratio 0.69 of 0.75).
+    for a setting an older file lacks). A model carries its variant's assumptions: ``nf`` on the
+    paper's global fit (kappa 9.8, b_i = 0) is another controller than ``nf`` (docs/controller.md).
     """
     info = ts.info if isinstance(getattr(ts, "info", None), dict) else {}
     named = info.get("for")
@@ -127,56 +117,52 @@ def check_model(ts, arm, *, controller: str | None = None, force: bool = False) 
 
 
 def default_options(name: str, arm, options: dict | None = None) -> dict:
-    """``options`` completed with the arm's default gains for controller ``name`` (module docstring)."""
-    spec = controller_spec(name)
-    options = dict(options or {})
-    rule = gain_rule(arm)
-    defaults: dict = {}
-    if spec.gain_names is not None:
-        k_name, r_name = spec.gain_names
-        defaults = {k_name: rule.K, r_name: rule.r}
-    if spec.learning_rates:
-        defaults["rates"] = rule.rates
-    if spec.adaptation_gain is not None and not rule.paper_arm:
-        defaults["gamma"] = spec.adaptation_gain * rule.adaptation_scale
-    return {**{k: v for k, v in defaults.items() if k not in options}, **options}
+    """The resolved settings of controller ``name`` on ``arm`` with ``options`` over them, as a dict.
+
+    Baselines: the constructor's options; NF controllers: :meth:`NFSettings.to_dict`.
+    """
+    return resolve(name, arm, overrides=options).to_dict()
 
 
-def make_controller(name: str, arm, *, scenario=None, model=None, force: bool = False, **options) -> Controller:
-    """A controller by name (module docstring); ``options`` go to its constructor.
+def make_controller(name: str, arm, *, scenario=None, model=None, force: bool = False, preset=None,
+                    **options) -> Controller:
+    """A controller by name (module docstring), built from ``resolve(name, arm, scenario, preset, options)``.
 
-    For the NF controllers ``options`` may also hold ``identify`` (a dict overriding the variant's
-    identification settings) and ``cache`` (see :func:`~nf_pin.identification.nf_model`); the
-    other options override the variant's controller settings (``sigma``, ``rate_scale``,
-    ``xhat0``, ...). ``model``: a TSModel, an identification result or a path to a saved model,
-    checked by :func:`check_model` (``force`` uses another arm's model all the same).
+    ``options`` are partial settings: for a baseline its constructor's keyword names (``K``,
+    ``gamma``, ...), for the NF controllers the law's fields (``sigma``, ``rate_scale``, ``xhat0``,
+    ...), ``identify`` (a dict) and the terms (:func:`~nf_pin.controllers.resolve.legacy_nf_options`),
+    plus ``cache`` (see :func:`~nf_pin.identification.nf_model`). ``preset``: an NF preset's name or
+    a partial settings dict (a preset file's ``[settings]``). ``model``: a TSModel, an identification
+    result or a path to a saved model, checked by :func:`check_model` (``force`` uses another arm's
+    model all the same). The controller keeps its settings in ``resolved_settings``.
 
     Raises
     ------
     InvalidInputError
-        Unknown name (the message lists the valid ones), or bad options.
+        Unknown name or option (the message lists the valid ones), or bad values.
     ModelMismatchError
         ``model`` was identified on another arm (and ``force`` is False).
     """
     spec = controller_spec(name)
     if scenario is not None and scenario.plant.n != arm.n:
         raise InvalidInputError(f"scenario arm has {scenario.plant.n} joints, the nominal arm {arm.n}")
-    options = default_options(name, arm, options)
-    ts = None
-    if spec.needs_model:
-        ident = dict((spec.variant or {})["identify"])
-        ident.update(options.pop("identify", None) or {})
-        cache = options.pop("cache", True)
+    cache = options.pop("cache", True) if spec.needs_model else True
+    settings = resolve(name, arm, scenario, preset=preset, overrides=options)
+    if isinstance(settings, NFSettings):
         ts = load_model(model)
         if ts is None:
-            ts = nf_model(arm, cache=cache, **ident)
+            ts = nf_model(arm, cache=cache, **settings.identify.to_dict())
         if ts.n != arm.n:
             raise InvalidInputError(f"the T-S model has {ts.n} joints, arm '{arm.name}' has {arm.n}")
         if model is not None:
             check_model(ts, arm, controller=name, force=force)
-    elif model is not None:
-        raise InvalidInputError(f"controller {name!r} takes no T-S model (only the NF controllers do)")
-    try:
-        return spec.build(arm, scenario, ts, options)
-    except TypeError as exc:  # an option the constructor does not take
-        raise InvalidInputError(f"bad option for controller {name!r}: {exc}") from None
+        controller = spec.build(arm, scenario, ts, settings)
+    else:
+        if model is not None:
+            raise InvalidInputError(f"controller {name!r} takes no T-S model (only the NF controllers do)")
+        try:
+            controller = spec.build(arm, scenario, None, dict(settings.options))
+        except TypeError as exc:  # an option the constructor does not take
+            raise InvalidInputError(f"bad option for controller {name!r}: {exc}") from None
+    controller.resolved_settings = settings
+    return controller

@@ -1,0 +1,163 @@
+r"""The one resolver of a controller's settings: ``resolve(name, arm, scenario, preset) -> settings``.
+
+It is the only code that looks at the arm to decide a setting, and it looks at the arm's physics
+only (:func:`nf_pin.controllers.gains.gain_rule`, :func:`nf_pin.controllers.gains.is_paper_arm`),
+never at how the arm was named or loaded: ``two_link`` by name and ``urdf/two_link.urdf`` by path
+resolve to the same settings.
+
+- NF controllers (:class:`~nf_pin.controllers.settings.NFSettings`): the named preset
+  (:data:`~nf_pin.controllers.presets.PRESETS`: ``nf-paper`` the literal reading of every open
+  point, docs/readings.md; ``nf`` nf-pin's default, docs/controller.md), on an arm without the
+  paper arm's dynamics changed by :data:`~nf_pin.controllers.presets.NF_OTHER_ARM`, the gains
+  ``K``, ``r``, ``rates`` from the gain rule, then the preset file's and the caller's partial
+  settings, field by field.
+- Baselines (:class:`~nf_pin.controllers.settings.BaselineSettings`): their constructor options,
+  the PD part's gains and the adaptation gains from the gain rule, then the partial settings.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Mapping
+
+from nf_pin.controllers.gains import gain_rule, is_paper_arm
+from nf_pin.controllers.presets import NF_OTHER_ARM, PRESETS, preset_settings
+from nf_pin.controllers.registry import controller_spec
+from nf_pin.controllers.settings import BaselineSettings, NFSettings
+from nf_pin.exceptions import InvalidInputError
+
+__all__ = ["resolve", "baseline_option_names", "legacy_nf_options"]
+
+#: Option names of ``make_controller`` for the NF controllers that are not settings: the model cache.
+_NOT_SETTINGS = ("cache",)
+
+
+def baseline_option_names(name: str) -> tuple[str, ...]:
+    """The constructor options of baseline ``name`` (the keyword names ``make_controller`` takes)."""
+    spec = controller_spec(name)
+    if spec.constructor is None:
+        return ()
+    names = [p.name for p in inspect.signature(spec.constructor).parameters.values()
+             if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+             and p.name not in ("self", "arm", "model_arm", "n", "name")]
+    return tuple(names)
+
+
+def legacy_nf_options(options: Mapping) -> dict:
+    """``make_controller``'s NF keyword options as a partial :meth:`NFSettings.override` dict.
+
+    The law's fields and ``identify`` (a dict) pass as they are; the terms take their settings' form
+    or the constructor's older spelling: ``initial_weights`` ``"task-nominal"`` / ``"task-model"`` /
+    ``"identified"`` (absent) with ``task_ridge``; ``gamma`` ``"whiten"`` / ``"identity"`` / None with
+    ``gamma_eps``, ``gamma_bias``; ``leak`` three block values or None; ``warmup`` ``(T_w, phi_0)`` or
+    None; ``composite`` a dict or None.
+    """
+    out: dict = {}
+    opts = dict(options)
+    terms: dict = {}
+    if "initial_weights" in opts:
+        iw = opts.pop("initial_weights")
+        if iw in (None, False, "identified"):
+            terms["initial_weights"] = False
+        elif isinstance(iw, str) and iw.startswith("task-"):
+            terms["initial_weights"] = {"target": iw[len("task-"):]}
+        elif isinstance(iw, (Mapping, bool)):
+            terms["initial_weights"] = iw
+        else:
+            raise InvalidInputError(f"setting initial_weights must be 'identified', 'task-nominal', 'task-model' or a "
+                                    f"table, got {iw!r}")
+    if "task_ridge" in opts:
+        terms.setdefault("initial_weights", {})
+        if isinstance(terms["initial_weights"], dict):
+            terms["initial_weights"] = {**terms["initial_weights"], "ridge": opts.pop("task_ridge")}
+    if "gamma" in opts:
+        g = opts.pop("gamma")
+        terms["gamma"] = False if g in (None, False) else ({"kind": g} if isinstance(g, str) else g)
+    for old, new in (("gamma_eps", "eps"), ("gamma_bias", "bias")):
+        if old in opts:
+            value = opts.pop(old)
+            if terms.get("gamma", {}) is not False:
+                terms["gamma"] = {**(terms.get("gamma") or {}), new: value}
+    if "leak" in opts:
+        leak = opts.pop("leak")
+        terms["leak"] = False if leak in (None, False) else (leak if isinstance(leak, (Mapping, bool))
+                                                              else {"blocks": leak})
+    if "warmup" in opts:
+        w = opts.pop("warmup")
+        if w in (None, False) or isinstance(w, (Mapping, bool)):
+            terms["warmup"] = False if w is None else w
+        else:
+            try:
+                tw, phi0 = w
+            except (TypeError, ValueError):
+                raise InvalidInputError(f"setting warmup must be (T_w, phi_0) or a table, got {w!r}") from None
+            terms["warmup"] = {"time": tw, "phi0": phi0}
+    if "composite" in opts:
+        c = opts.pop("composite")
+        terms["composite"] = False if c is None else c
+    out.update(opts)
+    out.update(terms)
+    return out
+
+
+def resolve(name: str, arm, scenario=None, preset=None, overrides: Mapping | None = None):
+    """The settings of controller ``name`` on the nominal ``arm`` (module docstring).
+
+    Parameters
+    ----------
+    name : a controller of the registry (:data:`~nf_pin.controllers.registry.CONTROLLERS`).
+    arm : the nominal arm (what the controller may know); only its physics are read.
+    scenario : the run's scenario or task, or None. No default depends on it: the trajectory-fitted
+        terms are built along it when the controller is (the settings name them).
+    preset : None (the controller's own preset), the name of an NF preset
+        (:data:`~nf_pin.controllers.presets.PRESETS`), or a partial settings dict (a preset
+        file's ``[settings]`` table) applied over the controller's.
+    overrides : a partial settings dict applied last (``make_controller``'s keyword options).
+
+    Returns :class:`~nf_pin.controllers.settings.NFSettings` or
+    :class:`~nf_pin.controllers.settings.BaselineSettings`.
+    """
+    spec = controller_spec(name)
+    rule = gain_rule(arm)
+    partial: list[Mapping] = []
+    base_name = name
+    if isinstance(preset, str):
+        base_name = preset
+    elif isinstance(preset, Mapping):
+        partial.append(preset)
+    elif preset is not None:
+        raise InvalidInputError(f"preset must be a preset name or a settings table, got {preset!r}")
+    if overrides:
+        partial.append(overrides)
+    if spec.needs_model:
+        settings = preset_settings(base_name if base_name in PRESETS else name)
+        if settings.controller != name:
+            settings = NFSettings(name, settings.law, settings.identify, settings.initial_weights, settings.gamma,
+                                  settings.leak, settings.warmup, settings.composite)
+        if not is_paper_arm(arm) and base_name in NF_OTHER_ARM:
+            settings = settings.override(NF_OTHER_ARM[base_name])
+        gains: dict = {}
+        if spec.gain_names is not None:
+            gains.update(K=tuple(rule.K.tolist()), r=tuple(rule.r.tolist()))
+        if spec.learning_rates:
+            gains["rates"] = tuple(rule.rates.tolist())
+        settings = settings.override(gains)
+        for part in partial:
+            settings = settings.override(legacy_nf_options({k: v for k, v in part.items() if k not in _NOT_SETTINGS}))
+        return settings
+    if isinstance(preset, str) and preset != name:
+        raise InvalidInputError(f"controller {name!r} has no preset {preset!r} (the NF presets are "
+                                f"{', '.join(PRESETS)})")
+    options: dict = {}
+    if spec.gain_names is not None:
+        k_name, r_name = spec.gain_names
+        options.update({k_name: rule.K, r_name: rule.r})
+    if spec.learning_rates:
+        options["rates"] = rule.rates
+    if spec.adaptation_gain is not None and not rule.paper_arm:
+        options["gamma"] = spec.adaptation_gain * rule.adaptation_scale
+    settings_b = BaselineSettings(name, options, baseline_option_names(name))
+    for part in partial:
+        settings_b = settings_b.override(part)
+    return settings_b
+
