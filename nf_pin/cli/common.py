@@ -5,14 +5,17 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
 from nf_pin.arm import Arm
+from nf_pin.controllers.resolve import PresetFile, load_preset_file
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.serialize import dumps
 from nf_pin.simulation.plant import PlantSettings, describe_torque_limit, parse_friction, parse_torque_limit
 
 __all__ = ["positive_float", "positive_int", "nonnegative_int", "nonnegative_float", "load_arm", "print_json",
-           "add_lock_joints", "add_plant_arguments", "plant_settings", "plant_from_arguments", "plant_json"]
+           "add_lock_joints", "add_plant_arguments", "plant_settings", "plant_from_arguments", "plant_json",
+           "add_preset_argument", "preset_from_arguments", "preset_controller"]
 
 
 def positive_float(text: str) -> float:
@@ -125,3 +128,32 @@ def plant_json(args) -> dict:
     return {"torque_limit_spec": describe_torque_limit(args.torque_limit), "noise": args.noise or 0.0,
             "noise_seed": args.noise_seed if args.noise else None,
             "friction": None if args.friction is None else {"viscous": viscous, "coulomb": coulomb}}
+
+
+# ------------------------------------------------------------------ preset files (nf_pin.controllers.resolve)
+def add_preset_argument(parser: argparse.ArgumentParser) -> None:
+    """``--preset FILE``: a controller's settings from a preset file (``nf-pin config ... --toml`` writes one)."""
+    parser.add_argument("--preset", type=Path, default=None, metavar="FILE",
+                        help="the controller's settings from a preset file: TOML with `controller = \"NAME\"` and a "
+                             "[settings] table (partial: it overrides the resolved settings field by field; "
+                             "`nf-pin config ARM --controller NAME --toml` writes a whole one)")
+
+
+def preset_from_arguments(args) -> PresetFile | None:
+    """The ``--preset`` file read (one-line errors), or None without one."""
+    return None if getattr(args, "preset", None) is None else load_preset_file(args.preset)
+
+
+def preset_controller(args, preset: PresetFile | None, attribute: str = "controller") -> str:
+    """The run's controller: ``--controller``, or the preset file's; a preset for another controller is refused."""
+    given = getattr(args, attribute)
+    if preset is None:
+        return given
+    if given not in (None, preset.controller) and given != _DEFAULT_CONTROLLERS.get(attribute):
+        raise InvalidInputError(f"--preset {preset.path} is for controller {preset.controller!r}, not {given!r}: "
+                                f"drop --controller or use a preset of {given}")
+    return preset.controller
+
+
+#: ``--controller``'s default of the commands with one: a preset file replaces it.
+_DEFAULT_CONTROLLERS = {"controller": "nf"}

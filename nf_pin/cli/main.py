@@ -25,6 +25,7 @@ COMMANDS = {
     "reproduce": ("nf_pin.cli.reproduce", "reproduce the paper's Figs. 2-4: identification, all controllers, report"),
     "readings": ("nf_pin.cli.readings", "the paper as written and each of its ambiguities changed: the readings study"),
     "sweep": ("nf_pin.cli.sweep", "run a parameter sweep (payload, disturbance, gains, ...) on Dask"),
+    "config": ("nf_pin.cli.config", "print the resolved settings of a controller on an arm (gains, NF variant, ...)"),
 }
 
 

@@ -20,10 +20,13 @@ import time
 from nf_pin.cli.common import (
     add_lock_joints,
     add_plant_arguments,
+    add_preset_argument,
     load_arm,
     plant_from_arguments,
     plant_json,
     positive_float,
+    preset_controller,
+    preset_from_arguments,
     print_json,
 )
 from nf_pin.controllers.nf_accuracy import regressor_condition
@@ -63,6 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true",
                         help="use a --model identified on another arm (refused by default)")
     add_lock_joints(parser)
+    add_preset_argument(parser)
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -126,16 +130,19 @@ def run(args: argparse.Namespace) -> int:
     arm = load_arm(args.arm, lock_joints=args.lock_joints)
     scenario = paper_scenario(args.scenario, arm, duration=args.duration,
                               disturbance_scaling=args.disturbance_scaling, payload_scaling=args.payload_scaling)
+    preset = preset_from_arguments(args)
+    name = preset_controller(args, preset)
     options = {}
     if args.model is not None:
-        if not CONTROLLERS[args.controller].needs_model:
-            print(f"nf-pin simulate: note: --model is used by nf / nf-paper only, not by {args.controller}",
+        if not CONTROLLERS[name].needs_model:
+            print(f"nf-pin simulate: note: --model is used by nf / nf-paper only, not by {name}",
                   file=sys.stderr)
         else:
             options["model"] = args.model
     if "model" in options:
         options["force"] = args.force
-    controller = make_controller(args.controller, arm, scenario=scenario, **options)
+    controller = make_controller(name, arm, scenario=scenario, preset=None if preset is None else preset.settings,
+                                 **options)
     scenario, plant = plant_from_arguments(args, scenario)  # the realistic plant: after the controller, unknown to it
     setup = time.perf_counter() - start
     result = simulate(scenario, controller, dt=args.dt, record_every=max(1, int(round(1e-2 / args.dt))),

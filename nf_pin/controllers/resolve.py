@@ -19,14 +19,19 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import tomllib
 
 from nf_pin.controllers.gains import gain_rule, is_paper_arm
 from nf_pin.controllers.presets import NF_OTHER_ARM, PRESETS, preset_settings
 from nf_pin.controllers.registry import controller_spec
-from nf_pin.controllers.settings import BaselineSettings, NFSettings
+from nf_pin.controllers.settings import BaselineSettings, NFSettings, toml_text
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["resolve", "baseline_option_names", "legacy_nf_options"]
+__all__ = ["resolve", "baseline_option_names", "legacy_nf_options", "PresetFile", "load_preset_file",
+           "preset_file_text"]
 
 #: Option names of ``make_controller`` for the NF controllers that are not settings: the model cache.
 _NOT_SETTINGS = ("cache",)
@@ -161,3 +166,54 @@ def resolve(name: str, arm, scenario=None, preset=None, overrides: Mapping | Non
         settings_b = settings_b.override(part)
     return settings_b
 
+
+
+@dataclass(frozen=True)
+class PresetFile:
+    """A preset file: ``controller = "NAME"`` and a ``[settings]`` table of partial settings (``to_dict()`` form)."""
+
+    controller: str
+    settings: Mapping
+    path: str = ""
+
+    def to_dict(self) -> dict:
+        return {"controller": self.controller, "settings": dict(self.settings)}
+
+    def text(self) -> str:
+        """The file's TOML text (:func:`~nf_pin.controllers.settings.toml_text`)."""
+        return toml_text(self.to_dict())
+
+
+def preset_file_text(settings) -> str:
+    """The preset file of resolved ``settings``: ``nf-pin config ARM --controller NAME --toml`` prints it."""
+    table = {k: v for k, v in settings.to_dict().items() if k != "controller"}
+    return PresetFile(settings.controller, table).text()
+
+
+def load_preset_file(path) -> PresetFile:
+    """Read a preset file (TOML): one-line errors for a missing or unreadable file, a bad layout, an unknown controller.
+
+    The settings' values are checked when they are applied (:func:`resolve`), field by field.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidInputError(f"cannot read preset file {p}: {exc.strerror if isinstance(exc, OSError) else exc}") \
+            from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidInputError(f"preset file {p} is not valid TOML: {exc}") from None
+    unknown = [k for k in doc if k not in ("controller", "settings")]
+    if unknown:
+        raise InvalidInputError(f"preset file {p}: unknown key {unknown[0]!r} (a preset holds `controller = \"NAME\"` "
+                                "and a [settings] table)")
+    name = doc.get("controller")
+    if not isinstance(name, str):
+        raise InvalidInputError(f"preset file {p} needs a top-level `controller = \"NAME\"`")
+    controller_spec(name)  # an unknown name: one line listing the controllers
+    table = doc.get("settings", {})
+    if not isinstance(table, Mapping):
+        raise InvalidInputError(f"preset file {p}: `settings` must be a table ([settings])")
+    return PresetFile(name, table, str(p))

@@ -551,5 +551,5 @@ def toml_text(data: Mapping, *, table: str = "") -> str:
     text = "\n".join(out)
     for key, value in subs:
         name = f"{table}.{_toml_key(str(key))}" if table else _toml_key(str(key))
-        text += ("\n\n" if text else "") + toml_text(value, table=name)
+        text = text.rstrip("\n") + ("\n\n" if text else "") + toml_text(value, table=name)
     return text + ("\n" if text and not text.endswith("\n") else "")

@@ -38,6 +38,7 @@ import numpy as np
 
 from nf_pin.checks import number, one_of, whole_number
 from nf_pin.controllers.base import Reference
+from nf_pin.controllers.settings import IdentifySettings
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.clustering import GKResult, gustafson_kessel
 from nf_pin.fuzzy.fit import (
@@ -395,8 +396,11 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
              estimate_derivatives: bool = False, scenario: str = "fig2", arm=None,
              validation_data: IdentificationData | None = None, free_run_check: bool = True,
              gk_options: dict | None = None, consequent_prior: str | None = None,
-             prior_weight: float | None = None) -> IdentificationResult:
+             prior_weight: float | None = None, settings: IdentifySettings | None = None) -> IdentificationResult:
     """Identify the dynamic T-S model of Sec. 2.4 (module docstring for the steps).
+
+    The settings come as one :class:`~nf_pin.controllers.settings.IdentifySettings` (``settings``; the
+    keywords of the same names are then not read), or as the keywords below.
 
     Parameters
     ----------
@@ -461,7 +465,13 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
     InvalidInputError
         Bad settings, or fewer samples than parameters to fit.
     """
+    if settings is not None:
+        if not isinstance(settings, IdentifySettings):
+            raise InvalidInputError(f"settings must be an IdentifySettings, got {type(settings).__name__}")
+        return identify(arm_or_data, **settings.to_dict(), arm=arm, validation_data=validation_data,
+                        free_run_check=free_run_check, gk_options=gk_options)
     call = dict(locals())  # the arguments as given, for the n-DOF design's excitation candidates
+    call.pop("settings")
     start = time.perf_counter()
     if (excitation is None and not isinstance(arm_or_data, IdentificationData)
             and design_for(arm_or_data).excitation_candidates):

@@ -151,7 +151,7 @@ def make_controller(name: str, arm, *, scenario=None, model=None, force: bool = 
     if isinstance(settings, NFSettings):
         ts = load_model(model)
         if ts is None:
-            ts = nf_model(arm, cache=cache, **settings.identify.to_dict())
+            ts = nf_model(arm, cache=cache, **settings.identify.to_dict())  # the same keys as identify(settings=...)
         if ts.n != arm.n:
             raise InvalidInputError(f"the T-S model has {ts.n} joints, arm '{arm.name}' has {arm.n}")
         if model is not None:

@@ -82,4 +82,4 @@ CONTROLLER_PARAMETERS: dict[str, tuple[str, ...]] = {
 IDENTIFICATION_SETTINGS: tuple[str, ...] = tuple(
     p.name for p in list(inspect.signature(identify).parameters.values())[1:]
     if p.kind in (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
-    and p.name not in ("arm", "validation_data", "gk_options", "free_run_check"))
+    and p.name not in ("arm", "validation_data", "gk_options", "free_run_check", "settings"))

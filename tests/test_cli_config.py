@@ -1,0 +1,83 @@
+"""``nf-pin config``: the resolved settings, the same object ``simulate --json`` records; ``--preset FILE``."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import pytest
+
+from nf_pin.cli.main import main
+from nf_pin.controllers.presets import PRESETS
+from nf_pin.controllers.registry import CONTROLLER_NAMES
+
+
+def _json(capsys, argv) -> dict:
+    capsys.readouterr()
+    code = main(argv)
+    out = capsys.readouterr().out
+    assert code in (0, 1), (argv, code)
+    return json.loads(out)
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_config_prints_the_same_settings_by_name_and_by_path(capsys, name):
+    a = _json(capsys, ["config", "two_link", "--controller", name, "--json"])
+    b = _json(capsys, ["config", "urdf/two_link.urdf", "--controller", name, "--json"])
+    assert a == b and a["controller"] == name
+
+
+def test_config_toml_is_a_preset_file_that_reads_back(capsys, tmp_path):
+    capsys.readouterr()
+    assert main(["config", "two_link", "--controller", "nf", "--toml"]) == 0
+    text = capsys.readouterr().out
+    doc = tomllib.loads(text)
+    assert doc["controller"] == "nf" and doc["settings"]["composite"]["kappa"] == PRESETS["nf"].composite.kappa
+    path = tmp_path / "nf.toml"
+    path.write_text(text)
+    whole = _json(capsys, ["config", "two_link", "--controller", "nf", "--json"])
+    assert _json(capsys, ["config", "two_link", "--preset", str(path), "--json"]) == whole
+    # a partial preset: one field of one term changed, everything else resolved as before
+    path.write_text('controller = "nf"\n\n[settings.composite]\nkappa = 50.0\n')
+    part = _json(capsys, ["config", "two_link", "--preset", str(path), "--json"])
+    assert part["composite"]["kappa"] == 50.0 and {**part, "composite": whole["composite"]} == whole
+
+
+@pytest.mark.parametrize("text, message", [
+    ('controller = "nf"\n[settings]\nsigmaa = 1.0\n', "unknown setting 'sigmaa' of nf"),
+    ('controller = "nf"\n[settings.warmup]\nphi0 = 2.0\n', "setting warmup.phi0 must be a number > 0 and <= 1"),
+    ('controller = "pd"\n[settings]\nKp = 1.0\n', "unknown setting 'Kp' of pd: use one of K, r"),
+    ('controller = "nff"\n', "unknown controller 'nff'"),
+    ('[settings]\nK = 1.0\n', "needs a top-level `controller"),
+    ('controller = "nf"\nsigma = 1.0\n', "unknown key 'sigma'"),
+    ('controller = "nf"\n[settings\n', "is not valid TOML"),
+])
+def test_bad_preset_files_are_one_line_errors(capsys, tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    capsys.readouterr()
+    assert main(["config", "two_link", "--preset", str(path), "--json"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err and "Traceback" not in err
+
+
+def test_simulate_json_settings_are_the_config_object_and_a_preset_runs(capsys, tmp_path):
+    config = _json(capsys, ["config", "two_link", "--controller", "pd", "--json"])
+    run = _json(capsys, ["simulate", "two_link", "--controller", "pd", "--duration", "0.2", "--json"])
+    assert run["settings"] == config
+    path = tmp_path / "pd.toml"
+    path.write_text('controller = "pd"\n[settings]\nK = [50.0, 40.0]\n')
+    run = _json(capsys, ["simulate", "two_link", "--preset", str(path), "--duration", "0.2", "--json"])
+    assert run["controller"] == "pd" and run["settings"]["K"] == [50.0, 40.0] and run["parameters"]["K"] == [50.0, 40.0]
+    assert main(["simulate", "two_link", "--controller", "slotine-li", "--preset", str(path), "--duration", "0.2"]) == 2
+
+
+@pytest.mark.slow  # two 8 s NF runs (identification cached)
+def test_nf_by_name_and_by_path_give_the_same_run_to_the_last_digit(capsys):
+    argv = ["--scenario", "fig4", "--duration", "8", "--json"]
+    a = _json(capsys, ["simulate", "two_link", *argv])
+    b = _json(capsys, ["simulate", "urdf/two_link.urdf", *argv])
+    assert a["settings"] == b["settings"] == _json(capsys, ["config", "two_link", "--controller", "nf", "--json"])
+    assert a["rms_last10"] == b["rms_last10"] and a["tau_max"] == b["tau_max"]
+    # measured: (0.1397494404783605, 0.0499605519405495) rad
+    assert a["rms_last10"][0] == pytest.approx(0.1397, abs=2e-3) and a["rms_last10"][1] == pytest.approx(0.0500, abs=2e-3)
