@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import json
-import tomllib
 
 import pytest
+import tomllib
 
 from nf_pin.cli.main import main
 from nf_pin.controllers.presets import PRESETS
@@ -80,4 +80,5 @@ def test_nf_by_name_and_by_path_give_the_same_run_to_the_last_digit(capsys):
     assert a["settings"] == b["settings"] == _json(capsys, ["config", "two_link", "--controller", "nf", "--json"])
     assert a["rms_last10"] == b["rms_last10"] and a["tau_max"] == b["tau_max"]
     # measured: (0.1397494404783605, 0.0499605519405495) rad
-    assert a["rms_last10"][0] == pytest.approx(0.1397, abs=2e-3) and a["rms_last10"][1] == pytest.approx(0.0500, abs=2e-3)
+    assert a["rms_last10"][0] == pytest.approx(0.1397, abs=2e-3)
+    assert a["rms_last10"][1] == pytest.approx(0.0500, abs=2e-3)
