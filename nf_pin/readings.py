@@ -119,21 +119,36 @@ def reading_settings(name_or_changes) -> dict:
     return out
 
 
-def reading_jobs(arm: str, readings, scenarios, duration: float, dt: float = 1e-3, lock_joints=()) -> list[Job]:
+def _reading_options(name: str, preset=None) -> dict:
+    """The ``nf-paper`` options of reading ``name``: :data:`PAPER`, then ``preset`` (a partial settings table of
+    ``nf-paper``, ``--preset FILE``), then the reading's own changes."""
+    if not preset:
+        s = reading_settings(name)
+        return {"identify": s["identify"], **s["controller"]}
+    changes = _all_readings()[name]
+    preset = dict(preset)
+    ident = {**PAPER["identify"], **dict(preset.pop("identify", None) or {}),
+             **{k: v for k, v in changes.items() if k in _IDENTIFY_KEYS}}
+    return {"identify": ident, **PAPER["controller"], **preset,
+            **{k: v for k, v in changes.items() if k not in _IDENTIFY_KEYS}}
+
+
+def reading_jobs(arm: str, readings, scenarios, duration: float, dt: float = 1e-3, lock_joints=(),
+                 preset=None) -> list[Job]:
     """One :class:`~nf_pin.runner.Job` per (reading, scenario), readings outer; :data:`BASELINE` runs ``pd``.
-    ``lock_joints``: joints of ``arm`` fixed at their neutral position (every job's)."""
+    ``lock_joints``: joints of ``arm`` fixed at their neutral position (every job's); ``preset``: partial
+    ``nf-paper`` settings under every reading's changes."""
     jobs = []
     locks = tuple(lock_joints or ())
     for r in readings:
-        settings = reading_settings(r)
+        reading_settings(r)  # an unknown name: one line listing the readings
         for s in scenarios:
             if r == BASELINE:
                 jobs.append(Job(arm=arm, scenario=s, controller="pd", duration=duration, dt=dt, label=r,
                                 lock_joints=locks))
             else:
                 jobs.append(Job(arm=arm, scenario=s, controller="nf-paper", duration=duration, dt=dt, label=r,
-                                lock_joints=locks,
-                                options={"identify": settings["identify"], **settings["controller"]}))
+                                lock_joints=locks, options=_reading_options(r, preset)))
     return jobs
 
 
@@ -150,17 +165,21 @@ def _row(job: Job) -> dict:
     """Run one job and reduce it to a row (top level: the workers pickle it; the trajectory stays there)."""
     out = run_job(job)
     res, m = out.result, out.metrics
-    return {"reading": job.label, "settings": reading_settings(job.label), "scenario": job.scenario,
+    settings = {} if job.controller == "pd" else {
+        "identify": dict(job.options.get("identify", {})),
+        "controller": {k: v for k, v in job.options.items() if k != "identify"}}
+    return {"reading": job.label, "settings": settings, "scenario": job.scenario,
             "diverged": bool(res.diverged), "t_diverged": float(res.t[-1]) if res.diverged and len(res.t) else None,
             "rms_first10": m.rms_first10, "rms_last10": m.rms_last10, "tau_max": m.tau_max,
             "last10_norm": _last10_norm(res), "message": res.message, "wall_s": out.wall_s}
 
 
 def run_readings(arm: str = "two_link", *, readings=None, scenarios=("fig2", "fig3", "fig4"), duration: float = 50.0,
-                 dt: float = 1e-3, executor=None, progress: bool = True, lock_joints=()) -> list[dict]:
+                 dt: float = 1e-3, executor=None, progress: bool = True, lock_joints=(), preset=None) -> list[dict]:
     """Every (reading, scenario) pair and the PD yardstick; rows in the order readings x scenarios.
 
-    ``lock_joints``: joints of ``arm`` fixed at their neutral position (``--lock-joints``).
+    ``lock_joints``: joints of ``arm`` fixed at their neutral position (``--lock-joints``); ``preset``:
+    partial ``nf-paper`` settings (``--preset FILE``) under every reading's changes.
 
     ``readings``: names of :data:`READINGS` / :data:`EXTENDED` (default: all of :data:`READINGS`).
     The distinct T-S models are identified here first (into the model cache, so that the workers
@@ -174,12 +193,12 @@ def run_readings(arm: str = "two_link", *, readings=None, scenarios=("fig2", "fi
     bad = [s for s in scenarios if s not in SCENARIOS]
     if bad:
         raise InvalidInputError(f"unknown scenario(s) {', '.join(bad)}: use {', '.join(SCENARIOS)}")
+    jobs = reading_jobs(arm, names, scenarios, duration, dt, lock_joints, preset)
     idents = []
-    for r in names:
-        ident = reading_settings(r).get("identify")
+    for job in jobs:
+        ident = job.options.get("identify")
         if ident is not None and ident not in idents:
             idents.append(ident)
-    jobs = reading_jobs(arm, names, scenarios, duration, dt, lock_joints)
     bar = Progress(len(idents) + len(jobs), enabled=progress, desc="readings")
     the_arm = nominal_arm(arm, lock_joints)
     for k, ident in enumerate(idents, 1):

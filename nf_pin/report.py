@@ -7,6 +7,7 @@ verdict ("holds", "does not hold", "not testable here") and the numbers behind i
 from __future__ import annotations
 
 import datetime as _dt
+import json
 from pathlib import Path
 
 import numpy as np
@@ -283,10 +284,9 @@ def write_report(path: Path, *, config, arm, metrics, extras, properties, identi
                  f"mean {gm.get('mean', float('nan')):.3g}, "
                  f"max {gm.get('max', float('nan')):.3g}; G_i symmetric: {gr.get('symmetric', '-')}, "
                  f"positive definite: {gr.get('positive_definite', '-')}.")
-    for key, ex in sorted(extras.items()):
-        if key[1].startswith("nf") and key[0] == config.scenarios[0] and ex.get("parameters"):
-            shown = {k: v for k, v in ex["parameters"].items() if k not in ("model", "name")}
-            L.append(f"- `{key[1]}` settings: " + ", ".join(f"{k} = {v}" for k, v in shown.items()) + ".")
+    for key, ex in sorted(extras.items()):  # the resolved settings, the object `nf-pin config` prints
+        if key[0] == config.scenarios[0] and ex.get("settings"):
+            L.append(f"- `{key[1]}` settings: `{json.dumps(ex['settings'], separators=(', ', ': '))}`.")
     L.append("")
     L.append("## Metrics")
     L.append("")

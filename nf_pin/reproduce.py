@@ -21,6 +21,7 @@ import numpy as np
 from nf_pin.arm import Arm
 from nf_pin.atomic import OwnedFolder, write_atomically
 from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
+from nf_pin.controllers.resolve import resolve
 from nf_pin.exceptions import InvalidInputError, NfPinError
 from nf_pin.identification import identify
 from nf_pin.properties import verify_properties
@@ -72,6 +73,9 @@ class ReproduceConfig:
     lock_joints : tuple of str
         Joints of ``arm`` fixed at their neutral position (:meth:`Arm.load`'s ``locked_joints``,
         ``--lock-joints``), for the identification, every run and the report.
+    presets : dict
+        Controller name -> partial settings (a preset file's ``[settings]``, ``--preset FILE``)
+        over the resolved settings (:func:`nf_pin.controllers.resolve.resolve`).
     """
 
     out: Path = Path("results")
@@ -87,6 +91,7 @@ class ReproduceConfig:
     verify_samples: int = 100
     plant: PlantSettings = field(default_factory=PlantSettings)
     lock_joints: tuple = ()
+    presets: dict = field(default_factory=dict)
 
     def validate(self) -> None:
         if not np.isfinite(self.duration) or self.duration <= 0:
@@ -101,6 +106,10 @@ class ReproduceConfig:
         bad = [c for c in self.controllers if c not in CONTROLLERS]
         if bad or not self.controllers:
             raise InvalidInputError(f"unknown controller(s) {bad}: use {', '.join(CONTROLLERS)}")
+        bad = [c for c in self.presets if c not in self.controllers]
+        if bad:
+            raise InvalidInputError(f"a preset is for {bad[0]!r}, which is not among the controllers run "
+                                    f"({', '.join(self.controllers)})")
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -126,10 +135,18 @@ class ReproduceResult:
                 "metrics": self.metrics, "identification": self.identification}
 
 
+def _options(config: ReproduceConfig, c: str) -> dict:
+    """Controller ``c``'s partial settings in this run: its preset, and the run's identification seed (NF)."""
+    options = dict(config.presets.get(c, {}))
+    if CONTROLLERS[c].needs_model:
+        options["identify"] = {**dict(options.get("identify", {})), "seed": config.seed}
+    return options
+
+
 def _jobs(config: ReproduceConfig, model_paths: dict) -> list[Job]:
     return [Job(arm=config.arm, lock_joints=tuple(config.lock_joints), scenario=s, controller=c,
                 duration=config.duration, dt=config.dt, model=str(model_paths[c]) if c in model_paths else None,
-                gain_condition=c in model_paths, plant=config.plant)
+                gain_condition=c in model_paths, plant=config.plant, options=_options(config, c))
             for s in config.scenarios for c in config.controllers]
 
 
@@ -159,10 +176,11 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
         # One T-S model per NF variant in the run, identified with that variant's settings
         # (the paper's method as written for nf-paper, nf-pin's default for nf).
         idents, model_paths = {}, {}
+        settings = {c: resolve(c, arm, preset=_options(config, c)) for c in config.controllers}  # what each run uses
         for c in config.controllers:
             spec = CONTROLLERS[c]
             if spec.needs_model:
-                idents[c] = identify(arm, seed=config.seed, free_run_check=False, **(spec.variant or {})["identify"])
+                idents[c] = identify(arm, settings=settings[c].identify, free_run_check=False)
                 model_paths[c] = tmp / f"model_{c}.npz"
                 idents[c].model.save(model_paths[c])
         bar.step("identified the T-S model(s): " + (", ".join(idents) or "none needed"))
@@ -176,8 +194,8 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
 
         outcomes = run_batch([(j,) for j in jobs], executor=ProcessExecutor(config.jobs), on_result=done)
         results = {(j.scenario, j.controller): o.result for j, o in zip(jobs, outcomes)}
-        extras = {(j.scenario, j.controller): {"parameters": o.parameters, **({"gain_condition": o.gain_condition}
-                                                                               if j.gain_condition else {})}
+        extras = {(j.scenario, j.controller): {"parameters": o.parameters, "settings": settings[j.controller].to_dict(),
+                                               **({"gain_condition": o.gain_condition} if j.gain_condition else {})}
                   for j, o in zip(jobs, outcomes)}
         metrics = [o.metrics for o in outcomes]
         _write_outputs(tmp, config, arm, results, extras, metrics, report, idents, bar)
@@ -217,7 +235,8 @@ def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, ide
         row["gain_condition"] = extras.get(key, {}).get("gain_condition")
     payload = {"config": config.to_dict(), "arm": arm.describe(), "identification": identification,
                "properties": report.to_dict(), "runs": rows,
-               "controller_parameters": {f"{s}/{c}": extras[(s, c)].get("parameters") for s, c in extras}}
+               "controller_parameters": {f"{s}/{c}": extras[(s, c)].get("parameters") for s, c in extras},
+               "settings": {c: extras[(config.scenarios[0], c)]["settings"] for c in config.controllers}}
     files.append(write_atomically(tmp / "metrics.json", dumps(payload)))
     files.append(_write_csv(tmp / "metrics.csv", metrics, arm.n))
     files.append(write_report(tmp / "report.md", config=config, arm=arm, metrics=metrics, extras=extras,

@@ -14,7 +14,15 @@ import sys
 from pathlib import Path
 
 from nf_pin.atomic import check_output_path
-from nf_pin.cli.common import add_lock_joints, load_arm, positive_float
+from nf_pin.cli.common import (
+    add_lock_joints,
+    add_preset_argument,
+    load_arm,
+    positive_float,
+    preset_controller,
+    preset_from_arguments,
+    settings_line,
+)
 from nf_pin.controllers.registry import CONTROLLER_NAMES
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import check_steps
@@ -45,6 +53,7 @@ def add_arguments(p) -> None:
                    help="write the one-page report (3-D arm beside its error and torque plots) instead of the "
                         "animation")
     p.add_argument("--out", type=Path, required=True, metavar="FILE.html", help="HTML file to write")
+    add_preset_argument(p)
 
 
 def run(args) -> int:
@@ -61,10 +70,14 @@ def run(args) -> int:
     if args.dt > scenario.duration:
         raise InvalidInputError(f"--dt {args.dt:g} s is longer than the run ({scenario.duration:g} s)")
     check_steps(scenario.duration, args.dt, names=("--duration", "--dt"))
-    controller = make_controller(args.controller, arm, scenario=scenario, model=args.model, force=args.force)
+    preset = preset_from_arguments(args)
+    name = preset_controller(args, preset, default="pd")
+    controller = make_controller(name, arm, scenario=scenario, model=args.model, force=args.force,
+                                 preset=None if preset is None else preset.settings)
+    print(settings_line(controller), file=sys.stderr)
     result = simulate(scenario, controller, dt=args.dt)
     if args.report:  # the one-page report of this run
-        path = write_report_page(out, arm=arm, results={(args.scenario, result.controller or args.controller): result},
+        path = write_report_page(out, arm=arm, results={(args.scenario, result.controller or name): result},
                                  scenarios={args.scenario: scenario}, metrics=[tracking_metrics(result)],
                                  title=args.title)
     else:
@@ -72,7 +85,7 @@ def run(args) -> int:
                                 disturbance=scenario.disturbance, progress=lambda text: print(text, file=sys.stderr))
     size = path.stat().st_size / 1e6
     print(f"wrote {path} ({size:.1f} MB, {float(result.t[-1]):g} s of {arm.name} / {args.scenario} / "
-          f"{result.controller or args.controller} at {args.fps:g} fps); open {path.name}#t=SECONDS to start paused")
+          f"{result.controller or name} at {args.fps:g} fps); open {path.name}#t=SECONDS to start paused")
     if result.diverged:
         print(f"note: {result.message}; the animation ends there", file=sys.stderr)
     return 0

@@ -15,7 +15,7 @@ from nf_pin.simulation.plant import PlantSettings, describe_torque_limit, parse_
 
 __all__ = ["positive_float", "positive_int", "nonnegative_int", "nonnegative_float", "load_arm", "print_json",
            "add_lock_joints", "add_plant_arguments", "plant_settings", "plant_from_arguments", "plant_json",
-           "add_preset_argument", "preset_from_arguments", "preset_controller"]
+           "add_preset_argument", "preset_from_arguments", "preset_controller", "settings_line"]
 
 
 def positive_float(text: str) -> float:
@@ -144,16 +144,22 @@ def preset_from_arguments(args) -> PresetFile | None:
     return None if getattr(args, "preset", None) is None else load_preset_file(args.preset)
 
 
-def preset_controller(args, preset: PresetFile | None, attribute: str = "controller") -> str:
-    """The run's controller: ``--controller``, or the preset file's; a preset for another controller is refused."""
-    given = getattr(args, attribute)
+def preset_controller(args, preset: PresetFile | None, *, default: str = "nf") -> str:
+    """The run's controller: ``--controller``, or the preset file's; a preset for another controller is refused.
+
+    ``default``: ``--controller``'s default, which the preset file's controller replaces.
+    """
+    given = args.controller
     if preset is None:
         return given
-    if given not in (None, preset.controller) and given != _DEFAULT_CONTROLLERS.get(attribute):
+    if given not in (None, preset.controller, default):
         raise InvalidInputError(f"--preset {preset.path} is for controller {preset.controller!r}, not {given!r}: "
                                 f"drop --controller or use a preset of {given}")
     return preset.controller
 
 
-#: ``--controller``'s default of the commands with one: a preset file replaces it.
-_DEFAULT_CONTROLLERS = {"controller": "nf"}
+
+def settings_line(controller) -> str:
+    """One line naming the settings a run used (``nf-pin config`` prints them in full)."""
+    settings = getattr(controller, "resolved_settings", None)
+    return "" if settings is None else f"settings: {dumps(settings.to_dict(), indent=None)}"

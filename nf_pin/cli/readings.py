@@ -13,7 +13,15 @@ import os
 from pathlib import Path
 
 from nf_pin.atomic import OwnedFolder
-from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
+from nf_pin.cli.common import (
+    add_lock_joints,
+    add_preset_argument,
+    load_arm,
+    positive_float,
+    positive_int,
+    preset_from_arguments,
+    print_json,
+)
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.readings import BASELINE, EXTENDED, READINGS, ROW_KEYS, markdown_table, run_readings, write_readings
 from nf_pin.runner import ProcessExecutor
@@ -38,6 +46,7 @@ def add_arguments(p) -> None:
                    help="folder for readings.csv, readings.md, readings.png")
     p.add_argument("--jobs", type=positive_int, default=min(2, os.cpu_count() or 1),
                    help="worker processes (default: both cores)")
+    add_preset_argument(p)
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
 
@@ -76,11 +85,15 @@ def run(args) -> int:
             names = list(names) + [r for r in EXTENDED if r not in names]
     elif args.extended:
         names = list(READINGS) + list(EXTENDED)
+    preset = preset_from_arguments(args)
+    if preset is not None and preset.controller != "nf-paper":
+        raise InvalidInputError(f"--preset {preset.path} is for {preset.controller!r}: the readings run nf-paper "
+                                "(a preset of nf-paper sets what every reading starts from)")
     if args.out is not None:
         OwnedFolder(args.out, kind="readings")  # refuse a folder we may not write, before the runs
     rows = run_readings(args.arm, readings=names, scenarios=tuple(args.scenarios), duration=args.duration,
                         dt=args.dt, executor=ProcessExecutor(args.jobs), progress=not args.quiet,
-                        lock_joints=tuple(args.lock_joints))
+                        lock_joints=tuple(args.lock_joints), preset=None if preset is None else preset.settings)
     files = write_readings(rows, args.out) if args.out is not None else []
     if args.json:
         print_json([{k: r[k] for k in ROW_KEYS} for r in rows])

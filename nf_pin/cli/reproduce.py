@@ -13,6 +13,7 @@ from nf_pin.cli.common import (
     positive_int,
     print_json,
 )
+from nf_pin.controllers.resolve import load_preset_file
 from nf_pin.limits import check_steps
 from nf_pin.reproduce import DEFAULT_CONTROLLERS, SCENARIO_NAMES, ReproduceConfig, reproduce
 from nf_pin.simulation.metrics import window_label
@@ -34,6 +35,9 @@ def add_arguments(p) -> None:
     p.add_argument("--fps", type=positive_float, default=30.0, help="animation frame rate (default 30)")
     p.add_argument("--seed", type=int, default=0, help="identification and verification seed")
     add_plant_arguments(p)
+    p.add_argument("--preset", nargs="+", type=Path, default=(), metavar="FILE",
+                   help="preset files (`controller = \"NAME\"` and [settings], partial): each one's settings over "
+                        "its controller's resolved ones (`nf-pin config ARM --controller NAME --toml` writes one)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--json", action="store_true", help="print the metrics table as JSON")
 
@@ -43,7 +47,8 @@ def run(args) -> int:
     cfg = ReproduceConfig(out=args.out, duration=args.duration, arm=args.arm, controllers=tuple(args.controllers),
                           scenarios=tuple(args.scenarios), dt=args.dt, jobs=args.jobs,
                           animate=not args.no_animation, fps=args.fps, seed=args.seed,
-                          plant=plant_settings(args), lock_joints=tuple(args.lock_joints))
+                          plant=plant_settings(args), lock_joints=tuple(args.lock_joints),
+                          presets={p.controller: dict(p.settings) for p in map(load_preset_file, args.preset)})
     res = reproduce(cfg, progress=not args.quiet)
     if args.json:
         print_json(res.to_dict())

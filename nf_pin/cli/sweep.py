@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from nf_pin.cli.common import positive_int, print_json
+from nf_pin.controllers.resolve import load_preset_file
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import LOCAL_WORKERS
 from nf_pin.sweep import load_spec, run_sweep
@@ -30,6 +31,9 @@ def add_arguments(p) -> None:
     p.add_argument("--force", action="store_true", help="reuse an --out folder made by a different spec")
     p.add_argument("--limit", type=positive_int, metavar="N", help="run at most N of the points not done yet")
     p.add_argument("--no-figure", action="store_true", help="do not write summary.png")
+    p.add_argument("--preset", nargs="+", type=Path, default=(), metavar="FILE",
+                   help="preset files (`controller = \"NAME\"` and [settings], partial): each one's settings under the "
+                        "spec's [options.NAME] of its controller")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
 
@@ -40,6 +44,12 @@ def run(args) -> int:
     if args.workers is not None:
         LOCAL_WORKERS.check(args.workers, asked=f"--workers {args.workers}", fix="use fewer --workers")
     spec = load_spec(args.spec)
+    for preset in map(load_preset_file, args.preset):  # the spec's own options win over a preset's
+        if preset.controller not in spec.controllers:
+            raise InvalidInputError(f"--preset {preset.path} is for {preset.controller!r}, which the sweep does not "
+                                    "run")
+        spec.options = {**spec.options, preset.controller: {**dict(preset.settings),
+                                                             **spec.options.get(preset.controller, {})}}
     report = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, serial=args.serial,
                        force=args.force, csv=args.csv, limit=args.limit, figure=not args.no_figure,
                        progress=not args.quiet)

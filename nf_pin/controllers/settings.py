@@ -42,7 +42,8 @@ class Rule:
 
     ``kind``: ``"choice"`` (one of ``values``), ``"number"`` (finite, within ``low`` / ``high``,
     ``> low`` with ``strict``), ``"whole"`` (an int ``>= low``), ``"bool"``, ``"vector"`` (numbers
-    each within the bounds, ``length`` of them when set), ``"interval"`` (two numbers
+    each within the bounds, ``length`` of them when set; without a length one number is a vector of one,
+    which the controllers extend to every joint), ``"interval"`` (two numbers
     ``low <= a < b``). ``optional``: ``None`` is accepted too.
     """
 
@@ -102,6 +103,8 @@ class Rule:
         elif self.kind == "number":
             ok = self._number_ok(value)
             out = float(value) if ok else value
+        elif self.kind == "vector" and self.length is None and self._number_ok(value):
+            ok, out = True, (float(value),)  # one number: every joint (the last value repeats)
         elif self.kind in ("vector", "interval"):
             try:
                 items = tuple(value)
