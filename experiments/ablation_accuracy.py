@@ -2,7 +2,7 @@
 
 Rows 1-4 add one option at a time to the law as written in Eq. (29) (``OFF``: the default variant
 without the accuracy options, the ``nf`` of before Issue 12); the recipe row is the default ``nf``
-(``NF_ACCURACY`` of the registry); the "recipe, ..." rows change one setting of it.
+(the ``nf`` preset without its composite term); the "recipe, ..." rows change one setting of it.
 docs/controller.md ("Accuracy options") has the table.
 
     nice -n 10 .venv/bin/python experiments/ablation_accuracy.py [--duration 50] [--scenarios fig2 ...]
@@ -15,7 +15,7 @@ from _common import Variant, ablation_main
 #: The default variant with every accuracy option off: Eq. (29) with sigma = 1e-3, the identified W(0).
 OFF = {"initial_weights": "identified", "gamma": None, "leak": None, "sigma": 1e-3, "rate_factors": None,
        "warmup": None, "composite": None}
-#: The recipe of Sec. 11 (the default before the composite law of Sec. 12): NF_ACCURACY alone.
+#: The recipe of Sec. 11 (the default before the composite law of Sec. 12).
 RECIPE = {"composite": None, "sigma": 3e-3, "rate_factors": (1.0, 10.0)}
 
 VARIANTS = [

@@ -1,7 +1,7 @@
-"""Ablation (Issue 12): the composite law of the default `nf` (docs/controller.md Sec. 12), one setting at a time.
+"""Ablation: the composite law of the default `nf` (docs/controller.md Sec. 12), one setting at a time.
 
 Row 1 is the previous default (the recipe of Sec. 11: no composite term, sigma = 3e-3, joint 2's rate x10); row 2
-the default `nf` (``NF_COMPOSITE`` of the registry over the recipe); the other rows change one setting of the
+the default `nf` (the ``composite`` term of the ``nf`` preset); the other rows change one setting of the
 default (or, "recipe + ...", of row 1).
 
     nice -n 10 .venv/bin/python experiments/ablation_composite.py [--duration 50] [--scenarios fig2 ...]
@@ -11,11 +11,11 @@ import sys
 
 from _common import Variant, ablation_main
 
-from nf_pin.controllers.registry import NF_COMPOSITE
+from nf_pin.controllers.presets import PRESETS
 
-#: The default before the composite law: the recipe of Sec. 11 (NF_ACCURACY alone).
+#: The default before the composite law: the recipe of Sec. 11.
 RECIPE = {"composite": None, "sigma": 3e-3, "rate_factors": (1.0, 10.0)}
-C = NF_COMPOSITE["composite"]
+C = PRESETS["nf"].composite.to_dict()  # type: ignore[union-attr]
 
 
 def comp(**change) -> dict:
@@ -27,18 +27,13 @@ VARIANTS = [
     Variant("recipe (previous default: no composite term)", "nf", RECIPE),
     Variant("nf default (composite, integral form)", "nf"),
     Variant("recipe + sigma 1e-6, joint-2 rate x20 (no composite)", "nf", {"composite": None}),
-    Variant("plant regressor, current W (the issue's derivation), gradient", "nf",
-            {**RECIPE, "composite": {"lam": 20.0, "kappa": 10.0, "nu": 1.0, "gamma": "law", "scale": "none",
-                                     "bracket": "current"}}),
-    Variant("law's regressor + identified bracket, gradient (kappa 10, nu 1)", "nf",
-            comp(memory=0.0, kappa=10.0, nu=1.0)),
+    Variant("law's regressor + identified bracket, gradient (kappa 10)", "nf", comp(memory=0.0, kappa=10.0)),
     Variant("composite with sigma = 3e-3 (joint-2 rate x20)", "nf", {"sigma": 3e-3}),
     Variant("composite with the recipe's sigma 3e-3 and joint-2 rate x10", "nf",
             {"sigma": 3e-3, "rate_factors": (1.0, 10.0)}),
     Variant("composite with sigma = 1e-4", "nf", {"sigma": 1e-4}),
     Variant("composite, joint-2 rate x10", "nf", {"rate_factors": (1.0, 10.0)}),
     Variant("composite, no onset (from t = 0)", "nf", comp(onset=None)),
-    Variant("composite, row gain eta (kappa 135 / 8)", "nf", comp(scale="eta", kappa=135.0 / 8)),
     Variant("composite, lambda = 20", "nf", comp(lam=20.0)),
     Variant("composite, kappa = 67", "nf", comp(kappa=67.0)),
     Variant("composite, kappa = 270", "nf", comp(kappa=270.0)),

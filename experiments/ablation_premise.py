@@ -13,7 +13,8 @@ from _common import Variant, ablation_main
 
 VARIANTS = [
     Variant("nf (default: theta at xhat)", "nf"),
-    Variant("nf, theta at x", "nf", {"premise": "plant"}),
+    Variant("nf, theta at x (without the composite term, which needs theta at x-hat)", "nf",
+            {"premise": "plant", "composite": None}),
     Variant("nf-paper (theta at xhat, paper as written)", "nf-paper"),
     Variant("nf-paper, theta at x", "nf-paper", {"premise": "plant"}),
 ]

@@ -84,17 +84,15 @@ def kernel_at(c: NFAdaptiveController, q, v, ref: Reference, z, k: int, dt: floa
 def option_sets(rng, na):
     return [{"gamma": random_spd(rng, na)}, {"leak": rng.uniform(1e-3, 2.0, na)},
             {"gamma": random_spd(rng, na), "leak": rng.uniform(1e-3, 2.0, na), "warmup": (0.7, 0.05)},
-            {"warmup": (2.0, 0.3)},
-            {"gamma": random_spd(rng, na), "leak": rng.uniform(1e-3, 2.0, na), "leak_side": "outside"},
-            {"gamma": random_spd(rng, na), "leak": rng.uniform(1e-3, 2.0, na), "emod_ref": 1.5, "emod_floor": 0.3}]
+            {"warmup": (2.0, 0.3)}]
 
 
-@pytest.mark.parametrize("case", range(12))
+@pytest.mark.parametrize("case", range(8))
 def test_the_kernel_is_nf_law_with_the_accuracy_options(case):
     rng = np.random.default_rng(100 + case)
     model = random_tsmodel(rng, 2 + case % 2, 3 + case % 3)
     base = NFAdaptiveController(model)
-    opts = option_sets(rng, base.n_a)[case % 6]
+    opts = option_sets(rng, base.n_a)[case % 4]
     c = NFAdaptiveController(model, sigma=0.05, rate_scale=0.3, rates=rng.uniform(50, 300, size=model.n),
                              premise="plant" if case >= 4 else "nf",
                              initial_weights=base.W_model * (1 + 0.1 * rng.normal(size=base.W_model.shape)), **opts)
@@ -108,8 +106,7 @@ def test_the_kernel_is_nf_law_with_the_accuracy_options(case):
         t = k * dt / 2
         u, xhat_dot, W_dot = nf_law(q, v, qd, vd, ad, xhat, W, c.W0, c.centers, c.inv_widths, c.r, c.r0, c.K,
                                     c.rate_scale * c.rates, c.sigma, c.premise == "plant", c.premise_q_only, 1.0,
-                                    c.gamma, c.leak, c.rate_factor(t), c.leak_side == "outside", c.emod_ref or 0.0,
-                                    c.emod_floor)
+                                    c.gamma, c.leak, c.rate_factor(t))
         z = np.concatenate([xhat, W.ravel()])
         uk, dz = kernel_at(c, q, v, Reference(qd, vd, ad), z, k, dt)
         np.testing.assert_allclose(uk, u, rtol=1e-12, atol=1e-12 * np.abs(u).max())
@@ -121,68 +118,6 @@ def test_the_kernel_is_nf_law_with_the_accuracy_options(case):
         _, _, W_plain = nf_law(q, v, qd, vd, ad, xhat, W, c.W0, c.centers, c.inv_widths, c.r, c.r0, c.K,
                                c.rate_scale * c.rates, c.sigma, c.premise == "plant", c.premise_q_only, 1.0)
         assert np.abs(W_plain - W_dot).max() > 1e-6 * np.abs(W_plain).max()
-        if c.leak_side == "outside":  # and the leak's side is seen: inside Gamma gives another W'
-            _, _, W_in = nf_law(q, v, qd, vd, ad, xhat, W, c.W0, c.centers, c.inv_widths, c.r, c.r0, c.K,
-                                c.rate_scale * c.rates, c.sigma, c.premise == "plant", c.premise_q_only, 1.0,
-                                c.gamma, c.leak, c.rate_factor(t))
-            assert np.abs(W_in - W_dot).max() > 1e-6 * np.abs(W_in).max()
-
-
-def test_the_e_modification_scales_each_rows_leak_by_its_error(model):
-    """emod_ref: row j's sigma times min(1, |S_e,j| / emod_ref), built by hand on Eq. (29) (Gamma = I, Sigma = I);
-    an error above emod_ref leaves Eq. (29)'s leak, one below scales it down linearly."""
-    rng = np.random.default_rng(11)
-    base = NFAdaptiveController(model)
-    W_hat = base.W_init + rng.normal(size=base.W_init.shape)
-    W0 = base.W_init + rng.normal(size=base.W_init.shape)
-    q, qd, vd, ad = (rng.normal(size=2) for _ in range(4))
-    xhat = np.concatenate([qd, vd])
-    v = vd + np.array([0.02, 5.0])  # S_e = (0.02, 5): joint 1 below the reference 0.5, joint 2 above
-    q = xhat[:2].copy()
-    args = (q, v, qd, vd, ad, xhat, W_hat, W0, base.centers, base.inv_widths, base.r, base.r0, base.K,
-            base.rate_scale * base.rates, 0.2, False, False, 1.0)
-    _, _, W_plain = nf_law(*args)
-    _, _, W_emod = nf_law(*args, None, None, 1.0, False, 0.5)
-    sig = base.signals(q[None], v[None], qd[None], vd[None], ad[None], np.concatenate([xhat, W_hat.ravel()])[None])
-    Y, eta, Se = sig["Y"][0], sig["eta"][0], sig["Se"][0]
-    np.testing.assert_allclose(Se, [0.02, 5.0], atol=1e-12)
-    by_hand = eta[:, None] * (np.outer(Se, Y) + 0.2 * np.array([[0.04], [1.0]]) * (W0 - W_hat))
-    np.testing.assert_allclose(W_emod, by_hand, rtol=1e-12, atol=1e-12 * np.abs(by_hand).max())
-    np.testing.assert_allclose(W_emod[1], W_plain[1], rtol=1e-14)
-    assert np.abs(W_emod[0] - W_plain[0]).max() > 1e-3 * np.abs(W_plain[0]).max()
-    _, _, W_floor = nf_law(*args, None, None, 1.0, False, 0.5, 0.3)  # floor 0.3 above joint 1's 0.04
-    by_hand = eta[:, None] * (np.outer(Se, Y) + 0.2 * np.array([[0.3], [1.0]]) * (W0 - W_hat))
-    np.testing.assert_allclose(W_floor, by_hand, rtol=1e-12, atol=1e-12 * np.abs(by_hand).max())
-
-
-def test_the_leak_outside_gamma_is_gamma_y_plus_the_plain_leak(model):
-    """leak_side = "outside": W' = eta (S_e (Gamma Y)^T + sigma (W0 - W) Sigma), built here from its two terms
-    by hand; and the Lyapunov term of (A.1) then has the leak in the metric Sigma Gamma^-1 (Sec. 11)."""
-    rng = np.random.default_rng(9)
-    base = NFAdaptiveController(model)
-    c = NFAdaptiveController(model, gamma=random_spd(rng, base.n_a), leak=rng.uniform(0.01, 1, base.n_a), sigma=0.3,
-                             leak_side="outside")
-    q, v, qd, vd, ad = (rng.normal(size=2) for _ in range(5))
-    xhat = rng.normal(size=4)
-    W_hat, W_true = (c.W_init + rng.normal(size=c.W_init.shape) for _ in range(2))
-    W0 = c.W_init + rng.normal(size=c.W_init.shape)
-    _, _, W_dot = nf_law(q, v, qd, vd, ad, xhat, W_hat, W0, c.centers, c.inv_widths, c.r, c.r0, c.K,
-                         c.rate_scale * c.rates, c.sigma, False, False, 1.0, c.gamma, c.leak, 1.0, True)
-    sig = c.signals(q[None], v[None], qd[None], vd[None], ad[None], np.concatenate([xhat, W_hat.ravel()])[None])
-    Y, eta, Se = sig["Y"][0], sig["eta"][0], sig["Se"][0]
-    by_hand = eta[:, None] * (np.outer(Se, c.gamma @ Y) + c.sigma * (W0 - W_hat) @ np.diag(c.leak))
-    np.testing.assert_allclose(W_dot, by_hand, rtol=1e-12, atol=1e-12 * np.abs(by_hand).max())
-    Wt = W_true - W_hat
-    Gi = np.linalg.inv(c.gamma)
-    lhs = -np.trace((W_dot / eta[:, None]) @ Gi @ Wt.T)
-    rhs = -Se @ Wt @ Y - c.sigma * np.trace((W0 - W_hat) @ np.diag(c.leak) @ Gi @ Wt.T)
-    assert lhs == pytest.approx(rhs, rel=1e-8)
-    with pytest.raises(InvalidInputError):
-        NFAdaptiveController(model, leak_side="beside")
-    with pytest.raises(InvalidInputError):
-        NFAdaptiveController(model, emod_ref=-1.0)
-    with pytest.raises(InvalidInputError):
-        NFAdaptiveController(model, emod_ref=0.5, emod_floor=1.5)
 
 
 def test_the_shaped_law_cancels_the_cross_term_of_its_lyapunov_term(model):

@@ -47,11 +47,11 @@ def arm():
 
 
 def composite_cases(rng, na):
-    return [{"memory": 0.0, "bracket": "current", "scale": "eta", "nu": 0.5},
-            {"memory": 0.0, "bracket": "identified", "scale": "warmup", "nu": 1.0, "gamma": "identity"},
-            {"memory": 0.7, "bracket": "identified", "scale": "none", "nu": 0.0, "onset": (0.2, 1.3)},
-            {"memory": 0.7, "bracket": "current", "scale": "eta", "nu": 0.3, "gamma": random_spd(rng, na)},
-            {"memory": 1.5, "bracket": "identified", "scale": "warmup", "nu": 0.0, "onset": (0.0, 0.4)}]
+    return [{"memory": 0.0, "bracket": "identified", "scale": "none"},
+            {"memory": 0.0, "bracket": "identified", "scale": "warmup", "gamma": "identity"},
+            {"memory": 0.7, "bracket": "identified", "scale": "none", "onset": (0.2, 1.3)},
+            {"memory": 0.7, "scale": "warmup", "gamma": random_spd(rng, na)},
+            {"memory": 1.5, "bracket": "identified", "scale": "warmup", "onset": (0.0, 0.4)}]
 
 
 @pytest.mark.parametrize("case", range(10))
@@ -114,7 +114,7 @@ def test_the_filters_are_h_of_the_recorded_signals(model, arm):
     lam = 20.0
     beta = 1.5
     c = NFAdaptiveController(model, **NF_SETTINGS, composite={"lam": lam, "kappa": 0.0, "bracket": "identified",
-                                                              "nu": 0.0, "memory": beta})
+                                                              "memory": beta})
     res = simulate(sc, c, dt=1e-3, record_controller_state=True)
     ref = simulate(sc, NFAdaptiveController(model, **NF_SETTINGS), dt=1e-3)
     np.testing.assert_array_equal(res.q, ref.q)  # kappa 0: the filters do not act
@@ -133,7 +133,7 @@ def test_the_filters_are_h_of_the_recorded_signals(model, arm):
     block = lam * (P - F1) - F2
     np.testing.assert_allclose(block[100:-1], Hqdd[100:-1], atol=5e-3 * np.abs(Hqdd).max())
     assert np.abs(Hqdd).max() > 1.0  # the transient's accelerations are seen
-    # the memory R = int e^{-beta (t - s)} Y_l Y_l^T ds of the recorded Y_l = (F_h, F_x-hat, F_theta) (N = 1: nu 0)
+    # the memory R = int e^{-beta (t - s)} Y_l Y_l^T ds of the recorded Y_l = (F_h, F_x-hat, F_theta) 
     Fth, Fh, Fxh = F[:, ends[2]:ends[3]], F[:, ends[4]:ends[5]], F[:, ends[5]:ends[6]]
     Yl = np.concatenate([Fh, Fxh, Fth], axis=1)
     R = np.zeros((na, na))
@@ -162,20 +162,19 @@ def test_the_composite_term_is_a_negative_term_of_the_lyapunov_derivative(model)
     rng = np.random.default_rng(21)
     base = NFAdaptiveController(model)
     G = random_spd(rng, base.n_a)
-    c = NFAdaptiveController(model, gamma=G, composite={"memory": 1.0, "kappa": 2.0, "bracket": "identified",
-                                                        "scale": "eta", "nu": 0.0})
+    c = NFAdaptiveController(model, gamma=G, composite={"memory": 1.0, "kappa": 2.0, "bracket": "identified"})
     n, m, na = c.n, c.m, c.n_a
     W_true, W_hat = (c.W_init + rng.normal(size=c.W_init.shape) for _ in range(2))
     R, Q = _memory_state(rng, c, W_true)
     filters = np.zeros(sum(composite_sizes(n, m)))
     F = np.concatenate([filters, R[np.triu_indices(na)], Q.ravel()])
     theta = np.full(m, 1.0 / m)
-    eta = rng.uniform(0.5, 3.0, n)  # the row gains g_j = eta_j (scale "eta")
+    eta = rng.uniform(0.5, 3.0, n)  # row gains g_j (here the law's eta_j: the metric of V_W)
     q, v, u = (rng.normal(size=n) for _ in range(3))
     hhat, xhat = rng.normal(size=n), rng.normal(size=2 * n)
     Wt = W_true - W_hat
     for gamma_c, holds in ((G, True), (None, False)):
-        dW, _, _ = composite_law(q, v, u, W_hat, F, theta, np.zeros(m), hhat, xhat, 20.0, 2.0, 0.0, gamma_c, eta,
+        dW, _, _ = composite_law(q, v, u, W_hat, F, theta, np.zeros(m), hhat, xhat, 20.0, 2.0, gamma_c, eta,
                                  c.W_c, 1.0)
         dV = -np.trace((dW / eta[:, None]) @ np.linalg.inv(G) @ Wt.T)
         expected = -2.0 * sum(Wt[j] @ R @ Wt[j] for j in range(n))
@@ -185,9 +184,9 @@ def test_the_composite_term_is_a_negative_term_of_the_lyapunov_derivative(model)
 
 def test_the_gradient_form_predicts_minus_w_tilde_y(model):
     """Without memory, eps = F_u + W Y_l + W_c (Y_f - Y_l): with F_u built as -W_true Y_l - W_c (Y_f - Y_l) (the
-    relation, no residual) eps = -(W_true - W) Y_l, and the term is -kappa g_j eps_j (Gamma Y_l)^T / N."""
+    relation, no residual) eps = -(W_true - W) Y_l, and the term is -kappa g_j eps_j (Gamma Y_l)^T."""
     rng = np.random.default_rng(8)
-    c = NFAdaptiveController(model, composite={"memory": 0.0, "kappa": 3.0, "bracket": "identified", "nu": 0.5})
+    c = NFAdaptiveController(model, composite={"memory": 0.0, "kappa": 3.0, "bracket": "identified"})
     n, m = c.n, c.m
     sizes = composite_sizes(n, m)
     F = rng.normal(size=sum(sizes))
@@ -202,13 +201,13 @@ def test_the_gradient_form_predicts_minus_w_tilde_y(model):
     F[ends[3]:ends[4]] = -W_true @ Yl - c.W_c @ (Yf - Yl)
     gain = np.array([0.7, 1.3])
     dW, _, eps = composite_law(q, v, np.zeros(n), W_hat, F, theta, np.zeros(m), np.zeros(n), np.zeros(2 * n), lam,
-                               3.0, 0.5, None, gain, c.W_c, 0.0)
+                               3.0, None, gain, c.W_c, 0.0)
     np.testing.assert_allclose(eps, -(W_true - W_hat) @ Yl, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(dW, -(3.0 * gain * eps)[:, None] * Yl[None, :] / (1 + 0.5 * Yl @ Yl), rtol=1e-12)
+    np.testing.assert_allclose(dW, -(3.0 * gain * eps)[:, None] * Yl[None, :], rtol=1e-12)
 
 
 @pytest.mark.parametrize("bad", [{"composite": {"kappa": 1.0, "rate": 2}}, {"composite": {"scale": "fast"}},
-                                 {"composite": {"bracket": "oracle"}}, {"composite": {"onset": (3.0, 1.0)}},
+                                 {"composite": {"bracket": "current"}}, {"composite": {"onset": (3.0, 1.0)}},
                                  {"composite": {"onset": "soon"}}, {"composite": {"lam": 0.0}},
                                  {"composite": {"kappa": -1.0}}, {"composite": {"gamma": np.eye(3)}},
                                  {"composite": {"kappa": 1.0}, "premise": "plant"}, {"composite": "on"}])

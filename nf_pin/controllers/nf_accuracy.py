@@ -207,8 +207,7 @@ def constructor_settings(settings: NFSettings) -> dict:
     ``initial_weights = "task-" + target``, ``task_ridge``; :class:`~nf_pin.controllers.settings.RegressorGain`
     ``gamma``, ``gamma_eps``, ``gamma_bias``; :class:`~nf_pin.controllers.settings.LeakShaping` ``leak`` (three
     block values); :class:`~nf_pin.controllers.settings.Warmup` ``warmup = (T_w, phi_0)``;
-    :class:`~nf_pin.controllers.settings.Composite` the ``composite`` dict (``bracket = "identified"``,
-    ``nu = 0``).
+    :class:`~nf_pin.controllers.settings.Composite` the ``composite`` dict (``bracket = "identified"``).
     """
     law = settings.law
     out: dict = {k: getattr(law, k) for k in ("rate_scale", "rate_norm", "xhat_dynamics", "xhat0", "premise", "sigma",
@@ -226,7 +225,7 @@ def constructor_settings(settings: NFSettings) -> dict:
         out["warmup"] = (settings.warmup.time, settings.warmup.phi0)
     c = settings.composite
     if c is not None:
-        out["composite"] = {"lam": c.lam, "kappa": c.kappa, "nu": 0.0, "gamma": c.gamma, "scale": c.scale,
+        out["composite"] = {"lam": c.lam, "kappa": c.kappa, "gamma": c.gamma, "scale": c.scale,
                             "bracket": "identified", "memory": c.memory, "onset": c.onset}
     return out
 

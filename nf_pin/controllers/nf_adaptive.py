@@ -69,7 +69,6 @@ import numpy as np
 from nf_pin.checks import number
 from nf_pin.controllers.base import Controller, Kernel, Reference
 from nf_pin.controllers.kernels.nf import (
-    COMPOSITE_SCALE_CODES,
     RATE_NORM_CODES,
     NFParams,
     composite_workspace_size,
@@ -87,8 +86,7 @@ __all__ = [
     "NFAdaptiveController", "nf_law", "firing_strengths", "PAPER_R0", "PAPER_RATES", "DEFAULT_SIGMA",
     "DEFAULT_RATE_SCALE", "DEFAULT_XHAT0", "XHAT0_CHOICES", "PREMISE_CHOICES", "RATE_NORMS", "XHAT_DYNAMICS",
     "W0_CHOICES", "rate_norm_value", "ts_model_acceleration", "regressor", "shaped_bracket", "premise_rate",
-    "composite_law", "composite_filters0", "composite_sizes", "COMPOSITE_SCALES", "COMPOSITE_BRACKETS",
-    "COMPOSITE_KEYS",
+    "composite_law", "composite_filters0", "composite_sizes", "COMPOSITE_SCALES", "COMPOSITE_KEYS",
 ]
 
 #: Eq. (36): r_0 = 0.12 I.
@@ -116,16 +114,10 @@ XHAT_DYNAMICS = ("ts_model", "reference")
 W0_CHOICES = ("initial", "zero")
 PREMISE_CHOICES = ("nf", "plant")
 BIAS0_CHOICES = ("zero", "model")
-#: Where the leak sits against the regressor-side gain Gamma (Issue 12): ``(S_e Y^T + \sigma (W_0 - W) \Sigma) \Gamma``
-#: ("inside") or ``S_e (\Gamma Y)^T + \sigma (W_0 - W) \Sigma`` ("outside").
-LEAK_SIDES = ("inside", "outside")
-#: The composite law's row gain ``g_j`` (Issue 12): the law's ``\eta_j \phi(t)`` (rates (37) and the warm-up,
-#: without the rate factors), the warm-up ``\phi(t)`` alone, or 1.
-COMPOSITE_SCALES = ("eta", "warmup", "none")
-#: The composite law's prediction (Issue 12, :func:`composite_law`): the plant regressor with the current weights
-#: ("current"), or the law's regressor with a constant bracket model, the identified weights (35) or W-hat(0).
-COMPOSITE_BRACKETS = ("current", "identified")
-COMPOSITE_KEYS = ("lam", "kappa", "nu", "gamma", "scale", "bracket", "memory", "onset")
+#: The composite law's row gain ``g_j``: the warm-up ``\phi(t)`` of the rates, or 1.
+COMPOSITE_SCALES = ("warmup", "none")
+#: The keys of the ``composite`` dict (:class:`NFAdaptiveController`, :func:`composite_law`).
+COMPOSITE_KEYS = ("lam", "kappa", "gamma", "scale", "bracket", "memory", "onset")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -183,8 +175,7 @@ def nf_law(q: np.ndarray, v: np.ndarray, qd: np.ndarray, vd: np.ndarray, ad: np.
            xhat: np.ndarray, W: np.ndarray, W0: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
            r: np.ndarray, r0: np.ndarray, K: np.ndarray, rates: np.ndarray, sigma: float,
            premise_plant: bool, premise_q_only: bool, learn: float = 1.0, gamma: np.ndarray | None = None,
-           leak: np.ndarray | None = None, rate_factor: float = 1.0, leak_outside: bool = False,
-           emod_ref: float = 0.0, emod_floor: float = 0.0, *,
+           leak: np.ndarray | None = None, rate_factor: float = 1.0, *,
            rate_norm: str = "max_entry", y_sup: np.ndarray | None = None, xhat_dynamics: str = "reference"):
     r"""One evaluation of the NF controller: torque and the derivatives of its state.
 
@@ -207,12 +198,9 @@ def nf_law(q: np.ndarray, v: np.ndarray, qd: np.ndarray, vd: np.ndarray, ad: np.
         updated in place; "sup" only).
     xhat_dynamics : "reference" (``d/dt \hat q' = -\hat h``, Eq. (23) imposed) or "ts_model"
         (Eq. (20) driven by ``u_I``, :func:`ts_model_acceleration`).
-    gamma, leak, rate_factor : the accuracy options (Issue 12; docs/controller.md, "Accuracy options"):
+    gamma, leak, rate_factor : the optional terms (docs/controller.md, "Accuracy options"):
         the regressor-side learning gain ``\Gamma`` (n_a, n_a) SPD, the diagonal (n_a,) of the leak
-        ``\Sigma`` (:func:`shaped_bracket`; None: ``I``, Eq. (29)) and the warm-up ``\phi(t)`` multiplying ``\eta``;
-        ``leak_outside``: the leak outside the gain, ``S_e (\Gamma Y)^T + \sigma (W_0 - \hat W) \Sigma``;
-        ``emod_ref`` > 0: the saturated e-modification, row ``j``'s ``\sigma`` times ``\min(1, |S_{e,j}| / emod_ref)``,
-        at least ``emod_floor``.
+        ``\Sigma`` (:func:`shaped_bracket`; None: ``I``, Eq. (29)) and the warm-up ``\phi(t)`` multiplying ``\eta``.
 
     Returns
     -------
@@ -237,12 +225,10 @@ def nf_law(q: np.ndarray, v: np.ndarray, qd: np.ndarray, vd: np.ndarray, ad: np.
     uI = -(W @ Y)                                        # Eq. (24)
     u = uI - K * Se                                      # Eq. (25)
     eta = rates / (rate_norm_value(Y, rate_norm, y_sup) + RATE_OFFSET)     # Eqs. (37), (2)
-    if emod_ref > 0:                                     # e-modification (Issue 12): sigma min(1, |S_e,j| / ref)
-        sigma = sigma * np.maximum(emod_floor, np.minimum(1.0, np.abs(Se) / emod_ref))[:, None]
-    if gamma is None and leak is None and rate_factor == 1.0 and not leak_outside:
+    if gamma is None and leak is None and rate_factor == 1.0:
         W_dot = (learn * eta)[:, None] * (np.outer(Se, Y) + sigma * (W0 - W))  # Eq. (29)
-    else:                                                # Eq. (29) with the accuracy options (Issue 12)
-        W_dot = (learn * eta * rate_factor)[:, None] * shaped_bracket(Se, Y, W0, W, sigma, gamma, leak, leak_outside)
+    else:                                                # Eq. (29) with Gamma, Sigma and the warm-up
+        W_dot = (learn * eta * rate_factor)[:, None] * shaped_bracket(Se, Y, W0, W, sigma, gamma, leak)
     if xhat_dynamics == "ts_model":                      # Eq. (20) driven by u - u_p = u_I
         xhat_dot = np.concatenate((vh, ts_model_acceleration(W, theta, xhat, uI)))
     else:                                                # Eqs. (20), (23): S0' = -r0 S0 imposed
@@ -250,28 +236,21 @@ def nf_law(q: np.ndarray, v: np.ndarray, qd: np.ndarray, vd: np.ndarray, ad: np.
     return u, xhat_dot, W_dot
 
 
-def shaped_bracket(Se, Y, W0, W, sigma: float, gamma=None, leak=None, outside: bool = False) -> np.ndarray:
-    r"""Eq. (29)'s bracket with the accuracy options (Issue 12): ``(S_e Y^T + \sigma (W_0 - \hat W) \Sigma) \Gamma``.
+def shaped_bracket(Se, Y, W0, W, sigma: float, gamma=None, leak=None) -> np.ndarray:
+    r"""Eq. (29)'s bracket, the gain and the leak shaped: ``(S_e Y^T + \sigma (W_0 - \hat W) \Sigma) \Gamma``.
 
     ``\Gamma`` (n_a, n_a) symmetric positive definite acts on the regressor side and ``\Sigma = diag(leak)``
     (positive) shapes the leak; None is the identity. Then ``V_W = \tfrac12 tr(\tilde W^T \eta^{-1} \tilde W
     \Gamma^{-1})`` has ``-S_e^T \tilde W Y - \sigma tr((W_0 - \hat W) \Sigma \tilde W^T)`` as its derivative (A.2) and
     the Appendix's argument goes through (docs/controller.md, "Accuracy options").
-
-    ``outside``: the leak outside the gain, ``S_e (\Gamma Y)^T + \sigma (W_0 - \hat W) \Sigma``; the same ``V_W``
-    then has ``-S_e^T \tilde W Y - \sigma tr((W_0 - \hat W) \Sigma \Gamma^{-1} \tilde W^T)``: inside the theorem
-    when ``sym(\Sigma \Gamma^{-1})`` is positive definite (e.g. ``\Sigma`` and ``\Gamma`` commute).
     """
     leak_term = W0 - W if leak is None else (W0 - W) * leak
-    if outside:
-        GY = Y if gamma is None else gamma @ Y
-        return np.outer(Se, GY) + sigma * leak_term
     G = np.outer(Se, Y) + sigma * leak_term
     return G if gamma is None else G @ gamma
 
 
 def premise_rate(z: np.ndarray, zdot: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray):
-    r"""``(\theta(z), d\theta/dt)`` for a premise moving as ``z'`` (the composite law, Issue 12).
+    r"""``(\theta(z), d\theta/dt)`` for a premise moving as ``z'`` (the composite law).
 
     ``\theta = softmax(\log \mu)``, ``\log \mu_i = -\sum_k ((z_k - c_{ik}) / \delta_{ik})^2`` (Eqs. (9), (11)), so
     ``d/dt \log \mu_i = -2 \sum_k (z_k - c_{ik}) z'_k / \delta_{ik}^2`` and
@@ -299,9 +278,9 @@ def composite_filters0(theta0: np.ndarray, v0: np.ndarray, memory: bool = False)
     return F
 
 
-def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa: float, nu: float, gamma_c, gain,
-                  W_c=None, beta: float = 0.0):
-    r"""The torque-prediction-error term of the composite law (Issue 12; Slotine & Li 1989) and its filters.
+def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa: float, gamma_c, gain, W_c,
+                  beta: float = 0.0):
+    r"""The torque-prediction-error term of the composite law (Slotine & Li 1989) and its filters.
 
     The structure claims ``u + d = M q'' + C q' + g = -W Y_p``, ``Y_p = (\theta \otimes (-q''), \theta \otimes x,
     \theta)`` (Eq. (28)'s order; ``\theta`` at the NF state). Filtered by ``H = \lambda / (s + \lambda)``
@@ -314,24 +293,22 @@ def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa
     law's own
     regressor (28) filtered.
 
-    - ``W_c`` None (the plant regressor): ``\epsilon = F_u + \hat W Y_f`` (``= -\tilde W Y_f`` + residuals), the
-      update along ``Y_f``;
-    - ``W_c`` a constant (n, n_a) "bracket model": ``\epsilon = F_u + \hat W Y_l + W_c (Y_f - Y_l)``, the update along
-      ``Y_l``: the torque the law's regressor needs, estimated from the plant's with ``W_c`` carrying the
-      difference ``H[Y_p - Y]`` (the error dynamics).
+    ``W_c`` is a constant (n, n_a) "bracket model" (the identified weights (35)):
+    ``\epsilon = F_u + \hat W Y_l + W_c (Y_f - Y_l)``, the update along ``Y_r = Y_l``: the torque the law's
+    regressor needs, estimated from the plant's with ``W_c`` carrying the difference ``H[Y_p - Y]`` (the
+    error dynamics).
 
-    Returns ``(\Delta \dot{\hat W}, F', \epsilon)``: the term ``-\kappa g_j \epsilon_j (\Gamma_c Y_r)^T / N``,
-    ``N = 1 + \nu Y_r^T \Gamma_c Y_r`` (``Y_r`` the update's regressor), to add to row ``j`` of Eq. (29)'s
-    ``\dot{\hat W}`` (``gain`` = ``g``, (n,)), and the filters' derivatives. ``gamma_c`` None: ``\Gamma_c = I``.
-    ``F`` is the filters of :func:`composite_sizes`, flat.
+    Returns ``(\Delta \dot{\hat W}, F', \epsilon)``: the term ``-\kappa g_j \epsilon_j (\Gamma_c Y_r)^T`` to add to
+    row ``j`` of Eq. (29)'s ``\dot{\hat W}`` (``gain`` = ``g``, (n,)), and the filters' derivatives.
+    ``gamma_c`` None: ``\Gamma_c = I``. ``F`` is the filters of :func:`composite_sizes`, flat.
 
     ``beta`` > 0: the integral (memory) form instead of the instantaneous ``\epsilon``:
-    ``R' = -\beta R + Y_r Y_r^T / N``,
-    ``Q' = -\beta Q + \tau_r Y_r^T / N`` with ``\tau_r = \epsilon - \hat W Y_r`` (the estimated torque), and the term
+    ``R' = -\beta R + Y_r Y_r^T``,
+    ``Q' = -\beta Q + \tau_r Y_r^T`` with ``\tau_r = \epsilon - \hat W Y_r`` (the estimated torque), and the term
     ``-\kappa g_j (\hat W R + Q)_j \Gamma_c``: the gradient of
-    ``\int e^{-\beta (t - s)} |\hat W(t) Y_r(s) + \tau_r(s)|^2
-    / N ds``, so that the estimate moves toward the least-squares fit over the memory, not after each instant's
-    error (``F`` then ends with ``R``, ``Q``, row-major).
+    ``\int e^{-\beta (t - s)} |\hat W(t) Y_r(s) + \tau_r(s)|^2 ds``, so that the estimate moves toward the
+    least-squares fit over the memory, not after each instant's error (``F`` then ends with ``R``, ``Q``,
+    row-major).
     """
     n, m = q.shape[0], theta.shape[0]
     memory = beta > 0
@@ -340,14 +317,9 @@ def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa
     F1, F2, Fx, Fth, Fu, Fh, Fxh = parts[:7]
     P = np.outer(theta, v).ravel()
     Yf = np.concatenate((-(lam * (P - F1) - F2), Fx, Fth))
-    if W_c is None:
-        Yr = Yf
-        eps = Fu + W @ Yf
-    else:
-        Yr = np.concatenate((Fh, Fxh, Fth))
-        eps = Fu + W @ Yr + W_c @ (Yf - Yr)
+    Yr = np.concatenate((Fh, Fxh, Fth))
+    eps = Fu + W @ Yr + W_c @ (Yf - Yr)
     GY = Yr if gamma_c is None else gamma_c @ Yr
-    norm = 1.0 + nu * float(Yr @ GY) if nu > 0 or not memory else 1.0
     x = np.concatenate((q, v))
     F_dot = [lam * (P - F1), lam * (np.outer(theta_dot, v).ravel() - F2),
              lam * (np.outer(theta, x).ravel() - Fx), lam * (theta - Fth), lam * (u - Fu),
@@ -361,10 +333,9 @@ def composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, lam: float, kappa
         Q = parts[-1].reshape(n, na)
         E = W @ R + Q
         dW = -(kappa * np.asarray(gain))[:, None] * (E if gamma_c is None else E @ gamma_c)
-        F_dot += [(-beta * R + np.outer(Yr, Yr) / norm)[iu],
-                  (-beta * Q + np.outer(eps - W @ Yr, Yr) / norm).ravel()]
+        F_dot += [(-beta * R + np.outer(Yr, Yr))[iu], (-beta * Q + np.outer(eps - W @ Yr, Yr)).ravel()]
     else:
-        g = kappa * np.asarray(gain) / norm
+        g = kappa * np.asarray(gain)
         dW = -(g * eps)[:, None] * GY[None, :]
     return dW, np.concatenate(F_dot), eps
 
@@ -421,25 +392,20 @@ class NFAdaptiveController(Controller):
         Premise variables of ``\theta``: the NF system's own state ``\hat x`` or the plant's ``x``.
     name : str
         Name in tables (``nf`` or ``nf-paper`` from the factory).
-    initial_weights, gamma, leak, warmup : the accuracy options (Issue 12, docs/controller.md "Accuracy
-        options"; :mod:`nf_pin.controllers.nf_accuracy` builds them along the task): ``\hat W(0)``
+    initial_weights, gamma, leak, warmup : the optional terms (docs/controller.md "Accuracy options";
+        :mod:`nf_pin.controllers.nf_accuracy` builds them along the task from the settings): ``\hat W(0)``
         (n, n_a) instead of the model's Eq. (35) weights (``W0 = "initial"`` follows it); the
         regressor-side learning gain ``\Gamma`` (n_a, n_a) SPD; the diagonal of the leak ``\Sigma``
         (n_a,) positive; the rate warm-up ``(T_w, \phi_0)``,
         ``\eta(t) = \phi(t) \eta``, ``\phi = \phi_0 + (1 - \phi_0) \min(1, t / T_w)``. None: Eq. (29) as written.
-    leak_side : "inside" or "outside" (:data:`LEAK_SIDES`): the leak ``\sigma (W_0 - \hat W) \Sigma`` multiplied
-        by ``\Gamma`` with the rest of the bracket, or outside it (:func:`shaped_bracket`).
-    emod_ref : None or a number > 0 (rad/s): the saturated e-modification, ``\sigma`` on row ``j`` times
-        ``\min(1, |S_{e,j}| / emod_ref)`` (the leak fades as the tracking error does); None: Eq. (29)'s ``\sigma``.
-    emod_floor : in [0, 1]: the e-modification's factor is at least this (0: the leak can vanish).
     rate_factors : per joint, multiply the rates ``c_j`` (Eq. (37) leaves their normalisation open; the
         last value repeats); None: 1.
-    composite : None or a dict, the composite law (Issue 12, docs/controller.md Sec. 12; :func:`composite_law`):
-        ``lam`` (the filter ``H = lam / (s + lam)``, 20), ``kappa`` (0), ``nu`` (the normalisation, 1), ``gamma``
+    composite : None or a dict, the composite law (docs/controller.md Sec. 12; :func:`composite_law`):
+        ``lam`` (the filter ``H = lam / (s + lam)``, 20), ``kappa`` (0), ``gamma``
         (``"law"``: the law's Gamma, which the proof needs; ``"identity"``; or an (n_a, n_a) SPD array),
-        ``scale`` (the row gain: ``"warmup"`` phi(t), ``"eta"`` eta_j phi(t) without the rate factors, ``"none"``),
-        ``bracket`` (``"current"``: the plant regressor with the current weights; ``"identified"``: the law's
-        regressor, the identified weights (35) as the model of the error dynamics; or an (n, n_a) array),
+        ``scale`` (the row gain: ``"warmup"`` phi(t) or ``"none"``),
+        ``bracket`` (the model of the error dynamics: ``"identified"``, the identified weights (35), or an
+        (n, n_a) array),
         ``memory`` (beta > 0: the integral form with forgetting rate beta, 1/s; 0: the gradient form),
         ``onset`` (``(t0, t1)``: the term is 0 before t0 and full from t1; None: from 0). Needs the premise at
         the NF state (``premise="nf"``). Its filters (and memory) are appended to the controller state.
@@ -456,8 +422,7 @@ class NFAdaptiveController(Controller):
                  rate_scale=DEFAULT_RATE_SCALE, sigma=DEFAULT_SIGMA, W0="initial", bias0="model",
                  xhat0=DEFAULT_XHAT0, premise="nf", rate_norm="max_entry", xhat_dynamics="reference",
                  name: str = "nf", variant: str = "default",
-                 initial_weights=None, gamma=None, leak=None, warmup=None, rate_factors=None,
-                 leak_side: str = "inside", emod_ref=None, emod_floor=0.0, composite=None,
+                 initial_weights=None, gamma=None, leak=None, warmup=None, rate_factors=None, composite=None,
                  accuracy: dict | None = None) -> None:
         for attr in ("n", "n_rules", "centers", "widths", "controller_weights"):
             if not hasattr(model, attr):
@@ -510,13 +475,6 @@ class NFAdaptiveController(Controller):
             W_init[:, 3 * n * m:] = 0.0  # Sec. 4.2: b_i(0) = 0, learned on line
         self.W_model = W_init.copy()  # the model's weights (Eq. (35)), whatever initial_weights says
         self._accuracy_options(initial_weights, gamma, leak, warmup, rate_factors, accuracy)
-        if leak_side not in LEAK_SIDES:
-            raise InvalidInputError(f"leak_side must be one of {', '.join(LEAK_SIDES)}, got {leak_side!r}")
-        self.leak_side = leak_side
-        self.emod_ref = None if emod_ref is None else number(emod_ref, "emod_ref", minimum=0.0) or None
-        self.emod_floor = number(emod_floor, "emod_floor", minimum=0.0)
-        if self.emod_floor > 1:
-            raise InvalidInputError(f"emod_floor must be in [0, 1], got {self.emod_floor}")
         self._composite_option(composite)
         W_init = self.W_init
         self.W0_choice = W0 if isinstance(W0, str) else "array"
@@ -533,7 +491,7 @@ class NFAdaptiveController(Controller):
         self._learn = 1.0  # -1 flips the learning law's sign (tests); 0 freezes the weights
 
     def _accuracy_options(self, initial_weights, gamma, leak, warmup, rate_factors, accuracy) -> None:
-        """Check and store the accuracy options (Issue 12; constructor docstring)."""
+        """Check and store the optional terms' arrays (constructor docstring)."""
         shape = (self.n, self.n_a)
         self.rate_factors = np.ones(self.n) if rate_factors is None else gain_matrix(rate_factors, self.n,
                                                                                      "rate_factors")
@@ -570,10 +528,10 @@ class NFAdaptiveController(Controller):
         self.accuracy = dict(accuracy or {})
 
     def _composite_option(self, composite) -> None:
-        """Check and store the composite law's settings (Issue 12; :func:`composite_law`)."""
+        """Check and store the composite law's settings (:func:`composite_law`)."""
         self.composite: dict | None = None
         self.gamma_c = None
-        self.W_c: np.ndarray | None = None  # the bracket model (None: the plant regressor with the current W)
+        self.W_c: np.ndarray | None = None  # the bracket model
         if composite is None:
             return
         if not isinstance(composite, dict) or not set(composite) <= set(COMPOSITE_KEYS):
@@ -584,9 +542,8 @@ class NFAdaptiveController(Controller):
                                     "theta(x) would need q''")
         c = {"lam": number(composite.get("lam", 20.0), "composite lam", minimum=0.0, strict=True),
              "kappa": number(composite.get("kappa", 0.0), "composite kappa", minimum=0.0),
-             "nu": number(composite.get("nu", 1.0), "composite nu", minimum=0.0),
              "gamma": composite.get("gamma", "law"), "scale": composite.get("scale", "warmup"),
-             "bracket": composite.get("bracket", "current"),
+             "bracket": composite.get("bracket", "identified"),
              "memory": number(composite.get("memory", 0.0), "composite memory", minimum=0.0), "onset": None}
         if composite.get("onset") is not None:
             try:
@@ -598,11 +555,9 @@ class NFAdaptiveController(Controller):
             c["onset"] = (t0, t1)
         b = c["bracket"]
         if isinstance(b, str):
-            if b not in COMPOSITE_BRACKETS:
-                raise InvalidInputError(f"composite bracket must be one of {', '.join(COMPOSITE_BRACKETS)} or an "
-                                        f"array, got {b!r}")
-            if b == "identified":
-                self.W_c = self.W_model.copy()
+            if b != "identified":
+                raise InvalidInputError(f"composite bracket must be 'identified' or an array, got {b!r}")
+            self.W_c = self.W_model.copy()
         else:
             Wc = np.array(b, dtype=float)
             if Wc.shape != (self.n, self.n_a) or not np.all(np.isfinite(Wc)):
@@ -663,9 +618,8 @@ class NFAdaptiveController(Controller):
         u, xhat_dot, W_dot = nf_law(q, v, ref.q, ref.v, ref.a, xhat, W, self.W0, self.centers, self.inv_widths,
                                     self.r, self.r0, self.K, self.rate_scale * self.rates * self.rate_factors,
                                     self.sigma, self.premise == "plant", self.premise_q_only, self._learn, self.gamma,
-                                    self.leak, self.rate_factor(t), self.leak_side == "outside",
-                                    self.emod_ref or 0.0, self.emod_floor,
-                                    rate_norm=self.rate_norm, y_sup=self._y_sup, xhat_dynamics=self.xhat_dynamics)
+                                    self.leak, self.rate_factor(t), rate_norm=self.rate_norm, y_sup=self._y_sup,
+                                    xhat_dynamics=self.xhat_dynamics)
         if self.composite is None:
             return u, np.concatenate([xhat_dot, W_dot.ravel()])
         dW, F_dot, _ = self._composite(t, q, v, ref, z, xhat, W, u, xhat_dot)
@@ -674,7 +628,7 @@ class NFAdaptiveController(Controller):
     def _composite(self, t, q, v, ref: Reference, z, xhat, W, u, xhat_dot):
         """:func:`composite_law` at one evaluation, with the row gains of ``composite["scale"]``."""
         c, n = self.composite, self.n
-        assert c is not None
+        assert c is not None and self.W_c is not None
         zp, zp_dot = (xhat[:n], xhat_dot[:n]) if self.premise_q_only else (xhat, xhat_dot)
         theta, theta_dot = premise_rate(zp, zp_dot, self.centers, self.inv_widths)
         gain = np.full(n, self._learn)
@@ -684,11 +638,8 @@ class NFAdaptiveController(Controller):
             gain = gain * float(onset_factor(float(t), *c["onset"]))
         S0 = self.r * (xhat[:n] - ref.q) + (xhat[n:] - ref.v)
         hhat = self.r * (xhat[n:] - ref.v) + self.r0 * S0 - ref.a
-        if c["scale"] == "eta":  # the law's eta_j of Eq. (37) (rate_scale; not the rate factors)
-            Y = regressor(theta, hhat, xhat)
-            gain = gain * self.rate_scale * self.rates / (rate_norm_value(Y, self.rate_norm, self._y_sup) + RATE_OFFSET)
         F = np.asarray(z)[2 * n + n * self.n_a:]
-        return composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, c["lam"], c["kappa"], c["nu"], self.gamma_c,
+        return composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, c["lam"], c["kappa"], self.gamma_c,
                              gain, self.W_c, c["memory"])
 
     def kernel(self) -> Kernel | None:
@@ -706,33 +657,29 @@ class NFAdaptiveController(Controller):
             sigma=self.sigma, learn=float(self._learn), premise_plant=self.premise == "plant", rate_offset=RATE_OFFSET,
             rate_norm=RATE_NORM_CODES[self.rate_norm], ts_model=self.xhat_dynamics == "ts_model",
             state=np.array([0.0, 1.0, 1.0]),  # sup |Y| so far, phi(t), the composite onset's factor
-            work=np.zeros(nf_workspace_size(self.n, self.m)), emod_ref=float(self.emod_ref or 0.0),
-            emod_floor=self.emod_floor, **self._accuracy_params())
+            work=np.zeros(nf_workspace_size(self.n, self.m)), **self._accuracy_params())
         return Kernel(law=nf_stage, params=params, internals=nf_internals,
                       with_dt=lambda dt: params._replace(half_dt=0.5 * float(dt)),
                       internal_names=("weights_norm", "weights_change"),
                       internal_params=np.ascontiguousarray(self.W_init, dtype=float))
 
     def _accuracy_params(self) -> dict:
-        """The :class:`NFParams` fields of the accuracy options (their defaults: Eq. (29))."""
+        """The :class:`NFParams` fields of the optional terms (their defaults: Eq. (29))."""
         out: dict = {}
         if self.gamma is not None or self.leak is not None:
             out.update(shaped=True, gamma=np.eye(1) if self.gamma is None else self.gamma,  # 1 x 1: Gamma = I
-                       leak=np.ones(self.n_a) if self.leak is None else self.leak,
-                       leak_outside=self.leak_side == "outside")
+                       leak=np.ones(self.n_a) if self.leak is None else self.leak)
         if self.warmup is not None:
             out.update(warmup_time=self.warmup[0], warmup_phi0=self.warmup[1])
         c = self.composite
         if c is not None:
-            out.update(composite=True, c_lam=c["lam"], c_kappa=c["kappa"], c_nu=c["nu"],
+            out.update(composite=True, c_lam=c["lam"], c_kappa=c["kappa"],
                        c_gamma=np.eye(1) if self.gamma_c is None else self.gamma_c,
-                       c_scale=COMPOSITE_SCALE_CODES[c["scale"]],
-                       c_work=np.zeros(composite_workspace_size(self.n, self.m)),
-                       c_bracket=self.W_c is not None, c_beta=c["memory"],
+                       c_warmup=c["scale"] == "warmup",
+                       c_work=np.zeros(composite_workspace_size(self.n, self.m)), c_beta=c["memory"],
                        c_rfull=np.zeros((self.n_a, self.n_a) if c["memory"] > 0 else (1, 1)),
-                       c_rowscale=1.0 / self.rate_factors,
                        **({"c_onset0": c["onset"][0], "c_onset1": c["onset"][1]} if c["onset"] else {}),
-                       c_Wc=np.zeros((1, 1)) if self.W_c is None else np.ascontiguousarray(self.W_c))
+                       c_Wc=np.ascontiguousarray(self.W_c))
         return out
 
     def internals(self, z) -> dict[str, float]:
@@ -746,8 +693,6 @@ class NFAdaptiveController(Controller):
                 "sigma": self.sigma, "xhat0": self.xhat0, "premise": self.premise, "bias0": self.bias0,
                 "rate_norm": self.rate_norm, "xhat_dynamics": self.xhat_dynamics, "W0": self.W0_choice,
                 "accuracy": {**self.accuracy, "warmup": self.warmup, "rate_factors": self.rate_factors.tolist(),
-                             **({"leak_side": "outside"} if self.leak_side == "outside" else {}),
-                             **({"emod_ref": self.emod_ref, "emod_floor": self.emod_floor} if self.emod_ref else {}),
                              **({"composite": dict(self.composite)} if self.composite else {}),
                              "initial_weights_change": float(np.linalg.norm(self.W_init - self.W_model))},
                 "rules": self.m, "neurons": self.neurons,

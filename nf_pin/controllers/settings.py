@@ -138,7 +138,7 @@ def _vec(low=None, *, strict=False, optional=True, length=None) -> Rule:
 #: mirror ``nf_pin.fuzzy`` / ``nf_pin.identification`` (tests/test_settings.py holds them equal).
 FIELD_RULES: dict[str, dict[str, Rule]] = {
     "law": {
-        "rate_scale": _num(0.0, strict=True),          # multiplier of the c_j of Eq. (37)
+        "rate_scale": _num(0.0),                       # multiplier of the c_j of Eq. (37) (0: no learning)
         "rate_norm": _choice("sup", "l2", "max_entry"),  # ||Y||_inf of (37): Eq. (2)'s sup, |Y|, max |Y_k|
         "xhat_dynamics": _choice("ts_model", "reference"),  # Eq. (20) driven by u_I, or (23) imposed
         "xhat0": _choice("plant", "desired"),          # x-hat(0) = x(0) or x_d(0)

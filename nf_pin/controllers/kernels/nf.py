@@ -16,14 +16,11 @@ import numpy as np
 from nf_pin.controllers.kernels.layout import stage_buffers
 
 __all__ = ["NFParams", "nf_workspace_size", "nf_law_into", "nf_stage", "nf_internals", "nf_shaped_row",
-           "nf_gamma_y", "nf_outside_row", "nf_composite_into", "nf_memory_into", "onset_factor",
-           "composite_workspace_size", "warmup_factor",
-           "RATE_NORM_CODES", "COMPOSITE_SCALE_CODES"]
+           "nf_gamma_y", "nf_composite_into", "nf_memory_into", "onset_factor",
+           "composite_workspace_size", "warmup_factor", "RATE_NORM_CODES"]
 
 #: :attr:`NFParams.rate_norm`: the reading of ``||Y||_inf`` in Eq. (37) (``nf_adaptive.RATE_NORMS``).
 RATE_NORM_CODES = {"max_entry": 0, "l2": 1, "sup": 2}
-#: :attr:`NFParams.c_scale`: the composite law's row gain (``nf_adaptive.COMPOSITE_SCALES``).
-COMPOSITE_SCALE_CODES = {"eta": 0, "warmup": 1, "none": 2}
 
 
 class NFParams(NamedTuple):
@@ -43,28 +40,22 @@ class NFParams(NamedTuple):
     state: np.ndarray        #: (3,) kept across calls, fresh per run: the running sup of |Y| (rate_norm 2), the
                              #: warm-up's phi(t) and the composite onset's factor, both written by :func:`nf_stage`
     work: np.ndarray         #: (:func:`nf_workspace_size`,) scratch, with Gamma's (2 n_a) at its end
-    # the accuracy options (Issue 12, docs/controller.md "Accuracy options"); the defaults are Eq. (29)
+    # the optional terms (docs/controller.md, "Accuracy options", "The composite law"); the defaults are Eq. (29)
     shaped: bool = False     #: use the regressor-side gain Gamma and the leak Sigma (:func:`nf_shaped_row`)
     gamma: np.ndarray = np.eye(1)         #: (n_a, n_a) Gamma, exactly symmetric (read when ``shaped``)
     leak: np.ndarray = np.ones(1)         #: (n_a,) diagonal of the leak Sigma (read when ``shaped``)
     warmup_time: float = 0.0              #: T_w of the rate warm-up phi(t) (0: none)
     warmup_phi0: float = 1.0              #: phi(0)
     half_dt: float = 0.0                  #: dt / 2 (set by ``Kernel.with_dt``): time of half-step k is k half_dt
-    leak_outside: bool = False            #: the leak outside Gamma (:func:`nf_outside_row`; read when ``shaped``)
-    emod_ref: float = 0.0                 #: e-modification: row j's sigma times min(1, |S_e,j| / emod_ref) (0: off)
-    emod_floor: float = 0.0               #: ... but at least emod_floor (0 <= floor <= 1)
     composite: bool = False               #: add the torque-prediction-error term (:func:`nf_composite_into`)
     c_lam: float = 0.0                    #: its filter's lambda (1/s)
     c_kappa: float = 0.0                  #: its gain kappa
-    c_nu: float = 0.0                     #: its normalisation nu
     c_gamma: np.ndarray = np.eye(1)       #: (n_a, n_a) Gamma_c, exactly symmetric; 1 x 1: identity
-    c_scale: int = 0                      #: row gain, :data:`COMPOSITE_SCALE_CODES`
+    c_warmup: bool = True                 #: row gain: the warm-up phi(t) (True) or 1 (False)
     c_work: np.ndarray = np.zeros(1)      #: (:func:`composite_workspace_size`,) scratch
-    c_bracket: bool = False               #: predict along the law's regressor with the bracket model ``c_Wc``
-    c_Wc: np.ndarray = np.zeros((1, 1))   #: (n, n_a) the bracket model W_c (read when ``c_bracket``)
+    c_Wc: np.ndarray = np.zeros((1, 1))   #: (n, n_a) the bracket model W_c (read when ``composite``)
     c_beta: float = 0.0                   #: > 0: the integral (memory) form, forgetting rate beta (1/s)
     c_rfull: np.ndarray = np.zeros((1, 1))  #: (n_a, n_a) scratch: the memory's R unpacked (c_beta > 0)
-    c_rowscale: np.ndarray = np.ones(1)   #: (n,) 1 / rate factors: the "eta" row gain without them
     c_onset0: float = 0.0                 #: the composite term's onset: 0 before t0, ramps to 1 at t1 (t1 0: none)
     c_onset1: float = 0.0
 
@@ -166,9 +157,7 @@ def nf_law_into(x, ref, p, u, dz):
             ymax = max(p.state[0], ymax)
             p.state[0] = ymax
 
-    gy, gbuf = nf_gamma_buffers(work, n, m)
-    if p.shaped and p.leak_outside:                                       # Gamma Y once (Issue 12)
-        nf_gamma_y(p.gamma, Y, gy)
+    _, gbuf = nf_gamma_buffers(work, n, m)
     for j in range(n):
         wrow = w0 + j * na
         drow = dw0 + j * na
@@ -179,26 +168,18 @@ def nf_law_into(x, ref, p, u, dz):
         u[j] = -acc - Kg[j] * Se[j]                                       # Eq. (25)
         g = learn * (rates[j] / (ymax + p.rate_offset))                   # Eq. (37)
         se = Se[j]
-        sg = sigma * max(p.emod_floor, min(1.0, abs(se) / p.emod_ref)) if p.emod_ref > 0.0 else sigma  # e-mod
-        if p.warmup_time > 0.0:                                           # warm-up phi(t) (Issue 12)
+        if p.warmup_time > 0.0:                                           # the warm-up phi(t)
             g = g * p.state[1]
         if p.composite:                                                   # the composite law's row gain
             cg = p.c_work[2 * m + 2 * na + n:]
-            if p.c_scale == 0:
-                cg[j] = g * p.c_rowscale[j]                               # eta_j phi without the rate factor
-            elif p.c_scale == 1:
-                cg[j] = learn * p.state[1] if p.warmup_time > 0.0 else learn
-            else:
-                cg[j] = learn
+            cg[j] = learn * p.state[1] if p.c_warmup and p.warmup_time > 0.0 else learn
             if p.c_onset1 > 0.0:
                 cg[j] = cg[j] * p.state[2]
-        if p.shaped and p.leak_outside:                                   # Gamma Y, leak outside
-            nf_outside_row(dz, drow, x, wrow, W0[j], gy, se, g, sg, p.leak)
-        elif p.shaped:                                                    # Gamma, Sigma (Issue 12)
-            nf_shaped_row(dz, drow, x, wrow, W0[j], Y, se, g, sg, p.leak, p.gamma, gbuf)
+        if p.shaped:                                                      # Gamma, Sigma
+            nf_shaped_row(dz, drow, x, wrow, W0[j], Y, se, g, sigma, p.leak, p.gamma, gbuf)
         else:
             for l in range(na):                                           # Eq. (29)
-                dz[drow + l] = g * (se * Y[l] + sg * (W0[j, l] - x[wrow + l]))
+                dz[drow + l] = g * (se * Y[l] + sigma * (W0[j, l] - x[wrow + l]))
         dz[j] = x[xh0 + n + j]                                            # Eqs. (20), (23)
         dz[n + j] = -hhat[j]
     if p.ts_model:  # Eq. (20) driven by u_I: d/dt q-hat' = sum_i theta_i G_i (A_i x-hat + b_i + u_I)
@@ -216,7 +197,7 @@ def nf_law_into(x, ref, p, u, dz):
             _solve_small(Gm, rhs, sol, n)
             for j in range(n):
                 dz[n + j] += theta[i] * sol[j]
-    if p.composite:  # the torque-prediction-error term and its filters (Issue 12)
+    if p.composite:  # the torque-prediction-error term and its filters
         nf_composite_into(x, dz, u, theta, hhat, p, n)
 
 
@@ -228,14 +209,14 @@ def composite_workspace_size(n: int, m: int) -> int:
 
 @nb.njit(cache=True)
 def nf_composite_into(x, dz, u, theta, hhat, p, n):
-    r"""The composite law (``nf_adaptive.composite_law``): add ``-\kappa g_j \epsilon_j (\Gamma_c Y_r)^T / (1 + \nu
-    Y_r^T \Gamma_c Y_r)`` to row ``j`` of ``\dot{\hat W}`` in ``dz`` and write the filters' derivatives.
+    r"""The composite law (``nf_adaptive.composite_law``): add ``-\kappa g_j \epsilon_j (\Gamma_c Y_l)^T`` (or its
+    integral form) to row ``j`` of ``\dot{\hat W}`` in ``dz`` and write the filters' derivatives.
 
     ``x = (q, q', \hat x, vec \hat W, F_1, F_2, F_x, F_\theta, F_u, F_h, F_{\hat x})``; ``dz`` holds ``\hat x'`` and
     the rows of Eq. (29) already; ``theta`` the premise's firing strengths at ``\hat x``, ``hhat`` the law's
-    ``\hat h``; the row gains ``g_j`` were written into ``p.c_work`` by :func:`nf_law_into`. ``Y_r = Y_f`` and
-    ``\epsilon = F_u + \hat W Y_f`` (the plant regressor), or with ``p.c_bracket`` ``Y_r = Y_l`` and
-    ``\epsilon = F_u + \hat W Y_l + W_c (Y_f - Y_l)``.
+    ``\hat h``; the row gains ``g_j`` were written into ``p.c_work`` by :func:`nf_law_into`. The update runs
+    along the law's regressor filtered, ``Y_r = Y_l``, with ``\epsilon = F_u + \hat W Y_l + W_c (Y_f - Y_l)``
+    (``W_c`` the bracket model).
     """
     centers, inv_widths = p.centers, p.inv_widths
     m, pz = centers.shape
@@ -292,45 +273,34 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
         for j in range(2 * n):
             l = i * 2 * n + j
             dz[dxh + l] = lam * (theta[i] * x[xh0 + j] - x[fxh + l])
-    if p.c_bracket:
-        for l in range(nm):
-            Yr[l] = x[fh + l]
-        for l in range(2 * nm):
-            Yr[nm + l] = x[fxh + l]
-        for i in range(m):
-            Yr[3 * nm + i] = x[ft + i]
-    else:
-        for l in range(na):
-            Yr[l] = Yf[l]
-    norm = 1.0
-    if p.c_nu > 0.0 or p.c_beta <= 0.0:    # Gamma_c Y_r: the gradient form's direction, or the normalisation
-        nf_gamma_y(p.c_gamma, Yr, GY)
-        s = 0.0
-        for l in range(na):
-            s += Yr[l] * GY[l]
-        norm = 1.0 + p.c_nu * s
+    for l in range(nm):
+        Yr[l] = x[fh + l]
+    for l in range(2 * nm):
+        Yr[nm + l] = x[fxh + l]
+    for i in range(m):
+        Yr[3 * nm + i] = x[ft + i]
     for j in range(n):
         wrow = w0 + j * na
         acc = x[fu + j]
         for l in range(na):
             acc += x[wrow + l] * Yr[l]
-        if p.c_bracket:
-            for l in range(na):
-                acc += p.c_Wc[j, l] * (Yf[l] - Yr[l])
+        for l in range(na):
+            acc += p.c_Wc[j, l] * (Yf[l] - Yr[l])
         eps[j] = acc
     mem = fo + 7 * nm + m + n              # offset of the memory (R, Q) in x
-    if p.c_beta > 0.0:  # the integral form: R' = -beta R + Y_r Y_r^T / N, Q' = -beta Q + tau_r Y_r^T / N
-        nf_memory_into(x, dz, Yr, eps, cg, Erow, GY, p, n, mem, mem - fo + dfo, norm)
+    if p.c_beta > 0.0:  # the integral form: R' = -beta R + Y_r Y_r^T, Q' = -beta Q + tau_r Y_r^T
+        nf_memory_into(x, dz, Yr, eps, cg, Erow, GY, p, n, mem, mem - fo + dfo)
         return
+    nf_gamma_y(p.c_gamma, Yr, GY)          # the gradient form's direction Gamma_c Y_r
     for j in range(n):
-        gj = p.c_kappa * cg[j] / norm * eps[j]
+        gj = p.c_kappa * cg[j] * eps[j]
         drow = 2 * n + j * na
         for l in range(na):
             dz[drow + l] -= gj * GY[l]
 
 
 @nb.njit(cache=True)
-def nf_memory_into(x, dz, Yr, eps, cg, Erow, out, p, n, fR, dR, norm):
+def nf_memory_into(x, dz, Yr, eps, cg, Erow, out, p, n, fR, dR):
     r"""The composite law's integral form (``nf_adaptive.composite_law`` with ``beta`` > 0): ``R`` at ``x[fR:]``
     (symmetric n_a x n_a, its upper triangle packed row by row: ``n_a (n_a + 1) / 2`` numbers, then ``Q``,
     n x n_a, row-major), their derivatives into ``dz[dR:]``, and ``-\kappa g_j (\hat W R + Q)_j \Gamma_c`` added to
@@ -342,8 +312,8 @@ def nf_memory_into(x, dz, Yr, eps, cg, Erow, out, p, n, fR, dR, norm):
     w0 = 4 * n
     Rfull = p.c_rfull
     at = 0
-    for k in range(na):                            # R' = -beta R + Y_r Y_r^T / N on the upper triangle; R unpacked
-        yk = Yr[k] / norm
+    for k in range(na):                            # R' = -beta R + Y_r Y_r^T on the upper triangle; R unpacked
+        yk = Yr[k]
         for l in range(k, na):
             r_kl = x[fR + at]
             Rfull[k, l] = r_kl
@@ -355,7 +325,7 @@ def nf_memory_into(x, dz, Yr, eps, cg, Erow, out, p, n, fR, dR, norm):
         acc = 0.0
         for l in range(na):
             acc += x[wrow + l] * Yr[l]
-        tau_r = (eps[j] - acc) / norm                 # the estimated torque, over N
+        tau_r = eps[j] - acc                          # the estimated torque
         for l in range(na):
             dz[dQ + j * na + l] = -beta * x[fQ + j * na + l] + tau_r * Yr[l]
         for l in range(na):                        # E_j = W_j R + Q_j: rows k of the full R added in k order
@@ -420,7 +390,7 @@ def nf_stage(s, k, B, R, dyn, p):
 
 @nb.njit(cache=True)
 def nf_shaped_row(dz, drow, x, wrow, W0j, Y, se, g, sigma, leak, gamma, gbuf):
-    r"""Row ``j`` of the shaped learning law (Issue 12): ``\dot{\hat W}_j = g (S_{e,j} Y^T + \sigma (W_0 - \hat W)_j
+    r"""Row ``j`` of the shaped learning law: ``\dot{\hat W}_j = g (S_{e,j} Y^T + \sigma (W_0 - \hat W)_j
     \Sigma) \Gamma``, ``\Sigma = diag(leak)``, into ``dz[drow:drow + n_a]`` (``nf_adaptive.shaped_bracket``);
     a ``gamma`` of another size than n_a (the 1 x 1 placeholder) is ``\Gamma = I``."""
     na = Y.shape[0]
@@ -446,8 +416,8 @@ def nf_shaped_row(dz, drow, x, wrow, W0j, Y, se, g, sigma, leak, gamma, gbuf):
 
 @nb.njit(cache=True)
 def nf_gamma_y(gamma, Y, gy):
-    r"""``gy = \Gamma Y`` (n_a^2 once per evaluation, for :func:`nf_outside_row`); a ``gamma`` of another size
-    than n_a (the 1 x 1 placeholder) is ``\Gamma = I``."""
+    r"""``gy = \Gamma Y`` (n_a^2; the composite law's direction); a ``gamma`` of another size than n_a (the 1 x 1
+    placeholder) is ``\Gamma = I``."""
     na = Y.shape[0]
     if gamma.shape[0] != na:
         for l in range(na):
@@ -463,15 +433,6 @@ def nf_gamma_y(gamma, Y, gy):
 
 
 @nb.njit(cache=True)
-def nf_outside_row(dz, drow, x, wrow, W0j, gy, se, g, sigma, leak):
-    r"""Row ``j`` of the shaped law with the leak outside the gain (Issue 12, ``leak_side = "outside"``):
-    ``\dot{\hat W}_j = g (S_{e,j} (\Gamma Y)^T + \sigma (W_0 - \hat W)_j \Sigma)``, ``gy = \Gamma Y``
-    (:func:`nf_gamma_y`), into ``dz[drow:drow + n_a]`` (``nf_adaptive.shaped_bracket`` with ``outside``)."""
-    for l in range(gy.shape[0]):
-        dz[drow + l] = g * (se * gy[l] + sigma * ((W0j[l] - x[wrow + l]) * leak[l]))
-
-
-@nb.njit(cache=True)
 def onset_factor(t, t0, t1):
     r"""``\psi(t) = \min(1, \max(0, (t - t_0) / (t_1 - t_0)))``: the composite term's onset (0 before ``t_0``)."""
     if t >= t1:
@@ -483,7 +444,7 @@ def onset_factor(t, t0, t1):
 
 @nb.njit(cache=True)
 def warmup_factor(t, t_warm, phi0):
-    r"""``\phi(t) = \phi_0 + (1 - \phi_0) \min(1, t / T_w)`` (Issue 12): nondecreasing, ``\phi(0) = \phi_0 > 0``."""
+    r"""``\phi(t) = \phi_0 + (1 - \phi_0) \min(1, t / T_w)``: nondecreasing, ``\phi(0) = \phi_0 > 0``."""
     if t >= t_warm:
         return 1.0
     return phi0 + (1.0 - phi0) * (t / t_warm)
