@@ -133,7 +133,7 @@ def test_the_filters_are_h_of_the_recorded_signals(model, arm):
     block = lam * (P - F1) - F2
     np.testing.assert_allclose(block[100:-1], Hqdd[100:-1], atol=5e-3 * np.abs(Hqdd).max())
     assert np.abs(Hqdd).max() > 1.0  # the transient's accelerations are seen
-    # the memory R = int e^{-beta (t - s)} Y_l Y_l^T ds of the recorded Y_l = (F_h, F_x-hat, F_theta) 
+    # the memory R = int e^{-beta (t - s)} Y_l Y_l^T ds of the recorded Y_l = (F_h, F_x-hat, F_theta)
     Fth, Fh, Fxh = F[:, ends[2]:ends[3]], F[:, ends[4]:ends[5]], F[:, ends[5]:ends[6]]
     Yl = np.concatenate([Fh, Fxh, Fth], axis=1)
     R = np.zeros((na, na))
