@@ -1,11 +1,11 @@
-"""The readings study (issue 11): the paper as written, and its ambiguities changed one at a time.
+"""The readings study: the paper as written, and its ambiguities changed one at a time.
 
 :data:`PAPER` is ``nf-paper`` (:data:`nf_pin.controllers.registry.NF_PAPER`): every point the paper
 leaves open at its most literal reading (``docs/readings.md`` quotes the sentence each rests on).
 :data:`READINGS` holds the literal reading (``"paper"``), each single change from it, the pairs
 that interact, and two rows for comparison (the previous ``nf-paper``, :data:`PREVIOUS`, and the
-combination issue 11 reported); :data:`EXTENDED` adds the neighbours of that combination and
-identification seeds. :func:`run_readings` runs them on the paper's scenarios through the one
+combination the first readings study reported, docs/readings.md); :data:`EXTENDED` adds the
+neighbours of that combination and identification seeds. :func:`run_readings` runs them on the paper's scenarios through the one
 batch runner (:func:`nf_pin.runner.run_batch`, a process pool) and returns rows
 ``{reading, settings, scenario, diverged, t_diverged, rms_first10, rms_last10, tau_max}``;
 :func:`write_readings` writes them into an :class:`~nf_pin.atomic.OwnedFolder` as CSV, Markdown
@@ -34,7 +34,7 @@ __all__ = ["PAPER", "PREVIOUS", "READINGS", "EXTENDED", "BASELINE", "ROW_KEYS", 
 
 #: The literal reading: {"identify": {...}, "controller": {...}} (``nf-paper``).
 PAPER = {"identify": dict(NF_PAPER["identify"]), "controller": dict(NF_PAPER["controller"])}
-#: ``nf-paper`` as it was before issue 11: the division of (12) inside the root, 10 % multisine
+#: ``nf-paper`` as it was before the readings study: the division of (12) inside the root, 10 % multisine
 #: excitation, ``||Y||_inf`` = the largest entry of Y now, x-hat as the reference model (23).
 PREVIOUS = {
     "identify": {**PAPER["identify"], "consequent_weights": "gaussian", "width_formula": "root",
@@ -68,13 +68,13 @@ READINGS: dict[str, dict] = {
     "rate_norm=max_entry + partition": {"rate_norm": "max_entry", "consequent_weights": "partition"},
     "xhat_dynamics=reference + xhat0=desired": {"xhat_dynamics": "reference", "xhat0": "desired"},
     "width_formula=root + partition": {"width_formula": "root", "consequent_weights": "partition"},
-    # for comparison: issue 11's combination (the previous nf-paper with partition and sup) and
+    # for comparison: the first study's combination (the previous nf-paper with partition and sup) and
     # the previous nf-paper itself
     "issue-11 (previous + partition + sup)": {**_PREVIOUS_FLAT, "consequent_weights": "partition", "rate_norm": "sup"},
     "previous nf-paper": dict(_PREVIOUS_FLAT),
 }
 _ISSUE11 = READINGS["issue-11 (previous + partition + sup)"]
-#: Neighbours of issue 11's combination and identification seeds (``nf-pin readings --extended``).
+#: Neighbours of the first study's combination and identification seeds (``nf-pin readings --extended``).
 EXTENDED: dict[str, dict] = {
     "previous + sup": {**_PREVIOUS_FLAT, "rate_norm": "sup"},
     "issue-11 + ts_model": {**_ISSUE11, "xhat_dynamics": "ts_model"},

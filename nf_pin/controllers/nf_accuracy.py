@@ -1,4 +1,4 @@
-r"""The NF controller's accuracy options built along the task (Issue 12; docs/controller.md, "Accuracy options").
+r"""The NF controller's optional terms built along the task (docs/controller.md, "Accuracy options").
 
 Everything here works along the *task*: the desired trajectory ``x_d`` over one period with the
 NF state on it (``\hat x = x_d``, the default ``xhat0 = "desired"``; then ``S_0 = 0`` and
@@ -16,8 +16,10 @@ dynamic inversion (24) must give there is ``\tau_d`` with ``-W Y_d \approx \tau_
   the model's ``\hat W(0)`` on unit-RMS columns (the fit is ill-posed: cond(Y_d) ~ 1e8).
 - :func:`task_gamma`: the regressor-side learning gain ``\Gamma`` (whitened task covariance plus a
   gain on the bias block); :func:`block_values`: one value per column block of ``W``.
-- :func:`accuracy_settings`: the registry's strings (``initial_weights = "task-nominal"``, ``gamma =
-  "whiten"``, ``leak = (1, 0.3, 1e-3)``) turned into the constructor's arrays.
+- :func:`accuracy_settings`: the terms' settings (``initial_weights = "task-nominal"``, ``gamma =
+  "whiten"``, ``leak = (1, 0.3, 1e-3)``) turned into the constructor's arrays;
+  :func:`constructor_settings` gives them from an :class:`~nf_pin.controllers.settings.NFSettings`,
+  :func:`build_nf_controller` builds the controller of one.
 - :func:`regressor_condition`: ``cond(Y)`` along a run.
 """
 

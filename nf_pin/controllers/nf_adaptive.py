@@ -49,14 +49,16 @@ compiled (numba, ``nf_pin/controllers/kernels/nf.py``, citing the same equations
 :meth:`NFAdaptiveController.kernel`; ``tests/test_kernels.py`` holds the two (and :meth:`signals`)
 together at seeded random models, states and weights.
 
-The composite law (Issue 12, docs/controller.md Sec. 12; the default on the paper's arm) adds a
+The composite law (docs/controller.md Sec. 12; a term of the ``nf`` preset on the paper's arm) adds a
 torque-prediction-error term to (29): :func:`composite_law`, its filters appended to ``z``.
 
 Choices the paper leaves open are parameters: ``sigma``, ``xhat0``, ``premise``,
 ``rate_scale``, ``W0``, ``bias0``, ``rate_norm``, ``xhat_dynamics``; see :class:`NFAdaptiveController`,
 ``docs/controller.md`` and ``docs/readings.md`` (the quote and the literal value of each).
-The class defaults are nf-pin's default variant (``rate_scale = 0.1``, ``xhat0 = "desired"``);
-``nf_pin.controllers.factory.NF_PAPER`` holds the paper's method as written.
+The constructor takes the arrays of one variant; the variants themselves are data, the settings of
+:mod:`nf_pin.controllers.settings` (the presets ``nf-paper``, the paper as written, and ``nf``, in
+:mod:`nf_pin.controllers.presets`), which :func:`nf_pin.controllers.nf_accuracy.build_nf_controller`
+turns into a controller and :func:`nf_pin.controllers.resolve.resolve` decides on an arm.
 
 Quantities along a run (the Lyapunov function (A.1), the gain condition (30) for a run, ``\hat x(t)``
 in closed form) need the simulator and live above it, in :mod:`nf_pin.simulation.nf_analysis`.
@@ -83,7 +85,7 @@ from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.membership import firing_strengths
 
 __all__ = [
-    "NFAdaptiveController", "nf_law", "firing_strengths", "PAPER_R0", "PAPER_RATES", "DEFAULT_SIGMA",
+    "NFAdaptiveController", "nf_law", "nf_signals", "firing_strengths", "PAPER_R0", "PAPER_RATES", "DEFAULT_SIGMA",
     "DEFAULT_RATE_SCALE", "DEFAULT_XHAT0", "XHAT0_CHOICES", "PREMISE_CHOICES", "RATE_NORMS", "XHAT_DYNAMICS",
     "W0_CHOICES", "rate_norm_value", "ts_model_acceleration", "regressor", "shaped_bracket", "premise_rate",
     "composite_law", "composite_filters0", "composite_sizes", "COMPOSITE_SCALES", "COMPOSITE_KEYS",
@@ -208,23 +210,9 @@ def nf_law(q: np.ndarray, v: np.ndarray, qd: np.ndarray, vd: np.ndarray, ad: np.
     xhat_dot : (2n,) ``(\hat q', d/dt \hat q')``, Eqs. (20), (23).
     W_dot : (n, n_a) Eq. (29).
     """
-    n = q.shape[0]
-    qh = xhat[:n]
-    vh = xhat[n:]
-    S0 = r * (qh - qd) + (vh - vd)                       # Eq. (21)
-    hhat = r * (vh - vd) + r0 * S0 - ad                  # h-hat after Eq. (22)
-    Se = r * (q - qh) + (v - vh)                         # Eq. (26)
-    if premise_plant:
-        zfull = np.concatenate((q, v))
-    else:
-        zfull = xhat
-    z = zfull[:n] if premise_q_only else zfull
-    theta = firing_strengths(z, centers, inv_widths)     # Eq. (9)
-    # Eq. (28): (theta (x) h-hat, theta (x) x-hat, theta); outer().ravel() is np.kron for vectors
-    Y = np.concatenate((np.outer(theta, hhat).ravel(), np.outer(theta, xhat).ravel(), theta))
-    uI = -(W @ Y)                                        # Eq. (24)
-    u = uI - K * Se                                      # Eq. (25)
-    eta = rates / (rate_norm_value(Y, rate_norm, y_sup) + RATE_OFFSET)     # Eqs. (37), (2)
+    sig = nf_signals(q, v, qd, vd, ad, xhat, W, centers, inv_widths, r, r0, K, rates, premise_plant,
+                     premise_q_only, rate_norm, y_sup)
+    vh, Se, hhat, theta, Y, uI, u, eta = (sig[k] for k in ("vh", "Se", "hhat", "theta", "Y", "uI", "u", "eta"))
     if gamma is None and leak is None and rate_factor == 1.0:
         W_dot = (learn * eta)[:, None] * (np.outer(Se, Y) + sigma * (W0 - W))  # Eq. (29)
     else:                                                # Eq. (29) with Gamma, Sigma and the warm-up
@@ -234,6 +222,44 @@ def nf_law(q: np.ndarray, v: np.ndarray, qd: np.ndarray, vd: np.ndarray, ad: np.
     else:                                                # Eqs. (20), (23): S0' = -r0 S0 imposed
         xhat_dot = np.concatenate((vh, -hhat))
     return u, xhat_dot, W_dot
+
+
+def nf_signals(q, v, qd, vd, ad, xhat, W, centers, inv_widths, r, r0, K, rates, premise_plant: bool,
+               premise_q_only: bool, rate_norm: str = "max_entry", y_sup: np.ndarray | None = None) -> dict:
+    r"""The signals of the law, vectorised over leading axes: Eqs. (21), (22), (26), (9), (28), (24), (25), (37).
+
+    ``S_0 = r (\hat q - q_d) + (\hat q' - q_d')`` (21), ``\hat h = r (\hat q' - q_d') + r_0 S_0 - q_d''``
+    (after (22)), ``S_e = r (q - \hat q) + (q' - \hat q')`` (26), ``\theta`` at the premise (9),
+    ``Y = (\theta \otimes \hat h, \theta \otimes \hat x, \theta)`` (28), ``u_I = -\hat W Y`` (24),
+    ``u = u_I - K S_e`` (25), ``\eta_j = c_j / (\|Y\|_\infty + 0.5)`` (37) with ``c = rates``.
+
+    Inputs (..., n), ``xhat`` (..., 2n), ``W`` (..., n, n_a). ``rate_norm="sup"``: one sample updates
+    the running maximum ``y_sup`` ((1,) array, :func:`rate_norm_value`); a stack (T, ...) takes the
+    running maximum over its samples in order (``y_sup`` not read). Returns a dict of arrays: ``qh``,
+    ``vh``, ``S0``, ``hhat``, ``Se``, ``theta``, ``Y``, ``uI``, ``u``, ``eta``.
+    """
+    n = q.shape[-1]
+    qh, vh = xhat[..., :n], xhat[..., n:]
+    S0 = r * (qh - qd) + (vh - vd)                       # Eq. (21)
+    hhat = r * (vh - vd) + r0 * S0 - ad                  # h-hat after Eq. (22)
+    Se = r * (q - qh) + (v - vh)                         # Eq. (26)
+    zfull = np.concatenate((q, v), axis=-1) if premise_plant else xhat
+    z = zfull[..., :n] if premise_q_only else zfull
+    theta = firing_strengths(z, centers, inv_widths)     # Eq. (9)
+    Y = regressor(theta, hhat, xhat)                     # Eq. (28)
+    uI = -(W @ Y) if Y.ndim == 1 else -np.einsum("...ij,...j->...i", W, Y)  # Eq. (24)
+    u = uI - K * Se                                      # Eq. (25)
+    if Y.ndim == 1:                                      # Eqs. (37), (2)
+        ynorm = rate_norm_value(Y, rate_norm, y_sup)
+    elif rate_norm == "max_entry":
+        ynorm = np.max(np.abs(Y), axis=-1, keepdims=True)
+    else:
+        ynorm = np.linalg.norm(Y, axis=-1, keepdims=True)
+        if rate_norm == "sup":  # on the given samples: the running max up to each one
+            ynorm = np.maximum.accumulate(ynorm, axis=0)
+    eta = rates / (ynorm + RATE_OFFSET)
+    return {"qh": qh, "vh": vh, "S0": S0, "hhat": hhat, "Se": Se, "theta": theta, "Y": Y, "uI": uI, "u": u,
+            "eta": eta}
 
 
 def shaped_bracket(Se, Y, W0, W, sigma: float, gamma=None, leak=None) -> np.ndarray:
@@ -717,27 +743,14 @@ class NFAdaptiveController(Controller):
 
     # ------------------------------------------------------------------ quantities along a run
     def signals(self, q, v, qd, vd, ad, Z):
-        r"""Vectorised ``S_0``, ``S_e``, ``\theta``, ``\hat h``, ``Y``, ``\eta`` along a run.
+        r"""``S_0``, ``S_e``, ``\theta``, ``\hat h``, ``Y``, ``\eta`` along a run: :func:`nf_signals` of the law.
 
-        All inputs are stacked over time: (T, n) and ``Z`` (T, nz). Returns a dict of arrays.
+        All inputs are stacked over time: (T, n) and ``Z`` (T, nz). Returns a dict of arrays (``\eta``
+        without the warm-up ``\phi(t)``).
         """
         xhat, W = self.split_state(Z)
-        n = self.n
-        qh, vh = xhat[:, :n], xhat[:, n:]
-        S0 = self.r * (qh - qd) + (vh - vd)
-        hhat = self.r * (vh - vd) + self.r0 * S0 - ad
-        Se = self.r * (q - qh) + (v - vh)
-        zfull = np.concatenate([q, v], axis=1) if self.premise == "plant" else xhat
-        zp = zfull[:, :n] if self.premise_q_only else zfull
-        theta = firing_strengths(zp, self.centers, self.inv_widths)
-        Y = regressor(theta, hhat, xhat)
-        if self.rate_norm == "max_entry":
-            ynorm = np.max(np.abs(Y), axis=1, keepdims=True)
-        else:
-            ynorm = np.linalg.norm(Y, axis=1, keepdims=True)
-            if self.rate_norm == "sup":  # on the given samples: the running max up to each one
-                ynorm = np.maximum.accumulate(ynorm, axis=0)
-        rates = self.rate_scale * self.rates * self.rate_factors
-        eta = rates[None, :] / (ynorm + RATE_OFFSET)
-        return {"xhat": xhat, "W": W, "S0": S0, "Se": Se, "hhat": hhat, "theta": theta, "Y": Y, "eta": eta,
-                "q_e": q - qh, "v_e": v - vh}
+        sig = nf_signals(q, v, qd, vd, ad, xhat, W, self.centers, self.inv_widths, self.r, self.r0, self.K,
+                         self.rate_scale * self.rates * self.rate_factors, self.premise == "plant",
+                         self.premise_q_only, self.rate_norm)  # the law's own signals, Eqs. (21)-(28), (37)
+        out = {k: sig[k] for k in ("S0", "Se", "hhat", "theta", "Y", "eta")}
+        return {"xhat": xhat, "W": W, **out, "q_e": q - sig["qh"], "v_e": v - sig["vh"]}

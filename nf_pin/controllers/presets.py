@@ -50,9 +50,10 @@ PRESETS: dict[str, NFSettings] = {
         leak=LeakShaping((1.0, 0.3, 1e-3)), warmup=Warmup(5.0, 0.01),
         composite=Composite(lam=100.0, kappa=135.0, gamma="law", memory=1.5, onset=(1.0, 3.0), scale="warmup")),
 }
-#: ``nf`` on an arm without the paper arm's dynamics (docs/controller.md Sec. 11): no per-joint rate factors,
-#: Gamma = I's law (on ur5 and panda, fig2 20 s, x1 tracks 2-5x better than x10 and Gamma = I as well as the
-#: whitened one, which costs 17x the step time on panda, n_a = 176), no composite term, sigma = 3e-3.
+#: ``nf`` on an arm without the paper arm's dynamics: no per-joint rate factors, no regressor-side Gamma, no
+#: composite term, sigma = 3e-3. Joint 2's rate factor and the whitened Gamma were fitted on the two-link arm;
+#: on the UR5 and the Panda they track worse and the dense Gamma costs a step time growing as n_a^2
+#: (docs/controller.md Sec. 11 has the measurements).
 NF_OTHER_ARM: dict[str, dict] = {"nf": {"rate_factors": None, "gamma": False, "composite": False, "sigma": 3e-3}}
 
 #: ``nf-paper``'s and ``nf``'s ``{"identify": ..., "controller": ...}`` views.
