@@ -5,8 +5,8 @@ leaves open at its most literal reading (``docs/readings.md`` quotes the sentenc
 :data:`READINGS` holds the literal reading (``"paper"``), each single change from it, the pairs
 that interact, and two rows for comparison (the previous ``nf-paper``, :data:`PREVIOUS`, and the
 combination the first readings study reported, docs/readings.md); :data:`EXTENDED` adds the
-neighbours of that combination and identification seeds. :func:`run_readings` runs them on the paper's scenarios through the one
-batch runner (:func:`nf_pin.runner.run_batch`, a process pool) and returns rows
+neighbours of that combination and identification seeds. :func:`run_readings` runs them on the
+paper's scenarios through the one batch runner (:func:`nf_pin.runner.run_batch`, a process pool) and returns rows
 ``{reading, settings, scenario, diverged, t_diverged, rms_first10, rms_last10, tau_max}``;
 :func:`write_readings` writes them into an :class:`~nf_pin.atomic.OwnedFolder` as CSV, Markdown
 and one figure (house style, :mod:`nf_pin.visual.style`).
