@@ -407,8 +407,9 @@ def test_cli_readings_json_rows_and_simulate_settings(tmp_path):
     assert bad.returncode == 2 and "unknown reading" in bad.stderr and "Traceback" not in bad.stderr
     sim = _cli("simulate", "two_link", "--controller", "nf-paper", "--duration", "0.5", "--json", env_cache=tmp_path)
     s = json.loads(sim.stdout)["settings"]
-    assert s["controller"]["rate_norm"] == "sup" and s["controller"]["xhat_dynamics"] == "ts_model"
+    assert s["controller"] == "nf-paper" and s["rate_norm"] == "sup" and s["xhat_dynamics"] == "ts_model"
     assert s["identify"]["width_formula"] == "printed" and s["identify"]["excitation"] == 0.0
+    assert s["composite"] is False and s["warmup"] is False  # the paper's law has none of the added terms
 
 
 def test_report_verdict_on_the_method_as_written():
