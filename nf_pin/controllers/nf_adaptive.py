@@ -249,6 +249,7 @@ def nf_signals(q, v, qd, vd, ad, xhat, W, centers, inv_widths, r, r0, K, rates, 
     Y = regressor(theta, hhat, xhat)                     # Eq. (28)
     uI = -(W @ Y) if Y.ndim == 1 else -np.einsum("...ij,...j->...i", W, Y)  # Eq. (24)
     u = uI - K * Se                                      # Eq. (25)
+    ynorm: float | np.ndarray
     if Y.ndim == 1:                                      # Eqs. (37), (2)
         ynorm = rate_norm_value(Y, rate_norm, y_sup)
     elif rate_norm == "max_entry":

@@ -612,7 +612,7 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
             constrained = worst_spd >= worst_free - AUTO_VAF_MARGIN
         if constrained:
             A_bar, B_bar, b_bar = spd
-    settings = {"rules": rules, "kappa": kappa, "fit": fit, "bias": bool(bias), "ridge": ridge, "m": m,
+    used = {"rules": rules, "kappa": kappa, "fit": fit, "bias": bool(bias), "ridge": ridge, "m": m,
                 "seed": int(seed), "samples": N, "dt": float(data.info.get("dt", dt)),
                 "clustering_space": clustering_space, "consequent_weights": consequent_weights,
                 "width_formula": width_formula, "fit_target": fit_target,
@@ -621,7 +621,7 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
                 "premise": premise, "excitation": data.info.get("excitation", excitation),
                 "estimate_derivatives": bool(data.estimated), "scenario": data.info.get("scenario", scenario),
                 "validation": validation_source}
-    info = dict(settings)
+    info = dict(used)
     info.update(arm=(arm.name if arm is not None else data.info.get("arm")), training=data.source,
                 validation=None if validation is None else validation.source)
     if arm is not None:  # identified on a known arm: say which, so that another arm refuses the model
@@ -650,4 +650,4 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
                                 vaf_validation=vaf_val, vaf_validation_true=vaf_val_true, g_report=model.g_report(),
                                 g_inverse_vs_m=ginv, free_run=fr, closed_loop=fr_closed,
                                 firing=_firing_stats(theta_model),
-                                settings=settings, wall_s=time.perf_counter() - start)
+                                settings=used, wall_s=time.perf_counter() - start)
