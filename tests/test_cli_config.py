@@ -82,3 +82,38 @@ def test_nf_by_name_and_by_path_give_the_same_run_to_the_last_digit(capsys):
     # measured: (0.1397494404783605, 0.0499605519405495) rad
     assert a["rms_last10"][0] == pytest.approx(0.1397, abs=2e-3)
     assert a["rms_last10"][1] == pytest.approx(0.0500, abs=2e-3)
+
+
+def test_a_readings_preset_sits_between_the_paper_and_each_reading():
+    from nf_pin.readings import PAPER, _reading_options
+
+    preset = {"sigma": 2e-3, "identify": {"kappa": 5.0}}
+    paper = _reading_options("paper", preset)
+    assert paper["sigma"] == 2e-3 and paper["identify"]["kappa"] == 5.0
+    assert paper["rate_norm"] == PAPER["controller"]["rate_norm"] and paper["identify"]["fit"] == "global"
+    one = _reading_options("rate_norm=l2", preset)  # the reading's own change wins over the preset
+    assert one["rate_norm"] == "l2" and one["sigma"] == 2e-3
+    assert _reading_options("sigma=0", preset)["sigma"] == 0.0
+    assert _reading_options("paper") == {"identify": PAPER["identify"], **PAPER["controller"]}
+
+
+def test_reproduce_takes_presets_per_controller_and_refuses_one_it_does_not_run(tmp_path):
+    from nf_pin.exceptions import InvalidInputError
+    from nf_pin.reproduce import ReproduceConfig, _options
+
+    cfg = ReproduceConfig(out=tmp_path / "r", controllers=("nf", "pd"), seed=3, presets={"pd": {"K": [50.0, 40.0]}})
+    cfg.validate()
+    assert _options(cfg, "pd") == {"K": [50.0, 40.0]} and _options(cfg, "nf") == {"identify": {"seed": 3}}
+    with pytest.raises(InvalidInputError, match="a preset is for 'slotine-li', which is not among"):
+        ReproduceConfig(out=tmp_path / "r", controllers=("nf", "pd"), presets={"slotine-li": {}}).validate()
+
+
+def test_animate_runs_a_preset_and_says_which_settings_it_used(capsys, tmp_path):
+    path = tmp_path / "pd.toml"
+    path.write_text('controller = "pd"\n[settings]\nK = [50.0, 40.0]\n')
+    capsys.readouterr()
+    assert main(["animate", "two_link", "--preset", str(path), "--duration", "0.2", "--fps", "5",
+                 "--out", str(tmp_path / "a.html")]) == 0
+    err = capsys.readouterr().err
+    line = next(x for x in err.splitlines() if x.startswith("settings: "))
+    assert json.loads(line.removeprefix("settings: ")) == {"controller": "pd", "K": [50.0, 40.0], "r": [12.0, 12.0]}
