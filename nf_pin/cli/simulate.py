@@ -32,6 +32,7 @@ from nf_pin.cli.common import (
 from nf_pin.controllers.nf_accuracy import regressor_condition
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController
 from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
+from nf_pin.controllers.settings import NFSettings
 from nf_pin.limits import check_steps
 from nf_pin.runner import make_controller
 from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metrics
@@ -117,6 +118,16 @@ def _print_text(fig: dict) -> None:
         print(f"  EFFORT LIMIT EXCEEDED: {effort_note(fig['effort_limit_exceeded'])}")
 
 
+def _settings_summary(controller) -> str:
+    """The settings a run used in a few words: the NF variant's terms, or a baseline's options."""
+    settings = controller.resolved_settings
+    if settings is None:
+        return "built by hand"
+    if isinstance(settings, NFSettings):
+        return f"{settings.controller}, terms: {', '.join(settings.terms) or 'none (the paper law)'}"
+    return ", ".join(f"{k} = {v}" for k, v in settings.options.items())
+
+
 def effort_note(exceeded: dict) -> str:
     """One line on the joints whose torque went above the URDF effort limit (a metrics dict entry)."""
     joints = exceeded["joints"]
@@ -155,6 +166,8 @@ def run(args: argparse.Namespace) -> int:
         print_json(fig)
     else:
         _print_text(fig)
+        print(f"  settings: {_settings_summary(controller)}; `nf-pin config {args.arm} --controller {name}"
+              f"{' --preset ' + str(args.preset) if preset is not None else ''}` prints them")
     code = 0
     if result.diverged:
         print(f"nf-pin simulate: {result.message}", file=sys.stderr)
