@@ -20,6 +20,7 @@ import nf_pin.identification.data
 import nf_pin.identification.design
 import nf_pin.identification.pipeline
 import nf_pin.identification.prior
+from nf_pin.controllers.settings import IdentifySettings
 from nf_pin.exceptions import InvalidInputError, ModelFileError, OutputError
 from nf_pin.fuzzy.ts_model import TSModel
 from nf_pin.identification.pipeline import IdentificationResult, arm_fingerprint, identify
@@ -73,6 +74,13 @@ def _code_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
+def _canonical(identify_options: dict) -> dict:
+    """The options without those at identify's defaults: one cache entry per model, however it was asked for."""
+    defaults = IdentifySettings()
+    return {k: identify_options[k] for k in sorted(identify_options)
+            if not (hasattr(defaults, k) and getattr(defaults, k) == identify_options[k])}
+
+
 def nf_model(arm, *, cache: bool | str | Path = True, **identify_options) -> TSModel:
     """The T-S model of ``arm`` for the NF controller: identified, or read from the cache.
 
@@ -90,7 +98,7 @@ def nf_model(arm, *, cache: bool | str | Path = True, **identify_options) -> TSM
     if cache is not False and arm.friction is None:
         folder = cache_dir() if cache is True else Path(cache)
         key = json.dumps({"v": _CACHE_VERSION, "arm": arm_fingerprint(arm), "code": _code_fingerprint(),
-                          "identify": {k: identify_options[k] for k in sorted(identify_options)}},
+                          "identify": _canonical(identify_options)},
                          sort_keys=True, default=str)
         digest = hashlib.sha256(key.encode()).hexdigest()[:20]
         safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in str(arm.name))[:40]
