@@ -59,20 +59,17 @@ regressor stacks every joint's signals; ``\|Y\|_\infty`` in (37) does not). Henc
 
 with ``\Phi`` the mean over one 2 pi s period of the desired trajectory (``\|Y\|^2 / \|\theta\|^2``
 along ``\hat x = x_d``): UR5 ``\Phi^{paper}/\Phi = 0.34``, Panda 0.43. ``rate_scale`` multiplies
-these as it multiplies the paper's. This is the conservative choice, measured in
-``docs/experiments.md`` (``experiments/ablation_ndof_rates.py``, 50 s): it never diverged on
-either arm, but on the UR5 the paper's unscaled ``c`` tracks 2-100x better (with ``K \ge M r``
-the learning loop tolerates any rate), while on the Panda the unscaled ``c`` is better on the
-wrist joints in Figs. 2-3 and up to 8x worse on joints 1-4 (there ``K < M r`` somewhere along
-the path: joints 1 and 3 are capped, and ``M_jj`` exceeds its home value by up to 3.3x), and
-diverges on Fig. 4 with ``rate_scale = 1``.
+these as it multiplies the paper's. This is the conservative choice: with ``K \ge M r`` the
+learning loop tolerates any rate, but where a capped joint has ``K < M r`` along the path (the
+Panda's joints 1 and 3) larger rates can diverge (``docs/experiments.md``,
+``experiments/ablation_ndof_rates.py``, compares the unscaled rates).
 
 **Adaptation gains of the baselines.** The same argument applies to the RBF network's ``Γ``
 (``-K s`` plus an integral ``Γ \|\phi\psi\|^2 \int s``) and to Slotine-Li's ``Γ`` (``Γ Y_s Y_s^T``):
 stable ``Γ`` scales with the inertia, and both take one scalar, so the lightest joint decides:
 :attr:`GainRule.adaptation_scale` ``= \min_j K_j / K^{paper}_2`` (UR5 2.7e-3, Panda 1.1e-3; 1 for
-the paper's arm) multiplies their defaults (``Γ = 100``, ``0.1``). Unscaled, both diverge on the
-Panda (Slotine-Li at 5 ms, RBF at 0.2 s) and the RBF network on the UR5 (0.09 s).
+the paper's arm) multiplies their defaults (``Γ = 100``, ``0.1``); unscaled, they diverge on the
+Panda's and the UR5's light wrists (``docs/experiments.md``).
 """
 
 from __future__ import annotations
