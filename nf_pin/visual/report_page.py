@@ -293,6 +293,7 @@ def report_payload(arm, results: dict, *, scenarios: dict | None = None, metrics
         "metrics": [m.to_dict() if hasattr(m, "to_dict") else m for m in metrics],
         "properties": properties.to_dict() if hasattr(properties, "to_dict") else properties,
         "claims": list(claims), "gain_conditions": gains, "identification": identification or {},
+        "settings": {c: ex["settings"] for (_, c), ex in extras.items() if ex.get("settings")},
         "manifest": blob.manifest,
     }
     return jsonable(meta), blob
