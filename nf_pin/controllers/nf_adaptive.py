@@ -81,13 +81,15 @@ from nf_pin.controllers.kernels.nf import (
     warmup_factor,
 )
 from nf_pin.controllers.pd import PAPER_K, PAPER_R, gain_matrix
+from nf_pin.controllers.settings import PaperLaw
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.membership import firing_strengths
 
 __all__ = [
     "NFAdaptiveController", "nf_law", "nf_signals", "firing_strengths", "PAPER_R0", "PAPER_RATES", "DEFAULT_SIGMA",
-    "DEFAULT_RATE_SCALE", "DEFAULT_XHAT0", "XHAT0_CHOICES", "PREMISE_CHOICES", "RATE_NORMS", "XHAT_DYNAMICS",
-    "W0_CHOICES", "rate_norm_value", "ts_model_acceleration", "regressor", "shaped_bracket", "premise_rate",
+    "DEFAULT_RATE_SCALE", "DEFAULT_XHAT0", "CONSTRUCTOR_LAW", "XHAT0_CHOICES", "PREMISE_CHOICES", "RATE_NORMS",
+    "XHAT_DYNAMICS", "W0_CHOICES", "rate_norm_value", "ts_model_acceleration", "regressor", "shaped_bracket",
+    "premise_rate",
     "composite_law", "composite_filters0", "composite_sizes", "COMPOSITE_SCALES", "COMPOSITE_KEYS",
 ]
 
@@ -97,15 +99,15 @@ PAPER_R0 = 0.12
 PAPER_RATES = (222.5, 221.3)
 #: Eq. (37)'s offset in the rate normalisation.
 RATE_OFFSET = 0.5
-#: sigma of the sigma-modification in Eq. (29) (not given by the paper; chosen by measurement,
-#: see docs/controller.md).
-DEFAULT_SIGMA = 1e-3
-#: nf-pin's default multiplier of the rates (37). The paper's rates (rate_scale = 1) make the
-#: learning loop unstable on the two-link arm (docs/controller.md, Sec. 4); 0.1 keeps it
-#: well inside the bound.
-DEFAULT_RATE_SCALE = 0.1
-#: nf-pin's default NF start: x-hat(0) = x_d(0) (docs/controller.md, Sec. 5).
-DEFAULT_XHAT0 = "desired"
+#: The constructor's defaults, as one law: Eq. (29) as written (no added term) with sigma = 1e-3 (not given by
+#: the paper), the rates (37) x0.1 (the paper's make the learning loop unstable on the two-link arm with the
+#: instantaneous ||Y||: docs/controller.md Sec. 4), x-hat(0) = x_d(0), the reference x-hat (23), the largest
+#: entry of Y and the model's b_i. The named variants are the presets (nf_pin.controllers.presets).
+CONSTRUCTOR_LAW = PaperLaw(rate_scale=0.1, rate_norm="max_entry", xhat_dynamics="reference", xhat0="desired",
+                           premise="nf", sigma=1e-3, W0="initial", bias0="model", r0=PAPER_R0)
+DEFAULT_SIGMA = CONSTRUCTOR_LAW.sigma
+DEFAULT_RATE_SCALE = CONSTRUCTOR_LAW.rate_scale
+DEFAULT_XHAT0 = CONSTRUCTOR_LAW.xhat0
 XHAT0_CHOICES = ("plant", "desired")
 #: Readings of ``||Y||_inf`` in Eq. (37) (docs/readings.md): Eq. (2)'s running sup of the
 #: Euclidean |Y| (the paper's), the instantaneous Euclidean |Y|, the instantaneous largest entry.
@@ -445,9 +447,10 @@ class NFAdaptiveController(Controller):
 
     name = "nf"
 
-    def __init__(self, model, *, r=PAPER_R, K=PAPER_K, r0=PAPER_R0, rates=PAPER_RATES,
-                 rate_scale=DEFAULT_RATE_SCALE, sigma=DEFAULT_SIGMA, W0="initial", bias0="model",
-                 xhat0=DEFAULT_XHAT0, premise="nf", rate_norm="max_entry", xhat_dynamics="reference",
+    def __init__(self, model, *, r=PAPER_R, K=PAPER_K, r0=CONSTRUCTOR_LAW.r0, rates=PAPER_RATES,
+                 rate_scale=CONSTRUCTOR_LAW.rate_scale, sigma=CONSTRUCTOR_LAW.sigma, W0=CONSTRUCTOR_LAW.W0,
+                 bias0=CONSTRUCTOR_LAW.bias0, xhat0=CONSTRUCTOR_LAW.xhat0, premise=CONSTRUCTOR_LAW.premise,
+                 rate_norm=CONSTRUCTOR_LAW.rate_norm, xhat_dynamics=CONSTRUCTOR_LAW.xhat_dynamics,
                  name: str = "nf", variant: str = "default",
                  initial_weights=None, gamma=None, leak=None, warmup=None, rate_factors=None, composite=None,
                  accuracy: dict | None = None) -> None:
