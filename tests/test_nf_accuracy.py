@@ -29,6 +29,7 @@ from nf_pin import (
 )
 from nf_pin.cli.main import main
 from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
+from nf_pin.controllers.kernels.nf import NFParams, NFPlainParams, nf_stage
 from nf_pin.controllers.nf_accuracy import (
     accuracy_settings,
     block_values,
@@ -298,3 +299,39 @@ def test_lyapunov_along_uses_gamma_inverse_and_the_warmup(model, arm):
         tr = lyapunov_along(c, run, W_ref=W_ref)
         np.testing.assert_allclose(tr.weights, ref.weights * factor, rtol=1e-10)
         np.testing.assert_allclose(tr.se + tr.s0 + tr.qe, ref.se + ref.s0 + ref.qe, rtol=1e-12)
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_a_variant_without_terms_runs_the_plain_kernel_with_the_same_numbers(case):
+    """No Gamma, Sigma, warm-up or composite term: the kernel is built without them (NFPlainParams, nf_plain_stage)
+    and gives the full kernel's numbers bit for bit (the same operations), for each reading of (37) and (20)."""
+    rng = np.random.default_rng(300 + case)
+    model = random_tsmodel(rng, 2 + case % 2, 3 + case % 3)
+    c = NFAdaptiveController(model, sigma=0.05, rate_scale=0.3, rates=rng.uniform(50, 300, size=model.n),
+                             rate_norm=("max_entry", "l2", "sup")[case % 3],
+                             xhat_dynamics="ts_model" if case >= 3 else "reference",
+                             premise="plant" if case == 4 else "nf")
+    ker = c.kernel()
+    assert isinstance(ker.params, NFPlainParams) and ker.law is not nf_stage
+    p = ker.params
+    full = NFParams(W0=p.W0, centers=p.centers, inv_widths=p.inv_widths, gains=p.gains, sigma=p.sigma,
+                    learn=p.learn, premise_plant=p.premise_plant, rate_offset=p.rate_offset, rate_norm=p.rate_norm,
+                    ts_model=p.ts_model, state=np.array([0.0, 1.0, 1.0]), work=np.zeros_like(p.work))
+    n = c.n
+    for _ in range(3):
+        q, v, qd, vd, ad = (rng.normal(size=n) for _ in range(5))
+        W = c.W_init * (1 + 0.3 * rng.normal(size=c.W_init.shape))
+        x = np.concatenate([q, v, rng.normal(size=2 * n), W.ravel()])
+        R = np.zeros((3, 4, n))
+        R[1] = np.stack([qd, vd, ad, np.zeros(n)])
+        out = []
+        for law, params in ((ker.law, p), (nf_stage, full)):
+            B = np.full(buffer_size(n, x.size), np.nan)
+            _, Xs, K, U, _ = stage_buffers(B, n)
+            Xs[:] = x
+            law(1, 1, B, R, np.zeros(0), params)
+            out.append((U[1].copy(), K[1, 2 * n:].copy()))
+        np.testing.assert_array_equal(out[0][0], out[1][0])
+        np.testing.assert_array_equal(out[0][1], out[1][1])
+    with_term = NFAdaptiveController(model, warmup=(1.0, 0.5))
+    assert isinstance(with_term.kernel().params, NFParams)

@@ -73,8 +73,10 @@ from nf_pin.controllers.base import Controller, Kernel, Reference
 from nf_pin.controllers.kernels.nf import (
     RATE_NORM_CODES,
     NFParams,
+    NFPlainParams,
     composite_workspace_size,
     nf_internals,
+    nf_plain_stage,
     nf_stage,
     nf_workspace_size,
     onset_factor,
@@ -681,6 +683,19 @@ class NFAdaptiveController(Controller):
         """
         if not self._evaluates_as(NFAdaptiveController):
             return None
+        if self.gamma is None and self.leak is None and self.warmup is None and self.composite is None:
+            plain = NFPlainParams(  # no optional term: the kernel without them (it pays for none)
+                W0=np.ascontiguousarray(self.W0, dtype=float), centers=self.centers, inv_widths=self.inv_widths,
+                gains=np.stack([self.r, self.r0, self.K,
+                                self.rate_scale * self.rates * self.rate_factors]).astype(float),
+                sigma=self.sigma, learn=float(self._learn), premise_plant=self.premise == "plant",
+                rate_offset=RATE_OFFSET, rate_norm=RATE_NORM_CODES[self.rate_norm],
+                ts_model=self.xhat_dynamics == "ts_model", state=np.zeros(1),
+                work=np.zeros(nf_workspace_size(self.n, self.m)))
+            return Kernel(law=nf_plain_stage, params=plain, internals=nf_internals,
+                          with_dt=lambda dt: plain._replace(half_dt=0.5 * float(dt)),
+                          internal_names=("weights_norm", "weights_change"),
+                          internal_params=np.ascontiguousarray(self.W_init, dtype=float))
         params = NFParams(
             W0=np.ascontiguousarray(self.W0, dtype=float), centers=self.centers, inv_widths=self.inv_widths,
             gains=np.stack([self.r, self.r0, self.K, self.rate_scale * self.rates * self.rate_factors]).astype(float),

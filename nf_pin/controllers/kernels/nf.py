@@ -15,7 +15,8 @@ import numpy as np
 
 from nf_pin.controllers.kernels.layout import stage_buffers
 
-__all__ = ["NFParams", "nf_workspace_size", "nf_law_into", "nf_stage", "nf_internals", "nf_shaped_row",
+__all__ = ["NFParams", "NFPlainParams", "nf_workspace_size", "nf_law_into", "nf_plain_law_into", "nf_stage",
+           "nf_plain_stage", "nf_internals", "nf_shaped_row",
            "nf_gamma_y", "nf_composite_into", "nf_memory_into", "onset_factor",
            "composite_workspace_size", "warmup_factor", "RATE_NORM_CODES"]
 
@@ -60,6 +61,25 @@ class NFParams(NamedTuple):
     c_onset1: float = 0.0
 
 
+class NFPlainParams(NamedTuple):
+    """Parameters of :func:`nf_plain_law_into`: the paper's law without any optional term (:class:`NFParams`'s
+    first fields and ``half_dt``)."""
+
+    W0: np.ndarray
+    centers: np.ndarray
+    inv_widths: np.ndarray
+    gains: np.ndarray
+    sigma: float
+    learn: float
+    premise_plant: bool
+    rate_offset: float
+    rate_norm: int
+    ts_model: bool
+    state: np.ndarray
+    work: np.ndarray
+    half_dt: float = 0.0
+
+
 @nb.njit(cache=True)
 def nf_workspace_size(n: int, m: int) -> int:
     """Scratch floats :func:`nf_law_into` needs: ``S_0, \\hat h, S_e`` (3n), ``\\theta`` (m), ``Y`` (n_a),
@@ -77,39 +97,21 @@ def nf_gamma_buffers(work, n, m):
 
 
 @nb.njit(cache=True)
-def nf_law_into(x, ref, p, u, dz):
-    r"""One evaluation of the NF controller into buffers: ``nf_law`` of ``nf_adaptive``.
-
-    Parameters
-    ----------
-    x : (4n + n n_a,) the closed-loop state ``(q, q', \hat x, vec \hat W)`` (``vec`` row-major).
-    ref : (>=3, n) rows ``q_d, q_d', q_d''``.
-    p : :class:`NFParams`. The premise is the first ``p`` entries of the plant's ``x`` or of
-        ``\hat x``: ``p = 2n`` (``z = x``) or ``n`` (a ``premise="q"`` model).
-    u : (n,) out: the torque, Eq. (25).
-    dz : (2n + n n_a,) out: ``z' = (\hat q', d/dt \hat q', vec \dot{\hat W})`` (Eqs. (20), (23), (29)):
-        ``d/dt \hat q' = -\hat h`` (Eq. (23) imposed) or, with ``p.ts_model``, Eq. (20) driven by ``u_I``.
-    """
-    n = u.shape[0]
-    centers, inv_widths, W0, work = p.centers, p.inv_widths, p.W0, p.work
+def _signals_into(x, ref, p, n):
+    r"""``S_0``, ``\hat h``, ``S_e``, ``\theta``, ``Y`` into ``p.work`` (``nf_adaptive.nf_signals``); returns
+    ``\|Y\|_\infty`` of Eq. (37) (``p.rate_norm``; the running sup kept in ``p.state[0]``)."""
+    centers, inv_widths, work = p.centers, p.inv_widths, p.work
     m, pz = centers.shape
     na = (3 * n + 1) * m
     nm = n * m
-    r, r0, Kg, rates = p.gains[0], p.gains[1], p.gains[2], p.gains[3]
-    sigma, learn = p.sigma, p.learn
+    r, r0 = p.gains[0], p.gains[1]
     S0 = work[0:n]
     hhat = work[n:2 * n]
     Se = work[2 * n:3 * n]
     theta = work[3 * n:3 * n + m]
     Y = work[3 * n + m:3 * n + m + na]
-    ts_at = 3 * n + m + na                 # ts_model: G_i^-1 (row-major), rhs, solution, u_I
-    Gm = work[ts_at:ts_at + n * n]
-    rhs = work[ts_at + n * n:ts_at + n * n + n]
-    sol = work[ts_at + n * n + n:ts_at + n * n + 2 * n]
-    uI = work[ts_at + n * n + 2 * n:ts_at + n * n + 3 * n]
     qd, vd, ad = ref[0], ref[1], ref[2]
-    q0, v0, xh0, w0 = 0, n, 2 * n, 4 * n  # offsets of q, q', x-hat, vec W in x
-    dw0 = 2 * n                            # offset of vec W' in dz
+    q0, v0, xh0 = 0, n, 2 * n              # offsets of q, q', x-hat in x
 
     for j in range(n):
         qhj, vhj = x[xh0 + j], x[xh0 + n + j]
@@ -156,6 +158,101 @@ def nf_law_into(x, ref, p, u, dz):
         if p.rate_norm == 2:
             ymax = max(p.state[0], ymax)
             p.state[0] = ymax
+    return ymax
+
+
+@nb.njit(cache=True)
+def _ts_model_into(x, p, dz, n):
+    r"""``d/dt \hat q'`` by Eq. (20) driven by ``u_I`` into ``dz[n:2n]``: ``\sum_i \theta_i G_i (A_i \hat x + b_i
+    + u_I)`` (``nf_adaptive.ts_model_acceleration``), ``\theta`` and ``u_I`` read from ``p.work``."""
+    work = p.work
+    m = p.centers.shape[0]
+    na = (3 * n + 1) * m
+    nm = n * m
+    theta = work[3 * n:3 * n + m]
+    ts_at = 3 * n + m + na                 # G_i^-1 (row-major), rhs, solution, u_I
+    Gm = work[ts_at:ts_at + n * n]
+    rhs = work[ts_at + n * n:ts_at + n * n + n]
+    sol = work[ts_at + n * n + n:ts_at + n * n + 2 * n]
+    uI = work[ts_at + n * n + 2 * n:ts_at + n * n + 3 * n]
+    xh0, w0 = 2 * n, 4 * n
+    for j in range(n):
+        dz[n + j] = 0.0
+    for i in range(m):
+        for j in range(n):
+            wrow = w0 + j * na
+            acc = x[wrow + 3 * nm + i] + uI[j]
+            for l in range(2 * n):
+                acc += x[wrow + nm + i * 2 * n + l] * x[xh0 + l]
+            rhs[j] = acc
+            for l in range(n):
+                Gm[j * n + l] = x[wrow + i * n + l]
+        _solve_small(Gm, rhs, sol, n)
+        for j in range(n):
+            dz[n + j] += theta[i] * sol[j]
+
+
+@nb.njit(cache=True)
+def nf_plain_law_into(x, ref, p, u, dz):
+    r"""The paper's law without any added term: :func:`nf_law_into` for a :class:`NFPlainParams` (Eqs. (20)-(29),
+    (37)), so that a variant without the optional terms pays for none of them."""
+    n = u.shape[0]
+    W0, work = p.W0, p.work
+    m = p.centers.shape[0]
+    na = (3 * n + 1) * m
+    Kg, rates = p.gains[2], p.gains[3]
+    sigma, learn = p.sigma, p.learn
+    hhat = work[n:2 * n]
+    Se = work[2 * n:3 * n]
+    Y = work[3 * n + m:3 * n + m + na]
+    uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
+    xh0, w0, dw0 = 2 * n, 4 * n, 2 * n
+    ymax = _signals_into(x, ref, p, n)
+    for j in range(n):
+        wrow = w0 + j * na
+        drow = dw0 + j * na
+        acc = 0.0
+        for l in range(na):
+            acc += x[wrow + l] * Y[l]
+        uI[j] = -acc                                                      # Eq. (24)
+        u[j] = -acc - Kg[j] * Se[j]                                       # Eq. (25)
+        g = learn * (rates[j] / (ymax + p.rate_offset))                   # Eq. (37)
+        se = Se[j]
+        for l in range(na):                                               # Eq. (29)
+            dz[drow + l] = g * (se * Y[l] + sigma * (W0[j, l] - x[wrow + l]))
+        dz[j] = x[xh0 + n + j]                                            # Eqs. (20), (23)
+        dz[n + j] = -hhat[j]
+    if p.ts_model:                                                        # Eq. (20) driven by u_I
+        _ts_model_into(x, p, dz, n)
+
+
+@nb.njit(cache=True)
+def nf_law_into(x, ref, p, u, dz):
+    r"""One evaluation of the NF controller into buffers: ``nf_law`` of ``nf_adaptive``.
+
+    Parameters
+    ----------
+    x : (4n + n n_a,) the closed-loop state ``(q, q', \hat x, vec \hat W)`` (``vec`` row-major).
+    ref : (>=3, n) rows ``q_d, q_d', q_d''``.
+    p : :class:`NFParams`. The premise is the first ``p`` entries of the plant's ``x`` or of
+        ``\hat x``: ``p = 2n`` (``z = x``) or ``n`` (a ``premise="q"`` model).
+    u : (n,) out: the torque, Eq. (25).
+    dz : (2n + n n_a,) out: ``z' = (\hat q', d/dt \hat q', vec \dot{\hat W})`` (Eqs. (20), (23), (29)):
+        ``d/dt \hat q' = -\hat h`` (Eq. (23) imposed) or, with ``p.ts_model``, Eq. (20) driven by ``u_I``.
+    """
+    n = u.shape[0]
+    W0, work = p.W0, p.work
+    m = p.centers.shape[0]
+    na = (3 * n + 1) * m
+    Kg, rates = p.gains[2], p.gains[3]
+    sigma, learn = p.sigma, p.learn
+    hhat = work[n:2 * n]
+    Se = work[2 * n:3 * n]
+    theta = work[3 * n:3 * n + m]
+    Y = work[3 * n + m:3 * n + m + na]
+    uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
+    xh0, w0, dw0 = 2 * n, 4 * n, 2 * n    # offsets of x-hat, vec W in x, of vec W' in dz
+    ymax = _signals_into(x, ref, p, n)
 
     _, gbuf = nf_gamma_buffers(work, n, m)
     for j in range(n):
@@ -183,20 +280,7 @@ def nf_law_into(x, ref, p, u, dz):
         dz[j] = x[xh0 + n + j]                                            # Eqs. (20), (23)
         dz[n + j] = -hhat[j]
     if p.ts_model:  # Eq. (20) driven by u_I: d/dt q-hat' = sum_i theta_i G_i (A_i x-hat + b_i + u_I)
-        for j in range(n):
-            dz[n + j] = 0.0
-        for i in range(m):
-            for j in range(n):
-                wrow = w0 + j * na
-                acc = x[wrow + 3 * nm + i] + uI[j]
-                for l in range(2 * n):
-                    acc += x[wrow + nm + i * 2 * n + l] * x[xh0 + l]
-                rhs[j] = acc
-                for l in range(n):
-                    Gm[j * n + l] = x[wrow + i * n + l]
-            _solve_small(Gm, rhs, sol, n)
-            for j in range(n):
-                dz[n + j] += theta[i] * sol[j]
+        _ts_model_into(x, p, dz, n)
     if p.composite:  # the torque-prediction-error term and its filters
         nf_composite_into(x, dz, u, theta, hhat, p, n)
 
@@ -384,6 +468,19 @@ def nf_stage(s, k, B, R, dyn, p):
     if p.c_onset1 > 0.0:
         p.state[2] = onset_factor(k * p.half_dt, p.c_onset0, p.c_onset1)
     nf_law_into(x, ref, p, u, K[s, 2 * n:])
+    for j in range(n):
+        tau[j] = u[j] + ref[3, j]
+
+
+@nb.njit(cache=True)
+def nf_plain_stage(s, k, B, R, dyn, p):
+    """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of a variant without optional terms
+    (:class:`NFPlainParams`)."""
+    n = R.shape[2]
+    _, x, K, U, tau = stage_buffers(B, n)
+    ref = R[k]
+    u = U[s]
+    nf_plain_law_into(x, ref, p, u, K[s, 2 * n:])
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
 
