@@ -226,3 +226,17 @@ def test_make_controller_refuses_unknown_options_listing_the_valid_names(two_lin
         make_controller("slotine-li", two_link, lambda_=3.0)
     pd = make_controller("pd", two_link, K=3.0)
     assert pd.resolved_settings.to_dict() == {"controller": "pd", "K": 3.0, "r": [12.0, 12.0]}
+
+
+def test_identify_takes_its_settings_as_one_object(two_link):
+    from nf_pin.identification import identify
+
+    s = IdentifySettings(rules=2, kappa=4.0, fit="local", bias=True, samples=120, excitation=0.1)
+    a = identify(two_link, settings=s, free_run_check=False)
+    b = identify(two_link, rules=2, kappa=4.0, fit="local", bias=True, samples=120, excitation=0.1,
+                 free_run_check=False)
+    for name in ("centers", "widths", "A_bar", "B_bar", "b_bar"):
+        np.testing.assert_array_equal(getattr(a.model, name), getattr(b.model, name))
+    assert a.settings["kappa"] == 4.0 and a.settings["samples"] == 120
+    with pytest.raises(InvalidInputError, match="settings must be an IdentifySettings"):
+        identify(two_link, settings={"rules": 2})
