@@ -29,6 +29,7 @@ from nf_pin import (
 )
 from nf_pin.cli.main import main
 from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
+from nf_pin.controllers.kernels.nf import NFParams, NFPlainParams, nf_stage
 from nf_pin.controllers.nf_accuracy import (
     accuracy_settings,
     block_values,
@@ -39,7 +40,7 @@ from nf_pin.controllers.nf_accuracy import (
     task_weights,
 )
 from nf_pin.controllers.nf_adaptive import nf_law
-from nf_pin.controllers.registry import NF_ACCURACY, NF_COMPOSITE
+from nf_pin.controllers.presets import PRESETS
 from nf_pin.simulation import lyapunov_along, simulate_recording
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -84,17 +85,15 @@ def kernel_at(c: NFAdaptiveController, q, v, ref: Reference, z, k: int, dt: floa
 def option_sets(rng, na):
     return [{"gamma": random_spd(rng, na)}, {"leak": rng.uniform(1e-3, 2.0, na)},
             {"gamma": random_spd(rng, na), "leak": rng.uniform(1e-3, 2.0, na), "warmup": (0.7, 0.05)},
-            {"warmup": (2.0, 0.3)},
-            {"gamma": random_spd(rng, na), "leak": rng.uniform(1e-3, 2.0, na), "leak_side": "outside"},
-            {"gamma": random_spd(rng, na), "leak": rng.uniform(1e-3, 2.0, na), "emod_ref": 1.5, "emod_floor": 0.3}]
+            {"warmup": (2.0, 0.3)}]
 
 
-@pytest.mark.parametrize("case", range(12))
+@pytest.mark.parametrize("case", range(8))
 def test_the_kernel_is_nf_law_with_the_accuracy_options(case):
     rng = np.random.default_rng(100 + case)
     model = random_tsmodel(rng, 2 + case % 2, 3 + case % 3)
     base = NFAdaptiveController(model)
-    opts = option_sets(rng, base.n_a)[case % 6]
+    opts = option_sets(rng, base.n_a)[case % 4]
     c = NFAdaptiveController(model, sigma=0.05, rate_scale=0.3, rates=rng.uniform(50, 300, size=model.n),
                              premise="plant" if case >= 4 else "nf",
                              initial_weights=base.W_model * (1 + 0.1 * rng.normal(size=base.W_model.shape)), **opts)
@@ -108,8 +107,7 @@ def test_the_kernel_is_nf_law_with_the_accuracy_options(case):
         t = k * dt / 2
         u, xhat_dot, W_dot = nf_law(q, v, qd, vd, ad, xhat, W, c.W0, c.centers, c.inv_widths, c.r, c.r0, c.K,
                                     c.rate_scale * c.rates, c.sigma, c.premise == "plant", c.premise_q_only, 1.0,
-                                    c.gamma, c.leak, c.rate_factor(t), c.leak_side == "outside", c.emod_ref or 0.0,
-                                    c.emod_floor)
+                                    c.gamma, c.leak, c.rate_factor(t))
         z = np.concatenate([xhat, W.ravel()])
         uk, dz = kernel_at(c, q, v, Reference(qd, vd, ad), z, k, dt)
         np.testing.assert_allclose(uk, u, rtol=1e-12, atol=1e-12 * np.abs(u).max())
@@ -121,68 +119,6 @@ def test_the_kernel_is_nf_law_with_the_accuracy_options(case):
         _, _, W_plain = nf_law(q, v, qd, vd, ad, xhat, W, c.W0, c.centers, c.inv_widths, c.r, c.r0, c.K,
                                c.rate_scale * c.rates, c.sigma, c.premise == "plant", c.premise_q_only, 1.0)
         assert np.abs(W_plain - W_dot).max() > 1e-6 * np.abs(W_plain).max()
-        if c.leak_side == "outside":  # and the leak's side is seen: inside Gamma gives another W'
-            _, _, W_in = nf_law(q, v, qd, vd, ad, xhat, W, c.W0, c.centers, c.inv_widths, c.r, c.r0, c.K,
-                                c.rate_scale * c.rates, c.sigma, c.premise == "plant", c.premise_q_only, 1.0,
-                                c.gamma, c.leak, c.rate_factor(t))
-            assert np.abs(W_in - W_dot).max() > 1e-6 * np.abs(W_in).max()
-
-
-def test_the_e_modification_scales_each_rows_leak_by_its_error(model):
-    """emod_ref: row j's sigma times min(1, |S_e,j| / emod_ref), built by hand on Eq. (29) (Gamma = I, Sigma = I);
-    an error above emod_ref leaves Eq. (29)'s leak, one below scales it down linearly."""
-    rng = np.random.default_rng(11)
-    base = NFAdaptiveController(model)
-    W_hat = base.W_init + rng.normal(size=base.W_init.shape)
-    W0 = base.W_init + rng.normal(size=base.W_init.shape)
-    q, qd, vd, ad = (rng.normal(size=2) for _ in range(4))
-    xhat = np.concatenate([qd, vd])
-    v = vd + np.array([0.02, 5.0])  # S_e = (0.02, 5): joint 1 below the reference 0.5, joint 2 above
-    q = xhat[:2].copy()
-    args = (q, v, qd, vd, ad, xhat, W_hat, W0, base.centers, base.inv_widths, base.r, base.r0, base.K,
-            base.rate_scale * base.rates, 0.2, False, False, 1.0)
-    _, _, W_plain = nf_law(*args)
-    _, _, W_emod = nf_law(*args, None, None, 1.0, False, 0.5)
-    sig = base.signals(q[None], v[None], qd[None], vd[None], ad[None], np.concatenate([xhat, W_hat.ravel()])[None])
-    Y, eta, Se = sig["Y"][0], sig["eta"][0], sig["Se"][0]
-    np.testing.assert_allclose(Se, [0.02, 5.0], atol=1e-12)
-    by_hand = eta[:, None] * (np.outer(Se, Y) + 0.2 * np.array([[0.04], [1.0]]) * (W0 - W_hat))
-    np.testing.assert_allclose(W_emod, by_hand, rtol=1e-12, atol=1e-12 * np.abs(by_hand).max())
-    np.testing.assert_allclose(W_emod[1], W_plain[1], rtol=1e-14)
-    assert np.abs(W_emod[0] - W_plain[0]).max() > 1e-3 * np.abs(W_plain[0]).max()
-    _, _, W_floor = nf_law(*args, None, None, 1.0, False, 0.5, 0.3)  # floor 0.3 above joint 1's 0.04
-    by_hand = eta[:, None] * (np.outer(Se, Y) + 0.2 * np.array([[0.3], [1.0]]) * (W0 - W_hat))
-    np.testing.assert_allclose(W_floor, by_hand, rtol=1e-12, atol=1e-12 * np.abs(by_hand).max())
-
-
-def test_the_leak_outside_gamma_is_gamma_y_plus_the_plain_leak(model):
-    """leak_side = "outside": W' = eta (S_e (Gamma Y)^T + sigma (W0 - W) Sigma), built here from its two terms
-    by hand; and the Lyapunov term of (A.1) then has the leak in the metric Sigma Gamma^-1 (Sec. 11)."""
-    rng = np.random.default_rng(9)
-    base = NFAdaptiveController(model)
-    c = NFAdaptiveController(model, gamma=random_spd(rng, base.n_a), leak=rng.uniform(0.01, 1, base.n_a), sigma=0.3,
-                             leak_side="outside")
-    q, v, qd, vd, ad = (rng.normal(size=2) for _ in range(5))
-    xhat = rng.normal(size=4)
-    W_hat, W_true = (c.W_init + rng.normal(size=c.W_init.shape) for _ in range(2))
-    W0 = c.W_init + rng.normal(size=c.W_init.shape)
-    _, _, W_dot = nf_law(q, v, qd, vd, ad, xhat, W_hat, W0, c.centers, c.inv_widths, c.r, c.r0, c.K,
-                         c.rate_scale * c.rates, c.sigma, False, False, 1.0, c.gamma, c.leak, 1.0, True)
-    sig = c.signals(q[None], v[None], qd[None], vd[None], ad[None], np.concatenate([xhat, W_hat.ravel()])[None])
-    Y, eta, Se = sig["Y"][0], sig["eta"][0], sig["Se"][0]
-    by_hand = eta[:, None] * (np.outer(Se, c.gamma @ Y) + c.sigma * (W0 - W_hat) @ np.diag(c.leak))
-    np.testing.assert_allclose(W_dot, by_hand, rtol=1e-12, atol=1e-12 * np.abs(by_hand).max())
-    Wt = W_true - W_hat
-    Gi = np.linalg.inv(c.gamma)
-    lhs = -np.trace((W_dot / eta[:, None]) @ Gi @ Wt.T)
-    rhs = -Se @ Wt @ Y - c.sigma * np.trace((W0 - W_hat) @ np.diag(c.leak) @ Gi @ Wt.T)
-    assert lhs == pytest.approx(rhs, rel=1e-8)
-    with pytest.raises(InvalidInputError):
-        NFAdaptiveController(model, leak_side="beside")
-    with pytest.raises(InvalidInputError):
-        NFAdaptiveController(model, emod_ref=-1.0)
-    with pytest.raises(InvalidInputError):
-        NFAdaptiveController(model, emod_ref=0.5, emod_floor=1.5)
 
 
 def test_the_shaped_law_cancels_the_cross_term_of_its_lyapunov_term(model):
@@ -269,9 +205,10 @@ def test_the_default_nf_is_the_recipe(arm):
                             rate_factors=None, warmup=None)
     np.testing.assert_array_equal(c.rates, plain.rates)  # the paper's c_j, times rate_factors in the law
     # on the paper's arm the composite law's settings (Sec. 12) override the recipe's sigma and rate factors
-    np.testing.assert_array_equal(c.rate_factors, NF_COMPOSITE["rate_factors"])
-    assert c.sigma == NF_COMPOSITE["sigma"] and c.warmup == NF_ACCURACY["warmup"]
-    np.testing.assert_array_equal(c.leak[-c.m:], NF_ACCURACY["leak"][2])
+    nf = PRESETS["nf"]
+    np.testing.assert_array_equal(c.rate_factors, nf.law.rate_factors)
+    assert c.sigma == nf.law.sigma and c.warmup == (nf.warmup.time, nf.warmup.phi0)
+    np.testing.assert_array_equal(c.leak[-c.m:], nf.leak.blocks[2])
     assert np.linalg.eigvalsh(c.gamma)[0] > 0
     assert not np.allclose(c.W_init, c.W_model) and np.array_equal(c.W0, c.W_init)
     np.testing.assert_array_equal(plain.W_init, plain.W_model)
@@ -308,12 +245,10 @@ class EvaluatePath(NFAdaptiveController):
 RECIPE = {"composite": None, "sigma": 3e-3, "rate_factors": (1.0, 10.0)}  # Sec. 11, the default before Sec. 12
 
 
-@pytest.mark.parametrize("extra", [RECIPE, {**RECIPE, "leak_side": "outside"},
-                                   {**RECIPE, "emod_ref": 0.7, "sigma": 1e-2, "emod_floor": 0.3}, {}])
+@pytest.mark.parametrize("extra", [RECIPE, {}])
 def test_compiled_and_evaluate_runs_agree_with_the_recipe(arm, extra):
     """0.8 s of fig3 with the recipe: warm-up phi(t) (the kernel's clock from Kernel.with_dt), Gamma, Sigma;
-    and with the leak outside Gamma, with the e-modification, and the default (the composite law of Sec. 12,
-    whose onset ramp has its clock from Kernel.with_dt too)."""
+    and the default (the composite law of Sec. 12, whose onset ramp has its clock from Kernel.with_dt too)."""
     sc = paper_scenario("fig3", arm, duration=0.8)
     c = make_controller("nf", arm, scenario=sc, **extra)
     e = EvaluatePath.__new__(EvaluatePath)
@@ -364,3 +299,39 @@ def test_lyapunov_along_uses_gamma_inverse_and_the_warmup(model, arm):
         tr = lyapunov_along(c, run, W_ref=W_ref)
         np.testing.assert_allclose(tr.weights, ref.weights * factor, rtol=1e-10)
         np.testing.assert_allclose(tr.se + tr.s0 + tr.qe, ref.se + ref.s0 + ref.qe, rtol=1e-12)
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_a_variant_without_terms_runs_the_plain_kernel_with_the_same_numbers(case):
+    """No Gamma, Sigma, warm-up or composite term: the kernel is built without them (NFPlainParams, nf_plain_stage)
+    and gives the full kernel's numbers bit for bit (the same operations), for each reading of (37) and (20)."""
+    rng = np.random.default_rng(300 + case)
+    model = random_tsmodel(rng, 2 + case % 2, 3 + case % 3)
+    c = NFAdaptiveController(model, sigma=0.05, rate_scale=0.3, rates=rng.uniform(50, 300, size=model.n),
+                             rate_norm=("max_entry", "l2", "sup")[case % 3],
+                             xhat_dynamics="ts_model" if case >= 3 else "reference",
+                             premise="plant" if case == 4 else "nf")
+    ker = c.kernel()
+    assert isinstance(ker.params, NFPlainParams) and ker.law is not nf_stage
+    p = ker.params
+    full = NFParams(W0=p.W0, centers=p.centers, inv_widths=p.inv_widths, gains=p.gains, sigma=p.sigma,
+                    learn=p.learn, premise_plant=p.premise_plant, rate_offset=p.rate_offset, rate_norm=p.rate_norm,
+                    ts_model=p.ts_model, state=np.array([0.0, 1.0, 1.0]), work=np.zeros_like(p.work))
+    n = c.n
+    for _ in range(3):
+        q, v, qd, vd, ad = (rng.normal(size=n) for _ in range(5))
+        W = c.W_init * (1 + 0.3 * rng.normal(size=c.W_init.shape))
+        x = np.concatenate([q, v, rng.normal(size=2 * n), W.ravel()])
+        R = np.zeros((3, 4, n))
+        R[1] = np.stack([qd, vd, ad, np.zeros(n)])
+        out = []
+        for law, params in ((ker.law, p), (nf_stage, full)):
+            B = np.full(buffer_size(n, x.size), np.nan)
+            _, Xs, K, U, _ = stage_buffers(B, n)
+            Xs[:] = x
+            law(1, 1, B, R, np.zeros(0), params)
+            out.append((U[1].copy(), K[1, 2 * n:].copy()))
+        np.testing.assert_array_equal(out[0][0], out[1][0])
+        np.testing.assert_array_equal(out[0][1], out[1][1])
+    with_term = NFAdaptiveController(model, warmup=(1.0, 0.5))
+    assert isinstance(with_term.kernel().params, NFParams)

@@ -20,17 +20,21 @@ import time
 from nf_pin.cli.common import (
     add_lock_joints,
     add_plant_arguments,
+    add_preset_argument,
     load_arm,
     plant_from_arguments,
     plant_json,
     plant_settings,
     positive_float,
+    preset_controller,
+    preset_from_arguments,
     print_json,
 )
 from nf_pin.cli.tasks import add_task_argument, read_task, settings_json
 from nf_pin.controllers.nf_accuracy import regressor_condition
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController
 from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
+from nf_pin.controllers.settings import NFSettings
 from nf_pin.limits import check_steps
 from nf_pin.runner import make_controller
 from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metrics
@@ -66,6 +70,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true",
                         help="use a --model identified on another arm (refused by default)")
     add_lock_joints(parser)
+    add_preset_argument(parser)
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -76,8 +81,8 @@ def _figures(result, metrics, scenario, controller, setup_s: float) -> dict:
                setup_s=setup_s, neurons=controller.neurons, diverged=bool(result.diverged),
                message=result.message, parameters=controller.parameters(),
                scenario_description=scenario.description)
-    if callable(getattr(controller, "settings", None)):  # the NF controllers: every reading (docs/readings.md)
-        out["settings"] = controller.settings()
+    if controller.resolved_settings is not None:  # what the run used: `nf-pin config` prints the same object
+        out["settings"] = controller.resolved_settings.to_dict()
     if isinstance(controller, NFAdaptiveController):  # cond(Y) along the run (Issue 12, docs/controller.md)
         out["regressor_condition"] = regressor_condition(controller, result, scenario.trajectory)
     return out
@@ -116,6 +121,16 @@ def _print_text(fig: dict) -> None:
         print(f"  EFFORT LIMIT EXCEEDED: {effort_note(fig['effort_limit_exceeded'])}")
 
 
+def _settings_summary(controller) -> str:
+    """The settings a run used in a few words: the NF variant's terms, or a baseline's options."""
+    settings = controller.resolved_settings
+    if settings is None:
+        return "built by hand"
+    if isinstance(settings, NFSettings):
+        return f"{settings.controller}, terms: {', '.join(settings.terms) or 'none (the paper law)'}"
+    return ", ".join(f"{k} = {v}" for k, v in settings.options.items())
+
+
 def effort_note(exceeded: dict) -> str:
     """One line on the joints whose torque went above the URDF effort limit (a metrics dict entry)."""
     joints = exceeded["joints"]
@@ -134,16 +149,19 @@ def run(args: argparse.Namespace) -> int:
     else:
         scenario = paper_scenario(args.scenario, arm, duration=duration,
                                   disturbance_scaling=args.disturbance_scaling, payload_scaling=args.payload_scaling)
+    preset = preset_from_arguments(args)
+    name = preset_controller(args, preset)
     options = {}
     if args.model is not None:
-        if not CONTROLLERS[args.controller].needs_model:
-            print(f"nf-pin simulate: note: --model is used by nf / nf-paper only, not by {args.controller}",
+        if not CONTROLLERS[name].needs_model:
+            print(f"nf-pin simulate: note: --model is used by nf / nf-paper only, not by {name}",
                   file=sys.stderr)
         else:
             options["model"] = args.model
     if "model" in options:
         options["force"] = args.force
-    controller = make_controller(args.controller, arm, scenario=scenario, **options)
+    controller = make_controller(name, arm, scenario=scenario, preset=None if preset is None else preset.settings,
+                                 **options)
     if task is not None:  # the task's realistic plant, the flags given over it
         settings = task.plant_settings(plant_settings(args))
         scenario, plant = settings.apply(scenario)
@@ -164,6 +182,8 @@ def run(args: argparse.Namespace) -> int:
         print_json(fig)
     else:
         _print_text(fig)
+        print(f"  settings: {_settings_summary(controller)}; `nf-pin config {args.arm} --controller {name}"
+              f"{' --preset ' + str(args.preset) if preset is not None else ''}` prints them")
     code = 0
     if result.diverged:
         print(f"nf-pin simulate: {result.message}", file=sys.stderr)

@@ -1,4 +1,4 @@
-r"""The NF controller's accuracy options built along the task (Issue 12; docs/controller.md, "Accuracy options").
+r"""The NF controller's optional terms built along the task (docs/controller.md, "Accuracy options").
 
 Everything here works along the *task*: the desired trajectory ``x_d`` over one period with the
 NF state on it (``\hat x = x_d``, the default ``xhat0 = "desired"``; then ``S_0 = 0`` and
@@ -16,8 +16,10 @@ dynamic inversion (24) must give there is ``\tau_d`` with ``-W Y_d \approx \tau_
   the model's ``\hat W(0)`` on unit-RMS columns (the fit is ill-posed: cond(Y_d) ~ 1e8).
 - :func:`task_gamma`: the regressor-side learning gain ``\Gamma`` (whitened task covariance plus a
   gain on the bias block); :func:`block_values`: one value per column block of ``W``.
-- :func:`accuracy_settings`: the registry's strings (``initial_weights = "task-nominal"``, ``gamma =
-  "whiten"``, ``leak = (1, 0.3, 1e-3)``) turned into the constructor's arrays.
+- :func:`accuracy_settings`: the terms' settings (``initial_weights = "task-nominal"``, ``gamma =
+  "whiten"``, ``leak = (1, 0.3, 1e-3)``) turned into the constructor's arrays;
+  :func:`constructor_settings` gives them from an :class:`~nf_pin.controllers.settings.NFSettings`,
+  :func:`build_nf_controller` builds the controller of one.
 - :func:`regressor_condition`: ``cond(Y)`` along a run.
 """
 
@@ -26,12 +28,14 @@ from __future__ import annotations
 import numpy as np
 
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController, regressor
+from nf_pin.controllers.settings import NFSettings
 from nf_pin.controllers.trajectory import paper_trajectory
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.membership import firing_strengths
 
 __all__ = ["TASK_SAMPLES", "INITIAL_WEIGHTS", "ACCURACY_KEYS", "task_regressor", "nominal_torque", "model_torque",
-           "task_weights", "task_gamma", "block_values", "accuracy_settings", "regressor_condition"]
+           "task_weights", "task_gamma", "block_values", "accuracy_settings", "regressor_condition",
+           "constructor_settings", "build_nf_controller"]
 
 #: Samples of one period of the task (2 pi s for the paper's trajectory, Eq. (31)): 5 ms apart.
 TASK_SAMPLES = 1257
@@ -195,6 +199,50 @@ def accuracy_settings(model, arm, trajectory, settings: dict) -> dict:
     record["task"] = "paper trajectory" if trajectory is None else "scenario trajectory"
     settings["accuracy"] = {**record, **settings.get("accuracy", {})}
     return settings
+
+
+def constructor_settings(settings: NFSettings) -> dict:
+    """The :class:`NFAdaptiveController` keyword arguments plus :data:`ACCURACY_KEYS` of ``settings``.
+
+    The law's fields pass as they are (``rate_factors`` only when set); each present term becomes
+    the options :func:`accuracy_settings` resolves along the task: :class:`~nf_pin.controllers.settings.TaskWeights`
+    ``initial_weights = "task-" + target``, ``task_ridge``; :class:`~nf_pin.controllers.settings.RegressorGain`
+    ``gamma``, ``gamma_eps``, ``gamma_bias``; :class:`~nf_pin.controllers.settings.LeakShaping` ``leak`` (three
+    block values); :class:`~nf_pin.controllers.settings.Warmup` ``warmup = (T_w, phi_0)``;
+    :class:`~nf_pin.controllers.settings.Composite` the ``composite`` dict (``bracket = "identified"``).
+    """
+    law = settings.law
+    out: dict = {k: getattr(law, k) for k in ("rate_scale", "rate_norm", "xhat_dynamics", "xhat0", "premise", "sigma",
+                                             "W0", "bias0", "r0")}
+    for k in ("K", "r", "rates", "rate_factors"):
+        if getattr(law, k) is not None:
+            out[k] = getattr(law, k)
+    if settings.initial_weights is not None:
+        out.update(initial_weights=f"task-{settings.initial_weights.target}", task_ridge=settings.initial_weights.ridge)
+    if settings.gamma is not None:
+        out.update(gamma=settings.gamma.kind, gamma_eps=settings.gamma.eps, gamma_bias=settings.gamma.bias)
+    if settings.leak is not None:
+        out["leak"] = settings.leak.blocks
+    if settings.warmup is not None:
+        out["warmup"] = (settings.warmup.time, settings.warmup.phi0)
+    c = settings.composite
+    if c is not None:
+        out["composite"] = {"lam": c.lam, "kappa": c.kappa, "gamma": c.gamma, "scale": c.scale,
+                            "bracket": "identified", "memory": c.memory, "onset": c.onset}
+    return out
+
+
+def build_nf_controller(model, settings: NFSettings, arm, trajectory=None, *, name: str | None = None,
+                        variant: str = "") -> NFAdaptiveController:
+    """The NF controller of ``settings`` on ``model``: its terms built along ``trajectory`` on the nominal ``arm``.
+
+    ``trajectory`` None: the arm's paper trajectory (Eq. (31)). The controller keeps ``settings``
+    (:attr:`NFAdaptiveController.resolved_settings`, printed with every run).
+    """
+    kwargs = accuracy_settings(model, arm, trajectory, constructor_settings(settings))
+    controller = NFAdaptiveController(model, name=name or settings.controller, variant=variant, **kwargs)
+    controller.resolved_settings = settings
+    return controller
 
 
 def regressor_condition(controller: NFAdaptiveController, result, trajectory) -> float:

@@ -38,6 +38,7 @@ import numpy as np
 
 from nf_pin.checks import number, one_of, whole_number
 from nf_pin.controllers.base import Reference
+from nf_pin.controllers.settings import IdentifySettings
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.clustering import GKResult, gustafson_kessel
 from nf_pin.fuzzy.fit import (
@@ -395,8 +396,11 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
              estimate_derivatives: bool = False, scenario: str = "fig2", arm=None,
              validation_data: IdentificationData | None = None, free_run_check: bool = True,
              gk_options: dict | None = None, consequent_prior: str | None = None,
-             prior_weight: float | None = None) -> IdentificationResult:
+             prior_weight: float | None = None, settings: IdentifySettings | None = None) -> IdentificationResult:
     """Identify the dynamic T-S model of Sec. 2.4 (module docstring for the steps).
+
+    The settings come as one :class:`~nf_pin.controllers.settings.IdentifySettings` (``settings``; the
+    keywords of the same names are then not read), or as the keywords below.
 
     Parameters
     ----------
@@ -461,7 +465,13 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
     InvalidInputError
         Bad settings, or fewer samples than parameters to fit.
     """
+    if settings is not None:
+        if not isinstance(settings, IdentifySettings):
+            raise InvalidInputError(f"settings must be an IdentifySettings, got {type(settings).__name__}")
+        return identify(arm_or_data, **settings.to_dict(), arm=arm, validation_data=validation_data,
+                        free_run_check=free_run_check, gk_options=gk_options)
     call = dict(locals())  # the arguments as given, for the n-DOF design's excitation candidates
+    call.pop("settings")
     start = time.perf_counter()
     if (excitation is None and not isinstance(arm_or_data, IdentificationData)
             and design_for(arm_or_data).excitation_candidates):
@@ -602,7 +612,7 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
             constrained = worst_spd >= worst_free - AUTO_VAF_MARGIN
         if constrained:
             A_bar, B_bar, b_bar = spd
-    settings = {"rules": rules, "kappa": kappa, "fit": fit, "bias": bool(bias), "ridge": ridge, "m": m,
+    used = {"rules": rules, "kappa": kappa, "fit": fit, "bias": bool(bias), "ridge": ridge, "m": m,
                 "seed": int(seed), "samples": N, "dt": float(data.info.get("dt", dt)),
                 "clustering_space": clustering_space, "consequent_weights": consequent_weights,
                 "width_formula": width_formula, "fit_target": fit_target,
@@ -611,7 +621,7 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
                 "premise": premise, "excitation": data.info.get("excitation", excitation),
                 "estimate_derivatives": bool(data.estimated), "scenario": data.info.get("scenario", scenario),
                 "validation": validation_source}
-    info = dict(settings)
+    info = dict(used)
     info.update(arm=(arm.name if arm is not None else data.info.get("arm")), training=data.source,
                 validation=None if validation is None else validation.source)
     if arm is not None:  # identified on a known arm: say which, so that another arm refuses the model
@@ -640,4 +650,4 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
                                 vaf_validation=vaf_val, vaf_validation_true=vaf_val_true, g_report=model.g_report(),
                                 g_inverse_vs_m=ginv, free_run=fr, closed_loop=fr_closed,
                                 firing=_firing_stats(theta_model),
-                                settings=settings, wall_s=time.perf_counter() - start)
+                                settings=used, wall_s=time.perf_counter() - start)
