@@ -169,7 +169,7 @@ def test_reproduce_runs_task_files_and_adds_a_league_to_the_reports(tmp_path, ca
 
 
 @pytest.mark.parametrize("text, words", [
-    ('controller = "pd"\n[settings]\nKk = 1.0\n', "unexpected keyword argument 'Kk'"),
+    ('controller = "pd"\n[settings]\nKk = 1.0\n', "unknown setting 'Kk'"),
     ('controller = "nf"\n[settings]\nsigma = 1e-6\n', "need the NF settings resolver"),
     ('controller = "pdd"\n[settings]\n', "controller: must be one of"),
     ('controler = "pd"\n', "unknown key"),
