@@ -1,6 +1,6 @@
 """PD baselines: the NF controller's feedback part alone, and with gravity compensation.
 
-The class defaults are the paper's two-link gains (36); :func:`nf_pin.controllers.make_controller`
+The class defaults are the paper's two-link gains (36); :func:`nf_pin.runner.make_controller`
 passes every arm its own (:func:`nf_pin.controllers.gains.default_gains`: the paper's on
 ``two_link``, scaled by inertia elsewhere, since K = 80 on a 0.02 kg m^2 wrist is beyond RK4 at 1 ms).
 """

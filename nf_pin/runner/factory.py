@@ -88,7 +88,7 @@ def check_model(ts, arm, *, controller: str | None = None, force: bool = False) 
     (:func:`nf_pin.simulation.metrics.tracking_status`) judges it.
 
     The arm: the metadata (``ts.info``, written by :func:`~nf_pin.identification.identify`) holds the arm's
-    name (``"arm"``) and fingerprint (``"arm_fingerprint"``, :func:`~nf_pin.identification.arm_fingerprint`:
+    name (``"arm"``) and fingerprint (``"arm_fingerprint"``, :func:`~nf_pin.identification.models.arm_fingerprint`:
     joints, placements, inertias, limits, gravity). A different fingerprint raises
     :class:`ModelMismatchError` (one line), or with ``force`` only warns; a model without one
     (written by an older nf-pin) gives a one-line warning, as it cannot be checked.
