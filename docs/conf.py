@@ -83,12 +83,18 @@ nb_execution_raise_on_error = True
 nb_execution_show_tb = True
 nb_merge_streams = True
 
-# -- the gallery: examples/*.py run at build ------------------------------------------------------------
+# -- the gallery: examples/*.py run at build ----------------------------------------------------------
+# plot_league.py runs on nf_pin.tasks; an install without that package builds the rest.
+try:
+    import nf_pin.tasks  # noqa: F401
+    _ignored = r"(__init__|conftest|test_.*)\.py$"
+except ModuleNotFoundError:
+    _ignored = r"(__init__|conftest|test_.*|plot_league)\.py$"
 sphinx_gallery_conf = {
     "examples_dirs": "../examples",
     "gallery_dirs": "auto_examples",
     "filename_pattern": r".*\.py$",  # every script runs
-    "ignore_pattern": r"(__init__|conftest|test_.*)\.py$",  # examples/urdf-repo's test files are not gallery items
+    "ignore_pattern": _ignored,  # examples/urdf-repo's test files are not gallery items
     "download_all_examples": False,
     "remove_config_comments": True,
     "abort_on_example_error": True,
