@@ -19,8 +19,9 @@ sys.path.insert(0, str(DOCS / "_ext"))
 
 os.environ.setdefault("MPLBACKEND", "Agg")  # figures to files, no display
 
-import nf_pin  # noqa: E402
 import sphinx_gallery.gen_gallery  # noqa: E402
+
+import nf_pin  # noqa: E402
 
 project = "nf-pin"
 author = "the nf-pin developers"

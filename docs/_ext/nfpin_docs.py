@@ -85,7 +85,6 @@ def write_api_pages(app: Sphinx, config=None) -> None:
     api = DOCS / "api"
     pages = public_names()
     for package, names in pages.items():
-        module = importlib.import_module(package)
         lines = [f"``{package}``", "=" * (len(package) + 4), "", f".. automodule:: {package}",
                  "   :no-members:", "", f".. currentmodule:: {package}", ""]
         if package != "nf_pin":

@@ -104,8 +104,28 @@ class Arm:
         The file is validated with yourdfpy first (see :func:`nf_pin.arm.urdf.validate_urdf`), so a
         broken file gives a one-line :class:`URDFError` instead of a parser trace. ``continuous``
         joints are read as ``revolute`` joints with limits [-pi, pi] (their angle is one
-        coordinate, as the paper's q is). Joints named in ``locked_joints`` are fixed at their
-        neutral position (for example a gripper's fingers).
+        coordinate, as the paper's q is).
+
+        Parameters
+        ----------
+        path : str or Path
+            The URDF file.
+        locked_joints : sequence of str
+            Joints fixed at their neutral position (for example a gripper's fingers).
+        package_dirs : sequence of str or Path, optional
+            Folders where ``package://`` mesh paths are looked up (the file's folder is always one).
+        name : str, optional
+            The arm's name (default: the URDF's robot name, else the file name).
+
+        Returns
+        -------
+        Arm
+
+        Raises
+        ------
+        URDFError
+            The file is missing, unreadable, not a fixed-base arm of revolute and prismatic joints,
+            or not physical (a massless subtree, M(q) not positive definite).
         """
         path = Path(path)
         urdf = validate_urdf(path)
@@ -128,10 +148,32 @@ class Arm:
         paper's arm); ``ur5``, ``panda`` (arm only: finger joints locked) and any other fixed-base
         example-robot-data model are loaded from example-robot-data.
 
-        ``locked_joints`` (the CLI's ``--lock-joints NAME ...``): joints fixed at their neutral
-        position, **in addition to** the ones the name locks by default (the Panda's two fingers
-        stay locked; an arm loaded by path locks only these). A name the arm does not have, or
-        locking every joint, is a one-line :class:`URDFError` that lists the arm's joints.
+        Parameters
+        ----------
+        name : str or Path
+            A built-in name (:data:`BUILTIN_ARMS`), another example-robot-data arm, or a URDF path.
+        locked_joints : sequence of str
+            The CLI's ``--lock-joints NAME ...``: joints fixed at their neutral position, **in
+            addition to** the ones the name locks by default (the Panda's two fingers stay locked;
+            an arm loaded by path locks only these).
+
+        Returns
+        -------
+        Arm
+
+        Raises
+        ------
+        UnknownArmError
+            ``name`` is neither a known arm nor an existing file (the message suggests close names).
+        URDFError
+            A locked joint the arm does not have, every joint locked, or a URDF that is not a
+            physical fixed-base arm.
+
+        Examples
+        --------
+        >>> arm = Arm.load("two_link")
+        >>> arm.n, arm.joint_names
+        (2, ['joint1', 'joint2'])
         """
         if not isinstance(name, (str, Path)) or not str(name):
             raise UnknownArmError("arm name must be a non-empty string (a built-in name or a URDF path)")
@@ -191,10 +233,32 @@ class Arm:
         return arm
 
     def with_payload(self, mass: float, *, frame: str | None = None) -> Arm:
-        """A new arm with an extra point mass ``mass`` (kg) at ``frame`` (default: the tool frame).
+        """A new arm with an extra point mass at a frame (the payload of Fig. 4).
 
-        For ``two_link`` this adds the mass at the tip of link 2, so
-        ``Arm.load("two_link").with_payload(4.0)`` is the paper's m2 = 10.25 kg case (Fig. 4).
+        Parameters
+        ----------
+        mass : float
+            The point mass (kg), >= 0.
+        frame : str, optional
+            The frame it is attached to (default: the tool frame).
+
+        Returns
+        -------
+        Arm
+            A copy of this arm with the mass added; :attr:`payload` sums the masses added.
+
+        Raises
+        ------
+        InvalidInputError
+            A negative or non-numeric mass, or a frame the arm does not have.
+
+        Examples
+        --------
+        For ``two_link`` the mass is added at the tip of link 2, so 4 kg gives the paper's
+        m2 = 10.25 kg case (Fig. 4):
+
+        >>> Arm.load("two_link").with_payload(4.0)
+        Arm('two_link', n=2 (RR), mass=20.25 kg, payload=4 kg)
         """
         mass = number(mass, "payload mass", unit="kg")
         if mass < 0:
@@ -210,7 +274,23 @@ class Arm:
                    friction=self.friction, source=self.source, payload=self.payload + mass, builtin=self.builtin)
 
     def with_friction(self, friction: Friction | None) -> Arm:
-        """A new arm whose Eq. (3) includes the term ``F(q, v)`` (``None`` removes it)."""
+        """A new arm whose Eq. (3) includes a term ``F(q, v)``.
+
+        Parameters
+        ----------
+        friction : callable or None
+            ``F(q, v) -> (n,)`` torques (e.g. :class:`nf_pin.arm.JointFriction`); ``None`` removes
+            the term.
+
+        Returns
+        -------
+        Arm
+
+        Raises
+        ------
+        InvalidInputError
+            ``friction`` is neither callable nor ``None``.
+        """
         if friction is not None and not callable(friction):
             raise InvalidInputError("friction must be a callable F(q, v) -> array of n torques, or None")
         return Arm(model=self.model, name=self.name, visual_model=self.visual_model, tool_frame=self.tool_frame,
@@ -258,12 +338,41 @@ class Arm:
         return np.array(out, dtype=bool)
 
     def random_configurations(self, count: int, rng: np.random.Generator) -> np.ndarray:
-        """``count`` configurations drawn uniformly within the joint limits, shape (count, n)."""
+        """Configurations drawn uniformly within the joint limits (:attr:`position_limits`).
+
+        Parameters
+        ----------
+        count : int
+            How many.
+        rng : numpy.random.Generator
+            The generator drawn from.
+
+        Returns
+        -------
+        (count, n) array
+        """
         lo, hi = self.position_limits
         return rng.uniform(lo, hi, size=(int(count), self.n))
 
     def check_vector(self, value, label: str) -> np.ndarray:
-        """``value`` as a float array of shape (n,), or a one-line :class:`InvalidInputError`."""
+        """A vector of one number per joint, checked.
+
+        Parameters
+        ----------
+        value : array_like
+            The vector.
+        label : str
+            Its name in the error message (``q``, ``tau``, ...).
+
+        Returns
+        -------
+        (n,) float array
+
+        Raises
+        ------
+        InvalidInputError
+            ``value`` is not n finite numbers.
+        """
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
@@ -277,28 +386,127 @@ class Arm:
 
     # ------------------------------------------------------------------ dynamics, Eq. (3)
     def mass_matrix(self, q) -> np.ndarray:
-        """Joint-space inertia matrix ``M(q)`` (CRBA), full and symmetric."""
+        """Joint-space inertia matrix ``M(q)`` of Eq. (3) (CRBA), full and symmetric.
+
+        Parameters
+        ----------
+        q : (n,) array_like
+            Joint positions.
+
+        Returns
+        -------
+        (n, n) array
+            Symmetric positive definite (Property 1).
+
+        Raises
+        ------
+        InvalidInputError
+            ``q`` is not n finite numbers.
+
+        Examples
+        --------
+        The two-link arm stretched out: ``M11 = m1 l1^2 + m2 (l1 + l2)^2 + I1 + I2``.
+
+        >>> Arm.load("two_link").mass_matrix([0.0, 0.0]).round(2)
+        array([[35.02, 12.51],
+               [12.51,  6.26]])
+        """
         q = self.check_vector(q, "q")
         M = pin.crba(self.model, self.data, q)
         return np.triu(M) + np.triu(M, 1).T
 
     def coriolis_matrix(self, q, v) -> np.ndarray:
-        """Coriolis matrix ``C(q, v)`` built from the Christoffel symbols (Property 2)."""
+        """Coriolis matrix ``C(q, v)`` of Eq. (3), built from the Christoffel symbols.
+
+        With this choice ``M'(q) - 2 C(q, v)`` is skew-symmetric (Property 2).
+
+        Parameters
+        ----------
+        q, v : (n,) array_like
+            Joint positions and velocities.
+
+        Returns
+        -------
+        (n, n) array
+
+        Raises
+        ------
+        InvalidInputError
+            ``q`` or ``v`` is not n finite numbers.
+
+        Examples
+        --------
+        >>> Arm.load("two_link").coriolis_matrix([0.0, 0.5], [1.0, 0.0]).round(3)
+        array([[ 0.   , -2.996],
+               [ 2.996,  0.   ]])
+        """
         q, v = self.check_vector(q, "q"), self.check_vector(v, "v")
         return pin.computeCoriolisMatrix(self.model, self.data, q, v).copy()
 
     def gravity(self, q) -> np.ndarray:
-        """Gravity torque ``G(q)``."""
+        """Gravity torque ``G(q)`` of Eq. (3).
+
+        Parameters
+        ----------
+        q : (n,) array_like
+            Joint positions.
+
+        Returns
+        -------
+        (n,) array
+
+        Raises
+        ------
+        InvalidInputError
+            ``q`` is not n finite numbers.
+
+        Examples
+        --------
+        The two-link arm horizontal: ``G1 = (m1 + m2) g l1 + m2 g l2``, ``G2 = m2 g l2``.
+
+        >>> Arm.load("two_link").gravity([0.0, 0.0]).round(2)
+        array([220.73,  61.31])
+        """
         q = self.check_vector(q, "q")
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
 
     def nonlinear_effects(self, q, v) -> np.ndarray:
-        """``C(q, v) v + G(q)`` (RNEA with zero acceleration), without ``F``."""
+        """``C(q, v) v + G(q)`` (RNEA with zero acceleration), without ``F``.
+
+        Parameters
+        ----------
+        q, v : (n,) array_like
+            Joint positions and velocities.
+
+        Returns
+        -------
+        (n,) array
+
+        Raises
+        ------
+        InvalidInputError
+            ``q`` or ``v`` is not n finite numbers.
+        """
         q, v = self.check_vector(q, "q"), self.check_vector(v, "v")
         return pin.nonLinearEffects(self.model, self.data, q, v).copy()
 
     def external_torque(self, q, v) -> np.ndarray:
-        """The ``F(q, v)`` term of Eq. (3) (zeros when the arm has none)."""
+        """The ``F(q, v)`` term of Eq. (3) (zeros when the arm has none).
+
+        Parameters
+        ----------
+        q, v : (n,) array_like
+            Joint positions and velocities.
+
+        Returns
+        -------
+        (n,) array
+
+        Raises
+        ------
+        InvalidInputError
+            The arm's friction callable returned something else than n torques.
+        """
         if self.friction is None:
             return np.zeros(self.n)
         f = np.asarray(self.friction(q, v), dtype=float)
@@ -307,14 +515,59 @@ class Arm:
         return f
 
     def forward_dynamics(self, q, v, tau) -> np.ndarray:
-        """Joint accelerations ``q''`` of Eq. (3) for torque ``tau`` (ABA)."""
+        """Joint accelerations ``q''`` of Eq. (3) for a torque (ABA).
+
+        Parameters
+        ----------
+        q, v : (n,) array_like
+            Joint positions and velocities.
+        tau : (n,) array_like
+            Joint torques ``u``.
+
+        Returns
+        -------
+        (n,) array
+            ``M(q)^-1 (tau - C(q, v) v - G(q) - F(q, v))``.
+
+        Raises
+        ------
+        InvalidInputError
+            An argument is not n finite numbers.
+
+        Examples
+        --------
+        Holding the arm against gravity leaves it at rest:
+
+        >>> arm = Arm.load("two_link")
+        >>> q = [0.3, -0.7]
+        >>> bool(abs(arm.forward_dynamics(q, [0.0, 0.0], arm.gravity(q))).max() < 1e-9)
+        True
+        """
         q, v, tau = self.check_vector(q, "q"), self.check_vector(v, "v"), self.check_vector(tau, "tau")
         if self.friction is not None:
             tau = tau - self.external_torque(q, v)
         return pin.aba(self.model, self.data, q, v, tau).copy()
 
     def inverse_dynamics(self, q, v, a) -> np.ndarray:
-        """Torque ``u`` that produces acceleration ``a`` at state (q, v) (RNEA, plus ``F``)."""
+        """Torque ``u`` of Eq. (3) that produces an acceleration at a state (RNEA, plus ``F``).
+
+        Parameters
+        ----------
+        q, v : (n,) array_like
+            Joint positions and velocities.
+        a : (n,) array_like
+            Joint accelerations.
+
+        Returns
+        -------
+        (n,) array
+            ``M(q) a + C(q, v) v + G(q) + F(q, v)``.
+
+        Raises
+        ------
+        InvalidInputError
+            An argument is not n finite numbers.
+        """
         q, v, a = self.check_vector(q, "q"), self.check_vector(v, "v"), self.check_vector(a, "a")
         tau = pin.rnea(self.model, self.data, q, v, a).copy()
         if self.friction is not None:
@@ -322,7 +575,25 @@ class Arm:
         return tau
 
     def state_derivative(self, x, u) -> np.ndarray:
-        """State form of Eqs. (4)-(5): ``x' = A x + f(x) + B(x) u`` with ``x = (q, q')``."""
+        """State form of Eqs. (4)-(5): ``x' = A x + f(x) + B(x) u`` with ``x = (q, q')``.
+
+        Parameters
+        ----------
+        x : (2n,) array_like
+            The state, positions then velocities.
+        u : (n,) array_like
+            Joint torques.
+
+        Returns
+        -------
+        (2n,) array
+            ``(q', q'')``.
+
+        Raises
+        ------
+        InvalidInputError
+            ``x`` is not 2n numbers or ``u`` not n finite numbers.
+        """
         x = np.asarray(x, dtype=float)
         if x.shape != (2 * self.n,):
             raise InvalidInputError(f"state x must have {2 * self.n} entries (q then v), got shape {x.shape}")
@@ -330,7 +601,28 @@ class Arm:
         return np.concatenate([self.check_vector(v, "v"), self.forward_dynamics(q, v, u)])
 
     def tool_position(self, q) -> np.ndarray:
-        """Position of the tool frame in the world, (3,)."""
+        """Position of the tool frame in the world (forward kinematics).
+
+        Parameters
+        ----------
+        q : (n,) array_like
+            Joint positions.
+
+        Returns
+        -------
+        (3,) array
+            Metres, in the world frame.
+
+        Raises
+        ------
+        InvalidInputError
+            ``q`` is not n finite numbers.
+
+        Examples
+        --------
+        >>> Arm.load("two_link").tool_position([0.0, 0.0]).round(3)
+        array([2., 0., 0.])
+        """
         q = self.check_vector(q, "q")
         fid = self.model.getFrameId(self.tool_frame)
         pin.framesForwardKinematics(self.model, self.data, q)
@@ -348,7 +640,13 @@ class Arm:
         return float(sum(self.model.inertias[j].mass for j in range(1, self.model.njoints)))
 
     def summary(self) -> str:
-        """A few readable lines: source, joints with limits, link masses, tool frame (``print(arm.summary())``)."""
+        """A few readable lines: source, joints with limits, link masses, tool frame.
+
+        Returns
+        -------
+        str
+            For ``print(arm.summary())``; ``repr(arm)`` is its first line.
+        """
         lo, hi = self.position_limits
         src = str(Path(self.source).resolve()) if self.source else "built in"
         lines = [f"{self!r}", f"  source: {src}; tool frame {self.tool_frame!r}"]
@@ -360,7 +658,14 @@ class Arm:
         return "\n".join(lines)
 
     def describe(self) -> dict:
-        """A JSON-ready summary: name, joints, limits, masses, payload."""
+        """A JSON-ready summary of the arm.
+
+        Returns
+        -------
+        dict
+            ``name``, ``n``, ``joint_names``, ``position_limits``, ``link_masses``, ``payload``,
+            ``tool_frame``, ``source``.
+        """
         lo, hi = self.position_limits
         return {
             "name": self.name, "n": self.n, "joint_names": self.joint_names,

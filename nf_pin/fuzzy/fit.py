@@ -27,7 +27,34 @@ PAPER_FUZZIFIER = 2.0
 
 
 def vaf(y, yhat) -> np.ndarray:
-    """Variance accounted for, per column: ``max(0, 1 - var(y - yhat) / var(y))`` in [0, 1]."""
+    """Variance accounted for, per column: ``max(0, 1 - var(y - yhat) / var(y))`` in [0, 1].
+
+    Parameters
+    ----------
+    y : (N,) or (N, k) array_like
+        Measured values.
+    yhat : array_like
+        Predicted values, of the same shape.
+
+    Returns
+    -------
+    (k,) array
+        One VAF per column; 0 for a constant column.
+
+    Raises
+    ------
+    InvalidInputError
+        The two arrays differ in shape.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> y = np.array([[0.0, 1.0], [1.0, 3.0], [2.0, 5.0]])
+    >>> vaf(y, y + np.array([0.0, 0.5])).tolist()  # an offset leaves the variance of the error 0
+    [1.0, 1.0]
+    >>> vaf(y, np.zeros_like(y)).round(3).tolist()
+    [0.0, 0.0]
+    """
     y = np.atleast_2d(np.asarray(y, dtype=float))
     yhat = np.atleast_2d(np.asarray(yhat, dtype=float))
     if y.shape != yhat.shape:
@@ -43,6 +70,30 @@ def parameter_count(n: int, rules: int, *, fit: str = "global", bias: bool = Fal
 
     Global, Eq. (10): ``m (3n [+1])`` columns of the regressor; local: ``3n [+1]`` per rule.
     Each problem needs at least as many samples as unknowns.
+
+    Parameters
+    ----------
+    n : int
+        Joints of the arm.
+    rules : int
+        Rules ``m`` of the T-S model.
+    fit : {"global", "local"}
+        Eq. (10) over all rules at once, or one weighted problem per rule.
+    bias : bool
+        Whether the consequents have offsets ``b_bar_i``.
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    The paper's two-link model, 8 rules: the 56 weights of its count ``(3n + 1) m``.
+
+    >>> parameter_count(2, 8, fit="global", bias=True)
+    56
+    >>> parameter_count(2, 8, fit="local", bias=True)
+    7
     """
     per_rule = 3 * n + (1 if bias else 0)
     return rules * per_rule if fit == "global" else per_rule
@@ -134,14 +185,29 @@ def fit_consequents(theta, x, u, y, *, fit: str = "global", bias: bool = False,
     ----------
     theta : (N, m) array
         Normalised firing strengths along the data.
-    x : (N, 2n), u : (N, n), y : (N, n) arrays
-        States, torques, accelerations.
-    fit, bias, ridge
-        See above; ``ridge >= 0`` (on unit-RMS regressor columns).
+    x : (N, 2n) array
+        States.
+    u : (N, n) array
+        Torques.
+    y : (N, n) array
+        Accelerations.
+    fit : {"global", "local"}
+        See above.
+    bias : bool
+        Fit the offsets ``b_bar_i`` (else they are 0).
+    ridge : float
+        Ridge penalty ``>= 0`` (on unit-RMS regressor columns).
 
     Returns
     -------
-    A_bar (m, n, 2n), B_bar (m, n, n), b_bar (m, n)
+    A_bar : (m, n, 2n) array
+    B_bar : (m, n, n) array
+    b_bar : (m, n) array
+
+    Raises
+    ------
+    InvalidInputError
+        Shapes that do not match, too few samples for the unknowns, or an unknown ``fit``.
     """
     theta, x, u, y = consequent_data(theta, x, u, y, "fit_consequents")
     N, m = theta.shape

@@ -87,10 +87,12 @@ class GReport:
 
     @property
     def symmetric_rules(self) -> np.ndarray:
+        """Per rule: ``G_i`` symmetric within :attr:`tol`, (m,) bool."""
         return self.asymmetry <= self.tol
 
     @property
     def positive_definite_rules(self) -> np.ndarray:
+        """Per rule: ``G_i``'s symmetric part positive definite and its eigenvalues of positive real part, (m,) bool."""
         return (self.min_eig_symmetric > 0) & (self.min_eig_real > 0)
 
     @property
@@ -104,6 +106,13 @@ class GReport:
         return bool(np.all(self.positive_definite_rules))
 
     def to_dict(self) -> dict:
+        """The report as JSON-ready values.
+
+        Returns
+        -------
+        dict
+            The two verdicts, the tolerance, and every per-rule array as a list.
+        """
         return {
             "symmetric": self.symmetric, "positive_definite": self.positive_definite,
             "tol": self.tol, "asymmetry": self.asymmetry.tolist(),
@@ -129,17 +138,27 @@ class GInverseDeviation:
 
     @property
     def mean(self) -> float:
+        """Mean relative error over the states."""
         return float(np.mean(self.errors))
 
     @property
     def max(self) -> float:
+        """Largest relative error over the states."""
         return float(np.max(self.errors))
 
     @property
     def median(self) -> float:
+        """Median relative error over the states."""
         return float(np.median(self.errors))
 
     def to_dict(self) -> dict:
+        """The deviation as JSON-ready values.
+
+        Returns
+        -------
+        dict
+            ``mean``, ``median``, ``max`` and the number of ``samples``.
+        """
         return {"mean": self.mean, "median": self.median, "max": self.max, "samples": int(self.errors.size)}
 
 
@@ -250,24 +269,84 @@ class TSModel:
 
     # ------------------------------------------------------------------ premise, Eqs. (9), (11)
     def premise_of(self, x) -> np.ndarray:
-        """The premise variables z of state(s) x: x itself, or its q part."""
+        """The premise variables z of states: the state itself, or its q part (:attr:`premise`).
+
+        Parameters
+        ----------
+        x : (2n,) or (N, 2n) array_like
+            State(s) ``(q, q')``.
+
+        Returns
+        -------
+        (p,) or (N, p) array
+
+        Raises
+        ------
+        InvalidInputError
+            ``x`` does not have 2n entries.
+        """
         x = np.asarray(x, dtype=float)
         if x.shape[-1] != 2 * self.n:
             raise InvalidInputError(f"state x must have {2 * self.n} entries (q then q'), got shape {x.shape}")
         return x if self.premise == "x" else x[..., : self.n]
 
     def log_memberships(self, z) -> np.ndarray:
-        """``log mu_i(z) = -sum_j (z_j - c_ij)^2 / delta_ij^2``: (p,) -> (m,), (N, p) -> (N, m)."""
+        """Log memberships ``log mu_i(z) = -sum_j (z_j - c_ij)^2 / delta_ij^2`` of Eq. (9).
+
+        Parameters
+        ----------
+        z : (p,) or (N, p) array_like
+            Premise variables (:meth:`premise_of`).
+
+        Returns
+        -------
+        (m,) or (N, m) array
+
+        Raises
+        ------
+        InvalidInputError
+            ``z`` is not of shape (p,) or (N, p).
+        """
         return log_memberships(self._premise_array(z), self.centers, self._inv_widths)
 
     def memberships(self, z) -> np.ndarray:
-        """Unnormalised rule memberships ``mu_i(z)`` of Eq. (9) (may underflow to 0 far away)."""
+        """Unnormalised rule memberships ``mu_i(z)`` of Eq. (9) (they may underflow to 0 far away).
+
+        Parameters
+        ----------
+        z : (p,) or (N, p) array_like
+            Premise variables (:meth:`premise_of`).
+
+        Returns
+        -------
+        (m,) or (N, m) array
+
+        Raises
+        ------
+        InvalidInputError
+            ``z`` is not of shape (p,) or (N, p).
+        """
         return np.exp(self.log_memberships(z))
 
     def firing(self, z) -> np.ndarray:
         """Normalised firing strengths ``theta_i(z)`` of Eq. (9), a softmax of the log memberships.
 
         Never 0/0: far from every centre the nearest rule (in the width-scaled norm) wins.
+
+        Parameters
+        ----------
+        z : (p,) or (N, p) array_like
+            Premise variables (:meth:`premise_of`).
+
+        Returns
+        -------
+        (m,) or (N, m) array
+            Non-negative, summing to 1 over the rules.
+
+        Raises
+        ------
+        InvalidInputError
+            ``z`` is not of shape (p,) or (N, p).
         """
         return firing_strengths(self._premise_array(z), self.centers, self._inv_widths)
 
@@ -279,7 +358,24 @@ class TSModel:
 
     # ------------------------------------------------------------------ the model, Eq. (7)
     def acceleration(self, x, u) -> np.ndarray:
-        """Predicted ``q'' = sum_i theta_i(z) (A_bar_i x + B_bar_i u + b_bar_i)``: (n,) or (N, n)."""
+        """Predicted acceleration ``q'' = sum_i theta_i(z) (A_bar_i x + B_bar_i u + b_bar_i)``, Eq. (7).
+
+        Parameters
+        ----------
+        x : (2n,) or (N, 2n) array_like
+            State(s) ``(q, q')``.
+        u : (n,) or (N, n) array_like
+            Joint torques, one row per state.
+
+        Returns
+        -------
+        (n,) or (N, n) array
+
+        Raises
+        ------
+        InvalidInputError
+            The shapes of ``x`` and ``u`` do not match the model or each other.
+        """
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
         n = self.n
@@ -295,7 +391,24 @@ class TSModel:
         return np.einsum("...i,...ij->...j", theta, per_rule)
 
     def state_derivative(self, x, u) -> np.ndarray:
-        """Eq. (7): ``x' = (q', q'')`` with ``q''`` from :meth:`acceleration`."""
+        """Eq. (7): ``x' = (q', q'')`` with ``q''`` from :meth:`acceleration`.
+
+        Parameters
+        ----------
+        x : (2n,) or (N, 2n) array_like
+            State(s) ``(q, q')``.
+        u : (n,) or (N, n) array_like
+            Joint torques.
+
+        Returns
+        -------
+        (2n,) or (N, 2n) array
+
+        Raises
+        ------
+        InvalidInputError
+            The shapes of ``x`` and ``u`` do not match the model or each other.
+        """
         x = np.asarray(x, dtype=float)
         return np.concatenate([x[..., self.n:], self.acceleration(x, u)], axis=-1)
 
@@ -321,18 +434,31 @@ class TSModel:
         return np.einsum("ijk,ik->ij", self._G_inv, self.b_bar)
 
     def controller_weights(self) -> np.ndarray:
-        """The NF controller's weights W, Eqs. (28), (35): n x (3n+1)m.
+        """The NF controller's weights W, Eqs. (28), (35).
 
-        Column blocks ``[G_1^{-1} ... G_m^{-1} | A_1 ... A_m | b_1 ... b_m]``:
-        ``W[:, i n:(i+1) n] = G_inv[i]``, ``W[:, m n + 2n i: m n + 2n (i+1)] = A[i]``,
-        ``W[:, 3 n m + i] = b[i]``.
+        Returns
+        -------
+        (n, (3n+1) m) array
+            Column blocks ``[G_1^{-1} ... G_m^{-1} | A_1 ... A_m | b_1 ... b_m]``:
+            ``W[:, i n:(i+1) n] = G_inv[i]``, ``W[:, m n + 2n i: m n + 2n (i+1)] = A[i]``,
+            ``W[:, 3 n m + i] = b[i]``.
         """
         m = self.n_rules
         blocks = [self.G_inv[i] for i in range(m)] + [self.A[i] for i in range(m)]
         return np.concatenate(blocks + [self.b.T], axis=1)
 
     def g_report(self, tol: float = SYMMETRY_TOL) -> GReport:
-        """Check the paper's claim that every ``G_i`` is symmetric and positive definite."""
+        """Check the paper's claim that every ``G_i`` is symmetric and positive definite.
+
+        Parameters
+        ----------
+        tol : float
+            Largest relative asymmetry ``||G_i - G_i^T||_F / ||G_i||_F`` read as symmetric.
+
+        Returns
+        -------
+        GReport
+        """
         G = self.G
         norm = np.linalg.norm(G, axis=(1, 2))
         asym = np.linalg.norm(G - np.swapaxes(G, 1, 2), axis=(1, 2)) / np.where(norm > 0, norm, 1.0)
@@ -345,15 +471,46 @@ class TSModel:
                        tol=float(tol))
 
     def g_inverse(self, x) -> np.ndarray:
-        """Blended ``G^{-1}(z) = sum_i theta_i(z) G_i^{-1}``, Eq. (19): (n, n) or (N, n, n)."""
+        """Blended ``G^{-1}(z) = sum_i theta_i(z) G_i^{-1}``, Eq. (19).
+
+        Parameters
+        ----------
+        x : (2n,) or (N, 2n) array_like
+            State(s) ``(q, q')``.
+
+        Returns
+        -------
+        (n, n) or (N, n, n) array
+
+        Raises
+        ------
+        InvalidInputError
+            ``x`` does not have 2n entries.
+        """
         theta = self.firing(self.premise_of(x))
         return np.einsum("...i,ijk->...jk", theta, self.G_inv)
 
     def g_inverse_vs_m(self, arm, X) -> GInverseDeviation:
-        """Relative error ``||G^{-1}(z) - M(q)||_F / ||M(q)||_F`` along states X (N, 2n).
+        """Relative error ``||G^{-1}(z) - M(q)||_F / ||M(q)||_F`` along states.
 
         The Appendix uses ``G^{-1} = M(q)`` "from (5)"; this measures how far the identified
         model is from it.
+
+        Parameters
+        ----------
+        arm : Arm
+            The arm whose ``M(q)`` the model is compared with.
+        X : (N, 2n) array_like
+            States ``(q, q')``.
+
+        Returns
+        -------
+        GInverseDeviation
+
+        Raises
+        ------
+        InvalidInputError
+            ``X`` is not of shape (N, 2n), or the arm has another number of joints.
         """
         X = np.atleast_2d(np.asarray(X, dtype=float))
         if X.ndim != 2 or X.shape[1] != 2 * self.n:
@@ -367,7 +524,17 @@ class TSModel:
 
     # ------------------------------------------------------------------ I/O
     def to_dict(self, *, parameters: bool = False) -> dict:
-        """JSON-ready summary; with ``parameters=True`` every array as nested lists too."""
+        """A JSON-ready summary of the model.
+
+        Parameters
+        ----------
+        parameters : bool
+            Also give every consequent array (``A_bar``, ``B_bar``, ``b_bar``) as nested lists.
+
+        Returns
+        -------
+        dict
+        """
         out = {
             "n": self.n, "n_rules": self.n_rules, "premise": self.premise, "p": self.p,
             "neurons": self.neurons, "centers": self.centers.tolist(), "widths": self.widths.tolist(),
@@ -378,9 +545,24 @@ class TSModel:
         return out
 
     def save(self, path) -> Path:
-        """Write the model to ``path`` (``.npz``, format in the module docstring), atomically.
+        """Write the model to a ``.npz`` file (format in the module docstring), atomically.
 
-        Raises :class:`OutputError` when the file cannot be written.
+        Parameters
+        ----------
+        path : str or Path
+            The file to write.
+
+        Returns
+        -------
+        Path
+            ``path``.
+
+        Raises
+        ------
+        InvalidInputError
+            The model's ``info`` is not JSON-serialisable.
+        OutputError
+            The file cannot be written.
         """
         path = Path(path)
         meta = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "n": self.n, "n_rules": self.n_rules,
@@ -402,7 +584,22 @@ class TSModel:
 
     @classmethod
     def load(cls, path) -> TSModel:
-        """Read a model written by :meth:`save`; :class:`ModelFileError` if missing, corrupt or of another version."""
+        """Read a model written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or Path
+            The ``.npz`` file.
+
+        Returns
+        -------
+        TSModel
+
+        Raises
+        ------
+        ModelFileError
+            The file is missing, corrupt, of another format version, or inconsistent.
+        """
         path = Path(path)
         if not path.is_file():
             raise ModelFileError(

@@ -62,7 +62,13 @@ class GainCondition:
     explanation: str
 
     def to_dict(self) -> dict:
-        """JSON-ready fields."""
+        """The condition as JSON-ready fields.
+
+        Returns
+        -------
+        dict
+            Every field of the dataclass.
+        """
         return asdict(self)
 
 
@@ -88,6 +94,16 @@ def gain_condition(K, r, M_G: float, V_max: float) -> GainCondition:
     InvalidInputError
         A gain that is not a finite scalar, vector or symmetric matrix; ``r`` not positive
         definite (``1/r_m`` is undefined); ``M_G`` or ``V_max`` negative or not finite.
+
+    Examples
+    --------
+    The paper's gains ``K = diag(100, 80)``, ``r = 12``: ``K_m = 80`` is far below the right-hand
+    side once ``V_max`` is of the order the two-link arm reaches (about 6e3); (30) would hold only
+    for ``V_max`` below ``V_max_limit``.
+
+    >>> c = gain_condition([100.0, 80.0], 12.0, M_G=10.0, V_max=6000.0)
+    >>> c.holds, round(c.margin, 1), round(c.V_max_limit, 2)
+    (False, -9680.0, 43.08)
     """
     K_m = _min_eigenvalue(K, "K")
     r_m = _min_eigenvalue(r, "r")

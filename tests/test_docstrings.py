@@ -1,0 +1,283 @@
+"""Every public name has a numpydoc docstring: numpydoc's own validator over the public API.
+
+The public API is ``nf_pin.__all__`` and the ``__all__`` of each subpackage of nf_pin (found by
+walking the package, so a new subpackage is checked from the day it exists), and the public
+methods and properties of each public class. Each is checked with
+:func:`numpydoc.validate.validate` for the errors in :data:`CHECKS` (a missing docstring, no
+summary, unknown or misordered sections, parameters not documented or documented but absent, a
+missing Returns / Yields section). A dataclass may document its fields under Attributes instead
+of Parameters.
+
+:data:`NOT_YET_VALID` lists the names whose docstrings do not pass yet; it may only shrink: a
+listed name that now validates (or no longer exists) fails :func:`test_allowlist_only_shrinks`,
+so its line is deleted when its docstring is fixed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import inspect
+import pkgutil
+import re
+
+import numpydoc.validate
+import pytest
+from numpydoc.docscrape import NumpyDocString
+
+import nf_pin
+
+#: numpydoc validation codes that fail the test (numpydoc.validate.ERROR_MSGS has their texts).
+CHECKS = {
+    "GL08",  # no docstring
+    "SS01",  # no summary
+    "GL06",  # unknown section
+    "GL07",  # sections in the wrong order
+    "PR01",  # parameters not documented
+    "PR02",  # documented parameters that do not exist
+    "RT01",  # no Returns section for a function that returns a value
+    "YD01",  # no Yields section for a generator
+}
+
+
+def _public_packages() -> list[str]:
+    return ["nf_pin"] + sorted(f"nf_pin.{m.name}" for m in pkgutil.iter_modules(nf_pin.__path__) if m.ispkg)
+
+
+def _is_own(obj) -> bool:
+    module = getattr(inspect.unwrap(obj), "__module__", "") or ""
+    return module == "nf_pin" or module.startswith("nf_pin.")
+
+
+def public_names() -> list[str]:
+    """Fully qualified names of the public functions, classes and their public methods, each once."""
+    names: dict[int, str] = {}
+    for package in _public_packages():
+        module = importlib.import_module(package)
+        for name in getattr(module, "__all__", ()):
+            obj = getattr(module, name)
+            if not (inspect.isclass(obj) or inspect.isroutine(obj)) or not _is_own(obj):
+                continue
+            names.setdefault(id(obj), f"{package}.{name}")
+            if inspect.isclass(obj):
+                for attr, value in vars(obj).items():
+                    if attr.startswith("_"):
+                        continue
+                    target = value.fget if isinstance(value, property) else getattr(value, "__func__", value)
+                    if inspect.isfunction(target) and _is_own(target):
+                        names.setdefault(id(value), f"{package}.{name}.{attr}")
+    return sorted(names.values())
+
+
+def _dataclass_fields_documented(obj, missing: set[str]) -> bool:
+    """True when a dataclass documents every missing parameter under Attributes."""
+    if not (inspect.isclass(obj) and dataclasses.is_dataclass(obj)):
+        return False
+    documented: set[str] = set()
+    for section in ("Attributes", "Parameters"):
+        for item in NumpyDocString(inspect.getdoc(obj) or "")[section]:
+            documented.update(n.strip().lstrip("*") for n in item.name.split(","))
+    return missing <= documented
+
+
+def problems(name: str) -> list[str]:
+    """The errors of :data:`CHECKS` numpydoc finds in ``name``'s docstring, as ``CODE message`` lines."""
+    result = numpydoc.validate.validate(name)
+    found = []
+    for code, message in result["errors"]:
+        if code not in CHECKS:
+            continue
+        if code == "PR01":
+            missing = set(re.findall(r"'\*{0,2}(\w+)'", message))
+            if _dataclass_fields_documented(numpydoc.validate.Validator._load_obj(name), missing):
+                continue
+        found.append(f"{code} {message}")
+    return found
+
+
+#: Public names whose docstrings do not pass :data:`CHECKS` yet (most live in modules that are
+#: being edited elsewhere). Delete a line when its docstring is fixed; never add one.
+NOT_YET_VALID: set[str] = {
+    "nf_pin.ComputedTorqueController",
+    "nf_pin.ComputedTorqueController.evaluate",
+    "nf_pin.ComputedTorqueController.kernel",
+    "nf_pin.ComputedTorqueController.parameters",
+    "nf_pin.ConstantDisturbance",
+    "nf_pin.ConstantDisturbance.at",
+    "nf_pin.ConstantDisturbance.to_dict",
+    "nf_pin.Controller.evaluate",
+    "nf_pin.Controller.initial_state",
+    "nf_pin.Controller.internals",
+    "nf_pin.Controller.parameters",
+    "nf_pin.IdentificationResult",
+    "nf_pin.IdentificationResult.summary",
+    "nf_pin.IdentificationResult.to_dict",
+    "nf_pin.Job.name",
+    "nf_pin.Metrics",
+    "nf_pin.Metrics.summary",
+    "nf_pin.Metrics.to_dict",
+    "nf_pin.NFAdaptiveController",
+    "nf_pin.NFAdaptiveController.evaluate",
+    "nf_pin.NFAdaptiveController.initial_state",
+    "nf_pin.NFAdaptiveController.internals",
+    "nf_pin.NFAdaptiveController.kernel",
+    "nf_pin.NFAdaptiveController.parameters",
+    "nf_pin.NFAdaptiveController.rate_factor",
+    "nf_pin.NFAdaptiveController.settings",
+    "nf_pin.NFAdaptiveController.signals",
+    "nf_pin.NFAdaptiveController.split_state",
+    "nf_pin.PDController",
+    "nf_pin.PDController.evaluate",
+    "nf_pin.PDController.kernel",
+    "nf_pin.PDController.parameters",
+    "nf_pin.PDGravityController",
+    "nf_pin.PDGravityController.evaluate",
+    "nf_pin.PDGravityController.kernel",
+    "nf_pin.RBFNNController.evaluate",
+    "nf_pin.RBFNNController.initial_state",
+    "nf_pin.RBFNNController.internals",
+    "nf_pin.RBFNNController.kernel",
+    "nf_pin.RBFNNController.parameters",
+    "nf_pin.Reference",
+    "nf_pin.Scenario",
+    "nf_pin.Scenario.to_dict",
+    "nf_pin.SimulationResult",
+    "nf_pin.SimulationResult.plot",
+    "nf_pin.SimulationResult.summary",
+    "nf_pin.SimulationResult.to_dict",
+    "nf_pin.SinusoidTrajectory.evaluate",
+    "nf_pin.SinusoidTrajectory.n",
+    "nf_pin.SinusoidTrajectory.to_dict",
+    "nf_pin.SlotineLiController.evaluate",
+    "nf_pin.SlotineLiController.initial_state",
+    "nf_pin.SlotineLiController.internals",
+    "nf_pin.SlotineLiController.kernel",
+    "nf_pin.SlotineLiController.parameters",
+    "nf_pin.SlotineLiController.pinocchio_kernel",
+    "nf_pin.arm.JointFriction",
+    "nf_pin.arm.JointFriction.n",
+    "nf_pin.arm.JointFriction.per_joint",
+    "nf_pin.arm.JointFriction.to_dict",
+    "nf_pin.collect_data",
+    "nf_pin.controllers.GainRule.to_dict",
+    "nf_pin.controllers.controller_spec",
+    "nf_pin.controllers.gain_rule",
+    "nf_pin.controllers.nf_law",
+    "nf_pin.fuzzy.GKResult",
+    "nf_pin.fuzzy.GKResult.to_dict",
+    "nf_pin.gain_condition_for_run",
+    "nf_pin.identification.ExcitationController",
+    "nf_pin.identification.ExcitationController.evaluate",
+    "nf_pin.identification.ExcitationController.initial_state",
+    "nf_pin.identification.ExcitationController.parameters",
+    "nf_pin.identification.FreeRunResult.to_dict",
+    "nf_pin.identification.IdentificationData",
+    "nf_pin.identification.IdentificationData.acceleration_true",
+    "nf_pin.identification.IdentificationData.n",
+    "nf_pin.identification.IdentificationData.q",
+    "nf_pin.identification.IdentificationData.samples",
+    "nf_pin.identification.IdentificationData.to_dict",
+    "nf_pin.identification.IdentificationData.v",
+    "nf_pin.identification.cache_dir",
+    "nf_pin.identification.free_run",
+    "nf_pin.identify",
+    "nf_pin.load_model",
+    "nf_pin.make_controller",
+    "nf_pin.nf_model",
+    "nf_pin.paper_initial_state",
+    "nf_pin.paper_scenario",
+    "nf_pin.paper_trajectory",
+    "nf_pin.properties.PropertyCheck.to_dict",
+    "nf_pin.properties.PropertyReport.summary",
+    "nf_pin.properties.PropertyReport.to_dict",
+    "nf_pin.properties.PropertyReport.with_gain_condition",
+    "nf_pin.run_batch",
+    "nf_pin.run_job",
+    "nf_pin.runner.DaskExecutor",
+    "nf_pin.runner.DaskExecutor.run",
+    "nf_pin.runner.DaskExecutor.scatter",
+    "nf_pin.runner.DaskExecutor.workers",
+    "nf_pin.runner.Failure",
+    "nf_pin.runner.ProcessExecutor",
+    "nf_pin.runner.ProcessExecutor.run",
+    "nf_pin.runner.ProcessExecutor.scatter",
+    "nf_pin.runner.Progress",
+    "nf_pin.runner.Progress.close",
+    "nf_pin.runner.Progress.note",
+    "nf_pin.runner.Progress.step",
+    "nf_pin.runner.SerialExecutor.run",
+    "nf_pin.runner.SerialExecutor.scatter",
+    "nf_pin.runner.check_model",
+    "nf_pin.runner.default_options",
+    "nf_pin.runner.job_scenario",
+    "nf_pin.runner.nominal_arm",
+    "nf_pin.runner.suited_controllers",
+    "nf_pin.simulate",
+    "nf_pin.simulation.LyapunovTrace.to_dict",
+    "nf_pin.simulation.PlantSettings.apply",
+    "nf_pin.simulation.PlantSettings.check",
+    "nf_pin.simulation.PlantSettings.of",
+    "nf_pin.simulation.PlantSettings.to_dict",
+    "nf_pin.simulation.lyapunov_along",
+    "nf_pin.simulation.nf_reference",
+    "nf_pin.simulation.parse_friction",
+    "nf_pin.simulation.parse_torque_limit",
+    "nf_pin.simulation.resolve_torque_limit",
+    "nf_pin.simulation.simulate_recording",
+    "nf_pin.simulation.v_max_along",
+    "nf_pin.simulation.with_friction",
+    "nf_pin.sweep.ResultStore",
+    "nf_pin.sweep.ResultStore.consolidate",
+    "nf_pin.sweep.ResultStore.done",
+    "nf_pin.sweep.ResultStore.open",
+    "nf_pin.sweep.ResultStore.part_path",
+    "nf_pin.sweep.ResultStore.read_part",
+    "nf_pin.sweep.ResultStore.write_row",
+    "nf_pin.sweep.SweepReport.to_dict",
+    "nf_pin.sweep.SweepSpec",
+    "nf_pin.sweep.SweepSpec.combinations",
+    "nf_pin.sweep.SweepSpec.figure_axes",
+    "nf_pin.sweep.SweepSpec.from_dict",
+    "nf_pin.sweep.SweepSpec.points",
+    "nf_pin.sweep.SweepSpec.swept_parameters",
+    "nf_pin.sweep.SweepSpec.to_dict",
+    "nf_pin.sweep.SweepSpec.uses_model",
+    "nf_pin.sweep.SweepSpec.vector_parameters",
+    "nf_pin.sweep.load_spec",
+    "nf_pin.sweep.summary_figure",
+    "nf_pin.sweep.table_schema",
+    "nf_pin.testing.assert_physical",
+    "nf_pin.testing.failure_message",
+    "nf_pin.testing.load_for_testing",
+    "nf_pin.testing.physical_report",
+    "nf_pin.tracking_metrics",
+    "nf_pin.validate_urdf",
+    "nf_pin.visual.animation_frames",
+    "nf_pin.visual.controller_color",
+    "nf_pin.visual.controller_label",
+    "nf_pin.visual.figure_style",
+    "nf_pin.visual.joint_linestyle",
+    "nf_pin.visual.kinematic_geometry",
+    "nf_pin.visual.new_figure",
+    "nf_pin.visual.save_figure",
+    "nf_pin.visual.write_report_page",
+}
+
+NAMES = public_names()
+
+
+@pytest.mark.parametrize("name", [n for n in NAMES if n not in NOT_YET_VALID])
+def test_docstring_is_valid(name):
+    found = problems(name)
+    assert not found, f"{name}: " + "; ".join(found)
+
+
+def test_allowlist_only_shrinks():
+    stale = sorted(n for n in NOT_YET_VALID if n not in NAMES or not problems(n))
+    assert not stale, "these names validate now (or are gone): delete them from NOT_YET_VALID: " + ", ".join(stale)
+
+
+def test_every_public_package_is_checked():
+    # the walk finds the subpackages, so the test cannot silently check nothing
+    assert {"nf_pin.arm", "nf_pin.controllers", "nf_pin.simulation"} <= set(_public_packages())
+    assert "nf_pin.Arm.mass_matrix" in NAMES and len(NAMES) > 200
