@@ -254,7 +254,13 @@ class CommandLine(SphinxDirective):
     def run(self):
         main = importlib.import_module("nf_pin.cli.main")
         parser = main.build_parser()
-        out = [self._usage(parser)]
+        registry = importlib.import_module("nf_pin.controllers.registry")
+        names = nodes.paragraph()
+        names += nodes.Text("Controllers (NAME): ")
+        for i, name in enumerate(registry.CONTROLLER_NAMES):
+            names += nodes.literal(text=name)
+            names += nodes.Text(", " if i < len(registry.CONTROLLER_NAMES) - 1 else ".")
+        out = [names, self._usage(parser)]
         sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
         helps = {a.dest: a.help for a in sub._choices_actions}
         for name, subparser in sub.choices.items():
