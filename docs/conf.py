@@ -10,6 +10,7 @@ notebook are executed at every build.
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -19,6 +20,7 @@ sys.path.insert(0, str(DOCS / "_ext"))
 
 os.environ.setdefault("MPLBACKEND", "Agg")  # figures to files, no display
 
+import sphinx.ext.autosummary  # noqa: E402
 import sphinx_gallery.gen_gallery  # noqa: E402
 
 import nf_pin  # noqa: E402
@@ -75,6 +77,12 @@ numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False  # no inventories offline: types as text
 numpydoc_validation_checks: set[str] = set()  # validated by tests/test_docstrings.py
 
+# The one-line summaries of the API tables end at the first full stop, not at the abbreviations the
+# docstrings cite the paper with ("Eq. (3)", "Sec. 2.4", "Fig. 4", "e.g. ...").
+sphinx.ext.autosummary.periods_re = re.compile(
+    r"(?<!\bEq)(?<!\bEqs)(?<!\bSec)(?<!\bSecs)(?<!\bFig)(?<!\bFigs)(?<!\bRef)(?<!\be\.g)(?<!\bi\.e)(?<!\bvs)"
+    r"\.(?:\s+)")
+
 # -- Markdown (myst) and the notebook (myst-nb) ---------------------------------------------------------
 myst_enable_extensions = ["colon_fence", "deflist"]
 myst_heading_anchors = 3
@@ -85,12 +93,12 @@ nb_execution_show_tb = True
 nb_merge_streams = True
 
 # -- the gallery: examples/*.py run at build ----------------------------------------------------------
-# plot_league.py runs on nf_pin.tasks; an install without that package builds the rest.
+# plot_6_league.py runs on nf_pin.tasks; an install without that package builds the rest.
 try:
     import nf_pin.tasks  # noqa: F401
     _ignored = r"(__init__|conftest|test_.*)\.py$"
 except ModuleNotFoundError:
-    _ignored = r"(__init__|conftest|test_.*|plot_league)\.py$"
+    _ignored = r"(__init__|conftest|test_.*|plot_6_league)\.py$"
 sphinx_gallery_conf = {
     "examples_dirs": "../examples",
     "gallery_dirs": "auto_examples",
