@@ -66,6 +66,16 @@ nitpick_ignore_regex = [
                   r"|dict|list|tuple|set|str|int|float|bool|None|bytes|object|complex|file|path|type)"),
 ]
 
+# Markdown links to files of the repository outside docs/ (``nf_pin/simulation/plant.py``, as the
+# CHANGELOG and the pages write them so that they work on GitHub) are not documents of the site:
+# accepted when the file exists, a broken reference when it does not.
+_REPO_FILES = [p.relative_to(ROOT).as_posix() for top in ("nf_pin", "experiments", "benchmarks", "examples",
+                                                          "tests", "urdf", ".ci")
+               for p in (ROOT / top).rglob("*") if p.is_file() and "__pycache__" not in p.parts]
+nitpick_ignore = [("myst", prefix + f) for f in _REPO_FILES + [t for t in ("nf_pin", "experiments", "benchmarks",
+                                                                        "examples", "tests", "urdf")]
+                  for prefix in ("", "../", "/")]
+
 # -- autodoc / autosummary / numpydoc ------------------------------------------------------------------
 autosummary_generate = True
 autosummary_imported_members = True

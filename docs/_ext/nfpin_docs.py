@@ -107,6 +107,39 @@ def write_api_pages(app: Sphinx, config=None) -> None:
     _write_if_changed(api / "packages.rst", "\n".join(toc) + "\n")
 
 
+#: The pages whose toctrees make the site's navigation.
+SECTION_PAGES = ("index", "getting_started", "tutorials", "howto", "explanation", "reference", "changelog")
+
+
+def write_more_page(app: Sphinx, config=None) -> None:
+    """``docs/more.md``: the Markdown pages in docs/ that no section lists (a page another branch added).
+
+    Every page is then reachable from the navigation (and the build does not fail on an orphan);
+    the page is removed when every page has its place in a section.
+    """
+    listed: set[str] = set()
+    for name in SECTION_PAGES:
+        page = DOCS / f"{name}.md"
+        if not page.exists():
+            continue
+        in_toc = False
+        for line in page.read_text(encoding="utf-8").splitlines():
+            if line.startswith("```{") and "toctree" in line:
+                in_toc = True
+            elif line.startswith("```"):
+                in_toc = False
+            elif in_toc and line.strip() and not line.startswith(":"):
+                listed.add(line.strip())
+    others = sorted(p.stem for p in DOCS.glob("*.md")
+                    if p.stem not in listed and p.stem not in SECTION_PAGES and p.stem != "more")
+    more = DOCS / "more.md"
+    if others:
+        text = "# More pages\n\n```{toctree}\n:maxdepth: 1\n\n" + "\n".join(others) + "\n```\n"
+        _write_if_changed(more, text)
+    elif more.exists():
+        more.unlink()
+
+
 def copy_notebook(app: Sphinx, config=None) -> None:
     """``examples/quickstart.ipynb`` into ``docs/tutorials/`` (executed there by myst-nb)."""
     source, target = ROOT / "examples" / "quickstart.ipynb", DOCS / "tutorials" / "quickstart.ipynb"
@@ -455,13 +488,20 @@ def include_changelog(app: Sphinx, docname: str, source: list[str]) -> None:
         source[0] = "# Changelog\n\nNo CHANGELOG.md in this checkout yet: the history is in `git log`.\n"
 
 
+def changelog_outdated(app: Sphinx, env, added, changed, removed) -> list[str]:
+    """Read ``changelog`` at every build: whether CHANGELOG.md exists is not a file Sphinx tracks."""
+    return ["changelog"] if "changelog" in env.found_docs else []
+
+
 def setup(app: Sphinx) -> dict:
     # before the environment lists the sources (autosummary generates stubs from that list)
     app.connect("config-inited", write_api_pages)
     app.connect("config-inited", copy_notebook)
+    app.connect("config-inited", write_more_page)
     app.add_directive("nf-pin-cli", CommandLine)
     app.connect("build-finished", copy_notebook_outputs)
     app.connect("source-read", include_changelog)
+    app.connect("env-get-outdated", changelog_outdated)
     app.connect("missing-reference", resolve_by_object)
     app.connect("autodoc-process-docstring", escape_bars, priority=100)
     app.add_directive("optional-toctree", OptionalTocTree)
