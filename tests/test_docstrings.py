@@ -154,10 +154,6 @@ NOT_YET_VALID: set[str] = {
     "nf_pin.SlotineLiController.kernel",
     "nf_pin.SlotineLiController.parameters",
     "nf_pin.SlotineLiController.pinocchio_kernel",
-    "nf_pin.arm.JointFriction",
-    "nf_pin.arm.JointFriction.n",
-    "nf_pin.arm.JointFriction.per_joint",
-    "nf_pin.arm.JointFriction.to_dict",
     "nf_pin.collect_data",
     "nf_pin.controllers.GainRule.to_dict",
     "nf_pin.controllers.controller_spec",
@@ -264,6 +260,49 @@ NOT_YET_VALID: set[str] = {
 }
 
 NAMES = public_names()
+
+
+def _undocumented(x, y):
+    return x + y
+
+
+def _documented(x, y):
+    """Sum of two numbers.
+
+    Parameters
+    ----------
+    x, y : float
+        The numbers.
+
+    Returns
+    -------
+    float
+    """
+    return x + y
+
+
+@dataclasses.dataclass
+class _Fields:
+    """A result with documented fields.
+
+    Attributes
+    ----------
+    a : float
+        A number.
+    """
+
+    a: float
+    b: float = 0.0
+
+
+def test_the_check_finds_what_it_is_for():
+    # the validator runs on this module's own objects: a wrong CHECKS or problems() fails here
+    here = __name__
+    codes = {line.split()[0] for line in problems(f"{here}._undocumented")}
+    assert codes == {"GL08"}
+    assert problems(f"{here}._documented") == []
+    found = problems(f"{here}._Fields")  # a field missing from Attributes is a missing parameter
+    assert len(found) == 1 and found[0].startswith("PR01") and "'b'" in found[0]
 
 
 @pytest.mark.parametrize("name", [n for n in NAMES if n not in NOT_YET_VALID])

@@ -176,6 +176,13 @@ class OptionalTocTree(TocTree):
         return super().run()
 
 
+def _parse_rst(directive: SphinxDirective, lines: list[str]) -> list[nodes.Node]:
+    """Nodes of reST text, in a reST or a Markdown (myst) page alike."""
+    if directive.state.document.settings.env.doc2path(directive.env.docname).suffix == ".md":
+        lines = ["```{eval-rst}", *lines, "```"]
+    return directive.parse_text_to_nodes("\n".join(lines))
+
+
 def _rst_table(header: list[str], rows: list[list[str]]) -> list[str]:
     lines = [".. list-table::", "   :header-rows: 1", ""]
     for row in [header, *rows]:
@@ -211,15 +218,15 @@ class SweepSpecSchema(SphinxDirective):
     def run(self):
         spec = importlib.import_module("nf_pin.sweep.spec")
         parameters = importlib.import_module("nf_pin.sweep.parameters")
-        lines = ["Top-level keys", "^^^^^^^^^^^^^^", ""]
+        lines = [".. rubric:: Top-level keys", ""]
         lines += _rst_table(["key", "value", "default"], _rule_rows(spec._SpecFile))
         for title, cls in (("``[plant]``", spec._Plant), ("``[figure]``", spec._Figure),
                            ("A grid range ``{start, stop, num | step}``", spec._Grid),
                            ("A random range ``{low, high, log}``", spec._Uniform),
                            ("A random choice ``{choices}``", spec._Choices)):
-            lines += [title, "^" * len(title), "", (inspect.getdoc(cls) or "").split("\n\n")[0], ""]
+            lines += [f".. rubric:: {title}", "", (inspect.getdoc(cls) or "").split("\n\n")[0], ""]
             lines += _rst_table(["key", "value", "default"], _rule_rows(cls))
-        lines += ["Parameters (``[parameters]``)", "^" * 29, "",
+        lines += [".. rubric:: Parameters (``[parameters]``)", "",
                   "From :data:`nf_pin.sweep.parameters.PARAMETER_TABLE`; *per joint*: a value may be a list "
                   "of one number per joint; *used by*: the controllers that read it (all: a parameter of the "
                   "simulated plant).", ""]
@@ -228,10 +235,10 @@ class SweepSpecSchema(SphinxDirective):
             users = "all" if p.users is None else ", ".join(f"``{u}``" for u in p.users)
             rows.append([f"``{name}``", p.meaning, p.value.describe(), "yes" if p.per_joint else "no", users])
         lines += _rst_table(["name", "meaning", "value", "per joint", "used by"], rows)
-        lines += ["Identification settings (``[identification]``)", "^" * 47, "",
+        lines += [".. rubric:: Identification settings (``[identification]``)", "",
                   "The keywords of :func:`nf_pin.identify` after the arm: "
                   + ", ".join(f"``{s}``" for s in parameters.IDENTIFICATION_SETTINGS) + ".", ""]
-        return self.parse_text_to_nodes("\n".join(lines))
+        return _parse_rst(self, lines)
 
 
 def _type_name(annotation) -> str:
@@ -272,7 +279,7 @@ class TaskFileSchema(SphinxDirective):
         lines += _rst_table(["key", "type", "default"], rows)
         if doc:
             lines += ["The class's own description:", ""] + ["   " + line for line in doc.splitlines()] + [""]
-        return self.parse_text_to_nodes("\n".join(lines))
+        return _parse_rst(self, lines)
 
 
 class CommandLine(SphinxDirective):

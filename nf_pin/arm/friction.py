@@ -25,6 +25,13 @@ class JointFriction:
     """``F(q, q') = viscous * q' + coulomb * sign(q')`` per joint (N m s/rad and N m; N s/m and N).
 
     Build with :meth:`per_joint` (scalars broadcast to every joint, values checked).
+
+    Attributes
+    ----------
+    viscous : tuple of float
+        Viscous coefficient ``F_v`` of each joint.
+    coulomb : tuple of float
+        Coulomb coefficient ``F_c`` of each joint.
     """
 
     viscous: tuple
@@ -32,7 +39,31 @@ class JointFriction:
 
     @classmethod
     def per_joint(cls, n: int, viscous=0.0, coulomb=0.0) -> JointFriction:
-        """Coefficients for ``n`` joints: a scalar (every joint) or ``n`` numbers >= 0 each."""
+        """Coefficients for ``n`` joints, checked.
+
+        Parameters
+        ----------
+        n : int
+            Joints of the arm.
+        viscous, coulomb : float or sequence of float
+            A scalar (the same at every joint) or ``n`` numbers, each finite and >= 0; ``None``
+            reads as 0.
+
+        Returns
+        -------
+        JointFriction
+
+        Raises
+        ------
+        InvalidInputError
+            A coefficient that is not a number or ``n`` numbers, negative or not finite.
+
+        Examples
+        --------
+        >>> f = JointFriction.per_joint(2, viscous=0.5, coulomb=[1.0, 0.0])
+        >>> f([0.0, 0.0], [2.0, -1.0]).tolist()
+        [2.0, -0.5]
+        """
         out = []
         for name, value in (("viscous", viscous), ("coulomb", coulomb)):
             try:
@@ -47,6 +78,7 @@ class JointFriction:
 
     @property
     def n(self) -> int:
+        """Number of joints."""
         return len(self.viscous)
 
     def __call__(self, q, v) -> np.ndarray:
@@ -55,4 +87,11 @@ class JointFriction:
         return np.asarray(self.viscous) * v + np.asarray(self.coulomb) * np.sign(v)
 
     def to_dict(self) -> dict:
+        """The coefficients as JSON-ready lists.
+
+        Returns
+        -------
+        dict
+            ``viscous`` and ``coulomb``, one number per joint.
+        """
         return {"viscous": list(self.viscous), "coulomb": list(self.coulomb)}
