@@ -178,6 +178,7 @@ BAD = {
                            "after onset"),
     "bad torque limit": ('[plant]\ntorque_limit = "max"\n', "plant.torque_limit", "urdf"),
     "bad TOML": ("[plant\n", "invalid TOML", ""),
+    "unknown split": ('[task]\nsplit = "validation"\n', "task.split", '"train" or "test"'),
     "ragged omegas": ("[reference]\noffset = [0.0, 0.0]\namplitude = [0.5, 0.5]\nomegas = [[1.0, 2.0], [1.0]]\n",
                       "reference.omegas", "same number"),
 }
@@ -213,6 +214,7 @@ def test_suite_is_deterministic_and_a_prefix_of_a_larger_one(two_link):
 def _content(task: Task) -> str:
     d = task.to_dict()
     d["task"].pop("name")
+    d["task"].pop("split")  # what was drawn, not the label the split gives it
     return json.dumps(d, sort_keys=True)
 
 
@@ -255,6 +257,7 @@ def test_nf_pin_tasks_writes_the_same_bytes_twice(tmp_path, capsys):
     for name in names:
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
         assert load_task(tmp_path / "a" / name) == load_task(tmp_path / "b" / name)
+        assert 'split = "test"' in (tmp_path / "a" / name).read_text()  # the file says its split
     capsys.readouterr()
     # a folder of someone else's files is refused, one line
     (tmp_path / "other").mkdir()
@@ -267,6 +270,7 @@ def test_write_suite_reads_back_the_tasks(tmp_path, two_link):
     tasks = make_suite(two_link, "train", 2, 0)
     files = write_suite(tasks, tmp_path / "s")
     assert [load_task(f) for f in files] == tasks
+    assert [t.split for t in load_tasks(tmp_path / "s")] == ["train", "train"]
     assert load_tasks(tmp_path / "s") == tasks
     (tmp_path / "dup").mkdir()
     for name in ("a.toml", "b.toml"):

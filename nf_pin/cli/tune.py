@@ -1,8 +1,9 @@
 """``nf-pin tune CONTROLLER ARM --trials N --split train --n M --out PRESET.toml``: fair tuning (docs/tuning.md).
 
 A seeded TPE search (Optuna) over the controller's declared search space
-(:mod:`nf_pin.controllers.search_space`), every trial run on the same train tasks through the batch
-runner (``--workers`` processes, or a Dask cluster with ``--scheduler``); the objective is the tasks'
+(:mod:`nf_pin.controllers.search_space`), every trial run on the same train tasks (the seeded train
+suite of ``nf-pin tasks``, or ``--tasks DIR``; test tasks are refused) through the batch runner
+(``--workers`` processes, or a Dask cluster with ``--scheduler``); the objective is the tasks'
 90th-percentile error, a run that did not track counting as :data:`nf_pin.tuning.PENALTY`. Writes the
 best trial's settings as a preset (``controller``, ``[settings]``) with a header comment saying how it
 was made. Exit status: 0; 1 when even the best trial lost a train task (no preset is written: it
@@ -20,13 +21,14 @@ from pathlib import Path
 
 from nf_pin import __version__
 from nf_pin.atomic import check_output_path
-from nf_pin.cli.common import add_lock_joints, positive_float, positive_int, print_json
+from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
 from nf_pin.controllers.search_space import TUNABLE, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import LOCAL_WORKERS, check_steps
 from nf_pin.runner import DaskExecutor, ProcessExecutor
 from nf_pin.simulation.metrics import MIN_JUDGED_DURATION
-from nf_pin.tuning import PENALTY, PERCENTILE, train_tasks, tune, write_preset
+from nf_pin.tasks import SPLITS
+from nf_pin.tuning import DEFAULT_DURATION, PENALTY, PERCENTILE, run_duration, train_tasks, tune, write_preset
 
 __all__ = ["add_arguments", "run"]
 
@@ -37,14 +39,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trials", type=positive_int, required=True, metavar="N",
                         help="trial budget (the same for every controller; trial 0 is the default settings)")
     tasks = parser.add_argument_group("train tasks")
-    tasks.add_argument("--split", choices=("train",), default="train",
-                       help="the seeded suite to tune on (train only: the test split is for judging)")
+    tasks.add_argument("--split", choices=SPLITS, default=None,
+                       help="the seeded suite to tune on, as `nf-pin tasks ARM --split train --n M --seed S` "
+                            "draws it (train only: the test split is for judging)")
     tasks.add_argument("--n", type=positive_int, default=None, metavar="M", help="train tasks (default 8)")
     tasks.add_argument("--seed", type=int, default=0, metavar="S",
                        help="seed of the train suite and of the TPE sampler (default 0)")
-    tasks.add_argument("--tasks", type=Path, metavar="DIR", help="task files to tune on instead of a seeded suite")
-    parser.add_argument("--duration", type=positive_float, default=50.0, metavar="T",
-                        help="simulated seconds per run (default 50; the error is over the last 10 s)")
+    tasks.add_argument("--tasks", type=Path, metavar="DIR",
+                       help="a folder of task files to tune on instead of a seeded suite (no test-split task)")
+    parser.add_argument("--duration", type=positive_float, default=None, metavar="T",
+                        help=f"simulated seconds per run (default {DEFAULT_DURATION:g} for a suite, each task's own "
+                             "with --tasks; the error is over the last 10 s)")
     parser.add_argument("--out", type=Path, required=True, metavar="PRESET.toml", help="the preset file to write")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="run the trials on this dask scheduler (tcp://host:8786) instead of local processes")
@@ -80,7 +85,10 @@ def _command(args) -> str:
         parts += ["--tasks", str(args.tasks)]
     else:
         parts += ["--split", args.split, "--n", str(args.n)]
-    parts += ["--seed", str(args.seed), "--duration", f"{args.duration:g}", "--out", str(args.out)]
+    parts += ["--seed", str(args.seed)]
+    if args.duration is not None:
+        parts += ["--duration", f"{args.duration:g}"]
+    parts += ["--out", str(args.out)]
     if args.scheduler:
         parts += ["--scheduler", args.scheduler]
     if args.workers:
@@ -96,16 +104,25 @@ def run(args) -> int:
         raise InvalidInputError("--workers sizes the local process pool: it does not apply with --scheduler")
     if args.workers is not None:
         LOCAL_WORKERS.check(args.workers, asked=f"--workers {args.workers}", fix="use fewer --workers")
-    if args.tasks is not None and args.n is not None:
+    if args.tasks is not None and (args.n is not None or args.split is not None):
         raise InvalidInputError("give either --tasks DIR or --split/--n/--seed, not both")
-    args.n = args.n if args.n is not None else 8
-    if args.duration < MIN_JUDGED_DURATION:
-        raise InvalidInputError(f"--duration {args.duration:g}: a run shorter than {MIN_JUDGED_DURATION:g} s is not "
-                                "judged (the initial error has not settled); give --duration 10 or more")
-    check_steps(args.duration, 1e-3, names=("--duration", "--dt"))
+    if args.tasks is None:  # a drawn suite: every default spelled out (the preset's command line says them)
+        args.split = args.split or "train"
+        args.n = args.n if args.n is not None else 8
+        args.duration = args.duration if args.duration is not None else DEFAULT_DURATION
+    if args.seed < 0:
+        raise InvalidInputError(f"--seed must be a whole number >= 0, got {args.seed}")
     out = check_output_path(args.out, suffix=".toml")
-    tasks = train_tasks(args.arm, split=args.split, n=args.n, seed=args.seed, tasks_dir=args.tasks,
-                        lock_joints=args.lock_joints)
+    arm = load_arm(args.arm, lock_joints=args.lock_joints)
+    tasks = train_tasks(arm, split=args.split or "train", n=args.n or 8, seed=args.seed, tasks_dir=args.tasks,
+                        duration=args.duration)
+    for task in tasks:  # every run's length, checked before any trial
+        length = run_duration(task, args.duration)
+        given = f"--duration {length:g}" if args.duration is not None else f"task {task.name}: duration {length:g}"
+        if length < MIN_JUDGED_DURATION:
+            raise InvalidInputError(f"{given}: a run shorter than {MIN_JUDGED_DURATION:g} s is not judged (the "
+                                    "initial error has not settled); give --duration 10 or more")
+        check_steps(length, 1e-3, names=("--duration", "--dt"))
 
     def report(trial) -> None:  # one line per trial on stderr (stdout keeps the JSON clean)
         fac = ", ".join(f"{k} x{v:.3g}" for k, v in trial.factors.items())
@@ -126,11 +143,16 @@ def run(args) -> int:
               "check the controller on these tasks", file=sys.stderr)
         return 1
     date = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-    where = f"--tasks {args.tasks}" if args.tasks else f"split {args.split}, seed {args.seed}"
+    if args.tasks:
+        where = f"--tasks {args.tasks}"
+    else:
+        where = (f"nf-pin tasks {args.arm} --split {args.split} --n {args.n} --seed {args.seed} "
+                 f"--duration {args.duration:g}")
+    length = f"{args.duration:g} s each" if args.duration is not None else "each task's duration"
     header = [f"nf-pin tuned preset: {args.controller} on {args.arm}",
               f"command: {command}",
               f"trial budget: {args.trials} trials (TPE, seed {args.seed}; trial 0 the defaults) x {len(tasks)} train "
-              f"tasks ({where}), {args.duration:g} s each",
+              f"tasks ({where}), {length}",
               f"objective: p{PERCENTILE:g} over the tasks of the max-joint last-10 s RMS error (rad; a run that did "
               f"not track = {PENALTY:g}): {best.value:.6g} (trial {best.number}); defaults {default.value:.6g}",
               "factors on the defaults: " + ", ".join(f"{k} x{v:.4g}" for k, v in best.factors.items()),

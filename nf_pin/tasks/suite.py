@@ -19,7 +19,8 @@ The distribution (docs/tasks.md, "Suites"), per task, on the arm's own scales:
 
 Task ``i`` of a split is drawn from its own stream, ``SeedSequence(seed, spawn_key=(split, i))``: the
 train and test streams differ for every pair of seeds, so the splits never share a task, and a
-suite of ``n`` tasks is the first ``n`` of a larger one. Values are rounded to 6 decimals, so the
+suite of ``n`` tasks is the first ``n`` of a larger one. Each task says its split (``[task] split``), so
+that a test task is known as one wherever its file goes. Values are rounded to 6 decimals, so the
 files read well and hold exactly the numbers simulated.
 """
 
@@ -37,12 +38,11 @@ from nf_pin.checks import number, one_of, whole_number
 # Eq. (32)'s deviation pattern per unit amplitude 0.5: the one the paper's initial state is built from.
 from nf_pin.controllers.trajectory import _PATTERN_DQ0, _PATTERN_DV0, paper_trajectory
 from nf_pin.simulation.scenarios import scenario_disturbance, scenario_payload
-from nf_pin.tasks.task import DisturbanceStep, Task, TaskInitial, TaskPlant, TaskReference
+from nf_pin.tasks.task import SPLITS, DisturbanceStep, Task, TaskInitial, TaskPlant, TaskReference
 
 __all__ = ["SPLITS", "SuiteOptions", "make_suite", "write_suite", "FREQUENCY_SCALE", "AMPLITUDE_FRACTION",
            "INITIAL_SCALE", "PAYLOAD_SCALE", "MASS_SCALE", "MAX_STEPS", "VELOCITY_FRACTION"]
 
-SPLITS = ("train", "test")
 #: The splits' keys in the seed sequences (never equal: the streams of the two splits differ).
 _SPLIT_KEY = {"train": 0, "test": 1}
 FREQUENCY_SCALE = (0.3, 2.0)
@@ -129,9 +129,9 @@ def make_suite(arm, split: str, n: int, seed: int, *, options: SuiteOptions | No
                                   phases=tuple(tuple(_r(x) for x in row) for row in base.phases))
         plant = TaskPlant(payload=_r(payload), mass_scale=_r(mass_scale), noise=noise, noise_seed=noise_seed,
                           friction_viscous=viscous, friction_coulomb=coulomb, disturbance=tuple(steps))
-        tasks.append(Task(name=f"{arm.name}-{split}-s{seed}-{i:03d}", arm=arm.name, duration=T, reference=reference,
-                          initial=TaskInitial(dq=tuple(_r(x) for x in dq), dv=tuple(_r(x) for x in dv)),
-                          plant=plant))
+        tasks.append(Task(name=f"{arm.name}-{split}-s{seed}-{i:03d}", arm=arm.name, duration=T, split=split,
+                          reference=reference, plant=plant,
+                          initial=TaskInitial(dq=tuple(_r(x) for x in dq), dv=tuple(_r(x) for x in dv))))
     return tasks
 
 

@@ -36,11 +36,13 @@ from nf_pin.simulation import PlantSettings, Scenario
 from nf_pin.simulation.scenarios import StepDisturbance, scenario_disturbance, scenario_payload
 
 __all__ = ["Task", "TaskReference", "TaskInitial", "TaskPlant", "DisturbanceStep", "TaskFileError", "Key",
-           "load_task", "load_tasks", "parse_task", "shipped_task_path", "SHIPPED_TASKS", "SHIPPED_DIR"]
+           "load_task", "load_tasks", "parse_task", "shipped_task_path", "SHIPPED_TASKS", "SHIPPED_DIR", "SPLITS"]
 
 SHIPPED_DIR = Path(__file__).resolve().parent / "shipped"
 #: The paper's three cases as task files (``nf_pin/tasks/shipped``).
 SHIPPED_TASKS = ("fig2", "fig3", "fig4")
+#: The splits a task can belong to (``task.split``): tuned on, or held back for judging.
+SPLITS = ("train", "test")
 #: Sampling step (s) of the reference when it is checked against the joint and velocity limits.
 _CHECK_STEP = 1e-3
 #: Relative slack of those checks (rounding of a file's decimals).
@@ -68,11 +70,11 @@ class Key:
     Attributes
     ----------
     kind : str
-        ``number`` (finite), ``whole``, ``text``, ``joints`` (one finite number per joint),
-        ``per_joint_k`` (one row of K finite numbers per joint), ``scalar_or_joints`` (a number, or
-        one per joint), ``payload`` (a number or ``"fig4"``), ``torque`` (one number per joint, one
-        for all, or ``"fig3"``), ``torque_limit`` (``"none"``, ``"urdf"``, a number > 0 or one per
-        joint), ``steps`` (an array of ``[[plant.disturbance]]`` tables).
+        ``number`` (finite), ``whole``, ``text``, ``split`` (one of :data:`SPLITS`), ``joints`` (one
+        finite number per joint), ``per_joint_k`` (one row of K finite numbers per joint),
+        ``scalar_or_joints`` (a number, or one per joint), ``payload`` (a number or ``"fig4"``),
+        ``torque`` (one number per joint, one for all, or ``"fig3"``), ``torque_limit`` (``"none"``,
+        ``"urdf"``, a number > 0 or one per joint), ``steps`` (an array of ``[[plant.disturbance]]`` tables).
     low : float or None
         Lower bound (``strict``: excluded) of every number.
     unit : str
@@ -89,6 +91,7 @@ class Key:
 
     def describe(self) -> str:
         return {"number": f"a finite number{self.bound()}", "whole": "a whole number >= 0", "text": "a string",
+                "split": " or ".join(f'"{x}"' for x in SPLITS),
                 "joints": f"a list of finite numbers, one per joint{self.bound()}",
                 "per_joint_k": f"a list of rows of finite numbers, one row per joint{self.bound()}",
                 "scalar_or_joints": f"a finite number or one per joint{self.bound()}",
@@ -106,6 +109,8 @@ class Key:
         """``value`` converted (floats, tuples of floats) if it follows the rule, else one line."""
         kind = self.kind
         if kind == "text" and isinstance(value, str):
+            return value
+        if kind == "split" and value in SPLITS:
             return value
         if kind == "whole" and isinstance(value, int) and not isinstance(value, bool) and value >= 0:
             return value
@@ -290,6 +295,9 @@ class Task:
         The arm the task was written for (informative: the command's ARM wins).
     duration : float
         Simulated seconds.
+    split : str or None
+        The suite's split the task was drawn for (``train`` or ``test``, :func:`~nf_pin.tasks.make_suite`);
+        None for a task written by hand. ``nf-pin tune`` refuses a ``test`` task.
     reference : TaskReference or None
         None: the arm's Eq. (31) pattern.
     initial : TaskInitial
@@ -299,6 +307,7 @@ class Task:
     name: str = _key("", kind="text")
     arm: str | None = _key(None, kind="text")
     duration: float = _key(50.0, kind="number", low=0.0, strict=True, unit="s")
+    split: str | None = _key(None, kind="split")
     reference: TaskReference | None = None
     initial: TaskInitial = field(default_factory=TaskInitial)
     plant: TaskPlant = field(default_factory=TaskPlant)
@@ -306,8 +315,8 @@ class Task:
     # -------------------------------------------------------------- data
     def to_dict(self) -> dict:
         """The TOML tables as a dict (absent tables and default keys left out); :meth:`from_dict` reads it."""
-        head = {k: v for k, v in (("name", self.name), ("arm", self.arm), ("duration", self.duration))
-                if v not in ("", None)}
+        head = {k: v for k, v in (("name", self.name), ("arm", self.arm), ("duration", self.duration),
+                                  ("split", self.split)) if v not in ("", None)}
         out: dict = {"task": head}
         if self.reference is not None:
             ref = {k: _plain(v) for k, v in dataclasses.asdict(self.reference).items() if v is not None}

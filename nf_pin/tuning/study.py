@@ -4,7 +4,8 @@ r"""Fair tuning: one trial budget, one objective, a seeded TPE search over a dec
 with Optuna's TPE sampler (seeded; ``constant_liar`` so that the trials of one batch spread out). Trial 0
 is the default controller (every factor 1). The trials go out in batches as wide as the executor
 (:class:`~nf_pin.runner.ProcessExecutor` or :class:`~nf_pin.runner.DaskExecutor`): ``study.ask()`` for the
-batch, every (trial, task) pair as one job of :func:`~nf_pin.runner.run_batch`, then ``study.tell`` with
+batch, every (trial, task) pair as one job of :func:`~nf_pin.runner.run_batch` carrying the task
+(:func:`~nf_pin.tuning.tasks.task_job`: the task's scenario and plant on the nominal arm), then ``study.tell`` with
 :func:`~nf_pin.tuning.objective.objective` of the trial's task errors. The same ``trials`` for every
 controller is the fairness: each gets the same number of evaluations of the same tasks.
 """
@@ -23,8 +24,9 @@ from nf_pin.exceptions import InvalidInputError
 from nf_pin.identification.models import nf_model
 from nf_pin.runner import ProcessExecutor, default_options, nominal_arm, run_batch
 from nf_pin.serialize import jsonable
+from nf_pin.tasks import Task
 from nf_pin.tuning.objective import PENALTY, objective, run_error
-from nf_pin.tuning.tasks import TrainTask
+from nf_pin.tuning.tasks import task_job
 
 __all__ = ["TrialResult", "TuningResult", "tune", "resolved_defaults", "settings_for"]
 
@@ -54,8 +56,10 @@ class TuningResult:
     controller, arm : str
     trials : list of TrialResult
         In the order they were asked; ``trials[0]`` is the default controller.
-    tasks : list of TrainTask
-    duration : float
+    tasks : list of Task
+        The train tasks (:func:`~nf_pin.tuning.train_tasks`), each trial run on every one.
+    duration : float or None
+        Simulated seconds of every run; None: each task's own.
     seed : int
     space : tuple of Factor
     wall_s : float
@@ -66,7 +70,7 @@ class TuningResult:
     arm: str
     trials: list
     tasks: list
-    duration: float
+    duration: float | None
     seed: int
     space: tuple = ()
     wall_s: float = 0.0
@@ -130,10 +134,11 @@ def settings_for(factors: dict, defaults: dict) -> dict:
     return out
 
 
-def tune(controller: str, arm: str, tasks: list[TrainTask], *, trials: int, duration: float = 50.0, seed: int = 0,
+def tune(controller: str, arm: str, tasks: list[Task], *, trials: int, duration: float | None = None, seed: int = 0,
          executor=None, lock_joints=(), on_trial: Callable[[TrialResult], None] | None = None) -> TuningResult:
     """Tune ``controller`` on ``arm`` (a built-in name or URDF path) over ``tasks`` with ``trials`` trials
-    (module docstring). ``executor``: the batch runner's (default: two processes)."""
+    (module docstring). ``duration``: of every run (None: each task's own). ``executor``: the batch runner's
+    (default: two processes)."""
     import optuna  # heavy (0.6 s to import): loaded only when tuning
 
     space = search_space(controller)
@@ -159,7 +164,7 @@ def tune(controller: str, arm: str, tasks: list[TrainTask], *, trials: int, dura
         factors = [{f.option: trial.suggest_float(f.option, f.low, f.high, log=True) for f in space}
                    for trial in batch]
         settings = [settings_for(fac, defaults) for fac in factors]
-        calls = [(task.job(arm, controller, s, duration, lock_joints),) for s in settings for task in tasks]
+        calls = [(task_job(task, arm, controller, s, duration, lock_joints),) for s in settings for task in tasks]
         keys = [f"tune-{controller}-{trial.number}-{i}" for trial in batch for i in range(len(tasks))]
         outcomes = run_batch(calls, executor=executor, keys=keys)
         for b, trial in enumerate(batch):
@@ -171,6 +176,7 @@ def tune(controller: str, arm: str, tasks: list[TrainTask], *, trials: int, dura
             results.append(res)
             if on_trial is not None:
                 on_trial(res)
-    return TuningResult(controller=controller, arm=arm, trials=results, tasks=list(tasks), duration=float(duration),
+    return TuningResult(controller=controller, arm=arm, trials=results, tasks=list(tasks),
+                        duration=None if duration is None else float(duration),
                         seed=int(seed), space=space, wall_s=time.perf_counter() - start, workers=width,
                         defaults=defaults)
