@@ -12,7 +12,18 @@ import numpy as np
 import pytest
 
 from nf_pin.cli.main import main
-from nf_pin.league import INFORMATION, LeagueSpec, league_preset, run_error, run_league, summarise, write_league
+from nf_pin.controllers.registry import CONTROLLERS as REGISTRY
+from nf_pin.league import (
+    DEFAULT_CONTROLLERS,
+    INFORMATION,
+    LeagueSpec,
+    league_preset,
+    run_error,
+    run_league,
+    summarise,
+    write_league,
+)
+from nf_pin.reproduce import DEFAULT_CONTROLLERS as REPRODUCE_CONTROLLERS
 from nf_pin.runner import SerialExecutor, make_controller
 from nf_pin.simulation import simulate, tracking_metrics
 from nf_pin.tasks import load_task, make_suite
@@ -114,6 +125,13 @@ def test_summary_counts_runs_that_did_not_track_as_infinite():
 def test_information_names_only_the_three_levels():
     assert set(INFORMATION.values()) == {"data", "nominal", "exact"}
     assert INFORMATION["computed-torque"] == "exact" and INFORMATION["nf"] == "nominal"
+    assert set(REGISTRY) <= set(INFORMATION)  # every registry controller says what it knows
+    assert INFORMATION["slotine-li-composite"] == INFORMATION["slotine-li"] == "nominal"
+
+
+def test_composite_slotine_li_runs_by_default_in_the_league_and_reproduce():
+    assert "slotine-li-composite" in DEFAULT_CONTROLLERS and "nf-paper" not in DEFAULT_CONTROLLERS
+    assert "slotine-li-composite" in REPRODUCE_CONTROLLERS and set(REPRODUCE_CONTROLLERS) == set(REGISTRY)
 
 
 @pytest.mark.parametrize("argv, words", [

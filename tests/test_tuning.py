@@ -1,8 +1,9 @@
-"""``nf-pin tune``: the search spaces, the train suite, the objective, the preset, and short real studies.
+"""``nf-pin tune``: the search spaces, the train tasks, the objective, the preset, and short real studies.
 
 The studies run real closed loops (Pinocchio plant, the batch runner's processes, a Dask LocalCluster in the
-slow tier); a trial's objective is held against the same runs made directly with ``make_controller`` and
-``simulate``, and a written preset is loaded with ``tomllib`` and handed to ``make_controller``.
+slow tier) on train tasks of :mod:`nf_pin.tasks`; a trial's objective is held against the same runs made
+directly (the task's scenario, ``make_controller``, ``simulate``), and a written preset is loaded with
+``tomllib`` and handed to ``make_controller``. The train/test disjointness of the suites is tests/test_tasks.py's.
 """
 
 from __future__ import annotations
@@ -21,17 +22,18 @@ from nf_pin.controllers.gains import gain_rule
 from nf_pin.controllers.registry import CONTROLLERS
 from nf_pin.controllers.search_space import SEARCH_SPACES, markdown_table, search_space
 from nf_pin.exceptions import InvalidInputError
-from nf_pin.runner import DaskExecutor, Failure, ProcessExecutor, SerialExecutor, job_scenario, run_job
+from nf_pin.runner import DaskExecutor, Failure, ProcessExecutor, SerialExecutor, run_job
 from nf_pin.simulation import tracking_metrics
-from nf_pin.simulation.scenarios import scenario_disturbance, scenario_payload
+from nf_pin.tasks import SuiteOptions, make_suite, write_suite
 from nf_pin.tuning import (
+    DEFAULT_DURATION,
     PENALTY,
     objective,
-    paper_variants,
     preset_text,
     resolved_defaults,
     run_error,
     settings_for,
+    task_job,
     train_tasks,
     tune,
 )
@@ -83,27 +85,33 @@ def test_the_defaults_are_the_gain_rules(two_link):
                                                                                          "r": [6.0, 6.0]}
 
 
-def test_the_suite_is_seeded_split_and_inside_its_distribution(two_link):
-    a = paper_variants("two_link", "train", 20, 3)
-    assert a == paper_variants("two_link", "train", 20, 3)  # the same (arm, split, n, seed), the same tasks
-    assert a[:5] == paper_variants("two_link", "train", 5, 3)
-    test = paper_variants("two_link", "test", 20, 3)
-    assert not {t.to_dict().__repr__() for t in a} & {t.to_dict().__repr__() for t in test}
-    assert a != paper_variants("two_link", "train", 20, 4)
-    m4, d3 = scenario_payload(two_link), scenario_disturbance(two_link)
-    assert m4 == 4.0 and np.allclose(d3, 100.0)
-    payloads = np.array([t.payload for t in a])
-    assert payloads.min() >= 0 and payloads.max() <= 2 * m4 and payloads.max() > m4  # spread over [0, 8] kg
-    disturbed = [t for t in a if t.disturbance is not None]
-    assert 4 <= len(disturbed) <= 16
-    for t in disturbed:
-        assert np.all(np.abs(t.disturbance) <= d3) and 1.0 <= t.onset <= 5.0
-    signs = np.sign(np.concatenate([t.disturbance for t in disturbed]))
-    assert (signs > 0).any() and (signs < 0).any()
-    with pytest.raises(InvalidInputError, match="task files"):
-        train_tasks("two_link", tasks_dir="tasks/")
-    with pytest.raises(InvalidInputError, match="unknown split"):
-        paper_variants("two_link", "validation", 2, 0)
+def _suite(arm, n: int, seed: int, duration: float) -> list:
+    return make_suite(arm, "train", n, seed, options=SuiteOptions(duration=duration))
+
+
+def test_train_tasks_are_the_train_suite_or_a_folder_without_test_tasks(tmp_path, two_link):
+    """``--split train`` is the suite of ``nf-pin tasks`` drawn for the runs' duration; ``--tasks DIR`` reads the
+    files back exactly; a test split, a test task among train tasks and a task the arm cannot run are refused."""
+    tasks = train_tasks(two_link, n=3, seed=2, duration=10.0)
+    assert tasks == _suite(two_link, 3, 2, 10.0) and {t.split for t in tasks} == {"train"}
+    assert all(t.duration == 10.0 for t in tasks)
+    assert train_tasks(two_link, n=3, seed=2) == _suite(two_link, 3, 2, DEFAULT_DURATION)
+    with pytest.raises(InvalidInputError, match="tune on train tasks only"):
+        train_tasks(two_link, split="test", n=2)
+    write_suite(tasks, tmp_path / "train")
+    assert train_tasks(two_link, tasks_dir=tmp_path / "train") == tasks
+    mixed = tmp_path / "mixed"
+    write_suite([*tasks[:1], *make_suite(two_link, "test", 1, 0)], mixed)
+    with pytest.raises(InvalidInputError, match=r"two_link-test-s0-000 is a test-split task .*tune on train tasks "
+                                                r"only"):
+        train_tasks(two_link, tasks_dir=mixed)
+    (tmp_path / "own").mkdir()  # a hand-written task says no split: tuned on as given
+    (tmp_path / "own" / "slow.toml").write_text('[task]\nduration = 12.0\n')
+    (own,) = train_tasks(two_link, tasks_dir=tmp_path / "own")
+    assert own.split is None and own.name == "slow" and task_job(own, "two_link", "pd", {}).duration == 12.0
+    (tmp_path / "own" / "wide.toml").write_text('[initial]\ndq = [0.1, 0.2, 0.3]\n')
+    with pytest.raises(InvalidInputError, match="initial.dq: needs 2 values"):
+        train_tasks(two_link, tasks_dir=tmp_path / "own")
 
 
 def test_the_objective_is_the_90th_percentile_with_lost_runs_worst():
@@ -113,9 +121,22 @@ def test_the_objective_is_the_90th_percentile_with_lost_runs_worst():
     assert objective([0.01, PENALTY]) > 0.5 * PENALTY  # one lost task of two dominates
 
 
+def _direct_errors(arm, tasks, controller: str, settings: dict, duration: float) -> list:
+    """Each task's max-joint last-10 s RMS error made directly, without the batch runner or a Job: the task's
+    scenario on the nominal arm, ``make_controller`` with ``settings``, ``simulate``, ``tracking_metrics``."""
+    errors = []
+    for task in tasks:
+        sc = task.scenario(arm, duration=duration)
+        m = tracking_metrics(simulate(sc, make_controller(controller, arm, scenario=sc, **settings),
+                                      duration=duration))
+        assert m.status == "tracking", (task.name, m.status)
+        errors.append(float(max(m.rms_last10)))
+    return errors
+
+
 def test_a_diverged_run_scores_the_penalty(two_link):
-    task = paper_variants("two_link", "train", 1, 0)[0]
-    bad = run_job(task.job("two_link", "pd", {"K": 1e5, "r": 1e3}, 1.0))  # RK4 at 1 ms blows up
+    task = _suite(two_link, 1, 0, 1.0)[0]
+    bad = run_job(task_job(task, "two_link", "pd", {"K": 1e5, "r": 1e3}))  # RK4 at 1 ms blows up
     assert bad.metrics.status == "diverged"
     assert run_error(bad) == (PENALTY, "diverged")
 
@@ -133,60 +154,76 @@ def test_the_preset_text_is_toml_make_controller_takes(two_link):
     assert c.R.tolist() == [1e-3, 1e-3] and c.gamma[0] == 0.25
 
 
-def test_a_study_is_reproducible_and_its_default_trial_is_the_direct_run():
-    """Three trials x two tasks, 6 s: the same seed gives the same trials; trial 0 (the defaults) scores what the
-    default PD scores when its runs are made directly (scenario from the job, make_controller, simulate)."""
-    tasks = paper_variants("two_link", "train", 2, 0)
-    runs = [tune("pd", "two_link", tasks, trials=3, duration=6.0, seed=5, executor=SerialExecutor())
-            for _ in range(2)]
+def test_a_study_is_reproducible_and_its_default_trial_is_the_direct_run(two_link):
+    """Three trials x two train tasks, 6 s: the same seed gives the same trials; trial 0 (the defaults) scores what
+    the default PD scores when its runs are made directly (the task's scenario, make_controller, simulate)."""
+    tasks = _suite(two_link, 2, 0, 6.0)
+    runs = [tune("pd", "two_link", tasks, trials=3, seed=5, executor=SerialExecutor()) for _ in range(2)]
     a, b = runs
     assert [t.value for t in a.trials] == [t.value for t in b.trials]
     assert [t.factors for t in a.trials] == [t.factors for t in b.trials]
     assert a.trials[0].factors == {"K": 1.0, "r": 1.0}
-    arm = Arm.load("two_link")
-    direct = []
-    for task in tasks:
-        sc = job_scenario(task.job("two_link", "pd", {}, 6.0))
-        m = tracking_metrics(simulate(sc, make_controller("pd", arm, scenario=sc), duration=6.0))
-        assert m.status == "tracking"
-        direct.append(max(m.rms_last10))
+    direct = _direct_errors(two_link, tasks, "pd", {}, 6.0)
     assert a.trials[0].errors == pytest.approx(direct, rel=1e-12)
     assert a.trials[0].value == pytest.approx(np.percentile(direct, 90), rel=1e-12)
     assert a.best.value <= a.trials[0].value and a.trusted
     assert len(a.to_dict()["trials"]) == 3 and a.to_dict()["best"]["number"] == a.best.number
 
 
-def test_tune_cli_writes_a_preset_make_controller_takes(tmp_path, capsys):
+def test_tune_cli_on_two_train_tasks_writes_the_preset_of_its_best_trial(tmp_path, capsys, two_link):
+    """The acceptance run, shortened to 2 trials: 2 train tasks x 10 s through the CLI; the preset's [settings],
+    read with tomllib and given to make_controller, score on the same tasks (run directly) the best trial's errors."""
     out = tmp_path / "pd.toml"
-    code = main(["tune", "pd", "two_link", "--trials", "2", "--split", "train", "--n", "2", "--duration", "6",
+    code = main(["tune", "pd", "two_link", "--trials", "2", "--split", "train", "--n", "2", "--duration", "10",
                  "--out", str(out), "--json"])
     assert code == 0
     captured = capsys.readouterr()
     study = json.loads(captured.out)
-    assert study["controller"] == "pd" and len(study["trials"]) == 2 and len(study["tasks"]) == 2
+    tasks = _suite(two_link, 2, 0, 10.0)
+    assert [t["task"]["name"] for t in study["tasks"]] == ["two_link-train-s0-000", "two_link-train-s0-001"]
+    assert study["tasks"] == [t.to_dict() for t in tasks]  # the tasks `nf-pin tasks ... --duration 10` writes
+    assert study["controller"] == "pd" and len(study["trials"]) == 2 and study["duration"] == 10.0
     assert study["trusted"] and study["out"] == str(out) and study["penalty"] == PENALTY
-    assert study["best"]["value"] == min(t["value"] for t in study["trials"])
+    best = study["best"]
+    assert best["value"] == min(t["value"] for t in study["trials"])
     text = out.read_text()
     data = tomllib.loads(text)
-    assert data["controller"] == "pd" and set(data["settings"]) == {"K", "r"}
-    assert "# command: nf-pin tune pd two_link --trials 2 --split train --n 2 --seed 0 --duration 6" in text
-    assert re.search(r"# trial budget: 2 trials .* x 2 train tasks", text)
+    assert data["controller"] == "pd" and set(data["settings"]) == {"K", "r"} and data["settings"] == best["settings"]
+    c = make_controller("pd", two_link, **data["settings"])
+    np.testing.assert_allclose(c.K, data["settings"]["K"])
+    direct = _direct_errors(two_link, tasks, "pd", data["settings"], 10.0)
+    assert best["errors"] == pytest.approx(direct, rel=1e-12)
+    assert best["value"] == pytest.approx(np.percentile(direct, 90), rel=1e-12)
+    assert 0.15 < study["default"]["value"] < 0.4  # the default PD on these tasks (measured 0.276 rad)
+    assert "# command: nf-pin tune pd two_link --trials 2 --split train --n 2 --seed 0 --duration 10" in text
+    assert ("x 2 train tasks (nf-pin tasks two_link --split train --n 2 --seed 0 --duration 10), 10 s each"
+            in text)
     assert re.search(r"# objective: p90 .*: [0-9.e-]+ \(trial [01]\); defaults [0-9.e-]+", text)
     assert re.search(r"# date: 20\d\d-\d\d-\d\dT", text)
-    c = make_controller("pd", Arm.load("two_link"), **data["settings"])
-    np.testing.assert_allclose(c.K, data["settings"]["K"])
-    assert data["settings"] == study["best"]["settings"]
     assert "trial 0: p90 error" in captured.err and "trial 1: p90 error" in captured.err
+
+
+def test_tune_refuses_a_folder_of_test_tasks_in_one_line(tmp_path, capsys):
+    assert main(["tasks", "two_link", "--n", "2", "--split", "test", "--seed", "0", "--out",
+                 str(tmp_path / "test")]) == 0
+    capsys.readouterr()
+    out = tmp_path / "pd.toml"
+    code = main(["tune", "pd", "two_link", "--trials", "2", "--tasks", str(tmp_path / "test"), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "two_link-test-s0-000 is a test-split task" in err and "tune on train tasks only" in err
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("argv,message", [
     (["tune", "computed-torque", "two_link", "--trials", "2", "--out", "x.toml"], "no search space"),
-    (["tune", "pd", "two_link", "--trials", "2", "--tasks", "tasks", "--out", "x.toml"], "task files"),
+    (["tune", "pd", "two_link", "--trials", "2", "--tasks", "tasks", "--out", "x.toml"], "not a folder of task files"),
+    (["tune", "pd", "two_link", "--trials", "2", "--tasks", "tasks", "--n", "2", "--out", "x.toml"], "not both"),
     (["tune", "pd", "two_link", "--trials", "2", "--duration", "1", "--out", "x.toml"], "not judged"),
     (["tune", "pd", "two_link", "--trials", "2", "--out", "no/such/dir/x.toml"], "does not exist"),
     (["tune", "pd", "two_link", "--trials", "2", "--out", "x.json"], "should end in .toml"),
     (["tune", "pd", "two_link", "--trials", "0", "--out", "x.toml"], "--trials"),
-    (["tune", "pd", "two_link", "--trials", "2", "--split", "test", "--out", "x.toml"], "invalid choice"),
+    (["tune", "pd", "two_link", "--trials", "2", "--split", "test", "--out", "x.toml"], "tune on train tasks only"),
 ])
 def test_bad_tune_arguments_are_one_line_errors(argv, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -211,7 +248,7 @@ def test_a_study_on_dask_is_the_study_on_processes(tmp_path):
     ``--scheduler`` the same preset."""
     from distributed import Client, LocalCluster  # dask is loaded by the test that needs a cluster
 
-    tasks = paper_variants("two_link", "train", 2, 1)
+    tasks = _suite(Arm.load("two_link"), 2, 1, 3.0)  # the suite of the CLI's --n 2 --seed 1 --duration 3
     local = tune("slotine-li", "two_link", tasks, trials=2, duration=3.0, seed=2, executor=ProcessExecutor(2))
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster) as client:
