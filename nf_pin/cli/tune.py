@@ -146,13 +146,14 @@ def run(args) -> int:
     if args.tasks:
         where = f"--tasks {args.tasks}"
     else:
+        locked = f" --lock-joints {' '.join(args.lock_joints)}" if args.lock_joints else ""
         where = (f"nf-pin tasks {args.arm} --split {args.split} --n {args.n} --seed {args.seed} "
-                 f"--duration {args.duration:g}")
-    length = f"{args.duration:g} s each" if args.duration is not None else "each task's duration"
+                 f"--duration {args.duration:g}{locked}")
+    each = f"{args.duration:g} s each" if args.duration is not None else "each task's duration"
     header = [f"nf-pin tuned preset: {args.controller} on {args.arm}",
               f"command: {command}",
               f"trial budget: {args.trials} trials (TPE, seed {args.seed}; trial 0 the defaults) x {len(tasks)} train "
-              f"tasks ({where}), {length}",
+              f"tasks ({where}), {each}",
               f"objective: p{PERCENTILE:g} over the tasks of the max-joint last-10 s RMS error (rad; a run that did "
               f"not track = {PENALTY:g}): {best.value:.6g} (trial {best.number}); defaults {default.value:.6g}",
               "factors on the defaults: " + ", ".join(f"{k} x{v:.4g}" for k, v in best.factors.items()),
