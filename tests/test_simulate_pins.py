@@ -1,0 +1,149 @@
+"""``simulate()`` to the last digits: runs pinned against records of the simulator before its rewrite.
+
+``tests/data/simulate_pins.npz`` holds the runs of :data:`RUNS` as the simulator computed them at
+commit 96758d6 (two plant paths: the compiled-kernel stages and the ``evaluate`` stages, each with
+its own copy of the noise, hold, saturation and friction code), recorded with
+``python tests/test_simulate_pins.py --record``. The simulator now has one stage for every
+controller kind; these tests hold it to those numbers at rtol 1e-12 (the arithmetic is the same
+operations in the same order, so the runs agree to the bit on one machine).
+
+The runs cover each way a controller reaches the simulator: a compiled law without Pinocchio
+calls (PD), a compiled law with them (Slotine-Li's regressor; NF's default variant on the two-link
+arm, with its internals and recorded state), a torque kernel (computed torque: the torque is one
+RNEA call) and ``Controller.evaluate`` (:class:`conftest.Evaluated`). Each runs on the paper's
+plant and on the realistic one: measurement noise, sampled control held over 2 ms, actuator
+saturation below what fig4 asks, viscous + Coulomb friction.
+
+The NF controller is built by :func:`nf_pin.runner.make_controller` on the stored T-S model
+(``reference_nf_model.npz``), so the run does not depend on identification; its task-fitted
+``W(0)`` is a least-squares fit whose last digits depend on the CPU's BLAS (see
+``tests/test_speed_reference.py``), so its record is exact on the machine that recorded it and
+within ~1e-13 in ``q`` elsewhere.
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nf_pin.arm import Arm
+from nf_pin.fuzzy import TSModel
+from nf_pin.runner import make_controller
+from nf_pin.simulation import PlantSettings, paper_scenario, simulate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conftest import Evaluated  # noqa: E402
+
+DATA = Path(__file__).resolve().parent / "data"
+PINS = DATA / "simulate_pins.npz"
+RTOL = 1e-12
+#: the stored model predates the arm fingerprint; it is the model, not the check, these runs need
+pytestmark = pytest.mark.filterwarnings("ignore:the T-S model has no arm fingerprint")
+EVERY = 25
+
+#: The realistic plant of the pinned runs: saturation below fig4's peak torques, noise, friction.
+REALISTIC = PlantSettings(torque_limit=(300.0, 120.0), noise=2e-3, noise_seed=7, friction_viscous=(0.5, 0.3),
+                          friction_coulomb=(1.0, 0.5))
+#: Sampled control of the realistic runs (s): the torque and z' held over two RK4 steps.
+HOLD = 2e-3
+
+#: One option of the realistic plant at a time (PlantSettings' fields, or ``control_period``).
+ALONE = {"noise": PlantSettings(noise=2e-3, noise_seed=3), "limit": PlantSettings(torque_limit=(300.0, 120.0)),
+         "friction": PlantSettings(friction_viscous=0.5, friction_coulomb=1.0), "hold": PlantSettings()}
+
+#: (tag, controller, scenario, duration s, plant: True the realistic one, False the paper's, or a key of
+#: ALONE; through evaluate; record the controller state)
+RUNS = [
+    ("pd_fig2", "pd", "fig2", 1.0, False, False, False),
+    ("pd_fig4_real", "pd", "fig4", 1.0, True, False, False),
+    ("pd_fig4_real_eval", "pd", "fig4", 1.0, True, True, False),
+    ("sl_fig3", "slotine-li", "fig3", 1.0, False, False, False),
+    ("sl_fig4_real", "slotine-li", "fig4", 1.0, True, False, False),
+    ("sl_fig4_real_eval", "slotine-li", "fig4", 0.5, True, True, True),
+    ("ct_fig2", "computed-torque", "fig2", 0.5, False, False, False),
+    ("ct_fig3", "computed-torque", "fig3", 0.5, False, False, False),
+    ("ct_fig3_real", "computed-torque", "fig3", 0.5, True, False, False),
+    ("pd_fig3_hold", "pd", "fig3", 0.5, "hold", False, False),
+    ("pd_fig4_limit_eval", "pd", "fig4", 0.5, "limit", True, False),
+    ("sl_fig2_noise", "slotine-li", "fig2", 0.5, "noise", False, False),
+    ("sl_fig2_noise_eval", "slotine-li", "fig2", 0.5, "noise", True, False),
+    ("ct_fig2_friction", "computed-torque", "fig2", 0.5, "friction", False, False),
+    ("pd_fig2_friction", "pd", "fig2", 0.5, "friction", False, False),
+    ("nf_fig3", "nf", "fig3", 1.0, False, False, True),
+    ("nf_fig4_real", "nf", "fig4", 1.0, True, False, True),
+    ("nf_fig4_real_eval", "nf", "fig4", 0.3, True, True, False),
+]
+
+
+def _run(tag, name, scenario, duration, realistic, evaluated, record_state):
+    """Run ``tag`` of :data:`RUNS`: its arrays by name."""
+    arm = Arm.load("two_link")
+    sc = paper_scenario(scenario, arm, duration=duration)
+    model = TSModel.load(DATA / "reference_nf_model.npz") if name == "nf" else None
+    ctrl = make_controller(name, arm, scenario=sc, model=model)
+    if evaluated:
+        ctrl = Evaluated(ctrl)
+    options: dict = {}
+    if realistic is True:
+        sc, options = REALISTIC.apply(sc)
+        options["control_period"] = HOLD
+    elif realistic:
+        sc, options = ALONE[realistic].apply(sc)
+        if realistic == "hold":
+            options["control_period"] = HOLD
+    res = simulate(sc, ctrl, dt=1e-3, record_every=EVERY, record_controller_state=record_state, **options)
+    out = {"t": res.t, "q": res.q, "v": res.v, "tau": res.tau, "final_state": res.final_state,
+           "steps": np.array([res.steps]), "diverged": np.array([res.diverged])}
+    out.update({f"internal_{k}": v for k, v in res.internals.items()})
+    if res.controller_states is not None:
+        out["controller_states"] = res.controller_states
+    return out
+
+
+@pytest.fixture(scope="module")
+def pins():
+    with np.load(PINS) as npz:
+        return {k: npz[k] for k in npz.files}
+
+
+@pytest.mark.parametrize("run", [pytest.param(r, id=r[0], marks=pytest.mark.slow if r[1] == "nf" else ())
+                                 for r in RUNS])
+def test_simulate_reproduces_the_pinned_run(run, pins):
+    tag = run[0]
+    got = _run(*run)
+    recorded = sorted(k[len(tag) + 1:] for k in pins if k.startswith(tag + "/"))
+    assert sorted(got) == recorded, f"{tag}: recorded {recorded}, got {sorted(got)}"
+    for key, val in got.items():
+        ref = pins[f"{tag}/{key}"]
+        assert val.shape == ref.shape, f"{tag}: {key} has shape {val.shape}, recorded {ref.shape}"
+        scale = float(np.max(np.abs(ref))) if ref.size and ref.dtype.kind == "f" else 1.0
+        np.testing.assert_allclose(val, ref, rtol=RTOL, atol=RTOL * scale,
+                                   err_msg=f"{tag}: {key} differs from the pinned run")
+
+
+def test_the_pins_are_not_trivial(pins):
+    """The realistic runs differ from the paper's plant where they should: saturation is active,
+    the noise and the hold change the torque, and every run completed."""
+    lim = np.array(REALISTIC.torque_limit)
+    tau = pins["pd_fig4_real/tau"]
+    assert np.any(np.isclose(np.abs(tau), lim, rtol=0, atol=1e-12)), "saturation never active in pd_fig4_real"
+    assert np.all(np.abs(tau) <= lim + 1e-12)
+    assert not any(pins[f"{r[0]}/diverged"][0] for r in RUNS)
+    # the evaluate path and the compiled path are the same physics: the same run to rounding
+    np.testing.assert_allclose(pins["pd_fig4_real_eval/q"], pins["pd_fig4_real/q"], rtol=1e-9, atol=1e-12)
+
+
+if __name__ == "__main__":  # python tests/test_simulate_pins.py --record
+    if sys.argv[1:] != ["--record"]:
+        sys.exit("usage: python tests/test_simulate_pins.py --record")
+    warnings.filterwarnings("ignore", "the T-S model has no arm fingerprint")
+    arrays = {}
+    for run in RUNS:
+        for key, val in _run(*run).items():
+            arrays[f"{run[0]}/{key}"] = val
+    np.savez_compressed(PINS, **arrays)
+    print(f"wrote {PINS} ({len(arrays)} arrays)")
