@@ -73,7 +73,7 @@ RUNS = [
     ("sl_fig2_noise_eval", "slotine-li", "fig2", 0.5, "noise", True, False),
     ("ct_fig2_friction", "computed-torque", "fig2", 0.5, "friction", False, False),
     ("pd_fig2_friction", "pd", "fig2", 0.5, "friction", False, False),
-    ("nf_fig3", "nf", "fig3", 1.0, False, False, True),
+    ("nf_fig3", "nf", "fig3", 1.0, False, False, False),
     ("nf_fig4_real", "nf", "fig4", 1.0, True, False, True),
     ("nf_fig4_real_eval", "nf", "fig4", 0.3, True, True, False),
 ]
@@ -99,8 +99,8 @@ def _run(tag, name, scenario, duration, realistic, evaluated, record_state):
     out = {"t": res.t, "q": res.q, "v": res.v, "tau": res.tau, "final_state": res.final_state,
            "steps": np.array([res.steps]), "diverged": np.array([res.diverged])}
     out.update({f"internal_{k}": v for k, v in res.internals.items()})
-    if res.controller_states is not None:
-        out["controller_states"] = res.controller_states
+    if res.controller_states is not None:  # every 17th component: NF's z has 1946 (the file stays small)
+        out["controller_states"] = res.controller_states[:, ::17]
     return out
 
 
