@@ -12,22 +12,24 @@ non-finite or leaves the documented bounds, and says so (``diverged = True``).
 One loop, on preallocated buffers, with the RK4 arithmetic of :mod:`nf_pin.simulation.integrator`
 compiled (numba): per RK4 stage the stage state (``rk4_stage_state``), the controller, then
 ``pin.aba`` for ``q''``; per step one call combines the stages, checks the state
-(``rk4_finish``) and writes the next step's first stage state. A stage evaluates the controller
-one of two ways:
+(``rk4_finish``) and writes the next step's first stage state. A stage is built from two parts:
 
-- when :meth:`Controller.kernel` returns a :class:`~nf_pin.controllers.base.Kernel` (NF, RBF-NN,
-  PD, PD + gravity, computed torque, Slotine-Li), its compiled law, with the Pinocchio calls the
-  law needs (gravity, RNEA, regressors) made from Python in between, as ABA is;
-- otherwise :meth:`Controller.evaluate`, with views of the stage-state buffer as ``q``, ``q'``,
-  ``z`` (valid during the call: copy them to keep them), and ``rk4_stage_end`` after it.
+- the controller's (:func:`_controller_stage`), one of three kinds: the compiled law that
+  :meth:`Controller.kernel` returns (a :class:`~nf_pin.controllers.base.Kernel`: NF, RBF-NN, PD,
+  PD + gravity, Slotine-Li), with the Pinocchio calls the law needs (gravity, RNEA, regressors)
+  made from Python in between, as ABA is; a torque kernel (computed torque: the torque is one
+  RNEA call); or :meth:`Controller.evaluate`, with views of the stage-state buffer as ``q``,
+  ``q'``, ``z`` (valid during the call: copy them to keep them);
+- the plant's (:func:`_plant_stage`): measurement noise, sampled control (zero-order hold),
+  actuator saturation and friction, written once around whichever controller part. A run with
+  none of them uses a stage without these calls (and, for a compiled law without Pinocchio calls,
+  the four stages of a step in one Python call: :func:`_law_step`).
 
-The compiled functions are called through their compiled entry points (:func:`_entry`), which
-skips numba's per-call type dispatch. With ``control_period`` (sampled data) both ways hold the
-torque and ``z'`` of the last sampling instant over the period.
-
-Compilation (or loading from numba's cache) happens before the timed loop. The arithmetic is
-that of the straightforward numpy loop (``benchmarks/reference_loop.py``): the same numbers to
-floating-point noise (``tests/test_speed_reference.py``).
+The options of a run are one :class:`~nf_pin.simulation.RunOptions`. The compiled functions are
+called through their compiled entry points (:func:`_entry`), which skips numba's per-call type
+dispatch; compilation (or loading from numba's cache) happens before the timed loop. The
+arithmetic is that of the straightforward numpy loop (``benchmarks/reference_loop.py``): the same
+numbers to floating-point noise (``tests/test_speed_reference.py``).
 """
 
 from __future__ import annotations
@@ -35,29 +37,27 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
 import pinocchio as pin
 
+from nf_pin.checks import number
 from nf_pin.controllers.base import Controller, Reference
 from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import check_steps
 from nf_pin.simulation.integrator import rk4_finish, rk4_stage_end, rk4_stage_state
 from nf_pin.simulation.metrics import tracking_metrics
+from nf_pin.simulation.run_options import POSITION_BOUND, VELOCITY_BOUND, RunOptions
 
-__all__ = ["SimulationResult", "simulate", "POSITION_BOUND", "VELOCITY_BOUND"]
-
-#: A run is declared diverged when any |q_j| exceeds this (rad or m) ...
-POSITION_BOUND = 100.0
-#: ... or any |q'_j| exceeds this (rad/s or m/s), or anything becomes non-finite.
-VELOCITY_BOUND = 1000.0
+__all__ = ["SimulationResult", "simulate", "RunOptions", "POSITION_BOUND", "VELOCITY_BOUND"]
 
 
 @dataclass
 class SimulationResult:
-    """Time series of one closed-loop run.
+    """Time series of one closed-loop run (:func:`nf_pin.visual.plot_tracking_error` draws it).
 
     Attributes
     ----------
@@ -81,7 +81,8 @@ class SimulationResult:
     final_state : (N,) array or None
         The integrated state ``(q, q', z)`` where the run ended.
     controller_states : (T, nz) array or None
-        The controller's state ``z`` at the recorded times, with ``simulate(record_controller_state=True)``.
+        The controller's state ``z`` at the recorded times, with ``simulate(record_controller_state=True)``
+        (None otherwise: nothing of ``z`` is kept).
     torque_limit : (n,) array or None
         The actuator limits the run was saturated at (``inf``: a joint without one), None: none.
     noise, noise_seed : float, int
@@ -140,18 +141,6 @@ class SimulationResult:
         """The run's figures and verdict in a few lines (:func:`~nf_pin.simulation.tracking_metrics`)."""
         return f"{self!r}\n{tracking_metrics(self).summary()}"
 
-    def plot(self, path=None, **options):
-        """The paper's layout of Figs. 2-4 for this run: a matplotlib Figure, or the PNG written to ``path``.
-
-        A thin hook on :func:`nf_pin.visual.plots.plot_tracking_error` (``options``: ``title``,
-        ``window``, ``onset``, ...), the one copy of the figure code.
-        """
-        # Lazy import: the visual layer sits above the simulator and loads matplotlib, a heavy
-        # dependency that only a plot call needs (``import nf_pin`` stays free of it).
-        from nf_pin.visual.plots import plot_tracking_error
-
-        return plot_tracking_error(self, path, **options)
-
     def to_dict(self) -> dict:
         """JSON-ready dict of every series (lists) and the run's description."""
         return {
@@ -164,12 +153,8 @@ class SimulationResult:
         }
 
 
-def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: float | None = None,
-             record_every: int = 1, position_bound: float = POSITION_BOUND,
-             velocity_bound: float = VELOCITY_BOUND, progress=None,
-             control_period: float | None = None, record_controller_state: bool = False,
-             torque_limit=None, noise: float | None = None, noise_seed: int = 0,
-             allow_large: bool = False) -> SimulationResult:
+def simulate(scenario, controller: Controller, options: RunOptions | None = None, *, progress=None,
+             **run_options) -> SimulationResult:
     """Run ``controller`` on ``scenario`` with fixed-step RK4.
 
     Parameters
@@ -177,115 +162,49 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
     scenario : Scenario
         Arm (plant), trajectory, initial state, duration and disturbance.
     controller : Controller
-    dt : float
-        RK4 step (s), 1 ms by default.
-    duration : float, optional
-        Overrides ``scenario.duration``.
-    record_every : int
-        Record one sample every this many steps.
-    position_bound, velocity_bound : float
-        Divergence bounds on |q| and |q'|.
+    options : RunOptions, optional
+        The run's options (step, length, recording, bounds, sampled control, saturation, noise);
+        the defaults when omitted.
     progress : callable, optional
         Called as ``progress(fraction_done)`` about a hundred times along the run.
-    control_period : float, optional
-        ``None`` (default): the controller is continuous-time, evaluated at every RK4 stage.
-        Otherwise a sampled-data controller (the paper leaves its sampling open; Sec. 3.1 quotes
-        Slotine's ``lambda <= 0.25 / delta``, i.e. delta ~ 0.02 s for r = 12): the controller is
-        evaluated every ``control_period`` seconds (a whole multiple of ``dt``), its torque is held
-        (zero-order hold) and its state advances with the held derivative (forward Euler over the
-        period), while the arm and the disturbance are integrated with RK4 at ``dt``; on the compiled
-        path (:meth:`Controller.kernel`) as on the ``evaluate`` path, with the same numbers.
-    record_controller_state : bool
-        Also record the controller's state ``z`` (x-hat, weights, ...) on the recording grid, into
-        :attr:`SimulationResult.controller_states` (the NF analyses along a run need it).
+    **run_options
+        Fields of :class:`RunOptions` by name (``dt=2e-3, record_every=10, noise=1e-3, ...``),
+        replacing those of ``options``; each is checked by its rule (one-line
+        :class:`~nf_pin.exceptions.InvalidInputError`). More than :data:`nf_pin.limits.STEPS` RK4
+        steps are refused before anything is allocated unless ``allow_large``.
 
-    torque_limit : (n,) array or None
-        Actuator saturation (:mod:`nf_pin.simulation.plant` resolves ``"urdf"`` and the CLI's
-        spellings): the torque given to ABA is ``clip(u, -limit, limit) + d - F``, and the recorded
-        ``tau`` is the clipped ``u``. ``inf`` leaves a joint unlimited. None (default): no saturation.
-    noise : float, optional
-        Measurement noise: the controller sees ``q + w_q``, ``q' + w_v`` with ``w`` zero-mean
-        Gaussian of this standard deviation (rad, rad/s), one draw per instant ``t = k dt/2`` of the
-        RK4 grid (the stages at one instant see one measurement; with ``control_period`` the
-        controller reads it at its sampling instants only), from
-        ``numpy.random.default_rng(noise_seed)``. The plant (ABA, friction) and the recording see
-        the true state; the controller's initial state is built from the true ``(q0, q'0)``.
-    noise_seed : int
-        Seed of the noise (same seed, same run).
-    allow_large : bool
-        Run more than :data:`nf_pin.limits.STEPS` RK4 steps (``duration / dt``; 1,000,000 by
-        default, ``NF_PIN_MAX_STEPS`` raises it). Without it a longer run is refused with a
-        one-line :class:`~nf_pin.exceptions.SizeLimitError` before anything is allocated.
-
-    On both paths (compiled laws and ``evaluate``) saturation and noise are applied around the
-    controller from Python, as friction and ABA are: the noise is added to the stage state the
-    controller reads (and taken off before ABA), the torque clipped after it; the fast stage
-    loops without these calls are used only when neither option is set.
+    The plant options (measurement noise, sampled control, saturation, friction) are applied
+    around the controller in one stage whatever the controller's kind (module docstring): the
+    noise is added to the stage state the controller reads and taken off before ABA, the torque
+    is clipped after it, friction enters with the torque.
 
     Returns
     -------
     SimulationResult
         With ``diverged = True`` and a ``message`` if the run had to stop.
     """
+    opts = RunOptions.of(options, **run_options)
     plant = scenario.plant
     n = plant.n
-    T = float(scenario.duration if duration is None else duration)
-    dt = float(dt)
-    if not np.isfinite(dt) or dt <= 0:
-        raise InvalidInputError(f"dt must be a positive number of seconds, got {dt}")
-    if not np.isfinite(T) or T <= 0:
-        raise InvalidInputError(f"duration must be a positive number of seconds, got {T}")
+    dt = opts.dt
+    T = number(scenario.duration if opts.duration is None else opts.duration, "duration (a number of seconds)",
+               minimum=0.0, strict=True, unit="s")
     if dt > T:
         raise InvalidInputError(f"dt = {dt} s is longer than the duration {T} s")
-    record_every = int(record_every)
-    if record_every < 1:
-        raise InvalidInputError(f"record_every must be >= 1, got {record_every}")
-    check_steps(T, dt, allow_large=allow_large)  # before the reference and record buffers are allocated
+    check_steps(T, dt, allow_large=opts.allow_large)  # before the reference and record buffers are allocated
     steps = int(round(T / dt))
-    hold = 0
-    if control_period is not None:
-        try:
-            period = float(control_period)
-        except (TypeError, ValueError):
-            raise InvalidInputError(f"control_period must be a number of seconds, got {control_period!r}") from None
-        hold = int(round(period / dt)) if np.isfinite(period) and period > 0 else 0
-        if hold < 1 or abs(hold * dt - period) > 1e-9 * max(1.0, period):
-            raise InvalidInputError(f"control_period must be a positive whole multiple of dt = {dt:g} s, "
-                                    f"got {period:g}")
-
-    lim = None
-    if torque_limit is not None:
-        try:
-            lim = np.array(np.broadcast_to(np.asarray(torque_limit, dtype=float), (n,)))
-        except (TypeError, ValueError):
-            raise InvalidInputError(f"torque_limit must be one number > 0 or {n} (one per joint), "
-                                    f"got {torque_limit!r}") from None
-        if np.any(np.isnan(lim)) or np.any(lim <= 0):
-            raise InvalidInputError(f"torque limits must be > 0 (inf: none), got {lim.tolist()}")
-    sigma = 0.0 if noise is None else float(noise)
-    if not np.isfinite(sigma) or sigma < 0:
-        raise InvalidInputError(f"noise must be a standard deviation >= 0, got {noise!r}")
+    record_every = opts.record_every
+    hold = opts.hold
+    lim = opts.torque_limits(n)
+    sigma = opts.noise
     noisy = sigma > 0
-    realistic = noisy or lim is not None  # the stage loops with the plant options' calls
-    if noisy:  # one draw of (w_q, w_v) per instant t = k dt/2 of the RK4 grid
-        W = np.random.default_rng(int(noise_seed)).normal(0.0, sigma, size=(2 * steps + 1, 2 * n))
-    else:
-        W = np.zeros((1, 2 * n))
-    limits = np.full(n, np.inf) if lim is None else lim
-    saved = np.zeros(2 * n)
+    friction = plant.friction
+    realistic = noisy or lim is not None  # the state handed back and the torque saturated after the controller
 
-    # The reference at every RK4 stage time t0 + k dt/2, computed once, vectorized.
-    t_half = np.arange(2 * steps + 1) * (dt / 2)
-    qd_all, vd_all, ad_all = scenario.trajectory.evaluate(t_half)
-    if scenario.disturbance is not None:
-        d_all = scenario.disturbance.at(t_half)
-    else:
-        d_all = np.zeros((t_half.size, n))
-
+    t_half, R = _reference_table(scenario, steps, dt, n)
     q0 = plant.check_vector(scenario.q0, "initial position q0")
     v0 = plant.check_vector(scenario.v0, "initial velocity v0")
-    ref0 = Reference(qd_all[0], vd_all[0], ad_all[0])
-    z0 = np.asarray(controller.initial_state(q0, v0, ref0), dtype=float)
+    z0 = np.asarray(controller.initial_state(q0, v0, Reference(R[0, 0], R[0, 1], R[0, 2])), dtype=float)
     X0 = np.concatenate([q0, v0, z0])
     N = X0.size
 
@@ -297,10 +216,8 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
     X, Xs, K, U, tau = stage_buffers(B, n)
     X[:] = X0
     Xs[:] = X0
-    R = np.ascontiguousarray(np.stack([qd_all, vd_all, ad_all, d_all], axis=1), dtype=float)
-    qs, vs, zs = Xs[:n], Xs[n:2 * n], Xs[2 * n:]
-    model, data, friction, aba = plant.model, plant.data, plant.friction, pin.aba
-    pb, vb = float(position_bound), float(velocity_bound)
+    qs, vs = Xs[:n], Xs[n:2 * n]
+    aba, model, data = _forward_dynamics(plant)
     a = np.zeros(n)
     n_rec = steps // record_every + 1
     rec_x = np.empty((n_rec, 2 * n))
@@ -308,132 +225,38 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
 
     # the compiled functions, resolved (compiled, or loaded from numba's cache) before the timed loop
     state = _entry(_stage_state, 0, dt, B, a, n)
-    finish = _entry(_finish, dt, B, a, n, pb, vb, rec_x, rec_tau, 0)
-    if realistic:
-        actuate = _entry(_actuate, 0, 0, B, R, limits, saved, n, noisy)
-    if noisy:  # the stage state as the controller measures it, in one compiled call
-        measured_state = _entry(_stage_state_measured, 0, dt, B, a, n, W, 0, saved)
-
+    finish = _entry(_finish, dt, B, a, n, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, 0)
     kernel = controller.kernel()
-    step_fn: Callable[[int, np.ndarray], np.ndarray] | None = None  # the fast path's whole step
-    held: list = []  # sampled-data mode: the (u, z') of the last sampling instant
-    if kernel is not None:
-        p = kernel.params if kernel.with_dt is None else kernel.with_dt(dt)
-        prepare = None if kernel.prepare is None else _entry(kernel.prepare, 0, 0, B, R, p)
-        dynamics = kernel.dynamics
-        if prepare is not None:
-            prepare(0, 0, B, R, p)
-        no_dyn = None  # what a law without `dynamics` gets (None: nothing to unbox at each call)
-        dyn0 = no_dyn if dynamics is None else dynamics(qs, vs)
-        if kernel.law is not None:
-            law = _entry(kernel.law, 0, 0, B, R, dyn0, p)
-        else:  # a torque kernel: `dynamics` gives the torque itself (computed torque: one RNEA call)
-            apply_torque = _entry(_apply_torque, 0, 0, B, dyn0, R, n)
+    control = _controller_stage(controller, kernel, dt, B, R, t_half, n, N)
 
-            def law(s, k, B, R, u, p):
-                apply_torque(s, k, B, u, R, n)
-        if hold:
-            stage_end = _entry(_stage_end, 0, 0, B, U[0].copy(), K[0, 2 * n:].copy(), R, n)
-
-        if not hold and prepare is None and dynamics is None and friction is None and not realistic:
-            def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
-                """RK4 stage s at half-step k: stage state, the compiled law, then ABA; returns q''."""
-                state(s, dt, B, a, n)
-                law(s, k, B, R, no_dyn, p)
-                return aba(model, data, qs, vs, tau)
-
-            def fast_step(k: int, a: np.ndarray) -> np.ndarray:
-                """The four stages of the step from half-step k in one Python call; the first stage's
-                state is the one the previous ``finish`` (or the start of the run) wrote."""
-                law(0, k, B, R, no_dyn, p)
-                a = aba(model, data, qs, vs, tau)
-                state(1, dt, B, a, n)
-                law(1, k + 1, B, R, no_dyn, p)
-                a = aba(model, data, qs, vs, tau)
-                state(2, dt, B, a, n)
-                law(2, k + 1, B, R, no_dyn, p)
-                a = aba(model, data, qs, vs, tau)
-                state(3, dt, B, a, n)
-                law(3, k + 2, B, R, no_dyn, p)
-                return aba(model, data, qs, vs, tau)
-
-            step_fn = fast_step
-        elif kernel.law is None and dynamics is not None and not hold and friction is None \
-                and scenario.disturbance is None and not realistic:
-            def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
-                """RK4 stage s of a torque kernel without a disturbance: ABA gets the controller's torque as it is."""
-                state(s, dt, B, a, n)
-                if prepare is not None:
-                    prepare(s, k, B, R, p)
-                u = dynamics(qs, vs)
-                if s == 0:  # U[0] is recorded and checked; the other stages' torques are not kept
-                    U[0] = u
-                return aba(model, data, qs, vs, u)
-        else:
-            def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
-                """RK4 stage s at half-step k: stage state, the compiled law (or the held one), ABA."""
-                if noisy:  # the controller reads the measured state (the true one is back before ABA)
-                    measured_state(s, dt, B, a, n, W, k, saved)
-                else:
-                    state(s, dt, B, a, n)
-                if hold and held and not (s == 0 and (k // 2) % hold == 0):
-                    stage_end(s, k, B, held[0], held[1], R, n)
-                else:
-                    if prepare is not None:
-                        prepare(s, k, B, R, p)
-                    law(s, k, B, R, no_dyn if dynamics is None else dynamics(qs, vs), p)
-                    if hold:
-                        held[:] = [U[s].copy(), K[s, 2 * n:].copy()]
-                if realistic:  # the true state back, the torque saturated
-                    actuate(s, k, B, R, limits, saved, n, noisy)
-                if friction is not None:
-                    tau[:] = tau - plant.external_torque(qs, vs)
-                return aba(model, data, qs, vs, tau)
-    else:
-        evaluate = controller.evaluate
+    step: Callable[[int, np.ndarray], np.ndarray] | None = None  # the whole step in one Python call
+    if hold or friction is not None or realistic:
+        stage = _plant_stage(control, plant, opts, steps, B, R, n, aba, model, data, state)
+    elif kernel is not None and kernel.law is not None and kernel.prepare is None and kernel.dynamics is None:
+        step, stage = _law_step(kernel.law, control.params, dt, B, R, n, aba, model, data, state)
+    elif kernel is not None and kernel.law is None and scenario.disturbance is None:
+        dynamics, prepare, p = kernel.dynamics, control.prepare, control.params
+        assert dynamics is not None, "a torque kernel (law None) gives its torque by `dynamics`"
 
         def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
-            """RK4 stage s at half-step k through ``controller.evaluate``, then ABA; returns q''."""
-            if noisy:  # the controller reads the measured state (the true one is back before ABA)
-                measured_state(s, dt, B, a, n, W, k, saved)
-            else:
-                state(s, dt, B, a, n)
-            if hold and held and not (s == 0 and (k // 2) % hold == 0):
-                u, dz = held
-            else:
-                u, dz = evaluate(t_half[k], qs, vs, Reference(qd_all[k], vd_all[k], ad_all[k]), zs)
-                if u.__class__ is not np.ndarray or dz.__class__ is not np.ndarray:
-                    u, dz = np.asarray(u, dtype=float), np.asarray(dz, dtype=float)
-                if hold:
-                    held[:] = [u.copy(), dz.copy()]
-            if not _stage_end(s, k, B, u, dz, R, n):
-                raise InvalidInputError(f"controller {controller.name!r} returned u of shape {np.shape(u)} and z' "
-                                        f"of shape {np.shape(dz)}; expected ({n},) and ({N - 2 * n},)")
-            if realistic:  # the true state back, the torque saturated
-                actuate(s, k, B, R, limits, saved, n, noisy)
-            if friction is not None:
-                tau[:] = tau - plant.external_torque(qs, vs)
+            """RK4 stage s of a torque kernel without a disturbance: ABA gets the controller's torque as it is."""
+            state(s, dt, B, a, n)
+            if prepare is not None:
+                prepare(s, k, B, R, p)
+            u = dynamics(qs, vs)
+            if s == 0:  # U[0] is recorded and checked; the other stages' torques are not kept
+                U[0] = u
+            return aba(model, data, qs, vs, u)
+    else:
+        call = control.call
+
+        def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
+            """RK4 stage s at half-step k on the paper's plant: stage state, the controller, ABA."""
+            state(s, dt, B, a, n)
+            call(s, k)
             return aba(model, data, qs, vs, tau)
 
-    if kernel is not None and kernel.internals is not None:
-        rec_int = np.zeros((n_rec, len(kernel.internal_names)))
-        ip = kernel.internal_params
-        internals_fn = _entry(kernel.internals, X, n, rec_int[0], ip)
-    else:
-        internals_fn = None
-    python_internals = kernel is None  # a kernel without internals records none
-    python_values: dict[str, list] = {}
-    rec_z = np.empty((n_rec, X.size - 2 * n)) if record_controller_state else None
-
-    def record_internals(r: int) -> None:
-        """Sample r of the controller's internals (and state), from the state at the start of the step."""
-        if rec_z is not None:
-            rec_z[r] = X[2 * n:]
-        if internals_fn is not None:
-            internals_fn(X, n, rec_int[r], ip)
-        elif python_internals:
-            for key, val in controller.internals(X[2 * n:].copy()).items():
-                python_values.setdefault(key, []).append(val)
+    record = _Recorder(controller, kernel, X, n, n_rec, opts.record_controller_state)
 
     def four_stages(k: int, a: np.ndarray) -> np.ndarray:
         """The four RK4 stages of the step from half-step k; returns the last stage's q''."""
@@ -442,7 +265,8 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
         a = stage(2, k + 1, a)
         return stage(3, k + 2, a)
 
-    step = four_stages if step_fn is None else step_fn  # one Python call per step on the fast path
+    if step is None:
+        step = four_stages
 
     diverged, message = False, ""
     n_done = 0
@@ -456,10 +280,10 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
         r = -1
         if i % record_every == 0:  # sample r: the state at the start of the step, its first stage's torque
             r = i // record_every
-            record_internals(r)
-        if finish(dt, B, a, n, pb, vb, rec_x, rec_tau, r):  # X += dt/6 (k1 + 2 k2 + 2 k3 + k4), bounds
-            diverged = True
-            bad = _check_state(X, n, position_bound, velocity_bound)
+            record(r)
+        if finish(dt, B, a, n, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, r):
+            diverged = True  # X += dt/6 (k1 + 2 k2 + 2 k3 + k4) left the bounds
+            bad = _check_state(X, n, opts.position_bound, opts.velocity_bound)
             message = (f"simulation diverged at t = {t_half[2 * n_done]:.4g} s "
                        f"({bad or 'non-finite control torque'}); stopped")
             break
@@ -473,26 +297,219 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
             stage(0, 2 * steps, a)
             r = steps // record_every
             rec_x[r], rec_tau[r] = X[:2 * n], U[0]
-            record_internals(r)
+            record(r)
             n_rec_used = steps // record_every + 1
         else:
             n_rec_used = (steps - 1) // record_every + 1
     else:
         n_rec_used = (n_done - 1) // record_every + 1
-    if internals_fn is not None:
-        names = kernel.internal_names if kernel is not None else ()
-        internals = {key: rec_int[:n_rec_used, j].copy() for j, key in enumerate(names)}
-    else:
-        internals = {key: np.asarray(val[:n_rec_used], dtype=float) for key, val in python_values.items()}
     idx = 2 * record_every * np.arange(n_rec_used)
     return SimulationResult(
         t=t_half[idx], q=rec_x[:n_rec_used, :n].copy(), v=rec_x[:n_rec_used, n:].copy(),
-        q_desired=qd_all[idx], v_desired=vd_all[idx], tau=rec_tau[:n_rec_used].copy(), internals=internals,
-        diverged=diverged, message=message, steps=n_done, wall_s=wall, dt=dt, duration=T,
-        controller=controller.name, scenario=scenario.name, arm=plant.name, neurons=controller.neurons,
-        final_state=X.copy(), controller_states=None if rec_z is None else rec_z[:n_rec_used].copy(),
-        torque_limit=None if lim is None else lim.copy(), noise=sigma, noise_seed=int(noise_seed),
+        q_desired=R[idx, 0], v_desired=R[idx, 1], tau=rec_tau[:n_rec_used].copy(),
+        internals=record.internals(n_rec_used), diverged=diverged, message=message, steps=n_done, wall_s=wall,
+        dt=dt, duration=T, controller=controller.name, scenario=scenario.name, arm=plant.name,
+        neurons=controller.neurons, final_state=X.copy(), controller_states=record.states(n_rec_used),
+        torque_limit=None if lim is None else lim.copy(), noise=sigma, noise_seed=opts.noise_seed,
         effort_limits=np.array(plant.effort_limits, dtype=float))
+
+
+def _reference_table(scenario, steps: int, dt: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The half-step times ``k dt / 2`` and the table ``R[k] = (q_d, q_d', q_d'', d)`` at them (one
+    vectorised evaluation of the trajectory and the disturbance)."""
+    t_half = np.arange(2 * steps + 1) * (dt / 2)
+    qd, vd, ad = scenario.trajectory.evaluate(t_half)
+    d = scenario.disturbance.at(t_half) if scenario.disturbance is not None else np.zeros((t_half.size, n))
+    return t_half, np.ascontiguousarray(np.stack([qd, vd, ad, d], axis=1), dtype=float)
+
+
+def _forward_dynamics(plant):
+    """``(aba, model, data)`` with ``aba(model, data, q, q', tau) -> q''`` for ``plant``: Pinocchio's
+    ABA on an arm; on any other plant (a model standing in for the arm) its ``forward_dynamics``."""
+    if isinstance(getattr(plant, "model", None), pin.Model):
+        return pin.aba, plant.model, plant.data
+    forward = plant.forward_dynamics
+    return (lambda _model, _data, q, v, tau: forward(q, v, tau)), None, None
+
+
+class _Control(NamedTuple):
+    """The controller's part of an RK4 stage: ``call(s, k)`` writes ``U[s]``, ``z'`` into ``K[s, 2n:]``
+    and ``tau = U[s] + d`` from the stage state; a compiled law's ``params`` and ``prepare``."""
+
+    call: Callable[[int, int], None]
+    params: Any = None
+    prepare: Any = None
+
+
+def _controller_stage(controller: Controller, kernel, dt: float, B, R, t_half, n: int, N: int):
+    """``control(s, k)`` for ``controller`` (see :class:`_Control`), whatever its kind:
+
+    - a compiled law (:class:`~nf_pin.controllers.base.Kernel` with ``law``): ``prepare`` (if any),
+      the Pinocchio calls of ``dynamics`` (if any), then the law;
+    - a torque kernel (``law = None``): ``dynamics`` is the torque, applied with the disturbance;
+    - no kernel: :meth:`Controller.evaluate` on views of the stage state (valid during the call),
+      its ``(u, z')`` written by ``rk4_stage_end`` after a shape check.
+    """
+    _, Xs, _, _, _ = stage_buffers(B, n)
+    qs, vs, zs = Xs[:n], Xs[n:2 * n], Xs[2 * n:]
+    if kernel is None:
+        evaluate = controller.evaluate
+
+        def control(s: int, k: int) -> None:
+            u, dz = evaluate(t_half[k], qs, vs, Reference(R[k, 0], R[k, 1], R[k, 2]), zs)
+            if u.__class__ is not np.ndarray or dz.__class__ is not np.ndarray:
+                u, dz = np.asarray(u, dtype=float), np.asarray(dz, dtype=float)
+            if not _stage_end(s, k, B, u, dz, R, n):
+                raise InvalidInputError(f"controller {controller.name!r} returned u of shape {np.shape(u)} and z' "
+                                        f"of shape {np.shape(dz)}; expected ({n},) and ({N - 2 * n},)")
+        return _Control(control)
+
+    p = kernel.params if kernel.with_dt is None else kernel.with_dt(dt)
+    prepare = None if kernel.prepare is None else _entry(kernel.prepare, 0, 0, B, R, p)
+    dynamics = kernel.dynamics
+    if prepare is not None:
+        prepare(0, 0, B, R, p)
+    dyn0 = None if dynamics is None else dynamics(qs, vs)  # None: nothing to unbox at each call
+    if kernel.law is None:  # a torque kernel: `dynamics` gives the torque itself (computed torque: one RNEA call)
+        apply_torque = _entry(_apply_torque, 0, 0, B, dyn0, R, n)
+
+        def control(s: int, k: int) -> None:
+            if prepare is not None:
+                prepare(s, k, B, R, p)
+            apply_torque(s, k, B, dynamics(qs, vs), R, n)
+        return _Control(control, p, prepare)
+
+    law = _entry(kernel.law, 0, 0, B, R, dyn0, p)
+    if prepare is None and dynamics is None:
+        def control(s: int, k: int) -> None:
+            law(s, k, B, R, None, p)
+    elif prepare is None:
+        def control(s: int, k: int) -> None:
+            law(s, k, B, R, dynamics(qs, vs), p)
+    else:
+        def control(s: int, k: int) -> None:
+            prepare(s, k, B, R, p)
+            law(s, k, B, R, None if dynamics is None else dynamics(qs, vs), p)
+    return _Control(control, p, prepare)
+
+
+def _plant_stage(control: _Control, plant, opts: RunOptions, steps: int, B, R, n: int, aba, model, data, state):
+    """The RK4 stage with the plant options, for every kind of controller: ``stage(s, k, a) -> q''``.
+
+    1. the stage state; with measurement noise the controller reads it with ``W[k]`` added (the
+       true state kept aside);
+    2. the controller (``control``), or with sampled control between two sampling instants the
+       ``(u, z')`` of the last one, held;
+    3. the true state back, the torque clipped at the actuator limits (saturation);
+    4. friction: ``tau - F(q, q')`` (the plant's :meth:`~nf_pin.arm.Arm.external_torque`);
+    5. ABA for ``q''``.
+    """
+    dt, hold = opts.dt, opts.hold
+    _, Xs, K, U, tau = stage_buffers(B, n)
+    qs, vs = Xs[:n], Xs[n:2 * n]
+    call = control.call
+    lim = opts.torque_limits(n)
+    noisy = opts.noise > 0
+    realistic = noisy or lim is not None
+    friction = plant.friction is not None
+    limits = np.full(n, np.inf) if lim is None else lim
+    saved = np.zeros(2 * n)
+    if noisy:  # one draw of (w_q, w_v) per instant t = k dt/2 of the RK4 grid
+        W = np.random.default_rng(opts.noise_seed).normal(0.0, opts.noise, size=(2 * steps + 1, 2 * n))
+        measured_state = _entry(_stage_state_measured, 0, dt, B, np.zeros(n), n, W, 0, saved)
+    if realistic:
+        actuate = _entry(_actuate, 0, 0, B, R, limits, saved, n, noisy)
+    held: list = []  # sampled control: the (u, z') of the last sampling instant
+    if hold:
+        stage_end = _entry(_stage_end, 0, 0, B, U[0].copy(), K[0, 2 * n:].copy(), R, n)
+
+    def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
+        """RK4 stage s at half-step k with the plant options (see :func:`_plant_stage`); returns q''."""
+        if noisy:
+            measured_state(s, dt, B, a, n, W, k, saved)
+        else:
+            state(s, dt, B, a, n)
+        if hold and held and not (s == 0 and (k // 2) % hold == 0):
+            stage_end(s, k, B, held[0], held[1], R, n)
+        else:
+            call(s, k)
+            if hold:
+                held[:] = [U[s].copy(), K[s, 2 * n:].copy()]
+        if realistic:
+            actuate(s, k, B, R, limits, saved, n, noisy)
+        if friction:
+            tau[:] = tau - plant.external_torque(qs, vs)
+        return aba(model, data, qs, vs, tau)
+    return stage
+
+
+def _law_step(law_dispatcher, p, dt: float, B, R, n: int, aba, model, data, state):
+    """A compiled law without Pinocchio calls on the paper's plant: ``(step, stage)``, the four
+    stages of a step in one Python call (the first stage's state is the one the previous
+    ``finish``, or the start of the run, wrote) and one stage alone (for the final record)."""
+    _, Xs, _, _, tau = stage_buffers(B, n)
+    qs, vs = Xs[:n], Xs[n:2 * n]
+    law = _entry(law_dispatcher, 0, 0, B, R, None, p)
+
+    def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
+        """RK4 stage s at half-step k: stage state, the compiled law, then ABA; returns q''."""
+        state(s, dt, B, a, n)
+        law(s, k, B, R, None, p)
+        return aba(model, data, qs, vs, tau)
+
+    def step(k: int, a: np.ndarray) -> np.ndarray:
+        """The four stages of the step from half-step k."""
+        law(0, k, B, R, None, p)
+        a = aba(model, data, qs, vs, tau)
+        state(1, dt, B, a, n)
+        law(1, k + 1, B, R, None, p)
+        a = aba(model, data, qs, vs, tau)
+        state(2, dt, B, a, n)
+        law(2, k + 1, B, R, None, p)
+        a = aba(model, data, qs, vs, tau)
+        state(3, dt, B, a, n)
+        law(3, k + 2, B, R, None, p)
+        return aba(model, data, qs, vs, tau)
+    return step, stage
+
+
+class _Recorder:
+    """``record(r)``: sample r of the controller's internals (and, when asked, its state) from the
+    state at the start of the step; compiled internals into a preallocated table, else
+    :meth:`Controller.internals` (the ``evaluate`` path)."""
+
+    def __init__(self, controller: Controller, kernel, X, n: int, n_rec: int, keep_state: bool) -> None:
+        self.controller, self.X, self.n = controller, X, n
+        self.rec_z = np.empty((n_rec, X.size - 2 * n)) if keep_state else None
+        self.names: tuple = ()
+        self.table: np.ndarray | None = None
+        self.fn = None
+        if kernel is not None and kernel.internals is not None:
+            self.names = tuple(kernel.internal_names)
+            self.table = np.zeros((n_rec, len(self.names)))
+            self.ip = kernel.internal_params
+            self.fn = _entry(kernel.internals, X, n, self.table[0], self.ip)
+        self.python = kernel is None  # a kernel without internals records none
+        self.values: dict[str, list] = {}
+
+    def __call__(self, r: int) -> None:
+        X, n = self.X, self.n
+        if self.rec_z is not None:
+            self.rec_z[r] = X[2 * n:]
+        if self.fn is not None:
+            assert self.table is not None
+            self.fn(X, n, self.table[r], self.ip)
+        elif self.python:
+            for key, val in self.controller.internals(X[2 * n:].copy()).items():
+                self.values.setdefault(key, []).append(val)
+
+    def internals(self, used: int) -> dict:
+        if self.table is not None:
+            return {key: self.table[:used, j].copy() for j, key in enumerate(self.names)}
+        return {key: np.asarray(val[:used], dtype=float) for key, val in self.values.items()}
+
+    def states(self, used: int) -> np.ndarray | None:
+        return None if self.rec_z is None else self.rec_z[:used].copy()
 
 
 def _entry(dispatcher, *args):
