@@ -286,6 +286,8 @@ def test_ts_model_repr_is_one_line(two_link):
 
 @pytest.mark.slow  # matplotlib's import and a figure
 def test_simulation_result_repr_summary_fields_and_plot(two_link, tmp_path):
+    from nf_pin.visual import plot_tracking_error  # matplotlib: loaded by the test that plots only
+
     sc = paper_scenario("fig3", two_link, duration=2.5)
     result = simulate(sc, make_controller("pd", two_link, scenario=sc), dt=0.002)
     assert repr(result) == "SimulationResult(pd on two_link/fig3: 2.5 s, 1251 samples x 2 joints, completed)"
@@ -293,16 +295,16 @@ def test_simulation_result_repr_summary_fields_and_plot(two_link, tmp_path):
     assert 3 <= len(lines) <= 6 and lines[0] == repr(result) and "tracking" in lines[1]
     assert result.q_d is result.q_desired and result.v_d is result.v_desired  # the README's names
     np.testing.assert_array_equal(result.error, result.q - result.q_d)
-    fig = result.plot(onset=3.0)
+    fig = plot_tracking_error(result, onset=3.0)  # the visual layer draws a result (simulation sits below it)
     assert type(fig).__name__ == "Figure" and len(fig.axes) == 1  # a run within one 10 s window: one panel
     assert [len(line.get_xdata()) > 0 for line in fig.axes[0].get_lines()].count(True) >= 2  # q1 and q2
-    png = result.plot(tmp_path / "e.png")
+    png = plot_tracking_error(result, tmp_path / "e.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.slow  # a fresh interpreter importing nf_pin
 def test_import_nf_pin_does_not_load_matplotlib():
-    """SimulationResult.plot imports the visual layer lazily: matplotlib is loaded by a plot call only."""
+    """``import nf_pin`` does not load the visual layer's matplotlib: a plot call does."""
     import subprocess
     import sys
 
