@@ -279,7 +279,7 @@ def collect_data(arm, *, samples: int = 400, dt: float = 0.02, excitation: float
     x = np.hstack([q, v])
     xdot_true = np.hstack([v, a_true])
     if estimate_derivatives:
-        from scipy.signal import savgol_filter  # only here: scipy.signal costs 0.9 s to import, every process paid it
+        from scipy.signal import savgol_filter  # scipy.signal takes 0.9 s to import: loaded by the runs that use it
 
         v_est = savgol_filter(q, SG_WINDOW, SG_ORDER, deriv=1, delta=dt, axis=0, mode="interp")
         a_est = savgol_filter(q, SG_WINDOW, SG_ORDER, deriv=2, delta=dt, axis=0, mode="interp")

@@ -24,9 +24,9 @@ import numpy as np
 
 __all__ = ["Verdict", "model_verdict", "MAX_G_INVERSE_ERROR", "MIN_VAF"]
 
-#: Largest mean relative error of sum theta_i G_i^-1 against M(q) for a usable model (issue 13).
+#: Largest mean relative error of sum theta_i G_i^-1 against M(q) for a usable model.
 MAX_G_INVERSE_ERROR = 0.25
-#: Smallest validation VAF of any joint acceleration for a usable model (issue 13).
+#: Smallest validation VAF of any joint acceleration for a usable model.
 MIN_VAF = 0.9
 
 

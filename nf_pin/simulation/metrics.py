@@ -116,17 +116,13 @@ def tracking_status(t, error, q_desired, *, diverged: bool = False, message: str
     - ``"tracking"``: otherwise.
 
     ``tracking_ratio`` is ``max_j RMS_j / A_j`` (None for a diverged run); it fails above 0.75.
-    Measured at 50 s on two_link, scenarios fig2 / fig3 / fig4 (issue 15), ratios: nf 0.0003 /
-    0.002 / 0.017 (0.022 / 0.082 / 0.082 before issue 12's accuracy options), PD 0.37 / 0.25 /
-    0.58 (the worst good run), PD + gravity 0.24 / 0.27 / 0.50, computed torque 0 / 0.44 / 0,
-    Slotine-Li 0.009 / 0.094 / 0.013, RBF-NN 0.012 / 0.007 / 0.016, dynamic NN 0.23 / 0.13 /
-    0.31: all tracking. Bad runs: nf with a model identified for nf-paper (``nf-pin identify``
-    with its paper defaults) 16.4 / 16.5 / 16.8 before issue 12 (failed to track; with issue
-    12's nf and the literal fit 0.007 / 0.029 / 0.69, tracking); nf-paper as written (the
-    literal reading of issue 11) 1.36 on fig2 and 4.83 on fig4 (failed to track), diverged at
-    36.8 s on fig3; before issue 11 it diverged at 7.9 / 7.9 / 6.4 s, over its first 3 s 51 /
-    51 / 29. Other
-    arms, 10 s: PD, PD + gravity, Slotine-Li, computed torque track on ur5 fig2 / fig4 (at most
+    The threshold lies between the good and the bad runs, measured at 50 s on two_link, scenarios
+    fig2 / fig3 / fig4: nf 0.0003 / 0.002 / 0.017, PD 0.37 / 0.25 / 0.58 (the worst good run),
+    PD + gravity 0.24 / 0.27 / 0.50, computed torque 0 / 0.44 / 0, Slotine-Li 0.009 / 0.094 /
+    0.013, RBF-NN 0.012 / 0.007 / 0.016, dynamic NN 0.23 / 0.13 / 0.31: all tracking; nf with
+    the literal fit 0.007 / 0.029 / 0.69, tracking. Bad runs: nf-paper as written (its most
+    literal reading, docs/readings.md) 1.36 on fig2 and 4.83 on fig4 (failed to track), diverged
+    at 36.8 s on fig3. Other arms, 10 s: PD, PD + gravity, Slotine-Li, computed torque track on ur5 fig2 / fig4 (at most
     0.50) and panda fig2; on panda fig4 (a 4 kg payload, above the Panda's 3 kg) PD and PD +
     gravity miss joint 6 by more than its motion (1.13, 1.09: failed to track), Slotine-Li 0.42.
     """

@@ -162,11 +162,11 @@ def lyapunov_along(controller: NFAdaptiveController, run: RecordedRun, *, W_ref=
     qe_term = np.sum(qe * controller.K * controller.r * qe, axis=1)
     Wt = Wr[None] - sig["W"]
     eta = sig["eta"]
-    if controller.warmup is not None:  # the warm-up phi(t) of the rates (Issue 12)
+    if controller.warmup is not None:  # the warm-up phi(t) of the rates
         eta = eta * np.array([controller.rate_factor(t) for t in res.t])[:, None]
     if controller.gamma is None:
         w_term = 0.5 * np.sum(np.sum(Wt ** 2, axis=2) / eta, axis=1)
-    else:  # the regressor-side gain (Issue 12): 1/2 tr(W~^T eta^-1 W~ Gamma^-1), docs/controller.md Sec. 11
+    else:  # the regressor-side gain: 1/2 tr(W~^T eta^-1 W~ Gamma^-1), docs/controller.md Sec. 11
         w_term = 0.5 * np.sum(np.einsum("tja,ab,tjb->tj", Wt, np.linalg.inv(controller.gamma), Wt) / eta, axis=1)
     return LyapunovTrace(t=res.t.copy(), se=se_term, s0=s0_term, qe=qe_term, weights=w_term,
                          total=se_term + s0_term + qe_term + w_term, W_ref=Wr, W_ref_kind=kind)

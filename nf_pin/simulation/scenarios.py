@@ -22,7 +22,7 @@ FIG3_DISTURBANCE = 100.0
 FIG3_ONSET = 3.0
 #: How Fig. 3's disturbance is carried to another arm (:func:`scenario_disturbance`): ``"task"`` (default)
 #: caps it at the joint's peak task torque as well as at 20 % of its effort limit; ``"effort"`` at the
-#: effort limit only (nf-pin before issue 13's fig3 measurements).
+#: effort limit only.
 FIG3_SCALINGS = ("task", "effort")
 #: ``"task"`` scaling: the disturbance is at most this fraction of the joint's peak task torque. The
 #: paper's 100 N m is 0.30 and 0.91 of the two-link arm's peaks (338, 110 N m): the cap does not bind there.
@@ -33,7 +33,7 @@ _TASK_SAMPLES = 600
 FIG4_EXTRA_PAYLOAD = 4.0
 #: How Fig. 4's payload is carried to another arm (:func:`scenario_payload`): ``"inertia"`` (default) the mass
 #: that raises the arm's joint inertias at home as much as the paper's 4 kg raises the two-link's (at most
-#: 4 kg); ``"fixed"``: 4 kg on every arm (nf-pin before issue 13's fig4 measurements).
+#: 4 kg); ``"fixed"``: 4 kg on every arm.
 FIG4_SCALINGS = ("inertia", "fixed")
 
 
