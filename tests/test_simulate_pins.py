@@ -33,7 +33,7 @@ import pytest
 from nf_pin.arm import Arm
 from nf_pin.fuzzy import TSModel
 from nf_pin.runner import make_controller
-from nf_pin.simulation import PlantSettings, paper_scenario, simulate
+from nf_pin.simulation import PlantSettings, paper_scenario, simulate, simulator
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from conftest import Evaluated  # noqa: E402
@@ -123,6 +123,25 @@ def test_simulate_reproduces_the_pinned_run(run, pins):
         scale = float(np.max(np.abs(ref))) if ref.size and ref.dtype.kind == "f" else 1.0
         np.testing.assert_allclose(val, ref, rtol=RTOL, atol=RTOL * scale,
                                    err_msg=f"{tag}: {key} differs from the pinned run")
+
+
+@pytest.mark.parametrize("window, rows, with_nf", [pytest.param(37, 101, True, marks=pytest.mark.slow),
+                                                  (250, 8192, False)])
+def test_a_moving_reference_window_gives_the_same_runs(window, rows, with_nf, monkeypatch):
+    """The reference table (and the noise) in windows of ``window`` steps (38 with the 2 ms hold),
+    the trajectory evaluated ``rows`` half-steps at a time: the same runs to the bit as with one
+    window for the whole run (NF reads the time from the half-step index, ``Kernel.with_dt``, and
+    keeps the whole table; its runs check the evaluation in pieces)."""
+    for run in RUNS:
+        if run[1] == "nf" and not with_nf:
+            continue
+        whole = _run(*run)
+        with monkeypatch.context() as patch:
+            patch.setattr(simulator, "WINDOW_STEPS", window)
+            patch.setattr(simulator, "_EVALUATE_ROWS", rows)
+            moving = _run(*run)
+        for key, val in moving.items():
+            np.testing.assert_array_equal(val, whole[key], err_msg=f"{run[0]}: {key}, window {window}")
 
 
 def test_the_pins_are_not_trivial(pins):

@@ -201,17 +201,18 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     friction = plant.friction
     realistic = noisy or lim is not None  # the state handed back and the torque saturated after the controller
 
-    t_half, R = _reference_table(scenario, steps, dt, n)
     q0 = plant.check_vector(scenario.q0, "initial position q0")
     v0 = plant.check_vector(scenario.v0, "initial velocity v0")
-    z0 = np.asarray(controller.initial_state(q0, v0, Reference(R[0, 0], R[0, 1], R[0, 2])), dtype=float)
+    qd0, vd0, ad0 = scenario.trajectory.evaluate(np.zeros(1))
+    z0 = np.asarray(controller.initial_state(q0, v0, Reference(qd0[0], vd0[0], ad0[0])), dtype=float)
     X0 = np.concatenate([q0, v0, z0])
     N = X0.size
 
     # Preallocated buffers, views of one flat array B (nf_pin.controllers.kernels.layout): X the
     # state at the start of the step, Xs the stage state (q, q' and z are views of it, handed to the
     # controller and to ABA as they are), K (4, N) the stage derivatives (q', q'', z'), U (4, n) the
-    # stage torques, tau the torque given to ABA; R[k] = (q_d, q_d', q_d'', d) at half-step index k.
+    # stage torques, tau the torque given to ABA; R[k] = (q_d, q_d', q_d'', d) at half-step index
+    # k0 + k of the reference window (_ReferenceWindow).
     B = np.zeros(buffer_size(n, N))
     X, Xs, K, U, tau = stage_buffers(B, n)
     X[:] = X0
@@ -227,11 +228,15 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     state = _entry(_stage_state, 0, dt, B, a, n)
     finish = _entry(_finish, dt, B, a, n, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, 0)
     kernel = controller.kernel()
+    # a law that reads the time k dt / 2 (Kernel.with_dt) gets the whole run's table, any other a window
+    window = steps if kernel is not None and kernel.with_dt is not None else _window_steps(steps, hold)
+    ref = _ReferenceWindow(scenario, dt, n, steps, window, opts.noise, opts.noise_seed)
+    R, t_half = ref.R, ref.t
     control = _controller_stage(controller, kernel, dt, B, R, t_half, n, N)
 
     step: Callable[[int, np.ndarray], np.ndarray] | None = None  # the whole step in one Python call
     if hold or friction is not None or realistic:
-        stage = _plant_stage(control, plant, opts, steps, B, R, n, aba, model, data, state)
+        stage = _plant_stage(control, plant, opts, ref, B, n, aba, model, data, state)
     elif kernel is not None and kernel.law is not None and kernel.prepare is None and kernel.dynamics is None:
         step, stage = _law_step(kernel.law, control.params, dt, B, R, n, aba, model, data, state)
     elif kernel is not None and kernel.law is None and scenario.disturbance is None:
@@ -272,9 +277,13 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     n_done = 0
     every_progress = max(1, steps // 100)
     state(0, dt, B, a, n)  # stage 0's state of the first step (then ``finish`` writes it for the next)
+    i0, moves = 0, window  # the step the window starts at, the step it moves at
     start = time.perf_counter()
     for i in range(steps):
-        k = 2 * i
+        if i == moves:
+            i0, moves = i, i + window
+            ref.fill(2 * i)
+        k = 2 * (i - i0)  # half-step index in the window
         a = step(k, a)
         n_done = i + 1
         r = -1
@@ -284,7 +293,7 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
         if finish(dt, B, a, n, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, r):
             diverged = True  # X += dt/6 (k1 + 2 k2 + 2 k3 + k4) left the bounds
             bad = _check_state(X, n, opts.position_bound, opts.velocity_bound)
-            message = (f"simulation diverged at t = {t_half[2 * n_done]:.4g} s "
+            message = (f"simulation diverged at t = {2 * n_done * (dt / 2):.4g} s "
                        f"({bad or 'non-finite control torque'}); stopped")
             break
         if progress is not None and n_done % every_progress == 0:
@@ -294,7 +303,7 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     if not diverged:
         # record the final state too when it falls on the grid
         if steps % record_every == 0:
-            stage(0, 2 * steps, a)
+            stage(0, 2 * (steps - i0), a)
             r = steps // record_every
             rec_x[r], rec_tau[r] = X[:2 * n], U[0]
             record(r)
@@ -303,10 +312,10 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
             n_rec_used = (steps - 1) // record_every + 1
     else:
         n_rec_used = (n_done - 1) // record_every + 1
-    idx = 2 * record_every * np.arange(n_rec_used)
+    t_rec, qd_rec, vd_rec = _desired(scenario, 2 * record_every * np.arange(n_rec_used), dt, n)
     return SimulationResult(
-        t=t_half[idx], q=rec_x[:n_rec_used, :n].copy(), v=rec_x[:n_rec_used, n:].copy(),
-        q_desired=R[idx, 0], v_desired=R[idx, 1], tau=rec_tau[:n_rec_used].copy(),
+        t=t_rec, q=rec_x[:n_rec_used, :n].copy(), v=rec_x[:n_rec_used, n:].copy(),
+        q_desired=qd_rec, v_desired=vd_rec, tau=rec_tau[:n_rec_used].copy(),
         internals=record.internals(n_rec_used), diverged=diverged, message=message, steps=n_done, wall_s=wall,
         dt=dt, duration=T, controller=controller.name, scenario=scenario.name, arm=plant.name,
         neurons=controller.neurons, final_state=X.copy(), controller_states=record.states(n_rec_used),
@@ -314,13 +323,73 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
         effort_limits=np.array(plant.effort_limits, dtype=float))
 
 
-def _reference_table(scenario, steps: int, dt: float, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The half-step times ``k dt / 2`` and the table ``R[k] = (q_d, q_d', q_d'', d)`` at them (one
-    vectorised evaluation of the trajectory and the disturbance)."""
-    t_half = np.arange(2 * steps + 1) * (dt / 2)
-    qd, vd, ad = scenario.trajectory.evaluate(t_half)
-    d = scenario.disturbance.at(t_half) if scenario.disturbance is not None else np.zeros((t_half.size, n))
-    return t_half, np.ascontiguousarray(np.stack([qd, vd, ad, d], axis=1), dtype=float)
+#: Half-steps of the trajectory evaluated in one vectorised call (bounds its temporaries).
+_EVALUATE_ROWS = 8192
+#: RK4 steps of the reference window (a whole multiple of the control period's steps).
+WINDOW_STEPS = 4096
+
+
+def _fill_reference(scenario, k0: int, dt: float, R: np.ndarray, t: np.ndarray) -> None:
+    """``t[k] = (k0 + k) dt / 2`` and ``R[k] = (q_d, q_d', q_d'', d)`` at it, for the rows of ``t``,
+    evaluated ``_EVALUATE_ROWS`` at a time (the trajectory's and the disturbance's arithmetic is per
+    time: the same numbers as one call on all the times, with temporaries of bounded size)."""
+    for a in range(0, t.size, _EVALUATE_ROWS):
+        b = min(a + _EVALUATE_ROWS, t.size)
+        tt = np.arange(k0 + a, k0 + b) * (dt / 2)
+        t[a:b] = tt
+        R[a:b, 0], R[a:b, 1], R[a:b, 2] = scenario.trajectory.evaluate(tt)
+        R[a:b, 3] = scenario.disturbance.at(tt) if scenario.disturbance is not None else 0.0
+
+
+def _desired(scenario, half_steps: np.ndarray, dt: float, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(t, q_d, q_d')`` at the half-step indices ``half_steps`` (the recorded samples)."""
+    t = half_steps * (dt / 2)
+    R = np.empty((t.size, 4, n))
+    for a in range(0, t.size, _EVALUATE_ROWS):
+        b = min(a + _EVALUATE_ROWS, t.size)
+        R[a:b, 0], R[a:b, 1], R[a:b, 2] = scenario.trajectory.evaluate(t[a:b])
+    return t, R[:, 0].copy(), R[:, 1].copy()
+
+
+def _window_steps(steps: int, hold: int) -> int:
+    """Steps per reference window: :data:`WINDOW_STEPS`, rounded up to a whole number of control periods."""
+    per = max(hold, 1)
+    return min(steps, -(-WINDOW_STEPS // per) * per)
+
+
+class _ReferenceWindow:
+    """The reference table the stages read, ``window`` RK4 steps of it at a time.
+
+    ``R[k] = (q_d, q_d', q_d'', d)`` and ``t[k]`` at the half-step ``k0 + k`` for
+    ``k = 0 .. 2 window`` (the layout of the controllers' ``R``, :class:`~nf_pin.controllers.base.Kernel`),
+    and with measurement noise ``W[k]``, the noise of that instant. :meth:`fill` moves the window
+    on by ``window`` steps: consecutive windows share their boundary row, and the noise is drawn in
+    order from one generator, so the run sees the numbers of one table of the whole run (one
+    ``normal(size=(2 steps + 1, 2n))`` draw) while its memory does not grow with the run's length.
+    """
+
+    def __init__(self, scenario, dt: float, n: int, steps: int, window: int, noise: float, seed: int) -> None:
+        self.scenario, self.dt, self.n, self.last = scenario, dt, n, 2 * steps
+        rows = 2 * window + 1
+        self.R = np.zeros((rows, 4, n))
+        self.t = np.zeros(rows)
+        self.noise = noise
+        self.rng = np.random.default_rng(seed) if noise > 0 else None
+        self.W = np.zeros((rows if noise > 0 else 1, 2 * n))
+        self.k0 = -1
+        self.fill(0)
+
+    def fill(self, k0: int) -> None:
+        """The window from half-step ``k0`` (0, or the previous window's last row)."""
+        rows = min(self.R.shape[0], self.last + 1 - k0)
+        _fill_reference(self.scenario, k0, self.dt, self.R[:rows], self.t[:rows])
+        if self.rng is not None:
+            first = 0
+            if self.k0 >= 0:  # the boundary instant keeps its draw
+                self.W[0] = self.W[k0 - self.k0]
+                first = 1
+            self.W[first:rows] = self.rng.normal(0.0, self.noise, size=(rows - first, 2 * self.n))
+        self.k0 = k0
 
 
 def _forward_dynamics(plant):
@@ -393,7 +462,8 @@ def _controller_stage(controller: Controller, kernel, dt: float, B, R, t_half, n
     return _Control(control, p, prepare)
 
 
-def _plant_stage(control: _Control, plant, opts: RunOptions, steps: int, B, R, n: int, aba, model, data, state):
+def _plant_stage(control: _Control, plant, opts: RunOptions, ref: _ReferenceWindow, B, n: int, aba, model, data,
+                 state):
     """The RK4 stage with the plant options, for every kind of controller: ``stage(s, k, a) -> q''``.
 
     1. the stage state; with measurement noise the controller reads it with ``W[k]`` added (the
@@ -405,6 +475,7 @@ def _plant_stage(control: _Control, plant, opts: RunOptions, steps: int, B, R, n
     5. ABA for ``q''``.
     """
     dt, hold = opts.dt, opts.hold
+    R, W = ref.R, ref.W
     _, Xs, K, U, tau = stage_buffers(B, n)
     qs, vs = Xs[:n], Xs[n:2 * n]
     call = control.call
@@ -414,8 +485,7 @@ def _plant_stage(control: _Control, plant, opts: RunOptions, steps: int, B, R, n
     friction = plant.friction is not None
     limits = np.full(n, np.inf) if lim is None else lim
     saved = np.zeros(2 * n)
-    if noisy:  # one draw of (w_q, w_v) per instant t = k dt/2 of the RK4 grid
-        W = np.random.default_rng(opts.noise_seed).normal(0.0, opts.noise, size=(2 * steps + 1, 2 * n))
+    if noisy:  # one draw of (w_q, w_v) per instant t = k dt/2 of the RK4 grid (the window's W)
         measured_state = _entry(_stage_state_measured, 0, dt, B, np.zeros(n), n, W, 0, saved)
     if realistic:
         actuate = _entry(_actuate, 0, 0, B, R, limits, saved, n, noisy)
