@@ -277,27 +277,30 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     n_done = 0
     every_progress = max(1, steps // 100)
     state(0, dt, B, a, n)  # stage 0's state of the first step (then ``finish`` writes it for the next)
-    i0, moves = 0, window  # the step the window starts at, the step it moves at
+    i0 = 0  # the step the reference window starts at
     start = time.perf_counter()
-    for i in range(steps):
-        if i == moves:
-            i0, moves = i, i + window
-            ref.fill(2 * i)
-        k = 2 * (i - i0)  # half-step index in the window
-        a = step(k, a)
-        n_done = i + 1
-        r = -1
-        if i % record_every == 0:  # sample r: the state at the start of the step, its first stage's torque
-            r = i // record_every
-            record(r)
-        if finish(dt, B, a, n, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, r):
-            diverged = True  # X += dt/6 (k1 + 2 k2 + 2 k3 + k4) left the bounds
-            bad = _check_state(X, n, opts.position_bound, opts.velocity_bound)
-            message = (f"simulation diverged at t = {2 * n_done * (dt / 2):.4g} s "
-                       f"({bad or 'non-finite control torque'}); stopped")
+    for i0 in range(0, steps, window):
+        if i0:
+            ref.fill(2 * i0)
+        k = 0  # half-step index in the window
+        for i in range(i0, min(i0 + window, steps)):
+            a = step(k, a)
+            k += 2
+            n_done = i + 1
+            r = -1
+            if i % record_every == 0:  # sample r: the state at the start of the step, its first stage's torque
+                r = i // record_every
+                record(r)
+            if finish(dt, B, a, n, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, r):
+                diverged = True  # X += dt/6 (k1 + 2 k2 + 2 k3 + k4) left the bounds
+                bad = _check_state(X, n, opts.position_bound, opts.velocity_bound)
+                message = (f"simulation diverged at t = {2 * n_done * (dt / 2):.4g} s "
+                           f"({bad or 'non-finite control torque'}); stopped")
+                break
+            if progress is not None and n_done % every_progress == 0:
+                progress(n_done / steps)
+        if diverged:
             break
-        if progress is not None and n_done % every_progress == 0:
-            progress(n_done / steps)
     wall = time.perf_counter() - start
 
     if not diverged:
