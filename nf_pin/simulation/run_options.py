@@ -136,6 +136,12 @@ class RunOptions:
                                     f"got {period:g}")
         return hold
 
+    @property
+    def acts_on_plant(self) -> bool:
+        """Sampled control, saturation or measurement noise is set: the run needs the stage with the
+        plant options (friction, the fourth, is a property of the scenario's arm)."""
+        return self.control_period is not None or self.torque_limit is not None or self.noise > 0
+
     def torque_limits(self, n: int) -> np.ndarray | None:
         """The per-joint limits (n,) (None: no saturation); one limit is every joint's."""
         if self.torque_limit is None:

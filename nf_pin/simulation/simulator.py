@@ -196,10 +196,6 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     record_every = opts.record_every
     hold = opts.hold
     lim = opts.torque_limits(n)
-    sigma = opts.noise
-    noisy = sigma > 0
-    friction = plant.friction
-    realistic = noisy or lim is not None  # the state handed back and the torque saturated after the controller
 
     q0 = plant.check_vector(scenario.q0, "initial position q0")
     v0 = plant.check_vector(scenario.v0, "initial velocity v0")
@@ -235,7 +231,7 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     control = _controller_stage(controller, kernel, dt, B, R, t_half, n, N)
 
     step: Callable[[int, np.ndarray], np.ndarray] | None = None  # the whole step in one Python call
-    if hold or friction is not None or realistic:
+    if opts.acts_on_plant or plant.friction is not None:
         stage = _plant_stage(control, plant, opts, ref, B, n, aba, model, data, state)
     elif kernel is not None and kernel.law is not None and kernel.prepare is None and kernel.dynamics is None:
         step, stage = _law_step(kernel.law, control.params, dt, B, R, n, aba, model, data, state)
@@ -261,7 +257,8 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
             call(s, k)
             return aba(model, data, qs, vs, tau)
 
-    record = _Recorder(controller, kernel, X, n, n_rec, opts.record_controller_state)
+    recording = _recording(controller, kernel, X, n, n_rec, opts.record_controller_state)
+    record = recording.record
 
     def four_stages(k: int, a: np.ndarray) -> np.ndarray:
         """The four RK4 stages of the step from half-step k; returns the last stage's q''."""
@@ -319,10 +316,10 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     return SimulationResult(
         t=t_rec, q=rec_x[:n_rec_used, :n].copy(), v=rec_x[:n_rec_used, n:].copy(),
         q_desired=qd_rec, v_desired=vd_rec, tau=rec_tau[:n_rec_used].copy(),
-        internals=record.internals(n_rec_used), diverged=diverged, message=message, steps=n_done, wall_s=wall,
+        internals=recording.internals(n_rec_used), diverged=diverged, message=message, steps=n_done, wall_s=wall,
         dt=dt, duration=T, controller=controller.name, scenario=scenario.name, arm=plant.name,
-        neurons=controller.neurons, final_state=X.copy(), controller_states=record.states(n_rec_used),
-        torque_limit=None if lim is None else lim.copy(), noise=sigma, noise_seed=opts.noise_seed,
+        neurons=controller.neurons, final_state=X.copy(), controller_states=recording.states(n_rec_used),
+        torque_limit=None if lim is None else lim.copy(), noise=opts.noise, noise_seed=opts.noise_seed,
         effort_limits=np.array(plant.effort_limits, dtype=float))
 
 
@@ -546,43 +543,47 @@ def _law_step(law_dispatcher, p, dt: float, B, R, n: int, aba, model, data, stat
     return step, stage
 
 
-class _Recorder:
-    """``record(r)``: sample r of the controller's internals (and, when asked, its state) from the
-    state at the start of the step; compiled internals into a preallocated table, else
-    :meth:`Controller.internals` (the ``evaluate`` path)."""
+class _Recording(NamedTuple):
+    """``record(r)`` takes sample r of the controller's internals (and, when asked, its state) from
+    the state at the start of the step; ``internals(used)`` and ``states(used)`` give the first
+    ``used`` samples at the end of the run."""
 
-    def __init__(self, controller: Controller, kernel, X, n: int, n_rec: int, keep_state: bool) -> None:
-        self.controller, self.X, self.n = controller, X, n
-        self.rec_z = np.empty((n_rec, X.size - 2 * n)) if keep_state else None
-        self.names: tuple = ()
-        self.table: np.ndarray | None = None
-        self.fn = None
-        if kernel is not None and kernel.internals is not None:
-            self.names = tuple(kernel.internal_names)
-            self.table = np.zeros((n_rec, len(self.names)))
-            self.ip = kernel.internal_params
-            self.fn = _entry(kernel.internals, X, n, self.table[0], self.ip)
-        self.python = kernel is None  # a kernel without internals records none
-        self.values: dict[str, list] = {}
+    record: Callable[[int], None]
+    internals: Callable[[int], dict]
+    states: Callable[[int], np.ndarray | None]
 
-    def __call__(self, r: int) -> None:
-        X, n = self.X, self.n
-        if self.rec_z is not None:
-            self.rec_z[r] = X[2 * n:]
-        if self.fn is not None:
-            assert self.table is not None
-            self.fn(X, n, self.table[r], self.ip)
-        elif self.python:
-            for key, val in self.controller.internals(X[2 * n:].copy()).items():
-                self.values.setdefault(key, []).append(val)
 
-    def internals(self, used: int) -> dict:
-        if self.table is not None:
-            return {key: self.table[:used, j].copy() for j, key in enumerate(self.names)}
-        return {key: np.asarray(val[:used], dtype=float) for key, val in self.values.items()}
+def _recording(controller: Controller, kernel, X, n: int, n_rec: int, keep_state: bool) -> _Recording:
+    """The internals by the kernel's compiled ``internals`` into a preallocated table, else (the
+    ``evaluate`` path) by :meth:`Controller.internals`; the state ``z`` only with ``keep_state``."""
+    rec_z = np.empty((n_rec, X.size - 2 * n)) if keep_state else None
+    compiled = kernel is not None and kernel.internals is not None
+    names = tuple(kernel.internal_names) if compiled else ()
+    table = np.zeros((n_rec, len(names)))
+    ip = kernel.internal_params if compiled else None
+    fn = _entry(kernel.internals, X, n, table[0], ip) if compiled else None
+    python = kernel is None  # a kernel without internals records none
+    values: dict[str, list] = {}
+    internals = controller.internals
 
-    def states(self, used: int) -> np.ndarray | None:
-        return None if self.rec_z is None else self.rec_z[:used].copy()
+    def record(r: int) -> None:
+        if rec_z is not None:
+            rec_z[r] = X[2 * n:]
+        if fn is not None:
+            fn(X, n, table[r], ip)
+        elif python:
+            for key, val in internals(X[2 * n:].copy()).items():
+                values.setdefault(key, []).append(val)
+
+    def recorded(used: int) -> dict:
+        if compiled:
+            return {key: table[:used, j].copy() for j, key in enumerate(names)}
+        return {key: np.asarray(val[:used], dtype=float) for key, val in values.items()}
+
+    def states(used: int) -> np.ndarray | None:
+        return None if rec_z is None else rec_z[:used].copy()
+
+    return _Recording(record, recorded, states)
 
 
 def _entry(dispatcher, *args):
