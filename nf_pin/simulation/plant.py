@@ -8,7 +8,8 @@ built on the nominal arm and are not told):
   ``"none"``/None, one number for every joint or one per joint: the torque the actuators apply is
   ``clip(u, -limit, limit)`` (:func:`resolve_torque_limit`);
 - ``noise``: the standard deviation of a zero-mean Gaussian error on ``q`` and ``q'`` (rad,
-  rad/s; m, m/s) seen by the controller only, one draw per RK4 step, seeded;
+  rad/s; m, m/s) seen by the controller only, one draw per instant ``k dt / 2`` of the RK4 grid,
+  seeded;
 - ``friction``: viscous + Coulomb per joint (:class:`~nf_pin.arm.JointFriction`), the ``F(q, q')``
   term of Eq. (3) (:func:`with_friction`).
 
@@ -147,8 +148,8 @@ class PlantSettings:
 
     def apply(self, scenario):
         """``(scenario, simulate_keywords)``: the scenario with the friction in its plant, and the
-        keyword arguments of :func:`~nf_pin.simulation.simulate` for the saturation and the noise
-        (only those set: a paper run calls the simulator as it always did)."""
+        :class:`~nf_pin.simulation.RunOptions` fields for the saturation and the noise, as keywords of
+        :func:`~nf_pin.simulation.simulate` (only those set: a paper run has none)."""
         if self.friction_viscous is not None or self.friction_coulomb is not None:
             scenario = dataclasses.replace(
                 scenario, plant=with_friction(scenario.plant, self.friction_viscous, self.friction_coulomb))
