@@ -344,11 +344,11 @@ def _fill_reference(scenario, k0: int, dt: float, R: np.ndarray, t: np.ndarray) 
 def _desired(scenario, half_steps: np.ndarray, dt: float, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(t, q_d, q_d')`` at the half-step indices ``half_steps`` (the recorded samples)."""
     t = half_steps * (dt / 2)
-    R = np.empty((t.size, 4, n))
+    qd, vd = np.empty((t.size, n)), np.empty((t.size, n))
     for a in range(0, t.size, _EVALUATE_ROWS):
         b = min(a + _EVALUATE_ROWS, t.size)
-        R[a:b, 0], R[a:b, 1], R[a:b, 2] = scenario.trajectory.evaluate(t[a:b])
-    return t, R[:, 0].copy(), R[:, 1].copy()
+        qd[a:b], vd[a:b], _ = scenario.trajectory.evaluate(t[a:b])
+    return t, qd, vd
 
 
 def _window_steps(steps: int, hold: int) -> int:
