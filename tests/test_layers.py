@@ -21,6 +21,7 @@ optional dependency only).
 from __future__ import annotations
 
 import ast
+import functools
 import sys
 from pathlib import Path
 
@@ -98,15 +99,20 @@ def _modules():
     return sorted(PACKAGE.rglob("*.py"))
 
 
+@functools.cache
+def _parsed(package: Path) -> tuple:
+    """``((path, module, imports), ...)`` of every module under ``package``, parsed once per test session."""
+    return tuple((path, _module_name(path), tuple(_imports(path))) for path in sorted(package.rglob("*.py")))
+
+
 def _graph():
     """``{unit: {imported unit: [(module, line), ...]}}`` over the package, the package's __init__ left out."""
     graph: dict[str, dict[str, list]] = {}
-    for path in _modules():
-        module = _module_name(path)
+    for _, module, imports in _parsed(PACKAGE):
         src = _unit(module)
         if not src:
             continue
-        for target, line, _ in _imports(path):
+        for target, line, _ in imports:
             dst = _unit(target)
             graph.setdefault(src, {}).setdefault(dst, []).append((module, line))
     return graph
@@ -153,8 +159,8 @@ def test_no_import_cycle_between_units():
 
 
 def test_function_level_imports_are_few():
-    found = [f"{_module_name(p)}:{line} imports {target}" for p in _modules()
-             for target, line, in_function in _imports(p) if in_function]
+    found = [f"{module}:{line} imports {target}" for _, module, imports in _parsed(PACKAGE)
+             for target, line, in_function in imports if in_function]
     assert len(found) <= MAX_FUNCTION_LEVEL, (
         f"{len(found)} function-level nf_pin imports (at most {MAX_FUNCTION_LEVEL}); move the code to the "
         "layer it belongs to:\n" + "\n".join(found))
