@@ -25,6 +25,11 @@ compiled (numba): per RK4 stage the stage state (``rk4_stage_state``), the contr
   none of them uses a stage without these calls (and, for a compiled law without Pinocchio calls,
   the four stages of a step in one Python call: :func:`_law_step`).
 
+The reference ``(q_d, q_d', q_d'', d)`` the stages read, and the measurement noise, are
+evaluated in windows of :data:`WINDOW_STEPS` steps (:class:`_ReferenceWindow`), so that memory
+does not grow with the run's length where nothing is recorded; a law that reads the time from the
+half-step index (``Kernel.with_dt``) gets the whole run's table.
+
 The options of a run are one :class:`~nf_pin.simulation.RunOptions`. The compiled functions are
 called through their compiled entry points (:func:`_entry`), which skips numba's per-call type
 dispatch; compilation (or loading from numba's cache) happens before the timed loop. The
