@@ -215,10 +215,9 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     # stage torques, tau the torque given to ABA; R[k] = (q_d, q_d', q_d'', d) at half-step index
     # k0 + k of the reference window (_ReferenceWindow).
     B = np.zeros(buffer_size(n, N))
-    X, Xs, K, U, tau = stage_buffers(B, n)
+    X, Xs, _, U, _ = stage_buffers(B, n)
     X[:] = X0
     Xs[:] = X0
-    qs, vs = Xs[:n], Xs[n:2 * n]
     aba, model, data = _forward_dynamics(plant)
     a = np.zeros(n)
     n_rec = steps // record_every + 1
@@ -235,45 +234,9 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     R, t_half = ref.R, ref.t
     control = _controller_stage(controller, kernel, dt, B, R, t_half, n, N)
 
-    step: Callable[[int, np.ndarray], np.ndarray] | None = None  # the whole step in one Python call
-    if opts.acts_on_plant or plant.friction is not None:
-        stage = _plant_stage(control, plant, opts, ref, B, n, aba, model, data, state)
-    elif kernel is not None and kernel.law is not None and kernel.prepare is None and kernel.dynamics is None:
-        step, stage = _law_step(kernel.law, control.params, dt, B, R, n, aba, model, data, state)
-    elif kernel is not None and kernel.law is None and scenario.disturbance is None:
-        dynamics, prepare, p = kernel.dynamics, control.prepare, control.params
-        assert dynamics is not None, "a torque kernel (law None) gives its torque by `dynamics`"
-
-        def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
-            """RK4 stage s of a torque kernel without a disturbance: ABA gets the controller's torque as it is."""
-            state(s, dt, B, a, n)
-            if prepare is not None:
-                prepare(s, k, B, R, p)
-            u = dynamics(qs, vs)
-            if s == 0:  # U[0] is recorded and checked; the other stages' torques are not kept
-                U[0] = u
-            return aba(model, data, qs, vs, u)
-    else:
-        call = control.call
-
-        def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
-            """RK4 stage s at half-step k on the paper's plant: stage state, the controller, ABA."""
-            state(s, dt, B, a, n)
-            call(s, k)
-            return aba(model, data, qs, vs, tau)
-
+    step, stage = _stages(control, kernel, scenario, opts, ref, B, n, aba, model, data, state)
     recording = _recording(controller, kernel, X, n, n_rec, opts.record_controller_state)
     record = recording.record
-
-    def four_stages(k: int, a: np.ndarray) -> np.ndarray:
-        """The four RK4 stages of the step from half-step k; returns the last stage's q''."""
-        a = stage(0, k, a)
-        a = stage(1, k + 1, a)
-        a = stage(2, k + 1, a)
-        return stage(3, k + 2, a)
-
-    if step is None:
-        step = four_stages
 
     diverged, message = False, ""
     n_done = 0
@@ -465,6 +428,54 @@ def _controller_stage(controller: Controller, kernel, dt: float, B, R, t_half, n
             prepare(s, k, B, R, p)
             law(s, k, B, R, None if dynamics is None else dynamics(qs, vs), p)
     return _Control(control, p, prepare)
+
+
+def _stages(control: _Control, kernel, scenario, opts: RunOptions, ref: _ReferenceWindow, B, n: int, aba, model,
+            data, state):
+    """``(step, stage)``: the step from half-step k, ``step(k, a) -> q''`` of its last stage, and one
+    stage, ``stage(s, k, a) -> q''``, for this controller and plant:
+
+    - with a plant option (noise, sampled control, saturation, friction): :func:`_plant_stage`;
+    - on the paper's plant, a compiled law without Pinocchio calls: :func:`_law_step` (the four
+      stages in one Python call); a torque kernel without a disturbance: ABA gets its torque as
+      it is; any other controller: stage state, the controller, ABA.
+    """
+    dt, R = opts.dt, ref.R
+    _, Xs, _, U, tau = stage_buffers(B, n)
+    qs, vs = Xs[:n], Xs[n:2 * n]
+    if opts.acts_on_plant or scenario.plant.friction is not None:
+        stage = _plant_stage(control, scenario.plant, opts, ref, B, n, aba, model, data, state)
+    elif kernel is not None and kernel.law is not None and kernel.prepare is None and kernel.dynamics is None:
+        return _law_step(kernel.law, control.params, dt, B, R, n, aba, model, data, state)
+    elif kernel is not None and kernel.law is None and scenario.disturbance is None:
+        dynamics, prepare, p = kernel.dynamics, control.prepare, control.params
+        assert dynamics is not None, "a torque kernel (law None) gives its torque by `dynamics`"
+
+        def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
+            """RK4 stage s of a torque kernel without a disturbance: ABA gets the controller's torque as it is."""
+            state(s, dt, B, a, n)
+            if prepare is not None:
+                prepare(s, k, B, R, p)
+            u = dynamics(qs, vs)
+            if s == 0:  # U[0] is recorded and checked; the other stages' torques are not kept
+                U[0] = u
+            return aba(model, data, qs, vs, u)
+    else:
+        call = control.call
+
+        def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
+            """RK4 stage s at half-step k on the paper's plant: stage state, the controller, ABA."""
+            state(s, dt, B, a, n)
+            call(s, k)
+            return aba(model, data, qs, vs, tau)
+
+    def four_stages(k: int, a: np.ndarray) -> np.ndarray:
+        """The four RK4 stages of the step from half-step k; returns the last stage's q''."""
+        a = stage(0, k, a)
+        a = stage(1, k + 1, a)
+        a = stage(2, k + 1, a)
+        return stage(3, k + 2, a)
+    return four_stages, stage
 
 
 def _plant_stage(control: _Control, plant, opts: RunOptions, ref: _ReferenceWindow, B, n: int, aba, model, data,
