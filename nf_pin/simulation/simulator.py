@@ -391,9 +391,10 @@ def _controller_stage(controller: Controller, kernel, dt: float, B, R, t_half, n
     qs, vs, zs = Xs[:n], Xs[n:2 * n], Xs[2 * n:]
     if kernel is None:
         evaluate = controller.evaluate
+        Rq, Rv, Ra = R[:, 0], R[:, 1], R[:, 2]  # (rows, n) views: one index per call
 
         def control(s: int, k: int) -> None:
-            u, dz = evaluate(t_half[k], qs, vs, Reference(R[k, 0], R[k, 1], R[k, 2]), zs)
+            u, dz = evaluate(t_half[k], qs, vs, Reference(Rq[k], Rv[k], Ra[k]), zs)
             if u.__class__ is not np.ndarray or dz.__class__ is not np.ndarray:
                 u, dz = np.asarray(u, dtype=float), np.asarray(dz, dtype=float)
             if not _stage_end(s, k, B, u, dz, R, n):
