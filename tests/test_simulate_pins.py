@@ -41,6 +41,11 @@ from conftest import Evaluated  # noqa: E402
 DATA = Path(__file__).resolve().parent / "data"
 PINS = DATA / "simulate_pins.npz"
 RTOL = 1e-12
+#: NF through ``evaluate`` runs the readable law, the reference the compiled law is tested against,
+#: not a production path: its rounding may change with the law's own code (a vectorised rewrite),
+#: so its run is held at the tolerance of tests/test_speed_reference.py (the simulator's share of it is
+#: pinned to rtol 1e-12 by the PD and Slotine-Li runs through ``evaluate``).
+RTOL_OF = {"nf_fig4_real_eval": 1e-9}
 #: the stored model predates the arm fingerprint; it is the model, not the check, these runs need
 pytestmark = pytest.mark.filterwarnings("ignore:the T-S model has no arm fingerprint")
 EVERY = 25
@@ -121,7 +126,8 @@ def test_simulate_reproduces_the_pinned_run(run, pins):
         ref = pins[f"{tag}/{key}"]
         assert val.shape == ref.shape, f"{tag}: {key} has shape {val.shape}, recorded {ref.shape}"
         scale = float(np.max(np.abs(ref))) if ref.size and ref.dtype.kind == "f" else 1.0
-        np.testing.assert_allclose(val, ref, rtol=RTOL, atol=RTOL * scale,
+        rtol = RTOL_OF.get(tag, RTOL)
+        np.testing.assert_allclose(val, ref, rtol=rtol, atol=rtol * scale,
                                    err_msg=f"{tag}: {key} differs from the pinned run")
 
 
