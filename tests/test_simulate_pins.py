@@ -5,7 +5,8 @@ commit 96758d6 (two plant paths: the compiled-kernel stages and the ``evaluate``
 its own copy of the noise, hold, saturation and friction code), recorded with
 ``python tests/test_simulate_pins.py --record``. The simulator now has one stage for every
 controller kind; these tests hold it to those numbers at rtol 1e-12 (the arithmetic is the same
-operations in the same order, so the runs agree to the bit on one machine).
+operations in the same order, so the runs agree to the bit on one machine; NF through ``evaluate``,
+the readable law, at 1e-9: :data:`RTOL_OF`).
 
 The runs cover each way a controller reaches the simulator: a compiled law without Pinocchio
 calls (PD), a compiled law with them (Slotine-Li's regressor; NF's default variant on the two-link
