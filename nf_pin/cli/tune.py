@@ -17,9 +17,9 @@ import contextlib
 import shlex
 import sys
 from datetime import datetime, timezone
+from importlib import metadata
 from pathlib import Path
 
-from nf_pin import __version__
 from nf_pin.atomic import check_output_path
 from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
 from nf_pin.controllers.search_space import TUNABLE, search_space
@@ -29,6 +29,14 @@ from nf_pin.runner import DaskExecutor, ProcessExecutor
 from nf_pin.simulation.metrics import MIN_JUDGED_DURATION
 from nf_pin.tasks import SPLITS
 from nf_pin.tuning import DEFAULT_DURATION, PENALTY, PERCENTILE, run_duration, train_tasks, tune, write_preset
+
+
+def _version() -> str:
+    """The installed nf-pin's version (the package metadata)."""
+    try:
+        return metadata.version("nf-pin")
+    except metadata.PackageNotFoundError:  # a source tree that is not installed
+        return "unknown"
 
 __all__ = ["add_arguments", "run"]
 
@@ -157,7 +165,7 @@ def run(args) -> int:
               f"objective: p{PERCENTILE:g} over the tasks of the max-joint last-10 s RMS error (rad; a run that did "
               f"not track = {PENALTY:g}): {best.value:.6g} (trial {best.number}); defaults {default.value:.6g}",
               "factors on the defaults: " + ", ".join(f"{k} x{v:.4g}" for k, v in best.factors.items()),
-              f"date: {date}; nf-pin {__version__}"]
+              f"date: {date}; nf-pin {_version()}"]
     write_preset(out, args.controller, best.settings, header)
     if not args.json:
         print(f"{args.controller} on {args.arm}: p{PERCENTILE:g} error {best.value:.4g} (trial {best.number} of "

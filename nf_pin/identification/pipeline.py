@@ -37,7 +37,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nf_pin.checks import number, one_of, whole_number
-from nf_pin.controllers.base import Reference
 from nf_pin.controllers.settings import IdentifySettings
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.clustering import GKResult, gustafson_kessel
@@ -57,11 +56,12 @@ from nf_pin.fuzzy.fit import (
 from nf_pin.fuzzy.prior import fit_prior_consequents, select_weight
 from nf_pin.fuzzy.spd import CONSEQUENT_CONSTRAINTS, fit_spd_consequents
 from nf_pin.fuzzy.ts_model import GInverseDeviation, GReport, TSModel
+from nf_pin.identification.closed_loop import closed_loop_run
 from nf_pin.identification.data import IdentificationData, collect_data
 from nf_pin.identification.design import design_for, resolve_design
 from nf_pin.identification.prior import CONSEQUENT_PRIORS, nominal_prior
 from nf_pin.limits import IDENTIFICATION_SAMPLES
-from nf_pin.simulation.integrator import integrate, rk4_step
+from nf_pin.simulation.integrator import integrate
 
 __all__ = ["IdentificationResult", "FreeRunResult", "identify", "free_run", "arm_fingerprint", "FREE_RUN_MODES",
            "CLUSTERING_SPACES", "CONSEQUENT_WEIGHTS"]
@@ -78,8 +78,6 @@ GK_MAX_ITER = 1000
 #: Free-run divergence bounds (as the simulator's).
 _FREE_RUN_Q_BOUND = 100.0
 _FREE_RUN_V_BOUND = 1000.0
-#: RK4 step of the closed-loop free run (s), when the sampling period is a multiple of it.
-_FREE_RUN_STEP = 2e-3
 
 
 # ---------------------------------------------------------------------------- free run
@@ -171,7 +169,7 @@ def free_run(model: TSModel, data: IdentificationData, *, arm=None, mode: str = 
             raise InvalidInputError(
                 "a closed-loop free run needs data collected by collect_data (controller, scenario)")
         with np.errstate(all="ignore"):
-            ts, xs, message, t_left = _closed_loop(model, data)
+            ts, xs, message, t_left = closed_loop_run(model, data)
         T = xs.shape[0]
         err = xs[:, :n] - data.q[:T]
         diverged = bool(message)
@@ -200,52 +198,6 @@ def free_run(model: TSModel, data: IdentificationData, *, arm=None, mode: str = 
     diverged = bool(message)
     return FreeRunResult(t=t[:T].copy(), q_model=xs[:, :n], q_arm=data.q[:T].copy(), rms=rms, replay_rms=replay,
                          diverged=diverged, t_diverged=t_left, message=message)
-
-
-def _closed_loop(model: TSModel, data: IdentificationData):
-    """The one RK4 on (model, controller) at the data's simulation step; states at the sample times."""
-    sc, ctrl = data.scenario, data.controller
-    assert sc is not None and ctrl is not None  # free_run checked it
-    n = model.n
-    h = float(data.simulation_dt)
-    per = int(round(float(data.info.get("dt", data.t[1] - data.t[0])) / h))
-    if per % 2 == 0 and h < _FREE_RUN_STEP:  # the model is smooth: 2 ms RK4 steps are plenty
-        h, per = 2 * h, per // 2
-    skip = int(round(float(data.info.get("start_time", 0.0)) / (per * h)))
-    steps = (skip + data.samples - 1) * per
-    t_half = np.arange(2 * steps + 1) * (h / 2)
-    qd, vd, ad = sc.trajectory.evaluate(t_half)
-    dist = sc.disturbance.at(t_half) if sc.disturbance is not None else np.zeros((t_half.size, n))
-    x = np.concatenate([sc.q0, sc.v0])
-    zc = np.asarray(ctrl.initial_state(sc.q0, sc.v0, Reference(qd[0], vd[0], ad[0])), dtype=float)
-
-    def f(t, X):
-        k = int(round(t / (h / 2)))  # RK4 evaluates on the half-step grid
-        xx, z = X[: 2 * n], X[2 * n:]
-        uu, dz = ctrl.evaluate(t_half[k], xx[:n], xx[n:], Reference(qd[k], vd[k], ad[k]), z)
-        # the disturbance enters the arm like a torque; the model sees it through B_bar
-        return np.concatenate([model.state_derivative(xx, uu + dist[k]), dz])
-
-    stop = _bounds_left(n)
-    X = np.concatenate([x, zc])
-    out_t, out_x = [], []
-    if skip == 0:
-        out_t.append(0.0)
-        out_x.append(X[: 2 * n].copy())
-    for i in range(steps):
-        X = rk4_step(f, t_half[2 * i], X, h)
-        xx = X[: 2 * n]
-        message = stop(X)
-        if message:
-            if not out_t:
-                out_t.append(float(data.t[0]))
-                out_x.append(data.x[0].copy())
-            return (np.array(out_t), np.array(out_x),
-                    f"closed-loop free run {message} at t = {t_half[2 * i + 2]:.3g} s", float(t_half[2 * i + 2]))
-        if (i + 1) % per == 0 and (i + 1) // per >= skip:
-            out_t.append(t_half[2 * i + 2])
-            out_x.append(xx.copy())
-    return np.array(out_t), np.array(out_x), "", None
 
 
 # ---------------------------------------------------------------------------- identify
