@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from nf_pin.atomic import write_atomically
+from nf_pin.escape import markdown_code, markdown_text
 from nf_pin.simulation import paper_scenario
 from nf_pin.simulation.metrics import window_label
 
@@ -258,15 +259,17 @@ def write_report(path: Path, *, config, arm, metrics, extras, properties, identi
     path = Path(path)
     d = arm.describe()
     L: list[str] = []
-    L.append(f"# nf-pin reproduction of Sun, Sun, Li & Li (2003) on `{arm.name}`")
+    L.append(f"# nf-pin reproduction of Sun, Sun, Li & Li (2003) on {markdown_code(arm.name)}")
     L.append("")
-    L.append(f"Produced by `nf-pin reproduce --out {config.out} --duration {config.duration:g} --arm {config.arm}"
-             f"{_locks(config)}` on {_dt.date.today().isoformat()}.")
+    command = f"nf-pin reproduce --out {config.out} --duration {config.duration:g} --arm {config.arm}{_locks(config)}"
+    L.append(f"Produced by {markdown_code(command)} on {_dt.date.today().isoformat()}.")
     L.append("")
     L.append("## What was run")
     L.append("")
-    L.append(f"- Arm: `{arm.name}`, n = {arm.n} joints ({', '.join(d['joint_names'])}), link masses "
-             f"{_fmt(d['link_masses'], 4)} kg, tool frame `{arm.tool_frame}`, source `{d['source']}`.")
+    joints = ", ".join(map(markdown_text, d["joint_names"]))
+    L.append(f"- Arm: {markdown_code(arm.name)}, n = {arm.n} joints ({joints}), "
+             f"link masses {_fmt(d['link_masses'], 4)} kg, tool frame {markdown_code(arm.tool_frame)}, "
+             f"source {markdown_code(d['source'])}.")
     L.append(f"- Scenarios: {', '.join(config.scenarios)}; {config.duration:g} s each, RK4 at dt = {config.dt:g} s.")
     for s in config.scenarios:
         L.append(f"  - `{s}`: {paper_scenario(s, arm, duration=config.duration).description}.")
@@ -323,7 +326,8 @@ def write_report(path: Path, *, config, arm, metrics, extras, properties, identi
     L.append("| property | holds | explanation |")
     L.append("|---|---|---|")
     for p in properties.to_dict()["properties"]:
-        L.append(f"| {p['name']} | {'yes' if p['holds'] else '**no**'} | {p.get('explanation', '')} |")
+        L.append(f"| {markdown_text(p['name'])} | {'yes' if p['holds'] else '**no**'} | "
+                 f"{markdown_text(p.get('explanation', ''))} |")
     L.append("")
     L.append("### Gain condition (30) along the NF runs")
     L.append("")
@@ -334,7 +338,7 @@ def write_report(path: Path, *, config, arm, metrics, extras, properties, identi
             continue
         any_gc = True
         if "error" in gc:
-            L.append(f"- {s} / {c}: could not be evaluated ({gc['error']}).")
+            L.append(f"- {s} / {c}: could not be evaluated ({markdown_text(gc['error'])}).")
         else:
             L.append(f"- {s} / {c}: K_m = {gc.get('K_m', float('nan')):.4g} vs M_G + 3/2 V_max (1 + 1/r_m) = "
                      f"{gc.get('rhs', float('nan')):.4g} (M_G = {gc.get('M_G', float('nan')):.4g}, V_max = "

@@ -39,8 +39,6 @@ payload; an XML namespace is a name, not a resource.
 from __future__ import annotations
 
 import base64
-import html
-import json
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +46,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from nf_pin.escape import html_text, script_json
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.visual.style import DESIRED_COLOR, check_output_path, write_atomically
 
@@ -671,12 +670,12 @@ def export_animation(arm, result, path, *, fps: float = 30, show_desired: bool =
                 "onset": float(disturbance.onset)}
     say(f"compressing {len(commands)} scene commands ({sum(map(len, commands)) / 1e6:.1f} MB)")
     page = _PAGE.format(
-        title=html.escape(str(title)), legend=legend, background=_BACKGROUND_CSS,
-        meshcat_version=html.escape(_meshcat_version(meshcat)),
+        title=html_text(title), legend=legend, background=_BACKGROUND_CSS,
+        meshcat_version=html_text(_meshcat_version(meshcat)),
         viewer_js=_viewer_js(), scene=pack_commands(commands),
         t0=repr(float(frames.times[0])), duration=repr(frames.duration), fps=repr(float(frames.fps)),
-        target=json.dumps([float(v) for v in target]), error_norm=json.dumps(error, separators=(",", ":")),
-        disturbance=json.dumps(dist), root=SCENE_ROOT, trail=TIP_TRAIL,
+        target=script_json([float(v) for v in target]), error_norm=script_json(error),
+        disturbance=script_json(dist), root=SCENE_ROOT, trail=TIP_TRAIL,
     )
     return write_atomically(out, page)
 

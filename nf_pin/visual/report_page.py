@@ -34,13 +34,12 @@ from __future__ import annotations
 
 import base64
 import gzip
-import html
-import json
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
+from nf_pin.escape import html_text, script_json
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.serialize import jsonable
 from nf_pin.visual.meshcat_export import (
@@ -329,10 +328,6 @@ def _asset(name: str) -> str:
     return path.read_text(encoding="utf-8").replace("</script", "<\\/script")
 
 
-def _json_for_script(obj) -> str:
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
-
-
 _PAGE = """<!DOCTYPE html>
 <html lang="en">
 <head>
@@ -412,8 +407,8 @@ def write_report_page(path, *, arm, results: dict, scenarios: dict | None = None
                                 claims=claims, extras=extras, identification=identification, title=title or "")
     commands = _scene_commands(arm, [c["name"] for c in meta["controllers"]], meta["floor"])
     page = _PAGE.format(
-        title=html.escape(meta["title"]), uplot_css=_asset("uPlot.min.css"), report_css=_asset("report.css"),
-        viewer_js=_viewer_js(), uplot_js=_asset("uPlot.iife.min.js"), meta=_json_for_script(meta),
-        commands=_json_for_script([base64.b64encode(c).decode("ascii") for c in commands]),
+        title=html_text(meta["title"]), uplot_css=_asset("uPlot.min.css"), report_css=_asset("report.css"),
+        viewer_js=_viewer_js(), uplot_js=_asset("uPlot.iife.min.js"), meta=script_json(meta),
+        commands=script_json([base64.b64encode(c).decode("ascii") for c in commands]),
         data=blob.encoded(), report_js=_asset("report.js"))
     return write_atomically(out, page)
