@@ -1,16 +1,24 @@
 """Writing outputs: check a path before the work, then write it all at once.
 
 Every file nf-pin writes (figures, HTML animations, T-S models, reports, sweep tables) goes
-through :func:`write_atomically`: into a temporary file beside the target, then
-:func:`os.replace`, so a reader never sees half a file and an interrupted run leaves the old one.
+through :func:`write_atomically`: into a temporary file in the target's own directory (so on the
+target's own file system, whatever is mounted where), then :func:`os.replace`, so a reader never
+sees half a file and an interrupted run leaves the old one.
+
+Only regular files are written: an existing target that is a device node, a FIFO or a socket
+(``--out /dev/null``, ``mkfifo out.npz``) is refused with one line, never replaced and never
+written through. A symbolic link that does not resolve (a loop) is refused the same way.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
 import json
 import os
 import shutil
+import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -35,8 +43,7 @@ def check_output_path(path, *, suffix: str | tuple[str, ...] | None = None) -> P
         allowed = (suffix,) if isinstance(suffix, str) else tuple(suffix)
         if p.suffix.lower() not in allowed:
             raise OutputError(f"output '{p}' should end in {' or '.join(allowed)}")
-    if p.is_dir():
-        raise OutputError(f"output '{p}' is a directory; give a file name")
+    _check_target(p)
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise OutputError(f"cannot write '{p}': directory '{parent}' does not exist")
@@ -52,6 +59,29 @@ def check_output_path(path, *, suffix: str | tuple[str, ...] | None = None) -> P
     with contextlib.suppress(OSError):
         os.unlink(probe)
     return p
+
+
+_KINDS = ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO"),
+          (stat.S_ISSOCK, "a socket"))
+
+
+def _check_target(p: Path) -> None:
+    """Refuse a directory, a device node, a FIFO, a socket, or a link that does not resolve, at ``p``."""
+    try:
+        st = os.stat(p)  # follows links: a link to /dev/null is /dev/null
+    except FileNotFoundError:  # new (or a dangling link, which os.replace replaces by the file)
+        return
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise OutputError(f"cannot write '{p}': it is a symbolic link that loops; remove it or choose "
+                              "another path") from None
+        raise OutputError(f"cannot write '{p}': {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise OutputError(f"output '{p}' is a directory; give a file name")
+    for test, kind in _KINDS:
+        if test(st.st_mode):
+            raise OutputError(f"output '{p}' exists and is {kind}, not a regular file: nf-pin writes only regular "
+                              "files; choose another path")
 
 
 def write_atomically(path, write: Callable[[object], None] | bytes | str) -> Path:
@@ -96,31 +126,58 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+#: Lock files of the output folders this process holds: resolved lock path -> open descriptor.
+_HELD: dict[str, int] = {}
+
+
 class OwnedFolder:
     """An output folder a command fills with its own files, never touching anyone else's.
 
     ``out`` must be new, empty, or a folder this kind of command wrote before (recognised by
     :data:`MANIFEST`, which lists the files it wrote); anything else is refused with a one-line
-    :class:`OutputError`. Files are built in a hidden staging folder beside ``out`` and moved in
-    one by one with :func:`os.replace` (each file is whole at every instant); the manifest is
-    written before the moves (listing old and new files) and after them (the new set), so that an
-    interrupted run still knows which files are its own. Files of the previous run that the new
-    one did not write again are removed (they were ours); other files are never touched. Staging
-    folders left by a killed run (their owner process gone) are removed by the next run.
+    :class:`OutputError`. Files are built in a hidden staging folder and moved in one by one with
+    :func:`os.replace` (each file is whole at every instant); the manifest is written before the
+    moves (listing old and new files) and after them, so that an interrupted run still knows
+    which files are its own. Staging folders left by a killed run (their owner process gone) are
+    removed by the next run.
+
+    - **A rerun keeps the earlier run's other files.** Files of a previous run that the new one
+      does not write again (``fig4.png`` of a run with more scenarios) are kept and stay listed in
+      the manifest as nf-pin's; :attr:`kept` names them after :meth:`commit`. Other files are never
+      touched.
+    - **One run at a time.** The folder is locked (``fcntl.flock`` on a hidden lock file beside it,
+      ``.NAME.nf-pin-lock``) from the check to the end of :meth:`commit`: a second run into the same
+      folder is refused at once with one line naming the process that holds it.
+    - **Any mount point.** The staging folder is on ``out``'s own file system: beside ``out``
+      normally, inside it (hidden) when ``out`` is a mount point, so the final :func:`os.replace`
+      never crosses devices; the staging place is tried for writing here, before any work.
 
     Use::
 
-        folder = OwnedFolder(out, kind="reproduce")   # checks, cleans stale staging
+        folder = OwnedFolder(out, kind="reproduce")   # checks, locks, cleans stale staging
         with folder.staging() as tmp:                  # write files into tmp ...
             ...
-        folder.commit(tmp)                             # ... then move them in
+        folder.commit(tmp)                             # ... then move them in (and unlock)
     """
 
     def __init__(self, out, *, kind: str) -> None:
         self.out = Path(out).expanduser()
         self.kind = kind
+        self.kept: list[str] = []
+        try:
+            self.out.stat()
+        except FileNotFoundError:
+            pass
+        except OSError as exc:  # a link loop, a path through a file
+            raise OutputError(f"--out {self.out}: {exc.strerror or exc}; choose a folder path") from None
         if self.out.exists() and not self.out.is_dir():
             raise OutputError(f"--out {self.out} exists and is not a folder: choose a folder path")
+        self.parent = self.out.resolve().parent
+        # where staging happens: on out's own file system (inside out when out is a mount point)
+        self.stage_in = self.out.resolve() if self.out.is_dir() and _other_device(self.out, self.parent) \
+            else self.parent
+        self._probe()
+        self._lock()
         self.previous: list[str] = []
         if self.out.is_dir():
             manifest = self.out / MANIFEST
@@ -129,24 +186,78 @@ class OwnedFolder:
                     data = json.loads(manifest.read_text())
                     self.previous = [str(f) for f in data.get("files", [])]
                     owner = data.get("kind")
-                except (OSError, ValueError, AttributeError):
+                except (OSError, ValueError, AttributeError, RecursionError):
+                    self.release()
                     raise OutputError(f"{manifest} is unreadable: remove it only if nf-pin wrote {self.out}, "
                                       "or choose another --out") from None
                 if owner != kind:
+                    self.release()
                     raise OutputError(f"--out {self.out} holds the results of `nf-pin {owner}`, not of "
                                       f"`nf-pin {kind}`: choose another folder")
             else:
-                others = sorted(p.name for p in self.out.iterdir())
+                others = sorted(p.name for p in self.out.iterdir() if not self._is_staging_name(p.name))
                 if others:
+                    self.release()
                     shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
                     raise OutputError(f"--out {self.out} is not empty and was not written by nf-pin ({shown}): "
                                       "choose a new or empty folder")
-        self.parent = self.out.resolve().parent
         self._remove_stale_staging()
+
+    # ------------------------------------------------------------------ checks and lock
+    def _is_staging_name(self, name: str) -> bool:
+        return name.startswith(f".{self.out.name}.partial-") or name == self.lock_path.name
+
+    def _probe(self) -> None:
+        """Create and remove a folder where staging will happen: refuse now what would fail after the work."""
+        place = self.stage_in
+        while not place.exists() and place != place.parent:  # out's parents are created by the run
+            place = place.parent
+        try:
+            probe = tempfile.mkdtemp(prefix=f".{self.out.name}.probe-", dir=place)
+        except OSError as exc:
+            raise OutputError(f"cannot write into {place}: {exc.strerror or exc}; choose a writable --out") from None
+        with contextlib.suppress(OSError):
+            os.rmdir(probe)
+
+    @property
+    def lock_path(self) -> Path:
+        """The hidden lock file of ``out`` (beside it; inside it when ``out`` is a mount point)."""
+        return self.stage_in / f".{self.out.name}.nf-pin-lock"
+
+    def _lock(self) -> None:
+        key = str(self.lock_path)
+        if key in _HELD:  # this process holds it already (a check before the run, then the run)
+            return
+        if not self.lock_path.parent.exists():
+            return  # nothing to lock yet: the parents are created by the run; staging() locks then
+        try:
+            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        except OSError as exc:
+            raise OutputError(f"cannot lock {self.out}: {exc.strerror or exc}; choose a writable --out") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+            except OSError:
+                holder = "?"
+            os.close(fd)
+            raise OutputError(f"--out {self.out} is being written by another nf-pin run (process {holder}): "
+                              "wait for it to finish or choose another folder") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        _HELD[key] = fd
+
+    def release(self) -> None:
+        """Unlock ``out`` (done by :meth:`commit` and by a failed :meth:`staging`)."""
+        fd = _HELD.pop(str(self.lock_path), None)
+        if fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(fd)
 
     def _remove_stale_staging(self) -> None:
         try:
-            candidates = list(self.parent.glob(f".{self.out.name}.partial-*"))
+            candidates = list(self.stage_in.glob(f".{self.out.name}.partial-*"))
         except OSError:
             return
         for d in candidates:
@@ -158,26 +269,36 @@ class OwnedFolder:
             if not _pid_alive(pid):
                 shutil.rmtree(d, ignore_errors=True)
 
+    # ------------------------------------------------------------------ writing
     @contextlib.contextmanager
     def staging(self):
-        """A new hidden staging folder beside ``out`` (removed if the block raises)."""
+        """A new hidden staging folder on ``out``'s file system (removed, and ``out`` unlocked, if the block raises)."""
         try:
-            self.parent.mkdir(parents=True, exist_ok=True)
-            tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.partial-{os.getpid()}-", dir=self.parent))
+            self.stage_in.mkdir(parents=True, exist_ok=True)
+            self._lock()
+            tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.partial-{os.getpid()}-", dir=self.stage_in))
             (tmp / _STAGING_MARK).write_text(str(os.getpid()))
         except OSError as exc:
-            raise OutputError(f"cannot write into {self.parent}: {exc.strerror}; choose a writable --out") from None
+            self.release()
+            raise OutputError(f"cannot write into {self.stage_in}: {exc.strerror}; choose a writable --out") from None
+        except BaseException:
+            self.release()
+            raise
         try:
             yield tmp
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
+            self.release()
             raise
 
     def _write_manifest(self, files) -> None:
         write_atomically(self.out / MANIFEST, json.dumps({"kind": self.kind, "files": sorted(files)}, indent=1))
 
     def commit(self, tmp: Path) -> list[Path]:
-        """Move every file of ``tmp`` into ``out``; returns their new paths. ``tmp`` is removed."""
+        """Move every file of ``tmp`` into ``out``; returns their new paths. ``tmp`` is removed, ``out`` unlocked.
+
+        Files of the previous run that this one did not write are kept (listed in :attr:`kept`).
+        """
         tmp = Path(tmp)
         names = sorted(p.name for p in tmp.iterdir() if p.is_file() and p.name != _STAGING_MARK)
         try:
@@ -185,13 +306,20 @@ class OwnedFolder:
             self._write_manifest(set(self.previous) | set(names))
             for name in names:
                 os.replace(tmp / name, self.out / name)
-            self._write_manifest(names)
-            for old in set(self.previous) - set(names):
-                if "/" not in old and old != MANIFEST:
-                    with contextlib.suppress(OSError):
-                        (self.out / old).unlink()  # ours: listed in our manifest
+            self.kept = sorted(f for f in set(self.previous) - set(names)
+                               if "/" not in f and f != MANIFEST and (self.out / f).is_file())
+            self._write_manifest(set(names) | set(self.kept))
         except OSError as exc:
             raise OutputError(f"cannot write into {self.out}: {exc.strerror or exc}") from None
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+            self.release()
         return [self.out / n for n in names]
+
+
+def _other_device(path: Path, parent: Path) -> bool:
+    """Whether ``path`` is on another file system than ``parent`` (``path`` is a mount point)."""
+    try:
+        return os.stat(path).st_dev != os.stat(parent).st_dev
+    except OSError:
+        return False
