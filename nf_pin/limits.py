@@ -17,7 +17,11 @@ parameter to change and the variable that allows it. API callers may also pass
 - :data:`SWEEP_POINTS`, 100,000 points (``NF_PIN_MAX_SWEEP_POINTS``): a sweep spec's grid
   product, random ``samples``, and the values of one grid range;
 - :data:`LOCAL_WORKERS`, 4 per core (``NF_PIN_MAX_WORKERS``): ``nf-pin sweep --workers`` (each
-  is a process of its own on this machine).
+  is a process of its own on this machine);
+- :data:`URDF_BYTES`, 10 MB (``NF_PIN_MAX_URDF_BYTES``) and :data:`URDF_LINKS`, 1,000 links
+  (``NF_PIN_MAX_URDF_LINKS``): any URDF read (real arm descriptions are tens of kB and tens of links);
+- :data:`VERIFY_JOINTS`, 64 joints (``NF_PIN_MAX_VERIFY_JOINTS``): ``verify_properties()``,
+  ``nf-pin verify`` and ``reproduce`` (60 joints take about 10 s of CPU).
 
 One million RK4 steps is 1000 s at the default 1 ms step (20 times the paper's 50 s runs): about
 0.3 GB of reference and record buffers on a 2-joint arm, 1 GB on a 7-joint one, and tens of
@@ -33,7 +37,7 @@ from dataclasses import dataclass
 from nf_pin.exceptions import InvalidInputError, SizeLimitError
 
 __all__ = ["Limit", "STEPS", "PROPERTY_SAMPLES", "IDENTIFICATION_SAMPLES", "SWEEP_POINTS", "LOCAL_WORKERS", "LIMITS",
-           "check_steps"]
+           "URDF_BYTES", "URDF_LINKS", "VERIFY_JOINTS", "check_steps"]
 
 
 def _count(x: float) -> str:
@@ -104,8 +108,16 @@ SWEEP_POINTS = Limit("sweep points", 100_000, "NF_PIN_MAX_SWEEP_POINTS")
 #: Worker processes of a LocalCluster started on this machine (``nf-pin sweep --workers``).
 LOCAL_WORKERS = Limit("worker processes on this machine", 4 * (os.cpu_count() or 1), "NF_PIN_MAX_WORKERS")
 
+#: Bytes of one URDF file, read before it is parsed (also below the XML parser's 10 MB text-node cap).
+URDF_BYTES = Limit("bytes of URDF text", 10_000_000, "NF_PIN_MAX_URDF_BYTES")
+#: Links of one URDF (fixed ones included): each costs a frame and a body in every Pinocchio pass.
+URDF_LINKS = Limit("links in one URDF", 1_000, "NF_PIN_MAX_URDF_LINKS")
+#: Joints of an arm whose properties are checked (``nf-pin verify``, ``reproduce``): the check costs ~n^3.
+VERIFY_JOINTS = Limit("joints to check the paper's properties on", 64, "NF_PIN_MAX_VERIFY_JOINTS")
+
 #: Every limit, for the docs and the tests.
-LIMITS = (STEPS, PROPERTY_SAMPLES, IDENTIFICATION_SAMPLES, SWEEP_POINTS, LOCAL_WORKERS)
+LIMITS = (STEPS, PROPERTY_SAMPLES, IDENTIFICATION_SAMPLES, SWEEP_POINTS, LOCAL_WORKERS, URDF_BYTES, URDF_LINKS,
+          VERIFY_JOINTS)
 
 
 def check_steps(duration: float, dt: float, *, names: tuple[str, str] = ("duration", "dt"),

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from nf_pin.arm.physical import check_physical
 from nf_pin.exceptions import URDFError
+from nf_pin.limits import URDF_BYTES, URDF_LINKS
 
 __all__ = ["validate_urdf"]
 
@@ -43,6 +44,7 @@ def validate_urdf(path: str | Path):
         raise URDFError(f"URDF file not found: {p} (give a path to an existing .urdf file or a built-in arm name)")
     if not p.is_file():
         raise URDFError(f"{p} is not a file (give a path to a .urdf file)")
+    URDF_BYTES.check(p.stat().st_size, asked=f"{p}", fix="give a URDF without huge comments or inline data")
     try:
         root = ET.parse(p).getroot()
     except ET.ParseError as exc:
@@ -51,6 +53,7 @@ def validate_urdf(path: str | Path):
         raise URDFError(f"cannot read {p}: {exc.strerror}") from None
     if root.tag != "robot":
         raise URDFError(f"{p} is not a URDF: its root element is <{root.tag}>, expected <robot>")
+    URDF_LINKS.check(sum(1 for _ in root.iter("link")), asked=f"{p}", fix="give a smaller URDF")
     check_physical(root, p)  # NaN, negative mass, non-physical inertia, zero axis, inverted limits, ...
 
     logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)

@@ -16,6 +16,7 @@ from pathlib import Path
 from nf_pin.atomic import check_output_path
 from nf_pin.cli.common import add_lock_joints, load_arm, positive_float
 from nf_pin.controllers.registry import CONTROLLER_NAMES
+from nf_pin.escape import terminal_text
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import check_steps
 from nf_pin.runner import make_controller
@@ -71,7 +72,7 @@ def run(args) -> int:
         path = export_animation(arm, result, out, fps=args.fps, show_desired=not args.no_desired, title=args.title,
                                 disturbance=scenario.disturbance, progress=lambda text: print(text, file=sys.stderr))
     size = path.stat().st_size / 1e6
-    print(f"wrote {path} ({size:.1f} MB, {float(result.t[-1]):g} s of {arm.name} / {args.scenario} / "
+    print(f"wrote {path} ({size:.1f} MB, {float(result.t[-1]):g} s of {terminal_text(arm.name)} / {args.scenario} / "
           f"{result.controller or args.controller} at {args.fps:g} fps); open {path.name}#t=SECONDS to start paused")
     if result.diverged:
         print(f"note: {result.message}; the animation ends there", file=sys.stderr)

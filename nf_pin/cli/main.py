@@ -13,6 +13,7 @@ import importlib
 import sys
 import warnings
 
+from nf_pin.escape import terminal_text
 from nf_pin.exceptions import NfPinError
 
 #: sub-command -> (module, one-line help)
@@ -58,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args._run(args) or 0)
     except NfPinError as exc:
-        print(f"nf-pin {args.command}: error: {exc}", file=sys.stderr)
+        print(f"nf-pin {args.command}: error: {terminal_text(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"nf-pin {args.command}: interrupted", file=sys.stderr)

@@ -14,6 +14,7 @@ from nf_pin.cli.common import positive_int, print_json
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import LOCAL_WORKERS
 from nf_pin.sweep import load_spec, run_sweep
+from nf_pin.sweep.runner import DEFAULT_SCHEDULER_TIMEOUT
 
 
 def add_arguments(p) -> None:
@@ -26,6 +27,8 @@ def add_arguments(p) -> None:
                        help="run the points one after another in this process (no dask), to measure the speed-up")
     p.add_argument("--workers", type=positive_int, metavar="N",
                    help="LocalCluster worker processes (default: one per core)")
+    p.add_argument("--scheduler-timeout", type=float, default=DEFAULT_SCHEDULER_TIMEOUT, metavar="S",
+                   help="seconds to wait for the --scheduler to answer and for its first worker (default %(default)g)")
     p.add_argument("--csv", action="store_true", help="also write results.csv")
     p.add_argument("--force", action="store_true", help="reuse an --out folder made by a different spec")
     p.add_argument("--limit", type=positive_int, metavar="N", help="run at most N of the points not done yet")
@@ -42,7 +45,7 @@ def run(args) -> int:
     spec = load_spec(args.spec)
     report = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, serial=args.serial,
                        force=args.force, csv=args.csv, limit=args.limit, figure=not args.no_figure,
-                       progress=not args.quiet)
+                       progress=not args.quiet, scheduler_timeout=args.scheduler_timeout)
     if args.json:
         print_json(report.to_dict())
         return _failed(report)

@@ -29,6 +29,7 @@ from nf_pin.cli.common import (
     positive_int,
     print_json,
 )
+from nf_pin.escape import terminal_text
 from nf_pin.exceptions import InvalidInputError, NfPinError
 from nf_pin.limits import PROPERTY_SAMPLES
 from nf_pin.properties import PropertyReport, verify_properties
@@ -80,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             report = _verify_one(spec, args)
         except NfPinError as exc:
-            print(f"nf-pin verify: error: {exc}", file=sys.stderr)
+            print(f"nf-pin verify: error: {terminal_text(exc)}", file=sys.stderr)
             results.append((spec, str(exc)))
             continue
         results.append((spec, report))
@@ -107,11 +108,12 @@ def _verify_one(spec: str, args: argparse.Namespace):
 def format_report(report) -> str:
     """The report as an aligned table: name, holds (yes / NO / n/a), value, explanation."""
     bound = ", ".join(f"{v:g}" for v in report.velocity_bound)
-    lines = [f"arm '{report.arm}' (n = {report.n}): {report.samples} samples, seed {report.seed}, "
+    lines = [f"arm '{terminal_text(report.arm)}' (n = {report.n}): {report.samples} samples, seed {report.seed}, "
              f"velocity bound |q'_k| <= [{bound}]", ""]
     rows = [("property", "holds", "value", "explanation")]
     for p in report.properties:
-        rows.append((p.name, {True: "yes", False: "NO", None: "n/a"}[p.holds], _format_value(p.value), p.explanation))
+        rows.append((p.name, {True: "yes", False: "NO", None: "n/a"}[p.holds], _format_value(p.value),
+                     terminal_text(p.explanation)))
     widths = [max(len(row[i]) for row in rows) for i in range(3)]
     for row in rows:
         lines.append("  ".join(cell.ljust(w) for cell, w in zip(row[:3], widths)) + "  " + row[3])

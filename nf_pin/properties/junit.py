@@ -8,6 +8,7 @@ that could not be loaded is one ``<testcase name="load">`` with an ``<error>``.
 
 from __future__ import annotations
 
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -18,6 +19,18 @@ if TYPE_CHECKING:
     from nf_pin.properties.verify import PropertyReport
 
 __all__ = ["junit_xml"]
+
+
+#: Characters XML 1.0 cannot hold, even as a character reference (C0 controls but tab, LF, CR;
+#: surrogates; U+FFFE, U+FFFF).
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+
+
+def _xml(text) -> str:
+    """``text`` with the characters XML cannot hold written as visible ``\\xNN`` escapes; the rest intact
+    (ElementTree escapes ``& < > "`` and line breaks in attributes)."""
+    return _NOT_XML.sub(lambda m: f"\\x{ord(m.group(0)):02x}" if ord(m.group(0)) < 0x100 else
+                        f"\\u{ord(m.group(0)):04x}", str(text))
 
 
 def _vector(v) -> str:
@@ -38,24 +51,25 @@ def junit_xml(results: Sequence[tuple[str, PropertyReport | str]]) -> str:
     suites = ET.Element("testsuites", name="nf-pin verify")
     totals = {"tests": 0, "failures": 0, "errors": 0, "skipped": 0}
     for label, result in results:
+        label = _xml(label)
         suite = ET.SubElement(suites, "testsuite", name=label)
         counts = {"tests": 0, "failures": 0, "errors": 0, "skipped": 0}
         if isinstance(result, str):
             case = ET.SubElement(suite, "testcase", classname=label, name="load")
-            ET.SubElement(case, "error", message=result, type="URDFError").text = result
+            ET.SubElement(case, "error", message=_xml(result), type="URDFError").text = _xml(result)
             counts.update(tests=1, errors=1)
         else:
             for check in result.properties:
-                case = ET.SubElement(suite, "testcase", classname=label, name=check.name)
+                case = ET.SubElement(suite, "testcase", classname=label, name=_xml(check.name))
                 counts["tests"] += 1
                 if check.holds is False:
-                    text = _failure_text(check)
+                    text = _xml(_failure_text(check))
                     ET.SubElement(case, "failure", message=text, type="PropertyFailure").text = text
                     counts["failures"] += 1
                 elif check.holds is None:
-                    ET.SubElement(case, "skipped", message=check.explanation)
+                    ET.SubElement(case, "skipped", message=_xml(check.explanation))
                     counts["skipped"] += 1
-                ET.SubElement(case, "system-out").text = check.explanation
+                ET.SubElement(case, "system-out").text = _xml(check.explanation)
         for key, value in counts.items():
             suite.set(key, str(value))
             totals[key] += value

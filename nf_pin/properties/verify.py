@@ -62,7 +62,7 @@ import pinocchio as pin
 
 from nf_pin.checks import whole_number
 from nf_pin.exceptions import InvalidInputError
-from nf_pin.limits import PROPERTY_SAMPLES
+from nf_pin.limits import PROPERTY_SAMPLES, VERIFY_JOINTS
 from nf_pin.properties.theorem_condition import gain_condition
 from nf_pin.serialize import jsonable
 
@@ -251,6 +251,8 @@ def verify_properties(arm, *, samples: int = 200, velocity_bound=None, seed: int
     samples = whole_number(samples, "samples", minimum=1)
     PROPERTY_SAMPLES.check(samples, asked=f"samples {samples}", fix="use fewer samples")
     seed = whole_number(seed, "seed", minimum=0)
+    VERIFY_JOINTS.check(arm.n, asked=f"arm '{arm.name}'",
+                        fix="check a smaller arm (or lock joints with --lock-joints)")
     V = _resolve_velocity_bound(arm, velocity_bound)
     n = arm.n
     rng = np.random.default_rng(seed)
@@ -562,7 +564,27 @@ def _fro(A: np.ndarray) -> np.ndarray:
 def _largest_singular_value(stack: np.ndarray) -> np.ndarray:
     """For (S, n, n, n) stacks of n matrices A_k: sigma_max of [vec A_1, ..., vec A_n] = max_{|u|=1} ||sum u_k A_k||."""
     S, n = stack.shape[:2]
-    return np.linalg.svd(stack.reshape(S, n, -1), compute_uv=False)[:, 0]
+    A = stack.reshape(S, n, -1)
+    # sigma_max(A) = sqrt(lambda_max(A A^T)): an n x n eigenproblem instead of the SVD of an n x n^2
+    # matrix (60 joints: 14 ms instead of 200 ms), accurate for the largest singular value.
+    if not np.all(np.isfinite(A)):
+        return _svd_max(A)
+    with np.errstate(over="ignore", invalid="ignore"):
+        # einsum, not BLAS: on a busy machine OpenBLAS's threads on these mid-size products spin (x7 slower)
+        gram = np.einsum("sik,sjk->sij", A, A)
+    if not np.all(np.isfinite(gram)):  # squares beyond the float range: the SVD itself
+        return _svd_max(A)
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(gram)[:, -1], 0.0))
+
+
+def _svd_max(A: np.ndarray) -> np.ndarray:
+    """sigma_max per matrix of a stack that may hold NaN or infinity (NaN where the SVD cannot say)."""
+    out = np.full(len(A), np.nan)
+    ok = np.all(np.isfinite(A.reshape(len(A), -1)), axis=1)
+    if ok.any():
+        out[ok] = np.linalg.svd(A[ok], compute_uv=False)[:, 0]
+    out[np.any(np.isinf(A.reshape(len(A), -1)), axis=1)] = np.inf
+    return out
 
 
 def _sign_vertices(n: int) -> np.ndarray:
@@ -581,8 +603,19 @@ def _refined_max(fun: Callable[[np.ndarray], float], Q: np.ndarray, values: np.n
     from scipy.optimize import minimize  # only here: scipy.optimize costs 0.3 s to import in every process
 
     res = minimize(lambda q: -fun(q), Q[best], method="Nelder-Mead", bounds=list(zip(lo, hi)),
-                   options={"xatol": 1e-7, "fatol": 1e-12 * max(start, 1e-300), "maxfev": 300 * arm.n})
+                   options={"xatol": 1e-7, "fatol": 1e-12 * max(start, 1e-300), "maxfev": _refine_budget(arm.n)})
     return max(start, float(-res.fun))
+
+
+def _refine_budget(n: int) -> int:
+    """Evaluations of one Nelder-Mead refinement: 300 n up to 12 joints, then 21,600 / n (at least 300).
+
+    One evaluation costs about n^2 (n Pinocchio calls of O(n) work, an n x n eigenproblem over n^2
+    columns), so 300 n would grow as n^3 (24 joints took minutes); past 12 joints the budget shrinks
+    as 1/n, keeping a refinement within seconds up to :data:`~nf_pin.limits.VERIFY_JOINTS` joints.
+    The refinement only raises the sampled maximum (a lower bound of the supremum either way).
+    """
+    return 300 * n if n <= 12 else max(300, 21_600 // n)
 
 
 def _ratio(num: float, den: float) -> float:

@@ -14,13 +14,17 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import urlsplit
 
-from nf_pin.exceptions import NfPinError
+from nf_pin.checks import number
+from nf_pin.exceptions import InvalidInputError, NfPinError
 from nf_pin.runner import DaskExecutor, Failure, Progress, SerialExecutor, nominal_arm, run_batch
 from nf_pin.sweep.figure import summary_figure
 from nf_pin.sweep.models import sweep_models
@@ -96,10 +100,50 @@ class SweepReport:
                 "files": [str(f) for f in self.files]}
 
 
+#: Seconds to wait for a dask scheduler to answer, and for its first worker (``--scheduler-timeout``).
+DEFAULT_SCHEDULER_TIMEOUT = 60.0
+
+#: The forms of a scheduler address, for the one-line error.
+SCHEDULER_FORMS = "tcp://HOST:PORT (also tls://, ws://, wss://), or HOST:PORT; an IPv6 host in brackets: tcp://[::1]:8786"
+_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+
+
+def scheduler_address(text) -> str:
+    """``text`` as a dask scheduler address (``tcp://`` added to ``HOST:PORT``), or a one-line error.
+
+    An empty text, an ``http://`` address (a dashboard's, not a scheduler's), a missing port or a
+    malformed host (``tcp://[::1``) is an :class:`~nf_pin.exceptions.InvalidInputError` naming the
+    accepted forms (:data:`SCHEDULER_FORMS`).
+    """
+    raw = str(text)
+    s = raw.strip()
+
+    def bad(why: str) -> InvalidInputError:
+        return InvalidInputError(f"--scheduler {raw!r} {why}: give a dask scheduler's address, {SCHEDULER_FORMS}")
+
+    if not s:
+        raise bad("is empty")
+    full = s if "://" in s else f"tcp://{s}"
+    try:
+        parts = urlsplit(full)
+        host, port = parts.hostname, parts.port
+    except ValueError as exc:
+        raise bad(f"is not an address ({exc})") from None
+    if parts.scheme not in _SCHEMES:
+        why = " (that is a web address, e.g. the dashboard's)" if parts.scheme in ("http", "https") else ""
+        raise bad(f"has the protocol {parts.scheme}://, not a dask scheduler's{why}")
+    if not host or port is None:
+        raise bad("names no host and port")
+    if parts.path not in ("", "/") or parts.query or parts.fragment:
+        raise bad("has a path or query after the port")
+    return full
+
+
 def run_sweep(spec: SweepSpec, out, *, scheduler: str | None = None, workers: int | None = None, client=None,
               serial: bool = False, force: bool = False, csv: bool = False, limit: int | None = None,
               figure: bool = True, progress: bool | None = None, log: Callable[[str], None] | None = None,
-              on_row: Callable[[dict], None] | None = None) -> SweepReport:
+              on_row: Callable[[dict], None] | None = None,
+              scheduler_timeout: float = DEFAULT_SCHEDULER_TIMEOUT) -> SweepReport:
     """Run the points of ``spec`` not yet done in ``out`` and write the results table.
 
     Parameters
@@ -130,12 +174,17 @@ def run_sweep(spec: SweepSpec, out, *, scheduler: str | None = None, workers: in
         Receives one-line messages (default: print to stderr).
     on_row : callable, optional
         Called on the client with every row as soon as it is written.
+    scheduler_timeout : float
+        Seconds to wait for the ``scheduler`` to answer, and then for its first worker (finite).
 
     Returns
     -------
     SweepReport
     """
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    if scheduler is not None:
+        scheduler = scheduler_address(scheduler)
+    scheduler_timeout = number(scheduler_timeout, "--scheduler-timeout", minimum=0, strict=True, unit="s")
     t_setup = time.perf_counter()
     store = ResultStore.open(out, spec, force=force)
     points = spec.points()
@@ -179,8 +228,8 @@ def run_sweep(spec: SweepSpec, out, *, scheduler: str | None = None, workers: in
             report.mode, report.workers = "serial", 1
             run_all(None)
         elif pending:
-            with _dask_client(scheduler, workers, client) as (cl, mode):
-                _prepare_workers(cl, spec.arm, log, spec.lock_joints)
+            with _dask_client(scheduler, workers, client, scheduler_timeout) as (cl, mode):
+                _prepare_workers(cl, spec.arm, log, spec.lock_joints, timeout=scheduler_timeout)
                 report.mode = mode
                 report.workers = len(cl.scheduler_info().get("workers", {}))
                 run_all(cl)
@@ -214,7 +263,7 @@ def _run_points(executor, pending, models, finished) -> None:
 
 
 @contextlib.contextmanager
-def _dask_client(scheduler, workers, client):
+def _dask_client(scheduler, workers, client, timeout: float = DEFAULT_SCHEDULER_TIMEOUT):
     """Yield (client, mode): the given client, one connected to ``scheduler``, or a LocalCluster's."""
     if client is not None:
         yield client, "client"
@@ -222,18 +271,23 @@ def _dask_client(scheduler, workers, client):
     from distributed import Client, LocalCluster  # dask.distributed is heavy: loaded only to run on a cluster
 
     if scheduler:
-        try:
-            cl = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError) as exc:
-            raise SweepRunError(f"cannot connect to the dask scheduler at {scheduler}: {exc}") from None
+        cl = _connect(Client, scheduler, timeout)
         try:
             yield cl, "scheduler"
         finally:
             cl.close()
         return
     n = int(workers or os.cpu_count() or 1)
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           silence_logs=logging.ERROR)
+    # The workers start with SIGINT ignored (Python keeps an inherited SIG_IGN): a Ctrl-C reaches the whole
+    # process group, and only this process should answer it ("interrupted"), not each worker with a traceback.
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() \
+        else None
+    try:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=logging.ERROR)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
     try:
         cl = Client(cluster)
         try:
@@ -244,15 +298,44 @@ def _dask_client(scheduler, workers, client):
         cluster.close()
 
 
-def _prepare_workers(client, arm: str, log, lock_joints=()) -> None:
+def _connect(Client, scheduler: str, timeout: float):
+    """A Client of ``scheduler``, within ``timeout`` seconds whatever answers there (a web server's socket
+    accepts and then never speaks: dask's own timeout does not end that wait), else a one-line error."""
+    box: dict = {}
+
+    def connect() -> None:
+        try:
+            box["client"] = Client(scheduler, timeout=f"{timeout}s")
+        except BaseException as exc:  # handed to the caller below
+            box["error"] = exc
+
+    thread = threading.Thread(target=connect, name="nf-pin-dask-connect", daemon=True)
+    thread.start()
+    thread.join(timeout + 1.0)
+    if "client" in box:
+        return box["client"]
+    if thread.is_alive():
+        raise SweepRunError(f"no dask scheduler answered at {scheduler} in {timeout:g} s: is it a running "
+                            "scheduler's address (`dask scheduler` prints it)? --scheduler-timeout sets the wait")
+    exc = box.get("error")
+    text = str(exc).strip().splitlines()[0] if exc is not None and str(exc).strip() else type(exc).__name__
+    raise SweepRunError(f"cannot connect to the dask scheduler at {scheduler}: {text}")
+
+
+def _prepare_workers(client, arm: str, log, lock_joints=(), *, timeout: float = DEFAULT_SCHEDULER_TIMEOUT) -> None:
     """Wait for a first worker; check that the workers run nf-pin and load the arm there once.
 
     Loading the arm first (URDF parsing, imports: a few seconds per process) keeps set-up out
     of the measured throughput.
     """
     if not client.scheduler_info().get("workers"):
-        log("the scheduler has no worker yet: waiting for one (start `dask worker <scheduler address>`)")
-        client.wait_for_workers(1)
+        log(f"the scheduler has no worker yet: waiting up to {timeout:g} s for one "
+            "(start `dask worker <scheduler address>`)")
+        try:
+            client.wait_for_workers(1, timeout=timeout)
+        except (TimeoutError, OSError):
+            raise SweepRunError(f"no dask worker joined the scheduler in {timeout:g} s: start `dask worker "
+                                f"{client.scheduler.address}`, or give a longer --scheduler-timeout") from None
     try:
         client.run(_worker_ready, arm, tuple(lock_joints))
     except Exception as exc:

@@ -39,6 +39,7 @@ already done.
 from __future__ import annotations
 
 import hashlib
+import inspect
 import itertools
 import json
 import math
@@ -50,9 +51,11 @@ import tomllib
 
 from nf_pin.arm import Arm
 from nf_pin.checks import is_number
-from nf_pin.controllers.registry import CONTROLLERS
+from nf_pin.controllers import NFAdaptiveController
+from nf_pin.controllers.registry import CONTROLLERS, controller_spec
 from nf_pin.exceptions import NfPinError, SizeLimitError
 from nf_pin.limits import SWEEP_POINTS, Limit, check_steps
+from nf_pin.runner import make_controller
 from nf_pin.simulation import SCENARIOS
 from nf_pin.sweep.parameters import (
     CONTROLLER_NAMES,
@@ -283,6 +286,10 @@ class SweepSpec:
     def from_dict(cls, data: dict, *, source: str | Path | None = None) -> SweepSpec:
         """Validate a parsed TOML document; :class:`SweepSpecError` (one line) on any problem."""
         where = str(source) if source is not None else "sweep spec"
+        depth = nesting_depth(data)
+        if depth > MAX_SPEC_DEPTH:
+            raise SweepSpecError(f"{where}: arrays or tables nested {depth} deep, more than the {MAX_SPEC_DEPTH} "
+                                 "levels a spec can need")
         return _build(data, where, Path(source) if source is not None else None)
 
     def to_dict(self) -> dict:
@@ -394,7 +401,29 @@ def load_spec(path: str | Path) -> SweepSpec:
         raise SweepSpecError(f"{path}: not a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as exc:
         raise SweepSpecError(f"{path}: invalid TOML: {str(exc).splitlines()[0]}") from None
+    except RecursionError:
+        raise SweepSpecError(f"{path}: arrays or tables nested too deeply for the TOML reader (a spec needs "
+                             f"at most {MAX_SPEC_DEPTH} levels)") from None
     return SweepSpec.from_dict(data, source=path)
+
+
+#: Deepest nesting of tables and arrays a spec may have (the deepest real one is
+#: ``[options.nf] K = [[...]]``: 4 levels).
+MAX_SPEC_DEPTH = 16
+
+
+def nesting_depth(value, limit: int = 1000) -> int:
+    """Levels of dicts and lists in ``value`` (a scalar is 0), counted without recursion, at most ``limit + 1``."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        v, d = stack.pop()
+        if isinstance(v, (dict, list)):
+            d += 1
+            deepest = max(deepest, d)
+            if d > limit:
+                return d
+            stack.extend((x, d) for x in (v.values() if isinstance(v, dict) else v))
+    return deepest
 
 
 
@@ -402,7 +431,7 @@ def load_spec(path: str | Path) -> SweepSpec:
 def _build(data, where: str, source: Path | None) -> SweepSpec:
     """The checks of :meth:`SweepSpec.from_dict`: each table by its rules, then what relates the keys."""
     doc: _SpecFile = read_table(_SpecFile, data, where)
-    arm_name, n = _load_arm(where, doc.arm, source, doc.lock_joints)
+    arm_name, n, arm = _load_arm(where, doc.arm, source, doc.lock_joints)
     if doc.dt > doc.duration:
         fail(where, "dt", f"must be at most the duration {doc.duration} s, got {doc.dt}")
     try:
@@ -444,6 +473,7 @@ def _build(data, where: str, source: Path | None) -> SweepSpec:
     else:
         identification = {}
     options = _parse_options(where, doc.options, ctrls, params)
+    _check_options_apply(where, options, arm)
     if doc.mode == "grid":  # the Cartesian product, counted before it is built
         sizes = [len(r.values or ()) for r in params.values()]
         _within(where, "parameters", SWEEP_POINTS, math.prod(sizes) * len(ctrls),
@@ -491,20 +521,18 @@ def _parse_plant(where: str, table: dict, n: int) -> dict:
     return out
 
 
-def _load_arm(where: str, arm_name: str, source: Path | None, lock_joints=()) -> tuple[str, int]:
+def _load_arm(where: str, arm_name: str, source: Path | None, lock_joints=()) -> tuple[str, int, Arm]:
     """The arm's name (a relative URDF path resolved against the spec's folder) and its joint count
     (with ``lock_joints`` fixed: a joint it does not have is a ``lock_joints`` error)."""
-    if source is not None and arm_name.endswith(".urdf") and not Path(arm_name).is_absolute():
-        candidate = source.parent / arm_name
-        if candidate.exists() and not Path(arm_name).exists():
-            arm_name = str(candidate.resolve())
+    if source is not None and arm_name.endswith(".urdf") and not Path(arm_name).expanduser().is_absolute():
+        arm_name = str((source.parent / arm_name).resolve())  # the spec's folder, never the working folder
     try:
         arm = Arm.load(arm_name, locked_joints=tuple(lock_joints))
     except NfPinError as exc:
         fail(where, "lock_joints" if lock_joints and str(exc).startswith("cannot lock") else "arm", str(exc))
     except Exception as exc:  # example-robot-data, Pinocchio: whatever they raise, one line
         fail(where, "arm", f"cannot load arm {arm_name!r}: {type(exc).__name__}: {exc}")
-    return arm_name, arm.n
+    return arm_name, arm.n, arm
 
 
 def _parse_identification(where: str, raw: dict) -> dict:
@@ -518,6 +546,43 @@ def _parse_identification(where: str, raw: dict) -> dict:
         out[k] = float(v) if k == "kappa" and is_number(v) else v
     out.setdefault("seed", 0)
     return {k: out[k] for k in sorted(out)}
+
+
+#: Keywords the sweep itself gives the controller factory (make_controller's own): never an option.
+FACTORY_KEYWORDS = ("arm", "name", "scenario", "model", "force")
+#: Options an NF controller takes besides its constructor's: identification settings and the model cache.
+_NF_EXTRA_OPTIONS = ("identify", "cache")
+
+
+def _check_options_apply(where: str, options: dict, arm) -> None:
+    """Every ``[options.<controller>]`` key is one the controller takes, before any point runs.
+
+    A factory keyword is refused; an NF controller's keys are checked against its constructor
+    (building it needs the identified model); any other controller is built once on the nominal
+    arm with the options, and an unexpected keyword is this spec's error (a bad *value* is left to
+    the points, which report it per point).
+    """
+    nf_keys = set(inspect.signature(NFAdaptiveController.__init__).parameters) - {"self", "model", "name", "variant"}
+    nf_keys |= set(_NF_EXTRA_OPTIONS)
+    for c, table in options.items():
+        for k in table:
+            if k in FACTORY_KEYWORDS:
+                fail(where, f"options.{c}.{k}", "is set by the sweep itself (a keyword of the controller factory), "
+                                                "not a controller option")
+        if controller_spec(c).needs_model:
+            for k in table:
+                if k not in nf_keys:
+                    fail(where, f"options.{c}.{k}", f"is not an option of {c}{suggest(k, sorted(nf_keys))}")
+            continue
+        try:
+            make_controller(c, arm, **table)
+        except (TypeError, NfPinError) as exc:  # the factory words a TypeError as an InvalidInputError
+            text = str(exc)
+            if "unexpected keyword argument" in text or "multiple values" in text:
+                bad = text.rsplit(" ", 1)[-1].strip("'")
+                fail(where, f"options.{c}.{bad}" if bad in table else f"options.{c}", f"is not an option of {c}")
+        except Exception:  # noqa: S110 - a bad value: each point says so in its row
+            pass
 
 
 def _parse_options(where: str, raw: dict, ctrls: tuple, params: dict) -> dict:
