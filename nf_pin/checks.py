@@ -15,7 +15,7 @@ import numpy as np
 
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["is_number", "number", "whole_number", "one_of"]
+__all__ = ["is_number", "number", "bounded_number", "time_step", "whole_number", "one_of", "MIN_TIME_STEP"]
 
 
 def is_number(x) -> TypeGuard[int | float]:
@@ -35,6 +35,34 @@ def number(value, label: str, *, minimum: float | None = None, strict: bool = Fa
     if bad:
         rule = "" if minimum is None else f" {'>' if strict else '>='} {minimum:g}"
         raise InvalidInputError(f"{label} must be a finite number{rule}{f' ({unit})' if unit else ''}, got {value!r}")
+    return out
+
+
+def bounded_number(value, label: str, *, low: float, high: float, unit: str = "", hint: str = "") -> float:
+    """``value`` as a finite float in ``[low, high]``, else one line naming ``label``, the range and ``hint``.
+
+    For options whose extremes break the arithmetic downstream (a ridge of 1e308 overflows the
+    least-squares solve; a velocity bound of 1e308 the random draws): the range says what is
+    meaningful, ``hint`` why.
+    """
+    out = number(value, label, unit=unit)
+    if not (low <= out <= high):
+        u = f" {unit}" if unit else ""
+        raise InvalidInputError(f"{label} must be between {low:g} and {high:g}{u}{f' ({hint})' if hint else ''}, "
+                                f"got {value!r}")
+    return out
+
+
+#: The shortest time step nf-pin integrates with (s): below a nanosecond the clock ``t + dt`` loses
+#: its digits and the step counts overflow, and no arm needs it.
+MIN_TIME_STEP = 1e-9
+
+
+def time_step(value, label: str = "dt") -> float:
+    """``value`` as a time step: finite, at least :data:`MIN_TIME_STEP` s."""
+    out = number(value, label, minimum=0, strict=True, unit="s")
+    if out < MIN_TIME_STEP:
+        raise InvalidInputError(f"{label} must be at least {MIN_TIME_STEP:g} s (a nanosecond), got {value!r}")
     return out
 
 

@@ -34,6 +34,7 @@ import math
 import os
 from dataclasses import dataclass
 
+from nf_pin.checks import time_step
 from nf_pin.exceptions import InvalidInputError, SizeLimitError
 
 __all__ = ["Limit", "STEPS", "PROPERTY_SAMPLES", "IDENTIFICATION_SAMPLES", "SWEEP_POINTS", "LOCAL_WORKERS", "LIMITS",
@@ -132,5 +133,7 @@ def check_steps(duration: float, dt: float, *, names: tuple[str, str] = ("durati
     with_numbers = f"{d_name} {duration:g} s at {dt_name} {dt:g} s"
     if not (dt > 0):  # non-positive or nan: the callers' own checks say so; nothing to count
         return 0
-    return STEPS.check(duration / dt, asked=with_numbers, fix=f"shorten {d_name} or lengthen {dt_name}",
-                       allow_large=allow_large)
+    steps = STEPS.check(duration / dt, asked=with_numbers, fix=f"shorten {d_name} or lengthen {dt_name}",
+                        allow_large=allow_large)
+    time_step(dt, dt_name)  # at least a nanosecond: the step counts and the record indices stay in range
+    return steps

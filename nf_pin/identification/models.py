@@ -13,7 +13,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import zipfile
 from pathlib import Path
+
+import numpy as np
 
 import nf_pin.fuzzy
 import nf_pin.identification.data
@@ -24,7 +27,14 @@ from nf_pin.exceptions import InvalidInputError, ModelFileError, OutputError
 from nf_pin.fuzzy.ts_model import TSModel
 from nf_pin.identification.pipeline import IdentificationResult, arm_fingerprint, identify
 
-__all__ = ["load_model", "nf_model", "cache_dir", "CACHE_ENV", "IDENTIFY_OPTIONS", "arm_fingerprint"]
+__all__ = ["load_model", "check_model_file", "nf_model", "cache_dir", "CACHE_ENV", "IDENTIFY_OPTIONS",
+           "arm_fingerprint", "MAX_MODEL_BYTES", "MAX_META_DEPTH"]
+
+#: Largest model file content read (bytes the arrays declare): a 64-joint arm with 1,000 rules needs ~100 MB.
+MAX_MODEL_BYTES = 256 * 2 ** 20
+#: Deepest nesting of the metadata JSON (what nf-pin writes is 4 levels deep).
+MAX_META_DEPTH = 32
+_ARRAYS = ("centers", "widths", "A_bar", "B_bar", "b_bar")
 
 #: Environment variable overriding the model cache folder.
 CACHE_ENV = "NF_PIN_CACHE"
@@ -47,9 +57,84 @@ def load_model(model) -> TSModel | None:
     if isinstance(model, IdentificationResult):
         return model.model
     if isinstance(model, (str, Path)):
-        return TSModel.load(model)
+        check_model_file(model)
+        try:
+            return TSModel.load(model)
+        except (ModelFileError, InvalidInputError):
+            raise
+        except Exception as exc:  # whatever numpy raises on a file that passed the header checks: one line
+            raise ModelFileError(f"{model} is not a readable nf-pin T-S model file ({type(exc).__name__}: "
+                                 f"{' '.join(str(exc).split())})") from None
     raise InvalidInputError(f"model must be a TSModel, an identification result or a path to a saved model, "
                             f"got {type(model).__name__}")
+
+
+def check_model_file(path) -> None:
+    """Check a saved model's arrays from their ``.npy`` headers, before anything is allocated.
+
+    Every array must be real floating point (``meta`` a string), the sizes the headers declare must
+    add up to at most :data:`MAX_MODEL_BYTES`, and the metadata JSON must be nested at most
+    :data:`MAX_META_DEPTH` deep. A missing file is left to :meth:`TSModel.load` (its message says how
+    to write one). Raises a one-line :class:`~nf_pin.exceptions.ModelFileError`.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return
+    declared = 0
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for info in zf.infolist():
+                name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+                with zf.open(info) as fh:
+                    version = np.lib.format.read_magic(fh)
+                    read = {(1, 0): np.lib.format.read_array_header_1_0,
+                            (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+                    if read is None:
+                        raise ModelFileError(f"{path}: array '{name}' has .npy format version {version}, "
+                                             "not one numpy's savez writes")
+                    shape, _, dtype = read(fh)
+                count = int(np.prod(shape, dtype=object)) if shape else 1
+                declared += count * dtype.itemsize
+                if declared > MAX_MODEL_BYTES:
+                    raise ModelFileError(f"{path}: its arrays declare more than {MAX_MODEL_BYTES // 2 ** 20} MiB "
+                                         f"('{name}' has shape {shape}): not a T-S model nf-pin wrote")
+                if name in _ARRAYS and dtype.kind != "f":
+                    what = "complex numbers" if dtype.kind == "c" else f"values of type {dtype}"
+                    raise ModelFileError(f"{path}: '{name}' holds {what}; a T-S model's arrays are real numbers")
+                if name == "meta" and (dtype.kind != "U" or count * dtype.itemsize > 4 * 2 ** 20):
+                    raise ModelFileError(f"{path}: 'meta' is not a text entry of at most 4 MiB (type {dtype}, "
+                                         f"shape {shape})")
+            if "meta.npy" in zf.namelist():
+                with np.load(path, allow_pickle=False) as npz:
+                    text = str(npz["meta"])
+                _check_json_depth(path, text)
+    except ModelFileError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, OverflowError) as exc:
+        raise ModelFileError(f"{path} is not a readable nf-pin T-S model file ({type(exc).__name__}: "
+                             f"{' '.join(str(exc).split())})") from None
+
+
+def _check_json_depth(path, text: str) -> None:
+    """Refuse JSON whose ``[``/``{`` nesting (outside strings) passes :data:`MAX_META_DEPTH`, without recursion."""
+    depth, in_string, escaped = 0, False, False
+    for ch in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_string = False
+        elif ch == '"':
+            in_string = True
+        elif ch in "[{":
+            depth += 1
+            if depth > MAX_META_DEPTH:
+                raise ModelFileError(f"{path}: the model's metadata is nested more than {MAX_META_DEPTH} levels "
+                                     "deep: not a model nf-pin wrote")
+        elif ch in "]}":
+            depth -= 1
 
 
 def cache_dir() -> Path:

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nf_pin.checks import number, one_of, whole_number
+from nf_pin.checks import bounded_number, number, one_of, whole_number
 from nf_pin.controllers.base import Reference
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.clustering import GKResult, gustafson_kessel
@@ -374,12 +374,16 @@ def _firing_stats(theta: np.ndarray) -> dict:
             "rules": int(theta.shape[1])}
 
 
+#: The heaviest Tikhonov weight (beyond it the consequents are zero to every digit, and 1e308 overflows the solve).
+MAX_RIDGE = 1e12
+
+
 def _check_settings(rules, kappa, fit, m, ridge, clustering_space, consequent_weights, premise, seed):
     rules = whole_number(rules, "rules", minimum=1)
     kappa = number(kappa, "kappa (the width scale of Eq. (12))", minimum=0, strict=True)
     one_of(fit, "fit", FITS)
     m = number(m, "fuzzifier m (the paper's w)", minimum=1, strict=True)
-    ridge = number(ridge, "ridge", minimum=0)
+    ridge = bounded_number(ridge, "ridge", low=0, high=MAX_RIDGE, hint="a heavier weight only zeroes the consequents")
     one_of(clustering_space, "clustering_space", CLUSTERING_SPACES)
     one_of(consequent_weights, "consequent_weights", CONSEQUENT_WEIGHTS)
     whole_number(seed, "seed", minimum=0)

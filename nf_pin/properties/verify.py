@@ -272,6 +272,10 @@ def verify_properties(arm, *, samples: int = 200, velocity_bound=None, seed: int
     return PropertyReport(arm=arm.name, n=n, samples=samples, seed=seed, velocity_bound=V, properties=properties)
 
 
+#: The largest velocity bound V_k accepted (rad/s or m/s): a million, far beyond any actuator.
+MAX_VELOCITY_BOUND = 1e6
+
+
 def _resolve_velocity_bound(arm, velocity_bound=None) -> np.ndarray:
     """The per-joint velocity bound ``V`` of :func:`verify_properties` (see there for the default)."""
     if velocity_bound is None:
@@ -286,6 +290,9 @@ def _resolve_velocity_bound(arm, velocity_bound=None) -> np.ndarray:
             f"velocity bound must be one positive number or {arm.n} of them (one per joint of '{arm.name}')") from None
     if not np.all(np.isfinite(V)) or np.any(V <= 0):
         raise InvalidInputError(f"velocity bound must be positive and finite, got {V.tolist()}")
+    if np.any(V > MAX_VELOCITY_BOUND):
+        raise InvalidInputError(f"velocity bound must be at most {MAX_VELOCITY_BOUND:g} rad/s (or m/s) per joint, "
+                                f"got {V.max():g}: no arm moves that fast, and the random draws overflow")
     return V
 
 

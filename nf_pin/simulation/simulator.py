@@ -252,6 +252,9 @@ def simulate(scenario, controller: Controller, *, dt: float = 1e-3, duration: fl
         if hold < 1 or abs(hold * dt - period) > 1e-9 * max(1.0, period):
             raise InvalidInputError(f"control_period must be a positive whole multiple of dt = {dt:g} s, "
                                     f"got {period:g}")
+        if hold > steps:
+            raise InvalidInputError(f"control_period {period:g} s is longer than the run ({T:g} s): the controller "
+                                    "would act once; give a period at most the duration")
 
     lim = None
     if torque_limit is not None:

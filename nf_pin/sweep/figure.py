@@ -84,7 +84,7 @@ def summary_figure(spec: SweepSpec, table, path: Path) -> Path:
         title = f"{spec.name or 'sweep'}: {spec.arm}, {spec.scenario} base, {spec.duration:g} s"
         if others and spec.mode == "grid":
             title += f" (worst over {', '.join(others)})"
-        fig.suptitle(title)
+        fig.suptitle(title, parse_math=False)  # a spec's or arm's name as written ($, backslashes)
     return save_figure(fig, path)
 
 

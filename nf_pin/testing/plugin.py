@@ -27,7 +27,9 @@ from pathlib import Path
 import pytest
 
 from nf_pin.exceptions import NfPinError
+from nf_pin.limits import PROPERTY_SAMPLES
 from nf_pin.properties import PROPERTY_NAMES, verify_properties
+from nf_pin.properties.verify import MAX_VELOCITY_BOUND
 from nf_pin.testing import failure_message, load_for_testing, physical_report
 
 
@@ -35,11 +37,11 @@ def pytest_addoption(parser) -> None:
     group = parser.getgroup("nf-pin", "nf-pin: the paper's properties of URDF arms")
     group.addoption("--urdf", action="append", default=[], metavar="FILE",
                     help="check this URDF file (repeatable): one test per property")
-    group.addoption("--nf-pin-samples", type=int, default=None, metavar="N",
+    group.addoption("--nf-pin-samples", default=None, metavar="N",
                     help="random states per URDF (default: ini nf_pin_samples or 50)")
-    group.addoption("--nf-pin-velocity-bound", type=float, default=None, metavar="V",
+    group.addoption("--nf-pin-velocity-bound", default=None, metavar="V",
                     help="bound on every |q'_k| (default: the URDF velocity limits, at most 10)")
-    group.addoption("--nf-pin-seed", type=int, default=None, metavar="SEED", help="random seed (default 0)")
+    group.addoption("--nf-pin-seed", default=None, metavar="SEED", help="random seed (default 0)")
     parser.addini("nf_pin_urdfs", "URDF files or globs (relative to the rootdir) to check", type="linelist",
                   default=[])
     parser.addini("nf_pin_properties", "properties to check (default: all)", type="args", default=[])
@@ -77,9 +79,7 @@ class URDFItem(pytest.Item):
             config = self.config
             try:
                 arm = load_for_testing(self.urdf)
-                self.cache["report"] = verify_properties(
-                    arm, samples=_option(config, "samples", int, 50), seed=_option(config, "seed", int, 0),
-                    velocity_bound=_option(config, "velocity_bound", float, None))
+                self.cache["report"] = verify_properties(arm, **settings(config))
             except NfPinError as exc:
                 self.cache["report"] = exc
         report = self.cache["report"]
@@ -110,12 +110,42 @@ class URDFFile(pytest.File):
             yield URDFItem.from_parent(self, name=prop, urdf=self.urdf, prop=prop, cache=cache)
 
 
-def _option(config, name: str, kind, default):
-    value = config.getoption(f"nf_pin_{name}")
-    if value is None:
-        text = str(config.getini(f"nf_pin_{name}")).strip()
-        value = kind(text) if text else default
-    return value
+def settings(config) -> dict:
+    """``samples``, ``seed`` and ``velocity_bound`` from the options (else the ini), checked.
+
+    A value that is not a number, out of range or over :data:`~nf_pin.limits.PROPERTY_SAMPLES` is
+    one :class:`pytest.UsageError` line naming the option, before any item runs.
+    """
+    out: dict = {}
+    for name, default in (("samples", 50), ("seed", 0), ("velocity_bound", None)):
+        flag = f"--nf-pin-{name.replace('_', '-')}"
+        value = config.getoption(f"nf_pin_{name}")
+        if value is None:
+            value = str(config.getini(f"nf_pin_{name}")).strip() or None
+            flag = f"ini nf_pin_{name}"
+        if value is None:
+            out[name] = default
+            continue
+        text = str(value).strip()
+        try:
+            number = float(text)
+        except ValueError:
+            raise pytest.UsageError(f"{flag}: expected a number, got {text!r}") from None
+        if name == "velocity_bound":
+            if not (0 < number <= MAX_VELOCITY_BOUND):  # also nan
+                raise pytest.UsageError(f"{flag}: must be a number > 0 and at most {MAX_VELOCITY_BOUND:g}, "
+                                        f"got {text!r}")
+            out[name] = number
+            continue
+        low = 1 if name == "samples" else 0
+        if not (number == number and number >= low and number == int(number) and number < 2 ** 63):
+            raise pytest.UsageError(f"{flag}: must be a whole number >= {low}, got {text!r}")
+        out[name] = int(number)
+    try:
+        PROPERTY_SAMPLES.check(out["samples"], asked=f"nf-pin samples {out['samples']}", fix="use fewer samples")
+    except NfPinError as exc:
+        raise pytest.UsageError(str(exc)) from None
+    return out
 
 
 def _urdf_paths(config) -> list[Path]:
@@ -140,6 +170,7 @@ def pytest_collection_modifyitems(session, config, items) -> None:
     urdfs = _urdf_paths(config)
     if not urdfs:
         return
+    settings(config)  # a bad option is one usage line now, not a traceback in every item
     properties = list(config.getini("nf_pin_properties")) or list(PROPERTY_NAMES)
     unknown = [p for p in properties if p not in PROPERTY_NAMES]
     if unknown:

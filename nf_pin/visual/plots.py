@@ -270,7 +270,7 @@ def plot_tracking_error(result, path=None, *, title: str | None = None, window: 
             _mark_onset(ax, onset)
         axes[-1, 0].set_xlabel("time t (s)")
         fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=min(n, 4))
-        fig.suptitle(title if title is not None else f"Tracking error: {_run_title(result)}")
+        fig.suptitle(title if title is not None else f"Tracking error: {_run_title(result)}", parse_math=False)
     return _finish(fig, path)
 
 
@@ -326,7 +326,7 @@ def plot_comparison(results, path=None, *, title: str | None = None, max_points:
         fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=min(len(runs), 3))
         if title is None:
             title = "Tracking error norm" + _where(runs)
-        ax.set_title(title, loc="left")
+        ax.set_title(title, loc="left", parse_math=False)  # names shown as written ($, backslashes)
     return _finish(fig, path)
 
 
@@ -410,7 +410,7 @@ def plot_torques(results_or_result, path=None, *, title: str | None = None, max_
         fig.legend(handles, labels, loc="outside lower center", ncol=min(len(runs), 3))
         if title is None:
             title = "Control torques" + (f": {_run_title(runs[0][1])}" if len(runs) == 1 else _where(runs))
-        fig.suptitle(title)
+        fig.suptitle(title, parse_math=False)
     return _finish(fig, path)
 
 
