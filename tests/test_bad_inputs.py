@@ -194,6 +194,25 @@ CATALOGUE: list[Case] = [
     _c(_SPEC, 2, "parameters.disturbance", "empty range", spec=_spec("num = 2", "num = 0")),
     _c(_SPEC, 2, "parameters.disturbance", "empty range", spec=_spec("stop = 100.0", "stop = -100.0")),
     _c(_SPEC, 2, "parameters.K[0]", "2 entries", spec=_spec("onset = 0.5", "onset = 0.5\nK = [[1.0, 2.0, 3.0]]")),
+    _c(_SPEC, 2, "nested", "16 levels", spec=SPEC + "\n[options.pd]\nK = " + "[" * 10_000 + "1.0" + "]" * 10_000),
+    _c(_SPEC, 2, "options.pd.Kp", "not an option", spec=SPEC + "\n[options.pd]\nKp = 5.0\n"),
+    _c(_SPEC, 2, "options.pd.scenario", "sweep itself", spec=SPEC + "\n[options.pd]\nscenario = 1.0\n"),
+    _c(_SPEC, 2, "arm", "spec_dir/arm.urdf", spec=_spec('"two_link"', '"spec_dir/arm.urdf"')),
+    # ------------------------------------------------------------------ sweep: scheduler addresses (issue 27)
+    _c("sweep {tmp}/spec.toml --out {new} --scheduler notaurl", 2, "--scheduler", "tcp://HOST:PORT"),
+    _c("sweep {tmp}/spec.toml --out {new} --scheduler http://127.0.0.1:1", 2, "http://", "tcp://HOST:PORT"),
+    _c("sweep {tmp}/spec.toml --out {new} --scheduler tcp://[::1", 2, "not an address", "tcp://HOST:PORT"),
+    _c("sweep {tmp}/spec.toml --out {new} --scheduler 127.0.0.1:1 --scheduler-timeout nan", 2,
+       "--scheduler-timeout"),
+    # ------------------------------------------------------------------ extreme numbers (issue 27)
+    _c("simulate two_link --controller pd --duration 1e-300 --dt 1e-300", 2, "--dt", "nanosecond"),
+    _c("simulate two_link --controller pd --duration 0.2 --control-period 1e9", 2, "control_period", "longer"),
+    _c("verify two_link --velocity-bound 1e308", 2, "velocity bound", "at most"),
+    _c("identify two_link --out {tmp}/m.npz --ridge 1e308", 2, "ridge", "between"),
+    _c("identify two_link --out {tmp}/fifo.npz", 2, "a FIFO", "regular file"),
+    _c("identify two_link --out {tmp}/loop.npz", 2, "loops"),
+    _c("simulate two_link --controller nf --model {tmp}/complex.npz --duration 0.1", 2, "complex numbers"),
+    _c("verify {tmp}/comment.urdf", 2, "bytes of URDF text", "NF_PIN_MAX_URDF_BYTES"),
     # ------------------------------------------------------------------ sweep: every point failed
     _c(_SPEC, 1, "4 of 8 points failed", spec=SPEC + "\n[options.pd]\nK = -5.0\n"),
     _c(_SPEC, 1, "8 of 8 points failed", spec=SPEC + "\n[options.pd]\nK = -5.0\n[options.pd-gravity]\nK = -5.0\n"),
@@ -243,6 +262,16 @@ def _prepare(tmp: Path) -> None:
     (tmp / "foreign").mkdir(exist_ok=True)
     (tmp / "foreign" / "thesis.tex").write_text("precious\n")
     (tmp / "a_file").write_text("a file, not a folder\n")
+    os.mkfifo(tmp / "fifo.npz")
+    os.symlink("loop.npz", tmp / "loop.npz")
+    model(n, {"arm": "two_link"}).save(tmp / "real.npz")
+    with np.load(tmp / "real.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    np.savez(tmp / "complex.npz", **{**arrays, "A_bar": arrays["A_bar"] + 1j})
+    two_link = (Path(__file__).resolve().parents[1] / "nf_pin" / "arm" / "shipped" / "two_link.urdf").read_text()
+    at = two_link.index(">", two_link.index("<robot")) + 1
+    (tmp / "comment.urdf").write_text(two_link[:at] + "<!--" + "x" * 10_000_001 + "-->" + two_link[at:])
+    (tmp / "spec_dir").mkdir(exist_ok=True)  # the spec's arm is looked up beside the spec: {tmp}/spec_dir/...
 
 
 def _argv(case: Case, tmp: Path) -> list[str]:
