@@ -146,8 +146,9 @@ class OwnedFolder:
       the manifest as nf-pin's; :attr:`kept` names them after :meth:`commit`. Other files are never
       touched.
     - **One run at a time.** The folder is locked (``fcntl.flock`` on a hidden lock file beside it,
-      ``.NAME.nf-pin-lock``) from the check to the end of :meth:`commit`: a second run into the same
-      folder is refused at once with one line naming the process that holds it.
+      ``.NAME.nf-pin-lock``, removed at the end) from the check to the end of :meth:`commit`: a
+      second run into the same folder is refused at once with one line naming the process that
+      holds it.
     - **Any mount point.** The staging folder is on ``out``'s own file system: beside ``out``
       normally, inside it (hidden) when ``out`` is a mount point, so the final :func:`os.replace`
       never crosses devices; the staging place is tried for writing here, before any work.
@@ -230,20 +231,30 @@ class OwnedFolder:
             return
         if not self.lock_path.parent.exists():
             return  # nothing to lock yet: the parents are created by the run; staging() locks then
-        try:
-            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
-        except OSError as exc:
-            raise OutputError(f"cannot lock {self.out}: {exc.strerror or exc}; choose a writable --out") from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        for _ in range(10):  # the holder removes the file when done: lock the file that is at the path now
             try:
-                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            except OSError as exc:
+                raise OutputError(f"cannot lock {self.out}: {exc.strerror or exc}; choose a writable --out") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
-                holder = "?"
-            os.close(fd)
-            raise OutputError(f"--out {self.out} is being written by another nf-pin run (process {holder}): "
-                              "wait for it to finish or choose another folder") from None
+                try:
+                    holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+                except OSError:
+                    holder = "?"
+                os.close(fd)
+                raise OutputError(f"--out {self.out} is being written by another nf-pin run (process {holder}): "
+                                  "wait for it to finish or choose another folder") from None
+            try:
+                same = os.stat(self.lock_path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)  # removed (or replaced) between our open and our lock: try again
+        else:  # pragma: no cover - ten removals in a row
+            raise OutputError(f"cannot lock {self.out}: its lock file keeps changing; try again")
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
         _HELD[key] = fd
@@ -252,6 +263,8 @@ class OwnedFolder:
         """Unlock ``out`` (done by :meth:`commit` and by a failed :meth:`staging`)."""
         fd = _HELD.pop(str(self.lock_path), None)
         if fd is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self.lock_path)  # while still locked: a waiter then sees another file and retries
             with contextlib.suppress(OSError):
                 os.close(fd)
 

@@ -155,6 +155,7 @@ def test_a_rerun_keeps_the_earlier_runs_other_files(tmp_path):
     (out / "fig3.png").unlink()  # the user removed a kept file: it leaves the manifest
     _fill(OwnedFolder(out, kind="reproduce"), **{"fig2.png": "c"})
     assert json.loads((out / MANIFEST).read_text())["files"] == ["fig2.png", "report.md"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # no lock file or staging folder left beside it
 
 
 _HOLDER = """

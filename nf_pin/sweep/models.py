@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from nf_pin.escape import terminal_text
 from nf_pin.identification import nf_model
 from nf_pin.runner import nominal_arm
 
@@ -45,6 +46,7 @@ def sweep_models(points, models_dir: Path, *, log=print) -> tuple[dict, dict]:
             models[key] = nf_model(nominal_arm(p.arm, p.lock_joints), cache=Path(models_dir), **p.identification)
             log(f"T-S model of {p.arm} ready in {time.perf_counter() - start:.1f} s ({settings})")
         except Exception as exc:  # one bad identification must not stop the other points
-            errors[key] = f"identification ({settings}) failed: {type(exc).__name__}: {exc}"
+            text = " ".join(str(exc).split())  # one line, whatever the message held
+            errors[key] = terminal_text(f"identification ({settings}) failed: {type(exc).__name__}: {text}")
             log(errors[key])
     return models, errors
