@@ -107,6 +107,7 @@ def test_model_files_are_checked_before_allocating(tmp_path, good_model, capsys)
 
 
 # ---------------------------------------------------------------------- names matplotlib would parse
+@pytest.mark.slow  # ~3 s (a real process, mount, server or run)
 def test_names_with_mathtext_are_drawn_literally(tmp_path, capsys):
     """A robot named with ``$`` and ``\\undefinedmacro``: reproduce writes every figure (it used to raise in
     matplotlib's mathtext parser); a sweep's summary.png is written for a spec named so."""
@@ -129,6 +130,7 @@ def test_names_with_mathtext_are_drawn_literally(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------- stdout on a full device
+@pytest.mark.slow  # ~3 s (a real process, mount, server or run)
 def test_stdout_on_dev_full_is_one_line():
     if not Path("/dev/full").exists():
         pytest.skip("no /dev/full on this system")
@@ -142,7 +144,7 @@ def test_stdout_on_dev_full_is_one_line():
 
 # ---------------------------------------------------------------------- the pytest plugin's options
 @pytest.mark.parametrize("option, words", [
-    ("--nf-pin-samples=abc", "expected a number"),
+    pytest.param("--nf-pin-samples=abc", "expected a number", marks=pytest.mark.slow),  # a pytest process, ~3 s
     pytest.param("--nf-pin-velocity-bound=1e308", "at most 1e+06", marks=pytest.mark.slow),
     pytest.param("--nf-pin-samples=1e12", "NF_PIN_MAX_PROPERTY_SAMPLES", marks=pytest.mark.slow),
     pytest.param("--nf-pin-seed=-1", "whole number >= 0", marks=pytest.mark.slow),

@@ -108,6 +108,7 @@ def test_regular_files_and_dangling_links_are_still_written(tmp_path):
 
 
 # ---------------------------------------------------------------------- other file systems
+@pytest.mark.slow  # ~3 s (a real process, mount, server or run)
 def test_out_on_a_mount_point_is_written_there(tmp_path, capsys):
     """--out an (empty) tmpfs mount point: staged on the mount itself, so the moves never cross devices."""
     with _tmpfs(tmp_path / "mnt") as mnt:
@@ -167,6 +168,7 @@ time.sleep(60)
 """
 
 
+@pytest.mark.slow  # ~3 s (a real process, mount, server or run)
 def test_a_second_run_into_a_locked_folder_is_refused(tmp_path, capsys):
     """Another process holds DIR (as a run does from its check to its last move): reproduce is refused in one
     line naming that process; once it has gone, the same command runs."""

@@ -125,6 +125,7 @@ def http_server():
         server.server_close()
 
 
+@pytest.mark.slow  # ~3 s (a real process, mount, server or run)
 def test_a_web_server_as_scheduler_is_refused_within_the_timeout(http_server, tmp_path, capsys):
     (tmp_path / "spec.toml").write_text(SPEC)
     start = time.perf_counter()
@@ -135,6 +136,7 @@ def test_a_web_server_as_scheduler_is_refused_within_the_timeout(http_server, tm
     assert took < 30, f"{took:.1f} s"  # bounded by --scheduler-timeout (+1 s), far from the old hang
 
 
+@pytest.mark.slow  # ~3 s (a real process, mount, server or run)
 def test_a_scheduler_without_workers_is_refused_within_the_timeout(tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=0, processes=False, host="127.0.0.1", protocol="tcp://",
