@@ -115,7 +115,11 @@ def test_scheduler_timeout_must_be_finite_and_positive(value, tmp_path, capsys):
 # ---------------------------------------------------------------------- schedulers that do not serve
 @pytest.fixture
 def http_server():
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    class Quiet(http.server.SimpleHTTPRequestHandler):
+        def log_message(self, *args) -> None:  # dask's handshake is a "bad request" line per try
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
     try:
