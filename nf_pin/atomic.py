@@ -25,7 +25,7 @@ from pathlib import Path
 
 from nf_pin.exceptions import OutputError
 
-__all__ = ["check_output_path", "write_atomically", "OwnedFolder", "MANIFEST"]
+__all__ = ["check_output_path", "write_atomically", "OwnedFolder", "MANIFEST", "lock_folder", "unlock_folder"]
 
 
 def check_output_path(path, *, suffix: str | tuple[str, ...] | None = None) -> Path:
@@ -126,8 +126,59 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-#: Lock files of the output folders this process holds: resolved lock path -> open descriptor.
+#: Lock files of the output folders this process holds: lock path -> open descriptor.
 _HELD: dict[str, int] = {}
+
+
+def lock_folder(out, lock_path) -> Path:
+    """Lock the output folder ``out`` for this process with ``fcntl.flock`` on ``lock_path``.
+
+    Another process holding it is a one-line :class:`OutputError` naming its pid, at once (no
+    wait). Re-entrant within a process (a check before the run, then the run). The lock is
+    released by :func:`unlock_folder`, or by the kernel when the process ends.
+    """
+    lock_path = Path(lock_path)
+    key = str(lock_path)
+    if key in _HELD:
+        return lock_path
+    for _ in range(10):  # the holder removes the file when done: lock the file that is at the path now
+        try:
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        except OSError as exc:
+            raise OutputError(f"cannot lock {out}: {exc.strerror or exc}; choose a writable --out") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+            except OSError:
+                holder = "?"
+            os.close(fd)
+            raise OutputError(f"--out {out} is being written by another nf-pin run (process {holder}): "
+                              "wait for it to finish or choose another folder") from None
+        try:
+            same = os.stat(lock_path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # removed (or replaced) between our open and our lock: try again
+    else:  # pragma: no cover - ten removals in a row
+        raise OutputError(f"cannot lock {out}: its lock file keeps changing; try again")
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, str(os.getpid()).encode(), 0)
+    _HELD[key] = fd
+    return lock_path
+
+
+def unlock_folder(lock_path) -> None:
+    """Release a lock of :func:`lock_folder` and remove its file (nothing if this process does not hold it)."""
+    fd = _HELD.pop(str(lock_path), None)
+    if fd is not None:
+        with contextlib.suppress(OSError):
+            os.unlink(lock_path)  # while still locked: a waiter then sees another file and retries
+        with contextlib.suppress(OSError):
+            os.close(fd)
 
 
 class OwnedFolder:
@@ -226,47 +277,13 @@ class OwnedFolder:
         return self.stage_in / f".{self.out.name}.nf-pin-lock"
 
     def _lock(self) -> None:
-        key = str(self.lock_path)
-        if key in _HELD:  # this process holds it already (a check before the run, then the run)
-            return
         if not self.lock_path.parent.exists():
             return  # nothing to lock yet: the parents are created by the run; staging() locks then
-        for _ in range(10):  # the holder removes the file when done: lock the file that is at the path now
-            try:
-                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
-            except OSError as exc:
-                raise OutputError(f"cannot lock {self.out}: {exc.strerror or exc}; choose a writable --out") from None
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                try:
-                    holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
-                except OSError:
-                    holder = "?"
-                os.close(fd)
-                raise OutputError(f"--out {self.out} is being written by another nf-pin run (process {holder}): "
-                                  "wait for it to finish or choose another folder") from None
-            try:
-                same = os.stat(self.lock_path).st_ino == os.fstat(fd).st_ino
-            except FileNotFoundError:
-                same = False
-            if same:
-                break
-            os.close(fd)  # removed (or replaced) between our open and our lock: try again
-        else:  # pragma: no cover - ten removals in a row
-            raise OutputError(f"cannot lock {self.out}: its lock file keeps changing; try again")
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
-        _HELD[key] = fd
+        lock_folder(self.out, self.lock_path)
 
     def release(self) -> None:
         """Unlock ``out`` (done by :meth:`commit` and by a failed :meth:`staging`)."""
-        fd = _HELD.pop(str(self.lock_path), None)
-        if fd is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(self.lock_path)  # while still locked: a waiter then sees another file and retries
-            with contextlib.suppress(OSError):
-                os.close(fd)
+        unlock_folder(self.lock_path)
 
     def _remove_stale_staging(self) -> None:
         try:

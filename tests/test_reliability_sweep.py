@@ -177,3 +177,32 @@ def test_ctrl_c_on_a_local_cluster_sweep_prints_one_line(tmp_path):
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert err.strip().splitlines()[-1].endswith("interrupted"), err
+
+
+_HOLDER = """
+import sys, time
+from pathlib import Path
+from nf_pin.atomic import lock_folder
+lock_folder(sys.argv[1], Path(sys.argv[1]) / ".nf-pin-lock")
+print("locked", flush=True)
+time.sleep(60)
+"""
+
+
+def test_a_second_sweep_into_a_locked_folder_is_refused(tmp_path, capsys):
+    """While another process holds the folder (as a sweep does from its start to its end), a sweep into it is
+    refused in one line naming that process; once it has gone, the sweep runs and leaves no lock file."""
+    (tmp_path / "spec.toml").write_text(SPEC.replace("[0.0, 4.0]", "[0.0]"))
+    out = tmp_path / "out"
+    argv = ["sweep", tmp_path / "spec.toml", "--out", out, "--serial", "--quiet", "--no-figure"]
+    assert _cli(capsys, *argv, "--limit", "1")[0] == 0  # a first, partial run: the folder is a sweep's
+    holder = subprocess.Popen([sys.executable, "-c", _HOLDER, str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        code, lines = _cli(capsys, *argv)
+        assert code == 2 and len(lines) == 1 and f"another nf-pin run (process {holder.pid})" in lines[0], lines
+    finally:
+        holder.kill()
+        holder.wait(timeout=10)
+    assert _cli(capsys, *argv)[0] == 0
+    assert not (out / ".nf-pin-lock").exists()

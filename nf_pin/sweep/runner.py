@@ -187,6 +187,17 @@ def run_sweep(spec: SweepSpec, out, *, scheduler: str | None = None, workers: in
     scheduler_timeout = number(scheduler_timeout, "--scheduler-timeout", minimum=0, strict=True, unit="s")
     t_setup = time.perf_counter()
     store = ResultStore.open(out, spec, force=force)
+    try:
+        return _run_in(store, spec, t_setup, scheduler=scheduler, workers=workers, client=client, serial=serial,
+                       csv=csv, limit=limit, figure=figure, progress=progress, log=log, on_row=on_row,
+                       scheduler_timeout=scheduler_timeout)
+    finally:
+        store.close()
+
+
+def _run_in(store, spec, t_setup, *, scheduler, workers, client, serial, csv, limit, figure, progress, log, on_row,
+            scheduler_timeout) -> SweepReport:
+    """The body of :func:`run_sweep` once ``store`` is open (and locked)."""
     points = spec.points()
     done = store.done(points)
     pending = [p for p in points if p.point_id not in done]

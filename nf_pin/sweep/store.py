@@ -24,7 +24,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from nf_pin.atomic import write_atomically
+from nf_pin.atomic import lock_folder, unlock_folder, write_atomically
 from nf_pin.exceptions import OutputError
 from nf_pin.sweep.spec import PARAMETERS, SweepSpec
 
@@ -97,7 +97,7 @@ class ResultStore:
         if store.out.exists() and not store.out.is_dir():
             raise OutputError(f"--out {store.out} is a file, not a folder")
         if store.out.is_dir() and not meta_path.exists():
-            others = sorted(p.name for p in store.out.iterdir())
+            others = sorted(p.name for p in store.out.iterdir() if p.name != store.lock_path.name)
             if others:  # a sweep writes only into a new or empty folder, or one it wrote (sweep.json)
                 shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
                 raise OutputError(f"--out {store.out} is not empty and was not written by `nf-pin sweep` ({shown}): "
@@ -117,6 +117,7 @@ class ResultStore:
             store.parts.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OutputError(f"cannot create {store.parts}: {exc.strerror or exc}") from None
+        lock_folder(store.out, store.lock_path)  # one sweep at a time in a folder: a second is refused
         meta = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "spec_hash": spec.spec_hash,
                 "source": str(spec.source) if spec.source else None, "points": len(spec.points()),
                 "spec": spec.to_dict()}
@@ -124,6 +125,15 @@ class ResultStore:
         return store
 
     # ------------------------------------------------------------------ parts
+    @property
+    def lock_path(self) -> Path:
+        """The lock file inside ``out`` held while a sweep writes it (removed by :meth:`close`)."""
+        return self.out / ".nf-pin-lock"
+
+    def close(self) -> None:
+        """Unlock the folder (the end of a run)."""
+        unlock_folder(self.lock_path)
+
     def part_path(self, point_id: str) -> Path:
         return self.parts / f"{point_id}.parquet"
 
