@@ -154,9 +154,10 @@ def test_a_scheduler_without_workers_is_refused_within_the_timeout(tmp_path, cap
 
 # ---------------------------------------------------------------------- Ctrl-C
 @pytest.mark.slow  # a real LocalCluster of 2 workers in a real process (~15 s)
-def test_ctrl_c_on_a_local_cluster_sweep_prints_one_line(tmp_path):
-    """SIGINT to the whole process group (what a terminal's Ctrl-C does) while the workers run points:
-    "interrupted", exit 130, and no traceback from any worker."""
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_ctrl_c_on_a_local_cluster_sweep_prints_one_line(tmp_path, sig):
+    """SIGINT (what a terminal's Ctrl-C does) or SIGTERM to the whole process group while the workers run
+    points: "interrupted", exit 130, and no traceback or leaked-resource warning from any worker."""
     spec = tmp_path / "spec.toml"
     spec.write_text(SPEC.replace("duration = 1.0", "duration = 20.0"))
     proc = subprocess.Popen([sys.executable, "-m", "nf_pin.cli.main", "sweep", str(spec), "--out", str(tmp_path / "o"),
@@ -169,13 +170,13 @@ def test_ctrl_c_on_a_local_cluster_sweep_prints_one_line(tmp_path):
             time.sleep(0.2)
         assert proc.poll() is None, proc.communicate()
         assert parts.is_dir() and any(parts.iterdir()), "no point finished"
-        os.killpg(proc.pid, signal.SIGINT)
+        os.killpg(proc.pid, sig)
         out, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130, err
-    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err and "Warning" not in err, err
     assert err.strip().splitlines()[-1].endswith("interrupted"), err
 
 

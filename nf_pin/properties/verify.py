@@ -618,7 +618,7 @@ def _refine_budget(n: int) -> int:
     """Evaluations of one Nelder-Mead refinement: 300 n up to 12 joints, then 21,600 / n (at least 300).
 
     One evaluation costs about n^2 (n Pinocchio calls of O(n) work, an n x n eigenproblem over n^2
-    columns), so 300 n would grow as n^3 (24 joints took minutes); past 12 joints the budget shrinks
+    columns), so 300 n would grow as n^3 (minutes at 24 joints); past 12 joints the budget shrinks
     as 1/n, keeping a refinement within seconds up to :data:`~nf_pin.limits.VERIFY_JOINTS` joints.
     The refinement only raises the sampled maximum (a lower bound of the supremum either way).
     """

@@ -299,6 +299,9 @@ def _dask_client(scheduler, workers, client, timeout: float = DEFAULT_SCHEDULER_
     finally:
         if old is not None:
             signal.signal(signal.SIGINT, old)
+    # SIGTERM (kill, a batch system's stop) ends the run as Ctrl-C does: the cluster is closed, the rows
+    # written stay, and the command says "interrupted" instead of dying with leaked worker resources.
+    term = signal.signal(signal.SIGTERM, _terminate) if old is not None else None
     try:
         cl = Client(cluster)
         try:
@@ -307,6 +310,12 @@ def _dask_client(scheduler, workers, client, timeout: float = DEFAULT_SCHEDULER_
             cl.close()
     finally:
         cluster.close()
+        if term is not None:
+            signal.signal(signal.SIGTERM, term)
+
+
+def _terminate(signum, frame) -> None:
+    raise KeyboardInterrupt  # the CLI's one line ("interrupted"); the finally blocks close the cluster
 
 
 def _connect(Client, scheduler: str, timeout: float):
