@@ -70,3 +70,10 @@ def test_junit_xml_with_hostile_names_is_well_formed_and_keeps_them(tmp_path, ca
     assert [c.get("name") for c in cases] == list(PROPERTY_NAMES)
     [error] = root.iter("error")
     assert "missing\\x01.urdf" in error.get("message")
+
+
+def test_simulate_prints_the_name_on_one_line(tmp_path, capsys):
+    urdf = _urdf(tmp_path / "spoof.urdf", SPOOF.replace("\x1b[2K", ""))
+    assert main(["simulate", str(urdf), "--controller", "pd", "--duration", "0.05"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith("pd on two\\n\\nall properties hold\\n, scenario fig2"), first

@@ -17,6 +17,7 @@ import numpy as np
 from nf_pin.atomic import check_output_path
 from nf_pin.cli.common import add_lock_joints, load_arm, nonnegative_float, positive_float, positive_int, print_json
 from nf_pin.controllers.registry import CONTROLLERS, MODEL_CONTROLLERS
+from nf_pin.escape import terminal_text
 from nf_pin.fuzzy.fit import FITS, PAPER_KAPPA
 from nf_pin.fuzzy.spd import CONSEQUENT_CONSTRAINTS
 from nf_pin.identification import identify
@@ -159,7 +160,7 @@ def _nums(values, fmt="{:.3f}") -> str:
 def format_summary(s: dict) -> str:
     """Readable lines of :func:`summarize`'s dict."""
     lines = [
-        f"{s['arm']}: {s['rules']} rules, {s['fit']} fit, kappa {s['kappa']:g}, "
+        f"{terminal_text(s['arm'])}: {s['rules']} rules, {s['fit']} fit, kappa {s['kappa']:g}, "
         f"{'b_i fitted' if s['bias'] else 'b_i = 0 (not fitted, Sec. 4.2)'}; {s['samples']} samples every {s['dt']:g} s"
         + (" (derivatives estimated from q)" if s["estimate_derivatives"] else ""),
         f"neurons (3n+1)m        : {s['neurons']}",

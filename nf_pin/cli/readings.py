@@ -14,6 +14,7 @@ from pathlib import Path
 
 from nf_pin.atomic import OwnedFolder
 from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
+from nf_pin.escape import terminal_text
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.readings import BASELINE, EXTENDED, READINGS, ROW_KEYS, markdown_table, run_readings, write_readings
 from nf_pin.runner import ProcessExecutor
@@ -85,7 +86,7 @@ def run(args) -> int:
     if args.json:
         print_json([{k: r[k] for k in ROW_KEYS} for r in rows])
         return 0
-    print(f"{args.arm}: last-10 s RMS tracking error per joint (rad), {args.duration:g} s runs")
+    print(f"{terminal_text(args.arm)}: last-10 s RMS tracking error per joint (rad), {args.duration:g} s runs")
     print(markdown_table(rows), end="")
     for line in _verdict(rows):
         print(line)

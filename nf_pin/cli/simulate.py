@@ -29,6 +29,7 @@ from nf_pin.cli.common import (
 from nf_pin.controllers.nf_accuracy import regressor_condition
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController
 from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
+from nf_pin.escape import terminal_text
 from nf_pin.limits import check_steps
 from nf_pin.runner import make_controller
 from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metrics
@@ -89,7 +90,8 @@ def _print_text(fig: dict) -> None:
     status = {"diverged": "DIVERGED", "failed to track": "FAILED TO TRACK",
               "not judged": "too short to judge tracking"}.get(fig.get("status", ""), "tracking")
     neurons = "-" if fig["neurons"] is None else str(fig["neurons"])
-    print(f"{fig['controller']} on {fig['arm']}, scenario {fig['scenario']} ({fig['scenario_description']})")
+    print(f"{fig['controller']} on {terminal_text(fig['arm'])}, scenario {fig['scenario']} "
+          f"({fig['scenario_description']})")
     print(f"  {fig['duration']:g} s, {fig['steps']} RK4 steps of {fig['dt']:g} s, {status}; "
           f"loop {fig['wall_s']:.1f} s wall; neurons {neurons}")
     print(" " * 28 + "  ".join(f"{'joint ' + str(j + 1):>10}" for j in range(len(fig["rms_last10"]))))

@@ -44,7 +44,7 @@ def sweep_models(points, models_dir: Path, *, log=print) -> tuple[dict, dict]:
         try:
             start = time.perf_counter()
             models[key] = nf_model(nominal_arm(p.arm, p.lock_joints), cache=Path(models_dir), **p.identification)
-            log(f"T-S model of {p.arm} ready in {time.perf_counter() - start:.1f} s ({settings})")
+            log(f"T-S model of {terminal_text(p.arm)} ready in {time.perf_counter() - start:.1f} s ({settings})")
         except Exception as exc:  # one bad identification must not stop the other points
             text = " ".join(str(exc).split())  # one line, whatever the message held
             errors[key] = terminal_text(f"identification ({settings}) failed: {type(exc).__name__}: {text}")
