@@ -32,9 +32,9 @@ def check_output_path(path, *, suffix: str | tuple[str, ...] | None = None) -> P
     """``path`` as a :class:`~pathlib.Path` that can be written, or a one-line :class:`OutputError`.
 
     The directory must exist and be writable (tried by creating and removing a hidden probe file:
-    permission bits do not tell for root, /sys or a read-only mount), and ``path`` must not be a
-    directory. Call this before any expensive work, so a long simulation is not lost to a typo in
-    ``--out``.
+    permission bits do not tell for root, /sys or a read-only mount), and ``path``, if it exists,
+    must be a regular file (not a directory, device node, FIFO or socket, nor a link that loops).
+    Call this before any expensive work, so a long simulation is not lost to a typo in ``--out``.
     """
     if path is None or str(path) == "":
         raise OutputError("no output path given")
