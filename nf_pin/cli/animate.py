@@ -25,6 +25,7 @@ from nf_pin.cli.common import (
 )
 from nf_pin.cli.tasks import add_task_argument, read_task
 from nf_pin.controllers.registry import CONTROLLER_NAMES
+from nf_pin.escape import terminal_text
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import check_steps
 from nf_pin.runner import make_controller
@@ -92,7 +93,7 @@ def run(args) -> int:
         path = export_animation(arm, result, out, fps=args.fps, show_desired=not args.no_desired, title=args.title,
                                 disturbance=scenario.disturbance, progress=lambda text: print(text, file=sys.stderr))
     size = path.stat().st_size / 1e6
-    print(f"wrote {path} ({size:.1f} MB, {float(result.t[-1]):g} s of {arm.name} / {scenario.name} / "
+    print(f"wrote {path} ({size:.1f} MB, {float(result.t[-1]):g} s of {terminal_text(arm.name)} / {scenario.name} / "
           f"{result.controller or name} at {args.fps:g} fps); open {path.name}#t=SECONDS to start paused")
     if result.diverged:
         print(f"note: {result.message}; the animation ends there", file=sys.stderr)

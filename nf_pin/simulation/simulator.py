@@ -201,6 +201,9 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     record_every = opts.record_every
     hold = opts.hold
     lim = opts.torque_limits(n)
+    if hold > steps:
+        raise InvalidInputError(f"control_period {hold * dt:g} s is longer than the run ({T:g} s): the controller "
+                                "would act once; give a period at most the duration")
 
     q0 = plant.check_vector(scenario.q0, "initial position q0")
     v0 = plant.check_vector(scenario.v0, "initial velocity v0")
