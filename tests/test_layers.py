@@ -4,12 +4,13 @@ Layers import downward only (house style: when a lower layer needs something fro
 the thing is in the wrong layer). The order, lowest first:
 
 - the base: the top-level modules every layer may use (:mod:`nf_pin.checks`,
-  :mod:`nf_pin.exceptions`, :mod:`nf_pin.atomic`, :mod:`nf_pin.serialize`, :mod:`nf_pin.limits`);
+  :mod:`nf_pin.exceptions`, :mod:`nf_pin.escape`, :mod:`nf_pin.atomic`, :mod:`nf_pin.serialize`, :mod:`nf_pin.limits`);
 - ``arm`` -> ``properties`` / ``fuzzy`` -> ``controllers`` -> ``simulation`` -> ``identification``
   (and ``tasks``) -> ``runner`` -> ``visual`` (and :mod:`nf_pin.report`, the text report of a
-  run, which reads results only) -> ``reproduce`` / ``sweep`` (and :mod:`nf_pin.readings`, which
-  runs readings through the runner and draws them, and ``league`` / ``tuning``, which run many
-  jobs) -> ``cli`` (and ``testing``, the pytest plugin, a front end on ``arm`` and ``properties``).
+  run, which reads results only) -> ``sweep`` (and :mod:`nf_pin.readings`, which runs readings
+  through the runner and draws them) -> ``league`` / ``tuning`` (many jobs on tasks; the league
+  keeps its runs in the sweep's result store) -> ``reproduce`` (which adds a league to its report)
+  -> ``cli`` (and ``testing``, the pytest plugin, a front end on ``arm`` and ``properties``).
 
 A unit (a subpackage, or a top-level module) imports from a lower layer or from itself, never
 from a unit of its own layer or above; the package's ``__init__`` (the public names) sits above
@@ -29,7 +30,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "nf_pin"
 
-BASE = ("checks", "exceptions", "atomic", "serialize", "limits")
+BASE = ("checks", "exceptions", "escape", "atomic", "serialize", "limits")
 #: The layers above the base, lowest first; a unit imports only from the base, a lower layer or itself.
 LAYERS = (
     ("arm",),
@@ -39,11 +40,13 @@ LAYERS = (
     ("identification", "tasks"),
     ("runner",),
     ("visual", "report"),
-    ("reproduce", "sweep", "readings", "league", "tuning"),
+    ("sweep", "readings"),
+    ("league", "tuning"),
+    ("reproduce",),
     ("cli", "testing"),
 )
 #: The base's own order (a base module imports only those before it).
-BASE_ORDER = ("exceptions", "checks", "limits", "atomic", "serialize")
+BASE_ORDER = ("exceptions", "escape", "checks", "limits", "atomic", "serialize")
 MAX_FUNCTION_LEVEL = 2
 
 
