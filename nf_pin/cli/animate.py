@@ -14,7 +14,15 @@ import sys
 from pathlib import Path
 
 from nf_pin.atomic import check_output_path
-from nf_pin.cli.common import add_lock_joints, load_arm, positive_float
+from nf_pin.cli.common import (
+    add_lock_joints,
+    add_plant_arguments,
+    load_arm,
+    plant_from_arguments,
+    positive_float,
+    resolve_plant_arguments,
+)
+from nf_pin.cli.simulate import DEFAULT_CONTROLLER
 from nf_pin.controllers.registry import CONTROLLER_NAMES
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import check_steps
@@ -30,8 +38,8 @@ def add_arguments(p) -> None:
     p.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a URDF path")
     add_lock_joints(p)
     p.add_argument("--scenario", choices=SCENARIOS, default="fig2", help="the paper's experiment (default fig2)")
-    p.add_argument("--controller", default="pd", choices=CONTROLLER_NAMES, metavar="NAME",
-                   help=f"controller: {', '.join(CONTROLLER_NAMES)} (default pd)")
+    p.add_argument("--controller", default=DEFAULT_CONTROLLER, choices=CONTROLLER_NAMES, metavar="NAME",
+                   help=f"controller: {', '.join(CONTROLLER_NAMES)} (default {DEFAULT_CONTROLLER}, as simulate's)")
     p.add_argument("--duration", type=positive_float, default=None,
                    help="simulated seconds (default: the scenario's, 50 s)")
     p.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step in seconds (default 0.001)")
@@ -39,6 +47,7 @@ def add_arguments(p) -> None:
     p.add_argument("--model", type=Path, default=None, metavar="PATH",
                    help="saved T-S model (.npz from `nf-pin identify`) for the NF controller")
     p.add_argument("--force", action="store_true", help="use a --model identified on another arm (refused by default)")
+    add_plant_arguments(p)
     p.add_argument("--no-desired", action="store_true", help="do not draw the ghost of the desired configuration")
     p.add_argument("--title", default=None, help="page title (default: controller, scenario, arm)")
     p.add_argument("--report", action="store_true",
@@ -54,6 +63,7 @@ def run(args) -> int:
     if args.duration is not None:
         check_steps(args.duration, args.dt, names=("--duration", "--dt"))  # before loading or identifying anything
     arm = load_arm(args.arm, lock_joints=args.lock_joints)
+    resolve_plant_arguments(args, arm)
     if args.duration is None:
         scenario = paper_scenario(args.scenario, arm)
     else:
@@ -62,7 +72,8 @@ def run(args) -> int:
         raise InvalidInputError(f"--dt {args.dt:g} s is longer than the run ({scenario.duration:g} s)")
     check_steps(scenario.duration, args.dt, names=("--duration", "--dt"))
     controller = make_controller(args.controller, arm, scenario=scenario, model=args.model, force=args.force)
-    result = simulate(scenario, controller, dt=args.dt)
+    scenario, plant = plant_from_arguments(args, scenario)  # the realistic plant, unknown to the controller
+    result = simulate(scenario, controller, dt=args.dt, **plant)
     if args.report:  # the one-page report of this run
         path = write_report_page(out, arm=arm, results={(args.scenario, result.controller or args.controller): result},
                                  scenarios={args.scenario: scenario}, metrics=[tracking_metrics(result)],

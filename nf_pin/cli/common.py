@@ -6,13 +6,16 @@ import argparse
 import math
 import sys
 
+import numpy as np
+
 from nf_pin.arm import Arm
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.serialize import dumps
 from nf_pin.simulation.plant import PlantSettings, describe_torque_limit, parse_friction, parse_torque_limit
 
 __all__ = ["positive_float", "positive_int", "nonnegative_int", "nonnegative_float", "load_arm", "print_json",
-           "add_lock_joints", "add_plant_arguments", "plant_settings", "plant_from_arguments", "plant_json"]
+           "add_lock_joints", "add_plant_arguments", "plant_settings", "default_torque_limit",
+           "resolve_plant_arguments", "plant_from_arguments", "plant_json"]
 
 
 def positive_float(text: str) -> float:
@@ -77,6 +80,8 @@ def print_json(obj) -> None:
 
 # ------------------------------------------------------------------ the realistic plant (nf_pin.simulation.plant)
 def _torque_limit_arg(text: str):
+    if str(text).strip().lower() == "auto":
+        return "auto"
     try:
         return parse_torque_limit(text)
     except InvalidInputError as exc:
@@ -92,9 +97,11 @@ def _friction_arg(text: str):
 
 def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
     """``--torque-limit``, ``--noise``, ``--noise-seed``, ``--friction``: the realistic plant, none by default."""
-    parser.add_argument("--torque-limit", type=_torque_limit_arg, default=None, metavar="urdf|none|V1,V2,...",
-                        help="actuator saturation: the URDF effort limits, none (default, the paper's setting), "
-                             "one value for every joint or one per joint (N m)")
+    parser.add_argument("--torque-limit", type=_torque_limit_arg, default="auto", metavar="auto|urdf|none|V1,V2,...",
+                        help="actuator saturation: auto (default: the URDF effort limits when the arm's URDF gives "
+                             "finite ones, else none), urdf, none (the paper's ideal plant), one value for every "
+                             "joint or one per joint (N m). The shipped two_link's 5000 N m limits are never "
+                             "reached: its runs are the paper's")
     parser.add_argument("--noise", type=nonnegative_float, default=None, metavar="STD",
                         help="measurement noise: std of a Gaussian error on q (rad) and q' (rad/s) seen by the "
                              "controller, one draw per RK4 step (default none)")
@@ -105,8 +112,28 @@ def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
                              "number or V1,V2,... per joint (N m s/rad, N m; default none)")
 
 
+def default_torque_limit(arm) -> str | None:
+    """``--torque-limit auto`` on ``arm``: ``"urdf"`` when its URDF gives a positive finite effort limit
+    for some joint (a real arm's actuators cannot exceed them), else None (no saturation).
+
+    Decided from the limits alone: an arm whose limits are far above what its runs ask (the shipped
+    two_link's 5000 N m) is saturated at them too, which leaves its runs exactly the paper's.
+    """
+    lim = np.asarray(arm.effort_limits, dtype=float)
+    return "urdf" if bool(np.any(np.isfinite(lim) & (lim > 0))) else None
+
+
+def resolve_plant_arguments(args, arm) -> None:
+    """Replace ``args.torque_limit == "auto"`` by what it means on ``arm`` (:func:`default_torque_limit`);
+    ``args.torque_limit_default`` records whether the default decided it."""
+    args.torque_limit_default = args.torque_limit == "auto"
+    if args.torque_limit_default:
+        args.torque_limit = default_torque_limit(arm)
+
+
 def plant_settings(args) -> PlantSettings:
-    """The :class:`~nf_pin.simulation.PlantSettings` of ``--torque-limit``, ``--noise(-seed)``, ``--friction``."""
+    """The :class:`~nf_pin.simulation.PlantSettings` of ``--torque-limit``, ``--noise(-seed)``, ``--friction``
+    (after :func:`resolve_plant_arguments`)."""
     viscous, coulomb = args.friction if args.friction is not None else (None, None)
     return PlantSettings(torque_limit=args.torque_limit, noise=args.noise, noise_seed=args.noise_seed,
                          friction_viscous=viscous, friction_coulomb=coulomb)
@@ -122,6 +149,7 @@ def plant_json(args) -> dict:
     """The plant settings for ``--json``: ``torque_limit_spec`` (``urdf``, ``none`` or the numbers),
     ``noise``, ``noise_seed``, ``friction`` (``{"viscous", "coulomb"}`` or None)."""
     viscous, coulomb = args.friction if args.friction is not None else (None, None)
-    return {"torque_limit_spec": describe_torque_limit(args.torque_limit), "noise": args.noise or 0.0,
+    return {"torque_limit_spec": describe_torque_limit(args.torque_limit),
+            "torque_limit_default": bool(getattr(args, "torque_limit_default", False)), "noise": args.noise or 0.0,
             "noise_seed": args.noise_seed if args.noise else None,
             "friction": None if args.friction is None else {"viscous": viscous, "coulomb": coulomb}}

@@ -8,10 +8,12 @@ from pathlib import Path
 from nf_pin.cli.common import (
     add_lock_joints,
     add_plant_arguments,
+    load_arm,
     plant_settings,
     positive_float,
     positive_int,
     print_json,
+    resolve_plant_arguments,
 )
 from nf_pin.limits import check_steps
 from nf_pin.reproduce import DEFAULT_CONTROLLERS, SCENARIO_NAMES, ReproduceConfig, reproduce
@@ -40,6 +42,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     check_steps(args.duration, args.dt, names=("--duration", "--dt"))  # before identifying anything
+    resolve_plant_arguments(args, load_arm(args.arm, lock_joints=args.lock_joints))
     cfg = ReproduceConfig(out=args.out, duration=args.duration, arm=args.arm, controllers=tuple(args.controllers),
                           scenarios=tuple(args.scenarios), dt=args.dt, jobs=args.jobs,
                           animate=not args.no_animation, fps=args.fps, seed=args.seed,

@@ -6,9 +6,14 @@ the run tracked, 1 when it diverged or failed to track (``"status"`` in the JSON
 ``"failed to track"``, the criterion of :func:`nf_pin.simulation.metrics.tracking_status`; the
 message goes to stderr; the JSON is still printed), 2 on bad input (a run longer than
 :data:`nf_pin.limits.STEPS`, a T-S model identified on another arm or for the other NF variant
-without ``--force``, ...). A run whose torque went above the URDF effort limits is not a result a
-real arm can give: it is reported (``effort_limit_exceeded`` in the JSON, a line in the text, one
-line on stderr) and exits 1 too; ``--torque-limit urdf`` runs the arm saturated at its limits instead.
+without ``--force``, ...).
+
+The plant is saturated at the URDF effort limits by default (``--torque-limit auto``) on an arm
+whose URDF gives finite ones: the run is one the arm can execute, and the text and the JSON give
+the fraction of the time spent at the limits (``saturated_fraction``). ``--torque-limit none`` runs
+the ideal plant of the paper; a run whose torque then goes above the URDF effort limits is not a
+result a real arm can give: it is reported (``effort_limit_exceeded`` in the JSON, a line in the
+text, one line on stderr) and exits 1 too.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from nf_pin.cli.common import (
     plant_json,
     positive_float,
     print_json,
+    resolve_plant_arguments,
 )
 from nf_pin.controllers.nf_accuracy import regressor_condition
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController
@@ -35,7 +41,10 @@ from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metr
 from nf_pin.simulation.metrics import window_label
 from nf_pin.simulation.scenarios import FIG3_SCALINGS, FIG4_SCALINGS
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "run", "DEFAULT_CONTROLLER"]
+
+#: The controller of ``simulate`` and ``animate`` when ``--controller`` is not given.
+DEFAULT_CONTROLLER = "nf"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,7 +59,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--payload-scaling", choices=FIG4_SCALINGS, default="inertia",
                         help="fig4's payload on other arms: the mass that raises the largest joint inertia at home "
                              "as the paper's 4 kg does on its arm, at most 4 kg (inertia, default), or 4 kg (fixed)")
-    parser.add_argument("--controller", choices=CONTROLLER_NAMES, default="nf", help="controller (default nf)")
+    parser.add_argument("--controller", choices=CONTROLLER_NAMES, default=DEFAULT_CONTROLLER,
+                        help=f"controller (default {DEFAULT_CONTROLLER})")
     parser.add_argument("--duration", type=positive_float, default=50.0, metavar="T",
                         help="simulated seconds (default 50)")
     parser.add_argument("--dt", type=positive_float, default=1e-3, metavar="DT", help="RK4 step in s (default 0.001)")
@@ -124,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
     check_steps(args.duration, args.dt, names=("--duration", "--dt"))  # before loading or identifying anything
     start = time.perf_counter()
     arm = load_arm(args.arm, lock_joints=args.lock_joints)
+    resolve_plant_arguments(args, arm)
     scenario = paper_scenario(args.scenario, arm, duration=args.duration,
                               disturbance_scaling=args.disturbance_scaling, payload_scaling=args.payload_scaling)
     options = {}
@@ -156,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"nf-pin simulate: failed to track: {fig['status_reason']}", file=sys.stderr)
         code = 1
     if fig.get("effort_limit_exceeded"):  # a torque the arm cannot produce: not a usable result either
-        print(f"nf-pin simulate: {effort_note(fig['effort_limit_exceeded'])} (--torque-limit urdf saturates it)",
-              file=sys.stderr)
+        print(f"nf-pin simulate: {effort_note(fig['effort_limit_exceeded'])} (the default --torque-limit auto "
+              "saturates it)", file=sys.stderr)
         code = 1
     return code
