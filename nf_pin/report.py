@@ -13,7 +13,7 @@ import numpy as np
 
 from nf_pin.atomic import write_atomically
 from nf_pin.simulation import paper_scenario
-from nf_pin.simulation.metrics import window_label
+from nf_pin.simulation.metrics import limit_notes, limits_broken, window_label
 
 __all__ = ["write_report", "claim_verdicts", "MIN_CLAIM_DURATION", "plant_description"]
 
@@ -234,15 +234,17 @@ def plant_description(settings) -> str:
 
 
 def _effort_lines(metrics) -> list[str]:
-    """The runs whose torque went above the URDF effort limits (:func:`~nf_pin.simulation.metrics.effort_check`)."""
-    over = [m for m in metrics if getattr(m, "effort_limit_exceeded", None)]
+    """The runs that went beyond the URDF's effort, velocity or position limits
+    (:func:`~nf_pin.simulation.metrics.limit_notes`)."""
+    over = [(m, notes) for m in metrics if (notes := limit_notes(m.to_dict() if hasattr(m, "to_dict") else m))]
     if not over:
-        return ["Every run stayed within the URDF effort limits.", ""]
-    lines = ["**Torques above the URDF effort limits** (a real arm cannot apply them; the runs are not saturated):", ""]
-    for m in over:
-        ex = m.effort_limit_exceeded
-        lines.append(f"- {m.scenario} / {m.controller}: max |torque| {ex['max_ratio']:.3g} x the limit "
-                     f"(joint{'s' * (len(ex['joints']) > 1)} {', '.join(map(str, ex['joints']))}).")
+        return ["Every run stayed within the URDF effort, velocity and position limits.", ""]
+    lines = ["**Runs beyond the URDF limits** (a real arm cannot execute them as simulated; the velocity and "
+             "position limits are checked, not enforced):", ""]
+    for m, notes in over:
+        broken = limits_broken(m.to_dict() if hasattr(m, "to_dict") else m)
+        lines.append(f"- {m.scenario} / {m.controller}{'' if broken else ' (reported, not a failure)'}: "
+                     + "; ".join(notes) + ".")
     lines.append("")
     return lines
 

@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
+import pytest
 
+from nf_pin.arm import Arm
 from nf_pin.cli.main import main
+from nf_pin.controllers.trajectory import VELOCITY_FRACTION, SinusoidTrajectory, paper_trajectory
+from nf_pin.runner import make_controller
+from nf_pin.simulation import paper_scenario, simulate, tracking_metrics
+from nf_pin.simulation.metrics import joint_limits, limit_notes, limits_broken, position_check
 
 
 def _json(capsys, *argv) -> tuple[int, dict]:
@@ -27,6 +35,9 @@ def test_default_saturates_a_real_arm_at_its_effort_limits(capsys):
     assert sat["status"] == "tracking" and sat["effort_limit_exceeded"] is None and code == 0
     assert np.all(np.array(sat["tau_max"]) <= limits + 1e-9)
     assert 0.0 < sat["saturated_fraction"] < 0.2  # the t = 0 spike only
+    assert len(sat["velocity_ratio"]) == 6 and len(sat["position_excess"]) == 6
+    ex = sat["velocity_limit_exceeded"]  # closing Eq. (32)'s initial error: reported, not a failure
+    assert ex is None or ex["until"] < 1.0
 
 
 def test_two_link_default_is_the_paper_run(capsys):
@@ -37,3 +48,49 @@ def test_two_link_default_is_the_paper_run(capsys):
     assert code == 0 and free["torque_limit"] is None
     for key in ("rms_first10", "rms_last10", "max_last10", "tau_rms", "tau_max"):
         assert sat[key] == free[key], key
+
+
+def test_paper_trajectory_respects_the_velocity_limits():
+    """Amplitude scaling: the reference asks at most half of each URDF velocity limit; two_link keeps Eq. (31)."""
+    t = np.arange(0.0, 2 * np.pi, 1e-3)
+    for name in ("ur5", "panda"):
+        arm = Arm.load(name)
+        _, v, _ = paper_trajectory(arm).evaluate(t)
+        ratio = np.abs(v).max(axis=0) / arm.velocity_limits
+        assert ratio.max() <= VELOCITY_FRACTION + 1e-6 and ratio.max() >= VELOCITY_FRACTION - 0.01, name
+    two = Arm.load("two_link")
+    q, _, _ = paper_trajectory(two).evaluate(t)
+    np.testing.assert_allclose(q[:, 0], 0.5 * (np.sin(t) + np.sin(2 * t)), atol=1e-15)
+    np.testing.assert_allclose(q[:, 1], 0.5 * (np.cos(3 * t) + np.cos(4 * t)), atol=1e-12)
+
+
+def test_velocity_and_position_checks_against_an_independent_computation():
+    arm = Arm.load("ur5")
+    sc = paper_scenario("fig2", arm, duration=3.0)
+    fast = SinusoidTrajectory(sc.trajectory.offset, sc.trajectory.amplitude, 3 * sc.trajectory.omegas,
+                              sc.trajectory.phases)
+    sc = dataclasses.replace(sc, trajectory=fast)
+    result = simulate(sc, make_controller("pd", arm, scenario=sc))
+    m = tracking_metrics(result, **joint_limits(arm))
+    expected = np.abs(result.v).max(axis=0) / arm.velocity_limits
+    np.testing.assert_allclose(m.velocity_ratio, expected, rtol=1e-12)
+    ex = m.velocity_limit_exceeded
+    assert ex["joints"] == [int(j) + 1 for j in np.flatnonzero(expected > 1)] and ex["until"] > 2.0
+    assert limits_broken(m.to_dict()) and any("velocity limit" in n for n in limit_notes(m.to_dict()))
+    # the position check on arrays: joint 1 leaves [-1, 1] by 0.25 at t = 2 s, joint 2 has no range
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    q = np.array([[0.0, 9.0], [0.5, 9.0], [1.25, -9.0], [0.0, 9.0]])
+    excess, exceeded = position_check(q, (np.array([-1.0, np.nan]), np.array([1.0, np.nan])), t)
+    assert excess == [pytest.approx(0.25), None] and exceeded == {"joints": [1], "max_excess": pytest.approx(0.25),
+                                                                  "until": 2.0}
+    assert limits_broken({"position_limit_exceeded": exceeded})
+    assert not limits_broken({"velocity_limit_exceeded": {"joints": [1], "max_ratio": 2.0, "until": 0.2}})
+
+
+def test_continuous_joints_have_no_position_limit(tmp_path):
+    text = (Path(__file__).resolve().parents[1] / "urdf" / "two_link.urdf").read_text()
+    path = tmp_path / "cont.urdf"
+    path.write_text(text.replace('type="revolute"', 'type="continuous"', 1))
+    arm = Arm.load(str(path))
+    lo, hi = joint_limits(arm)["position_limits"]
+    assert np.isnan(lo[0]) and np.isnan(hi[0]) and np.isfinite(lo[1])

@@ -14,7 +14,7 @@ from pathlib import Path
 from nf_pin.arm.physical import check_physical
 from nf_pin.exceptions import URDFError
 
-__all__ = ["validate_urdf"]
+__all__ = ["validate_urdf", "continuous_joints"]
 
 _SUPPORTED_JOINTS = {"revolute", "prismatic", "fixed", "continuous"}
 
@@ -85,3 +85,18 @@ def validate_urdf(path: str | Path):
     if not any(j.type != "fixed" for j in robot.joints):
         raise URDFError(f"{p} has no movable joint: nothing to control")
     return urdf
+
+
+def continuous_joints(path: str | Path | None) -> frozenset[str]:
+    """Names of the ``continuous`` joints of the URDF at ``path`` (empty when there is none or no file).
+
+    nf-pin reads a continuous joint as a revolute one in [-pi, pi] (one angle coordinate); it has
+    no position limit to respect, which the limit checks need to know.
+    """
+    if path is None:
+        return frozenset()
+    try:
+        root = ET.parse(Path(path)).getroot()
+    except (ET.ParseError, OSError):
+        return frozenset()
+    return frozenset(j.get("name", "") for j in root.iter("joint") if j.get("type") == "continuous")

@@ -13,7 +13,11 @@ whose URDF gives finite ones: the run is one the arm can execute, and the text a
 the fraction of the time spent at the limits (``saturated_fraction``). ``--torque-limit none`` runs
 the ideal plant of the paper; a run whose torque then goes above the URDF effort limits is not a
 result a real arm can give: it is reported (``effort_limit_exceeded`` in the JSON, a line in the
-text, one line on stderr) and exits 1 too.
+text, one line on stderr) and exits 1 too, as a run whose joint velocities or positions leave
+the URDF's velocity limits or joint ranges does (``velocity_limit_exceeded``,
+``position_limit_exceeded``; :func:`nf_pin.simulation.metrics.limit_notes`) after the
+initial transient (t >= 1 s, :data:`~nf_pin.simulation.metrics.TRANSIENT`; an excess while
+closing the initial error is reported, as the t = 0 torque spike is).
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
 from nf_pin.limits import check_steps
 from nf_pin.runner import make_controller
 from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metrics
-from nf_pin.simulation.metrics import window_label
+from nf_pin.simulation.metrics import joint_limits, limit_notes, limits_broken, window_label
 from nf_pin.simulation.scenarios import FIG3_SCALINGS, FIG4_SCALINGS
 
 __all__ = ["add_arguments", "run", "DEFAULT_CONTROLLER"]
@@ -119,15 +123,8 @@ def _print_text(fig: dict) -> None:
         print(f"  ||W|| at the end     : {fig['weights_norm_end']:.4g}")
     if fig.get("regressor_condition") is not None:
         print(f"  cond(Y) along the run: {fig['regressor_condition']:.3g} (unit-RMS columns)")
-    if fig.get("effort_limit_exceeded"):
-        print(f"  EFFORT LIMIT EXCEEDED: {effort_note(fig['effort_limit_exceeded'])}")
-
-
-def effort_note(exceeded: dict) -> str:
-    """One line on the joints whose torque went above the URDF effort limit (a metrics dict entry)."""
-    joints = exceeded["joints"]
-    which = f"joint{'s' * (len(joints) > 1)} {', '.join(str(j) for j in joints)}"
-    return f"max |torque| is {exceeded['max_ratio']:.3g} x the URDF effort limit ({which}): a real arm cannot apply it"
+    for note in limit_notes(fig):
+        print(f"  {'limit, t < 1 s' if 'initial transient' in note else 'LIMIT EXCEEDED'}: {note}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -152,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     result = simulate(scenario, controller, dt=args.dt, record_every=max(1, int(round(1e-2 / args.dt))),
                       control_period=args.control_period,
                       record_controller_state=isinstance(controller, NFAdaptiveController), **plant)
-    metrics = tracking_metrics(result, effort_limits=scenario.plant.effort_limits)
+    metrics = tracking_metrics(result, **joint_limits(scenario.plant))  # effort, velocity and range checks
     fig = _figures(result, metrics, scenario, controller, setup)
     fig.update(plant_json(args))
     if args.json:
@@ -166,8 +163,9 @@ def run(args: argparse.Namespace) -> int:
     elif fig["status"] == "failed to track":  # bounded but not tracking (metrics.tracking_status): not a usable result
         print(f"nf-pin simulate: failed to track: {fig['status_reason']}", file=sys.stderr)
         code = 1
-    if fig.get("effort_limit_exceeded"):  # a torque the arm cannot produce: not a usable result either
-        print(f"nf-pin simulate: {effort_note(fig['effort_limit_exceeded'])} (the default --torque-limit auto "
-              "saturates it)", file=sys.stderr)
+    for note in limit_notes(fig):  # a torque, speed or angle the arm cannot produce: not a usable result either
+        hint = " (the default --torque-limit auto saturates it)" if note.startswith("max |torque|") else ""
+        print(f"nf-pin simulate: {'note' if 'initial transient' in note else 'limit'}: {note}{hint}", file=sys.stderr)
+    if limits_broken(fig):
         code = 1
     return code

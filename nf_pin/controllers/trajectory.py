@@ -8,7 +8,11 @@ import numpy as np
 
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["SinusoidTrajectory", "paper_trajectory", "paper_initial_state"]
+__all__ = ["SinusoidTrajectory", "paper_trajectory", "paper_initial_state", "VELOCITY_FRACTION"]
+
+#: The paper trajectory on an arm asks at most this fraction of each joint's URDF velocity limit
+#: (the rest is left to the feedback closing the initial error).
+VELOCITY_FRACTION = 0.5
 
 # Eq. (31): q1d = 0.5 (sin t + sin 2t), q2d = 0.5 (cos 3t + cos 4t); cos x = sin(x + pi/2).
 _PATTERN_OMEGAS = np.array([[1.0, 2.0], [3.0, 4.0]])
@@ -59,10 +63,27 @@ class SinusoidTrajectory:
                 "omegas": self.omegas.tolist(), "phases": self.phases.tolist()}
 
 
-def _home_and_amplitude(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _pattern_peak_speed() -> np.ndarray:
+    """Per pattern of Eq. (31), ``max_t |sum_k omega_k cos(omega_k t + phi_k)|``: the peak speed per unit amplitude."""
+    t = np.linspace(0.0, 2 * np.pi, 200_001)  # every pattern is 2 pi periodic
+    speed = (_PATTERN_OMEGAS[:, :, None] * np.cos(_PATTERN_OMEGAS[:, :, None] * t + _PATTERN_PHASES[:, :, None]))
+    return np.abs(speed.sum(axis=1)).max(axis=1)
+
+
+#: 3 for ``sin t + sin 2t``, 6.84 for ``cos 3t + cos 4t``.
+_PATTERN_PEAK_SPEED = _pattern_peak_speed()
+
+
+def _home_and_amplitude(lower: np.ndarray, upper: np.ndarray, velocity_limits: np.ndarray | None = None,
+                        pattern: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     span = upper - lower
     home = np.clip(0.0, lower + 0.25 * span, upper - 0.25 * span)
     amplitude = np.minimum(0.5, 0.125 * span)
+    if velocity_limits is not None and pattern is not None:
+        vmax = np.asarray(velocity_limits, dtype=float)
+        known = np.isfinite(vmax) & (vmax > 0)
+        cap = np.where(known, VELOCITY_FRACTION * np.where(known, vmax, 1.0) / _PATTERN_PEAK_SPEED[pattern], np.inf)
+        amplitude = np.minimum(amplitude, cap)
     return home, amplitude
 
 
@@ -71,13 +92,16 @@ def paper_trajectory(arm) -> SinusoidTrajectory:
 
     Joint ``j`` follows pattern ``j mod 2`` of Eq. (31) (``sin t + sin 2t`` or
     ``cos 3t + cos 4t``) about a home configuration, the joint-range midpoint pulled to 0 when 0
-    lies in the middle half of the range, with amplitude ``min(0.5, span/8)`` so that the
-    trajectory stays in the middle half of the range. For ``two_link`` (limits +-pi) this is
-    exactly Eq. (31).
+    lies in the middle half of the range, with amplitude
+    ``min(0.5, span/8, VELOCITY_FRACTION v_max / peak)`` so that the trajectory stays in the
+    middle half of the range and asks at most half (:data:`VELOCITY_FRACTION`) of the joint's
+    URDF velocity limit ``v_max`` (``peak``: the pattern's peak speed per unit amplitude, 3 and
+    6.84 rad/s; the amplitude scales the initial error of Eq. (32) too,
+    :func:`paper_initial_state`). For ``two_link`` (limits +-pi, 50 rad/s) this is exactly Eq. (31).
     """
     lower, upper = arm.position_limits
-    home, amp = _home_and_amplitude(lower, upper)
     pattern = np.arange(arm.n) % 2
+    home, amp = _home_and_amplitude(lower, upper, arm.velocity_limits, pattern)
     return SinusoidTrajectory(offset=home, amplitude=amp, omegas=_PATTERN_OMEGAS[pattern].copy(),
                               phases=_PATTERN_PHASES[pattern].copy())
 

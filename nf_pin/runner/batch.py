@@ -48,6 +48,7 @@ from nf_pin.simulation import (
     simulate,
     tracking_metrics,
 )
+from nf_pin.simulation.metrics import joint_limits
 
 __all__ = ["Job", "JobOutcome", "run_job", "job_scenario", "run_batch", "SerialExecutor", "ProcessExecutor",
            "DaskExecutor", "Failure", "nominal_arm", "where", "DEFAULT_ONSET"]
@@ -222,7 +223,7 @@ def run_job(job: Job, model=None) -> JobOutcome:
         except Exception as exc:  # the report says why the condition could not be evaluated
             gc = {"error": f"{type(exc).__name__}: {exc}"}
         result.controller_states = None  # tens of MB per 50 s run: not sent back to the parent
-    metrics = tracking_metrics(result, effort_limits=scenario.plant.effort_limits)  # the effort check of every run
+    metrics = tracking_metrics(result, **joint_limits(scenario.plant))  # effort, velocity and range checks of every run
     return JobOutcome(job=job, result=result, metrics=metrics, parameters=jsonable(controller.parameters()),
                       gain_condition=gc, wall_s=time.perf_counter() - start, cpu_s=time.process_time() - cpu,
                       worker=where())

@@ -6,7 +6,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["Metrics", "tracking_metrics", "window_label", "saturation",
+from nf_pin.arm.urdf import continuous_joints
+
+__all__ = ["Metrics", "tracking_metrics", "window_label", "saturation", "joint_limits", "velocity_check",
+           "position_check", "limit_notes", "limits_broken", "TRANSIENT",
            "effort_check", "tracking_status", "STATUSES", "TRACKING_FRACTION"]
 
 
@@ -32,6 +35,13 @@ class Metrics:
     ``torque_limit``: the actuator limits the run was saturated at (per joint; None: no
     saturation); ``saturated_fraction``: the fraction of the recorded samples at which some
     joint's applied torque sat on its limit, ``saturated_fraction_joints`` per joint.
+
+    ``velocity_ratio``: per joint, ``max |q'_j| / velocity_limit_j`` (the URDF's ``<limit
+    velocity>``; None without a positive finite limit); ``velocity_limit_exceeded`` as
+    ``effort_limit_exceeded``. ``position_excess``: per joint, how far (rad or m) ``q_j`` went
+    beyond its URDF range (0 inside it; None for a joint without one, such as a continuous
+    joint); ``position_limit_exceeded``: None, or ``{"joints": [...], "max_excess": ...}``.
+    A run that breaks a limit is not one the real arm can execute (:func:`limit_notes`).
     """
 
     scenario: str
@@ -63,6 +73,10 @@ class Metrics:
     torque_limit: list | None = None
     saturated_fraction: float | None = None
     saturated_fraction_joints: list | None = None
+    velocity_ratio: list | None = None
+    velocity_limit_exceeded: dict | None = None
+    position_excess: list | None = None
+    position_limit_exceeded: dict | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -82,9 +96,7 @@ class Metrics:
             lines.append(f"  {self.status}: {self.status_reason}")
         lines += [f"  RMS |e| first / last window: ({nums(self.rms_first10)}) / ({nums(self.rms_last10)}) rad",
                   f"  RMS / max |torque|: ({nums(self.tau_rms)}) / ({nums(self.tau_max)}) N m"]
-        if self.effort_limit_exceeded:
-            lines.append(f"  above the effort limits at joints {self.effort_limit_exceeded['joints']} "
-                         f"(up to {self.effort_limit_exceeded['max_ratio']:.3g} x)")
+        lines += [f"  {note}" for note in limit_notes(self.to_dict())]
         return "\n".join(lines)
 
 
@@ -185,14 +197,120 @@ def effort_check(tau_max, effort_limits) -> tuple[list | None, dict | None]:
     return ratios, {"joints": [int(j) + 1 for j in np.flatnonzero(over)], "max_ratio": float(np.max(ratio[over]))}
 
 
-def tracking_metrics(result, *, window: float = 10.0, effort_limits=None) -> Metrics:
+def joint_limits(arm) -> dict:
+    """The limits of ``arm`` the metrics check, as keyword arguments of :func:`tracking_metrics`:
+    ``effort_limits``, ``velocity_limits`` (the URDF's, per joint) and ``position_limits``
+    (``(lower, upper)``, NaN for a joint without a range: a continuous joint, or none given)."""
+    model = arm.model
+    lo = np.array(model.lowerPositionLimit, dtype=float)
+    hi = np.array(model.upperPositionLimit, dtype=float)
+    free = ~np.isfinite(lo) | ~np.isfinite(hi) | (hi <= lo) | (np.abs(lo) > 1e6) | (np.abs(hi) > 1e6)
+    continuous = continuous_joints(getattr(arm, "source", None))
+    free |= np.array([name in continuous for name in arm.joint_names], dtype=bool)
+    lo[free], hi[free] = np.nan, np.nan
+    return {"effort_limits": np.asarray(arm.effort_limits, dtype=float),
+            "velocity_limits": np.asarray(arm.velocity_limits, dtype=float), "position_limits": (lo, hi)}
+
+
+#: Limit excess before this time (s) is the initial transient: the feedback closing the initial
+#: error of Eq. (32), as the t = 0 torque spike (``tau_peak_after1``). It is reported; only an
+#: excess at or after it breaks the run's verdict (:func:`limits_broken`).
+TRANSIENT = 1.0
+
+
+def _last_over(t, over) -> float | None:
+    rows = np.flatnonzero(np.asarray(over).any(axis=1))
+    return float(np.asarray(t, dtype=float)[rows[-1]]) if rows.size and t is not None else None
+
+
+def velocity_check(v, velocity_limits, t=None) -> tuple[list | None, dict | None]:
+    """``(velocity_ratio, velocity_limit_exceeded)`` of :class:`Metrics` from the joint velocities ``v`` (T, n)
+    at times ``t``: ``{"joints", "max_ratio", "until"}``, ``until`` the last time a joint was above its limit."""
+    v = np.asarray(v, dtype=float)
+    if velocity_limits is None or v.ndim != 2 or not len(v):
+        return None, None
+    lim = np.asarray(velocity_limits, dtype=float).ravel()
+    if lim.shape != (v.shape[1],):
+        return None, None
+    with np.errstate(invalid="ignore"):
+        peak = np.nanmax(np.where(np.isfinite(v), np.abs(v), np.nan), axis=0, initial=0.0)
+    ratios, exceeded = effort_check(peak, lim)
+    if exceeded is not None:
+        known = np.isfinite(lim) & (lim > 0)
+        exceeded["until"] = _last_over(t, known & (np.abs(v) > np.where(known, lim, np.inf)))
+    return ratios, exceeded
+
+
+def position_check(q, position_limits, t=None, *, tolerance: float = 1e-6) -> tuple[list | None, dict | None]:
+    """``(position_excess, position_limit_exceeded)`` of :class:`Metrics` from the joint positions ``q`` (T, n).
+
+    ``position_limits`` is ``(lower, upper)``; a NaN bound is a joint without a range. An excess
+    above ``tolerance`` counts; ``until`` is the last time ``t`` a joint was out of its range.
+    """
+    q = np.asarray(q, dtype=float)
+    if position_limits is None or q.ndim != 2 or not len(q):
+        return None, None
+    lo, hi = (np.asarray(b, dtype=float).ravel() for b in position_limits)
+    if lo.shape != (q.shape[1],) or hi.shape != lo.shape:
+        return None, None
+    known = np.isfinite(lo) & np.isfinite(hi)
+    with np.errstate(invalid="ignore"):
+        out_by = np.where(known & np.isfinite(q), np.maximum(lo - q, q - hi), 0.0)
+    excess = np.maximum(out_by.max(axis=0), 0.0)
+    values = [float(x) if k else None for x, k in zip(excess, known)]
+    over = known & (excess > tolerance)
+    if not over.any():
+        return values, None
+    return values, {"joints": [int(j) + 1 for j in np.flatnonzero(over)], "max_excess": float(np.max(excess[over])),
+                    "until": _last_over(t, out_by > tolerance)}
+
+
+def _joints(joints) -> str:
+    return f"joint{'s' * (len(joints) > 1)} {', '.join(str(j) for j in joints)}"
+
+
+def _transient(ex: dict) -> bool:
+    return ex.get("until") is not None and ex["until"] < TRANSIENT
+
+
+def limits_broken(metrics: dict) -> bool:
+    """Did the run (a :meth:`Metrics.to_dict`) ask what the real arm cannot do: a torque above the
+    URDF effort limits, or a velocity or joint range left at or after :data:`TRANSIENT`?"""
+    if metrics.get("effort_limit_exceeded"):
+        return True
+    return any(ex and not _transient(ex) for ex in (metrics.get("velocity_limit_exceeded"),
+                                                    metrics.get("position_limit_exceeded")))
+
+
+def limit_notes(metrics: dict) -> list[str]:
+    """One line per limit a run broke (a :meth:`Metrics.to_dict`): effort, velocity, position. Empty: none."""
+    notes = []
+    if ex := metrics.get("effort_limit_exceeded"):
+        notes.append(f"max |torque| is {ex['max_ratio']:.3g} x the URDF effort limit ({_joints(ex['joints'])}): "
+                     "a real arm cannot apply it")
+    if ex := metrics.get("velocity_limit_exceeded"):
+        when = (f"only in the initial transient (until t = {ex['until']:.2g} s, closing the initial error)"
+                if _transient(ex) else f"until t = {ex['until']:.4g} s" if ex.get("until") is not None else "")
+        notes.append(f"max |q'| is {ex['max_ratio']:.3g} x the URDF velocity limit ({_joints(ex['joints'])}) {when}"
+                     f"{'' if _transient(ex) else ': a real arm cannot move that fast'}")
+    if ex := metrics.get("position_limit_exceeded"):
+        when = f" (until t = {ex['until']:.4g} s)" if ex.get("until") is not None else ""
+        notes.append(f"q leaves the URDF joint range by up to {ex['max_excess']:.3g} ({_joints(ex['joints'])})"
+                     f"{when}: a real arm stops at its limits")
+    return notes
+
+
+def tracking_metrics(result, *, window: float = 10.0, effort_limits=None, velocity_limits=None,
+                     position_limits=None) -> Metrics:
     """Metrics of a :class:`~nf_pin.simulation.simulator.SimulationResult`.
 
     RMS and max of ``|q - q_d|`` over the first and the last ``window`` seconds, RMS and max
     of the control torque over the whole run, and the NF weights' norm at the end (when the
     controller records ``weights_norm``). A diverged run's windows are taken on what was run.
     ``effort_limits`` (per joint, N m or N) default to the run's own (``result.effort_limits``,
-    the plant's URDF limits) for the effort check (:func:`effort_check`).
+    the plant's URDF limits) for the effort check (:func:`effort_check`); ``velocity_limits``
+    and ``position_limits`` (``(lower, upper)``) for the velocity and range checks
+    (:func:`velocity_check`, :func:`position_check`; :func:`joint_limits` gives all three of an arm).
     """
     t, e, tau = result.t, result.error, result.tau
     t_end = float(t[-1]) if len(t) else 0.0
@@ -203,6 +321,8 @@ def tracking_metrics(result, *, window: float = 10.0, effort_limits=None) -> Met
     if effort_limits is None:
         effort_limits = getattr(result, "effort_limits", None)
     effort_ratio, exceeded = effort_check(tau_max, effort_limits)
+    v_ratio, v_exceeded = velocity_check(result.v, velocity_limits, t)
+    q_excess, q_exceeded = position_check(result.q, position_limits, t)
     sat_fraction, sat_joints, limit = saturation(tau, getattr(result, "torque_limit", None))
     after1 = t >= 1.0
     status, reason, ratio = tracking_status(t, e, result.q_desired, diverged=result.diverged, message=result.message,
@@ -220,6 +340,8 @@ def tracking_metrics(result, *, window: float = 10.0, effort_limits=None) -> Met
         tau_peak_after1=_max(tau[after1]), tau_rms_last10=_rms(tau[last]), tau_max_last10=_max(tau[last]),
         t_diverged=t_end if result.diverged else None,
         torque_limit=limit, saturated_fraction=sat_fraction, saturated_fraction_joints=sat_joints,
+        velocity_ratio=v_ratio, velocity_limit_exceeded=v_exceeded,
+        position_excess=q_excess, position_limit_exceeded=q_exceeded,
     )
 
 
