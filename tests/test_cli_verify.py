@@ -61,7 +61,7 @@ def test_all_hold(verify, arm):
 def test_json_schema(verify):
     code, out, _ = verify("two_link", "--samples", "5", "--seed", "3", "--velocity-bound", "2", "--json")
     assert code == 0
-    d = json.loads(out)
+    [d] = json.loads(out)  # one shape: a list, one entry per arm
     got = (d["arm"], d["n"], d["samples"], d["seed"], d["velocity_bound"], d["all_hold"])
     assert got == ("two_link", 2, 5, 3, [2.0, 2.0], True)
     assert [p["name"] for p in d["properties"]] == list(PROPERTY_NAMES)
@@ -76,7 +76,7 @@ def test_prismatic_arm_exits_1(verify, prismatic_urdf):
     assert any(line.split()[:2] == ["trigonometric_inertia", "NO"] for line in out.splitlines() if line.strip())
     assert "does not hold: trigonometric_inertia" in out
     code, out, _ = verify(prismatic_urdf, *FAST, "--json")
-    holds = {p["name"]: p["holds"] for p in json.loads(out)["properties"]}
+    holds = {p["name"]: p["holds"] for p in json.loads(out)[0]["properties"]}
     assert code == 1 and holds.pop("trigonometric_inertia") is False and all(holds.values())
 
 
@@ -86,7 +86,7 @@ def test_prismatic_arm_exits_1(verify, prismatic_urdf):
 def test_gain_condition_with_v_max(verify):
     code, out, _ = verify("two_link", *FAST, "--velocity-bound", "3.5", "--K", "100", "80", "--r", "12", "12",
                           "--v-max", "2", "--json")
-    entry = json.loads(out)["properties"][-1]
+    entry = json.loads(out)[0]["properties"][-1]
     assert code == 0 and entry["name"] == "gain_condition" and entry["holds"] is True
     assert entry["value"]["K_m"] == 80 and entry["value"]["r_m"] == 12 and entry["value"]["V_max"] == 2
 
@@ -145,7 +145,7 @@ def test_subprocess_dispatcher():
 def test_console_script(arm):
     done = subprocess.run([str(CONSOLE_SCRIPT), "verify", arm, *FAST, "--json"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    d = json.loads(done.stdout)
+    [d] = json.loads(done.stdout)
     assert d["arm"] == arm and [p["name"] for p in d["properties"]] == list(PROPERTY_NAMES) and d["all_hold"]
 
 

@@ -9,10 +9,13 @@ without a traceback.
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
+import re
 import sys
 import warnings
 
+from nf_pin import __version__
 from nf_pin.exceptions import NfPinError
 
 #: sub-command -> (module, one-line help)
@@ -29,18 +32,49 @@ COMMANDS = {
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit 2 (argparse's own convention)
-        self.exit(2, f"{self.prog}: error: {message}\n")
+    def error(self, message: str):  # one line, exit 2 (argparse's own convention), with a "did you mean"
+        self.exit(2, f"{self.prog}: error: {message}{self.suggestion(message)}\n")
+
+    def suggestion(self, message: str) -> str:
+        """``" (did you mean --controller?)"`` for a mistyped option or choice value, else ``""``."""
+        if message.startswith("unrecognized arguments:"):
+            options = [o for o in self._option_string_actions if o.startswith("--")]
+            guesses = [close for word in message.split(":", 1)[1].split() if word.startswith("-")
+                       for close in _close(word.split("=")[0], options)[:1]]
+            return f" (did you mean {', '.join(guesses)}?)" if guesses else ""
+        found = re.match(r"argument (\S+): invalid choice: '([^']*)'", message)
+        if found:
+            for action in self._actions:
+                names = [*action.option_strings, action.metavar, action.dest]
+                if found.group(1) in [str(n) for n in names if n] and action.choices:
+                    guesses = _close(found.group(2), [str(c) for c in action.choices])
+                    if guesses:
+                        return f" (did you mean {guesses[0]}?)"
+        return ""
+
+
+def _close(word: str, choices: list[str]) -> list[str]:
+    """The choices close to ``word``: the same but for case first, then difflib's close matches."""
+    same = [c for c in choices if c.lower() == word.lower()]
+    return same + [c for c in difflib.get_close_matches(word, choices, n=3, cutoff=0.6) if c not in same]
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nf-pin", description="Neuro-fuzzy adaptive control by dynamic inversion on Pinocchio arms.")
+    parser.add_argument("--version", action="version", version=f"nf-pin {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, (module, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         mod = importlib.import_module(module)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
+    return parser
+
+
+def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and command in action.choices:
+            return action.choices[command]
     return parser
 
 
@@ -51,7 +85,11 @@ def _one_line_warning(message, category, filename, lineno, line=None) -> str:
 def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = _one_line_warning  # a warning is one line, like an error
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # the sub-command's own parser says so, naming the sub-command and the close option
+        command = getattr(args, "command", None)
+        where = _subparser(parser, command) if command else parser
+        where.error(f"unrecognized arguments: {' '.join(extra)}")
     if not getattr(args, "command", None):
         parser.print_help()
         return 2

@@ -30,8 +30,9 @@ def add_arguments(p) -> None:
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIO_NAMES), metavar="NAME",
                    help="scenarios to run (default: fig2 fig3 fig4)")
     p.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step in seconds (default 0.001)")
-    p.add_argument("--jobs", type=positive_int, default=min(2, os.cpu_count() or 1),
-                   help="worker processes (default: both cores)")
+    p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1,
+                   help=f"worker processes (default: the cores of this machine, {os.cpu_count() or 1}, as sweep's "
+                        "workers)")
     p.add_argument("--no-animation", action="store_true", help="skip the meshcat HTML animations")
     p.add_argument("--fps", type=positive_float, default=30.0, help="animation frame rate (default 30)")
     p.add_argument("--seed", type=int, default=0, help="identification and verification seed")

@@ -8,6 +8,11 @@ when gains are given, the Theorem's condition (30) with ``M_G`` at the velocity 
     nf-pin verify two_link --K 60 60 --r 5 5 --v-max 3.2
     nf-pin verify urdf/*.urdf --junit-xml verify.xml     # several arms (the pre-commit hook)
 
+``--json`` prints one shape whatever the number of arms: a list with one object per arm, the
+report's (:meth:`PropertyReport.to_dict`) or ``{"arm": SPEC, "error": MESSAGE}`` for an arm that
+could not be loaded. A continuous joint is read as a revolute one in [-pi, pi] (its angle is one
+coordinate of q; Pinocchio itself gives it two, cos and sin): the text report says so.
+
 Exit status: 0 when every property holds, 1 when one does not, 2 on bad input (with several arms:
 2 if any could not be loaded, else 1 if a property failed on any). A
 ``gain_condition`` without ``--v-max`` that could still hold is undecided (``V_max`` is measured
@@ -19,6 +24,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from nf_pin.arm.urdf import continuous_joints
 from nf_pin.atomic import check_output_path, write_atomically
 from nf_pin.cli.common import (
     add_lock_joints,
@@ -67,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidInputError("--v-max is used by condition (30): pass --K and --r with it")
     PROPERTY_SAMPLES.check(args.samples, asked=f"--samples {args.samples}", fix="use fewer --samples")
     junit = check_output_path(args.junit_xml, suffix=".xml") if args.junit_xml else None
-    if len(args.arm) == 1 and junit is None:  # one arm: its error is the command's error
+    if len(args.arm) == 1 and junit is None and not args.json:  # one arm: its error is the command's error
         report = _verify_one(args.arm[0], args)
         if args.json:
             print_json(report.to_dict())
@@ -82,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
         except NfPinError as exc:
             print(f"nf-pin verify: error: {exc}", file=sys.stderr)
             results.append((spec, str(exc)))
+            reports.append({"arm": spec, "error": str(exc)})
             continue
         results.append((spec, report))
         reports.append(report.to_dict())
@@ -101,6 +108,11 @@ def _verify_one(spec: str, args: argparse.Namespace):
     report = verify_properties(arm, samples=args.samples, velocity_bound=args.velocity_bound, seed=args.seed)
     if args.K is not None:
         report = report.with_gain_condition(args.K, args.r, args.v_max)
+    continuous = sorted(continuous_joints(arm.source) & set(arm.joint_names))
+    if continuous and not args.json:
+        print(f"note: continuous joint{'s' * (len(continuous) > 1)} {', '.join(continuous)} read as revolute in "
+              "[-pi, pi]: the angle is one coordinate of q (Pinocchio's own reading has two, cos and sin, nq > nv), "
+              "with no position limit", file=sys.stderr)
     return report
 
 

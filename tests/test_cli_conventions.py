@@ -1,0 +1,56 @@
+"""CLI conventions: --version, "did you mean", one JSON shape, shared defaults."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+import nf_pin
+from nf_pin.cli.main import build_parser, main
+
+
+def _exit(capsys, *argv) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as info:
+        main(list(argv))
+    captured = capsys.readouterr()
+    return info.value.code, captured.out, captured.err
+
+
+def test_version(capsys):
+    code, out, _ = _exit(capsys, "--version")
+    assert code == 0 and out.strip() == f"nf-pin {nf_pin.__version__}"
+
+
+@pytest.mark.parametrize(("argv", "named", "suggested"), [
+    (["simulate", "two_link", "--controler", "pd"], "nf-pin simulate: error:", "did you mean --controller?"),
+    (["simulate", "two_link", "--controller", "PD"], "nf-pin simulate: error:", "did you mean pd?"),
+    (["reproduce", "--jbos", "2"], "nf-pin reproduce: error:", "did you mean --jobs?"),
+    (["animate", "two_link", "--out", "x.html", "--scenaro", "fig2"], "nf-pin animate: error:", "--scenario?"),
+    (["simulat", "two_link"], "nf-pin: error:", "did you mean simulate?"),
+])
+def test_did_you_mean_names_the_sub_command(capsys, argv, named, suggested):
+    code, _, err = _exit(capsys, *argv)
+    assert code == 2 and err.startswith(named) and suggested in err and len(err.strip().splitlines()) == 1
+
+
+def test_shared_defaults():
+    parser = build_parser()
+    sim = parser.parse_args(["simulate", "two_link"])
+    ani = parser.parse_args(["animate", "two_link", "--out", "a.html"])
+    rep = parser.parse_args(["reproduce"])
+    assert sim.controller == ani.controller == "nf"
+    assert sim.torque_limit == ani.torque_limit == rep.torque_limit == "auto"
+    assert rep.jobs == (os.cpu_count() or 1)
+
+
+def test_verify_json_is_one_shape(capsys, tmp_path):
+    """A list, one entry per arm, whether one arm or several; an arm that fails is listed with its error."""
+    code = main(["verify", "two_link", "--samples", "3", "--json"])
+    one = json.loads(capsys.readouterr().out)
+    assert code == 0 and isinstance(one, list) and [d["arm"] for d in one] == ["two_link"]
+    code = main(["verify", "two_link", str(tmp_path / "missing.urdf"), "--samples", "3", "--json"])
+    two = json.loads(capsys.readouterr().out)
+    assert code == 2 and [d["arm"] for d in two] == ["two_link", str(tmp_path / "missing.urdf")]
+    assert "not found" in two[1]["error"] and two[0]["all_hold"] is True
