@@ -54,3 +54,21 @@ def test_verify_json_is_one_shape(capsys, tmp_path):
     two = json.loads(capsys.readouterr().out)
     assert code == 2 and [d["arm"] for d in two] == ["two_link", str(tmp_path / "missing.urdf")]
     assert "not found" in two[1]["error"] and two[0]["all_hold"] is True
+
+
+def test_default_identify_makes_what_default_simulate_uses():
+    from nf_pin.cli.identify import variant_settings
+    from nf_pin.controllers.registry import CONTROLLERS
+
+    args = build_parser().parse_args(["identify", "two_link", "--out", "m.npz"])
+    sim = build_parser().parse_args(["simulate", "two_link"])
+    assert variant_settings(args) == CONTROLLERS[sim.controller].variant["identify"]
+
+
+@pytest.mark.slow
+def test_identify_then_simulate_with_defaults_chain(capsys, tmp_path):
+    """`nf-pin identify two_link --out m.npz` then `nf-pin simulate two_link --model m.npz`: both exit 0 (about 8 s)."""
+    model = tmp_path / "m.npz"
+    assert main(["identify", "two_link", "--out", str(model)]) == 0
+    assert "the controller `nf-pin simulate` runs by default" in capsys.readouterr().out
+    assert main(["simulate", "two_link", "--model", str(model), "--duration", "3"]) == 0

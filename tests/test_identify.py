@@ -186,7 +186,7 @@ def test_cli_checks_out_before_the_work(tmp_path, monkeypatch):
 
 
 def test_cli_bad_inputs_in_process(tmp_path):
-    cli, args = _cli(["two_link", "--samples", "40", "--out", str(tmp_path / "m.npz")])
+    cli, args = _cli(["two_link", "--for", "nf-paper", "--samples", "40", "--out", str(tmp_path / "m.npz")])
     with pytest.raises(InvalidInputError, match="40 samples are fewer than the 48"):
         cli.run(args)
     cli, args = _cli(["no_such_arm_xyz", "--out", str(tmp_path / "m.npz")])
@@ -207,7 +207,7 @@ def _nf_pin(*argv):
 @pytest.mark.slow
 @pytest.mark.parametrize("argv, match", [
     (["--rules", "0"], "--rules"),
-    (["--samples", "40"], "40 samples are fewer than the 48"),
+    (["--for", "nf-paper", "--samples", "40"], "40 samples are fewer than the 48"),
     (["--out", "/nonexistent_dir_nf_pin/m.npz"], "does not exist"),
 ])
 def test_cli_subprocess_bad_input_exits_2(tmp_path, argv, match):

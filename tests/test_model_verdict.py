@@ -46,7 +46,7 @@ def test_usable_two_link_model_exits_0(tmp_path, capsys):
 @pytest.mark.slow  # 5-6 s: the fast tier keeps its minute (the full suite runs it)
 def test_paper_method_two_link_exits_1_with_reasons(tmp_path, capsys):
     # the paper's own settings (global LS, b = 0, kappa 9.8): 1 of 8 G_i PD, G^-1 133 % off M
-    code, s = _run_cli(["two_link", "--out", str(tmp_path / "m.npz"), "--json"], capsys)
+    code, s = _run_cli(["two_link", "--out", str(tmp_path / "m.npz"), "--json", "--for", "nf-paper"], capsys)
     v = s["verdict"]
     assert code == 1 and not v["usable"]
     assert any("not positive definite" in r for r in v["reasons"])
@@ -58,7 +58,8 @@ def test_paper_method_two_link_exits_1_with_reasons(tmp_path, capsys):
 @pytest.mark.slow
 def test_two_samples_per_parameter_exits_1(tmp_path, capsys):
     # global fit with b: 8 x 7 = 56 parameters per joint; 112 samples = 2 per parameter
-    code, s = _run_cli(["two_link", "--out", str(tmp_path / "m.npz"), "--json", "--bias", "--samples", "112"],
+    code, s = _run_cli(["two_link", "--out", str(tmp_path / "m.npz"), "--json", "--for", "nf-paper", "--bias",
+                        "--samples", "112"],
                        capsys)
     assert code == 1 and not s["verdict"]["usable"] and s["verdict"]["reasons"]
 
@@ -69,7 +70,7 @@ def test_text_output_names_the_verdict(tmp_path, capsys):
 
     parser = argparse.ArgumentParser(prog="nf-pin identify")
     cli.add_arguments(parser)
-    code = cli.run(parser.parse_args(["two_link", "--out", str(tmp_path / "m.npz")]))
+    code = cli.run(parser.parse_args(["two_link", "--out", str(tmp_path / "m.npz"), "--for", "nf-paper"]))
     out = capsys.readouterr().out
     assert code == 1 and "verdict" in out and "NOT usable" in out and "not positive definite" in out
 
@@ -169,7 +170,8 @@ def test_ndof_design_on_ur3_in_a_band():
     assert model_verdict(res).usable
     old = identify(arm, rules=8, kappa=4.0, fit="local", bias=True, free_run_check=False, consequent_prior="none")
     assert old.settings["spd_fit"] and old.settings["excitation"] == 1.0 and old.g_report.positive_definite
-    assert 0.2 < old.g_inverse_vs_m.mean < 0.4 and 0.85 < np.min(old.vaf_validation) < 0.97
+    # 0.58 and 0.89 since the paper trajectory asks at most half of the UR3's velocity limits (0.30, 0.93 before)
+    assert 0.2 < old.g_inverse_vs_m.mean < 0.7 and 0.85 < np.min(old.vaf_validation) < 0.97
     assert not model_verdict(old).usable
     free = identify(arm, rules=8, kappa=4.0, fit="local", bias=True, free_run_check=False,
                     excitation=old.settings["excitation"], consequent_constraint="none", consequent_prior="none")

@@ -1,7 +1,9 @@
 """``nf-pin identify ARM --out MODEL.npz``: Sec. 2.4's T-S model of an arm, with its checks.
 
 Collects excited-PD data with the one simulator, clusters them (Gustafson-Kessel), fits the
-consequents by least squares (Eq. (10) global, or local), writes the model (``.npz``, see
+consequents by least squares (Eq. (10) global, or local) with the settings of the NF variant
+``--for`` names (default: the controller ``nf-pin simulate`` runs by default, so that
+``identify`` then ``simulate --model`` chain), writes the model (``.npz``, see
 :class:`nf_pin.fuzzy.TSModel`) and prints the VAF, the G_i checks, G^-1 vs M and the verdict
 (:func:`nf_pin.identification.verdict.model_verdict`). Exit status: 0 when the model is usable for
 the NF controller, 1 when it is not (the model is still written; the reasons are printed and in the
@@ -16,6 +18,7 @@ import numpy as np
 
 from nf_pin.atomic import check_output_path
 from nf_pin.cli.common import add_lock_joints, load_arm, nonnegative_float, positive_float, positive_int, print_json
+from nf_pin.cli.simulate import DEFAULT_CONTROLLER
 from nf_pin.controllers.registry import CONTROLLERS, MODEL_CONTROLLERS
 from nf_pin.fuzzy.fit import FITS, PAPER_KAPPA
 from nf_pin.fuzzy.spd import CONSEQUENT_CONSTRAINTS
@@ -36,8 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--for", dest="variant", choices=MODEL_CONTROLLERS, default=None,
                         help="the NF controller the model is for: its identification settings (nf: local fit, "
                              "kappa 4, b_i fitted; nf-paper: the paper's global fit, kappa 9.8, b_i = 0); the flags "
-                             "below override them (default: nf-paper's settings, and the model is marked for the "
-                             "variant its settings match)")
+                             f"below override them (default: {DEFAULT_CONTROLLER}'s settings, the controller "
+                             "`nf-pin simulate` runs by default, and the model is marked for the variant its "
+                             "settings match)")
     parser.add_argument("--rules", type=positive_int, default=None, help="number of rules m (default 8)")
     parser.add_argument("--samples", type=positive_int, default=400, help="identification samples N (default 400)")
     parser.add_argument("--dt", type=positive_float, default=0.02, help="sampling period in s (default 0.02)")
@@ -75,13 +79,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def variant_settings(args: argparse.Namespace) -> dict:
-    """The ``--for`` variant's identification settings (default nf-paper's), the flags given overriding them.
+    """The ``--for`` variant's identification settings (default: those of simulate's default controller,
+    :data:`~nf_pin.cli.simulate.DEFAULT_CONTROLLER`), the flags given overriding them.
 
     Only flags without a default value (``None`` unless given) override: ``--rules``, ``--kappa``,
     ``--fit``, ``--bias``, ``--excitation``, ``--clustering-space``, ``--consequent-constraint``,
     ``--consequent-prior``, ``--prior-weight``.
     """
-    settings = dict(CONTROLLERS[args.variant or "nf-paper"].variant["identify"])  # type: ignore[index]
+    settings = dict(CONTROLLERS[args.variant or DEFAULT_CONTROLLER].variant["identify"])  # type: ignore[index]
     given = {"rules": args.rules, "kappa": args.kappa, "fit": args.fit, "bias": args.bias,
              "excitation": args.excitation, "clustering_space": args.clustering_space,
              "consequent_constraint": args.consequent_constraint, "consequent_prior": args.consequent_prior,
@@ -192,8 +197,9 @@ def format_summary(s: dict) -> str:
                                                "NOT usable for the NF controller: " + "; ".join(v["reasons"])))
     if s.get("for"):
         other = [c for c in MODEL_CONTROLLERS if c != s["for"]]
-        lines.append(f"model for              : {s['for']} (simulate refuses it for "
-                     f"{' / '.join(other)}: `nf-pin identify {s['arm']} --for {other[0]}` makes one for that)")
+        default = " (the controller `nf-pin simulate` runs by default)" if s["for"] == DEFAULT_CONTROLLER else ""
+        lines.append(f"model for              : {s['for']}{default}; simulate refuses it for "
+                     f"{' / '.join(other)}: `nf-pin identify {s['arm']} --for {other[0]} --out {other[0]}-model.npz` makes one for that")
     else:
         lines.append("model for              : no NF variant's settings exactly (custom); accepted by nf and nf-paper")
     lines.append(f"wrote {s['out']}")
