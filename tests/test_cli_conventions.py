@@ -72,3 +72,37 @@ def test_identify_then_simulate_with_defaults_chain(capsys, tmp_path):
     assert main(["identify", "two_link", "--out", str(model)]) == 0
     assert "the controller `nf-pin simulate` runs by default" in capsys.readouterr().out
     assert main(["simulate", "two_link", "--model", str(model), "--duration", "3"]) == 0
+
+
+def test_a_model_marked_not_usable_is_refused_without_force(capsys, tmp_path, monkeypatch):
+    """The verdict written by identify travels with the file; simulate --model refuses a model marked not
+    usable (exit 2, one line) and runs it with --force, saying so in --json; the cache is listed and cleared."""
+    from nf_pin.arm import Arm
+    from nf_pin.identification import identify
+    from nf_pin.identification.verdict import model_verdict, record_verdict
+
+    monkeypatch.setenv("NF_PIN_CACHE", str(tmp_path / "cache"))
+    res = identify(Arm.load("two_link"), samples=120, free_run_check=False)  # paper settings, few samples
+    verdict = model_verdict(res)
+    assert not verdict.usable
+    record_verdict(res.model, verdict)
+    res.model.save(tmp_path / "bad.npz")
+    argv = ["simulate", "two_link", "--controller", "nf-paper", "--model", str(tmp_path / "bad.npz"),
+            "--duration", "2.5", "--json"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "marked NOT usable by its identify verdict" in err and "--force" in err and len(err.splitlines()) == 1
+    main([*argv, "--force"])
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert out["model_usable"] is False and out["model_reasons"] == verdict.reasons and "warning" in captured.err
+    # without --model: identified once, cached, said so; listed and cleared by `nf-pin cache`
+    assert main(["simulate", "two_link", "--duration", "2.5", "--json"]) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert out["model_usable"] is True and out["model_source"]["cached"] and "identified the T-S model" in captured.err
+    assert main(["cache", "--list", "--json"]) == 0
+    [entry] = json.loads(capsys.readouterr().out)["models"]
+    assert entry["path"] == out["model_source"]["path"] and entry["usable"] is True
+    assert main(["cache", "--clear"]) == 0 and "removed 1 cached model" in capsys.readouterr().out
+    assert not list((tmp_path / "cache").glob("*.npz"))

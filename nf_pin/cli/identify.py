@@ -26,7 +26,7 @@ from nf_pin.identification import identify
 from nf_pin.identification.data import SIMULATION_DT
 from nf_pin.identification.pipeline import CLUSTERING_SPACES
 from nf_pin.identification.prior import CONSEQUENT_PRIORS
-from nf_pin.identification.verdict import model_verdict
+from nf_pin.identification.verdict import model_verdict, record_verdict
 from nf_pin.limits import IDENTIFICATION_SAMPLES, STEPS
 from nf_pin.runner import suited_controllers
 
@@ -116,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
     suited = (args.variant,) if args.variant else suited_controllers(res.model)
     if len(suited) == 1:
         res.model.info["for"] = suited[0]
+    record_verdict(res.model, model_verdict(res))  # simulate --model refuses a model marked not usable
     res.model.save(out)
     summary = summarize(res, out)
     if args.json:
@@ -199,7 +200,8 @@ def format_summary(s: dict) -> str:
         other = [c for c in MODEL_CONTROLLERS if c != s["for"]]
         default = " (the controller `nf-pin simulate` runs by default)" if s["for"] == DEFAULT_CONTROLLER else ""
         lines.append(f"model for              : {s['for']}{default}; simulate refuses it for "
-                     f"{' / '.join(other)}: `nf-pin identify {s['arm']} --for {other[0]} --out {other[0]}-model.npz` makes one for that")
+                     f"{' / '.join(other)}: `nf-pin identify {s['arm']} --for {other[0]} --out "
+                     f"{other[0]}-model.npz` makes one for that")
     else:
         lines.append("model for              : no NF variant's settings exactly (custom); accepted by nf and nf-paper")
     lines.append(f"wrote {s['out']}")

@@ -28,6 +28,7 @@ COMMANDS = {
     "reproduce": ("nf_pin.cli.reproduce", "reproduce the paper's Figs. 2-4: identification, all controllers, report"),
     "readings": ("nf_pin.cli.readings", "the paper as written and each of its ambiguities changed: the readings study"),
     "sweep": ("nf_pin.cli.sweep", "run a parameter sweep (payload, disturbance, gains, ...) on Dask"),
+    "cache": ("nf_pin.cli.cache", "list or clear the cached T-S models simulate identifies without --model"),
 }
 
 

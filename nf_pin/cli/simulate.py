@@ -6,7 +6,11 @@ the run tracked, 1 when it diverged or failed to track (``"status"`` in the JSON
 ``"failed to track"``, the criterion of :func:`nf_pin.simulation.metrics.tracking_status`; the
 message goes to stderr; the JSON is still printed), 2 on bad input (a run longer than
 :data:`nf_pin.limits.STEPS`, a T-S model identified on another arm or for the other NF variant
-without ``--force``, ...).
+without ``--force``, a ``--model`` its identify verdict marks not usable without ``--force``: with
+it, one warning line and ``"model_usable": false`` in the JSON, ...). Without ``--model`` the NF
+controllers identify a model once and cache it: one stderr line says whether it was identified
+(and how long it took) or read from the cache, its verdict and the cache file (``nf-pin cache
+--list`` / ``--clear``).
 
 The plant is saturated at the URDF effort limits by default (``--torque-limit auto``) on an arm
 whose URDF gives finite ones: the run is one the arm can execute, and the text and the JSON give
@@ -39,6 +43,9 @@ from nf_pin.cli.common import (
 from nf_pin.controllers.nf_accuracy import regressor_condition
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController
 from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
+from nf_pin.exceptions import ModelMismatchError
+from nf_pin.identification.models import load_model
+from nf_pin.identification.verdict import recorded_verdict
 from nf_pin.limits import check_steps
 from nf_pin.runner import make_controller
 from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metrics
@@ -75,7 +82,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default: continuous-time, evaluated at every RK4 stage)")
     add_plant_arguments(parser)
     parser.add_argument("--force", action="store_true",
-                        help="use a --model identified on another arm (refused by default)")
+                        help="use a --model identified on another arm, for the other NF variant, or marked not "
+                             "usable by its identify verdict (refused by default)")
     add_lock_joints(parser)
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
@@ -127,6 +135,51 @@ def _print_text(fig: dict) -> None:
         print(f"  {'limit, t < 1 s' if 'initial transient' in note else 'LIMIT EXCEEDED'}: {note}")
 
 
+def check_model_verdict(path, *, force: bool) -> None:
+    """Refuse a ``--model`` whose identify verdict (recorded in the file) marks it not usable, unless ``force``
+    (then one warning line)."""
+    verdict = recorded_verdict(load_model(path))
+    if verdict is None or verdict["usable"]:
+        return
+    what = f"the T-S model {path} is marked NOT usable by its identify verdict ({'; '.join(verdict['reasons'])})"
+    if not force:
+        raise ModelMismatchError(f"{what}: identify a usable one (`nf-pin identify ARM --out MODEL.npz`), or pass "
+                                 "--force to run it anyway")
+    print(f"nf-pin simulate: warning: {what}; running it (--force): its result is not to be trusted", file=sys.stderr)
+
+
+def describe_model_source(controller) -> str:
+    """One stderr line on where an NF controller's T-S model came from when no ``--model`` was given: identified
+    now (how long) or read from the cache, its verdict and the cache file; ``""`` for other controllers."""
+    ts = getattr(controller, "model", None) if isinstance(controller, NFAdaptiveController) else None
+    cache = getattr(ts, "info", {}).get("cache") if ts is not None else None
+    if not cache:
+        return ""
+    verdict = recorded_verdict(ts)
+    said = ("verdict not recorded" if verdict is None else "verdict: usable" if verdict["usable"] else
+            "verdict: NOT usable: " + "; ".join(verdict["reasons"]))
+    where = f"cached in {cache['path']}" if cache["path"] else "not cached"
+    how = ("read the T-S model from the cache" if cache["hit"] else
+           f"identified the T-S model (no --model given) in {cache['identify_s']:.1f} s")
+    line = f"nf-pin simulate: {how} ({said}); {where} (`nf-pin cache --list`, `nf-pin cache --clear`)"
+    print(line, file=sys.stderr)
+    return line
+
+
+def model_json(controller, model_path) -> dict:
+    """``model_usable`` (the recorded identify verdict; None: not recorded or no T-S model) and ``model_source``."""
+    ts = getattr(controller, "model", None) if isinstance(controller, NFAdaptiveController) else None
+    if ts is None:
+        return {"model_usable": None, "model_source": None}
+    verdict = recorded_verdict(ts)
+    cache = getattr(ts, "info", {}).get("cache") or {}
+    source = {"path": str(model_path), "cached": False} if model_path is not None else \
+        {"path": cache.get("path"), "cached": True, "cache_hit": cache.get("hit"),
+         "identify_s": cache.get("identify_s")}
+    return {"model_usable": None if verdict is None else verdict["usable"],
+            "model_reasons": [] if verdict is None else verdict["reasons"], "model_source": source}
+
+
 def run(args: argparse.Namespace) -> int:
     check_steps(args.duration, args.dt, names=("--duration", "--dt"))  # before loading or identifying anything
     start = time.perf_counter()
@@ -143,7 +196,9 @@ def run(args: argparse.Namespace) -> int:
             options["model"] = args.model
     if "model" in options:
         options["force"] = args.force
+        check_model_verdict(args.model, force=args.force)
     controller = make_controller(args.controller, arm, scenario=scenario, **options)
+    describe_model_source(controller)
     scenario, plant = plant_from_arguments(args, scenario)  # the realistic plant: after the controller, unknown to it
     setup = time.perf_counter() - start
     result = simulate(scenario, controller, dt=args.dt, record_every=max(1, int(round(1e-2 / args.dt))),
@@ -152,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
     metrics = tracking_metrics(result, **joint_limits(scenario.plant))  # effort, velocity and range checks
     fig = _figures(result, metrics, scenario, controller, setup)
     fig.update(plant_json(args))
+    fig.update(model_json(controller, args.model))
     if args.json:
         print_json(fig)
     else:

@@ -13,8 +13,11 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
+import nf_pin.controllers.trajectory
 import nf_pin.fuzzy
 import nf_pin.identification.data
 import nf_pin.identification.design
@@ -23,13 +26,15 @@ import nf_pin.identification.prior
 from nf_pin.exceptions import InvalidInputError, ModelFileError, OutputError
 from nf_pin.fuzzy.ts_model import TSModel
 from nf_pin.identification.pipeline import IdentificationResult, arm_fingerprint, identify
+from nf_pin.identification.verdict import model_verdict, record_verdict
 
-__all__ = ["load_model", "nf_model", "cache_dir", "CACHE_ENV", "IDENTIFY_OPTIONS", "arm_fingerprint"]
+__all__ = ["load_model", "nf_model", "cache_dir", "cached_models", "clear_cache", "CacheEntry", "CACHE_ENV",
+           "IDENTIFY_OPTIONS", "arm_fingerprint"]
 
 #: Environment variable overriding the model cache folder.
 CACHE_ENV = "NF_PIN_CACHE"
 #: Bumped when identification changes in a way that invalidates cached models.
-_CACHE_VERSION = 2
+_CACHE_VERSION = 3
 #: The keyword options of :func:`~nf_pin.identification.identify` a cached model is keyed by.
 IDENTIFY_OPTIONS = ("rules", "kappa", "fit", "bias", "ridge", "m", "seed", "samples", "dt", "clustering_space",
                     "consequent_weights", "premise", "consequent_constraint", "excitation", "estimate_derivatives",
@@ -62,11 +67,13 @@ def cache_dir() -> Path:
 
 
 def _code_fingerprint() -> str:
-    """A hash of the identification code (the fuzzy package, data collection, identify)."""
+    """A hash of the identification code (the fuzzy package, data collection, identify, the paper trajectory
+    its data runs follow)."""
     h = hashlib.sha256()
     files = sorted(Path(nf_pin.fuzzy.__file__).parent.rglob("*.py"))
     files += [Path(str(mod.__file__)) for mod in (nf_pin.identification.data, nf_pin.identification.design,
-                                                  nf_pin.identification.pipeline, nf_pin.identification.prior)]
+                                                  nf_pin.identification.pipeline, nf_pin.identification.prior,
+                                                  nf_pin.controllers.trajectory)]
     for f in files:
         h.update(f.name.encode())
         h.update(f.read_bytes())
@@ -97,14 +104,70 @@ def nf_model(arm, *, cache: bool | str | Path = True, **identify_options) -> TSM
         path = folder / f"ts-{safe}-{digest}.npz"
         if path.is_file():
             try:
-                return TSModel.load(path)
+                cached = TSModel.load(path)
+                cached.info["cache"] = {"path": str(path), "hit": True, "identify_s": None}
+                return cached
             except ModelFileError:  # a stale or broken cache entry: identify again
                 pass
-    model = identify(arm, free_run_check=False, **identify_options).model
+    start = time.perf_counter()
+    res = identify(arm, free_run_check=False, **identify_options)
+    model = res.model
+    record_verdict(model, model_verdict(res))
     if path is not None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             model.save(path)
         except (OSError, OutputError):  # an unwritable cache is not an error: the model is still good
-            pass
+            path = None
+    # where it came from, for the caller to say so (not saved: the file itself is the cache entry)
+    model.info["cache"] = {"path": None if path is None else str(path), "hit": False,
+                           "identify_s": time.perf_counter() - start}
     return model
+
+
+@dataclass(frozen=True)
+class CacheEntry:
+    """One cached T-S model: its file, size (bytes), arm, settings and recorded verdict."""
+
+    path: Path
+    size: int
+    arm: str
+    rules: int | None
+    fit: str | None
+    kappa: float | None
+    usable: bool | None
+
+    def to_dict(self) -> dict:
+        return {"path": str(self.path), "size": self.size, "arm": self.arm, "rules": self.rules, "fit": self.fit,
+                "kappa": self.kappa, "usable": self.usable}
+
+
+def cached_models(folder: str | Path | None = None) -> list[CacheEntry]:
+    """The models in the cache folder (default :func:`cache_dir`), newest first; an unreadable file is listed
+    with what its name says."""
+    folder = Path(folder) if folder is not None else cache_dir()
+    out = []
+    for path in sorted(folder.glob("ts-*.npz"), key=lambda p: p.stat().st_mtime, reverse=True) if folder.is_dir() \
+            else []:
+        try:
+            info = TSModel.load(path).info
+        except ModelFileError:
+            info = {}
+        verdict = info.get("verdict") if isinstance(info.get("verdict"), dict) else {}
+        out.append(CacheEntry(path=path, size=path.stat().st_size, arm=str(info.get("arm", path.stem.split("-")[1])),
+                              rules=info.get("rules"), fit=info.get("fit"), kappa=info.get("kappa"),
+                              usable=verdict.get("usable")))
+    return out
+
+
+def clear_cache(folder: str | Path | None = None) -> list[Path]:
+    """Delete the cached models (``ts-*.npz``, nf-pin's own files only) of the cache folder; the removed paths."""
+    folder = Path(folder) if folder is not None else cache_dir()
+    removed = []
+    for path in sorted(folder.glob("ts-*.npz")) if folder.is_dir() else []:
+        try:
+            path.unlink()
+            removed.append(path)
+        except FileNotFoundError:
+            pass
+    return removed

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Verdict", "model_verdict", "MAX_G_INVERSE_ERROR", "MIN_VAF"]
+__all__ = ["Verdict", "model_verdict", "record_verdict", "recorded_verdict", "MAX_G_INVERSE_ERROR", "MIN_VAF"]
 
 #: Largest mean relative error of sum theta_i G_i^-1 against M(q) for a usable model (issue 13).
 MAX_G_INVERSE_ERROR = 0.25
@@ -105,3 +105,18 @@ def model_verdict(result, *, max_g_inverse_error: float = MAX_G_INVERSE_ERROR, m
         low = [f"joint {j + 1} {a:.3f}" for j, a in enumerate(vals) if a < min_vaf]
         reasons.append(f"validation VAF below {min_vaf:g} ({', '.join(low)})")
     return Verdict(usable=not reasons, reasons=reasons, checks=checks)
+
+
+def record_verdict(model, verdict: Verdict) -> None:
+    """Write ``verdict`` (usable and its reasons) into the model's metadata, ``info["verdict"]``, so that
+    the model file carries it to ``simulate --model`` (:func:`recorded_verdict`)."""
+    model.info["verdict"] = {"usable": bool(verdict.usable), "reasons": list(verdict.reasons)}
+
+
+def recorded_verdict(model) -> dict | None:
+    """``{"usable": bool, "reasons": [...]}`` recorded by :func:`record_verdict`, or None (a model
+    identified through the Python API without it, or an older file)."""
+    v = getattr(model, "info", {}).get("verdict")
+    if isinstance(v, dict) and "usable" in v:
+        return {"usable": bool(v["usable"]), "reasons": [str(r) for r in v.get("reasons", [])]}
+    return None
