@@ -160,11 +160,11 @@ def _computed_torque_nominal(arm, scenario, model, options):
 
 
 _SPECS = (
-    ControllerSpec("nf", "dynamic NF (Sun et al. 2003)", "#D55E00",
+    ControllerSpec("nf", "NF, nf-pin default", "#D55E00",
                    "the paper's dynamic-inversion NF adaptive controller, nf-pin's default variant",
                    _nf_builder("nf", "default", NF_DEFAULT), learning_rates=True, variant=NF_DEFAULT,
                    variant_name="default"),
-    ControllerSpec("nf-paper", "dynamic NF, as written", "#8C3B00",
+    ControllerSpec("nf-paper", "NF of Sun et al. 2003, as written", "#8C3B00",
                    "the same controller with the paper's method as written (Secs. 4.1-4.2)",
                    _nf_builder("nf-paper", "paper", NF_PAPER), learning_rates=True, variant=NF_PAPER,
                    variant_name="paper"),
