@@ -17,7 +17,7 @@ from nf_pin.cli.common import (
 )
 from nf_pin.limits import check_steps
 from nf_pin.reproduce import DEFAULT_CONTROLLERS, SCENARIO_NAMES, ReproduceConfig, reproduce
-from nf_pin.simulation.metrics import window_label
+from nf_pin.simulation.metrics import status_text, window_label
 
 
 def add_arguments(p) -> None:
@@ -54,13 +54,11 @@ def run(args) -> int:
         return 0
     print(f"wrote {len(res.files)} files into {res.out}/ in {res.wall_s:.1f} s")
     w = window_label(res.metrics[0].get("window", 10.0)) if res.metrics else "10 s"
-    print(f"{'scenario':8} {'controller':24} {'RMS last ' + w + ' (rad)':>28} {'max |tau|, t >= 1 s (N m)':>26}  "
-          "diverged")
+    print(f"{'scenario':8} {'controller':24} {'status':24} {'RMS last ' + w + ' (rad)':>28} "
+          f"{'max |tau|, t >= 1 s (N m)':>26}")
     for m in res.metrics:
-        stop = f"diverged at t = {m['t_diverged']:.4g} s" if m["diverged"] and m.get("t_diverged") is not None \
-            else "diverged"
-        rms = stop if m["diverged"] else ", ".join(f"{x:.3g}" for x in m["rms_last10"])
-        tau = stop if m["diverged"] else ", ".join(f"{x:.4g}" for x in m.get("tau_peak_after1") or m["tau_max"])
-        print(f"{m['scenario']:8} {m['controller']:24} {rms:>28} {tau:>26}  {'yes' if m['diverged'] else 'no'}")
+        rms = "-" if m["diverged"] else ", ".join(f"{x:.3g}" for x in m["rms_last10"])  # a stopped run: no errors
+        tau = "-" if m["diverged"] else ", ".join(f"{x:.4g}" for x in m.get("tau_peak_after1") or m["tau_max"])
+        print(f"{m['scenario']:8} {m['controller']:24} {status_text(m):24} {rms:>28} {tau:>26}")
     print(f"report: {res.out / 'report.html'} (one page, offline; also report.md)")
     return 0

@@ -49,7 +49,7 @@ from nf_pin.identification.verdict import recorded_verdict
 from nf_pin.limits import check_steps
 from nf_pin.runner import make_controller
 from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metrics
-from nf_pin.simulation.metrics import joint_limits, limit_notes, limits_broken, window_label
+from nf_pin.simulation.metrics import joint_limits, limit_notes, limits_broken, status_text, window_label
 from nf_pin.simulation.scenarios import FIG3_SCALINGS, FIG4_SCALINGS
 
 __all__ = ["add_arguments", "run", "DEFAULT_CONTROLLER"]
@@ -108,22 +108,25 @@ def _print_text(fig: dict) -> None:
 
     w = window_label(fig.get("window", 10.0))
 
-    status = {"diverged": "DIVERGED", "failed to track": "FAILED TO TRACK",
+    status = {"diverged": "DIVERGED" + status_text(fig)[len("diverged"):], "failed to track": "FAILED TO TRACK",
               "not judged": "too short to judge tracking"}.get(fig.get("status", ""), "tracking")
     neurons = "-" if fig["neurons"] is None else str(fig["neurons"])
     print(f"{fig['controller']} on {fig['arm']}, scenario {fig['scenario']} ({fig['scenario_description']})")
     print(f"  {fig['duration']:g} s, {fig['steps']} RK4 steps of {fig['dt']:g} s, {status}; "
           f"loop {fig['wall_s']:.1f} s wall; neurons {neurons}")
-    print(" " * 28 + "  ".join(f"{'joint ' + str(j + 1):>10}" for j in range(len(fig["rms_last10"]))))
+    print(" " * 28 + "  ".join(f"{'joint ' + str(j + 1):>10}" for j in range(len(fig["tau_rms"]))))
     rows = [(f"RMS |e|, first {w}", fig["rms_first10"], "rad"), (f"RMS |e|, last {w}", fig["rms_last10"], "rad"),
             (f"max |e|, last {w}", fig["max_last10"], "rad"), ("RMS torque, whole run", fig["tau_rms"], "N m"),
             ("max |torque|, whole run", fig["tau_max"], "N m")]  # its max: the t = 0 spike of the initial error
-    if fig.get("tau_peak_after1"):
+    if fig.get("tau_peak_after1") or fig.get("diverged"):
         rows.append(("max |torque|, t >= 1 s", fig["tau_peak_after1"], "N m"))
     rows += [(f"RMS torque, last {w}", fig["tau_rms_last10"], "N m"),
              (f"max |torque|, last {w}", fig["tau_max_last10"], "N m")]
     for label, values, unit in rows:
-        print(f"  {label:<24}: {fmt(values)}  {unit}")
+        if values is None:  # a diverged run's windows: withheld (Metrics.to_dict)
+            print(f"  {label:<24}: (withheld: {status_text(fig)})")
+        else:
+            print(f"  {label:<24}: {fmt(values)}  {unit}")
     if fig.get("saturated_fraction") is not None:
         print(f"  {'saturated':<24}: {100 * fig['saturated_fraction']:.3g} % of the time at the torque limits "
               f"{fig['torque_limit_spec']} ({', '.join(f'{v:g}' for v in fig['torque_limit'])} N m)")
@@ -198,12 +201,12 @@ def run(args: argparse.Namespace) -> int:
         options["force"] = args.force
         check_model_verdict(args.model, force=args.force)
     controller = make_controller(args.controller, arm, scenario=scenario, **options)
-    describe_model_source(controller)
     scenario, plant = plant_from_arguments(args, scenario)  # the realistic plant: after the controller, unknown to it
     setup = time.perf_counter() - start
     result = simulate(scenario, controller, dt=args.dt, record_every=max(1, int(round(1e-2 / args.dt))),
                       control_period=args.control_period,
                       record_controller_state=isinstance(controller, NFAdaptiveController), **plant)
+    describe_model_source(controller)  # after the run: a bad input stays one line
     metrics = tracking_metrics(result, **joint_limits(scenario.plant))  # effort, velocity and range checks
     fig = _figures(result, metrics, scenario, controller, setup)
     fig.update(plant_json(args))

@@ -8,9 +8,15 @@ import numpy as np
 
 from nf_pin.arm.urdf import continuous_joints
 
-__all__ = ["Metrics", "tracking_metrics", "window_label", "saturation", "joint_limits", "velocity_check",
+__all__ = ["Metrics", "WINDOWED", "status_text", "tracking_metrics", "window_label", "saturation", "joint_limits",
+           "velocity_check",
            "position_check", "limit_notes", "limits_broken", "TRANSIENT",
            "effort_check", "tracking_status", "STATUSES", "TRACKING_FRACTION"]
+
+
+#: The per-joint figures over a window, withheld (None) in a diverged run's :meth:`Metrics.to_dict`.
+WINDOWED = ("rms_first10", "max_first10", "rms_last10", "max_last10", "tau_peak_after1", "tau_rms_last10",
+            "tau_max_last10")
 
 
 @dataclass
@@ -79,9 +85,17 @@ class Metrics:
     position_limit_exceeded: dict | None = None
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The fields as a dict; a diverged run's windowed figures (:data:`WINDOWED`) are None: the numbers of
+        a stopped run are not errors of the method (its ``t_diverged`` and whole-run torques stay)."""
+        d = asdict(self)
+        if self.diverged:
+            d.update({k: None for k in WINDOWED})
+        return d
 
     def __repr__(self) -> str:
+        if self.diverged:
+            at = f" at t = {self.t_diverged:.4g} s" if self.t_diverged is not None else ""
+            return f"Metrics({self.controller} on {self.arm}/{self.scenario}, {self.duration:g} s: diverged{at})"
         last = ", ".join(f"{v:.3g}" for v in self.rms_last10)
         return (f"Metrics({self.controller} on {self.arm}/{self.scenario}, {self.duration:g} s: {self.status}; "
                 f"RMS |e| last window ({last}) rad)")
@@ -94,8 +108,9 @@ class Metrics:
         lines = [repr(self)]
         if self.status_reason:
             lines.append(f"  {self.status}: {self.status_reason}")
-        lines += [f"  RMS |e| first / last window: ({nums(self.rms_first10)}) / ({nums(self.rms_last10)}) rad",
-                  f"  RMS / max |torque|: ({nums(self.tau_rms)}) / ({nums(self.tau_max)}) N m"]
+        if not self.diverged:  # a stopped run's windows are no errors of the method
+            lines.append(f"  RMS |e| first / last window: ({nums(self.rms_first10)}) / ({nums(self.rms_last10)}) rad")
+        lines.append(f"  RMS / max |torque|: ({nums(self.tau_rms)}) / ({nums(self.tau_max)}) N m")
         lines += [f"  {note}" for note in limit_notes(self.to_dict())]
         return "\n".join(lines)
 
@@ -343,6 +358,15 @@ def tracking_metrics(result, *, window: float = 10.0, effort_limits=None, veloci
         velocity_ratio=v_ratio, velocity_limit_exceeded=v_exceeded,
         position_excess=q_excess, position_limit_exceeded=q_exceeded,
     )
+
+
+def status_text(metrics: dict) -> str:
+    """The verdict of a run for tables (a :meth:`Metrics.to_dict`): ``tracking``, ``failed to track``,
+    ``diverged at t = 2.05 s`` or ``too short to judge``."""
+    if metrics.get("diverged"):
+        t = metrics.get("t_diverged")
+        return "diverged" + (f" at t = {t:.4g} s" if t is not None else "")
+    return {"not judged": "too short to judge"}.get(metrics.get("status") or "tracking", metrics.get("status"))
 
 
 def window_label(seconds: float) -> str:

@@ -71,7 +71,8 @@
     m[2] = z * x * v - y * s; m[6] = z * y * v + x * s; m[10] = c + z * z * v;
     return m;
   }
-  var LOG_FLOOR = 1e-7;  // rad: the log-scale error plot shows smaller errors at this floor
+  var LOG_FLOOR = 1e-15;  // rad: the log-scale error plot's lowest floor (the axis starts at the data's smallest value)
+  var SPIKE_UNTIL = 1.0;  // s: torque axes are scaled to t >= 1 s; the t = 0 spike of the initial error is marked
   var IDENTITY = new Float64Array([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]);
   var jointPlacements = R.tree.joints.map(function (j) { return new Float64Array(j.placement); });
   function forward(q) {  // oMi for i = 0 (universe) .. n
@@ -264,18 +265,40 @@
       cursor: { drag: { x: false, y: false }, points: { show: false } },
       legend: { show: opts.legend !== false, live: false },
       scales: { x: { time: false }, y: opts.log ? { distr: 3, log: 10 } : { auto: true } },
-      axes: [{ label: "t (s)", size: 36 }, { size: 62, values: function (u, v) {
+      axes: [{ label: "t (s)", size: 36 }, { size: 70, space: 24, values: function (u, v) {
+        var step = v.length > 1 ? Math.abs(v[1] - v[0]) : 0;
         return v.map(function (x) {
           if (x === null) return "";
-          if (x === 0) return "0";
-          if (opts.log || Math.abs(x) < 1e-3) return x.toExponential(0);
-          return Math.abs(x) >= 1e4 ? x.toExponential(1) : +x.toPrecision(3) + "";
+          if (Math.abs(x) < step * 1e-6 || x === 0) return "0";
+          if (opts.log) return x.toExponential(0);
+          if (Math.abs(x) < 1e-3 || Math.abs(x) >= 1e4) return x.toExponential(step && Math.abs(x / step) >= 10 ? 2 : 1);
+          return +x.toPrecision(3) + "";
         });
       } }],
       series: [{ label: "t" }].concat(seriesSpec),
     };
     if (opts.xrange) spec.scales.x.range = function () { return opts.xrange; };
+    var yr = yRange(opts.rangeData || data, opts);
+    if (yr) spec.scales.y.range = function () { return yr; };
     return new uPlot(spec, data, el);
+  }
+  function yRange(data, opts) {
+    // the y axis covers the data (from opts.from s on when given): padded, never a collapsed range
+    var lo = Infinity, hi = -Infinity, x = data[0];
+    for (var k = 1; k < data.length; k++) {
+      var col = data[k];
+      for (var i = 0; i < col.length; i++) {
+        var v = col[i];
+        if (v === null || !isFinite(v) || (opts.from !== undefined && x[i] < opts.from)) continue;
+        if (opts.log && v <= 0) continue;
+        if (v < lo) lo = v;
+        if (v > hi) hi = v;
+      }
+    }
+    if (!isFinite(lo) || !isFinite(hi)) return null;
+    if (opts.log) return [Math.max(lo / 2, LOG_FLOOR), Math.max(hi * 2, lo * 10)];
+    var pad = (hi - lo) * 0.08 || Math.max(Math.abs(hi) * 0.1, 1e-12);
+    return [lo - pad, hi + pad];
   }
   function destroyCharts(panel) {
     charts = charts.filter(function (e) {
@@ -297,14 +320,24 @@
       tau.push(column(s, c.name, 1 + N + tauJoint));
       return { label: c.label, stroke: c.color, width: 1.25, show: !!state.selected[c.name] };
     });
-    makeChart("plot-error", spec, err, { panel: "main", log: log, height: 210, legend: false });
+    var shown = function (data) {  // the selected controllers' columns, for the axis ranges
+      return [data[0]].concat(data.slice(1).filter(function (_, k) { return spec[k].show; }));
+    };
+    makeChart("plot-error", spec, err, { panel: "main", log: log, height: 210, legend: false, rangeData: shown(err) });
     makeChart("plot-torque", spec.map(function (o) { return Object.assign({}, o); }), tau,
-              { panel: "main", height: 210, legend: false });
+              { panel: "main", height: 210, legend: false, from: s.t0 + SPIKE_UNTIL, rangeData: shown(tau) });
     document.querySelectorAll("#right .plot-title")[0].innerHTML =
       state.signal === "norm" ? "tracking error norm &#8214;e&#8214; = &#8214;q &minus; q<sub>d</sub>&#8214; (rad)"
                               : "tracking error e = q<sub>" + (tauJoint + 1) + "</sub> &minus; q<sub>d," + (tauJoint + 1) + "</sub> (rad)";
+    var spike = 0;  // the largest |tau| before t = 1 s among the shown runs: off the axis, marked in the title
+    tau.slice(1).forEach(function (col, k) {
+      if (!spec[k].show) return;
+      for (var i = 0; i < x.length && x[i] < s.t0 + SPIKE_UNTIL; i++) if (col[i] !== null) spike = Math.max(spike, Math.abs(col[i]));
+    });
     document.querySelectorAll("#right .plot-title")[1].innerHTML =
-      "control torque &tau;<sub>" + (tauJoint + 1) + "</sub> (N m)" + (state.signal === "norm" ? " (joint 1; pick a joint above)" : "");
+      "control torque &tau;<sub>" + (tauJoint + 1) + "</sub> (N m)" + (state.signal === "norm" ? " (joint 1; pick a joint above)" : "") +
+      " <span class='spike'>axis scaled to t &ge; " + SPIKE_UNTIL + " s; the t = 0 spike of the initial error reaches |&tau;| = " +
+      (+spike.toPrecision(3)) + " N m</span>";
     updateCursors();
   }
   function buildPaperPanels() {
@@ -333,15 +366,8 @@
       e.line.style.left = x + "px";
     });
   }
-  function applySelectionToPlots() {
-    charts.forEach(function (e) {
-      if (e.panel !== "main") return;
-      var s = sc(), k = 1;
-      R.controllers.forEach(function (c) {
-        if (!s.runs[c.name]) return;
-        e.u.setSeries(k++, { show: !!state.selected[c.name] });
-      });
-    });
+  function applySelectionToPlots() {  // rebuilt: the axes cover the selected runs' data
+    if (charts.length) buildMainPlots();
   }
 
   // ------------------------------------------------------------------ tables
@@ -357,9 +383,23 @@
     if (typeof v === "boolean") return v ? "yes" : "no";
     return esc(v);
   }
-  var COLUMNS = [["scenario", "scenario"], ["controller", "controller"], ["neurons", "neurons"],
-    ["rms_first10", "RMS first 10 s (rad)"], ["rms_last10", "RMS last 10 s (rad)"], ["max_last10", "max last 10 s (rad)"],
-    ["tau_rms", "RMS torque (N m)"], ["tau_max", "max torque (N m)"], ["diverged", "diverged"]];
+  function windowLabel() {
+    var w = R.metrics.length && typeof R.metrics[0].window === "number" ? R.metrics[0].window : 10;
+    return +w.toPrecision(3) + " s";
+  }
+  var COLUMNS = [["scenario", "scenario"], ["controller", "controller"], ["status", "status"], ["neurons", "neurons"],
+    ["rms_first10", "RMS first " + windowLabel() + " (rad)"], ["rms_last10", "RMS last " + windowLabel() + " (rad)"],
+    ["max_last10", "max last " + windowLabel() + " (rad)"],
+    ["tau_rms", "RMS torque (N m)"], ["tau_peak_after1", "max torque after 1 s (N m)"],
+    ["saturated_fraction", "saturated (fraction of time)"]];
+  // the windowed figures Metrics.to_dict() withholds for a diverged run
+  var WITHHELD = ["rms_first10", "max_first10", "rms_last10", "max_last10", "tau_peak_after1", "tau_rms_last10",
+    "tau_max_last10"];
+  function statusText(m) {
+    if (m.status === "diverged" || m.diverged)
+      return "diverged" + (typeof m.t_diverged === "number" ? " at t = " + (+m.t_diverged.toPrecision(4)) + " s" : "");
+    return m.status || "tracking";
+  }
   var sortBy = { key: null, dir: 1 };
   function metricsTable() {
     var rows = R.metrics.slice();
@@ -378,13 +418,17 @@
     rows.forEach(function (m) {
       h.push("<tr class='" + (m.scenario === state.scenario ? "current" : "") + "'>");
       COLUMNS.forEach(function (c) {
-        var v = m[c[0]], bad = c[0] === "diverged" && v;
+        var v = m[c[0]], bad = c[0] === "status" && statusText(m) !== "tracking";
+        if (c[0] === "status") v = statusText(m);
+        var withheld = (v === null || v === undefined) && m.diverged && WITHHELD.indexOf(c[0]) >= 0;
         h.push("<td class='" + (typeof v === "number" || Array.isArray(v) ? "num" : "") + (bad ? " bad" : "") + "'>" +
-               fmt(v, c[0].indexOf("tau") === 0 ? 4 : 3) + "</td>");
+               (withheld ? "<span title='the run diverged: no error figures'>(diverged)</span>" :
+                fmt(v, c[0].indexOf("tau") === 0 ? 4 : 3)) + "</td>");
       });
       h.push("</tr>");
     });
     h.push("</tbody></table><p class='hint'>Per-joint values are listed q1, q2, ...; sorting uses their Euclidean norm. " +
+           "A diverged run shows no error figures (its torques are those of what was run). " +
            "metrics.csv and metrics.json hold the same numbers.</p>");
     var el = document.getElementById("metrics-table");
     el.innerHTML = h.join("");
@@ -440,7 +484,7 @@
       var l = document.createElement("label");
       l.innerHTML = "<input type='checkbox' data-controller='" + esc(c.name) + "'" + (state.selected[c.name] ? " checked" : "") +
         "><span class='swatch' style='background:" + c.color + "'></span>" + esc(c.label) +
-        (divergedSomewhere(c.name) ? " <span class='bad'>(diverged)</span>" : "");
+        " <span class='bad diverged-note' data-controller='" + esc(c.name) + "'></span>";
       l.querySelector("input").addEventListener("change", function (ev) {
         state.selected[c.name] = ev.target.checked; applySelectionToPlots(); render(); writeHash();
       });
@@ -482,6 +526,10 @@
     });
     document.getElementById("scenario-description").textContent = sc().description;
     var s = sc();
+    document.querySelectorAll(".diverged-note").forEach(function (el) {  // per scenario: this tab's runs
+      var run = s.runs[el.getAttribute("data-controller")];
+      el.textContent = run && run.diverged ? "(diverged on " + s.name + ")" : "";
+    });
     state.t = Math.max(s.t0, Math.min(s.t0 + s.duration, state.t));
     buildMainPlots(); buildPaperPanels(); metricsTable(); render();
   }
@@ -594,5 +642,13 @@
       return tipOf(forward(q));
     },
     charts: function () { return charts.length; },
+    axes: function () {  // per plot: [y min, y max, the y ticks drawn], for tests
+      var out = {};
+      charts.forEach(function (e) {
+        var splits = (e.u.axes[1] && e.u.axes[1]._splits) || [];
+        out[e.u.root.parentNode.id] = [e.u.scales.y.min, e.u.scales.y.max, splits.filter(function (v) { return v !== null; })];
+      });
+      return out;
+    },
   };
 })();
