@@ -70,7 +70,7 @@ def test_identify_then_simulate_with_defaults_chain(capsys, tmp_path):
     """`nf-pin identify two_link --out m.npz` then `nf-pin simulate two_link --model m.npz`: both exit 0 (about 8 s)."""
     model = tmp_path / "m.npz"
     assert main(["identify", "two_link", "--out", str(model)]) == 0
-    assert "the controller `nf-pin simulate` runs by default" in capsys.readouterr().out
+    assert "the controller nf-pin simulate runs by default" in capsys.readouterr().out
     assert main(["simulate", "two_link", "--model", str(model), "--duration", "3"]) == 0
 
 

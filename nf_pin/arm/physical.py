@@ -237,9 +237,16 @@ def check_mimic(root: ET.Element, path: str | Path, locked_joints: Sequence[str]
         name = joint.get("name", "?")
         mimic = joint.find("mimic")
         if mimic is not None and joint.get("type") in _MOVABLE and name not in locked_joints:
+            master = mimic.get("joint", "?")
+            types = {j.get("name"): j.get("type") for j in root.findall("joint")}
+            movable = [j for j, kind in types.items() if kind in _MOVABLE and j not in locked_joints]
+            # a gripper's fingers (the joint followed is prismatic too): lock both, if the arm keeps a joint
+            both = types.get(master) == "prismatic" and master not in locked_joints and len(movable) > 2
+            lock = [master, name] if both else [name]
+            what = "it and the joint it follows" if both else "it"
             raise URDFError(
-                f"{path}: joint '{name}' is a mimic joint (of '{mimic.get('joint', '?')}'), which nf-pin does not "
-                f"simulate: lock it with --lock-joints {name} (Python: Arm.from_urdf(path, locked_joints=['{name}']))")
+                f"{path}: joint '{name}' is a mimic joint (of '{master}'), which nf-pin does not simulate: lock "
+                f"{what} with --lock-joints {' '.join(lock)} (Python: Arm.from_urdf(path, locked_joints={lock!r}))")
 
 
 # ---------------------------------------------------------------------- model checks

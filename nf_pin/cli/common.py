@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
 import sys
 
 import numpy as np
@@ -13,7 +14,8 @@ from nf_pin.exceptions import InvalidInputError
 from nf_pin.serialize import dumps
 from nf_pin.simulation.plant import PlantSettings, describe_torque_limit, parse_friction, parse_torque_limit
 
-__all__ = ["positive_float", "positive_int", "nonnegative_int", "nonnegative_float", "load_arm", "print_json",
+__all__ = ["arm_words", "positive_float", "positive_int", "nonnegative_int", "nonnegative_float", "load_arm",
+           "print_json",
            "add_lock_joints", "add_plant_arguments", "plant_settings", "default_torque_limit",
            "resolve_plant_arguments", "plant_from_arguments", "plant_json"]
 
@@ -61,6 +63,12 @@ def add_lock_joints(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lock-joints", nargs="+", default=(), metavar="NAME",
                         help="fix these joints at their neutral position (e.g. a gripper's fingers); the arm keeps "
                              "the other joints")
+
+
+def arm_words(spec: str, lock_joints=()) -> str:
+    """The arm as the user gave it, for a hint's command: ``ARM [--lock-joints A B]``, shell-quoted."""
+    words = [str(spec)] + (["--lock-joints", *map(str, lock_joints)] if lock_joints else [])
+    return shlex.join(words)
 
 
 def load_arm(spec: str, lock_joints=()):

@@ -17,7 +17,15 @@ import argparse
 import numpy as np
 
 from nf_pin.atomic import check_output_path
-from nf_pin.cli.common import add_lock_joints, load_arm, nonnegative_float, positive_float, positive_int, print_json
+from nf_pin.cli.common import (
+    add_lock_joints,
+    arm_words,
+    load_arm,
+    nonnegative_float,
+    positive_float,
+    positive_int,
+    print_json,
+)
 from nf_pin.cli.simulate import DEFAULT_CONTROLLER
 from nf_pin.controllers.registry import CONTROLLERS, MODEL_CONTROLLERS
 from nf_pin.fuzzy.fit import FITS, PAPER_KAPPA
@@ -119,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
     record_verdict(res.model, model_verdict(res))  # simulate --model refuses a model marked not usable
     res.model.save(out)
     summary = summarize(res, out)
+    summary["arm_spec"] = arm_words(args.arm, args.lock_joints)  # what the hints repeat
     if args.json:
         print_json(summary)
     else:
@@ -198,10 +207,10 @@ def format_summary(s: dict) -> str:
                                                "NOT usable for the NF controller: " + "; ".join(v["reasons"])))
     if s.get("for"):
         other = [c for c in MODEL_CONTROLLERS if c != s["for"]]
-        default = " (the controller `nf-pin simulate` runs by default)" if s["for"] == DEFAULT_CONTROLLER else ""
+        default = " (the controller nf-pin simulate runs by default)" if s["for"] == DEFAULT_CONTROLLER else ""
         lines.append(f"model for              : {s['for']}{default}; simulate refuses it for "
-                     f"{' / '.join(other)}: `nf-pin identify {s['arm']} --for {other[0]} --out "
-                     f"{other[0]}-model.npz` makes one for that")
+                     f"{' / '.join(other)}: `nf-pin identify {s.get('arm_spec') or s['arm']} --for {other[0]} "
+                     f"--out {other[0]}-model.npz` makes one for that")
     else:
         lines.append("model for              : no NF variant's settings exactly (custom); accepted by nf and nf-paper")
     lines.append(f"wrote {s['out']}")

@@ -27,12 +27,14 @@ closing the initial error is reported, as the t = 0 torque spike is).
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 
 from nf_pin.cli.common import (
     add_lock_joints,
     add_plant_arguments,
+    arm_words,
     load_arm,
     plant_from_arguments,
     plant_json,
@@ -47,7 +49,7 @@ from nf_pin.exceptions import ModelMismatchError
 from nf_pin.identification.models import load_model
 from nf_pin.identification.verdict import recorded_verdict
 from nf_pin.limits import check_steps
-from nf_pin.runner import make_controller
+from nf_pin.runner import check_model, make_controller
 from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metrics
 from nf_pin.simulation.metrics import joint_limits, limit_notes, limits_broken, status_text, window_label
 from nf_pin.simulation.scenarios import FIG3_SCALINGS, FIG4_SCALINGS
@@ -138,15 +140,22 @@ def _print_text(fig: dict) -> None:
         print(f"  {'limit, t < 1 s' if 'initial transient' in note else 'LIMIT EXCEEDED'}: {note}")
 
 
-def check_model_verdict(path, *, force: bool) -> None:
-    """Refuse a ``--model`` whose identify verdict (recorded in the file) marks it not usable, unless ``force``
-    (then one warning line)."""
-    verdict = recorded_verdict(load_model(path))
+def check_model_file(path, arm, controller: str, *, force: bool, words: str = "ARM") -> None:
+    """Refuse a ``--model`` identified on another arm or for another variant (:func:`nf_pin.runner.check_model`),
+    or whose identify verdict (recorded in the file) marks it not usable, unless ``force`` (then one warning
+    line). The hints name the arm as the user gave it (``words``: the spec and its ``--lock-joints``)."""
+    ts = load_model(path)
+    try:
+        check_model(ts, arm, controller=controller, force=force)
+    except ModelMismatchError as exc:  # its hint, with the arm as given on this command line
+        raise ModelMismatchError(re.sub(r"`nf-pin identify \S+", f"`nf-pin identify {words}", str(exc))) from None
+    arm = words
+    verdict = recorded_verdict(ts)
     if verdict is None or verdict["usable"]:
         return
     what = f"the T-S model {path} is marked NOT usable by its identify verdict ({'; '.join(verdict['reasons'])})"
     if not force:
-        raise ModelMismatchError(f"{what}: identify a usable one (`nf-pin identify ARM --out MODEL.npz`), or pass "
+        raise ModelMismatchError(f"{what}: identify a usable one (`nf-pin identify {arm} --out MODEL.npz`), or pass "
                                  "--force to run it anyway")
     print(f"nf-pin simulate: warning: {what}; running it (--force): its result is not to be trusted", file=sys.stderr)
 
@@ -199,7 +208,8 @@ def run(args: argparse.Namespace) -> int:
             options["model"] = args.model
     if "model" in options:
         options["force"] = args.force
-        check_model_verdict(args.model, force=args.force)
+        check_model_file(args.model, arm, args.controller, force=args.force,
+                         words=arm_words(args.arm, args.lock_joints))
     controller = make_controller(args.controller, arm, scenario=scenario, **options)
     scenario, plant = plant_from_arguments(args, scenario)  # the realistic plant: after the controller, unknown to it
     setup = time.perf_counter() - start
