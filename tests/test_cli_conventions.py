@@ -106,3 +106,18 @@ def test_a_model_marked_not_usable_is_refused_without_force(capsys, tmp_path, mo
     assert entry["path"] == out["model_source"]["path"] and entry["usable"] is True
     assert main(["cache", "--clear"]) == 0 and "removed 1 cached model" in capsys.readouterr().out
     assert not list((tmp_path / "cache").glob("*.npz"))
+
+
+def test_diagnostics_a_user_can_read():
+    from nf_pin.cli.identify import _free_run_text
+    from nf_pin.cli.readings import _verdict
+    from nf_pin.cli.simulate import condition_note
+
+    assert "not identified" in condition_note(1.65e52) and "nothing to do" in condition_note(1.65e52)
+    assert "excited" in condition_note(4.66e8)
+    stopped = _free_run_text({"diverged": True, "t_diverged": 2.05, "rms": [0.0] * 6}, "{:.3g}")
+    assert "diverged at t = 2.05 s" in stopped and "RMS" not in stopped and " 0 " not in stopped
+    row = {"reading": "paper", "scenario": "fig2", "diverged": False, "t_diverged": None, "last10_norm": 0.1}
+    rows = [row, {**row, "reading": "pd (baseline)", "last10_norm": 0.2}]
+    assert _verdict(rows, 5.0)[0].startswith("verdicts withheld: 5 s runs are too short")
+    assert "last-10 s" in _verdict(rows, 50.0)[0]

@@ -147,7 +147,7 @@ def summarize(res, out) -> dict:
         "seed": res.settings["seed"], "estimate_derivatives": res.settings["estimate_derivatives"],
         "vaf": None if res.vaf_validation is None else res.vaf_validation.tolist(),
         "vaf_train": res.vaf_train.tolist(),
-        "vaf_validation_true": None if res.vaf_validation_true is None else res.vaf_validation_true.tolist(),
+        "vaf_noise_free": None if res.vaf_validation_true is None else res.vaf_validation_true.tolist(),
         "g_inverse_vs_m": None if gi is None else gi.mean,
         "g_inverse_vs_m_max": None if gi is None else gi.max,
         "g_symmetric": g.symmetric, "g_positive_definite": g.positive_definite,
@@ -169,6 +169,14 @@ def summarize(res, out) -> dict:
 
 def _nums(values, fmt="{:.3f}") -> str:
     return " ".join(fmt.format(v) for v in values)
+
+
+def _free_run_text(run: dict, fmt: str) -> str:
+    """A free run of the model: its RMS q error, or where it diverged (a stopped run's errors are no figures)."""
+    if run["diverged"]:
+        return (f"the model's simulation diverged at t = {run['t_diverged']:.3g} s (no error figures): the model "
+                "alone does not reproduce the arm's motion (the verdict's checks judge what the controller uses)")
+    return f"RMS q error {_nums(run['rms'], fmt)} rad"
 
 
 def format_summary(s: dict) -> str:
@@ -193,12 +201,10 @@ def format_summary(s: dict) -> str:
                  f"(mean max theta {s['mean_max_theta']:.3f})")
     cl, fr = s["closed_loop"], s["free_run"]
     if cl is not None:
-        lines.append(f"free run, closed loop  : RMS q error {_nums(cl['rms'], '{:.4g}')} rad"
-                     + (f" (diverged at t = {cl['t_diverged']:.3g} s)" if cl["diverged"] else ""))
+        lines.append("free run, closed loop  : " + _free_run_text(cl, "{:.4g}"))
     if fr is not None:
-        floor = f"; the arm replayed: {_nums(fr['replay_rms'], '{:.3g}')}" if fr["replay_rms"] is not None else ""
-        lines.append(f"free run, recorded u   : RMS q error {_nums(fr['rms'], '{:.3g}')} rad"
-                     + (f" (diverged at t = {fr['t_diverged']:.3g} s)" if fr["diverged"] else "") + floor)
+        floor = f"; the arm replayed: {_nums(fr['replay_rms'], '{:.3g}')} rad" if fr["replay_rms"] is not None else ""
+        lines.append("free run, recorded u   : " + _free_run_text(fr, "{:.3g}") + floor)
     if s.get("consequent_prior") == "nominal":
         lines.append(f"consequent prior       : the nominal arm's local model at each centre (G_i^-1 toward M(c_i)), "
                      f"weight {s['prior_weight']:g}: a grey-box model, G^-1 vs M is not independent of the arm")

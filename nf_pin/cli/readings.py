@@ -16,8 +16,10 @@ from nf_pin.atomic import OwnedFolder
 from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.readings import BASELINE, EXTENDED, READINGS, ROW_KEYS, markdown_table, run_readings, write_readings
+from nf_pin.report import MIN_CLAIM_DURATION
 from nf_pin.runner import ProcessExecutor
 from nf_pin.simulation import SCENARIOS
+from nf_pin.simulation.metrics import window_label
 
 __all__ = ["add_arguments", "run"]
 
@@ -42,8 +44,13 @@ def add_arguments(p) -> None:
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
 
 
-def _verdict(rows: list) -> list[str]:
-    """One line per scenario: the literal reading against PD."""
+def _verdict(rows: list, duration: float = 50.0) -> list[str]:
+    """One line per scenario: the literal reading against PD (withheld for runs too short to judge, as
+    ``reproduce`` withholds its claims: :data:`nf_pin.report.MIN_CLAIM_DURATION`)."""
+    if duration < MIN_CLAIM_DURATION:
+        return [f"verdicts withheld: {duration:g} s runs are too short to judge adaptation (they need "
+                f"{MIN_CLAIM_DURATION:g} s or more; the paper shows 50 s)"]
+    w = window_label(min(10.0, duration))
     cell = {(r["reading"], r["scenario"]): r for r in rows}
     lines = []
     for s in dict.fromkeys(r["scenario"] for r in rows):
@@ -54,9 +61,9 @@ def _verdict(rows: list) -> list[str]:
             lines.append(f"{s}: the paper as written DIVERGES at {paper['t_diverged']:.1f} s")
         elif pd["diverged"] or paper["last10_norm"] < pd["last10_norm"]:
             lines.append(f"{s}: the paper as written tracks better than PD "
-                         f"({paper['last10_norm']:.3g} vs {pd['last10_norm']:.3g} rad, last-10 s RMS |e|)")
+                         f"({paper['last10_norm']:.3g} vs {pd['last10_norm']:.3g} rad, last-{w} RMS |e|)")
         else:
-            lines.append(f"{s}: the paper as written is bounded but does NOT track: last-10 s RMS |e| "
+            lines.append(f"{s}: the paper as written is bounded but does NOT track: last-{w} RMS |e| "
                          f"{paper['last10_norm']:.3g} rad vs PD {pd['last10_norm']:.3g} rad")
     return lines
 
@@ -85,9 +92,10 @@ def run(args) -> int:
     if args.json:
         print_json([{k: r[k] for k in ROW_KEYS} for r in rows])
         return 0
-    print(f"{args.arm}: last-10 s RMS tracking error per joint (rad), {args.duration:g} s runs")
+    print(f"{args.arm}: last-{window_label(min(10.0, args.duration))} RMS tracking error per joint (rad), "
+          f"{args.duration:g} s runs")
     print(markdown_table(rows), end="")
-    for line in _verdict(rows):
+    for line in _verdict(rows, args.duration):
         print(line)
     if files:
         print("wrote " + ", ".join(str(f) for f in files))

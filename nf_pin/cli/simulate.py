@@ -135,9 +135,19 @@ def _print_text(fig: dict) -> None:
     if fig.get("weights_norm_end") is not None:
         print(f"  ||W|| at the end     : {fig['weights_norm_end']:.4g}")
     if fig.get("regressor_condition") is not None:
-        print(f"  cond(Y) along the run: {fig['regressor_condition']:.3g} (unit-RMS columns)")
+        cond = fig["regressor_condition"]
+        print(f"  cond(Y) along the run: {cond:.3g} ({condition_note(cond)})")
     for note in limit_notes(fig):
         print(f"  {'limit, t < 1 s' if 'initial transient' in note else 'LIMIT EXCEEDED'}: {note}")
+
+
+def condition_note(cond: float) -> str:
+    """What ``cond(Y)``, the condition number of the NF regressor (28) along the run, means for the user."""
+    if not cond < 1e12:
+        return ("the run does not excite every NF weight (some regressor columns are combinations of others): "
+                "the weights are not identified from it, which tracking does not need; nothing to do unless "
+                "you read the weights as the arm's dynamics (docs/controller.md, Diagnostics)")
+    return "every NF weight is excited by the run (unit-RMS columns; docs/controller.md, Diagnostics)"
 
 
 def check_model_file(path, arm, controller: str, *, force: bool, words: str = "ARM") -> None:
