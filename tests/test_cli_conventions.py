@@ -121,3 +121,23 @@ def test_diagnostics_a_user_can_read():
     rows = [row, {**row, "reading": "pd (baseline)", "last10_norm": 0.2}]
     assert _verdict(rows, 5.0)[0].startswith("verdicts withheld: 5 s runs are too short")
     assert "last-10 s" in _verdict(rows, 50.0)[0]
+
+
+def test_traps_short_runs_and_the_noise_wording(capsys):
+    from pathlib import Path
+
+    from nf_pin.arm import Arm
+    from nf_pin.cli.common import warn_short_runs
+    from nf_pin.simulation import paper_scenario
+
+    code = main(["simulate", "two_link", "--scenario", "fig3", "--controller", "pd", "--duration", "2", "--json"])
+    err = capsys.readouterr().err
+    assert code == 0 and "fig3's disturbance starts at t = 3 s, after the end of the 2 s run" in err
+    arm = Arm.load("two_link")
+    warn_short_runs("reproduce", [paper_scenario(s, arm, duration=4.0) for s in ("fig2", "fig3", "fig4")], 4.0)
+    assert capsys.readouterr().err == ""
+    sim = build_parser()._subparsers._group_actions[0].choices["simulate"]
+    [noise] = [a for a in sim._actions if "--noise" in a.option_strings]
+    phrase = "one draw per instant t = k dt/2 of the RK4 grid (each stage time)"
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "plant.md").read_text()
+    assert phrase in noise.help and phrase in docs and "zero-mean Gaussian" in noise.help and "zero-mean" in docs

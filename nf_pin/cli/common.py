@@ -15,7 +15,7 @@ from nf_pin.serialize import dumps
 from nf_pin.simulation.plant import PlantSettings, describe_torque_limit, parse_friction, parse_torque_limit
 
 __all__ = ["arm_words", "positive_float", "positive_int", "nonnegative_int", "nonnegative_float", "load_arm",
-           "print_json",
+           "print_json", "warn_short_runs",
            "add_lock_joints", "add_plant_arguments", "plant_settings", "default_torque_limit",
            "resolve_plant_arguments", "plant_from_arguments", "plant_json"]
 
@@ -81,6 +81,17 @@ def load_arm(spec: str, lock_joints=()):
     return Arm.load(spec, locked_joints=tuple(lock_joints or ()))
 
 
+def warn_short_runs(command: str, scenarios, duration: float) -> None:
+    """One stderr line per scenario whose disturbance starts at or after the end of a ``duration`` s run
+    (fig3's starts at 3 s): the run is then the nominal one."""
+    for sc in scenarios:
+        onset = getattr(getattr(sc, "disturbance", None), "onset", None)
+        if onset is not None and duration <= onset:
+            print(f"nf-pin {command}: warning: {sc.name}'s disturbance starts at t = {onset:g} s, after the end of "
+                  f"the {duration:g} s run: {sc.name} is then the nominal run (use --duration more than {onset:g})",
+                  file=sys.stderr)
+
+
 def print_json(obj) -> None:
     """``obj`` as JSON on stdout (the one encoder, :func:`nf_pin.serialize.dumps`)."""
     sys.stdout.write(dumps(obj) + "\n")
@@ -111,8 +122,9 @@ def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
                              "joint or one per joint (N m). The shipped two_link's 5000 N m limits are never "
                              "reached: its runs are the paper's")
     parser.add_argument("--noise", type=nonnegative_float, default=None, metavar="STD",
-                        help="measurement noise: std of a Gaussian error on q (rad) and q' (rad/s) seen by the "
-                             "controller, one draw per RK4 step (default none)")
+                        help="measurement noise: std of a zero-mean Gaussian error on q (rad) and q' (rad/s) seen "
+                             "by the controller only, one draw per instant t = k dt/2 of the RK4 grid (each stage "
+                             "time), seeded (default none)")
     parser.add_argument("--noise-seed", type=nonnegative_int, default=0, metavar="SEED",
                         help="seed of the measurement noise (default 0)")
     parser.add_argument("--friction", type=_friction_arg, default=None, metavar="VISCOUS[:COULOMB]",

@@ -14,9 +14,11 @@ from nf_pin.cli.common import (
     positive_int,
     print_json,
     resolve_plant_arguments,
+    warn_short_runs,
 )
 from nf_pin.limits import check_steps
 from nf_pin.reproduce import DEFAULT_CONTROLLERS, SCENARIO_NAMES, ReproduceConfig, reproduce
+from nf_pin.simulation import SCENARIOS, paper_scenario
 from nf_pin.simulation.metrics import status_text, window_label
 
 
@@ -43,7 +45,10 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     check_steps(args.duration, args.dt, names=("--duration", "--dt"))  # before identifying anything
-    resolve_plant_arguments(args, load_arm(args.arm, lock_joints=args.lock_joints))
+    arm = load_arm(args.arm, lock_joints=args.lock_joints)
+    resolve_plant_arguments(args, arm)
+    warn_short_runs("reproduce", [paper_scenario(s, arm, duration=args.duration) for s in args.scenarios
+                                  if s in SCENARIOS], args.duration)
     cfg = ReproduceConfig(out=args.out, duration=args.duration, arm=args.arm, controllers=tuple(args.controllers),
                           scenarios=tuple(args.scenarios), dt=args.dt, jobs=args.jobs,
                           animate=not args.no_animation, fps=args.fps, seed=args.seed,

@@ -41,6 +41,7 @@ from nf_pin.cli.common import (
     positive_float,
     print_json,
     resolve_plant_arguments,
+    warn_short_runs,
 )
 from nf_pin.controllers.nf_accuracy import regressor_condition
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController
@@ -209,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
     resolve_plant_arguments(args, arm)
     scenario = paper_scenario(args.scenario, arm, duration=args.duration,
                               disturbance_scaling=args.disturbance_scaling, payload_scaling=args.payload_scaling)
+    warn_short_runs("simulate", [scenario], args.duration)
     options = {}
     if args.model is not None:
         if not CONTROLLERS[args.controller].needs_model:
