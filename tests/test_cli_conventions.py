@@ -141,3 +141,19 @@ def test_traps_short_runs_and_the_noise_wording(capsys):
     phrase = "one draw per instant t = k dt/2 of the RK4 grid (each stage time)"
     docs = (Path(__file__).resolve().parents[1] / "docs" / "plant.md").read_text()
     assert phrase in noise.help and phrase in docs and "zero-mean Gaussian" in noise.help and "zero-mean" in docs
+
+
+@pytest.mark.slow  # a pytest subprocess: about 6 s
+def test_pytest_urdf_on_a_negative_mass_is_one_failure(tmp_path):
+    from pathlib import Path
+
+    from test_testing_plugin import outcomes, run_pytest
+
+    text = (Path(__file__).resolve().parents[1] / "urdf" / "two_link.urdf").read_text()
+    i = text.index('<mass value="')
+    j = text.index('"', i + len('<mass value="'))
+    (tmp_path / "negative.urdf").write_text(text[:i] + '<mass value="-1.0' + text[j:])
+    r = run_pytest(tmp_path, "--urdf=negative.urdf", "--nf-pin-samples", "5", "-rA")
+    out = outcomes(r.stdout)
+    assert r.returncode == 1 and [k for k, v in out.items() if v == "FAILED"] == ["negative.urdf::physical"], r.stdout
+    assert all(v == "SKIPPED" for k, v in out.items() if not k.endswith("::physical"))

@@ -164,7 +164,8 @@ def test_plugin_urdf_option_one_item_per_property(tmp_path):
         lines = [line for line in r.stdout.splitlines() if line.startswith(f"{entry}.urdf: {prop}: ")]
         assert len(lines) == 1 and all(w in lines[0] for w in words), r.stdout
     assert "Traceback" not in r.stdout
-    assert len(out) == 6 * (1 + len(PROPERTY_NAMES))
+    # a URDF that is not physical fails once ("physical"); its properties are skipped, not failed again
+    assert sum(v in ("PASSED", "FAILED") for v in out.values()) == 2 * (1 + len(PROPERTY_NAMES)) + len(BROKEN)
 
 
 @pytest.mark.slow

@@ -64,9 +64,12 @@ class URDFItem(pytest.Item):
     def runtest(self) -> None:
         if self.prop == "physical":
             problems = physical_report(self.urdf)
+            self.cache["physical"] = problems
             if problems:
                 raise NfPinPropertyFailure(f"{self.urdf}: physical: " + "; ".join(problems))
             return
+        if self.cache.get("physical"):  # one clear failure (physical), not one per property
+            pytest.skip(f"{self.urdf} is not physical (its 'physical' test says why): {self.prop} not checked")
         report = self._report()
         check = report[self.prop]
         if check.holds is False:
