@@ -101,7 +101,8 @@ CATALOGUE = {
     "unknown_child_link": (_last('<child link="link2"/>', '<child link="link3"/>'), 2, ["link3", "not defined"]),
     # valid but unusual: must give a correct result (exit 0, all properties hold)
     "latin1_encoding": (_latin1, 0, []),
-    "continuous_joint": (_first(JOINT2, '<joint name="joint2" type="continuous">'), 0, []),
+    "continuous_joint": (_first(JOINT2, '<joint name="joint2" type="continuous">'), 0,
+                         ["note", "continuous joint joint2", "read as revolute"]),
     "missing_relative_mesh": (_last(L2_VISUAL, '<geometry><mesh filename="meshes/forearm.stl"/></geometry>'), 0,
                               ["warning", "meshes/forearm.stl", "not found"]),
     "missing_package_mesh": (_last(L2_VISUAL, '<geometry><mesh filename="package://nowhere/forearm.dae"/></geometry>'),

@@ -26,7 +26,7 @@ from nf_pin.arm.physical import (
     read_urdf_root,
     urdf_text,
 )
-from nf_pin.arm.urdf import validate_urdf
+from nf_pin.arm.urdf import package_search_dirs, validate_urdf
 from nf_pin.checks import number
 from nf_pin.exceptions import InvalidInputError, UnknownArmError, URDFError
 
@@ -111,7 +111,7 @@ class Arm:
         urdf = validate_urdf(path)
         check_mimic(read_urdf_root(path), path, locked_joints)
         xml = _revolute_xml(urdf, path)
-        dirs = [str(d) for d in (package_dirs or [])] + [str(path.parent)]
+        dirs = [str(d) for d in package_search_dirs(path, package_dirs or ())]  # Pinocchio's package_dirs
         model = build_model(xml, path)  # urdfdom's C++ messages captured, one-line URDFError
         visual, missing = build_visual_model(model, xml, path, dirs)
         if missing:  # the arm still works; the visuals that can be drawn are kept

@@ -8,13 +8,18 @@ names the file and what to fix.
 from __future__ import annotations
 
 import logging
+import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from nf_pin.arm.physical import check_physical
 from nf_pin.exceptions import URDFError
 
-__all__ = ["validate_urdf", "continuous_joints"]
+__all__ = ["validate_urdf", "continuous_joints", "package_search_dirs", "PACKAGE_DIRS_ENV"]
+
+#: Extra folders for ``package://`` meshes (``os.pathsep``-separated), searched first: the CLI's
+#: ``--package-dir DIR`` sets it, so that worker processes search them too.
+PACKAGE_DIRS_ENV = "NF_PIN_PACKAGE_DIRS"
 
 _SUPPORTED_JOINTS = {"revolute", "prismatic", "fixed", "continuous"}
 
@@ -100,3 +105,35 @@ def continuous_joints(path: str | Path | None) -> frozenset[str]:
     except (ET.ParseError, OSError):
         return frozenset()
     return frozenset(j.get("name", "") for j in root.iter("joint") if j.get("type") == "continuous")
+
+
+def _example_robot_data_share() -> list[Path]:
+    try:
+        import example_robot_data as erd
+    except ImportError:  # pragma: no cover - a dependency of nf-pin
+        return []
+    robots = Path(erd.getModelPath("ur_description/urdf/ur5_robot.urdf"))  # .../share/example-robot-data/robots
+    return [robots.parent.parent, robots.parent, robots]
+
+
+def package_search_dirs(path: str | Path, extra=()) -> list[Path]:
+    """The folders a ``package://PKG/...`` mesh of the URDF at ``path`` is looked up in, in order.
+
+    As Pinocchio's ``package_dirs`` (``PKG/...`` under each folder): ``extra`` (the CLI's
+    ``--package-dir``, and ``$NF_PIN_PACKAGE_DIRS``), the URDF's own folder and each of its
+    ancestors (a URDF inside its ROS package, e.g. ``share/example-robot-data/robots/ur_description/urdf``),
+    ``$ROS_PACKAGE_PATH``, ``$AMENT_PREFIX_PATH``'s ``share`` folders, and example-robot-data's
+    ``share`` folder. Only existing folders, without repeats.
+    """
+    env = [d for d in os.environ.get(PACKAGE_DIRS_ENV, "").split(os.pathsep) if d]
+    here = Path(path).resolve().parent
+    dirs = [Path(d) for d in (*extra, *env)] + [here, *here.parents]
+    dirs += [Path(d) for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
+    dirs += [Path(d) / "share" for d in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if d]
+    dirs += _example_robot_data_share()
+    out: list[Path] = []
+    for d in dirs:
+        d = d.expanduser()
+        if d.is_dir() and d not in out:
+            out.append(d)
+    return out

@@ -11,12 +11,15 @@ from __future__ import annotations
 import argparse
 import difflib
 import importlib
+import os
 import re
 import sys
 import warnings
+from pathlib import Path
 
 from nf_pin import __version__
-from nf_pin.exceptions import NfPinError
+from nf_pin.arm.urdf import PACKAGE_DIRS_ENV
+from nf_pin.exceptions import InvalidInputError, NfPinError
 
 #: sub-command -> (module, one-line help)
 COMMANDS = {
@@ -30,6 +33,21 @@ COMMANDS = {
     "sweep": ("nf_pin.cli.sweep", "run a parameter sweep (payload, disturbance, gains, ...) on Dask"),
     "cache": ("nf_pin.cli.cache", "list or clear the cached T-S models simulate identifies without --model"),
 }
+
+
+#: Sub-commands that load no arm (no ``--package-dir``).
+_NO_ARM = frozenset({"cache"})
+
+
+def use_package_dirs(dirs) -> None:
+    """``--package-dir DIR ...``: checked, then put first in :data:`~nf_pin.arm.urdf.PACKAGE_DIRS_ENV`
+    (inherited by the worker processes a command starts)."""
+    folders = [Path(d).expanduser().resolve() for d in dirs]
+    for d in folders:
+        if not d.is_dir():
+            raise InvalidInputError(f"--package-dir {d}: no such folder (give a folder holding ROS packages)")
+    old = [d for d in os.environ.get(PACKAGE_DIRS_ENV, "").split(os.pathsep) if d]
+    os.environ[PACKAGE_DIRS_ENV] = os.pathsep.join([str(d) for d in folders] + old)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -68,6 +86,11 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
         mod = importlib.import_module(module)
         mod.add_arguments(p)
+        if name not in _NO_ARM:
+            p.add_argument("--package-dir", action="append", default=[], metavar="DIR",
+                           help="also look for the URDF's package:// meshes in DIR (repeatable; searched first, "
+                                "before the URDF's ancestor folders, ROS_PACKAGE_PATH, AMENT_PREFIX_PATH and "
+                                "example-robot-data)")
         p.set_defaults(_run=mod.run)
     return parser
 
@@ -95,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        use_package_dirs(getattr(args, "package_dir", None) or ())
         return int(args._run(args) or 0)
     except NfPinError as exc:
         print(f"nf-pin {args.command}: error: {exc}", file=sys.stderr)
@@ -103,8 +127,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"nf-pin {args.command}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # output piped into `head` and the like: not an error of ours
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
 
