@@ -92,8 +92,45 @@ def envelope_indices(y, max_points: int = MAX_POINTS) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------- inputs
-def _as_runs(results) -> list[tuple[str, SimulationResult]]:
-    """(label, result) pairs from one result, a sequence of results, or a mapping label -> result."""
+#: What may tell two runs of one controller apart, for default labels: (attribute, how it reads).
+_DIFFERENCES = (("scenario", "{}"), ("arm", "arm {}"), ("dt", "dt {:g} s"), ("duration", "{:g} s"),
+                ("noise", "noise {:g}"), ("torque_limit", "torque limit {}"), ("neurons", "{} neurons"),
+                ("control_period", "Ts {}"))
+
+
+def _setting(r, attr):
+    value = getattr(r, attr, None)
+    if isinstance(value, np.ndarray):
+        return ",".join(f"{v:g}" for v in value.ravel())
+    return value
+
+
+def _default_labels(out) -> list[str]:
+    """The controllers' labels, with what differs between runs of the same controller (scenario, arm,
+    dt, duration, noise, torque limit, neurons), and ``#k`` when nothing recorded does."""
+    names = [getattr(r, "controller", "") for _, r in out]
+    labels = []
+    for (_, r), name in zip(out, names):
+        label = controller_label(name)
+        same = [q for (_, q), other in zip(out, names) if other == name]
+        if len(same) > 1:
+            extra = [fmt.format(_setting(r, attr)) for attr, fmt in _DIFFERENCES
+                     if len({str(_setting(q, attr)) for q in same}) > 1 and _setting(r, attr) is not None]
+            if extra:
+                label = f"{label}, {', '.join(extra)}"
+        labels.append(label)
+    base = list(labels)
+    for i, label in enumerate(base):  # still the same: number them
+        if base.count(label) > 1:
+            labels[i] = f"{label} #{base[:i + 1].count(label)}"
+    return labels
+
+
+def _as_runs(results, label=None) -> list[tuple[str, SimulationResult]]:
+    """(label, result) pairs from one result, a sequence of results, or a mapping label -> result.
+
+    ``label``: one string per run (or one string for one run) overriding the default labels
+    (:func:`_default_labels`) and a mapping's keys."""
     pairs: list[tuple[str | None, Any]]  # results are duck-typed: checked for SimulationResult's fields below
     if isinstance(results, Mapping):
         pairs = [(str(k), v) for k, v in results.items()]
@@ -104,24 +141,19 @@ def _as_runs(results) -> list[tuple[str, SimulationResult]]:
     if not pairs:
         raise InvalidInputError("no simulation result to plot")
     out = []
-    for label, r in pairs:
+    for own, r in pairs:
         for attr in ("t", "q", "q_desired", "tau"):
             if not hasattr(r, attr):
                 raise InvalidInputError(f"expected SimulationResult objects, got {type(r).__name__}")
         if np.asarray(r.t).size == 0:
-            raise InvalidInputError(f"run '{label or getattr(r, 'controller', '')}' has no samples to plot")
-        out.append((label, r))
-    # default labels: the controller's, with the scenario when two runs share a controller
-    names = [getattr(r, "controller", "") for _, r in out]
-    labelled: list[tuple[str, SimulationResult]] = []
-    for (label, r), name in zip(out, names):
-        if label is None:
-            label = controller_label(name)
-            scenario = getattr(r, "scenario", "")
-            if names.count(name) > 1 and scenario:
-                label = f"{label}, {r.scenario}"
-        labelled.append((label, r))
-    return labelled
+            raise InvalidInputError(f"run '{own or getattr(r, 'controller', '')}' has no samples to plot")
+        out.append((own, r))
+    given = [label] if isinstance(label, str) else None if label is None else [str(x) for x in label]
+    if given is not None and len(given) != len(out):
+        raise InvalidInputError(f"label= needs one label per run ({len(out)}), got {len(given)}")
+    defaults = _default_labels(out)
+    return [(given[i] if given is not None else own if own is not None else defaults[i], r)
+            for i, (own, r) in enumerate(out)]
 
 
 def _stop_time(result) -> float | None:
@@ -206,7 +238,8 @@ def _where(runs) -> str:
 
 # --------------------------------------------------------------------------------------- figures
 def plot_tracking_error(result, path=None, *, title: str | None = None, window: float = 10.0,
-                        max_points: int = MAX_POINTS, unit: str = "rad", onset: float | None = None):
+                        max_points: int = MAX_POINTS, unit: str = "rad", onset: float | None = None,
+                        label: str | None = None):
     r"""The paper's Figs. 2-4: tracking error of every joint, first and last ``window`` seconds.
 
     Panel (a) shows :math:`e_j(t) = q_j(t) - q_{d,j}(t)` for :math:`t \le` ``window``, panel (b)
@@ -230,11 +263,13 @@ def plot_tracking_error(result, path=None, *, title: str | None = None, window: 
     onset : float, optional
         Time (s) a disturbance starts (Fig. 3: 3 s), marked on the panels that contain it.
 
+    label : str, optional
+        The run's label in the title (default: controller, scenario and arm).
     Returns
     -------
     Path or Figure
     """
-    [(_, result)] = _as_runs([result])
+    [(run_label, result)] = _as_runs([result], label)
     onset = _onset(onset)
     _check_path(path)
     window = float(window)
@@ -270,7 +305,8 @@ def plot_tracking_error(result, path=None, *, title: str | None = None, window: 
             _mark_onset(ax, onset)
         axes[-1, 0].set_xlabel("time t (s)")
         fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=min(n, 4))
-        fig.suptitle(title if title is not None else f"Tracking error: {_run_title(result)}")
+        fig.suptitle(title if title is not None else
+                     f"Tracking error: {_run_title(result) if label is None else run_label}")
     return _finish(fig, path)
 
 
@@ -281,13 +317,14 @@ def _joint_legend(j: int, style) -> str:
 
 
 def plot_comparison(results, path=None, *, title: str | None = None, max_points: int = MAX_POINTS,
-                    onset: float | None = None):
+                    onset: float | None = None, label=None):
     r"""Error norm :math:`\lVert q(t) - q_d(t) \rVert_2` over time, log scale, one line per run.
 
     Parameters
     ----------
     results : SimulationResult, sequence of them, or mapping label -> SimulationResult
-        Runs to compare (labels default to the controllers' names).
+        Runs to compare (labels default to the controllers' names, with what differs between runs of
+        one controller: scenario, arm, dt, duration, noise, torque limit, neurons).
     path : str or Path, optional
         PNG to write; ``None`` returns the figure.
     title : str, optional
@@ -295,12 +332,14 @@ def plot_comparison(results, path=None, *, title: str | None = None, max_points:
         Most samples drawn per line.
     onset : float, optional
         Time (s) a disturbance starts (Fig. 3: 3 s), marked.
+    label : str or sequence of str, optional
+        The runs' legend labels, one per run (default: see ``results``).
 
     Returns
     -------
     Path or Figure
     """
-    runs = _as_runs(results)
+    runs = _as_runs(results, label)
     _check_path(path)
     onset = _onset(onset)
     with figure_style():
@@ -331,7 +370,7 @@ def plot_comparison(results, path=None, *, title: str | None = None, max_points:
 
 
 def plot_torques(results_or_result, path=None, *, title: str | None = None, max_points: int = MAX_POINTS,
-                 unit: str = "N m", onset: float | None = None, spike_window: float = SPIKE_WINDOW):
+                 unit: str = "N m", onset: float | None = None, spike_window: float = SPIKE_WINDOW, label=None):
     r"""Control torque :math:`u_j(t)` of every joint, one panel per joint, one line per run.
 
     The runs that stayed bounded share one scale per joint, set by their torques after the first
@@ -355,12 +394,15 @@ def plot_torques(results_or_result, path=None, *, title: str | None = None, max_
         Time (s) a disturbance starts (Fig. 3: 3 s), marked.
     spike_window : float
         Seconds at the start whose torques do not set the bounded runs' scale (1 s).
+    label : str or sequence of str, optional
+        The runs' legend labels, one per run (default: the controllers' labels, with what differs
+        between runs of one controller).
 
     Returns
     -------
     Path or Figure
     """
-    runs = _as_runs(results_or_result)
+    runs = _as_runs(results_or_result, label)
     _check_path(path)
     onset = _onset(onset)
     spike_window = float(spike_window)
