@@ -52,9 +52,12 @@ def test_every_hint_runs_as_printed(capsys, tmp_path, monkeypatch):
     [hint] = _hints(err)
     assert hint[:4] == ["identify", urdf, "--lock-joints", "joint2"] and run(hint) in (0, 1)
 
-    # a model from the cache: the cache hints
+    # a model from the cache: the cache hints; V_max: the verify command that checks condition (30)
     assert main(["simulate", "two_link", "--duration", "2.5"]) == 0
-    for hint in _hints(capsys.readouterr().err):
+    captured = capsys.readouterr()
+    [verify] = _hints(captured.out)
+    assert verify[:2] == ["verify", "two_link"] and "--v-max" in verify and run(verify) in (0, 1)
+    for hint in _hints(captured.err):
         assert run(hint) == 0
 
     # the Panda's URDF by path: the mimic finger's lock hint leaves no prismatic joint (verify holds)

@@ -31,6 +31,8 @@ import re
 import sys
 import time
 
+import numpy as np
+
 from nf_pin.cli.common import (
     add_lock_joints,
     add_plant_arguments,
@@ -53,6 +55,7 @@ from nf_pin.limits import check_steps
 from nf_pin.runner import check_model, make_controller
 from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metrics
 from nf_pin.simulation.metrics import joint_limits, limit_notes, limits_broken, status_text, window_label
+from nf_pin.simulation.nf_analysis import RecordedRun, v_max_along
 from nf_pin.simulation.scenarios import FIG3_SCALINGS, FIG4_SCALINGS
 
 __all__ = ["add_arguments", "run", "DEFAULT_CONTROLLER"]
@@ -100,8 +103,14 @@ def _figures(result, metrics, scenario, controller, setup_s: float) -> dict:
                scenario_description=scenario.description)
     if callable(getattr(controller, "settings", None)):  # the NF controllers: every reading (docs/readings.md)
         out["settings"] = controller.settings()
-    if isinstance(controller, NFAdaptiveController):  # cond(Y) along the run (Issue 12, docs/controller.md)
+    if isinstance(controller, NFAdaptiveController):  # cond(Y) along the run (docs/controller.md)
         out["regressor_condition"] = regressor_condition(controller, result, scenario.trajectory)
+        if result.controller_states is not None and len(result.t):  # Eq. (30)'s V_max, for verify --v-max
+            out["v_max"] = v_max_along(controller, RecordedRun(result=result, states=result.controller_states,
+                                                               scenario=scenario))
+            out["v_max_gains"] = {k: [float(x) for x in np.diag(np.atleast_2d(getattr(controller, k)))
+                                      if np.ndim(getattr(controller, k)) == 2]
+                                  or [float(x) for x in np.atleast_1d(getattr(controller, k))] for k in ("K", "r")}
     return out
 
 
@@ -138,6 +147,11 @@ def _print_text(fig: dict) -> None:
     if fig.get("regressor_condition") is not None:
         cond = fig["regressor_condition"]
         print(f"  cond(Y) along the run: {cond:.3g} ({condition_note(cond)})")
+    if fig.get("v_max") is not None:
+        gains = " ".join(f"--{k} " + " ".join(f"{x:g}" for x in v) for k, v in fig["v_max_gains"].items())
+        print(f"  V_max along the run  : {fig['v_max']:.4g} (sup ||V|| of Eqs. (27)-(28), with the identified "
+              f"W(0): `nf-pin verify {fig.get('arm_spec', fig['arm'])} {gains} --v-max {fig['v_max']:.6g}` checks "
+              "condition (30))")
     for note in limit_notes(fig):
         print(f"  {'limit, t < 1 s' if 'initial transient' in note else 'LIMIT EXCEEDED'}: {note}")
 
@@ -233,6 +247,7 @@ def run(args: argparse.Namespace) -> int:
     fig = _figures(result, metrics, scenario, controller, setup)
     fig.update(plant_json(args))
     fig.update(model_json(controller, args.model))
+    fig["arm_spec"] = arm_words(args.arm, args.lock_joints)
     if args.json:
         print_json(fig)
     else:
