@@ -153,7 +153,8 @@ def cached_models(folder: str | Path | None = None) -> list[CacheEntry]:
             info = TSModel.load(path).info
         except ModelFileError:
             info = {}
-        verdict = info.get("verdict") if isinstance(info.get("verdict"), dict) else {}
+        found = info.get("verdict")
+        verdict: dict = found if isinstance(found, dict) else {}
         out.append(CacheEntry(path=path, size=path.stat().st_size, arm=str(info.get("arm", path.stem.split("-")[1])),
                               rules=info.get("rules"), fit=info.get("fit"), kappa=info.get("kappa"),
                               usable=verdict.get("usable")))

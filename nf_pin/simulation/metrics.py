@@ -366,7 +366,8 @@ def status_text(metrics: dict) -> str:
     if metrics.get("diverged"):
         t = metrics.get("t_diverged")
         return "diverged" + (f" at t = {t:.4g} s" if t is not None else "")
-    return {"not judged": "too short to judge"}.get(metrics.get("status") or "tracking", metrics.get("status"))
+    status = str(metrics.get("status") or "tracking")
+    return "too short to judge" if status == "not judged" else status
 
 
 def window_label(seconds: float) -> str:
