@@ -44,6 +44,7 @@ def test_verdicts_in_the_metrics_table_and_per_scenario_divergence(report):
     stopped = rows[("fig3", "pd")]
     assert stopped[2].startswith("diverged at t = ")
     assert stopped[4:7] == ["(diverged)"] * 3  # no error figures for a diverged run
+    assert rows[("fig2", "pd")][-1] == "within"  # the URDF limits column (5000 N m, 50 rad/s)
     [meta] = [m for m in page.evaluate("nfReport.meta.metrics") if m["scenario"] == "fig3" and m["controller"] == "pd"]
     assert meta["rms_last10"] is None and meta["status"] == "diverged"
     note = "Array.from(document.querySelectorAll('.diverged-note')).map(e => [e.dataset.controller, e.textContent])"

@@ -391,7 +391,15 @@
     ["rms_first10", "RMS first " + windowLabel() + " (rad)"], ["rms_last10", "RMS last " + windowLabel() + " (rad)"],
     ["max_last10", "max last " + windowLabel() + " (rad)"],
     ["tau_rms", "RMS torque (N m)"], ["tau_peak_after1", "max torque after 1 s (N m)"],
-    ["saturated_fraction", "saturated (fraction of time)"]];
+    ["saturated_fraction", "saturated (fraction of time)"], ["limits", "URDF limits"]];
+  function limitsText(m) {  // what the run asked beyond the URDF (Metrics' *_limit_exceeded)
+    var parts = [], e = m.effort_limit_exceeded, v = m.velocity_limit_exceeded, q = m.position_limit_exceeded;
+    if (e) parts.push("torque " + (+e.max_ratio.toPrecision(3)) + "x");
+    if (v) parts.push("velocity " + (+v.max_ratio.toPrecision(3)) + "x" +
+                      (typeof v.until === "number" && v.until < 1 ? " (t < 1 s only)" : ""));
+    if (q) parts.push("range +" + (+q.max_excess.toPrecision(3)));
+    return parts.length ? parts.join(", ") : "within";
+  }
   // the windowed figures Metrics.to_dict() withholds for a diverged run
   var WITHHELD = ["rms_first10", "max_first10", "rms_last10", "max_last10", "tau_peak_after1", "tau_rms_last10",
     "tau_max_last10"];
@@ -420,6 +428,7 @@
       COLUMNS.forEach(function (c) {
         var v = m[c[0]], bad = c[0] === "status" && statusText(m) !== "tracking";
         if (c[0] === "status") v = statusText(m);
+        if (c[0] === "limits") { v = limitsText(m); bad = v !== "within" && v.indexOf("only") < 0; }
         var withheld = (v === null || v === undefined) && m.diverged && WITHHELD.indexOf(c[0]) >= 0;
         h.push("<td class='" + (typeof v === "number" || Array.isArray(v) ? "num" : "") + (bad ? " bad" : "") + "'>" +
                (withheld ? "<span title='the run diverged: no error figures'>(diverged)</span>" :
