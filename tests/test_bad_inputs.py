@@ -538,6 +538,6 @@ def test_report_lists_the_runs_above_the_effort_limits():
                        effort_limit_exceeded=exceeded)
 
     lines = _effort_lines([metrics("pd", {"joints": [1, 2], "max_ratio": 4.6}), metrics("nf", None)])
-    assert any("fig2 / pd" in ln and "4.6 x the limit" in ln and "joints 1, 2" in ln for ln in lines)
+    assert any("fig2 / pd" in ln and "4.6 x the URDF effort limit" in ln and "joints 1, 2" in ln for ln in lines)
     assert not any("/ nf:" in ln for ln in lines)
-    assert _effort_lines([metrics("nf", None)])[0].startswith("Every run stayed within")
+    assert _effort_lines([metrics("nf", None)])[0].startswith("Every run stayed within the URDF effort")

@@ -104,7 +104,9 @@ def test_other_arms_get_the_papers_joint_2_loop_within_the_rk4_cap(arms, name):
     assert _closed_loop_radius(arm, paper_K, rule.r, home) * 1e-3 > 2.785
     # learning rates proportional to K (paper's c_2 / K_2), times the trajectory's share of ||Y||^2
     np.testing.assert_allclose(rule.rates, 221.3 / 80.0 * rule.K * rule.trajectory_factor, rtol=1e-12)
-    assert 0.2 < rule.trajectory_factor < 0.6
+    # the paper's ||Y||^2 over the arm's trajectory's: 1.25 (ur5), 1.90 (panda) since the trajectory asks at most
+    # half the velocity limits (0.2-0.6 before: larger amplitudes)
+    assert 1.0 < rule.trajectory_factor < 2.2
     np.testing.assert_array_equal(make_controller("nf", arm, model=_fake_model(arm)).rates, rule.rates)
     assert make_controller("rbf-nn", arm, n_centers=5).gamma == pytest.approx(100.0 * rule.adaptation_scale)
     assert make_controller("slotine-li", arm).gamma[0] == pytest.approx(0.1 * rule.adaptation_scale)

@@ -25,6 +25,7 @@ compare against the code that made them).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 from pathlib import Path
 
@@ -39,6 +40,7 @@ from nf_pin.controllers import (
     SlotineLiController,
 )
 from nf_pin.controllers.nf_accuracy import accuracy_settings
+from nf_pin.controllers.trajectory import paper_initial_state
 from nf_pin.fuzzy import TSModel
 from nf_pin.simulation import paper_scenario, simulate
 
@@ -85,6 +87,11 @@ def reference():
 def _setup(arm_name, scenario, controller, duration, model_file, options):
     arm = Arm.load(arm_name)
     sc = paper_scenario(scenario, arm, duration=duration)
+    if arm_name != "two_link":  # recorded before the velocity-limit scaling: amplitude min(0.5, span / 8)
+        lo, hi = arm.position_limits
+        trajectory = dataclasses.replace(sc.trajectory, amplitude=np.minimum(0.5, 0.125 * (hi - lo)))
+        q0, v0 = paper_initial_state(arm, trajectory)
+        sc = dataclasses.replace(sc, trajectory=trajectory, q0=q0, v0=v0)
     if controller == "nf":
         ctrl = NFAdaptiveController(TSModel.load(DATA / model_file), **{**NF_SETTINGS, **options})
     elif controller == "nf-default":

@@ -84,13 +84,13 @@ def _identify_args(*argv) -> argparse.Namespace:
 
 
 def test_identify_for_picks_the_variants_settings_and_flags_override():
-    assert identify_cli.variant_settings(_identify_args()) == NF_PAPER["identify"]  # today's default
+    assert identify_cli.variant_settings(_identify_args()) == NF_DEFAULT["identify"]  # simulate's default, nf
     assert identify_cli.variant_settings(_identify_args("--for", "nf-paper")) == NF_PAPER["identify"]
     assert identify_cli.variant_settings(_identify_args("--for", "nf")) == NF_DEFAULT["identify"]
     assert identify_cli.variant_settings(_identify_args("--for", "nf", "--kappa", "5", "--no-bias")) == \
         {**NF_DEFAULT["identify"], "kappa": 5.0, "bias": False}
-    assert identify_cli.variant_settings(_identify_args("--fit", "local", "--bias", "--excitation", "0.3")) == \
-        {**NF_PAPER["identify"], "fit": "local", "bias": True, "excitation": 0.3}
+    assert identify_cli.variant_settings(_identify_args("--fit", "global", "--no-bias", "--excitation", "0.3")) == \
+        {**NF_DEFAULT["identify"], "fit": "global", "bias": False, "excitation": 0.3}
 
 
 def test_simulate_refuses_a_mismatched_model_with_the_hint(capsys, tmp_path, two_link):
