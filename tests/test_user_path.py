@@ -129,10 +129,10 @@ def test_identify_for_nf_writes_a_model_marked_for_nf(capsys, tmp_path):
     assert summary["for"] == "nf" and summary["kappa"] == 4.0 and summary["fit"] == "local" and summary["bias"]
     info = TSModel.load(out_file).info
     assert info["for"] == "nf" and info["kappa"] == 4.0 and info["fit"] == "local" and info["bias"] is True
-    # without --for: the paper's settings, marked for nf-paper, and the text says so
+    # without --for: the settings of simulate's default controller (nf), marked for nf, and the text says so
     code, out, err = _run(capsys, "identify", "two_link", "--samples", "200", "--out", str(tmp_path / "p.npz"))
-    assert "model for              : nf-paper" in out and "--for nf" in out
-    assert TSModel.load(tmp_path / "p.npz").info["for"] == "nf-paper"
+    assert "model for              : nf (the controller nf-pin simulate runs by default)" in out
+    assert "--for nf-paper" in out and TSModel.load(tmp_path / "p.npz").info["for"] == "nf"
 
 
 # ------------------------------------------------------------------ the tracking verdict
@@ -194,13 +194,18 @@ def paper_fit_file(two_link, tmp_path_factory):
 @pytest.mark.slow
 def test_a_bounded_run_that_does_not_track_exits_1(capsys, paper_fit_file):
     # the paper's method with its own model: bounded, but missing by more than the path's own size
+    # its identify verdict (recorded by nf_model) marks it not usable: refused, run with --force
     code, out, err = _run(capsys, "simulate", "two_link", "--controller", "nf-paper", "--model", paper_fit_file,
                           "--duration", "3", "--json")
+    assert code == 2 and "marked NOT usable" in err
+    code, out, err = _run(capsys, "simulate", "two_link", "--controller", "nf-paper", "--model", paper_fit_file,
+                          "--duration", "3", "--json", "--force")
     data = json.loads(out)
     assert code == 1 and data["status"] == "failed to track" and not data["diverged"], err
+    assert data["model_usable"] is False
     assert data["tracking_ratio"] > 1.0 and "nf-pin simulate: failed to track: joint" in err
     code, out, err = _run(capsys, "simulate", "two_link", "--controller", "nf-paper", "--model", paper_fit_file,
-                          "--duration", "3")
+                          "--duration", "3", "--force")
     assert code == 1 and "FAILED TO TRACK" in out
     # the path, nf with the paper's fit (forced past the refusal): the exit code follows the verdict
     with pytest.warns(UserWarning, match="used anyway"):
