@@ -449,7 +449,7 @@ def test_simulate_reports_torques_above_the_urdf_limits(capsys):
     from nf_pin import Arm
 
     arm = Arm.load("ur10")
-    code = main(["simulate", "ur10", "--controller", "pd", "--duration", "0.5", "--json"])
+    code = main(["simulate", "ur10", "--controller", "pd", "--duration", "0.5", "--torque-limit", "none", "--json"])
     out, err = capsys.readouterr()
     assert code == 1, err
     data = json.loads(out)
@@ -457,10 +457,11 @@ def test_simulate_reports_torques_above_the_urdf_limits(capsys):
     assert data["effort_ratio"] == pytest.approx(ratio.tolist())
     assert data["effort_limit_exceeded"]["joints"] == [int(j) + 1 for j in np.flatnonzero(ratio > 1)]
     assert data["effort_limit_exceeded"]["max_ratio"] == pytest.approx(ratio.max()) and ratio.max() > 2
-    assert err.count("\n") == 1 and "effort limit" in err
-    assert main(["simulate", "ur10", "--controller", "pd", "--duration", "0.5"]) == 1
-    assert "EFFORT LIMIT EXCEEDED" in capsys.readouterr().out
-    code = main(["simulate", "ur10", "--controller", "pd", "--duration", "0.5", "--torque-limit", "urdf", "--json"])
+    assert sum("effort limit" in line for line in err.splitlines()) == 1
+    assert main(["simulate", "ur10", "--controller", "pd", "--duration", "0.5", "--torque-limit", "none"]) == 1
+    assert "LIMIT EXCEEDED: max |torque|" in capsys.readouterr().out
+    # the default plant (--torque-limit auto) is saturated at the URDF limits
+    code = main(["simulate", "ur10", "--controller", "pd", "--duration", "0.5", "--json"])
     out, err = capsys.readouterr()
     assert code == 0 and not json.loads(out).get("effort_limit_exceeded"), err
     assert json.loads(out)["saturated_fraction"] > 0  # the limits were reached: the saturation is real
