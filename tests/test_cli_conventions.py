@@ -74,6 +74,7 @@ def test_identify_then_simulate_with_defaults_chain(capsys, tmp_path):
     assert main(["simulate", "two_link", "--model", str(model), "--duration", "3"]) == 0
 
 
+@pytest.mark.slow  # an identification and two NF runs: about 6 s
 def test_a_model_marked_not_usable_is_refused_without_force(capsys, tmp_path, monkeypatch):
     """The verdict written by identify travels with the file; simulate --model refuses a model marked not
     usable (exit 2, one line) and runs it with --force, saying so in --json; the cache is listed and cleared."""

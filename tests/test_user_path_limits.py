@@ -22,6 +22,7 @@ def _json(capsys, *argv) -> tuple[int, dict]:
     return code, json.loads(capsys.readouterr().out)
 
 
+@pytest.mark.slow  # two ur5 runs with their compiled kernels: about 5 s
 def test_default_saturates_a_real_arm_at_its_effort_limits(capsys):
     """ur5 fig3 under PD: the ideal plant asks 3.7 x the effort limit at t = 0 (exit 1); the default
     plant saturates there, reports the time at the limits and exits 0 when it tracks."""
