@@ -62,13 +62,12 @@ def plant_limits_two_link() -> str:
 def plant_default_saturation() -> str:
     code, ur5 = nf_pin_json("simulate", "ur5", "--scenario", "fig3")
     code_free, free = nf_pin_json("simulate", "ur5", "--scenario", "fig3", "--torque-limit", "none")
-    _, two = nf_pin_json("simulate", "two_link")
+    _, two = nf_pin_json("simulate", "two_link", "--controller", "nf-paper", "--duration", "4")
     return (f"Measured: on ur5, fig3, nf, 50 s, the default clips the t = 0 spike (saturated "
             f"{100 * ur5['saturated_fraction']:.2g} % of the time), the run is {ur5['status']} (exit {code}); "
             f"`--torque-limit none` asks {free['effort_limit_exceeded']['max_ratio']:.3g} x the effort limit "
-            f"(exit {code_free}). two_link's nf fig2 peaks at the t = 0 spike, "
-            f"{max(two['tau_max']):.0f} N m: its 5000 N m limits are never reached (saturated "
-            f"{100 * two['saturated_fraction']:.3g} %).\n")
+            f"(exit {code_free}). On two_link (default: `--torque-limit {two['torque_limit_spec']}`) nf-paper "
+            f"asks up to {max(two['tau_max']):.0f} N m in 4 s of fig2.\n")
 
 
 def plant_velocity_scaling() -> str:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from nf_pin.arm import Arm
+from nf_pin.cli.common import default_torque_limit
 from nf_pin.cli.main import main
 from nf_pin.controllers.trajectory import VELOCITY_FRACTION, SinusoidTrajectory, paper_trajectory
 from nf_pin.runner import make_controller
@@ -41,14 +42,21 @@ def test_default_saturates_a_real_arm_at_its_effort_limits(capsys):
     assert ex is None or ex["until"] < 1.0
 
 
-def test_two_link_default_is_the_paper_run(capsys):
-    """The shipped arm's 5000 N m limits are never reached: the default run is the ideal plant's, bit for bit."""
-    code, sat = _json(capsys, "two_link", "--controller", "pd", "--duration", "3")
-    assert code == 0 and sat["saturated_fraction"] == 0.0 and sat["torque_limit"] == [5000.0, 5000.0]
-    code, free = _json(capsys, "two_link", "--controller", "pd", "--duration", "3", "--torque-limit", "none")
-    assert code == 0 and free["torque_limit"] is None
-    for key in ("rms_first10", "rms_last10", "max_last10", "tau_rms", "tau_max"):
-        assert sat[key] == free[key], key
+def test_two_link_default_is_the_paper_run(capsys, tmp_path):
+    """The shipped arm's 5000 N m are 22.7 x its largest gravity torque, a placeholder: the default runs the
+    ideal plant (nf-paper reaches 5000 N m on fig2); the same arm with 300 N m limits (1.4 x) is saturated."""
+    code, run = _json(capsys, "two_link", "--controller", "pd", "--duration", "3")
+    assert code == 0 and run["torque_limit"] is None and run["saturated_fraction"] is None
+    assert run["torque_limit_spec"] == "none" and run["torque_limit_default"] is True
+    arm = Arm.load("two_link")
+    gravity = max(np.abs(arm.gravity(q)).max() for q in arm.random_configurations(200, np.random.default_rng(0)))
+    assert 20 < arm.effort_limits.max() / gravity < 25 and default_torque_limit(arm) is None
+    text = (Path(__file__).resolve().parents[1] / "urdf" / "two_link.urdf").read_text()
+    rated = tmp_path / "rated.urdf"
+    rated.write_text(text.replace('effort="5000"', 'effort="300"'))
+    assert default_torque_limit(Arm.load(str(rated))) == "urdf"
+    code, run = _json(capsys, str(rated), "--controller", "pd", "--duration", "3")
+    assert run["torque_limit"] == [300.0, 300.0] and run["saturated_fraction"] > 0
 
 
 def test_paper_trajectory_respects_the_velocity_limits():

@@ -16,7 +16,7 @@ from nf_pin.simulation.plant import PlantSettings, describe_torque_limit, parse_
 
 __all__ = ["arm_words", "positive_float", "positive_int", "nonnegative_int", "nonnegative_float", "load_arm",
            "print_json", "warn_short_runs",
-           "add_lock_joints", "add_plant_arguments", "plant_settings", "default_torque_limit",
+           "add_lock_joints", "add_plant_arguments", "plant_settings", "default_torque_limit", "ACTUATOR_RATIO",
            "resolve_plant_arguments", "plant_from_arguments", "plant_json"]
 
 
@@ -117,10 +117,10 @@ def _friction_arg(text: str):
 def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
     """``--torque-limit``, ``--noise``, ``--noise-seed``, ``--friction``: the realistic plant, none by default."""
     parser.add_argument("--torque-limit", type=_torque_limit_arg, default="auto", metavar="auto|urdf|none|V1,V2,...",
-                        help="actuator saturation: auto (default: the URDF effort limits when the arm's URDF gives "
-                             "finite ones, else none), urdf, none (the paper's ideal plant), one value for every "
-                             "joint or one per joint (N m). The shipped two_link's 5000 N m limits are never "
-                             "reached: its runs are the paper's")
+                        help="actuator saturation: auto (default: the URDF effort limits when they are an "
+                             "actuator's, at most 10 x the arm's largest gravity torque, else none: the shipped "
+                             "two_link's 5000 N m are 22.7 x, its runs stay the paper's), urdf, none (the paper's "
+                             "ideal plant), one value for every joint or one per joint (N m)")
     parser.add_argument("--noise", type=nonnegative_float, default=None, metavar="STD",
                         help="measurement noise: std of a zero-mean Gaussian error on q (rad) and q' (rad/s) seen "
                              "by the controller only, one draw per instant t = k dt/2 of the RK4 grid (each stage "
@@ -132,15 +132,31 @@ def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
                              "number or V1,V2,... per joint (N m s/rad, N m; default none)")
 
 
-def default_torque_limit(arm) -> str | None:
-    """``--torque-limit auto`` on ``arm``: ``"urdf"`` when its URDF gives a positive finite effort limit
-    for some joint (a real arm's actuators cannot exceed them), else None (no saturation).
+#: An effort limit above this many times the largest gravity torque the arm exerts on itself is not
+#: an actuator's rating but a placeholder (real arms: ur5 2.5, ur10 2.8, panda 1.6, kinova 3.9,
+#: xarm7 1.5, z1 3.2; the shipped two_link's 5000 N m: 22.7).
+ACTUATOR_RATIO = 10.0
 
-    Decided from the limits alone: an arm whose limits are far above what its runs ask (the shipped
-    two_link's 5000 N m) is saturated at them too, which leaves its runs exactly the paper's.
+
+def default_torque_limit(arm) -> str | None:
+    """``--torque-limit auto`` on ``arm``: ``"urdf"`` when its URDF gives positive finite effort limits
+    that are an actuator's (at most :data:`ACTUATOR_RATIO` times the largest gravity torque
+    ``max_j max_q |G_j(q)|`` over 200 seeded configurations; an arm gravity does not load keeps
+    them too), else None: no saturation, the paper's ideal plant.
+
+    Decided from the limits and the arm's physics, not from its name: the shipped two_link's
+    5000 N m are 22.7 times its gravity torque (a placeholder: its runs stay the paper's), a
+    UR5's 150 N m 2.5 times.
     """
     lim = np.asarray(arm.effort_limits, dtype=float)
-    return "urdf" if bool(np.any(np.isfinite(lim) & (lim > 0))) else None
+    known = np.isfinite(lim) & (lim > 0)
+    if not known.any():
+        return None
+    Q = arm.random_configurations(200, np.random.default_rng(0))
+    gravity = max(float(np.max(np.abs(arm.gravity(q)))) for q in Q)
+    if gravity > 1e-9 and float(np.max(lim[known])) > ACTUATOR_RATIO * gravity:
+        return None
+    return "urdf"
 
 
 def resolve_plant_arguments(args, arm) -> None:
