@@ -17,13 +17,14 @@ from nf_pin.atomic import check_output_path
 from nf_pin.cli.common import (
     add_lock_joints,
     add_plant_arguments,
+    arm_words,
     load_arm,
     plant_from_arguments,
     positive_float,
     resolve_plant_arguments,
 )
-from nf_pin.cli.simulate import DEFAULT_CONTROLLER
-from nf_pin.controllers.registry import CONTROLLER_NAMES
+from nf_pin.cli.simulate import DEFAULT_CONTROLLER, check_model_file
+from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import check_steps
 from nf_pin.runner import make_controller
@@ -46,7 +47,9 @@ def add_arguments(p) -> None:
     p.add_argument("--fps", type=positive_float, default=30.0, help="animation frames per second (default 30)")
     p.add_argument("--model", type=Path, default=None, metavar="PATH",
                    help="saved T-S model (.npz from `nf-pin identify`) for the NF controller")
-    p.add_argument("--force", action="store_true", help="use a --model identified on another arm (refused by default)")
+    p.add_argument("--force", action="store_true",
+                   help="use a --model identified on another arm, for the other NF variant, or marked not usable "
+                        "by its identify verdict (refused by default)")
     add_plant_arguments(p)
     p.add_argument("--no-desired", action="store_true", help="do not draw the ghost of the desired configuration")
     p.add_argument("--title", default=None, help="page title (default: controller, scenario, arm)")
@@ -71,6 +74,9 @@ def run(args) -> int:
     if args.dt > scenario.duration:
         raise InvalidInputError(f"--dt {args.dt:g} s is longer than the run ({scenario.duration:g} s)")
     check_steps(scenario.duration, args.dt, names=("--duration", "--dt"))
+    if args.model is not None and CONTROLLERS[args.controller].needs_model:  # the hints name the arm as given
+        check_model_file(args.model, arm, args.controller, force=args.force,
+                         words=arm_words(args.arm, args.lock_joints))
     controller = make_controller(args.controller, arm, scenario=scenario, model=args.model, force=args.force)
     scenario, plant = plant_from_arguments(args, scenario)  # the realistic plant, unknown to the controller
     result = simulate(scenario, controller, dt=args.dt, **plant)
