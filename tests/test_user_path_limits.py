@@ -103,3 +103,21 @@ def test_continuous_joints_have_no_position_limit(tmp_path):
     arm = Arm.load(str(path))
     lo, hi = joint_limits(arm)["position_limits"]
     assert np.isnan(lo[0]) and np.isnan(hi[0]) and np.isfinite(lo[1])
+
+
+def test_report_md_lists_velocity_and_range_excess():
+    from nf_pin.report import _effort_lines
+    from nf_pin.simulation.metrics import Metrics
+
+    def metrics(controller, **limits):
+        return Metrics(scenario="fig2", controller=controller, arm="ur5", duration=10.0, steps=1, wall_s=0.0,
+                       diverged=False, neurons=None, rms_first10=[0.0], max_first10=[0.0], rms_last10=[0.0],
+                       max_last10=[0.0], tau_rms=[0.0], tau_max=[0.0], weights_norm_end=None, **limits)
+
+    lines = _effort_lines([metrics("pd", velocity_limit_exceeded={"joints": [3], "max_ratio": 2.5, "until": 0.16}),
+                           metrics("nf", velocity_limit_exceeded={"joints": [2], "max_ratio": 1.4, "until": 7.0},
+                                   position_limit_exceeded={"joints": [1], "max_excess": 0.2, "until": 8.0})])
+    pd = next(ln for ln in lines if "/ pd" in ln)
+    nf = next(ln for ln in lines if "/ nf" in ln)
+    assert "reported, not a failure" in pd and "initial transient" in pd
+    assert "reported" not in nf and "1.4 x the URDF velocity limit" in nf and "joint range by up to 0.2" in nf
