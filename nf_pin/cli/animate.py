@@ -16,15 +16,21 @@ from pathlib import Path
 from nf_pin.atomic import check_output_path
 from nf_pin.cli.common import (
     add_lock_joints,
+    add_plant_arguments,
     add_preset_argument,
+    arm_words,
     load_arm,
+    plant_from_arguments,
+    plant_settings,
     positive_float,
     preset_controller,
     preset_from_arguments,
+    resolve_plant_arguments,
     settings_line,
 )
+from nf_pin.cli.simulate import DEFAULT_CONTROLLER, check_model_file
 from nf_pin.cli.tasks import add_task_argument, read_task
-from nf_pin.controllers.registry import CONTROLLER_NAMES
+from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
 from nf_pin.escape import terminal_text
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import check_steps
@@ -41,15 +47,18 @@ def add_arguments(p) -> None:
     add_lock_joints(p)
     p.add_argument("--scenario", choices=SCENARIOS, default="fig2", help="the paper's experiment (default fig2)")
     add_task_argument(p)
-    p.add_argument("--controller", default="pd", choices=CONTROLLER_NAMES, metavar="NAME",
-                   help=f"controller: {', '.join(CONTROLLER_NAMES)} (default pd)")
+    p.add_argument("--controller", default=DEFAULT_CONTROLLER, choices=CONTROLLER_NAMES, metavar="NAME",
+                   help=f"controller: {', '.join(CONTROLLER_NAMES)} (default {DEFAULT_CONTROLLER}, as simulate's)")
     p.add_argument("--duration", type=positive_float, default=None,
                    help="simulated seconds (default: the scenario's, 50 s)")
     p.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step in seconds (default 0.001)")
     p.add_argument("--fps", type=positive_float, default=30.0, help="animation frames per second (default 30)")
     p.add_argument("--model", type=Path, default=None, metavar="PATH",
                    help="saved T-S model (.npz from `nf-pin identify`) for the NF controller")
-    p.add_argument("--force", action="store_true", help="use a --model identified on another arm (refused by default)")
+    p.add_argument("--force", action="store_true",
+                   help="use a --model identified on another arm, for the other NF variant, or marked not usable "
+                        "by its identify verdict (refused by default)")
+    add_plant_arguments(p)
     p.add_argument("--no-desired", action="store_true", help="do not draw the ghost of the desired configuration")
     p.add_argument("--title", default=None, help="page title (default: controller, scenario, arm)")
     p.add_argument("--report", action="store_true",
@@ -67,6 +76,7 @@ def run(args) -> int:
         check_steps(args.duration, args.dt, names=("--duration", "--dt"))  # before loading or identifying anything
     task = read_task(args)
     arm = load_arm(args.arm, lock_joints=args.lock_joints)
+    resolve_plant_arguments(args, arm)
     if task is not None:
         scenario = task.scenario(arm, duration=args.duration, where=args.task)
     elif args.duration is None:
@@ -77,13 +87,16 @@ def run(args) -> int:
         raise InvalidInputError(f"--dt {args.dt:g} s is longer than the run ({scenario.duration:g} s)")
     check_steps(scenario.duration, args.dt, names=("--duration", "--dt"))
     preset = preset_from_arguments(args)
-    name = preset_controller(args, preset, default="pd")
+    name = preset_controller(args, preset, default=DEFAULT_CONTROLLER)
+    if args.model is not None and CONTROLLERS[name].needs_model:  # the hints name the arm as given
+        check_model_file(args.model, arm, name, force=args.force, words=arm_words(args.arm, args.lock_joints))
     controller = make_controller(name, arm, scenario=scenario, model=args.model, force=args.force,
                                  preset=None if preset is None else preset.settings)
     print(settings_line(controller), file=sys.stderr)
-    plant: dict = {}
-    if task is not None:  # the task's realistic plant (noise, friction, torque limit), unknown to the controller
-        scenario, plant = task.plant_settings().apply(scenario)
+    if task is not None:  # the task's realistic plant, the flags given over it, unknown to the controller
+        scenario, plant = task.plant_settings(plant_settings(args)).apply(scenario)
+    else:
+        scenario, plant = plant_from_arguments(args, scenario)  # the realistic plant, unknown to the controller
     result = simulate(scenario, controller, dt=args.dt, **plant)
     if args.report:  # the one-page report of this run
         path = write_report_page(out, arm=arm, results={(scenario.name, result.controller or name): result},

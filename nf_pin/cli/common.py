@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from nf_pin.arm import Arm
 from nf_pin.controllers.resolve import PresetFile, load_preset_file
@@ -13,8 +16,10 @@ from nf_pin.exceptions import InvalidInputError
 from nf_pin.serialize import dumps
 from nf_pin.simulation.plant import PlantSettings, describe_torque_limit, parse_friction, parse_torque_limit
 
-__all__ = ["positive_float", "positive_int", "nonnegative_int", "nonnegative_float", "load_arm", "print_json",
-           "add_lock_joints", "add_plant_arguments", "plant_settings", "plant_from_arguments", "plant_json",
+__all__ = ["arm_words", "positive_float", "positive_int", "nonnegative_int", "nonnegative_float", "load_arm",
+           "print_json", "warn_short_runs",
+           "add_lock_joints", "add_plant_arguments", "plant_settings", "default_torque_limit", "ACTUATOR_RATIO",
+           "resolve_plant_arguments", "plant_from_arguments", "plant_json",
            "add_preset_argument", "preset_from_arguments", "preset_controller", "settings_line"]
 
 
@@ -63,6 +68,12 @@ def add_lock_joints(parser: argparse.ArgumentParser) -> None:
                              "the other joints")
 
 
+def arm_words(spec: str, lock_joints=()) -> str:
+    """The arm as the user gave it, for a hint's command: ``ARM [--lock-joints A B]``, shell-quoted."""
+    words = [str(spec)] + (["--lock-joints", *map(str, lock_joints)] if lock_joints else [])
+    return shlex.join(words)
+
+
 def load_arm(spec: str, lock_joints=()):
     """A built-in arm name or a path to a URDF file -> :class:`~nf_pin.arm.Arm`, with ``lock_joints`` fixed.
 
@@ -73,6 +84,17 @@ def load_arm(spec: str, lock_joints=()):
     return Arm.load(spec, locked_joints=tuple(lock_joints or ()))
 
 
+def warn_short_runs(command: str, scenarios, duration: float) -> None:
+    """One stderr line per scenario whose disturbance starts at or after the end of a ``duration`` s run
+    (fig3's starts at 3 s): the run is then the nominal one."""
+    for sc in scenarios:
+        onset = getattr(getattr(sc, "disturbance", None), "onset", None)
+        if onset is not None and duration <= onset:
+            print(f"nf-pin {command}: warning: {sc.name}'s disturbance starts at t = {onset:g} s, after the end of "
+                  f"the {duration:g} s run: {sc.name} is then the nominal run (use --duration more than {onset:g})",
+                  file=sys.stderr)
+
+
 def print_json(obj) -> None:
     """``obj`` as JSON on stdout (the one encoder, :func:`nf_pin.serialize.dumps`)."""
     sys.stdout.write(dumps(obj) + "\n")
@@ -80,6 +102,8 @@ def print_json(obj) -> None:
 
 # ------------------------------------------------------------------ the realistic plant (nf_pin.simulation.plant)
 def _torque_limit_arg(text: str):
+    if str(text).strip().lower() == "auto":
+        return "auto"
     try:
         return parse_torque_limit(text)
     except InvalidInputError as exc:
@@ -95,12 +119,15 @@ def _friction_arg(text: str):
 
 def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
     """``--torque-limit``, ``--noise``, ``--noise-seed``, ``--friction``: the realistic plant, none by default."""
-    parser.add_argument("--torque-limit", type=_torque_limit_arg, default=None, metavar="urdf|none|V1,V2,...",
-                        help="actuator saturation: the URDF effort limits, none (default, the paper's setting), "
-                             "one value for every joint or one per joint (N m)")
+    parser.add_argument("--torque-limit", type=_torque_limit_arg, default="auto", metavar="auto|urdf|none|V1,V2,...",
+                        help="actuator saturation: auto (default: the URDF effort limits when they are an "
+                             "actuator's, at most 10 x the arm's largest gravity torque, else none: the shipped "
+                             "two_link's 5000 N m are 22.7 x, its runs stay the paper's), urdf, none (the paper's "
+                             "ideal plant), one value for every joint or one per joint (N m)")
     parser.add_argument("--noise", type=nonnegative_float, default=None, metavar="STD",
-                        help="measurement noise: std of a Gaussian error on q (rad) and q' (rad/s) seen by the "
-                             "controller, one draw per RK4 step (default none)")
+                        help="measurement noise: std of a zero-mean Gaussian error on q (rad) and q' (rad/s) seen "
+                             "by the controller only, one draw per instant t = k dt/2 of the RK4 grid (each stage "
+                             "time), seeded (default none)")
     parser.add_argument("--noise-seed", type=nonnegative_int, default=0, metavar="SEED",
                         help="seed of the measurement noise (default 0)")
     parser.add_argument("--friction", type=_friction_arg, default=None, metavar="VISCOUS[:COULOMB]",
@@ -108,8 +135,44 @@ def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
                              "number or V1,V2,... per joint (N m s/rad, N m; default none)")
 
 
+#: An effort limit above this many times the largest gravity torque the arm exerts on itself is not
+#: an actuator's rating but a placeholder (real arms: ur5 2.5, ur10 2.8, panda 1.6, kinova 3.9,
+#: xarm7 1.5, z1 3.2; the shipped two_link's 5000 N m: 22.7).
+ACTUATOR_RATIO = 10.0
+
+
+def default_torque_limit(arm) -> str | None:
+    """``--torque-limit auto`` on ``arm``: ``"urdf"`` when its URDF gives positive finite effort limits
+    that are an actuator's (at most :data:`ACTUATOR_RATIO` times the largest gravity torque
+    ``max_j max_q |G_j(q)|`` over 200 seeded configurations; an arm gravity does not load keeps
+    them too), else None: no saturation, the paper's ideal plant.
+
+    Decided from the limits and the arm's physics, not from its name: the shipped two_link's
+    5000 N m are 22.7 times its gravity torque (a placeholder: its runs stay the paper's), a
+    UR5's 150 N m 2.5 times.
+    """
+    lim = np.asarray(arm.effort_limits, dtype=float)
+    known = np.isfinite(lim) & (lim > 0)
+    if not known.any():
+        return None
+    Q = arm.random_configurations(200, np.random.default_rng(0))
+    gravity = max(float(np.max(np.abs(arm.gravity(q)))) for q in Q)
+    if gravity > 1e-9 and float(np.max(lim[known])) > ACTUATOR_RATIO * gravity:
+        return None
+    return "urdf"
+
+
+def resolve_plant_arguments(args, arm) -> None:
+    """Replace ``args.torque_limit == "auto"`` by what it means on ``arm`` (:func:`default_torque_limit`);
+    ``args.torque_limit_default`` records whether the default decided it."""
+    args.torque_limit_default = args.torque_limit == "auto"
+    if args.torque_limit_default:
+        args.torque_limit = default_torque_limit(arm)
+
+
 def plant_settings(args) -> PlantSettings:
-    """The :class:`~nf_pin.simulation.PlantSettings` of ``--torque-limit``, ``--noise(-seed)``, ``--friction``."""
+    """The :class:`~nf_pin.simulation.PlantSettings` of ``--torque-limit``, ``--noise(-seed)``, ``--friction``
+    (after :func:`resolve_plant_arguments`)."""
     viscous, coulomb = args.friction if args.friction is not None else (None, None)
     return PlantSettings(torque_limit=args.torque_limit, noise=args.noise, noise_seed=args.noise_seed,
                          friction_viscous=viscous, friction_coulomb=coulomb)
@@ -125,7 +188,8 @@ def plant_json(args) -> dict:
     """The plant settings for ``--json``: ``torque_limit_spec`` (``urdf``, ``none`` or the numbers),
     ``noise``, ``noise_seed``, ``friction`` (``{"viscous", "coulomb"}`` or None)."""
     viscous, coulomb = args.friction if args.friction is not None else (None, None)
-    return {"torque_limit_spec": describe_torque_limit(args.torque_limit), "noise": args.noise or 0.0,
+    return {"torque_limit_spec": describe_torque_limit(args.torque_limit),
+            "torque_limit_default": bool(getattr(args, "torque_limit_default", False)), "noise": args.noise or 0.0,
             "noise_seed": args.noise_seed if args.noise else None,
             "friction": None if args.friction is None else {"viscous": viscous, "coulomb": coulomb}}
 

@@ -1,7 +1,9 @@
 """``nf-pin identify ARM --out MODEL.npz``: Sec. 2.4's T-S model of an arm, with its checks.
 
 Collects excited-PD data with the one simulator, clusters them (Gustafson-Kessel), fits the
-consequents by least squares (Eq. (10) global, or local), writes the model (``.npz``, see
+consequents by least squares (Eq. (10) global, or local) with the settings of the NF variant
+``--for`` names (default: the controller ``nf-pin simulate`` runs by default, so that
+``identify`` then ``simulate --model`` chain), writes the model (``.npz``, see
 :class:`nf_pin.fuzzy.TSModel`) and prints the VAF, the G_i checks, G^-1 vs M and the verdict
 (:func:`nf_pin.identification.verdict.model_verdict`). Exit status: 0 when the model is usable for
 the NF controller, 1 when it is not (the model is still written; the reasons are printed and in the
@@ -15,7 +17,16 @@ import argparse
 import numpy as np
 
 from nf_pin.atomic import check_output_path
-from nf_pin.cli.common import add_lock_joints, load_arm, nonnegative_float, positive_float, positive_int, print_json
+from nf_pin.cli.common import (
+    add_lock_joints,
+    arm_words,
+    load_arm,
+    nonnegative_float,
+    positive_float,
+    positive_int,
+    print_json,
+)
+from nf_pin.cli.simulate import DEFAULT_CONTROLLER
 from nf_pin.controllers.registry import CONTROLLERS, MODEL_CONTROLLERS
 from nf_pin.escape import terminal_text
 from nf_pin.fuzzy.fit import FITS, PAPER_KAPPA
@@ -24,7 +35,7 @@ from nf_pin.identification import identify
 from nf_pin.identification.data import SIMULATION_DT
 from nf_pin.identification.pipeline import CLUSTERING_SPACES
 from nf_pin.identification.prior import CONSEQUENT_PRIORS
-from nf_pin.identification.verdict import model_verdict
+from nf_pin.identification.verdict import model_verdict, record_verdict
 from nf_pin.limits import IDENTIFICATION_SAMPLES, STEPS
 from nf_pin.runner import suited_controllers
 
@@ -37,8 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--for", dest="variant", choices=MODEL_CONTROLLERS, default=None,
                         help="the NF controller the model is for: its identification settings (nf: local fit, "
                              "kappa 4, b_i fitted; nf-paper: the paper's global fit, kappa 9.8, b_i = 0); the flags "
-                             "below override them (default: nf-paper's settings, and the model is marked for the "
-                             "variant its settings match)")
+                             f"below override them (default: {DEFAULT_CONTROLLER}'s settings, the controller "
+                             "`nf-pin simulate` runs by default, and the model is marked for the variant its "
+                             "settings match)")
     parser.add_argument("--rules", type=positive_int, default=None, help="number of rules m (default 8)")
     parser.add_argument("--samples", type=positive_int, default=400, help="identification samples N (default 400)")
     parser.add_argument("--dt", type=positive_float, default=0.02, help="sampling period in s (default 0.02)")
@@ -76,13 +88,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def variant_settings(args: argparse.Namespace) -> dict:
-    """The ``--for`` variant's identification settings (default nf-paper's), the flags given overriding them.
+    """The ``--for`` variant's identification settings (default: those of simulate's default controller,
+    :data:`~nf_pin.cli.simulate.DEFAULT_CONTROLLER`), the flags given overriding them.
 
     Only flags without a default value (``None`` unless given) override: ``--rules``, ``--kappa``,
     ``--fit``, ``--bias``, ``--excitation``, ``--clustering-space``, ``--consequent-constraint``,
     ``--consequent-prior``, ``--prior-weight``.
     """
-    settings = dict(CONTROLLERS[args.variant or "nf-paper"].variant["identify"])  # type: ignore[index]
+    settings = dict(CONTROLLERS[args.variant or DEFAULT_CONTROLLER].variant["identify"])  # type: ignore[index]
     given = {"rules": args.rules, "kappa": args.kappa, "fit": args.fit, "bias": args.bias,
              "excitation": args.excitation, "clustering_space": args.clustering_space,
              "consequent_constraint": args.consequent_constraint, "consequent_prior": args.consequent_prior,
@@ -112,8 +125,10 @@ def run(args: argparse.Namespace) -> int:
     suited = (args.variant,) if args.variant else suited_controllers(res.model)
     if len(suited) == 1:
         res.model.info["for"] = suited[0]
+    record_verdict(res.model, model_verdict(res))  # simulate --model refuses a model marked not usable
     res.model.save(out)
     summary = summarize(res, out)
+    summary["arm_spec"] = arm_words(args.arm, args.lock_joints)  # what the hints repeat
     if args.json:
         print_json(summary)
     else:
@@ -133,7 +148,7 @@ def summarize(res, out) -> dict:
         "seed": res.settings["seed"], "estimate_derivatives": res.settings["estimate_derivatives"],
         "vaf": None if res.vaf_validation is None else res.vaf_validation.tolist(),
         "vaf_train": res.vaf_train.tolist(),
-        "vaf_validation_true": None if res.vaf_validation_true is None else res.vaf_validation_true.tolist(),
+        "vaf_noise_free": None if res.vaf_validation_true is None else res.vaf_validation_true.tolist(),
         "g_inverse_vs_m": None if gi is None else gi.mean,
         "g_inverse_vs_m_max": None if gi is None else gi.max,
         "g_symmetric": g.symmetric, "g_positive_definite": g.positive_definite,
@@ -155,6 +170,14 @@ def summarize(res, out) -> dict:
 
 def _nums(values, fmt="{:.3f}") -> str:
     return " ".join(fmt.format(v) for v in values)
+
+
+def _free_run_text(run: dict, fmt: str) -> str:
+    """A free run of the model: its RMS q error, or where it diverged (a stopped run's errors are no figures)."""
+    if run["diverged"]:
+        return (f"the model's simulation diverged at t = {run['t_diverged']:.3g} s (no error figures): the model "
+                "alone does not reproduce the arm's motion (the verdict's checks judge what the controller uses)")
+    return f"RMS q error {_nums(run['rms'], fmt)} rad"
 
 
 def format_summary(s: dict) -> str:
@@ -179,12 +202,10 @@ def format_summary(s: dict) -> str:
                  f"(mean max theta {s['mean_max_theta']:.3f})")
     cl, fr = s["closed_loop"], s["free_run"]
     if cl is not None:
-        lines.append(f"free run, closed loop  : RMS q error {_nums(cl['rms'], '{:.4g}')} rad"
-                     + (f" (diverged at t = {cl['t_diverged']:.3g} s)" if cl["diverged"] else ""))
+        lines.append("free run, closed loop  : " + _free_run_text(cl, "{:.4g}"))
     if fr is not None:
-        floor = f"; the arm replayed: {_nums(fr['replay_rms'], '{:.3g}')}" if fr["replay_rms"] is not None else ""
-        lines.append(f"free run, recorded u   : RMS q error {_nums(fr['rms'], '{:.3g}')} rad"
-                     + (f" (diverged at t = {fr['t_diverged']:.3g} s)" if fr["diverged"] else "") + floor)
+        floor = f"; the arm replayed: {_nums(fr['replay_rms'], '{:.3g}')} rad" if fr["replay_rms"] is not None else ""
+        lines.append("free run, recorded u   : " + _free_run_text(fr, "{:.3g}") + floor)
     if s.get("consequent_prior") == "nominal":
         lines.append(f"consequent prior       : the nominal arm's local model at each centre (G_i^-1 toward M(c_i)), "
                      f"weight {s['prior_weight']:g}: a grey-box model, G^-1 vs M is not independent of the arm")
@@ -193,8 +214,10 @@ def format_summary(s: dict) -> str:
                                                "NOT usable for the NF controller: " + "; ".join(v["reasons"])))
     if s.get("for"):
         other = [c for c in MODEL_CONTROLLERS if c != s["for"]]
-        lines.append(f"model for              : {s['for']} (simulate refuses it for "
-                     f"{' / '.join(other)}: `nf-pin identify {s['arm']} --for {other[0]}` makes one for that)")
+        default = " (the controller nf-pin simulate runs by default)" if s["for"] == DEFAULT_CONTROLLER else ""
+        lines.append(f"model for              : {s['for']}{default}; simulate refuses it for "
+                     f"{' / '.join(other)}: `nf-pin identify {s.get('arm_spec') or s['arm']} --for {other[0]} "
+                     f"--out {other[0]}-model.npz` makes one for that")
     else:
         lines.append("model for              : no NF variant's settings exactly (custom); accepted by nf and nf-paper")
     lines.append(f"wrote {s['out']}")

@@ -8,15 +8,19 @@ from pathlib import Path
 from nf_pin.cli.common import (
     add_lock_joints,
     add_plant_arguments,
+    load_arm,
     plant_settings,
     positive_float,
     positive_int,
     print_json,
+    resolve_plant_arguments,
+    warn_short_runs,
 )
 from nf_pin.controllers.resolve import load_preset_file
 from nf_pin.limits import check_steps
 from nf_pin.reproduce import DEFAULT_CONTROLLERS, SCENARIO_NAMES, ReproduceConfig, reproduce
-from nf_pin.simulation.metrics import window_label
+from nf_pin.simulation import SCENARIOS, paper_scenario
+from nf_pin.simulation.metrics import status_text, window_label
 from nf_pin.tasks import load_task
 
 
@@ -35,8 +39,9 @@ def add_arguments(p) -> None:
     p.add_argument("--task", nargs="+", default=None, metavar="FILE",
                    help="task files (docs/tasks.md) to run instead of --scenarios, each named by its task name")
     p.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step in seconds (default 0.001)")
-    p.add_argument("--jobs", type=positive_int, default=min(2, os.cpu_count() or 1),
-                   help="worker processes (default: both cores)")
+    p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1,
+                   help=f"worker processes (default: the cores of this machine, {os.cpu_count() or 1}, as sweep's "
+                        "workers)")
     p.add_argument("--no-animation", action="store_true", help="skip the meshcat HTML animations")
     p.add_argument("--fps", type=positive_float, default=30.0, help="animation frame rate (default 30)")
     p.add_argument("--seed", type=int, default=0, help="identification and verification seed")
@@ -53,6 +58,10 @@ def run(args) -> int:
     tasks = tuple(load_task(f) for f in args.task or ())
     if tasks:
         args.scenarios = [t.name for t in tasks]
+    arm = load_arm(args.arm, lock_joints=args.lock_joints)
+    resolve_plant_arguments(args, arm)
+    warn_short_runs("reproduce", [paper_scenario(s, arm, duration=args.duration) for s in args.scenarios
+                                  if s in SCENARIOS], args.duration)
     cfg = ReproduceConfig(out=args.out, duration=args.duration, arm=args.arm, controllers=tuple(args.controllers),
                           scenarios=tuple(args.scenarios), dt=args.dt, jobs=args.jobs,
                           animate=not args.no_animation, fps=args.fps, seed=args.seed,
@@ -65,13 +74,11 @@ def run(args) -> int:
         return 0
     print(f"wrote {len(res.files)} files into {res.out}/ in {res.wall_s:.1f} s")
     w = window_label(res.metrics[0].get("window", 10.0)) if res.metrics else "10 s"
-    print(f"{'scenario':8} {'controller':24} {'RMS last ' + w + ' (rad)':>28} {'max |tau|, t >= 1 s (N m)':>26}  "
-          "diverged")
+    print(f"{'scenario':8} {'controller':24} {'status':24} {'RMS last ' + w + ' (rad)':>28} "
+          f"{'max |tau|, t >= 1 s (N m)':>26}")
     for m in res.metrics:
-        stop = f"diverged at t = {m['t_diverged']:.4g} s" if m["diverged"] and m.get("t_diverged") is not None \
-            else "diverged"
-        rms = stop if m["diverged"] else ", ".join(f"{x:.3g}" for x in m["rms_last10"])
-        tau = stop if m["diverged"] else ", ".join(f"{x:.4g}" for x in m.get("tau_peak_after1") or m["tau_max"])
-        print(f"{m['scenario']:8} {m['controller']:24} {rms:>28} {tau:>26}  {'yes' if m['diverged'] else 'no'}")
+        rms = "-" if m["diverged"] else ", ".join(f"{x:.3g}" for x in m["rms_last10"])  # a stopped run: no errors
+        tau = "-" if m["diverged"] else ", ".join(f"{x:.4g}" for x in m.get("tau_peak_after1") or m["tau_max"])
+        print(f"{m['scenario']:8} {m['controller']:24} {status_text(m):24} {rms:>28} {tau:>26}")
     print(f"report: {res.out / 'report.html'} (one page, offline; also report.md)")
     return 0
