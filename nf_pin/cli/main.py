@@ -24,6 +24,7 @@ from nf_pin.arm.urdf import PACKAGE_DIRS_ENV
 from nf_pin.escape import terminal_text
 from nf_pin.exceptions import InvalidInputError, NfPinError
 
+
 def _version() -> str:
     """The installed nf-pin's version (the package metadata; ``nf_pin.__version__`` is the same string)."""
     try:
