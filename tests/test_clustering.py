@@ -14,6 +14,7 @@ from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.clustering import GKResult, fuzzy_c_means, gustafson_kessel
 from nf_pin.fuzzy.clustering.engine import _Kernels, _memberships
 from nf_pin.fuzzy.clustering.initialisation import _initial_partition
+from nf_pin.fuzzy.clustering.reference import reference_gustafson_kessel
 
 
 # ---------------------------------------------------------------------------
@@ -71,7 +72,14 @@ def assert_valid(res: GKResult, n: int, c: int, d: int) -> None:
 
 
 def reference_gk(Z, U, m, n_iter, gamma=0.0, beta=np.inf, rho=None):
-    """Textbook GK (Babuška 1998, Alg. 4.2), written sample by sample with det/inv."""
+    """The package's readable GK (nf_pin.fuzzy.clustering.reference): partition, centres, covariances."""
+    ref = reference_gustafson_kessel(Z, U, n_iter, m=m, gamma=gamma, beta=beta, rho=rho)
+    return ref.partition, ref.centers, ref.covariances
+
+
+def textbook_gk(Z, U, m, n_iter, gamma=0.0, beta=np.inf, rho=None):
+    """Textbook GK (Babuska 1998, Alg. 4.2), written sample by sample with det/inv; the centres and
+    covariances returned are those of the partition before the last iteration."""
     c, n = U.shape
     d = Z.shape[1]
     rho = np.ones(c) if rho is None else np.asarray(rho, float)
@@ -115,9 +123,68 @@ def test_matches_textbook_reference(m, gamma, beta, rho):
         assert res.n_iter == it and not res.converged
         np.testing.assert_allclose(res.partition, U_ref, rtol=1e-9, atol=1e-12)
     # returned centres/covariances are those of the returned partition
-    _, V_next, F_next = reference_gk(Z, U_ref, m, 1, gamma=gamma, beta=beta, rho=rho)
+    _, V_next, F_next = reference_gk(Z, U_ref, m, 0, gamma=gamma, beta=beta, rho=rho)
     np.testing.assert_allclose(res.centers, V_next, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(res.covariances, F_next, rtol=1e-8, atol=1e-10)
+
+
+def test_readable_reference_matches_the_textbook_loops():
+    # the package's reference (one cluster at a time, vectorised over samples) against the loops
+    rng = np.random.default_rng(11)
+    Z = rng.normal(size=(40, 3)) @ rng.normal(size=(3, 3))
+    Z[:15] += 5.0
+    U0 = rng.random((3, 40))
+    U0 /= U0.sum(axis=0)
+    for m, gamma, beta, rho in [(2.0, 0.0, np.inf, None), (1.7, 0.4, 20.0, [1.0, 3.0, 0.5])]:
+        U3, V2, F2 = textbook_gk(Z, U0, m, 3, gamma=gamma, beta=beta, rho=rho)
+        np.testing.assert_allclose(reference_gk(Z, U0, m, 3, gamma=gamma, beta=beta, rho=rho)[0], U3,
+                                   rtol=1e-10, atol=1e-12)
+        _, V, F = reference_gk(Z, U0, m, 2, gamma=gamma, beta=beta, rho=rho)  # prototypes of U2
+        np.testing.assert_allclose(V, V2, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(F, F2, rtol=1e-10, atol=1e-12)
+
+
+def _random_gk_problem(seed: int, n: int, d: int, c: int) -> tuple[np.ndarray, np.ndarray]:
+    """Anisotropic blobs with random offsets and a random initial partition."""
+    rng = np.random.default_rng(seed)
+    lab = rng.integers(c, size=n)
+    shapes = rng.normal(size=(c, d, d)) * rng.uniform(0.2, 2.0, size=(c, 1, d))
+    Z = rng.normal(scale=4.0, size=(c, d))[lab] + np.einsum("kj,kjl->kl", rng.normal(size=(n, d)), shapes[lab])
+    U0 = rng.random((c, n)) + 4.0 * (np.arange(c)[:, None] == lab)  # a noisy version of the truth
+    return Z, U0 / U0.sum(axis=0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_passes_match_the_readable_reference_on_random_problems(seed):
+    rng = np.random.default_rng(100 + seed)
+    n, d, c = int(rng.integers(50, 400)), int(rng.integers(1, 7)), int(rng.integers(1, 6))
+    m = float(rng.choice([1.5, 2.0, 2.6]))
+    gamma = float(rng.choice([0.0, 0.3]))
+    beta = float(rng.choice([np.inf, 1e3]))
+    rho = rng.uniform(0.5, 2.0, size=c)
+    Z, U0 = _random_gk_problem(seed, n, d, c)
+    for it in (1, 5):
+        ref = reference_gustafson_kessel(Z, U0, it, m=m, rho=rho, gamma=gamma, beta=beta)
+        res = gustafson_kessel(Z, c, m=m, rho=rho, gamma=gamma, beta=beta, init=U0, max_iter=it, tol=0.0)
+        where = f"seed {seed}: n={n} d={d} c={c} m={m} gamma={gamma} beta={beta}, {it} iteration(s)"
+        np.testing.assert_allclose(res.partition, ref.partition, rtol=1e-9, atol=1e-12, err_msg=where)
+        np.testing.assert_allclose(res.centers, ref.centers, rtol=1e-9, atol=1e-9, err_msg=where)
+        np.testing.assert_allclose(res.covariances, ref.covariances, rtol=1e-8, atol=1e-10, err_msg=where)
+        np.testing.assert_allclose(res.objective, ref.objective, rtol=1e-9, err_msg=where)
+
+
+def test_compiled_passes_match_the_reference_at_benchmark_shape_on_two_threads():
+    # 20 000 samples: the passes run on two fixed halves in two threads; d = 14, c = 8 as benchmarked
+    Z, U0 = _random_gk_problem(7, 20_000, 14, 8)
+    ref = reference_gustafson_kessel(Z, U0, 3, beta=1e15)
+    res = gustafson_kessel(Z, 8, init=U0, max_iter=3, tol=0.0)
+    np.testing.assert_allclose(res.partition, ref.partition, rtol=1e-8, atol=1e-11)
+    np.testing.assert_allclose(res.centers, ref.centers, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(res.covariances, ref.covariances, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(res.objective, ref.objective, rtol=1e-10)
+    # the result does not depend on how many threads ran the halves
+    again = gustafson_kessel(Z, 8, init=U0, max_iter=3, tol=0.0)
+    np.testing.assert_array_equal(again.partition, res.partition)
 
 
 def test_fcm_matches_textbook_reference():
@@ -248,7 +315,7 @@ def test_flat_cluster_far_from_the_mean_keeps_full_precision():
     U0 = np.repeat(np.eye(2), 30, axis=1)
     res = gustafson_kessel(Z, 2, init=U0, max_iter=2, tol=0.0, beta=1e12)
     U_ref, _, _ = reference_gk(Z, U0, 2.0, 2, beta=1e12)
-    _, V_ref, F_ref = reference_gk(Z, U_ref, 2.0, 1, beta=1e12)
+    _, V_ref, F_ref = reference_gk(Z, U_ref, 2.0, 0, beta=1e12)
     np.testing.assert_allclose(res.partition, U_ref, rtol=0, atol=1e-12)
     np.testing.assert_allclose(res.centers, V_ref, rtol=1e-12, atol=1e-9)
     assert F_ref[0, 0, 0] < 1e-11  # zero variance along x, clipped to lambda_max / beta
@@ -346,7 +413,8 @@ def test_objective_is_the_gk_functional():
     U0 = rng.random((2, 40))
     U0 /= U0.sum(axis=0)
     res = gustafson_kessel(Z, 2, init=U0, max_iter=1, tol=0.0)
-    U1, V1, F1 = reference_gk(Z, U0, 2.0, 1, beta=1e15)
+    U1 = reference_gk(Z, U0, 2.0, 1, beta=1e15)[0]
+    _, V1, F1 = reference_gk(Z, U0, 2.0, 0, beta=1e15)  # the prototypes of U0
     D2 = np.array(
         [
             [(z - V1[i]) @ (np.linalg.det(F1[i]) ** (1 / 3) * np.linalg.inv(F1[i])) @ (z - V1[i]) for z in Z]

@@ -25,6 +25,9 @@ Modules, one concept each:
 - :mod:`.checks`: argument checks (one :class:`~nf_pin.exceptions.InvalidInputError` line each);
 - :mod:`.engine`: the shared numerics: the membership update, the blocked two-threaded passes over
   the data (moments, distances) and the alternating-optimisation loop;
+- :mod:`.kernels`: GK's compiled pass (distances, memberships and moments in one sweep);
+- :mod:`.reference`: GK written as the formulas in plain NumPy, the twin the compiled pass is
+  tested against;
 - :mod:`.initialisation`: k-means++ seeding, random and given initial partitions;
 - :mod:`.gustafson_kessel`: GK with the improved covariance estimation (the ``1/d`` determinant
   exponent, the identity mixing and eigenvalue clipping of Babuška, van der Veen & Kaymak 2002);

@@ -1,6 +1,10 @@
 r"""The engine shared by GK and FCM: memberships, weights, blocked threaded passes, the iteration loop.
 
-Numerics and cost: the samples are processed in blocks of 512 (in two
+GK runs one compiled pass per iteration (:meth:`_Kernels.gk_pass`, :mod:`.kernels`: distances,
+memberships, objective, partition change and the next moments in one sweep over the data, on the
+same two fixed halves in two threads); FCM runs the NumPy passes below.
+
+Numerics and cost of the NumPy passes: the samples are processed in blocks of 512 (in two
 threads on two fixed halves of large data sets, so results do not depend on
 the CPU count); no ``N x c x d x d`` or ``N x c x d`` array is formed.  Per
 iteration, one blocked pass forms the ``(d+1)(d+2)/2`` distinct products of
@@ -25,16 +29,18 @@ from typing import Any
 
 import numpy as np
 
+from nf_pin.fuzzy.clustering.kernels import U_FLOOR, W_FLOOR, gk_pass, moments_pass
+
 # A weight row whose largest entry is below this is rescaled before use, so
 # that u**m of far-away samples cannot underflow into denormals.
 _RESCALE_BELOW = 1e-100
-# Memberships below this are set to exactly 0.  They carry no information in
-# double precision, and u**m and its products with the data would otherwise be
-# denormal numbers, which make the arithmetic ~10x slower.  Columns still sum
-# to 1 within c * 1e-150.
-_U_FLOOR = 1e-150
-# Weights u**m below this are set to 0 (only reachable for m > 2).
-_W_FLOOR = 1e-290
+# Memberships below U_FLOOR (1e-150) are set to exactly 0.  They carry no
+# information in double precision, and u**m and its products with the data
+# would otherwise be denormal numbers, which make the arithmetic ~10x slower.
+# Columns still sum to 1 within c * 1e-150.  Weights u**m below W_FLOOR (1e-290)
+# are set to 0 (only reachable for m > 2).
+_U_FLOOR = U_FLOOR
+_W_FLOOR = W_FLOOR
 # Rows per block of the blocked kernels (block buffers stay in cache).
 _BLOCK = 512
 # From this many samples on, the blocked kernels run on two fixed halves of
@@ -44,6 +50,14 @@ _PARALLEL_MIN_N = 16384
 # Floats per block of the passes that only stream over the data once
 # (finiteness check, data covariance, k-means++ distances).
 _CHECK_FLOATS = 1 << 16
+
+
+def _total(parts: list[np.ndarray]) -> np.ndarray:
+    """The sum of the parts' arrays, in their fixed order."""
+    total = np.array(parts[0], dtype=float)
+    for p in parts[1:]:
+        total += p
+    return total
 
 
 def _memberships(D2: np.ndarray, m: float) -> np.ndarray:
@@ -168,12 +182,67 @@ class _Kernels:
                 S += tmp
             return S
 
-        packed = sum(self._run(part))
+        return self._unpack(_total(self._run(part)))
+
+    def _unpack(self, packed: np.ndarray) -> np.ndarray:
+        """(c, n_prod) distinct products -> symmetric (c, d+1, d+1) moments."""
+        c, d1, offs = self.c, self.d + 1, self.offsets
         S = np.empty((c, d1, d1))
         for r in range(d1):
             S[:, r, r:] = packed[:, offs[r] : offs[r + 1]]
             S[:, r:, r] = packed[:, offs[r] : offs[r + 1]]
         return S
+
+    def _compiled_moments(self, W: np.ndarray) -> np.ndarray:
+        """:meth:`moments` of ``W`` with the compiled pass (:func:`.kernels.moments_pass`)."""
+        W = np.ascontiguousarray(W)
+
+        def part(j: int) -> np.ndarray:
+            acc = np.zeros((W.shape[0], self.n_prod))
+            moments_pass(self.Z, self.mean, W, *self.parts[j], acc)
+            return acc
+
+        return self._unpack(_total(self._run(part)))
+
+    def _rescaled(self, S: np.ndarray, U: np.ndarray, m: float, wmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Moments of the clusters whose largest weight is below ``_RESCALE_BELOW``, recomputed from
+        ``U**m / wmax`` (centres and covariances do not change with a cluster's weight scale; this
+        keeps its sums away from denormals). Returns the moments and each cluster's scale."""
+        scale = np.ones(self.c)
+        tiny = np.flatnonzero((wmax > 0.0) & (wmax < _RESCALE_BELOW))
+        if tiny.size:
+            scale[tiny] = wmax[tiny]
+            S = S.copy()
+            S[tiny] = self._compiled_moments(_weights(U[tiny], m) / wmax[tiny, None])
+        return S, scale
+
+    def gk_moments(self, U: np.ndarray, m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Moments (c, d+1, d+1) of the weights ``U**m`` (rescaled per cluster as in :meth:`gk_pass`)
+        and each cluster's weight scale."""
+        W = _weights(U, m)
+        wmax = W.max(axis=1)
+        return self._rescaled(self._compiled_moments(W), U, m, wmax)
+
+    def gk_pass(self, R: np.ndarray, V: np.ndarray, U: np.ndarray, m: float
+                ) -> tuple[np.ndarray, np.ndarray, float, float]:
+        r"""One fused GK iteration over the data (:func:`.kernels.gk_pass`) on the fixed parts.
+
+        ``U`` is overwritten with the new partition. Returns the moments of its weights (and their
+        per-cluster scale, see :meth:`gk_moments`), the objective
+        :math:`\sum u_{ik}^m D_{ik}^2` and the partition change :math:`\max |\Delta u_{ik}|`.
+        """
+        R, V = np.ascontiguousarray(R), np.ascontiguousarray(V)
+
+        def part(j: int) -> tuple[np.ndarray, np.ndarray, float, float]:
+            acc, wmax = np.zeros((self.c, self.n_prod)), np.zeros(self.c)
+            obj, delta = gk_pass(self.Z, self.mean, R, V, U, m, *self.parts[j], acc, wmax)
+            return acc, wmax, obj, delta
+
+        out = self._run(part)  # fixed order: deterministic sums
+        S = self._unpack(_total([o[0] for o in out]))
+        wmax = np.max([o[1] for o in out], axis=0)
+        S, scale = self._rescaled(S, U, m, wmax)
+        return S, scale, float(sum(o[2] for o in out)), float(max(o[3] for o in out))
 
     def sqdist(self, Ma: np.ndarray, D2: np.ndarray) -> None:
         r"""``D2[i, k] = || [z~_k, 1] @ Ma[:, i d:(i+1) d] ||^2`` for all i, k."""
@@ -204,7 +273,7 @@ class _Kernels:
                 out += W[:, a:b] @ self._centred_block(j, a, b)[: self.d].T
             return out
 
-        return sum(self._run(part))
+        return _total(self._run(part))
 
     def centred_cov(self, w: np.ndarray, v: np.ndarray, s: float) -> np.ndarray:
         r""":math:`\sum_k w_k (z_k - v)(z_k - v)^T / s` from explicitly centred data.

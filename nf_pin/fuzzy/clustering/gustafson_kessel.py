@@ -22,12 +22,7 @@ import numpy as np
 
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.clustering.checks import _check_float, _check_rho, _common_checks
-from nf_pin.fuzzy.clustering.engine import (
-    _CHECK_FLOATS,
-    _iterate,
-    _Kernels,
-    _rescale_rows,
-)
+from nf_pin.fuzzy.clustering.engine import _CHECK_FLOATS, _Kernels, _weights
 from nf_pin.fuzzy.clustering.initialisation import _initial_partition
 from nf_pin.fuzzy.clustering.result import GKResult
 
@@ -198,9 +193,13 @@ def gustafson_kessel(
 
     Notes
     -----
-    Cost per iteration is :math:`O(c N d^2)` flops in two blocked passes over
-    the data (see :mod:`nf_pin.fuzzy.clustering.engine`); at ``N = 50 000``, ``d = 14``,
-    ``c = 8`` one iteration takes about 20-25 ms on an idle two-core machine.
+    Cost per iteration is :math:`O(c N d^2)` flops in one compiled pass over the data
+    (:mod:`nf_pin.fuzzy.clustering.kernels`: distances through the triangular factor
+    :math:`R_i` of :math:`A_i = R_i^T R_i`, memberships, and the moments of the new weights for the
+    next iteration), on two fixed halves in two threads from 16 384 samples on; ``benchmarks/run.py``
+    measures it beside :func:`~nf_pin.fuzzy.clustering.reference.reference_gustafson_kessel`.
+    The results equal the reference's to rounding (``tests/test_clustering.py``: partition within
+    1e-9 relative, 1e-12 absolute) and do not depend on the number of CPUs.
     Memberships below 1e-150 are set to exactly 0 (they would otherwise make
     the arithmetic crawl through denormal numbers).
     """
@@ -222,12 +221,10 @@ def gustafson_kessel(
     ker = _Kernels(Z, c)
     Vg = np.zeros((c, d))  # centres relative to the data mean
     covs = np.empty((c, d, d))
-    Ma = np.empty((d + 1, c * d))
-    D2 = np.empty((c, n))
+    R = np.zeros((c, d, d))  # upper-triangular distance factors, A_i = R_i^T R_i
 
-    def step(W: np.ndarray, want_d2: bool) -> None:
-        Wr = _rescale_rows(W)
-        S = ker.moments(Wr)
+    def prototypes(S: np.ndarray, U: np.ndarray, scale: np.ndarray) -> None:
+        """Steps 1-3 and the distance factors from the moments ``S`` of ``(U**m) / scale``."""
         for i in range(c):
             s = float(S[i, d, d])  # sum of the weights
             if s > 0.0 and np.isfinite(s):
@@ -237,28 +234,34 @@ def gustafson_kessel(
                 lam, Q = _regularise(F, gamma, g0, beta, floor_abs)
                 err = 64.0 * _EPS * (float(v @ v) + abs(float(np.trace(F))))
                 if err > _EXPANSION_RTOL * lam[0]:
-                    F = ker.centred_cov(Wr[i], v, s)
+                    F = ker.centred_cov(_weights(U[i], m) / scale[i], v, s)
                     lam, Q = _regularise(F, gamma, g0, beta, floor_abs)
                 Vg[i] = v
             else:  # empty cluster: keep the previous centre, use the data covariance
                 lam, Q = _regularise(F0, gamma, g0, beta, floor_abs)
             covs[i] = (Q * lam) @ Q.T
-            if want_d2:
-                # A_i = (rho_i det F_i)^(1/d) F_i^-1 = M M^T with M = Q diag(sqrt(scale/lam))
-                scale = np.exp(log_rho_d[i] + np.mean(np.log(lam)))
-                M = Q * np.sqrt(scale / lam)
-                Ma[:d, i * d : (i + 1) * d] = M
-                Ma[d, i * d : (i + 1) * d] = -(Vg[i] @ M)
-        if want_d2:
-            ker.sqdist(Ma, D2)
+            # A_i = (rho_i det F_i)^(1/d) F_i^-1 = M M^T with M = Q diag(sqrt(scale/lam)); the QR
+            # factorisation M^T = Q' R gives A_i = R^T R with R upper triangular, without forming A_i
+            M = Q * np.sqrt(np.exp(log_rho_d[i] + np.mean(np.log(lam))) / lam)
+            R[i] = np.linalg.qr(M.T, mode="r")
 
     try:
-        # no reference to the initial partition is kept here: _iterate reuses it as a buffer
-        U, W, n_iter, converged, objective = _iterate(_initial_partition(init, Z, c, m, seed), m, tol, max_iter,
-                                                      step, D2)
-        step(W, False)
+        # the initial partition is a fresh array: the passes overwrite it with each new partition
+        U = _initial_partition(init, Z, c, m, seed)
+        S, scale = ker.gk_moments(U, m)
+        objective: list[float] = []
+        converged = False
+        for _ in range(max_iter):
+            prototypes(S, U, scale)
+            S, scale, obj, delta = ker.gk_pass(R, Vg, U, m)
+            objective.append(obj)
+            if delta < tol:
+                converged = True
+                break
+        prototypes(S, U, scale)  # centres and covariances of the returned partition
     finally:
         ker.close()
+    n_iter = len(objective)
     return GKResult(
         centers=Vg + ker.mean,
         partition=U,
