@@ -46,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from distributed import Client, LocalCluster
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -56,8 +57,13 @@ import reference_loop  # noqa: E402  (the frozen baseline beside this file)
 from nf_pin import NFAdaptiveController, make_controller  # noqa: E402
 from nf_pin.arm import Arm  # noqa: E402
 from nf_pin.controllers.kernels.regressor import kinematic_tree  # noqa: E402
+from nf_pin.controllers.registry import CONTROLLER_NAMES as REGISTRY_NAMES  # noqa: E402
+from nf_pin.controllers.registry import CONTROLLERS  # noqa: E402
 from nf_pin.fuzzy import TSModel, gustafson_kessel  # noqa: E402
 from nf_pin.fuzzy.clustering import _initial_partition  # noqa: E402
+from nf_pin.fuzzy.clustering.reference import reference_gustafson_kessel  # noqa: E402
+from nf_pin.identification import nf_model  # noqa: E402
+from nf_pin.runner import DaskExecutor, Failure, Job, run_batch  # noqa: E402
 from nf_pin.simulation import paper_scenario, simulate  # noqa: E402
 
 DATA = REPO / "tests" / "data"
@@ -67,10 +73,25 @@ ARMS = {  # arm -> (saved model or None, controller gains)
     "panda": ("reference_nf_model_panda.npz", {"K": 10.0, "r": 5.0}),
 }
 TARGETS_US = {"two_link": 50.0, "panda": 150.0}
-GK_TARGET_MS = 30.0
+GK_TARGET_MS = 10.0
 
 
 # --------------------------------------------------------------------------- machine
+def blas_info() -> str:
+    """The BLAS numpy runs and the kernel it picked (threadpoolctl), with the OPENBLAS_* settings."""
+    env = ", ".join(f"{k}={v}" for k, v in sorted(os.environ.items()) if k in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE",
+                                                                               "OPENBLAS_NUM_THREADS"))
+    try:
+        import threadpoolctl  # optional: only the benchmarks read it
+    except ImportError:
+        kernel = "kernel unknown (pip install threadpoolctl to see it)"
+    else:
+        libs = [i for i in threadpoolctl.threadpool_info() if i.get("user_api") == "blas"]
+        kernel = "; ".join(f"{i.get('internal_api')} {i.get('version')} kernel {i.get('architecture')}, "
+                           f"{i.get('num_threads')} threads" for i in libs) or "no BLAS found"
+    return kernel + (f" ({env})" if env else " (no OPENBLAS_* variables set)")
+
+
 def machine() -> dict:
     cpu = "unknown"
     try:
@@ -85,7 +106,7 @@ def machine() -> dict:
 
     return {"nproc": os.cpu_count(), "cpu": cpu, "python": platform.python_version(), "numpy": np.__version__,
             "scipy": scipy.__version__, "pinocchio": pin.__version__, "numba": numba.__version__,
-            "platform": platform.platform(), "loadavg_start": list(os.getloadavg())}
+            "platform": platform.platform(), "loadavg_start": list(os.getloadavg()), "blas": blas_info()}
 
 
 # --------------------------------------------------------------------------- closed loop
@@ -237,28 +258,37 @@ def gk_data(n: int, d: int, c: int, seed: int = 0) -> np.ndarray:
 
 
 def gk_case(n: int, d: int, c: int, repeats: int) -> dict:
+    """GK per iteration beside the straightforward NumPy GK (``clustering/reference.py``), same data,
+    same initial partition, same run; and the peak extra memory of a whole GK call."""
     Z = gk_data(n, d, c)
     U0 = _initial_partition(None, Z, c, 2.0, 0)
 
-    def run(iters: int) -> float:
-        best = np.inf
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            gustafson_kessel(Z, c, init=U0, max_iter=iters, tol=0.0)
-            best = min(best, time.perf_counter() - t0)
+    def best_of(fn, k: int) -> np.ndarray:
+        """Least wall and least CPU seconds (all threads) of ``k`` calls."""
+        best = np.array([np.inf, np.inf])
+        for _ in range(k):
+            w0, c0 = time.perf_counter(), time.process_time()
+            fn()
+            best = np.minimum(best, [time.perf_counter() - w0, time.process_time() - c0])
         return best
 
-    per_iter = (run(11) - run(1)) / 10
+    per_iter, cpu_per_iter = (best_of(lambda: gustafson_kessel(Z, c, init=U0, max_iter=11, tol=0.0), repeats)
+                              - best_of(lambda: gustafson_kessel(Z, c, init=U0, max_iter=1, tol=0.0), repeats)) / 10
+    ref_reps = max(1, repeats // 2)
+    ref_per_iter, ref_cpu = (best_of(lambda: reference_gustafson_kessel(Z, U0, 3, beta=1e15), ref_reps)
+                             - best_of(lambda: reference_gustafson_kessel(Z, U0, 1, beta=1e15), ref_reps)) / 2
     tracemalloc.start()
     gustafson_kessel(Z, c, max_iter=3, tol=0.0, seed=0)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    return {"N": n, "d": d, "c": c, "ms_per_iter": per_iter * 1e3, "peak_mb": peak / 1e6,
+    return {"N": n, "d": d, "c": c, "ms_per_iter": per_iter * 1e3, "cpu_ms_per_iter": cpu_per_iter * 1e3,
+            "reference_ms_per_iter": ref_per_iter * 1e3, "reference_cpu_ms_per_iter": ref_cpu * 1e3,
+            "speedup": ref_per_iter / per_iter, "peak_mb": peak / 1e6,
             "peak_over_Nc": peak / (8 * n * c), "peak_over_Nd": peak / (8 * n * d)}
 
 
 def gk_cases(quick: bool) -> list[dict]:
-    reps = 2 if quick else 5
+    reps = 3 if quick else 9
     grid = [(5000, 14, 8), (20000, 14, 8), (50000, 14, 8), (50000, 4, 8), (50000, 8, 8)]
     if quick:
         grid = [(5000, 14, 8), (50000, 14, 8), (50000, 4, 8)]
@@ -290,13 +320,21 @@ def tables(res: dict) -> str:
                   f"{comp['cold_s']:.2f} s outside their timed loops with an empty numba cache (compilation), "
                   f"{comp['warm_s']:.2f} s with the cache filled (loading); `import nf_pin` takes "
                   f"{comp['import_cold_s']:.2f} s / {comp['import_warm_s']:.2f} s (empty / filled cache)."]
-    lines += ["", f"GK clustering (c = 8; per iteration; target <= {GK_TARGET_MS:g} ms at N = 50k, d = 14; peak = "
-              "tracemalloc peak of a whole call):", "",
-              "| N | d | c | ms/iter | peak MB | peak / (8 N c bytes) | peak / (8 N d bytes) |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines += ["", "GK clustering (c = 8; per iteration, least wall time and least CPU time of all threads over k "
+              "calls; target <= "
+              f"{GK_TARGET_MS:g} ms at N = 50k, d = 14; reference = the straightforward NumPy GK of "
+              "`nf_pin/fuzzy/clustering/reference.py` on the same data and initial partition in the same run; "
+              "peak = tracemalloc peak of a whole call):", "",
+              "| N | d | c | ms/iter | CPU ms/iter | reference ms/iter | reference CPU ms/iter | speed-up | peak MB "
+              "| peak / (8 N c bytes) | peak / (8 N d bytes) |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in res["gk"]:
-        lines.append(f"| {r['N']} | {r['d']} | {r['c']} | {r['ms_per_iter']:.1f} | {r['peak_mb']:.1f} "
+        lines.append(f"| {r['N']} | {r['d']} | {r['c']} | {r['ms_per_iter']:.1f} | {r['cpu_ms_per_iter']:.1f} "
+                     f"| {r['reference_ms_per_iter']:.1f} | {r['reference_cpu_ms_per_iter']:.1f} "
+                     f"| {r['speedup']:.0f}x | {r['peak_mb']:.1f} "
                      f"| {r['peak_over_Nc']:.1f} | {r['peak_over_Nd']:.1f} |")
+    if res.get("league"):
+        lines += league_table(res["league"])
     lines += ["", "Targets:", ""] + [f"- {t}" for t in targets(res)]
     return "\n".join(lines)
 
@@ -334,8 +372,13 @@ def targets(res: dict) -> list[str]:
     if gk:
         r = gk[0]
         out.append(f"GK N = 50k, d = 14, c = 8: {r['ms_per_iter']:.1f} ms/iteration <= {GK_TARGET_MS:g} ms: "
-                   f"{mark(r['ms_per_iter'] <= GK_TARGET_MS)}; peak {r['peak_mb']:.1f} MB = "
+                   f"{mark(r['ms_per_iter'] <= GK_TARGET_MS)} ({r['speedup']:.0f}x the straightforward NumPy GK's "
+                   f"{r['reference_ms_per_iter']:.0f} ms in the same run); peak {r['peak_mb']:.1f} MB = "
                    f"{r['peak_over_Nc']:.1f} x (N c doubles), not growing with N or d (table: no N d term)")
+    lg = res.get("league")
+    if lg:
+        out.append(f"league on 2 local Dask workers {lg['speedup']:.2f}x faster than on 1 (>= 1.7x): "
+                   f"{mark(lg['speedup'] >= 1.7)}")
     rep = res.get("reproduce")
     if rep:
         out.append(f"`nf-pin reproduce` (50 s, 7 controllers x 3 scenarios, 2 jobs): {rep['wall_s']:.1f} s wall "
@@ -358,6 +401,68 @@ def reproduce_case() -> dict:
             "other_python": max(0, int(others or 1) - 1)}
 
 
+# --------------------------------------------------------------------------- league
+#: Controllers of the league: every controller of the registry.
+LEAGUE_SECONDS = 50.0
+
+
+def league_jobs(model_paths: dict, duration: float) -> list:
+    """The league's jobs on two_link: (task x controller), each run ``duration`` s.
+
+    The tasks are the paper's three scenarios (fig2, fig3, fig4) for now. The task suites of
+    ``nf-pin bench`` plug in here: one ``Job(..., task=task.to_dict())`` per task of
+    ``nf_pin.tasks.make_suite(arm, "test", n, seed)`` instead of the three scenarios.
+    """
+    return [Job(arm="two_link", scenario=s, controller=c, duration=duration, model=model_paths.get(c))
+            for s in ("fig2", "fig3", "fig4") for c in REGISTRY_NAMES]
+
+
+def league_case(duration: float = LEAGUE_SECONDS) -> dict:
+    """Wall time of the league on 1 and on 2 local Dask workers (one single-threaded worker process
+    per core), through the batch runner, and the ratio. The T-S models are identified (or read from
+    the model cache) once, before the clock starts; each cluster is started and warmed (every
+    worker imports nf-pin and loads the compiled kernels from the cache) before it is timed."""
+    arm = Arm.load("two_link")
+    out: dict = {"duration_s": duration, "load_start": os.getloadavg()[0]}
+    with tempfile.TemporaryDirectory() as tmp:
+        model_paths = {}
+        for c in REGISTRY_NAMES:
+            spec = CONTROLLERS[c]
+            if spec.needs_model:
+                path = Path(tmp) / f"model_{c}.npz"
+                nf_model(arm, **(spec.variant or {})["identify"]).save(path)
+                model_paths[c] = str(path)
+        jobs = league_jobs(model_paths, duration)
+        warm = league_jobs(model_paths, 0.01)
+        out.update(tasks=3, controllers=len(REGISTRY_NAMES), jobs=len(jobs))
+        for workers in (1, 2):
+            with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                              worker_dashboard_address=None) as cluster, Client(cluster) as client:
+                ex = DaskExecutor(client)
+                run_batch([(j,) for j in warm * workers], executor=ex)  # imports and kernel loading, untimed
+                t0 = time.perf_counter()
+                outcomes = run_batch([(j,) for j in jobs], executor=ex)
+                wall = time.perf_counter() - t0
+            failed = [str(o) for o in outcomes if isinstance(o, Failure)]
+            if failed:
+                raise RuntimeError(f"league on {workers} worker(s): {len(failed)} job(s) failed: {failed[0]}")
+            out[f"wall_{workers}"] = wall
+            out[f"cpu_{workers}"] = float(sum(o.cpu_s for o in outcomes))
+    out["speedup"] = out["wall_1"] / out["wall_2"]
+    out["load_end"] = os.getloadavg()[0]
+    return out
+
+
+def league_table(lg: dict) -> list[str]:
+    return ["", f"League on two_link ({lg['tasks']} tasks (fig2, fig3, fig4) x {lg['controllers']} controllers x "
+            f"{lg['duration_s']:g} s = {lg['jobs']} runs, through the batch runner on a local Dask cluster of "
+            "single-threaded worker processes):", "",
+            "| workers | wall s | CPU s of the runs | speed-up |", "| --- | --- | --- | --- |",
+            f"| 1 | {lg['wall_1']:.1f} | {lg['cpu_1']:.1f} | 1.00 |",
+            f"| 2 | {lg['wall_2']:.1f} | {lg['cpu_2']:.1f} | {lg['speedup']:.2f} |",
+            "", f"Load average (1 min) {lg['load_start']:.2f} at the start, {lg['load_end']:.2f} at the end."]
+
+
 def write_markdown(path: Path, res: dict, command: str) -> None:
     m = res["machine"]
     text = "\n".join([
@@ -366,7 +471,7 @@ def write_markdown(path: Path, res: dict, command: str) -> None:
         f"Machine: {m['nproc']} CPU(s), {m['cpu']}; {m['platform']}; Python {m['python']}, numpy {m['numpy']}, "
         f"scipy {m['scipy']}, pinocchio {m['pinocchio']}, numba {m['numba']}. Load average (1, 5, 15 min) "
         f"at the start {tuple(round(x, 2) for x in m['loadavg_start'])}, at the end "
-        f"{tuple(round(x, 2) for x in m['loadavg_end'])}.", "",
+        f"{tuple(round(x, 2) for x in m['loadavg_end'])}. BLAS: {m['blas']}.", "",
         "Floor = 4 `pin.aba` calls per step from Python, nothing else; own floor = the Pinocchio calls the "
         "controller's step cannot avoid, from Python (4 ABA, plus 4 gravity for pd-gravity, 4 RNEA for "
         "computed-torque; for slotine-li the 4 ABA alone: its joint-torque regressor is compiled, "
@@ -386,15 +491,22 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true", help="also print the results as JSON")
     ap.add_argument("--reproduce", action="store_true",
                     help="also time `nf-pin reproduce` at its defaults (about a minute)")
+    ap.add_argument("--league", action="store_true",
+                    help="also time a small league (3 tasks x every controller x 50 s on two_link) on 1 and 2 "
+                         "local Dask workers (a few minutes)")
+    ap.add_argument("--only", choices=("closed-loop", "gk", "league"), default=None,
+                    help="run only this case (no results.md unless --out is given)")
     ap.add_argument("--out", type=Path, default=None,
                     help="markdown report (default benchmarks/results.md for a full run, none for --quick)")
     args = ap.parse_args(argv)
     command = " ".join([".venv/bin/python", "benchmarks/run.py"] + (argv if argv is not None else sys.argv[1:]))
     t0 = time.perf_counter()
     res = {"quick": args.quick, "machine": machine()}
-    res["closed_loop"] = closed_loop_cases(args.quick)
-    res["compile"] = None if args.quick else compile_case()
-    res["gk"] = gk_cases(args.quick)
+    only = args.only
+    res["closed_loop"] = closed_loop_cases(args.quick) if only in (None, "closed-loop") else []
+    res["compile"] = None if (args.quick or only) else compile_case()
+    res["gk"] = gk_cases(args.quick) if only in (None, "gk") else []
+    res["league"] = league_case() if (args.league or only == "league") else None
     res["reproduce"] = reproduce_case() if args.reproduce else None
     res["machine"]["loadavg_end"] = list(os.getloadavg())
     res["wall_s"] = time.perf_counter() - t0
@@ -402,8 +514,9 @@ def main(argv=None) -> int:
     print(f"{m['nproc']} CPU(s), {m['cpu']}; Python {m['python']}, numpy {m['numpy']}, pinocchio {m['pinocchio']}, "
           f"numba {m['numba']}; load average {tuple(round(x, 2) for x in m['loadavg_start'])} -> "
           f"{tuple(round(x, 2) for x in m['loadavg_end'])}")
+    print(f"BLAS: {m['blas']}")
     print(tables(res))
-    out = args.out if args.out is not None else (None if args.quick else HERE / "results.md")
+    out = args.out if args.out is not None else (None if (args.quick or only) else HERE / "results.md")
     if out is not None:
         write_markdown(out, res, command)
         print(f"\nwritten to {out}")
