@@ -11,6 +11,7 @@ files in the folder that nf-pin did not write are never touched.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import time
 from dataclasses import dataclass, field
@@ -20,14 +21,16 @@ import numpy as np
 
 from nf_pin.arm import Arm
 from nf_pin.atomic import OwnedFolder, write_atomically
+from nf_pin.controllers import NFAdaptiveController
 from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
 from nf_pin.exceptions import InvalidInputError, NfPinError
 from nf_pin.identification import identify
 from nf_pin.properties import verify_properties
 from nf_pin.report import claim_verdicts, write_report
-from nf_pin.runner import Failure, Job, ProcessExecutor, Progress, run_batch
+from nf_pin.runner import Failure, Job, JobOutcome, ProcessExecutor, Progress, run_batch
+from nf_pin.runner.batch import build_controller, job_scenario, run_job
 from nf_pin.serialize import dumps, jsonable
-from nf_pin.simulation import SCENARIOS, PlantSettings, paper_scenario
+from nf_pin.simulation import SCENARIOS, PlantSettings, gain_condition_for_run, paper_scenario
 from nf_pin.visual.meshcat_export import export_animation
 from nf_pin.visual.plots import plot_comparison, plot_torques, plot_tracking_error
 from nf_pin.visual.report_page import write_report_page
@@ -133,6 +136,34 @@ def _jobs(config: ReproduceConfig, model_paths: dict) -> list[Job]:
             for s in config.scenarios for c in config.controllers]
 
 
+def _run(job: Job) -> JobOutcome:
+    r"""One job of the reproduction, condition (30) included for the NF runs.
+
+    A controller whose :math:`\hat x` follows the reference (Eq. (23) imposed) has
+    :math:`\hat x(t)` in closed form (:func:`~nf_pin.simulation.nf_reference`), which is all that
+    condition (30) reads of its state: its run records no controller state (for the composite law
+    that would be every filter and memory entry at every step, about 1 GB per 50 s run) and the
+    condition is evaluated on the plain result. Any other NF controller is recorded
+    (:func:`~nf_pin.runner.run_job` with ``gain_condition``).
+    """
+    scenario, _ = job.plant.apply(job_scenario(job))
+    controller = build_controller(job, scenario) if job.gain_condition else None
+    if not (isinstance(controller, NFAdaptiveController) and controller.xhat_dynamics == "reference"):
+        return run_job(job)
+    outcome = run_job(dataclasses.replace(job, gain_condition=False))
+    try:
+        gc = gain_condition_for_run(scenario.plant, controller, outcome.result).to_dict()
+    except Exception as exc:  # the report says why the condition could not be evaluated
+        gc = {"error": f"{type(exc).__name__}: {exc}"}
+    return dataclasses.replace(outcome, job=job, gain_condition=gc)
+
+
+def _longest_first(jobs: list[Job]) -> list[int]:
+    """Indices of ``jobs`` in the order they are started: the NF runs (a T-S model, the longest
+    steps) first, so that the two workers do not end on one of them alone."""
+    return sorted(range(len(jobs)), key=lambda i: (jobs[i].model is None, i))
+
+
 def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceResult:
     """Run the identification and every (scenario, controller) pair; write figures and report.
 
@@ -168,13 +199,16 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
         bar.step("identified the T-S model(s): " + (", ".join(idents) or "none needed"))
 
         jobs = _jobs(config, model_paths)
+        order = _longest_first(jobs)
 
-        def done(i: int, outcome) -> None:
+        def done(k: int, outcome) -> None:
+            job = jobs[order[k]]
             if isinstance(outcome, Failure):
-                raise NfPinError(f"{jobs[i].scenario} {jobs[i].controller} failed: {outcome}")
-            bar.step(f"{jobs[i].scenario} {jobs[i].controller}" + (" (diverged)" if outcome.result.diverged else ""))
+                raise NfPinError(f"{job.scenario} {job.controller} failed: {outcome}")
+            bar.step(f"{job.scenario} {job.controller}" + (" (diverged)" if outcome.result.diverged else ""))
 
-        outcomes = run_batch([(j,) for j in jobs], executor=ProcessExecutor(config.jobs), on_result=done)
+        started = run_batch([(jobs[i],) for i in order], fn=_run, executor=ProcessExecutor(config.jobs), on_result=done)
+        outcomes = [o for _, o in sorted(zip(order, started), key=lambda pair: pair[0])]
         results = {(j.scenario, j.controller): o.result for j, o in zip(jobs, outcomes)}
         extras = {(j.scenario, j.controller): {"parameters": o.parameters, **({"gain_condition": o.gain_condition}
                                                                                if j.gain_condition else {})}
