@@ -13,7 +13,9 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -158,10 +160,56 @@ def _run(job: Job) -> JobOutcome:
     return dataclasses.replace(outcome, job=job, gain_condition=gc)
 
 
-def _longest_first(jobs: list[Job]) -> list[int]:
-    """Indices of ``jobs`` in the order they are started: the NF runs (a T-S model, the longest
-    steps) first, so that the two workers do not end on one of them alone."""
-    return sorted(range(len(jobs)), key=lambda i: (jobs[i].model is None, i))
+class _Stopped(NfPinError):
+    """A group of runs ended because the other one failed."""
+
+
+class _Batch:
+    """The reproduction's runs, in groups started from two threads: each group one
+    :func:`~nf_pin.runner.run_batch` on its own :class:`~nf_pin.runner.ProcessExecutor`.
+
+    ``outcomes[i]`` is job ``i``'s :class:`~nf_pin.runner.JobOutcome`. The runs of a scenario share
+    its time grid and reference arrays (one copy in this process instead of one per controller).
+    Setting ``stop`` makes a running group end after the jobs its workers are in.
+    """
+
+    def __init__(self, jobs: list[Job], workers: int, bar: Progress) -> None:
+        self.jobs, self.workers, self.bar = jobs, workers, bar
+        self.outcomes: list = [None] * len(jobs)
+        self.stop = threading.Event()
+        self._lock = threading.Lock()
+        self._grid: dict = {}  # scenario -> the longest result so far (its t, q_desired, v_desired are shared)
+
+    def run(self, indices: list[int]) -> None:
+        if not indices:
+            return
+
+        def done(k: int, outcome) -> None:
+            job = self.jobs[indices[k]]
+            if isinstance(outcome, Failure):
+                raise NfPinError(f"{job.scenario} {job.controller} failed: {outcome}")
+            with self._lock:
+                if self.stop.is_set():
+                    raise _Stopped("stopped: another run failed")
+                self._share(job.scenario, outcome.result)
+                self.outcomes[indices[k]] = outcome
+                self.bar.step(f"{job.scenario} {job.controller}" + (" (diverged)" if outcome.result.diverged else ""))
+
+        try:
+            run_batch([(self.jobs[i],) for i in indices], fn=_run, executor=ProcessExecutor(self.workers),
+                      on_result=done)
+        except BaseException:
+            self.stop.set()
+            raise
+
+    def _share(self, scenario: str, result) -> None:
+        ref = self._grid.setdefault(scenario, result)
+        if result.t.shape[0] > ref.t.shape[0]:
+            self._grid[scenario], ref = result, result
+        for name in ("t", "q_desired", "v_desired"):
+            mine, theirs = getattr(result, name), getattr(ref, name)
+            if mine is not theirs and mine.shape == theirs.shape and np.array_equal(mine, theirs):
+                setattr(result, name, theirs)
 
 
 def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceResult:
@@ -184,31 +232,33 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
         n_runs = len(config.scenarios) * len(config.controllers)
         bar = Progress(n_runs + 2, enabled=progress, desc="reproduce")
 
-        report = verify_properties(arm, samples=config.verify_samples, seed=config.seed)
-        bar.step("verified the paper's assumptions")
-
-        # One T-S model per NF variant in the run, identified with that variant's settings
-        # (the paper's method as written for nf-paper, nf-pin's default for nf).
-        idents, model_paths = {}, {}
-        for c in config.controllers:
-            spec = CONTROLLERS[c]
-            if spec.needs_model:
-                idents[c] = identify(arm, seed=config.seed, free_run_check=False, **(spec.variant or {})["identify"])
-                model_paths[c] = tmp / f"model_{c}.npz"
-                idents[c].model.save(model_paths[c])
-        bar.step("identified the T-S model(s): " + (", ".join(idents) or "none needed"))
-
+        # The runs without a T-S model start at once, on their own workers, while this process checks
+        # the assumptions and identifies the models; the NF runs follow on theirs.
+        model_paths = {c: tmp / f"model_{c}.npz" for c in config.controllers if CONTROLLERS[c].needs_model}
         jobs = _jobs(config, model_paths)
-        order = _longest_first(jobs)
-
-        def done(k: int, outcome) -> None:
-            job = jobs[order[k]]
-            if isinstance(outcome, Failure):
-                raise NfPinError(f"{job.scenario} {job.controller} failed: {outcome}")
-            bar.step(f"{job.scenario} {job.controller}" + (" (diverged)" if outcome.result.diverged else ""))
-
-        started = run_batch([(jobs[i],) for i in order], fn=_run, executor=ProcessExecutor(config.jobs), on_result=done)
-        outcomes = [o for _, o in sorted(zip(order, started), key=lambda pair: pair[0])]
+        batch = _Batch(jobs, config.jobs, bar)
+        with ThreadPoolExecutor(1) as side:
+            baseline = side.submit(batch.run, [i for i, j in enumerate(jobs) if j.model is None])
+            try:
+                report = verify_properties(arm, samples=config.verify_samples, seed=config.seed)
+                bar.step("verified the paper's assumptions")
+                # One T-S model per NF variant in the run, identified with that variant's settings
+                # (the paper's method as written for nf-paper, nf-pin's default for nf).
+                idents = {}
+                for c in model_paths:
+                    idents[c] = identify(arm, seed=config.seed, free_run_check=False,
+                                         **(CONTROLLERS[c].variant or {})["identify"])
+                    idents[c].model.save(model_paths[c])
+                bar.step("identified the T-S model(s): " + (", ".join(idents) or "none needed"))
+                batch.run([i for i, j in enumerate(jobs) if j.model is not None])
+            except BaseException as exc:
+                batch.stop.set()  # the other group ends too, after the jobs its workers are in
+                first = baseline.exception()
+                if isinstance(exc, _Stopped) and first is not None:
+                    raise first from None  # the other group failed first: its reason
+                raise
+            baseline.result()
+        outcomes = batch.outcomes
         results = {(j.scenario, j.controller): o.result for j, o in zip(jobs, outcomes)}
         extras = {(j.scenario, j.controller): {"parameters": o.parameters, **({"gain_condition": o.gain_condition}
                                                                                if j.gain_condition else {})}
