@@ -8,10 +8,13 @@ import signal
 import subprocess
 import sys
 import time
+import tracemalloc
 
 import pytest
 
 from nf_pin.cli.main import main
+from nf_pin.reproduce import _run
+from nf_pin.runner import Job, run_job
 
 EXPECTED = ["fig2.png", "fig3.png", "fig4.png", "comparison_fig2.png", "comparison_fig3.png",
             "comparison_fig4.png", "torques_fig2.png", "torques_fig3.png", "torques_fig4.png",
@@ -175,3 +178,26 @@ def test_sigkill_leaves_no_worker_and_the_next_run_cleans_up(tmp_path):
     assert not d.exists() or not any(p.name.endswith(".json") for p in d.iterdir())  # nothing half-written
     assert _cli("reproduce", "--out", str(d), *QUICK, timeout=300).returncode == 0
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".results.partial-")]
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:the T-S model has no arm fingerprint")
+def test_default_nf_run_records_no_state_and_keeps_condition_30():
+    # the default nf's x-hat follows the reference: condition (30) from the plain result (x-hat in
+    # closed form) equals the one read from the recorded states, and the run allocates no state record
+    job = Job(arm="two_link", scenario="fig3", controller="nf", duration=1.0,
+              model="tests/data/reference_nf_model.npz", gain_condition=True)
+    _run(job)  # kernels loaded
+    peaks, outcomes = [], []
+    for fn in (_run, run_job):
+        tracemalloc.start()
+        outcomes.append(fn(job))
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+    mine, recorded = (o.gain_condition for o in outcomes)
+    assert mine["holds"] == recorded["holds"] and mine["K_m"] == recorded["K_m"]
+    for key in ("V_max", "rhs", "margin", "M_G"):
+        assert mine[key] == pytest.approx(recorded[key], rel=1e-10), key
+    # 1000 recorded samples of the composite law's 1946 state numbers: 15.6 MB
+    assert peaks[1] - peaks[0] > 10e6, peaks
+    assert outcomes[0].result.controller_states is None
