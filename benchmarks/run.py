@@ -301,7 +301,8 @@ def _fmt(x, spec=".1f") -> str:
 
 
 def tables(res: dict) -> str:
-    lines = ["Closed loop, fig2, RK4 dt = 1 ms, every controller on the compiled path (per step; best of "
+    lines = [] if not res["closed_loop"] else [
+             "Closed loop, fig2, RK4 dt = 1 ms, every controller on the compiled path (per step; best of "
              f"{'15' if res['quick'] else '60'} interleaved runs of 0.2 s):", "",
              "| arm | DOF | controller | us/step | x floor (4 ABA) | x NF | own floor us | x own floor | x real time "
              "| reference us | speed-up |",
@@ -320,7 +321,8 @@ def tables(res: dict) -> str:
                   f"{comp['cold_s']:.2f} s outside their timed loops with an empty numba cache (compilation), "
                   f"{comp['warm_s']:.2f} s with the cache filled (loading); `import nf_pin` takes "
                   f"{comp['import_cold_s']:.2f} s / {comp['import_warm_s']:.2f} s (empty / filled cache)."]
-    lines += ["", "GK clustering (c = 8; per iteration, least wall time and least CPU time of all threads over k "
+    lines += [] if not res["gk"] else [
+              "", "GK clustering (c = 8; per iteration, least wall time and least CPU time of all threads over k "
               "calls; target <= "
               f"{GK_TARGET_MS:g} ms at N = 50k, d = 14; reference = the straightforward NumPy GK of "
               "`nf_pin/fuzzy/clustering/reference.py` on the same data and initial partition in the same run; "
@@ -494,6 +496,8 @@ def main(argv=None) -> int:
     ap.add_argument("--league", action="store_true",
                     help="also time a small league (3 tasks x every controller x 50 s on two_link) on 1 and 2 "
                          "local Dask workers (a few minutes)")
+    ap.add_argument("--league-seconds", type=float, default=LEAGUE_SECONDS,
+                    help=f"simulated seconds per league run (default {LEAGUE_SECONDS:g})")
     ap.add_argument("--only", choices=("closed-loop", "gk", "league"), default=None,
                     help="run only this case (no results.md unless --out is given)")
     ap.add_argument("--out", type=Path, default=None,
@@ -506,7 +510,7 @@ def main(argv=None) -> int:
     res["closed_loop"] = closed_loop_cases(args.quick) if only in (None, "closed-loop") else []
     res["compile"] = None if (args.quick or only) else compile_case()
     res["gk"] = gk_cases(args.quick) if only in (None, "gk") else []
-    res["league"] = league_case() if (args.league or only == "league") else None
+    res["league"] = league_case(args.league_seconds) if (args.league or only == "league") else None
     res["reproduce"] = reproduce_case() if args.reproduce else None
     res["machine"]["loadavg_end"] = list(os.getloadavg())
     res["wall_s"] = time.perf_counter() - t0
