@@ -13,9 +13,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
-import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,7 +28,7 @@ from nf_pin.identification import identify
 from nf_pin.properties import verify_properties
 from nf_pin.report import claim_verdicts, write_report
 from nf_pin.runner import Failure, Job, JobOutcome, ProcessExecutor, Progress, run_batch
-from nf_pin.runner.batch import build_controller, job_scenario, run_job
+from nf_pin.runner.batch import build_controller, job_scenario, nominal_arm, run_job
 from nf_pin.serialize import dumps, jsonable
 from nf_pin.simulation import SCENARIOS, PlantSettings, gain_condition_for_run, paper_scenario
 from nf_pin.visual.meshcat_export import export_animation
@@ -160,56 +158,73 @@ def _run(job: Job) -> JobOutcome:
     return dataclasses.replace(outcome, job=job, gain_condition=gc)
 
 
-class _Stopped(NfPinError):
-    """A group of runs ended because the other one failed."""
+def _task(kind: str, arg):
+    """One call of the reproduction's batches, in a worker: ``("run", Job)`` a run (:func:`_run`),
+    ``("verify", (arm, lock_joints, samples, seed))`` the property checks,
+    ``("identify", (arm, lock_joints, controller, seed, path))`` a T-S model, saved to ``path``
+    (returns the JSON-ready summary of the identification)."""
+    if kind == "run":
+        return _run(arg)
+    if kind == "verify":
+        spec, lock, samples, seed = arg
+        return verify_properties(nominal_arm(spec, lock), samples=samples, seed=seed)
+    spec, lock, c, seed, path = arg
+    settings = (CONTROLLERS[c].variant or {})["identify"]
+    ident = identify(nominal_arm(spec, lock), seed=seed, free_run_check=False, **settings)
+    ident.model.save(path)
+    return jsonable(_ident_summary(ident))
 
 
-class _Batch:
-    """The reproduction's runs, in groups started from two threads: each group one
-    :func:`~nf_pin.runner.run_batch` on its own :class:`~nf_pin.runner.ProcessExecutor`.
+def _share(grids: dict, scenario: str, result) -> None:
+    """The runs of a scenario share its time grid and reference arrays (one copy in this process
+    instead of one per controller): ``grids[scenario]`` is its longest result so far."""
+    ref = grids.setdefault(scenario, result)
+    if result.t.shape[0] > ref.t.shape[0]:
+        grids[scenario], ref = result, result
+    for name in ("t", "q_desired", "v_desired"):
+        mine, theirs = getattr(result, name), getattr(ref, name)
+        if mine is not theirs and mine.shape == theirs.shape and np.array_equal(mine, theirs):
+            setattr(result, name, theirs)
 
-    ``outcomes[i]`` is job ``i``'s :class:`~nf_pin.runner.JobOutcome`. The runs of a scenario share
-    its time grid and reference arrays (one copy in this process instead of one per controller).
-    Setting ``stop`` makes a running group end after the jobs its workers are in.
-    """
 
-    def __init__(self, jobs: list[Job], workers: int, bar: Progress) -> None:
-        self.jobs, self.workers, self.bar = jobs, workers, bar
-        self.outcomes: list = [None] * len(jobs)
-        self.stop = threading.Event()
-        self._lock = threading.Lock()
-        self._grid: dict = {}  # scenario -> the longest result so far (its t, q_desired, v_desired are shared)
+def _batches(config: ReproduceConfig, tmp: Path, bar: Progress) -> tuple:
+    """Everything that runs on the workers, in two batches of :func:`~nf_pin.runner.run_batch`: the
+    property checks, the identifications and the runs without a T-S model; then the NF runs on the
+    models just saved. Returns the property report, the identification summaries and the jobs with
+    their outcomes (in job order)."""
+    lock = tuple(config.lock_joints)
+    model_paths = {c: tmp / f"model_{c}.npz" for c in config.controllers if CONTROLLERS[c].needs_model}
+    jobs = _jobs(config, model_paths)
+    first = ([("verify", (config.arm, lock, config.verify_samples, config.seed))]
+             + [("identify", (config.arm, lock, c, config.seed, path)) for c, path in model_paths.items()]
+             + [("run", j) for j in jobs if j.model is None])
+    second = [("run", j) for j in jobs if j.model is not None]
+    by_job: dict = {}
+    grids: dict = {}
 
-    def run(self, indices: list[int]) -> None:
-        if not indices:
-            return
+    def done(calls: list):
+        def step(k: int, value) -> None:
+            kind, arg = calls[k]
+            if isinstance(value, Failure):
+                what = {"run": lambda: f"{arg.scenario} {arg.controller}", "verify": lambda: "the property checks",
+                        "identify": lambda: f"the identification for {arg[2]}"}[kind]()
+                raise NfPinError(f"{what} failed: {value}")
+            if kind == "verify":
+                bar.step("verified the paper's assumptions")
+            elif kind == "identify":
+                bar.step(f"identified the T-S model of {arg[2]}")
+            else:
+                _share(grids, arg.scenario, value.result)
+                by_job[id(arg)] = value
+                bar.step(f"{arg.scenario} {arg.controller}" + (" (diverged)" if value.result.diverged else ""))
+        return step
 
-        def done(k: int, outcome) -> None:
-            job = self.jobs[indices[k]]
-            if isinstance(outcome, Failure):
-                raise NfPinError(f"{job.scenario} {job.controller} failed: {outcome}")
-            with self._lock:
-                if self.stop.is_set():
-                    raise _Stopped("stopped: another run failed")
-                self._share(job.scenario, outcome.result)
-                self.outcomes[indices[k]] = outcome
-                self.bar.step(f"{job.scenario} {job.controller}" + (" (diverged)" if outcome.result.diverged else ""))
-
-        try:
-            run_batch([(self.jobs[i],) for i in indices], fn=_run, executor=ProcessExecutor(self.workers),
-                      on_result=done)
-        except BaseException:
-            self.stop.set()
-            raise
-
-    def _share(self, scenario: str, result) -> None:
-        ref = self._grid.setdefault(scenario, result)
-        if result.t.shape[0] > ref.t.shape[0]:
-            self._grid[scenario], ref = result, result
-        for name in ("t", "q_desired", "v_desired"):
-            mine, theirs = getattr(result, name), getattr(ref, name)
-            if mine is not theirs and mine.shape == theirs.shape and np.array_equal(mine, theirs):
-                setattr(result, name, theirs)
+    values = run_batch(first, fn=_task, executor=ProcessExecutor(config.jobs), on_result=done(first))
+    if second:
+        run_batch(second, fn=_task, executor=ProcessExecutor(config.jobs), on_result=done(second))
+    report = values[0]
+    identification = dict(zip(model_paths, values[1:1 + len(model_paths)]))
+    return report, identification, jobs, [by_job[id(j)] for j in jobs]
 
 
 def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceResult:
@@ -230,46 +245,21 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
     start = time.perf_counter()
     with folder.staging() as tmp:
         n_runs = len(config.scenarios) * len(config.controllers)
-        bar = Progress(n_runs + 2, enabled=progress, desc="reproduce")
+        n_models = sum(CONTROLLERS[c].needs_model for c in config.controllers)
+        bar = Progress(n_runs + 1 + n_models, enabled=progress, desc="reproduce")
 
-        # The runs without a T-S model start at once, on their own workers, while this process checks
-        # the assumptions and identifies the models; the NF runs follow on theirs.
-        model_paths = {c: tmp / f"model_{c}.npz" for c in config.controllers if CONTROLLERS[c].needs_model}
-        jobs = _jobs(config, model_paths)
-        batch = _Batch(jobs, config.jobs, bar)
-        with ThreadPoolExecutor(1) as side:
-            baseline = side.submit(batch.run, [i for i, j in enumerate(jobs) if j.model is None])
-            try:
-                report = verify_properties(arm, samples=config.verify_samples, seed=config.seed)
-                bar.step("verified the paper's assumptions")
-                # One T-S model per NF variant in the run, identified with that variant's settings
-                # (the paper's method as written for nf-paper, nf-pin's default for nf).
-                idents = {}
-                for c in model_paths:
-                    idents[c] = identify(arm, seed=config.seed, free_run_check=False,
-                                         **(CONTROLLERS[c].variant or {})["identify"])
-                    idents[c].model.save(model_paths[c])
-                bar.step("identified the T-S model(s): " + (", ".join(idents) or "none needed"))
-                batch.run([i for i, j in enumerate(jobs) if j.model is not None])
-            except BaseException as exc:
-                batch.stop.set()  # the other group ends too, after the jobs its workers are in
-                first = baseline.exception()
-                if isinstance(exc, _Stopped) and first is not None:
-                    raise first from None  # the other group failed first: its reason
-                raise
-            baseline.result()
-        outcomes = batch.outcomes
+        report, identification, jobs, outcomes = _batches(config, tmp, bar)
         results = {(j.scenario, j.controller): o.result for j, o in zip(jobs, outcomes)}
         extras = {(j.scenario, j.controller): {"parameters": o.parameters, **({"gain_condition": o.gain_condition}
                                                                                if j.gain_condition else {})}
                   for j, o in zip(jobs, outcomes)}
         metrics = [o.metrics for o in outcomes]
-        _write_outputs(tmp, config, arm, results, extras, metrics, report, idents, bar)
+        _write_outputs(tmp, config, arm, results, extras, metrics, report, identification, bar)
         bar.close()
         files = folder.commit(tmp)
     wall = time.perf_counter() - start
     return ReproduceResult(out=folder.out, files=files, metrics=[m.to_dict() for m in metrics],
-                           wall_s=wall, identification={c: jsonable(_ident_summary(i)) for c, i in idents.items()})
+                           wall_s=wall, identification=identification)
 
 
 def _ident_summary(ident) -> dict:
@@ -278,9 +268,8 @@ def _ident_summary(ident) -> dict:
     return {k: d[k] for k in keep if k in d}
 
 
-def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, idents, bar) -> list:
-    files = [tmp / f"model_{c}.npz" for c in idents]
-    identification = {c: jsonable(_ident_summary(i)) for c, i in idents.items()}
+def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, identification, bar) -> list:
+    files = [tmp / f"model_{c}.npz" for c in identification]
     for s in config.scenarios:
         main = "nf" if "nf" in config.controllers else config.controllers[0]
         title = f"{s}: {results[(s, main)].controller} on {arm.name}"
