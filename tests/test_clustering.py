@@ -187,6 +187,21 @@ def test_compiled_passes_match_the_reference_at_benchmark_shape_on_two_threads()
     np.testing.assert_array_equal(again.partition, res.partition)
 
 
+def test_cluster_of_tiny_weights_is_rescaled_not_lost():
+    # cluster 1 starts with memberships 1e-60 everywhere (weights 1e-120, below the 1e-100 at which
+    # the moments are recomputed from rescaled weights): the same centres and partition as the
+    # reference, which sums the tiny weights as they are
+    rng = np.random.default_rng(5)
+    Z = np.vstack([rng.normal(size=(100, 3)), rng.normal(size=(100, 3)) + [6.0, 0.0, 0.0]])
+    U0 = np.vstack([np.ones(200), np.full(200, 1e-60), rng.random(200)])
+    U0 /= U0.sum(axis=0)
+    for it in (1, 3):
+        ref = reference_gustafson_kessel(Z, U0, it)
+        res = gustafson_kessel(Z, 3, init=U0, max_iter=it, tol=0.0, beta=np.inf)
+        np.testing.assert_allclose(res.partition, ref.partition, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(res.centers, ref.centers, rtol=1e-9, atol=1e-9)
+
+
 def test_fcm_matches_textbook_reference():
     rng = np.random.default_rng(3)
     Z = rng.normal(size=(50, 3))

@@ -186,7 +186,7 @@ class _Kernels:
 
     def _unpack(self, packed: np.ndarray) -> np.ndarray:
         """(c, n_prod) distinct products -> symmetric (c, d+1, d+1) moments."""
-        c, d1, offs = self.c, self.d + 1, self.offsets
+        c, d1, offs = packed.shape[0], self.d + 1, self.offsets
         S = np.empty((c, d1, d1))
         for r in range(d1):
             S[:, r, r:] = packed[:, offs[r] : offs[r + 1]]
