@@ -370,6 +370,18 @@ def targets(res: dict) -> list[str]:
     panda = loops.get("panda")
     if panda:
         out.append(f"panda NF step {panda['us_per_step']:.1f} us <= 150 us: {mark(panda['us_per_step'] <= 150)}")
+    # the default nf (the registry's default variant, composite law on two_link) against the floor
+    limits = {"two_link": 3.0, "panda": 4.0}
+    for arm_name, limit in limits.items():
+        rows = {r["controller"]: r for r in res["closed_loop"] if r["arm"] == arm_name}
+        d = rows.get("nf-default")
+        if d is None:
+            continue
+        slower = [f"{name} ({r['us_per_step'] / d['us_per_step']:.2f}x)" for name, r in rows.items()
+                  if name in BASELINES and r["us_per_step"] > d["us_per_step"]]
+        out.append(f"{arm_name} default nf step {d['us_per_step']:.1f} us = {d['x_floor']:.2f}x the floor (4 ABA) "
+                   f"<= {limit:g}x: {mark(d['x_floor'] <= limit)}; every baseline's step <= the default nf's: "
+                   f"{mark(not slower)}" + (f" (above: {', '.join(slower)})" if slower else ""))
     gk = [r for r in res["gk"] if (r["N"], r["d"], r["c"]) == (50000, 14, 8)]
     if gk:
         r = gk[0]
@@ -383,24 +395,30 @@ def targets(res: dict) -> list[str]:
                    f"{mark(lg['speedup'] >= 1.7)}")
     rep = res.get("reproduce")
     if rep:
-        out.append(f"`nf-pin reproduce` (50 s, 7 controllers x 3 scenarios, 2 jobs): {rep['wall_s']:.1f} s wall "
-                   f"< 120 s: {mark(rep['wall_s'] < 120)} (load average {rep['load_before']:.2f} before, "
-                   f"{rep['load_after']:.2f} after; other processes at the start: {rep['other_python']})")
+        out.append(f"`nf-pin reproduce` (50 s, {len(REGISTRY_NAMES)} controllers x 3 scenarios, 2 jobs, warm compile "
+                   f"cache): {rep['wall_s']:.1f} s wall <= 40 s: {mark(rep['wall_s'] <= 40)}; peak resident set "
+                   f"{rep['max_rss_mb']:.0f} MB <= 600 MB: {mark(rep['max_rss_mb'] <= 600)}; {rep['cpu_s']:.1f} CPU s "
+                   f"(load average {rep['load_before']:.2f} before, {rep['load_after']:.2f} after; other python "
+                   f"processes at the start: {rep['other_python']})")
     return out
 
 
 def reproduce_case() -> dict:
-    """Wall time of ``nf-pin reproduce`` at its defaults (into a temporary folder)."""
+    """Wall time, CPU time and peak resident set (the largest process: parent or worker) of
+    ``nf-pin reproduce`` at its defaults (into a temporary folder), through ``/usr/bin/time -v``."""
     exe = Path(sys.executable).with_name("nf-pin")
     others = subprocess.run(["pgrep", "-c", "python"], capture_output=True, text=True).stdout.strip()
     with tempfile.TemporaryDirectory() as tmp:
         load0 = os.getloadavg()[0]
         t0 = time.perf_counter()
-        subprocess.run([str(exe), "reproduce", "--out", str(Path(tmp) / "repro50"), "--quiet"], check=True,
-                       cwd=str(REPO), capture_output=True)
+        p = subprocess.run(["/usr/bin/time", "-v", str(exe), "reproduce", "--out", str(Path(tmp) / "repro50"),
+                            "--quiet"], check=True, cwd=str(REPO), capture_output=True, text=True)
         wall = time.perf_counter() - t0
+    fields = dict(line.strip().rsplit(": ", 1) for line in p.stderr.splitlines() if ": " in line)
     return {"wall_s": wall, "load_before": load0, "load_after": os.getloadavg()[0],
-            "other_python": max(0, int(others or 1) - 1)}
+            "other_python": max(0, int(others or 1) - 1),
+            "max_rss_mb": int(fields.get("Maximum resident set size (kbytes)", 0)) / 1024,
+            "cpu_s": float(fields.get("User time (seconds)", 0)) + float(fields.get("System time (seconds)", 0))}
 
 
 # --------------------------------------------------------------------------- league
