@@ -11,6 +11,7 @@ files in the folder that nf-pin did not write are never touched.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import os
 import shutil
@@ -22,6 +23,7 @@ import numpy as np
 
 from nf_pin.arm import Arm
 from nf_pin.atomic import OwnedFolder, write_atomically
+from nf_pin.controllers import NFAdaptiveController
 from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
 from nf_pin.controllers.resolve import resolve
 from nf_pin.exceptions import InvalidInputError, NfPinError
@@ -30,9 +32,10 @@ from nf_pin.league import LeagueSpec, run_league, write_league
 from nf_pin.league.outputs import league_html
 from nf_pin.properties import verify_properties
 from nf_pin.report import claim_verdicts, write_report
-from nf_pin.runner import Failure, Job, ProcessExecutor, Progress, run_batch
+from nf_pin.runner import Failure, Job, JobOutcome, ProcessExecutor, Progress, run_batch
+from nf_pin.runner.batch import build_controller, job_scenario, nominal_arm, run_job
 from nf_pin.serialize import dumps, jsonable
-from nf_pin.simulation import SCENARIOS, PlantSettings, Scenario, paper_scenario
+from nf_pin.simulation import SCENARIOS, PlantSettings, Scenario, gain_condition_for_run, paper_scenario
 from nf_pin.tasks import make_suite
 from nf_pin.visual.meshcat_export import export_animation
 from nf_pin.visual.plots import plot_comparison, plot_torques, plot_tracking_error
@@ -173,6 +176,98 @@ def _jobs(config: ReproduceConfig, model_paths: dict) -> list[Job]:
             for s in config.scenarios for c in config.controllers]
 
 
+def _run(job: Job) -> JobOutcome:
+    r"""One job of the reproduction, condition (30) included for the NF runs.
+
+    A controller whose :math:`\hat x` follows the reference (Eq. (23) imposed) has
+    :math:`\hat x(t)` in closed form (:func:`~nf_pin.simulation.nf_reference`), which is all that
+    condition (30) reads of its state: its run records no controller state (for the composite law
+    that would be every filter and memory entry at every step, about 1 GB per 50 s run) and the
+    condition is evaluated on the plain result. Any other NF controller is recorded
+    (:func:`~nf_pin.runner.run_job` with ``gain_condition``).
+    """
+    scenario, _ = job.plant.apply(job_scenario(job))
+    controller = build_controller(job, scenario) if job.gain_condition else None
+    if not (isinstance(controller, NFAdaptiveController) and controller.xhat_dynamics == "reference"):
+        return run_job(job)
+    outcome = run_job(dataclasses.replace(job, gain_condition=False))
+    try:
+        gc = gain_condition_for_run(scenario.plant, controller, outcome.result).to_dict()
+    except Exception as exc:  # the report says why the condition could not be evaluated
+        gc = {"error": f"{type(exc).__name__}: {exc}"}
+    return dataclasses.replace(outcome, job=job, gain_condition=gc)
+
+
+def _task(kind: str, arg):
+    """One call of the reproduction's batches, in a worker: ``("run", Job)`` a run (:func:`_run`),
+    ``("verify", (arm, lock_joints, samples, seed))`` the property checks,
+    ``("identify", (arm, lock_joints, controller, options, path))`` a T-S model identified with the
+    controller's resolved identification settings (``options``: its partial settings, the run's seed
+    in them), saved to ``path`` (returns the JSON-ready summary of the identification)."""
+    if kind == "run":
+        return _run(arg)
+    if kind == "verify":
+        spec, lock, samples, seed = arg
+        return verify_properties(nominal_arm(spec, lock), samples=samples, seed=seed)
+    spec, lock, c, options, path = arg
+    arm = nominal_arm(spec, lock)
+    ident = identify(arm, settings=resolve(c, arm, preset=options).identify, free_run_check=False)
+    ident.model.save(path)
+    return jsonable(_ident_summary(ident))
+
+
+def _share(grids: dict, scenario: str, result) -> None:
+    """The runs of a scenario share its time grid and reference arrays (one copy in this process
+    instead of one per controller): ``grids[scenario]`` is its longest result so far."""
+    ref = grids.setdefault(scenario, result)
+    if result.t.shape[0] > ref.t.shape[0]:
+        grids[scenario], ref = result, result
+    for name in ("t", "q_desired", "v_desired"):
+        mine, theirs = getattr(result, name), getattr(ref, name)
+        if mine is not theirs and mine.shape == theirs.shape and np.array_equal(mine, theirs):
+            setattr(result, name, theirs)
+
+
+def _batches(config: ReproduceConfig, tmp: Path, bar: Progress) -> tuple:
+    """Everything that runs on the workers, in two batches of :func:`~nf_pin.runner.run_batch`: the
+    property checks, the identifications and the runs without a T-S model; then the NF runs on the
+    models just saved. Returns the property report, the identification summaries and the jobs with
+    their outcomes (in job order)."""
+    lock = tuple(config.lock_joints)
+    model_paths = {c: tmp / f"model_{c}.npz" for c in config.controllers if CONTROLLERS[c].needs_model}
+    jobs = _jobs(config, model_paths)
+    first = ([("verify", (config.arm, lock, config.verify_samples, config.seed))]
+             + [("identify", (config.arm, lock, c, _options(config, c), path)) for c, path in model_paths.items()]
+             + [("run", j) for j in jobs if j.model is None])
+    second = [("run", j) for j in jobs if j.model is not None]
+    by_job: dict = {}
+    grids: dict = {}
+
+    def done(calls: list):
+        def step(k: int, value) -> None:
+            kind, arg = calls[k]
+            if isinstance(value, Failure):
+                what = {"run": lambda: f"{arg.scenario} {arg.controller}", "verify": lambda: "the property checks",
+                        "identify": lambda: f"the identification for {arg[2]}"}[kind]()
+                raise NfPinError(f"{what} failed: {value}")
+            if kind == "verify":
+                bar.step("verified the paper's assumptions")
+            elif kind == "identify":
+                bar.step(f"identified the T-S model of {arg[2]}")
+            else:
+                _share(grids, arg.scenario, value.result)
+                by_job[id(arg)] = value
+                bar.step(f"{arg.scenario} {arg.controller}" + (" (diverged)" if value.result.diverged else ""))
+        return step
+
+    values = run_batch(first, fn=_task, executor=ProcessExecutor(config.jobs), on_result=done(first))
+    if second:
+        run_batch(second, fn=_task, executor=ProcessExecutor(config.jobs), on_result=done(second))
+    report = values[0]
+    identification = dict(zip(model_paths, values[1:1 + len(model_paths)]))
+    return report, identification, jobs, [by_job[id(j)] for j in jobs]
+
+
 def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceResult:
     """Run the identification and every (scenario, controller) pair; write figures and report.
 
@@ -193,44 +288,24 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
     start = time.perf_counter()
     with folder.staging() as tmp:
         n_runs = len(config.scenarios) * len(config.controllers)
-        bar = Progress(n_runs + 2, enabled=progress, desc="reproduce")
+        n_models = sum(CONTROLLERS[c].needs_model for c in config.controllers)
+        bar = Progress(n_runs + 1 + n_models, enabled=progress, desc="reproduce")
 
-        report = verify_properties(arm, samples=config.verify_samples, seed=config.seed)
-        bar.step("verified the paper's assumptions")
-
-        # One T-S model per NF variant in the run, identified with that variant's settings
-        # (the paper's method as written for nf-paper, nf-pin's default for nf).
-        idents, model_paths = {}, {}
-        settings = {c: resolve(c, arm, preset=_options(config, c)) for c in config.controllers}  # what each run uses
-        for c in config.controllers:
-            spec = CONTROLLERS[c]
-            if spec.needs_model:
-                idents[c] = identify(arm, settings=settings[c].identify, free_run_check=False)
-                model_paths[c] = tmp / f"model_{c}.npz"
-                idents[c].model.save(model_paths[c])
-        bar.step("identified the T-S model(s): " + (", ".join(idents) or "none needed"))
-
-        jobs = _jobs(config, model_paths)
-
-        def done(i: int, outcome) -> None:
-            if isinstance(outcome, Failure):
-                raise NfPinError(f"{jobs[i].scenario} {jobs[i].controller} failed: {outcome}")
-            bar.step(f"{jobs[i].scenario} {jobs[i].controller}" + (" (diverged)" if outcome.result.diverged else ""))
-
-        outcomes = run_batch([(j,) for j in jobs], executor=ProcessExecutor(config.jobs), on_result=done)
+        report, identification, jobs, outcomes = _batches(config, tmp, bar)
+        settings = {c: resolve(c, arm, preset=_options(config, c)) for c in config.controllers}  # what each run used
         results = {(j.scenario, j.controller): o.result for j, o in zip(jobs, outcomes)}
         extras = {(j.scenario, j.controller): {"parameters": o.parameters, "settings": settings[j.controller].to_dict(),
                                                **({"gain_condition": o.gain_condition} if j.gain_condition else {})}
                   for j, o in zip(jobs, outcomes)}
         metrics = [o.metrics for o in outcomes]
-        _write_outputs(tmp, config, arm, results, extras, metrics, report, idents, bar)
+        _write_outputs(tmp, config, arm, results, extras, metrics, report, identification, bar)
         if config.bench:
             _write_league(tmp, config, arm, bar)
         bar.close()
         files = folder.commit(tmp)
     wall = time.perf_counter() - start
     return ReproduceResult(out=folder.out, files=files, metrics=[m.to_dict() for m in metrics],
-                           wall_s=wall, identification={c: jsonable(_ident_summary(i)) for c, i in idents.items()})
+                           wall_s=wall, identification=identification)
 
 
 def _write_league(tmp: Path, config: ReproduceConfig, arm, bar) -> None:
@@ -261,9 +336,8 @@ def _ident_summary(ident) -> dict:
     return {k: d[k] for k in keep if k in d}
 
 
-def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, idents, bar) -> list:
-    files = [tmp / f"model_{c}.npz" for c in idents]
-    identification = {c: jsonable(_ident_summary(i)) for c, i in idents.items()}
+def _write_outputs(tmp: Path, config, arm, results, extras, metrics, report, identification, bar) -> list:
+    files = [tmp / f"model_{c}.npz" for c in identification]
     for s in config.scenarios:
         main = "nf" if "nf" in config.controllers else config.controllers[0]
         title = f"{s}: {results[(s, main)].controller} on {arm.name}"
