@@ -280,6 +280,27 @@ class Arm:
         bodies fixed to it). The COM stays where it is: link ``i``'s spatial inertia becomes
         ``(s_i m_i, c_i, s_i I_i)``; a payload already added (:meth:`with_payload`) is part of its
         link and is scaled too, so scale first.
+
+        Parameters
+        ----------
+        scale : float or array_like of n floats
+            Factor (> 0) of every link's mass and rotational inertia, or one factor per joint.
+
+        Returns
+        -------
+        Arm
+            The scaled arm (same name, visuals, tool frame, friction and payload record).
+
+        Raises
+        ------
+        InvalidInputError
+            If ``scale`` has neither one nor ``n`` values, or a value is not finite and > 0.
+
+        Examples
+        --------
+        >>> arm = Arm.load("two_link")
+        >>> round(arm.with_mass_scale(2.0).total_mass / arm.total_mass, 6)
+        2.0
         """
         values = np.atleast_1d(np.asarray(scale, dtype=float)).ravel()
         if values.size == 1:

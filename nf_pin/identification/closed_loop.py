@@ -30,6 +30,13 @@ class ModelPlant:
     """A T-S model as the simulator's plant: ``q'' = forward_dynamics(q, q', tau)`` by Eq. (7).
 
     No friction, no effort limits (the model has neither); ``name`` says which model it is.
+
+    Parameters
+    ----------
+    model : TSModel
+        The identified model; its ``acceleration(x, tau)`` is Eq. (7).
+    name : str
+        What the plant is called in the simulator's messages.
     """
 
     friction = None
@@ -41,23 +48,75 @@ class ModelPlant:
         self.effort_limits = np.full(self.n, np.inf)
 
     def check_vector(self, value, label: str) -> np.ndarray:
+        """``value`` as a float vector of the model's ``n`` entries (as :meth:`nf_pin.arm.Arm.check_vector`).
+
+        Parameters
+        ----------
+        value : array_like
+            A joint vector (``q``, ``q'`` or ``tau``).
+        label : str
+            Its name in the error message.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``(n,)``.
+
+        Raises
+        ------
+        InvalidInputError
+            If ``value`` does not hold ``n`` entries.
+        """
         out = np.asarray(value, dtype=float).reshape(-1)
         if out.shape != (self.n,):
             raise InvalidInputError(f"{label} must have {self.n} entries, got {out.shape}")
         return out
 
     def forward_dynamics(self, q, v, tau) -> np.ndarray:
-        """``q''`` of the model at ``x = (q, q')`` under the torque ``tau`` (Eq. (7))."""
+        """``q''`` of the model at ``x = (q, q')`` under the torque ``tau`` (Eq. (7)).
+
+        Parameters
+        ----------
+        q, v : numpy.ndarray
+            Joint positions (rad or m) and velocities, shape ``(n,)``.
+        tau : numpy.ndarray
+            Joint torques (N m), shape ``(n,)``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The model's joint accelerations, shape ``(n,)``.
+        """
         return self.ts_model.acceleration(np.concatenate([q, v]), tau)
 
 
 def closed_loop_run(model, data: IdentificationData):
-    """The model driven by the data run's controller: ``(t, x, message, t_diverged)``.
+    """The model driven by the data run's controller, sampled as the data.
 
-    ``t`` the sample times reached (from the data's ``start_time``), ``x`` the model's ``(q, q')``
-    at them; ``message`` empty unless the model left the simulator's bounds (then ``t_diverged``
-    is when, and ``t``, ``x`` stop at the last sample before it; the data's first sample when no
-    sample was reached).
+    Parameters
+    ----------
+    model : TSModel
+        The identified model (Eq. (7)), in the arm's place.
+    data : IdentificationData
+        A data run collected by :func:`~nf_pin.identification.collect_data` (it carries its
+        controller and scenario).
+
+    Returns
+    -------
+    t : numpy.ndarray
+        The sample times reached (s, from the data's ``start_time``).
+    x : numpy.ndarray
+        The model's ``(q, q')`` at them, shape ``(len(t), 2 n)``.
+    message : str
+        Empty unless the model left the simulator's bounds; then ``t`` and ``x`` stop at the last
+        sample before it (the data's first sample when no sample was reached).
+    t_diverged : float or None
+        When the model left the bounds (s); None when it did not.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``data`` has no controller or scenario (it was not collected by ``collect_data``).
     """
     sc, ctrl = data.scenario, data.controller
     if sc is None or ctrl is None:

@@ -143,7 +143,30 @@ class RunOptions:
         return self.control_period is not None or self.torque_limit is not None or self.noise > 0
 
     def torque_limits(self, n: int) -> np.ndarray | None:
-        """The per-joint limits (n,) (None: no saturation); one limit is every joint's."""
+        """The per-joint torque limits; one limit is every joint's.
+
+        Parameters
+        ----------
+        n : int
+            Number of joints of the arm.
+
+        Returns
+        -------
+        numpy.ndarray or None
+            Shape ``(n,)`` (N m or N, ``inf``: that joint unlimited); None: no saturation.
+
+        Raises
+        ------
+        InvalidInputError
+            If :attr:`torque_limit` has neither one nor ``n`` values.
+
+        Examples
+        --------
+        >>> RunOptions(torque_limit=50.0).torque_limits(2).tolist()
+        [50.0, 50.0]
+        >>> RunOptions().torque_limits(2) is None
+        True
+        """
         if self.torque_limit is None:
             return None
         if len(self.torque_limit) not in (1, n):
@@ -153,7 +176,31 @@ class RunOptions:
 
     @classmethod
     def of(cls, options: RunOptions | None = None, **keywords) -> RunOptions:
-        """``options`` (default: the defaults) with ``keywords`` replacing fields; an unknown keyword is an error."""
+        """``options`` with ``keywords`` replacing fields.
+
+        Parameters
+        ----------
+        options : RunOptions or None
+            The options to start from; None: the defaults.
+        **keywords
+            Field names of :class:`RunOptions` and their new values (each checked by its rule).
+
+        Returns
+        -------
+        RunOptions
+
+        Raises
+        ------
+        TypeError
+            If a keyword is not a field (as a function called with an unknown keyword).
+        InvalidInputError
+            If a value breaks its field's rule.
+
+        Examples
+        --------
+        >>> RunOptions.of(RunOptions(dt=2e-3), record_every=5).dt
+        0.002
+        """
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(keywords) - names)
         if unknown:
@@ -164,5 +211,12 @@ class RunOptions:
         return dataclasses.replace(options, **keywords) if keywords else options
 
     def to_dict(self) -> dict:
+        """Every field by name, for JSON.
+
+        Returns
+        -------
+        dict
+            Field name to value (a tuple of torque limits as a list).
+        """
         return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
                 for f in dataclasses.fields(self)}

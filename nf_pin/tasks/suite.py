@@ -59,7 +59,20 @@ _DIGITS = 6
 
 @dataclass(frozen=True)
 class SuiteOptions:
-    """What a suite draws besides the split and seed: the tasks' duration and the optional plant effects."""
+    """What a suite draws besides the split and seed: the tasks' duration and the optional plant effects.
+
+    Attributes
+    ----------
+    duration : float
+        Every task's simulated seconds (s), > 0; default 50.
+    plant_effects : bool
+        Also draw measurement noise and joint friction (module docstring); default False.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``duration`` is not a finite number > 0.
+    """
 
     duration: float = 50.0
     plant_effects: bool = False
@@ -68,6 +81,13 @@ class SuiteOptions:
         object.__setattr__(self, "duration", number(self.duration, "duration", minimum=0, strict=True, unit="s"))
 
     def to_dict(self) -> dict:
+        """The options as a dict.
+
+        Returns
+        -------
+        dict
+            ``duration`` (s) and ``plant_effects``.
+        """
         return {"duration": self.duration, "plant_effects": self.plant_effects}
 
 
@@ -80,7 +100,45 @@ def _log_uniform(rng, lo: float, hi: float) -> float:
 
 
 def make_suite(arm, split: str, n: int, seed: int, *, options: SuiteOptions | None = None) -> list[Task]:
-    """``n`` tasks of ``split`` (``train`` or ``test``) on ``arm``, drawn with ``seed`` (module docstring)."""
+    """``n`` tasks of ``split`` (``train`` or ``test``) on ``arm``, drawn with ``seed`` (module docstring).
+
+    The same (arm, split, n, seed, options) give the same tasks; the first ``n`` tasks of a larger
+    suite are the suite of ``n``; a train and a test suite never share a task.
+
+    Parameters
+    ----------
+    arm : Arm
+        The nominal arm: its Eq. (31) pattern, joint and velocity limits, and Fig. 3 / Fig. 4
+        magnitudes set the scales of the draws.
+    split : str
+        ``"train"`` or ``"test"`` (:data:`SPLITS`).
+    n : int
+        Number of tasks, >= 1.
+    seed : int
+        Seed of the suite, >= 0.
+    options : SuiteOptions or None
+        Duration and plant effects; None: :class:`SuiteOptions`'s defaults.
+
+    Returns
+    -------
+    list of Task
+        Named ``<arm>-<split>-s<seed>-<i>``, each with its split, reference, initial error and plant.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``split`` is not one of :data:`SPLITS` or ``n`` / ``seed`` is not a whole number in range.
+
+    Examples
+    --------
+    >>> from nf_pin.arm import Arm
+    >>> arm = Arm.load("two_link")
+    >>> tasks = make_suite(arm, "train", 3, seed=0)
+    >>> [t.name for t in tasks]
+    ['two_link-train-s0-000', 'two_link-train-s0-001', 'two_link-train-s0-002']
+    >>> make_suite(arm, "train", 2, seed=0) == tasks[:2]
+    True
+    """
     one_of(split, "split", SPLITS)
     n = whole_number(n, "n", minimum=1)
     seed = whole_number(seed, "seed")
@@ -136,8 +194,31 @@ def make_suite(arm, split: str, n: int, seed: int, *, options: SuiteOptions | No
 
 
 def write_suite(tasks, out, *, header: str = "") -> list[Path]:
-    """Write one ``<name>.toml`` per task into the folder ``out`` (new, empty, or one ``nf-pin tasks`` wrote:
-    :class:`~nf_pin.atomic.OwnedFolder`, each file moved in whole). ``header``: a comment line on top."""
+    """Write one ``<name>.toml`` per task into the folder ``out``.
+
+    The folder is new, empty, or one ``nf-pin tasks`` wrote (:class:`~nf_pin.atomic.OwnedFolder`):
+    the files are written in a staging folder and each is moved in whole.
+
+    Parameters
+    ----------
+    tasks : iterable of Task
+        The tasks (their names are the files' stems).
+    out : str or os.PathLike
+        The folder.
+    header : str
+        A comment line written on top of every file; empty: none.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+
+    Raises
+    ------
+    OutputError
+        If ``out`` cannot be written, is not a folder, or holds files that ``nf-pin tasks`` did not
+        write.
+    """
     folder = OwnedFolder(out, kind="tasks")
     with folder.staging() as tmp:
         for task in tasks:

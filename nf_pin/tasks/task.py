@@ -190,6 +190,12 @@ class TaskReference:
     phases: tuple | None = _key(None, kind="per_joint_k", unit="rad")
 
     def trajectory(self) -> SinusoidTrajectory:
+        """The reference as the simulator's desired trajectory (phases 0 when absent).
+
+        Returns
+        -------
+        SinusoidTrajectory
+        """
         omegas = np.array(self.omegas, dtype=float)
         phases = np.zeros_like(omegas) if self.phases is None else np.array(self.phases, dtype=float)
         return SinusoidTrajectory(offset=np.array(self.offset, dtype=float),
@@ -198,9 +204,17 @@ class TaskReference:
 
 @dataclass(frozen=True)
 class TaskInitial:
-    """``[initial]``: ``q(0) - q_d(0)`` and ``q'(0) - q_d'(0)``; ``q(0)`` is clipped to the joint limits.
+    r"""``[initial]``: ``q(0) - q_d(0)`` and ``q'(0) - q_d'(0)``; ``q(0)`` is clipped to the joint limits.
 
     An absent key is Eq. (32)'s pattern for that joint (as :func:`paper_initial_state`).
+
+    Attributes
+    ----------
+    dq : tuple of n floats or None
+        Initial position error :math:`q(0) - q_d(0)` (rad or m), one per joint; None: Eq. (32)'s.
+    dv : tuple of n floats or None
+        Initial velocity error :math:`\dot q(0) - \dot q_d(0)` (rad/s or m/s), one per joint;
+        None: Eq. (32)'s.
     """
 
     dq: tuple | None = _key(None, kind="joints", unit="rad")
@@ -211,8 +225,20 @@ class TaskInitial:
 class DisturbanceStep:
     """``[[plant.disturbance]]``: ``torque`` added at the joints for ``onset <= t < until``.
 
-    ``torque``: one value per joint (N m), one for every joint, or ``"fig3"`` (Fig. 3's 100 N m as
-    carried to the arm, :func:`scenario_disturbance`).
+    Attributes
+    ----------
+    torque : float, tuple of n floats or str
+        One value per joint (N m), one for every joint, or ``"fig3"`` (Fig. 3's 100 N m as carried
+        to the arm, :func:`scenario_disturbance`).
+    onset : float
+        Time the step starts (s), default 0.
+    until : float
+        Time the step ends (s, excluded), default ``inf`` (the step lasts to the end of the run).
+
+    Raises
+    ------
+    TaskFileError
+        If ``until <= onset``.
     """
 
     torque: float | tuple | str = _key(kind="torque", unit="N m")
@@ -224,11 +250,30 @@ class DisturbanceStep:
             raise TaskFileError(f"plant.disturbance: until ({self.until:g} s) must be after onset ({self.onset:g} s)")
 
     def torque_on(self, arm) -> np.ndarray:
+        """The step's joint torques on ``arm``.
+
+        Parameters
+        ----------
+        arm : Arm
+            The nominal arm (``"fig3"`` is carried to it, one number is repeated over its joints).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``(arm.n,)``, N m (or N for a prismatic joint).
+        """
         if isinstance(self.torque, str):
             return scenario_disturbance(arm)
         return np.broadcast_to(np.asarray(self.torque, dtype=float), (arm.n,)).copy()
 
     def to_dict(self) -> dict:
+        """The ``[[plant.disturbance]]`` table of this step.
+
+        Returns
+        -------
+        dict
+            ``torque`` and ``onset``, and ``until`` when it is finite.
+        """
         out: dict = {"torque": self.torque if isinstance(self.torque, (str, float)) else list(self.torque),
                      "onset": self.onset}
         if math.isfinite(self.until):
@@ -263,7 +308,14 @@ class TaskPlant:
     disturbance: tuple = _key((), kind="steps")
 
     def settings(self) -> PlantSettings:
-        """The realistic plant of the simulator (:class:`~nf_pin.simulation.PlantSettings`)."""
+        """The realistic plant of the simulator: this table's noise, friction and torque limit.
+
+        Returns
+        -------
+        PlantSettings
+            :class:`~nf_pin.simulation.PlantSettings` with None for every effect the table leaves
+            out (no friction when both friction coefficients are 0).
+        """
         friction = any(np.any(np.asarray(v) != 0) for v in (self.friction_viscous, self.friction_coulomb))
         return PlantSettings(torque_limit=None if self.torque_limit == "none" else self.torque_limit,
                              noise=self.noise or None, noise_seed=self.noise_seed,
@@ -271,6 +323,13 @@ class TaskPlant:
                              friction_coulomb=self.friction_coulomb if friction else None)
 
     def to_dict(self) -> dict:
+        """The ``[plant]`` table: the keys that differ from their defaults.
+
+        Returns
+        -------
+        dict
+            Key to value (lists for per-joint values, a list of tables for ``disturbance``).
+        """
         out: dict = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
@@ -314,7 +373,13 @@ class Task:
 
     # -------------------------------------------------------------- data
     def to_dict(self) -> dict:
-        """The TOML tables as a dict (absent tables and default keys left out); :meth:`from_dict` reads it."""
+        """The TOML tables as a dict (absent tables and default keys left out); :meth:`from_dict` reads it.
+
+        Returns
+        -------
+        dict
+            Table name (``task``, ``reference``, ``initial``, ``plant``) to its keys.
+        """
         head = {k: v for k, v in (("name", self.name), ("arm", self.arm), ("duration", self.duration),
                                   ("split", self.split)) if v not in ("", None)}
         out: dict = {"task": head}
@@ -331,7 +396,24 @@ class Task:
 
     @classmethod
     def from_dict(cls, data, *, where: str = "") -> Task:
-        """The task of a parsed file (or of :meth:`to_dict`); :class:`TaskFileError` names a bad key."""
+        """The task of a parsed file (or of :meth:`to_dict`).
+
+        Parameters
+        ----------
+        data : dict
+            The file's tables, as :func:`tomllib.loads` gives them.
+        where : str
+            The file's name, put at the start of an error's line.
+
+        Returns
+        -------
+        Task
+
+        Raises
+        ------
+        TaskFileError
+            One line naming the unknown table, the unknown or missing key, or the bad value.
+        """
         if not isinstance(data, dict):
             _fail(where, "task", "must be a TOML document of tables")
         for key in data:
@@ -350,14 +432,36 @@ class Task:
             raise
 
     def to_toml(self) -> str:
-        """The task file's text (floats written exactly: :func:`load_task` gives this task back)."""
+        """The task file's text (floats written exactly: :func:`load_task` gives this task back).
+
+        Returns
+        -------
+        str
+            TOML text.
+        """
         return _toml(self.to_dict())
 
     # -------------------------------------------------------------- the arm
     def check(self, arm, *, where: str = "", duration: float | None = None) -> None:
-        """The rules that need the arm: one value per joint, the reference inside the joint limits and
-        under the URDF velocity limits (sampled every 1 ms over ``duration``, default the task's). One line,
-        naming the key."""
+        """Check the rules that need the arm.
+
+        One value per joint, the reference inside the joint limits and under the URDF velocity
+        limits (sampled every 1 ms over ``duration``), and the plant settings valid for the arm.
+
+        Parameters
+        ----------
+        arm : Arm
+            The nominal arm the task runs on.
+        where : str
+            The file's name, put at the start of an error's line.
+        duration : float or None
+            Seconds of reference to check (s); None: the task's ``duration``.
+
+        Raises
+        ------
+        TaskFileError
+            One line naming the key that does not fit the arm.
+        """
         n, name = arm.n, arm.name
 
         def joints(key: str, value, rows: bool = False) -> None:
@@ -414,17 +518,46 @@ class Task:
                                           "frequencies")
 
     def trajectory(self, arm) -> SinusoidTrajectory:
-        """The desired trajectory on ``arm``: the file's reference, or the arm's Eq. (31)."""
+        """The desired trajectory on ``arm``: the file's reference, or the arm's Eq. (31).
+
+        Parameters
+        ----------
+        arm : Arm
+            The nominal arm (used when the task has no ``[reference]``).
+
+        Returns
+        -------
+        SinusoidTrajectory
+        """
         return paper_trajectory(arm) if self.reference is None else self.reference.trajectory()
 
     def scenario(self, arm, *, duration: float | None = None, where: str = "") -> Scenario:
-        """The :class:`~nf_pin.simulation.Scenario` of this task on the nominal ``arm``.
+        r"""The :class:`~nf_pin.simulation.Scenario` of this task on the nominal ``arm``.
 
         The plant: ``arm`` with its links' masses and inertias times ``mass_scale``
         (:meth:`~nf_pin.arm.Arm.with_mass_scale`), then the payload at the tool; the disturbance steps
         (:class:`~nf_pin.simulation.scenarios.StepDisturbance`). Noise, friction and the torque limit are
         the simulator's realistic plant: :meth:`plant_settings`, applied by the caller (the CLI, the
         batch runner) as for ``--scenario``.
+
+        Parameters
+        ----------
+        arm : Arm
+            The nominal arm (the controllers' model).
+        duration : float or None
+            Simulated seconds (s); None: the task's ``duration``.
+        where : str
+            The file's name, put at the start of an error's line.
+
+        Returns
+        -------
+        Scenario
+            The plant, the trajectory, :math:`q(0)`, :math:`\dot q(0)`, the duration and the disturbance.
+
+        Raises
+        ------
+        TaskFileError
+            If the task does not fit ``arm`` (:meth:`check`).
         """
         self.check(arm, where=where, duration=duration)
         traj = self.trajectory(arm)
@@ -455,8 +588,16 @@ class Task:
     def plant_settings(self, override: PlantSettings | None = None) -> PlantSettings:
         """The task's noise, friction and torque limit as the simulator's :class:`PlantSettings`.
 
-        ``override``: settings given besides the task (the CLI's ``--noise``, ``--friction``,
-        ``--torque-limit``; a job's ``plant``): each field it sets wins; ``noise_seed`` goes with ``noise``.
+        Parameters
+        ----------
+        override : PlantSettings or None
+            Settings given besides the task (the CLI's ``--noise``, ``--friction``,
+            ``--torque-limit``; a job's ``plant``): each field it sets wins; ``noise_seed`` goes
+            with ``noise``.
+
+        Returns
+        -------
+        PlantSettings
         """
         settings = self.plant.settings()
         if override is None:
@@ -467,7 +608,17 @@ class Task:
         return dataclasses.replace(settings, **own)
 
     def describe(self, payload: float | None = None) -> str:
-        """One line: the reference and what the plant changes."""
+        """One line: the reference and what the plant changes.
+
+        Parameters
+        ----------
+        payload : float or None
+            The payload as carried to the arm (kg); None: the file's ``payload`` value.
+
+        Returns
+        -------
+        str
+        """
         p = self.plant
         parts = ["Eq. (31) reference" if self.reference is None else "own reference"]
         mass = payload if payload is not None else p.payload
@@ -526,7 +677,25 @@ def _toml(data: dict) -> str:
 
 
 def parse_task(text: str, *, where: str = "") -> Task:
-    """The task of a task file's text."""
+    """The task of a task file's text.
+
+    Parameters
+    ----------
+    text : str
+        TOML text of a task file.
+    where : str
+        The file's name: put at the start of an error's line, and the task's name when the file
+        gives none.
+
+    Returns
+    -------
+    Task
+
+    Raises
+    ------
+    TaskFileError
+        If the text is not TOML or breaks a rule of the file (one line naming the key).
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -538,13 +707,53 @@ def parse_task(text: str, *, where: str = "") -> Task:
 
 
 def shipped_task_path(name: str) -> Path | None:
-    """The shipped task file ``name`` (``fig2`` or ``fig2.toml``), or None."""
+    """The shipped task file ``name`` (``fig2`` or ``fig2.toml``), or None.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`SHIPPED_TASKS`, with or without ``.toml``.
+
+    Returns
+    -------
+    pathlib.Path or None
+        The file in ``nf_pin/tasks/shipped``; None when ``name`` is not a shipped task.
+
+    Examples
+    --------
+    >>> shipped_task_path("fig3.toml").name
+    'fig3.toml'
+    >>> shipped_task_path("fig9") is None
+    True
+    """
     stem = name[:-5] if name.endswith(".toml") else name
     return SHIPPED_DIR / f"{stem}.toml" if stem in SHIPPED_TASKS else None
 
 
 def load_task(path) -> Task:
-    """Read a task file; a name of :data:`SHIPPED_TASKS` that is not a file is the shipped task."""
+    """Read a task file; a name of :data:`SHIPPED_TASKS` that is not a file is the shipped task.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The task file, or a shipped task's name (``fig2``, ``fig3``, ``fig4``).
+
+    Returns
+    -------
+    Task
+        Named after the file's stem when the file gives no ``task.name``.
+
+    Raises
+    ------
+    TaskFileError
+        If the file is missing, a folder, not UTF-8 text, or not a valid task file.
+
+    Examples
+    --------
+    >>> task = load_task("fig3")
+    >>> task.name, len(task.plant.disturbance)
+    ('fig3', 1)
+    """
     p = Path(path).expanduser()
     if not p.is_file() and shipped_task_path(str(path)) is not None:
         p = shipped_task_path(str(path))  # type: ignore[assignment]
@@ -563,7 +772,23 @@ def load_task(path) -> Task:
 
 
 def load_tasks(folder) -> list[Task]:
-    """Every ``*.toml`` task file of ``folder``, in name order (two with one name are refused)."""
+    """Every ``*.toml`` task file of ``folder``, in name order.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        A folder holding task files (``nf-pin tasks suite`` writes one).
+
+    Returns
+    -------
+    list of Task
+
+    Raises
+    ------
+    TaskFileError
+        If ``folder`` is not a folder, holds no ``*.toml`` file, holds a bad task file, or two of
+        its tasks have the same name.
+    """
     d = Path(folder).expanduser()
     if not d.is_dir():
         raise TaskFileError(f"--tasks {folder} is not a folder of task files")

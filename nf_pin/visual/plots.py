@@ -262,12 +262,13 @@ def plot_tracking_error(result, path=None, *, title: str | None = None, window: 
         Unit of the joint coordinates, for the axis label.
     onset : float, optional
         Time (s) a disturbance starts (Fig. 3: 3 s), marked on the panels that contain it.
-
     label : str, optional
         The run's label in the title (default: controller, scenario and arm).
+
     Returns
     -------
-    Path or Figure
+    pathlib.Path or matplotlib.figure.Figure
+        The PNG written, or the figure when ``path`` is None.
     """
     [(run_label, result)] = _as_runs([result], label)
     onset = _onset(onset)
