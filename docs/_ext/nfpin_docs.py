@@ -83,6 +83,7 @@ def _write_if_changed(path: Path, text: str) -> None:
 def write_api_pages(app: Sphinx, config=None) -> None:
     """``docs/api/<package>.rst`` for every package, and ``docs/api/packages.rst``, their toctree."""
     api = DOCS / "api"
+    api.mkdir(exist_ok=True)  # every file in it is generated (git-ignored), so a fresh clone has no folder
     pages = public_names()
     for package, names in pages.items():
         lines = [f"``{package}``", "=" * (len(package) + 4), "", f".. automodule:: {package}",

@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def summarize(res, out) -> dict:
-    """The JSON summary of an :class:`~nf_pin.fuzzy.identify.IdentificationResult`."""
+    """The JSON summary of an :class:`~nf_pin.identification.IdentificationResult`."""
     g = res.g_report
     gi = res.g_inverse_vs_m
     return {

@@ -42,9 +42,9 @@ def add_arguments(p) -> None:
     p.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step in seconds (default 0.001)")
     p.add_argument("--readings", nargs="+", default=None, metavar="NAME",
                    help="readings to run (default: the literal one, each single change, the interacting pairs, "
-                        "the previous nf-paper and issue 11's combination)")
+                        "the previous nf-paper and the first readings study's combination)")
     p.add_argument("--extended", action="store_true",
-                   help="also the neighbours of issue 11's combination and identification seeds 1, 2")
+                   help="also the neighbours of the first readings study's combination and identification seeds 1, 2")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="folder for readings.csv, readings.md, readings.png")
     p.add_argument("--jobs", type=positive_int, default=min(2, os.cpu_count() or 1),

@@ -1,7 +1,7 @@
 """``nf-pin tasks ARM --n N --split train|test --seed S --out DIR``: write a seeded suite of task files.
 
 Also the ``--task FILE`` option of ``simulate``, ``animate`` and ``bench`` (:func:`add_task_argument`,
-:func:`task_scenario`): a task file (docs/tasks.md) instead of ``--scenario``.
+:func:`read_task`): a task file (docs/tasks.md) instead of ``--scenario``.
 """
 
 from __future__ import annotations

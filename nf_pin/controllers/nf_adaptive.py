@@ -46,7 +46,7 @@ The controller state is ``z = (\hat x, vec(\hat W))`` (2n + n n_a numbers, ``vec
 The arithmetic of one evaluation lives in :func:`nf_law`, a pure function over arrays (ready for
 a JIT); :class:`NFAdaptiveController` only holds the parameters. The simulator runs the same arithmetic
 compiled (numba, ``nf_pin/controllers/kernels/nf.py``, citing the same equations) through
-:meth:`NFAdaptiveController.kernel`; ``tests/test_kernels.py`` holds the two (and :meth:`signals`)
+:meth:`NFAdaptiveController.kernel`; ``tests/test_kernels.py`` holds the two (and :meth:`NFAdaptiveController.signals`)
 together at seeded random models, states and weights.
 
 The composite law (docs/controller.md Sec. 12; a term of the ``nf`` preset on the paper's arm) adds a

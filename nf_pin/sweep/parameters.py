@@ -78,7 +78,7 @@ PLANT_PARAMETERS: tuple[str, ...] = tuple(k for k, p in PARAMETER_TABLE.items() 
 #: The parameters each controller uses beyond the plant's.
 CONTROLLER_PARAMETERS: dict[str, tuple[str, ...]] = {
     c: tuple(k for k, p in PARAMETER_TABLE.items() if p.users is not None and c in p.users) for c in CONTROLLER_NAMES}
-#: Settings of ``[identification]``: the keywords of :func:`nf_pin.fuzzy.identify` after the arm.
+#: Settings of ``[identification]``: the keywords of :func:`nf_pin.identification.identify` after the arm.
 IDENTIFICATION_SETTINGS: tuple[str, ...] = tuple(
     p.name for p in list(inspect.signature(identify).parameters.values())[1:]
     if p.kind in (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
