@@ -195,7 +195,8 @@ CATALOGUE: list[Case] = [
     _c(_SPEC, 2, "parameters.disturbance", "empty range", spec=_spec("stop = 100.0", "stop = -100.0")),
     _c(_SPEC, 2, "parameters.K[0]", "2 entries", spec=_spec("onset = 0.5", "onset = 0.5\nK = [[1.0, 2.0, 3.0]]")),
     _c(_SPEC, 2, "nested", "16 levels", spec=SPEC + "\n[options.pd]\nK = " + "[" * 10_000 + "1.0" + "]" * 10_000),
-    _c(_SPEC, 2, "options.pd.Kp", "not an option", spec=SPEC + "\n[options.pd]\nKp = 5.0\n"),
+    _c(_SPEC, 2, "options.pd.Kp", "unknown setting 'Kp' of pd: use one of K, r",
+       spec=SPEC + "\n[options.pd]\nKp = 5.0\n"),
     _c(_SPEC, 2, "options.pd.scenario", "sweep itself", spec=SPEC + "\n[options.pd]\nscenario = 1.0\n"),
     _c(_SPEC, 2, "arm", "spec_dir/arm.urdf", spec=_spec('"two_link"', '"spec_dir/arm.urdf"')),
     # ------------------------------------------------------------------ sweep: scheduler addresses (issue 27)

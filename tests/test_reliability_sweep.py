@@ -60,17 +60,18 @@ def test_deeply_nested_specs_are_one_line(tmp_path, capsys, depth):
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("table, key", [
-    ("[options.pd]\nKp = 5.0", "options.pd.Kp"),               # no such option of the PD controller
-    ("[options.pd]\nscenario = 1.0", "options.pd.scenario"),   # the factory's own keyword
-    ("[options.pd-gravity]\nmodel = 1.0", "options.pd-gravity.model"),
+@pytest.mark.parametrize("table, key, words", [
+    # no such option of the PD controller: the resolver's line, with the names it takes
+    ("[options.pd]\nKp = 5.0", "options.pd.Kp", "unknown setting 'Kp' of pd: use one of K, r"),
+    ("[options.pd]\nscenario = 1.0", "options.pd.scenario", "sweep itself"),   # the factory's own keyword
+    ("[options.pd-gravity]\nmodel = 1.0", "options.pd-gravity.model", "sweep itself"),
 ])
-def test_options_a_controller_does_not_take_are_the_specs_error(tmp_path, capsys, table, key):
+def test_options_a_controller_does_not_take_are_the_specs_error(tmp_path, capsys, table, key, words):
     """Caught by the spec check (exit 2, one line naming the key), not as half the points failing."""
     path = tmp_path / "spec.toml"
     path.write_text(SPEC + "\n" + table + "\n")
     code, lines = _cli(capsys, "sweep", path, "--out", tmp_path / "out", "--serial", "--quiet", "--no-figure")
-    assert code == 2 and len(lines) == 1 and key in lines[0], lines
+    assert code == 2 and len(lines) == 1 and key in lines[0] and words in lines[0], lines
     assert not (tmp_path / "out").exists()  # before any point ran
 
 

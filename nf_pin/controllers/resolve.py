@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import tomllib
@@ -27,11 +27,11 @@ import tomllib
 from nf_pin.controllers.gains import gain_rule, is_paper_arm
 from nf_pin.controllers.presets import NF_OTHER_ARM, PRESETS, preset_settings
 from nf_pin.controllers.registry import controller_spec
-from nf_pin.controllers.settings import BaselineSettings, NFSettings, toml_text
+from nf_pin.controllers.settings import TERMS, BaselineSettings, NFSettings, PaperLaw, check_setting_names, toml_text
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["resolve", "baseline_option_names", "legacy_nf_options", "PresetFile", "load_preset_file",
-           "preset_file_text"]
+__all__ = ["resolve", "baseline_option_names", "option_names", "check_option_names", "legacy_nf_options",
+           "PresetFile", "load_preset_file", "preset_file_text"]
 
 #: Option names of ``make_controller`` for the NF controllers that are not settings: the model cache.
 _NOT_SETTINGS = ("cache",)
@@ -46,6 +46,67 @@ def baseline_option_names(name: str) -> tuple[str, ...]:
              if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
              and p.name not in ("self", "arm", "model_arm", "n", "name")]
     return tuple(names)
+
+
+#: ``make_controller``'s NF options in the constructor's spelling that :func:`legacy_nf_options` folds into a term.
+_LEGACY_NF_NAMES = ("task_ridge", "gamma_eps", "gamma_bias")
+
+
+def option_names(name: str) -> tuple[str, ...]:
+    """The option names ``make_controller(name, arm, **options)`` takes (empty: not known, none refused).
+
+    Parameters
+    ----------
+    name : str
+        A controller of the registry.
+
+    Returns
+    -------
+    tuple of str
+        A baseline's constructor options (:func:`baseline_option_names`); for an NF controller the
+        law's fields, ``identify``, the terms, the constructor spellings :func:`legacy_nf_options`
+        reads, and ``cache``.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``name`` is not a controller of the registry.
+    """
+    if not controller_spec(name).needs_model:
+        return baseline_option_names(name)
+    return (*(f.name for f in fields(PaperLaw)), "identify", *TERMS, *_LEGACY_NF_NAMES, *_NOT_SETTINGS)
+
+
+def check_option_names(name: str, options) -> None:
+    """Refuse an option controller ``name`` does not take, with the resolver's one line.
+
+    Only the names are checked (no value is read), so a caller can check a spec's options before
+    any controller is built.
+
+    Parameters
+    ----------
+    name : str
+        A controller of the registry.
+    options : iterable of str
+        Option names (a mapping's keys).
+
+    Raises
+    ------
+    InvalidInputError
+        ``unknown setting 'NAME' of CONTROLLER: use one of ...`` (:func:`option_names`), or an
+        unknown controller.
+
+    Examples
+    --------
+    >>> check_option_names("pd", {"K": [100.0, 100.0]})
+    >>> check_option_names("pd", {"Kp": 5.0})  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    nf_pin.exceptions.InvalidInputError: unknown setting 'Kp' of pd: use one of ...
+    """
+    known = option_names(name)
+    if known:
+        check_setting_names(name, list(options), known)
 
 
 def legacy_nf_options(options: Mapping) -> dict:

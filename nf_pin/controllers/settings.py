@@ -205,6 +205,38 @@ def _plain(value):
     return list(value) if isinstance(value, tuple) else value
 
 
+def check_setting_names(controller: str, names, known) -> None:
+    """Refuse the first of ``names`` that is not in ``known``: the one line of an unknown setting.
+
+    The resolver, the settings objects and the sweep spec check all word an unknown setting so.
+
+    Parameters
+    ----------
+    controller : str
+        The controller the settings are for (named in the message).
+    names : iterable of str
+        The names given (a partial settings dict's keys, ``make_controller``'s keyword names).
+    known : sequence of str
+        The names the controller takes, listed in the message.
+
+    Raises
+    ------
+    InvalidInputError
+        ``unknown setting 'NAME' of CONTROLLER: use one of A, B, ...``.
+
+    Examples
+    --------
+    >>> check_setting_names("pd", ["K"], ("K", "r"))
+    >>> check_setting_names("pd", ["Kp"], ("K", "r"))
+    Traceback (most recent call last):
+    ...
+    nf_pin.exceptions.InvalidInputError: unknown setting 'Kp' of pd: use one of K, r
+    """
+    unknown = [k for k in names if k not in known]
+    if unknown:
+        raise InvalidInputError(f"unknown setting {unknown[0]!r} of {controller}: use one of {', '.join(known)}")
+
+
 def _known(cls, data, section: str) -> None:
     if not isinstance(data, Mapping):
         raise InvalidInputError(f"setting {section} must be a table of settings, got {data!r}")
@@ -415,10 +447,7 @@ class NFSettings:
         data.pop("controller", None)
         law_names = [f.name for f in fields(PaperLaw)]
         known = law_names + ["identify", *TERMS]
-        unknown = [k for k in data if k not in known]
-        if unknown:
-            raise InvalidInputError(f"unknown setting {unknown[0]!r} of {self.controller}: use one of "
-                                    f"{', '.join(known)}")
+        check_setting_names(self.controller, data, known)
         law_part = {k: v for k, v in data.items() if k in law_names}
         law = PaperLaw.from_dict(law_part) if complete else self.law.override(law_part)
         ident = self.identify
@@ -458,10 +487,7 @@ class BaselineSettings:
     def __post_init__(self) -> None:
         opts = {k: _jsonable(v) for k, v in dict(self.options).items()}
         if self.valid:
-            unknown = [k for k in opts if k not in self.valid]
-            if unknown:
-                raise InvalidInputError(f"unknown setting {unknown[0]!r} of {self.controller}: use one of "
-                                        f"{', '.join(self.valid)}")
+            check_setting_names(self.controller, opts, self.valid)
         object.__setattr__(self, "options", opts)
 
     def to_dict(self) -> dict:

@@ -39,7 +39,6 @@ already done.
 from __future__ import annotations
 
 import hashlib
-import inspect
 import itertools
 import json
 import math
@@ -51,11 +50,10 @@ import tomllib
 
 from nf_pin.arm import Arm
 from nf_pin.checks import is_number
-from nf_pin.controllers import NFAdaptiveController
-from nf_pin.controllers.registry import CONTROLLERS, controller_spec
-from nf_pin.exceptions import NfPinError, SizeLimitError
+from nf_pin.controllers.registry import CONTROLLERS
+from nf_pin.controllers.resolve import check_option_names, option_names
+from nf_pin.exceptions import InvalidInputError, NfPinError, SizeLimitError
 from nf_pin.limits import SWEEP_POINTS, Limit, check_steps
-from nf_pin.runner import make_controller
 from nf_pin.simulation import SCENARIOS
 from nf_pin.sweep.parameters import (
     CONTROLLER_NAMES,
@@ -473,7 +471,7 @@ def _build(data, where: str, source: Path | None) -> SweepSpec:
     else:
         identification = {}
     options = _parse_options(where, doc.options, ctrls, params)
-    _check_options_apply(where, options, arm)
+    _check_options_apply(where, options)
     if doc.mode == "grid":  # the Cartesian product, counted before it is built
         sizes = [len(r.values or ()) for r in params.values()]
         _within(where, "parameters", SWEEP_POINTS, math.prod(sizes) * len(ctrls),
@@ -554,35 +552,25 @@ FACTORY_KEYWORDS = ("arm", "name", "scenario", "model", "force")
 _NF_EXTRA_OPTIONS = ("identify", "cache")
 
 
-def _check_options_apply(where: str, options: dict, arm) -> None:
+def _check_options_apply(where: str, options: dict) -> None:
     """Every ``[options.<controller>]`` key is one the controller takes, before any point runs.
 
-    A factory keyword is refused; an NF controller's keys are checked against its constructor
-    (building it needs the identified model); any other controller is built once on the nominal
-    arm with the options, and an unexpected keyword is this spec's error (a bad *value* is left to
-    the points, which report it per point).
+    A factory keyword is refused; every other key is checked by the resolver's option check
+    (:func:`~nf_pin.controllers.resolve.check_option_names`, the names ``make_controller`` takes), so
+    the spec words an unknown option as the controller factory does. A bad *value* is left to the
+    points, which report it per point.
     """
-    nf_keys = set(inspect.signature(NFAdaptiveController.__init__).parameters) - {"self", "model", "name", "variant"}
-    nf_keys |= set(_NF_EXTRA_OPTIONS)
     for c, table in options.items():
         for k in table:
             if k in FACTORY_KEYWORDS:
                 fail(where, f"options.{c}.{k}", "is set by the sweep itself (a keyword of the controller factory), "
                                                 "not a controller option")
-        if controller_spec(c).needs_model:
-            for k in table:
-                if k not in nf_keys:
-                    fail(where, f"options.{c}.{k}", f"is not an option of {c}{suggest(k, sorted(nf_keys))}")
-            continue
         try:
-            make_controller(c, arm, **table)
-        except (TypeError, NfPinError) as exc:  # the factory words a TypeError as an InvalidInputError
-            text = str(exc)
-            if "unexpected keyword argument" in text or "multiple values" in text:
-                bad = text.rsplit(" ", 1)[-1].strip("'")
-                fail(where, f"options.{c}.{bad}" if bad in table else f"options.{c}", f"is not an option of {c}")
-        except Exception:  # noqa: S110 - a bad value: each point says so in its row
-            pass
+            check_option_names(c, table)
+        except InvalidInputError as exc:
+            known = option_names(c)
+            bad = next((k for k in table if k not in known), None)
+            fail(where, f"options.{c}.{bad}" if bad is not None else f"options.{c}", str(exc))
 
 
 def _parse_options(where: str, raw: dict, ctrls: tuple, params: dict) -> dict:
