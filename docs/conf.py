@@ -103,12 +103,7 @@ nb_execution_show_tb = True
 nb_merge_streams = True
 
 # -- the gallery: examples/*.py run at build ----------------------------------------------------------
-# plot_6_league.py runs on nf_pin.tasks; an install without that package builds the rest.
-try:
-    import nf_pin.tasks  # noqa: F401
-    _ignored = r"(__init__|conftest|test_.*)\.py$"
-except ModuleNotFoundError:
-    _ignored = r"(__init__|conftest|test_.*|plot_6_league)\.py$"
+_ignored = r"(__init__|conftest|test_.*)\.py$"
 sphinx_gallery_conf = {
     "examples_dirs": "../examples",
     "gallery_dirs": "auto_examples",

@@ -16,7 +16,7 @@ RMS on fig2 is of order 1e-4 rad).
 
 # %%
 from nf_pin import CONTROLLERS, Arm, identify, make_controller, paper_scenario, simulate, tracking_metrics
-from nf_pin.visual import plot_comparison
+from nf_pin.visual import plot_comparison, plot_tracking_error
 
 DURATION = 12.0
 NAMES = ("nf", "pd", "computed-torque-nominal", "slotine-li", "rbf-nn", "dnn")
@@ -49,4 +49,4 @@ fig4 = plot_comparison(runs["fig4"], title=f"fig4, {DURATION:g} s")
 
 # %%
 # The paper's layout for the NF controller on fig3: panel (a) the start, (b) the last window.
-nf_fig3 = runs["fig3"]["nf"].plot()
+nf_fig3 = plot_tracking_error(runs["fig3"]["nf"], onset=3.0)

@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 
 from nf_pin import CONTROLLERS, Arm, identify, make_controller, paper_scenario, simulate
-from nf_pin.visual import export_animation
+from nf_pin.visual import export_animation, plot_tracking_error
 
 arm = Arm.load("two_link")
 scenario = paper_scenario("fig3", arm, duration=4.0)
@@ -29,7 +29,7 @@ print(f"{len(animation_html) / 1e6:.2f} MB of HTML, self-contained")
 
 # %%
 # The tracking error of the same run, in the paper's layout.
-tracking = result.plot()
+tracking = plot_tracking_error(result, onset=3.0)
 
 
 # %%

@@ -7,13 +7,9 @@ a suite draws tasks of a split (``train`` / ``test``) from a seed, and ``nf-pin 
 the controllers on it. Here three tasks of the test split of the two-link arm, each cut to
 **8 s** so the page builds in seconds (``nf-pin bench`` runs them at their own length), and
 three controllers ranked by their mean last-window RMS error over the suite.
-
-This page is built only when :mod:`nf_pin.tasks` is installed.
 """
 
 # %%
-import dataclasses
-
 import numpy as np
 
 from nf_pin import CONTROLLERS, Arm, identify, make_controller, simulate, tracking_metrics
@@ -27,7 +23,7 @@ NAMES = ("nf", "pd", "slotine-li")
 
 errors = {name: [] for name in NAMES}
 for task in tasks:
-    scenario = dataclasses.replace(task.scenario(arm), duration=8.0)
+    scenario = task.scenario(arm, duration=8.0)
     for name in NAMES:
         options = {"model": model} if CONTROLLERS[name].needs_model else {}
         result = simulate(scenario, make_controller(name, arm, scenario=scenario, **options))

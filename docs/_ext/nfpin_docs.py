@@ -8,8 +8,8 @@
 - ``sweep-spec-schema``: the keys of a sweep spec and the sweepable parameters, read from the
   dataclasses and :class:`~nf_pin.sweep.schema.Rule` metadata that ``nf_pin.sweep.spec`` checks a
   file with, and from :data:`~nf_pin.sweep.parameters.PARAMETER_TABLE`.
-- ``task-file-schema``: the fields of a task file, from ``nf_pin.tasks.Task`` (a dataclass) when
-  ``nf_pin.tasks`` is importable; otherwise a note that this install has no task files.
+- ``task-file-schema``: the keys of each table of a task file, read from the dataclasses and
+  :class:`~nf_pin.tasks.task.Key` metadata that ``nf_pin.tasks.task`` checks a file with.
 - ``source-read`` of ``changelog``: the top-level ``CHANGELOG.md`` when it exists.
 - ``build-finished``: the notebook's by-products (its meshcat page) copied next to its HTML page.
 """
@@ -23,7 +23,6 @@ import inspect
 import pkgutil
 import re
 import shutil
-import typing
 from pathlib import Path
 
 from docutils import nodes
@@ -96,11 +95,14 @@ def write_api_pages(app: Sphinx, config=None) -> None:
         _write_if_changed(api / f"{package}.rst", "\n".join(lines) + "\n")
     modules = ["Modules", "=======", "", "The modules of nf-pin, each with its own description; their public names "
                "are documented on the pages of the packages that export them.", ""]
+    # a module that its package's __all__ shadows with a name of its own (``nf_pin.tuning.objective``
+    # the function, not the module) is described here without a second index entry
+    shadowed = {f"{package}.{name}" for package, names in pages.items() for name in names}
     for info in sorted(pkgutil.walk_packages(nf_pin.__path__, "nf_pin."), key=lambda m: m.name):
         if info.name in pages or info.name.rsplit(".", 1)[-1].startswith("_"):
             continue
         modules += [f"``{info.name}``", "-" * (len(info.name) + 4), "", f".. automodule:: {info.name}",
-                    "   :no-members:", ""]
+                    "   :no-members:", *(["   :no-index:"] if info.name in shadowed else []), ""]
     _write_if_changed(api / "nf_pin-modules.rst", "\n".join(modules) + "\n")
     toc = ["Packages", "========", "", "Every public name, package by package, in the order of the layers "
            "(each imports only the ones above it).", "", ".. toctree::", "   :maxdepth: 1", ""]
@@ -242,44 +244,38 @@ class SweepSpecSchema(SphinxDirective):
         return _parse_rst(self, lines)
 
 
-def _type_name(annotation) -> str:
-    if isinstance(annotation, str):
-        return annotation
-    return getattr(annotation, "__name__", None) or str(annotation).replace("typing.", "")
-
-
 class TaskFileSchema(SphinxDirective):
-    """The task-file schema: the fields of ``nf_pin.tasks.Task`` when that package is installed."""
+    """The task-file schema: each table's keys, from the fields of ``nf_pin.tasks.task``'s dataclasses.
+
+    Each field that a file may set carries its rule (:class:`nf_pin.tasks.task.Key`) in its
+    metadata; the table below lists the key, the rule's own description and the default.
+    """
 
     has_content = False
 
+    #: The tables of a task file, their dataclass in ``nf_pin.tasks.task`` and what they hold.
+    TABLES = (("[task]", "Task", "the run: a label, the arm it was written for, its length and its split"),
+              ("[reference]", "TaskReference", "the desired trajectory, a sum of sinusoids of Eq. (31)'s form; "
+               "absent: the arm's Eq. (31) pattern"),
+              ("[initial]", "TaskInitial", "the initial error; an absent key: Eq. (32)'s pattern"),
+              ("[plant]", "TaskPlant", "what the simulated plant is (the controllers keep the nominal arm)"),
+              ("[[plant.disturbance]]", "DisturbanceStep", "a torque step added at the joints; the steps add up"))
+
     def run(self):
-        try:
-            tasks = importlib.import_module("nf_pin.tasks")
-        except ModuleNotFoundError:
-            para = nodes.paragraph(text="This version of nf-pin has no task files (the package nf_pin.tasks "
-                                        "is not installed), so there is no task-file schema to show.")
-            return [para]
-        task = tasks.Task
-        doc = inspect.getdoc(task) or ""
-        lines = ["A task file is a TOML file read by :func:`nf_pin.tasks.load_task`; its keys are the fields "
-                 "of :class:`nf_pin.tasks.Task` (``Task.from_dict``), listed here from the dataclass:", ""]
-        try:
-            hints = typing.get_type_hints(task)
-        except Exception:  # an annotation this interpreter cannot evaluate: show it as written
-            hints = {}
-        rows = []
-        for f in dataclasses.fields(task):
-            if f.default is not dataclasses.MISSING:
-                default = _literal(f.default)
-            elif f.default_factory is not dataclasses.MISSING:
-                default = _literal(f.default_factory())
-            else:
-                default = "required"
-            rows.append([f"``{f.name}``", f"``{_type_name(hints.get(f.name, f.type))}``", default])
-        lines += _rst_table(["key", "type", "default"], rows)
-        if doc:
-            lines += ["The class's own description:", ""] + ["   " + line for line in doc.splitlines()] + [""]
+        module = importlib.import_module("nf_pin.tasks.task")
+        lines = ["A task file is a TOML file read by :func:`nf_pin.tasks.load_task`; every key is checked by "
+                 "the rule of its field (:class:`nf_pin.tasks.task.Key`), listed here from the dataclasses. "
+                 "A key not listed is refused, naming the key. How to write one: :doc:`tasks`.", ""]
+        for table, name, what in self.TABLES:
+            lines += [f".. rubric:: ``{table}``", "",
+                      f"{what[0].upper()}{what[1:]} (:class:`nf_pin.tasks.{name}`).", ""]
+            rows = []
+            for f in dataclasses.fields(getattr(module, name)):
+                if "key" not in f.metadata:
+                    continue
+                default = f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
+                rows.append([f"``{f.name}``", f.metadata["key"].describe().replace("*", r"\*"), _literal(default)])
+            lines += _rst_table(["key", "value", "default"], rows)
         return _parse_rst(self, lines)
 
 

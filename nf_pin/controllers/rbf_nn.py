@@ -22,7 +22,7 @@ expanded on the same ``N`` Gaussian RBFs ``\phi_k(q) = \exp(-\|q - c_k\|^2 / w^2
 
 with ``\hat w(0) = 0``. The Lyapunov function ``\tfrac12 s^T M s + \tfrac1{2\Gamma} \|\tilde w\|^2``
 gives ``\dot V = -s^T K s - \sigma \dots`` plus the network's approximation error (the usual
-sigma-modification argument). :attr:`RBFNNController.neurons` is the number of RBF centres ``N`` (default 142,
+sigma-modification argument). The attribute ``neurons`` is the number of RBF centres ``N`` (default 142,
 the size of the paper's static NN [20]; the NF controller has 56).
 
 Centres lie on the desired path: ``N`` samples of ``q_d(t)`` over one period, so that the

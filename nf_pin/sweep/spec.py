@@ -227,7 +227,7 @@ class SweepPoint:
 
 @dataclass
 class SweepSpec:
-    """A validated sweep: build with :func:`load_spec` (or :meth:`from_dict`).
+    """A validated sweep: build with :func:`load_spec` (or :meth:`SweepSpec.from_dict`).
 
     Attributes
     ----------
