@@ -7,15 +7,22 @@ Used by every layer for keyword arguments of the Python API (the CLI parses its 
 
 from __future__ import annotations
 
+import difflib
+import functools
+import inspect
 import math
-from collections.abc import Iterable
-from typing import TypeGuard
+from collections.abc import Callable, Iterable
+from typing import ParamSpec, TypeGuard, TypeVar
 
 import numpy as np
 
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["is_number", "number", "bounded_number", "time_step", "whole_number", "one_of", "MIN_TIME_STEP"]
+__all__ = ["is_number", "number", "bounded_number", "time_step", "whole_number", "one_of", "known_names",
+           "keywords_checked", "MIN_TIME_STEP"]
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
 
 
 def is_number(x) -> TypeGuard[int | float]:
@@ -79,3 +86,66 @@ def one_of(value, label: str, choices: Iterable) -> object:
     if value not in choices:
         raise InvalidInputError(f"{label} must be one of {', '.join(map(str, choices))}, got {value!r}")
     return value
+
+
+def known_names(names: Iterable[str], known: Iterable[str], what: str) -> None:
+    """Refuse names that are not among ``known``: one line naming each, the closest known name, and all of them.
+
+    Parameters
+    ----------
+    names : iterable of str
+        The names given (keyword arguments, keys of a file).
+    known : iterable of str
+        The valid names.
+    what : str
+        What a name is, for the message (e.g. ``"keyword argument of identify()"``).
+
+    Raises
+    ------
+    InvalidInputError
+        If a name is not known.
+
+    Examples
+    --------
+    >>> known_names(["kapa"], ["kappa"], "option")
+    Traceback (most recent call last):
+    ...
+    nf_pin.exceptions.InvalidInputError: unknown option 'kapa' (did you mean 'kappa'?): use one of kappa
+    """
+    valid = sorted(set(known))
+    unknown = [n for n in names if n not in valid]
+    if not unknown:
+        return
+    said = []
+    for name in unknown:
+        close = difflib.get_close_matches(name, valid, n=1)
+        said.append(f"{name!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+    raise InvalidInputError(f"unknown {what} {', '.join(said)}: use one of {', '.join(valid)}")
+
+
+def keywords_checked(function: Callable[_P, _R]) -> Callable[_P, _R]:
+    """Decorate ``function`` so that an unknown keyword argument is nf-pin's one-line error, not a TypeError.
+
+    The error (:func:`known_names`) names the keyword, the closest valid one and every valid one,
+    read from the function's signature.
+
+    Parameters
+    ----------
+    function : callable
+        A function without ``**kwargs``.
+
+    Returns
+    -------
+    callable
+        The same function, checking its keyword arguments first.
+    """
+    parameters = inspect.signature(function).parameters.values()
+    known = [p.name for p in parameters if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    what = f"keyword argument of {function.__name__}()"
+
+    @functools.wraps(function)
+    def checked(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        known_names(kwargs, known, what)
+        return function(*args, **kwargs)
+
+    return checked

@@ -316,3 +316,23 @@ def test_import_nf_pin_does_not_load_matplotlib():
     code = "import sys, nf_pin; print('matplotlib' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() \
         == "False"
+
+
+def test_unknown_keywords_are_nf_pins_error_naming_the_valid_ones(two_link):
+    """``make_controller(..., unknown=1)`` and ``identify(arm, kapa=4)``: InvalidInputError, not TypeError."""
+    from nf_pin import identify, make_controller
+    from nf_pin.exceptions import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=r"unknown setting 'unknown' of pd: use one of K, r"):
+        make_controller("pd", two_link, unknown=1)
+    with pytest.raises(InvalidInputError, match=r"'kapa' \(did you mean 'kappa'\?\): use one of .*\bkappa\b.*\brules\b"):
+        identify(two_link, kapa=4)
+
+
+def test_controller_reprs_show_what_differs_from_the_resolved_defaults(two_link):
+    from nf_pin import make_controller
+
+    assert repr(make_controller("pd", two_link)) == "PDController('pd')"
+    tuned = make_controller("pd", two_link, K=[150.0, 90.0])
+    assert repr(tuned) == "PDController('pd', K=[150.0, 90.0])"
+    assert repr(make_controller("pd", two_link, preset={"K": [150.0, 90.0]})) == repr(tuned)

@@ -92,11 +92,22 @@ class Controller(ABC):
     resolved_settings : NFSettings, BaselineSettings or None
         The settings the controller was built from (:func:`nf_pin.controllers.resolve.resolve`; set
         by the factory), printed with every run; None for a controller built by hand.
+    settings_given : dict or None
+        What the caller set over the resolved defaults (a preset, options; flat names such as
+        ``identify.kappa``), set by the factory; ``repr`` shows it, so two controllers built with
+        different settings print differently (scikit-learn's convention).
     """
 
     name: str = "controller"
     neurons: int | None = None
     resolved_settings: Any = None
+    settings_given: dict | None = None
+
+    def __repr__(self) -> str:
+        if self.settings_given is None:  # built by hand: its constructor's arguments are not recorded
+            return f"{type(self).__name__}(name={self.name!r})"
+        given = ", ".join(f"{key}={value!r}" for key, value in self.settings_given.items())
+        return f"{type(self).__name__}({self.name!r}{', ' + given if given else ''})"
 
     def initial_state(self, q0: np.ndarray, v0: np.ndarray, ref0: Reference) -> np.ndarray:
         """Controller state ``z(0)`` for the arm starting at (q0, v0); empty by default."""

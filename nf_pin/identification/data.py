@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nf_pin.checks import number, whole_number
+from nf_pin.checks import keywords_checked, number, whole_number
 from nf_pin.controllers.base import Controller, Reference
 from nf_pin.controllers.gains import gain_rule
 from nf_pin.controllers.pd import PDController
@@ -196,6 +196,7 @@ class ExcitationController(Controller):
         return {"name": self.name, "base": self.base.parameters()}
 
 
+@keywords_checked
 def collect_data(arm, *, samples: int = 400, dt: float = 0.02, excitation: float = 0.1, seed: int = 0,
                  controller: Controller | None = None, scenario: str = "fig2",
                  estimate_derivatives: bool = False, excitation_signal_kind: str = "multisine",

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nf_pin.checks import bounded_number, number, one_of, whole_number
+from nf_pin.checks import bounded_number, keywords_checked, number, one_of, whole_number
 from nf_pin.controllers.settings import IdentifySettings
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.clustering import GKResult, gustafson_kessel
@@ -344,6 +344,7 @@ def _check_settings(rules, kappa, fit, m, ridge, clustering_space, consequent_we
     return rules, kappa, m, ridge
 
 
+@keywords_checked
 def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPPA, fit: str = "global",
              bias: bool = False, ridge: float = 0.0, m: float = PAPER_FUZZIFIER, seed: int = 0,
              samples: int = 400, dt: float = 0.02, clustering_space: str | None = None,

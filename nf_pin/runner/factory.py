@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 import warnings
 
+import numpy as np
+
 from nf_pin.controllers.base import Controller
 from nf_pin.controllers.registry import CONTROLLERS, MODEL_CONTROLLERS, controller_spec
 from nf_pin.controllers.resolve import resolve
@@ -165,4 +167,25 @@ def make_controller(name: str, arm, *, scenario=None, model=None, force: bool = 
         except TypeError as exc:  # an option the constructor does not take
             raise InvalidInputError(f"bad option for controller {name!r}: {exc}") from None
     controller.resolved_settings = settings
+    controller.settings_given = _given(preset, options)
     return controller
+
+
+def _given(preset, options: dict) -> dict:
+    """What the caller set over the resolved defaults, flat (``identify.kappa``): the preset's name or
+    its fields, then the options; the controller's ``repr`` shows these (scikit-learn style)."""
+    given: dict = {}
+
+    def flat(prefix: str, value) -> None:
+        if isinstance(value, dict):
+            for key, item in value.items():
+                flat(f"{prefix}.{key}" if prefix else str(key), item)
+        else:
+            given[prefix] = value.tolist() if isinstance(value, np.ndarray) else value
+
+    if isinstance(preset, str):
+        given["preset"] = preset
+    elif preset:
+        flat("", dict(preset))
+    flat("", {k: v for k, v in options.items() if k not in ("model", "force")})
+    return given
