@@ -325,7 +325,8 @@ def test_unknown_keywords_are_nf_pins_error_naming_the_valid_ones(two_link):
 
     with pytest.raises(InvalidInputError, match=r"unknown setting 'unknown' of pd: use one of K, r"):
         make_controller("pd", two_link, unknown=1)
-    with pytest.raises(InvalidInputError, match=r"'kapa' \(did you mean 'kappa'\?\): use one of .*\bkappa\b.*\brules\b"):
+    said = r"'kapa' \(did you mean 'kappa'\?\): use one of .*\bkappa\b.*\brules\b"
+    with pytest.raises(InvalidInputError, match=said):
         identify(two_link, kapa=4)
 
 
