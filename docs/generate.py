@@ -67,7 +67,9 @@ def plant_default_saturation() -> str:
             f"{100 * ur5['saturated_fraction']:.2g} % of the time), the run is {ur5['status']} (exit {code}); "
             f"`--torque-limit none` asks {free['effort_limit_exceeded']['max_ratio']:.3g} x the effort limit "
             f"(exit {code_free}). On two_link (default: `--torque-limit {two['torque_limit_spec']}`) nf-paper "
-            f"asks up to {max(two['tau_max']):.0f} N m in 4 s of fig2.\n")
+            f"asks up to {max(two['tau_max']) / 1e3:.0f} kN m in 4 s of fig2 (its loop is chaotic: the last digits of the "
+            f"identification, which depend on the CPU's BLAS kernels, move this peak by about 1 %; kN m keeps it "
+            f"stable), above the arm's 5 kN m limits.\n")
 
 
 def plant_velocity_scaling() -> str:
