@@ -76,6 +76,7 @@ from nf_pin.controllers.kernels.nf import (
     NFPlainParams,
     composite_workspace_size,
     nf_internals,
+    nf_pack,
     nf_plain_stage,
     nf_stage,
     nf_workspace_size,
@@ -679,7 +680,9 @@ class NFAdaptiveController(Controller):
 
         The same arithmetic as :func:`nf_law` (Eqs. (20)-(29), (37)), compiled with numba in
         :func:`nf_pin.controllers.kernels.nf.nf_law_into`, on the parameters as they are now
-        (``_learn`` included).
+        (``_learn`` included). The kernel's ``params`` are the :class:`~nf_pin.controllers.kernels.nf.NFParams`
+        (or ``NFPlainParams`` without an optional term); ``with_dt`` gives them packed into one array
+        (:func:`~nf_pin.controllers.kernels.nf.nf_pack`), the form the simulator hands to every stage.
         """
         if not self._evaluates_as(NFAdaptiveController):
             return None
@@ -693,7 +696,7 @@ class NFAdaptiveController(Controller):
                 ts_model=self.xhat_dynamics == "ts_model", state=np.zeros(1),
                 work=np.zeros(nf_workspace_size(self.n, self.m)))
             return Kernel(law=nf_plain_stage, params=plain, internals=nf_internals,
-                          with_dt=lambda dt: plain._replace(half_dt=0.5 * float(dt)),
+                          with_dt=lambda dt: nf_pack(plain._replace(half_dt=0.5 * float(dt))),  # packed: one array
                           internal_names=("weights_norm", "weights_change"),
                           internal_params=np.ascontiguousarray(self.W_init, dtype=float))
         params = NFParams(
@@ -704,16 +707,17 @@ class NFAdaptiveController(Controller):
             state=np.array([0.0, 1.0, 1.0]),  # sup |Y| so far, phi(t), the composite onset's factor
             work=np.zeros(nf_workspace_size(self.n, self.m)), **self._accuracy_params())
         return Kernel(law=nf_stage, params=params, internals=nf_internals,
-                      with_dt=lambda dt: params._replace(half_dt=0.5 * float(dt)),
+                      with_dt=lambda dt: nf_pack(params._replace(half_dt=0.5 * float(dt))),  # packed: one array
                       internal_names=("weights_norm", "weights_change"),
                       internal_params=np.ascontiguousarray(self.W_init, dtype=float))
 
     def _accuracy_params(self) -> dict:
         """The :class:`NFParams` fields of the optional terms (their defaults: Eq. (29))."""
         out: dict = {}
-        if self.gamma is not None or self.leak is not None:
+        shaped = self.gamma is not None or self.leak is not None
+        if shaped:
             out.update(shaped=True, gamma=np.eye(1) if self.gamma is None else self.gamma,  # 1 x 1: Gamma = I
-                       leak=np.ones(self.n_a) if self.leak is None else self.leak)
+                       leak=np.ones(self.n_a) if self.leak is None else self.leak, rows=np.zeros((self.n, self.n_a)))
         if self.warmup is not None:
             out.update(warmup_time=self.warmup[0], warmup_phi0=self.warmup[1])
         c = self.composite
@@ -722,7 +726,7 @@ class NFAdaptiveController(Controller):
                        c_gamma=np.eye(1) if self.gamma_c is None else self.gamma_c,
                        c_warmup=c["scale"] == "warmup",
                        c_work=np.zeros(composite_workspace_size(self.n, self.m)), c_beta=c["memory"],
-                       c_rfull=np.zeros((self.n_a, self.n_a) if c["memory"] > 0 else (1, 1)),
+                       c_merge=shaped and self.gamma_c is self.gamma,  # one product with Gamma for both terms
                        **({"c_onset0": c["onset"][0], "c_onset1": c["onset"][1]} if c["onset"] else {}),
                        c_Wc=np.ascontiguousarray(self.W_c))
         return out

@@ -12,11 +12,17 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+from numba import types
+from numba.extending import overload
 
 from nf_pin.controllers.kernels.layout import stage_buffers
 
-__all__ = ["NFParams", "NFPlainParams", "nf_workspace_size", "nf_law_into", "nf_plain_law_into", "nf_stage",
-           "nf_plain_stage", "nf_internals", "nf_shaped_row",
+#: numba's fastmath flags of the hot loops: sums may be reassociated (dot products vectorised) and
+#: multiply-adds fused; no assumption on NaN or infinity, so a diverging run still shows as non-finite.
+FASTMATH = {"reassoc", "contract"}
+
+__all__ = ["NFParams", "NFPlainParams", "nf_pack", "nf_workspace_size", "nf_law_into", "nf_plain_law_into", "nf_stage",
+           "nf_plain_stage", "nf_internals", "nf_rows_gamma",
            "nf_gamma_y", "nf_composite_into", "nf_memory_into", "onset_factor",
            "composite_workspace_size", "warmup_factor", "RATE_NORM_CODES"]
 
@@ -42,7 +48,7 @@ class NFParams(NamedTuple):
                              #: warm-up's phi(t) and the composite onset's factor, both written by :func:`nf_stage`
     work: np.ndarray         #: (:func:`nf_workspace_size`,) scratch, with Gamma's (2 n_a) at its end
     # the optional terms (docs/controller.md, "Accuracy options", "The composite law"); the defaults are Eq. (29)
-    shaped: bool = False     #: use the regressor-side gain Gamma and the leak Sigma (:func:`nf_shaped_row`)
+    shaped: bool = False     #: use the regressor-side gain Gamma and the leak Sigma (:func:`nf_rows_gamma`)
     gamma: np.ndarray = np.eye(1)         #: (n_a, n_a) Gamma, exactly symmetric (read when ``shaped``)
     leak: np.ndarray = np.ones(1)         #: (n_a,) diagonal of the leak Sigma (read when ``shaped``)
     warmup_time: float = 0.0              #: T_w of the rate warm-up phi(t) (0: none)
@@ -56,9 +62,11 @@ class NFParams(NamedTuple):
     c_work: np.ndarray = np.zeros(1)      #: (:func:`composite_workspace_size`,) scratch
     c_Wc: np.ndarray = np.zeros((1, 1))   #: (n, n_a) the bracket model W_c (read when ``composite``)
     c_beta: float = 0.0                   #: > 0: the integral (memory) form, forgetting rate beta (1/s)
-    c_rfull: np.ndarray = np.zeros((1, 1))  #: (n_a, n_a) scratch: the memory's R unpacked (c_beta > 0)
     c_onset0: float = 0.0                 #: the composite term's onset: 0 before t0, ramps to 1 at t1 (t1 0: none)
     c_onset1: float = 0.0
+    c_merge: bool = False                 #: Gamma_c is Gamma (and ``shaped``): the composite term joins the rows
+                                          #: before the one product with Gamma (:func:`nf_law_into`)
+    rows: np.ndarray = np.zeros((1, 1))   #: (n, n_a) scratch: the rows V before Gamma (``shaped``)
 
 
 class NFPlainParams(NamedTuple):
@@ -83,20 +91,11 @@ class NFPlainParams(NamedTuple):
 @nb.njit(cache=True)
 def nf_workspace_size(n: int, m: int) -> int:
     """Scratch floats :func:`nf_law_into` needs: ``S_0, \\hat h, S_e`` (3n), ``\\theta`` (m), ``Y`` (n_a),
-    for the ``ts_model`` x-hat an n x n matrix, two n-vectors (the solve) and ``u_I`` (n); then, at the
-    end, the shaped rows' ``Gamma Y`` and scratch (2 n_a; :func:`nf_gamma_buffers`)."""
-    return 3 * n + m + (3 * n + 1) * m + n * n + 3 * n + 2 * (3 * n + 1) * m
+    for the ``ts_model`` x-hat an n x n matrix, two n-vectors (the solve) and ``u_I`` (n)."""
+    return 3 * n + m + (3 * n + 1) * m + n * n + 3 * n
 
 
-@nb.njit(cache=True)
-def nf_gamma_buffers(work, n, m):
-    """The two (n_a,) scratch vectors of the shaped rows at the end of ``work``: ``Gamma Y`` and a buffer."""
-    na = (3 * n + 1) * m
-    end = work.shape[0]
-    return work[end - 2 * na:end - na], work[end - na:end]
-
-
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=FASTMATH)
 def _signals_into(x, ref, p, n):
     r"""``S_0``, ``\hat h``, ``S_e``, ``\theta``, ``Y`` into ``p.work`` (``nf_adaptive.nf_signals``); returns
     ``\|Y\|_\infty`` of Eq. (37) (``p.rate_norm``; the running sup kept in ``p.state[0]``)."""
@@ -161,7 +160,7 @@ def _signals_into(x, ref, p, n):
     return ymax
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=FASTMATH)
 def _ts_model_into(x, p, dz, n):
     r"""``d/dt \hat q'`` by Eq. (20) driven by ``u_I`` into ``dz[n:2n]``: ``\sum_i \theta_i G_i (A_i \hat x + b_i
     + u_I)`` (``nf_adaptive.ts_model_acceleration``), ``\theta`` and ``u_I`` read from ``p.work``."""
@@ -192,10 +191,18 @@ def _ts_model_into(x, p, dz, n):
             dz[n + j] += theta[i] * sol[j]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=FASTMATH)
 def nf_plain_law_into(x, ref, p, u, dz):
     r"""The paper's law without any added term: :func:`nf_law_into` for a :class:`NFPlainParams` (Eqs. (20)-(29),
     (37)), so that a variant without the optional terms pays for none of them."""
+    _law29_into(x, ref, p, u, dz, 1.0)
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def _law29_into(x, ref, p, u, dz, phi):
+    r"""Eqs. (20)-(29), (37) with the rates times ``phi`` (the warm-up, or 1): the signals, ``u``, ``\hat x'`` and
+    the rows of ``\dot{\hat W}``; the one copy of the unshaped rows, so that every kernel without ``\Gamma`` and
+    ``\Sigma`` runs the same operations."""
     n = u.shape[0]
     W0, work = p.W0, p.work
     m = p.centers.shape[0]
@@ -209,24 +216,25 @@ def nf_plain_law_into(x, ref, p, u, dz):
     xh0, w0, dw0 = 2 * n, 4 * n, 2 * n
     ymax = _signals_into(x, ref, p, n)
     for j in range(n):
-        wrow = w0 + j * na
-        drow = dw0 + j * na
+        Wj = x[w0 + j * na:w0 + (j + 1) * na]
+        dzj = dz[dw0 + j * na:dw0 + (j + 1) * na]
+        W0j = W0[j]
         acc = 0.0
         for l in range(na):
-            acc += x[wrow + l] * Y[l]
+            acc += Wj[l] * Y[l]
         uI[j] = -acc                                                      # Eq. (24)
         u[j] = -acc - Kg[j] * Se[j]                                       # Eq. (25)
-        g = learn * (rates[j] / (ymax + p.rate_offset))                   # Eq. (37)
+        g = learn * (rates[j] / (ymax + p.rate_offset)) * phi             # Eq. (37)
         se = Se[j]
         for l in range(na):                                               # Eq. (29)
-            dz[drow + l] = g * (se * Y[l] + sigma * (W0[j, l] - x[wrow + l]))
+            dzj[l] = g * (se * Y[l] + sigma * (W0j[l] - Wj[l]))
         dz[j] = x[xh0 + n + j]                                            # Eqs. (20), (23)
         dz[n + j] = -hhat[j]
     if p.ts_model:                                                        # Eq. (20) driven by u_I
         _ts_model_into(x, p, dz, n)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=FASTMATH)
 def nf_law_into(x, ref, p, u, dz):
     r"""One evaluation of the NF controller into buffers: ``nf_law`` of ``nf_adaptive``.
 
@@ -239,7 +247,39 @@ def nf_law_into(x, ref, p, u, dz):
     u : (n,) out: the torque, Eq. (25).
     dz : (2n + n n_a,) out: ``z' = (\hat q', d/dt \hat q', vec \dot{\hat W})`` (Eqs. (20), (23), (29)):
         ``d/dt \hat q' = -\hat h`` (Eq. (23) imposed) or, with ``p.ts_model``, Eq. (20) driven by ``u_I``.
+
+    Without an optional term this is :func:`nf_plain_law_into`. With ``p.shaped`` the rows
+    ``V_j = g_j (S_{e,j} Y^T + \sigma (W_0 - \hat W)_j \Sigma)`` are formed first and multiplied by ``\Gamma``
+    once, all rows together (:func:`nf_rows_gamma`); with ``p.c_merge`` (``\Gamma_c = \Gamma``) the composite
+    term joins ``V`` before that product, so that ``\Gamma`` is applied once per evaluation.
     """
+    if not (p.shaped or p.composite or p.warmup_time > 0.0):
+        nf_plain_law_into(x, ref, p, u, dz)
+        return
+    n = u.shape[0]
+    m = p.centers.shape[0]
+    na = (3 * n + 1) * m
+    work, learn = p.work, p.learn
+    theta = work[3 * n:3 * n + m]
+    hhat = work[n:2 * n]
+    if p.composite:                                                       # the composite law's row gains
+        cg = p.c_work[2 * m + 2 * na + n:2 * m + 2 * na + 2 * n]
+        for j in range(n):
+            cg[j] = learn * p.state[1] if p.c_warmup and p.warmup_time > 0.0 else learn
+            if p.c_onset1 > 0.0:
+                cg[j] = cg[j] * p.state[2]
+    if not p.shaped:                                                      # Eq. (29) rows, the warm-up phi(t)
+        _law29_into(x, ref, p, u, dz, p.state[1] if p.warmup_time > 0.0 else 1.0)
+        if p.composite:
+            nf_composite_into(x, dz, u, theta, hhat, p, n)
+        return
+    _shaped_into(x, ref, p, u, dz)
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def _shaped_into(x, ref, p, u, dz):
+    r""":func:`nf_law_into` with ``\Gamma`` and ``\Sigma``: the rows ``V_j`` (the warm-up in ``g_j``), the composite
+    term into them or after them, one product with ``\Gamma``."""
     n = u.shape[0]
     W0, work = p.W0, p.work
     m = p.centers.shape[0]
@@ -253,52 +293,99 @@ def nf_law_into(x, ref, p, u, dz):
     uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
     xh0, w0, dw0 = 2 * n, 4 * n, 2 * n    # offsets of x-hat, vec W in x, of vec W' in dz
     ymax = _signals_into(x, ref, p, n)
-
-    _, gbuf = nf_gamma_buffers(work, n, m)
+    leak, V = p.leak, p.rows
     for j in range(n):
-        wrow = w0 + j * na
-        drow = dw0 + j * na
+        Wj = x[w0 + j * na:w0 + (j + 1) * na]
         acc = 0.0
         for l in range(na):
-            acc += x[wrow + l] * Y[l]
+            acc += Wj[l] * Y[l]
         uI[j] = -acc                                                      # Eq. (24)
         u[j] = -acc - Kg[j] * Se[j]                                       # Eq. (25)
         g = learn * (rates[j] / (ymax + p.rate_offset))                   # Eq. (37)
         se = Se[j]
         if p.warmup_time > 0.0:                                           # the warm-up phi(t)
             g = g * p.state[1]
-        if p.composite:                                                   # the composite law's row gain
-            cg = p.c_work[2 * m + 2 * na + n:]
-            cg[j] = learn * p.state[1] if p.c_warmup and p.warmup_time > 0.0 else learn
-            if p.c_onset1 > 0.0:
-                cg[j] = cg[j] * p.state[2]
-        if p.shaped:                                                      # Gamma, Sigma
-            nf_shaped_row(dz, drow, x, wrow, W0[j], Y, se, g, sigma, p.leak, p.gamma, gbuf)
-        else:
-            for l in range(na):                                           # Eq. (29)
-                dz[drow + l] = g * (se * Y[l] + sigma * (W0[j, l] - x[wrow + l]))
+        W0j = W0[j]
+        Vj = V[j]                                                         # Gamma, Sigma: V_j, times Gamma below
+        for l in range(na):
+            Vj[l] = g * (se * Y[l] + sigma * ((W0j[l] - Wj[l]) * leak[l]))
         dz[j] = x[xh0 + n + j]                                            # Eqs. (20), (23)
         dz[n + j] = -hhat[j]
     if p.ts_model:  # Eq. (20) driven by u_I: d/dt q-hat' = sum_i theta_i G_i (A_i x-hat + b_i + u_I)
         _ts_model_into(x, p, dz, n)
-    if p.composite:  # the torque-prediction-error term and its filters
+    if not p.c_merge:
+        nf_rows_gamma(V, p.gamma, dz, dw0, n)
+    if p.composite:  # the torque-prediction-error term and its filters (into V when merged, else into dz)
         nf_composite_into(x, dz, u, theta, hhat, p, n)
+    if p.c_merge:
+        nf_rows_gamma(V, p.gamma, dz, dw0, n)
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def nf_rows_gamma(V, gamma, dz, off, n):
+    r"""``\dot{\hat W}_j = V_j \Gamma`` into ``dz[off + j n_a:off + (j + 1) n_a]`` for the ``n`` rows of ``V`` at once
+    (``\Gamma`` symmetric: rows ``\Gamma_k`` added with weights ``V_{jk}``, each row of ``\Gamma`` read once); a
+    ``gamma`` of another size than n_a (the 1 x 1 placeholder) is ``\Gamma = I``."""
+    na = V.shape[1]
+    if gamma.shape[0] != na:
+        for j in range(n):
+            out = dz[off + j * na:off + (j + 1) * na]
+            Vj = V[j]
+            for l in range(na):
+                out[l] = Vj[l]
+        return
+    for j in range(n):
+        out = dz[off + j * na:off + (j + 1) * na]
+        for l in range(na):
+            out[l] = 0.0
+    for k in range(na):
+        gr = gamma[k]
+        for j in range(n):
+            vk = V[j, k]
+            out = dz[off + j * na:off + (j + 1) * na]
+            for l in range(na):
+                out[l] += gr[l] * vk
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def _add_rows_gamma(E, gamma, coef, dz, off, n):
+    r"""``\dot{\hat W}_j \mathrel{-}= c_j E_j \Gamma_c`` in ``dz`` for the ``n`` rows of ``E`` ((n, n_a) flat), all rows
+    at once; a ``gamma`` of another size than n_a is ``\Gamma_c = I``."""
+    na = E.shape[0] // n
+    if gamma.shape[0] != na:
+        for j in range(n):
+            out = dz[off + j * na:off + (j + 1) * na]
+            Ej = E[j * na:(j + 1) * na]
+            cj = coef[j]
+            for l in range(na):
+                out[l] -= cj * Ej[l]
+        return
+    for k in range(na):
+        gr = gamma[k]
+        for j in range(n):
+            ck = coef[j] * E[j * na + k]
+            out = dz[off + j * na:off + (j + 1) * na]
+            for l in range(na):
+                out[l] -= gr[l] * ck
 
 
 def composite_workspace_size(n: int, m: int) -> int:
     """Scratch floats of :func:`nf_composite_into`: ``d log mu`` and ``\\theta'`` (2m), ``Y_r`` and ``\\Gamma_c Y_r``
-    (2 n_a), ``\\epsilon`` (n), the row gains (n), ``Y_f`` (n_a)."""
-    return 2 * m + 4 * (3 * n + 1) * m + 2 * n
+    (2 n_a), ``\\epsilon`` (n), the row gains (n), ``Y_f`` (n_a), the memory's rows ``E`` (n n_a), their weights
+    (n)."""
+    na = (3 * n + 1) * m
+    return 2 * m + 3 * na + 3 * n + n * na
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=FASTMATH)
 def nf_composite_into(x, dz, u, theta, hhat, p, n):
     r"""The composite law (``nf_adaptive.composite_law``): add ``-\kappa g_j \epsilon_j (\Gamma_c Y_l)^T`` (or its
-    integral form) to row ``j`` of ``\dot{\hat W}`` in ``dz`` and write the filters' derivatives.
+    integral form) to row ``j`` of ``\dot{\hat W}`` and write the filters' derivatives.
 
     ``x = (q, q', \hat x, vec \hat W, F_1, F_2, F_x, F_\theta, F_u, F_h, F_{\hat x})``; ``dz`` holds ``\hat x'`` and
-    the rows of Eq. (29) already; ``theta`` the premise's firing strengths at ``\hat x``, ``hhat`` the law's
-    ``\hat h``; the row gains ``g_j`` were written into ``p.c_work`` by :func:`nf_law_into`. The update runs
+    the rows of Eq. (29) already (or, with ``p.c_merge``, ``p.rows`` holds them before ``\Gamma``: the term is then
+    added there, without ``\Gamma_c = \Gamma``); ``theta`` the premise's firing strengths at ``\hat x``, ``hhat`` the
+    law's ``\hat h``; the row gains ``g_j`` were written into ``p.c_work`` by :func:`nf_law_into`. The update runs
     along the law's regressor filtered, ``Y_r = Y_l``, with ``\epsilon = F_u + \hat W Y_l + W_c (Y_f - Y_l)``
     (``W_c`` the bracket model).
     """
@@ -314,7 +401,8 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
     eps = cw[2 * m + 2 * na:2 * m + 2 * na + n]
     cg = cw[2 * m + 2 * na + n:2 * m + 2 * na + 2 * n]
     Yf = cw[2 * m + 2 * na + 2 * n:2 * m + 3 * na + 2 * n]
-    Erow = cw[2 * m + 3 * na + 2 * n:2 * m + 4 * na + 2 * n]
+    coef = cw[2 * m + 3 * na + 2 * n:2 * m + 3 * na + 3 * n]
+    E = cw[2 * m + 3 * na + 3 * n:2 * m + 3 * na + 3 * n + n * na]
     xh0, w0 = 2 * n, 4 * n
     fo = 4 * n + n * na                    # offset of the filters in x
     dfo = 2 * n + n * na                   # ... and in dz
@@ -363,67 +451,97 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
         Yr[nm + l] = x[fxh + l]
     for i in range(m):
         Yr[3 * nm + i] = x[ft + i]
+    Wc = p.c_Wc
     for j in range(n):
-        wrow = w0 + j * na
+        Wj = x[w0 + j * na:w0 + (j + 1) * na]
+        Wcj = Wc[j]
         acc = x[fu + j]
         for l in range(na):
-            acc += x[wrow + l] * Yr[l]
+            acc += Wj[l] * Yr[l]
+        acc2 = 0.0
         for l in range(na):
-            acc += p.c_Wc[j, l] * (Yf[l] - Yr[l])
-        eps[j] = acc
+            acc2 += Wcj[l] * (Yf[l] - Yr[l])
+        eps[j] = acc + acc2
     mem = fo + 7 * nm + m + n              # offset of the memory (R, Q) in x
     if p.c_beta > 0.0:  # the integral form: R' = -beta R + Y_r Y_r^T, Q' = -beta Q + tau_r Y_r^T
-        nf_memory_into(x, dz, Yr, eps, cg, Erow, GY, p, n, mem, mem - fo + dfo)
+        nf_memory_into(x, dz, Yr, eps, E, p, n, mem, mem - fo + dfo)
+        for j in range(n):
+            coef[j] = p.c_kappa * cg[j]
+        if p.c_merge:                      # -kappa g_j E_j joins the rows V before Gamma
+            for j in range(n):
+                Vj = p.rows[j]
+                Ej = E[j * na:(j + 1) * na]
+                cj = coef[j]
+                for l in range(na):
+                    Vj[l] -= cj * Ej[l]
+        else:
+            _add_rows_gamma(E, p.c_gamma, coef, dz, 2 * n, n)
+        return
+    if p.c_merge:                          # -kappa g_j eps_j Y_r joins the rows V before Gamma
+        for j in range(n):
+            Vj = p.rows[j]
+            gj = p.c_kappa * cg[j] * eps[j]
+            for l in range(na):
+                Vj[l] -= gj * Yr[l]
         return
     nf_gamma_y(p.c_gamma, Yr, GY)          # the gradient form's direction Gamma_c Y_r
     for j in range(n):
         gj = p.c_kappa * cg[j] * eps[j]
-        drow = 2 * n + j * na
+        dzj = dz[2 * n + j * na:2 * n + (j + 1) * na]
         for l in range(na):
-            dz[drow + l] -= gj * GY[l]
+            dzj[l] -= gj * GY[l]
 
 
-@nb.njit(cache=True)
-def nf_memory_into(x, dz, Yr, eps, cg, Erow, out, p, n, fR, dR):
+@nb.njit(cache=True, fastmath=FASTMATH)
+def nf_memory_into(x, dz, Yr, eps, E, p, n, fR, dR):
     r"""The composite law's integral form (``nf_adaptive.composite_law`` with ``beta`` > 0): ``R`` at ``x[fR:]``
     (symmetric n_a x n_a, its upper triangle packed row by row: ``n_a (n_a + 1) / 2`` numbers, then ``Q``,
-    n x n_a, row-major), their derivatives into ``dz[dR:]``, and ``-\kappa g_j (\hat W R + Q)_j \Gamma_c`` added to
-    row ``j`` of ``\dot{\hat W}``; ``Erow``, ``out`` (n_a,) scratch."""
+    n x n_a, row-major), their derivatives into ``dz[dR:]``, and the rows ``E_j = (\hat W R + Q)_j`` into ``E``
+    ((n n_a,), row-major).
+
+    One pass over the packed triangle: its row ``k`` (``R_{kl}``, ``l >= k``) gives ``R'_{kl}``, adds
+    ``\hat W_{jk} R_{kl}`` to ``E_{jl}`` and ``\sum_{l > k} \hat W_{jl} R_{kl}`` to ``E_{jk}``
+    (``R_{lk} = R_{kl}``), for every row ``j``; ``R`` is never unpacked."""
     na = Yr.shape[0]
     beta = p.c_beta
     npk = na * (na + 1) // 2
     fQ, dQ = fR + npk, dR + npk
     w0 = 4 * n
-    Rfull = p.c_rfull
-    at = 0
-    for k in range(na):                            # R' = -beta R + Y_r Y_r^T on the upper triangle; R unpacked
-        yk = Yr[k]
-        for l in range(k, na):
-            r_kl = x[fR + at]
-            Rfull[k, l] = r_kl
-            Rfull[l, k] = r_kl
-            dz[dR + at] = -beta * r_kl + yk * Yr[l]
-            at += 1
     for j in range(n):
-        wrow = w0 + j * na
+        Qj = x[fQ + j * na:fQ + (j + 1) * na]
+        Ej = E[j * na:(j + 1) * na]
+        for l in range(na):
+            Ej[l] = Qj[l]
+    at = 0
+    for k in range(na):                    # R' = -beta R + Y_r Y_r^T on the upper triangle; E += W R
+        L = na - k
+        Rk = x[fR + at:fR + at + L]
+        dRk = dz[dR + at:dR + at + L]
+        Yk = Yr[k:]
+        yk = Yr[k]
+        for l in range(L):
+            dRk[l] = -beta * Rk[l] + yk * Yk[l]
+        for j in range(n):
+            Wj = x[w0 + j * na + k:w0 + (j + 1) * na]
+            Ej = E[j * na + k:(j + 1) * na]
+            wjk = Wj[0]
+            Ej[0] += wjk * Rk[0]
+            acc = 0.0
+            for l in range(1, L):
+                Ej[l] += wjk * Rk[l]
+                acc += Wj[l] * Rk[l]
+            Ej[0] += acc
+        at += L
+    for j in range(n):
+        Wj = x[w0 + j * na:w0 + (j + 1) * na]
         acc = 0.0
         for l in range(na):
-            acc += x[wrow + l] * Yr[l]
+            acc += Wj[l] * Yr[l]
         tau_r = eps[j] - acc                          # the estimated torque
+        Qj = x[fQ + j * na:fQ + (j + 1) * na]
+        dQj = dz[dQ + j * na:dQ + (j + 1) * na]
         for l in range(na):
-            dz[dQ + j * na + l] = -beta * x[fQ + j * na + l] + tau_r * Yr[l]
-        for l in range(na):                        # E_j = W_j R + Q_j: rows k of the full R added in k order
-            Erow[l] = x[fQ + j * na + l]
-        for k in range(na):
-            wk = x[wrow + k]
-            rk = Rfull[k]
-            for l in range(na):
-                Erow[l] += wk * rk[l]
-        nf_gamma_y(p.c_gamma, Erow, out)              # E_j Gamma_c (Gamma_c symmetric)
-        gj = p.c_kappa * cg[j]
-        drow = 2 * n + j * na
-        for l in range(na):
-            dz[drow + l] -= gj * out[l]
+            dQj[l] = -beta * Qj[l] + tau_r * Yr[l]
 
 
 @nb.njit(cache=True)
@@ -456,9 +574,97 @@ def _solve_small(A, b, out, n):
         out[c] = acc / A[c * n + c]
 
 
+# ---------------------------------------------------------------------------------------------
+# the parameters packed into one array: what the simulator hands to every stage
+# ---------------------------------------------------------------------------------------------
+# Handing a NamedTuple to a compiled function unboxes each of its fields (about 40 ns an array):
+# NFParams' thirteen arrays cost ~0.5 us a call, four calls a step. nf_pack lays every field into
+# one float array (a header of three numbers per field: the value, or an array's offset and
+# shape; then the arrays' data), and the stages rebuild the NamedTuple of views inside compiled
+# code, where it costs nothing. The kinds below are the fields' in NFParams' order.
+_KINDS = {"W0": "mat", "centers": "mat", "inv_widths": "mat", "gains": "mat", "sigma": "num", "learn": "num",
+          "premise_plant": "flag", "rate_offset": "num", "rate_norm": "int", "ts_model": "flag", "state": "vec",
+          "work": "vec", "shaped": "flag", "gamma": "mat", "leak": "vec", "warmup_time": "num",
+          "warmup_phi0": "num", "half_dt": "num", "composite": "flag", "c_lam": "num", "c_kappa": "num",
+          "c_gamma": "mat", "c_warmup": "flag", "c_work": "vec", "c_Wc": "mat", "c_beta": "num",
+          "c_onset0": "num", "c_onset1": "num", "c_merge": "flag", "rows": "mat"}
+
+
+def nf_pack(p: NFParams | NFPlainParams) -> np.ndarray:
+    """``p`` as one float array (copies of its arrays; :func:`nf_stage` and :func:`nf_plain_stage` take either)."""
+    fields = p._fields
+    head = np.zeros(3 * len(fields))
+    chunks = []
+    at = head.size
+    for i, name in enumerate(fields):
+        kind, value = _KINDS[name], getattr(p, name)
+        if kind in ("vec", "mat"):
+            arr = np.ascontiguousarray(value, dtype=float)
+            if arr.ndim != (1 if kind == "vec" else 2):
+                raise ValueError(f"NF parameter {name} must be {'1' if kind == 'vec' else '2'}-D, got {arr.shape}")
+            head[3 * i:3 * i + 3] = (at, arr.shape[0], arr.shape[1] if kind == "mat" else 0)
+            chunks.append(arr.ravel())
+            at += arr.size
+        else:
+            head[3 * i] = float(value)
+    return np.concatenate([head] + chunks)
+
+
+@nb.njit(cache=True)
+def _vec(P, i):
+    o = int(P[3 * i])
+    return P[o:o + int(P[3 * i + 1])]
+
+
+@nb.njit(cache=True)
+def _mat(P, i):
+    o, r, c = int(P[3 * i]), int(P[3 * i + 1]), int(P[3 * i + 2])
+    return P[o:o + r * c].reshape((r, c))
+
+
+@nb.njit(cache=True)
+def _unpack_full(P):
+    """The :class:`NFParams` of views of a packed array (:func:`nf_pack`), fields in their order."""
+    return NFParams(_mat(P, 0), _mat(P, 1), _mat(P, 2), _mat(P, 3), P[12], P[15], P[18] != 0.0, P[21], int(P[24]),
+                    P[27] != 0.0, _vec(P, 10), _vec(P, 11), P[36] != 0.0, _mat(P, 13), _vec(P, 14), P[45], P[48],
+                    P[51], P[54] != 0.0, P[57], P[60], _mat(P, 21), P[66] != 0.0, _vec(P, 23), _mat(P, 24), P[75],
+                    P[78], P[81], P[84] != 0.0, _mat(P, 29))
+
+
+@nb.njit(cache=True)
+def _unpack_plain(P):
+    """The :class:`NFPlainParams` of views of a packed array (:func:`nf_pack`)."""
+    return NFPlainParams(_mat(P, 0), _mat(P, 1), _mat(P, 2), _mat(P, 3), P[12], P[15], P[18] != 0.0, P[21],
+                         int(P[24]), P[27] != 0.0, _vec(P, 10), _vec(P, 11), P[36])
+
+
+def _full_params(p):
+    """``p`` as :class:`NFParams`: the NamedTuple itself, or the views of a packed array."""
+
+
+@overload(_full_params)
+def _full_params_impl(p):
+    if isinstance(p, types.Array):
+        return lambda p: _unpack_full(p)
+    return lambda p: p
+
+
+def _plain_params(p):
+    """``p`` as :class:`NFPlainParams`: the NamedTuple itself, or the views of a packed array."""
+
+
+@overload(_plain_params)
+def _plain_params_impl(p):
+    if isinstance(p, types.Array):
+        return lambda p: _unpack_plain(p)
+    return lambda p: p
+
+
 @nb.njit(cache=True)
 def nf_stage(s, k, B, R, dyn, p):
-    """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of the NF controller at RK4 stage ``s``."""
+    """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of the NF controller at RK4 stage ``s``; ``p`` an
+    :class:`NFParams` or its packed array (:func:`nf_pack`)."""
+    p = _full_params(p)
     n = R.shape[2]
     _, x, K, U, tau = stage_buffers(B, n)
     ref = R[k]
@@ -474,8 +680,9 @@ def nf_stage(s, k, B, R, dyn, p):
 
 @nb.njit(cache=True)
 def nf_plain_stage(s, k, B, R, dyn, p):
-    """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of a variant without optional terms
-    (:class:`NFPlainParams`)."""
+    """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of a variant without optional terms; ``p`` an
+    :class:`NFPlainParams` or its packed array (:func:`nf_pack`)."""
+    p = _plain_params(p)
     n = R.shape[2]
     _, x, K, U, tau = stage_buffers(B, n)
     ref = R[k]
@@ -485,33 +692,7 @@ def nf_plain_stage(s, k, B, R, dyn, p):
         tau[j] = u[j] + ref[3, j]
 
 
-@nb.njit(cache=True)
-def nf_shaped_row(dz, drow, x, wrow, W0j, Y, se, g, sigma, leak, gamma, gbuf):
-    r"""Row ``j`` of the shaped learning law: ``\dot{\hat W}_j = g (S_{e,j} Y^T + \sigma (W_0 - \hat W)_j
-    \Sigma) \Gamma``, ``\Sigma = diag(leak)``, into ``dz[drow:drow + n_a]`` (``nf_adaptive.shaped_bracket``);
-    a ``gamma`` of another size than n_a (the 1 x 1 placeholder) is ``\Gamma = I``."""
-    na = Y.shape[0]
-    for l in range(na):
-        gbuf[l] = se * Y[l] + sigma * ((W0j[l] - x[wrow + l]) * leak[l])
-    if gamma.shape[0] != na:  # no Gamma (the 1 x 1 placeholder): Gamma = I
-        for l in range(na):
-            dz[drow + l] = g * gbuf[l]
-        return
-    # (gbuf Gamma)_l = sum_k gbuf_k Gamma_kl, summed in k order as a dot product would be, but as rows k of
-    # Gamma added into the row (an axpy the compiler vectorises; same operations, same order, same bits)
-    out = dz[drow:drow + na]
-    for l in range(na):
-        out[l] = 0.0
-    for k in range(na):
-        gk = gbuf[k]
-        gr = gamma[k]
-        for l in range(na):
-            out[l] += gr[l] * gk
-    for l in range(na):
-        out[l] = g * out[l]
-
-
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=FASTMATH)
 def nf_gamma_y(gamma, Y, gy):
     r"""``gy = \Gamma Y`` (n_a^2; the composite law's direction); a ``gamma`` of another size than n_a (the 1 x 1
     placeholder) is ``\Gamma = I``."""

@@ -1,0 +1,133 @@
+"""The default NF controller's RK4 step against the dynamics floor, with the adaptive baselines beside it.
+
+Usage::
+
+    .venv/bin/python benchmarks/nf_step.py            # about 2 minutes on a loaded 2-core machine
+    .venv/bin/python benchmarks/nf_step.py --quick    # fewer repeats (about 40 s)
+    .venv/bin/python benchmarks/nf_step.py --json     # also the rows as JSON
+
+The method is ``benchmarks/run.py``'s: per arm (``two_link``, ``ur5``, ``panda``) on fig2 at RK4 dt = 1 ms,
+the *floor* (4 ``pin.aba`` calls per step from Python on preallocated arrays, ``run.floor_per_step``) and
+``simulate()`` of each controller on the compiled path (``Controller.kernel``), 0.2 s runs repeated and
+interleaved so that every case shares the machine's load, the minimum over the repeats kept. Controllers:
+``nf`` (the registry's default, as ``nf-pin simulate --controller nf`` builds it: on two_link the composite
+law with its memory, the whitened Gamma, the leak and the warm-up; on ur5 and panda the leak and the
+warm-up), ``nf-paper`` (Eq. (29) as written) and the adaptive baselines ``slotine-li`` and
+``slotine-li-composite``.
+
+Checked, with the ratios measured in this one run (Issue 26, item 1): the default ``nf`` step <= 3x the
+floor on two_link and <= 4x on panda, and every baseline's step <= the default ``nf``'s. The exit code is
+1 when a target is missed, so that a run the reader cannot trust as "met" does not look like one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from run import floor_per_step, machine  # noqa: E402  (the shared method beside this file)
+
+from nf_pin import make_controller  # noqa: E402
+from nf_pin.arm import Arm  # noqa: E402
+from nf_pin.simulation import paper_scenario, simulate  # noqa: E402
+
+ARMS = ("two_link", "ur5", "panda")
+CONTROLLERS = ("nf", "nf-paper", "slotine-li", "slotine-li-composite")
+#: The baselines whose step must not exceed the default nf's.
+BASELINES = ("slotine-li", "slotine-li-composite")
+#: Issue 26 item 1: the default nf's step over the floor.
+TARGET_X_FLOOR = {"two_link": 3.0, "panda": 4.0}
+DURATION = 0.2
+DT = 1e-3
+
+
+def arm_rows(arm_name: str, repeats: int) -> list[dict]:
+    """The floor and every controller on one arm, interleaved repeat by repeat; best of ``repeats``."""
+    arm = Arm.load(arm_name)
+    sc = paper_scenario("fig2", arm, duration=DURATION)
+    ctrls = {name: make_controller(name, arm, scenario=sc) for name in CONTROLLERS}
+    for name, c in ctrls.items():  # compile / load every kernel, and check the runs complete
+        res = simulate(sc, c, dt=DT)
+        if res.diverged:
+            raise RuntimeError(f"{name} on {arm_name}: {res.message}")
+        if c.kernel() is None:
+            raise RuntimeError(f"{name} on {arm_name} has no compiled kernel: its step would not be comparable")
+    steps = int(round(DURATION / DT))
+    best = dict.fromkeys(("floor",) + CONTROLLERS, np.inf)
+    for _ in range(repeats):
+        best["floor"] = min(best["floor"], floor_per_step(arm, steps))
+        for name, c in ctrls.items():
+            res = simulate(sc, c, dt=DT)
+            best[name] = min(best[name], res.wall_s / res.steps)
+    flo, nf = best["floor"], best["nf"]
+    rows = [{"arm": arm_name, "dof": arm.n, "controller": "floor (4 ABA)", "us_per_step": flo * 1e6,
+             "x_floor": 1.0, "x_nf": flo / nf}]
+    for name in CONTROLLERS:
+        rows.append({"arm": arm_name, "dof": arm.n, "controller": name, "us_per_step": best[name] * 1e6,
+                     "x_floor": best[name] / flo, "x_nf": best[name] / nf})
+    return rows
+
+
+def verdicts(rows: list[dict]) -> list[tuple[str, bool]]:
+    """Each target of Issue 26 item 1 with whether this run meets it."""
+    out = []
+    for arm_name in ARMS:
+        by = {r["controller"]: r for r in rows if r["arm"] == arm_name}
+        if not by:
+            continue
+        nf = by["nf"]
+        target = TARGET_X_FLOOR.get(arm_name)
+        if target is not None:
+            out.append((f"{arm_name}: default nf step {nf['us_per_step']:.1f} us = {nf['x_floor']:.2f}x the floor "
+                        f"<= {target:g}x", nf["x_floor"] <= target))
+        for name in BASELINES:
+            b = by[name]
+            out.append((f"{arm_name}: {name} step {b['us_per_step']:.1f} us = {b['x_nf']:.2f}x the default nf's "
+                        "<= 1x", b["x_nf"] <= 1.0))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats (noisier minimum)")
+    ap.add_argument("--json", action="store_true", help="also print the rows as JSON")
+    ap.add_argument("--arms", default=",".join(ARMS), help="comma-separated arms (default: all three)")
+    args = ap.parse_args(argv)
+    arms = [a.strip() for a in args.arms.split(",") if a.strip()]
+    unknown = [a for a in arms if a not in ARMS]
+    if unknown:
+        print(f"nf_step: unknown arm {unknown[0]!r}: use one of {', '.join(ARMS)}", file=sys.stderr)
+        return 2
+    repeats = 15 if args.quick else 40
+    info = machine()
+    print(f"machine: {info['nproc']} CPU(s), {info['cpu']}; {info['platform']}; Python {info['python']}, "
+          f"numpy {info['numpy']}, pinocchio {info['pinocchio']}, numba {info['numba']}")
+    print(f"load average at the start (1, 5, 15 min): {tuple(round(v, 2) for v in info['loadavg_start'])}")
+    print(f"fig2, RK4 dt = {DT * 1e3:g} ms, per step, best of {repeats} interleaved runs of {DURATION:g} s")
+    print(f"{'arm':9s} {'controller':22s} {'us/step':>8s} {'x floor':>8s} {'x nf':>6s}")
+    rows = []
+    for arm_name in arms:
+        for r in arm_rows(arm_name, repeats):
+            rows.append(r)
+            print(f"{r['arm']:9s} {r['controller']:22s} {r['us_per_step']:8.1f} {r['x_floor']:8.2f} {r['x_nf']:6.2f}",
+                  flush=True)
+    print(f"load average at the end: {tuple(round(v, 2) for v in os.getloadavg())}")
+    checks = verdicts(rows)
+    for text, ok in checks:
+        print(f"{'met    ' if ok else 'NOT met'} {text}")
+    if args.json:
+        print(json.dumps({"machine": info, "rows": rows, "checks": [{"check": t, "met": ok} for t, ok in checks]},
+                         indent=1))
+    return 0 if all(ok for _, ok in checks) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
