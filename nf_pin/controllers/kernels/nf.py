@@ -499,9 +499,10 @@ def nf_memory_into(x, dz, Yr, eps, E, p, n, fR, dR):
     n x n_a, row-major), their derivatives into ``dz[dR:]``, and the rows ``E_j = (\hat W R + Q)_j`` into ``E``
     ((n n_a,), row-major).
 
-    One pass over the packed triangle: its row ``k`` (``R_{kl}``, ``l >= k``) gives ``R'_{kl}``, adds
-    ``\hat W_{jk} R_{kl}`` to ``E_{jl}`` and ``\sum_{l > k} \hat W_{jl} R_{kl}`` to ``E_{jk}``
-    (``R_{lk} = R_{kl}``), for every row ``j``; ``R`` is never unpacked."""
+    ``R'`` in one pass over the packed triangle; ``E`` from the triangle's rows ``k`` (``R_{kl}``, ``l >= k``)
+    four at a time: ``\hat W_{jk} R_{kl}`` added to ``E_{jl}`` and ``\sum_{l > k} \hat W_{jl} R_{kl}`` to ``E_{jk}``
+    (``R_{lk} = R_{kl}``), for every row ``j``, so that each ``E_{jl}`` is stored once per four rows of ``R``
+    (the loop is bound by its stores); ``R`` is never unpacked."""
     na = Yr.shape[0]
     beta = p.c_beta
     npk = na * (na + 1) // 2
@@ -513,7 +514,7 @@ def nf_memory_into(x, dz, Yr, eps, E, p, n, fR, dR):
         for l in range(na):
             Ej[l] = Qj[l]
     at = 0
-    for k in range(na):                    # R' = -beta R + Y_r Y_r^T on the upper triangle; E += W R
+    for k in range(na):                    # R' = -beta R + Y_r Y_r^T on the upper triangle
         L = na - k
         Rk = x[fR + at:fR + at + L]
         dRk = dz[dR + at:dR + at + L]
@@ -521,6 +522,55 @@ def nf_memory_into(x, dz, Yr, eps, E, p, n, fR, dR):
         yk = Yr[k]
         for l in range(L):
             dRk[l] = -beta * Rk[l] + yk * Yk[l]
+        at += L
+    kb = 0
+    while kb + 4 <= na:                    # E += W R, rows kb..kb+3 of the triangle together
+        o0 = fR + kb * na - kb * (kb - 1) // 2       # start of packed row kb
+        o1 = o0 + na - kb
+        o2 = o1 + na - kb - 1
+        o3 = o2 + na - kb - 2
+        for a in range(4):                 # the 4 x 4 block on the diagonal
+            oa = (o0, o1, o2, o3)[a]
+            for b in range(a, 4):
+                r = x[oa + b - a]
+                for j in range(n):
+                    Ej = E[j * na:(j + 1) * na]
+                    Wj = x[w0 + j * na:w0 + (j + 1) * na]
+                    Ej[kb + b] += Wj[kb + a] * r
+                    if b > a:
+                        Ej[kb + a] += Wj[kb + b] * r
+        L = na - kb - 4                    # the rest of the four rows: l >= kb + 4
+        R0 = x[o0 + 4:o0 + 4 + L]
+        R1 = x[o1 + 3:o1 + 3 + L]
+        R2 = x[o2 + 2:o2 + 2 + L]
+        R3 = x[o3 + 1:o3 + 1 + L]
+        for j in range(n):
+            Wj = x[w0 + j * na:w0 + (j + 1) * na]
+            Ej = E[j * na:(j + 1) * na]
+            Wt = Wj[kb + 4:]
+            Et = Ej[kb + 4:]
+            wa, wb, wc, wd = Wj[kb], Wj[kb + 1], Wj[kb + 2], Wj[kb + 3]
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            a3 = 0.0
+            for l in range(L):
+                r0, r1, r2, r3 = R0[l], R1[l], R2[l], R3[l]
+                Et[l] += wa * r0 + wb * r1 + wc * r2 + wd * r3
+                wl = Wt[l]
+                a0 += wl * r0
+                a1 += wl * r1
+                a2 += wl * r2
+                a3 += wl * r3
+            Ej[kb] += a0
+            Ej[kb + 1] += a1
+            Ej[kb + 2] += a2
+            Ej[kb + 3] += a3
+        kb += 4
+    at = kb * na - kb * (kb - 1) // 2
+    for k in range(kb, na):                # the last rows (n_a not a multiple of 4), one at a time
+        L = na - k
+        Rk = x[fR + at:fR + at + L]
         for j in range(n):
             Wj = x[w0 + j * na + k:w0 + (j + 1) * na]
             Ej = E[j * na + k:(j + 1) * na]
