@@ -323,9 +323,10 @@ def _shaped_into(x, ref, p, u, dz):
 
 @nb.njit(cache=True, fastmath=FASTMATH)
 def nf_rows_gamma(V, gamma, dz, off, n):
-    r"""``\dot{\hat W}_j = V_j \Gamma`` into ``dz[off + j n_a:off + (j + 1) n_a]`` for the ``n`` rows of ``V`` at once
-    (``\Gamma`` symmetric: rows ``\Gamma_k`` added with weights ``V_{jk}``, each row of ``\Gamma`` read once); a
-    ``gamma`` of another size than n_a (the 1 x 1 placeholder) is ``\Gamma = I``."""
+    r"""``\dot{\hat W}_j = V_j \Gamma`` into ``dz[off + j n_a:off + (j + 1) n_a]`` for the ``n`` rows of ``V``
+    (``\Gamma`` symmetric: entry ``l`` is the dot product of ``\Gamma``'s row ``l`` with ``V_j``, a loop of loads
+    and multiply-adds without stores); a ``gamma`` of another size than n_a (the 1 x 1 placeholder) is
+    ``\Gamma = I``."""
     na = V.shape[1]
     if gamma.shape[0] != na:
         for j in range(n):
@@ -336,15 +337,13 @@ def nf_rows_gamma(V, gamma, dz, off, n):
         return
     for j in range(n):
         out = dz[off + j * na:off + (j + 1) * na]
+        Vj = V[j]
         for l in range(na):
-            out[l] = 0.0
-    for k in range(na):
-        gr = gamma[k]
-        for j in range(n):
-            vk = V[j, k]
-            out = dz[off + j * na:off + (j + 1) * na]
-            for l in range(na):
-                out[l] += gr[l] * vk
+            gr = gamma[l]
+            acc = 0.0
+            for k in range(na):
+                acc += gr[k] * Vj[k]
+            out[l] = acc
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -529,16 +528,17 @@ def nf_memory_into(x, dz, Yr, eps, E, p, n, fR, dR):
         o1 = o0 + na - kb
         o2 = o1 + na - kb - 1
         o3 = o2 + na - kb - 2
-        for a in range(4):                 # the 4 x 4 block on the diagonal
-            oa = (o0, o1, o2, o3)[a]
-            for b in range(a, 4):
-                r = x[oa + b - a]
-                for j in range(n):
-                    Ej = E[j * na:(j + 1) * na]
-                    Wj = x[w0 + j * na:w0 + (j + 1) * na]
-                    Ej[kb + b] += Wj[kb + a] * r
+        for j in range(n):                 # the 4 x 4 block on the diagonal
+            ej = j * na + kb
+            wj = w0 + j * na + kb
+            for a in range(4):
+                oa = (o0, o1, o2, o3)[a]
+                wa = x[wj + a]
+                for b in range(a, 4):
+                    r = x[oa + b - a]
+                    E[ej + b] += wa * r
                     if b > a:
-                        Ej[kb + a] += Wj[kb + b] * r
+                        E[ej + a] += x[wj + b] * r
         L = na - kb - 4                    # the rest of the four rows: l >= kb + 4
         R0 = x[o0 + 4:o0 + 4 + L]
         R1 = x[o1 + 3:o1 + 3 + L]
