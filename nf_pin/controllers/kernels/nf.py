@@ -1,9 +1,12 @@
 r"""The NF controller's law compiled: :func:`nf_pin.controllers.nf_adaptive.nf_law`, Eqs. (20)-(29), (37).
 
-The arithmetic follows ``nf_law`` operation for operation (same association of sums and
-products where it matters), so the compiled closed loop reproduces the numpy one to
-floating-point noise; ``tests/test_kernels.py`` checks it against ``nf_law`` at seeded random
-models, states and weights.
+The arithmetic is ``nf_law``'s (and ``composite_law``'s) up to the order of sums: the dot products
+are vectorised (numba ``fastmath`` reassociation and fused multiply-adds, :data:`FASTMATH`), the
+shaped rows and the composite term meet one product with ``\Gamma`` (:func:`nf_rows_gamma`), and the
+memory's ``\hat W R`` is read off the packed triangle of ``R`` (:func:`nf_memory_into`), so the
+compiled closed loop reproduces the numpy one to floating-point noise. ``tests/test_kernels.py``,
+``tests/test_nf_composite.py`` and ``tests/test_nf_packed.py`` hold it against ``nf_law`` and
+``evaluate`` at seeded random models, states and weights.
 """
 
 from __future__ import annotations
