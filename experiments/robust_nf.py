@@ -11,6 +11,10 @@ Two option values are resolved here, per task, from the task's own reference (th
 - ``gamma = ("whiten", WINDOW)``: Gamma whitened (``task_gamma``, eps 1e-3, +30 on the bias block, as the
   default) over ``WINDOW`` = ``"period"`` (the reference's true period ``2 pi / gcd(omegas)``, capped at the
   duration) or ``"run"`` (the whole run) instead of the registry's fixed ``[0, 2 pi)`` window;
+- ``initial_weights = ("task-nominal", "run")``: W(0) fitted (``task_weights``) to the nominal arm's inverse
+  dynamics along the whole run instead of ``[0, 2 pi)``;
+- ``law_rate = L``: ``rate_scale`` set so that the learning law's largest integral gain along the run,
+  ``max_t max_j eta_j rf_j Y_d^T Gamma Y_d`` (:func:`law_rate`), is ``L`` (1/s);
 - ``composite_kappa = ("rk4", F)``: the composite term's kappa set so that its memory term's fastest rate,
   ``kappa max_j g_j lambda_max(R Gamma_c)`` with ``R = mean(Y_d Y_d^T) / beta`` (Eq. (28) along the run), is
   ``F`` times the RK4 limit 2.785 / dt.
@@ -37,7 +41,7 @@ from _common import OUT_ROOT, Variant, identify_models
 from nf_pin.arm import Arm
 from nf_pin.atomic import write_atomically
 from nf_pin.cli.common import positive_float, positive_int
-from nf_pin.controllers.nf_accuracy import task_gamma, task_regressor
+from nf_pin.controllers.nf_accuracy import nominal_torque, task_gamma, task_regressor, task_weights
 from nf_pin.league.league import run_error, summarise
 from nf_pin.runner import Failure, Job, ProcessExecutor, make_controller, run_batch
 from nf_pin.serialize import dumps
@@ -79,6 +83,25 @@ VARIANTS = [
     Variant("Gamma = I, composite kappa at 1/3 RK4 limit", "nf", {"gamma": None, "composite_kappa": ("rk4", 1 / 3)}),
     Variant("Gamma = I, rate_factors (1, 1), composite kappa at 1/3 RK4 limit", "nf",
             {"gamma": None, "rate_factors": (1.0, 1.0), "composite_kappa": ("rk4", 1 / 3)}),
+    Variant("Gamma = I, composite off, rate_factors (1, 1)", "nf",
+            {"gamma": None, "composite": None, "rate_factors": (1.0, 1.0)}),
+    Variant("Gamma = I, composite off, sigma 3e-3", "nf", {"gamma": None, "composite": None, "sigma": 3e-3}),
+    Variant("Gamma = I, composite off, sigma 1e-3", "nf", {"gamma": None, "composite": None, "sigma": 1e-3}),
+    Variant("Gamma whitened over the run, composite off", "nf", {"gamma": ("whiten", "run"), "composite": None}),
+    Variant("Gamma = I, composite off, rate_scale 0.2", "nf", {"gamma": None, "composite": None, "rate_scale": 0.2}),
+    *(Variant(f"Gamma = I, composite off, sigma 1e-3, law rate {L:g}/s", "nf",
+              {"gamma": None, "composite": None, "sigma": 1e-3, "law_rate": L})
+      for L in (1000.0, 2000.0, 4000.0, 8000.0, 16000.0, 32000.0)),
+    Variant("Gamma = I, composite on, law rate 4000/s", "nf", {"gamma": None, "law_rate": 4000.0}),
+    Variant("W(0) task-nominal fitted over the run", "nf", {"initial_weights": ("task-nominal", "run")}),
+    Variant("W(0) over the run, Gamma whitened over the run", "nf",
+            {"initial_weights": ("task-nominal", "run"), "gamma": ("whiten", "run")}),
+    Variant("W(0) over the run, Gamma = I, composite off, sigma 1e-3, law rate 4000/s", "nf",
+            {"initial_weights": ("task-nominal", "run"), "gamma": None, "composite": None, "sigma": 1e-3,
+             "law_rate": 4000.0}),
+    Variant("W(0) over the run, Gamma = I, composite off, sigma 1e-3, law rate 1000/s", "nf",
+            {"initial_weights": ("task-nominal", "run"), "gamma": None, "composite": None, "sigma": 1e-3,
+             "law_rate": 1000.0}),
 ]
 
 
@@ -103,11 +126,20 @@ def resolve_options(variant: Variant, arm, task, model, duration: float, dt: flo
     """The variant's ``make_controller`` options with the per-task values (module docstring) made arrays."""
     options = {k: v for k, v in variant.options.items() if k != "identify"}
     gamma, kappa = options.get("gamma"), options.pop("composite_kappa", None)
-    if not (isinstance(gamma, tuple) or kappa is not None):
+    target = options.pop("law_rate", None)
+    if not (isinstance(gamma, tuple) or isinstance(options.get("initial_weights"), tuple) or kappa is not None
+            or target is not None):
         return options
     scenario = task.scenario(arm, duration=duration)
     base = make_controller(variant.controller, arm, scenario=scenario, model=model,
-                           **{k: v for k, v in options.items() if not isinstance(v, tuple) or k != "gamma"})
+                           **{k: v for k, v in options.items() if not isinstance(v, tuple)
+                              or k not in ("gamma", "initial_weights")})
+    if isinstance(options.get("initial_weights"), tuple):
+        t = np.linspace(0.0, float(duration), max(200, int(round(duration / 5e-3))), endpoint=False)
+        qd, vd, ad = scenario.trajectory.evaluate(t)
+        Y = run_regressor(base, scenario.trajectory, float(duration))
+        options["initial_weights"] = task_weights(base, Y, nominal_torque(arm, qd, vd, ad),
+                                                  ridge=options.get("task_ridge", 1e-6))[0]
     if isinstance(gamma, tuple):
         window = reference_period(task, duration) if gamma[1] == "period" else float(duration)
         options["gamma"] = task_gamma(base, run_regressor(base, scenario.trajectory, window),
@@ -118,6 +150,10 @@ def resolve_options(variant: Variant, arm, task, model, duration: float, dt: flo
         rate = composite_rate(base, run_regressor(base, scenario.trajectory, float(duration)), kappa=1.0)
         comp["kappa"] = float(kappa[1]) * RK4_LIMIT / dt / rate
         options["composite"] = comp
+    if target is not None:
+        scale = base.rate_scale
+        options["rate_scale"] = scale * float(target) / law_rate(base, run_regressor(base, scenario.trajectory,
+                                                                                     float(duration)))
     return options
 
 
