@@ -15,6 +15,7 @@ Two option values are resolved here, per task, from the task's own reference (th
   dynamics along the whole run instead of ``[0, 2 pi)``;
 - ``law_rate = L``: ``rate_scale`` set so that the learning law's largest integral gain along the run,
   ``max_t max_j eta_j rf_j Y_d^T Gamma Y_d`` (:func:`law_rate`), is ``L`` (1/s);
+- ``damping = zeta``: per-joint rate factors that damp the S_e loop at ``zeta`` (:func:`damping_rate_factors`);
 - ``composite_kappa = ("rk4", F)``: the composite term's kappa set so that its memory term's fastest rate,
   ``kappa max_j g_j lambda_max(R Gamma_c)`` with ``R = mean(Y_d Y_d^T) / beta`` (Eq. (28) along the run), is
   ``F`` times the RK4 limit 2.785 / dt.
@@ -102,6 +103,9 @@ VARIANTS = [
     Variant("W(0) over the run, Gamma = I, composite off, sigma 1e-3, law rate 1000/s", "nf",
             {"initial_weights": ("task-nominal", "run"), "gamma": None, "composite": None, "sigma": 1e-3,
              "law_rate": 1000.0}),
+    *(Variant(f"W(0) over the run, Gamma = I, composite off, sigma 1e-3, damping {z:g}", "nf",
+              {"initial_weights": ("task-nominal", "run"), "gamma": None, "composite": None, "sigma": 1e-3,
+               "damping": z}) for z in (0.25, 0.5)),
 ]
 
 
@@ -127,8 +131,9 @@ def resolve_options(variant: Variant, arm, task, model, duration: float, dt: flo
     options = {k: v for k, v in variant.options.items() if k != "identify"}
     gamma, kappa = options.get("gamma"), options.pop("composite_kappa", None)
     target = options.pop("law_rate", None)
+    damping = options.pop("damping", None)
     if not (isinstance(gamma, tuple) or isinstance(options.get("initial_weights"), tuple) or kappa is not None
-            or target is not None):
+            or target is not None or damping is not None):
         return options
     scenario = task.scenario(arm, duration=duration)
     base = make_controller(variant.controller, arm, scenario=scenario, model=model,
@@ -154,7 +159,23 @@ def resolve_options(variant: Variant, arm, task, model, duration: float, dt: flo
         scale = base.rate_scale
         options["rate_scale"] = scale * float(target) / law_rate(base, run_regressor(base, scenario.trajectory,
                                                                                      float(duration)))
+    if damping is not None:
+        options["rate_factors"] = damping_rate_factors(arm, base, scenario.trajectory, float(duration), damping)
     return options
+
+
+def damping_rate_factors(arm, controller, trajectory, duration: float, zeta: float) -> np.ndarray:
+    """Per joint, the rate factor that makes the S_e loop ``M_jj S_e' = -K_j S_e - k_j int S_e`` (the PD part and
+    the learning law's integral gain ``k_j = max_t eta_j Y_d^T Gamma Y_d``) damped at ``zeta``:
+    ``k_j = K_j^2 / (4 zeta^2 M_jj)``, ``M_jj`` the nominal arm's largest along ``q_d`` over the run."""
+    Y = run_regressor(controller, trajectory, duration)
+    gamma = getattr(controller, "gamma", None)
+    yg = np.einsum("ti,ti->t", Y, Y if gamma is None else Y @ gamma)
+    eta = (np.asarray(controller.rates) * controller.rate_scale)[None, :] / (np.max(np.abs(Y), axis=1)[:, None] + 0.5)
+    gain = np.max(eta * yg[:, None], axis=0)
+    q = trajectory.evaluate(np.linspace(0.0, duration, 500))[0]
+    M = np.max([np.diag(arm.mass_matrix(x)) for x in q], axis=0)
+    return np.asarray(controller.K) ** 2 / (4 * zeta ** 2 * M) / gain
 
 
 def composite_rate(controller, Y: np.ndarray, *, kappa: float | None = None) -> float:
