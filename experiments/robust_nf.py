@@ -11,6 +11,7 @@ Two option values are resolved here, per task, from the task's own reference (th
 - ``gamma = ("whiten", WINDOW)``: Gamma whitened (``task_gamma``, eps 1e-3, +30 on the bias block, as the
   default) over ``WINDOW`` = ``"period"`` (the reference's true period ``2 pi / gcd(omegas)``, capped at the
   duration) or ``"run"`` (the whole run) instead of the registry's fixed ``[0, 2 pi)`` window;
+- ``gamma = ("blend", WINDOW)``: the mean of that Gamma and I;
 - ``initial_weights = ("task-nominal", "run")``: W(0) fitted (``task_weights``) to the nominal arm's inverse
   dynamics along the whole run instead of ``[0, 2 pi)``;
 - ``law_rate = L``: ``rate_scale`` set so that the learning law's largest integral gain along the run,
@@ -106,6 +107,12 @@ VARIANTS = [
     *(Variant(f"W(0) over the run, Gamma = I, composite off, sigma 1e-3, damping {z:g}", "nf",
               {"initial_weights": ("task-nominal", "run"), "gamma": None, "composite": None, "sigma": 1e-3,
                "damping": z}) for z in (0.25, 0.5)),
+    *(Variant(f"W(0) over the run, law rate {L:g}/s", "nf", {"initial_weights": ("task-nominal", "run"), "law_rate": L})
+      for L in (50.0, 100.0, 200.0, 400.0)),
+    Variant("W(0) over the run, Gamma (whitened over the run + I) / 2", "nf",
+            {"initial_weights": ("task-nominal", "run"), "gamma": ("blend", "run")}),
+    Variant("W(0) over the run, Gamma whitened over the run, sigma 3e-3", "nf",
+            {"initial_weights": ("task-nominal", "run"), "gamma": ("whiten", "run"), "sigma": 3e-3}),
 ]
 
 
@@ -149,6 +156,8 @@ def resolve_options(variant: Variant, arm, task, model, duration: float, dt: flo
         window = reference_period(task, duration) if gamma[1] == "period" else float(duration)
         options["gamma"] = task_gamma(base, run_regressor(base, scenario.trajectory, window),
                                       eps=options.pop("gamma_eps", 1e-3), bias_gain=options.pop("gamma_bias", 30.0))
+        if gamma[0] == "blend":
+            options["gamma"] = 0.5 * (options["gamma"] + np.eye(base.n_a))
         base = make_controller(variant.controller, arm, scenario=scenario, model=model, **options)
     if kappa is not None:
         comp = dict(COMPOSITE if options.get("composite", COMPOSITE) is not None else {})
