@@ -113,6 +113,15 @@ VARIANTS = [
             {"initial_weights": ("task-nominal", "run"), "gamma": ("blend", "run")}),
     Variant("W(0) over the run, Gamma whitened over the run, sigma 3e-3", "nf",
             {"initial_weights": ("task-nominal", "run"), "gamma": ("whiten", "run"), "sigma": 3e-3}),
+    *(Variant(f"W(0) over the run, Gamma whitened over the run, law rate {L:g}/s", "nf",
+              {"initial_weights": ("task-nominal", "run"), "gamma": ("whiten", "run"), "law_rate": L})
+      for L in (1000.0, 2000.0)),
+    Variant("W(0) over the run, Gamma whitened over the run, composite bracket current", "nf",
+            {"initial_weights": ("task-nominal", "run"), "gamma": ("whiten", "run"),
+             "composite": {**COMPOSITE, "bracket": "current"}}),
+    *(Variant(f"W(0) over the run, Gamma whitened over the run, composite kappa {k:g}", "nf",
+              {"initial_weights": ("task-nominal", "run"), "gamma": ("whiten", "run"),
+               "composite": {**COMPOSITE, "kappa": k}}) for k in (45.0, 15.0)),
 ]
 
 
