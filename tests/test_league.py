@@ -3,19 +3,25 @@ the per-controller summary, the JSON, Dask."""
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from nf_pin import Arm
+from nf_pin.cli import bench
 from nf_pin.cli.main import main
 from nf_pin.controllers.registry import CONTROLLERS as REGISTRY
+from nf_pin.controllers.resolve import load_preset_file, resolve
 from nf_pin.league import (
     DEFAULT_CONTROLLERS,
     INFORMATION,
+    SHIPPED_PRESETS,
     LeagueSpec,
     league_preset,
     run_error,
@@ -23,10 +29,11 @@ from nf_pin.league import (
     summarise,
     write_league,
 )
+from nf_pin.league.league import SHIPPED_PRESETS_DIR
 from nf_pin.reproduce import DEFAULT_CONTROLLERS as REPRODUCE_CONTROLLERS
 from nf_pin.runner import SerialExecutor, make_controller
 from nf_pin.simulation import simulate, tracking_metrics
-from nf_pin.tasks import load_task, make_suite
+from nf_pin.tasks import SuiteOptions, load_task, make_suite
 
 REPO = Path(__file__).resolve().parents[1]
 CONTROLLERS = ("pd", "slotine-li")
@@ -56,7 +63,7 @@ def test_bench_writes_the_three_files_with_the_numbers_of_direct_runs(tmp_path, 
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 * len(CONTROLLERS)
     assert len(data["runs"]) == 4 and [c["controller"] for c in data["controllers"]] == list(CONTROLLERS)
-    tasks = make_suite(two_link, "test", 2, 4)
+    tasks = make_suite(two_link, "test", 2, 4, options=SuiteOptions(duration=2.5))
     for row in rows:
         task = next(t for t in tasks if t.name == row["task"])
         m = _direct(two_link, task, row["controller"], 2.5)
@@ -73,8 +80,10 @@ def test_bench_writes_the_three_files_with_the_numbers_of_direct_runs(tmp_path, 
     again = json.loads(capsys.readouterr().out)
     assert again["computed"] == 0 and again["reused"] == 4
     assert (out / "league.csv").read_bytes() == before
-    # the suite nf-pin tasks writes is the suite bench draws: its files are this league, nothing to run
-    assert main(["tasks", "two_link", "--split", "test", "--n", "2", "--seed", "4", "--out", str(tmp_path / "s")]) == 0
+    # the suite nf-pin tasks writes (with the runs' duration) is the suite bench draws: its files are this
+    # league, nothing to run
+    assert main(["tasks", "two_link", "--split", "test", "--n", "2", "--seed", "4", "--duration", "2.5",
+                 "--out", str(tmp_path / "s")]) == 0
     capsys.readouterr()
     files = ["bench", "two_link", "--tasks", str(tmp_path / "s"), "--controllers", *CONTROLLERS, "--duration", "2.5",
              "--out", str(out), "--json", "--quiet"]
@@ -125,7 +134,7 @@ def test_summary_counts_runs_that_did_not_track_as_infinite():
 def test_information_names_only_the_three_levels():
     assert set(INFORMATION.values()) == {"data", "nominal", "exact"}
     assert INFORMATION["computed-torque"] == "exact" and INFORMATION["nf"] == "nominal"
-    assert set(REGISTRY) <= set(INFORMATION)  # every registry controller says what it knows
+    assert set(INFORMATION) == set(REGISTRY)  # every registry controller says what it knows, and only they
     assert INFORMATION["slotine-li-composite"] == INFORMATION["slotine-li"] == "nominal"
 
 
@@ -135,7 +144,8 @@ def test_composite_slotine_li_runs_by_default_in_the_league_and_reproduce():
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["--preset", "no-such-preset.toml", "--split", "test", "--n", "1"], "does not exist"),
+    (["--preset", "no-such-preset.toml", "--split", "test", "--n", "1"], "cannot read preset file no-such-preset"),
+    (["--task", "fig2.toml", "--plant-effects"], "--plant-effects is for a drawn suite"),
     (["--n", "1"], "one source of tasks"),
     (["--split", "test"], "--split needs --n"),
     (["--tasks", "no-such-folder"], "not a folder"),
@@ -188,9 +198,11 @@ def test_reproduce_runs_task_files_and_adds_a_league_to_the_reports(tmp_path, ca
 
 @pytest.mark.parametrize("text, words", [
     ('controller = "pd"\n[settings]\nKk = 1.0\n', "unknown setting 'Kk'"),
-    ('controller = "nf"\n[settings]\nsigma = 1e-6\n', "need the NF settings resolver"),
-    ('controller = "pdd"\n[settings]\n', "controller: must be one of"),
-    ('controler = "pd"\n', "unknown key"),
+    ('controller = "nf"\n[settings]\nsigmaa = 1e-6\n', "unknown setting 'sigmaa'"),
+    ('controller = "nf"\n[settings.composite]\nkapa = 1.0\n', "unknown setting composite.kapa"),
+    ('controller = "nf"\n[settings]\nsigma = -1.0\n', "sigma"),
+    ('controller = "pdd"\n[settings]\n', "unknown controller 'pdd'"),
+    ('controler = "pd"\n', "unknown key 'controler'"),
 ])
 def test_a_bad_preset_is_one_line_before_any_run(tmp_path, capsys, text, words):
     preset = tmp_path / "p.toml"
@@ -215,3 +227,91 @@ def test_a_preset_is_a_row_beside_the_defaults_with_its_settings(tmp_path, two_l
     tuned = make_controller("pd", two_link, scenario=scenario, K=[150.0, 120.0], r=[10.0, 10.0])
     m = tracking_metrics(simulate(scenario, tuned, dt=1e-3))
     assert runs["pd@pd-tuned"]["rms_last10"] == m.rms_last10 != runs["pd"]["rms_last10"]
+
+
+def test_a_preset_row_runs_as_simulate_preset_runs_it(tmp_path, capsys, two_link):
+    """bench --preset and simulate --preset read the file with the one reader and hand its [settings] to the one
+    resolver: the league's preset row is the run `nf-pin simulate --task T --preset P` makes."""
+    preset = tmp_path / "pd-stiff.toml"
+    preset.write_text('controller = "pd"\n[settings]\nK = [160.0, 90.0]\n')  # partial: r stays the gain rule's
+    assert main(["tasks", "two_link", "--split", "test", "--n", "1", "--seed", "2", "--duration", "3",
+                 "--out", str(tmp_path / "t")]) == 0
+    capsys.readouterr()
+    assert main(["bench", "two_link", "--tasks", str(tmp_path / "t"), "--controllers", "pd", "--preset", str(preset),
+                 "--out", str(tmp_path / "l"), "--json", "--quiet", "--workers", "1"]) == 0
+    league = json.loads(capsys.readouterr().out)
+    assert [c["controller"] for c in league["controllers"]] == ["pd", "pd@pd-stiff"]
+    runs = {r["controller"]: r for r in league["runs"]}
+    task_file = next((tmp_path / "t").glob("*.toml"))
+    task = load_task(task_file)
+    scenario = task.scenario(two_link)  # simulate --preset's path: make_controller(..., preset=[settings])
+    ctrl = make_controller("pd", two_link, scenario=scenario, preset=load_preset_file(preset).settings)
+    scenario, keywords = task.plant_settings().apply(scenario)
+    m = tracking_metrics(simulate(scenario, ctrl, dt=1e-3, **keywords))
+    assert runs["pd@pd-stiff"]["rms_last10"] == m.rms_last10
+    main(["simulate", "two_link", "--task", str(task_file), "--preset", str(preset), "--json"])
+    cli = json.loads(capsys.readouterr().out)
+    assert cli["settings"] == {"controller": "pd", "K": [160.0, 90.0], "r": [12.0, 12.0]}
+    # the CLI judges its 10 ms record, the league every step: the same run within 1 %; the preset moves it by 30 %
+    np.testing.assert_allclose(cli["rms_last10"], m.rms_last10, rtol=1e-2)
+    assert abs(runs["pd"]["rms_last10"][0] / m.rms_last10[0] - 1) > 0.2
+
+
+def test_nf_presets_are_rows_whose_model_follows_their_identify_table(tmp_path, two_link):
+    """An NF preset is a row like any other: its runs carry the preset's settings, and its T-S model is identified
+    with the resolved identify table (shared with the default row when the preset leaves it alone)."""
+    law = tmp_path / "nf-slow.toml"
+    law.write_text('controller = "nf"\n[settings]\nrate_scale = 0.05\n[settings.composite]\nkappa = 60.0\n')
+    ident = tmp_path / "nf-k6.toml"
+    ident.write_text('controller = "nf"\n[settings.identify]\nkappa = 6.0\n')
+    spec = LeagueSpec(arm="two_link", tasks=tuple(make_suite(two_link, "test", 1, 0)), controllers=("nf",), n=2,
+                      presets=(league_preset(law), league_preset(ident)))
+    assert spec.rows == ("nf", "nf@nf-slow", "nf@nf-k6")
+    points = {p.controller: p for p in spec.points()}
+    assert points["nf@nf-slow"].job.options == {"rate_scale": 0.05, "composite": {"kappa": 60.0}}
+    assert points["nf@nf-slow"].job.controller == "nf" and points["nf"].job.options == {}
+    assert points["nf"].identification == resolve("nf", two_link).identify.to_dict()
+    assert points["nf@nf-slow"].model_key == points["nf"].model_key
+    assert points["nf@nf-k6"].identification["kappa"] == 6.0 != points["nf"].identification["kappa"]
+    assert points["nf@nf-k6"].model_key != points["nf"].model_key
+    built = resolve("nf", two_link, preset=points["nf@nf-slow"].job.options)
+    assert built.law.rate_scale == 0.05 and built.composite is not None and built.composite.kappa == 60.0
+
+
+def test_a_drawn_suite_is_drawn_for_the_runs_duration(two_link):
+    """bench --split --duration T draws the suite `nf-pin tasks --duration T` writes: every disturbance step starts
+    inside the run (drawn for 50 s, most would start after a 20 s run ends)."""
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    args = parser.parse_args(["two_link", "--split", "test", "--n", "6", "--seed", "1", "--duration", "20",
+                              "--out", "x"])
+    tasks = bench._tasks(args, two_link)
+    assert tasks == make_suite(two_link, "test", 6, 1, options=SuiteOptions(duration=20.0))
+    steps = [d for t in tasks for d in t.plant.disturbance]
+    assert steps and all(d.onset < 20.0 for d in steps) and all(t.duration == 20.0 for t in tasks)
+    default = bench._tasks(parser.parse_args(["two_link", "--split", "test", "--n", "6", "--seed", "1", "--out", "x"]),
+                           two_link)
+    assert default == make_suite(two_link, "test", 6, 1) and all(t.duration == 50.0 for t in default)
+
+
+def test_the_shipped_presets_were_tuned_with_one_budget_and_resolve_on_their_arm():
+    """nf_pin/presets/CONTROLLER-ARM.toml: each says the command that made it, the same budget for every one, and
+    its settings resolve on its arm; bench takes a shipped preset by name."""
+    files = sorted(SHIPPED_PRESETS_DIR.glob("*.toml"))
+    names = {f.stem for f in files}
+    assert {f"{c}-two_link" for c in ("pd", "slotine-li", "slotine-li-composite", "rbf-nn", "dnn", "nf")} <= names
+    budgets = set()
+    for f in files:
+        text = f.read_text()
+        command = re.search(r"^# command: (nf-pin tune .*)$", text, re.M)
+        assert command, f
+        words = command.group(1).split()
+        controller, arm = words[2], words[3]
+        assert f.stem == f"{controller}-{arm}" and words[words.index("--out") + 1] == f"nf_pin/presets/{f.name}"
+        budgets.add(" ".join(w for w in words[4:] if w not in ("--out", f"nf_pin/presets/{f.name}")))
+        preset = league_preset(f.stem)
+        assert preset.controller == controller and preset.label == f"{controller}@{f.stem}"
+        assert Path(preset.source) == f
+        resolve(controller, Arm.load(arm), preset=preset.settings)  # every field a setting of the controller
+    assert len(budgets) == 1, budgets
+    assert set(SHIPPED_PRESETS) == names

@@ -20,6 +20,7 @@ from nf_pin import Arm, make_controller, simulate
 from nf_pin.cli.main import main
 from nf_pin.controllers.gains import gain_rule
 from nf_pin.controllers.registry import CONTROLLERS
+from nf_pin.controllers.resolve import baseline_option_names, resolve
 from nf_pin.controllers.search_space import SEARCH_SPACES, markdown_table, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.runner import DaskExecutor, Failure, ProcessExecutor, SerialExecutor, run_job
@@ -201,6 +202,12 @@ def test_tune_cli_on_two_train_tasks_writes_the_preset_of_its_best_trial(tmp_pat
     assert re.search(r"# objective: p90 .*: [0-9.e-]+ \(trial [01]\); defaults [0-9.e-]+", text)
     assert re.search(r"# date: 20\d\d-\d\d-\d\dT", text)
     assert "trial 0: p90 error" in captured.err and "trial 1: p90 error" in captured.err
+    # the preset runs in `nf-pin simulate --preset`, with --controller pd and without (the preset's controller)
+    for extra in (["--controller", "pd"], []):
+        assert main(["simulate", "two_link", "--preset", str(out), *extra, "--duration", "10", "--json"]) in (0, 1)
+        run = json.loads(capsys.readouterr().out)
+        assert run["controller"] == "pd" and run["settings"] == {"controller": "pd", **data["settings"]}
+        np.testing.assert_allclose(run["parameters"]["K"], data["settings"]["K"], rtol=1e-12)
 
 
 def test_tune_refuses_a_folder_of_test_tasks_in_one_line(tmp_path, capsys):
@@ -235,6 +242,32 @@ def test_bad_tune_arguments_are_one_line_errors(argv, message, capsys, tmp_path,
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "x.toml").exists()
+
+
+def test_every_factor_names_a_field_of_the_resolved_settings(two_link):
+    """A factor's option is a key of the settings' to_dict() (what `nf-pin config --toml` prints), a nested table's
+    field as table.field; the preset tune writes from it resolves to the tuned values, field by field."""
+    for name, space in SEARCH_SPACES.items():
+        given = resolve(name, two_link).to_dict()
+        for f in space:
+            *tables, key = f.path
+            where = given
+            for t in tables:
+                where = where[t]
+            assert key in where or (not tables and key in baseline_option_names(name)), (name, f.option)
+    space = search_space("nf")
+    assert [f.option for f in space] == ["K", "r", "rate_scale", "composite.kappa"]
+    defaults = resolved_defaults("nf", two_link, space)
+    assert defaults == {"K": [100.0, 80.0], "r": [12.0, 12.0], "rate_scale": 0.1, "composite.kappa": 135.0}
+    settings = settings_for({"K": 2.0, "rate_scale": 0.5, "composite.kappa": 0.25}, defaults)
+    assert settings == {"K": [200.0, 160.0], "rate_scale": 0.05, "composite": {"kappa": 33.75}}
+    text = preset_text("nf", settings)
+    assert "[settings.composite]\nkappa = 33.75\n" in text
+    resolved = resolve("nf", two_link, preset=tomllib.loads(text)["settings"])
+    assert resolved.law.K == (200.0, 160.0) and resolved.law.rate_scale == 0.05
+    assert resolved.composite is not None and resolved.composite.kappa == 33.75 and resolved.composite.lam == 100.0
+    # off the paper arm the composite term is off: its gain is not searched there
+    assert "composite.kappa" not in resolved_defaults("nf", Arm.load("ur5"), space)
 
 
 def test_the_docs_list_the_search_spaces():

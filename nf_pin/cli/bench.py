@@ -14,12 +14,13 @@ import argparse
 import sys
 
 from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
-from nf_pin.controllers.registry import CONTROLLER_NAMES
+from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
+from nf_pin.controllers.resolve import resolve
 from nf_pin.exceptions import InvalidInputError
-from nf_pin.league import DEFAULT_CONTROLLERS, LeagueSpec, league_preset, run_league, write_league
+from nf_pin.league import DEFAULT_CONTROLLERS, SHIPPED_PRESETS, LeagueSpec, league_preset, run_league, write_league
 from nf_pin.limits import LOCAL_WORKERS, SWEEP_POINTS, check_steps
 from nf_pin.runner import make_controller
-from nf_pin.tasks import SPLITS, load_task, load_tasks, make_suite
+from nf_pin.tasks import SPLITS, SuiteOptions, load_task, load_tasks, make_suite
 
 __all__ = ["add_arguments", "run"]
 
@@ -36,10 +37,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controllers", nargs="+", default=list(DEFAULT_CONTROLLERS), choices=CONTROLLER_NAMES,
                    metavar="NAME", help=f"controllers (default: {' '.join(DEFAULT_CONTROLLERS)})")
     p.add_argument("--preset", nargs="+", default=(), metavar="FILE",
-                   help="preset files (controller = NAME, [settings]): a row NAME@FILE-STEM per preset beside the "
-                        "defaults (baseline controllers; NF presets need the settings resolver)")
+                   help="preset files (controller = NAME, [settings], as `simulate --preset` reads them; any "
+                        "controller) or shipped presets' names (" + (", ".join(SHIPPED_PRESETS) or "none") + "): a "
+                        "row NAME@FILE-STEM per preset beside the defaults")
     p.add_argument("--duration", type=positive_float, default=None, metavar="T",
-                   help="simulated seconds of every run (default: each task's, 50 s for a drawn suite)")
+                   help="simulated seconds of every run (default: each task's; a drawn suite's tasks are drawn "
+                        "for it, 50 s by default)")
+    p.add_argument("--plant-effects", action="store_true",
+                   help="a drawn suite also draws measurement noise and joint friction (as `nf-pin tasks`)")
     p.add_argument("--dt", type=positive_float, default=1e-3, metavar="DT", help="RK4 step in s (default 0.001)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (new, empty, or this league's: resumes)")
     p.add_argument("--workers", type=positive_int, default=2, metavar="K", help="worker processes (default 2)")
@@ -59,10 +64,15 @@ def _tasks(args, arm) -> list:
             raise InvalidInputError("--split needs --n N (the number of tasks to draw)")
         if args.seed < 0:
             raise InvalidInputError(f"--seed must be a whole number >= 0, got {args.seed}")
-        # the suite `nf-pin tasks ARM --split S --n N --seed S` writes (50 s tasks); --duration sets the runs' length
-        return make_suite(arm, args.split, args.n, args.seed)
+        # the suite `nf-pin tasks ARM --split S --n N --seed S --duration T` writes: drawn for the runs' length,
+        # so that its disturbances start and end inside the run
+        duration = args.duration if args.duration is not None else SuiteOptions().duration
+        return make_suite(arm, args.split, args.n, args.seed,
+                          options=SuiteOptions(duration=duration, plant_effects=args.plant_effects))
     if args.n is not None:
         raise InvalidInputError("--n is for a drawn suite (--split); with --tasks or --task every file runs")
+    if args.plant_effects:
+        raise InvalidInputError("--plant-effects is for a drawn suite (--split); a task file says its own plant")
     return load_tasks(args.tasks) if args.tasks is not None else [load_task(f) for f in args.task]
 
 
@@ -80,7 +90,10 @@ def run(args) -> int:
     presets = tuple(league_preset(f) for f in args.preset)
     for p in presets:  # a setting the controller does not take: one line now, not a failed run per task
         try:
-            make_controller(p.controller, arm, scenario=tasks[0].scenario(arm), **p.options)
+            scenario = tasks[0].scenario(arm)
+            resolve(p.controller, arm, scenario, preset=p.settings)  # every field checked, NF settings included
+            if not CONTROLLERS[p.controller].needs_model:  # a baseline's values are checked when it is built
+                make_controller(p.controller, arm, scenario=scenario, preset=p.settings)
         except InvalidInputError as exc:
             raise InvalidInputError(f"{p.source}: {exc}") from None
     spec = LeagueSpec(arm=args.arm, tasks=tuple(tasks), controllers=tuple(args.controllers), n=arm.n,

@@ -9,6 +9,13 @@ every joint (the search stays a few dimensions whatever the arm, and the default
 joints, which the gain rule sets from the arm's inertias, is kept). ``f = 1`` everywhere is the
 default controller; the tuner evaluates it first. docs/tuning.md lists these spaces (a test holds
 the page to this table).
+
+An option is named as the controller's resolved settings name it in ``to_dict()`` (what
+``nf-pin config ARM --controller NAME --toml`` prints and a preset file's ``[settings]`` holds): a
+baseline's constructor keyword (``K_D``), an NF law field at the top level (``rate_scale``), or a
+field of a nested table as ``table.field`` (``composite.kappa``: ``[settings.composite] kappa``). A
+nested field whose table is off on an arm (the NF composite term off the paper's arm) is not searched
+there.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from dataclasses import asdict, dataclass
 from nf_pin.controllers.dnn import DEFAULT_RATE_SCALE as DNN_RATE_SCALE
 from nf_pin.controllers.nf_adaptive import DEFAULT_RATE_SCALE as NF_RATE_SCALE
 from nf_pin.controllers.pd import PAPER_K, PAPER_R
+from nf_pin.controllers.presets import PRESETS
 from nf_pin.controllers.rbf_nn import DEFAULT_GAMMA as RBF_GAMMA
 from nf_pin.controllers.slotine_li import DEFAULT_GAMMA as SL_GAMMA
 from nf_pin.controllers.slotine_li_composite import DEFAULT_LAMBDA_F, DEFAULT_RHO
@@ -33,7 +41,7 @@ class Factor:
     Attributes
     ----------
     option : str
-        The ``make_controller`` keyword (the preset's ``[settings]`` key).
+        The settings key (module docstring): a ``make_controller`` keyword, or ``table.field``.
     low, high : float
         The factor's range (``low < 1 < high``: the default is inside).
     fallback : float or tuple
@@ -47,6 +55,11 @@ class Factor:
     fallback: float | tuple
     description: str = ""
 
+    @property
+    def path(self) -> tuple[str, ...]:
+        """The option's keys in the settings dict: ``("K",)``, ``("composite", "kappa")``."""
+        return tuple(self.option.split("."))
+
     def to_dict(self) -> dict:
         return asdict(self)
 
@@ -55,6 +68,9 @@ def _gains(k: str, r: str) -> tuple[Factor, Factor]:
     return (Factor(k, 0.25, 4.0, PAPER_K, "PD part's stiffness (gain rule, per joint)"),
             Factor(r, 0.25, 4.0, PAPER_R, "sliding-surface slope (gain rule, per joint)"))
 
+
+_NF_COMPOSITE = PRESETS["nf"].composite
+_NF_KAPPA = _NF_COMPOSITE.kappa if _NF_COMPOSITE is not None else 135.0
 
 #: name -> the factors ``nf-pin tune`` searches (module docstring).
 SEARCH_SPACES: dict[str, tuple[Factor, ...]] = {
@@ -71,7 +87,9 @@ SEARCH_SPACES: dict[str, tuple[Factor, ...]] = {
     "dnn": _gains("K", "r") + (
         Factor("rate_scale", 0.1, 10.0, DNN_RATE_SCALE, "multiplier of the learning rates (37)"),),
     "nf": _gains("K", "r") + (
-        Factor("rate_scale", 0.1, 10.0, NF_RATE_SCALE, "multiplier of the learning rates (37)"),),
+        Factor("rate_scale", 0.1, 10.0, NF_RATE_SCALE, "multiplier of the learning rates (37)"),
+        Factor("composite.kappa", 0.25, 4.0, _NF_KAPPA,
+               "composite term's gain kappa ([settings.composite]; where the term is on)"),),
 }
 #: The controllers ``nf-pin tune`` accepts.
 TUNABLE: tuple[str, ...] = tuple(SEARCH_SPACES)

@@ -4,11 +4,13 @@
 from nf_pin.league.league import (
     DEFAULT_CONTROLLERS,
     INFORMATION,
+    SHIPPED_PRESETS,
     LeaguePoint,
     LeaguePreset,
     LeagueResult,
     LeagueSpec,
     league_preset,
+    preset_path,
     run_error,
     run_league,
     summarise,
@@ -16,5 +18,4 @@ from nf_pin.league.league import (
 from nf_pin.league.outputs import write_league
 
 __all__ = ["DEFAULT_CONTROLLERS", "INFORMATION", "LeaguePoint", "LeaguePreset", "LeagueResult", "LeagueSpec",
-           "league_preset", "run_error",
-           "run_league", "summarise", "write_league"]
+           "SHIPPED_PRESETS", "league_preset", "preset_path", "run_error", "run_league", "summarise", "write_league"]

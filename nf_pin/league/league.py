@@ -28,11 +28,11 @@ from pathlib import Path
 from typing import cast
 
 import numpy as np
-import tomllib
 
 from nf_pin.controllers.registry import CONTROLLERS
+from nf_pin.controllers.resolve import load_preset_file, resolve
 from nf_pin.exceptions import InvalidInputError
-from nf_pin.runner import DaskExecutor, Failure, Job, ProcessExecutor, Progress, run_batch, run_job
+from nf_pin.runner import DaskExecutor, Failure, Job, ProcessExecutor, Progress, nominal_arm, run_batch, run_job
 from nf_pin.runner.batch import where
 from nf_pin.sweep.models import sweep_models
 from nf_pin.sweep.spec import SweepSpec
@@ -40,64 +40,79 @@ from nf_pin.sweep.store import ResultStore, utc_now
 from nf_pin.tasks import Task
 
 __all__ = ["INFORMATION", "INFORMATION_LEVELS", "LeagueSpec", "LeaguePoint", "LeaguePreset", "league_preset",
+           "preset_path", "SHIPPED_PRESETS", "SHIPPED_PRESETS_DIR",
            "LeagueResult", "run_league", "summarise", "run_error", "league_point_row", "DEFAULT_CONTROLLERS"]
 
 #: What each controller knows (by registry name): ``data`` (an identified T-S model or nothing beyond
 #: the measured state), ``nominal`` (the nominal arm's model), ``exact`` (the true plant, payload included).
 INFORMATION = {
-    "pd": "data", "nf-paper": "data", "nf-identified": "data", "rbf-nn": "data", "dnn": "data",
+    "pd": "data", "nf-paper": "data", "rbf-nn": "data", "dnn": "data",
     "pd-gravity": "nominal", "computed-torque-nominal": "nominal", "slotine-li": "nominal",
     "slotine-li-composite": "nominal", "nf": "nominal",
     "computed-torque": "exact",
 }
 INFORMATION_LEVELS = ("data", "nominal", "exact")
+#: The tuned presets nf-pin ships (``nf_pin/presets/NAME-ARM.toml``, docs/tuning.md): ``--preset NAME-ARM``.
+SHIPPED_PRESETS_DIR = Path(__file__).resolve().parents[1] / "presets"
+SHIPPED_PRESETS = tuple(sorted(f.stem for f in SHIPPED_PRESETS_DIR.glob("*.toml")))
 #: The league's default controllers: the registry's but the NF controller as written (``nf-paper``).
 DEFAULT_CONTROLLERS = tuple(c for c in CONTROLLERS if c != "nf-paper")
 
 
 @dataclass(frozen=True)
 class LeaguePreset:
-    """A league row with tuned settings: ``label`` (``<controller>@<file stem>``), the registry ``controller``
-    and its constructor ``options`` (:func:`league_preset`)."""
+    """A league row with tuned settings (:func:`league_preset`).
+
+    Attributes
+    ----------
+    label : str
+        ``<controller>@<file stem>``: the row's name beside the controller's default row.
+    controller : str
+        The registry name (the file's ``controller``).
+    settings : dict
+        The file's ``[settings]``: partial settings in the ``to_dict()`` form of the controller's
+        settings object, applied by the one resolver (:func:`~nf_pin.controllers.resolve.resolve`).
+    source : str
+        The file read.
+    """
 
     label: str
     controller: str
-    options: dict
+    settings: dict
     source: str = ""
 
     def to_dict(self) -> dict:
-        return {"label": self.label, "controller": self.controller, "options": self.options, "source": self.source}
+        return {"label": self.label, "controller": self.controller, "settings": self.settings, "source": self.source}
+
+
+def preset_path(name) -> Path:
+    """A preset file: ``name`` when it is a file, else the shipped preset of that name
+    (:data:`SHIPPED_PRESETS`, ``pd-two_link`` or ``pd-two_link.toml``); otherwise ``name`` as given
+    (reading it is then the one-line error)."""
+    p = Path(name)
+    if p.is_file():
+        return p
+    shipped = SHIPPED_PRESETS_DIR / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
+    return shipped if p.parent == Path() and shipped.is_file() else p
 
 
 def league_preset(path) -> LeaguePreset:
-    """The preset file ``path`` as a league row.
+    """The preset file ``path`` (or a shipped preset's name, :func:`preset_path`) as a league row.
 
-    The preset format: a top-level ``controller = "NAME"`` and a table ``[settings]``; for a baseline
-    controller the settings are its constructor options (``make_controller(name, arm, **settings)``), used
-    here as they are. The NF controllers' settings are the settings object's partial dict, which its
-    resolver reads: until the league hands them to it, an NF preset is a one-line error.
+    The file is read by the one preset reader (:func:`~nf_pin.controllers.resolve.load_preset_file`,
+    the reader of ``simulate --preset``): a top-level ``controller = "NAME"`` and a ``[settings]``
+    table, for every controller of the registry, the NF controllers included. Each run of the row
+    hands the settings to ``make_controller``, whose resolver applies them over the controller's
+    resolved settings field by field. A bad file is one line naming it.
     """
-    p = Path(path)
+    p = preset_path(path)
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InvalidInputError(f"preset file {p} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InvalidInputError(f"cannot read preset file {p}: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InvalidInputError(f"{p}: invalid TOML: {str(exc).splitlines()[0]}") from None
-    unknown = sorted(set(data) - {"controller", "settings", "command", "description", "objective", "trials"})
-    if unknown:
-        raise InvalidInputError(f"{p}: {unknown[0]}: unknown key; a preset holds controller = \"NAME\" and [settings]")
-    name, settings = data.get("controller"), data.get("settings", {})
-    if name not in CONTROLLERS:
-        raise InvalidInputError(f"{p}: controller: must be one of {', '.join(CONTROLLERS)}, got {name!r}")
-    if not isinstance(settings, dict):
-        raise InvalidInputError(f"{p}: settings: must be a table [settings]")
-    if CONTROLLERS[name].needs_model:
-        raise InvalidInputError(f"{p}: presets of {name} need the NF settings resolver (--preset of the NF "
-                                "settings); the league runs baseline presets only in this build")
-    return LeaguePreset(label=f"{name}@{p.stem}", controller=name, options=dict(settings), source=str(p))
+        preset = load_preset_file(p)
+    except InvalidInputError as exc:
+        text = str(exc)
+        raise InvalidInputError(text if str(p) in text else f"preset file {p}: {text}") from None
+    return LeaguePreset(label=f"{preset.controller}@{p.stem}", controller=preset.controller,
+                        settings=dict(preset.settings), source=str(p))
 
 
 @dataclass(frozen=True)
@@ -189,7 +204,10 @@ class LeagueSpec:
 
     def points(self) -> list[LeaguePoint]:
         out: list[LeaguePoint] = []
-        entries = [(c, c, {}) for c in self.controllers] + [(p.label, p.controller, p.options) for p in self.presets]
+        # a preset's settings are the job's options: make_controller hands them to the resolver as partial
+        # settings, applied field by field over the resolved ones (as simulate --preset's table)
+        entries = [(c, c, {}) for c in self.controllers] + [(p.label, p.controller, p.settings) for p in self.presets]
+        identify = {label: self._identification(c, options) for label, c, options in entries}
         for task in self.tasks:
             for label, c, options in entries:
                 job = Job(arm=self.arm, scenario=task.name, controller=c, options=dict(options),
@@ -200,12 +218,19 @@ class LeagueSpec:
                 if options:
                     key["options"] = options
                 pid = _hash(key)
-                spec = CONTROLLERS[c]
-                ident = dict((spec.variant or {}).get("identify", {})) if spec.needs_model else {}
+                ident = identify[label]
                 out.append(LeaguePoint(point_id=pid, index=len(out), task=task.name, controller=label, job=job,
-                                       model_key=c if spec.needs_model else None, identification=ident,
+                                       model_key=None if ident is None else _hash(ident), identification=ident or {},
                                        arm=self.arm, lock_joints=tuple(self.lock_joints)))
         return out
+
+    def _identification(self, controller: str, settings: dict) -> dict | None:
+        """The identification settings of an NF row (its resolved ``identify`` table, a preset's included),
+        None for a controller without a T-S model. Rows of equal settings share one model."""
+        if not CONTROLLERS[controller].needs_model:
+            return None
+        arm = nominal_arm(self.arm, tuple(self.lock_joints))
+        return resolve(controller, arm, preset=dict(settings) or None).identify.to_dict()
 
 
 def _hash(obj) -> str:

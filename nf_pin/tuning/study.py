@@ -113,24 +113,40 @@ class TuningResult:
 
 
 def resolved_defaults(controller: str, arm, space: tuple[Factor, ...]) -> dict:
-    """Each tuned option's default on ``arm``: the gain rule's (:func:`~nf_pin.runner.default_options`), the
-    NF variant's setting, or the factor's :attr:`~nf_pin.controllers.search_space.Factor.fallback`."""
+    """Each tuned option's default on ``arm``, keyed by :attr:`Factor.option`: the resolved settings'
+    value (:func:`~nf_pin.runner.default_options`, ``to_dict()`` names; ``table.field`` read in its table),
+    or the factor's :attr:`~nf_pin.controllers.search_space.Factor.fallback` for a top-level option the
+    settings leave unset. A nested option whose table is off on ``arm`` is left out: it is not searched."""
     given = default_options(controller, arm)
-    variant = (controller_spec(controller).variant or {}).get("controller", {})
     out = {}
     for f in space:
-        value = given.get(f.option, variant.get(f.option, f.fallback))
+        *tables, key = f.path
+        where: object = given
+        for t in tables:
+            where = where.get(t) if isinstance(where, dict) else None
+        if not isinstance(where, dict):
+            continue  # the term is off on this arm
+        value = where.get(key)
+        if value is None:
+            if tables:
+                continue
+            value = f.fallback
         out[f.option] = np.asarray(value, dtype=float).tolist()
     return out
 
 
 def settings_for(factors: dict, defaults: dict) -> dict:
-    """The options of the factors: ``factor * default`` (a list for a per-joint default, else a float)."""
-    out = {}
+    """The partial settings of the factors: ``factor * default`` (a list for a per-joint default, else a
+    float), a ``table.field`` option in its nested table (the preset file's ``[settings.table]``)."""
+    out: dict = {}
     for name, f in factors.items():
         base = np.asarray(defaults[name], dtype=float)
         value = base * float(f)
-        out[name] = value.tolist() if value.ndim else float(value)
+        *tables, key = name.split(".")
+        where = out
+        for t in tables:
+            where = where.setdefault(t, {})
+        where[key] = value.tolist() if value.ndim else float(value)
     return out
 
 
@@ -141,14 +157,15 @@ def tune(controller: str, arm: str, tasks: list[Task], *, trials: int, duration:
     (default: two processes)."""
     import optuna  # heavy (0.6 s to import): loaded only when tuning
 
-    space = search_space(controller)
+    declared = search_space(controller)
     if int(trials) < 1:
         raise InvalidInputError(f"--trials must be at least 1, got {trials}")
     if not tasks:
         raise InvalidInputError("no train tasks to tune on")
     spec = controller_spec(controller)
     nominal = nominal_arm(arm, lock_joints)
-    defaults = resolved_defaults(controller, nominal, space)
+    defaults = resolved_defaults(controller, nominal, declared)
+    space = tuple(f for f in declared if f.option in defaults)
     if spec.needs_model:  # identify once here (or find it in the cache), not in every worker at once
         nf_model(nominal, **(spec.variant or {})["identify"])
     executor = executor or ProcessExecutor(2)
