@@ -21,7 +21,7 @@ from nf_pin.cli.main import main
 from nf_pin.controllers.gains import gain_rule
 from nf_pin.controllers.registry import CONTROLLERS
 from nf_pin.controllers.resolve import baseline_option_names, resolve
-from nf_pin.controllers.search_space import SEARCH_SPACES, markdown_table, search_space
+from nf_pin.controllers.search_space import SEARCH_SPACES, Switch, markdown_table, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.runner import DaskExecutor, Failure, ProcessExecutor, SerialExecutor, run_job
 from nf_pin.simulation import tracking_metrics
@@ -49,7 +49,7 @@ def test_every_search_space_is_a_registry_controller_with_the_default_inside():
     for name, space in SEARCH_SPACES.items():
         assert len({f.option for f in space}) == len(space), name
         for f in space:
-            assert 0 < f.low < 1 < f.high, (name, f)
+            assert isinstance(f, Switch) or 0 < f.low < 1 < f.high, (name, f)
     with pytest.raises(InvalidInputError, match="no search space.*pd, pd-gravity"):
         search_space("computed-torque")
 
@@ -63,7 +63,8 @@ def test_every_factor_is_an_option_the_controller_takes(name, two_link):
     defaults = resolved_defaults(name, two_link, space)
     model = DATA / "reference_nf_model.npz" if name == "nf" else None
     for corner in ("low", "high"):
-        settings = settings_for({f.option: getattr(f, corner) for f in space}, defaults)
+        settings = settings_for({f.option: corner == "high" if isinstance(f, Switch) else getattr(f, corner)
+                                 for f in space}, defaults)
         c = make_controller(name, two_link, model=model, **settings)
         params = c.parameters()
         for f in space:
@@ -255,19 +256,23 @@ def test_every_factor_names_a_field_of_the_resolved_settings(two_link):
             for t in tables:
                 where = where[t]
             assert key in where or (not tables and key in baseline_option_names(name)), (name, f.option)
+            assert not isinstance(f, Switch) or isinstance(where[key], dict), (name, f.option)  # a switch: a table
     space = search_space("nf")
-    assert [f.option for f in space] == ["K", "r", "rate_scale", "composite.kappa"]
+    assert [f.option for f in space] == ["K", "r", "rate_scale", "composite.kappa", "gamma"]
     defaults = resolved_defaults("nf", two_link, space)
-    assert defaults == {"K": [100.0, 80.0], "r": [12.0, 12.0], "rate_scale": 0.1, "composite.kappa": 135.0}
-    settings = settings_for({"K": 2.0, "rate_scale": 0.5, "composite.kappa": 0.25}, defaults)
-    assert settings == {"K": [200.0, 160.0], "rate_scale": 0.05, "composite": {"kappa": 33.75}}
+    assert defaults == {"K": [100.0, 80.0], "r": [12.0, 12.0], "rate_scale": 0.1, "composite.kappa": 135.0,
+                        "gamma": True}
+    settings = settings_for({"K": 2.0, "rate_scale": 0.5, "composite.kappa": 0.25, "gamma": False}, defaults)
+    assert settings == {"K": [200.0, 160.0], "rate_scale": 0.05, "composite": {"kappa": 33.75}, "gamma": False}
+    assert "gamma" not in settings_for({"gamma": True}, defaults)  # on: the resolved term as it is
     text = preset_text("nf", settings)
-    assert "[settings.composite]\nkappa = 33.75\n" in text
+    assert "gamma = false\n" in text and "[settings.composite]\nkappa = 33.75\n" in text
     resolved = resolve("nf", two_link, preset=tomllib.loads(text)["settings"])
-    assert resolved.law.K == (200.0, 160.0) and resolved.law.rate_scale == 0.05
+    assert resolved.law.K == (200.0, 160.0) and resolved.law.rate_scale == 0.05 and resolved.gamma is None
     assert resolved.composite is not None and resolved.composite.kappa == 33.75 and resolved.composite.lam == 100.0
-    # off the paper arm the composite term is off: its gain is not searched there
-    assert "composite.kappa" not in resolved_defaults("nf", Arm.load("ur5"), space)
+    assert resolve("nf", two_link).gamma is not None
+    # off the paper arm the composite term and Gamma are off: they are not searched there
+    assert set(resolved_defaults("nf", Arm.load("ur5"), space)) == {"K", "r", "rate_scale"}
 
 
 def test_the_docs_list_the_search_spaces():

@@ -28,7 +28,16 @@ from nf_pin.limits import LOCAL_WORKERS, check_steps
 from nf_pin.runner import DaskExecutor, ProcessExecutor
 from nf_pin.simulation.metrics import MIN_JUDGED_DURATION
 from nf_pin.tasks import SPLITS
-from nf_pin.tuning import DEFAULT_DURATION, PENALTY, PERCENTILE, run_duration, train_tasks, tune, write_preset
+from nf_pin.tuning import (
+    DEFAULT_DURATION,
+    PENALTY,
+    PERCENTILE,
+    factor_text,
+    run_duration,
+    train_tasks,
+    tune,
+    write_preset,
+)
 
 __all__ = ["add_arguments", "run"]
 
@@ -125,7 +134,7 @@ def run(args) -> int:
         check_steps(length, 1e-3, names=("--duration", "--dt"))
 
     def report(trial) -> None:  # one line per trial on stderr (stdout keeps the JSON clean)
-        fac = ", ".join(f"{k} x{v:.3g}" for k, v in trial.factors.items())
+        fac = factor_text(trial.factors)
         lost = sum(s != "tracking" for s in trial.statuses)
         print(f"trial {trial.number}: p{PERCENTILE:g} error {trial.value:.4g}"
               f"{f' ({lost} task(s) lost)' if lost else ''} [{fac}]", file=sys.stderr, flush=True)
@@ -156,7 +165,7 @@ def run(args) -> int:
               f"tasks ({where}), {each}",
               f"objective: p{PERCENTILE:g} over the tasks of the max-joint last-10 s RMS error (rad; a run that did "
               f"not track = {PENALTY:g}): {best.value:.6g} (trial {best.number}); defaults {default.value:.6g}",
-              "factors on the defaults: " + ", ".join(f"{k} x{v:.4g}" for k, v in best.factors.items()),
+              "factors on the defaults: " + factor_text(best.factors, digits=4),
               f"date: {date}; nf-pin {__version__}"]
     write_preset(out, args.controller, best.settings, header)
     if not args.json:

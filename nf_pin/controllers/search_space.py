@@ -16,6 +16,10 @@ baseline's constructor keyword (``K_D``), an NF law field at the top level (``ra
 field of a nested table as ``table.field`` (``composite.kappa``: ``[settings.composite] kappa``). A
 nested field whose table is off on an arm (the NF composite term off the paper's arm) is not searched
 there.
+
+A :class:`Switch` is an optional term of a law searched as on (the resolved term, as it is) or off
+(``term = false`` in the preset): a choice between the controller's own settings, not a new value.
+Like a nested field, it is searched only where the term is on by default.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from nf_pin.controllers.slotine_li import DEFAULT_GAMMA as SL_GAMMA
 from nf_pin.controllers.slotine_li_composite import DEFAULT_LAMBDA_F, DEFAULT_RHO
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["Factor", "SEARCH_SPACES", "search_space", "TUNABLE", "markdown_table"]
+__all__ = ["Factor", "Switch", "SEARCH_SPACES", "search_space", "TUNABLE", "markdown_table"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +68,28 @@ class Factor:
         return asdict(self)
 
 
+@dataclass(frozen=True)
+class Switch:
+    """One optional term searched on or off: ``option = false`` in the preset when off.
+
+    Attributes
+    ----------
+    option : str
+        The term's table in the settings (``gamma``: ``[settings.gamma]``).
+    description : str
+    """
+
+    option: str
+    description: str = ""
+
+    @property
+    def path(self) -> tuple[str, ...]:
+        return (self.option,)
+
+    def to_dict(self) -> dict:
+        return {"option": self.option, "switch": [True, False], "description": self.description}
+
+
 def _gains(k: str, r: str) -> tuple[Factor, Factor]:
     return (Factor(k, 0.25, 4.0, PAPER_K, "PD part's stiffness (gain rule, per joint)"),
             Factor(r, 0.25, 4.0, PAPER_R, "sliding-surface slope (gain rule, per joint)"))
@@ -73,7 +99,7 @@ _NF_COMPOSITE = PRESETS["nf"].composite
 _NF_KAPPA = _NF_COMPOSITE.kappa if _NF_COMPOSITE is not None else 135.0
 
 #: name -> the factors ``nf-pin tune`` searches (module docstring).
-SEARCH_SPACES: dict[str, tuple[Factor, ...]] = {
+SEARCH_SPACES: dict[str, tuple[Factor | Switch, ...]] = {
     "pd": _gains("K", "r"),
     "pd-gravity": _gains("K", "r"),
     "slotine-li": _gains("K_D", "Lambda") + (
@@ -89,13 +115,14 @@ SEARCH_SPACES: dict[str, tuple[Factor, ...]] = {
     "nf": _gains("K", "r") + (
         Factor("rate_scale", 0.1, 10.0, NF_RATE_SCALE, "multiplier of the learning rates (37)"),
         Factor("composite.kappa", 0.25, 4.0, _NF_KAPPA,
-               "composite term's gain kappa ([settings.composite]; where the term is on)"),),
+               "composite term's gain kappa ([settings.composite]; where the term is on)"),
+        Switch("gamma", "the regressor-side gain Gamma of Eq. (29) ([settings.gamma]; where it is on): on or off")),
 }
 #: The controllers ``nf-pin tune`` accepts.
 TUNABLE: tuple[str, ...] = tuple(SEARCH_SPACES)
 
 
-def search_space(name: str) -> tuple[Factor, ...]:
+def search_space(name: str) -> tuple[Factor | Switch, ...]:
     """The factors of controller ``name``; a one-line :class:`InvalidInputError` naming the tunable ones."""
     try:
         return SEARCH_SPACES[name]
@@ -109,5 +136,8 @@ def markdown_table() -> str:
             "| --- | --- | --- | --- | --- |"]
     for name, space in SEARCH_SPACES.items():
         for f in space:
-            rows.append(f"| {name} | `{f.option}` | {f.low:g} - {f.high:g} | {f.fallback} | {f.description} |")
+            if isinstance(f, Switch):
+                rows.append(f"| {name} | `{f.option}` | on / off (a switch) | on | {f.description} |")
+            else:
+                rows.append(f"| {name} | `{f.option}` | {f.low:g} - {f.high:g} | {f.fallback} | {f.description} |")
     return "\n".join(rows)

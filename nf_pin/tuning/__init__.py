@@ -12,9 +12,10 @@ docs/tuning.md describes the objective, the budget and the search spaces.
 
 from nf_pin.tuning.objective import PENALTY, PERCENTILE, objective, run_error
 from nf_pin.tuning.preset import preset_text, write_preset
-from nf_pin.tuning.study import TrialResult, TuningResult, resolved_defaults, settings_for, tune
+from nf_pin.tuning.study import TrialResult, TuningResult, factor_text, resolved_defaults, settings_for, tune
 from nf_pin.tuning.tasks import DEFAULT_DURATION, SPLITS, run_duration, task_job, train_tasks
 
-__all__ = ["DEFAULT_DURATION", "PENALTY", "PERCENTILE", "SPLITS", "TrialResult", "TuningResult", "objective",
+__all__ = ["DEFAULT_DURATION", "PENALTY", "PERCENTILE", "SPLITS", "TrialResult", "TuningResult", "factor_text",
+           "objective",
            "preset_text", "resolved_defaults", "run_duration", "run_error", "settings_for", "task_job", "train_tasks",
            "tune", "write_preset"]

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nf_pin.controllers.registry import controller_spec
-from nf_pin.controllers.search_space import Factor, search_space
+from nf_pin.controllers.search_space import Factor, Switch, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.identification.models import nf_model
 from nf_pin.runner import ProcessExecutor, default_options, nominal_arm, run_batch
@@ -28,7 +28,7 @@ from nf_pin.tasks import Task
 from nf_pin.tuning.objective import PENALTY, objective, run_error
 from nf_pin.tuning.tasks import task_job
 
-__all__ = ["TrialResult", "TuningResult", "tune", "resolved_defaults", "settings_for"]
+__all__ = ["TrialResult", "TuningResult", "tune", "resolved_defaults", "settings_for", "factor_text"]
 
 
 @dataclass
@@ -61,7 +61,7 @@ class TuningResult:
     duration : float or None
         Simulated seconds of every run; None: each task's own.
     seed : int
-    space : tuple of Factor
+    space : tuple of Factor or Switch
     wall_s : float
     workers : int
     """
@@ -99,7 +99,7 @@ class TuningResult:
         lines = [repr(self)]
         for t in self.trials:
             mark = " <- best" if t.number == self.best.number else ""
-            fac = ", ".join(f"{k} x{v:.3g}" for k, v in t.factors.items())
+            fac = factor_text(t.factors)
             lines.append(f"  trial {t.number}: {t.value:.4g} ({fac}){mark}")
         return "\n".join(lines)
 
@@ -112,11 +112,12 @@ class TuningResult:
                          "trials": [t.to_dict() for t in self.trials], "trusted": self.trusted})
 
 
-def resolved_defaults(controller: str, arm, space: tuple[Factor, ...]) -> dict:
+def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) -> dict:
     """Each tuned option's default on ``arm``, keyed by :attr:`Factor.option`: the resolved settings'
     value (:func:`~nf_pin.runner.default_options`, ``to_dict()`` names; ``table.field`` read in its table),
     or the factor's :attr:`~nf_pin.controllers.search_space.Factor.fallback` for a top-level option the
-    settings leave unset. A nested option whose table is off on ``arm`` is left out: it is not searched."""
+    settings leave unset; a :class:`~nf_pin.controllers.search_space.Switch` is ``True`` (on). A nested option
+    or a switch whose table is off on ``arm`` is left out: it is not searched."""
     given = default_options(controller, arm)
     out = {}
     for f in space:
@@ -126,6 +127,10 @@ def resolved_defaults(controller: str, arm, space: tuple[Factor, ...]) -> dict:
             where = where.get(t) if isinstance(where, dict) else None
         if not isinstance(where, dict):
             continue  # the term is off on this arm
+        if isinstance(f, Switch):
+            if isinstance(where.get(key), dict):
+                out[f.option] = True
+            continue
         value = where.get(key)
         if value is None:
             if tables:
@@ -137,17 +142,36 @@ def resolved_defaults(controller: str, arm, space: tuple[Factor, ...]) -> dict:
 
 def settings_for(factors: dict, defaults: dict) -> dict:
     """The partial settings of the factors: ``factor * default`` (a list for a per-joint default, else a
-    float), a ``table.field`` option in its nested table (the preset file's ``[settings.table]``)."""
+    float), a ``table.field`` option in its nested table (the preset file's ``[settings.table]``); a switch
+    (a bool) off is ``table = false`` (its table's factors dropped), on leaves the term as resolved."""
     out: dict = {}
+    off = {name for name, f in factors.items() if isinstance(f, bool) and not f}
     for name, f in factors.items():
-        base = np.asarray(defaults[name], dtype=float)
-        value = base * float(f)
+        if isinstance(f, bool):
+            if not f:
+                out[name] = False
+            continue
         *tables, key = name.split(".")
+        if tables and tables[0] in off:
+            continue
+        value = np.asarray(defaults[name], dtype=float) * float(f)
         where = out
         for t in tables:
             where = where.setdefault(t, {})
         where[key] = value.tolist() if value.ndim else float(value)
     return out
+
+
+def factor_text(factors: dict, digits: int = 3) -> str:
+    """``K x1.14, r x1.82, gamma off``: a trial's factors in one line."""
+    return ", ".join(f"{k} {'on' if v else 'off'}" if isinstance(v, bool) else f"{k} x{v:.{digits}g}"
+                     for k, v in factors.items())
+
+
+def _suggest(trial, f: Factor | Switch):
+    if isinstance(f, Switch):
+        return trial.suggest_categorical(f.option, [True, False])
+    return trial.suggest_float(f.option, f.low, f.high, log=True)
 
 
 def tune(controller: str, arm: str, tasks: list[Task], *, trials: int, duration: float | None = None, seed: int = 0,
@@ -173,13 +197,12 @@ def tune(controller: str, arm: str, tasks: list[Task], *, trials: int, duration:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sampler = optuna.samplers.TPESampler(seed=int(seed), constant_liar=True)
     study = optuna.create_study(direction="minimize", sampler=sampler)
-    study.enqueue_trial({f.option: 1.0 for f in space})  # trial 0: the default controller
+    study.enqueue_trial({f.option: True if isinstance(f, Switch) else 1.0 for f in space})  # trial 0: the defaults
     start = time.perf_counter()
     results: list[TrialResult] = []
     while len(results) < int(trials):
         batch = [study.ask() for _ in range(min(width, int(trials) - len(results)))]
-        factors = [{f.option: trial.suggest_float(f.option, f.low, f.high, log=True) for f in space}
-                   for trial in batch]
+        factors = [{f.option: _suggest(trial, f) for f in space} for trial in batch]
         settings = [settings_for(fac, defaults) for fac in factors]
         calls = [(task_job(task, arm, controller, s, duration, lock_joints),) for s in settings for task in tasks]
         keys = [f"tune-{controller}-{trial.number}-{i}" for trial in batch for i in range(len(tasks))]
