@@ -9,6 +9,7 @@ import json
 import math
 import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -30,6 +31,7 @@ from nf_pin.league import (
     write_league,
 )
 from nf_pin.league.league import SHIPPED_PRESETS_DIR
+from nf_pin.league.outputs import league_markdown
 from nf_pin.reproduce import DEFAULT_CONTROLLERS as REPRODUCE_CONTROLLERS
 from nf_pin.runner import SerialExecutor, make_controller
 from nf_pin.simulation import simulate, tracking_metrics
@@ -315,3 +317,23 @@ def test_the_shipped_presets_were_tuned_with_one_budget_and_resolve_on_their_arm
         resolve(controller, Arm.load(arm), preset=preset.settings)  # every field a setting of the controller
     assert len(budgets) == 1, budgets
     assert set(SHIPPED_PRESETS) == names
+
+
+def test_a_controllers_preset_rows_stand_beside_its_default_row(tmp_path, two_link):
+    """Default and tuned rows side by side: in the spec's rows (JSON, CSV, CLI) and in league.md, where each group is
+    ranked by its best row."""
+    for name, text in (("sl-x", 'controller = "slotine-li"\n'), ("pd-y", 'controller = "pd"\n'),
+                       ("dnn-z", 'controller = "dnn"\n')):
+        (tmp_path / f"{name}.toml").write_text(text)
+    spec = LeagueSpec(arm="two_link", tasks=tuple(make_suite(two_link, "test", 1, 0)), controllers=("pd", "slotine-li"),
+                      n=2, presets=tuple(league_preset(tmp_path / f"{n}.toml") for n in ("sl-x", "pd-y", "dnn-z")))
+    assert spec.rows == ("pd", "pd@pd-y", "slotine-li", "slotine-li@sl-x", "dnn@dnn-z")
+    rows = [_row("a", "pd", rms=(0.3, 0.1)), _row("a", "pd@pd-y", rms=(0.01, 0.0)),
+            _row("a", "slotine-li", rms=(0.02, 0.01)), _row("a", "slotine-li@sl-x", rms=(0.05, 0.0)),
+            _row("a", "dnn@dnn-z", rms=(0.015, 0.0))]
+    result = SimpleNamespace(controllers=summarise(rows, spec.rows, ["a"]), runs=[], pending=0, total=5)
+    md = league_markdown(SimpleNamespace(arm="two_link", rows=spec.rows, tasks=("a",), duration=1.0, dt=1e-3), result)
+    order = [line.split("|")[1].strip() for line in md.splitlines()
+             if line.startswith("| ") and not line.startswith("| controller")]
+    # pd's group (best 0.01) first, then dnn's (0.015), then slotine-li's (0.02): each default before its preset
+    assert order == ["pd", "pd@pd-y", "dnn@dnn-z", "slotine-li", "slotine-li@sl-x"]

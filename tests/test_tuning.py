@@ -298,3 +298,33 @@ def test_a_study_on_dask_is_the_study_on_processes(tmp_path):
     presets = [tomllib.loads((tmp_path / f"{w}.toml").read_text()) for w in ("dask", "local")]
     assert presets[0] == presets[1] and presets[0]["controller"] == "slotine-li"
     assert [t.value for t in dask.trials] == pytest.approx([t.value for t in local.trials], rel=1e-12)
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:the T-S model has no arm fingerprint")
+def test_an_nf_preset_from_tune_runs_in_simulate_and_bench(tmp_path, capsys, two_link):
+    """The NF acceptance run: `nf-pin tune nf two_link --trials 2 --split train --n 1 --duration 5`, then its preset
+    in `nf-pin simulate two_link --preset` (the preset's controller) and as a league row `nf@nf` (25 s)."""
+    out = tmp_path / "nf.toml"
+    assert main(["tune", "nf", "two_link", "--trials", "2", "--split", "train", "--n", "1", "--duration", "5",
+                 "--out", str(out), "--json"]) == 0
+    study = json.loads(capsys.readouterr().out)
+    data = tomllib.loads(out.read_text())
+    assert data["controller"] == "nf" and data["settings"] == study["best"]["settings"]
+    assert {"K", "r", "rate_scale", "composite"} <= set(data["settings"])  # composite.kappa in its table
+    assert main(["tasks", "two_link", "--split", "train", "--n", "1", "--seed", "0", "--duration", "5",
+                 "--out", str(tmp_path / "train")]) == 0
+    capsys.readouterr()
+    task = next((tmp_path / "train").glob("*.toml"))
+    assert main(["simulate", "two_link", "--task", str(task), "--preset", str(out), "--json"]) in (0, 1)
+    run = json.loads(capsys.readouterr().out)
+    assert run["controller"] == "nf"
+    assert run["settings"]["composite"]["kappa"] == pytest.approx(data["settings"]["composite"]["kappa"], rel=1e-12)
+    np.testing.assert_allclose(run["settings"]["K"], data["settings"]["K"], rtol=1e-12)
+    # the preset's train task run by simulate scores the best trial's error (within the CLI's 10 ms record)
+    assert max(run["rms_last10"]) == pytest.approx(study["best"]["errors"][0], rel=2e-2)
+    assert main(["bench", "two_link", "--split", "test", "--n", "1", "--duration", "5", "--controllers", "nf",
+                 "--preset", str(out), "--out", str(tmp_path / "l"), "--json", "--quiet"]) in (0, 1)
+    league = json.loads(capsys.readouterr().out)
+    assert [c["controller"] for c in league["controllers"]] == ["nf", "nf@nf"]
+    assert all(r["status"] != "failed" for r in league["runs"]), league["runs"]

@@ -199,8 +199,12 @@ class LeagueSpec:
 
     @property
     def rows(self) -> tuple:
-        """The league's rows: the controllers with their default settings, then the presets' labels."""
-        return tuple(self.controllers) + tuple(p.label for p in self.presets)
+        """The league's rows: each controller with its default settings followed by its presets' rows (default
+        and tuned side by side), then the presets of controllers not in ``controllers``."""
+        rows: list[str] = []
+        for c in self.controllers:
+            rows += [c] + [p.label for p in self.presets if p.controller == c]
+        return tuple(rows) + tuple(p.label for p in self.presets if p.controller not in self.controllers)
 
     def points(self) -> list[LeaguePoint]:
         out: list[LeaguePoint] = []

@@ -61,9 +61,18 @@ def _fmt(v, pct: bool = False) -> str:
     return f"{v:.3g}"
 
 
+def _rank(c: dict) -> tuple:
+    return (c["median"] is None, c["median"] if c["median"] is not None else 0.0,
+            c["p90"] if c["p90"] is not None else 0.0)
+
+
 def _ranked(result) -> list:
-    return sorted(result.controllers, key=lambda c: (c["median"] is None, c["median"] if c["median"] is not None
-                                                     else 0.0, c["p90"] if c["p90"] is not None else 0.0))
+    """The rows, best median first; a controller's preset rows (``NAME@stem``) right after its default row (the
+    group ranked by its best row), so that default and tuned settings read side by side."""
+    groups: dict[str, list] = {}
+    for c in result.controllers:
+        groups.setdefault(c["controller"].split("@")[0], []).append(c)
+    return [c for g in sorted(groups.values(), key=lambda g: min(_rank(c) for c in g)) for c in g]
 
 
 def league_html(spec, result, png: Path) -> str:
@@ -83,7 +92,8 @@ def league_html(spec, result, png: Path) -> str:
 
 
 def league_markdown(spec, result) -> str:
-    """The league table: a row per controller, best median first (ties: the order given)."""
+    """The league table: a row per controller, best median first (ties: the order given), a controller's preset
+    rows beside its default row (:func:`_ranked`)."""
     tasks = len(spec.tasks)
     dur = f"{spec.duration:g} s" if spec.duration is not None else "each task's duration"
     lines = [f"# League on {spec.arm}: {len(spec.rows)} controllers x {tasks} tasks", "",
