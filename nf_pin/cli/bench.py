@@ -38,8 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    metavar="NAME", help=f"controllers (default: {' '.join(DEFAULT_CONTROLLERS)})")
     p.add_argument("--preset", nargs="+", default=(), metavar="FILE",
                    help="preset files (controller = NAME, [settings], as `simulate --preset` reads them; any "
-                        "controller) or shipped presets' names (" + (", ".join(SHIPPED_PRESETS) or "none") + "): a "
-                        "row NAME@FILE-STEM per preset beside the defaults")
+                        f"controller) or a shipped preset's name CONTROLLER-ARM ({len(SHIPPED_PRESETS)} shipped, e.g. "
+                        "pd-two_link; docs/tuning.md): a row NAME@FILE-STEM per preset beside the defaults")
     p.add_argument("--duration", type=positive_float, default=None, metavar="T",
                    help="simulated seconds of every run (default: each task's; a drawn suite's tasks are drawn "
                         "for it, 50 s by default)")
