@@ -20,7 +20,8 @@ from nf_pin import Arm, make_controller, simulate
 from nf_pin.cli.main import main
 from nf_pin.controllers.gains import gain_rule
 from nf_pin.controllers.registry import CONTROLLERS
-from nf_pin.controllers.search_space import SEARCH_SPACES, markdown_table, search_space
+from nf_pin.controllers.resolve import baseline_option_names, resolve
+from nf_pin.controllers.search_space import SEARCH_SPACES, Switch, markdown_table, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.runner import DaskExecutor, Failure, ProcessExecutor, SerialExecutor, run_job
 from nf_pin.simulation import tracking_metrics
@@ -48,7 +49,7 @@ def test_every_search_space_is_a_registry_controller_with_the_default_inside():
     for name, space in SEARCH_SPACES.items():
         assert len({f.option for f in space}) == len(space), name
         for f in space:
-            assert 0 < f.low < 1 < f.high, (name, f)
+            assert isinstance(f, Switch) or 0 < f.low < 1 < f.high, (name, f)
     with pytest.raises(InvalidInputError, match="no search space.*pd, pd-gravity"):
         search_space("computed-torque")
 
@@ -62,7 +63,8 @@ def test_every_factor_is_an_option_the_controller_takes(name, two_link):
     defaults = resolved_defaults(name, two_link, space)
     model = DATA / "reference_nf_model.npz" if name == "nf" else None
     for corner in ("low", "high"):
-        settings = settings_for({f.option: getattr(f, corner) for f in space}, defaults)
+        settings = settings_for({f.option: corner == "high" if isinstance(f, Switch) else getattr(f, corner)
+                                 for f in space}, defaults)
         c = make_controller(name, two_link, model=model, **settings)
         params = c.parameters()
         for f in space:
@@ -201,6 +203,12 @@ def test_tune_cli_on_two_train_tasks_writes_the_preset_of_its_best_trial(tmp_pat
     assert re.search(r"# objective: p90 .*: [0-9.e-]+ \(trial [01]\); defaults [0-9.e-]+", text)
     assert re.search(r"# date: 20\d\d-\d\d-\d\dT", text)
     assert "trial 0: p90 error" in captured.err and "trial 1: p90 error" in captured.err
+    # the preset runs in `nf-pin simulate --preset`, with --controller pd and without (the preset's controller)
+    for extra in (["--controller", "pd"], []):
+        assert main(["simulate", "two_link", "--preset", str(out), *extra, "--duration", "10", "--json"]) in (0, 1)
+        run = json.loads(capsys.readouterr().out)
+        assert run["controller"] == "pd" and run["settings"] == {"controller": "pd", **data["settings"]}
+        np.testing.assert_allclose(run["parameters"]["K"], data["settings"]["K"], rtol=1e-12)
 
 
 def test_tune_refuses_a_folder_of_test_tasks_in_one_line(tmp_path, capsys):
@@ -237,6 +245,36 @@ def test_bad_tune_arguments_are_one_line_errors(argv, message, capsys, tmp_path,
     assert not (tmp_path / "x.toml").exists()
 
 
+def test_every_factor_names_a_field_of_the_resolved_settings(two_link):
+    """A factor's option is a key of the settings' to_dict() (what `nf-pin config --toml` prints), a nested table's
+    field as table.field; the preset tune writes from it resolves to the tuned values, field by field."""
+    for name, space in SEARCH_SPACES.items():
+        given = resolve(name, two_link).to_dict()
+        for f in space:
+            *tables, key = f.path
+            where = given
+            for t in tables:
+                where = where[t]
+            assert key in where or (not tables and key in baseline_option_names(name)), (name, f.option)
+            assert not isinstance(f, Switch) or isinstance(where[key], dict), (name, f.option)  # a switch: a table
+    space = search_space("nf")
+    assert [f.option for f in space] == ["K", "r", "rate_scale", "composite.kappa", "gamma"]
+    defaults = resolved_defaults("nf", two_link, space)
+    assert defaults == {"K": [100.0, 80.0], "r": [12.0, 12.0], "rate_scale": 0.1, "composite.kappa": 135.0,
+                        "gamma": True}
+    settings = settings_for({"K": 2.0, "rate_scale": 0.5, "composite.kappa": 0.25, "gamma": False}, defaults)
+    assert settings == {"K": [200.0, 160.0], "rate_scale": 0.05, "composite": {"kappa": 33.75}, "gamma": False}
+    assert "gamma" not in settings_for({"gamma": True}, defaults)  # on: the resolved term as it is
+    text = preset_text("nf", settings)
+    assert "gamma = false\n" in text and "[settings.composite]\nkappa = 33.75\n" in text
+    resolved = resolve("nf", two_link, preset=tomllib.loads(text)["settings"])
+    assert resolved.law.K == (200.0, 160.0) and resolved.law.rate_scale == 0.05 and resolved.gamma is None
+    assert resolved.composite is not None and resolved.composite.kappa == 33.75 and resolved.composite.lam == 100.0
+    assert resolve("nf", two_link).gamma is not None
+    # off the paper arm the composite term and Gamma are off: they are not searched there
+    assert set(resolved_defaults("nf", Arm.load("ur5"), space)) == {"K", "r", "rate_scale"}
+
+
 def test_the_docs_list_the_search_spaces():
     page = (REPO / "docs" / "tuning.md").read_text()
     assert markdown_table() in page, "docs/tuning.md's search-space table differs from SEARCH_SPACES"
@@ -260,3 +298,33 @@ def test_a_study_on_dask_is_the_study_on_processes(tmp_path):
     presets = [tomllib.loads((tmp_path / f"{w}.toml").read_text()) for w in ("dask", "local")]
     assert presets[0] == presets[1] and presets[0]["controller"] == "slotine-li"
     assert [t.value for t in dask.trials] == pytest.approx([t.value for t in local.trials], rel=1e-12)
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:the T-S model has no arm fingerprint")
+def test_an_nf_preset_from_tune_runs_in_simulate_and_bench(tmp_path, capsys, two_link):
+    """The NF acceptance run: `nf-pin tune nf two_link --trials 2 --split train --n 1 --duration 5`, then its preset
+    in `nf-pin simulate two_link --preset` (the preset's controller) and as a league row `nf@nf` (25 s)."""
+    out = tmp_path / "nf.toml"
+    assert main(["tune", "nf", "two_link", "--trials", "2", "--split", "train", "--n", "1", "--duration", "5",
+                 "--out", str(out), "--json"]) == 0
+    study = json.loads(capsys.readouterr().out)
+    data = tomllib.loads(out.read_text())
+    assert data["controller"] == "nf" and data["settings"] == study["best"]["settings"]
+    assert {"K", "r", "rate_scale", "composite"} <= set(data["settings"])  # composite.kappa in its table
+    assert main(["tasks", "two_link", "--split", "train", "--n", "1", "--seed", "0", "--duration", "5",
+                 "--out", str(tmp_path / "train")]) == 0
+    capsys.readouterr()
+    task = next((tmp_path / "train").glob("*.toml"))
+    assert main(["simulate", "two_link", "--task", str(task), "--preset", str(out), "--json"]) in (0, 1)
+    run = json.loads(capsys.readouterr().out)
+    assert run["controller"] == "nf"
+    assert run["settings"]["composite"]["kappa"] == pytest.approx(data["settings"]["composite"]["kappa"], rel=1e-12)
+    np.testing.assert_allclose(run["settings"]["K"], data["settings"]["K"], rtol=1e-12)
+    # the preset's train task run by simulate scores the best trial's error (within the CLI's 10 ms record)
+    assert max(run["rms_last10"]) == pytest.approx(study["best"]["errors"][0], rel=2e-2)
+    assert main(["bench", "two_link", "--split", "test", "--n", "1", "--duration", "5", "--controllers", "nf",
+                 "--preset", str(out), "--out", str(tmp_path / "l"), "--json", "--quiet"]) in (0, 1)
+    league = json.loads(capsys.readouterr().out)
+    assert [c["controller"] for c in league["controllers"]] == ["nf", "nf@nf"]
+    assert all(r["status"] != "failed" for r in league["runs"]), league["runs"]

@@ -9,6 +9,17 @@ every joint (the search stays a few dimensions whatever the arm, and the default
 joints, which the gain rule sets from the arm's inertias, is kept). ``f = 1`` everywhere is the
 default controller; the tuner evaluates it first. docs/tuning.md lists these spaces (a test holds
 the page to this table).
+
+An option is named as the controller's resolved settings name it in ``to_dict()`` (what
+``nf-pin config ARM --controller NAME --toml`` prints and a preset file's ``[settings]`` holds): a
+baseline's constructor keyword (``K_D``), an NF law field at the top level (``rate_scale``), or a
+field of a nested table as ``table.field`` (``composite.kappa``: ``[settings.composite] kappa``). A
+nested field whose table is off on an arm (the NF composite term off the paper's arm) is not searched
+there.
+
+A :class:`Switch` is an optional term of a law searched as on (the resolved term, as it is) or off
+(``term = false`` in the preset): a choice between the controller's own settings, not a new value.
+Like a nested field, it is searched only where the term is on by default.
 """
 
 from __future__ import annotations
@@ -18,12 +29,13 @@ from dataclasses import asdict, dataclass
 from nf_pin.controllers.dnn import DEFAULT_RATE_SCALE as DNN_RATE_SCALE
 from nf_pin.controllers.nf_adaptive import DEFAULT_RATE_SCALE as NF_RATE_SCALE
 from nf_pin.controllers.pd import PAPER_K, PAPER_R
+from nf_pin.controllers.presets import PRESETS
 from nf_pin.controllers.rbf_nn import DEFAULT_GAMMA as RBF_GAMMA
 from nf_pin.controllers.slotine_li import DEFAULT_GAMMA as SL_GAMMA
 from nf_pin.controllers.slotine_li_composite import DEFAULT_LAMBDA_F, DEFAULT_RHO
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["Factor", "SEARCH_SPACES", "search_space", "TUNABLE", "markdown_table"]
+__all__ = ["Factor", "Switch", "SEARCH_SPACES", "search_space", "TUNABLE", "markdown_table"]
 
 
 @dataclass(frozen=True)
@@ -33,7 +45,7 @@ class Factor:
     Attributes
     ----------
     option : str
-        The ``make_controller`` keyword (the preset's ``[settings]`` key).
+        The settings key (module docstring): a ``make_controller`` keyword, or ``table.field``.
     low, high : float
         The factor's range (``low < 1 < high``: the default is inside).
     fallback : float or tuple
@@ -47,8 +59,35 @@ class Factor:
     fallback: float | tuple
     description: str = ""
 
+    @property
+    def path(self) -> tuple[str, ...]:
+        """The option's keys in the settings dict: ``("K",)``, ``("composite", "kappa")``."""
+        return tuple(self.option.split("."))
+
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+@dataclass(frozen=True)
+class Switch:
+    """One optional term searched on or off: ``option = false`` in the preset when off.
+
+    Attributes
+    ----------
+    option : str
+        The term's table in the settings (``gamma``: ``[settings.gamma]``).
+    description : str
+    """
+
+    option: str
+    description: str = ""
+
+    @property
+    def path(self) -> tuple[str, ...]:
+        return (self.option,)
+
+    def to_dict(self) -> dict:
+        return {"option": self.option, "switch": [True, False], "description": self.description}
 
 
 def _gains(k: str, r: str) -> tuple[Factor, Factor]:
@@ -56,8 +95,11 @@ def _gains(k: str, r: str) -> tuple[Factor, Factor]:
             Factor(r, 0.25, 4.0, PAPER_R, "sliding-surface slope (gain rule, per joint)"))
 
 
+_NF_COMPOSITE = PRESETS["nf"].composite
+_NF_KAPPA = _NF_COMPOSITE.kappa if _NF_COMPOSITE is not None else 135.0
+
 #: name -> the factors ``nf-pin tune`` searches (module docstring).
-SEARCH_SPACES: dict[str, tuple[Factor, ...]] = {
+SEARCH_SPACES: dict[str, tuple[Factor | Switch, ...]] = {
     "pd": _gains("K", "r"),
     "pd-gravity": _gains("K", "r"),
     "slotine-li": _gains("K_D", "Lambda") + (
@@ -71,13 +113,16 @@ SEARCH_SPACES: dict[str, tuple[Factor, ...]] = {
     "dnn": _gains("K", "r") + (
         Factor("rate_scale", 0.1, 10.0, DNN_RATE_SCALE, "multiplier of the learning rates (37)"),),
     "nf": _gains("K", "r") + (
-        Factor("rate_scale", 0.1, 10.0, NF_RATE_SCALE, "multiplier of the learning rates (37)"),),
+        Factor("rate_scale", 0.1, 10.0, NF_RATE_SCALE, "multiplier of the learning rates (37)"),
+        Factor("composite.kappa", 0.25, 4.0, _NF_KAPPA,
+               "composite term's gain kappa ([settings.composite]; where the term is on)"),
+        Switch("gamma", "the regressor-side gain Gamma of Eq. (29) ([settings.gamma]; where it is on): on or off")),
 }
 #: The controllers ``nf-pin tune`` accepts.
 TUNABLE: tuple[str, ...] = tuple(SEARCH_SPACES)
 
 
-def search_space(name: str) -> tuple[Factor, ...]:
+def search_space(name: str) -> tuple[Factor | Switch, ...]:
     """The factors of controller ``name``; a one-line :class:`InvalidInputError` naming the tunable ones."""
     try:
         return SEARCH_SPACES[name]
@@ -91,5 +136,8 @@ def markdown_table() -> str:
             "| --- | --- | --- | --- | --- |"]
     for name, space in SEARCH_SPACES.items():
         for f in space:
-            rows.append(f"| {name} | `{f.option}` | {f.low:g} - {f.high:g} | {f.fallback} | {f.description} |")
+            if isinstance(f, Switch):
+                rows.append(f"| {name} | `{f.option}` | on / off (a switch) | on | {f.description} |")
+            else:
+                rows.append(f"| {name} | `{f.option}` | {f.low:g} - {f.high:g} | {f.fallback} | {f.description} |")
     return "\n".join(rows)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nf_pin.controllers.registry import controller_spec
-from nf_pin.controllers.search_space import Factor, search_space
+from nf_pin.controllers.search_space import Factor, Switch, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.identification.models import nf_model
 from nf_pin.runner import ProcessExecutor, default_options, nominal_arm, run_batch
@@ -28,7 +28,7 @@ from nf_pin.tasks import Task
 from nf_pin.tuning.objective import PENALTY, objective, run_error
 from nf_pin.tuning.tasks import task_job
 
-__all__ = ["TrialResult", "TuningResult", "tune", "resolved_defaults", "settings_for"]
+__all__ = ["TrialResult", "TuningResult", "tune", "resolved_defaults", "settings_for", "factor_text"]
 
 
 @dataclass
@@ -61,7 +61,7 @@ class TuningResult:
     duration : float or None
         Simulated seconds of every run; None: each task's own.
     seed : int
-    space : tuple of Factor
+    space : tuple of Factor or Switch
     wall_s : float
     workers : int
     """
@@ -99,7 +99,7 @@ class TuningResult:
         lines = [repr(self)]
         for t in self.trials:
             mark = " <- best" if t.number == self.best.number else ""
-            fac = ", ".join(f"{k} x{v:.3g}" for k, v in t.factors.items())
+            fac = factor_text(t.factors)
             lines.append(f"  trial {t.number}: {t.value:.4g} ({fac}){mark}")
         return "\n".join(lines)
 
@@ -112,26 +112,66 @@ class TuningResult:
                          "trials": [t.to_dict() for t in self.trials], "trusted": self.trusted})
 
 
-def resolved_defaults(controller: str, arm, space: tuple[Factor, ...]) -> dict:
-    """Each tuned option's default on ``arm``: the gain rule's (:func:`~nf_pin.runner.default_options`), the
-    NF variant's setting, or the factor's :attr:`~nf_pin.controllers.search_space.Factor.fallback`."""
+def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) -> dict:
+    """Each tuned option's default on ``arm``, keyed by :attr:`Factor.option`: the resolved settings'
+    value (:func:`~nf_pin.runner.default_options`, ``to_dict()`` names; ``table.field`` read in its table),
+    or the factor's :attr:`~nf_pin.controllers.search_space.Factor.fallback` for a top-level option the
+    settings leave unset; a :class:`~nf_pin.controllers.search_space.Switch` is ``True`` (on). A nested option
+    or a switch whose table is off on ``arm`` is left out: it is not searched."""
     given = default_options(controller, arm)
-    variant = (controller_spec(controller).variant or {}).get("controller", {})
     out = {}
     for f in space:
-        value = given.get(f.option, variant.get(f.option, f.fallback))
+        *tables, key = f.path
+        where: object = given
+        for t in tables:
+            where = where.get(t) if isinstance(where, dict) else None
+        if not isinstance(where, dict):
+            continue  # the term is off on this arm
+        if isinstance(f, Switch):
+            if isinstance(where.get(key), dict):
+                out[f.option] = True
+            continue
+        value = where.get(key)
+        if value is None:
+            if tables:
+                continue
+            value = f.fallback
         out[f.option] = np.asarray(value, dtype=float).tolist()
     return out
 
 
 def settings_for(factors: dict, defaults: dict) -> dict:
-    """The options of the factors: ``factor * default`` (a list for a per-joint default, else a float)."""
-    out = {}
+    """The partial settings of the factors: ``factor * default`` (a list for a per-joint default, else a
+    float), a ``table.field`` option in its nested table (the preset file's ``[settings.table]``); a switch
+    (a bool) off is ``table = false`` (its table's factors dropped), on leaves the term as resolved."""
+    out: dict = {}
+    off = {name for name, f in factors.items() if isinstance(f, bool) and not f}
     for name, f in factors.items():
-        base = np.asarray(defaults[name], dtype=float)
-        value = base * float(f)
-        out[name] = value.tolist() if value.ndim else float(value)
+        if isinstance(f, bool):
+            if not f:
+                out[name] = False
+            continue
+        *tables, key = name.split(".")
+        if tables and tables[0] in off:
+            continue
+        value = np.asarray(defaults[name], dtype=float) * float(f)
+        where = out
+        for t in tables:
+            where = where.setdefault(t, {})
+        where[key] = value.tolist() if value.ndim else float(value)
     return out
+
+
+def factor_text(factors: dict, digits: int = 3) -> str:
+    """``K x1.14, r x1.82, gamma off``: a trial's factors in one line."""
+    return ", ".join(f"{k} {'on' if v else 'off'}" if isinstance(v, bool) else f"{k} x{v:.{digits}g}"
+                     for k, v in factors.items())
+
+
+def _suggest(trial, f: Factor | Switch):
+    if isinstance(f, Switch):
+        return trial.suggest_categorical(f.option, [True, False])
+    return trial.suggest_float(f.option, f.low, f.high, log=True)
 
 
 def tune(controller: str, arm: str, tasks: list[Task], *, trials: int, duration: float | None = None, seed: int = 0,
@@ -141,14 +181,15 @@ def tune(controller: str, arm: str, tasks: list[Task], *, trials: int, duration:
     (default: two processes)."""
     import optuna  # heavy (0.6 s to import): loaded only when tuning
 
-    space = search_space(controller)
+    declared = search_space(controller)
     if int(trials) < 1:
         raise InvalidInputError(f"--trials must be at least 1, got {trials}")
     if not tasks:
         raise InvalidInputError("no train tasks to tune on")
     spec = controller_spec(controller)
     nominal = nominal_arm(arm, lock_joints)
-    defaults = resolved_defaults(controller, nominal, space)
+    defaults = resolved_defaults(controller, nominal, declared)
+    space = tuple(f for f in declared if f.option in defaults)
     if spec.needs_model:  # identify once here (or find it in the cache), not in every worker at once
         nf_model(nominal, **(spec.variant or {})["identify"])
     executor = executor or ProcessExecutor(2)
@@ -156,13 +197,12 @@ def tune(controller: str, arm: str, tasks: list[Task], *, trials: int, duration:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sampler = optuna.samplers.TPESampler(seed=int(seed), constant_liar=True)
     study = optuna.create_study(direction="minimize", sampler=sampler)
-    study.enqueue_trial({f.option: 1.0 for f in space})  # trial 0: the default controller
+    study.enqueue_trial({f.option: True if isinstance(f, Switch) else 1.0 for f in space})  # trial 0: the defaults
     start = time.perf_counter()
     results: list[TrialResult] = []
     while len(results) < int(trials):
         batch = [study.ask() for _ in range(min(width, int(trials) - len(results)))]
-        factors = [{f.option: trial.suggest_float(f.option, f.low, f.high, log=True) for f in space}
-                   for trial in batch]
+        factors = [{f.option: _suggest(trial, f) for f in space} for trial in batch]
         settings = [settings_for(fac, defaults) for fac in factors]
         calls = [(task_job(task, arm, controller, s, duration, lock_joints),) for s in settings for task in tasks]
         keys = [f"tune-{controller}-{trial.number}-{i}" for trial in batch for i in range(len(tasks))]
