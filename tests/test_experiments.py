@@ -38,8 +38,10 @@ def test_every_paper_figure_and_ablation_has_a_script():
 def test_script_parses_help(script):
     proc = _run(script, "--help", timeout=60)
     assert proc.returncode == 0, proc.stderr
-    for option in ("--duration", "--out", "--jobs", "--scenarios"):
+    for option in ("--duration", "--out", "--jobs"):
         assert option in proc.stdout, f"{script} --help lacks {option}"
+    # what it runs on: the paper's scenarios, or a folder of task files (nf-pin tasks)
+    assert "--scenarios" in proc.stdout or "--tasks" in proc.stdout, f"{script} --help lacks --scenarios/--tasks"
 
 
 def _assert_png(path: Path) -> None:
