@@ -36,7 +36,7 @@ from nf_pin.runner import Failure, Job, JobOutcome, ProcessExecutor, Progress, r
 from nf_pin.runner.batch import build_controller, job_scenario, nominal_arm, run_job
 from nf_pin.serialize import dumps, jsonable
 from nf_pin.simulation import SCENARIOS, PlantSettings, Scenario, gain_condition_for_run, paper_scenario
-from nf_pin.tasks import make_suite
+from nf_pin.tasks import SuiteOptions, make_suite
 from nf_pin.visual.meshcat_export import export_animation
 from nf_pin.visual.plots import plot_comparison, plot_torques, plot_tracking_error
 from nf_pin.visual.report_page import write_report_page
@@ -86,7 +86,8 @@ class ReproduceConfig:
         (list them in ``scenarios``).
     bench : int
         Also run a league (:mod:`nf_pin.league`) of the controllers on this many test tasks
-        (``make_suite(arm, "test", bench, seed)``), added to report.md and report.html; 0: none.
+        (``make_suite(arm, "test", bench, seed)``, drawn for the run's duration), added to report.md
+        and report.html; 0: none.
     presets : dict
         Controller name -> partial settings (a preset file's ``[settings]``, ``--preset FILE``)
         over the resolved settings (:func:`nf_pin.controllers.resolve.resolve`).
@@ -310,7 +311,8 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
 
 def _write_league(tmp: Path, config: ReproduceConfig, arm, bar) -> None:
     """The league of ``config.bench`` test tasks: league.md/csv/png beside the report, its table in both reports."""
-    spec = LeagueSpec(arm=config.arm, tasks=tuple(make_suite(arm, "test", config.bench, config.seed)),
+    suite = make_suite(arm, "test", config.bench, config.seed, options=SuiteOptions(duration=config.duration))
+    spec = LeagueSpec(arm=config.arm, tasks=tuple(suite),
                       controllers=tuple(config.controllers), n=arm.n, duration=config.duration, dt=config.dt,
                       lock_joints=tuple(config.lock_joints))
     store = tmp / ".league-store"  # parts and table of the batch; only the league's files are kept
