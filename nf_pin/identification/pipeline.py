@@ -99,9 +99,11 @@ class FreeRunResult:
         Same for the true arm replayed with the same (interpolated) torques: the error the
         open-loop replay itself causes, a floor for :attr:`rms`.
     diverged : bool
+        True when the model's state left the bounds before the end.
     t_diverged : float or None
         When the model's state left the bounds (|q| <= 100, |q'| <= 1000) or became non-finite.
     message : str
+        Why the free run stopped early (empty when it completed).
     """
 
     t: np.ndarray
@@ -114,6 +116,14 @@ class FreeRunResult:
     message: str = ""
 
     def to_dict(self) -> dict:
+        """JSON-ready summary of the free run (the series are left out).
+
+        Returns
+        -------
+        dict
+            ``rms``, ``replay_rms`` (lists or None), ``diverged``, ``t_diverged``, ``message`` and
+            the ``duration`` reached (s).
+        """
         return {"rms": self.rms.tolist(), "replay_rms": None if self.replay_rms is None else self.replay_rms.tolist(),
                 "diverged": self.diverged, "t_diverged": self.t_diverged, "message": self.message,
                 "duration": float(self.t[-1] - self.t[0]) if self.t.size else 0.0}
@@ -157,6 +167,30 @@ def free_run(model: TSModel, data: IdentificationData, *, arm=None, mode: str = 
     free run that stays meaningful over seconds.
 
     A diverging model is reported (``diverged``, ``t_diverged``), never raised.
+
+    Parameters
+    ----------
+    model : TSModel
+        The identified model.
+    data : IdentificationData
+        The arm's recorded run.
+    arm : Arm, optional
+        The arm, replayed open loop for the ``replay_rms`` floor.
+    mode : {"open-loop", "closed-loop"}
+        Which free run (above).
+    substeps : int, default 4
+        RK4 steps per sample period of the open-loop run.
+
+    Returns
+    -------
+    FreeRunResult
+        The model's and the arm's positions and the RMS of their difference.
+
+    Raises
+    ------
+    InvalidInputError
+        The data and the model have different numbers of joints, an unknown ``mode``, or a
+        closed-loop run on data that do not record their controller and scenario.
     """
     if data.n != model.n:
         raise InvalidInputError(f"data have {data.n} joints, the model {model.n}")
@@ -229,15 +263,18 @@ class IdentificationResult:
     Attributes
     ----------
     model : TSModel
+        The identified T-S model.
     data, validation : IdentificationData
         Training data and the separate validation run (None when not available).
     clustering : GKResult
+        The Gustafson-Kessel clustering the rules come from.
     vaf_train, vaf_validation : (n,) arrays
         VAF of each joint acceleration, on the training and validation data (against the
         derivatives the data carry: true, or estimated from q).
     vaf_validation_true : (n,) array or None
         Validation VAF against the simulator's true q'' (when the data know it).
     g_report : GReport
+        The checks of the consequent matrices G_i (symmetry, positive definiteness).
     g_inverse_vs_m : GInverseDeviation or None
         On the validation states (needs the arm).
     free_run : FreeRunResult or None
@@ -249,6 +286,9 @@ class IdentificationResult:
         effective number of rules ``exp(entropy(theta))`` (m when theta is uniform, 1 when one
         rule fires alone).
     settings : dict
+        The identification settings used.
+    wall_s : float
+        Wall-clock seconds the identification took.
     """
 
     model: TSModel
@@ -276,7 +316,13 @@ class IdentificationResult:
                 f"G_i PD {pd}/{self.model.n_rules})")
 
     def summary(self) -> str:
-        """A few readable lines: settings, VAF, the G_i checks, G^-1 vs M, the free runs (``print(res.summary())``)."""
+        """A few readable lines: settings, VAF, the G_i checks, G^-1 vs M, the free runs (``print(res.summary())``).
+
+        Returns
+        -------
+        str
+            The one-line repr, then one line per check.
+        """
         def nums(values) -> str:
             return ", ".join(f"{v:.3g}" for v in values)
 
@@ -300,7 +346,14 @@ class IdentificationResult:
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
-        """JSON-ready summary."""
+        """JSON-ready summary.
+
+        Returns
+        -------
+        dict
+            The settings, the VAFs, the checks, the free runs, the clustering's convergence, the
+            data's and the model's dicts and the wall time.
+        """
         return {
             "settings": self.settings, "rules": self.model.n_rules, "n": self.model.n, "neurons": self.model.neurons,
             "vaf_train": self.vaf_train.tolist(),
@@ -415,6 +468,15 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
         The pull's weight; None (default): the one whose fit predicts a third run (excitation seed
         ``seed + 2``; the validation run ``seed + 1`` stays for the checks) best
         (:func:`~nf_pin.fuzzy.prior.select_weight`).
+    arm : Arm, optional
+        The arm, when ``arm_or_data`` is data: for the G^-1 vs M check and the validation run.
+    settings : IdentifySettings, optional
+        All the settings above as one object; the keywords of the same names are then not read.
+
+    Returns
+    -------
+    IdentificationResult
+        The model, its data, and the checks of its quality.
 
     Raises
     ------

@@ -49,6 +49,17 @@ def suited_controllers(ts) -> tuple[str, ...]:
     (``ts.info``, written by :func:`~nf_pin.identification.identify`; identify's defaults stand in
     for a setting an older file lacks). A model carries its variant's assumptions: ``nf`` on the
     paper's global fit (kappa 9.8, b_i = 0) is another controller than ``nf`` (docs/controller.md).
+
+    Parameters
+    ----------
+    ts : TSModel
+        The T-S model; its ``info`` dict holds the identification record.
+
+    Returns
+    -------
+    tuple of str
+        The names of the NF controllers of the registry the model suits, empty when the model
+        records custom settings or no identification at all.
     """
     info = ts.info if isinstance(getattr(ts, "info", None), dict) else {}
     named = info.get("for")
@@ -82,6 +93,23 @@ def check_model(ts, arm, *, controller: str | None = None, force: bool = False) 
     joints, placements, inertias, limits, gravity). A different fingerprint raises
     :class:`ModelMismatchError` (one line), or with ``force`` only warns; a model without one
     (written by an older nf-pin) gives a one-line warning, as it cannot be checked.
+
+    Parameters
+    ----------
+    ts : TSModel
+        The T-S model to check; its ``info`` dict holds the identification record.
+    arm : Arm
+        The nominal arm the model is to be used on.
+    controller : str, optional
+        The NF controller the model is for; None skips the variant check.
+    force : bool, default False
+        Warn instead of raising on a mismatch.
+
+    Raises
+    ------
+    ModelMismatchError
+        The model suits other NF variants only, or its arm fingerprint differs from ``arm``'s,
+        and ``force`` is False.
     """
     info = ts.info if isinstance(getattr(ts, "info", None), dict) else {}
     suited = suited_controllers(ts)
@@ -120,6 +148,26 @@ def default_options(name: str, arm, options: dict | None = None) -> dict:
     """The resolved settings of controller ``name`` on ``arm`` with ``options`` over them, as a dict.
 
     Baselines: the constructor's options; NF controllers: :meth:`NFSettings.to_dict`.
+
+    Parameters
+    ----------
+    name : str
+        A controller of the registry.
+    arm : Arm
+        The nominal arm; only its physics are read.
+    options : dict, optional
+        Partial settings applied over the resolved ones.
+
+    Returns
+    -------
+    dict
+        The settings as :meth:`~nf_pin.controllers.settings.NFSettings.to_dict` or the
+        baseline's constructor options give them.
+
+    Raises
+    ------
+    InvalidInputError
+        Unknown controller name or setting.
     """
     return resolve(name, arm, overrides=options).to_dict()
 
@@ -136,12 +184,38 @@ def make_controller(name: str, arm, *, scenario=None, model=None, force: bool = 
     result or a path to a saved model, checked by :func:`check_model` (``force`` uses another arm's
     model all the same). The controller keeps its settings in ``resolved_settings``.
 
+    Parameters
+    ----------
+    name : str
+        A controller of the registry (:data:`~nf_pin.controllers.registry.CONTROLLERS`).
+    arm : Arm
+        The nominal arm (what the controller is allowed to know).
+    scenario : Scenario, optional
+        The run's scenario; its plant must have as many joints as ``arm``.
+    model : TSModel, IdentificationResult or path, optional
+        The T-S model of an NF controller (anything :func:`~nf_pin.identification.load_model`
+        reads); without one it is identified on ``arm`` through the model cache. A baseline takes
+        none.
+    force : bool, default False
+        Use a model identified on another arm or for another NF variant, with a warning.
+    preset : str or dict, optional
+        An NF preset's name or a partial settings dict (a preset file's ``[settings]``).
+    **options
+        Partial settings applied last, plus ``cache`` (bool) for an NF controller's model.
+
+    Returns
+    -------
+    Controller
+        The controller, with its settings in ``resolved_settings``.
+
     Raises
     ------
     InvalidInputError
-        Unknown name or option (the message lists the valid ones), or bad values.
+        Unknown name or option (the message lists the valid ones), bad values, a scenario or
+        model with another number of joints, or a model given to a baseline.
     ModelMismatchError
-        ``model`` was identified on another arm (and ``force`` is False).
+        ``model`` was identified on another arm or for another NF variant (and ``force`` is
+        False).
     """
     spec = controller_spec(name)
     if scenario is not None and scenario.plant.n != arm.n:

@@ -39,18 +39,44 @@ FIG4_SCALINGS = ("inertia", "fixed")
 
 @dataclass(frozen=True)
 class ConstantDisturbance:
-    """A constant torque ``torque`` added to the applied torque from ``onset`` on (Fig. 3)."""
+    """A constant torque ``torque`` added to the applied torque from ``onset`` on (Fig. 3).
+
+    Attributes
+    ----------
+    torque : (n,) array
+        The disturbance torque per joint (N m or N).
+    onset : float
+        The time it starts (s); zero before.
+    """
 
     torque: np.ndarray
     onset: float = 0.0
 
     def at(self, t):
-        """Disturbance torque at time(s) ``t``: (n,) or (T, n)."""
+        """Disturbance torque at time(s) ``t``: (n,) or (T, n).
+
+        Parameters
+        ----------
+        t : float or (T,) array
+            Time or times (s).
+
+        Returns
+        -------
+        (n,) or (T, n) array
+            ``torque`` where ``t >= onset``, zero before.
+        """
         t = np.asarray(t, dtype=float)
         on = (t >= self.onset).astype(float)
         return on[..., None] * self.torque if t.ndim else on * self.torque
 
     def to_dict(self) -> dict:
+        """JSON-ready dict of the disturbance.
+
+        Returns
+        -------
+        dict
+            ``torque`` (list) and ``onset`` (s).
+        """
         return {"torque": self.torque.tolist(), "onset": self.onset}
 
 
@@ -98,16 +124,22 @@ class Scenario:
     Attributes
     ----------
     name : str
+        The scenario's name (``fig2``, ``fig3``, ``fig4`` or a task's).
     plant : Arm
         The arm actually simulated. Controllers are built on a nominal arm and are not told
         about a payload change (Fig. 4).
     trajectory : SinusoidTrajectory
+        The desired trajectory.
     q0, v0 : (n,) arrays
         Initial state (Eq. (32) for the two-link arm).
     duration : float
         Simulated seconds.
     disturbance : ConstantDisturbance, StepDisturbance or None
         Any object with ``at(t)`` (vectorised over ``t``) and ``to_dict()``.
+    description : str
+        One line saying what the scenario changes.
+    extra : dict
+        Further facts of the scenario carried along (empty by default).
     """
 
     name: str
@@ -121,6 +153,14 @@ class Scenario:
     extra: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
+        """JSON-ready dict of the scenario.
+
+        Returns
+        -------
+        dict
+            The name, the plant's name and payload, the duration, ``q0``, ``v0``, the trajectory's
+            and the disturbance's dicts (None: no disturbance) and the description.
+        """
         return {"name": self.name, "arm": self.plant.name, "payload": self.plant.payload,
                 "duration": self.duration, "q0": self.q0.tolist(), "v0": self.v0.tolist(),
                 "trajectory": self.trajectory.to_dict(),
@@ -206,6 +246,30 @@ def paper_scenario(name: str, arm, *, duration: float = 50.0, disturbance_scalin
       :func:`scenario_payload` with ``payload_scaling``).
 
     Trajectory and initial state: :func:`paper_trajectory`, :func:`paper_initial_state`.
+
+    Parameters
+    ----------
+    name : str
+        ``fig2``, ``fig3`` or ``fig4``.
+    arm : Arm
+        The nominal arm.
+    duration : float, default 50.0
+        Simulated seconds.
+    disturbance_scaling : str, default "task"
+        How fig3's disturbance is scaled on an arm other than two_link
+        (:func:`scenario_disturbance`).
+    payload_scaling : str, default "inertia"
+        How fig4's payload is scaled on an arm other than two_link (:func:`scenario_payload`).
+
+    Returns
+    -------
+    Scenario
+        The scenario, its plant carrying fig4's payload.
+
+    Raises
+    ------
+    InvalidInputError
+        Unknown scenario name or scaling, or a duration that is not a positive number.
     """
     if name not in SCENARIOS:
         raise InvalidInputError(f"unknown scenario '{name}': use one of {', '.join(SCENARIOS)}")

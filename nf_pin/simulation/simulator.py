@@ -71,18 +71,28 @@ class SimulationResult:
     q, v : (T, n) arrays
         Joint positions and velocities.
     q_desired, v_desired : (T, n) arrays
+        Desired joint positions and velocities of the trajectory at the recorded times.
     tau : (T, n) array
         Applied control torque ``u`` at the recorded times (disturbance not included; with a
         ``torque_limit``, the saturated torque the actuators applied).
     internals : dict of str -> (T,) array
         Controller internals (e.g. ``weights_norm``), recorded on the same grid.
     diverged : bool
+        True when the run had to stop early.
     message : str
         Why the run stopped early (empty when it completed).
     steps : int
         RK4 steps taken.
     wall_s : float
         Wall-clock seconds spent in the integration loop alone.
+    dt : float
+        The RK4 step (s).
+    duration : float
+        The run's length (s).
+    controller, scenario, arm : str
+        Names of the controller, the scenario and the arm of the run.
+    neurons : int or None
+        The number of neurons of a neural controller, None for the others.
     final_state : (N,) array or None
         The integrated state ``(q, q', z)`` where the run ended.
     controller_states : (T, nz) array or None
@@ -143,11 +153,25 @@ class SimulationResult:
                 f"{len(self.t)} samples x {n} joints, {state})")
 
     def summary(self) -> str:
-        """The run's figures and verdict in a few lines (:func:`~nf_pin.simulation.tracking_metrics`)."""
+        """The run's figures and verdict in a few lines (:func:`~nf_pin.simulation.tracking_metrics`).
+
+        Returns
+        -------
+        str
+            The run's one-line description, then the metrics' summary.
+        """
         return f"{self!r}\n{tracking_metrics(self).summary()}"
 
     def to_dict(self) -> dict:
-        """JSON-ready dict of every series (lists) and the run's description."""
+        """JSON-ready dict of every series (lists) and the run's description.
+
+        Returns
+        -------
+        dict
+            The names, step, duration, step count, wall time, divergence flag and message, and the
+            series ``t``, ``q``, ``v``, ``q_desired``, ``v_desired``, ``tau`` and ``internals`` as
+            lists.
+        """
         return {
             "controller": self.controller, "scenario": self.scenario, "arm": self.arm,
             "dt": self.dt, "duration": self.duration, "steps": self.steps, "wall_s": self.wall_s,
@@ -162,11 +186,17 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
              **run_options) -> SimulationResult:
     """Run ``controller`` on ``scenario`` with fixed-step RK4.
 
+    The plant options (measurement noise, sampled control, saturation, friction) are applied
+    around the controller in one stage whatever the controller's kind (module docstring): the
+    noise is added to the stage state the controller reads and taken off before ABA, the torque
+    is clipped after it, friction enters with the torque.
+
     Parameters
     ----------
     scenario : Scenario
         Arm (plant), trajectory, initial state, duration and disturbance.
     controller : Controller
+        The controller closing the loop (its kernel or its ``evaluate``).
     options : RunOptions, optional
         The run's options (step, length, recording, bounds, sampled control, saturation, noise);
         the defaults when omitted.
@@ -178,15 +208,16 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
         :class:`~nf_pin.exceptions.InvalidInputError`). More than :data:`nf_pin.limits.STEPS` RK4
         steps are refused before anything is allocated unless ``allow_large``.
 
-    The plant options (measurement noise, sampled control, saturation, friction) are applied
-    around the controller in one stage whatever the controller's kind (module docstring): the
-    noise is added to the stage state the controller reads and taken off before ABA, the torque
-    is clipped after it, friction enters with the torque.
-
     Returns
     -------
     SimulationResult
         With ``diverged = True`` and a ``message`` if the run had to stop.
+
+    Raises
+    ------
+    InvalidInputError
+        A bad run option, a step longer than the duration, a control period longer than the run,
+        too many steps, or an initial state of the wrong size.
     """
     opts = RunOptions.of(options, **run_options)
     plant = scenario.plant
