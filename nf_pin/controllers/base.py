@@ -70,7 +70,13 @@ class Kernel:
 
 
 class Reference:
-    """Desired joint position, velocity and acceleration at one instant (views, not copies)."""
+    """Desired joint position, velocity and acceleration at one instant (views, not copies).
+
+    Parameters
+    ----------
+    q, v, a : (n,) arrays
+        Desired joint positions, velocities and accelerations.
+    """
 
     __slots__ = ("q", "v", "a")
 
@@ -99,7 +105,20 @@ class Controller(ABC):
     resolved_settings: Any = None
 
     def initial_state(self, q0: np.ndarray, v0: np.ndarray, ref0: Reference) -> np.ndarray:
-        """Controller state ``z(0)`` for the arm starting at (q0, v0); empty by default."""
+        """Controller state ``z(0)`` for the arm starting at (q0, v0); empty by default.
+
+        Parameters
+        ----------
+        q0, v0 : (n,) arrays
+            The arm's initial joint positions and velocities.
+        ref0 : Reference
+            The desired trajectory at t = 0.
+
+        Returns
+        -------
+        array
+            ``z(0)``, (nz,); empty by default.
+        """
         return np.zeros(0)
 
     @abstractmethod
@@ -108,12 +127,35 @@ class Controller(ABC):
         """Torque ``u`` and controller-state derivative ``z'`` at time ``t``.
 
         Must not modify ``q``, ``v``, ``ref`` or ``z`` in place.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        q, v : (n,) arrays
+            Joint positions and velocities.
+        ref : Reference
+            Desired position, velocity and acceleration at ``t``.
+        z : array
+            The controller's state, (nz,).
+
+        Returns
+        -------
+        u : (n,) array
+            The torque (N m or N).
+        z_dot : array
+            ``z'``, (nz,).
         """
 
     def kernel(self) -> Kernel | None:
         """The compiled form of :meth:`evaluate` for the simulator, or None (then it calls :meth:`evaluate`).
 
         Built on the controller's parameters as they are at the call (the simulator calls it once per run).
+
+        Returns
+        -------
+        Kernel or None
+            The compiled law; None by default.
         """
         return None
 
@@ -122,9 +164,26 @@ class Controller(ABC):
         return type(self).evaluate is cls.evaluate
 
     def internals(self, z: np.ndarray) -> dict[str, float]:
-        """Scalars worth recording along a run (e.g. ``weights_norm``), from the state ``z``."""
+        """Scalars worth recording along a run (e.g. ``weights_norm``), from the state ``z``.
+
+        Parameters
+        ----------
+        z : array
+            The controller's state.
+
+        Returns
+        -------
+        dict of str -> float
+            Name to value; empty by default.
+        """
         return {}
 
     def parameters(self) -> dict:
-        """JSON-ready description of the controller's settings (gains, rates, ...)."""
+        """JSON-ready description of the controller's settings (gains, rates, ...).
+
+        Returns
+        -------
+        dict
+            At least ``name``.
+        """
         return {"name": self.name}

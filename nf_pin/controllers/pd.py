@@ -50,6 +50,20 @@ class PDController(Controller):
     i.e. ``u = -K C (x - x_d)`` with ``C = [r, I]``: Kp = K r, Kd = K. ``K``, ``r`` default to
     the paper's two-link values; use :func:`nf_pin.controllers.gains.default_gains` (what
     ``make_controller("pd", arm)`` does) for any other arm.
+
+    Parameters
+    ----------
+    n : int
+        Number of joints.
+    K : float or sequence of float
+        Diagonal of ``K`` (:func:`gain_matrix`), the paper's (100, 80) by default.
+    r : float or sequence of float
+        Diagonal of ``r`` (1/s), the paper's (12, 12) by default.
+
+    Raises
+    ------
+    InvalidInputError
+        A gain that is not positive and finite, or of the wrong length.
     """
 
     name = "pd"
@@ -60,21 +74,69 @@ class PDController(Controller):
         self.r = gain_matrix(r, n, "r")
 
     def evaluate(self, t, q, v, ref: Reference, z):
+        """The PD torque ``u = -K (r e + e')``; no controller state.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        q, v : (n,) arrays
+            Joint positions and velocities.
+        ref : Reference
+            Desired position, velocity and acceleration at ``t``.
+        z : array
+            The (empty) controller state.
+
+        Returns
+        -------
+        u : (n,) array
+            The torque (N m or N).
+        z_dot : array
+            Empty: PD has no state.
+        """
         s = self.r * (q - ref.q) + (v - ref.v)
         return -self.K * s, z[:0]
 
     def kernel(self) -> Kernel | None:
-        """The compiled form of :meth:`evaluate` (:func:`nf_pin.controllers.kernels.pd.pd_stage`)."""
+        """The compiled form of :meth:`evaluate` (:func:`nf_pin.controllers.kernels.pd.pd_stage`).
+
+        Returns
+        -------
+        Kernel or None
+            None when a subclass overrides :meth:`evaluate` (the simulator then calls it).
+        """
         if not self._evaluates_as(PDController):
             return None
         return Kernel(law=pd_stage, params=PDParams(r=self.r, K=self.K))
 
     def parameters(self) -> dict:
+        """JSON-ready description of the gains.
+
+        Returns
+        -------
+        dict
+            ``name``, ``K`` and ``r`` (lists).
+        """
         return {"name": self.name, "K": self.K.tolist(), "r": self.r.tolist()}
 
 
 class PDGravityController(PDController):
-    r"""PD plus gravity compensation from the nominal model: ``u = G_hat(q) - K (r e + e')``."""
+    r"""PD plus gravity compensation from the nominal model: ``u = G_hat(q) - K (r e + e')``.
+
+    Parameters
+    ----------
+    arm : Arm
+        The nominal arm whose gravity torque ``G_hat(q)`` is compensated.
+    K : float or sequence of float
+        Diagonal of ``K``, the paper's (100, 80) by default.
+    r : float or sequence of float
+        Diagonal of ``r`` (1/s), the paper's (12, 12) by default.
+
+    Raises
+    ------
+    InvalidInputError
+        A gain that is not positive and finite, or of the wrong length.
+    """
 
     name = "pd-gravity"
 
@@ -83,12 +145,38 @@ class PDGravityController(PDController):
         self.arm = arm
 
     def evaluate(self, t, q, v, ref: Reference, z):
+        """The PD torque plus the nominal gravity torque ``G_hat(q)``; no controller state.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        q, v : (n,) arrays
+            Joint positions and velocities.
+        ref : Reference
+            Desired position, velocity and acceleration at ``t``.
+        z : array
+            The (empty) controller state.
+
+        Returns
+        -------
+        u : (n,) array
+            The torque (N m or N).
+        z_dot : array
+            Empty: no state.
+        """
         u, dz = super().evaluate(t, q, v, ref, z)
         # Pinocchio directly: q comes from the simulator, already checked (Arm.gravity re-validates).
         return u + pin.computeGeneralizedGravity(self.arm.model, self.arm.data, q), dz
 
     def kernel(self) -> Kernel | None:
-        """The compiled form of :meth:`evaluate`: the PD law compiled, ``G_hat(q)`` from Pinocchio at each stage."""
+        """The compiled form of :meth:`evaluate`: the PD law compiled, ``G_hat(q)`` from Pinocchio at each stage.
+
+        Returns
+        -------
+        Kernel or None
+            None when a subclass overrides :meth:`evaluate` (the simulator then calls it).
+        """
         if not self._evaluates_as(PDGravityController):
             return None
         model, data, gravity = self.arm.model, self.arm.data, pin.computeGeneralizedGravity

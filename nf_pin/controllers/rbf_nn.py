@@ -130,16 +130,56 @@ class RBFNNController(Controller):
         self.shape = (n, self.neurons, self.L)
 
     def initial_state(self, q0, v0, ref0: Reference) -> np.ndarray:
+        """Zero initial weights (the 'totally unknown' start).
+
+        Parameters
+        ----------
+        q0, v0 : (n,) arrays
+            The arm's initial joint positions and velocities.
+        ref0 : Reference
+            The desired trajectory at t = 0.
+
+        Returns
+        -------
+        array
+            Zeros, (n N L,).
+        """
         return np.zeros(int(np.prod(self.shape)))  # "totally unknown" initial weights
 
     def evaluate(self, t, q, v, ref: Reference, z):
+        """Torque and weight derivative of the RBF law (module docstring).
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        q, v : (n,) arrays
+            Joint positions and velocities.
+        ref : Reference
+            Desired position, velocity and acceleration at ``t``.
+        z : array
+            The weights ``W_hat`` flattened, (n N L,).
+
+        Returns
+        -------
+        u : (n,) array
+            The torque (N m or N).
+        z_dot : array
+            ``d/dt W_hat`` flattened, (n N L,).
+        """
         W = z.reshape(self.shape)
         u, W_dot = rbf_law(q, v, ref.q, ref.v, ref.a, W, self.centers, self.inv_width2, self.r, self.K,
                            self.gamma, self.sigma)
         return u, W_dot.ravel()
 
     def kernel(self) -> Kernel | None:
-        """The compiled form of :meth:`evaluate` (:func:`nf_pin.controllers.kernels.rbf.rbf_law_into`, same law)."""
+        """The compiled form of :meth:`evaluate` (:func:`nf_pin.controllers.kernels.rbf.rbf_law_into`, same law).
+
+        Returns
+        -------
+        Kernel or None
+            None when a subclass overrides :meth:`evaluate` (the simulator then calls it).
+        """
         if not self._evaluates_as(RBFNNController):
             return None
         n, Nc = self.n, self.centers.shape[0]
@@ -150,10 +190,29 @@ class RBFNNController(Controller):
                       internal_names=("weights_norm", "weights_change"), internal_params=np.zeros(0))
 
     def internals(self, z) -> dict[str, float]:
+        """The size of the weights (zero at the start, so also how far they moved).
+
+        Parameters
+        ----------
+        z : array
+            The controller's state.
+
+        Returns
+        -------
+        dict of str -> float
+            ``weights_norm`` and ``weights_change``, both ``|z|``.
+        """
         w = float(np.linalg.norm(z))
         return {"weights_norm": w, "weights_change": w}
 
     def parameters(self) -> dict:
+        """JSON-ready description of the gains and the network.
+
+        Returns
+        -------
+        dict
+            ``name``, ``K``, ``r``, ``neurons``, ``width``, ``gamma``, ``sigma``, ``basis_per_neuron`` and the number of ``weights``.
+        """
         return {"name": self.name, "K": self.K.tolist(), "r": self.r.tolist(), "neurons": self.neurons,
                 "width": self.width, "gamma": self.gamma, "sigma": self.sigma, "basis_per_neuron": self.L,
                 "weights": int(np.prod(self.shape))}

@@ -123,9 +123,43 @@ class SlotineLiController(Controller):
         self.theta0_kind = theta0 if isinstance(theta0, str) else "given"
 
     def initial_state(self, q0, v0, ref0: Reference) -> np.ndarray:
+        """The initial parameter estimate ``pi_hat(0)``.
+
+        Parameters
+        ----------
+        q0, v0 : (n,) arrays
+            The arm's initial joint positions and velocities.
+        ref0 : Reference
+            The desired trajectory at t = 0.
+
+        Returns
+        -------
+        array
+            A copy of ``pi_hat(0)``, (10 nb,).
+        """
         return self.pi0.copy()
 
     def evaluate(self, t, q, v, ref: Reference, z):
+        """Torque ``u = Y_s pi_hat - K_D s`` and the adaptation law ``pi_hat' = -Gamma Y_s^T s``.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        q, v : (n,) arrays
+            Joint positions and velocities.
+        ref : Reference
+            Desired position, velocity and acceleration at ``t``.
+        z : array
+            The parameter estimate ``pi_hat``, (10 nb,).
+
+        Returns
+        -------
+        u : (n,) array
+            The torque (N m or N).
+        z_dot : array
+            ``pi_hat'``, (10 nb,).
+        """
         e, ed = q - ref.q, v - ref.v
         s = ed + self.Lambda * e
         v_r = ref.v - self.Lambda * e
@@ -146,6 +180,11 @@ class SlotineLiController(Controller):
           compiled call on the compiled regressor (:func:`~nf_pin.controllers.kernels.slotine_li.sl_stage`);
         - any other joint (:func:`~nf_pin.controllers.kernels.regressor.kinematic_tree` returns None):
           the two regressors from Pinocchio at every stage (:meth:`pinocchio_kernel`).
+
+        Returns
+        -------
+        Kernel or None
+            None when a subclass overrides :meth:`evaluate` (the simulator then calls it).
         """
         if not self._evaluates_as(SlotineLiController):
             return None
@@ -160,7 +199,13 @@ class SlotineLiController(Controller):
     def pinocchio_kernel(self) -> Kernel:
         """The compiled law on Pinocchio's regressors: two ``computeJointTorqueRegressor`` calls per stage
         from the kernel's ``dynamics`` (:meth:`kernel` for a model with joints the compiled regressor does
-        not handle; any model works)."""
+        not handle; any model works).
+
+        Returns
+        -------
+        Kernel
+            The law with its Pinocchio ``dynamics`` and the ``weights_norm`` / ``weights_change`` internals.
+        """
         n = self.n
         params = SLPinocchioParams(Lambda=self.Lambda, K_D=self.K_D, gamma=self.gamma, s=np.zeros(n),
                                    v_sum=np.zeros(n), v_diff=np.zeros(n), a_r=np.zeros(n), zero=np.zeros(n))
@@ -178,10 +223,29 @@ class SlotineLiController(Controller):
                       internal_params=self.pi0)
 
     def internals(self, z) -> dict[str, float]:
+        """The size of the parameter estimate and how far it moved.
+
+        Parameters
+        ----------
+        z : array
+            The controller's state.
+
+        Returns
+        -------
+        dict of str -> float
+            ``weights_norm`` (``|z|``) and ``weights_change`` (``|z - pi_hat(0)|``).
+        """
         return {"weights_norm": float(np.linalg.norm(z)),
                 "weights_change": float(np.linalg.norm(z - self.pi0))}
 
     def parameters(self) -> dict:
+        """JSON-ready description of the gains and the estimate's start.
+
+        Returns
+        -------
+        dict
+            ``name``, ``Lambda``, ``K_D``, ``gamma`` (a list, or one number when all are equal), ``theta0`` and the number of ``parameters``.
+        """
         return {"name": self.name, "Lambda": self.Lambda.tolist(), "K_D": self.K_D.tolist(),
                 "gamma": self.gamma.tolist() if np.ptp(self.gamma) else float(self.gamma[0]),
                 "theta0": self.theta0_kind, "parameters": int(self.pi0.size)}
