@@ -211,7 +211,8 @@ class RBFNNController(Controller):
         Returns
         -------
         dict
-            ``name``, ``K``, ``r``, ``neurons``, ``width``, ``gamma``, ``sigma``, ``basis_per_neuron`` and the number of ``weights``.
+            ``name``, ``K``, ``r``, ``neurons``, ``width``, ``gamma``, ``sigma``,
+            ``basis_per_neuron`` and the number of ``weights``.
         """
         return {"name": self.name, "K": self.K.tolist(), "r": self.r.tolist(), "neurons": self.neurons,
                 "width": self.width, "gamma": self.gamma, "sigma": self.sigma, "basis_per_neuron": self.L,

@@ -244,7 +244,8 @@ class SlotineLiController(Controller):
         Returns
         -------
         dict
-            ``name``, ``Lambda``, ``K_D``, ``gamma`` (a list, or one number when all are equal), ``theta0`` and the number of ``parameters``.
+            ``name``, ``Lambda``, ``K_D``, ``gamma`` (a list, or one number when all are equal),
+            ``theta0`` and the number of ``parameters``.
         """
         return {"name": self.name, "Lambda": self.Lambda.tolist(), "K_D": self.K_D.tolist(),
                 "gamma": self.gamma.tolist() if np.ptp(self.gamma) else float(self.gamma[0]),
