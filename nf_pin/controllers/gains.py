@@ -132,6 +132,13 @@ class GainRule:
     paper_arm: bool
 
     def to_dict(self) -> dict:
+        """JSON-ready dict of every field.
+
+        Returns
+        -------
+        dict
+            Each field by name, arrays as lists.
+        """
         return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
 
 
@@ -205,6 +212,11 @@ def gain_rule(arm, *, dt: float = DEFAULT_DT) -> GainRule:
         The *nominal* arm (what the controller may know).
     dt : float
         RK4 step the cap is computed for (1 ms).
+
+    Returns
+    -------
+    GainRule
+        The gains ``K``, ``r``, the adaptation rates and the quantities they come from.
     """
     n = arm.n
     traj = paper_trajectory(arm)

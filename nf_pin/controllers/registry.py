@@ -168,7 +168,23 @@ MODEL_CONTROLLERS: tuple[str, ...] = tuple(s.name for s in _SPECS if s.needs_mod
 
 
 def controller_spec(name: str) -> ControllerSpec:
-    """The registry entry of ``name``; :class:`~nf_pin.exceptions.InvalidInputError` listing the names if unknown."""
+    """The registry entry of ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A controller name of :data:`CONTROLLERS`.
+
+    Returns
+    -------
+    ControllerSpec
+        Its registry entry.
+
+    Raises
+    ------
+    InvalidInputError
+        Unknown name (the message lists the names).
+    """
     try:
         return CONTROLLERS[name]
     except (KeyError, TypeError):

@@ -33,7 +33,9 @@ class SinusoidTrajectory:
     Attributes
     ----------
     offset, amplitude : (n,) arrays
+        Per-joint offset ``o_j`` (rad or m) and amplitude ``a_j``.
     omegas, phases : (n, K) arrays
+        Angular frequencies ``omega_jk`` (rad/s) and phases ``phi_jk`` (rad) of the sinusoids.
     """
 
     offset: np.ndarray
@@ -43,10 +45,28 @@ class SinusoidTrajectory:
 
     @property
     def n(self) -> int:
+        """Number of joints.
+
+        Returns
+        -------
+        int
+            The length of :attr:`offset`.
+        """
         return int(np.asarray(self.offset).shape[0])
 
     def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Desired (q, v, a) at times ``t``: arrays of shape (n,) for a scalar ``t``, else (T, n)."""
+        """Desired (q, v, a) at times ``t``: arrays of shape (n,) for a scalar ``t``, else (T, n).
+
+        Parameters
+        ----------
+        t : float or (T,) array
+            Time or times (s).
+
+        Returns
+        -------
+        q, v, a : (n,) or (T, n) arrays
+            Desired joint positions, velocities and accelerations.
+        """
         t_arr = np.asarray(t, dtype=float)
         tt = np.atleast_1d(t_arr)[:, None, None]
         arg = self.omegas[None] * tt + self.phases[None]
@@ -59,6 +79,13 @@ class SinusoidTrajectory:
         return q, v, a
 
     def to_dict(self) -> dict:
+        """JSON-ready dict of the trajectory.
+
+        Returns
+        -------
+        dict
+            ``offset``, ``amplitude``, ``omegas`` and ``phases`` as lists.
+        """
         return {"offset": self.offset.tolist(), "amplitude": self.amplitude.tolist(),
                 "omegas": self.omegas.tolist(), "phases": self.phases.tolist()}
 
@@ -98,6 +125,16 @@ def paper_trajectory(arm) -> SinusoidTrajectory:
     URDF velocity limit ``v_max`` (``peak``: the pattern's peak speed per unit amplitude, 3 and
     6.84 rad/s; the amplitude scales the initial error of Eq. (32) too,
     :func:`paper_initial_state`). For ``two_link`` (limits +-pi, 50 rad/s) this is exactly Eq. (31).
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm; its position and velocity limits set the home and the amplitudes.
+
+    Returns
+    -------
+    SinusoidTrajectory
+        The desired trajectory, two sinusoids per joint.
     """
     lower, upper = arm.position_limits
     pattern = np.arange(arm.n) % 2
@@ -111,6 +148,23 @@ def paper_initial_state(arm, trajectory: SinusoidTrajectory) -> tuple[np.ndarray
 
     For any arm, the same deviation from the desired state at t = 0 per joint pattern, scaled by
     the joint's amplitude (``amplitude / 0.5``) and clipped to the joint limits.
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm; its position limits clip ``q(0)``.
+    trajectory : SinusoidTrajectory
+        The desired trajectory (:func:`paper_trajectory`), with as many joints as ``arm``.
+
+    Returns
+    -------
+    q0, v0 : (n,) arrays
+        Initial joint positions and velocities.
+
+    Raises
+    ------
+    InvalidInputError
+        The trajectory and the arm have different numbers of joints.
     """
     if trajectory.n != arm.n:
         raise InvalidInputError(f"trajectory has {trajectory.n} joints, arm '{arm.name}' has {arm.n}")

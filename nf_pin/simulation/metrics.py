@@ -24,30 +24,68 @@ class Metrics:
     """Per-joint figures of a run (lists, one value per joint).
 
     ``*_first10`` cover t < 10 s, ``*_last10`` cover t >= T - 10 s (the windows of the paper's
-    panels (a) and (b)); for runs shorter than 10 s both windows are the whole run.
+    panels (a) and (b)); for runs shorter than 10 s both windows are the whole run. A run that
+    breaks a limit is not one the real arm can execute (:func:`limit_notes`).
 
-    ``effort_ratio``: per joint, ``max |tau_j| / effort_limit_j`` (the URDF's ``<limit effort>``;
-    None for a joint without a positive finite limit, and when the limits are unknown).
-    ``effort_limit_exceeded``: None when every ratio is at most 1, else
-    ``{"joints": [1-based joint numbers above their limit], "max_ratio": the largest ratio}``:
-    the run asked for torques the real arm cannot apply.
-
-    Torques beyond the whole run's ``tau_rms`` / ``tau_max`` (whose max is the t = 0 spike of
-    the initial error, the same in every scenario): ``tau_peak_after1`` the per-joint max |u|
-    over t >= 1 s, ``tau_rms_last10`` / ``tau_max_last10`` over the last window.
-    ``window``: the length (s) of the windows actually used, ``min(10, T)``: a 5 s run's
-    "last 10 s" is its last 5 s, and tables label it so (:func:`window_label`).
-    ``t_diverged``: when a diverged run stopped (its last sample, s), else None.
-    ``torque_limit``: the actuator limits the run was saturated at (per joint; None: no
-    saturation); ``saturated_fraction``: the fraction of the recorded samples at which some
-    joint's applied torque sat on its limit, ``saturated_fraction_joints`` per joint.
-
-    ``velocity_ratio``: per joint, ``max |q'_j| / velocity_limit_j`` (the URDF's ``<limit
-    velocity>``; None without a positive finite limit); ``velocity_limit_exceeded`` as
-    ``effort_limit_exceeded``. ``position_excess``: per joint, how far (rad or m) ``q_j`` went
-    beyond its URDF range (0 inside it; None for a joint without one, such as a continuous
-    joint); ``position_limit_exceeded``: None, or ``{"joints": [...], "max_excess": ...}``.
-    A run that breaks a limit is not one the real arm can execute (:func:`limit_notes`).
+    Attributes
+    ----------
+    scenario, controller, arm : str
+        Names of the run's scenario, controller and arm.
+    duration : float
+        The run's length (s).
+    steps : int
+        RK4 steps taken.
+    wall_s : float
+        Wall-clock seconds of the integration.
+    diverged : bool
+        True when the simulator stopped the run.
+    neurons : int or None
+        Neurons of a neural controller, None for the others.
+    rms_first10, max_first10, rms_last10, max_last10 : list of float
+        RMS and max of ``|q_j - q_d,j|`` per joint over the first and the last window (rad or m).
+    tau_rms, tau_max : list of float
+        RMS and max of ``|u_j|`` per joint over the whole run (N m or N); the max is the t = 0
+        spike of the initial error, the same in every scenario.
+    weights_norm_end : float or None
+        The controller's ``weights_norm`` at the end, None when it records none.
+    message : str
+        Why the run stopped early (empty when it completed).
+    effort_ratio : list or None
+        Per joint, ``max |tau_j| / effort_limit_j`` (the URDF's ``<limit effort>``; None for a
+        joint without a positive finite limit, and when the limits are unknown).
+    effort_limit_exceeded : dict or None
+        None when every ratio is at most 1, else ``{"joints": [1-based joint numbers above their
+        limit], "max_ratio": the largest ratio}``: the run asked for torques the real arm cannot
+        apply.
+    status, status_reason : str
+        The verdict of :func:`tracking_status` (one of :data:`STATUSES`) and why.
+    tracking_ratio : float or None
+        ``max_j RMS_j / A_j`` of :func:`tracking_status` (None for a diverged run).
+    window : float
+        The length (s) of the windows actually used, ``min(10, T)``: a 5 s run's "last 10 s" is
+        its last 5 s, and tables label it so (:func:`window_label`).
+    tau_peak_after1 : list or None
+        Per-joint max ``|u|`` over t >= 1 s.
+    tau_rms_last10, tau_max_last10 : list or None
+        RMS and max of ``|u_j|`` over the last window.
+    t_diverged : float or None
+        When a diverged run stopped (its last sample, s), else None.
+    torque_limit : list or None
+        The actuator limits the run was saturated at (per joint; None: no saturation).
+    saturated_fraction : float or None
+        The fraction of the recorded samples at which some joint's applied torque sat on its limit.
+    saturated_fraction_joints : list or None
+        The same fraction per joint.
+    velocity_ratio : list or None
+        Per joint, ``max |q'_j| / velocity_limit_j`` (the URDF's ``<limit velocity>``; None
+        without a positive finite limit).
+    velocity_limit_exceeded : dict or None
+        As ``effort_limit_exceeded``, for the velocities.
+    position_excess : list or None
+        Per joint, how far (rad or m) ``q_j`` went beyond its URDF range (0 inside it; None for a
+        joint without one, such as a continuous joint).
+    position_limit_exceeded : dict or None
+        None, or ``{"joints": [...], "max_excess": ...}``.
     """
 
     scenario: str
@@ -85,8 +123,16 @@ class Metrics:
     position_limit_exceeded: dict | None = None
 
     def to_dict(self) -> dict:
-        """The fields as a dict; a diverged run's windowed figures (:data:`WINDOWED`) are None: the numbers of
-        a stopped run are not errors of the method (its ``t_diverged`` and whole-run torques stay)."""
+        """The fields as a dict; a diverged run's windowed figures (:data:`WINDOWED`) are None.
+
+        The numbers of a stopped run are not errors of the method (its ``t_diverged`` and
+        whole-run torques stay).
+
+        Returns
+        -------
+        dict
+            Every field by name.
+        """
         d = asdict(self)
         if self.diverged:
             d.update({k: None for k in WINDOWED})
@@ -101,7 +147,13 @@ class Metrics:
                 f"RMS |e| last window ({last}) rad)")
 
     def summary(self) -> str:
-        """A few readable lines: the verdict and its reason, the error windows, the torques."""
+        """A few readable lines: the verdict and its reason, the error windows, the torques.
+
+        Returns
+        -------
+        str
+            The one-line repr, then the verdict's reason, the errors, the torques and the limit notes.
+        """
         def nums(values) -> str:
             return " ".join(f"{v:.4g}" for v in values)
 
@@ -322,6 +374,24 @@ def tracking_metrics(result, *, window: float = 10.0, effort_limits=None, veloci
     the plant's URDF limits) for the effort check (:func:`effort_check`); ``velocity_limits``
     and ``position_limits`` (``(lower, upper)``) for the velocity and range checks
     (:func:`velocity_check`, :func:`position_check`; :func:`joint_limits` gives all three of an arm).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    window : float, default 10.0
+        Length of the first and last windows (s).
+    effort_limits : (n,) array, optional
+        Effort limits per joint (N m or N); the run's own by default.
+    velocity_limits : (n,) array, optional
+        Velocity limits per joint (rad/s or m/s); no velocity check without them.
+    position_limits : tuple of two (n,) arrays, optional
+        ``(lower, upper)`` joint ranges; no range check without them.
+
+    Returns
+    -------
+    Metrics
+        The run's figures and its tracking verdict.
     """
     t, e, tau = result.t, result.error, result.tau
     t_end = float(t[-1]) if len(t) else 0.0

@@ -40,6 +40,8 @@ class GKResult:
         Fuzziness exponent used.
     method : str
         ``"gk"`` or ``"fcm"``.
+    rho : ndarray, shape (c,), or None
+        The cluster volumes :math:`\rho_i = \det A_i` of GK; None for FCM.
     """
 
     centers: np.ndarray
@@ -69,7 +71,13 @@ class GKResult:
         return np.argmax(self.partition, axis=0)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable dictionary (arrays as nested lists)."""
+        """JSON-serialisable dictionary (arrays as nested lists).
+
+        Returns
+        -------
+        dict
+            The method, the fuzzifier, the number of clusters and the fields' arrays as lists.
+        """
         return {
             "method": self.method,
             "m": float(self.m),
