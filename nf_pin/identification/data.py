@@ -70,6 +70,8 @@ class IdentificationData:
         State derivatives used for fitting: true, or estimated from q (see :attr:`estimated`).
     xdot_true : (N, 2n) array or None
         The simulator's true derivatives, when known.
+    estimated : bool
+        True when :attr:`xdot` is estimated from the sampled q, False when it is the simulator's.
     source : str
         One-line description of how the data were made.
     info : dict
@@ -112,18 +114,22 @@ class IdentificationData:
 
     @property
     def n(self) -> int:
+        """Number of joints (half the state's width)."""
         return self.x.shape[1] // 2
 
     @property
     def samples(self) -> int:
+        """Number of samples N."""
         return self.x.shape[0]
 
     @property
     def q(self) -> np.ndarray:
+        """Joint positions, (N, n)."""
         return self.x[:, : self.n]
 
     @property
     def v(self) -> np.ndarray:
+        """Joint velocities, (N, n)."""
         return self.x[:, self.n:]
 
     @property
@@ -133,10 +139,18 @@ class IdentificationData:
 
     @property
     def acceleration_true(self) -> np.ndarray | None:
+        """The simulator's true ``q''``, (N, n), or None when unknown."""
         return None if self.xdot_true is None else self.xdot_true[:, self.n:]
 
     def to_dict(self) -> dict:
-        """JSON-ready summary (sizes and ranges, not the samples)."""
+        """JSON-ready summary (sizes and ranges, not the samples).
+
+        Returns
+        -------
+        dict
+            The source, the sizes, the duration (s), the per-column range of ``x``, the per-joint
+            RMS of ``u`` and :attr:`info`.
+        """
         return {"source": self.source, "samples": self.samples, "n": self.n, "estimated": self.estimated,
                 "duration": float(self.t[-1] - self.t[0]) if self.samples else 0.0,
                 "x_min": self.x.min(0).tolist(), "x_max": self.x.max(0).tolist(),
@@ -176,7 +190,15 @@ def excitation_signal(kind: str, n: int, amplitude: np.ndarray, period: float, s
 
 
 class ExcitationController(Controller):
-    """A controller plus an excitation torque: ``u = u_base(t, q, q') + e(t)``."""
+    """A controller plus an excitation torque: ``u = u_base(t, q, q') + e(t)``.
+
+    Parameters
+    ----------
+    base : Controller
+        The excited controller.
+    signal : callable
+        ``signal(t) -> (n,) array``: the excitation torque ``e(t)`` (N m or N).
+    """
 
     name = "excited"
 
@@ -186,13 +208,54 @@ class ExcitationController(Controller):
         self.name = f"{base.name}+excitation"
 
     def initial_state(self, q0, v0, ref0: Reference) -> np.ndarray:
+        """The base controller's initial state.
+
+        Parameters
+        ----------
+        q0, v0 : (n,) arrays
+            The arm's initial joint positions and velocities.
+        ref0 : Reference
+            The desired trajectory at t = 0.
+
+        Returns
+        -------
+        array
+            The base controller's ``z(0)``.
+        """
         return self.base.initial_state(q0, v0, ref0)
 
     def evaluate(self, t, q, v, ref: Reference, z):
+        """The base controller's torque plus ``e(t)``, and the base's state derivative.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        q, v : (n,) arrays
+            Joint positions and velocities.
+        ref : Reference
+            Desired position, velocity and acceleration at ``t``.
+        z : array
+            The base controller's state.
+
+        Returns
+        -------
+        u : (n,) array
+            ``u_base + e(t)``.
+        z_dot : array
+            The base controller's ``z'``.
+        """
         u, dz = self.base.evaluate(t, q, v, ref, z)
         return u + self.signal(t), dz
 
     def parameters(self) -> dict:
+        """JSON-ready description.
+
+        Returns
+        -------
+        dict
+            ``name`` and the base controller's parameters under ``base``.
+        """
         return {"name": self.name, "base": self.base.parameters()}
 
 
@@ -227,6 +290,11 @@ def collect_data(arm, *, samples: int = 400, dt: float = 0.02, excitation: float
         Excitation RMS in N m per joint; overrides ``excitation``.
     start_time : float
         Time at which sampling starts (the run is simulated from t = 0 but sampled after it).
+
+    Returns
+    -------
+    IdentificationData
+        The samples, with the excited controller and the scenario that produced them.
 
     Raises
     ------

@@ -54,8 +54,23 @@ IDENTIFY_OPTIONS = ("rules", "kappa", "fit", "bias", "ridge", "m", "seed", "samp
 def load_model(model) -> TSModel | None:
     """The T-S model in ``model``: a TSModel, an IdentificationResult, a path to a saved model, or None.
 
-    Raises :class:`~nf_pin.exceptions.ModelFileError` for a missing or unreadable file and
-    :class:`~nf_pin.exceptions.InvalidInputError` for anything else.
+    Parameters
+    ----------
+    model : TSModel, IdentificationResult, str, Path or None
+        The model, a result holding one, or the path of a saved model (checked by
+        :func:`check_model_file` before it is read).
+
+    Returns
+    -------
+    TSModel or None
+        The model; None when ``model`` is None.
+
+    Raises
+    ------
+    ModelFileError
+        A missing or unreadable file.
+    InvalidInputError
+        ``model`` is of any other type.
     """
     if model is None or isinstance(model, TSModel):
         return model
@@ -143,7 +158,13 @@ def _check_json_depth(path, text: str) -> None:
 
 
 def cache_dir() -> Path:
-    """Folder of cached T-S models: ``$NF_PIN_CACHE``, else ``$XDG_CACHE_HOME/nf-pin``, else ``~/.cache/nf-pin``."""
+    """Folder of cached T-S models: ``$NF_PIN_CACHE``, else ``$XDG_CACHE_HOME/nf-pin``, else ``~/.cache/nf-pin``.
+
+    Returns
+    -------
+    Path
+        The folder (not created here).
+    """
     env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env)
@@ -180,6 +201,25 @@ def nf_model(arm, *, cache: bool | str | Path = True, **identify_options) -> TSM
     identify), or a folder. A friction callable cannot be fingerprinted; an arm with one is
     identified afresh each time. An unreadable cache entry is identified again and replaced; an
     unwritable cache folder is not an error (the model is returned all the same).
+
+    Parameters
+    ----------
+    arm : Arm
+        The nominal arm.
+    cache : bool, str or Path, default True
+        True: the folder :func:`cache_dir`; False: always identify; else the cache folder.
+    **identify_options
+        Settings of :func:`~nf_pin.identification.identify`, by name.
+
+    Returns
+    -------
+    TSModel
+        The model; ``info["cache"]`` says where it came from (``path``, ``hit``, ``identify_s``).
+
+    Raises
+    ------
+    InvalidInputError
+        An unknown identification option, or bad settings.
     """
     unknown = set(identify_options) - set(IDENTIFY_OPTIONS)
     if unknown:
