@@ -118,6 +118,7 @@ class Job:
 
     @property
     def name(self) -> str:
+        """The job's name in tables: its ``label``, else its controller's name."""
         return self.label or self.controller
 
 
@@ -152,7 +153,13 @@ class JobOutcome:
 
 @dataclass
 class Failure:
-    """A job that raised (or whose worker died): the one-line reason."""
+    """A job that raised (or whose worker died): the one-line reason.
+
+    Attributes
+    ----------
+    message : str
+        ``ExceptionType: message`` of what went wrong.
+    """
 
     message: str
 
@@ -161,8 +168,22 @@ class Failure:
 
 
 def nominal_arm(spec: str, lock_joints=()) -> Arm:
-    """``Arm.load(spec, locked_joints=lock_joints)``, once per process and (spec, joints) (workers run
-    many jobs on one arm)."""
+    """``Arm.load(spec, locked_joints=lock_joints)``, once per process and (spec, joints).
+
+    Workers run many jobs on one arm, so the arm is loaded once and cached.
+
+    Parameters
+    ----------
+    spec : str
+        A built-in arm's name or a URDF path.
+    lock_joints : sequence of str
+        Joints fixed at their neutral position.
+
+    Returns
+    -------
+    Arm
+        The nominal arm (the same object for the same arguments).
+    """
     return _nominal_arm(spec, tuple(lock_joints or ()))
 
 
@@ -177,8 +198,21 @@ def _base_scenario(arm: str, lock_joints: tuple, scenario: str, duration: float)
 
 
 def job_scenario(job: Job) -> Scenario:
-    """The job's scenario: the base paper scenario (or the job's task) on the nominal arm with the job's
-    payload and disturbance (the realistic plant's friction comes in :func:`run_job`, through :func:`job_plant`)."""
+    """The job's scenario: the base paper scenario (or the job's task) on the nominal arm.
+
+    The job's payload and disturbance are applied over it (the realistic plant's friction comes
+    in :func:`run_job`, through :func:`job_plant`).
+
+    Parameters
+    ----------
+    job : Job
+        The job.
+
+    Returns
+    -------
+    Scenario
+        The scenario the job runs.
+    """
     arm = nominal_arm(job.arm, job.lock_joints)
     if job.task is not None:
         base = Task.from_dict(job.task).scenario(arm, duration=float(job.duration))
@@ -220,7 +254,21 @@ def build_controller(job: Job, scenario: Scenario | None = None, model=None) -> 
 
 
 def run_job(job: Job, model=None) -> JobOutcome:
-    """Run one job (module docstring). ``model``: a T-S model object overriding ``job.model``."""
+    """Run one job (module docstring).
+
+    Parameters
+    ----------
+    job : Job
+        The run to make.
+    model : TSModel, optional
+        A T-S model object overriding ``job.model``.
+
+    Returns
+    -------
+    JobOutcome
+        The run's result, metrics, controller parameters, gain condition (when asked for) and
+        timings.
+    """
     start, cpu = time.perf_counter(), time.process_time()
     scenario, plant_keywords = job_plant(job).apply(job_scenario(job))
     controller = build_controller(job, scenario, model)
@@ -264,9 +312,37 @@ class SerialExecutor:
     workers = 1
 
     def scatter(self, obj):
+        """The object itself (nothing to send in one process).
+
+        Parameters
+        ----------
+        obj : object
+            The object the calls share.
+
+        Returns
+        -------
+        object
+            ``obj``.
+        """
         return obj
 
     def run(self, fn: Callable, calls: Sequence[tuple]) -> Iterator[tuple[int, object]]:
+        """Run ``fn(*args)`` for each ``args`` of ``calls`` in order.
+
+        Parameters
+        ----------
+        fn : callable
+            The function run for each call.
+        calls : sequence of tuple
+            The positional arguments of each call.
+
+        Yields
+        ------
+        index : int
+            The call's index in ``calls``.
+        value : object
+            What ``fn`` returned, or a :class:`Failure` when it raised.
+        """
         for i, args in enumerate(calls):
             try:
                 yield i, fn(*args)
@@ -275,7 +351,13 @@ class SerialExecutor:
 
 
 class ProcessExecutor:
-    """A process pool of ``workers`` processes on this machine; results in completion order."""
+    """A process pool of ``workers`` processes on this machine; results in completion order.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Number of processes (at least 1); the machine's CPU count by default.
+    """
 
     name = "process"
 
@@ -283,9 +365,37 @@ class ProcessExecutor:
         self.workers = max(1, int(workers or os.cpu_count() or 1))
 
     def scatter(self, obj):
+        """The object itself (each call pickles it to its worker).
+
+        Parameters
+        ----------
+        obj : object
+            The object the calls share.
+
+        Returns
+        -------
+        object
+            ``obj``.
+        """
         return obj
 
     def run(self, fn: Callable, calls: Sequence[tuple]) -> Iterator[tuple[int, object]]:
+        """Run the calls on the pool (in this process for one worker or one call).
+
+        Parameters
+        ----------
+        fn : callable
+            The function run for each call.
+        calls : sequence of tuple
+            The positional arguments of each call.
+
+        Yields
+        ------
+        index : int
+            The call's index in ``calls``.
+        value : object
+            What ``fn`` returned, or a :class:`Failure` when it raised.
+        """
         if self.workers == 1 or len(calls) <= 1:
             yield from SerialExecutor().run(fn, calls)
             return
@@ -304,7 +414,17 @@ class ProcessExecutor:
 
 
 class DaskExecutor:
-    """A ``distributed.Client``: each call a task with ``retries`` (a lost worker's task runs again)."""
+    """A ``distributed.Client``: each call a task with ``retries`` (a lost worker's task runs again).
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The client of the Dask cluster.
+    retries : int, default 2
+        How often a task lost with its worker runs again.
+    key_prefix : str, default "nf-pin"
+        Prefix of the tasks' keys.
+    """
 
     name = "dask"
 
@@ -313,13 +433,44 @@ class DaskExecutor:
 
     @property
     def workers(self) -> int:
+        """Number of workers the scheduler knows now."""
         return len(self.client.scheduler_info().get("workers", {}))
 
     def scatter(self, obj):
+        """Send ``obj`` to every worker once.
+
+        Parameters
+        ----------
+        obj : object
+            The object the calls share.
+
+        Returns
+        -------
+        object
+            The future of ``obj`` to pass in the calls.
+        """
         return self.client.scatter(obj, broadcast=True, hash=False)
 
     def run(self, fn: Callable, calls: Sequence[tuple], keys: Sequence[str] | None = None
             ) -> Iterator[tuple[int, object]]:
+        """Submit each call as a task, yielding the results as they complete.
+
+        Parameters
+        ----------
+        fn : callable
+            The function run for each call.
+        calls : sequence of tuple
+            The positional arguments of each call.
+        keys : sequence of str, optional
+            The calls' task keys (after ``key_prefix``); their indices by default.
+
+        Yields
+        ------
+        index : int
+            The call's index in ``calls``.
+        value : object
+            What ``fn`` returned, or a :class:`Failure` when it raised.
+        """
         from distributed import as_completed  # dask is loaded only when a cluster is used
 
         futures = {}
@@ -350,7 +501,25 @@ def run_batch(calls: Sequence[tuple], *, fn: Callable = run_job, executor=None,
     """Run ``fn(*args)`` for every ``args`` of ``calls`` on ``executor`` (default: a 2-process pool).
 
     ``on_result(index, value)`` is called as each call completes (``value`` is a
-    :class:`Failure` when it raised). Returns the values in the order of ``calls``.
+    :class:`Failure` when it raised).
+
+    Parameters
+    ----------
+    calls : sequence of tuple
+        The positional arguments of each call.
+    fn : callable, default run_job
+        The function run for each call.
+    executor : SerialExecutor, ProcessExecutor or DaskExecutor, optional
+        Where the calls run; a 2-process pool by default.
+    on_result : callable, optional
+        ``on_result(index, value)``, called as each call completes.
+    keys : sequence of str, optional
+        Task keys of the calls (a :class:`DaskExecutor` only).
+
+    Returns
+    -------
+    list
+        The values in the order of ``calls`` (a :class:`Failure` for a call that raised).
     """
     executor = executor or ProcessExecutor(2)
     out: list = [None] * len(calls)

@@ -16,6 +16,23 @@ class Progress:
     On a terminal a tqdm bar; on a pipe or file one line per item (at most one every
     ``interval`` seconds, and always the last), so logs stay readable. ``enabled=False`` prints
     nothing.
+
+    Parameters
+    ----------
+    total : int
+        Number of items.
+    initial : int, default 0
+        Items already done (a resumed run).
+    unit : str, default "run"
+        What an item is, for the bar.
+    desc : str, default ""
+        A label before the count.
+    enabled : bool, default True
+        False prints nothing.
+    stream : file-like, optional
+        Where to write; stderr by default.
+    interval : float, default 0.0
+        Least seconds between two lines on a pipe or file.
     """
 
     def __init__(self, total: int, *, initial: int = 0, unit: str = "run", desc: str = "", enabled: bool = True,
@@ -33,7 +50,15 @@ class Progress:
                             dynamic_ncols=True)
 
     def step(self, label: str = "", **postfix) -> None:
-        """One more item done; ``label`` says which, ``postfix`` counts (e.g. ``failed=2``)."""
+        """One more item done; ``label`` says which, ``postfix`` counts (e.g. ``failed=2``).
+
+        Parameters
+        ----------
+        label : str, default ""
+            Which item was done.
+        **postfix
+            Counts to show after the label, by name.
+        """
         self.done += 1
         if not self.enabled:
             return
@@ -54,7 +79,13 @@ class Progress:
               file=self.stream, flush=True)
 
     def note(self, text: str) -> None:
-        """A line of its own (above the bar on a terminal)."""
+        """A line of its own (above the bar on a terminal).
+
+        Parameters
+        ----------
+        text : str
+            The line.
+        """
         if not self.enabled:
             return
         if self.bar is not None:
@@ -63,6 +94,7 @@ class Progress:
             print(text, file=self.stream, flush=True)
 
     def close(self) -> None:
+        """Close the terminal bar, if there is one."""
         if self.bar is not None:
             self.bar.close()
             self.bar = None
