@@ -49,7 +49,22 @@ class RecordedRun:
 
 
 def simulate_recording(scenario, controller: Controller, **simulate_options) -> RecordedRun:
-    """:func:`~nf_pin.simulation.simulate` with the controller state ``z(t)`` recorded too (compiled path)."""
+    """:func:`~nf_pin.simulation.simulate` with the controller state ``z(t)`` recorded too (compiled path).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The run's scenario.
+    controller : Controller
+        The controller.
+    **simulate_options
+        Further keywords of :func:`~nf_pin.simulation.simulate`.
+
+    Returns
+    -------
+    RecordedRun
+        The result with ``z`` at its times (an empty (T, 0) array for a controller without state).
+    """
     result = simulate(scenario, controller, record_controller_state=True, **simulate_options)
     states = result.controller_states if result.controller_states is not None else np.zeros((len(result.t), 0))
     return RecordedRun(result=result, states=states, scenario=scenario)
@@ -86,6 +101,13 @@ class LyapunovTrace:
     W_ref_kind: str
 
     def to_dict(self) -> dict:
+        """JSON-ready dict of the terms.
+
+        Returns
+        -------
+        dict
+            ``t``, the four terms, ``total`` (lists) and ``W_ref_kind``; ``W_ref`` is left out.
+        """
         return {"t": self.t.tolist(), "se": self.se.tolist(), "s0": self.s0.tolist(), "qe": self.qe.tolist(),
                 "weights": self.weights.tolist(), "total": self.total.tolist(), "W_ref_kind": self.W_ref_kind}
 
@@ -138,6 +160,25 @@ def lyapunov_along(controller: NFAdaptiveController, run: RecordedRun, *, W_ref=
     ``W`` of :func:`fit_true_weights` (the best constant weights for the plant on the run's
     states), ``"final"`` the last ``\hat W`` of the run (the weight term then ends at 0 by
     construction), or an (n, n_a) array (e.g. the final ``\hat W`` of a longer run).
+
+    Parameters
+    ----------
+    controller : NFAdaptiveController
+        The NF controller of the run.
+    run : RecordedRun
+        The run, with the controller's state recorded (:func:`simulate_recording`).
+    W_ref : {"fit", "final"} or (n, n_a) array
+        The proxy of the true weights (above).
+
+    Returns
+    -------
+    LyapunovTrace
+        The four terms of (A.1) and their sum at the run's times.
+
+    Raises
+    ------
+    InvalidInputError
+        An unknown ``W_ref`` or an array of the wrong shape.
     """
     res = run.result
     q, v, qd, vd = res.q, res.v, res.q_desired, res.v_desired
@@ -202,6 +243,27 @@ def nf_reference(controller: NFAdaptiveController, t, q_desired, v_desired, xhat
     ``v_desired`` (T, n), ``xhat_start`` (2n,). Returns (T, 2n). Only for
     ``xhat_dynamics="reference"``: under ``"ts_model"`` (Eq. (20) driven by ``u_I``) ``\hat x``
     depends on the weights and is known only from the recorded run (:func:`simulate_recording`).
+
+    Parameters
+    ----------
+    controller : NFAdaptiveController
+        The NF controller (its ``r``, ``r0`` and ``xhat_dynamics`` are read).
+    t : (T,) array
+        Times (s), from the run's start.
+    q_desired, v_desired : (T, n) arrays
+        The desired trajectory at ``t``.
+    xhat_start : (2n,) array
+        ``\hat x`` at ``t[0]``.
+
+    Returns
+    -------
+    (T, 2n) array
+        ``\hat x(t) = (\hat q, \hat q')``.
+
+    Raises
+    ------
+    InvalidInputError
+        The controller's ``xhat_dynamics`` is not ``"reference"``.
     """
     if controller.xhat_dynamics != "reference":
         raise InvalidInputError("x-hat in closed form holds for xhat_dynamics='reference' only; for a "
@@ -280,6 +342,25 @@ def v_max_along(controller: NFAdaptiveController, run_or_states, *, weights: str
     ``"initial"`` = ``\hat W(0)`` (the identified model), ``"current"`` = the recorded
     ``\hat W(t)`` (RecordedRun only), ``"final"`` = the last ``\hat W``. The Theorem's ``V`` is
     built from the true, unknown ``G_i^{-1}``, ``A_i``; the estimates stand in for them.
+
+    Parameters
+    ----------
+    controller : NFAdaptiveController
+        The NF controller of the run.
+    run_or_states : RecordedRun, SimulationResult or (T, 2n) array
+        The run, or its premise states (above).
+    weights : {"initial", "current", "final"}
+        Which ``\hat W`` stands in ``V`` (above).
+
+    Returns
+    -------
+    float
+        ``V_max``.
+
+    Raises
+    ------
+    InvalidInputError
+        An unknown ``weights``, or one the given run cannot provide, or states of the wrong shape.
     """
     theta, W = _premise_and_weights(controller, run_or_states, weights)
     V = v_matrix(controller, theta, W)
@@ -294,7 +375,25 @@ def gain_condition_for_run(arm, controller: NFAdaptiveController, run, *, weight
     :func:`v_max_along`; ``M_G = \tfrac12 \sup \|\dot M\|`` from
     :func:`nf_pin.properties.verify_properties` (entry ``inertia_rate_bound``) on ``arm`` under
     the run's velocity bound ``\max_t |q'_j|`` (Remark 2 needs one, reading note 8); then
-    :func:`nf_pin.properties.gain_condition`. Returns the ``GainCondition``.
+    :func:`nf_pin.properties.gain_condition`.
+
+    Parameters
+    ----------
+    arm : Arm
+        The plant of the run (its ``M_G`` is estimated).
+    controller : NFAdaptiveController
+        The NF controller of the run.
+    run : RecordedRun or SimulationResult
+        The run.
+    weights : {"initial", "current", "final"}
+        Which ``\hat W`` stands in ``V`` (:func:`v_max_along`).
+    samples : int, default 100
+        Random states of the ``M_G`` estimate (:func:`~nf_pin.properties.verify_properties`).
+
+    Returns
+    -------
+    GainCondition
+        Both sides of (30) and whether it holds.
     """
     result = run.result if isinstance(run, RecordedRun) else run
     v_bound = np.max(np.abs(result.v), axis=0)

@@ -34,7 +34,23 @@ __all__ = ["PlantSettings", "resolve_torque_limit", "parse_torque_limit", "parse
 
 
 def parse_torque_limit(text: str):
-    """``urdf`` | ``none`` | ``V`` | ``V1,V2,...`` (the CLI's ``--torque-limit``) -> ``"urdf"``, None, float, tuple."""
+    """``urdf`` | ``none`` | ``V`` | ``V1,V2,...`` (the CLI's ``--torque-limit``) -> ``"urdf"``, None, float, tuple.
+
+    Parameters
+    ----------
+    text : str
+        The option's text.
+
+    Returns
+    -------
+    str, None, float or tuple of float
+        ``"urdf"``, None for ``none``, one limit, or one limit per joint (N m or N).
+
+    Raises
+    ------
+    InvalidInputError
+        Text that is none of these.
+    """
     text = str(text).strip()
     if text.lower() in ("urdf", "none"):
         return None if text.lower() == "none" else "urdf"
@@ -51,6 +67,25 @@ def resolve_torque_limit(spec, arm) -> np.ndarray | None:
 
     A joint whose URDF gives no positive finite effort is left unlimited (``inf``); ``"urdf"`` on an
     arm with no limit at all is an error (saturation would silently do nothing).
+
+    Parameters
+    ----------
+    spec : str, float, sequence of float or None
+        ``"urdf"``, ``"none"``, None, the text :func:`parse_torque_limit` reads, one limit or one per
+        joint.
+    arm : Arm
+        The plant, whose URDF effort limits ``"urdf"`` reads.
+
+    Returns
+    -------
+    (n,) array or None
+        The limits (N m or N; ``inf``: a joint without one), None for no saturation.
+
+    Raises
+    ------
+    InvalidInputError
+        ``"urdf"`` on an arm without effort limits, the wrong number of values, or a value that is
+        not a finite number > 0.
     """
     if spec is None or (isinstance(spec, str) and spec.lower() == "none"):
         return None
@@ -88,7 +123,23 @@ def describe_torque_limit(spec) -> str:
 
 
 def parse_friction(text: str) -> tuple:
-    """``VISCOUS[:COULOMB]``, each a number or ``V1,V2,...`` (the CLI's ``--friction``) -> (viscous, coulomb)."""
+    """``VISCOUS[:COULOMB]``, each a number or ``V1,V2,...`` (the CLI's ``--friction``) -> (viscous, coulomb).
+
+    Parameters
+    ----------
+    text : str
+        The option's text.
+
+    Returns
+    -------
+    viscous, coulomb : float or tuple of float
+        The coefficients, one or one per joint (``coulomb`` 0 when not given).
+
+    Raises
+    ------
+    InvalidInputError
+        Text not of this form.
+    """
     parts = str(text).split(":")
     if len(parts) > 2 or not parts[0].strip():
         raise InvalidInputError(f"--friction must be VISCOUS[:COULOMB] (each a number or V1,V2,...), got {text!r}")
@@ -103,7 +154,22 @@ def parse_friction(text: str) -> tuple:
 
 
 def with_friction(arm, viscous=None, coulomb=None):
-    """``arm`` with viscous + Coulomb joint friction (None for both: ``arm`` unchanged)."""
+    """``arm`` with viscous + Coulomb joint friction (None for both: ``arm`` unchanged).
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm.
+    viscous : float or sequence of float, optional
+        Viscous coefficients, one or one per joint (0 when None).
+    coulomb : float or sequence of float, optional
+        Coulomb coefficients, one or one per joint (0 when None).
+
+    Returns
+    -------
+    Arm
+        A copy of ``arm`` with the friction (:class:`~nf_pin.arm.JointFriction`), or ``arm``.
+    """
     if viscous is None and coulomb is None:
         return arm
     return arm.with_friction(JointFriction.per_joint(arm.n, viscous or 0.0, coulomb or 0.0))
@@ -138,18 +204,52 @@ class PlantSettings:
 
     @classmethod
     def of(cls, mapping) -> PlantSettings:
-        """The settings among ``mapping``'s keys (the others are not the plant's)."""
+        """The settings among ``mapping``'s keys (the others are not the plant's).
+
+        Parameters
+        ----------
+        mapping : mapping
+            Keys and values, some of them fields of :class:`PlantSettings`.
+
+        Returns
+        -------
+        PlantSettings
+            The settings from the keys that are fields.
+        """
         return cls(**{f.name: mapping[f.name] for f in dataclasses.fields(cls) if f.name in mapping})
 
     def check(self, arm) -> None:
-        """Refuse settings that do not fit ``arm`` (one line), before any work is done."""
+        """Refuse settings that do not fit ``arm`` (one line), before any work is done.
+
+        Parameters
+        ----------
+        arm : Arm
+            The plant the settings are for.
+
+        Raises
+        ------
+        InvalidInputError
+            A torque limit or friction that does not fit ``arm``.
+        """
         resolve_torque_limit(self.torque_limit, arm)
         with_friction(arm, self.friction_viscous, self.friction_coulomb)
 
     def apply(self, scenario):
-        """``(scenario, simulate_keywords)``: the scenario with the friction in its plant, and the
-        :class:`~nf_pin.simulation.RunOptions` fields for the saturation and the noise, as keywords of
-        :func:`~nf_pin.simulation.simulate` (only those set: a paper run has none)."""
+        """``(scenario, simulate_keywords)``: the scenario with the friction in its plant, and the run options.
+
+        Parameters
+        ----------
+        scenario : Scenario
+            The run's scenario.
+
+        Returns
+        -------
+        scenario : Scenario
+            The scenario with the friction in its plant (``scenario`` itself without friction).
+        simulate_keywords : dict
+            The :class:`~nf_pin.simulation.RunOptions` fields for the saturation and the noise, as
+            keywords of :func:`~nf_pin.simulation.simulate` (only those set: a paper run has none).
+        """
         if self.friction_viscous is not None or self.friction_coulomb is not None:
             scenario = dataclasses.replace(
                 scenario, plant=with_friction(scenario.plant, self.friction_viscous, self.friction_coulomb))
@@ -162,5 +262,12 @@ class PlantSettings:
         return scenario, out
 
     def to_dict(self) -> dict:
+        """JSON-ready dict of the fields.
+
+        Returns
+        -------
+        dict
+            Every field by name, tuples as lists.
+        """
         return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
                 for f in dataclasses.fields(self)}
