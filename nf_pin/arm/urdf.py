@@ -32,6 +32,11 @@ def validate_urdf(path: str | Path):
     every joint's parent and child link exist; no link has two parent joints; there is at least
     one movable joint; joint types are ones an arm can have (no ``floating``/``planar``).
 
+    Parameters
+    ----------
+    path : str or Path
+        The URDF file.
+
     Returns
     -------
     yourdfpy.URDF

@@ -113,7 +113,13 @@ class PropertyCheck:
     worst: dict | None = None
 
     def to_dict(self) -> dict:
-        """JSON-ready fields (numpy scalars and arrays become Python numbers and lists)."""
+        """JSON-ready fields (numpy scalars and arrays become Python numbers and lists).
+
+        Returns
+        -------
+        dict
+            ``name``, ``holds``, ``value``, ``tolerance``, ``explanation`` and, when known, ``worst``.
+        """
         out = {"name": self.name, "holds": self.holds, "value": jsonable(self.value),
                "tolerance": float(self.tolerance), "explanation": self.explanation}
         if self.worst is not None:
@@ -166,14 +172,27 @@ class PropertyReport:
                 f"samples: {verdict})")
 
     def summary(self) -> str:
-        """One line per property: holds / FAILS / undecided and what was measured (``print(report.summary())``)."""
+        """One line per property: holds / FAILS / undecided and what was measured (``print(report.summary())``).
+
+        Returns
+        -------
+        str
+            The one-line repr, then one line per property.
+        """
         marks = {True: "holds    ", False: "FAILS    ", None: "undecided"}
         lines = [repr(self)]
         lines += [f"  {marks[p.holds]} {p.name:<22} {p.explanation}" for p in self.properties]
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
-        """JSON-ready report."""
+        """JSON-ready report.
+
+        Returns
+        -------
+        dict
+            The arm, its joints, the sampling (samples, seed, velocity bound), ``all_hold`` and each
+            property's dict.
+        """
         return {"arm": self.arm, "n": self.n, "samples": self.samples, "seed": self.seed,
                 "velocity_bound": np.asarray(self.velocity_bound, dtype=float).tolist(),
                 "all_hold": self.all_hold, "properties": [p.to_dict() for p in self.properties]}
@@ -184,6 +203,23 @@ class PropertyReport:
         ``V_max = sup_t ||V||`` of Eqs. (27)-(28) is measured along a controller run. Without it
         the entry says whether (30) fails for every ``V_max`` (``K_m <= M_G``, ``holds=False``) or
         else up to which ``V_max`` it would hold (``holds=None``).
+
+        Parameters
+        ----------
+        K, r : float, (n,) array or (n, n) array
+            The controller's gains: one value, the diagonal, or the matrix.
+        V_max : float, optional
+            ``sup_t ||V||`` measured along a run.
+
+        Returns
+        -------
+        PropertyReport
+            A new report with the ``gain_condition`` entry.
+
+        Raises
+        ------
+        InvalidInputError
+            A gain that is not numbers of one of these shapes.
         """
         K, r = self._gain(K, "K"), self._gain(r, "r")
         rate_bound = self["inertia_rate_bound"].value

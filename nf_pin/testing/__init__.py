@@ -36,7 +36,23 @@ __all__ = ["PROPERTY_NAMES", "assert_physical", "assert_properties", "failure_me
 
 
 def load_for_testing(arm_or_path) -> Arm:
-    """An :class:`Arm` as given, or loaded from a URDF path / built-in name (mesh warnings silenced)."""
+    """An :class:`Arm` as given, or loaded from a URDF path / built-in name (mesh warnings silenced).
+
+    Parameters
+    ----------
+    arm_or_path : Arm, str or Path
+        An arm, a URDF path or a built-in arm's name.
+
+    Returns
+    -------
+    Arm
+        The arm.
+
+    Raises
+    ------
+    NfPinError
+        The URDF cannot be loaded (the loader's one-line message).
+    """
     if isinstance(arm_or_path, Arm):
         return arm_or_path
     with warnings.catch_warnings():
@@ -49,7 +65,20 @@ def _vector(v) -> str:
 
 
 def failure_message(arm_name: str, check: PropertyCheck) -> str:
-    """One readable line for a failed property: name, where (q, q'), how much, against what."""
+    """One readable line for a failed property: name, where (q, q'), how much, against what.
+
+    Parameters
+    ----------
+    arm_name : str
+        The arm's name.
+    check : PropertyCheck
+        The failed check (its ``worst`` sample says where, when known).
+
+    Returns
+    -------
+    str
+        The line, its parts joined by ``"; "``.
+    """
     parts = [f"arm '{arm_name}': property '{check.name}' does not hold"]
     w = check.worst
     if w:
@@ -120,6 +149,18 @@ def physical_report(urdf: str | Path, *, locked_joints: Sequence[str] = ()) -> l
     The XML checks of :func:`nf_pin.arm.physical.physical_problems` (all of them, not only the
     first), then -- when those pass -- loading as :meth:`Arm.from_urdf` does: tree structure,
     Pinocchio's parser, mimic joints, no massless movable subtree, ``M(q)`` positive definite.
+
+    Parameters
+    ----------
+    urdf : str or Path
+        The URDF file.
+    locked_joints : sequence of str
+        Joints fixed at their neutral position when the arm is loaded.
+
+    Returns
+    -------
+    list of str
+        One line per problem; empty when the arm is physical.
     """
     path = Path(urdf)
     try:
@@ -147,6 +188,18 @@ def assert_physical(urdf, *, locked_joints: Sequence[str] = ()) -> None:
     unlocked mimic joint, every movable joint moving some mass and ``M(q)`` positive definite.
     ``urdf`` is a path, or an :class:`Arm` (its source URDF is checked, or only its model when it
     has none).
+
+    Parameters
+    ----------
+    urdf : str, Path or Arm
+        The URDF file, or an arm.
+    locked_joints : sequence of str
+        Joints fixed at their neutral position when the arm is loaded.
+
+    Raises
+    ------
+    AssertionError
+        The arm is not physical; the message lists every problem.
     """
     if isinstance(urdf, Arm):
         if urdf.source is None:

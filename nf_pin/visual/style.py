@@ -98,6 +98,11 @@ def figure_style() -> Iterator[None]:
 
     Matplotlib reads rcParams when artists are created and when a figure is drawn, so both the
     plotting and the saving happen inside this context.
+
+    Yields
+    ------
+    None
+        Inside the context the house rcParams are in force.
     """
     with matplotlib.rc_context(RC_PARAMS):
         yield
@@ -105,7 +110,28 @@ def figure_style() -> Iterator[None]:
 
 def new_figure(nrows: int = 1, ncols: int = 1, *, height: float = 3.0, width: float = FIGURE_WIDTH,
                sharex: bool = False, squeeze: bool = False):
-    """A :class:`~matplotlib.figure.Figure` on the Agg canvas and its axes (call inside :func:`figure_style`)."""
+    """A :class:`~matplotlib.figure.Figure` on the Agg canvas and its axes (call inside :func:`figure_style`).
+
+    Parameters
+    ----------
+    nrows, ncols : int, default 1
+        The grid of axes.
+    height : float, default 3.0
+        Figure height (inches).
+    width : float, default FIGURE_WIDTH
+        Figure width (inches).
+    sharex : bool, default False
+        Share the x axis between the axes.
+    squeeze : bool, default False
+        As :meth:`matplotlib.figure.Figure.subplots`: False gives a 2-D array of axes always.
+
+    Returns
+    -------
+    fig : Figure
+        The figure, with the constrained layout.
+    axes : array of Axes or Axes
+        Its axes.
+    """
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=squeeze)
@@ -113,7 +139,18 @@ def new_figure(nrows: int = 1, ncols: int = 1, *, height: float = 3.0, width: fl
 
 
 def controller_color(name: str) -> str:
-    """Colour of controller ``name`` (a stable colour for names not in :data:`CONTROLLER_COLORS`)."""
+    """Colour of controller ``name`` (a stable colour for names not in :data:`CONTROLLER_COLORS`).
+
+    Parameters
+    ----------
+    name : str
+        The controller's name.
+
+    Returns
+    -------
+    str
+        A Matplotlib colour.
+    """
     name = str(name)
     if name in CONTROLLER_COLORS:
         return CONTROLLER_COLORS[name]
@@ -121,12 +158,34 @@ def controller_color(name: str) -> str:
 
 
 def controller_label(name: str) -> str:
-    """Legend label of controller ``name``."""
+    """Legend label of controller ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The controller's name.
+
+    Returns
+    -------
+    str
+        Its label of :data:`CONTROLLER_LABELS`, else the name itself (``controller`` when empty).
+    """
     return CONTROLLER_LABELS.get(str(name), str(name) or "controller")
 
 
 def joint_linestyle(j: int):
-    """Line style of joint ``j`` (0-based): q1 solid, q2 dotted, q3 dashed, q4 dash-dot, ..."""
+    """Line style of joint ``j`` (0-based): q1 solid, q2 dotted, q3 dashed, q4 dash-dot, ...
+
+    Parameters
+    ----------
+    j : int
+        The joint's index, from 0.
+
+    Returns
+    -------
+    str or tuple
+        A Matplotlib line style (the styles repeat past the last).
+    """
     return _JOINT_LINESTYLES[int(j) % len(_JOINT_LINESTYLES)]
 
 
@@ -151,7 +210,20 @@ def joint_label(j: int) -> str:
 
 
 def save_figure(fig: Figure, path) -> Path:
-    """Save ``fig`` as a PNG at ``path``, atomically, with the house resolution; returns the path."""
+    """Save ``fig`` as a PNG at ``path``, atomically, with the house resolution.
+
+    Parameters
+    ----------
+    fig : Figure
+        The figure.
+    path : str or Path
+        The PNG file to write.
+
+    Returns
+    -------
+    Path
+        The path written.
+    """
     def _write(fh) -> None:
         with figure_style():
             fig.savefig(fh, format="png", dpi=DPI)
