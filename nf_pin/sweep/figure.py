@@ -50,7 +50,22 @@ def _fmt(v) -> str:
 
 
 def summary_figure(spec: SweepSpec, table, path: Path) -> Path:
-    """Write the summary heat map of a results table (PNG, atomically, house style) and return its path."""
+    """Write the summary heat map of a results table (PNG, atomically, house style).
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep (its ``figure_axes`` and controllers).
+    table : pyarrow.Table
+        The results table (:meth:`~nf_pin.sweep.ResultStore.consolidate`).
+    path : Path
+        The PNG file to write.
+
+    Returns
+    -------
+    Path
+        The path written.
+    """
     rows = table.to_pylist()
     x, y = spec.figure_axes()
     ctrls = sorted(spec.controllers, key=lambda c: (c not in MODEL_CONTROLLERS, spec.controllers.index(c)))

@@ -92,6 +92,14 @@ class SweepReport:
         return 60.0 * self.computed / self.compute_s if self.compute_s > 0 else float("nan")
 
     def to_dict(self) -> dict:
+        """JSON-ready dict of the report.
+
+        Returns
+        -------
+        dict
+            The folder, the point counts, the timings, the workers and mode, the points per minute
+            (None when nothing was computed) and the files written.
+        """
         return {"out": str(self.out), "total": self.total, "reused": self.reused, "computed": self.computed,
                 "ok": self.ok, "diverged": self.diverged, "failed": self.failed,
                 "not_tracking": self.not_tracking, "over_effort": self.over_effort, "pending": self.pending,

@@ -243,6 +243,7 @@ class SweepSpec:
     duration, dt : float
         Simulated seconds and RK4 step.
     controllers : tuple of str
+        The registry names of the controllers swept.
     mode : str
         ``grid`` (Cartesian product of the values) or ``random`` (``samples`` draws).
     parameters : dict of str -> ParameterRange
@@ -258,7 +259,12 @@ class SweepSpec:
         The two parameters of the summary heat map (x, y), or None to choose the first two swept.
     n : int
         Number of joints of the arm.
+    name : str
+        The spec's ``name``, else its file's stem (empty without a file).
     source : Path or None
+        The spec file, None for a spec built from a dict.
+    plant : dict
+        ``[plant]``'s fixed settings of the simulated plant (only those given).
     """
 
     arm: str
@@ -282,7 +288,25 @@ class SweepSpec:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_dict(cls, data: dict, *, source: str | Path | None = None) -> SweepSpec:
-        """Validate a parsed TOML document; :class:`SweepSpecError` (one line) on any problem."""
+        """Validate a parsed TOML document.
+
+        Parameters
+        ----------
+        data : dict
+            The parsed TOML document.
+        source : str or Path, optional
+            The file it came from, named in the messages.
+
+        Returns
+        -------
+        SweepSpec
+            The validated spec, defaults filled in.
+
+        Raises
+        ------
+        SweepSpecError
+            One line on any problem.
+        """
         where = str(source) if source is not None else "sweep spec"
         depth = nesting_depth(data)
         if depth > MAX_SPEC_DEPTH:
@@ -291,7 +315,13 @@ class SweepSpec:
         return _build(data, where, Path(source) if source is not None else None)
 
     def to_dict(self) -> dict:
-        """The normalized spec (defaults filled in), JSON-ready; its hash is :attr:`spec_hash`."""
+        """The normalized spec (defaults filled in), JSON-ready; its hash is :attr:`spec_hash`.
+
+        Returns
+        -------
+        dict
+            Every setting of the spec; ``plant`` and ``lock_joints`` only when given.
+        """
         return {
             "name": self.name, "arm": self.arm, "scenario": self.scenario, "duration": self.duration, "dt": self.dt,
             "controllers": list(self.controllers), "mode": self.mode, "samples": self.samples, "seed": self.seed,
@@ -309,14 +339,27 @@ class SweepSpec:
 
     @property
     def uses_model(self) -> bool:
+        """True when a controller of the sweep needs a T-S model (an NF controller)."""
         return any(c in MODEL_CONTROLLERS for c in self.controllers)
 
     def swept_parameters(self) -> list[str]:
-        """Parameters taking more than one value, in file order."""
+        """Parameters taking more than one value, in file order.
+
+        Returns
+        -------
+        list of str
+            Their names.
+        """
         return [k for k, v in self.parameters.items() if v.swept]
 
     def figure_axes(self) -> tuple[str | None, str | None]:
-        """(x, y) parameters of the summary heat map: ``[figure]`` or the first two swept."""
+        """(x, y) parameters of the summary heat map: ``[figure]`` or the first two swept.
+
+        Returns
+        -------
+        x, y : str or None
+            The parameters' names (None where fewer are swept).
+        """
         if self.figure:
             return self.figure
         swept = self.swept_parameters()
@@ -324,7 +367,13 @@ class SweepSpec:
 
     # ------------------------------------------------------------------ points
     def combinations(self) -> list[dict]:
-        """Parameter combinations (all parameters), grid order or seeded random draws."""
+        """Parameter combinations (all parameters), grid order or seeded random draws.
+
+        Returns
+        -------
+        list of dict
+            One dict of parameter name to value per combination.
+        """
         names = list(self.parameters)
         if self.mode == "grid":
             grids = [self.parameters[k].values for k in names]
@@ -341,6 +390,11 @@ class SweepSpec:
         A controller's point keeps the plant parameters and the parameters it uses
         (``CONTROLLER_PARAMETERS``); combinations that differ only in parameters a controller
         ignores give one point for it (e.g. one PD point per payload when ``sigma`` is swept).
+
+        Returns
+        -------
+        list of SweepPoint
+            The points, each once.
         """
         out: list[SweepPoint] = []
         seen: set[str] = set()
@@ -369,7 +423,13 @@ class SweepSpec:
         return out
 
     def vector_parameters(self) -> set[str]:
-        """Parameters given per joint somewhere in the spec (their table column is a list)."""
+        """Parameters given per joint somewhere in the spec (their table column is a list).
+
+        Returns
+        -------
+        set of str
+            Their names.
+        """
         out = set()
         for k, rng in self.parameters.items():
             if rng.values is not None and any(isinstance(v, tuple) for v in rng.values):
@@ -379,6 +439,16 @@ class SweepSpec:
 
 def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a sweep spec TOML file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The spec file.
+
+    Returns
+    -------
+    SweepSpec
+        The validated spec.
 
     Raises
     ------

@@ -56,6 +56,16 @@ def table_schema(spec: SweepSpec) -> pa.Schema:
     of the spec (float64, int64 for ``identification_seed``, a list of floats when a value is
     given per joint; null for a controller that does not use it), then the results
     (``_RESULT_COLUMNS``).
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+
+    Returns
+    -------
+    pyarrow.Schema
+        The columns and their types.
     """
     vec = spec.vector_parameters()
     fields = [("point_id", pa.string()), ("index", pa.int64()), ("controller", pa.string()), ("arm", pa.string()),
@@ -74,7 +84,15 @@ def atomic_write(path: Path, write) -> Path:
 
 
 class ResultStore:
-    """The output folder of one sweep spec (see the module docstring)."""
+    """The output folder of one sweep spec (see the module docstring).
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    spec : SweepSpec
+        The sweep whose results it holds.
+    """
 
     def __init__(self, out: Path, spec: SweepSpec) -> None:
         self.out = Path(out)
@@ -87,10 +105,27 @@ class ResultStore:
     def open(cls, out, spec: SweepSpec, *, force: bool = False) -> ResultStore:
         """Create ``out`` or reopen it for the same spec.
 
-        Raises :class:`OutputError` when ``out`` was made by a different spec (unless ``force``:
-        then the folder is taken over, and the parts of points that are also in this spec, same
-        id hence same settings, are reused), when it is a folder that holds other files and no
-        ``sweep.json`` (a sweep never writes among files it did not write), or cannot be written.
+        Parameters
+        ----------
+        out : str or Path
+            The output folder.
+        spec : SweepSpec
+            The sweep.
+        force : bool, default False
+            Take over a folder made by a different spec; the parts of points that are also in this
+            spec (same id, hence same settings) are reused.
+
+        Returns
+        -------
+        ResultStore
+            The store, its ``parts`` folder created.
+
+        Raises
+        ------
+        OutputError
+            ``out`` was made by a different spec (unless ``force``), is a file, is a folder that
+            holds other files and no ``sweep.json`` (a sweep never writes among files it did not
+            write), or cannot be written.
         """
         store = cls(Path(out), spec)
         meta_path = store.out / "sweep.json"
@@ -135,10 +170,33 @@ class ResultStore:
         unlock_folder(self.lock_path)
 
     def part_path(self, point_id: str) -> Path:
+        """The file of a point's row.
+
+        Parameters
+        ----------
+        point_id : str
+            The point's id.
+
+        Returns
+        -------
+        Path
+            ``parts/<point_id>.parquet`` inside the folder.
+        """
         return self.parts / f"{point_id}.parquet"
 
     def write_row(self, row: dict) -> Path:
-        """Write one finished point as ``parts/<point_id>.parquet`` (atomically; replaces an older one)."""
+        """Write one finished point as ``parts/<point_id>.parquet`` (atomically; replaces an older one).
+
+        Parameters
+        ----------
+        row : dict
+            The point's results, by column of :func:`table_schema` (``point_id`` included).
+
+        Returns
+        -------
+        Path
+            The file written.
+        """
         table = pa.Table.from_pylist([self._conform(row)], schema=self.schema)
         return atomic_write(self.part_path(row["point_id"]), lambda fh: pq.write_table(table, fh))
 
@@ -154,7 +212,18 @@ class ResultStore:
         return out
 
     def read_part(self, point_id: str) -> pa.Table | None:
-        """The row of a finished point, cast to this spec's schema, or None (missing, unreadable, other schema)."""
+        """The row of a finished point, cast to this spec's schema, or None (missing, unreadable, other schema).
+
+        Parameters
+        ----------
+        point_id : str
+            The point's id.
+
+        Returns
+        -------
+        pyarrow.Table or None
+            The one-row table, or None.
+        """
         path = self.part_path(point_id)
         if not path.exists():
             return None
@@ -174,6 +243,16 @@ class ResultStore:
         """point_id -> status of the points of ``points`` already done (``ok`` or ``diverged``).
 
         ``failed`` points are not done: a re-run computes them again.
+
+        Parameters
+        ----------
+        points : iterable of SweepPoint
+            The points to look for.
+
+        Returns
+        -------
+        dict of str -> str
+            ``point_id`` to ``"ok"`` or ``"diverged"``, for the points done.
         """
         on_disk = {p.stem for p in self.parts.glob("*.parquet")}
         out = {}
@@ -191,6 +270,18 @@ class ResultStore:
         """Write ``results.parquet`` (and ``results.csv``): one row per point of ``points`` done, in point order.
 
         Rows are deduplicated by point id (one part per id, the latest write wins).
+
+        Parameters
+        ----------
+        points : sequence of SweepPoint
+            The sweep's points, in order.
+        csv_too : bool, default False
+            Write ``results.csv`` as well.
+
+        Returns
+        -------
+        pyarrow.Table
+            The results table written.
         """
         tables = {}
         for p in points:
