@@ -109,9 +109,6 @@ NOT_YET_VALID: set[str] = {
     "nf_pin.NFAdaptiveController.signals",
     "nf_pin.NFAdaptiveController.split_state",
     "nf_pin.controllers.nf_law",
-    "nf_pin.visual.animation_frames",
-    "nf_pin.visual.kinematic_geometry",
-    "nf_pin.visual.write_report_page",
     # league/tuning: docstrings after h23p's merge
     "nf_pin.league.LeaguePoint",
     "nf_pin.league.LeaguePreset",

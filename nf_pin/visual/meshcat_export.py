@@ -85,6 +85,15 @@ def kinematic_geometry(model: pin.Model, tool_frame: str | None = None, *,
     origin to the origin of every child joint (and to ``tool_frame`` for the link carrying the
     tool). Sizes scale with the arm's reach (the sum of the link lengths).
 
+    Parameters
+    ----------
+    model : pinocchio.Model
+        The arm's kinematic model.
+    tool_frame : str, optional
+        The tool's frame; the link carrying it gets a cylinder to it.
+    link_rgba, joint_rgba : sequence of 4 floats
+        Colours (RGBA, 0-1) of the links and the joints.
+
     Returns
     -------
     pinocchio.GeometryModel
@@ -259,10 +268,22 @@ def animation_frames(arm, result, fps: float = 30, *, show_desired: bool = True)
     arm : Arm
         The arm the run was simulated on (its nominal model: a payload does not change shapes).
     result : SimulationResult
+        The run to animate.
     fps : float
         Frames per second of simulated time.
     show_desired : bool
         Include the ghost of the desired configuration.
+
+    Returns
+    -------
+    AnimationFrames
+        The frame times and each node's placement at each frame.
+
+    Raises
+    ------
+    InvalidInputError
+        ``arm`` is not an Arm, ``result`` not a SimulationResult of ``arm`` with increasing times,
+        or a bad ``fps``.
     """
     fps = _check_inputs(arm, result, fps)
     t = np.asarray(result.t, dtype=float)

@@ -400,8 +400,41 @@ def write_report_page(path, *, arm, results: dict, scenarios: dict | None = None
                       claims=(), extras=None, identification=None, title: str | None = None) -> Path:
     """Write ``report.html`` (atomically): the runs of ``results`` on one page, offline.
 
-    Parameters are those of :func:`report_payload`; ``path`` must end in ``.html``.
-    Returns the path written.
+    Parameters
+    ----------
+    path : str or Path
+        The page to write; it must end in ``.html`` (or ``.htm``).
+    arm : Arm
+        The nominal arm of the runs.
+    results : dict
+        ``(scenario, controller)`` to SimulationResult.
+    scenarios : dict, optional
+        Scenario name to its :class:`~nf_pin.simulation.Scenario` (description, disturbance,
+        payload).
+    metrics : sequence of Metrics
+        The runs' metrics.
+    properties : PropertyReport, optional
+        The arm's property report.
+    claims : sequence
+        The verdicts of :func:`nf_pin.report.claim_verdicts`.
+    extras : dict, optional
+        ``extras[(s, c)]["gain_condition"]``: the gain condition (30) of the NF runs.
+    identification : dict, optional
+        The JSON-ready summary of the identification, shown with the runs.
+    title : str, optional
+        The page's title.
+
+    Returns
+    -------
+    Path
+        The path written.
+
+    Raises
+    ------
+    InvalidInputError
+        No runs to report.
+    OutputError
+        A path that does not end in ``.html`` or cannot be written.
     """
     out = check_output_path(path, suffix=(".html", ".htm"))
     meta, blob = report_payload(arm, results, scenarios=scenarios, metrics=metrics, properties=properties,
