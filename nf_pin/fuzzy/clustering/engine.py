@@ -1,6 +1,6 @@
 r"""The engine shared by GK and FCM: memberships, weights, blocked threaded passes, the iteration loop.
 
-GK runs one compiled pass per iteration (:meth:`_Kernels.gk_pass`, :mod:`.kernels`: distances,
+GK runs one compiled pass per iteration (:meth:`_Kernels.gk_pass`, :mod:`nf_pin.fuzzy.clustering.kernels`: distances,
 memberships, objective, partition change and the next moments in one sweep over the data, on the
 same two fixed halves in two threads); FCM runs the NumPy passes below.
 

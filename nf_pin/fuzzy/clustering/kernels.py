@@ -18,7 +18,7 @@ without any ``N x c x d`` array,
 
 The arithmetic is IEEE double precision without reassociation (no ``fastmath``): a call's result
 does not depend on the machine's thread count. The readable twin is
-:func:`nf_pin.fuzzy.clustering.reference.reference_gk`; ``tests/test_clustering.py`` holds them
+:func:`nf_pin.fuzzy.clustering.reference.reference_gustafson_kessel`; ``tests/test_clustering.py`` holds them
 equal on seeded random problems.
 """
 

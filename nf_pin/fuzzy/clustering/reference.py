@@ -2,7 +2,7 @@ r"""The readable twin of :func:`~nf_pin.fuzzy.clustering.gustafson_kessel`: GK w
 
 Plain NumPy, one cluster at a time, every quantity formed explicitly (the centred data
 :math:`Z - v_i`, the covariance :math:`F_i`, the norm-inducing matrix :math:`A_i` through
-``det`` and ``inv``). It is the reference the compiled passes of :mod:`.kernels` are tested
+``det`` and ``inv``). It is the reference the compiled passes of :mod:`nf_pin.fuzzy.clustering.kernels` are tested
 against, and the "straightforward NumPy GK" that ``benchmarks/run.py`` times beside them.
 It does not guard against degenerate data (empty or singular clusters, samples on a centre,
 denormal weights); :func:`~nf_pin.fuzzy.clustering.gustafson_kessel` does.
