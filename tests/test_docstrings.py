@@ -111,7 +111,6 @@ NOT_YET_VALID: set[str] = {
     "nf_pin.controllers.nf_law",
     # league/tuning: docstrings after h23p's merge
     "nf_pin.league.LeaguePoint",
-    "nf_pin.league.LeaguePreset",
     "nf_pin.league.LeaguePreset.to_dict",
     "nf_pin.league.LeagueResult",
     "nf_pin.league.LeagueResult.to_dict",

@@ -86,9 +86,20 @@ class LeaguePreset:
 
 
 def preset_path(name) -> Path:
-    """A preset file: ``name`` when it is a file, else the shipped preset of that name
-    (:data:`SHIPPED_PRESETS`, ``pd-two_link`` or ``pd-two_link.toml``); otherwise ``name`` as given
-    (reading it is then the one-line error)."""
+    """The preset file that ``name`` means: a file, or a shipped preset's name.
+
+    Parameters
+    ----------
+    name : str or path-like
+        A preset file's path, or the name of a shipped preset (:data:`SHIPPED_PRESETS`:
+        ``pd-two_link`` or ``pd-two_link.toml``).
+
+    Returns
+    -------
+    pathlib.Path
+        ``name`` when it is a file; else the shipped preset of that name when there is one;
+        otherwise ``name`` as given (reading it is then the one-line error).
+    """
     p = Path(name)
     if p.is_file():
         return p

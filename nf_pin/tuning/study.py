@@ -163,7 +163,21 @@ def settings_for(factors: dict, defaults: dict) -> dict:
 
 
 def factor_text(factors: dict, digits: int = 3) -> str:
-    """``K x1.14, r x1.82, gamma off``: a trial's factors in one line."""
+    """A trial's factors in one line, e.g. ``K x1.14, r x1.82, gamma off``.
+
+    Parameters
+    ----------
+    factors : dict
+        Option name -> its multiplier on the resolved default (float), or whether an optional
+        term is on (bool, a :class:`~nf_pin.controllers.search_space.Switch`).
+    digits : int
+        Significant digits of the multipliers.
+
+    Returns
+    -------
+    str
+        The factors in their order, comma-separated.
+    """
     return ", ".join(f"{k} {'on' if v else 'off'}" if isinstance(v, bool) else f"{k} x{v:.{digits}g}"
                      for k, v in factors.items())
 
