@@ -113,7 +113,7 @@ class TuningResult:
 
 
 def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) -> dict:
-    """Each tuned option's default on ``arm``, keyed by :attr:`Factor.option`: the resolved settings'
+    """Each tuned option's default on ``arm``, keyed by the factor's ``option``: the resolved settings'
     value (:func:`~nf_pin.runner.default_options`, ``to_dict()`` names; ``table.field`` read in its table),
     or the factor's :attr:`~nf_pin.controllers.search_space.Factor.fallback` for a top-level option the
     settings leave unset; a :class:`~nf_pin.controllers.search_space.Switch` is ``True`` (on). A nested option
