@@ -68,7 +68,7 @@ import pinocchio as pin
 from nf_pin.controllers.base import Kernel, Reference
 from nf_pin.controllers.kernels.regressor import kinematic_tree, regressor_work_size
 from nf_pin.controllers.kernels.slotine_li import SLParams, sl_internals
-from nf_pin.controllers.kernels.slotine_li_composite import SLCParams, slc_stage
+from nf_pin.controllers.kernels.slotine_li_composite import SLCParams, slc_pack, slc_stage
 from nf_pin.controllers.pd import PAPER_K, PAPER_R
 from nf_pin.controllers.slotine_li import DEFAULT_GAMMA, SlotineLiController, slotine_li_regressor, zero_gravity_model
 from nf_pin.exceptions import InvalidInputError
@@ -186,7 +186,8 @@ class SlotineLiCompositeController(SlotineLiController):
         params = SLCParams(sl=sl, lambda_f=self.lambda_f, R=self.R, YM=np.zeros((n, p)), Yh=np.zeros((n, p)),
                            axes=np.zeros((n, n, 12)), eps=np.zeros(n))
         return Kernel(law=slc_stage, params=params, internals=sl_internals,
-                      internal_names=("weights_norm", "weights_change"), internal_params=self.pi0)
+                      internal_names=("weights_norm", "weights_change"), internal_params=self.pi0,
+                      with_dt=lambda dt: slc_pack(params))  # packed: one array to hand over per stage
 
     def internals(self, z) -> dict[str, float]:
         pi = z[:self.pi0.size]

@@ -38,6 +38,8 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+from numba import types
+from numba.extending import overload
 
 from nf_pin.controllers.kernels.layout import stage_buffers
 from nf_pin.controllers.kernels.regressor import (
@@ -58,7 +60,7 @@ from nf_pin.controllers.kernels.regressor import (
 )
 from nf_pin.controllers.kernels.slotine_li import SLParams, sl_law_into
 
-__all__ = ["SLCParams", "slc_state_size", "momentum_regressors_into", "momentum_regressors", "slc_stage"]
+__all__ = ["SLCParams", "slc_state_size", "slc_pack", "momentum_regressors_into", "momentum_regressors", "slc_stage"]
 
 
 class SLCParams(NamedTuple):
@@ -77,6 +79,64 @@ def slc_state_size(n: int) -> int:
     """Entries of ``z = (\\hat\\pi, \\tau_f, \\Phi)`` for ``n`` joints (``p = 10 n``)."""
     p = 10 * n
     return p + n + n * p
+
+
+def slc_pack(p: SLCParams) -> np.ndarray:
+    r"""``p`` as one float array (copies of its arrays; :func:`slc_stage` takes either): handing a compiled function
+    one array costs about 0.1 us, :class:`SLCParams` with its nested tuples (twelve arrays) several.
+
+    Layout for ``n`` joints (:func:`_unpack`): ``\lambda_f``, then ``\Lambda``, ``K_D``, ``\Gamma``'s diagonal, ``R``,
+    ``eps``, the tree's frames (15 n), its base acceleration (6), the tracking law's scratch, ``Y_M``, ``Y_h``, ``axes``
+    and the tree's joint table (3 n integers, their bits).
+    """
+    sl, tree = p.sl, p.sl.tree
+    joints = np.ascontiguousarray(tree.joints, dtype=np.int64).ravel().view(np.float64)
+    parts = [np.array([p.lambda_f]), sl.Lambda, sl.K_D, sl.gamma, p.R, p.eps, tree.frames, tree.base_acceleration,
+             sl.work, p.YM, p.Yh, p.axes, joints]
+    return np.concatenate([np.ascontiguousarray(a, dtype=np.float64).ravel() for a in parts])
+
+
+@nb.njit(cache=True)
+def _unpack(P, n):
+    """The :class:`SLCParams` of views of a packed array (:func:`slc_pack`) for ``n`` joints."""
+    npar = 10 * n
+    o = 1
+    Lambda = P[o:o + n]
+    o += n
+    K_D = P[o:o + n]
+    o += n
+    gamma = P[o:o + npar]
+    o += npar
+    R = P[o:o + n]
+    o += n
+    eps = P[o:o + n]
+    o += n
+    frames = P[o:o + 15 * n].reshape((n, 15))
+    o += 15 * n
+    base = P[o:o + 6]
+    o += 6
+    work = P[o:o + regressor_work_size(n)]
+    o += regressor_work_size(n)
+    YM = P[o:o + n * npar].reshape((n, npar))
+    o += n * npar
+    Yh = P[o:o + n * npar].reshape((n, npar))
+    o += n * npar
+    axes = P[o:o + 12 * n * n].reshape((n, n, 12))
+    o += 12 * n * n
+    joints = P[o:o + 3 * n].view(np.int64).reshape((n, 3))
+    tree = KinematicTree(joints, frames, base)
+    return SLCParams(SLParams(Lambda, K_D, gamma, tree, work), P[0], R, YM, Yh, axes, eps)
+
+
+def _params(p, n):
+    """``p`` as :class:`SLCParams`: the NamedTuple itself, or the views of a packed array."""
+
+
+@overload(_params)
+def _params_impl(p, n):
+    if isinstance(p, types.Array):
+        return lambda p, n: _unpack(p, n)
+    return lambda p, n: p
 
 
 @nb.njit(cache=True, inline="always")
@@ -118,6 +178,58 @@ def _row(p0, p1, p2, al0, al1, al2, m):
             al2 * n2)
 
 
+@nb.njit(cache=True, inline="always")
+def _body_axes(tree, W, axes, i):
+    r"""Body ``i``'s gravity acceleration ``a^g_i`` (into slot ``A2``, returned) and the axes ``S_j``, ``c_j`` of
+    ``i`` and its ancestors in its frame (``axes[i, j]``: the parent's, one motion transform each)."""
+    J = tree.joints
+    par = J[i, 0]
+    X = placement(W, i)
+    if par < 0:
+        g = tree.base_acceleration
+        ag = act_inv(X, (g[0], g[1], g[2], g[3], g[4], g[5]))
+    else:
+        ag = act_inv(X, load(W, par, A2))
+    store(W, i, A2, ag)
+    vi = load(W, i, V)
+    Si, ci = _axis(tree, i), _cross_axis(tree, i, vi)
+    for r in range(6):
+        axes[i, i, r] = Si[r]
+        axes[i, i, 6 + r] = ci[r]
+    j = par
+    while j >= 0:  # the ancestors' axes, from the parent's frame into this body's
+        a = act_inv(X, (axes[par, j, 0], axes[par, j, 1], axes[par, j, 2], axes[par, j, 3], axes[par, j, 4],
+                        axes[par, j, 5]))
+        b = act_inv(X, (axes[par, j, 6], axes[par, j, 7], axes[par, j, 8], axes[par, j, 9], axes[par, j, 10],
+                        axes[par, j, 11]))
+        for r in range(6):
+            axes[i, j, r] = a[r]
+            axes[i, j, 6 + r] = b[r]
+        j = J[j, 0]
+    return ag
+
+
+@nb.njit(cache=True, inline="always")
+def _gravity_row(g0, g1, g2, m):
+    r"""``Y_b(0, a^g)^T m`` (its four non-zero entries): :func:`_row` at ``\alpha = 0`` without the zero terms (the
+    same sums for finite numbers)."""
+    f0, f1, f2, n0, n1, n2 = m
+    return (g0 * f0 + g1 * f1 + g2 * f2, -g2 * n1 + g1 * n2, g2 * n0 - g0 * n2, -g1 * n0 + g0 * n1)
+
+
+@nb.njit(cache=True, inline="always")
+def _pair_rows(axes, i, j, vi, ag):
+    r"""Joint ``j``'s rows of ``Y_M`` and ``Y_h`` on body ``i``'s block (10-tuples): ``Y_b(0, v_i)^T S_j`` and
+    ``Y_b(0, a^g_i)^T S_j - Y_b(0, v_i)^T c_j`` (module docstring, the axes in body ``i``'s frame)."""
+    l0, l1, l2, w0, w1, w2 = vi      # I_i v_i = Y_b(0, v_i) pi_i: features (v_lin, omega, 0)
+    S = (axes[i, j, 0], axes[i, j, 1], axes[i, j, 2], axes[i, j, 3], axes[i, j, 4], axes[i, j, 5])
+    c = (axes[i, j, 6], axes[i, j, 7], axes[i, j, 8], axes[i, j, 9], axes[i, j, 10], axes[i, j, 11])
+    m = _row(l0, l1, l2, w0, w1, w2, S)
+    h = _gravity_row(ag[0], ag[1], ag[2], S)  # Y_b(0, a^g_i): features (a^g_lin, 0, 0) (no angular part)
+    k = _row(l0, l1, l2, w0, w1, w2, c)
+    return m, (h[0] - k[0], h[1] - k[1], h[2] - k[2], h[3] - k[3], -k[4], -k[5], -k[6], -k[7], -k[8], -k[9])
+
+
 @nb.njit(cache=True)
 def momentum_regressors_into(tree, W, YM, Yh, axes):
     r"""The entries of ``Y_M`` (``Y_M \pi = M(q) \dot q``) and ``Y_h`` (``Y_h \pi = g(q) - C(q, \dot q)^T \dot q``)
@@ -131,43 +243,17 @@ def momentum_regressors_into(tree, W, YM, Yh, axes):
     (:func:`~nf_pin.controllers.kernels.regressor.body_regressor_transpose`, on the features).
     """
     J = tree.joints
-    nb_ = J.shape[0]
-    g = tree.base_acceleration
-    base = (g[0], g[1], g[2], g[3], g[4], g[5])
-    for i in range(nb_):
-        par = J[i, 0]
-        X = placement(W, i)
-        ag = act_inv(X, base) if par < 0 else act_inv(X, load(W, par, A2))
-        store(W, i, A2, ag)
+    for i in range(J.shape[0]):
+        ag = _body_axes(tree, W, axes, i)
         vi = load(W, i, V)
-        Si, ci = _axis(tree, i), _cross_axis(tree, i, vi)
-        for r in range(6):
-            axes[i, i, r] = Si[r]
-            axes[i, i, 6 + r] = ci[r]
-        j = par
-        while j >= 0:  # the ancestors' axes, from the parent's frame into this body's
-            a = act_inv(X, (axes[par, j, 0], axes[par, j, 1], axes[par, j, 2], axes[par, j, 3], axes[par, j, 4],
-                            axes[par, j, 5]))
-            b = act_inv(X, (axes[par, j, 6], axes[par, j, 7], axes[par, j, 8], axes[par, j, 9], axes[par, j, 10],
-                            axes[par, j, 11]))
-            for r in range(6):
-                axes[i, j, r] = a[r]
-                axes[i, j, 6 + r] = b[r]
-            j = J[j, 0]
-        l0, l1, l2, w0, w1, w2 = vi      # I_i v_i = Y_b(0, v_i) pi_i: features (v_lin, omega, 0)
-        g0, g1, g2 = ag[0], ag[1], ag[2]  # Y_b(0, a^g_i): features (a^g_lin, 0, 0) (gravity has no angular part)
+        o = 10 * i
         j = i
         while j >= 0:
             jv = J[j, 2]
-            S = (axes[i, j, 0], axes[i, j, 1], axes[i, j, 2], axes[i, j, 3], axes[i, j, 4], axes[i, j, 5])
-            c = (axes[i, j, 6], axes[i, j, 7], axes[i, j, 8], axes[i, j, 9], axes[i, j, 10], axes[i, j, 11])
-            m = _row(l0, l1, l2, w0, w1, w2, S)
-            h = _row(g0, g1, g2, 0.0, 0.0, 0.0, S)
-            k = _row(l0, l1, l2, w0, w1, w2, c)
-            o = 10 * i
+            m, yh = _pair_rows(axes, i, j, vi, ag)
             for col in range(10):
                 YM[jv, o + col] = m[col]
-                Yh[jv, o + col] = h[col] - k[col]
+                Yh[jv, o + col] = yh[col]
             j = J[j, 0]
 
 
@@ -188,8 +274,10 @@ def momentum_regressors(tree: KinematicTree, q, v) -> tuple[np.ndarray, np.ndarr
 def slc_stage(s, k, B, R, dyn, p):
     r"""The :class:`~nf_pin.controllers.base.Kernel` ``law`` of composite Slotine-Li at RK4 stage ``s``
     (module docstring; no ``dynamics``). The products with ``W`` run over the regressors' pattern only
-    (``\Phi`` keeps it: it starts on it and is driven by ``Y_M`` and ``Y_h``)."""
+    (``\Phi`` keeps it: it starts on it and is driven by ``Y_M`` and ``Y_h``). ``p`` an :class:`SLCParams` or its
+    packed array (:func:`slc_pack`)."""
     n = R.shape[2]
+    p = _params(p, n)
     _, x, K, U, tau = stage_buffers(B, n)
     ref = R[k]
     u = U[s]
@@ -203,8 +291,7 @@ def slc_stage(s, k, B, R, dyn, p):
     for i in range(n):  # v_i = v_i(u) + v_i(w): the tracking law's two velocity passes, u + w = q'
         a, b = load(W, i, V), load(W, i, V2)
         store(W, i, V, (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], a[4] + b[4], a[5] + b[5]))
-    YM, Yh, eps = p.YM, p.Yh, p.eps
-    momentum_regressors_into(tree, W, YM, Yh, p.axes)
+    YM, eps = p.YM, p.eps
     lam = p.lambda_f
     t0 = z0 + npar          # tau_f
     f0 = t0 + n             # Phi, row-major
@@ -212,16 +299,22 @@ def slc_stage(s, k, B, R, dyn, p):
         dz[c] = 0.0
     for j in range(n):
         eps[j] = 0.0
-    for i in range(n):      # W pi and Phi' on the pattern (row jv, body i's block)
+    for i in range(n):      # the rows of Y_M, Y_h on the pattern (row jv, body i's block), used as formed
+        ag = _body_axes(tree, W, p.axes, i)
+        vi = load(W, i, V)
+        o = 10 * i
         j = i
         while j >= 0:
             jv = J[j, 2]
-            row = f0 + jv * npar
-            for c in range(10 * i, 10 * i + 10):
-                w = lam * YM[jv, c] - x[row + c]       # W = lambda_f Y_M - Phi, kept in YM's place
-                YM[jv, c] = w
-                eps[jv] += w * x[z0 + c]
-                dz[row + c] = lam * (w - Yh[jv, c])     # Phi' = lambda_f (lambda_f Y_M - Y_h - Phi)
+            m, yh = _pair_rows(p.axes, i, j, vi, ag)
+            row = f0 + jv * npar + o
+            e = eps[jv]
+            for col in range(10):
+                w = lam * m[col] - x[row + col]         # W = lambda_f Y_M - Phi, kept in YM's place
+                YM[jv, o + col] = w
+                e += w * x[z0 + o + col]
+                dz[row + col] = lam * (w - yh[col])     # Phi' = lambda_f (lambda_f Y_M - Y_h - Phi)
+            eps[jv] = e
             j = J[j, 0]
     for j in range(n):
         eps[j] = p.R[j] * (eps[j] - x[t0 + j])             # R (W pi - tau_f)
