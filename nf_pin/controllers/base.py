@@ -43,8 +43,9 @@ class Kernel:
     Attributes
     ----------
     law : numba dispatcher or None
-    params : NamedTuple
-        The law's parameters and scratch buffers, by name (numba-typed fields: arrays, floats, bools).
+    params : NamedTuple or array
+        The law's parameters and scratch buffers, by name (numba-typed fields: arrays, floats, bools), or packed
+        into one float array (handed to a compiled function faster than a tuple of arrays).
     prepare : numba dispatcher or None
     dynamics : callable or None
     internals : numba dispatcher or None
@@ -60,7 +61,7 @@ class Kernel:
     """
 
     law: Any = None
-    params: NamedTuple | None = None
+    params: NamedTuple | np.ndarray | None = None
     prepare: Any = None
     dynamics: Callable | None = None
     internals: Any = None

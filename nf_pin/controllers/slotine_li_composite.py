@@ -185,9 +185,8 @@ class SlotineLiCompositeController(SlotineLiController):
                       work=np.zeros(regressor_work_size(n)))
         params = SLCParams(sl=sl, lambda_f=self.lambda_f, R=self.R, YM=np.zeros((n, p)), Yh=np.zeros((n, p)),
                            axes=np.zeros((n, n, 12)), eps=np.zeros(n))
-        return Kernel(law=slc_stage, params=params, internals=sl_internals,
-                      internal_names=("weights_norm", "weights_change"), internal_params=self.pi0,
-                      with_dt=lambda dt: slc_pack(params))  # packed: one array to hand over per stage
+        return Kernel(law=slc_stage, params=slc_pack(params), internals=sl_internals,  # packed: one array per stage
+                      internal_names=("weights_norm", "weights_change"), internal_params=self.pi0)
 
     def internals(self, z) -> dict[str, float]:
         pi = z[:self.pi0.size]

@@ -29,7 +29,9 @@ ancestor ``j`` (``{}^{j}X_i^*``), where
 motion transform per pair: no 6 x 10 block is moved). The velocities ``v_i`` are the sum of the tracking
 law's two velocity passes (``u + w = \dot q``). Cost O(n^2) per stage (the regressors' pattern: joint ``j``
 an ancestor of body ``i``), against O(n) for the tracking part; ``tests/test_slotine_li_composite.py``
-holds it equal to the reference.
+holds it equal to the reference. :func:`slc_stage` forms each row pair of ``Y_M`` and ``Y_h`` once and uses it as
+formed (``W``, ``\epsilon``, ``\dot\Phi`` in the same pass), and takes its parameters packed into one array
+(:func:`slc_pack`).
 """
 
 from __future__ import annotations
@@ -38,8 +40,6 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-from numba import types
-from numba.extending import overload
 
 from nf_pin.controllers.kernels.layout import stage_buffers
 from nf_pin.controllers.kernels.regressor import (
@@ -82,8 +82,8 @@ def slc_state_size(n: int) -> int:
 
 
 def slc_pack(p: SLCParams) -> np.ndarray:
-    r"""``p`` as one float array (copies of its arrays; :func:`slc_stage` takes either): handing a compiled function
-    one array costs about 0.1 us, :class:`SLCParams` with its nested tuples (twelve arrays) several.
+    r"""``p`` as one float array (copies of its arrays), as :func:`slc_stage` takes it: handing a compiled function
+    one array costs about 0.1 us, :class:`SLCParams` with its nested tuples (twelve arrays) about 0.4 us.
 
     Layout for ``n`` joints (:func:`_unpack`): ``\lambda_f``, then ``\Lambda``, ``K_D``, ``\Gamma``'s diagonal, ``R``,
     ``eps``, the tree's frames (15 n), its base acceleration (6), the tracking law's scratch, ``Y_M``, ``Y_h``, ``axes``
@@ -126,17 +126,6 @@ def _unpack(P, n):
     joints = P[o:o + 3 * n].view(np.int64).reshape((n, 3))
     tree = KinematicTree(joints, frames, base)
     return SLCParams(SLParams(Lambda, K_D, gamma, tree, work), P[0], R, YM, Yh, axes, eps)
-
-
-def _params(p, n):
-    """``p`` as :class:`SLCParams`: the NamedTuple itself, or the views of a packed array."""
-
-
-@overload(_params)
-def _params_impl(p, n):
-    if isinstance(p, types.Array):
-        return lambda p, n: _unpack(p, n)
-    return lambda p, n: p
 
 
 @nb.njit(cache=True, inline="always")
@@ -271,13 +260,13 @@ def momentum_regressors(tree: KinematicTree, q, v) -> tuple[np.ndarray, np.ndarr
 
 
 @nb.njit(cache=True)
-def slc_stage(s, k, B, R, dyn, p):
+def slc_stage(s, k, B, R, dyn, P):
     r"""The :class:`~nf_pin.controllers.base.Kernel` ``law`` of composite Slotine-Li at RK4 stage ``s``
     (module docstring; no ``dynamics``). The products with ``W`` run over the regressors' pattern only
-    (``\Phi`` keeps it: it starts on it and is driven by ``Y_M`` and ``Y_h``). ``p`` an :class:`SLCParams` or its
-    packed array (:func:`slc_pack`)."""
+    (``\Phi`` keeps it: it starts on it and is driven by ``Y_M`` and ``Y_h``). ``P``: the packed
+    :class:`SLCParams` (:func:`slc_pack`)."""
     n = R.shape[2]
-    p = _params(p, n)
+    p = _unpack(P, n)
     _, x, K, U, tau = stage_buffers(B, n)
     ref = R[k]
     u = U[s]
