@@ -125,21 +125,6 @@ NOT_YET_VALID: set[str] = {
     "nf_pin.league.run_league",
     "nf_pin.league.summarise",
     "nf_pin.league.write_league",
-    "nf_pin.tuning.TrialResult",
-    "nf_pin.tuning.TrialResult.to_dict",
-    "nf_pin.tuning.TuningResult",
-    "nf_pin.tuning.TuningResult.default",
-    "nf_pin.tuning.TuningResult.summary",
-    "nf_pin.tuning.TuningResult.to_dict",
-    "nf_pin.tuning.preset_text",
-    "nf_pin.tuning.resolved_defaults",
-    "nf_pin.tuning.run_duration",
-    "nf_pin.tuning.run_error",
-    "nf_pin.tuning.settings_for",
-    "nf_pin.tuning.task_job",
-    "nf_pin.tuning.train_tasks",
-    "nf_pin.tuning.tune",
-    "nf_pin.tuning.write_preset",
 }
 
 NAMES = public_names()

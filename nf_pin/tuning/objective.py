@@ -24,7 +24,21 @@ PERCENTILE = 90.0
 
 
 def run_error(outcome) -> tuple[float, str]:
-    """``(error, status)`` of one run: a :class:`~nf_pin.runner.JobOutcome` or a :class:`~nf_pin.runner.Failure`."""
+    """``(error, status)`` of one run: a :class:`~nf_pin.runner.JobOutcome` or a :class:`~nf_pin.runner.Failure`.
+
+    Parameters
+    ----------
+    outcome : JobOutcome or Failure or None
+        The batch runner's result of the run; a ``Failure`` or None is a failed run.
+
+    Returns
+    -------
+    error : float
+        The largest joint's RMS tracking error over the last 10 s (rad or m), at most
+        :data:`PENALTY`; :data:`PENALTY` for a run that failed, did not track or is not finite.
+    status : str
+        The run's tracking status (``"tracking"`` for a scored run), ``"failed"`` or ``"not finite"``.
+    """
     if isinstance(outcome, Failure) or outcome is None:
         return PENALTY, "failed"
     m = outcome.metrics

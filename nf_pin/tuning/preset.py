@@ -65,12 +65,55 @@ def _table(name: str, values: dict) -> list[str]:
 
 
 def preset_text(controller: str, settings: dict, header: Sequence[str] = ()) -> str:
-    """The preset's text: ``header`` as comments, ``controller``, then ``[settings]``."""
+    """The preset's text: ``header`` as comments, ``controller``, then ``[settings]``.
+
+    Parameters
+    ----------
+    controller : str
+        The controller's registry name, written as ``controller = "NAME"``.
+    settings : dict
+        ``make_controller`` option names and their values; a nested dict becomes a
+        ``[settings.NAME]`` table.
+    header : sequence of str
+        Comment lines written first, each prefixed with ``#``.
+
+    Returns
+    -------
+    str
+        The TOML text, ending in a newline.
+
+    Raises
+    ------
+    InvalidInputError
+        When a value is not a number, a bool, a string or a (nested) list of them.
+    """
     lines = [f"# {h}" if h else "#" for h in header]
     lines += [f"controller = {toml_value(controller)}", "", *_table("settings", settings)]
     return "\n".join(lines) + "\n"
 
 
 def write_preset(path, controller: str, settings: dict, header: Sequence[str] = ()) -> Path:
-    """Write the preset to ``path`` atomically (:func:`preset_text`)."""
+    """Write the preset to ``path`` atomically (:func:`preset_text`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The preset file to write.
+    controller : str
+        The controller's registry name.
+    settings : dict
+        ``make_controller`` option names and their values.
+    header : sequence of str
+        Comment lines written first.
+
+    Returns
+    -------
+    Path
+        The path written (:func:`nf_pin.atomic.write_atomically`).
+
+    Raises
+    ------
+    InvalidInputError
+        When a value cannot be written to TOML.
+    """
     return write_atomically(Path(path), preset_text(controller, settings, header))

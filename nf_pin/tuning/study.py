@@ -33,7 +33,24 @@ __all__ = ["TrialResult", "TuningResult", "tune", "resolved_defaults", "settings
 
 @dataclass
 class TrialResult:
-    """One trial: its factors, the settings they give, each task's error and status, the objective."""
+    """One trial: its factors, the settings they give, each task's error and status, the objective.
+
+    Attributes
+    ----------
+    number : int
+        The Optuna trial number; 0 is the default controller.
+    factors : dict
+        Option name -> its multiplier on the resolved default (float), or whether an optional
+        term is on (bool).
+    settings : dict
+        The partial settings the factors give (:func:`settings_for`).
+    errors : list of float
+        Each task's error (:func:`~nf_pin.tuning.objective.run_error`, rad or m), in the order of the tasks.
+    statuses : list of str
+        Each task's run status, in the same order.
+    value : float
+        The trial's objective (:func:`~nf_pin.tuning.objective.objective` of ``errors``).
+    """
 
     number: int
     factors: dict
@@ -43,6 +60,13 @@ class TrialResult:
     value: float
 
     def to_dict(self) -> dict:
+        """The trial as JSON-ready data.
+
+        Returns
+        -------
+        dict
+            ``number``, ``factors``, ``settings``, ``errors``, ``statuses`` and ``value``.
+        """
         return jsonable({"number": self.number, "factors": self.factors, "settings": self.settings,
                          "errors": self.errors, "statuses": self.statuses, "value": self.value})
 
@@ -53,7 +77,10 @@ class TuningResult:
 
     Attributes
     ----------
-    controller, arm : str
+    controller : str
+        The controller's registry name.
+    arm : str
+        The arm's built-in name or URDF path.
     trials : list of TrialResult
         In the order they were asked; ``trials[0]`` is the default controller.
     tasks : list of Task
@@ -61,9 +88,15 @@ class TuningResult:
     duration : float or None
         Simulated seconds of every run; None: each task's own.
     seed : int
+        Seed of the TPE sampler.
     space : tuple of Factor or Switch
+        The factors searched: those of the declared space with a default on the arm.
     wall_s : float
+        Wall-clock seconds of the search.
     workers : int
+        Width of a batch of trials (the executor's workers).
+    defaults : dict
+        Each tuned option's default on the arm (:func:`resolved_defaults`).
     """
 
     controller: str
@@ -84,6 +117,13 @@ class TuningResult:
 
     @property
     def default(self) -> TrialResult:
+        """The default controller's trial, ``trials[0]`` (every factor 1).
+
+        Returns
+        -------
+        TrialResult
+            The first trial.
+        """
         return self.trials[0]
 
     @property
@@ -96,6 +136,13 @@ class TuningResult:
                 f"best {self.best.value:.4g} (default {self.default.value:.4g}))")
 
     def summary(self) -> str:
+        """The result and one line per trial (its objective and factors), the best one marked.
+
+        Returns
+        -------
+        str
+            The lines joined by newlines.
+        """
         lines = [repr(self)]
         for t in self.trials:
             mark = " <- best" if t.number == self.best.number else ""
@@ -104,6 +151,14 @@ class TuningResult:
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
+        """The result as JSON-ready data.
+
+        Returns
+        -------
+        dict
+            The search's setup (controller, arm, duration, seed, workers, wall_s, objective, penalty,
+            space, tasks, defaults), the best and default trials, every trial and ``trusted``.
+        """
         return jsonable({"controller": self.controller, "arm": self.arm, "duration": self.duration, "seed": self.seed,
                          "workers": self.workers, "wall_s": self.wall_s, "objective": "p90 of max-joint last-10 s RMS",
                          "penalty": PENALTY, "space": [f.to_dict() for f in self.space],
@@ -117,7 +172,22 @@ def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) 
     value (:func:`~nf_pin.runner.default_options`, ``to_dict()`` names; ``table.field`` read in its table),
     or the factor's :attr:`~nf_pin.controllers.search_space.Factor.fallback` for a top-level option the
     settings leave unset; a :class:`~nf_pin.controllers.search_space.Switch` is ``True`` (on). A nested option
-    or a switch whose table is off on ``arm`` is left out: it is not searched."""
+    or a switch whose table is off on ``arm`` is left out: it is not searched.
+
+    Parameters
+    ----------
+    controller : str
+        The controller's registry name.
+    arm : Arm
+        The nominal arm the settings are resolved on.
+    space : tuple of Factor or Switch
+        The declared search space.
+
+    Returns
+    -------
+    dict
+        Option name -> its default (a list of floats, or a float) or ``True`` for a switch.
+    """
     given = default_options(controller, arm)
     out = {}
     for f in space:
@@ -143,7 +213,20 @@ def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) 
 def settings_for(factors: dict, defaults: dict) -> dict:
     """The partial settings of the factors: ``factor * default`` (a list for a per-joint default, else a
     float), a ``table.field`` option in its nested table (the preset file's ``[settings.table]``); a switch
-    (a bool) off is ``table = false`` (its table's factors dropped), on leaves the term as resolved."""
+    (a bool) off is ``table = false`` (its table's factors dropped), on leaves the term as resolved.
+
+    Parameters
+    ----------
+    factors : dict
+        Option name -> its multiplier (float) or whether its term is on (bool).
+    defaults : dict
+        Option name -> its resolved default (:func:`resolved_defaults`).
+
+    Returns
+    -------
+    dict
+        The partial settings, as the preset file's ``[settings]`` table holds them.
+    """
     out: dict = {}
     off = {name for name, f in factors.items() if isinstance(f, bool) and not f}
     for name, f in factors.items():
@@ -191,8 +274,39 @@ def _suggest(trial, f: Factor | Switch):
 def tune(controller: str, arm: str, tasks: list[Task], *, trials: int, duration: float | None = None, seed: int = 0,
          executor=None, lock_joints=(), on_trial: Callable[[TrialResult], None] | None = None) -> TuningResult:
     """Tune ``controller`` on ``arm`` (a built-in name or URDF path) over ``tasks`` with ``trials`` trials
-    (module docstring). ``duration``: of every run (None: each task's own). ``executor``: the batch runner's
-    (default: two processes)."""
+    (module docstring).
+
+    Parameters
+    ----------
+    controller : str
+        The controller's registry name; its search space is ``SEARCH_SPACES[controller]``.
+    arm : str
+        The arm's built-in name or URDF path.
+    tasks : list of Task
+        The train tasks; every trial runs on each.
+    trials : int
+        Number of trials, at least 1; trial 0 is the default controller.
+    duration : float or None
+        Simulated seconds of every run (s); None: each task's own.
+    seed : int
+        Seed of the TPE sampler.
+    executor : ProcessExecutor or DaskExecutor or None
+        The batch runner's executor (default: two processes); its workers set a batch's width.
+    lock_joints : sequence
+        Joints locked on the arm.
+    on_trial : callable or None
+        Called with each :class:`TrialResult` as it is told to the study.
+
+    Returns
+    -------
+    TuningResult
+        Every trial, the tasks and the search's setup.
+
+    Raises
+    ------
+    InvalidInputError
+        When ``trials`` is below 1 or ``tasks`` is empty.
+    """
     import optuna  # heavy (0.6 s to import): loaded only when tuning
 
     declared = search_space(controller)

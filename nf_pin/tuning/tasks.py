@@ -34,9 +34,31 @@ def train_tasks(arm, *, split: str = "train", n: int = 8, seed: int = 0, tasks_d
     """The tasks a trial is run on (module docstring): the seeded suite of ``split`` on ``arm`` (an
     :class:`~nf_pin.Arm`, the nominal arm), or the task files of ``tasks_dir``.
 
-    ``duration``: the runs' simulated seconds (a suite's tasks are drawn for it, default
-    :data:`DEFAULT_DURATION`; a task file's own duration when None). A test split or a test task is one
-    :class:`InvalidInputError` line.
+    Parameters
+    ----------
+    arm : Arm
+        The nominal arm the tasks are drawn for or checked against.
+    split : str
+        The suite's split; only ``"train"`` is accepted.
+    n : int
+        Number of tasks of the seeded suite.
+    seed : int
+        Seed of the suite.
+    tasks_dir : str or Path or None
+        A folder of task files to load instead of the suite.
+    duration : float or None
+        The runs' simulated seconds (s): a suite's tasks are drawn for it (default
+        :data:`DEFAULT_DURATION`); a task file's own duration when None.
+
+    Returns
+    -------
+    list of Task
+        The train tasks.
+
+    Raises
+    ------
+    InvalidInputError
+        For a test split or a test-split task file (one line), or a task that does not fit ``arm``.
     """
     if tasks_dir is None:
         if split != "train":
@@ -55,14 +77,47 @@ def train_tasks(arm, *, split: str = "train", n: int = 8, seed: int = 0, tasks_d
 
 
 def run_duration(task: Task, duration: float | None) -> float:
-    """The simulated seconds of a run on ``task``: ``duration``, or the task's own."""
+    """The simulated seconds of a run on ``task``: ``duration``, or the task's own.
+
+    Parameters
+    ----------
+    task : Task
+        The task run on.
+    duration : float or None
+        The run's simulated seconds (s); None: ``task.duration``.
+
+    Returns
+    -------
+    float
+        The run's duration (s).
+    """
     return float(task.duration if duration is None else duration)
 
 
 def task_job(task: Task, arm: str, controller: str, options: dict, duration: float | None = None,
              lock_joints=()) -> Job:
-    """The batch runner's job of ``controller`` (with ``options``) on ``task`` (``arm``: the nominal arm's
-    name or URDF path)."""
+    """The batch runner's job of ``controller`` (with ``options``) on ``task``.
+
+    Parameters
+    ----------
+    task : Task
+        The task; the job carries ``task.to_dict()`` and is labelled with its name.
+    arm : str
+        The nominal arm's name or URDF path.
+    controller : str
+        The controller's registry name.
+    options : dict
+        ``make_controller`` options of the run.
+    duration : float or None
+        The run's simulated seconds (s); None: the task's own (:func:`run_duration`).
+    lock_joints : sequence
+        Joints locked on the arm.
+
+    Returns
+    -------
+    Job
+        The job for :func:`~nf_pin.runner.run_batch`.
+    """
     return Job(arm=arm, scenario=task.name, controller=controller, options=dict(options),
                duration=run_duration(task, duration), task=task.to_dict(), label=task.name,
                lock_joints=tuple(lock_joints))
