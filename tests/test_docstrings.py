@@ -109,22 +109,6 @@ NOT_YET_VALID: set[str] = {
     "nf_pin.NFAdaptiveController.signals",
     "nf_pin.NFAdaptiveController.split_state",
     "nf_pin.controllers.nf_law",
-    # league/tuning: docstrings after h23p's merge
-    "nf_pin.league.LeaguePoint",
-    "nf_pin.league.LeaguePreset.to_dict",
-    "nf_pin.league.LeagueResult",
-    "nf_pin.league.LeagueResult.to_dict",
-    "nf_pin.league.LeagueSpec",
-    "nf_pin.league.LeagueSpec.points",
-    "nf_pin.league.LeagueSpec.run_duration",
-    "nf_pin.league.LeagueSpec.spec_hash",
-    "nf_pin.league.LeagueSpec.to_dict",
-    "nf_pin.league.LeagueSpec.vector_parameters",
-    "nf_pin.league.league_preset",
-    "nf_pin.league.run_error",
-    "nf_pin.league.run_league",
-    "nf_pin.league.summarise",
-    "nf_pin.league.write_league",
 }
 
 NAMES = public_names()

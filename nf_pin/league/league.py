@@ -82,6 +82,13 @@ class LeaguePreset:
     source: str = ""
 
     def to_dict(self) -> dict:
+        """The preset row as JSON-ready data.
+
+        Returns
+        -------
+        dict
+            ``label``, ``controller``, ``settings`` and ``source``.
+        """
         return {"label": self.label, "controller": self.controller, "settings": self.settings, "source": self.source}
 
 
@@ -115,6 +122,21 @@ def league_preset(path) -> LeaguePreset:
     table, for every controller of the registry, the NF controllers included. Each run of the row
     hands the settings to ``make_controller``, whose resolver applies them over the controller's
     resolved settings field by field. A bad file is one line naming it.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A preset file, or a shipped preset's name (:data:`SHIPPED_PRESETS`).
+
+    Returns
+    -------
+    LeaguePreset
+        The row, labelled ``<controller>@<file stem>``.
+
+    Raises
+    ------
+    InvalidInputError
+        When the file cannot be read as a preset (one line naming the file).
     """
     p = preset_path(path)
     try:
@@ -130,8 +152,30 @@ def league_preset(path) -> LeaguePreset:
 class LeaguePoint:
     """One run of the league: ``task`` x ``controller``, as the batch runner's ``job``.
 
-    ``model_key`` / ``identification`` / ``arm`` / ``lock_joints``: what :func:`sweep_models` reads
+    ``model_key`` / ``identification`` / ``arm`` / ``lock_joints``: what ``sweep_models`` reads
     to identify the NF controllers' models once.
+
+    Attributes
+    ----------
+    point_id : str
+        Hash of the run's arm, locked joints, controller, task, duration, dt and options: its key in
+        the store.
+    index : int
+        Position of the run among the league's points.
+    task : str
+        The task's name.
+    controller : str
+        The row's name: a registry name, or a preset's label.
+    job : Job
+        The batch runner's job of the run.
+    model_key : str or None
+        Hash of the identification settings of an NF row; None for a controller without a T-S model.
+    identification : dict
+        The NF row's identification settings (empty for a controller without a T-S model).
+    arm : str
+        Built-in arm name or URDF path (the nominal arm).
+    lock_joints : tuple
+        Joints locked on the arm.
     """
 
     point_id: str
@@ -154,16 +198,21 @@ class LeagueSpec:
     arm : str
         Built-in arm name or URDF path (the nominal arm).
     tasks : tuple of Task
+        The tasks every controller runs on; their names are distinct.
     controllers : tuple of str
-        Registry names.
+        Registry names, distinct.
     n : int
         The arm's joints.
     duration : float or None
-        Overrides every task's duration.
+        Overrides every task's duration (s).
     dt : float
+        Time step of the runs (s).
     presets : tuple of LeaguePreset
         Tuned settings (``--preset FILE``, :func:`league_preset`): a row per preset beside the defaults.
     lock_joints : tuple of str
+        Joints locked on the arm.
+    parameters : dict
+        No swept parameter: empty, so that the store's table has the common columns and the results only.
     """
 
     arm: str
@@ -194,18 +243,52 @@ class LeagueSpec:
             raise InvalidInputError(f"two presets (or a preset and a controller) share the name: {labels}")
 
     def vector_parameters(self) -> set:
+        """The swept parameters that are vectors: none, a league sweeps no parameter.
+
+        Returns
+        -------
+        set
+            The empty set.
+        """
         return set()
 
     def to_dict(self) -> dict:
+        """The spec as JSON-ready data (hashed by ``spec_hash``).
+
+        Returns
+        -------
+        dict
+            ``kind`` (``"league"``), ``arm``, ``lock_joints``, ``controllers``, ``duration``, ``dt``,
+            ``presets`` and ``tasks``.
+        """
         return {"kind": "league", "arm": self.arm, "lock_joints": list(self.lock_joints),
                 "controllers": list(self.controllers), "duration": self.duration, "dt": self.dt,
                 "presets": [p.to_dict() for p in self.presets], "tasks": [t.to_dict() for t in self.tasks]}
 
     @property
     def spec_hash(self) -> str:
+        """The first 16 hex digits of the SHA-256 of ``to_dict()`` as sorted JSON.
+
+        Returns
+        -------
+        str
+            The hash the store keys the league by.
+        """
         return _hash(self.to_dict())
 
     def run_duration(self, task: Task) -> float:
+        """The simulated seconds of a run on ``task``: ``duration``, or the task's own.
+
+        Parameters
+        ----------
+        task : Task
+            The task run on.
+
+        Returns
+        -------
+        float
+            The run's duration (s).
+        """
         return float(self.duration if self.duration is not None else task.duration)
 
     @property
@@ -218,6 +301,13 @@ class LeagueSpec:
         return tuple(rows) + tuple(p.label for p in self.presets if p.controller not in self.controllers)
 
     def points(self) -> list[LeaguePoint]:
+        """Every run of the league: each task x (each controller with its default settings, then each preset).
+
+        Returns
+        -------
+        list of LeaguePoint
+            The runs, task by task; a preset's settings are its job's options.
+        """
         out: list[LeaguePoint] = []
         # a preset's settings are the job's options: make_controller hands them to the resolver as partial
         # settings, applied field by field over the resolved ones (as simulate --preset's table)
@@ -299,7 +389,18 @@ def league_point_row(point: LeaguePoint, model=None) -> dict:
 def run_error(row: dict) -> float:
     """The league's error of one run: ``max_j`` RMS ``|q_j - q_d,j|`` over the last 10 s (rad), ``inf`` when
     the run did not track (diverged, failed to track, or failed). A run too short to be judged (< 2 s)
-    counts by its error."""
+    counts by its error.
+
+    Parameters
+    ----------
+    row : dict
+        One run's row of the store's table.
+
+    Returns
+    -------
+    float
+        The error (rad), or ``inf``.
+    """
     if row.get("status") != "ok" or row.get("tracking") == "failed to track" or not row.get("rms_last10"):
         return math.inf
     value = float(max(row["rms_last10"]))
@@ -317,7 +418,25 @@ def _quantile(sorted_values: list, q: float) -> float:
 
 
 def summarise(rows: list[dict], controllers, tasks) -> list[dict]:
-    """One row per controller (module docstring); ``rows`` the runs' table rows."""
+    """One row per controller (module docstring).
+
+    Parameters
+    ----------
+    rows : list of dict
+        The runs' rows of the store's table.
+    controllers : sequence of str
+        The league's rows: registry names and preset labels, in the order given.
+    tasks : sequence of str
+        The tasks' names.
+
+    Returns
+    -------
+    list of dict
+        Per controller: ``controller``, ``information``, ``runs``, ``tasks``, ``tracking_fraction``,
+        ``diverged_fraction``, ``failed_fraction``, ``beats_pd_fraction`` (None for PD), ``median``,
+        ``p90`` and ``worst`` error (rad, :func:`run_error`) and ``us_per_step`` (median microseconds
+        per RK4 step).
+    """
     by = {(r["scenario"], r["controller"]): r for r in rows}
     pd_err = {t: run_error(by[(t, "pd")]) for t in tasks if (t, "pd") in by}
     out = []
@@ -346,11 +465,29 @@ class LeagueResult:
 
     Attributes
     ----------
+    out : Path
+        The league's folder.
     controllers : list of dict
         :func:`summarise`'s rows.
     runs : list of dict
         ``task``, ``controller``, ``status`` (``ok``, ``diverged``, ``failed``), ``tracking``,
         ``error`` (:func:`run_error`), ``rms_last10`` (per joint, rad), ``us_per_step``, ``message``.
+    total : int
+        Number of runs of the league.
+    reused : int
+        Runs found done in the store.
+    computed : int
+        Runs computed by this call.
+    failed : int
+        Runs whose status is ``failed``.
+    pending : int
+        Runs neither ``ok`` nor ``diverged``.
+    compute_s : float
+        Wall-clock seconds of the computed runs (0 when none was computed).
+    workers : int
+        The executor's workers.
+    files : list of Path
+        The files written: the store's ``results.parquet`` and those of ``write``.
     """
 
     out: Path
@@ -366,6 +503,13 @@ class LeagueResult:
     files: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
+        """The result as JSON-ready data.
+
+        Returns
+        -------
+        dict
+            Every attribute, ``out`` and ``files`` as strings.
+        """
         return {"controllers": self.controllers, "runs": self.runs, "out": str(self.out), "total": self.total,
                 "reused": self.reused, "computed": self.computed, "failed": self.failed, "pending": self.pending,
                 "compute_s": self.compute_s, "workers": self.workers, "files": [str(f) for f in self.files]}
@@ -394,6 +538,40 @@ def run_league(spec: LeagueSpec, out, *, workers: int = 2, scheduler: str | None
 
     ``executor``: any executor of :mod:`nf_pin.runner.batch`; default a pool of ``workers`` processes, or
     a Dask client of ``scheduler`` (``tcp://host:8786``).
+
+    Parameters
+    ----------
+    spec : LeagueSpec
+        What the league runs.
+    out : str or Path
+        The league's folder (the store).
+    workers : int
+        Processes of the default pool.
+    scheduler : str or None
+        Address of a Dask scheduler to run on, when no ``executor`` is given.
+    executor : object or None
+        Any executor of :mod:`nf_pin.runner.batch`.
+    force : bool
+        Take over a folder made by a different spec, reusing the runs that are also in this one
+        (``ResultStore.open``).
+    progress : bool
+        Show a progress bar while runs are pending.
+    log : callable or None
+        Receives the log lines (default: printed to stderr).
+    write : callable or None
+        ``write(spec, result, out)`` writes the league's files and returns their paths.
+
+    Returns
+    -------
+    LeagueResult
+        The rows per controller and per run, and what was reused and computed.
+
+    Raises
+    ------
+    InvalidInputError
+        When the Dask scheduler cannot be reached.
+    OutputError
+        When ``out`` cannot be used as the league's store (``ResultStore.open``).
     """
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     # the store reads a spec's spec_hash, source, to_dict(), n, parameters and vector_parameters(): a league has them

@@ -170,7 +170,22 @@ def league_figure(spec, result, path: Path) -> Path:
 
 
 def write_league(spec, result, out) -> list[Path]:
-    """Write league.csv, league.md and league.png into ``out``; returns their paths."""
+    """Write league.csv, league.md and league.png into ``out``; returns their paths.
+
+    Parameters
+    ----------
+    spec : LeagueSpec
+        What the league ran.
+    result : LeagueResult
+        Its rows per controller and per run.
+    out : str or Path
+        The folder written into.
+
+    Returns
+    -------
+    list of Path
+        The files written, each atomically.
+    """
     out = Path(out)
     files = [write_atomically(out / "league.csv", league_csv(result)),
              write_atomically(out / "league.md", league_markdown(spec, result))]
