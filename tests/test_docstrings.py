@@ -95,21 +95,8 @@ def problems(name: str) -> list[str]:
     return found
 
 
-#: Public names whose docstrings do not pass :data:`CHECKS` yet (most live in modules that are
-#: being edited elsewhere). Delete a line when its docstring is fixed; never add one.
-NOT_YET_VALID: set[str] = {
-    "nf_pin.NFAdaptiveController",
-    "nf_pin.NFAdaptiveController.evaluate",
-    "nf_pin.NFAdaptiveController.initial_state",
-    "nf_pin.NFAdaptiveController.internals",
-    "nf_pin.NFAdaptiveController.kernel",
-    "nf_pin.NFAdaptiveController.parameters",
-    "nf_pin.NFAdaptiveController.rate_factor",
-    "nf_pin.NFAdaptiveController.settings",
-    "nf_pin.NFAdaptiveController.signals",
-    "nf_pin.NFAdaptiveController.split_state",
-    "nf_pin.controllers.nf_law",
-}
+#: Public names whose docstrings do not pass :data:`CHECKS` yet: none. Never add one.
+NOT_YET_VALID: set[str] = set()
 
 NAMES = public_names()
 

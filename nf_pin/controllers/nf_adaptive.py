@@ -201,8 +201,8 @@ def nf_law(q: np.ndarray, v: np.ndarray, qd: np.ndarray, vd: np.ndarray, ad: np.
     learn : float, multiplies ``d/dt \hat W`` (1 = Eq. (29); -1 flips the law's sign, for tests;
         0 freezes the weights).
     rate_norm : "sup", "l2" or "max_entry", the reading of ``\|Y\|_\infty`` in (37)
-        (:func:`rate_norm_value`); ``y_sup`` the running maximum of ``|Y|`` so far ((1,) array,
-        updated in place; "sup" only).
+        (:func:`rate_norm_value`).
+    y_sup : (1,) array or None, the running maximum of ``|Y|`` so far (updated in place; "sup" only).
     xhat_dynamics : "reference" (``d/dt \hat q' = -\hat h``, Eq. (23) imposed) or "ts_model"
         (Eq. (20) driven by ``u_I``, :func:`ts_model_acceleration`).
     gamma, leak, rate_factor : the optional terms (docs/controller.md, "Accuracy options"):
@@ -424,6 +424,8 @@ class NFAdaptiveController(Controller):
         Premise variables of ``\theta``: the NF system's own state ``\hat x`` or the plant's ``x``.
     name : str
         Name in tables (``nf`` or ``nf-paper`` from the factory).
+    variant : str
+        The variant's name (``"paper"`` / ``"default"`` from the registry), recorded in :meth:`parameters`.
     initial_weights, gamma, leak, warmup : the optional terms (docs/controller.md "Accuracy options";
         :mod:`nf_pin.controllers.nf_accuracy` builds them along the task from the settings): ``\hat W(0)``
         (n, n_a) instead of the model's Eq. (35) weights (``W0 = "initial"`` follows it); the
@@ -614,7 +616,20 @@ class NFAdaptiveController(Controller):
         self.composite = c
 
     def rate_factor(self, t: float) -> float:
-        r"""The warm-up ``\phi(t)`` of the rates (1 without one; ``kernels.nf.warmup_factor``)."""
+        r"""The warm-up ``\phi(t)`` of the rates (1 without one; ``kernels.nf.warmup_factor``).
+
+        ``\phi(t) = \phi_0 + (1 - \phi_0) \min(1, t / T_w)`` for the warm-up ``(T_w, \phi_0)``.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+
+        Returns
+        -------
+        float
+            ``\phi(t)``, the factor multiplying the rates ``\eta`` of Eq. (37).
+        """
         return 1.0 if self.warmup is None else float(warmup_factor(float(t), *self.warmup))
 
     # ------------------------------------------------------------------ Controller interface
@@ -628,6 +643,24 @@ class NFAdaptiveController(Controller):
         return 2 * self.n + self.n * self.n_a + sum(composite_sizes(self.n, self.m, c["memory"] > 0))
 
     def initial_state(self, q0, v0, ref0: Reference) -> np.ndarray:
+        r"""Controller state ``z(0)``: ``\hat x(0)``, then ``vec(\hat W(0))``, then the composite law's filters.
+
+        ``\hat x(0) = x_d(0)`` (``xhat0="desired"``) or ``x(0)`` (``"plant"``); ``\hat W(0)`` the
+        initial weights (Eq. (35) by default); the filters at ``t = 0`` by :func:`composite_filters0`.
+        Resets the running maximum of ``|Y|`` (``rate_norm="sup"``).
+
+        Parameters
+        ----------
+        q0, v0 : (n,) arrays
+            The arm's initial joint positions and velocities.
+        ref0 : Reference
+            The desired trajectory at t = 0.
+
+        Returns
+        -------
+        array
+            ``z(0)``, (``state_size``,).
+        """
         self._y_sup = np.zeros(1)
         if self.xhat0 == "plant":
             xhat = np.concatenate([q0, v0])
@@ -641,12 +674,48 @@ class NFAdaptiveController(Controller):
         return np.concatenate([xhat, self.W_init.ravel(), F0])
 
     def split_state(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(\\hat x, \\hat W)`` from the state ``z`` (views); also for (T, nz) stacks."""
+        """``(\\hat x, \\hat W)`` from the state ``z`` (views); also for (T, nz) stacks.
+
+        Parameters
+        ----------
+        z : array
+            The controller's state, (nz,) or (T, nz).
+
+        Returns
+        -------
+        xhat : array
+            The NF system's state ``\\hat x``, (..., 2n).
+        W : array
+            The weights ``\\hat W``, (..., n, n_a).
+        """
         z = np.asarray(z)
         two_n = 2 * self.n
         return z[..., :two_n], z[..., two_n:two_n + self.n * self.n_a].reshape(z.shape[:-1] + (self.n, self.n_a))
 
     def evaluate(self, t, q, v, ref: Reference, z):
+        r"""Torque ``u`` (Eq. (25)) and the state's derivative (Eqs. (20), (23), (29)) at time ``t``: :func:`nf_law`.
+
+        With the composite law on, its term is added to ``d/dt \hat W`` and its filters' derivatives
+        are appended (:func:`composite_law`).
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        q, v : (n,) arrays
+            Joint positions and velocities.
+        ref : Reference
+            Desired position, velocity and acceleration at ``t``.
+        z : array
+            The controller's state, (nz,).
+
+        Returns
+        -------
+        u : (n,) array
+            The torque (N m or N).
+        z_dot : array
+            ``z'``, (nz,): ``(\hat x', vec(d/dt \hat W))``, then the filters' derivatives.
+        """
         xhat, W = self.split_state(z)
         u, xhat_dot, W_dot = nf_law(q, v, ref.q, ref.v, ref.a, xhat, W, self.W0, self.centers, self.inv_widths,
                                     self.r, self.r0, self.K, self.rate_scale * self.rates * self.rate_factors,
@@ -683,6 +752,11 @@ class NFAdaptiveController(Controller):
         (``_learn`` included). The kernel's ``params`` are the :class:`~nf_pin.controllers.kernels.nf.NFParams`
         (or ``NFPlainParams`` without an optional term); ``with_dt`` gives them packed into one array
         (:func:`~nf_pin.controllers.kernels.nf.nf_pack`), the form the simulator hands to every stage.
+
+        Returns
+        -------
+        Kernel or None
+            The compiled law; None for a subclass with its own ``evaluate``.
         """
         if not self._evaluates_as(NFAdaptiveController):
             return None
@@ -732,11 +806,32 @@ class NFAdaptiveController(Controller):
         return out
 
     def internals(self, z) -> dict[str, float]:
+        r"""The weights' norm and their change from ``\hat W(0)``, from the state ``z``.
+
+        Parameters
+        ----------
+        z : array
+            The controller's state.
+
+        Returns
+        -------
+        dict of str -> float
+            ``weights_norm`` (``\|\hat W\|_F``) and ``weights_change`` (``\|\hat W - \hat W(0)\|_F``).
+        """
         _, W = self.split_state(z)
         return {"weights_norm": float(np.linalg.norm(W)),
                 "weights_change": float(np.linalg.norm(W - self.W_init))}
 
     def parameters(self) -> dict:
+        """JSON-ready description of the controller's settings.
+
+        Returns
+        -------
+        dict
+            ``name``, ``variant``, the gains ``r``, ``K``, ``r0``, ``rates``, ``rate_scale``, ``sigma``,
+            the readings (``xhat0``, ``premise``, ``bias0``, ``rate_norm``, ``xhat_dynamics``, ``W0``),
+            ``accuracy`` (the optional terms), ``rules``, ``neurons`` and the model's ``info``.
+        """
         return {"name": self.name, "variant": self.variant, "r": self.r.tolist(), "K": self.K.tolist(),
                 "r0": self.r0.tolist(), "rates": self.rates.tolist(), "rate_scale": self.rate_scale,
                 "sigma": self.sigma, "xhat0": self.xhat0, "premise": self.premise, "bias0": self.bias0,
@@ -752,6 +847,11 @@ class NFAdaptiveController(Controller):
 
         ``{"controller": {...}, "identify": {...}}``; the identification settings are those the
         model recorded (``model.info``; empty for a model built by hand).
+
+        Returns
+        -------
+        dict
+            ``controller``: the law's readings and gains; ``identify``: the model's identification settings.
         """
         info = dict(getattr(self.model, "info", {}) or {})
         ident_keys = ("rules", "kappa", "fit", "bias", "ridge", "m", "seed", "samples", "dt", "clustering_space",
@@ -768,8 +868,22 @@ class NFAdaptiveController(Controller):
     def signals(self, q, v, qd, vd, ad, Z):
         r"""``S_0``, ``S_e``, ``\theta``, ``\hat h``, ``Y``, ``\eta`` along a run: :func:`nf_signals` of the law.
 
-        All inputs are stacked over time: (T, n) and ``Z`` (T, nz). Returns a dict of arrays (``\eta``
-        without the warm-up ``\phi(t)``).
+        All inputs are stacked over time: (T, n) and ``Z`` (T, nz).
+
+        Parameters
+        ----------
+        q, v : (T, n) arrays
+            Plant positions and velocities.
+        qd, vd, ad : (T, n) arrays
+            Desired positions, velocities and accelerations.
+        Z : (T, nz) array
+            The controller's states.
+
+        Returns
+        -------
+        dict of str -> array
+            ``xhat``, ``W``, ``S0``, ``Se``, ``hhat``, ``theta``, ``Y``, ``eta`` (without the warm-up
+            ``\phi(t)``) and the errors ``q_e = q - \hat q``, ``v_e = v - \hat q'``.
         """
         xhat, W = self.split_state(Z)
         sig = nf_signals(q, v, qd, vd, ad, xhat, W, self.centers, self.inv_widths, self.r, self.r0, self.K,
