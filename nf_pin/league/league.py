@@ -213,6 +213,12 @@ class LeagueSpec:
         Joints locked on the arm.
     parameters : dict
         No swept parameter: empty, so that the store's table has the common columns and the results only.
+
+    Raises
+    ------
+    InvalidInputError
+        For an unknown or repeated controller, no task, two tasks of one name, or two presets (or a
+        preset and a controller) of one name.
     """
 
     arm: str
