@@ -95,52 +95,8 @@ def problems(name: str) -> list[str]:
     return found
 
 
-#: Public names whose docstrings do not pass :data:`CHECKS` yet (most live in modules that are
-#: being edited elsewhere). Delete a line when its docstring is fixed; never add one.
-NOT_YET_VALID: set[str] = {
-    "nf_pin.NFAdaptiveController",
-    "nf_pin.NFAdaptiveController.evaluate",
-    "nf_pin.NFAdaptiveController.initial_state",
-    "nf_pin.NFAdaptiveController.internals",
-    "nf_pin.NFAdaptiveController.kernel",
-    "nf_pin.NFAdaptiveController.parameters",
-    "nf_pin.NFAdaptiveController.rate_factor",
-    "nf_pin.NFAdaptiveController.settings",
-    "nf_pin.NFAdaptiveController.signals",
-    "nf_pin.NFAdaptiveController.split_state",
-    "nf_pin.controllers.nf_law",
-    # league/tuning: docstrings after h23p's merge
-    "nf_pin.league.LeaguePoint",
-    "nf_pin.league.LeaguePreset.to_dict",
-    "nf_pin.league.LeagueResult",
-    "nf_pin.league.LeagueResult.to_dict",
-    "nf_pin.league.LeagueSpec",
-    "nf_pin.league.LeagueSpec.points",
-    "nf_pin.league.LeagueSpec.run_duration",
-    "nf_pin.league.LeagueSpec.spec_hash",
-    "nf_pin.league.LeagueSpec.to_dict",
-    "nf_pin.league.LeagueSpec.vector_parameters",
-    "nf_pin.league.league_preset",
-    "nf_pin.league.run_error",
-    "nf_pin.league.run_league",
-    "nf_pin.league.summarise",
-    "nf_pin.league.write_league",
-    "nf_pin.tuning.TrialResult",
-    "nf_pin.tuning.TrialResult.to_dict",
-    "nf_pin.tuning.TuningResult",
-    "nf_pin.tuning.TuningResult.default",
-    "nf_pin.tuning.TuningResult.summary",
-    "nf_pin.tuning.TuningResult.to_dict",
-    "nf_pin.tuning.preset_text",
-    "nf_pin.tuning.resolved_defaults",
-    "nf_pin.tuning.run_duration",
-    "nf_pin.tuning.run_error",
-    "nf_pin.tuning.settings_for",
-    "nf_pin.tuning.task_job",
-    "nf_pin.tuning.train_tasks",
-    "nf_pin.tuning.tune",
-    "nf_pin.tuning.write_preset",
-}
+#: Public names whose docstrings do not pass :data:`CHECKS` yet: none. Never add one.
+NOT_YET_VALID: set[str] = set()
 
 NAMES = public_names()
 
