@@ -55,8 +55,12 @@ def test_every_hint_runs_as_printed(capsys, tmp_path, monkeypatch):
     # a model from the cache: the cache hints; V_max: the verify command that checks condition (30)
     assert main(["simulate", "two_link", "--duration", "2.5"]) == 0
     captured = capsys.readouterr()
-    [verify] = _hints(captured.out)
+    printed = _hints(captured.out)
+    [verify] = [h for h in printed if h[0] == "verify"]
     assert verify[:2] == ["verify", "two_link"] and "--v-max" in verify and run(verify) in (0, 1)
+    [config] = [h for h in printed if h[0] == "config"]  # the settings line: where the run's settings are printed
+    assert config[:2] == ["config", "two_link"] and run(config) == 0
+    assert len(printed) == 2, printed
     for hint in _hints(captured.err):
         assert run(hint) == 0
 
