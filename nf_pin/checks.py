@@ -18,7 +18,7 @@ import numpy as np
 
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["is_number", "number", "bounded_number", "time_step", "whole_number", "one_of", "known_names",
+__all__ = ["is_number", "number", "bounded_number", "time_step", "whole_number", "one_of", "suggest", "known_names",
            "keywords_checked", "MIN_TIME_STEP"]
 
 _P = ParamSpec("_P")
@@ -88,6 +88,30 @@ def one_of(value, label: str, choices: Iterable) -> object:
     return value
 
 
+def suggest(word, known) -> str:
+    """`` (did you mean 'x'?)`` for the known word closest to ``word``, or ``""`` when none is close.
+
+    Parameters
+    ----------
+    word : object
+        What was given (compared as text).
+    known : iterable
+        The valid words.
+
+    Returns
+    -------
+    str
+        The suggestion, with its leading space, ready to append to a message.
+
+    Examples
+    --------
+    >>> suggest("kapa", ["kappa", "rules"])
+    " (did you mean 'kappa'?)"
+    """
+    close = difflib.get_close_matches(str(word), [str(k) for k in known], n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
 def known_names(names: Iterable[str], known: Iterable[str], what: str) -> None:
     """Refuse names that are not among ``known``: one line naming each, the closest known name, and all of them.
 
@@ -116,10 +140,7 @@ def known_names(names: Iterable[str], known: Iterable[str], what: str) -> None:
     unknown = [n for n in names if n not in valid]
     if not unknown:
         return
-    said = []
-    for name in unknown:
-        close = difflib.get_close_matches(name, valid, n=1)
-        said.append(f"{name!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+    said = [f"{name!r}{suggest(name, valid)}" for name in unknown]
     raise InvalidInputError(f"unknown {what} {', '.join(said)}: use one of {', '.join(valid)}")
 
 

@@ -11,12 +11,11 @@ problem is one :class:`SweepSpecError` line ``<file>: <key>: <rule>, got <value>
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 from dataclasses import dataclass
 from typing import Any, NoReturn
 
-from nf_pin.checks import is_number
+from nf_pin.checks import is_number, suggest
 from nf_pin.exceptions import InvalidInputError
 
 __all__ = ["REQUIRED", "Rule", "SweepSpecError", "fail", "read_table", "rule", "suggest"]
@@ -34,11 +33,6 @@ def fail(where: str, key: str, problem: str) -> NoReturn:
     problem, e.g. from a URDF parser, become spaces)."""
     raise SweepSpecError(f"{where}: {key}: " + " ".join(str(problem).splitlines()))
 
-
-def suggest(word: str, known) -> str:
-    """`` (did you mean 'x'?)`` for the closest known word, or ``""``."""
-    close = difflib.get_close_matches(str(word), [str(k) for k in known], n=1)
-    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 

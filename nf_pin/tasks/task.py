@@ -20,7 +20,6 @@ disturbance (:func:`~nf_pin.simulation.scenarios.scenario_disturbance`); the shi
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +28,7 @@ from typing import Any, NoReturn
 import numpy as np
 import tomllib
 
-from nf_pin.checks import is_number
+from nf_pin.checks import is_number, suggest
 from nf_pin.controllers.trajectory import SinusoidTrajectory, paper_initial_state, paper_trajectory
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.simulation import PlantSettings, Scenario
@@ -55,11 +54,6 @@ class TaskFileError(InvalidInputError):
 
 def _fail(where: str, key: str, problem: str) -> NoReturn:
     raise TaskFileError(f"{where}: {key}: {problem}" if where else f"{key}: {problem}")
-
-
-def _suggest(word: str, known) -> str:
-    close = difflib.get_close_matches(str(word), [str(k) for k in known], n=1)
-    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 # ------------------------------------------------------------------------------ the rules
@@ -162,7 +156,7 @@ def _read(cls, data, where: str, prefix: str = ""):
     fields = {f.name: f for f in dataclasses.fields(cls) if "key" in f.metadata}
     for key in data:
         if key not in fields:
-            _fail(where, prefix + key, f"unknown key{_suggest(key, fields)}; known keys: {', '.join(fields)}")
+            _fail(where, prefix + key, f"unknown key{suggest(key, fields)}; known keys: {', '.join(fields)}")
     values = {}
     for name, f in fields.items():
         if name in data:
@@ -418,7 +412,7 @@ class Task:
             _fail(where, "task", "must be a TOML document of tables")
         for key in data:
             if key not in _TABLES:
-                _fail(where, key, f"unknown table{_suggest(key, _TABLES)}; known tables: {', '.join(_TABLES)}")
+                _fail(where, key, f"unknown table{suggest(key, _TABLES)}; known tables: {', '.join(_TABLES)}")
         head = _read(cls, data.get("task", {}), where, "task.")  # the [task] keys: the fields with a Key
         try:
             return dataclasses.replace(
