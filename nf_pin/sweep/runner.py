@@ -310,6 +310,11 @@ def _dask_client(scheduler, workers, client, timeout: float = DEFAULT_SCHEDULER_
     # SIGTERM (kill, a batch system's stop) ends the run as Ctrl-C does: the cluster is closed, the rows
     # written stay, and the command says "interrupted" instead of dying with leaked worker resources.
     term = signal.signal(signal.SIGTERM, _terminate) if old is not None else None
+    # The scheduler runs in this process: when a signal ends the workers, its comms log their closing at
+    # INFO with a traceback ("Batched Comm Closed"). Only errors are the user's business here.
+    log = logging.getLogger("distributed")
+    level = log.level
+    log.setLevel(logging.ERROR)
     try:
         cl = Client(cluster)
         try:
@@ -318,6 +323,7 @@ def _dask_client(scheduler, workers, client, timeout: float = DEFAULT_SCHEDULER_
             cl.close()
     finally:
         cluster.close()
+        log.setLevel(level)
         if term is not None:
             signal.signal(signal.SIGTERM, term)
 
