@@ -117,3 +117,20 @@ def test_animate_runs_a_preset_and_says_which_settings_it_used(capsys, tmp_path)
     err = capsys.readouterr().err
     line = next(x for x in err.splitlines() if x.startswith("settings: "))
     assert json.loads(line.removeprefix("settings: ")) == {"controller": "pd", "K": [50.0, 40.0], "r": [12.0, 12.0]}
+
+
+def test_a_shipped_preset_is_read_by_name_wherever_presets_are(capsys):
+    """``--preset pd-two_link`` names ``nf_pin/presets/pd-two_link.toml``: one reader for config, simulate, bench."""
+    import tomllib
+
+    from nf_pin.cli.main import main
+    from nf_pin.controllers.resolve import SHIPPED_PRESETS, SHIPPED_PRESETS_DIR, load_preset_file, preset_path
+    from nf_pin.league import preset_path as league_preset_path
+
+    assert league_preset_path is preset_path and "pd-two_link" in SHIPPED_PRESETS
+    shipped = tomllib.loads((SHIPPED_PRESETS_DIR / "pd-two_link.toml").read_text())
+    assert load_preset_file("pd-two_link").controller == "pd"
+    assert main(["config", "two_link", "--preset", "pd-two_link", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["controller"] == "pd"
+    assert printed["K"] == shipped["settings"]["K"] and printed["r"] == shipped["settings"]["r"]

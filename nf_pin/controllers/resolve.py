@@ -31,7 +31,12 @@ from nf_pin.controllers.settings import TERMS, BaselineSettings, NFSettings, Pap
 from nf_pin.exceptions import InvalidInputError
 
 __all__ = ["resolve", "baseline_option_names", "option_names", "check_option_names", "legacy_nf_options",
-           "PresetFile", "load_preset_file", "preset_file_text"]
+           "PresetFile", "load_preset_file", "preset_file_text", "preset_path", "SHIPPED_PRESETS",
+           "SHIPPED_PRESETS_DIR"]
+
+#: The tuned presets nf-pin ships (``nf_pin/presets/NAME-ARM.toml``, docs/tuning.md): ``--preset NAME-ARM``.
+SHIPPED_PRESETS_DIR = Path(__file__).resolve().parents[1] / "presets"
+SHIPPED_PRESETS = tuple(sorted(f.stem for f in SHIPPED_PRESETS_DIR.glob("*.toml")))
 
 #: Option names of ``make_controller`` for the NF controllers that are not settings: the model cache.
 _NOT_SETTINGS = ("cache",)
@@ -251,12 +256,35 @@ def preset_file_text(settings) -> str:
     return PresetFile(settings.controller, table).text()
 
 
+def preset_path(name) -> Path:
+    """The preset file that ``name`` means: a file, or a shipped preset's name.
+
+    Parameters
+    ----------
+    name : str or path-like
+        A preset file's path, or the name of a shipped preset (:data:`SHIPPED_PRESETS`:
+        ``pd-two_link`` or ``pd-two_link.toml``).
+
+    Returns
+    -------
+    pathlib.Path
+        ``name`` when it is a file; else the shipped preset of that name when there is one;
+        otherwise ``name`` as given (reading it is then the one-line error).
+    """
+    p = Path(name)
+    if p.is_file():
+        return p
+    shipped = SHIPPED_PRESETS_DIR / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
+    return shipped if p.parent == Path() and shipped.is_file() else p
+
+
 def load_preset_file(path) -> PresetFile:
-    """Read a preset file (TOML): one-line errors for a missing or unreadable file, a bad layout, an unknown controller.
+    """Read a preset file (TOML), or a shipped preset by name (:func:`preset_path`): one-line errors for a
+    missing or unreadable file, a bad layout, an unknown controller.
 
     The settings' values are checked when they are applied (:func:`resolve`), field by field.
     """
-    p = Path(path)
+    p = preset_path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

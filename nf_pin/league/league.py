@@ -30,7 +30,7 @@ from typing import cast
 import numpy as np
 
 from nf_pin.controllers.registry import CONTROLLERS
-from nf_pin.controllers.resolve import load_preset_file, resolve
+from nf_pin.controllers.resolve import SHIPPED_PRESETS, SHIPPED_PRESETS_DIR, load_preset_file, preset_path, resolve
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.runner import DaskExecutor, Failure, Job, ProcessExecutor, Progress, nominal_arm, run_batch, run_job
 from nf_pin.runner.batch import where
@@ -52,9 +52,6 @@ INFORMATION = {
     "computed-torque": "exact",
 }
 INFORMATION_LEVELS = ("data", "nominal", "exact")
-#: The tuned presets nf-pin ships (``nf_pin/presets/NAME-ARM.toml``, docs/tuning.md): ``--preset NAME-ARM``.
-SHIPPED_PRESETS_DIR = Path(__file__).resolve().parents[1] / "presets"
-SHIPPED_PRESETS = tuple(sorted(f.stem for f in SHIPPED_PRESETS_DIR.glob("*.toml")))
 #: The league's default controllers: the registry's but the NF controller as written (``nf-paper``).
 DEFAULT_CONTROLLERS = tuple(c for c in CONTROLLERS if c != "nf-paper")
 
@@ -90,28 +87,6 @@ class LeaguePreset:
             ``label``, ``controller``, ``settings`` and ``source``.
         """
         return {"label": self.label, "controller": self.controller, "settings": self.settings, "source": self.source}
-
-
-def preset_path(name) -> Path:
-    """The preset file that ``name`` means: a file, or a shipped preset's name.
-
-    Parameters
-    ----------
-    name : str or path-like
-        A preset file's path, or the name of a shipped preset (:data:`SHIPPED_PRESETS`:
-        ``pd-two_link`` or ``pd-two_link.toml``).
-
-    Returns
-    -------
-    pathlib.Path
-        ``name`` when it is a file; else the shipped preset of that name when there is one;
-        otherwise ``name`` as given (reading it is then the one-line error).
-    """
-    p = Path(name)
-    if p.is_file():
-        return p
-    shipped = SHIPPED_PRESETS_DIR / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
-    return shipped if p.parent == Path() and shipped.is_file() else p
 
 
 def league_preset(path) -> LeaguePreset:
