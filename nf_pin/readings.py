@@ -70,20 +70,20 @@ READINGS: dict[str, dict] = {
     "width_formula=root + partition": {"width_formula": "root", "consequent_weights": "partition"},
     # for comparison: the first study's combination (the previous nf-paper with partition and sup) and
     # the previous nf-paper itself
-    "issue-11 (previous + partition + sup)": {**_PREVIOUS_FLAT, "consequent_weights": "partition", "rate_norm": "sup"},
+    "combination (previous + partition + sup)": {**_PREVIOUS_FLAT, "consequent_weights": "partition", "rate_norm": "sup"},
     "previous nf-paper": dict(_PREVIOUS_FLAT),
 }
-_ISSUE11 = READINGS["issue-11 (previous + partition + sup)"]
+_COMBINATION = READINGS["combination (previous + partition + sup)"]
 #: Neighbours of the first study's combination and identification seeds (``nf-pin readings --extended``).
 EXTENDED: dict[str, dict] = {
     "previous + sup": {**_PREVIOUS_FLAT, "rate_norm": "sup"},
-    "issue-11 + ts_model": {**_ISSUE11, "xhat_dynamics": "ts_model"},
-    "issue-11 + printed": {**_ISSUE11, "width_formula": "printed"},
-    "issue-11 + excitation=0": {**_ISSUE11, "excitation": 0.0},
-    "issue-11 + l2": {**_ISSUE11, "rate_norm": "l2"},
-    "issue-11 + max_entry": {**_ISSUE11, "rate_norm": "max_entry"},
-    "issue-11, seed=1": {**_ISSUE11, "seed": 1},
-    "issue-11, seed=2": {**_ISSUE11, "seed": 2},
+    "combination + ts_model": {**_COMBINATION, "xhat_dynamics": "ts_model"},
+    "combination + printed": {**_COMBINATION, "width_formula": "printed"},
+    "combination + excitation=0": {**_COMBINATION, "excitation": 0.0},
+    "combination + l2": {**_COMBINATION, "rate_norm": "l2"},
+    "combination + max_entry": {**_COMBINATION, "rate_norm": "max_entry"},
+    "combination, seed=1": {**_COMBINATION, "seed": 1},
+    "combination, seed=2": {**_COMBINATION, "seed": 2},
     "paper, seed=1": {"seed": 1},
     "paper, seed=2": {"seed": 2},
 }

@@ -5,8 +5,8 @@ space or constraints. What works there fails on n-DOF arms (docs/experiments.md 
 UR5 and Panda no G_i is positive definite and sum theta_i G_i^-1 is 148-276 % off M(q)). The
 settings a caller leaves unset (``None``) are resolved here, from the arm alone:
 
-- **the paper's arm** (``two_link`` by name, :func:`nf_pin.controllers.gains.is_paper_arm`), or
-  data without an arm: excitation 0.1 of the task torque, product-space clustering
+- **the paper's arm** (recognised by its physics, :func:`nf_pin.controllers.gains.is_paper_arm`,
+  whatever its name or path), or data without an arm: excitation 0.1 of the task torque, product-space clustering
   ``[x, u, q'']``, consequents as least squares gives them: every two-link number stays as
   documented (and as the tests pin it);
 - **any other arm** (:data:`NDOF_DESIGN`, measured in docs/experiments.md Sec. 6):
