@@ -70,7 +70,8 @@ READINGS: dict[str, dict] = {
     "width_formula=root + partition": {"width_formula": "root", "consequent_weights": "partition"},
     # for comparison: the first study's combination (the previous nf-paper with partition and sup) and
     # the previous nf-paper itself
-    "combination (previous + partition + sup)": {**_PREVIOUS_FLAT, "consequent_weights": "partition", "rate_norm": "sup"},
+    "combination (previous + partition + sup)": {**_PREVIOUS_FLAT, "consequent_weights": "partition",
+                                                 "rate_norm": "sup"},
     "previous nf-paper": dict(_PREVIOUS_FLAT),
 }
 _COMBINATION = READINGS["combination (previous + partition + sup)"]
