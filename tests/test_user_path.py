@@ -337,3 +337,17 @@ def test_controller_reprs_show_what_differs_from_the_resolved_defaults(two_link)
     tuned = make_controller("pd", two_link, K=[150.0, 90.0])
     assert repr(tuned) == "PDController('pd', K=[150.0, 90.0])"
     assert repr(make_controller("pd", two_link, preset={"K": [150.0, 90.0]})) == repr(tuned)
+
+
+def test_cache_clear_deletes_only_the_caches_own_entries(tmp_path):
+    """A cache folder the user chose may hold their own files: only names ``nf_model`` writes are listed and deleted."""
+    from nf_pin.identification.models import cached_models, clear_cache
+
+    entry = tmp_path / f"ts-two_link-{'0123456789abcdef0123'}.npz"
+    entry.write_bytes(b"an entry")
+    theirs = [tmp_path / "ts-my-notes.npz", tmp_path / "ts-two_link-0123.npz", tmp_path / "model.npz"]
+    for path in theirs:
+        path.write_bytes(b"the user's")
+    assert [e.path for e in cached_models(tmp_path)] == [entry]
+    assert clear_cache(tmp_path) == [entry]
+    assert not entry.exists() and all(p.read_bytes() == b"the user's" for p in theirs)

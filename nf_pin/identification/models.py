@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import time
 import zipfile
 from dataclasses import dataclass
@@ -45,6 +46,9 @@ _ARRAYS = ("centers", "widths", "A_bar", "B_bar", "b_bar")
 CACHE_ENV = "NF_PIN_CACHE"
 #: Bumped when identification changes in a way that invalidates cached models.
 _CACHE_VERSION = 3
+#: A cache entry's file name, as :func:`nf_model` writes it (the arm's name made safe, at most 40
+#: characters, and the first 20 hex digits of the key's SHA-256).
+_CACHE_NAME = re.compile(r"ts-[A-Za-z0-9_-]{0,40}-[0-9a-f]{20}\.npz")
 #: The keyword options of :func:`~nf_pin.identification.identify` a cached model is keyed by.
 IDENTIFY_OPTIONS = ("rules", "kappa", "fit", "bias", "ridge", "m", "seed", "samples", "dt", "clustering_space",
                     "consequent_weights", "premise", "consequent_constraint", "excitation", "estimate_derivatives",
@@ -233,7 +237,7 @@ def nf_model(arm, *, cache: bool | str | Path = True, **identify_options) -> TSM
                          sort_keys=True, default=str)
         digest = hashlib.sha256(key.encode()).hexdigest()[:20]
         safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in str(arm.name))[:40]
-        path = folder / f"ts-{safe}-{digest}.npz"
+        path = folder / f"ts-{safe}-{digest}.npz"  # the name _CACHE_NAME matches
         if path.is_file():
             try:
                 cached = TSModel.load(path)
@@ -277,10 +281,8 @@ class CacheEntry:
 def cached_models(folder: str | Path | None = None) -> list[CacheEntry]:
     """The models in the cache folder (default :func:`cache_dir`), newest first; an unreadable file is listed
     with what its name says."""
-    folder = Path(folder) if folder is not None else cache_dir()
     out = []
-    for path in sorted(folder.glob("ts-*.npz"), key=lambda p: p.stat().st_mtime, reverse=True) if folder.is_dir() \
-            else []:
+    for path in sorted(_cache_files(folder), key=lambda p: p.stat().st_mtime, reverse=True):
         try:
             info = TSModel.load(path).info
         except ModelFileError:
@@ -293,11 +295,19 @@ def cached_models(folder: str | Path | None = None) -> list[CacheEntry]:
     return out
 
 
-def clear_cache(folder: str | Path | None = None) -> list[Path]:
-    """Delete the cached models (``ts-*.npz``, nf-pin's own files only) of the cache folder; the removed paths."""
+def _cache_files(folder) -> list[Path]:
+    """The files of the cache folder named as :func:`nf_model` names its entries (``ts-ARM-DIGEST.npz``, a
+    20-digit hex digest): nothing else in a folder the user chose (``NF_PIN_CACHE``) is listed or deleted."""
     folder = Path(folder) if folder is not None else cache_dir()
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.glob("ts-*.npz") if _CACHE_NAME.fullmatch(p.name) and p.is_file())
+
+
+def clear_cache(folder: str | Path | None = None) -> list[Path]:
+    """Delete the cached models (:func:`nf_model`'s own entries only) of the cache folder; the removed paths."""
     removed = []
-    for path in sorted(folder.glob("ts-*.npz")) if folder.is_dir() else []:
+    for path in _cache_files(folder):
         try:
             path.unlink()
             removed.append(path)
