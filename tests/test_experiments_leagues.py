@@ -1,0 +1,205 @@
+"""experiments/leagues.py: the criteria on hand-made leagues whose answers are known, the report's exit
+status, and (slow) tune -> judge -> report end to end on the two-link arm at small size."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import REPO
+
+SCRIPT = REPO / "experiments" / "leagues.py"
+INF = math.inf
+
+
+def _load():
+    spec = importlib.util.spec_from_file_location("leagues", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("leagues", module)  # its dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+leagues = _load()
+
+
+def _run(task: str, controller: str, value) -> dict:
+    """A run of `nf-pin bench --json`: ``value`` the max-joint RMS (joint 2 at half of it), or "diverged" /
+    "lost" (bounded, failed to track), or a per-joint list."""
+    if value == "diverged":
+        return {"task": task, "controller": controller, "status": "diverged", "tracking": None, "error": None,
+                "rms_last10": None, "us_per_step": None, "message": "diverged at t = 3 s"}
+    rms = list(value) if isinstance(value, (list, tuple)) else [1.0 if value == "lost" else value,
+                                                                 (1.0 if value == "lost" else value) / 2]
+    tracking = "failed to track" if value == "lost" else "tracking"
+    return {"task": task, "controller": controller, "status": "ok", "tracking": tracking,
+            "error": None if value == "lost" else max(rms), "rms_last10": rms, "us_per_step": 5.0, "message": ""}
+
+
+ARM = "two_link"
+SL, SLC = "slotine-li@slotine-li-two_link", "slotine-li-composite@slotine-li-composite-two_link"
+SPLIT = [f"two_link-test-s1-{i:03d}" for i in range(20)]
+PAPER = ["fig2", "fig3", "fig4"]
+
+
+def _passing() -> dict:
+    """A league that meets every criterion: {(task, row): value}."""
+    values = {}
+    for i, t in enumerate(SPLIT + PAPER):
+        paper = t in PAPER
+        values[(t, "nf")] = [5e-4, 2e-4] if paper else 0.01 * (1 + i / 20)
+        values[(t, "pd")] = 0.1
+        values[(t, SL)] = [1e-3, 1e-3] if paper else 0.02
+        values[(t, SLC)] = 0.03
+        values[(t, "nf-identified")] = 0.05 if i else 0.2  # loses to PD on one task of 23: 95.7 %
+        values[(t, "rbf-nn")] = [2e-3, 2e-3] if paper else 0.08
+        values[(t, "dnn")] = 0.001  # the default row, better than nf-identified ...
+        values[(t, "dnn@dnn-two_link")] = 0.09  # ... but the tuned row is the one compared
+    return values
+
+
+def _runs(values: dict) -> list:
+    return [_run(t, c, v) for (t, c), v in values.items()]
+
+
+def _verdicts(values: dict, **kw) -> dict:
+    return {c.name: c for c in leagues.criteria(ARM, _runs(values), min_tasks=kw.pop("min_tasks", 20), **kw)}
+
+
+def _by_start(verdicts: dict, start: str):
+    (c,) = [c for name, c in verdicts.items() if name.startswith(start)]
+    return c
+
+
+def test_a_league_meeting_every_criterion_passes_each_and_compares_the_tuned_rows():
+    v = _verdicts(_passing())
+    assert len(v) == 8 and all(c.passed for c in v.values()), {n: c.detail for n, c in v.items() if not c.passed}
+    nfi = _by_start(v, "nf-identified beats PD")
+    assert nfi.numbers["beats"] == 22 and nfi.numbers["tasks"] == 23
+    rows = _by_start(v, "nf-identified median").numbers["rows"]
+    assert rows == {"rbf-nn": "default", "dnn": "tuned"}
+    # the league's quantiles (linear interpolation), held against numpy's
+    nf = [0.01 * (1 + i / 20) for i in range(20)] + [5e-4] * 3
+    med = _by_start(v, "nf median").numbers
+    assert med["nf"] == pytest.approx(np.median(nf)) and med[SL] == pytest.approx(0.02)
+    p90 = _by_start(v, "nf p90").numbers
+    assert p90["nf"] == pytest.approx(np.percentile(nf, 90)) and p90["better"] == pytest.approx(0.02)
+
+
+def test_nf_against_pd_is_judged_task_by_task():
+    values = _passing()
+    values[(SPLIT[3], "nf")] = 0.2  # above PD's 0.1
+    values[(SPLIT[7], "nf")] = "diverged"
+    values[(SPLIT[7], "pd")] = "diverged"  # inf vs inf: not beaten
+    values[(SPLIT[9], "nf")] = 0.1  # equal to PD: not below
+    values[(SPLIT[11], "pd")] = "lost"  # PD failed to track: any finite nf beats it
+    v = _verdicts(values)
+    beats = _by_start(v, "nf beats PD")
+    assert not beats.passed and beats.numbers["not_beaten"] == [SPLIT[3], SPLIT[7], SPLIT[9]]
+    assert "not below PD on 3 of 23 tasks" in beats.detail and f"{SPLIT[3]} (0.2 vs 0.1)" in beats.detail
+    tracks = _by_start(v, "nf never diverges")
+    assert not tracks.passed and tracks.numbers["diverged"] == [SPLIT[7]] and tracks.numbers["tracked"] == 22
+
+
+def test_the_95_percent_rule_and_the_p90_factor_at_their_edges():
+    values = _passing()
+    values[(SPLIT[1], "nf-identified")] = 0.2  # 2 losses of 23: 91 % (1 loss: 95.7 %, passing above)
+    assert not _by_start(_verdicts(values), "nf-identified beats PD").passed
+    values = _passing()
+    # nf's p90 just above twice the better Slotine-Li's (0.02): the nf errors of the top 10 % raised
+    for t in SPLIT[14:]:
+        values[(t, "nf")] = 0.0405
+    crit = _by_start(_verdicts(values), "nf p90")
+    assert crit.numbers["nf"] > 2 * 0.02 and not crit.passed
+    for t in SPLIT[14:]:
+        values[(t, "nf")] = 0.0395
+    assert _by_start(_verdicts(values), "nf p90").passed
+
+
+def test_missing_tuned_rows_small_splits_and_the_paper_tasks_fail_with_their_reason():
+    values = {k: v for k, v in _passing().items() if k[1] != SLC}
+    v = _verdicts(values)
+    med = _by_start(v, "nf median")
+    assert not med.passed and "no tuned row for slotine-li-composite" in med.detail
+    assert not _by_start(v, "nf p90").passed
+    assert not _by_start(_verdicts(_passing(), min_tasks=50), "complete league").passed
+    values = _passing()
+    values[("fig3", "nf")] = [5e-4, 1.2e-3]  # joint 2 above 1e-3 rad and above Slotine-Li's 1e-3
+    paper = _by_start(_verdicts(values), "paper tasks")
+    assert not paper.passed and paper.numbers["failed"] == ["fig3"] and "above 0.001" in paper.detail
+    assert f"not below {SL} (tuned)" in paper.detail
+    # the paper's tasks are judged on the two-link arm only
+    assert not any(c.name.startswith("paper") for c in leagues.criteria("ur5", _runs(_passing()), min_tasks=20))
+
+
+def _write_league(out, values, *, n=20) -> None:
+    (out / "bench").mkdir(parents=True)
+    (out / "bench" / f"{ARM}.json").write_text(json.dumps({"controllers": [], "runs": _runs(values)}))
+    (out / "judge.json").write_text(json.dumps({"arms": {ARM: {"n": n, "seed": 1, "duration": 50.0,
+                                                               "paper_tasks": PAPER, "commands": ["nf-pin bench"],
+                                                               "wall_s": 1.0, "returncode": 0}}}))
+
+
+def test_report_writes_the_page_and_its_exit_status_says_whether_every_criterion_holds(tmp_path, capsys):
+    ok, bad = tmp_path / "ok", tmp_path / "bad"
+    _write_league(ok, _passing())
+    values = _passing()
+    values[(SPLIT[5], "nf")] = 0.5
+    _write_league(bad, values)
+    page = tmp_path / "page.md"
+    assert leagues.main(["report", "--out", str(ok), "--min-tasks", "20", "--docs", "--docs-path", str(page)]) == 0
+    text = page.read_text()
+    assert text == (ok / "report.md").read_text() and "every criterion met" in text and "**FAIL**" not in text
+    assert "| nf | 23/23 | 0 | 100 % |" in text
+    assert leagues.main(["report", "--out", str(bad), "--min-tasks", "20"]) == 1
+    out = capsys.readouterr().out
+    assert f"FAIL  nf beats PD on every task: not below PD on 1 of 23 tasks: {SPLIT[5]} (0.5 vs 0.1)" in out
+    # the default size asks for 50 test tasks; an arm without a league fails
+    assert leagues.main(["report", "--out", str(ok)]) == 1
+    assert leagues.main(["report", "--out", str(ok), "--arms", ARM, "ur5", "--min-tasks", "20"]) == 1
+    assert "no league output" in (ok / "report.md").read_text()
+
+
+@pytest.mark.slow  # about a minute: a tiny tuning and a league of 5 tasks x 4 rows on the two-link arm
+def test_tune_judge_report_end_to_end_and_resumable(tmp_path):
+    out = tmp_path / "lg"
+
+    def run(*args):
+        return subprocess.run([sys.executable, str(SCRIPT), *args, "--out", str(out)], capture_output=True,
+                              text=True, timeout=600, cwd=REPO)
+
+    tune = ("tune", "--arms", ARM, "--tune", "slotine-li", "no-such-controller", "--trials", "2", "--n-train", "2",
+            "--duration", "3")
+    p = run(*tune)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "note: no-such-controller is not in the controller registry here: skipped" in p.stdout
+    preset = out / "presets" / "slotine-li-two_link.toml"
+    assert 'controller = "slotine-li"' in preset.read_text()
+    record = json.loads((out / "tune.json").read_text())
+    assert record["budget"] == {"trials": 2, "n_train": 2, "seed": 0, "duration": 3.0}
+    assert record["runs"]["slotine-li-two_link"]["status"] == "written"
+    assert run(*tune).stdout.count("exists: kept") == 1  # resumable
+    other = run(*tune[:-1], "4")  # another budget into the same folder: refused
+    assert other.returncode == 2 and "one budget for every controller" in other.stderr
+
+    judge = ("judge", "--arms", ARM, "--controllers", "nf", "pd", "slotine-li", "--n", "2", "--duration", "3")
+    p = run(*judge)
+    assert p.returncode == 0, p.stdout + p.stderr
+    data = json.loads((out / "bench" / f"{ARM}.json").read_text())
+    tasks = sorted({r["task"] for r in data["runs"]})
+    assert tasks == ["fig2", "fig3", "fig4", "two_link-test-s1-000", "two_link-test-s1-001"]
+    assert {r["controller"] for r in data["runs"]} == {"nf", "pd", "slotine-li", "slotine-li@slotine-li-two_link"}
+    assert data["computed"] == 20
+    again = run(*judge)
+    assert again.returncode == 0 and json.loads((out / "bench" / f"{ARM}.json").read_text())["computed"] == 0
+    p = run("report", "--docs-path", str(tmp_path / "page.md"))
+    assert p.returncode == 1  # 2 test tasks, not 50; nf-identified and the composite's tuned row absent
+    text = (out / "report.md").read_text()
+    assert "**Not the full-size run**" in text and "nf-pin bench two_link --tasks" in text
+    assert "FAIL  complete league on >= 50 test tasks: 2 test-split tasks + 3 paper tasks x 4 rows" in p.stdout
