@@ -194,10 +194,16 @@ def tune(args) -> int:
             if stdout.strip():
                 save(study, stdout)
             status = {0: "written", 1: "untrusted"}.get(rc, "error")
+            try:
+                result = json.loads(stdout) if stdout.strip() else {}
+            except ValueError:
+                result = {}
+            objective = {k: (result.get(k) or {}).get("value") for k in ("best", "default")}
             record["runs"][key] = {"controller": c, "arm": arm, "command": shown(cmd), "status": status,
                                    "returncode": rc, "wall_s": wall, "preset": str(preset) if rc == 0 else None,
                                    "study": str(study), "log": str(out / "logs" / f"tune-{key}.log"),
                                    "message": "" if rc == 0 else tail(out / "logs" / f"tune-{key}.log"),
+                                   "train_p90": objective["best"], "train_p90_defaults": objective["default"],
                                    "finished_at": utc_now()}
             write_json(log_path, record)
             print(f"{key}: {status} in {wall:.1f} s" + (f": {record['runs'][key]['message']}" if rc else ""),
@@ -473,6 +479,34 @@ def criteria(arm: str, runs: list, *, paper_tasks=PAPER_TASKS, min_tasks: int = 
     return out
 
 
+def preset_budget(path: Path) -> str | None:
+    """The ``# trial budget: ...`` line ``nf-pin tune`` writes on top of a preset, None when it has none."""
+    try:
+        for line in path.read_text(encoding="utf-8").splitlines():
+            if not line.startswith("#"):
+                break
+            if line.startswith("# trial budget:"):
+                return line.removeprefix("# trial budget:").strip()
+    except OSError:
+        return None
+    return None
+
+
+def one_budget(presets, rows) -> Criterion:
+    """Whether the tuned Slotine-Li rows (and every other preset of the league) were tuned with one budget, as
+    their files' headers say."""
+    budgets = {p.stem: preset_budget(p) for p in presets}
+    tuned = [r for r in rows if r.split("@")[0] in ("slotine-li", "slotine-li-composite") and "@" in r]
+    ok = len(tuned) == 2 and len(set(budgets.values())) == 1 and None not in budgets.values()
+    if len(set(budgets.values())) == 1:
+        detail = f"{next(iter(budgets.values())) or 'no budget line'} ({', '.join(budgets)})"
+    else:
+        detail = "; ".join(f"{k}: {v or 'no budget line'}" for k, v in budgets.items()) or "no preset in the league"
+    if len(tuned) < 2:
+        detail += "; a tuned Slotine-Li row is missing"
+    return Criterion("every tuned row has the same trial budget", ok, detail, {"budgets": budgets})
+
+
 # ------------------------------------------------------------------------------ report
 def machine() -> str:
     model = ""
@@ -526,8 +560,10 @@ def report(args) -> int:
         else:
             crit = criteria(arm, runs, min_tasks=args.min_tasks)
             table = league_table(runs)
-        verdicts[arm] = crit
         entry = judged.get(arm, {})
+        if runs:
+            crit.append(one_budget([Path(f) for f in entry.get("presets", [])], row_names(runs)))
+        verdicts[arm] = crit
         sections += [f"## {arm}", ""]
         if entry:
             sections += [f"{entry.get('n')} test tasks (seed {entry.get('seed')}, {entry.get('duration')} s)"
@@ -561,10 +597,10 @@ def report(args) -> int:
         b = Budget(**budget)
         head += [f"Tuning budget (every tuned controller, every arm): {b.text()}.", ""]
     if tuned.get("runs"):
-        head += ["| tuned | status | wall time | command |", "|---|---|---:|---|"]
-        head += [f"| {k} | {v['status']} | {v['wall_s']:.0f} s | `{v['command']}` |"
-                 for k, v in sorted(tuned["runs"].items())]
-        head += [f"| total | | {sum(v['wall_s'] for v in tuned['runs'].values()):.0f} s | |"]
+        head += ["| tuned | status | train p90 (best / defaults) | wall time | command |", "|---|---|---|---:|---|"]
+        head += [f"| {k} | {v['status']} | {_g(v.get('train_p90'))} / {_g(v.get('train_p90_defaults'))} | "
+                 f"{v['wall_s']:.0f} s | `{v['command']}` |" for k, v in sorted(tuned["runs"].items())]
+        head += [f"| total | | | {sum(v['wall_s'] for v in tuned['runs'].values()):.0f} s | |"]
         head.append("")
     if judged:
         head += ["Judging commands:", "", "```sh"]

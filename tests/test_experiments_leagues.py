@@ -138,12 +138,38 @@ def test_missing_tuned_rows_small_splits_and_the_paper_tasks_fail_with_their_rea
     assert not any(c.name.startswith("paper") for c in leagues.criteria("ur5", _runs(_passing()), min_tasks=20))
 
 
+BUDGET = "# trial budget: 20 trials (TPE, seed 0; trial 0 the defaults) x 8 train tasks (...), 20 s each"
+
+
+def _presets(folder, budgets: dict) -> list:
+    """Preset files as `nf-pin tune` heads them: {stem: budget line}."""
+    folder.mkdir(parents=True, exist_ok=True)
+    files = []
+    for stem, line in budgets.items():
+        files.append(folder / f"{stem}.toml")
+        files[-1].write_text(f"# nf-pin tuned preset: ...\n{line}\ncontroller = \"{stem.rsplit('-', 1)[0]}\"\n")
+    return files
+
+
 def _write_league(out, values, *, n=20) -> None:
     (out / "bench").mkdir(parents=True)
     (out / "bench" / f"{ARM}.json").write_text(json.dumps({"controllers": [], "runs": _runs(values)}))
+    presets = _presets(out / "presets", {"slotine-li-two_link": BUDGET, "slotine-li-composite-two_link": BUDGET})
     (out / "judge.json").write_text(json.dumps({"arms": {ARM: {"n": n, "seed": 1, "duration": 50.0,
                                                                "paper_tasks": PAPER, "commands": ["nf-pin bench"],
+                                                               "presets": [str(p) for p in presets],
                                                                "wall_s": 1.0, "returncode": 0}}}))
+
+
+def test_one_budget_is_read_from_the_presets_headers(tmp_path):
+    rows = ["nf", SL, SLC]
+    same = _presets(tmp_path / "a", {"slotine-li-two_link": BUDGET, "slotine-li-composite-two_link": BUDGET})
+    assert leagues.one_budget(same, rows).passed
+    other = _presets(tmp_path / "b", {"slotine-li-two_link": BUDGET,
+                                      "slotine-li-composite-two_link": BUDGET.replace("20 trials", "40 trials")})
+    crit = leagues.one_budget(other, rows)
+    assert not crit.passed and "40 trials" in crit.detail
+    assert not leagues.one_budget(same[:1], ["nf", SL]).passed  # the composite's tuned row missing
 
 
 def test_report_writes_the_page_and_its_exit_status_says_whether_every_criterion_holds(tmp_path, capsys):
