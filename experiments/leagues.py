@@ -224,6 +224,12 @@ def split_ready(folder: Path, arm: str, n: int, seed: int, duration: float) -> b
     if not folder.exists():
         return False
     files = sorted(folder.glob(f"{arm}-test-*.toml"))
+    if not files:  # new, or an interrupted start: this script's copies of the paper's tasks go, nf-pin tasks writes
+        for name in PAPER_TASKS:
+            copy, src = folder / f"{name}.toml", shipped_task_path(name)
+            if copy.is_file() and src is not None and copy.read_bytes() == src.read_bytes():
+                copy.unlink()
+        return False
     header = suite_header(arm, n, seed, duration)
     heads = {f.read_text(encoding="utf-8").splitlines()[0] for f in files} if files else set()
     if len(files) == n and heads == {header}:

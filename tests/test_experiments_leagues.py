@@ -229,3 +229,22 @@ def test_tune_judge_report_end_to_end_and_resumable(tmp_path):
     text = (out / "report.md").read_text()
     assert "**Not the full-size run**" in text and "nf-pin bench two_link --tasks" in text
     assert "FAIL  complete league on >= 50 test tasks: 2 test-split tasks + 3 paper tasks x 4 rows" in p.stdout
+
+
+def test_a_tasks_folder_is_reused_only_when_it_holds_this_split(tmp_path):
+    folder = tmp_path / "tasks"
+    assert not leagues.split_ready(folder, ARM, 2, 1, 50.0)  # new
+    folder.mkdir()
+    (folder / "fig2.toml").write_bytes(leagues.shipped_task_path("fig2").read_bytes())  # an interrupted start
+    (folder / "mine.toml").write_text("# a user's file\n")
+    assert not leagues.split_ready(folder, ARM, 2, 1, 50.0)
+    assert sorted(p.name for p in folder.iterdir()) == ["mine.toml"]  # only the script's own copy went
+    header = leagues.suite_header(ARM, 2, 1, 50.0)
+    assert header == "# nf-pin tasks two_link --n 2 --split test --seed 1 --duration 50"
+    for i in range(2):
+        (folder / f"two_link-test-s1-{i:03d}.toml").write_text(header + "\n[task]\n")
+    assert leagues.split_ready(folder, ARM, 2, 1, 50.0)
+    with pytest.raises(SystemExit, match="holds another test split"):
+        leagues.split_ready(folder, ARM, 2, 1, 20.0)  # another duration
+    with pytest.raises(SystemExit, match="holds another test split"):
+        leagues.split_ready(folder, ARM, 3, 1, 50.0)  # another size
