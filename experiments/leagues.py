@@ -363,10 +363,12 @@ def _listed(items, limit: int = 8) -> str:
     return ", ".join(items[:limit]) + (f" and {len(items) - limit} more" if len(items) > limit else "")
 
 
-def criteria(arm: str, runs: list, *, paper_tasks=PAPER_TASKS, min_tasks: int = MIN_TEST_TASKS) -> list:
+def criteria(arm: str, runs: list, *, paper_tasks=PAPER_TASKS, min_tasks: int = MIN_TEST_TASKS,
+             expected_tasks: int | None = None) -> list:
     """The criteria of ``arm``'s league (the JSON's ``runs`` of ``nf-pin bench``), each a :class:`Criterion`.
 
-    - the league is complete (every row on every task, no failed run) on >= ``min_tasks`` test tasks;
+    - the league is complete (every row on every task, no failed run, ``expected_tasks`` test-split tasks
+      when given: the split ``judge`` wrote) on >= ``min_tasks`` test tasks;
     - ``nf`` never diverges and tracks every task;
     - ``nf`` beats PD (the default ``pd`` row) on every task (max-joint last-10 s RMS, strictly below);
     - ``nf``'s median below the tuned ``slotine-li``'s and ``slotine-li-composite``'s (their ``@`` rows);
@@ -384,9 +386,12 @@ def criteria(arm: str, runs: list, *, paper_tasks=PAPER_TASKS, min_tasks: int = 
     missing = [f"{t}/{c}" for t in tasks for c in rows if (t, c) not in by]
     failed = [f"{r['task']}/{r['controller']}" for r in runs if r["status"] == "failed"]
     n_split = len([t for t in tasks if t not in paper_tasks])
+    short = expected_tasks is not None and n_split != expected_tasks
     out.append(Criterion(
-        f"complete league on >= {min_tasks} test tasks", not missing and not failed and n_split >= min_tasks,
-        f"{n_split} test-split tasks" + (f" + {len(tasks) - n_split} paper tasks" if len(tasks) > n_split else "")
+        f"complete league on >= {min_tasks} test tasks",
+        not missing and not failed and not short and n_split >= min_tasks,
+        f"{n_split} test-split tasks" + (f" of {expected_tasks} written" if short else "")
+        + (f" + {len(tasks) - n_split} paper tasks" if len(tasks) > n_split else "")
         + f" x {len(rows)} rows; {len(missing)} runs missing, {len(failed)} failed"
         + (f" ({_listed(failed or missing)})" if failed or missing else ""),
         {"split_tasks": n_split, "tasks": len(tasks), "rows": len(rows), "missing": missing, "failed": failed}))
@@ -559,16 +564,15 @@ def report(args) -> int:
     for arm in arms:
         data = read_json(out / "bench" / f"{arm}.json")
         runs = data.get("runs") or []
+        entry = judged.get(arm, {})
+        table: list = []
         if not runs:
             crit = [Criterion("league exists", False, f"no league output {out / 'bench' / f'{arm}.json'} "
                                                       "(run `judge`)")]
-            table: list = []
         else:
-            crit = criteria(arm, runs, min_tasks=args.min_tasks)
-            table = league_table(runs)
-        entry = judged.get(arm, {})
-        if runs:
+            crit = criteria(arm, runs, min_tasks=args.min_tasks, expected_tasks=entry.get("n"))
             crit.append(one_budget([Path(f) for f in entry.get("presets", [])], row_names(runs)))
+            table = league_table(runs)
         verdicts[arm] = crit
         sections += [f"## {arm}", ""]
         if entry:

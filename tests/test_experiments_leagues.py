@@ -129,6 +129,9 @@ def test_missing_tuned_rows_small_splits_and_the_paper_tasks_fail_with_their_rea
     assert not med.passed and "no tuned row for slotine-li-composite" in med.detail
     assert not _by_start(v, "nf p90").passed
     assert not _by_start(_verdicts(_passing(), min_tasks=50), "complete league").passed
+    short = _by_start(_verdicts(_passing(), expected_tasks=21), "complete league")  # a task of the split not run
+    assert not short.passed and "20 test-split tasks of 21 written" in short.detail
+    assert _by_start(_verdicts(_passing(), expected_tasks=20), "complete league").passed
     values = _passing()
     values[("fig3", "nf")] = [5e-4, 1.2e-3]  # joint 2 above 1e-3 rad and above Slotine-Li's 1e-3
     paper = _by_start(_verdicts(values), "paper tasks")
