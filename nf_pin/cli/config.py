@@ -23,6 +23,7 @@ from nf_pin.cli.common import (
 )
 from nf_pin.controllers.registry import CONTROLLER_NAMES
 from nf_pin.controllers.resolve import preset_file_text, resolve
+from nf_pin.controllers.settings import NFSettings
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,5 +48,8 @@ def run(args: argparse.Namespace) -> int:
         print(preset_file_text(settings), end="")
     else:
         print(f"# {name} on {arm.name} ({arm.n} joints): the settings a run uses (`--toml` writes a preset file)")
+        if isinstance(settings, NFSettings) and preset is None:
+            print(f"# defaults from {settings.source}" if settings.source else
+                  "# no shipped preset matches this arm's dynamics: the controller's own default and gain rule")
         print(preset_file_text(settings), end="")
     return 0

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from nf_pin.atomic import check_output_path
 from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
+from nf_pin.controllers.gains import arm_fingerprint
 from nf_pin.controllers.search_space import TUNABLE, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import LOCAL_WORKERS, check_steps
@@ -175,7 +176,7 @@ def run(args) -> int:
               f"not track = {PENALTY:g}): {best.value:.6g} (trial {best.number}); defaults {default.value:.6g}",
               "factors on the defaults: " + factor_text(best.factors, digits=4),
               f"date: {date}; nf-pin {_version()}"]
-    write_preset(out, args.controller, best.settings, header)
+    write_preset(out, args.controller, best.settings, header, arm=arm_fingerprint(arm))
     if not args.json:
         print(f"{args.controller} on {args.arm}: p{PERCENTILE:g} error {best.value:.4g} (trial {best.number} of "
               f"{args.trials}; defaults {default.value:.4g}) in {result.wall_s:.1f} s on {result.workers} "

@@ -84,8 +84,9 @@ from nf_pin.controllers.nf_adaptive import PAPER_RATES
 from nf_pin.controllers.pd import PAPER_K, PAPER_R
 from nf_pin.controllers.trajectory import paper_trajectory
 
-__all__ = ["GainRule", "default_gains", "default_learning_rates", "gain_rule", "is_paper_arm", "paper_arm_dynamics",
-           "PAPER_ARM",
+__all__ = ["GainRule", "default_gains", "default_learning_rates", "gain_rule", "model_gain_rule", "is_paper_arm",
+           "paper_arm_dynamics", "arm_fingerprint", "fingerprint_matches", "PAPER_ARM", "FINGERPRINT_FRACTIONS",
+           "FINGERPRINT_RTOL",
            "RATIO", "RK4_MARGIN", "INERTIA_FLOOR", "DEFAULT_DT"]
 
 #: ``a = K / M`` of the paper's joint 2 (1/s), given to every joint of another arm.
@@ -203,7 +204,7 @@ def is_paper_arm(arm) -> bool:
     return True
 
 
-def gain_rule(arm, *, dt: float = DEFAULT_DT) -> GainRule:
+def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True) -> GainRule:
     """The default gains of ``arm`` with the quantities behind them (module docstring).
 
     Parameters
@@ -212,25 +213,35 @@ def gain_rule(arm, *, dt: float = DEFAULT_DT) -> GainRule:
         The *nominal* arm (what the controller may know).
     dt : float
         RK4 step the cap is computed for (1 ms).
+    paper_override : bool
+        True: an arm with the paper arm's dynamics (:func:`is_paper_arm`) gets the paper's gains
+        (36)-(37); False: every arm, the paper's included, follows the rule.
 
     Returns
     -------
     GainRule
         The gains ``K``, ``r``, the adaptation rates and the quantities they come from.
     """
-    n = arm.n
     traj = paper_trajectory(arm)
     q_home = np.asarray(traj.offset, dtype=float)
     M = arm.mass_matrix(q_home)
+    if paper_override and is_paper_arm(arm):
+        n = arm.n
+        free = 1.0 / np.diag(np.linalg.inv(M))
+        return GainRule(K=np.array(PAPER_K, dtype=float), r=np.array(PAPER_R, dtype=float),
+                        rates=np.array(PAPER_RATES, dtype=float), adaptation_scale=1.0, inertia=np.diag(M).copy(),
+                        free_inertia=free, cap=RK4_MARGIN * free / float(dt), bound=("paper",) * n,
+                        trajectory_factor=1.0, q_home=q_home, paper_arm=True)
+    return _rule_from_inertia(M, traj, q_home, dt, paper_arm=is_paper_arm(arm))
+
+
+def _rule_from_inertia(M: np.ndarray, traj, q_home: np.ndarray, dt: float, *, paper_arm: bool = False) -> GainRule:
+    """The rule (module docstring) for the inertia matrix ``M`` at ``q_home`` and the trajectory ``traj``."""
+    n = M.shape[0]
     inertia = np.diag(M).copy()
     free = 1.0 / np.diag(np.linalg.inv(M))
     cap = RK4_MARGIN * free / float(dt)
     r = np.full(n, float(PAPER_R[0]))
-    if is_paper_arm(arm):
-        return GainRule(K=np.array(PAPER_K, dtype=float), r=np.array(PAPER_R, dtype=float),
-                        rates=np.array(PAPER_RATES, dtype=float), adaptation_scale=1.0, inertia=inertia,
-                        free_inertia=free, cap=cap, bound=("paper",) * n, trajectory_factor=1.0, q_home=q_home,
-                        paper_arm=True)
     m_min = INERTIA_FLOOR * float(np.max(inertia))
     K = RATIO * np.maximum(inertia, m_min)
     bound = tuple("cap" if K[j] > cap[j] else ("floor" if inertia[j] < m_min else "") for j in range(n))
@@ -239,7 +250,83 @@ def gain_rule(arm, *, dt: float = DEFAULT_DT) -> GainRule:
     rates = (PAPER_RATES[1] / PAPER_K[1]) * K * factor
     return GainRule(K=K, r=r, rates=rates, adaptation_scale=float(np.min(K) / PAPER_K[1]), inertia=inertia,
                     free_inertia=free, cap=cap, bound=bound, trajectory_factor=float(factor), q_home=q_home,
-                    paper_arm=False)
+                    paper_arm=paper_arm)
+
+
+def model_gain_rule(model, arm, *, dt: float = DEFAULT_DT) -> GainRule:
+    r"""The rule of :func:`gain_rule` with the identified T-S model's inertia instead of the arm's ``M(q)``.
+
+    The model's lower block predicts ``\ddot q = \sum_i \theta_i (\bar A_i x + \bar B_i u + \bar b_i)``
+    (Eq. (7)): at rest at ``q_h`` the torque-to-acceleration map is ``\sum_i \theta_i(x_h) G_i`` with
+    ``G_i = \bar B_i`` (Eq. (16)), the model's ``M^{-1}(q_h)``. Its inverse (symmetrised) is the model's
+    ``M(q_h)``: ``M_jj`` and ``1 / (M^{-1})_{jj}`` enter the rule exactly as the arm's do. ``arm`` gives
+    only what is not its dynamics: the number of joints and the joint limits the trajectory (31)
+    swings inside (``q_h``, the trajectory's share of ``\|Y\|^2``); ``M(q)`` is not read.
+
+    A model whose map is not positive definite at ``q_h`` (a poor identification) has its
+    eigenvalues floored at ``10^{-6}`` of the largest, so that the gains stay finite and positive.
+    """
+    traj = paper_trajectory(arm)
+    q_home = np.asarray(traj.offset, dtype=float)
+    x_h = np.concatenate([q_home, np.zeros_like(q_home)])
+    theta = np.asarray(model.firing(model.premise_of(x_h)), dtype=float).reshape(-1)
+    inv_m = np.einsum("i,ijk->jk", theta, np.asarray(model.G, dtype=float))
+    inv_m = 0.5 * (inv_m + inv_m.T)
+    w, v = np.linalg.eigh(inv_m)
+    w = np.maximum(w, 1e-6 * float(np.max(np.abs(w))))
+    return _rule_from_inertia((v / w) @ v.T, traj, q_home, dt)
+
+
+#: Where :func:`arm_fingerprint` samples ``M(q)`` and ``G(q)``: each joint at these fractions of its range.
+FINGERPRINT_FRACTIONS = ((0.5, 0.3, 0.7), (0.35, 0.6, 0.45), (0.65, 0.4, 0.55))
+#: Relative tolerance of :func:`fingerprint_matches` (of each quantity's largest entry).
+FINGERPRINT_RTOL = 1e-6
+
+
+def _fingerprint_probes(arm) -> np.ndarray:
+    lo, hi = arm.position_limits
+    n = int(arm.n)
+    return np.array([[lo[j] + fr[j % 3] * (hi[j] - lo[j]) for j in range(n)] for fr in FINGERPRINT_FRACTIONS])
+
+
+def arm_fingerprint(arm) -> dict:
+    """The arm's physics at three fixed configurations: ``{"joints", "probes", "mass_matrix", "gravity"}``.
+
+    ``probes`` are three configurations inside the joint limits (joint ``j`` at
+    :data:`FINGERPRINT_FRACTIONS` of its range); ``mass_matrix`` and ``gravity`` are Pinocchio's
+    ``M(q)`` and ``G(q)`` there (the payload counted). Two arms with the same dynamics have the same
+    fingerprint however they were loaded (by name, from a copy of the URDF); a changed mass changes it.
+    A tuned preset records its arm's fingerprint (``[arm]``); :func:`fingerprint_matches` compares.
+    """
+    probes = _fingerprint_probes(arm)
+    return {"joints": int(arm.n), "probes": probes.tolist(),
+            "mass_matrix": [np.asarray(arm.mass_matrix(q), dtype=float).tolist() for q in probes],
+            "gravity": [np.asarray(arm.gravity(q), dtype=float).tolist() for q in probes]}
+
+
+def fingerprint_matches(arm, fingerprint, rtol: float = FINGERPRINT_RTOL) -> bool:
+    """True when ``arm``'s ``M(q)`` and ``G(q)`` at the fingerprint's probes equal its recorded ones.
+
+    Each quantity is compared entry by entry to ``rtol`` times its largest entry (a URDF's decimals
+    read back bit-exact; a mass changed by 1e-6 of itself or more does not match). A fingerprint of
+    another joint count, or malformed, does not match.
+    """
+    try:
+        if int(fingerprint["joints"]) != int(arm.n):
+            return False
+        probes = np.asarray(fingerprint["probes"], dtype=float)
+        Ms = np.asarray(fingerprint["mass_matrix"], dtype=float)
+        Gs = np.asarray(fingerprint["gravity"], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        return False
+    n = int(arm.n)
+    if probes.ndim != 2 or probes.shape[1] != n or Ms.shape != (len(probes), n, n) or Gs.shape != (len(probes), n):
+        return False
+    M = np.array([arm.mass_matrix(q) for q in probes], dtype=float)
+    G = np.array([arm.gravity(q) for q in probes], dtype=float)
+    tol_m = rtol * max(float(np.max(np.abs(Ms))), 1e-300)
+    tol_g = rtol * max(float(np.max(np.abs(Gs))), 1e-12)
+    return bool(np.all(np.abs(M - Ms) <= tol_m) and np.all(np.abs(G - Gs) <= tol_g))
 
 
 def default_gains(arm) -> tuple[np.ndarray, np.ndarray]:

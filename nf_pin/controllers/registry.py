@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 from nf_pin.controllers.base import Controller
 from nf_pin.controllers.computed_torque import ComputedTorqueController
 from nf_pin.controllers.dnn import DNNController
+from nf_pin.controllers.gains import model_gain_rule
 from nf_pin.controllers.nf_accuracy import build_nf_controller
 from nf_pin.controllers.pd import PDController, PDGravityController
-from nf_pin.controllers.presets import NF_DEFAULT, NF_PAPER
+from nf_pin.controllers.presets import NF_DEFAULT, NF_IDENTIFIED, NF_PAPER
 from nf_pin.controllers.rbf_nn import DEFAULT_GAMMA as RBF_GAMMA
 from nf_pin.controllers.rbf_nn import RBFNNController
 from nf_pin.controllers.settings import NFSettings
@@ -31,7 +32,10 @@ from nf_pin.controllers.slotine_li_composite import SlotineLiCompositeController
 from nf_pin.exceptions import InvalidInputError
 
 __all__ = ["ControllerSpec", "CONTROLLERS", "CONTROLLER_NAMES", "MODEL_CONTROLLERS", "NF_PAPER", "NF_DEFAULT",
-           "controller_spec"]
+           "NF_IDENTIFIED", "GAIN_SOURCES", "controller_spec"]
+
+#: Where a controller's gains ``K``, ``r``, ``rates`` come from (:attr:`ControllerSpec.gains`).
+GAIN_SOURCES = ("paper", "rule", "model")
 
 #: ``build(arm, scenario, model, settings)``: ``arm`` the nominal arm, ``scenario`` the run's
 #: scenario or None, ``model`` the T-S model (NF controllers only), ``settings`` the resolved
@@ -67,7 +71,16 @@ class ControllerSpec:
         NF controllers: their preset's ``{"identify": ..., "controller": ...}`` (the identification
         method and the law's fields, :meth:`NFSettings.variant_view`); they need a T-S model.
     variant_name : str
-        ``"paper"`` / ``"default"`` for the NF variants.
+        ``"paper"`` / ``"default"`` / ``"identified"`` for the NF variants.
+    gains : str
+        Where the gains come from (:data:`GAIN_SOURCES`): ``"paper"`` the gain rule with the paper's
+        (36)-(37) on an arm with the paper arm's dynamics; ``"rule"`` the gain rule on every arm
+        (:func:`~nf_pin.controllers.gains.gain_rule` with ``paper_override=False``); ``"model"`` the
+        rule on the identified T-S model's inertia (:func:`~nf_pin.controllers.gains.model_gain_rule`),
+        filled in when the controller is built: the arm's ``M(q)`` is never read.
+    shipped_defaults : bool
+        With no preset given, a shipped preset tuned on an arm of the same dynamics is the
+        default (:func:`nf_pin.controllers.resolve.matched_preset`).
     constructor : type or None
         The baseline's class: its keyword arguments are the controller's settings (option names).
     """
@@ -83,6 +96,8 @@ class ControllerSpec:
     variant: dict | None = None
     variant_name: str = ""
     constructor: type | None = None
+    gains: str = "paper"
+    shipped_defaults: bool = False
 
     @property
     def needs_model(self) -> bool:
@@ -90,8 +105,12 @@ class ControllerSpec:
         return self.variant is not None
 
 
-def _nf_builder(name: str, variant_name: str) -> Builder:
+def _nf_builder(name: str, variant_name: str, gains: str = "paper") -> Builder:
     def build(arm, scenario, model, settings: NFSettings):
+        if gains == "model" and (settings.law.K is None or settings.law.rates is None):
+            rule = model_gain_rule(model, arm)  # the identified model's inertia, not the arm's M(q)
+            settings = settings.override({k: tuple(getattr(rule, k).tolist()) for k in ("K", "rates")
+                                          if getattr(settings.law, k) is None})
         return build_nf_controller(model, settings, arm, scenario.trajectory if scenario is not None else None,
                                    name=name, variant=variant_name)
     return build
@@ -124,7 +143,12 @@ _SPECS = (
     ControllerSpec("nf", "NF, nf-pin default", "#D55E00",
                    "the paper's dynamic-inversion NF adaptive controller, nf-pin's default variant",
                    _nf_builder("nf", "default"), learning_rates=True, variant=NF_DEFAULT,
-                   variant_name="default"),
+                   variant_name="default", gains="rule", shipped_defaults=True),
+    ControllerSpec("nf-identified", "NF, identified model only", "#F0E442",
+                   "nf's law with W(0) the identified T-S model's weights (35) and gains from the model's "
+                   "inertia: no nominal arm anywhere",
+                   _nf_builder("nf-identified", "identified", gains="model"), learning_rates=True,
+                   variant=NF_IDENTIFIED, variant_name="identified", gains="model", shipped_defaults=True),
     ControllerSpec("nf-paper", "NF of Sun et al. 2003, as written", "#8C3B00",
                    "the same controller with the paper's method as written (Secs. 4.1-4.2)",
                    _nf_builder("nf-paper", "paper"), learning_rates=True, variant=NF_PAPER,

@@ -7,10 +7,13 @@ resolve to the same settings.
 
 - NF controllers (:class:`~nf_pin.controllers.settings.NFSettings`): the named preset
   (:data:`~nf_pin.controllers.presets.PRESETS`: ``nf-paper`` the literal reading of every open
-  point, docs/readings.md; ``nf`` nf-pin's default, docs/controller.md), on an arm without the
-  paper arm's dynamics changed by :data:`~nf_pin.controllers.presets.NF_OTHER_ARM`, the gains
-  ``K``, ``r``, ``rates`` from the gain rule, then the preset file's and the caller's partial
-  settings, field by field.
+  point, docs/readings.md; ``nf`` nf-pin's default, docs/controller.md; ``nf-identified`` the
+  default law on the identified model only), the same structure on every arm; the gains ``K``,
+  ``r``, ``rates`` from the gain rule as the registry says (:attr:`ControllerSpec.gains
+  <nf_pin.controllers.registry.ControllerSpec.gains>`); with no preset given, for ``nf`` and
+  ``nf-identified``, the ``[settings]`` of a shipped preset tuned on an arm of the same dynamics
+  (:func:`matched_preset`: its ``[arm]`` fingerprint matches, never its name); then the preset
+  file's and the caller's partial settings, field by field.
 - Baselines (:class:`~nf_pin.controllers.settings.BaselineSettings`): their constructor options,
   the PD part's gains and the adaptation gains from the gain rule, then the partial settings.
 """
@@ -19,20 +22,22 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
+from functools import lru_cache
 from pathlib import Path
 
 import tomllib
 
-from nf_pin.controllers.gains import gain_rule, is_paper_arm
-from nf_pin.controllers.presets import NF_OTHER_ARM, PRESETS, preset_settings
+from nf_pin.controllers.gains import fingerprint_matches, gain_rule
+from nf_pin.controllers.pd import PAPER_R
+from nf_pin.controllers.presets import PRESETS, preset_settings
 from nf_pin.controllers.registry import controller_spec
 from nf_pin.controllers.settings import TERMS, BaselineSettings, NFSettings, PaperLaw, check_setting_names, toml_text
 from nf_pin.exceptions import InvalidInputError
 
 __all__ = ["resolve", "baseline_option_names", "option_names", "check_option_names", "legacy_nf_options",
-           "PresetFile", "load_preset_file", "preset_file_text", "preset_path", "SHIPPED_PRESETS",
-           "SHIPPED_PRESETS_DIR"]
+           "PresetFile", "PresetMatch", "load_preset_file", "preset_file_text", "preset_path", "matched_preset",
+           "SHIPPED_PRESETS", "SHIPPED_PRESETS_DIR"]
 
 #: The tuned presets nf-pin ships (``nf_pin/presets/NAME-ARM.toml``, docs/tuning.md): ``--preset NAME-ARM``.
 SHIPPED_PRESETS_DIR = Path(__file__).resolve().parents[1] / "presets"
@@ -180,16 +185,18 @@ def resolve(name: str, arm, scenario=None, preset=None, overrides: Mapping | Non
     arm : the nominal arm (what the controller may know); only its physics are read.
     scenario : the run's scenario or task, or None. No default depends on it: the trajectory-fitted
         terms are built along it when the controller is (the settings name them).
-    preset : None (the controller's own preset), the name of an NF preset
+    preset : None (the controller's default: for ``nf`` and ``nf-identified`` a shipped preset of an
+        arm of the same dynamics when there is one, :func:`matched_preset`), the name of an NF preset
         (:data:`~nf_pin.controllers.presets.PRESETS`), or a partial settings dict (a preset
-        file's ``[settings]`` table) applied over the controller's.
+        file's ``[settings]`` table) applied over the controller's own preset (``{}``: the
+        controller's own preset and gain rule, no shipped preset).
     overrides : a partial settings dict applied last (``make_controller``'s keyword options).
 
     Returns :class:`~nf_pin.controllers.settings.NFSettings` or
     :class:`~nf_pin.controllers.settings.BaselineSettings`.
     """
     spec = controller_spec(name)
-    rule = gain_rule(arm)
+    rule = gain_rule(arm, paper_override=spec.gains == "paper")
     partial: list[Mapping] = []
     base_name = name
     if isinstance(preset, str):
@@ -203,16 +210,19 @@ def resolve(name: str, arm, scenario=None, preset=None, overrides: Mapping | Non
     if spec.needs_model:
         settings = preset_settings(base_name if base_name in PRESETS else name)
         if settings.controller != name:
-            settings = NFSettings(name, settings.law, settings.identify, settings.initial_weights, settings.gamma,
-                                  settings.leak, settings.warmup, settings.composite)
-        if not is_paper_arm(arm) and base_name in NF_OTHER_ARM:
-            settings = settings.override(NF_OTHER_ARM[base_name])
+            settings = replace(settings, controller=name)
         gains: dict = {}
-        if spec.gain_names is not None:
-            gains.update(K=tuple(rule.K.tolist()), r=tuple(rule.r.tolist()))
-        if spec.learning_rates:
-            gains["rates"] = tuple(rule.rates.tolist())
+        if spec.gains == "model":  # K and rates from the identified model when built (registry); r is 12
+            gains["r"] = (float(PAPER_R[0]),) * int(arm.n)
+        else:
+            if spec.gain_names is not None:
+                gains.update(K=tuple(rule.K.tolist()), r=tuple(rule.r.tolist()))
+            if spec.learning_rates:
+                gains["rates"] = tuple(rule.rates.tolist())
         settings = settings.override(gains)
+        match = matched_preset(name, arm) if preset is None and spec.shipped_defaults else None
+        if match is not None:
+            settings = replace(settings.override(legacy_nf_options(match.settings)), source=match.reason)
         for part in partial:
             settings = settings.override(legacy_nf_options({k: v for k, v in part.items() if k not in _NOT_SETTINGS}))
         return settings
@@ -236,14 +246,20 @@ def resolve(name: str, arm, scenario=None, preset=None, overrides: Mapping | Non
 
 @dataclass(frozen=True)
 class PresetFile:
-    """A preset file: ``controller = "NAME"`` and a ``[settings]`` table of partial settings (``to_dict()`` form)."""
+    """A preset file: ``controller = "NAME"``, a ``[settings]`` table of partial settings (``to_dict()`` form)
+    and, when ``nf-pin tune`` wrote it, an ``[arm]`` table: the fingerprint of the arm it was tuned on
+    (:func:`~nf_pin.controllers.gains.arm_fingerprint`)."""
 
     controller: str
     settings: Mapping
     path: str = ""
+    arm: Mapping | None = None
 
     def to_dict(self) -> dict:
-        return {"controller": self.controller, "settings": dict(self.settings)}
+        out: dict = {"controller": self.controller, "settings": dict(self.settings)}
+        if self.arm is not None:
+            out["arm"] = dict(self.arm)
+        return out
 
     def text(self) -> str:
         """The file's TOML text (:func:`~nf_pin.controllers.settings.toml_text`)."""
@@ -252,7 +268,7 @@ class PresetFile:
 
 def preset_file_text(settings) -> str:
     """The preset file of resolved ``settings``: ``nf-pin config ARM --controller NAME --toml`` prints it."""
-    table = {k: v for k, v in settings.to_dict().items() if k != "controller"}
+    table = {k: v for k, v in settings.to_dict().items() if k not in ("controller", "source")}
     return PresetFile(settings.controller, table).text()
 
 
@@ -294,10 +310,10 @@ def load_preset_file(path) -> PresetFile:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InvalidInputError(f"preset file {p} is not valid TOML: {exc}") from None
-    unknown = [k for k in doc if k not in ("controller", "settings")]
+    unknown = [k for k in doc if k not in ("controller", "settings", "arm")]
     if unknown:
-        raise InvalidInputError(f"preset file {p}: unknown key {unknown[0]!r} (a preset holds `controller = \"NAME\"` "
-                                "and a [settings] table)")
+        raise InvalidInputError(f"preset file {p}: unknown key {unknown[0]!r} (a preset holds `controller = \"NAME\"`, "
+                                "a [settings] table and the [arm] it was tuned on)")
     name = doc.get("controller")
     if not isinstance(name, str):
         raise InvalidInputError(f"preset file {p} needs a top-level `controller = \"NAME\"`")
@@ -305,4 +321,63 @@ def load_preset_file(path) -> PresetFile:
     table = doc.get("settings", {})
     if not isinstance(table, Mapping):
         raise InvalidInputError(f"preset file {p}: `settings` must be a table ([settings])")
-    return PresetFile(name, table, str(p))
+    arm = doc.get("arm")
+    if arm is not None and not (isinstance(arm, Mapping) and {"joints", "probes", "mass_matrix", "gravity"} <= set(arm)):
+        raise InvalidInputError(f"preset file {p}: `arm` must be a table with joints, probes, mass_matrix and gravity "
+                                "(what nf-pin tune records)")
+    return PresetFile(name, table, str(p), arm)
+
+
+@dataclass(frozen=True)
+class PresetMatch:
+    """A shipped preset applied as a controller's default: its file and why (:func:`matched_preset`)."""
+
+    name: str
+    path: str
+    settings: Mapping
+
+    @property
+    def reason(self) -> str:
+        """``preset nf-ur5: the arm's dynamics match``."""
+        return f"preset {self.name}: the arm's dynamics match"
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "path": self.path, "reason": self.reason}
+
+
+@lru_cache(maxsize=256)
+def _read_shipped(path: str, mtime_ns: int, size: int) -> PresetFile | None:
+    """A shipped preset file, read once per version of it (None: not readable as a preset)."""
+    try:
+        return load_preset_file(path)
+    except InvalidInputError:
+        return None
+
+
+def _shipped_candidates(name: str, folder: Path) -> list[PresetFile]:
+    out = []
+    for f in sorted(folder.glob(f"{name}-*.toml")):
+        try:
+            st = f.stat()
+        except OSError:
+            continue
+        pf = _read_shipped(str(f), st.st_mtime_ns, st.st_size)
+        if pf is not None and pf.controller == name and pf.arm is not None:
+            out.append(pf)
+    return out
+
+
+def matched_preset(name: str, arm, folder=None) -> PresetMatch | None:
+    """The shipped preset of controller ``name`` tuned on an arm with ``arm``'s dynamics, or None.
+
+    Looks at ``folder`` (default :data:`SHIPPED_PRESETS_DIR`) for ``NAME-*.toml`` files whose
+    ``controller`` is ``name`` and whose ``[arm]`` fingerprint matches ``arm``
+    (:func:`~nf_pin.controllers.gains.fingerprint_matches`: ``M(q)``, ``G(q)`` at the recorded
+    configurations, relative tolerance 1e-6). A file without ``[arm]`` is never matched; of several
+    matches the first by file name is taken. The files are read once (cached by path, time and size).
+    """
+    where = Path(folder) if folder is not None else SHIPPED_PRESETS_DIR
+    for pf in _shipped_candidates(name, where):
+        if fingerprint_matches(arm, pf.arm):
+            return PresetMatch(Path(pf.path).stem, pf.path, pf.settings)
+    return None

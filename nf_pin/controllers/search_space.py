@@ -14,12 +14,12 @@ An option is named as the controller's resolved settings name it in ``to_dict()`
 ``nf-pin config ARM --controller NAME --toml`` prints and a preset file's ``[settings]`` holds): a
 baseline's constructor keyword (``K_D``), an NF law field at the top level (``rate_scale``), or a
 field of a nested table as ``table.field`` (``composite.kappa``: ``[settings.composite] kappa``). A
-nested field whose table is off on an arm (the NF composite term off the paper's arm) is not searched
-there.
+nested field whose table is off by default is not searched.
 
 A :class:`Switch` is an optional term of a law searched as on (the resolved term, as it is) or off
 (``term = false`` in the preset): a choice between the controller's own settings, not a new value.
-Like a nested field, it is searched only where the term is on by default.
+Like a nested field, it is searched only where the term is on by default (the NF terms are on by
+default on every arm). A switch off drops its table's factors from the trial's settings.
 """
 
 from __future__ import annotations
@@ -97,6 +97,14 @@ def _gains(k: str, r: str) -> tuple[Factor, Factor]:
 
 _NF_COMPOSITE = PRESETS["nf"].composite
 _NF_KAPPA = _NF_COMPOSITE.kappa if _NF_COMPOSITE is not None else 135.0
+#: The NF default's space: the gains, the rates, the composite's kappa, sigma and the two switchable terms.
+_NF_SPACE: tuple[Factor | Switch, ...] = _gains("K", "r") + (
+    Factor("rate_scale", 0.1, 10.0, NF_RATE_SCALE, "multiplier of the learning rates (37)"),
+    Factor("composite.kappa", 0.25, 4.0, _NF_KAPPA,
+           "composite term's gain kappa ([settings.composite]; where the term is on)"),
+    Factor("sigma", 0.1, 10.0, PRESETS["nf"].law.sigma, "leak sigma of the update (29)"),
+    Switch("gamma", "the regressor-side gain Gamma of Eq. (29) ([settings.gamma]): on or off"),
+    Switch("composite", "the composite term ([settings.composite]): on or off"))
 
 #: name -> the factors ``nf-pin tune`` searches (module docstring).
 SEARCH_SPACES: dict[str, tuple[Factor | Switch, ...]] = {
@@ -112,11 +120,8 @@ SEARCH_SPACES: dict[str, tuple[Factor | Switch, ...]] = {
         Factor("gamma", 0.1, 10.0, RBF_GAMMA, "weight adaptation gain (arm-scaled)"),),
     "dnn": _gains("K", "r") + (
         Factor("rate_scale", 0.1, 10.0, DNN_RATE_SCALE, "multiplier of the learning rates (37)"),),
-    "nf": _gains("K", "r") + (
-        Factor("rate_scale", 0.1, 10.0, NF_RATE_SCALE, "multiplier of the learning rates (37)"),
-        Factor("composite.kappa", 0.25, 4.0, _NF_KAPPA,
-               "composite term's gain kappa ([settings.composite]; where the term is on)"),
-        Switch("gamma", "the regressor-side gain Gamma of Eq. (29) ([settings.gamma]; where it is on): on or off")),
+    "nf": _NF_SPACE,
+    "nf-identified": _NF_SPACE,
 }
 #: The controllers ``nf-pin tune`` accepts.
 TUNABLE: tuple[str, ...] = tuple(SEARCH_SPACES)

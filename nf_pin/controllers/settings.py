@@ -395,6 +395,9 @@ class NFSettings:
     leak: LeakShaping | None = None
     warmup: Warmup | None = None
     composite: Composite | None = None
+    #: Where the values come from when not the controller's own preset and gain rule (e.g. ``"preset nf-ur5:
+    #: the arm's dynamics match"``); recorded in ``to_dict()`` when set, not a setting.
+    source: str = ""
 
     def __post_init__(self) -> None:
         if not isinstance(self.law, PaperLaw) or not isinstance(self.identify, IdentifySettings):
@@ -424,6 +427,8 @@ class NFSettings:
         for name in TERMS:
             term = getattr(self, name)
             out[name] = False if term is None else term.to_dict()
+        if self.source:
+            out["source"] = self.source
         return out
 
     @classmethod
@@ -431,7 +436,8 @@ class NFSettings:
         """The settings from :meth:`to_dict`'s form (missing keys: the defaults, i.e. nf-paper's)."""
         data = dict(data)
         controller = data.pop("controller", "nf-paper")
-        return cls(controller=str(controller)).override(data, complete=True)
+        source = str(data.pop("source", "") or "")
+        return replace(cls(controller=str(controller)).override(data, complete=True), source=source)
 
     def override(self, data: Mapping, *, complete: bool = False) -> NFSettings:
         """A copy with the partial dict ``data`` applied field by field.
@@ -445,6 +451,7 @@ class NFSettings:
             raise InvalidInputError(f"settings must be a table, got {data!r}")
         data = dict(data)
         data.pop("controller", None)
+        data.pop("source", None)
         law_names = [f.name for f in fields(PaperLaw)]
         known = law_names + ["identify", *TERMS]
         check_setting_names(self.controller, data, known)

@@ -46,7 +46,7 @@ __all__ = ["INFORMATION", "INFORMATION_LEVELS", "LeagueSpec", "LeaguePoint", "Le
 #: What each controller knows (by registry name): ``data`` (an identified T-S model or nothing beyond
 #: the measured state), ``nominal`` (the nominal arm's model), ``exact`` (the true plant, payload included).
 INFORMATION = {
-    "pd": "data", "nf-paper": "data", "rbf-nn": "data", "dnn": "data",
+    "pd": "data", "nf-paper": "data", "nf-identified": "data", "rbf-nn": "data", "dnn": "data",
     "pd-gravity": "nominal", "computed-torque-nominal": "nominal", "slotine-li": "nominal",
     "slotine-li-composite": "nominal", "nf": "nominal",
     "computed-torque": "exact",

@@ -10,8 +10,17 @@
     K = [150.2, 120.1]
     r = [9.81, 9.81]
 
+    [arm]
+    joints = 2
+    probes = [[...], [...], [...]]
+    mass_matrix = [[[...]]]
+    gravity = [[...]]
+
 ``[settings]`` holds ``make_controller`` option names with their values (nested dicts become
-``[settings.NAME]`` tables); the header comment says how the preset was made. Written atomically
+``[settings.NAME]`` tables); ``[arm]`` the fingerprint of the arm it was tuned on
+(:func:`~nf_pin.controllers.gains.arm_fingerprint`: ``M(q)``, ``G(q)`` at three configurations), by which
+the resolver applies it as the default on an arm of the same dynamics
+(:func:`~nf_pin.controllers.resolve.matched_preset`); the header comment says how the preset was made. Written atomically
 (:func:`nf_pin.atomic.write_atomically`).
 """
 
@@ -64,7 +73,7 @@ def _table(name: str, values: dict) -> list[str]:
     return lines
 
 
-def preset_text(controller: str, settings: dict, header: Sequence[str] = ()) -> str:
+def preset_text(controller: str, settings: dict, header: Sequence[str] = (), arm: dict | None = None) -> str:
     """The preset's text: ``header`` as comments, ``controller``, then ``[settings]``.
 
     Parameters
@@ -76,6 +85,8 @@ def preset_text(controller: str, settings: dict, header: Sequence[str] = ()) -> 
         ``[settings.NAME]`` table.
     header : sequence of str
         Comment lines written first, each prefixed with ``#``.
+    arm : dict or None
+        The tuned arm's fingerprint (:func:`~nf_pin.controllers.gains.arm_fingerprint`), written as ``[arm]``.
 
     Returns
     -------
@@ -89,10 +100,12 @@ def preset_text(controller: str, settings: dict, header: Sequence[str] = ()) -> 
     """
     lines = [f"# {h}" if h else "#" for h in header]
     lines += [f"controller = {toml_value(controller)}", "", *_table("settings", settings)]
+    if arm is not None:
+        lines += ["", *_table("arm", arm)]
     return "\n".join(lines) + "\n"
 
 
-def write_preset(path, controller: str, settings: dict, header: Sequence[str] = ()) -> Path:
+def write_preset(path, controller: str, settings: dict, header: Sequence[str] = (), arm: dict | None = None) -> Path:
     """Write the preset to ``path`` atomically (:func:`preset_text`).
 
     Parameters
@@ -105,6 +118,8 @@ def write_preset(path, controller: str, settings: dict, header: Sequence[str] = 
         ``make_controller`` option names and their values.
     header : sequence of str
         Comment lines written first.
+    arm : dict or None
+        The tuned arm's fingerprint, written as ``[arm]``.
 
     Returns
     -------
@@ -116,4 +131,4 @@ def write_preset(path, controller: str, settings: dict, header: Sequence[str] = 
     InvalidInputError
         When a value cannot be written to TOML.
     """
-    return write_atomically(Path(path), preset_text(controller, settings, header))
+    return write_atomically(Path(path), preset_text(controller, settings, header, arm))

@@ -18,11 +18,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nf_pin.controllers.gains import model_gain_rule
 from nf_pin.controllers.registry import controller_spec
+from nf_pin.controllers.resolve import resolve
 from nf_pin.controllers.search_space import Factor, Switch, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.identification.models import nf_model
-from nf_pin.runner import ProcessExecutor, default_options, nominal_arm, run_batch
+from nf_pin.runner import ProcessExecutor, nominal_arm, run_batch
 from nf_pin.serialize import jsonable
 from nf_pin.tasks import Task
 from nf_pin.tuning.objective import PENALTY, objective, run_error
@@ -169,7 +171,9 @@ class TuningResult:
 
 def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) -> dict:
     """Each tuned option's default on ``arm``, keyed by the factor's ``option``: the resolved settings'
-    value (:func:`~nf_pin.runner.default_options`, ``to_dict()`` names; ``table.field`` read in its table),
+    value (:func:`~nf_pin.controllers.resolve.resolve` with ``preset={}``: the controller's own default, not a
+    shipped preset; ``to_dict()`` names; ``table.field`` read in its table; the gains of a controller whose
+    gains come from its identified model, :func:`~nf_pin.controllers.gains.model_gain_rule`, from that model),
     or the factor's :attr:`~nf_pin.controllers.search_space.Factor.fallback` for a top-level option the
     settings leave unset; a :class:`~nf_pin.controllers.search_space.Switch` is ``True`` (on). A nested option
     or a switch whose table is off on ``arm`` is left out: it is not searched.
@@ -188,7 +192,11 @@ def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) 
     dict
         Option name -> its default (a list of floats, or a float) or ``True`` for a switch.
     """
-    given = default_options(controller, arm)
+    given = resolve(controller, arm, preset={}).to_dict()  # the controller's own default, no shipped preset
+    spec = controller_spec(controller)
+    if spec.gains == "model" and (given.get("K") is None or given.get("rates") is None):
+        rule = model_gain_rule(nf_model(arm, **(spec.variant or {})["identify"]), arm)  # as the builder does
+        given = {**given, "K": rule.K.tolist(), "rates": rule.rates.tolist()}
     out = {}
     for f in space:
         *tables, key = f.path

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from nf_pin.controllers.registry import controller_spec
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.runner import Job
 from nf_pin.tasks import SPLITS, SuiteOptions, Task, load_tasks, make_suite
@@ -107,7 +108,8 @@ def task_job(task: Task, arm: str, controller: str, options: dict, duration: flo
     controller : str
         The controller's registry name.
     options : dict
-        ``make_controller`` options of the run.
+        ``make_controller`` options of the run: partial settings over the controller's own default (for a
+        controller with shipped defaults they go as ``preset``, so that no shipped preset is under them).
     duration : float or None
         The run's simulated seconds (s); None: the task's own (:func:`run_duration`).
     lock_joints : sequence
@@ -118,6 +120,8 @@ def task_job(task: Task, arm: str, controller: str, options: dict, duration: flo
     Job
         The job for :func:`~nf_pin.runner.run_batch`.
     """
+    if controller_spec(controller).shipped_defaults:  # over the controller's own default, not a shipped preset
+        options = {"preset": dict(options)}
     return Job(arm=arm, scenario=task.name, controller=controller, options=dict(options),
                duration=run_duration(task, duration), task=task.to_dict(), label=task.name,
                lock_joints=tuple(lock_joints))
