@@ -36,6 +36,7 @@ def test_config_toml_is_a_preset_file_that_reads_back(capsys, tmp_path):
     path = tmp_path / "nf.toml"
     path.write_text(text)
     whole = _json(capsys, ["config", "two_link", "--controller", "nf", "--json"])
+    whole.pop("source", None)  # a matched shipped preset says so; the file's settings are its values
     assert _json(capsys, ["config", "two_link", "--preset", str(path), "--json"]) == whole
     # a partial preset: one field of one term changed, everything else resolved as before
     path.write_text('controller = "nf"\n\n[settings.composite]\nkappa = 50.0\n')

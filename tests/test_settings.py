@@ -191,8 +191,11 @@ def test_an_edited_copy_of_the_paper_arm_follows_the_rule(tmp_path, two_link):
     assert arm.name == "two_link" and not is_paper_arm(arm)
     rule = gain_rule(arm)
     assert not rule.paper_arm and rule.K[0] != 100.0
-    s = resolve("nf", arm)
-    assert s.composite is None and s.gamma is None and s.law.sigma == 3e-3 and s.law.rate_factors is None
+    s, p = resolve("nf", arm), resolve("nf", two_link)
+    # one law on every arm: the same terms and law fields, only the gain rule's numbers differ
+    assert s.terms == p.terms == tuple(TERMS) and s.law.rate_factors is None and s.law.sigma == p.law.sigma
+    assert s.override({"K": p.law.K, "rates": p.law.rates}) == p
+    assert 0.0 < s.law.K[0] / p.law.K[0] - 1.0 < 0.1  # the heavier m2: joint 1's inertia, and its K, grow
 
 
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
@@ -209,13 +212,16 @@ def test_resolved_nf_settings_carry_the_arms_gains(two_link):
     s = resolve("nf", ur5)
     np.testing.assert_array_equal(s.law.K, rule.K)
     np.testing.assert_array_equal(s.law.rates, rule.rates)
-    assert s.composite is None and s.gamma is None and s.initial_weights is not None
+    assert s.terms == PRESETS["nf"].terms and s.law.rate_factors is None  # the same law as on the paper's arm
     p = resolve("nf", two_link)
-    assert p.law.K == (100.0, 80.0) and p.law.rates == (222.5, 221.3) and p.composite == PRESETS["nf"].composite
+    free = gain_rule(two_link, paper_override=False)  # the rule, not the paper's (100, 80), on its own arm too
+    assert p.law.K == pytest.approx((80.0 / 6.26 * 35.02, 80.0)) and p.law.K == tuple(free.K.tolist())
+    assert p.law.rates == tuple(free.rates.tolist()) and p.composite == PRESETS["nf"].composite
+    assert resolve("nf-paper", two_link).law.K == (100.0, 80.0)  # nf-paper keeps the paper's gains
     # a preset table, then the caller's options, field by field
     q = resolve("nf", two_link, preset={"sigma": 2e-3, "composite": {"kappa": 50.0}}, overrides={"rate_scale": 0.2})
     assert (q.law.sigma, q.law.rate_scale, q.composite.kappa, q.composite.lam) == (2e-3, 0.2, 50.0, 100.0)
-    assert resolve("nf", two_link, preset="nf-paper").law == PRESETS["nf-paper"].law.override(
+    assert resolve("nf-paper", two_link, preset="nf-paper").law == PRESETS["nf-paper"].law.override(
         {"K": (100.0, 80.0), "r": (12.0, 12.0), "rates": (222.5, 221.3)})
 
 

@@ -240,7 +240,8 @@ def make_controller(name: str, arm, *, scenario=None, model=None, force: bool = 
             controller = spec.build(arm, scenario, None, dict(settings.options))
         except TypeError as exc:  # an option the constructor does not take
             raise InvalidInputError(f"bad option for controller {name!r}: {exc}") from None
-    controller.resolved_settings = settings
+    if not isinstance(getattr(controller, "resolved_settings", None), NFSettings):  # an NF builder's completed ones
+        controller.resolved_settings = settings
     controller.settings_given = _given(preset, options)
     return controller
 
