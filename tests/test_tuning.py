@@ -21,6 +21,7 @@ from nf_pin.cli.main import main
 from nf_pin.controllers.gains import gain_rule
 from nf_pin.controllers.registry import CONTROLLERS
 from nf_pin.controllers.resolve import baseline_option_names, resolve
+from nf_pin.controllers.registry import controller_spec
 from nf_pin.controllers.search_space import SEARCH_SPACES, Switch, markdown_table, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.runner import DaskExecutor, Failure, ProcessExecutor, SerialExecutor, run_job
@@ -44,7 +45,8 @@ DATA = REPO / "tests" / "data"
 
 
 def test_every_search_space_is_a_registry_controller_with_the_default_inside():
-    assert set(SEARCH_SPACES) == {"pd", "pd-gravity", "slotine-li", "slotine-li-composite", "rbf-nn", "dnn", "nf"}
+    assert set(SEARCH_SPACES) == {"pd", "pd-gravity", "slotine-li", "slotine-li-composite", "rbf-nn", "dnn", "nf",
+                                  "nf-identified"}
     assert set(SEARCH_SPACES) <= set(CONTROLLERS)
     for name, space in SEARCH_SPACES.items():
         assert len({f.option for f in space}) == len(space), name
@@ -255,15 +257,19 @@ def test_every_factor_names_a_field_of_the_resolved_settings(two_link):
             where = given
             for t in tables:
                 where = where[t]
-            assert key in where or (not tables and key in baseline_option_names(name)), (name, f.option)
+            from_model = controller_spec(name).gains == "model" and key in ("K", "rates")  # filled in when built
+            assert key in where or from_model or (not tables and key in baseline_option_names(name)), (name, f.option)
             assert not isinstance(f, Switch) or isinstance(where[key], dict), (name, f.option)  # a switch: a table
     space = search_space("nf")
-    assert [f.option for f in space] == ["K", "r", "rate_scale", "composite.kappa", "gamma"]
+    assert [f.option for f in space] == ["K", "r", "rate_scale", "composite.kappa", "sigma", "gamma", "composite"]
     defaults = resolved_defaults("nf", two_link, space)
-    assert defaults == {"K": [100.0, 80.0], "r": [12.0, 12.0], "rate_scale": 0.1, "composite.kappa": 135.0,
-                        "gamma": True}
+    k_rule = gain_rule(two_link, paper_override=False).K.tolist()  # nf: the rule, not the paper's (100, 80)
+    assert defaults == {"K": k_rule, "r": [12.0, 12.0], "rate_scale": 0.1, "composite.kappa": 135.0,
+                        "sigma": 1e-6, "gamma": True, "composite": True}
+    defaults = {**defaults, "K": [100.0, 80.0]}
     settings = settings_for({"K": 2.0, "rate_scale": 0.5, "composite.kappa": 0.25, "gamma": False}, defaults)
     assert settings == {"K": [200.0, 160.0], "rate_scale": 0.05, "composite": {"kappa": 33.75}, "gamma": False}
+    assert settings_for({"composite": False, "composite.kappa": 2.0}, defaults) == {"composite": False}
     assert "gamma" not in settings_for({"gamma": True}, defaults)  # on: the resolved term as it is
     text = preset_text("nf", settings)
     assert "gamma = false\n" in text and "[settings.composite]\nkappa = 33.75\n" in text
@@ -271,8 +277,8 @@ def test_every_factor_names_a_field_of_the_resolved_settings(two_link):
     assert resolved.law.K == (200.0, 160.0) and resolved.law.rate_scale == 0.05 and resolved.gamma is None
     assert resolved.composite is not None and resolved.composite.kappa == 33.75 and resolved.composite.lam == 100.0
     assert resolve("nf", two_link).gamma is not None
-    # off the paper arm the composite term and Gamma are off: they are not searched there
-    assert set(resolved_defaults("nf", Arm.load("ur5"), space)) == {"K", "r", "rate_scale"}
+    # one law on every arm: the terms are on, and searched, off the paper's arm too
+    assert set(resolved_defaults("nf", Arm.load("ur5"), space)) == {f.option for f in space}
 
 
 def test_the_docs_list_the_search_spaces():
