@@ -19,9 +19,8 @@ import tomllib
 from nf_pin import Arm, make_controller, simulate
 from nf_pin.cli.main import main
 from nf_pin.controllers.gains import gain_rule
-from nf_pin.controllers.registry import CONTROLLERS
+from nf_pin.controllers.registry import CONTROLLERS, controller_spec
 from nf_pin.controllers.resolve import baseline_option_names, resolve
-from nf_pin.controllers.registry import controller_spec
 from nf_pin.controllers.search_space import SEARCH_SPACES, Switch, markdown_table, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.runner import DaskExecutor, Failure, ProcessExecutor, SerialExecutor, run_job

@@ -45,6 +45,16 @@ the paper's ``K = (100, 80)``, ``r = (12, 12)`` and ``c = (222.5, 221.3)``. This
 the rule: the rule would give its joint 1 ``K_1 = 12.78 \cdot 35.02 = 447.6``. Every other arm
 (another URDF, or a rescaled copy of the two-link) follows the rule, which is proportional to
 inertia (``K_j`` to ``M_jj``, the cap to ``1/(M^{-1})_{jj}``) and therefore monotone in it.
+``gain_rule(arm, paper_override=False)`` applies the rule on the paper's arm too (the ``nf``
+default's gains on every arm).
+
+**The identified model's inertia.** :func:`model_gain_rule` applies the same rule to the inertia
+of an identified T-S model, ``(\sum_i \theta_i(x_h) G_i)^{-1}`` at home, instead of the arm's
+``M(q_h)``: the gains of a controller that knows no nominal arm (``nf-identified``).
+
+**The arm's fingerprint.** :func:`arm_fingerprint` records ``M(q)`` and ``G(q)`` at three fixed
+configurations inside the joint limits; a tuned preset carries it, and :func:`fingerprint_matches`
+tells whether an arm has those dynamics (as :func:`is_paper_arm` does for the paper's arm).
 
 **Learning rates (37).** The learning law adds to joint ``j`` an integral of ``S_e`` with gain
 ``k_I \approx \eta_j \|Y\|^2``; the loop above depends on the arm through ``K/M`` and ``k_I/M``.

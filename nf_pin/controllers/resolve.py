@@ -32,7 +32,7 @@ from nf_pin.controllers.gains import fingerprint_matches, gain_rule
 from nf_pin.controllers.pd import PAPER_R
 from nf_pin.controllers.presets import PRESETS, preset_settings
 from nf_pin.controllers.registry import controller_spec
-from nf_pin.controllers.settings import TERMS, BaselineSettings, NFSettings, PaperLaw, check_setting_names, toml_text
+from nf_pin.controllers.settings import TERMS, BaselineSettings, PaperLaw, check_setting_names, toml_text
 from nf_pin.exceptions import InvalidInputError
 
 __all__ = ["resolve", "baseline_option_names", "option_names", "check_option_names", "legacy_nf_options",
@@ -322,7 +322,8 @@ def load_preset_file(path) -> PresetFile:
     if not isinstance(table, Mapping):
         raise InvalidInputError(f"preset file {p}: `settings` must be a table ([settings])")
     arm = doc.get("arm")
-    if arm is not None and not (isinstance(arm, Mapping) and {"joints", "probes", "mass_matrix", "gravity"} <= set(arm)):
+    needed = {"joints", "probes", "mass_matrix", "gravity"}
+    if arm is not None and not (isinstance(arm, Mapping) and needed <= set(arm)):
         raise InvalidInputError(f"preset file {p}: `arm` must be a table with joints, probes, mass_matrix and gravity "
                                 "(what nf-pin tune records)")
     return PresetFile(name, table, str(p), arm)

@@ -20,8 +20,8 @@
 ``[settings.NAME]`` tables); ``[arm]`` the fingerprint of the arm it was tuned on
 (:func:`~nf_pin.controllers.gains.arm_fingerprint`: ``M(q)``, ``G(q)`` at three configurations), by which
 the resolver applies it as the default on an arm of the same dynamics
-(:func:`~nf_pin.controllers.resolve.matched_preset`); the header comment says how the preset was made. Written atomically
-(:func:`nf_pin.atomic.write_atomically`).
+(:func:`~nf_pin.controllers.resolve.matched_preset`); the header comment says how the preset was made.
+Written atomically (:func:`nf_pin.atomic.write_atomically`).
 """
 
 from __future__ import annotations
