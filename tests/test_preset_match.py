@@ -185,3 +185,19 @@ def test_nf_identified_reads_no_inertia_of_the_arm(tmp_path, two_link):
     assert c.resolved_settings.law.K == tuple(ga.K.tolist()) and c.resolved_settings.law.rates == tuple(
         ga.rates.tolist())
     np.testing.assert_allclose(c.parameters()["K"], ga.K, rtol=1e-12)
+
+
+@pytest.mark.slow
+def test_a_preset_nf_pin_tune_writes_is_the_default_on_a_copy_of_its_arm_only(shipped, tmp_path, capsys, two_link):
+    """7 s: a real two-trial tune writes [arm]; the resolver applies it on the arm and a URDF copy, not a heavier."""
+    out = shipped / "nf-two_link.toml"
+    assert main(["tune", "nf", "two_link", "--trials", "2", "--split", "train", "--n", "1", "--duration", "10",
+                 "--out", str(out)]) == 0
+    pf = load_preset_file(out)
+    assert pf.arm == arm_fingerprint(two_link)
+    s = resolve("nf", _copy(tmp_path))
+    assert s.source == REASON.format("nf-two_link") and s == resolve("nf", two_link)
+    given = resolve("nf", two_link, preset=dict(pf.settings)).to_dict()  # the file's values, given explicitly
+    assert given == {k: v for k, v in s.to_dict().items() if k != "source"}
+    assert s.law.K == tuple(pf.settings["K"])
+    assert resolve("nf", _copy(tmp_path, "6.3", "heavier.urdf")).source == ""

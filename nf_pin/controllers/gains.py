@@ -288,7 +288,7 @@ def model_gain_rule(model, arm, *, dt: float = DEFAULT_DT) -> GainRule:
 
 
 #: Where :func:`arm_fingerprint` samples ``M(q)`` and ``G(q)``: each joint at these fractions of its range.
-FINGERPRINT_FRACTIONS = ((0.5, 0.3, 0.7), (0.35, 0.6, 0.45), (0.65, 0.4, 0.55))
+FINGERPRINT_FRACTIONS = ((0.5, 0.3, 0.7), (0.35, 0.6, 0.45), (0.8, 0.45, 0.25))
 #: Relative tolerance of :func:`fingerprint_matches` (of each quantity's largest entry).
 FINGERPRINT_RTOL = 1e-6
 
