@@ -49,10 +49,11 @@ def _small_model(arm: Arm, **info) -> TSModel:
 # ------------------------------------------------------------------ what a model is for
 def test_suited_controllers_reads_for_then_the_settings(two_link):
     assert suited_controllers(_small_model(two_link, **NF_PAPER["identify"])) == ("nf-paper",)
-    assert suited_controllers(_small_model(two_link, **NF_DEFAULT["identify"])) == ("nf",)
+    # nf-identified is identified as nf is: nf's model suits both
+    assert suited_controllers(_small_model(two_link, **NF_DEFAULT["identify"])) == ("nf", "nf-identified")
     # a recorded "for" wins over the settings (identify --for nf --kappa 5)
     assert suited_controllers(_small_model(two_link, **{**NF_DEFAULT["identify"], "kappa": 5.0}, **{"for": "nf"})) \
-        == ("nf",)
+        == ("nf", "nf-identified")
     # custom settings, or no record at all: suited to no variant in particular
     assert suited_controllers(_small_model(two_link, **{**NF_DEFAULT["identify"], "kappa": 5.0})) == ()
     assert suited_controllers(_small_model(two_link)) == ()

@@ -65,8 +65,9 @@ def suited_controllers(ts) -> tuple[str, ...]:
     """
     info = ts.info if isinstance(getattr(ts, "info", None), dict) else {}
     named = info.get("for")
-    if named in MODEL_CONTROLLERS:
-        return (named,)
+    if named in MODEL_CONTROLLERS:  # and the variants identified the same way (nf-identified: nf's model)
+        method = (CONTROLLERS[named].variant or {})["identify"]
+        return tuple(n for n in MODEL_CONTROLLERS if n == named or (CONTROLLERS[n].variant or {})["identify"] == method)
     if not any(k in info for k in ("kappa", "fit", "rules", "bias")):  # no identification record
         return ()
     return tuple(name for name in MODEL_CONTROLLERS
