@@ -204,9 +204,9 @@ def test_the_default_nf_is_the_recipe(arm):
     plain = make_controller("nf", arm, scenario=sc, initial_weights="identified", gamma=None, leak=None,
                             rate_factors=None, warmup=None)
     np.testing.assert_array_equal(c.rates, plain.rates)  # the paper's c_j, times rate_factors in the law
-    # on the paper's arm the composite law's settings (Sec. 12) override the recipe's sigma and rate factors
+    # the composite law's sigma (Sec. 12), no per-joint rate factor
     nf = PRESETS["nf"]
-    np.testing.assert_array_equal(c.rate_factors, nf.law.rate_factors)
+    np.testing.assert_array_equal(c.rate_factors, np.ones(c.n))
     assert c.sigma == nf.law.sigma and c.warmup == (nf.warmup.time, nf.warmup.phi0)
     np.testing.assert_array_equal(c.leak[-c.m:], nf.leak.blocks[2])
     assert np.linalg.eigvalsh(c.gamma)[0] > 0
@@ -221,18 +221,18 @@ def test_the_default_nf_is_the_recipe(arm):
         accuracy_settings(c.model, arm, None, {"initial_weights": "oracle"})
 
 
-def test_other_arms_get_the_recipe_without_gamma_and_rate_factors():
-    """Gamma whitening and joint 2's x10 are the two-link arm's; elsewhere the task W(0), the leak and the
-    warm-up (on a one-rule model: no identification), and an explicit option still wins."""
+def test_other_arms_get_the_same_law():
+    """One law on every arm: on the UR5 (a one-rule model: no identification) the task W(0), Gamma, the leak,
+    the warm-up and the composite term, no rate factor; an explicit option still wins."""
     ur5 = Arm.load("ur5")
     n = ur5.n
     model = TSModel(centers=np.zeros((1, 2 * n)), widths=np.ones((1, 2 * n)), A_bar=np.zeros((1, n, 2 * n)),
                     B_bar=np.eye(n)[None], b_bar=np.zeros((1, n)))
     c = make_controller("nf", ur5, model=model)
-    assert c.gamma is None and np.all(c.rate_factors == 1.0) and c.leak is not None and c.warmup is not None
-    assert not np.allclose(c.W_init, c.W_model)
-    forced = make_controller("nf", ur5, model=model, gamma="whiten", rate_factors=(1.0, 2.0))
-    assert forced.gamma is not None and forced.rate_factors.tolist() == [1.0] + [2.0] * (n - 1)
+    assert c.gamma is not None and np.all(c.rate_factors == 1.0) and c.leak is not None and c.warmup is not None
+    assert c.composite is not None and not np.allclose(c.W_init, c.W_model)
+    forced = make_controller("nf", ur5, model=model, gamma=None, rate_factors=(1.0, 2.0))
+    assert forced.gamma is None and forced.rate_factors.tolist() == [1.0] + [2.0] * (n - 1)
 
 
 class EvaluatePath(NFAdaptiveController):

@@ -29,7 +29,7 @@ from nf_pin import (
 )
 from nf_pin.controllers.nf_accuracy import accuracy_settings, constructor_settings
 from nf_pin.controllers.nf_adaptive import composite_law, composite_sizes, firing_strengths, premise_rate
-from nf_pin.controllers.presets import NF_OTHER_ARM, PRESETS
+from nf_pin.controllers.presets import PRESETS
 
 DATA = Path(__file__).resolve().parent / "data"
 #: the default variant's controller settings (NF_DEFAULT["controller"] without the accuracy options)
@@ -216,12 +216,12 @@ def test_bad_composite_options_are_refused_in_one_line(model, bad):
         NFAdaptiveController(model, **bad)
 
 
-def test_the_default_nf_has_the_composite_law_on_the_paper_arm_only(arm):
+def test_the_default_nf_has_the_composite_law_on_every_arm(arm):
     sc = paper_scenario("fig2", arm, duration=1.0)
     c = make_controller("nf", arm, scenario=sc)
     nf = PRESETS["nf"]
     assert c.composite is not None and c.composite["memory"] == nf.composite.memory > 0
-    assert c.sigma == nf.law.sigma and c.rate_factors.tolist() == list(nf.law.rate_factors)
+    assert c.sigma == nf.law.sigma and c.rate_factors.tolist() == [1.0] * c.n  # no per-joint rate factor
     assert c.gamma_c is c.gamma and np.array_equal(c.W_c, c.W_model)  # the law's Gamma; the identified bracket
     assert c.parameters()["accuracy"]["composite"]["kappa"] == nf.composite.kappa
     assert c.state_size == 2 * c.n + c.n * c.n_a + sum(composite_sizes(c.n, c.m, True))
@@ -232,7 +232,7 @@ def test_the_default_nf_has_the_composite_law_on_the_paper_arm_only(arm):
     one_rule = TSModel(centers=np.zeros((1, 2 * n)), widths=np.ones((1, 2 * n)), A_bar=np.zeros((1, n, 2 * n)),
                        B_bar=np.eye(n)[None], b_bar=np.zeros((1, n)))
     other = make_controller("nf", ur5, model=one_rule)
-    assert other.composite is None and other.sigma == NF_OTHER_ARM["nf"]["sigma"]
+    assert other.composite is not None and other.sigma == nf.law.sigma  # one law on every arm
 
 
 def _default_settings(model, arm, sc, **options):
