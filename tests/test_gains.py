@@ -57,12 +57,16 @@ def test_two_link_gets_exactly_the_papers_gains_and_rates(arms):
     sl = make_controller("slotine-li", arm)
     assert sl.K_D.tolist() == [100.0, 80.0] and sl.Lambda.tolist() == [12.0, 12.0]
     assert sl.gamma.tolist() == [0.1] * 20
-    for name in ("nf", "nf-paper"):  # the model was identified for nf: nf-paper takes it only when forced
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            c = make_controller(name, arm, model=model, force=name == "nf-paper")
-        assert c.K.tolist() == [100.0, 80.0] and c.r.tolist() == [12.0, 12.0], name
-        assert c.rates.tolist() == [222.5, 221.3], name
+    with warnings.catch_warnings():  # the model was identified for nf: nf-paper takes it only when forced
+        warnings.simplefilter("ignore")
+        c = make_controller("nf-paper", arm, model=model, force=True)
+        nf = make_controller("nf", arm, model=model, preset={})  # its own default, no shipped preset
+    assert c.K.tolist() == [100.0, 80.0] and c.r.tolist() == [12.0, 12.0] and c.rates.tolist() == [222.5, 221.3]
+    # nf follows the rule on every arm, its paper's included (gain_rule(..., paper_override=False))
+    free = gain_rule(arm, paper_override=False)
+    assert free.paper_arm and free.bound == ("", "")  # recognised, but not overridden
+    assert nf.K.tolist() == pytest.approx([RATIO * 35.02, 80.0]) and nf.r.tolist() == [12.0, 12.0]
+    np.testing.assert_allclose(nf.rates, [221.3 / 80.0 * RATIO * 35.02, 221.3], rtol=1e-12)
     ct = make_controller("computed-torque", arm)
     assert ct.kp.tolist() == [144.0, 144.0] and ct.kd.tolist() == [24.0, 24.0]
 
