@@ -51,5 +51,8 @@ def run(args: argparse.Namespace) -> int:
         if isinstance(settings, NFSettings) and preset is None:
             print(f"# defaults from {settings.source}" if settings.source else
                   "# no shipped preset matches this arm's dynamics: the controller's own default and gain rule")
+        if isinstance(settings, NFSettings) and settings.law.K is None:
+            print("# K and rates: the gain rule on the identified T-S model's inertia, set when the controller is "
+                  "built (the arm's M(q) is not read)")
         print(preset_file_text(settings), end="")
     return 0
