@@ -65,8 +65,9 @@ def suited_controllers(ts) -> tuple[str, ...]:
     """
     info = ts.info if isinstance(getattr(ts, "info", None), dict) else {}
     named = info.get("for")
-    if named in MODEL_CONTROLLERS:
-        return (named,)
+    if named in MODEL_CONTROLLERS:  # and the variants identified the same way (nf-identified: nf's model)
+        method = (CONTROLLERS[named].variant or {})["identify"]
+        return tuple(n for n in MODEL_CONTROLLERS if n == named or (CONTROLLERS[n].variant or {})["identify"] == method)
     if not any(k in info for k in ("kappa", "fit", "rules", "bias")):  # no identification record
         return ()
     return tuple(name for name in MODEL_CONTROLLERS
@@ -240,7 +241,8 @@ def make_controller(name: str, arm, *, scenario=None, model=None, force: bool = 
             controller = spec.build(arm, scenario, None, dict(settings.options))
         except TypeError as exc:  # an option the constructor does not take
             raise InvalidInputError(f"bad option for controller {name!r}: {exc}") from None
-    controller.resolved_settings = settings
+    if not isinstance(getattr(controller, "resolved_settings", None), NFSettings):  # an NF builder's completed ones
+        controller.resolved_settings = settings
     controller.settings_given = _given(preset, options)
     return controller
 
