@@ -139,7 +139,7 @@ def reference_period(task, duration: float) -> float:
 
 def run_regressor(controller, trajectory, window: float):
     """``Y_d`` of Eq. (28) over ``[0, window)``, 5 ms apart (``task_regressor``)."""
-    return task_regressor(controller, trajectory, period=window, samples=max(200, int(round(window / 5e-3))))[3]
+    return task_regressor(controller, trajectory, window=window, samples=max(200, int(round(window / 5e-3))))[3]
 
 
 def resolve_options(variant: Variant, arm, task, model, duration: float, dt: float) -> dict:

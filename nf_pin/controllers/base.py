@@ -11,6 +11,7 @@ state and ``z`` together with RK4, evaluating the controller at every stage one 
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -18,7 +19,12 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["Controller", "Kernel", "Reference"]
+from nf_pin.exceptions import InvalidInputError
+
+__all__ = ["Controller", "Kernel", "Reference", "RK4_REAL_LIMIT"]
+
+#: RK4's stability limit on the negative real axis: ``x' = -a x`` is stable for ``a dt <= 2.785``.
+RK4_REAL_LIMIT = 2.785
 
 
 @dataclass(frozen=True)
@@ -170,6 +176,34 @@ class Controller(ABC):
             The compiled law; None by default.
         """
         return None
+
+    def max_stable_dt(self) -> float:
+        """The longest RK4 step (s) at which the controller's own fastest known mode stays stable.
+
+        Returns
+        -------
+        float
+            ``2.785 / rate`` for a controller that knows its fastest rate; inf by default.
+        """
+        return math.inf
+
+    def check_step(self, dt: float) -> None:
+        """Refuse a step longer than :meth:`max_stable_dt` (the simulator calls it before a run).
+
+        Parameters
+        ----------
+        dt : float
+            The RK4 step (s).
+
+        Raises
+        ------
+        InvalidInputError
+            ``dt > max_stable_dt()``; the message names both and what to do.
+        """
+        limit = self.max_stable_dt()
+        if dt > limit:
+            raise InvalidInputError(f"dt = {dt:g} s is above controller {self.name!r}'s largest stable RK4 step "
+                                    f"{limit:.3g} s: use a smaller --dt (at most {limit:.2g} s)")
 
     def _evaluates_as(self, cls: type[Controller]) -> bool:
         """True when :meth:`evaluate` is ``cls``'s: a subclass with its own ``evaluate`` gets no compiled law."""

@@ -1,12 +1,15 @@
 r"""The NF controller's optional terms built along the task (docs/controller.md, "Accuracy options").
 
-Everything here works along the *task*: the desired trajectory ``x_d`` over one period with the
-NF state on it (``\hat x = x_d``, the default ``xhat0 = "desired"``; then ``S_0 = 0`` and
+Everything here works along the *task*: the desired trajectory ``x_d`` over the run's window (:func:`task_window`)
+with the NF state on it (``\hat x = x_d``, the default ``xhat0 = "desired"``; then ``S_0 = 0`` and
 ``\hat h = -q_d''``), so that the regressor of Eq. (28) along the task is
 ``Y_d(t) = (\theta(x_d) \otimes (-q_d''), \theta(x_d) \otimes x_d, \theta(x_d))`` and the torque the
 dynamic inversion (24) must give there is ``\tau_d`` with ``-W Y_d \approx \tau_d``.
 
-- :func:`task_regressor`: ``Y_d`` over one period.
+- :func:`reference_period`: the common period of the reference's sinusoids (2 pi s for Eq. (31));
+  :func:`task_window`: the window the task quantities are fitted over, one common period of the run's
+  reference when it has one no longer than the run, else the whole run.
+- :func:`task_regressor`: ``Y_d`` over the window.
 - :func:`nominal_torque`: ``\tau_d`` = the *nominal arm's* inverse dynamics (RNEA) along ``x_d``: prior
   knowledge of the nominal model, as Slotine-Li's ``\theta(0)`` from the nominal parameters.
 - :func:`model_torque`: ``\tau_d`` = the torque the *identified T-S model* needs: its
@@ -16,6 +19,8 @@ dynamic inversion (24) must give there is ``\tau_d`` with ``-W Y_d \approx \tau_
   the model's ``\hat W(0)`` on unit-RMS columns (the fit is ill-posed: cond(Y_d) ~ 1e8).
 - :func:`task_gamma`: the regressor-side learning gain ``\Gamma`` (whitened task covariance plus a
   gain on the bias block); :func:`block_values`: one value per column block of ``W``.
+- :func:`task_stiffness`: the law's fastest rates along ``Y_d`` (the composite memory term's, the learning
+  law's integral gain), known before the run; the composite's ``kappa`` is capped from the first.
 - :func:`accuracy_settings`: the terms' settings (``initial_weights = "task-nominal"``, ``gamma =
   "whiten"``, ``leak = (1, 0.3, 1e-3)``) turned into the constructor's arrays;
   :func:`constructor_settings` gives them from an :class:`~nf_pin.controllers.settings.NFSettings`,
@@ -25,20 +30,41 @@ dynamic inversion (24) must give there is ``\tau_d`` with ``-W Y_d \approx \tau_
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from nf_pin.controllers.base import RK4_REAL_LIMIT
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController, regressor
 from nf_pin.controllers.settings import NFSettings
 from nf_pin.controllers.trajectory import paper_trajectory
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.membership import firing_strengths
 
-__all__ = ["TASK_SAMPLES", "INITIAL_WEIGHTS", "ACCURACY_KEYS", "task_regressor", "nominal_torque", "model_torque",
-           "task_weights", "task_gamma", "block_values", "accuracy_settings", "regressor_condition",
+__all__ = ["TASK_SAMPLES", "TASK_STEP", "MAX_TASK_SAMPLES", "PERIOD_TOLERANCE", "MAX_PERIOD_MULTIPLE",
+           "DEFAULT_RUN_DURATION", "REFERENCE_DT", "KAPPA_MARGIN", "INITIAL_WEIGHTS", "ACCURACY_KEYS",
+           "reference_period", "task_window", "task_samples", "task_regressor", "nominal_torque", "model_torque",
+           "task_weights", "task_gamma", "block_values", "task_stiffness", "accuracy_settings", "regressor_condition",
            "constructor_settings", "build_nf_controller"]
 
-#: Samples of one period of the task (2 pi s for the paper's trajectory, Eq. (31)): 5 ms apart.
+#: Spacing of the task samples (s), as near as a whole number of samples over the window allows.
+TASK_STEP = 5e-3
+#: Samples of one period of the paper's trajectory (2 pi s, Eq. (31)) at :data:`TASK_STEP`.
 TASK_SAMPLES = 1257
+#: At most this many samples over a window (a longer window is sampled more sparsely).
+MAX_TASK_SAMPLES = 20_000
+#: A sinusoid completes a whole number of cycles in a common period to within this many cycles (6e-4 rad):
+#: far above the rounding of a task file's frequencies (6 decimals: below 1e-5 cycles at 0.3 rad/s).
+PERIOD_TOLERANCE = 1e-4
+#: A common period is looked for among the first this many multiples of the slowest sinusoid's period.
+MAX_PERIOD_MULTIPLE = 10_000
+#: The run length assumed when a trajectory without a common period comes without its run's duration (s).
+DEFAULT_RUN_DURATION = 50.0
+#: The RK4 step (s) the composite term's ``kappa`` is capped for: the simulator's default step.
+REFERENCE_DT = 1e-3
+#: The cap keeps the composite memory term's fastest rate times :data:`REFERENCE_DT` at most this
+#: fraction of RK4's real-axis limit (:data:`~nf_pin.controllers.base.RK4_REAL_LIMIT`).
+KAPPA_MARGIN = 0.5
 #: ``initial_weights`` choices: the model's Eq. (35) weights, or fitted along the task to the torque
 #: of the identified model or of the nominal arm.
 INITIAL_WEIGHTS = ("identified", "task-model", "task-nominal")
@@ -46,10 +72,98 @@ INITIAL_WEIGHTS = ("identified", "task-model", "task-nominal")
 ACCURACY_KEYS = ("initial_weights", "task_ridge", "gamma", "gamma_eps", "gamma_bias", "leak")
 
 
-def task_regressor(controller: NFAdaptiveController, trajectory, *, period: float = 2 * np.pi,
-                   samples: int = TASK_SAMPLES):
-    r"""``(q_d, q_d', q_d'', Y_d)`` over one period: Eq. (28) at ``\hat x = x_d`` (``\hat h = -q_d''``)."""
-    t = np.linspace(0.0, float(period), int(samples), endpoint=False)
+def reference_period(trajectory, horizon: float, *, tol: float = PERIOD_TOLERANCE) -> float | None:
+    r"""The common period (s) of the reference's sinusoids, or None when it has none up to ``horizon``.
+
+    A :class:`~nf_pin.controllers.trajectory.SinusoidTrajectory` with frequencies ``\omega_{jk}`` repeats
+    with period ``P`` when every sinusoid completes a whole number of cycles in ``P``:
+    ``\omega_{jk} P / (2 \pi) \in \mathbb{N}``. ``P`` is then a multiple of the slowest sinusoid's period,
+    ``P = q \, 2 \pi / \omega_{min}``; the smallest ``q >= 1`` (at most :data:`MAX_PERIOD_MULTIPLE`) with
+    ``P <= horizon`` and every ``|\omega_{jk} P / (2 \pi) - round(.)| <= tol`` cycles gives it. Eq. (31)
+    (frequencies 1, 2, 3, 4 rad/s): ``2 \pi``; the same pattern at frequency scale ``s``: ``2 \pi / s``;
+    incommensurate frequencies (ratio ``\sqrt 2``): None. Sinusoids of zero amplitude or frequency take no
+    part; a reference without any (a constant) has None.
+
+    Parameters
+    ----------
+    trajectory : SinusoidTrajectory
+        The reference (``omegas`` (n, K) rad/s, ``amplitude`` (n,)).
+    horizon : float
+        The longest period accepted (s), e.g. the run's duration.
+    tol : float
+        Tolerance on each sinusoid's number of cycles in the period.
+
+    Returns
+    -------
+    float or None
+        The period (s), or None.
+    """
+    omegas = np.abs(np.asarray(trajectory.omegas, dtype=float))
+    moving = np.asarray(trajectory.amplitude, dtype=float) != 0
+    w = omegas[moving].ravel()
+    w = w[w > 0]
+    if w.size == 0 or not np.all(np.isfinite(w)):
+        return None
+    base = 2 * math.pi / float(w.min())
+    q_max = int(min(MAX_PERIOD_MULTIPLE, math.floor(min(float(horizon) / base * (1 + 1e-12), 1e18))))
+    if q_max < 1:
+        return None
+    ratios = np.unique(w / w.min())
+    q = np.arange(1, q_max + 1, dtype=float)
+    cycles = q[:, None] * ratios[None, :]
+    whole = np.all(np.abs(cycles - np.rint(cycles)) <= tol, axis=1)
+    hits = np.flatnonzero(whole)
+    return float(q[hits[0]] * base) if hits.size else None
+
+
+def task_window(trajectory, duration: float | None) -> tuple[float, dict]:
+    r"""The window ``[0, T_w)`` the task quantities are fitted over, and its record.
+
+    One common period of the reference (:func:`reference_period`) when it has one no longer than the
+    run's ``duration``, else the run itself, ``T_w = duration``: then the fitted quantities (the whitened
+    ``\Gamma``, the task-fitted ``\hat W(0)``, the composite's ``\Gamma_c``) hold along the whole run, not
+    only along its first part. Eq. (31) on a run of at least 2 pi s: exactly ``2 \pi``. ``duration`` None (a
+    controller built without its run): the reference's common period; without one,
+    :data:`DEFAULT_RUN_DURATION`.
+
+    Returns
+    -------
+    window : float
+        ``T_w`` (s).
+    record : dict
+        ``window_s``, ``kind`` (``"period"``, ``"run"``), ``duration_s`` (None when not known), ``note``.
+    """
+    known = duration is not None
+    horizon = float(duration) if known else math.inf
+    period = reference_period(trajectory, horizon)
+    if period is not None:
+        kind, window = "period", period
+        note = ("one common period of the run's reference" if known else
+                "one common period of the reference (the run's duration is not known)")
+    elif known:
+        kind, window = "run", horizon
+        note = "the whole run (the reference has no common period within it)"
+    else:
+        kind, window = "run", DEFAULT_RUN_DURATION
+        note = (f"the run's duration is not known and the reference has no common period: the default run "
+                f"length {DEFAULT_RUN_DURATION:g} s")
+    return window, {"window_s": window, "kind": kind, "duration_s": horizon if known else None, "note": note}
+
+
+def task_samples(window: float) -> int:
+    """Samples over ``[0, window)``: :data:`TASK_STEP` apart (1257 over 2 pi s), 100 to :data:`MAX_TASK_SAMPLES`."""
+    return int(min(MAX_TASK_SAMPLES, max(100, round(float(window) / TASK_STEP))))
+
+
+def task_regressor(controller: NFAdaptiveController, trajectory, *, window: float = 2 * np.pi,
+                   samples: int | None = None):
+    r"""``(q_d, q_d', q_d'', Y_d)`` over ``[0, window)``: Eq. (28) at ``\hat x = x_d`` (``\hat h = -q_d''``).
+
+    ``samples`` None: :func:`task_samples` (5 ms apart up to a cap). The default window is one period of
+    Eq. (31); :func:`task_window` gives a run's.
+    """
+    n_samples = task_samples(window) if samples is None else int(samples)
+    t = np.linspace(0.0, float(window), n_samples, endpoint=False)
     qd, vd, ad = trajectory.evaluate(t)
     X = np.concatenate([qd, vd], axis=1)
     zp = X[:, :controller.n] if controller.premise_q_only else X
@@ -138,7 +252,56 @@ def task_gamma(controller: NFAdaptiveController, Y: np.ndarray, *, eps: float = 
     return G + np.diag(block_values(controller, (0.0, 0.0, bias_gain)))
 
 
-def accuracy_settings(model, arm, trajectory, settings: dict) -> dict:
+def task_stiffness(controller: NFAdaptiveController, Y: np.ndarray) -> dict:
+    r"""The law's fastest rates along the task's regressor ``Y_d`` ((T, n_a), :func:`task_regressor`), in 1/s.
+
+    - ``composite_rate``: the composite term's fastest rate (docs/controller.md Sec. 12;
+      :func:`~nf_pin.controllers.nf_adaptive.composite_law`). In the integral form (forgetting rate
+      ``\beta`` = the composite's ``memory``, 1/s, as the law integrates ``R' = -\beta R + Y_r Y_r^T``) the
+      memory settles at ``R = mean(Y_d Y_d^T) / \beta`` and the term ``-\kappa g (\hat W R + Q) \Gamma_c``
+      moves ``\hat W`` at the rates ``\kappa g \lambda(R \Gamma_c)``: the fastest is
+      ``\kappa \lambda_{max}(mean(Y_d Y_d^T) \Gamma_c) / \beta`` (``g <= 1``, the warm-up and onset
+      factors, at 1). The gradient form (``memory = 0``): ``\kappa \max_t Y_d^T \Gamma_c Y_d``. RK4 is
+      stable on it while ``composite_rate \cdot dt <= 2.785``. 0 without the composite term.
+    - ``law_rate``: the learning law's largest integral gain on ``S_e`` (Eq. (29) with Eq. (37)'s rates),
+      ``\max_t \max_j \eta_j(t) Y_d^T \Gamma Y_d``, ``\eta_j = rate\_scale \, c_j \, rf_j / (\|Y_d\| +
+      0.5)`` with the controller's reading of ``\|Y\|`` (``rate_norm``) and the warm-up factor at 1.
+
+    Both are exact for the run when ``\hat x = x_d`` (``xhat0 = "desired"`` with the reference ``\hat x``),
+    and ``Y_r`` (the filtered regressor) is read as ``Y_d``.
+
+    Returns
+    -------
+    dict
+        ``composite_rate``, ``law_rate`` (1/s), ``composite_kappa`` (the kappa ``composite_rate`` is for).
+    """
+    Y = np.asarray(Y, dtype=float)
+    gamma = controller.gamma
+    GY = Y if gamma is None else Y @ gamma
+    ygy = np.einsum("ti,ti->t", Y, GY)
+    if controller.rate_norm == "max_entry":
+        norm = np.max(np.abs(Y), axis=1)
+    else:
+        norm = np.sqrt(np.einsum("ti,ti->t", Y, Y))
+        if controller.rate_norm == "sup":
+            norm = np.maximum.accumulate(norm)
+    c = controller.rate_scale * controller.rates * controller.rate_factors
+    law = float(np.max(ygy / (norm + 0.5)) * np.max(c)) if Y.shape[0] else 0.0
+    comp = controller.composite
+    rate, kappa = 0.0, 0.0
+    if comp is not None:
+        kappa = float(comp["kappa"])
+        G = controller.gamma_c
+        if comp["memory"] > 0:
+            R = Y.T @ Y / Y.shape[0]
+            RG = R if G is None else R @ G
+            rate = kappa * float(np.max(np.real(np.linalg.eigvals(RG)))) / float(comp["memory"])
+        else:
+            rate = kappa * float(np.max(np.einsum("ti,ti->t", Y, Y if G is None else Y @ G)))
+    return {"composite_rate": rate, "law_rate": law, "composite_kappa": kappa}
+
+
+def accuracy_settings(model, arm, trajectory, settings: dict, *, duration: float | None = None) -> dict:
     r"""The NF constructor's settings with the accuracy options resolved along the task.
 
     ``settings`` are :class:`NFAdaptiveController`'s keyword arguments plus :data:`ACCURACY_KEYS`:
@@ -146,17 +309,26 @@ def accuracy_settings(model, arm, trajectory, settings: dict) -> dict:
     ``trajectory`` to ``arm``'s inverse dynamics, ``arm`` the *nominal* arm; ``"task-model"`` to the
     torque ``model`` needs), ``task_ridge`` (1e-6), ``gamma`` (``"whiten"`` or an array), ``gamma_eps``
     (1e-3), ``gamma_bias`` (0), ``leak`` (three block values, :func:`block_values`, or an (n_a,) array).
-    ``trajectory`` None: the arm's
-    paper trajectory (Eq. (31)). Returns the constructor's settings (``accuracy`` records the choices).
+    ``trajectory`` None: the arm's paper trajectory (Eq. (31)); ``duration`` the run's (s; None: not
+    known). Every fit is over :func:`task_window` (``trajectory``, ``duration``).
+
+    With the composite term on, :func:`task_stiffness` along the window's ``Y_d`` is recorded, and its
+    ``kappa`` is capped so that ``composite_rate \cdot`` :data:`REFERENCE_DT` ``<=`` :data:`KAPPA_MARGIN`
+    ``\cdot 2.785`` (RK4's real-axis limit): ``composite_kappa_asked`` / ``composite_kappa_used``.
+
+    Returns the constructor's settings (``accuracy`` records the choices, the window and the stiffness).
     """
     settings = dict(settings)
     spec = {k: settings.pop(k) for k in ACCURACY_KEYS if k in settings}
-    if not spec:
+    comp = settings.get("composite")
+    if not spec and comp is None:
         return settings
     base = NFAdaptiveController(model, **{k: v for k, v in settings.items()
                                           if k in ("r", "K", "r0", "premise", "bias0", "xhat0")})
     traj = paper_trajectory(arm) if trajectory is None else trajectory
-    qd, vd, ad, Y = task_regressor(base, traj)
+    window, window_record = task_window(traj, duration)
+    qd, vd, ad, Y = task_regressor(base, traj, window=window)
+    window_record["samples"] = int(Y.shape[0])
     record: dict = {}
     iw = spec.get("initial_weights", "identified")
     if isinstance(iw, str):
@@ -191,14 +363,34 @@ def accuracy_settings(model, arm, trajectory, settings: dict) -> dict:
             record["leak_blocks"] = leak_arr.tolist()
             leak_arr = block_values(base, leak_arr)
         settings["leak"] = leak_arr
-    comp = settings.get("composite")
     if isinstance(comp, dict) and isinstance(comp.get("gamma"), str) and comp["gamma"] == "whiten":
         # the composite law's own Gamma_c: the whitened task covariance without the bias-block gain
         settings["composite"] = {**comp, "gamma": task_gamma(base, Y, eps=spec.get("gamma_eps", 1e-3))}
         record["composite_gamma"] = "whiten"
     record["task"] = "paper trajectory" if trajectory is None else "scenario trajectory"
+    record["task_window"] = window_record
+    if comp is not None:
+        record.update(_stiffness_record(model, settings, Y))
     settings["accuracy"] = {**record, **settings.get("accuracy", {})}
     return settings
+
+
+def _stiffness_record(model, settings: dict, Y: np.ndarray) -> dict:
+    """:func:`task_stiffness` of the controller ``settings`` build, with the composite's kappa capped in
+    ``settings`` (in place) so that its rate times :data:`REFERENCE_DT` is at most :data:`KAPPA_MARGIN` x 2.785."""
+    probe = NFAdaptiveController(model, **{k: v for k, v in settings.items() if k != "accuracy"})
+    stiff = task_stiffness(probe, Y)
+    asked = stiff.pop("composite_kappa")
+    limit = KAPPA_MARGIN * RK4_REAL_LIMIT / REFERENCE_DT
+    used = asked
+    if stiff["composite_rate"] > limit:
+        used = asked * limit / stiff["composite_rate"]
+        stiff["composite_rate"] = limit
+        settings["composite"] = {**settings["composite"], "kappa": used}
+    return {"stiffness": {**stiff, "composite_rate_dt_ref": stiff["composite_rate"] * REFERENCE_DT,
+                          "reference_dt": REFERENCE_DT, "rk4_limit": RK4_REAL_LIMIT,
+                          "composite_kappa_asked": asked, "composite_kappa_used": used,
+                          "composite_kappa_capped": used < asked}}
 
 
 def constructor_settings(settings: NFSettings) -> dict:
@@ -232,14 +424,15 @@ def constructor_settings(settings: NFSettings) -> dict:
     return out
 
 
-def build_nf_controller(model, settings: NFSettings, arm, trajectory=None, *, name: str | None = None,
-                        variant: str = "") -> NFAdaptiveController:
+def build_nf_controller(model, settings: NFSettings, arm, trajectory=None, *, duration: float | None = None,
+                        name: str | None = None, variant: str = "") -> NFAdaptiveController:
     """The NF controller of ``settings`` on ``model``: its terms built along ``trajectory`` on the nominal ``arm``.
 
-    ``trajectory`` None: the arm's paper trajectory (Eq. (31)). The controller keeps ``settings``
-    (:attr:`NFAdaptiveController.resolved_settings`, printed with every run).
+    ``trajectory`` None: the arm's paper trajectory (Eq. (31)); ``duration``: the run's (s), which sets the
+    window the terms are fitted over (:func:`task_window`; None: not known). The controller keeps
+    ``settings`` (:attr:`NFAdaptiveController.resolved_settings`, printed with every run).
     """
-    kwargs = accuracy_settings(model, arm, trajectory, constructor_settings(settings))
+    kwargs = accuracy_settings(model, arm, trajectory, constructor_settings(settings), duration=duration)
     controller = NFAdaptiveController(model, name=name or settings.controller, variant=variant, **kwargs)
     controller.resolved_settings = settings
     return controller

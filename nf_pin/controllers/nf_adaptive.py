@@ -69,7 +69,7 @@ from __future__ import annotations
 import numpy as np
 
 from nf_pin.checks import number
-from nf_pin.controllers.base import Controller, Kernel, Reference
+from nf_pin.controllers.base import RK4_REAL_LIMIT, Controller, Kernel, Reference
 from nf_pin.controllers.kernels.nf import (
     RATE_NORM_CODES,
     NFParams,
@@ -631,6 +631,23 @@ class NFAdaptiveController(Controller):
             ``\phi(t)``, the factor multiplying the rates ``\eta`` of Eq. (37).
         """
         return 1.0 if self.warmup is None else float(warmup_factor(float(t), *self.warmup))
+
+    def max_stable_dt(self) -> float:
+        r"""``2.785 / composite_rate``: the longest RK4 step for the composite term's fastest rate along the task
+        (``accuracy["stiffness"]``, :func:`nf_pin.controllers.nf_accuracy.task_stiffness`); inf when not recorded."""
+        rate = float((self.accuracy.get("stiffness") or {}).get("composite_rate", 0.0))
+        return RK4_REAL_LIMIT / rate if rate > 0 else float("inf")
+
+    def check_step(self, dt: float) -> None:
+        """Refuse a step at which the composite term's fastest rate leaves RK4's stability region (one line)."""
+        limit = self.max_stable_dt()
+        if dt > limit:
+            st = self.accuracy["stiffness"]
+            raise InvalidInputError(
+                f"dt = {dt:g} s is too long for controller {self.name!r}: its composite term's fastest rate along "
+                f"the reference is {st['composite_rate']:.4g} /s (kappa {st['composite_kappa_used']:.4g}), so "
+                f"rate x dt = {st['composite_rate'] * dt:.3g} > {RK4_REAL_LIMIT} (RK4's limit): use --dt "
+                f"{limit:.2g} or smaller, or a smaller composite kappa")
 
     # ------------------------------------------------------------------ Controller interface
     @property

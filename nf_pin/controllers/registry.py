@@ -93,6 +93,7 @@ class ControllerSpec:
 def _nf_builder(name: str, variant_name: str) -> Builder:
     def build(arm, scenario, model, settings: NFSettings):
         return build_nf_controller(model, settings, arm, scenario.trajectory if scenario is not None else None,
+                                   duration=scenario.duration if scenario is not None else None,
                                    name=name, variant=variant_name)
     return build
 

@@ -216,8 +216,9 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     Raises
     ------
     InvalidInputError
-        A bad run option, a step longer than the duration, a control period longer than the run,
-        too many steps, or an initial state of the wrong size.
+        A bad run option, a step longer than the duration or than the controller's largest stable
+        step (:meth:`~nf_pin.controllers.base.Controller.check_step`), a control period longer than
+        the run, too many steps, or an initial state of the wrong size.
     """
     opts = RunOptions.of(options, **run_options)
     plant = scenario.plant
@@ -228,6 +229,7 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     if dt > T:
         raise InvalidInputError(f"dt = {dt} s is longer than the duration {T} s")
     check_steps(T, dt, allow_large=opts.allow_large)  # before the reference and record buffers are allocated
+    controller.check_step(dt)  # a step outside RK4's stability region for the controller's own fastest mode
     steps = int(round(T / dt))
     record_every = opts.record_every
     hold = opts.hold
