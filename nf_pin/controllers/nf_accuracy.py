@@ -134,7 +134,7 @@ def task_window(trajectory, duration: float | None) -> tuple[float, dict]:
         ``window_s``, ``kind`` (``"period"``, ``"run"``), ``duration_s`` (None when not known), ``note``.
     """
     known = duration is not None
-    horizon = float(duration) if known else math.inf
+    horizon = math.inf if duration is None else float(duration)
     period = reference_period(trajectory, horizon)
     if period is not None:
         kind, window = "period", period
@@ -312,8 +312,8 @@ def accuracy_settings(model, arm, trajectory, settings: dict, *, duration: float
     ``trajectory`` None: the arm's paper trajectory (Eq. (31)); ``duration`` the run's (s; None: not
     known). Every fit is over :func:`task_window` (``trajectory``, ``duration``).
 
-    With the composite term on, :func:`task_stiffness` along the window's ``Y_d`` is recorded, and its
-    ``kappa`` is capped so that ``composite_rate \cdot`` :data:`REFERENCE_DT` ``<=`` :data:`KAPPA_MARGIN`
+    :func:`task_stiffness` along the window's ``Y_d`` is recorded (``stiffness``); with the composite term on,
+    its ``kappa`` is capped so that ``composite_rate \cdot`` :data:`REFERENCE_DT` ``<=`` :data:`KAPPA_MARGIN`
     ``\cdot 2.785`` (RK4's real-axis limit): ``composite_kappa_asked`` / ``composite_kappa_used``.
 
     Returns the constructor's settings (``accuracy`` records the choices, the window and the stiffness).
@@ -369,26 +369,27 @@ def accuracy_settings(model, arm, trajectory, settings: dict, *, duration: float
         record["composite_gamma"] = "whiten"
     record["task"] = "paper trajectory" if trajectory is None else "scenario trajectory"
     record["task_window"] = window_record
-    if comp is not None:
-        record.update(_stiffness_record(model, settings, Y))
+    record.update(_stiffness_record(model, settings, Y))
     settings["accuracy"] = {**record, **settings.get("accuracy", {})}
     return settings
 
 
 def _stiffness_record(model, settings: dict, Y: np.ndarray) -> dict:
-    """:func:`task_stiffness` of the controller ``settings`` build, with the composite's kappa capped in
+    """:func:`task_stiffness` of the controller ``settings`` build; with the composite term on, its kappa capped in
     ``settings`` (in place) so that its rate times :data:`REFERENCE_DT` is at most :data:`KAPPA_MARGIN` x 2.785."""
     probe = NFAdaptiveController(model, **{k: v for k, v in settings.items() if k != "accuracy"})
     stiff = task_stiffness(probe, Y)
     asked = stiff.pop("composite_kappa")
+    out = {**stiff, "reference_dt": REFERENCE_DT, "rk4_limit": RK4_REAL_LIMIT}
+    if probe.composite is None:
+        return {"stiffness": out}
     limit = KAPPA_MARGIN * RK4_REAL_LIMIT / REFERENCE_DT
     used = asked
     if stiff["composite_rate"] > limit:
         used = asked * limit / stiff["composite_rate"]
-        stiff["composite_rate"] = limit
+        out["composite_rate"] = limit
         settings["composite"] = {**settings["composite"], "kappa": used}
-    return {"stiffness": {**stiff, "composite_rate_dt_ref": stiff["composite_rate"] * REFERENCE_DT,
-                          "reference_dt": REFERENCE_DT, "rk4_limit": RK4_REAL_LIMIT,
+    return {"stiffness": {**out, "composite_rate_dt_ref": out["composite_rate"] * REFERENCE_DT,
                           "composite_kappa_asked": asked, "composite_kappa_used": used,
                           "composite_kappa_capped": used < asked}}
 
