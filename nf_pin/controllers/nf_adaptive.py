@@ -633,13 +633,30 @@ class NFAdaptiveController(Controller):
         return 1.0 if self.warmup is None else float(warmup_factor(float(t), *self.warmup))
 
     def max_stable_dt(self) -> float:
-        r"""``2.785 / composite_rate``: the longest RK4 step for the composite term's fastest rate along the task
-        (``accuracy["stiffness"]``, :func:`nf_pin.controllers.nf_accuracy.task_stiffness`); inf when not recorded."""
+        r"""``2.785 / composite_rate``: the longest RK4 step for the composite term's fastest rate along the task.
+
+        Returns
+        -------
+        float
+            From ``accuracy["stiffness"]`` (:func:`nf_pin.controllers.nf_accuracy.task_stiffness`, recorded at
+            build); inf without the composite term or without the record.
+        """
         rate = float((self.accuracy.get("stiffness") or {}).get("composite_rate", 0.0))
         return RK4_REAL_LIMIT / rate if rate > 0 else float("inf")
 
     def check_step(self, dt: float) -> None:
-        """Refuse a step at which the composite term's fastest rate leaves RK4's stability region (one line)."""
+        """Refuse a step at which the composite term's fastest rate leaves RK4's stability region (one line).
+
+        Parameters
+        ----------
+        dt : float
+            The RK4 step (s).
+
+        Raises
+        ------
+        InvalidInputError
+            ``dt > max_stable_dt()``: the message names the rate, ``kappa`` and what to do.
+        """
         limit = self.max_stable_dt()
         if dt > limit:
             st = self.accuracy["stiffness"]
