@@ -139,17 +139,36 @@ def composite_rate(c, Y, gamma_c) -> float:
     return c.composite["kappa"] * np.linalg.eigvalsh(half @ R @ half)[-1] / c.composite["memory"]
 
 
+def memory_peak_rate(c, Y, window: float) -> float:
+    """kappa max_t lambda_max(R(t) Gamma_c), R' = -beta R + Y Y^T integrated sample by sample (trapezoid-free
+    exact decay, one sample at a time) over 4 periods from R = 0, the peak over the last one, read every 10th."""
+    h, beta = window / len(Y), c.composite["memory"]
+    L = np.linalg.cholesky(c.gamma_c)
+    Z = Y @ L  # lambda(R Gamma) = lambda(L^T R L)
+    R = np.zeros((Y.shape[1],) * 2)
+    peak = 0.0
+    for p in range(4):
+        for k, z in enumerate(Z):
+            R = math.exp(-beta * h) * R + h * np.outer(z, z)
+            if p == 3 and k % 10 == 0:
+                peak = max(peak, np.linalg.eigvalsh(R)[-1])
+    return c.composite["kappa"] * peak
+
+
 def test_the_composite_rate_along_the_run_is_the_findings_measurement(arm, task, run30):
     """docs/robust_nf_findings.md, task 001: "composite memory rate x dt" 1.04 with Gamma whitened over the run,
-    54.3 with the [0, 2 pi) window. Those were computed with R = mean(Y Y^T) x memory (memory read as 1 / beta);
-    the law integrates R' = -beta R + Y Y^T with beta = memory = 1.5 /s, so the rate is theirs / memory^2."""
+    54.3 with the [0, 2 pi) window, computed with R = mean(Y Y^T) x memory (memory read as 1 / beta). The law
+    integrates R' = -beta R + Y Y^T with beta = memory = 1.5 /s, and its memory follows the local excitation:
+    the recorded rate is the peak of that R(t) (1.28 here), the mean-memory one is theirs / memory^2."""
     scenario, c = run30
     st_ = c.parameters()["accuracy"]["stiffness"]
     rec = c.parameters()["accuracy"]["task_window"]
     Y = task_regressor(c, scenario.trajectory, window=rec["window_s"])[3]
-    assert st_["composite_rate"] == pytest.approx(composite_rate(c, Y, c.gamma_c), rel=1e-8)
+    assert st_["composite_rate_mean"] == pytest.approx(composite_rate(c, Y, c.gamma_c), rel=1e-8)
+    assert st_["composite_rate"] == pytest.approx(memory_peak_rate(c, Y, rec["window_s"]), rel=0.02)
     m2 = c.composite["memory"] ** 2
-    assert 0.9 < st_["composite_rate_dt_ref"] * m2 < 1.3  # the findings' convention: 1.04
+    assert 0.9 < st_["composite_rate_mean"] * REFERENCE_DT * m2 < 1.3  # the findings' convention: 1.04
+    assert 1.0 < st_["composite_rate_dt_ref"] < KAPPA_MARGIN * RK4  # 1.28: under the cap
     assert not st_["composite_kappa_capped"] and st_["composite_kappa_used"] == 135.0
     # the old window: the same rate with Gamma whitened over [0, 2 pi), along the run
     Y_run = task_regressor(c, scenario.trajectory, window=30.0, samples=6000)[3]
@@ -161,6 +180,23 @@ def test_the_composite_rate_along_the_run_is_the_findings_measurement(arm, task,
     law = c_max * np.max(np.einsum("ti,ij,tj->t", Y, c.gamma, Y) / (np.max(np.abs(Y), axis=1) + 0.5))
     assert st_["law_rate"] == pytest.approx(law, rel=1e-9)
     assert 3e3 < st_["law_rate"] < 3e4
+
+
+@pytest.mark.slow  # four 8 s runs of fig2
+def test_rk4s_edge_is_where_the_recorded_composite_rate_puts_it(arm):
+    """The recorded rate is the one RK4 sees: at two kappas (the cap's and 0.7 of it) a run with composite_rate x dt
+    = 2.3 tracks as the one at a small step does, one at 3.1 diverges (measured: the mean-memory rate would put
+    the edge at 0.9-1.2, not at 2.785)."""
+    sc = paper_scenario("fig2", arm, duration=8.0)
+    for kappa in (2000.0, 300.0):
+        comp = {"lam": 100.0, "kappa": kappa, "gamma": "law", "memory": 1.5, "onset": (1.0, 3.0), "scale": "warmup"}
+        c = make_controller("nf", arm, scenario=sc, composite=comp)
+        rate = c.parameters()["accuracy"]["stiffness"]["composite_rate"]
+        with pytest.raises(InvalidInputError):
+            simulate(sc, c, dt=3.1 / rate)
+        assert not simulate(sc, c, dt=2.3 / rate).diverged
+        c.check_step = lambda dt: None  # past the refusal: the run it refuses does diverge
+        assert simulate(sc, c, dt=3.1 / rate).diverged
 
 
 def test_kappa_is_capped_at_build_for_rk4_and_recorded(arm, task, run30):

@@ -43,9 +43,9 @@ from nf_pin.fuzzy.membership import firing_strengths
 
 __all__ = ["TASK_SAMPLES", "TASK_STEP", "MAX_TASK_SAMPLES", "PERIOD_TOLERANCE", "MAX_PERIOD_MULTIPLE",
            "DEFAULT_RUN_DURATION", "REFERENCE_DT", "KAPPA_MARGIN", "INITIAL_WEIGHTS", "ACCURACY_KEYS",
-           "reference_period", "task_window", "task_samples", "task_regressor", "nominal_torque", "model_torque",
-           "task_weights", "task_gamma", "block_values", "task_stiffness", "accuracy_settings", "regressor_condition",
-           "constructor_settings", "build_nf_controller"]
+           "reference_period", "task_window", "task_samples", "task_regressor", "memory_peak", "nominal_torque",
+           "model_torque", "task_weights", "task_gamma", "block_values", "task_stiffness", "accuracy_settings",
+           "regressor_condition", "constructor_settings", "build_nf_controller"]
 
 #: Spacing of the task samples (s), as near as a whole number of samples over the window allows.
 TASK_STEP = 5e-3
@@ -252,28 +252,66 @@ def task_gamma(controller: NFAdaptiveController, Y: np.ndarray, *, eps: float = 
     return G + np.diag(block_values(controller, (0.0, 0.0, bias_gain)))
 
 
-def task_stiffness(controller: NFAdaptiveController, Y: np.ndarray) -> dict:
-    r"""The law's fastest rates along the task's regressor ``Y_d`` ((T, n_a), :func:`task_regressor`), in 1/s.
+def memory_peak(Y: np.ndarray, gamma_c: np.ndarray | None, beta: float, window: float, *, periodic: bool,
+                every: float = 0.05) -> tuple[float, float]:
+    r"""The composite memory's ``\max_t \lambda_{max}(R(t) \Gamma_c)`` and ``\lambda_{max}(\bar R \Gamma_c)``.
+
+    ``R(t)`` is the composite memory the law integrates, ``R' = -\beta R + Y Y^T`` from ``R(0) = 0``, along the
+    samples ``Y`` ((T, n_a), ``[0, window)``, equally spaced), read every ``every`` seconds; ``periodic``: ``Y`` is
+    one period, repeated until ``R`` is in its periodic steady state (``e^{-\beta t} < 1e-3``) and the maximum is
+    over the last period. ``\bar R = mean(Y Y^T) / \beta`` is the steady memory of the window's average. The memory
+    forgets in ``1 / \beta`` (0.67 s for the default), much less than a period: ``R(t)`` follows the local
+    excitation and its peak is 1.9-2.7 times ``\bar R``'s on the two-link tasks (measured).
+    """
+    T = Y.shape[0]
+    h = float(window) / T
+    Z = Y if gamma_c is None else Y @ _sqrtm(gamma_c)
+    mean = float(np.linalg.eigvalsh(Z.T @ Z / T)[-1]) / beta
+    block = max(1, int(round(every / h)))
+    passes = 1 + (int(math.ceil(math.log(1e3) / (beta * window))) if periodic else 0)
+    decay = np.exp(-beta * h * np.arange(block)[::-1])  # weight of sample i at the end of its block
+    R = np.zeros((Y.shape[1], Y.shape[1]))
+    peak = 0.0
+    for p in range(passes):
+        for k in range(0, T, block):
+            Zb = Z[k:k + block]
+            w = decay[-len(Zb):]
+            R = math.exp(-beta * h * len(Zb)) * R + h * (Zb * w[:, None]).T @ Zb
+            if p == passes - 1:
+                peak = max(peak, float(np.linalg.eigvalsh(R)[-1]))
+    return peak, mean
+
+
+def _sqrtm(G: np.ndarray) -> np.ndarray:
+    w, V = np.linalg.eigh(0.5 * (G + G.T))
+    return (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
+
+
+def task_stiffness(controller: NFAdaptiveController, Y: np.ndarray, window: float, *, periodic: bool) -> dict:
+    r"""The law's fastest rates along the task's regressor ``Y_d`` ((T, n_a) over ``[0, window)``), in 1/s.
 
     - ``composite_rate``: the composite term's fastest rate (docs/controller.md Sec. 12;
       :func:`~nf_pin.controllers.nf_adaptive.composite_law`). In the integral form (forgetting rate
-      ``\beta`` = the composite's ``memory``, 1/s, as the law integrates ``R' = -\beta R + Y_r Y_r^T``) the
-      memory settles at ``R = mean(Y_d Y_d^T) / \beta`` and the term ``-\kappa g (\hat W R + Q) \Gamma_c``
-      moves ``\hat W`` at the rates ``\kappa g \lambda(R \Gamma_c)``: the fastest is
-      ``\kappa \lambda_{max}(mean(Y_d Y_d^T) \Gamma_c) / \beta`` (``g <= 1``, the warm-up and onset
-      factors, at 1). The gradient form (``memory = 0``): ``\kappa \max_t Y_d^T \Gamma_c Y_d``. RK4 is
-      stable on it while ``composite_rate \cdot dt <= 2.785``. 0 without the composite term.
+      ``\beta`` = the composite's ``memory``, 1/s: the law integrates ``R' = -\beta R + Y_r Y_r^T``), the term
+      ``-\kappa g (\hat W R + Q) \Gamma_c`` moves ``\hat W`` at the rates ``\kappa g \lambda(R(t) \Gamma_c)``: the
+      fastest is ``\kappa \max_t \lambda_{max}(R(t) \Gamma_c)`` with ``R(t)`` the memory along ``Y_d``
+      (:func:`memory_peak`; ``g <= 1``, the warm-up and onset factors, at 1); ``composite_rate_mean`` is the same
+      with the steady memory of the average, ``\kappa \lambda_{max}(mean(Y_d Y_d^T) \Gamma_c) / \beta``. The
+      gradient form (``memory = 0``): ``\kappa \max_t Y_d^T \Gamma_c Y_d``. RK4 is stable on it while
+      ``composite_rate \cdot dt <= 2.785`` (measured on fig2 at two kappas: runs at 2.3 track, at 3.1 diverge).
+      0 without the composite term.
     - ``law_rate``: the learning law's largest integral gain on ``S_e`` (Eq. (29) with Eq. (37)'s rates),
       ``\max_t \max_j \eta_j(t) Y_d^T \Gamma Y_d``, ``\eta_j = rate\_scale \, c_j \, rf_j / (\|Y_d\| +
       0.5)`` with the controller's reading of ``\|Y\|`` (``rate_norm``) and the warm-up factor at 1.
 
     Both are exact for the run when ``\hat x = x_d`` (``xhat0 = "desired"`` with the reference ``\hat x``),
-    and ``Y_r`` (the filtered regressor) is read as ``Y_d``.
+    with the filtered regressor ``Y_r`` read as ``Y_d``.
 
     Returns
     -------
     dict
-        ``composite_rate``, ``law_rate`` (1/s), ``composite_kappa`` (the kappa ``composite_rate`` is for).
+        ``composite_rate``, ``composite_rate_mean``, ``law_rate`` (1/s), ``composite_kappa`` (the kappa
+        ``composite_rate`` is for).
     """
     Y = np.asarray(Y, dtype=float)
     gamma = controller.gamma
@@ -288,17 +326,16 @@ def task_stiffness(controller: NFAdaptiveController, Y: np.ndarray) -> dict:
     c = controller.rate_scale * controller.rates * controller.rate_factors
     law = float(np.max(ygy / (norm + 0.5)) * np.max(c)) if Y.shape[0] else 0.0
     comp = controller.composite
-    rate, kappa = 0.0, 0.0
+    rate = mean = kappa = 0.0
     if comp is not None:
         kappa = float(comp["kappa"])
         G = controller.gamma_c
         if comp["memory"] > 0:
-            R = Y.T @ Y / Y.shape[0]
-            RG = R if G is None else R @ G
-            rate = kappa * float(np.max(np.real(np.linalg.eigvals(RG)))) / float(comp["memory"])
+            peak, avg = memory_peak(Y, G, float(comp["memory"]), window, periodic=periodic)
+            rate, mean = kappa * peak, kappa * avg
         else:
-            rate = kappa * float(np.max(np.einsum("ti,ti->t", Y, Y if G is None else Y @ G)))
-    return {"composite_rate": rate, "law_rate": law, "composite_kappa": kappa}
+            rate = mean = kappa * float(np.max(np.einsum("ti,ti->t", Y, Y if G is None else Y @ G)))
+    return {"composite_rate": rate, "composite_rate_mean": mean, "law_rate": law, "composite_kappa": kappa}
 
 
 def accuracy_settings(model, arm, trajectory, settings: dict, *, duration: float | None = None) -> dict:
@@ -369,16 +406,16 @@ def accuracy_settings(model, arm, trajectory, settings: dict, *, duration: float
         record["composite_gamma"] = "whiten"
     record["task"] = "paper trajectory" if trajectory is None else "scenario trajectory"
     record["task_window"] = window_record
-    record.update(_stiffness_record(model, settings, Y))
+    record.update(_stiffness_record(model, settings, Y, window, periodic=window_record["kind"] == "period"))
     settings["accuracy"] = {**record, **settings.get("accuracy", {})}
     return settings
 
 
-def _stiffness_record(model, settings: dict, Y: np.ndarray) -> dict:
+def _stiffness_record(model, settings: dict, Y: np.ndarray, window: float, *, periodic: bool) -> dict:
     """:func:`task_stiffness` of the controller ``settings`` build; with the composite term on, its kappa capped in
     ``settings`` (in place) so that its rate times :data:`REFERENCE_DT` is at most :data:`KAPPA_MARGIN` x 2.785."""
     probe = NFAdaptiveController(model, **{k: v for k, v in settings.items() if k != "accuracy"})
-    stiff = task_stiffness(probe, Y)
+    stiff = task_stiffness(probe, Y, window, periodic=periodic)
     asked = stiff.pop("composite_kappa")
     out = {**stiff, "reference_dt": REFERENCE_DT, "rk4_limit": RK4_REAL_LIMIT}
     if probe.composite is None:
@@ -387,7 +424,7 @@ def _stiffness_record(model, settings: dict, Y: np.ndarray) -> dict:
     used = asked
     if stiff["composite_rate"] > limit:
         used = asked * limit / stiff["composite_rate"]
-        out["composite_rate"] = limit
+        out["composite_rate"], out["composite_rate_mean"] = limit, stiff["composite_rate_mean"] * used / asked
         settings["composite"] = {**settings["composite"], "kappa": used}
     return {"stiffness": {**out, "composite_rate_dt_ref": out["composite_rate"] * REFERENCE_DT,
                           "composite_kappa_asked": asked, "composite_kappa_used": used,
