@@ -253,11 +253,12 @@ def task_gamma(controller: NFAdaptiveController, Y: np.ndarray, *, eps: float = 
 
 
 def memory_peak(Y: np.ndarray, gamma_c: np.ndarray | None, beta: float, window: float, *, periodic: bool,
-                every: float = 0.05) -> tuple[float, float]:
+                every: float = 0.05, reads: int = 120) -> tuple[float, float]:
     r"""The composite memory's ``\max_t \lambda_{max}(R(t) \Gamma_c)`` and ``\lambda_{max}(\bar R \Gamma_c)``.
 
     ``R(t)`` is the composite memory the law integrates, ``R' = -\beta R + Y Y^T`` from ``R(0) = 0``, along the
-    samples ``Y`` ((T, n_a), ``[0, window)``, equally spaced), read every ``every`` seconds; ``periodic``: ``Y`` is
+    samples ``Y`` ((T, n_a), ``[0, window)``, equally spaced), read every ``every`` seconds (at most ``reads``
+    times over the window: a long window is read more sparsely); ``periodic``: ``Y`` is
     one period, repeated until ``R`` is in its periodic steady state (``e^{-\beta t} < 1e-3``) and the maximum is
     over the last period. ``\bar R = mean(Y Y^T) / \beta`` is the steady memory of the window's average. The memory
     forgets in ``1 / \beta`` (0.67 s for the default), much less than a period: ``R(t)`` follows the local
@@ -267,7 +268,7 @@ def memory_peak(Y: np.ndarray, gamma_c: np.ndarray | None, beta: float, window: 
     h = float(window) / T
     Z = Y if gamma_c is None else Y @ _sqrtm(gamma_c)
     mean = float(np.linalg.eigvalsh(Z.T @ Z / T)[-1]) / beta
-    block = max(1, int(round(every / h)))
+    block = max(1, int(round(every / h)), int(math.ceil(T / reads)))
     passes = 1 + (int(math.ceil(math.log(1e3) / (beta * window))) if periodic else 0)
     decay = np.exp(-beta * h * np.arange(block)[::-1])  # weight of sample i at the end of its block
     R = np.zeros((Y.shape[1], Y.shape[1]))
