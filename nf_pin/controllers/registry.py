@@ -112,6 +112,7 @@ def _nf_builder(name: str, variant_name: str, gains: str = "paper") -> Builder:
             settings = settings.override({k: tuple(getattr(rule, k).tolist()) for k in ("K", "rates")
                                           if getattr(settings.law, k) is None})
         return build_nf_controller(model, settings, arm, scenario.trajectory if scenario is not None else None,
+                                   duration=scenario.duration if scenario is not None else None,
                                    name=name, variant=variant_name)
     return build
 
