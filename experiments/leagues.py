@@ -259,7 +259,7 @@ def judge(args) -> int:
                 code = max(code, rc)
                 continue
         entry["paper_tasks"] = []
-        if arm == PAPER_ARM and not args.no_paper_tasks:
+        if not args.no_paper_tasks:  # the paper's three cases are test tasks on every arm (carried as --scenario does)
             for name in PAPER_TASKS:  # the shipped files, copied beside the split: their names differ from its
                 src = shipped_task_path(name)
                 if src is None:
@@ -281,6 +281,8 @@ def judge(args) -> int:
         if rows_presets:
             cmd += ["--preset", *rows_presets]
         cmd += ["--duration", f"{args.duration:g}", "--out", bench_out, "--json", "--quiet"]
+        if args.force:  # rows added to a league already run: its finished runs are reused
+            cmd += ["--force"]
         cmd += ["--scheduler", args.scheduler] if args.scheduler else ["--workers", args.jobs]
         print(f"{arm}: {shown(cmd)}", flush=True)
         rc, wall, stdout = run_command(cmd, out / "logs" / f"bench-{arm}.log")
@@ -668,7 +670,9 @@ def parser() -> argparse.ArgumentParser:
     j.add_argument("--n", type=int, default=MIN_TEST_TASKS, metavar="N", help=f"test tasks ({MIN_TEST_TASKS})")
     j.add_argument("--seed", type=int, default=1, metavar="S", help="seed of the test split (1)")
     j.add_argument("--duration", type=float, default=FULL_DURATION, metavar="T", help="seconds per run (50)")
-    j.add_argument("--no-paper-tasks", action="store_true", help="not the shipped fig2/fig3/fig4 on two_link")
+    j.add_argument("--no-paper-tasks", action="store_true", help="not the shipped fig2/fig3/fig4 (on every arm)")
+    j.add_argument("--force", action="store_true",
+                   help="bench --force: take over the arm's league folder when the rows changed (finished runs reused)")
     _runs(j)
     r = sub.add_parser("report", help="the league tables and the criteria per arm; exit 1 when one fails")
     _common(r, arms_default=None)
