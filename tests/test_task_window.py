@@ -175,11 +175,12 @@ def test_the_composite_rate_along_the_run_is_the_findings_measurement(arm, task,
     G_old = task_gamma(c, task_regressor(c, scenario.trajectory)[3], eps=1e-3, bias_gain=30.0)
     assert 40 < composite_rate(c, Y_run, G_old) * REFERENCE_DT * m2 < 70  # the findings: 54.3
     # the learning law's largest integral gain, max_t max_j eta_j rf_j Y^T Gamma Y (the findings: 1.03e6 /s
-    # with the old window; the run's window brings it to the two tracking tasks' 6e3-1.3e4 /s)
+    # with the old window; the run's window brings it to 1.6e3 /s under the default's gain rule on every arm,
+    # no per-joint rate factor: measured 1579 /s)
     c_max = np.max(c.rate_scale * c.rates * c.rate_factors)
     law = c_max * np.max(np.einsum("ti,ij,tj->t", Y, c.gamma, Y) / (np.max(np.abs(Y), axis=1) + 0.5))
     assert st_["law_rate"] == pytest.approx(law, rel=1e-9)
-    assert 3e3 < st_["law_rate"] < 3e4
+    assert 1e3 < st_["law_rate"] < 3e3
 
 
 @pytest.mark.slow  # four 8 s runs of fig2
