@@ -12,11 +12,13 @@ the *floor* (4 ``pin.aba`` calls per step from Python on preallocated arrays, ``
 interleaved so that every case shares the machine's load, the minimum over the repeats kept. Controllers:
 ``nf`` (the registry's default, as ``nf-pin simulate --controller nf`` builds it: on two_link the composite
 law with its memory, the whitened Gamma, the leak and the warm-up; on ur5 and panda the leak and the
-warm-up), ``nf-paper`` (Eq. (29) as written) and the adaptive baselines ``slotine-li`` and
-``slotine-li-composite``.
+warm-up), the same law with the composite term off (``make_controller("nf", arm, composite=False)``) and with
+the composite term and Gamma off (``composite=False, gamma=False``), ``nf-paper`` (Eq. (29) as written) and the
+adaptive baselines ``slotine-li`` and ``slotine-li-composite``.
 
 Checked, with the ratios measured in this one run (Issue 26, item 1): the default ``nf`` step <= 3x the
-floor on two_link and <= 4x on panda, and every baseline's step <= the default ``nf``'s. The exit code is
+floor on two_link and <= 4x on panda, the two variants of its law held to the same bound, and every
+baseline's step <= the default ``nf``'s. The exit code is
 1 when a target is missed, so that a run the reader cannot trust as "met" does not look like one.
 """
 
@@ -40,7 +42,15 @@ from nf_pin.arm import Arm  # noqa: E402
 from nf_pin.simulation import paper_scenario, simulate  # noqa: E402
 
 ARMS = ("two_link", "ur5", "panda")
-CONTROLLERS = ("nf", "nf-paper", "slotine-li", "slotine-li-composite")
+#: row label -> (registry name, make_controller overrides): the default nf, its law with the composite term off
+#: (the "flags" kernel keeps the whitened Gamma), with the composite term and Gamma off (task weights, leak,
+#: warm-up), the paper's law (29) and the adaptive baselines.
+CONTROLLERS = {"nf": ("nf", {}), "nf composite off": ("nf", {"composite": False}),
+               "nf composite, gamma off": ("nf", {"composite": False, "gamma": False}),
+               "nf-paper": ("nf-paper", {}), "slotine-li": ("slotine-li", {}),
+               "slotine-li-composite": ("slotine-li-composite", {})}
+#: The default nf's variants, each held to the default's target (tuning may switch either term off on an arm).
+VARIANTS = ("nf composite off", "nf composite, gamma off")
 #: The baselines whose step must not exceed the default nf's.
 BASELINES = ("slotine-li", "slotine-li-composite")
 #: Issue 26 item 1: the default nf's step over the floor.
@@ -53,7 +63,8 @@ def arm_rows(arm_name: str, repeats: int) -> list[dict]:
     """The floor and every controller on one arm, interleaved repeat by repeat; best of ``repeats``."""
     arm = Arm.load(arm_name)
     sc = paper_scenario("fig2", arm, duration=DURATION)
-    ctrls = {name: make_controller(name, arm, scenario=sc) for name in CONTROLLERS}
+    ctrls = {label: make_controller(name, arm, scenario=sc, **overrides)
+             for label, (name, overrides) in CONTROLLERS.items()}
     for name, c in ctrls.items():  # compile / load every kernel, and check the runs complete
         res = simulate(sc, c, dt=DT)
         if res.diverged:
@@ -61,7 +72,7 @@ def arm_rows(arm_name: str, repeats: int) -> list[dict]:
         if c.kernel() is None:
             raise RuntimeError(f"{name} on {arm_name} has no compiled kernel: its step would not be comparable")
     steps = int(round(DURATION / DT))
-    best = dict.fromkeys(("floor",) + CONTROLLERS, np.inf)
+    best = dict.fromkeys(("floor",) + tuple(CONTROLLERS), np.inf)
     for _ in range(repeats):
         best["floor"] = min(best["floor"], floor_per_step(arm, steps))
         for name, c in ctrls.items():
@@ -88,6 +99,10 @@ def verdicts(rows: list[dict]) -> list[tuple[str, bool]]:
         if target is not None:
             out.append((f"{arm_name}: default nf step {nf['us_per_step']:.1f} us = {nf['x_floor']:.2f}x the floor "
                         f"<= {target:g}x", nf["x_floor"] <= target))
+            for name in VARIANTS:
+                v = by[name]
+                out.append((f"{arm_name}: {name} step {v['us_per_step']:.1f} us = {v['x_floor']:.2f}x the floor "
+                            f"<= {target:g}x", v["x_floor"] <= target))
         for name in BASELINES:
             b = by[name]
             out.append((f"{arm_name}: {name} step {b['us_per_step']:.1f} us = {b['x_nf']:.2f}x the default nf's "
@@ -112,12 +127,12 @@ def main(argv=None) -> int:
           f"numpy {info['numpy']}, pinocchio {info['pinocchio']}, numba {info['numba']}")
     print(f"load average at the start (1, 5, 15 min): {tuple(round(v, 2) for v in info['loadavg_start'])}")
     print(f"fig2, RK4 dt = {DT * 1e3:g} ms, per step, best of {repeats} interleaved runs of {DURATION:g} s")
-    print(f"{'arm':9s} {'controller':22s} {'us/step':>8s} {'x floor':>8s} {'x nf':>6s}")
+    print(f"{'arm':9s} {'controller':24s} {'us/step':>8s} {'x floor':>8s} {'x nf':>6s}")
     rows = []
     for arm_name in arms:
         for r in arm_rows(arm_name, repeats):
             rows.append(r)
-            print(f"{r['arm']:9s} {r['controller']:22s} {r['us_per_step']:8.1f} {r['x_floor']:8.2f} {r['x_nf']:6.2f}",
+            print(f"{r['arm']:9s} {r['controller']:24s} {r['us_per_step']:8.1f} {r['x_floor']:8.2f} {r['x_nf']:6.2f}",
                   flush=True)
     print(f"load average at the end: {tuple(round(v, 2) for v in os.getloadavg())}")
     checks = verdicts(rows)

@@ -11,8 +11,8 @@ and its compiled law ``nf_law_into`` (called 4 times per RK4 step, once per stag
 state the run reached, with its terms switched off one at a time on a copy of its parameters
 (``NFParams._replace``): the difference is what the term costs. The composite law's pieces
 (``nf_composite_into``: filters and prediction error; ``nf_memory_into``: the integral form's
-``R``, ``Q`` and ``E_j = W_j R + Q_j``; ``nf_gamma_y``: one ``Gamma_c y`` product) are also timed
-alone. Nothing in ``nf_pin/controllers`` is changed: the script only calls its kernels.
+``E_j = W_j R + Q_j`` from the memory held over the step; ``nf_after_step``: the memory's once-per-step
+update; ``nf_gamma_y``: one ``Gamma_c y`` product) are also timed alone. Nothing in ``nf_pin/controllers`` is changed: the script only calls its kernels.
 
 All timings: CPU seconds of this process (``time.process_time``: what other processes on a shared
 machine take does not count), best of k; the law's a compiled loop of many calls (no Python call in
@@ -32,7 +32,8 @@ import pinocchio as pin
 
 from nf_pin import make_controller
 from nf_pin.arm import Arm
-from nf_pin.controllers.kernels.nf import nf_composite_into, nf_gamma_y, nf_law_into, nf_memory_into
+from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
+from nf_pin.controllers.kernels.nf import nf_after_step, nf_composite_into, nf_gamma_y, nf_law_into, nf_memory_into
 from nf_pin.simulation import paper_scenario, simulate
 
 CALLS = 5000
@@ -51,9 +52,15 @@ def _loop_composite(x, dz, u, theta, hhat, p, n, calls):
 
 
 @nb.njit(cache=True)
-def _loop_memory(x, dz, Yr, eps, cg, Erow, out, p, n, fR, dR, calls):
+def _loop_memory(x, E, n, fR, calls):
     for _ in range(calls):
-        nf_memory_into(x, dz, Yr, eps, cg, Erow, out, p, n, fR, dR, 1.0)
+        nf_memory_into(x, E, n, fR)
+
+
+@nb.njit(cache=True)
+def _loop_after(B, R, p, calls):
+    for _ in range(calls):
+        nf_after_step(0, B, R, p)
 
 
 @nb.njit(cache=True)
@@ -91,7 +98,7 @@ def profile(arm_name: str, repeats: int) -> list[tuple[str, float]]:
     ctrl = make_controller("nf", arm, scenario=sc)
     res = simulate(sc, ctrl, duration=1.0)  # a state reached along a run; compiles the kernels
     kern = ctrl.kernel()
-    p = kern.with_dt(1e-3) if kern.with_dt is not None else kern.params
+    p = kern.params._replace(half_dt=0.5e-3)  # the NamedTuple form (with_dt packs it), for _replace below
     n = arm.n
     x = np.array(res.final_state, dtype=float)
     ref = np.zeros((4, n))
@@ -122,7 +129,7 @@ def profile(arm_name: str, repeats: int) -> list[tuple[str, float]]:
         variants.append(("  of which x-hat by Eq. (20) (ts_model off)", p._replace(ts_model=False)))
     for name, q in variants:
         rows.append((name, full - law(q)))
-    base = p._replace(composite=False, shaped=False, ts_model=False, warmup_time=0.0, emod_ref=0.0)
+    base = p._replace(composite=False, shaped=False, ts_model=False, warmup_time=0.0)
     rows.append(("  law (29) alone (every option off)", law(base)))
     if p.composite:
         # the pieces alone, on the buffers nf_law_into leaves behind (theta, h-hat in p.work)
@@ -133,17 +140,17 @@ def profile(arm_name: str, repeats: int) -> list[tuple[str, float]]:
         rows.append(("  nf_composite_into alone, 4 calls",
                      4 * best(lambda: _loop_composite(x, dz, u, theta, hhat, p, n, CALLS), repeats) / CALLS))
         if p.c_beta > 0.0:
-            fo = 4 * n + n * na
-            dfo = 2 * n + n * na
-            mem = fo + 7 * n * m + m + n
-            cw = p.c_work
-            Yr = cw[2 * m:2 * m + na].copy()
-            eps, cg = np.ones(n), np.ones(n)
-            Erow, out = np.zeros(na), np.zeros(na)
-            args = (x, dz, Yr, eps, cg, Erow, out, p, n, mem, mem - fo + dfo)
-            _loop_memory(*args, 10)
-            rows.append(("    nf_memory_into alone, 4 calls (R', Q', W_j R + Q_j, Gamma_c E_j)",
-                         4 * best(lambda: _loop_memory(*args, CALLS), repeats) / CALLS))
+            mem = 4 * n + n * na + 7 * n * m + m + n
+            E = np.zeros(n * na)
+            _loop_memory(x, E, n, mem, 10)
+            rows.append(("    nf_memory_into alone, 4 calls (E = W R + Q from the held memory)",
+                         4 * best(lambda: _loop_memory(x, E, n, mem, CALLS), repeats) / CALLS))
+            B = np.zeros(buffer_size(n, x.size))
+            stage_buffers(B, n)[0][:] = x
+            Rt = np.zeros((4, 4, n))
+            _loop_after(B, Rt, p, 10)
+            rows.append(("    nf_after_step alone, once per step (the memory's exponential update)",
+                         best(lambda: _loop_after(B, Rt, p, CALLS), repeats) / CALLS))
         G = p.c_gamma
         if G.shape[0] > 1:
             y, out = np.ones(na), np.zeros(na)

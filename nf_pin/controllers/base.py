@@ -58,6 +58,14 @@ class Kernel:
     with_dt : callable or None
         ``with_dt(dt) -> params`` for a law that reads the time ``k dt / 2`` (the NF rate warm-up);
         the simulator calls it once with its step and uses what it returns as ``params``.
+    after_step : numba dispatcher or None
+        ``after_step(k, B, R, params)`` once per RK4 step, after the stages are combined (``k`` the half-step
+        index of the step's end): updates the controller's discrete state, the last ``discrete`` entries of
+        ``z``, in ``X`` and ``X_s`` (e.g. a memory advanced by the exact exponential of its forgetting, from an
+        input the law kept during the stages).
+    discrete : int
+        How many of ``z``'s last entries are that discrete state: RK4 neither integrates them nor copies them
+        into ``X_s`` (the law reads them held over the step's stages and writes no derivative for them).
     """
 
     law: Any = None
@@ -68,6 +76,8 @@ class Kernel:
     internal_names: tuple = ()
     internal_params: Any = None
     with_dt: Callable | None = None
+    after_step: Any = None
+    discrete: int = 0
 
 
 class Reference:

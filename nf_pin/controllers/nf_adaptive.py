@@ -75,6 +75,7 @@ from nf_pin.controllers.kernels.nf import (
     NFParams,
     NFPlainParams,
     composite_workspace_size,
+    nf_after_step,
     nf_internals,
     nf_pack,
     nf_plain_stage,
@@ -778,9 +779,12 @@ class NFAdaptiveController(Controller):
             gains=np.stack([self.r, self.r0, self.K, self.rate_scale * self.rates * self.rate_factors]).astype(float),
             sigma=self.sigma, learn=float(self._learn), premise_plant=self.premise == "plant", rate_offset=RATE_OFFSET,
             rate_norm=RATE_NORM_CODES[self.rate_norm], ts_model=self.xhat_dynamics == "ts_model",
-            state=np.array([0.0, 1.0, 1.0]),  # sup |Y| so far, phi(t), the composite onset's factor
+            state=np.array([0.0, 1.0, 1.0, 0.0]),  # sup |Y| so far, phi(t), the composite onset's factor, the stage
             work=np.zeros(nf_workspace_size(self.n, self.m)), **self._accuracy_params())
+        memory = self.composite is not None and self.composite["memory"] > 0  # (R, Q): discrete, once per step
         return Kernel(law=nf_stage, params=params, internals=nf_internals,
+                      after_step=nf_after_step if memory else None,
+                      discrete=sum(composite_sizes(self.n, self.m, True)[7:]) if memory else 0,
                       with_dt=lambda dt: nf_pack(params._replace(half_dt=0.5 * float(dt))),  # packed: one array
                       internal_names=("weights_norm", "weights_change"),
                       internal_params=np.ascontiguousarray(self.W_init, dtype=float))

@@ -139,14 +139,20 @@ def _rk4_step_input(f, t, x, dt, u0, u1, u2):
 # derivatives k_1..k_4 = (q', q'', z'), Xs the stage state. Per stage the simulator calls
 # rk4_stage_state, then the controller (its compiled law, or Controller.evaluate and
 # rk4_stage_end), then Pinocchio's ABA for q''; per step rk4_finish.
+#
+# RK4 integrates the first nc entries of X. The last N - nc (a controller's discrete state, e.g.
+# a memory updated once per step by its kernel's ``after_step``, Kernel.discrete) are held over
+# the stages: neither combined nor copied, so X_s keeps them as the after-step update wrote them.
 @nb.njit(cache=True)
-def rk4_stage_state(s, dt, X, K, a, Xs, n):
-    r"""Stage ``s`` (0-3): ``K_{s-1}[n:2n] = a``, ``X_s = X + c_s K_{s-1}``, then ``K_s[:n] = q'_s``.
+def rk4_stage_state(s, dt, X, K, a, Xs, n, nc):
+    r"""Stage ``s`` (0-3): ``K_{s-1}[n:2n] = a``, ``X_s = X + c_s K_{s-1}`` on the first ``nc`` entries, then
+    ``K_s[:n] = q'_s``.
 
     ``c = (0, dt/2, dt/2, dt)`` and ``a`` is the ``q''`` (ABA) of stage ``s - 1``; as
-    :func:`rk4_step`: ``x + 0.5 dt k_1``, ``x + 0.5 dt k_2``, ``x + dt k_3``.
+    :func:`rk4_step`: ``x + 0.5 dt k_1``, ``x + 0.5 dt k_2``, ``x + dt k_3``. The entries from ``nc`` on are
+    held (not written).
     """
-    N = X.shape[0]
+    N = nc
     if s == 0:
         for j in range(N):
             Xs[j] = X[j]
@@ -183,14 +189,15 @@ def rk4_stage_end(s, k, K, u, dz, R, U, tau):
 
 
 @nb.njit(cache=True)
-def rk4_finish(dt, X, K, a, U, position_bound, velocity_bound):
-    r"""``X \leftarrow X + dt/6 (K_1 + 2 K_2 + 2 K_3 + K_4)`` (``a`` = ``q''`` of stage 4).
+def rk4_finish(dt, X, K, a, U, position_bound, velocity_bound, nc):
+    r"""``X \leftarrow X + dt/6 (K_1 + 2 K_2 + 2 K_3 + K_4)`` (``a`` = ``q''`` of stage 4) on the first ``nc``
+    entries (the rest held: a controller's discrete state).
 
-    Returns True when the run must stop: ``X`` non-finite, ``|q_j|`` above ``position_bound``,
+    Returns True when the run must stop: ``X[:nc]`` non-finite, ``|q_j|`` above ``position_bound``,
     ``|q'_j|`` above ``velocity_bound`` or the torque of the first stage ``U[0]`` non-finite.
     """
     n = U.shape[1]
-    N = X.shape[0]
+    N = nc
     for j in range(n):
         K[3, n + j] = a[j]
     h = dt / 6

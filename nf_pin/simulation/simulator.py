@@ -259,23 +259,27 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     rec_tau = np.empty((n_rec, n))
 
     # the compiled functions, resolved (compiled, or loaded from numba's cache) before the timed loop
-    state = _entry(_stage_state, 0, dt, B, a, n)
-    finish = _entry(_finish, dt, B, a, n, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, 0)
     kernel = controller.kernel()
+    # RK4 integrates X[:nc]; a compiled law's discrete state (Kernel.discrete), the rest, is held over the
+    # stages and advanced once per step by its after_step
+    nc = N - (kernel.discrete if kernel is not None else 0)
+    state = _entry(_stage_state, 0, dt, B, a, n, nc)
+    finish = _entry(_finish, dt, B, a, n, nc, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, 0)
     # a law that reads the time k dt / 2 (Kernel.with_dt) gets the whole run's table, any other a window
     window = steps if kernel is not None and kernel.with_dt is not None else _window_steps(steps, hold)
     ref = _ReferenceWindow(scenario, dt, n, steps, window, opts.noise, opts.noise_seed)
     R, t_half = ref.R, ref.t
     control = _controller_stage(controller, kernel, dt, B, R, t_half, n, N)
 
-    step, stage = _stages(control, kernel, scenario, opts, ref, B, n, aba, model, data, state)
+    step, stage = _stages(control, kernel, scenario, opts, ref, B, n, nc, aba, model, data, state)
+    after = control.after
     recording = _recording(controller, kernel, X, n, n_rec, opts.record_controller_state)
     record = recording.record
 
     diverged, message = False, ""
     n_done = 0
     every_progress = max(1, steps // 100)
-    state(0, dt, B, a, n)  # stage 0's state of the first step (then ``finish`` writes it for the next)
+    state(0, dt, B, a, n, nc)  # stage 0's state of the first step (then ``finish`` writes it for the next)
     i0 = 0  # the step the reference window starts at
     start = time.perf_counter()
     for i0 in range(0, steps, window):
@@ -290,12 +294,14 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
             if i % record_every == 0:  # sample r: the state at the start of the step, its first stage's torque
                 r = i // record_every
                 record(r)
-            if finish(dt, B, a, n, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, r):
+            if finish(dt, B, a, n, nc, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, r):
                 diverged = True  # X += dt/6 (k1 + 2 k2 + 2 k3 + k4) left the bounds
                 bad = _check_state(X, n, opts.position_bound, opts.velocity_bound)
                 message = (f"simulation diverged at t = {2 * n_done * (dt / 2):.4g} s "
                            f"({bad or 'non-finite control torque'}); stopped")
                 break
+            if after is not None:  # the controller's discrete state, once per step (Kernel.after_step)
+                after(k, B, R, control.params)
             if progress is not None and n_done % every_progress == 0:
                 progress(n_done / steps)
         if diverged:
@@ -410,6 +416,7 @@ class _Control(NamedTuple):
     call: Callable[[int, int], None]
     params: Any = None
     prepare: Any = None
+    after: Any = None
 
 
 def _controller_stage(controller: Controller, kernel, dt: float, B, R, t_half, n: int, N: int):
@@ -442,6 +449,7 @@ def _controller_stage(controller: Controller, kernel, dt: float, B, R, t_half, n
     if prepare is not None:
         prepare(0, 0, B, R, p)
     dyn0 = None if dynamics is None else dynamics(qs, vs)  # None: nothing to unbox at each call
+    after = None if kernel.after_step is None else _entry(kernel.after_step, 0, B, R, p)
     if kernel.law is None:  # a torque kernel: `dynamics` gives the torque itself (computed torque: one RNEA call)
         apply_torque = _entry(_apply_torque, 0, 0, B, dyn0, R, n)
 
@@ -449,7 +457,7 @@ def _controller_stage(controller: Controller, kernel, dt: float, B, R, t_half, n
             if prepare is not None:
                 prepare(s, k, B, R, p)
             apply_torque(s, k, B, dynamics(qs, vs), R, n)
-        return _Control(control, p, prepare)
+        return _Control(control, p, prepare, after)
 
     law = _entry(kernel.law, 0, 0, B, R, dyn0, p)
     if prepare is None and dynamics is None:
@@ -462,11 +470,11 @@ def _controller_stage(controller: Controller, kernel, dt: float, B, R, t_half, n
         def control(s: int, k: int) -> None:
             prepare(s, k, B, R, p)
             law(s, k, B, R, None if dynamics is None else dynamics(qs, vs), p)
-    return _Control(control, p, prepare)
+    return _Control(control, p, prepare, after)
 
 
-def _stages(control: _Control, kernel, scenario, opts: RunOptions, ref: _ReferenceWindow, B, n: int, aba, model,
-            data, state):
+def _stages(control: _Control, kernel, scenario, opts: RunOptions, ref: _ReferenceWindow, B, n: int, nc: int, aba,
+            model, data, state):
     """``(step, stage)``: the step from half-step k, ``step(k, a) -> q''`` of its last stage, and one
     stage, ``stage(s, k, a) -> q''``, for this controller and plant:
 
@@ -479,16 +487,16 @@ def _stages(control: _Control, kernel, scenario, opts: RunOptions, ref: _Referen
     _, Xs, _, U, tau = stage_buffers(B, n)
     qs, vs = Xs[:n], Xs[n:2 * n]
     if opts.acts_on_plant or scenario.plant.friction is not None:
-        stage = _plant_stage(control, scenario.plant, opts, ref, B, n, aba, model, data, state)
+        stage = _plant_stage(control, scenario.plant, opts, ref, B, n, nc, aba, model, data, state)
     elif kernel is not None and kernel.law is not None and kernel.prepare is None and kernel.dynamics is None:
-        return _law_step(kernel.law, control.params, dt, B, R, n, aba, model, data, state)
+        return _law_step(kernel.law, control.params, dt, B, R, n, nc, aba, model, data, state)
     elif kernel is not None and kernel.law is None and scenario.disturbance is None:
         dynamics, prepare, p = kernel.dynamics, control.prepare, control.params
         assert dynamics is not None, "a torque kernel (law None) gives its torque by `dynamics`"
 
         def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
             """RK4 stage s of a torque kernel without a disturbance: ABA gets the controller's torque as it is."""
-            state(s, dt, B, a, n)
+            state(s, dt, B, a, n, nc)
             if prepare is not None:
                 prepare(s, k, B, R, p)
             u = dynamics(qs, vs)
@@ -500,7 +508,7 @@ def _stages(control: _Control, kernel, scenario, opts: RunOptions, ref: _Referen
 
         def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
             """RK4 stage s at half-step k on the paper's plant: stage state, the controller, ABA."""
-            state(s, dt, B, a, n)
+            state(s, dt, B, a, n, nc)
             call(s, k)
             return aba(model, data, qs, vs, tau)
 
@@ -513,8 +521,8 @@ def _stages(control: _Control, kernel, scenario, opts: RunOptions, ref: _Referen
     return four_stages, stage
 
 
-def _plant_stage(control: _Control, plant, opts: RunOptions, ref: _ReferenceWindow, B, n: int, aba, model, data,
-                 state):
+def _plant_stage(control: _Control, plant, opts: RunOptions, ref: _ReferenceWindow, B, n: int, nc: int, aba, model,
+                 data, state):
     """The RK4 stage with the plant options, for every kind of controller: ``stage(s, k, a) -> q''``.
 
     1. the stage state; with measurement noise the controller reads it with ``W[k]`` added (the
@@ -537,7 +545,7 @@ def _plant_stage(control: _Control, plant, opts: RunOptions, ref: _ReferenceWind
     limits = np.full(n, np.inf) if lim is None else lim
     saved = np.zeros(2 * n)
     if noisy:  # one draw of (w_q, w_v) per instant t = k dt/2 of the RK4 grid (the window's W)
-        measured_state = _entry(_stage_state_measured, 0, dt, B, np.zeros(n), n, W, 0, saved)
+        measured_state = _entry(_stage_state_measured, 0, dt, B, np.zeros(n), n, nc, W, 0, saved)
     if realistic:
         actuate = _entry(_actuate, 0, 0, B, R, limits, saved, n, noisy)
     held: list = []  # sampled control: the (u, z') of the last sampling instant
@@ -547,9 +555,9 @@ def _plant_stage(control: _Control, plant, opts: RunOptions, ref: _ReferenceWind
     def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
         """RK4 stage s at half-step k with the plant options (see :func:`_plant_stage`); returns q''."""
         if noisy:
-            measured_state(s, dt, B, a, n, W, k, saved)
+            measured_state(s, dt, B, a, n, nc, W, k, saved)
         else:
-            state(s, dt, B, a, n)
+            state(s, dt, B, a, n, nc)
         if hold and held and not (s == 0 and (k // 2) % hold == 0):
             stage_end(s, k, B, held[0], held[1], R, n)
         else:
@@ -564,7 +572,7 @@ def _plant_stage(control: _Control, plant, opts: RunOptions, ref: _ReferenceWind
     return stage
 
 
-def _law_step(law_dispatcher, p, dt: float, B, R, n: int, aba, model, data, state):
+def _law_step(law_dispatcher, p, dt: float, B, R, n: int, nc: int, aba, model, data, state):
     """A compiled law without Pinocchio calls on the paper's plant: ``(step, stage)``, the four
     stages of a step in one Python call (the first stage's state is the one the previous
     ``finish``, or the start of the run, wrote) and one stage alone (for the final record)."""
@@ -574,7 +582,7 @@ def _law_step(law_dispatcher, p, dt: float, B, R, n: int, aba, model, data, stat
 
     def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
         """RK4 stage s at half-step k: stage state, the compiled law, then ABA; returns q''."""
-        state(s, dt, B, a, n)
+        state(s, dt, B, a, n, nc)
         law(s, k, B, R, None, p)
         return aba(model, data, qs, vs, tau)
 
@@ -582,13 +590,13 @@ def _law_step(law_dispatcher, p, dt: float, B, R, n: int, aba, model, data, stat
         """The four stages of the step from half-step k."""
         law(0, k, B, R, None, p)
         a = aba(model, data, qs, vs, tau)
-        state(1, dt, B, a, n)
+        state(1, dt, B, a, n, nc)
         law(1, k + 1, B, R, None, p)
         a = aba(model, data, qs, vs, tau)
-        state(2, dt, B, a, n)
+        state(2, dt, B, a, n, nc)
         law(2, k + 1, B, R, None, p)
         a = aba(model, data, qs, vs, tau)
-        state(3, dt, B, a, n)
+        state(3, dt, B, a, n, nc)
         law(3, k + 2, B, R, None, p)
         return aba(model, data, qs, vs, tau)
     return step, stage
@@ -650,10 +658,11 @@ def _entry(dispatcher, *args):
 
 
 @nb.njit(cache=True)
-def _stage_state(s, dt, B, a, n):
-    """:func:`~nf_pin.simulation.integrator.rk4_stage_state` on the stage buffers ``B``."""
+def _stage_state(s, dt, B, a, n, nc):
+    """:func:`~nf_pin.simulation.integrator.rk4_stage_state` on the stage buffers ``B`` (the first ``nc`` entries of
+    the state integrated, the rest a controller's discrete state, held)."""
     X, Xs, K, _, _ = stage_buffers(B, n)
-    rk4_stage_state(s, dt, X, K, a, Xs, n)
+    rk4_stage_state(s, dt, X, K, a, Xs, n, nc)
 
 
 @nb.njit(cache=True)
@@ -673,11 +682,11 @@ def _apply_torque(s, k, B, u, R, n):
 
 
 @nb.njit(cache=True)
-def _stage_state_measured(s, dt, B, a, n, W, k, saved):
+def _stage_state_measured(s, dt, B, a, n, nc, W, k, saved):
     """:func:`_stage_state`, then measurement noise: the stage's true ``(q, q')`` kept in ``saved``,
     ``W[k]`` added to what the controller reads (:func:`_actuate` puts the true state back)."""
     X, Xs, K, _, _ = stage_buffers(B, n)
-    rk4_stage_state(s, dt, X, K, a, Xs, n)
+    rk4_stage_state(s, dt, X, K, a, Xs, n, nc)
     for j in range(2 * n):
         saved[j] = Xs[j]
         Xs[j] += W[k, j]
@@ -702,7 +711,7 @@ def _actuate(s, k, B, R, limits, saved, n, restore):
 
 
 @nb.njit(cache=True)
-def _finish(dt, B, a, n, position_bound, velocity_bound, rec_x, rec_tau, r):
+def _finish(dt, B, a, n, nc, position_bound, velocity_bound, rec_x, rec_tau, r):
     """Record sample ``r`` (unless ``r < 0``: ``(q, q')`` at the start of the step, the first stage's
     torque), then :func:`~nf_pin.simulation.integrator.rk4_finish`; True when the run must stop.
     Then the next step's first stage state, as :func:`_stage_state` at ``s = 0`` writes it."""
@@ -712,8 +721,8 @@ def _finish(dt, B, a, n, position_bound, velocity_bound, rec_x, rec_tau, r):
             rec_x[r, j] = X[j]
         for j in range(n):
             rec_tau[r, j] = U[0, j]
-    stop = rk4_finish(dt, X, K, a, U, position_bound, velocity_bound)
-    rk4_stage_state(0, dt, X, K, a, Xs, n)
+    stop = rk4_finish(dt, X, K, a, U, position_bound, velocity_bound, nc)
+    rk4_stage_state(0, dt, X, K, a, Xs, n, nc)
     return stop
 
 

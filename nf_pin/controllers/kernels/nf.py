@@ -26,7 +26,7 @@ FASTMATH = {"reassoc", "contract"}
 
 __all__ = ["NFParams", "NFPlainParams", "nf_pack", "nf_workspace_size", "nf_law_into", "nf_plain_law_into", "nf_stage",
            "nf_plain_stage", "nf_internals", "nf_rows_gamma",
-           "nf_gamma_y", "nf_composite_into", "nf_memory_into", "onset_factor",
+           "nf_gamma_y", "nf_composite_into", "nf_memory_into", "nf_memory_step", "nf_after_step", "onset_factor",
            "composite_workspace_size", "warmup_factor", "RATE_NORM_CODES"]
 
 #: :attr:`NFParams.rate_norm`: the reading of ``||Y||_inf`` in Eq. (37) (``nf_adaptive.RATE_NORMS``).
@@ -374,9 +374,9 @@ def _add_rows_gamma(E, gamma, coef, dz, off, n):
 def composite_workspace_size(n: int, m: int) -> int:
     """Scratch floats of :func:`nf_composite_into`: ``d log mu`` and ``\\theta'`` (2m), ``Y_r`` and ``\\Gamma_c Y_r``
     (2 n_a), ``\\epsilon`` (n), the row gains (n), ``Y_f`` (n_a), the memory's rows ``E`` (n n_a), their weights
-    (n)."""
+    (n), then the memory's input kept for :func:`nf_after_step`: ``Y_r`` (n_a) and ``\\tau_r`` (n)."""
     na = (3 * n + 1) * m
-    return 2 * m + 3 * na + 3 * n + n * na
+    return 2 * m + 4 * na + 4 * n + n * na
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -464,9 +464,16 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
         for l in range(na):
             acc2 += Wcj[l] * (Yf[l] - Yr[l])
         eps[j] = acc + acc2
+        coef[j] = x[fu + j] + acc2         # tau_r = eps - W Y_r, the estimated torque (the memory's input)
     mem = fo + 7 * nm + m + n              # offset of the memory (R, Q) in x
-    if p.c_beta > 0.0:  # the integral form: R' = -beta R + Y_r Y_r^T, Q' = -beta Q + tau_r Y_r^T
-        nf_memory_into(x, dz, Yr, eps, E, p, n, mem, mem - fo + dfo)
+    if p.c_beta > 0.0:  # the integral form, the memory (R, Q) held over the step (nf_after_step advances it)
+        if p.state.shape[0] < 4 or p.state[3] <= 1.0:  # the input of stages 0 and 1 (t + h/2) is kept
+            keep = cw[2 * m + 3 * na + 3 * n + n * na:2 * m + 4 * na + 4 * n + n * na]
+            for l in range(na):
+                keep[l] = Yr[l]
+            for j in range(n):
+                keep[na + j] = coef[j]
+        nf_memory_into(x, E, n, mem)
         for j in range(n):
             coef[j] = p.c_kappa * cg[j]
         if p.c_merge:                      # -kappa g_j E_j joins the rows V before Gamma
@@ -495,36 +502,25 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def nf_memory_into(x, dz, Yr, eps, E, p, n, fR, dR):
-    r"""The composite law's integral form (``nf_adaptive.composite_law`` with ``beta`` > 0): ``R`` at ``x[fR:]``
-    (symmetric n_a x n_a, its upper triangle packed row by row: ``n_a (n_a + 1) / 2`` numbers, then ``Q``,
-    n x n_a, row-major), their derivatives into ``dz[dR:]``, and the rows ``E_j = (\hat W R + Q)_j`` into ``E``
-    ((n n_a,), row-major).
+def nf_memory_into(x, E, n, fR):
+    r"""The composite law's integral form (``nf_adaptive.composite_law`` with ``beta`` > 0): from the memory ``R`` at
+    ``x[fR:]`` (symmetric n_a x n_a, its upper triangle packed row by row: ``n_a (n_a + 1) / 2`` numbers, then
+    ``Q``, n x n_a, row-major), the rows ``E_j = (\hat W R + Q)_j`` into ``E`` ((n n_a,), row-major). The memory is
+    held over the RK4 step's stages and advanced once per step (:func:`nf_memory_step`).
 
-    ``R'`` in one pass over the packed triangle; ``E`` from the triangle's rows ``k`` (``R_{kl}``, ``l >= k``)
+    ``E`` from the triangle's rows ``k`` (``R_{kl}``, ``l >= k``)
     four at a time: ``\hat W_{jk} R_{kl}`` added to ``E_{jl}`` and ``\sum_{l > k} \hat W_{jl} R_{kl}`` to ``E_{jk}``
     (``R_{lk} = R_{kl}``), for every row ``j``, so that each ``E_{jl}`` is stored once per four rows of ``R``
     (the loop is bound by its stores); ``R`` is never unpacked."""
-    na = Yr.shape[0]
-    beta = p.c_beta
+    na = E.shape[0] // n
     npk = na * (na + 1) // 2
-    fQ, dQ = fR + npk, dR + npk
+    fQ = fR + npk
     w0 = 4 * n
     for j in range(n):
         Qj = x[fQ + j * na:fQ + (j + 1) * na]
         Ej = E[j * na:(j + 1) * na]
         for l in range(na):
             Ej[l] = Qj[l]
-    at = 0
-    for k in range(na):                    # R' = -beta R + Y_r Y_r^T on the upper triangle
-        L = na - k
-        Rk = x[fR + at:fR + at + L]
-        dRk = dz[dR + at:dR + at + L]
-        Yk = Yr[k:]
-        yk = Yr[k]
-        for l in range(L):
-            dRk[l] = -beta * Rk[l] + yk * Yk[l]
-        at += L
     kb = 0
     while kb + 4 <= na:                    # E += W R, rows kb..kb+3 of the triangle together
         o0 = fR + kb * na - kb * (kb - 1) // 2       # start of packed row kb
@@ -585,16 +581,26 @@ def nf_memory_into(x, dz, Yr, eps, E, p, n, fR, dR):
                 acc += Wj[l] * Rk[l]
             Ej[0] += acc
         at += L
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def nf_memory_step(Xm, keep, na, n, decay, gain):
+    r"""The memory's step: ``R \leftarrow e^{-\beta h} R + \frac{1 - e^{-\beta h}}{\beta} Y_r Y_r^T``,
+    ``Q \leftarrow e^{-\beta h} Q + \frac{1 - e^{-\beta h}}{\beta} \tau_r Y_r^T`` (``decay`` and ``gain`` those two
+    factors): the exact solution over a step ``h`` of ``R' = -\beta R + Y_r Y_r^T``, ``Q' = -\beta Q + \tau_r Y_r^T``
+    with the input held at ``keep = (Y_r, \tau_r)``. ``Xm``: ``R``'s packed upper triangle, then ``Q`` (row-major),
+    updated in place."""
+    at = 0
+    for k in range(na):
+        gk = gain * keep[k]
+        for l in range(k, na):
+            Xm[at] = decay * Xm[at] + gk * keep[l]
+            at += 1
     for j in range(n):
-        Wj = x[w0 + j * na:w0 + (j + 1) * na]
-        acc = 0.0
+        gj = gain * keep[na + j]
         for l in range(na):
-            acc += Wj[l] * Yr[l]
-        tau_r = eps[j] - acc                          # the estimated torque
-        Qj = x[fQ + j * na:fQ + (j + 1) * na]
-        dQj = dz[dQ + j * na:dQ + (j + 1) * na]
-        for l in range(na):
-            dQj[l] = -beta * Qj[l] + tau_r * Yr[l]
+            Xm[at] = decay * Xm[at] + gj * keep[l]
+            at += 1
 
 
 @nb.njit(cache=True)
@@ -726,6 +732,8 @@ def nf_stage(s, k, B, R, dyn, p):
         p.state[1] = warmup_factor(k * p.half_dt, p.warmup_time, p.warmup_phi0)
     if p.c_onset1 > 0.0:
         p.state[2] = onset_factor(k * p.half_dt, p.c_onset0, p.c_onset1)
+    if p.state.shape[0] > 3:
+        p.state[3] = s                     # the stage: the memory keeps the input of stages 0 and 1
     nf_law_into(x, ref, p, u, K[s, 2 * n:])
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
@@ -743,6 +751,31 @@ def nf_plain_stage(s, k, B, R, dyn, p):
     nf_plain_law_into(x, ref, p, u, K[s, 2 * n:])
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
+
+
+@nb.njit(cache=True)
+def nf_after_step(k, B, R, p):
+    r"""The :class:`~nf_pin.controllers.base.Kernel` ``after_step`` of the NF controller: with the composite law's
+    integral form, the memory ``(R, Q)`` (the state's last ``n_a (n_a + 1) / 2 + n n_a`` numbers, its
+    ``Kernel.discrete``) advanced over the step ``h = 2 half_dt`` by :func:`nf_memory_step`, from the input
+    ``(Y_r, \tau_r)`` the law kept at the step's midpoint stage (stage 1, ``t + h/2``; stage 0's under sampled
+    control), in ``X`` and ``X_s``; nothing otherwise. ``p`` an :class:`NFParams` or its packed array."""
+    p = _full_params(p)
+    if not (p.composite and p.c_beta > 0.0):
+        return
+    n = R.shape[2]
+    X, Xs, _, _, _ = stage_buffers(B, n)
+    m = p.centers.shape[0]
+    na = (3 * n + 1) * m
+    mem = 4 * n + n * na + 7 * n * m + m + n
+    cw = p.c_work
+    keep = cw[2 * m + 3 * na + 3 * n + n * na:2 * m + 4 * na + 4 * n + n * na]
+    decay = np.exp(-p.c_beta * 2.0 * p.half_dt)
+    Xm = X[mem:]
+    nf_memory_step(Xm, keep, na, n, decay, (1.0 - decay) / p.c_beta)
+    Xsm = Xs[mem:]
+    for l in range(Xm.shape[0]):
+        Xsm[l] = Xm[l]
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
