@@ -12,7 +12,8 @@ state the run reached, with its terms switched off one at a time on a copy of it
 (``NFParams._replace``): the difference is what the term costs. The composite law's pieces
 (``nf_composite_into``: filters and prediction error; ``nf_memory_into``: the integral form's
 ``E_j = W_j R + Q_j`` from the memory held over the step; ``nf_after_step``: the memory's once-per-step
-update; ``nf_gamma_y``: one ``Gamma_c y`` product) are also timed alone. Nothing in ``nf_pin/controllers`` is changed: the script only calls its kernels.
+update; ``nf_gamma_y``: one ``Gamma_c y`` product) are also timed alone. Nothing in ``nf_pin/controllers``
+is changed: the script only calls its kernels.
 
 All timings: CPU seconds of this process (``time.process_time``: what other processes on a shared
 machine take does not count), best of k; the law's a compiled loop of many calls (no Python call in

@@ -79,7 +79,8 @@ def kernel_at(c: NFAdaptiveController, q, v, ref: Reference, z, k: int, dt: floa
     _, Xs, K, U, _ = stage_buffers(B, n)
     Xs[:] = x
     ker.law(1, k, B, R, np.zeros(0), p)
-    return U[1].copy(), K[1, 2 * n:].copy()
+    return U[1].copy(), K[1, 2 * n:x.size - ker.discrete].copy()  # the discrete state (Kernel.discrete) has no z'
+
 
 
 def option_sets(rng, na):

@@ -73,6 +73,8 @@ def test_the_kernel_is_evaluate_with_the_composite_law(case):
         uk, dz = kernel_at(c, q, v, Reference(qd, vd, ad), z, k, dt)
         ue, dze = c.evaluate(k * dt / 2, q, v, Reference(qd, vd, ad), z)
         np.testing.assert_allclose(uk, ue, rtol=1e-12, atol=1e-12 * np.abs(ue).max())
+        # the kernel's memory (R, Q) is a discrete state (nf_after_step; test_nf_memory_step.py): no z' for it
+        dze = dze[:dz.size]
         np.testing.assert_allclose(dz, dze, rtol=1e-10, atol=1e-11 * np.abs(dze).max())
         # the composite term is seen: without it W' differs
         plain = NFAdaptiveController.__new__(NFAdaptiveController)

@@ -51,7 +51,8 @@ def _stage(ker, params, x, n, k):
     _, Xs, K, U, tau = stage_buffers(B, n)
     Xs[:] = x
     ker.law(1, k, B, R, np.zeros(0), params)
-    return U[1].copy(), K[1, 2 * n:].copy(), tau.copy()
+    # the discrete state (the composite memory, Kernel.discrete) has no derivative: the law does not write it
+    return U[1].copy(), K[1, 2 * n:x.size - ker.discrete].copy(), tau.copy()
 
 
 @pytest.mark.parametrize("case", range(len(TERMS)))

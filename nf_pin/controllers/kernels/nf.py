@@ -99,14 +99,14 @@ def nf_workspace_size(n: int, m: int) -> int:
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def _signals_into(x, ref, p, n):
-    r"""``S_0``, ``\hat h``, ``S_e``, ``\theta``, ``Y`` into ``p.work`` (``nf_adaptive.nf_signals``); returns
-    ``\|Y\|_\infty`` of Eq. (37) (``p.rate_norm``; the running sup kept in ``p.state[0]``)."""
-    centers, inv_widths, work = p.centers, p.inv_widths, p.work
+def _signals_into(x, ref, centers, inv_widths, gains, work, state, premise_plant, rate_norm, n):
+    r"""``S_0``, ``\hat h``, ``S_e``, ``\theta``, ``Y`` into ``work`` (``nf_adaptive.nf_signals``); returns
+    ``\|Y\|_\infty`` of Eq. (37) (``rate_norm``; the running sup kept in ``state[0]``). The fields of
+    :class:`NFParams` by name, as arrays and numbers: a call that hands the whole tuple copies all its fields."""
     m, pz = centers.shape
     na = (3 * n + 1) * m
     nm = n * m
-    r, r0 = p.gains[0], p.gains[1]
+    r, r0 = gains[0], gains[1]
     S0 = work[0:n]
     hhat = work[n:2 * n]
     Se = work[2 * n:3 * n]
@@ -123,7 +123,7 @@ def _signals_into(x, ref, p, n):
 
     # Eqs. (9), (11): theta = softmax of the log memberships at z, the first p entries of
     # x-hat (premise "nf") or of x = (q, q') (premise "plant"); p = n for a premise="q" model.
-    zoff = 0 if p.premise_plant else xh0
+    zoff = 0 if premise_plant else xh0
     lmax = -np.inf
     for i in range(m):
         acc = 0.0
@@ -149,7 +149,7 @@ def _signals_into(x, ref, p, n):
         Y[3 * nm + i] = theta[i]
     # ||Y||_inf of (37), as nf_adaptive.rate_norm_value: largest entry (0), |Y| (1), running sup |Y| (2, Eq. (2))
     ymax = 0.0
-    if p.rate_norm == 0:
+    if rate_norm == 0:
         for l in range(na):
             ymax = max(ymax, abs(Y[l]))
     else:
@@ -157,18 +157,16 @@ def _signals_into(x, ref, p, n):
         for l in range(na):
             acc += Y[l] * Y[l]
         ymax = np.sqrt(acc)
-        if p.rate_norm == 2:
-            ymax = max(p.state[0], ymax)
-            p.state[0] = ymax
+        if rate_norm == 2:
+            ymax = max(state[0], ymax)
+            state[0] = ymax
     return ymax
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def _ts_model_into(x, p, dz, n):
+def _ts_model_into(x, work, m, dz, n):
     r"""``d/dt \hat q'`` by Eq. (20) driven by ``u_I`` into ``dz[n:2n]``: ``\sum_i \theta_i G_i (A_i \hat x + b_i
-    + u_I)`` (``nf_adaptive.ts_model_acceleration``), ``\theta`` and ``u_I`` read from ``p.work``."""
-    work = p.work
-    m = p.centers.shape[0]
+    + u_I)`` (``nf_adaptive.ts_model_acceleration``), ``\theta`` and ``u_I`` read from ``work``."""
     na = (3 * n + 1) * m
     nm = n * m
     theta = work[3 * n:3 * n + m]
@@ -198,26 +196,26 @@ def _ts_model_into(x, p, dz, n):
 def nf_plain_law_into(x, ref, p, u, dz):
     r"""The paper's law without any added term: :func:`nf_law_into` for a :class:`NFPlainParams` (Eqs. (20)-(29),
     (37)), so that a variant without the optional terms pays for none of them."""
-    _law29_into(x, ref, p, u, dz, 1.0)
+    _law29_into(x, ref, p.W0, p.centers, p.inv_widths, p.gains, p.work, p.state, p.sigma, p.learn, p.premise_plant,
+                p.rate_offset, p.rate_norm, p.ts_model, u, dz, 1.0)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def _law29_into(x, ref, p, u, dz, phi):
+def _law29_into(x, ref, W0, centers, inv_widths, gains, work, state, sigma, learn, premise_plant, rate_offset,
+                rate_norm, ts_model, u, dz, phi):
     r"""Eqs. (20)-(29), (37) with the rates times ``phi`` (the warm-up, or 1): the signals, ``u``, ``\hat x'`` and
     the rows of ``\dot{\hat W}``; the one copy of the unshaped rows, so that every kernel without ``\Gamma`` and
     ``\Sigma`` runs the same operations."""
     n = u.shape[0]
-    W0, work = p.W0, p.work
-    m = p.centers.shape[0]
+    m = centers.shape[0]
     na = (3 * n + 1) * m
-    Kg, rates = p.gains[2], p.gains[3]
-    sigma, learn = p.sigma, p.learn
+    Kg, rates = gains[2], gains[3]
     hhat = work[n:2 * n]
     Se = work[2 * n:3 * n]
     Y = work[3 * n + m:3 * n + m + na]
     uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
     xh0, w0, dw0 = 2 * n, 4 * n, 2 * n
-    ymax = _signals_into(x, ref, p, n)
+    ymax = _signals_into(x, ref, centers, inv_widths, gains, work, state, premise_plant, rate_norm, n)
     for j in range(n):
         Wj = x[w0 + j * na:w0 + (j + 1) * na]
         dzj = dz[dw0 + j * na:dw0 + (j + 1) * na]
@@ -227,14 +225,14 @@ def _law29_into(x, ref, p, u, dz, phi):
             acc += Wj[l] * Y[l]
         uI[j] = -acc                                                      # Eq. (24)
         u[j] = -acc - Kg[j] * Se[j]                                       # Eq. (25)
-        g = learn * (rates[j] / (ymax + p.rate_offset)) * phi             # Eq. (37)
+        g = learn * (rates[j] / (ymax + rate_offset)) * phi               # Eq. (37)
         se = Se[j]
         for l in range(na):                                               # Eq. (29)
             dzj[l] = g * (se * Y[l] + sigma * (W0j[l] - Wj[l]))
         dz[j] = x[xh0 + n + j]                                            # Eqs. (20), (23)
         dz[n + j] = -hhat[j]
-    if p.ts_model:                                                        # Eq. (20) driven by u_I
-        _ts_model_into(x, p, dz, n)
+    if ts_model:                                                          # Eq. (20) driven by u_I
+        _ts_model_into(x, work, m, dz, n)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -257,7 +255,8 @@ def nf_law_into(x, ref, p, u, dz):
     term joins ``V`` before that product, so that ``\Gamma`` is applied once per evaluation.
     """
     if not (p.shaped or p.composite or p.warmup_time > 0.0):
-        nf_plain_law_into(x, ref, p, u, dz)
+        _law29_into(x, ref, p.W0, p.centers, p.inv_widths, p.gains, p.work, p.state, p.sigma, p.learn,
+                    p.premise_plant, p.rate_offset, p.rate_norm, p.ts_model, u, dz, 1.0)
         return
     n = u.shape[0]
     m = p.centers.shape[0]
@@ -271,32 +270,24 @@ def nf_law_into(x, ref, p, u, dz):
             cg[j] = learn * p.state[1] if p.c_warmup and p.warmup_time > 0.0 else learn
             if p.c_onset1 > 0.0:
                 cg[j] = cg[j] * p.state[2]
+    W0, gains, state = p.W0, p.gains, p.state
     if not p.shaped:                                                      # Eq. (29) rows, the warm-up phi(t)
-        _law29_into(x, ref, p, u, dz, p.state[1] if p.warmup_time > 0.0 else 1.0)
+        _law29_into(x, ref, W0, p.centers, p.inv_widths, gains, work, state, p.sigma, learn, p.premise_plant,
+                    p.rate_offset, p.rate_norm, p.ts_model, u, dz, state[1] if p.warmup_time > 0.0 else 1.0)
         if p.composite:
             nf_composite_into(x, dz, u, theta, hhat, p, n)
         return
-    _shaped_into(x, ref, p, u, dz)
-
-
-@nb.njit(cache=True, fastmath=FASTMATH)
-def _shaped_into(x, ref, p, u, dz):
-    r""":func:`nf_law_into` with ``\Gamma`` and ``\Sigma``: the rows ``V_j`` (the warm-up in ``g_j``), the composite
-    term into them or after them, one product with ``\Gamma``."""
-    n = u.shape[0]
-    W0, work = p.W0, p.work
-    m = p.centers.shape[0]
-    na = (3 * n + 1) * m
-    Kg, rates = p.gains[2], p.gains[3]
-    sigma, learn = p.sigma, p.learn
-    hhat = work[n:2 * n]
+    # with Gamma and Sigma: the rows V_j (the warm-up in g_j), the composite term into them or after them, one
+    # product with Gamma
+    Kg, rates = gains[2], gains[3]
+    sigma = p.sigma
     Se = work[2 * n:3 * n]
-    theta = work[3 * n:3 * n + m]
     Y = work[3 * n + m:3 * n + m + na]
     uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
     xh0, w0, dw0 = 2 * n, 4 * n, 2 * n    # offsets of x-hat, vec W in x, of vec W' in dz
-    ymax = _signals_into(x, ref, p, n)
+    ymax = _signals_into(x, ref, p.centers, p.inv_widths, gains, work, state, p.premise_plant, p.rate_norm, n)
     leak, V = p.leak, p.rows
+    rate_offset, warm = p.rate_offset, p.warmup_time > 0.0
     for j in range(n):
         Wj = x[w0 + j * na:w0 + (j + 1) * na]
         acc = 0.0
@@ -304,10 +295,10 @@ def _shaped_into(x, ref, p, u, dz):
             acc += Wj[l] * Y[l]
         uI[j] = -acc                                                      # Eq. (24)
         u[j] = -acc - Kg[j] * Se[j]                                       # Eq. (25)
-        g = learn * (rates[j] / (ymax + p.rate_offset))                   # Eq. (37)
+        g = learn * (rates[j] / (ymax + rate_offset))                     # Eq. (37)
         se = Se[j]
-        if p.warmup_time > 0.0:                                           # the warm-up phi(t)
-            g = g * p.state[1]
+        if warm:                                                          # the warm-up phi(t)
+            g = g * state[1]
         W0j = W0[j]
         Vj = V[j]                                                         # Gamma, Sigma: V_j, times Gamma below
         for l in range(na):
@@ -315,7 +306,7 @@ def _shaped_into(x, ref, p, u, dz):
         dz[j] = x[xh0 + n + j]                                            # Eqs. (20), (23)
         dz[n + j] = -hhat[j]
     if p.ts_model:  # Eq. (20) driven by u_I: d/dt q-hat' = sum_i theta_i G_i (A_i x-hat + b_i + u_I)
-        _ts_model_into(x, p, dz, n)
+        _ts_model_into(x, work, m, dz, n)
     if not p.c_merge:
         nf_rows_gamma(V, p.gamma, dz, dw0, n)
     if p.composite:  # the torque-prediction-error term and its filters (into V when merged, else into dz)
