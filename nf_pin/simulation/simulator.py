@@ -25,6 +25,12 @@ compiled (numba): per RK4 stage the stage state (``rk4_stage_state``), the contr
   none of them uses a stage without these calls (and, for a compiled law without Pinocchio calls,
   the four stages of a step in one Python call: :func:`_law_step`).
 
+A compiled law may keep a *discrete* state: the last ``Kernel.discrete`` entries of ``z``, which RK4
+neither combines nor copies (``rk4_stage_state`` and ``rk4_finish`` integrate ``X[:nc]``), so that the
+stages read them held over the step; the kernel's ``after_step`` advances them once per step, after
+``finish`` (the NF composite law's memory, by the exact exponential of its forgetting). Controllers
+without one integrate their whole state.
+
 The reference ``(q_d, q_d', q_d'', d)`` the stages read, and the measurement noise, are
 evaluated in windows of :data:`WINDOW_STEPS` steps (:class:`_ReferenceWindow`), so that memory
 does not grow with the run's length where nothing is recorded; a law that reads the time from the

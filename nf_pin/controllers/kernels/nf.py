@@ -3,8 +3,12 @@ r"""The NF controller's law compiled: :func:`nf_pin.controllers.nf_adaptive.nf_l
 The arithmetic is ``nf_law``'s (and ``composite_law``'s) up to the order of sums: the dot products
 are vectorised (numba ``fastmath`` reassociation and fused multiply-adds, :data:`FASTMATH`), the
 shaped rows and the composite term meet one product with ``\Gamma`` (:func:`nf_rows_gamma`), and the
-memory's ``\hat W R`` is read off the packed triangle of ``R`` (:func:`nf_memory_into`), so the
-compiled closed loop reproduces the numpy one to floating-point noise. ``tests/test_kernels.py``,
+memory's ``\hat W R`` is read off the packed triangle of ``R`` (:func:`nf_memory_into`), so that one
+evaluation reproduces the numpy one to floating-point noise. The composite law's memory ``(R, Q)`` is the
+kernel's discrete state (``Kernel.discrete``): held over the RK4 stages and advanced once per step by the exact
+exponential of its forgetting from the input of the step's midpoint stage (:func:`nf_after_step`,
+:func:`nf_memory_step`), where ``evaluate`` integrates it with RK4; the two closed loops differ at O(h) through
+the memory (``tests/test_nf_memory_step.py`` holds the gap in bands). ``tests/test_kernels.py``,
 ``tests/test_nf_composite.py`` and ``tests/test_nf_packed.py`` hold it against ``nf_law`` and
 ``evaluate`` at seeded random models, states and weights.
 """
