@@ -9,7 +9,10 @@ Usage::
 The method is ``benchmarks/run.py``'s: per arm (``two_link``, ``ur5``, ``panda``) on fig2 at RK4 dt = 1 ms,
 the *floor* (4 ``pin.aba`` calls per step from Python on preallocated arrays, ``run.floor_per_step``) and
 ``simulate()`` of each controller on the compiled path (``Controller.kernel``), 0.2 s runs repeated and
-interleaved so that every case shares the machine's load, the minimum over the repeats kept. Controllers:
+interleaved so that every case shares the machine's load, the minimum over the repeats kept (wall time, the
+verdicts' measure); beside it the CPU time of this process per step (``time.process_time`` of a 0.2 s run less
+that of a 0.02 s run, over the 180 steps between them; the floor's loop alike), which what other processes on a
+loaded machine take does not inflate. Controllers:
 ``nf`` (the registry's default, as ``nf-pin simulate --controller nf`` builds it: on two_link the composite
 law with its memory, the whitened Gamma, the leak and the warm-up; on ur5 and panda the leak and the
 warm-up), the same law with the composite term off (``make_controller("nf", arm, composite=False)``) and with
@@ -28,6 +31,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +60,8 @@ BASELINES = ("slotine-li", "slotine-li-composite")
 #: Issue 26 item 1: the default nf's step over the floor.
 TARGET_X_FLOOR = {"two_link": 3.0, "panda": 4.0}
 DURATION = 0.2
+#: The short run whose CPU time is subtracted from the long one's (CPU per step without the run's setup).
+SHORT = 0.02
 DT = 1e-3
 
 
@@ -72,18 +78,34 @@ def arm_rows(arm_name: str, repeats: int) -> list[dict]:
         if c.kernel() is None:
             raise RuntimeError(f"{name} on {arm_name} has no compiled kernel: its step would not be comparable")
     steps = int(round(DURATION / DT))
+    short = paper_scenario("fig2", arm, duration=SHORT)
     best = dict.fromkeys(("floor",) + tuple(CONTROLLERS), np.inf)
+    cpu = dict.fromkeys(("floor",) + tuple(CONTROLLERS), np.inf)
+    cpu_short = dict.fromkeys(tuple(CONTROLLERS), np.inf)
     for _ in range(repeats):
         best["floor"] = min(best["floor"], floor_per_step(arm, steps))
+        t0 = time.process_time()
+        floor_per_step(arm, steps)
+        cpu["floor"] = min(cpu["floor"], (time.process_time() - t0) / steps)
         for name, c in ctrls.items():
+            t0 = time.process_time()
             res = simulate(sc, c, dt=DT)
+            cpu[name] = min(cpu[name], time.process_time() - t0)
             best[name] = min(best[name], res.wall_s / res.steps)
-    flo, nf = best["floor"], best["nf"]
+            t0 = time.process_time()
+            simulate(short, c, dt=DT)
+            cpu_short[name] = min(cpu_short[name], time.process_time() - t0)
+    short_steps = int(round(SHORT / DT))
+    for name in CONTROLLERS:  # CPU seconds per step: the long run less the short one (the run's setup cancels)
+        cpu[name] = (cpu[name] - cpu_short[name]) / (steps - short_steps)
+    flo, nf, cflo, cnf = best["floor"], best["nf"], cpu["floor"], cpu["nf"]
     rows = [{"arm": arm_name, "dof": arm.n, "controller": "floor (4 ABA)", "us_per_step": flo * 1e6,
-             "x_floor": 1.0, "x_nf": flo / nf}]
+             "x_floor": 1.0, "x_nf": flo / nf, "cpu_us_per_step": cflo * 1e6, "cpu_x_floor": 1.0,
+             "cpu_x_nf": cflo / cnf}]
     for name in CONTROLLERS:
         rows.append({"arm": arm_name, "dof": arm.n, "controller": name, "us_per_step": best[name] * 1e6,
-                     "x_floor": best[name] / flo, "x_nf": best[name] / nf})
+                     "x_floor": best[name] / flo, "x_nf": best[name] / nf, "cpu_us_per_step": cpu[name] * 1e6,
+                     "cpu_x_floor": cpu[name] / cflo, "cpu_x_nf": cpu[name] / cnf})
     return rows
 
 
@@ -94,19 +116,17 @@ def verdicts(rows: list[dict]) -> list[tuple[str, bool]]:
         by = {r["controller"]: r for r in rows if r["arm"] == arm_name}
         if not by:
             continue
-        nf = by["nf"]
         target = TARGET_X_FLOOR.get(arm_name)
         if target is not None:
-            out.append((f"{arm_name}: default nf step {nf['us_per_step']:.1f} us = {nf['x_floor']:.2f}x the floor "
-                        f"<= {target:g}x", nf["x_floor"] <= target))
-            for name in VARIANTS:
+            for name in ("nf",) + VARIANTS:
                 v = by[name]
-                out.append((f"{arm_name}: {name} step {v['us_per_step']:.1f} us = {v['x_floor']:.2f}x the floor "
-                            f"<= {target:g}x", v["x_floor"] <= target))
+                label = "default nf" if name == "nf" else name
+                out.append((f"{arm_name}: {label} step {v['us_per_step']:.1f} us = {v['x_floor']:.2f}x the floor "
+                            f"<= {target:g}x (CPU time: {v['cpu_x_floor']:.2f}x)", v["x_floor"] <= target))
         for name in BASELINES:
             b = by[name]
             out.append((f"{arm_name}: {name} step {b['us_per_step']:.1f} us = {b['x_nf']:.2f}x the default nf's "
-                        "<= 1x", b["x_nf"] <= 1.0))
+                        f"<= 1x (CPU time: {b['cpu_x_nf']:.2f}x)", b["x_nf"] <= 1.0))
     return out
 
 
@@ -127,13 +147,14 @@ def main(argv=None) -> int:
           f"numpy {info['numpy']}, pinocchio {info['pinocchio']}, numba {info['numba']}")
     print(f"load average at the start (1, 5, 15 min): {tuple(round(v, 2) for v in info['loadavg_start'])}")
     print(f"fig2, RK4 dt = {DT * 1e3:g} ms, per step, best of {repeats} interleaved runs of {DURATION:g} s")
-    print(f"{'arm':9s} {'controller':24s} {'us/step':>8s} {'x floor':>8s} {'x nf':>6s}")
+    print(f"{'arm':9s} {'controller':24s} {'us/step':>8s} {'x floor':>8s} {'x nf':>6s} {'CPU us':>7s} "
+          f"{'CPU x floor':>11s} {'CPU x nf':>8s}")
     rows = []
     for arm_name in arms:
         for r in arm_rows(arm_name, repeats):
             rows.append(r)
-            print(f"{r['arm']:9s} {r['controller']:24s} {r['us_per_step']:8.1f} {r['x_floor']:8.2f} {r['x_nf']:6.2f}",
-                  flush=True)
+            print(f"{r['arm']:9s} {r['controller']:24s} {r['us_per_step']:8.1f} {r['x_floor']:8.2f} {r['x_nf']:6.2f} "
+                  f"{r['cpu_us_per_step']:7.1f} {r['cpu_x_floor']:11.2f} {r['cpu_x_nf']:8.2f}", flush=True)
     print(f"load average at the end: {tuple(round(v, 2) for v in os.getloadavg())}")
     checks = verdicts(rows)
     for text, ok in checks:

@@ -11,16 +11,20 @@ exact exponential of its forgetting, from the input ``(Y_r, tau_r)`` of the step
 - the closed loop, compiled (discrete memory) against ``evaluate`` (RK4-integrated memory), default ``nf`` on
   two_link, fig4, 2 s: the two differ (the memory update is not the same arithmetic) but within bands measured
   (dt = 1 ms: ``|q - q'|`` 1.1e-4 rad, memory 4.3e-4 relative, weights 5.1e-4 relative), and the gap shrinks
-  when dt halves (the memory's quadrature converges).
+  when dt halves (the memory's quadrature converges);
+- the mechanism on a toy kernel (PD with a step counter as its discrete state): the stages read it held, it
+  advances once per step, RK4 leaves it alone.
 """
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import pytest
 from test_nf_accuracy import random_spd, random_tsmodel
 
 from nf_pin import Arm, NFAdaptiveController, Reference, make_controller, paper_scenario, simulate
+from nf_pin.controllers.base import Controller, Kernel
 from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
 from nf_pin.controllers.kernels.nf import nf_memory_step
 from nf_pin.controllers.nf_adaptive import composite_sizes
@@ -130,3 +134,57 @@ def test_the_discrete_memory_tracks_the_rk4_integrated_one():
     assert dW < 2e-3, dW                  # measured 5.1e-4
     dq2, dmem2, _, _ = _gap(5e-4)
     assert dq2 < 0.7 * dq and dmem2 < 0.7 * dmem, (dq2, dq, dmem2, dmem)
+
+
+# ---------------------------------------------------------------------------------------------
+# the mechanism itself, on a toy controller: PD with a step counter as its discrete state
+# ---------------------------------------------------------------------------------------------
+@nb.njit(cache=True)
+def _counter_law(s, k, B, R, dyn, p):
+    """u = -10 (q - q_d) - 2 (q' - q_d'); the counter z[-1] the stage reads is logged in p[s]; its K entry is junk."""
+    n = R.shape[2]
+    _, Xs, K, U, tau = stage_buffers(B, n)
+    K[s, K.shape[1] - 1] = 1e3  # a "derivative" of the discrete state that RK4 must not integrate
+    for j in range(n):
+        U[s, j] = -10.0 * (Xs[j] - R[k, 0, j]) - 2.0 * (Xs[n + j] - R[k, 1, j])
+        tau[j] = U[s, j] + R[k, 3, j]
+    p[s] = Xs[Xs.shape[0] - 1]
+    p[4] += 1.0 if p[s] == p[5] else 0.0  # stages that saw the counter held at the steps taken so far
+
+
+@nb.njit(cache=True)
+def _counter_after(k, B, R, p):
+    n = R.shape[2]
+    X, Xs, _, _, _ = stage_buffers(B, n)
+    N = X.shape[0]
+    X[N - 1] += 1.0
+    Xs[N - 1] = X[N - 1]
+    p[5] += 1.0
+
+
+class _Counter(Controller):
+    name = "counter"
+    neurons = None
+
+    def initial_state(self, q0, v0, ref0):
+        return np.zeros(1)
+
+    def evaluate(self, t, q, v, ref, z):
+        return -10.0 * (q - ref.q) - 2.0 * (v - ref.v), np.zeros(1)
+
+    def kernel(self):
+        self.p = np.zeros(6)
+        return Kernel(law=_counter_law, params=self.p, after_step=_counter_after, discrete=1)
+
+
+def test_a_discrete_state_is_held_over_the_stages_and_advanced_once_per_step():
+    arm = Arm.load("two_link")
+    sc = paper_scenario("fig2", arm, duration=0.05)
+    c = _Counter()
+    res = simulate(sc, c, dt=1e-3)
+    steps = res.steps
+    assert res.final_state[-1] == steps == 50  # after_step once per step, RK4 did not integrate it
+    assert c.p[5] == steps
+    assert c.p[4] == 4 * steps + 1  # every stage (and the final record's) read the counter held
+    ref = simulate(sc, Evaluated(c), dt=1e-3)  # the same torque law through evaluate: the same run
+    np.testing.assert_allclose(res.q, ref.q, rtol=1e-12, atol=1e-14)
