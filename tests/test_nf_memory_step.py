@@ -10,8 +10,8 @@ exact exponential of its forgetting, from the input ``(Y_r, tau_r)`` of the step
   stage 0 or 1 the law ran (a stage 2 or 3 does not overwrite it), and moves nothing else;
 - the closed loop, compiled (discrete memory) against ``evaluate`` (RK4-integrated memory), default ``nf`` on
   two_link, fig4, 2 s: the two differ (the memory update is not the same arithmetic) but within bands measured
-  (dt = 1 ms: ``|q - q'|`` 1.1e-4 rad, memory 4.3e-4 relative, weights 5.1e-4 relative), and the gap shrinks
-  when dt halves (the memory's quadrature converges);
+  (dt = 1 ms: ``|q - q'|`` 1.1e-4 rad, memory 4.3e-4 relative, weights 5.1e-4 relative), and the gap halves
+  when dt halves (first order: the stages read the memory held at the step's start);
 - the mechanism on a toy kernel (PD with a step counter as its discrete state): the stages read it held, it
   advances once per step, RK4 leaves it alone.
 """
@@ -132,8 +132,8 @@ def test_the_discrete_memory_tracks_the_rk4_integrated_one():
     assert dq < 0.01 * err
     assert 1e-6 < dmem < 2e-3, dmem       # measured 4.3e-4
     assert dW < 2e-3, dW                  # measured 5.1e-4
-    dq2, dmem2, _, _ = _gap(5e-4)
-    assert dq2 < 0.7 * dq and dmem2 < 0.7 * dmem, (dq2, dq, dmem2, dmem)
+    dq2, dmem2, _, _ = _gap(5e-4)  # first order: the stages read the memory of the step's start
+    assert 0.4 < dq2 / dq < 0.6 and 0.4 < dmem2 / dmem < 0.6, (dq2, dq, dmem2, dmem)  # measured 0.50, 0.50
 
 
 # ---------------------------------------------------------------------------------------------
