@@ -3,8 +3,12 @@ r"""The NF controller's law compiled: :func:`nf_pin.controllers.nf_adaptive.nf_l
 The arithmetic is ``nf_law``'s (and ``composite_law``'s) up to the order of sums: the dot products
 are vectorised (numba ``fastmath`` reassociation and fused multiply-adds, :data:`FASTMATH`), the
 shaped rows and the composite term meet one product with ``\Gamma`` (:func:`nf_rows_gamma`), and the
-memory's ``\hat W R`` is read off the packed triangle of ``R`` (:func:`nf_memory_into`), so the
-compiled closed loop reproduces the numpy one to floating-point noise. ``tests/test_kernels.py``,
+memory's ``\hat W R`` is read off the packed triangle of ``R`` (:func:`nf_memory_into`), so that one
+evaluation reproduces the numpy one to floating-point noise. The composite law's memory ``(R, Q)`` is the
+kernel's discrete state (``Kernel.discrete``): held over the RK4 stages and advanced once per step by the exact
+exponential of its forgetting from the input of the step's midpoint stage (:func:`nf_after_step`,
+:func:`nf_memory_step`), where ``evaluate`` integrates it with RK4; the two closed loops differ at O(h) through
+the memory (``tests/test_nf_memory_step.py`` holds the gap in bands). ``tests/test_kernels.py``,
 ``tests/test_nf_composite.py`` and ``tests/test_nf_packed.py`` hold it against ``nf_law`` and
 ``evaluate`` at seeded random models, states and weights.
 """
@@ -26,7 +30,7 @@ FASTMATH = {"reassoc", "contract"}
 
 __all__ = ["NFParams", "NFPlainParams", "nf_pack", "nf_workspace_size", "nf_law_into", "nf_plain_law_into", "nf_stage",
            "nf_plain_stage", "nf_internals", "nf_rows_gamma",
-           "nf_gamma_y", "nf_composite_into", "nf_memory_into", "onset_factor",
+           "nf_gamma_y", "nf_composite_into", "nf_memory_into", "nf_memory_step", "nf_after_step", "onset_factor",
            "composite_workspace_size", "warmup_factor", "RATE_NORM_CODES"]
 
 #: :attr:`NFParams.rate_norm`: the reading of ``||Y||_inf`` in Eq. (37) (``nf_adaptive.RATE_NORMS``).
@@ -99,14 +103,14 @@ def nf_workspace_size(n: int, m: int) -> int:
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def _signals_into(x, ref, p, n):
-    r"""``S_0``, ``\hat h``, ``S_e``, ``\theta``, ``Y`` into ``p.work`` (``nf_adaptive.nf_signals``); returns
-    ``\|Y\|_\infty`` of Eq. (37) (``p.rate_norm``; the running sup kept in ``p.state[0]``)."""
-    centers, inv_widths, work = p.centers, p.inv_widths, p.work
+def _signals_into(x, ref, centers, inv_widths, gains, work, state, premise_plant, rate_norm, n):
+    r"""``S_0``, ``\hat h``, ``S_e``, ``\theta``, ``Y`` into ``work`` (``nf_adaptive.nf_signals``); returns
+    ``\|Y\|_\infty`` of Eq. (37) (``rate_norm``; the running sup kept in ``state[0]``). The fields of
+    :class:`NFParams` by name, as arrays and numbers: a call that hands the whole tuple copies all its fields."""
     m, pz = centers.shape
     na = (3 * n + 1) * m
     nm = n * m
-    r, r0 = p.gains[0], p.gains[1]
+    r, r0 = gains[0], gains[1]
     S0 = work[0:n]
     hhat = work[n:2 * n]
     Se = work[2 * n:3 * n]
@@ -123,7 +127,7 @@ def _signals_into(x, ref, p, n):
 
     # Eqs. (9), (11): theta = softmax of the log memberships at z, the first p entries of
     # x-hat (premise "nf") or of x = (q, q') (premise "plant"); p = n for a premise="q" model.
-    zoff = 0 if p.premise_plant else xh0
+    zoff = 0 if premise_plant else xh0
     lmax = -np.inf
     for i in range(m):
         acc = 0.0
@@ -149,7 +153,7 @@ def _signals_into(x, ref, p, n):
         Y[3 * nm + i] = theta[i]
     # ||Y||_inf of (37), as nf_adaptive.rate_norm_value: largest entry (0), |Y| (1), running sup |Y| (2, Eq. (2))
     ymax = 0.0
-    if p.rate_norm == 0:
+    if rate_norm == 0:
         for l in range(na):
             ymax = max(ymax, abs(Y[l]))
     else:
@@ -157,18 +161,16 @@ def _signals_into(x, ref, p, n):
         for l in range(na):
             acc += Y[l] * Y[l]
         ymax = np.sqrt(acc)
-        if p.rate_norm == 2:
-            ymax = max(p.state[0], ymax)
-            p.state[0] = ymax
+        if rate_norm == 2:
+            ymax = max(state[0], ymax)
+            state[0] = ymax
     return ymax
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def _ts_model_into(x, p, dz, n):
+def _ts_model_into(x, work, m, dz, n):
     r"""``d/dt \hat q'`` by Eq. (20) driven by ``u_I`` into ``dz[n:2n]``: ``\sum_i \theta_i G_i (A_i \hat x + b_i
-    + u_I)`` (``nf_adaptive.ts_model_acceleration``), ``\theta`` and ``u_I`` read from ``p.work``."""
-    work = p.work
-    m = p.centers.shape[0]
+    + u_I)`` (``nf_adaptive.ts_model_acceleration``), ``\theta`` and ``u_I`` read from ``work``."""
     na = (3 * n + 1) * m
     nm = n * m
     theta = work[3 * n:3 * n + m]
@@ -198,26 +200,26 @@ def _ts_model_into(x, p, dz, n):
 def nf_plain_law_into(x, ref, p, u, dz):
     r"""The paper's law without any added term: :func:`nf_law_into` for a :class:`NFPlainParams` (Eqs. (20)-(29),
     (37)), so that a variant without the optional terms pays for none of them."""
-    _law29_into(x, ref, p, u, dz, 1.0)
+    _law29_into(x, ref, p.W0, p.centers, p.inv_widths, p.gains, p.work, p.state, p.sigma, p.learn, p.premise_plant,
+                p.rate_offset, p.rate_norm, p.ts_model, u, dz, 1.0)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def _law29_into(x, ref, p, u, dz, phi):
+def _law29_into(x, ref, W0, centers, inv_widths, gains, work, state, sigma, learn, premise_plant, rate_offset,
+                rate_norm, ts_model, u, dz, phi):
     r"""Eqs. (20)-(29), (37) with the rates times ``phi`` (the warm-up, or 1): the signals, ``u``, ``\hat x'`` and
     the rows of ``\dot{\hat W}``; the one copy of the unshaped rows, so that every kernel without ``\Gamma`` and
     ``\Sigma`` runs the same operations."""
     n = u.shape[0]
-    W0, work = p.W0, p.work
-    m = p.centers.shape[0]
+    m = centers.shape[0]
     na = (3 * n + 1) * m
-    Kg, rates = p.gains[2], p.gains[3]
-    sigma, learn = p.sigma, p.learn
+    Kg, rates = gains[2], gains[3]
     hhat = work[n:2 * n]
     Se = work[2 * n:3 * n]
     Y = work[3 * n + m:3 * n + m + na]
     uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
     xh0, w0, dw0 = 2 * n, 4 * n, 2 * n
-    ymax = _signals_into(x, ref, p, n)
+    ymax = _signals_into(x, ref, centers, inv_widths, gains, work, state, premise_plant, rate_norm, n)
     for j in range(n):
         Wj = x[w0 + j * na:w0 + (j + 1) * na]
         dzj = dz[dw0 + j * na:dw0 + (j + 1) * na]
@@ -227,14 +229,14 @@ def _law29_into(x, ref, p, u, dz, phi):
             acc += Wj[l] * Y[l]
         uI[j] = -acc                                                      # Eq. (24)
         u[j] = -acc - Kg[j] * Se[j]                                       # Eq. (25)
-        g = learn * (rates[j] / (ymax + p.rate_offset)) * phi             # Eq. (37)
+        g = learn * (rates[j] / (ymax + rate_offset)) * phi               # Eq. (37)
         se = Se[j]
         for l in range(na):                                               # Eq. (29)
             dzj[l] = g * (se * Y[l] + sigma * (W0j[l] - Wj[l]))
         dz[j] = x[xh0 + n + j]                                            # Eqs. (20), (23)
         dz[n + j] = -hhat[j]
-    if p.ts_model:                                                        # Eq. (20) driven by u_I
-        _ts_model_into(x, p, dz, n)
+    if ts_model:                                                          # Eq. (20) driven by u_I
+        _ts_model_into(x, work, m, dz, n)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -257,7 +259,8 @@ def nf_law_into(x, ref, p, u, dz):
     term joins ``V`` before that product, so that ``\Gamma`` is applied once per evaluation.
     """
     if not (p.shaped or p.composite or p.warmup_time > 0.0):
-        nf_plain_law_into(x, ref, p, u, dz)
+        _law29_into(x, ref, p.W0, p.centers, p.inv_widths, p.gains, p.work, p.state, p.sigma, p.learn,
+                    p.premise_plant, p.rate_offset, p.rate_norm, p.ts_model, u, dz, 1.0)
         return
     n = u.shape[0]
     m = p.centers.shape[0]
@@ -271,32 +274,24 @@ def nf_law_into(x, ref, p, u, dz):
             cg[j] = learn * p.state[1] if p.c_warmup and p.warmup_time > 0.0 else learn
             if p.c_onset1 > 0.0:
                 cg[j] = cg[j] * p.state[2]
+    W0, gains, state = p.W0, p.gains, p.state
     if not p.shaped:                                                      # Eq. (29) rows, the warm-up phi(t)
-        _law29_into(x, ref, p, u, dz, p.state[1] if p.warmup_time > 0.0 else 1.0)
+        _law29_into(x, ref, W0, p.centers, p.inv_widths, gains, work, state, p.sigma, learn, p.premise_plant,
+                    p.rate_offset, p.rate_norm, p.ts_model, u, dz, state[1] if p.warmup_time > 0.0 else 1.0)
         if p.composite:
             nf_composite_into(x, dz, u, theta, hhat, p, n)
         return
-    _shaped_into(x, ref, p, u, dz)
-
-
-@nb.njit(cache=True, fastmath=FASTMATH)
-def _shaped_into(x, ref, p, u, dz):
-    r""":func:`nf_law_into` with ``\Gamma`` and ``\Sigma``: the rows ``V_j`` (the warm-up in ``g_j``), the composite
-    term into them or after them, one product with ``\Gamma``."""
-    n = u.shape[0]
-    W0, work = p.W0, p.work
-    m = p.centers.shape[0]
-    na = (3 * n + 1) * m
-    Kg, rates = p.gains[2], p.gains[3]
-    sigma, learn = p.sigma, p.learn
-    hhat = work[n:2 * n]
+    # with Gamma and Sigma: the rows V_j (the warm-up in g_j), the composite term into them or after them, one
+    # product with Gamma
+    Kg, rates = gains[2], gains[3]
+    sigma = p.sigma
     Se = work[2 * n:3 * n]
-    theta = work[3 * n:3 * n + m]
     Y = work[3 * n + m:3 * n + m + na]
     uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
     xh0, w0, dw0 = 2 * n, 4 * n, 2 * n    # offsets of x-hat, vec W in x, of vec W' in dz
-    ymax = _signals_into(x, ref, p, n)
+    ymax = _signals_into(x, ref, p.centers, p.inv_widths, gains, work, state, p.premise_plant, p.rate_norm, n)
     leak, V = p.leak, p.rows
+    rate_offset, warm = p.rate_offset, p.warmup_time > 0.0
     for j in range(n):
         Wj = x[w0 + j * na:w0 + (j + 1) * na]
         acc = 0.0
@@ -304,10 +299,10 @@ def _shaped_into(x, ref, p, u, dz):
             acc += Wj[l] * Y[l]
         uI[j] = -acc                                                      # Eq. (24)
         u[j] = -acc - Kg[j] * Se[j]                                       # Eq. (25)
-        g = learn * (rates[j] / (ymax + p.rate_offset))                   # Eq. (37)
+        g = learn * (rates[j] / (ymax + rate_offset))                     # Eq. (37)
         se = Se[j]
-        if p.warmup_time > 0.0:                                           # the warm-up phi(t)
-            g = g * p.state[1]
+        if warm:                                                          # the warm-up phi(t)
+            g = g * state[1]
         W0j = W0[j]
         Vj = V[j]                                                         # Gamma, Sigma: V_j, times Gamma below
         for l in range(na):
@@ -315,7 +310,7 @@ def _shaped_into(x, ref, p, u, dz):
         dz[j] = x[xh0 + n + j]                                            # Eqs. (20), (23)
         dz[n + j] = -hhat[j]
     if p.ts_model:  # Eq. (20) driven by u_I: d/dt q-hat' = sum_i theta_i G_i (A_i x-hat + b_i + u_I)
-        _ts_model_into(x, p, dz, n)
+        _ts_model_into(x, work, m, dz, n)
     if not p.c_merge:
         nf_rows_gamma(V, p.gamma, dz, dw0, n)
     if p.composite:  # the torque-prediction-error term and its filters (into V when merged, else into dz)
@@ -374,9 +369,9 @@ def _add_rows_gamma(E, gamma, coef, dz, off, n):
 def composite_workspace_size(n: int, m: int) -> int:
     """Scratch floats of :func:`nf_composite_into`: ``d log mu`` and ``\\theta'`` (2m), ``Y_r`` and ``\\Gamma_c Y_r``
     (2 n_a), ``\\epsilon`` (n), the row gains (n), ``Y_f`` (n_a), the memory's rows ``E`` (n n_a), their weights
-    (n)."""
+    (n), then the memory's input kept for :func:`nf_after_step`: ``Y_r`` (n_a) and ``\\tau_r`` (n)."""
     na = (3 * n + 1) * m
-    return 2 * m + 3 * na + 3 * n + n * na
+    return 2 * m + 4 * na + 4 * n + n * na
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -464,9 +459,16 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
         for l in range(na):
             acc2 += Wcj[l] * (Yf[l] - Yr[l])
         eps[j] = acc + acc2
+        coef[j] = x[fu + j] + acc2         # tau_r = eps - W Y_r, the estimated torque (the memory's input)
     mem = fo + 7 * nm + m + n              # offset of the memory (R, Q) in x
-    if p.c_beta > 0.0:  # the integral form: R' = -beta R + Y_r Y_r^T, Q' = -beta Q + tau_r Y_r^T
-        nf_memory_into(x, dz, Yr, eps, E, p, n, mem, mem - fo + dfo)
+    if p.c_beta > 0.0:  # the integral form, the memory (R, Q) held over the step (nf_after_step advances it)
+        if p.state.shape[0] < 4 or p.state[3] <= 1.0:  # the input of stages 0 and 1 (t + h/2) is kept
+            keep = cw[2 * m + 3 * na + 3 * n + n * na:2 * m + 4 * na + 4 * n + n * na]
+            for l in range(na):
+                keep[l] = Yr[l]
+            for j in range(n):
+                keep[na + j] = coef[j]
+        nf_memory_into(x, E, n, mem)
         for j in range(n):
             coef[j] = p.c_kappa * cg[j]
         if p.c_merge:                      # -kappa g_j E_j joins the rows V before Gamma
@@ -495,36 +497,25 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def nf_memory_into(x, dz, Yr, eps, E, p, n, fR, dR):
-    r"""The composite law's integral form (``nf_adaptive.composite_law`` with ``beta`` > 0): ``R`` at ``x[fR:]``
-    (symmetric n_a x n_a, its upper triangle packed row by row: ``n_a (n_a + 1) / 2`` numbers, then ``Q``,
-    n x n_a, row-major), their derivatives into ``dz[dR:]``, and the rows ``E_j = (\hat W R + Q)_j`` into ``E``
-    ((n n_a,), row-major).
+def nf_memory_into(x, E, n, fR):
+    r"""The composite law's integral form (``nf_adaptive.composite_law`` with ``beta`` > 0): from the memory ``R`` at
+    ``x[fR:]`` (symmetric n_a x n_a, its upper triangle packed row by row: ``n_a (n_a + 1) / 2`` numbers, then
+    ``Q``, n x n_a, row-major), the rows ``E_j = (\hat W R + Q)_j`` into ``E`` ((n n_a,), row-major). The memory is
+    held over the RK4 step's stages and advanced once per step (:func:`nf_memory_step`).
 
-    ``R'`` in one pass over the packed triangle; ``E`` from the triangle's rows ``k`` (``R_{kl}``, ``l >= k``)
+    ``E`` from the triangle's rows ``k`` (``R_{kl}``, ``l >= k``)
     four at a time: ``\hat W_{jk} R_{kl}`` added to ``E_{jl}`` and ``\sum_{l > k} \hat W_{jl} R_{kl}`` to ``E_{jk}``
     (``R_{lk} = R_{kl}``), for every row ``j``, so that each ``E_{jl}`` is stored once per four rows of ``R``
     (the loop is bound by its stores); ``R`` is never unpacked."""
-    na = Yr.shape[0]
-    beta = p.c_beta
+    na = E.shape[0] // n
     npk = na * (na + 1) // 2
-    fQ, dQ = fR + npk, dR + npk
+    fQ = fR + npk
     w0 = 4 * n
     for j in range(n):
         Qj = x[fQ + j * na:fQ + (j + 1) * na]
         Ej = E[j * na:(j + 1) * na]
         for l in range(na):
             Ej[l] = Qj[l]
-    at = 0
-    for k in range(na):                    # R' = -beta R + Y_r Y_r^T on the upper triangle
-        L = na - k
-        Rk = x[fR + at:fR + at + L]
-        dRk = dz[dR + at:dR + at + L]
-        Yk = Yr[k:]
-        yk = Yr[k]
-        for l in range(L):
-            dRk[l] = -beta * Rk[l] + yk * Yk[l]
-        at += L
     kb = 0
     while kb + 4 <= na:                    # E += W R, rows kb..kb+3 of the triangle together
         o0 = fR + kb * na - kb * (kb - 1) // 2       # start of packed row kb
@@ -585,16 +576,26 @@ def nf_memory_into(x, dz, Yr, eps, E, p, n, fR, dR):
                 acc += Wj[l] * Rk[l]
             Ej[0] += acc
         at += L
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def nf_memory_step(Xm, keep, na, n, decay, gain):
+    r"""The memory's step: ``R \leftarrow e^{-\beta h} R + \frac{1 - e^{-\beta h}}{\beta} Y_r Y_r^T``,
+    ``Q \leftarrow e^{-\beta h} Q + \frac{1 - e^{-\beta h}}{\beta} \tau_r Y_r^T`` (``decay`` and ``gain`` those two
+    factors): the exact solution over a step ``h`` of ``R' = -\beta R + Y_r Y_r^T``, ``Q' = -\beta Q + \tau_r Y_r^T``
+    with the input held at ``keep = (Y_r, \tau_r)``. ``Xm``: ``R``'s packed upper triangle, then ``Q`` (row-major),
+    updated in place."""
+    at = 0
+    for k in range(na):
+        gk = gain * keep[k]
+        for l in range(k, na):
+            Xm[at] = decay * Xm[at] + gk * keep[l]
+            at += 1
     for j in range(n):
-        Wj = x[w0 + j * na:w0 + (j + 1) * na]
-        acc = 0.0
+        gj = gain * keep[na + j]
         for l in range(na):
-            acc += Wj[l] * Yr[l]
-        tau_r = eps[j] - acc                          # the estimated torque
-        Qj = x[fQ + j * na:fQ + (j + 1) * na]
-        dQj = dz[dQ + j * na:dQ + (j + 1) * na]
-        for l in range(na):
-            dQj[l] = -beta * Qj[l] + tau_r * Yr[l]
+            Xm[at] = decay * Xm[at] + gj * keep[l]
+            at += 1
 
 
 @nb.njit(cache=True)
@@ -726,6 +727,8 @@ def nf_stage(s, k, B, R, dyn, p):
         p.state[1] = warmup_factor(k * p.half_dt, p.warmup_time, p.warmup_phi0)
     if p.c_onset1 > 0.0:
         p.state[2] = onset_factor(k * p.half_dt, p.c_onset0, p.c_onset1)
+    if p.state.shape[0] > 3:
+        p.state[3] = s                     # the stage: the memory keeps the input of stages 0 and 1
     nf_law_into(x, ref, p, u, K[s, 2 * n:])
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
@@ -743,6 +746,31 @@ def nf_plain_stage(s, k, B, R, dyn, p):
     nf_plain_law_into(x, ref, p, u, K[s, 2 * n:])
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
+
+
+@nb.njit(cache=True)
+def nf_after_step(k, B, R, p):
+    r"""The :class:`~nf_pin.controllers.base.Kernel` ``after_step`` of the NF controller: with the composite law's
+    integral form, the memory ``(R, Q)`` (the state's last ``n_a (n_a + 1) / 2 + n n_a`` numbers, its
+    ``Kernel.discrete``) advanced over the step ``h = 2 half_dt`` by :func:`nf_memory_step`, from the input
+    ``(Y_r, \tau_r)`` the law kept at the step's midpoint stage (stage 1, ``t + h/2``; stage 0's under sampled
+    control), in ``X`` and ``X_s``; nothing otherwise. ``p`` an :class:`NFParams` or its packed array."""
+    p = _full_params(p)
+    if not (p.composite and p.c_beta > 0.0):
+        return
+    n = R.shape[2]
+    X, Xs, _, _, _ = stage_buffers(B, n)
+    m = p.centers.shape[0]
+    na = (3 * n + 1) * m
+    mem = 4 * n + n * na + 7 * n * m + m + n
+    cw = p.c_work
+    keep = cw[2 * m + 3 * na + 3 * n + n * na:2 * m + 4 * na + 4 * n + n * na]
+    decay = np.exp(-p.c_beta * 2.0 * p.half_dt)
+    Xm = X[mem:]
+    nf_memory_step(Xm, keep, na, n, decay, (1.0 - decay) / p.c_beta)
+    Xsm = Xs[mem:]
+    for l in range(Xm.shape[0]):
+        Xsm[l] = Xm[l]
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
