@@ -251,13 +251,15 @@ def nf_law_into(x, ref, p, u, dz):
     dz : (2n + n n_a,) out: ``z' = (\hat q', d/dt \hat q', vec \dot{\hat W})`` (Eqs. (20), (23), (29)):
         ``d/dt \hat q' = -\hat h`` (Eq. (23) imposed) or, with ``p.ts_model``, Eq. (20) driven by ``u_I``.
 
-    Without an optional term this is :func:`nf_plain_law_into`. With ``p.shaped`` the rows
+    Without an optional term this is :func:`nf_plain_law_into`. The part of the law without the optional
+    terms (the signals, the rows of Eq. (29), the T-S x-hat) reads the :class:`NFPlainParams` view of ``p``
+    (:func:`_plain_of`), so that it is one compiled function for both kernels. With ``p.shaped`` the rows
     ``V_j = g_j (S_{e,j} Y^T + \sigma (W_0 - \hat W)_j \Sigma)`` are formed first and multiplied by ``\Gamma``
     once, all rows together (:func:`nf_rows_gamma`); with ``p.c_merge`` (``\Gamma_c = \Gamma``) the composite
     term joins ``V`` before that product, so that ``\Gamma`` is applied once per evaluation.
     """
     if not (p.shaped or p.composite or p.warmup_time > 0.0):
-        nf_plain_law_into(x, ref, p, u, dz)
+        nf_plain_law_into(x, ref, _plain_of(p), u, dz)
         return
     n = u.shape[0]
     m = p.centers.shape[0]
@@ -272,11 +274,18 @@ def nf_law_into(x, ref, p, u, dz):
             if p.c_onset1 > 0.0:
                 cg[j] = cg[j] * p.state[2]
     if not p.shaped:                                                      # Eq. (29) rows, the warm-up phi(t)
-        _law29_into(x, ref, p, u, dz, p.state[1] if p.warmup_time > 0.0 else 1.0)
+        _law29_into(x, ref, _plain_of(p), u, dz, p.state[1] if p.warmup_time > 0.0 else 1.0)
         if p.composite:
             nf_composite_into(x, dz, u, theta, hhat, p, n)
         return
     _shaped_into(x, ref, p, u, dz)
+
+
+@nb.njit(cache=True)
+def _plain_of(p):
+    """The :class:`NFPlainParams` fields of an :class:`NFParams` (the same arrays, nothing copied)."""
+    return NFPlainParams(p.W0, p.centers, p.inv_widths, p.gains, p.sigma, p.learn, p.premise_plant, p.rate_offset,
+                         p.rate_norm, p.ts_model, p.state, p.work, p.half_dt)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -295,7 +304,8 @@ def _shaped_into(x, ref, p, u, dz):
     Y = work[3 * n + m:3 * n + m + na]
     uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
     xh0, w0, dw0 = 2 * n, 4 * n, 2 * n    # offsets of x-hat, vec W in x, of vec W' in dz
-    ymax = _signals_into(x, ref, p, n)
+    plain = _plain_of(p)
+    ymax = _signals_into(x, ref, plain, n)
     leak, V = p.leak, p.rows
     for j in range(n):
         Wj = x[w0 + j * na:w0 + (j + 1) * na]
@@ -315,7 +325,7 @@ def _shaped_into(x, ref, p, u, dz):
         dz[j] = x[xh0 + n + j]                                            # Eqs. (20), (23)
         dz[n + j] = -hhat[j]
     if p.ts_model:  # Eq. (20) driven by u_I: d/dt q-hat' = sum_i theta_i G_i (A_i x-hat + b_i + u_I)
-        _ts_model_into(x, p, dz, n)
+        _ts_model_into(x, plain, dz, n)
     if not p.c_merge:
         nf_rows_gamma(V, p.gamma, dz, dw0, n)
     if p.composite:  # the torque-prediction-error term and its filters (into V when merged, else into dz)
@@ -663,13 +673,13 @@ def nf_pack(p: NFParams | NFPlainParams) -> np.ndarray:
     return np.concatenate([head] + chunks)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")  # typed at each call site (i is a literal): no compile of its own
 def _vec(P, i):
     o = int(P[3 * i])
     return P[o:o + int(P[3 * i + 1])]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")  # typed at each call site (i is a literal): no compile of its own
 def _mat(P, i):
     o, r, c = int(P[3 * i]), int(P[3 * i + 1]), int(P[3 * i + 2])
     return P[o:o + r * c].reshape((r, c))
