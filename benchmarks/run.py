@@ -5,7 +5,8 @@ Usage::
     .venv/bin/python benchmarks/run.py            # full run (a few minutes); writes benchmarks/results.md
     .venv/bin/python benchmarks/run.py --quick    # < 1 minute; writes nothing unless --out is given
     .venv/bin/python benchmarks/run.py --json     # also print the results as JSON
-    .venv/bin/python benchmarks/run.py --reproduce  # also time `nf-pin reproduce` (about a minute more)
+    .venv/bin/python benchmarks/run.py --reproduce  # also time `nf-pin reproduce`, fresh and warm (~1.5 minutes more)
+    .venv/bin/python benchmarks/run.py --only reproduce  # that alone
 
 Cases (all timings are best-of-k: the minimum over k repeats):
 
@@ -19,6 +20,11 @@ Cases (all timings are best-of-k: the minimum over k repeats):
 - **compile**: in a fresh process, ``import nf_pin`` and the first ``simulate`` of each of the six
   controllers (outside the timed loop), with an empty numba cache (compilation) and with the
   cache filled (loading).
+- **reproduce** (``--reproduce``): ``nf-pin reproduce`` at its defaults twice in a row with numba's
+  cache in a new empty folder (``NUMBA_CACHE_DIR``): the first run is a fresh install's (every
+  kernel compiled), the second loads what the first compiled (warm); wall time, CPU time and peak
+  resident set of each (``/usr/bin/time -v``), their wall ratio, and whether the two runs wrote the
+  same metrics.
 - **GK**: Gustafson-Kessel per iteration, from a fixed initial partition, ``(T(11 iterations) -
   T(1 iteration)) / 10``; the peak extra memory of a whole call (k-means++ seeding and 3
   iterations) with tracemalloc; against N (5k, 20k, 50k; d = 14, c = 8) and d (4, 8, 14; N = 50k).
@@ -337,6 +343,8 @@ def tables(res: dict) -> str:
                      f"| {r['peak_over_Nc']:.1f} | {r['peak_over_Nd']:.1f} |")
     if res.get("league"):
         lines += league_table(res["league"])
+    if res.get("reproduce"):
+        lines += reproduce_table(res["reproduce"])
     lines += ["", "Targets:", ""] + [f"- {t}" for t in targets(res)]
     return "\n".join(lines)
 
@@ -395,30 +403,71 @@ def targets(res: dict) -> list[str]:
                    f"{mark(lg['speedup'] >= 1.7)}")
     rep = res.get("reproduce")
     if rep:
+        warm, fresh = rep["warm"], rep["fresh"]
         out.append(f"`nf-pin reproduce` (50 s, {len(REGISTRY_NAMES)} controllers x 3 scenarios, 2 jobs, warm compile "
-                   f"cache): {rep['wall_s']:.1f} s wall <= 40 s: {mark(rep['wall_s'] <= 40)}; peak resident set "
-                   f"{rep['max_rss_mb']:.0f} MB <= 600 MB: {mark(rep['max_rss_mb'] <= 600)}; {rep['cpu_s']:.1f} CPU s "
-                   f"(load average {rep['load_before']:.2f} before, {rep['load_after']:.2f} after; other python "
-                   f"processes at the start: {rep['other_python']})")
+                   f"cache): {warm['wall_s']:.1f} s wall <= 40 s: {mark(warm['wall_s'] <= 40)}; peak resident set "
+                   f"{warm['max_rss_mb']:.0f} MB <= 600 MB: {mark(warm['max_rss_mb'] <= 600)}; {warm['cpu_s']:.1f} "
+                   f"CPU s (load average {warm['load_before']:.2f} before, {warm['load_after']:.2f} after; other "
+                   f"python processes at the start: {rep['other_python']})")
+        out.append(f"`nf-pin reproduce` on a fresh install (empty numba cache, the kernels compiled and cached by "
+                   f"this run): {fresh['wall_s']:.1f} s wall = {rep['ratio']:.2f}x the warm run's "
+                   f"{warm['wall_s']:.1f} s <= 2x: {mark(rep['ratio'] <= 2.0)}; same metrics as the warm run: "
+                   f"{mark(rep['same_metrics'])}")
     return out
 
 
-def reproduce_case() -> dict:
+def _timed_reproduce(out: Path, env: dict) -> dict:
     """Wall time, CPU time and peak resident set (the largest process: parent or worker) of
-    ``nf-pin reproduce`` at its defaults (into a temporary folder), through ``/usr/bin/time -v``."""
+    ``nf-pin reproduce --out out`` at its defaults, through ``/usr/bin/time -v``."""
     exe = Path(sys.executable).with_name("nf-pin")
-    others = subprocess.run(["pgrep", "-c", "python"], capture_output=True, text=True).stdout.strip()
-    with tempfile.TemporaryDirectory() as tmp:
-        load0 = os.getloadavg()[0]
-        t0 = time.perf_counter()
-        p = subprocess.run(["/usr/bin/time", "-v", str(exe), "reproduce", "--out", str(Path(tmp) / "repro50"),
-                            "--quiet"], check=True, cwd=str(REPO), capture_output=True, text=True)
-        wall = time.perf_counter() - t0
+    load0 = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    p = subprocess.run(["/usr/bin/time", "-v", str(exe), "reproduce", "--out", str(out), "--quiet"], check=True,
+                       cwd=str(REPO), capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - t0
     fields = dict(line.strip().rsplit(": ", 1) for line in p.stderr.splitlines() if ": " in line)
     return {"wall_s": wall, "load_before": load0, "load_after": os.getloadavg()[0],
-            "other_python": max(0, int(others or 1) - 1),
             "max_rss_mb": int(fields.get("Maximum resident set size (kbytes)", 0)) / 1024,
             "cpu_s": float(fields.get("User time (seconds)", 0)) + float(fields.get("System time (seconds)", 0))}
+
+
+def _without_timings(value):
+    """A metrics.json's content without what differs between two runs of the same code: timings and the folder."""
+    if isinstance(value, dict):
+        return {k: _without_timings(v) for k, v in value.items() if k not in ("wall_s", "cpu_s", "out")}
+    if isinstance(value, list):
+        return [_without_timings(v) for v in value]
+    return value
+
+
+def reproduce_case() -> dict:
+    """``nf-pin reproduce`` at its defaults twice in a row, numba's cache in a new empty folder
+    (``NUMBA_CACHE_DIR``): ``fresh``, the first run on the empty cache (a fresh install: every
+    kernel compiled and saved), then ``warm``, the same command loading those kernels; each timed by
+    :func:`_timed_reproduce`. ``ratio`` = fresh wall / warm wall; ``same_metrics``: the two
+    metrics.json are equal but for the timings."""
+    others = subprocess.run(["pgrep", "-c", "python"], capture_output=True, text=True).stdout.strip()
+    out: dict = {"other_python": max(0, int(others or 1) - 1)}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba-cache"))
+        for kind in ("fresh", "warm"):
+            out[kind] = _timed_reproduce(Path(tmp) / kind, env)
+        fresh, warm = (json.loads((Path(tmp) / kind / "metrics.json").read_text()) for kind in ("fresh", "warm"))
+        out["same_metrics"] = _without_timings(fresh) == _without_timings(warm)
+    out["ratio"] = out["fresh"]["wall_s"] / out["warm"]["wall_s"]
+    return out
+
+
+def reproduce_table(rep: dict) -> list[str]:
+    return ["", "`nf-pin reproduce --out DIR` at its defaults, twice in a row with numba's cache in a new empty "
+            "folder (`NUMBA_CACHE_DIR`): fresh = the first run (a fresh install: every kernel compiled and cached, "
+            "the NF kernels by the identification tasks, one per worker, while the other runs go on), warm = the "
+            "second (every kernel loaded):", "",
+            "| run | wall s | CPU s | peak RSS MB | load average before |", "| --- | --- | --- | --- | --- |"] + [
+            f"| {kind} | {rep[kind]['wall_s']:.1f} | {rep[kind]['cpu_s']:.1f} | {rep[kind]['max_rss_mb']:.0f} "
+            f"| {rep[kind]['load_before']:.2f} |" for kind in ("fresh", "warm")] + [
+            "", f"Fresh / warm wall: {rep['ratio']:.2f}x; the two runs' metrics.json "
+            f"{'are equal' if rep['same_metrics'] else 'DIFFER'} (timings aside)."]
 
 
 # --------------------------------------------------------------------------- league
@@ -510,13 +559,14 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a < 1 minute version (fewer repeats, shorter runs)")
     ap.add_argument("--json", action="store_true", help="also print the results as JSON")
     ap.add_argument("--reproduce", action="store_true",
-                    help="also time `nf-pin reproduce` at its defaults (about a minute)")
+                    help="also time `nf-pin reproduce` at its defaults, on an empty numba cache then warm "
+                         "(about 1.5 minutes)")
     ap.add_argument("--league", action="store_true",
                     help="also time a small league (3 tasks x every controller x 50 s on two_link) on 1 and 2 "
                          "local Dask workers (a few minutes)")
     ap.add_argument("--league-seconds", type=float, default=LEAGUE_SECONDS,
                     help=f"simulated seconds per league run (default {LEAGUE_SECONDS:g})")
-    ap.add_argument("--only", choices=("closed-loop", "gk", "league"), default=None,
+    ap.add_argument("--only", choices=("closed-loop", "gk", "league", "reproduce"), default=None,
                     help="run only this case (no results.md unless --out is given)")
     ap.add_argument("--out", type=Path, default=None,
                     help="markdown report (default benchmarks/results.md for a full run, none for --quick)")
@@ -529,7 +579,7 @@ def main(argv=None) -> int:
     res["compile"] = None if (args.quick or only) else compile_case()
     res["gk"] = gk_cases(args.quick) if only in (None, "gk") else []
     res["league"] = league_case(args.league_seconds) if (args.league or only == "league") else None
-    res["reproduce"] = reproduce_case() if args.reproduce else None
+    res["reproduce"] = reproduce_case() if (args.reproduce or only == "reproduce") else None
     res["machine"]["loadavg_end"] = list(os.getloadavg())
     res["wall_s"] = time.perf_counter() - t0
     m = res["machine"]

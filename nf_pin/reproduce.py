@@ -199,21 +199,29 @@ def _run(job: Job) -> JobOutcome:
     return dataclasses.replace(outcome, job=job, gain_condition=gc)
 
 
+#: Simulated seconds of the run that compiles an NF controller's kernels after its identification.
+COMPILE_RUN_S = 0.005
+
+
 def _task(kind: str, arg):
     """One call of the reproduction's batches, in a worker: ``("run", Job)`` a run (:func:`_run`),
     ``("verify", (arm, lock_joints, samples, seed))`` the property checks,
-    ``("identify", (arm, lock_joints, controller, options, path))`` a T-S model identified with the
+    ``("identify", (arm, lock_joints, controller, options, path, job))`` a T-S model identified with the
     controller's resolved identification settings (``options``: its partial settings, the run's seed
-    in them), saved to ``path`` (returns the JSON-ready summary of the identification)."""
+    in them), saved to ``path``, then ``job`` (the controller's first run) for :data:`COMPILE_RUN_S`
+    simulated seconds, which compiles the controller's kernels into numba's cache (or loads them) in
+    this worker while the other runs go on, before the batch of the NF runs starts; returns the
+    JSON-ready summary of the identification."""
     if kind == "run":
         return _run(arg)
     if kind == "verify":
         spec, lock, samples, seed = arg
         return verify_properties(nominal_arm(spec, lock), samples=samples, seed=seed)
-    spec, lock, c, options, path = arg
+    spec, lock, c, options, path, job = arg
     arm = nominal_arm(spec, lock)
     ident = identify(arm, settings=resolve(c, arm, preset=options).identify, free_run_check=False)
     ident.model.save(path)
+    _run(dataclasses.replace(job, duration=min(job.duration, max(COMPILE_RUN_S, 2 * job.dt))))
     return jsonable(_ident_summary(ident))
 
 
@@ -231,14 +239,17 @@ def _share(grids: dict, scenario: str, result) -> None:
 
 def _batches(config: ReproduceConfig, tmp: Path, bar: Progress) -> tuple:
     """Everything that runs on the workers, in two batches of :func:`~nf_pin.runner.run_batch`: the
-    property checks, the identifications and the runs without a T-S model; then the NF runs on the
-    models just saved. Returns the property report, the identification summaries and the jobs with
-    their outcomes (in job order)."""
+    identifications (each compiling its controller's kernels, the longest compilations of a fresh
+    install, one controller per worker), the property checks and the runs without a T-S model; then
+    the NF runs on the models just saved, their kernels in numba's cache. Returns the property
+    report, the identification summaries and the jobs with their outcomes (in job order)."""
     lock = tuple(config.lock_joints)
     model_paths = {c: tmp / f"model_{c}.npz" for c in config.controllers if CONTROLLERS[c].needs_model}
     jobs = _jobs(config, model_paths)
-    first = ([("verify", (config.arm, lock, config.verify_samples, config.seed))]
-             + [("identify", (config.arm, lock, c, _options(config, c), path)) for c, path in model_paths.items()]
+    first_run = {c: next(j for j in jobs if j.controller == c) for c in model_paths}
+    first = ([("identify", (config.arm, lock, c, _options(config, c), path, first_run[c]))
+              for c, path in model_paths.items()]
+             + [("verify", (config.arm, lock, config.verify_samples, config.seed))]
              + [("run", j) for j in jobs if j.model is None])
     second = [("run", j) for j in jobs if j.model is not None]
     by_job: dict = {}
@@ -264,8 +275,8 @@ def _batches(config: ReproduceConfig, tmp: Path, bar: Progress) -> tuple:
     values = run_batch(first, fn=_task, executor=ProcessExecutor(config.jobs), on_result=done(first))
     if second:
         run_batch(second, fn=_task, executor=ProcessExecutor(config.jobs), on_result=done(second))
-    report = values[0]
-    identification = dict(zip(model_paths, values[1:1 + len(model_paths)]))
+    report = values[len(model_paths)]
+    identification = dict(zip(model_paths, values[:len(model_paths)]))
     return report, identification, jobs, [by_job[id(j)] for j in jobs]
 
 
