@@ -40,6 +40,7 @@ The tracking quality is not measured here, only the cost.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import platform
@@ -440,12 +441,18 @@ def _without_timings(value):
     return value
 
 
+def metrics_digest(metrics: dict) -> str:
+    """sha256 (first 16 hex digits) of a metrics.json's content without its timings (:func:`_without_timings`)."""
+    return hashlib.sha256(json.dumps(_without_timings(metrics), sort_keys=True).encode()).hexdigest()[:16]
+
+
 def reproduce_case() -> dict:
     """``nf-pin reproduce`` at its defaults twice in a row, numba's cache in a new empty folder
     (``NUMBA_CACHE_DIR``): ``fresh``, the first run on the empty cache (a fresh install: every
     kernel compiled and saved), then ``warm``, the same command loading those kernels; each timed by
     :func:`_timed_reproduce`. ``ratio`` = fresh wall / warm wall; ``same_metrics``: the two
-    metrics.json are equal but for the timings."""
+    metrics.json are equal but for the timings; ``metrics_digest``: a hash of the warm run's (the timings
+    aside), to compare the results of two versions of the code run apart."""
     others = subprocess.run(["pgrep", "-c", "python"], capture_output=True, text=True).stdout.strip()
     out: dict = {"other_python": max(0, int(others or 1) - 1)}
     with tempfile.TemporaryDirectory() as tmp:
@@ -454,6 +461,7 @@ def reproduce_case() -> dict:
             out[kind] = _timed_reproduce(Path(tmp) / kind, env)
         fresh, warm = (json.loads((Path(tmp) / kind / "metrics.json").read_text()) for kind in ("fresh", "warm"))
         out["same_metrics"] = _without_timings(fresh) == _without_timings(warm)
+        out["metrics_digest"] = metrics_digest(warm)
     out["ratio"] = out["fresh"]["wall_s"] / out["warm"]["wall_s"]
     return out
 
@@ -467,7 +475,7 @@ def reproduce_table(rep: dict) -> list[str]:
             f"| {kind} | {rep[kind]['wall_s']:.1f} | {rep[kind]['cpu_s']:.1f} | {rep[kind]['max_rss_mb']:.0f} "
             f"| {rep[kind]['load_before']:.2f} |" for kind in ("fresh", "warm")] + [
             "", f"Fresh / warm wall: {rep['ratio']:.2f}x; the two runs' metrics.json "
-            f"{'are equal' if rep['same_metrics'] else 'DIFFER'} (timings aside)."]
+            f"{'are equal' if rep['same_metrics'] else 'DIFFER'} (timings aside; digest {rep['metrics_digest']})."]
 
 
 # --------------------------------------------------------------------------- league
@@ -594,6 +602,9 @@ def main(argv=None) -> int:
         print(f"\nwritten to {out}")
     if args.json:
         print(json.dumps(res, indent=2))
+    if res["reproduce"] and not res["reproduce"]["same_metrics"]:  # compiled and cached kernels disagree
+        print("the fresh and the warm `nf-pin reproduce` wrote different metrics", file=sys.stderr)
+        return 1
     return 0
 
 
