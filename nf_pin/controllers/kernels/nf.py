@@ -253,7 +253,9 @@ def nf_law_into(x, ref, p, u, dz):
     dz : (2n + n n_a,) out: ``z' = (\hat q', d/dt \hat q', vec \dot{\hat W})`` (Eqs. (20), (23), (29)):
         ``d/dt \hat q' = -\hat h`` (Eq. (23) imposed) or, with ``p.ts_model``, Eq. (20) driven by ``u_I``.
 
-    Without an optional term this is :func:`nf_plain_law_into`. With ``p.shaped`` the rows
+    Without an optional term this is the law (29) of :func:`nf_plain_law_into`. The part of the law without the
+    optional terms (the signals, the rows of Eq. (29), the T-S x-hat) takes the parameter fields it reads, not
+    the parameter tuple, so that it is one compiled function for both kernels. With ``p.shaped`` the rows
     ``V_j = g_j (S_{e,j} Y^T + \sigma (W_0 - \hat W)_j \Sigma)`` are formed first and multiplied by ``\Gamma``
     once, all rows together (:func:`nf_rows_gamma`); with ``p.c_merge`` (``\Gamma_c = \Gamma``) the composite
     term joins ``V`` before that product, so that ``\Gamma`` is applied once per evaluation.
@@ -664,13 +666,13 @@ def nf_pack(p: NFParams | NFPlainParams) -> np.ndarray:
     return np.concatenate([head] + chunks)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")  # typed at each call site (i is a literal): no compile of its own
 def _vec(P, i):
     o = int(P[3 * i])
     return P[o:o + int(P[3 * i + 1])]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")  # typed at each call site (i is a literal): no compile of its own
 def _mat(P, i):
     o, r, c = int(P[3 * i]), int(P[3 * i + 1]), int(P[3 * i + 2])
     return P[o:o + r * c].reshape((r, c))
