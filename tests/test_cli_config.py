@@ -9,6 +9,7 @@ import tomllib
 
 from nf_pin.cli.main import main
 from nf_pin.controllers.presets import PRESETS
+from nf_pin.controllers.resolve import SHIPPED_PRESETS_DIR
 from nf_pin.controllers.registry import CONTROLLER_NAMES
 
 
@@ -32,16 +33,23 @@ def test_config_toml_is_a_preset_file_that_reads_back(capsys, tmp_path):
     assert main(["config", "two_link", "--controller", "nf", "--toml"]) == 0
     text = capsys.readouterr().out
     doc = tomllib.loads(text)
-    assert doc["controller"] == "nf" and doc["settings"]["composite"]["kappa"] == PRESETS["nf"].composite.kappa
+    # the two-link arm's default is the shipped preset nf-two_link (matched by the arm's dynamics)
+    shipped = tomllib.loads((SHIPPED_PRESETS_DIR / "nf-two_link.toml").read_text())
+    assert doc["controller"] == "nf" and doc["settings"]["composite"]["kappa"] == shipped["settings"]["composite"]["kappa"]
+    assert doc["settings"]["composite"]["kappa"] != PRESETS["nf"].composite.kappa
     path = tmp_path / "nf.toml"
     path.write_text(text)
     whole = _json(capsys, ["config", "two_link", "--controller", "nf", "--json"])
     whole.pop("source", None)  # a matched shipped preset says so; the file's settings are its values
     assert _json(capsys, ["config", "two_link", "--preset", str(path), "--json"]) == whole
-    # a partial preset: one field of one term changed, everything else resolved as before
+    # a partial preset: one field of one term changed over the controller's own default (a preset file is read
+    # over nf's generic default, not over the shipped preset the arm's dynamics match), the rest as without it
+    path.write_text('controller = "nf"\n')
+    generic = _json(capsys, ["config", "two_link", "--preset", str(path), "--json"])
+    assert generic["composite"]["kappa"] == PRESETS["nf"].composite.kappa and "source" not in generic
     path.write_text('controller = "nf"\n\n[settings.composite]\nkappa = 50.0\n')
     part = _json(capsys, ["config", "two_link", "--preset", str(path), "--json"])
-    assert part["composite"]["kappa"] == 50.0 and {**part, "composite": whole["composite"]} == whole
+    assert part["composite"]["kappa"] == 50.0 and {**part, "composite": generic["composite"]} == generic
 
 
 @pytest.mark.parametrize("text, message", [

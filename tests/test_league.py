@@ -310,7 +310,12 @@ def test_the_shipped_presets_were_tuned_with_one_budget_and_resolve_on_their_arm
         words = command.group(1).split()
         controller, arm = words[2], words[3]
         assert f.stem == f"{controller}-{arm}" and words[words.index("--out") + 1] == f"nf_pin/presets/{f.name}"
-        budgets.add(" ".join(w for w in words[4:] if w not in ("--out", f"nf_pin/presets/{f.name}")))
+        flags = words[4:]
+        for option in ("--out", "--workers", "--scheduler"):  # where it ran and wrote, not the budget
+            if option in flags:
+                i = flags.index(option)
+                flags = flags[:i] + flags[i + 2:]
+        budgets.add(" ".join(flags))
         preset = league_preset(f.stem)
         assert preset.controller == controller and preset.label == f"{controller}@{f.stem}"
         assert Path(preset.source) == f
