@@ -42,7 +42,7 @@ PRESETS: dict[str, NFSettings] = {
     # nf-pin's default on every arm (docs/controller.md, Secs. 4-5, 11-12: the measurements behind each term): the
     # local fit with b_i, rates x0.1, x-hat(0) = x_d(0), the reference x-hat (23), max-entry ||Y||; W(0) fitted
     # along the task to the nominal arm's inverse dynamics; the whitened Gamma plus 30 on the bias block; the leak
-    # per block; a 5 s warm-up of the rates; the composite term in its integral form (memory 1/beta = 1.5 s,
+    # per block; a 5 s warm-up of the rates; the composite term in its integral form (forgetting rate beta = 1.5 /s,
     # lambda = 100 /s, the identified weights as the bracket model, kappa = 135, on from 1 s to full at 3 s), with
     # which the leak is nearly off (sigma = 1e-6). No per-joint rate factor; K, r, rates from the gain rule on
     # every arm (the paper's arm included). A shipped preset tuned on an arm of the same dynamics replaces these

@@ -320,8 +320,8 @@ class Composite(_Checked):
     r"""The torque-prediction-error term added to Eq. (29) (:func:`nf_pin.controllers.nf_adaptive.composite_law`).
 
     ``lam`` the filter's ``\lambda`` (1/s), ``kappa`` its gain, ``gamma`` its ``\Gamma_c`` (the law's,
-    ``I`` or the whitened task covariance), ``memory`` the integral form's ``1/\beta`` (s; 0: the
-    instantaneous form), ``onset`` ``(t_0, t_1)`` (s: off before ``t_0``, full from ``t_1``),
+    ``I`` or the whitened task covariance), ``memory`` the integral form's forgetting rate ``\beta`` (1/s:
+    ``R' = -\beta R + Y_f Y_f^T``, so 1.5 forgets in 0.67 s; 0: the instantaneous form), ``onset`` ``(t_0, t_1)`` (s: off before ``t_0``, full from ``t_1``),
     ``scale`` the row gain (the warm-up ``\phi(t)`` or 1). The bracket model is the identified
     weights (35).
     """
