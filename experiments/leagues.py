@@ -542,17 +542,38 @@ def git_commit() -> str:
         return "unknown"
 
 
-def league_table(runs: list) -> list:
-    """The league's rows (:func:`summarise`) as Markdown lines."""
+def effort_ratios(bench_dir: Path) -> dict:
+    """Row label -> the runs' ``effort_ratio_max`` (max_j max_t |tau_j| / effort_j) from the league's store table."""
+    table = bench_dir / "results.parquet"
+    if not table.is_file():
+        return {}
+    import pyarrow.parquet as pq  # the store's own format (a dependency of nf-pin)
+
+    t = pq.read_table(table, columns=["controller", "effort_ratio_max"]).to_pydict()
+    out: dict = {}
+    for label, value in zip(t["controller"], t["effort_ratio_max"]):
+        if isinstance(value, (int, float)) and math.isfinite(value):
+            out.setdefault(label, []).append(float(value))
+    return out
+
+
+def league_table(runs: list, effort: dict | None = None) -> list:
+    """The league's rows (:func:`summarise`) as Markdown lines; ``effort``: :func:`effort_ratios`."""
     rows, tasks = row_names(runs), task_names(runs)
-    lines = ["| row | tracks | diverged | beats PD | median | p90 | worst |", "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = ["| row | tracks | diverged | beats PD | median | p90 | worst | peak torque / URDF effort (median, max) |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    # the whole run's max |tau_j| / effort_j (the t = 0 transient included): the suites' plants do not saturate
+    # (torque_limit "none"), so this is the torque the controller asked for
+    effort = effort or {}
     for c in summarise(league_rows(runs), rows, tasks):
         n = c["runs"]
         tracked = round(c["tracking_fraction"] * n) if n else 0
         div = round(c["diverged_fraction"] * n) if n else 0
         beats = "-" if c["beats_pd_fraction"] is None else f"{100 * c['beats_pd_fraction']:.0f} %"
+        e = sorted(effort.get(c["controller"], []))
+        shown_e = f"{_g(e[len(e) // 2])}, {_g(e[-1])}" if e else "-"
         lines.append(f"| {c['controller']} | {tracked}/{n} | {div} | {beats} | {_g(c['median'])} | {_g(c['p90'])} | "
-                     f"{_g(c['worst'])} |")
+                     f"{_g(c['worst'])} | {shown_e} |")
     return lines
 
 
@@ -574,7 +595,7 @@ def report(args) -> int:
         else:
             crit = criteria(arm, runs, min_tasks=args.min_tasks, expected_tasks=entry.get("n"))
             crit.append(one_budget([Path(f) for f in entry.get("presets", [])], row_names(runs)))
-            table = league_table(runs)
+            table = league_table(runs, effort_ratios(out / "bench" / arm))
         verdicts[arm] = crit
         sections += [f"## {arm}", ""]
         if entry:
