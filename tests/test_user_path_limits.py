@@ -96,6 +96,23 @@ def test_velocity_and_position_checks_against_an_independent_computation():
     assert not limits_broken({"velocity_limit_exceeded": {"joints": [1], "max_ratio": 2.0, "until": 0.2}})
 
 
+@pytest.mark.slow  # two 10 s two_link runs: about 6 s
+def test_a_placeholder_effort_limit_is_reported_not_failed(capsys):
+    """The shipped two_link's 5000 N m are 22.7 x its gravity torque, a placeholder (auto: the ideal plant): the
+    tuned default nf's 12.6 x them at t = 0 (stiff gains on Eq. (32)'s 1 rad initial error) is a note, exit 0;
+    saturated at them (--torque-limit urdf) the run tracks. An actuator's limit (ur5, above) still fails the run."""
+    code = main(["simulate", "two_link", "--duration", "10", "--json"])
+    out, err = capsys.readouterr()
+    data = json.loads(out)
+    ex = data["effort_limit_exceeded"]
+    assert code == 0 and data["status"] == "tracking" and 5 < ex["max_ratio"] < 30, err
+    assert "note: max |torque|" in err and "a placeholder rather than an actuator's" in err and "limit:" not in err
+    assert max(data["tau_peak_after1"]) < 5000.0
+    code = main(["simulate", "two_link", "--duration", "10", "--torque-limit", "urdf", "--json"])
+    sat = json.loads(capsys.readouterr()[0])
+    assert code == 0 and sat["status"] == "tracking" and sat["saturated_fraction"] > 0
+
+
 def test_continuous_joints_have_no_position_limit(tmp_path):
     text = (Path(__file__).resolve().parents[1] / "urdf" / "two_link.urdf").read_text()
     path = tmp_path / "cont.urdf"

@@ -296,9 +296,18 @@ def run(args: argparse.Namespace) -> int:
     elif fig["status"] == "failed to track":  # bounded but not tracking (metrics.tracking_status): not a usable result
         print(f"nf-pin simulate: failed to track: {fig['status_reason']}", file=sys.stderr)
         code = 1
+    # --torque-limit auto found the URDF's effort limits a placeholder (above ACTUATOR_RATIO x gravity: the shipped
+    # two_link's 5000 N m), not an actuator's: the ideal plant runs, and a torque above them is reported, not a failure
+    placeholder = args.torque_limit_default and args.torque_limit is None and fig.get("effort_limit_exceeded")
     for note in limit_notes(fig):  # a torque, speed or angle the arm cannot produce: not a usable result either
-        hint = " (the default --torque-limit auto saturates it)" if note.startswith("max |torque|") else ""
+        torque = note.startswith("max |torque|")
+        if torque and placeholder:
+            print(f"nf-pin simulate: note: {note.replace(': a real arm cannot apply it', '')}; this arm's URDF "
+                  "effort limits are above 10 x its gravity torque, a placeholder rather than an actuator's, so "
+                  "the default plant is ideal (--torque-limit urdf saturates at them)", file=sys.stderr)
+            continue
+        hint = " (the default --torque-limit auto saturates it)" if torque else ""
         print(f"nf-pin simulate: {'note' if 'initial transient' in note else 'limit'}: {note}{hint}", file=sys.stderr)
-    if limits_broken(fig):
+    if limits_broken({**fig, "effort_limit_exceeded": None} if placeholder else fig):
         code = 1
     return code
