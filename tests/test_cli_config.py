@@ -88,9 +88,11 @@ def test_nf_by_name_and_by_path_give_the_same_run_to_the_last_digit(capsys):
     b = _json(capsys, ["simulate", "urdf/two_link.urdf", *argv])
     assert a["settings"] == b["settings"] == _json(capsys, ["config", "two_link", "--controller", "nf", "--json"])
     assert a["rms_last10"] == b["rms_last10"] and a["tau_max"] == b["tau_max"]
-    # measured: (0.1397494404783605, 0.0499605519405495) rad
-    assert a["rms_last10"][0] == pytest.approx(0.1397, abs=2e-3)
-    assert a["rms_last10"][1] == pytest.approx(0.0500, abs=2e-3)
+    # both loads match the shipped preset nf-two_link by the arm's dynamics; measured on 8 s of fig4 (the last
+    # window holds the initial transient): (0.05522188250327407, 0.034279861739450745) rad
+    assert a["settings"]["source"] == "preset nf-two_link: the arm's dynamics match"
+    assert a["rms_last10"][0] == pytest.approx(0.0552, abs=2e-3)
+    assert a["rms_last10"][1] == pytest.approx(0.0343, abs=2e-3)
 
 
 def test_a_readings_preset_sits_between_the_paper_and_each_reading():

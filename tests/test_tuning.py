@@ -324,7 +324,11 @@ def test_an_nf_preset_from_tune_runs_in_simulate_and_bench(tmp_path, capsys, two
     assert main(["simulate", "two_link", "--task", str(task), "--preset", str(out), "--json"]) in (0, 1)
     run = json.loads(capsys.readouterr().out)
     assert run["controller"] == "nf"
-    assert run["settings"]["composite"]["kappa"] == pytest.approx(data["settings"]["composite"]["kappa"], rel=1e-12)
+    c_run, c_preset = run["settings"]["composite"], data["settings"]["composite"]
+    if c_preset is False:  # the best trial switched the term off: so does the run
+        assert c_run is False
+    else:
+        assert c_run["kappa"] == pytest.approx(c_preset["kappa"], rel=1e-12)
     np.testing.assert_allclose(run["settings"]["K"], data["settings"]["K"], rtol=1e-12)
     # the preset's train task run by simulate scores the best trial's error (within the CLI's 10 ms record)
     assert max(run["rms_last10"]) == pytest.approx(study["best"]["errors"][0], rel=2e-2)

@@ -123,8 +123,8 @@ def run(args: argparse.Namespace) -> int:
     # what the model is for: the variant asked (--for), else the one its settings match (none: custom);
     # simulate / animate / reproduce refuse it for another variant (nf_pin.runner.check_model)
     suited = (args.variant,) if args.variant else suited_controllers(res.model)
-    if len(suited) == 1:
-        res.model.info["for"] = suited[0]
+    if len(suited) == 1 or DEFAULT_CONTROLLER in suited:  # nf and nf-identified are identified the same way
+        res.model.info["for"] = DEFAULT_CONTROLLER if DEFAULT_CONTROLLER in suited else suited[0]
     record_verdict(res.model, model_verdict(res))  # simulate --model refuses a model marked not usable
     res.model.save(out)
     summary = summarize(res, out)
@@ -159,6 +159,7 @@ def summarize(res, out) -> dict:
         "closed_loop": None if res.closed_loop is None else res.closed_loop.to_dict(),
         "gk_converged": bool(res.clustering.converged), "gk_iterations": int(res.clustering.n_iter),
         "wall_s": res.wall_s, "out": str(out), "for": res.model.info.get("for"),
+        "suited": list(suited_controllers(res.model)),
         "clustering_space": res.settings.get("clustering_space"),
         "consequent_constraint": res.settings.get("consequent_constraint"),
         "excitation": res.settings.get("excitation"),
@@ -213,7 +214,7 @@ def format_summary(s: dict) -> str:
     lines.append("verdict                : " + ("usable for the NF controller" if v["usable"] else
                                                "NOT usable for the NF controller: " + "; ".join(v["reasons"])))
     if s.get("for"):
-        other = [c for c in MODEL_CONTROLLERS if c != s["for"]]
+        other = [c for c in MODEL_CONTROLLERS if c not in s.get("suited", (s["for"],))]
         default = " (the controller nf-pin simulate runs by default)" if s["for"] == DEFAULT_CONTROLLER else ""
         lines.append(f"model for              : {s['for']}{default}; simulate refuses it for "
                      f"{' / '.join(other)}: `nf-pin identify {s.get('arm_spec') or s['arm']} --for {other[0]} "
