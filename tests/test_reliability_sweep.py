@@ -160,7 +160,7 @@ def test_ctrl_c_on_a_local_cluster_sweep_prints_one_line(tmp_path, sig):
     """SIGINT (what a terminal's Ctrl-C does) or SIGTERM to the whole process group while the workers run
     points: "interrupted", exit 130, and no traceback or leaked-resource warning from any worker."""
     spec = tmp_path / "spec.toml"
-    spec.write_text(SPEC.replace("duration = 1.0", "duration = 20.0"))
+    spec.write_text(SPEC.replace("duration = 1.0", "duration = 200.0"))
     proc = subprocess.Popen([sys.executable, "-m", "nf_pin.cli.main", "sweep", str(spec), "--out", str(tmp_path / "o"),
                              "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True, cwd=ROOT)
