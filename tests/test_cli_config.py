@@ -9,8 +9,8 @@ import tomllib
 
 from nf_pin.cli.main import main
 from nf_pin.controllers.presets import PRESETS
-from nf_pin.controllers.resolve import SHIPPED_PRESETS_DIR
 from nf_pin.controllers.registry import CONTROLLER_NAMES
+from nf_pin.controllers.resolve import SHIPPED_PRESETS_DIR
 
 
 def _json(capsys, argv) -> dict:
@@ -35,7 +35,8 @@ def test_config_toml_is_a_preset_file_that_reads_back(capsys, tmp_path):
     doc = tomllib.loads(text)
     # the two-link arm's default is the shipped preset nf-two_link (matched by the arm's dynamics)
     shipped = tomllib.loads((SHIPPED_PRESETS_DIR / "nf-two_link.toml").read_text())
-    assert doc["controller"] == "nf" and doc["settings"]["composite"]["kappa"] == shipped["settings"]["composite"]["kappa"]
+    kappa = doc["settings"]["composite"]["kappa"]
+    assert doc["controller"] == "nf" and kappa == shipped["settings"]["composite"]["kappa"]
     assert doc["settings"]["composite"]["kappa"] != PRESETS["nf"].composite.kappa
     path = tmp_path / "nf.toml"
     path.write_text(text)

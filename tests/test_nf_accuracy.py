@@ -201,8 +201,8 @@ def test_task_gamma_is_spd_keeps_the_mean_gain_and_adds_the_bias_block(model, ar
 
 def test_the_default_nf_is_the_recipe(arm):
     sc = paper_scenario("fig2", arm, duration=1.0)
-    c = make_controller("nf", arm, scenario=sc)
-    plain = make_controller("nf", arm, scenario=sc, initial_weights="identified", gamma=None, leak=None,
+    c = make_controller("nf", arm, scenario=sc, preset={})
+    plain = make_controller("nf", arm, scenario=sc, preset={}, initial_weights="identified", gamma=None, leak=None,
                             rate_factors=None, warmup=None)
     np.testing.assert_array_equal(c.rates, plain.rates)  # the paper's c_j, times rate_factors in the law
     # the composite law's sigma (Sec. 12), no per-joint rate factor
@@ -229,10 +229,10 @@ def test_other_arms_get_the_same_law():
     n = ur5.n
     model = TSModel(centers=np.zeros((1, 2 * n)), widths=np.ones((1, 2 * n)), A_bar=np.zeros((1, n, 2 * n)),
                     B_bar=np.eye(n)[None], b_bar=np.zeros((1, n)))
-    c = make_controller("nf", ur5, model=model)
+    c = make_controller("nf", ur5, model=model, preset={})
     assert c.gamma is not None and np.all(c.rate_factors == 1.0) and c.leak is not None and c.warmup is not None
     assert c.composite is not None and not np.allclose(c.W_init, c.W_model)
-    forced = make_controller("nf", ur5, model=model, gamma=None, rate_factors=(1.0, 2.0))
+    forced = make_controller("nf", ur5, model=model, preset={}, gamma=None, rate_factors=(1.0, 2.0))
     assert forced.gamma is None and forced.rate_factors.tolist() == [1.0] + [2.0] * (n - 1)
 
 

@@ -220,7 +220,7 @@ def test_bad_composite_options_are_refused_in_one_line(model, bad):
 
 def test_the_default_nf_has_the_composite_law_on_every_arm(arm):
     sc = paper_scenario("fig2", arm, duration=1.0)
-    c = make_controller("nf", arm, scenario=sc)
+    c = make_controller("nf", arm, scenario=sc, preset={})  # the rule; shipped presets may switch it off
     nf = PRESETS["nf"]
     assert c.composite is not None and c.composite["memory"] == nf.composite.memory > 0
     assert c.sigma == nf.law.sigma and c.rate_factors.tolist() == [1.0] * c.n  # no per-joint rate factor
@@ -233,7 +233,7 @@ def test_the_default_nf_has_the_composite_law_on_every_arm(arm):
     n = ur5.n
     one_rule = TSModel(centers=np.zeros((1, 2 * n)), widths=np.ones((1, 2 * n)), A_bar=np.zeros((1, n, 2 * n)),
                        B_bar=np.eye(n)[None], b_bar=np.zeros((1, n)))
-    other = make_controller("nf", ur5, model=one_rule)
+    other = make_controller("nf", ur5, model=one_rule, preset={})
     assert other.composite is not None and other.sigma == nf.law.sigma  # one law on every arm
 
 

@@ -191,7 +191,9 @@ def test_an_edited_copy_of_the_paper_arm_follows_the_rule(tmp_path, two_link):
     assert arm.name == "two_link" and not is_paper_arm(arm)
     rule = gain_rule(arm)
     assert not rule.paper_arm and rule.K[0] != 100.0
-    s, p = resolve("nf", arm), resolve("nf", two_link)
+    # the rule (no shipped preset: preset={}); the two-link arm's own default is its shipped preset
+    s, p = resolve("nf", arm, preset={}), resolve("nf", two_link, preset={})
+    assert resolve("nf", arm).source == "" and resolve("nf", two_link).source.startswith("preset nf-two_link")
     # one law on every arm: the same terms and law fields, only the gain rule's numbers differ
     assert s.terms == p.terms == tuple(TERMS) and s.law.rate_factors is None and s.law.sigma == p.law.sigma
     assert s.override({"K": p.law.K, "rates": p.law.rates}) == p
@@ -209,11 +211,11 @@ def test_every_controller_resolves_the_same_settings_by_name_and_by_path(name, t
 def test_resolved_nf_settings_carry_the_arms_gains(two_link):
     ur5 = Arm.load("ur5")
     rule = gain_rule(ur5)
-    s = resolve("nf", ur5)
+    s = resolve("nf", ur5, preset={})  # the rule; without preset={} the shipped nf-ur5 (tuned factors on it)
     np.testing.assert_array_equal(s.law.K, rule.K)
     np.testing.assert_array_equal(s.law.rates, rule.rates)
     assert s.terms == PRESETS["nf"].terms and s.law.rate_factors is None  # the same law as on the paper's arm
-    p = resolve("nf", two_link)
+    p = resolve("nf", two_link, preset={})
     free = gain_rule(two_link, paper_override=False)  # the rule, not the paper's (100, 80), on its own arm too
     assert p.law.K == pytest.approx((80.0 / 6.26 * 35.02, 80.0)) and p.law.K == tuple(free.K.tolist())
     assert p.law.rates == tuple(free.rates.tolist()) and p.composite == PRESETS["nf"].composite

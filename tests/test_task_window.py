@@ -53,7 +53,7 @@ def task(arm):
 @pytest.fixture(scope="module")
 def run30(arm, task):
     scenario = task.scenario(arm, duration=30.0)
-    return scenario, make_controller("nf", arm, scenario=scenario)
+    return scenario, make_controller("nf", arm, scenario=scenario, preset={})
 
 
 def sinusoids(omegas) -> SinusoidTrajectory:
@@ -103,7 +103,7 @@ def test_the_paper_reference_keeps_its_2pi_window_and_sampling(arm):
     assert task_samples(1e4) == MAX_TASK_SAMPLES  # a long run: the stride grows, the cost does not
     window, record = task_window(traj, None)  # no run known: the reference's period, and it says so
     assert window == 2 * math.pi and record["duration_s"] is None and "not known" in record["note"]
-    c = make_controller("nf", arm)
+    c = make_controller("nf", arm, preset={})
     rec = c.parameters()["accuracy"]["task_window"]
     assert rec["window_s"] == 2 * math.pi and rec["duration_s"] is None and rec["samples"] == 1257
 
@@ -191,7 +191,7 @@ def test_rk4s_edge_is_where_the_recorded_composite_rate_puts_it(arm):
     sc = paper_scenario("fig2", arm, duration=8.0)
     for kappa in (2000.0, 300.0):
         comp = {"lam": 100.0, "kappa": kappa, "gamma": "law", "memory": 1.5, "onset": (1.0, 3.0), "scale": "warmup"}
-        c = make_controller("nf", arm, scenario=sc, composite=comp)
+        c = make_controller("nf", arm, scenario=sc, preset={}, composite=comp)
         rate = c.parameters()["accuracy"]["stiffness"]["composite_rate"]
         with pytest.raises(InvalidInputError):
             simulate(sc, c, dt=3.1 / rate)
@@ -205,7 +205,7 @@ def test_kappa_is_capped_at_build_for_rk4_and_recorded(arm, task, run30):
     rate_per_kappa = c.parameters()["accuracy"]["stiffness"]["composite_rate"] / 135.0
     asked = 4.0 * RK4 / REFERENCE_DT / rate_per_kappa  # 4 x RK4's limit at 1 ms
     composite = {"lam": 100.0, "kappa": asked, "gamma": "law", "memory": 1.5, "onset": (1.0, 3.0), "scale": "warmup"}
-    strong = make_controller("nf", arm, scenario=scenario, composite=composite)
+    strong = make_controller("nf", arm, scenario=scenario, preset={}, composite=composite)
     st_ = strong.parameters()["accuracy"]["stiffness"]
     assert st_["composite_kappa_capped"] and st_["composite_kappa_asked"] == pytest.approx(asked)
     used = asked * KAPPA_MARGIN / 4.0
@@ -217,7 +217,7 @@ def test_kappa_is_capped_at_build_for_rk4_and_recorded(arm, task, run30):
 
 def test_a_step_outside_rk4s_region_is_refused_in_one_line(arm, capsys):
     sc = paper_scenario("fig2", arm, duration=1.0)
-    c = make_controller("nf", arm, scenario=sc)
+    c = make_controller("nf", arm, scenario=sc, preset={})
     limit = c.max_stable_dt()
     st_ = c.parameters()["accuracy"]["stiffness"]
     assert limit == pytest.approx(RK4 / st_["composite_rate"]) and 2e-3 < limit < 2e-2  # fig2: 6.4 ms
@@ -227,7 +227,10 @@ def test_a_step_outside_rk4s_region_is_refused_in_one_line(arm, capsys):
     text = str(err.value)
     assert "\n" not in text and "--dt" in text and "kappa" in text and f"{st_['composite_rate']:.4g}" in text
     assert make_controller("pd", arm).max_stable_dt() == math.inf
-    code = main(["simulate", "two_link", "--controller", "nf", "--duration", "1", "--dt", f"{dt:.6f}"])
+    # the command line's default on the two-link arm is the shipped preset nf-two_link (its own kappa, limit)
+    limit_default = make_controller("nf", arm, scenario=sc).max_stable_dt()
+    dt_cli = f"{1.05 * limit_default:.6f}"
+    code = main(["simulate", "two_link", "--controller", "nf", "--duration", "1", "--dt", dt_cli])
     out = capsys.readouterr()
     assert code == 2 and "composite" in out.err and "Traceback" not in out.err
 

@@ -120,7 +120,8 @@ def check_option_names(name: str, options) -> None:
 
 
 def legacy_nf_options(options: Mapping) -> dict:
-    """``make_controller``'s NF keyword options as a partial :meth:`~nf_pin.controllers.settings.NFSettings.override` dict.
+    """``make_controller``'s NF keyword options as a partial
+    :meth:`~nf_pin.controllers.settings.NFSettings.override` dict.
 
     The law's fields and ``identify`` (a dict) pass as they are; the terms take their settings' form
     or the constructor's older spelling: ``initial_weights`` ``"task-nominal"`` / ``"task-model"`` /

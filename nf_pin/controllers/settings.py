@@ -321,9 +321,9 @@ class Composite(_Checked):
 
     ``lam`` the filter's ``\lambda`` (1/s), ``kappa`` its gain, ``gamma`` its ``\Gamma_c`` (the law's,
     ``I`` or the whitened task covariance), ``memory`` the integral form's forgetting rate ``\beta`` (1/s:
-    ``R' = -\beta R + Y_f Y_f^T``, so 1.5 forgets in 0.67 s; 0: the instantaneous form), ``onset`` ``(t_0, t_1)`` (s: off before ``t_0``, full from ``t_1``),
-    ``scale`` the row gain (the warm-up ``\phi(t)`` or 1). The bracket model is the identified
-    weights (35).
+    ``R' = -\beta R + Y_f Y_f^T``, so 1.5 forgets in 0.67 s; 0: the instantaneous form), ``onset``
+    ``(t_0, t_1)`` (s: off before ``t_0``, full from ``t_1``), ``scale`` the row gain (the warm-up
+    ``\phi(t)`` or 1). The bracket model is the identified weights (35).
     """
 
     SECTION = "composite"
