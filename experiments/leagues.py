@@ -41,6 +41,8 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
+import pyarrow.parquet as pq  # the league store's table format (a dependency of nf-pin)
+
 from nf_pin.atomic import write_atomically
 from nf_pin.controllers.registry import CONTROLLERS
 from nf_pin.controllers.search_space import TUNABLE
@@ -547,8 +549,6 @@ def effort_ratios(bench_dir: Path) -> dict:
     table = bench_dir / "results.parquet"
     if not table.is_file():
         return {}
-    import pyarrow.parquet as pq  # the store's own format (a dependency of nf-pin)
-
     t = pq.read_table(table, columns=["controller", "effort_ratio_max"]).to_pydict()
     out: dict = {}
     for label, value in zip(t["controller"], t["effort_ratio_max"]):

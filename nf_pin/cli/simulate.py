@@ -163,7 +163,15 @@ def _print_text(fig: dict) -> None:
               f"W(0): `nf-pin verify {fig.get('arm_spec', fig['arm'])} {gains} --v-max {fig['v_max']:.6g}` checks "
               "condition (30))")
     for note in limit_notes(fig):
-        print(f"  {'limit, t < 1 s' if 'initial transient' in note else 'LIMIT EXCEEDED'}: {note}")
+        label = ("limit, t < 1 s" if "initial transient" in note else "limit, reported" if _is_note(note)
+                 else "LIMIT EXCEEDED")
+        print(f"  {label}: {note}")
+
+
+def _is_note(note: str) -> bool:
+    """A limit note that does not break the run (:func:`~nf_pin.simulation.metrics.limits_broken`): the initial
+    transient's, or a placeholder effort limit's."""
+    return "initial transient" in note or "a placeholder rather than an actuator's" in note
 
 
 def _settings_summary(controller) -> str:
@@ -283,6 +291,10 @@ def run(args: argparse.Namespace) -> int:
         fig.update(plant_json(args))
     fig.update(model_json(controller, args.model))
     fig["arm_spec"] = arm_words(args.arm, args.lock_joints)
+    if args.torque_limit_default and args.torque_limit is None and fig.get("effort_limit_exceeded"):
+        # --torque-limit auto found the URDF's effort limits a placeholder (above ACTUATOR_RATIO x gravity: the
+        # shipped two_link's 5000 N m), not an actuator's: the ideal plant runs, a torque above them is reported
+        fig["effort_limits_placeholder"] = True
     if args.json:
         print_json(fig)
     else:
@@ -296,18 +308,9 @@ def run(args: argparse.Namespace) -> int:
     elif fig["status"] == "failed to track":  # bounded but not tracking (metrics.tracking_status): not a usable result
         print(f"nf-pin simulate: failed to track: {fig['status_reason']}", file=sys.stderr)
         code = 1
-    # --torque-limit auto found the URDF's effort limits a placeholder (above ACTUATOR_RATIO x gravity: the shipped
-    # two_link's 5000 N m), not an actuator's: the ideal plant runs, and a torque above them is reported, not a failure
-    placeholder = args.torque_limit_default and args.torque_limit is None and fig.get("effort_limit_exceeded")
     for note in limit_notes(fig):  # a torque, speed or angle the arm cannot produce: not a usable result either
-        torque = note.startswith("max |torque|")
-        if torque and placeholder:
-            print(f"nf-pin simulate: note: {note.replace(': a real arm cannot apply it', '')}; this arm's URDF "
-                  "effort limits are above 10 x its gravity torque, a placeholder rather than an actuator's, so "
-                  "the default plant is ideal (--torque-limit urdf saturates at them)", file=sys.stderr)
-            continue
-        hint = " (the default --torque-limit auto saturates it)" if torque else ""
-        print(f"nf-pin simulate: {'note' if 'initial transient' in note else 'limit'}: {note}{hint}", file=sys.stderr)
-    if limits_broken({**fig, "effort_limit_exceeded": None} if placeholder else fig):
+        hint = " (the default --torque-limit auto saturates it)" if note.endswith("a real arm cannot apply it") else ""
+        print(f"nf-pin simulate: {'note' if _is_note(note) else 'limit'}: {note}{hint}", file=sys.stderr)
+    if limits_broken(fig):
         code = 1
     return code

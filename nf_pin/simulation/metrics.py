@@ -338,8 +338,9 @@ def _transient(ex: dict) -> bool:
 
 def limits_broken(metrics: dict) -> bool:
     """Did the run (a :meth:`Metrics.to_dict`) ask what the real arm cannot do: a torque above the
-    URDF effort limits, or a velocity or joint range left at or after :data:`TRANSIENT`?"""
-    if metrics.get("effort_limit_exceeded"):
+    URDF effort limits (unless ``effort_limits_placeholder``: limits that are not an actuator's, reported only),
+    or a velocity or joint range left at or after :data:`TRANSIENT`?"""
+    if metrics.get("effort_limit_exceeded") and not metrics.get("effort_limits_placeholder"):
         return True
     return any(ex and not _transient(ex) for ex in (metrics.get("velocity_limit_exceeded"),
                                                     metrics.get("position_limit_exceeded")))
@@ -349,8 +350,10 @@ def limit_notes(metrics: dict) -> list[str]:
     """One line per limit a run broke (a :meth:`Metrics.to_dict`): effort, velocity, position. Empty: none."""
     notes = []
     if ex := metrics.get("effort_limit_exceeded"):
-        notes.append(f"max |torque| is {ex['max_ratio']:.3g} x the URDF effort limit ({_joints(ex['joints'])}): "
-                     "a real arm cannot apply it")
+        what = ("a placeholder rather than an actuator's (above 10 x the arm's gravity torque), so the plant is "
+                "ideal there; --torque-limit urdf saturates at it" if metrics.get("effort_limits_placeholder")
+                else "a real arm cannot apply it")
+        notes.append(f"max |torque| is {ex['max_ratio']:.3g} x the URDF effort limit ({_joints(ex['joints'])}): {what}")
     if ex := metrics.get("velocity_limit_exceeded"):
         when = (f"only in the initial transient (until t = {ex['until']:.2g} s, closing the initial error)"
                 if _transient(ex) else f"until t = {ex['until']:.4g} s" if ex.get("until") is not None else "")
