@@ -15,6 +15,7 @@ from pathlib import Path
 
 from nf_pin.atomic import check_output_path
 from nf_pin.cli.common import (
+    ARM_HELP,
     add_lock_joints,
     add_plant_arguments,
     add_preset_argument,
@@ -43,7 +44,7 @@ __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(p) -> None:
-    p.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a URDF path")
+    p.add_argument("arm", metavar="ARM", help=ARM_HELP)
     add_lock_joints(p)
     p.add_argument("--scenario", choices=SCENARIOS, default="fig2", help="the paper's experiment (default fig2)")
     add_task_argument(p)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
+from nf_pin.cli.common import ARM_HELP, add_lock_joints, load_arm, positive_float, positive_int, print_json
 from nf_pin.controllers.registry import CONTROLLER_NAMES, CONTROLLERS
 from nf_pin.controllers.resolve import resolve
 from nf_pin.exceptions import InvalidInputError
@@ -26,7 +26,7 @@ __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a path to a URDF file")
+    p.add_argument("arm", metavar="ARM", help=ARM_HELP)
     p.add_argument("--tasks", default=None, metavar="DIR", help="a folder of task files (e.g. from `nf-pin tasks`)")
     p.add_argument("--task", nargs="+", default=None, metavar="FILE",
                    help="task files (fig2.toml, fig3.toml, fig4.toml are shipped)")

@@ -23,6 +23,11 @@ __all__ = ["arm_words", "positive_float", "positive_int", "nonnegative_int", "no
            "add_preset_argument", "preset_from_arguments", "preset_controller", "settings_line"]
 
 
+#: The ARM argument's help, shared by every command that takes an arm.
+ARM_HELP = ("an arm: two_link (shipped), ur5, panda, another example-robot-data arm (ur10, kinova, talos_arm, "
+            "xarm7, z1, ...), or a path to a URDF file")
+
+
 def positive_float(text: str) -> float:
     try:
         value = float(text)

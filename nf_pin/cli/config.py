@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 
 from nf_pin.cli.common import (
+    ARM_HELP,
     add_lock_joints,
     add_preset_argument,
     load_arm,
@@ -27,7 +28,7 @@ from nf_pin.controllers.settings import NFSettings
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a path to a URDF file")
+    parser.add_argument("arm", metavar="ARM", help=ARM_HELP)
     parser.add_argument("--controller", default="nf", choices=CONTROLLER_NAMES, metavar="NAME",
                         help=f"controller: {', '.join(CONTROLLER_NAMES)} (default nf)")
     add_preset_argument(parser)

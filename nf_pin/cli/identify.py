@@ -18,6 +18,7 @@ import numpy as np
 
 from nf_pin.atomic import check_output_path
 from nf_pin.cli.common import (
+    ARM_HELP,
     add_lock_joints,
     arm_words,
     load_arm,
@@ -43,7 +44,7 @@ __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("arm", metavar="ARM", help="built-in arm name (two_link, ur5, panda) or a URDF path")
+    parser.add_argument("arm", metavar="ARM", help=ARM_HELP)
     parser.add_argument("--out", required=True, metavar="PATH", help="where to write the model (.npz)")
     parser.add_argument("--for", dest="variant", choices=MODEL_CONTROLLERS, default=None,
                         help="the NF controller the model is for: its identification settings (nf: local fit, "

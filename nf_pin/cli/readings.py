@@ -14,6 +14,7 @@ from pathlib import Path
 
 from nf_pin.atomic import OwnedFolder
 from nf_pin.cli.common import (
+    ARM_HELP,
     add_lock_joints,
     add_preset_argument,
     load_arm,
@@ -34,7 +35,7 @@ __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(p) -> None:
-    p.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a path to a URDF file")
+    p.add_argument("arm", metavar="ARM", help=ARM_HELP)
     add_lock_joints(p)
     p.add_argument("--scenarios", nargs="+", default=["fig2", "fig3", "fig4"], metavar="NAME",
                    help="scenarios to run (default: fig2 fig3 fig4)")

@@ -34,6 +34,7 @@ import time
 import numpy as np
 
 from nf_pin.cli.common import (
+    ARM_HELP,
     add_lock_joints,
     add_plant_arguments,
     add_preset_argument,
@@ -72,7 +73,7 @@ DEFAULT_CONTROLLER = "nf"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a path to a URDF file")
+    parser.add_argument("arm", metavar="ARM", help=ARM_HELP)
     parser.add_argument("--scenario", choices=SCENARIOS, default="fig2",
                         help="fig2: nominal arm; fig3: +100 N m at every joint from t >= 3 s (capped per joint, "
                              "see --disturbance-scaling); fig4: 4 kg payload unknown to the controller (scaled per "

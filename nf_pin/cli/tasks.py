@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
+from nf_pin.cli.common import ARM_HELP, add_lock_joints, load_arm, positive_float, positive_int, print_json
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import SWEEP_POINTS
 from nf_pin.simulation.plant import PlantSettings, describe_torque_limit
@@ -18,7 +18,7 @@ __all__ = ["add_arguments", "run", "add_task_argument", "read_task", "settings_j
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a path to a URDF file")
+    p.add_argument("arm", metavar="ARM", help=ARM_HELP)
     p.add_argument("--n", type=positive_int, required=True, metavar="N", help="number of tasks")
     p.add_argument("--split", choices=SPLITS, required=True,
                    help="train or test: two streams of draws that never share a task")

@@ -21,7 +21,7 @@ from importlib import metadata
 from pathlib import Path
 
 from nf_pin.atomic import check_output_path
-from nf_pin.cli.common import add_lock_joints, load_arm, positive_float, positive_int, print_json
+from nf_pin.cli.common import ARM_HELP, add_lock_joints, load_arm, positive_float, positive_int, print_json
 from nf_pin.controllers.gains import arm_fingerprint
 from nf_pin.controllers.search_space import TUNABLE, search_space
 from nf_pin.exceptions import InvalidInputError
@@ -53,7 +53,7 @@ __all__ = ["add_arguments", "run"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("controller", metavar="CONTROLLER", help=f"the controller to tune: {', '.join(TUNABLE)}")
-    parser.add_argument("arm", metavar="ARM", help="built-in arm (two_link, ur5, panda) or a path to a URDF file")
+    parser.add_argument("arm", metavar="ARM", help=ARM_HELP)
     parser.add_argument("--trials", type=positive_int, required=True, metavar="N",
                         help="trial budget (the same for every controller; trial 0 is the default settings)")
     tasks = parser.add_argument_group("train tasks")
