@@ -545,35 +545,48 @@ def git_commit() -> str:
 
 
 def effort_ratios(bench_dir: Path) -> dict:
-    """Row label -> the runs' ``effort_ratio_max`` (max_j max_t |tau_j| / effort_j) from the league's store table."""
+    """Row label -> ``{"whole": [...], "after1": [...]}``: the runs' ``effort_ratio_max`` (max_j max_t |tau_j| /
+    effort_j) and ``effort_ratio_after1_max`` (the same over t >= 1 s; absent from stores written before the
+    column existed) from the league's store table."""
     table = bench_dir / "results.parquet"
     if not table.is_file():
         return {}
-    t = pq.read_table(table, columns=["controller", "effort_ratio_max"]).to_pydict()
+    names = set(pq.read_schema(table).names)
+    columns = {"whole": "effort_ratio_max", "after1": "effort_ratio_after1_max"}
+    columns = {k: c for k, c in columns.items() if c in names}
+    t = pq.read_table(table, columns=["controller", *columns.values()]).to_pydict()
     out: dict = {}
-    for label, value in zip(t["controller"], t["effort_ratio_max"]):
-        if isinstance(value, (int, float)) and math.isfinite(value):
-            out.setdefault(label, []).append(float(value))
+    for i, label in enumerate(t["controller"]):
+        entry = out.setdefault(label, {"whole": [], "after1": []})
+        for kind, column in columns.items():
+            value = t[column][i]
+            if isinstance(value, (int, float)) and math.isfinite(value):
+                entry[kind].append(float(value))
     return out
+
+
+def _median_max(values: list) -> str:
+    v = sorted(values)
+    return f"{_g(v[len(v) // 2])}, {_g(v[-1])}" if v else "-"
 
 
 def league_table(runs: list, effort: dict | None = None) -> list:
     """The league's rows (:func:`summarise`) as Markdown lines; ``effort``: :func:`effort_ratios`."""
     rows, tasks = row_names(runs), task_names(runs)
-    lines = ["| row | tracks | diverged | beats PD | median | p90 | worst | peak torque / URDF effort (median, max) |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    # the whole run's max |tau_j| / effort_j (the t = 0 transient included): the suites' plants do not saturate
-    # (torque_limit "none"), so this is the torque the controller asked for
+    lines = ["| row | tracks | diverged | beats PD | median | p90 | worst | peak torque / URDF effort (median, max) "
+             "| after 1 s (median, max) |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    # max |tau_j| / effort_j over the whole run (the t = 0 transient included) and over t >= 1 s: the suites'
+    # plants do not saturate (torque_limit "none"), so this is the torque the controller asked for
     effort = effort or {}
     for c in summarise(league_rows(runs), rows, tasks):
         n = c["runs"]
         tracked = round(c["tracking_fraction"] * n) if n else 0
         div = round(c["diverged_fraction"] * n) if n else 0
         beats = "-" if c["beats_pd_fraction"] is None else f"{100 * c['beats_pd_fraction']:.0f} %"
-        e = sorted(effort.get(c["controller"], []))
-        shown_e = f"{_g(e[len(e) // 2])}, {_g(e[-1])}" if e else "-"
+        e = effort.get(c["controller"], {})
         lines.append(f"| {c['controller']} | {tracked}/{n} | {div} | {beats} | {_g(c['median'])} | {_g(c['p90'])} | "
-                     f"{_g(c['worst'])} | {shown_e} |")
+                     f"{_g(c['worst'])} | {_median_max(e.get('whole', []))} | {_median_max(e.get('after1', []))} |")
     return lines
 
 

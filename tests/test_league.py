@@ -342,3 +342,22 @@ def test_a_controllers_preset_rows_stand_beside_its_default_row(tmp_path, two_li
              if line.startswith("| ") and not line.startswith("| controller")]
     # pd's group (best 0.01) first, then dnn's (0.015), then slotine-li's (0.02): each default before its preset
     assert order == ["pd", "pd@pd-y", "dnn@dnn-z", "slotine-li", "slotine-li@sl-x"]
+
+
+def test_the_effort_ratio_after_the_transient_is_the_torque_over_t_ge_1s_per_urdf_effort():
+    from nf_pin.league.league import _effort_ratio_after1
+    from nf_pin.simulation import paper_scenario, simulate
+    from nf_pin.simulation.metrics import tracking_metrics
+
+    arm = Arm.load("ur5")
+    sc = paper_scenario("fig3", arm, duration=2.0)  # the disturbance from 3 s is outside: the t = 0 spike dominates
+    res = simulate(sc, make_controller("pd", arm))
+    m = tracking_metrics(res)
+    after = res.t >= 1.0
+    expected = float(np.max(np.max(np.abs(res.tau[after]), axis=0) / arm.effort_limits))
+    whole = float(np.max(np.max(np.abs(res.tau), axis=0) / arm.effort_limits))
+    assert _effort_ratio_after1(m) == pytest.approx(expected, rel=1e-12)
+    assert max(m.effort_ratio) == pytest.approx(whole, rel=1e-12)
+    assert expected < 0.5 * whole  # the initial transient's peak is not what the arm asks after it
+    short = tracking_metrics(simulate(paper_scenario("fig2", arm, duration=0.5), make_controller("pd", arm)))
+    assert _effort_ratio_after1(short) is None  # no sample after 1 s: unknown, not 0

@@ -341,6 +341,20 @@ def _failed_row(point: LeaguePoint, message: str, **extra) -> dict:
     return row
 
 
+def _effort_ratio_after1(m) -> float | None:
+    """``max_j max_{t >= 1 s} |tau_j| / effort_j``: the run's torque after the initial transient, per URDF effort.
+
+    ``effort_ratio_j = max_t |tau_j| / effort_j`` (the whole run), so the ratio after 1 s is
+    ``effort_ratio_j * tau_peak_after1_j / tau_max_j``; None when the limits or the samples after 1 s are unknown.
+    """
+    if not m.effort_ratio or m.tau_peak_after1 is None or m.tau_max is None:
+        return None
+    out = [r * a / t if t > 0 else 0.0
+           for r, a, t in zip(m.effort_ratio, m.tau_peak_after1, m.tau_max) if r is not None]
+    out = [x for x in out if math.isfinite(x)]
+    return max(out) if out else None
+
+
 def league_point_row(point: LeaguePoint, model=None) -> dict:
     """Run one (task, controller) job and return its row of the store's table (never raises)."""
     start, cpu = time.perf_counter(), time.process_time()
@@ -352,8 +366,10 @@ def league_point_row(point: LeaguePoint, model=None) -> dict:
     m = outcome.metrics
     ratios = [r for r in (m.effort_ratio or []) if r is not None]
     row = _base_row(point)
+    after1 = _effort_ratio_after1(m)
     row.update(status="diverged" if m.diverged else "ok", message=m.message, tracking=m.status,
                tracking_reason=m.status_reason, effort_ratio_max=max(ratios) if ratios else None,
+               effort_ratio_after1_max=after1,
                saturated_fraction=m.saturated_fraction,
                rms_last10_norm=float(np.linalg.norm(m.rms_last10)),
                rms_first10_norm=float(np.linalg.norm(m.rms_first10)),
