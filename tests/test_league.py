@@ -270,14 +270,33 @@ def test_nf_presets_are_rows_whose_model_follows_their_identify_table(tmp_path, 
                       presets=(league_preset(law), league_preset(ident)))
     assert spec.rows == ("nf", "nf@nf-slow", "nf@nf-k6")
     points = {p.controller: p for p in spec.points()}
-    assert points["nf@nf-slow"].job.options == {"rate_scale": 0.05, "composite": {"kappa": 60.0}}
+    # over nf's own default, as simulate --preset and the tuner read the file: no shipped preset under it
+    assert points["nf@nf-slow"].job.options == {"preset": {"rate_scale": 0.05, "composite": {"kappa": 60.0}}}
     assert points["nf@nf-slow"].job.controller == "nf" and points["nf"].job.options == {}
     assert points["nf"].identification == resolve("nf", two_link).identify.to_dict()
     assert points["nf@nf-slow"].model_key == points["nf"].model_key
     assert points["nf@nf-k6"].identification["kappa"] == 6.0 != points["nf"].identification["kappa"]
     assert points["nf@nf-k6"].model_key != points["nf"].model_key
-    built = resolve("nf", two_link, preset=points["nf@nf-slow"].job.options)
+    built = resolve("nf", two_link, preset=points["nf@nf-slow"].job.options["preset"])
     assert built.law.rate_scale == 0.05 and built.composite is not None and built.composite.kappa == 60.0
+    assert built.law.K == resolve("nf", two_link, preset={}).law.K != resolve("nf", two_link).law.K
+
+
+def test_an_empty_nf_preset_row_is_the_generic_default_not_the_shipped_preset(tmp_path, two_link):
+    """On an arm with a shipped nf preset (two_link), a preset file that sets nothing is the rule's default, as
+    ``nf-pin config --preset`` prints it: its runs differ from the default row's (which is the shipped preset),
+    so the two rows have different keys (the same key would keep one of them only)."""
+    empty = tmp_path / "generic.toml"
+    empty.write_text('controller = "nf"\n')
+    spec = LeagueSpec(arm="two_link", tasks=tuple(make_suite(two_link, "test", 1, 0)), controllers=("nf",), n=1,
+                      presets=(league_preset(empty),))
+    points = {p.controller: p for p in spec.points()}
+    assert points["nf@generic"].job.options == {"preset": {}}
+    assert points["nf@generic"].point_id != points["nf"].point_id
+    generic = resolve("nf", two_link, preset=points["nf@generic"].job.options["preset"])
+    default = resolve("nf", two_link)
+    assert "nf-two_link" in str(default.to_dict().get("source")) and generic.to_dict().get("source") is None
+    assert list(generic.law.K) != list(default.law.K)
 
 
 def test_a_drawn_suite_is_drawn_for_the_runs_duration(two_link):

@@ -108,11 +108,15 @@ def run(args) -> int:
         print(f"{len(spec.rows)} controllers x {len(tasks)} tasks on {arm.name}: {res.computed} runs in "
               f"{res.compute_s:.1f} s on {res.workers} worker(s), {res.reused} reused; wrote {res.out}/league.md")
         print(f"{'controller':24} {'info':8} {'tracking':>8} {'diverged':>8} {'median':>9} {'p90':>9} {'worst':>9}")
+        def f(v):
+            return f"{'-':>9}" if v is None else f"{v:9.3g}"
+
+        def pct(v):  # None: the row has no finished run yet
+            return f"{'-':>8}" if v is None else f"{100 * v:7.0f}%"
+
         for c in res.controllers:
-            def f(v):
-                return "-" if v is None else f"{v:9.3g}"
-            print(f"{c['controller']:24} {c['information']:8} {100 * c['tracking_fraction']:7.0f}% "
-                  f"{100 * c['diverged_fraction']:7.0f}% {f(c['median'])} {f(c['p90'])} {f(c['worst'])}")
+            print(f"{c['controller']:24} {c['information']:8} {pct(c['tracking_fraction'])} "
+                  f"{pct(c['diverged_fraction'])} {f(c['median'])} {f(c['p90'])} {f(c['worst'])}")
     code = 0
     if res.failed:
         print(f"nf-pin bench: {res.failed} run(s) failed (errors, see league.csv's message column)", file=sys.stderr)

@@ -22,7 +22,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import cast
@@ -95,8 +95,9 @@ def league_preset(path) -> LeaguePreset:
     The file is read by the one preset reader (:func:`~nf_pin.controllers.resolve.load_preset_file`,
     the reader of ``simulate --preset``): a top-level ``controller = "NAME"`` and a ``[settings]``
     table, for every controller of the registry, the NF controllers included. Each run of the row
-    hands the settings to ``make_controller``, whose resolver applies them over the controller's
-    resolved settings field by field. A bad file is one line naming it.
+    hands the settings to ``make_controller``, whose resolver applies them field by field over the
+    controller's own default, as ``simulate --preset`` and the tuner read a preset file: for ``nf``
+    and ``nf-identified`` no shipped preset is under them. A bad file is one line naming it.
 
     Parameters
     ----------
@@ -291,11 +292,15 @@ class LeagueSpec:
         """
         out: list[LeaguePoint] = []
         # a preset's settings are the job's options: make_controller hands them to the resolver as partial
-        # settings, applied field by field over the resolved ones (as simulate --preset's table)
-        entries = [(c, c, {}) for c in self.controllers] + [(p.label, p.controller, p.settings) for p in self.presets]
-        identify = {label: self._identification(c, options) for label, c, options in entries}
+        # settings, applied field by field over the controller's own default, as simulate --preset and the
+        # tuner read a preset file: for a controller with shipped defaults (nf, nf-identified) they go as
+        # ``preset``, so that no shipped preset is under them
+        entries = [(c, c, {}, None) for c in self.controllers] + \
+                  [(p.label, p.controller, _preset_options(p.controller, p.settings), dict(p.settings))
+                   for p in self.presets]
+        identify = {label: self._identification(c, preset) for label, c, _, preset in entries}
         for task in self.tasks:
-            for label, c, options in entries:
+            for label, c, options, _ in entries:
                 job = Job(arm=self.arm, scenario=task.name, controller=c, options=dict(options),
                           duration=self.run_duration(task), dt=self.dt, lock_joints=tuple(self.lock_joints),
                           task=task.to_dict(), label=label if label != c else "")
@@ -310,13 +315,22 @@ class LeagueSpec:
                                        arm=self.arm, lock_joints=tuple(self.lock_joints)))
         return out
 
-    def _identification(self, controller: str, settings: dict) -> dict | None:
-        """The identification settings of an NF row (its resolved ``identify`` table, a preset's included),
-        None for a controller without a T-S model. Rows of equal settings share one model."""
+    def _identification(self, controller: str, preset: dict | None) -> dict | None:
+        """The identification settings of an NF row (its resolved ``identify`` table; ``preset``: a preset row's
+        settings, None for the controller's default row), None for a controller without a T-S model. Rows of
+        equal settings share one model."""
         if not CONTROLLERS[controller].needs_model:
             return None
         arm = nominal_arm(self.arm, tuple(self.lock_joints))
-        return resolve(controller, arm, preset=dict(settings) or None).identify.to_dict()
+        return resolve(controller, arm, preset=preset).identify.to_dict()
+
+
+def _preset_options(controller: str, settings: Mapping) -> dict:
+    """A preset row's ``make_controller`` options: its settings over the controller's own default (module
+    :func:`league_preset`); a controller with shipped defaults takes them as ``preset`` (no shipped preset under)."""
+    if CONTROLLERS[controller].shipped_defaults:
+        return {"preset": dict(settings)}
+    return dict(settings)
 
 
 def _hash(obj) -> str:
