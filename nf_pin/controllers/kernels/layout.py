@@ -10,8 +10,12 @@ the simulator passes ``B`` (and the reference table ``R``) to every stage.
 from __future__ import annotations
 
 import numba as nb
+from numba.core import cgutils, types
+from numba.core.imputils import impl_ret_borrowed
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
-__all__ = ["buffer_size", "stage_buffers"]
+__all__ = ["buffer_size", "stage_buffers", "rows_view"]
 
 
 def buffer_size(n: int, N: int) -> int:
@@ -25,7 +29,32 @@ def stage_buffers(B, n):
     N = (B.shape[0] - 5 * n) // 6
     X = B[0:N]
     Xs = B[N:2 * N]
-    K = B[2 * N:6 * N].reshape((4, N))
-    U = B[6 * N:6 * N + 4 * n].reshape((4, n))
+    K = rows_view(B[2 * N:6 * N], 4, N)
+    U = rows_view(B[6 * N:6 * N + 4 * n], 4, n)
     tau = B[6 * N + 4 * n:6 * N + 5 * n]
     return X, Xs, K, U, tau
+
+
+@intrinsic
+def rows_view(typingctx, flat, rows, cols):
+    """``flat.reshape((rows, cols))`` for a contiguous 1-D ``flat`` of ``rows * cols`` numbers, in compiled code
+    only: the C-ordered view built from its shape and strides alone. numba's ``reshape`` calls a C helper
+    (~30 ns) to check that a view is possible, which the stages would pay several times per RK4 stage; here
+    the caller guarantees it (a contiguous slice of exactly ``rows * cols`` numbers)."""
+    if not (isinstance(flat, types.Array) and flat.ndim == 1 and flat.layout == "C"):
+        return None
+    ret = types.Array(flat.dtype, 2, "C")
+    sig = ret(flat, rows, cols)
+
+    def codegen(context, builder, sig, args):
+        src = make_array(sig.args[0])(context, builder, args[0])
+        out = make_array(ret)(context, builder)
+        r = context.cast(builder, args[1], sig.args[1], types.intp)
+        c = context.cast(builder, args[2], sig.args[2], types.intp)
+        itemsize = context.get_constant(types.intp, context.get_abi_sizeof(context.get_data_type(flat.dtype)))
+        populate_array(out, data=src.data, shape=cgutils.pack_array(builder, [r, c]),
+                       strides=cgutils.pack_array(builder, [builder.mul(c, itemsize), itemsize]),
+                       itemsize=itemsize, meminfo=src.meminfo, parent=src.parent)
+        return impl_ret_borrowed(context, builder, ret, out._getvalue())
+
+    return sig, codegen

@@ -22,7 +22,7 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
-from nf_pin.controllers.kernels.layout import stage_buffers
+from nf_pin.controllers.kernels.layout import rows_view, stage_buffers
 
 #: numba's fastmath flags of the hot loops: sums may be reassociated (dot products vectorised) and
 #: multiply-adds fused; no assumption on NaN or infinity, so a diverging run still shows as non-finite.
@@ -239,7 +239,8 @@ def _law29_into(x, ref, W0, centers, inv_widths, gains, work, state, sigma, lear
         _ts_model_into(x, work, m, dz, n)
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")  # into its callers: its parameter tuple
+# of ~30 fields is not passed
 def nf_law_into(x, ref, p, u, dz):
     r"""One evaluation of the NF controller into buffers: ``nf_law`` of ``nf_adaptive``.
 
@@ -335,15 +336,33 @@ def nf_rows_gamma(V, gamma, dz, off, n):
             for l in range(na):
                 out[l] = Vj[l]
         return
-    for j in range(n):
-        out = dz[off + j * na:off + (j + 1) * na]
-        Vj = V[j]
-        for l in range(na):
-            gr = gamma[l]
-            acc = 0.0
-            for k in range(na):
-                acc += gr[k] * Vj[k]
-            out[l] = acc
+    # V_j Gamma = sum_k V_jk Gamma_k (Gamma symmetric: its rows), four rows of Gamma at a time: a loop of
+    # multiply-adds over contiguous rows (vectorised), each entry of the result stored once per four rows
+    kb = 0
+    while kb + 4 <= na:
+        g0, g1, g2, g3 = gamma[kb], gamma[kb + 1], gamma[kb + 2], gamma[kb + 3]
+        for j in range(n):
+            out = dz[off + j * na:off + (j + 1) * na]
+            Vj = V[j]
+            c0, c1, c2, c3 = Vj[kb], Vj[kb + 1], Vj[kb + 2], Vj[kb + 3]
+            if kb == 0:
+                for l in range(na):
+                    out[l] = ((c0 * g0[l] + c1 * g1[l]) + c2 * g2[l]) + c3 * g3[l]
+            else:
+                for l in range(na):
+                    out[l] += ((c0 * g0[l] + c1 * g1[l]) + c2 * g2[l]) + c3 * g3[l]
+        kb += 4
+    for k in range(kb, na):                # the last rows (n_a not a multiple of 4)
+        gr = gamma[k]
+        for j in range(n):
+            out = dz[off + j * na:off + (j + 1) * na]
+            ck = V[j, k]
+            if k == 0:
+                for l in range(na):
+                    out[l] = ck * gr[l]
+            else:
+                for l in range(na):
+                    out[l] += ck * gr[l]
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -376,7 +395,8 @@ def composite_workspace_size(n: int, m: int) -> int:
     return 2 * m + 4 * na + 4 * n + n * na
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")  # into its callers: its parameter tuple
+# of ~30 fields is not passed
 def nf_composite_into(x, dz, u, theta, hhat, p, n):
     r"""The composite law (``nf_adaptive.composite_law``): add ``-\kappa g_j \epsilon_j (\Gamma_c Y_l)^T`` (or its
     integral form) to row ``j`` of ``\dot{\hat W}`` and write the filters' derivatives.
@@ -581,23 +601,44 @@ def nf_memory_into(x, E, n, fR):
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def nf_memory_step(Xm, keep, na, n, decay, gain):
+def nf_memory_step(Xm, keep, na, n, decay, gain, Xcopy=None):
     r"""The memory's step: ``R \leftarrow e^{-\beta h} R + \frac{1 - e^{-\beta h}}{\beta} Y_r Y_r^T``,
     ``Q \leftarrow e^{-\beta h} Q + \frac{1 - e^{-\beta h}}{\beta} \tau_r Y_r^T`` (``decay`` and ``gain`` those two
     factors): the exact solution over a step ``h`` of ``R' = -\beta R + Y_r Y_r^T``, ``Q' = -\beta Q + \tau_r Y_r^T``
     with the input held at ``keep = (Y_r, \tau_r)``. ``Xm``: ``R``'s packed upper triangle, then ``Q`` (row-major),
-    updated in place."""
+    updated in place; ``Xcopy`` (same length), when given, gets the same numbers (the stage state's copy of the
+    memory), written in the same pass. Each entry is ``decay * old + gain_k * keep_l``, row by row of the triangle
+    (contiguous slices, so that the loop vectorises)."""
+    if Xcopy is None:
+        _memory_step(Xm, Xm, keep, na, n, decay, gain)
+    else:
+        _memory_step(Xm, Xcopy, keep, na, n, decay, gain)
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def _memory_step(Xm, Xcopy, keep, na, n, decay, gain):
+    """:func:`nf_memory_step` into ``Xm`` and ``Xcopy`` (``Xcopy`` may be ``Xm`` itself)."""
     at = 0
     for k in range(na):
         gk = gain * keep[k]
-        for l in range(k, na):
-            Xm[at] = decay * Xm[at] + gk * keep[l]
-            at += 1
+        L = na - k
+        row = Xm[at:at + L]
+        srow = Xcopy[at:at + L]
+        kk = keep[k:na]
+        for l in range(L):
+            v = decay * row[l] + gk * kk[l]
+            row[l] = v
+            srow[l] = v
+        at += L
     for j in range(n):
         gj = gain * keep[na + j]
+        row = Xm[at:at + na]
+        srow = Xcopy[at:at + na]
         for l in range(na):
-            Xm[at] = decay * Xm[at] + gj * keep[l]
-            at += 1
+            v = decay * row[l] + gj * keep[l]
+            row[l] = v
+            srow[l] = v
+        at += na
 
 
 @nb.njit(cache=True)
@@ -675,7 +716,7 @@ def _vec(P, i):
 @nb.njit(cache=True, inline="always")  # typed at each call site (i is a literal): no compile of its own
 def _mat(P, i):
     o, r, c = int(P[3 * i]), int(P[3 * i + 1]), int(P[3 * i + 2])
-    return P[o:o + r * c].reshape((r, c))
+    return rows_view(P[o:o + r * c], r, c)  # reshape without numba's C helper (~30 ns a matrix)
 
 
 @nb.njit(cache=True)
@@ -716,7 +757,7 @@ def _plain_params_impl(p):
     return lambda p: p
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=FASTMATH)  # nf_law_into is inlined here, with its flags
 def nf_stage(s, k, B, R, dyn, p):
     """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of the NF controller at RK4 stage ``s``; ``p`` an
     :class:`NFParams` or its packed array (:func:`nf_pack`)."""
@@ -768,11 +809,7 @@ def nf_after_step(k, B, R, p):
     cw = p.c_work
     keep = cw[2 * m + 3 * na + 3 * n + n * na:2 * m + 4 * na + 4 * n + n * na]
     decay = np.exp(-p.c_beta * 2.0 * p.half_dt)
-    Xm = X[mem:]
-    nf_memory_step(Xm, keep, na, n, decay, (1.0 - decay) / p.c_beta)
-    Xsm = Xs[mem:]
-    for l in range(Xm.shape[0]):
-        Xsm[l] = Xm[l]
+    nf_memory_step(X[mem:], keep, na, n, decay, (1.0 - decay) / p.c_beta, Xs[mem:])
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
