@@ -56,7 +56,7 @@ import pinocchio as pin
 
 from nf_pin.checks import number
 from nf_pin.controllers.base import Controller, Reference
-from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
+from nf_pin.controllers.kernels.layout import borrowed, buffer_size, stage_buffers
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import check_steps
 from nf_pin.simulation.integrator import rk4_finish, rk4_stage_end, rk4_stage_state
@@ -669,7 +669,7 @@ def _entry(dispatcher, *args):
 def _stage_state(s, dt, B, a, n, nc):
     """:func:`~nf_pin.simulation.integrator.rk4_stage_state` on the stage buffers ``B`` (the first ``nc`` entries of
     the state integrated, the rest a controller's discrete state, held)."""
-    X, Xs, K, _, _ = stage_buffers(B, n)
+    X, Xs, K, _, _ = stage_buffers(borrowed(B), n)  # views without reference counting: B outlives the call
     rk4_stage_state(s, dt, X, K, a, Xs, n, nc)
 
 
@@ -723,7 +723,7 @@ def _finish(dt, B, a, n, nc, position_bound, velocity_bound, rec_x, rec_tau, r):
     """Record sample ``r`` (unless ``r < 0``: ``(q, q')`` at the start of the step, the first stage's
     torque), then :func:`~nf_pin.simulation.integrator.rk4_finish`; True when the run must stop.
     Then the next step's first stage state, as :func:`_stage_state` at ``s = 0`` writes it."""
-    X, Xs, K, U, _ = stage_buffers(B, n)
+    X, Xs, K, U, _ = stage_buffers(borrowed(B), n)
     if r >= 0:
         for j in range(2 * n):
             rec_x[r, j] = X[j]

@@ -15,7 +15,7 @@ from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
-__all__ = ["buffer_size", "stage_buffers", "rows_view"]
+__all__ = ["buffer_size", "stage_buffers", "rows_view", "borrowed"]
 
 
 def buffer_size(n: int, N: int) -> int:
@@ -56,5 +56,27 @@ def rows_view(typingctx, flat, rows, cols):
                        strides=cgutils.pack_array(builder, [builder.mul(c, itemsize), itemsize]),
                        itemsize=itemsize, meminfo=src.meminfo, parent=src.parent)
         return impl_ret_borrowed(context, builder, ret, out._getvalue())
+
+    return sig, codegen
+
+
+@intrinsic
+def borrowed(typingctx, arr):
+    """``arr`` without its owner (compiled code only): the same data, shape and strides, no reference count.
+
+    Views taken from it (slices, :func:`rows_view`) then cost no atomic reference counting, which a compiled
+    law taking ~30 views of its parameters and buffers per call would otherwise pay (~20 cycles a view). Only
+    for arrays that live at least as long as the call that uses the result, which must not return or keep it."""
+    if not isinstance(arr, types.Array):
+        return None
+    sig = arr(arr)
+
+    def codegen(context, builder, sig, args):
+        src = make_array(sig.args[0])(context, builder, args[0])
+        out = make_array(sig.return_type)(context, builder)
+        null = context.get_constant_null(types.MemInfoPointer(types.voidptr))
+        populate_array(out, data=src.data, shape=src.shape, strides=src.strides, itemsize=src.itemsize,
+                       meminfo=null, parent=None)
+        return out._getvalue()
 
     return sig, codegen

@@ -22,7 +22,7 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
-from nf_pin.controllers.kernels.layout import rows_view, stage_buffers
+from nf_pin.controllers.kernels.layout import borrowed, rows_view, stage_buffers
 
 #: numba's fastmath flags of the hot loops: sums may be reassociated (dot products vectorised) and
 #: multiply-adds fused; no assumption on NaN or infinity, so a diverging run still shows as non-finite.
@@ -742,7 +742,7 @@ def _full_params(p):
 @overload(_full_params)
 def _full_params_impl(p):
     if isinstance(p, types.Array):
-        return lambda p: _unpack_full(p)
+        return lambda p: _unpack_full(borrowed(p))
     return lambda p: p
 
 
@@ -763,8 +763,8 @@ def nf_stage(s, k, B, R, dyn, p):
     :class:`NFParams` or its packed array (:func:`nf_pack`)."""
     p = _full_params(p)
     n = R.shape[2]
-    _, x, K, U, tau = stage_buffers(B, n)
-    ref = R[k]
+    _, x, K, U, tau = stage_buffers(borrowed(B), n)  # views without reference counting (the call's own)
+    ref = borrowed(R)[k]
     u = U[s]
     if p.warmup_time > 0.0:
         p.state[1] = warmup_factor(k * p.half_dt, p.warmup_time, p.warmup_phi0)
@@ -802,7 +802,7 @@ def nf_after_step(k, B, R, p):
     if not (p.composite and p.c_beta > 0.0):
         return
     n = R.shape[2]
-    X, Xs, _, _, _ = stage_buffers(B, n)
+    X, Xs, _, _, _ = stage_buffers(borrowed(B), n)
     m = p.centers.shape[0]
     na = (3 * n + 1) * m
     mem = 4 * n + n * na + 7 * n * m + m + n
