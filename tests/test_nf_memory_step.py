@@ -57,6 +57,27 @@ def test_the_memory_step_is_the_held_input_ode(seed):
     assert np.abs(R1 - R0).max() > 1e-6  # the step moved the memory
 
 
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_memory_step_writes_its_copy_with_the_same_numbers(seed):
+    """``Xcopy`` (the stage state's copy, written in the same pass) gets exactly what ``Xm`` gets, and ``Xm`` is
+    the same with or without it; each entry is ``decay * old + (gain y_k) y_l``, recomputed here in numpy."""
+    rng = np.random.default_rng(10 + seed)
+    na, n = int(rng.integers(3, 60)), int(rng.integers(1, 4))
+    Xm = rng.normal(size=na * (na + 1) // 2 + n * na)
+    keep = rng.normal(size=na + n)
+    decay, gain = float(np.exp(-rng.uniform(1e-4, 0.1))), float(rng.uniform(1e-4, 0.1))
+    alone, both, copy = Xm.copy(), Xm.copy(), np.full(Xm.size, np.nan)
+    nf_memory_step(alone, keep, na, n, decay, gain)
+    nf_memory_step(both, keep, na, n, decay, gain, copy)
+    np.testing.assert_array_equal(both, alone)
+    np.testing.assert_array_equal(copy, alone)
+    iu = np.triu_indices(na)
+    y, tau = keep[:na], keep[na:]
+    expect = np.concatenate([decay * Xm[:iu[0].size] + (gain * y[iu[0]]) * y[iu[1]],
+                             (decay * Xm[iu[0].size:].reshape(n, na) + (gain * tau)[:, None] * y).ravel()])
+    np.testing.assert_allclose(alone, expect, rtol=1e-14, atol=1e-15)
+
 def test_the_after_step_advances_the_memory_from_the_midpoint_stage():
     rng = np.random.default_rng(5)
     model = random_tsmodel(rng, 2, 3)

@@ -325,9 +325,8 @@ def nf_law_into(x, ref, p, u, dz):
 @nb.njit(cache=True, fastmath=FASTMATH)
 def nf_rows_gamma(V, gamma, dz, off, n):
     r"""``\dot{\hat W}_j = V_j \Gamma`` into ``dz[off + j n_a:off + (j + 1) n_a]`` for the ``n`` rows of ``V``
-    (``\Gamma`` symmetric: entry ``l`` is the dot product of ``\Gamma``'s row ``l`` with ``V_j``, a loop of loads
-    and multiply-adds without stores); a ``gamma`` of another size than n_a (the 1 x 1 placeholder) is
-    ``\Gamma = I``."""
+    (``\Gamma`` symmetric: ``V_j \Gamma = \sum_k V_{jk} \Gamma_k``, its rows added four at a time, in ``k`` order);
+    a ``gamma`` of another size than n_a (the 1 x 1 placeholder) is ``\Gamma = I``."""
     na = V.shape[1]
     if gamma.shape[0] != na:
         for j in range(n):
