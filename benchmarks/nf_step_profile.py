@@ -1,23 +1,29 @@
-"""Where the default NF controller's RK4 step goes: a per-term timing of its compiled law.
+"""Where the default NF controller's RK4 step goes: the simulator's step by piece, and the compiled law by term.
 
 Usage::
 
     .venv/bin/python benchmarks/nf_step_profile.py            # two_link and panda
     .venv/bin/python benchmarks/nf_step_profile.py --arms two_link
 
-The default ``nf`` (``make_controller("nf", arm, scenario=fig2)``) is timed whole in the simulator
-(``SimulationResult.wall_s / steps``) beside the floor (4 ``pin.aba`` calls from Python per step),
-and its compiled law ``nf_law_into`` (called 4 times per RK4 step, once per stage) is timed on the
-state the run reached, with its terms switched off one at a time on a copy of its parameters
-(``NFParams._replace``): the difference is what the term costs. The composite law's pieces
-(``nf_composite_into``: filters and prediction error; ``nf_memory_into``: the integral form's
-``E_j = W_j R + Q_j`` from the memory held over the step; ``nf_after_step``: the memory's once-per-step
-update; ``nf_gamma_y``: one ``Gamma_c y`` product) are also timed alone. Nothing in ``nf_pin/controllers``
-is changed: the script only calls its kernels.
+The default ``nf`` (``make_controller("nf", arm, scenario=fig2)``, built for the scenario it runs) is timed
+three ways:
 
-All timings: CPU seconds of this process (``time.process_time``: what other processes on a shared
-machine take does not count), best of k; the law's a compiled loop of many calls (no Python call in
-the timed loop), the whole step ``(T(2000 steps) - T(10 steps)) / 1990`` of ``simulate``.
+1. whole, in the simulator, as ``benchmarks/run.py`` times it: ``SimulationResult.wall_s / steps`` of 0.2 s
+   runs, the least over the repeats; beside it the CPU time of this process per step (``time.process_time``
+   of a 0.2 s run less that of a 0.02 s run, over the 180 steps between them), which other processes on a
+   loaded machine do not inflate. Every timed run must complete (a run that stopped early times fewer steps
+   than it is divided by: the script refuses it);
+2. by the calls one step makes from Python, each called as the simulator calls it (the compiled entry points of
+   ``simulator._entry`` on the simulator's own buffers): 4 ``pin.aba``, 4 laws (``Kernel.law``, the packed
+   parameters), 3 stage states, ``finish``, the kernel's ``after_step``, the recording of the internals; the
+   rest (whole less their sum) is the Python loop itself;
+3. the law by term, inside one compiled loop of whole steps (4 stages of ``Kernel.law`` and the ``after_step``:
+   the law's own cost without a call from Python), its terms switched off one at a time on a copy of its
+   parameters (``NFParams._replace``, then packed as the simulator packs them): the difference is what the
+   term costs; and the two 56 x 56 products alone (``nf_memory_into``: the composite memory's
+   ``E_j = W_j R + Q_j``; ``nf_rows_gamma``: ``V \\Gamma``).
+
+All best of k. Nothing in ``nf_pin`` is changed: the script only calls its functions.
 """
 
 from __future__ import annotations
@@ -34,22 +40,25 @@ import pinocchio as pin
 from nf_pin import make_controller
 from nf_pin.arm import Arm
 from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
-from nf_pin.controllers.kernels.nf import nf_after_step, nf_composite_into, nf_gamma_y, nf_law_into, nf_memory_into
+from nf_pin.controllers.kernels.nf import nf_memory_into, nf_pack, nf_rows_gamma
 from nf_pin.simulation import paper_scenario, simulate
+from nf_pin.simulation import simulator as sim
 
-CALLS = 5000
-
-
-@nb.njit(cache=True)
-def _loop_law(x, ref, p, u, dz, calls):
-    for _ in range(calls):
-        nf_law_into(x, ref, p, u, dz)
+CALLS = 2000
+DURATION = 0.2
 
 
 @nb.njit(cache=True)
-def _loop_composite(x, dz, u, theta, hhat, p, n, calls):
-    for _ in range(calls):
-        nf_composite_into(x, dz, u, theta, hhat, p, n)
+def _loop_steps(law, after, B, R, p, steps):
+    """``steps`` RK4 steps of the law alone: 4 stages (half-steps k, k + 1, k + 1, k + 2), then ``after``."""
+    for i in range(steps):
+        k = 2 * (i % 50)
+        law(0, k, B, R, None, p)
+        law(1, k + 1, B, R, None, p)
+        law(2, k + 1, B, R, None, p)
+        law(3, k + 2, B, R, None, p)
+        if after is not None:
+            after(k, B, R, p)
 
 
 @nb.njit(cache=True)
@@ -59,19 +68,13 @@ def _loop_memory(x, E, n, fR, calls):
 
 
 @nb.njit(cache=True)
-def _loop_after(B, R, p, calls):
+def _loop_gamma(V, G, dz, n, calls):
     for _ in range(calls):
-        nf_after_step(0, B, R, p)
-
-
-@nb.njit(cache=True)
-def _loop_gamma(G, y, out, calls):
-    for _ in range(calls):
-        nf_gamma_y(G, y, out)
+        nf_rows_gamma(V, G, dz, 0, n)
 
 
 def best(fn, repeats: int) -> float:
-    """Least seconds of ``repeats`` calls of ``fn``."""
+    """Least CPU seconds (``time.process_time``) of ``repeats`` calls of ``fn``."""
     out = np.inf
     for _ in range(repeats):
         t0 = time.process_time()
@@ -80,89 +83,145 @@ def best(fn, repeats: int) -> float:
     return out
 
 
-def floor_per_step(arm, repeats: int, steps: int = 2000) -> float:
+def per_call(fn, repeats: int, calls: int = 500) -> float:
+    """Seconds per call of ``fn`` from Python, best of ``repeats`` loops of ``calls``."""
+    def loop() -> None:
+        for _ in range(calls):
+            fn()
+    return best(loop, repeats) / calls
+
+
+def floor_per_step(arm, repeats: int, steps: int = 200) -> float:
+    """4 ``pin.aba`` per step from Python on preallocated arrays (``benchmarks/run.py``'s floor)."""
     model, data = arm.model, arm.data
-    z = np.zeros(arm.n)
+    X = np.zeros(2 * arm.n)
+    q, v = X[:arm.n], X[arm.n:]
+    tau = np.ones(arm.n)
+    aba = pin.aba
 
     def run() -> None:
         for _ in range(steps):
-            for _ in range(4):
-                pin.aba(model, data, z, z, z)
+            aba(model, data, q, v, tau)
+            aba(model, data, q, v, tau)
+            aba(model, data, q, v, tau)
+            aba(model, data, q, v, tau)
 
     return best(run, repeats) / steps
 
 
+def whole_step(sc, ctrl, repeats: int) -> tuple[float, float]:
+    """``(wall, cpu)`` seconds per step of ``simulate`` (see the module docstring); refuses a run that stopped."""
+    steps = int(round(DURATION / 1e-3))
+    wall, long_cpu, short_cpu = np.inf, np.inf, np.inf
+    for _ in range(repeats):
+        t0 = time.process_time()
+        res = simulate(sc, ctrl, duration=DURATION)
+        long_cpu = min(long_cpu, time.process_time() - t0)
+        if res.diverged or res.steps != steps:
+            raise RuntimeError(f"the timed run stopped after {res.steps} of {steps} steps: {res.message}")
+        wall = min(wall, res.wall_s / res.steps)
+        t0 = time.process_time()
+        simulate(sc, ctrl, duration=DURATION / 10)
+        short_cpu = min(short_cpu, time.process_time() - t0)
+    return wall, (long_cpu - short_cpu) / (steps - steps // 10)
+
+
 def profile(arm_name: str, repeats: int) -> list[tuple[str, float]]:
-    """Rows (what, microseconds per RK4 step) for the default nf on ``arm_name``."""
+    """Rows (what, seconds per RK4 step; nan: a text line) for the default nf on ``arm_name``."""
     arm = Arm.load(arm_name)
-    sc = paper_scenario("fig2", arm, duration=0.2)
+    sc = paper_scenario("fig2", arm, duration=DURATION)
     ctrl = make_controller("nf", arm, scenario=sc)
-    res = simulate(sc, ctrl, duration=1.0)  # a state reached along a run; compiles the kernels
+    res = simulate(sc, ctrl)  # compiles (or loads) the kernels; the state a run reaches
     kern = ctrl.kernel()
-    p = kern.params._replace(half_dt=0.5e-3)  # the NamedTuple form (with_dt packs it), for _replace below
-    n = arm.n
-    x = np.array(res.final_state, dtype=float)
-    ref = np.zeros((4, n))
-    ref[0], ref[1] = res.q_desired[-1], res.v_desired[-1]
-    u, dz = np.zeros(n), np.zeros(x.size - 2 * n)
-    m = p.centers.shape[0]
-    na = (3 * n + 1) * m
+    dt, n = 1e-3, arm.n
     rows: list[tuple[str, float]] = []
 
-    long_run = best(lambda: simulate(sc, ctrl, duration=2.0), max(3, repeats // 3))
-    short_run = best(lambda: simulate(sc, ctrl, duration=0.01), repeats)
-    whole = (long_run - short_run) / 1990
-    rows += [("simulator step, whole (RK4, 4 stages)", whole),
-             ("floor: 4 pin.aba from Python", floor_per_step(arm, repeats))]
+    wall, cpu = whole_step(sc, ctrl, repeats)
+    floor = floor_per_step(arm, repeats)
+    rows += [("simulator step, whole: wall_s / steps (run.py's measure)", wall),
+             ("simulator step, whole: CPU of this process", cpu),
+             ("floor: 4 pin.aba from Python", floor)]
 
-    def law(params) -> float:
-        _loop_law(x, ref, params, u, dz, 10)
-        return 4 * best(lambda: _loop_law(x, ref, params, u, dz, CALLS), repeats) / CALLS
+    # the calls of one step, as the simulator makes them, on its buffers at the state the run reached
+    X0 = np.array(res.final_state, dtype=float)
+    N = X0.size
+    nc = N - kern.discrete
+    B = np.zeros(buffer_size(n, N))
+    X, Xs, _, _, tau = stage_buffers(B, n)
+    X[:] = X0
+    Xs[:] = X0
+    saved = B.copy()
+    a = np.zeros(n)
+    p = kern.with_dt(dt) if kern.with_dt is not None else kern.params
+    ref = sim._ReferenceWindow(sc, dt, n, 100, 100, 0.0, 0)
+    R = ref.R
+    law = sim._entry(kern.law, 0, 0, B, R, None, p)
+    state = sim._entry(sim._stage_state, 0, dt, B, a, n, nc)
+    rec_x, rec_tau = np.empty((1, 2 * n)), np.empty((1, n))
+    finish = sim._entry(sim._finish, dt, B, a, n, nc, 1e3, 1e3, rec_x, rec_tau, 0)
+    after = None if kern.after_step is None else sim._entry(kern.after_step, 0, B, R, p)
+    record = sim._recording(ctrl, kern, X, n, 1, False).record
+    model, data = arm.model, arm.data
+    qs, vs = Xs[:n], Xs[n:2 * n]
+    calls = [("4 laws (Kernel.law, from Python)", 4, lambda: law(1, 3, B, R, None, p)),
+             ("4 pin.aba on the stage state", 4, lambda: pin.aba(model, data, qs, vs, tau)),
+             ("3 stage states (rk4_stage_state)", 3, lambda: state(1, dt, B, a, n, nc)),
+             ("finish (rk4_finish, the checks, the next stage 0)", 1,
+              lambda: finish(dt, B, a, n, nc, 1e3, 1e3, rec_x, rec_tau, -1))]
+    if after is not None:
+        calls.append(("after_step (the composite memory's update)", 1, lambda: after(2, B, R, p)))
+    calls.append(("record the internals (record_every = 1)", 1, lambda: record(0)))
+    total = 0.0
+    for name, count, fn in calls:
+        sec = count * per_call(fn, repeats)
+        B[:] = saved  # finish and after_step move the state: start every piece from the same one
+        total += sec
+        rows.append((f"  {name}", sec))
+    rows.append(("  rest: the Python loop (whole CPU less the calls above)", cpu - total))
 
-    full = law(p)
-    rows.append(("law, 4 calls (nf_law_into, all terms)", full))
-    variants = [("  of which the composite term (composite off)", p._replace(composite=False))]
-    if p.composite and p.c_beta > 0.0:
-        variants.append(("  of which the integral (memory) form (c_beta = 0)", p._replace(c_beta=0.0)))
-    if p.shaped:
-        variants.append(("  of which Gamma / leak shaping (shaped off)", p._replace(shaped=False)))
-    if p.ts_model:
-        variants.append(("  of which x-hat by Eq. (20) (ts_model off)", p._replace(ts_model=False)))
+    # the law by term, in a compiled loop of whole steps
+    pt = kern.params._replace(half_dt=0.5 * dt)
+
+    def law_steps(params) -> float:
+        P = nf_pack(params)
+        after_fn = kern.after_step
+        _loop_steps(kern.law, after_fn, B, R, P, 2)
+        B[:] = saved
+        sec = best(lambda: _loop_steps(kern.law, after_fn, B, R, P, CALLS), repeats) / CALLS
+        B[:] = saved
+        return sec
+
+    full = law_steps(pt)
+    rows.append(("law, 4 stages + after_step, compiled loop (all terms)", full))
+    variants = []
+    if getattr(pt, "composite", False):
+        variants.append(("  of which the composite term (composite off)", pt._replace(composite=False)))
+        if pt.c_beta > 0.0:
+            variants.append(("  of which the integral (memory) form (c_beta = 0)", pt._replace(c_beta=0.0)))
+    if getattr(pt, "shaped", False):
+        variants.append(("  of which Gamma / leak shaping (shaped off)", pt._replace(shaped=False)))
     for name, q in variants:
-        rows.append((name, full - law(q)))
-    base = p._replace(composite=False, shaped=False, ts_model=False, warmup_time=0.0)
-    rows.append(("  law (29) alone (every option off)", law(base)))
-    if p.composite:
-        # the pieces alone, on the buffers nf_law_into leaves behind (theta, h-hat in p.work)
-        nf_law_into(x, ref, p, u, dz)
-        theta = p.work[3 * n:3 * n + m].copy()
-        hhat = p.work[n:2 * n].copy()
-        _loop_composite(x, dz, u, theta, hhat, p, n, 10)
-        rows.append(("  nf_composite_into alone, 4 calls",
-                     4 * best(lambda: _loop_composite(x, dz, u, theta, hhat, p, n, CALLS), repeats) / CALLS))
-        if p.c_beta > 0.0:
-            mem = 4 * n + n * na + 7 * n * m + m + n
-            E = np.zeros(n * na)
-            _loop_memory(x, E, n, mem, 10)
-            rows.append(("    nf_memory_into alone, 4 calls (E = W R + Q from the held memory)",
-                         4 * best(lambda: _loop_memory(x, E, n, mem, CALLS), repeats) / CALLS))
-            B = np.zeros(buffer_size(n, x.size))
-            stage_buffers(B, n)[0][:] = x
-            Rt = np.zeros((4, 4, n))
-            _loop_after(B, Rt, p, 10)
-            rows.append(("    nf_after_step alone, once per step (the memory's exponential update)",
-                         best(lambda: _loop_after(B, Rt, p, CALLS), repeats) / CALLS))
-        G = p.c_gamma
-        if G.shape[0] > 1:
-            y, out = np.ones(na), np.zeros(na)
-            _loop_gamma(G, y, out, 10)
-            rows.append((f"    one Gamma_c y product ({na} x {na}), x {4 * (n + 1)} per step (4 stages x (n + 1))",
-                         4 * (n + 1) * best(lambda: _loop_gamma(G, y, out, CALLS), repeats) / CALLS))
-    state = x.size - 2 * n
-    rows.append((f"  (state z: {state} numbers = x-hat {2 * n}, W-hat {n * na}, filters and memory "
-                 f"{state - 2 * n - n * na}; n_a = {na}, m = {m} rules)", float("nan")))
-    rows.append(("rest: simulator, RK4 state updates, call overhead (whole - floor - law)",
-                 whole - rows[1][1] - full))
+        rows.append((name, full - law_steps(q)))
+    if hasattr(pt, "composite"):
+        base = pt._replace(composite=False, shaped=False, ts_model=False, warmup_time=0.0)
+        rows.append(("  law (29) alone (every option off)", law_steps(base)))
+    m = pt.centers.shape[0]
+    na = (3 * n + 1) * m
+    if getattr(pt, "composite", False) and pt.c_beta > 0.0:
+        mem = 4 * n + n * na + 7 * n * m + m + n
+        E = np.zeros(n * na)
+        _loop_memory(X0, E, n, mem, 2)
+        rows.append((f"    4 memory products E = W R + Q ({n} x {na} by {na} x {na}, packed R), alone",
+                     4 * best(lambda: _loop_memory(X0, E, n, mem, CALLS), repeats) / CALLS))
+    if getattr(pt, "shaped", False) and pt.gamma.shape[0] == na:
+        V, dzg = np.ones((n, na)), np.zeros(n * na)
+        _loop_gamma(V, pt.gamma, dzg, n, 2)
+        rows.append((f"    4 products V Gamma ({n} x {na} by {na} x {na}), alone",
+                     4 * best(lambda: _loop_gamma(V, pt.gamma, dzg, n, CALLS), repeats) / CALLS))
+    z = N - 2 * n
+    rows.append((f"  (state z: {z} numbers = x-hat {2 * n}, W-hat {n * na}, filters and memory "
+                 f"{z - 2 * n - n * na}, of which {kern.discrete} discrete (held over the stages); "
+                 f"RK4 integrates {nc} of the {N}; n_a = {na}, m = {m} rules)", float("nan")))
     return rows
 
 
@@ -174,7 +233,7 @@ def main(argv=None) -> int:
     print(f"load average {tuple(round(v, 2) for v in os.getloadavg())}")
     for arm_name in args.arms:
         rows = profile(arm_name, args.repeats)
-        floor = rows[1][1]
+        floor = rows[2][1]
         print(f"\n{arm_name}: default nf, fig2, dt = 1 ms (us per RK4 step; x floor = / the 4-ABA floor)")
         for name, sec in rows:
             if np.isnan(sec):
