@@ -287,6 +287,8 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     diverged, message = False, ""
     n_done = 0
     every_progress = max(1, steps // 100)
+    position_bound, velocity_bound, params = opts.position_bound, opts.velocity_bound, control.params  # locals:
+    # the loop reads them every step
     state(0, dt, B, a, n, nc)  # stage 0's state of the first step (then ``finish`` writes it for the next)
     i0 = 0  # the step the reference window starts at
     start = time.perf_counter()
@@ -302,14 +304,14 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
             if i % record_every == 0:  # sample r: the state at the start of the step, its first stage's torque
                 r = i // record_every
                 record(r)
-            if finish(dt, B, a, n, nc, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, r):
+            if finish(dt, B, a, n, nc, position_bound, velocity_bound, rec_x, rec_tau, r):
                 diverged = True  # X += dt/6 (k1 + 2 k2 + 2 k3 + k4) left the bounds
                 bad = _check_state(X, n, opts.position_bound, opts.velocity_bound)
                 message = (f"simulation diverged at t = {2 * n_done * (dt / 2):.4g} s "
                            f"({bad or 'non-finite control torque'}); stopped")
                 break
             if after is not None:  # the controller's discrete state, once per step (Kernel.after_step)
-                after(k, B, R, control.params)
+                after(k, B, R, params)
             if progress is not None and n_done % every_progress == 0:
                 progress(n_done / steps)
         if diverged:
