@@ -56,7 +56,7 @@ import pinocchio as pin
 
 from nf_pin.checks import number
 from nf_pin.controllers.base import Controller, Reference
-from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
+from nf_pin.controllers.kernels.layout import borrowed, buffer_size, stage_buffers
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.limits import check_steps
 from nf_pin.simulation.integrator import rk4_finish, rk4_stage_end, rk4_stage_state
@@ -287,6 +287,8 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     diverged, message = False, ""
     n_done = 0
     every_progress = max(1, steps // 100)
+    position_bound, velocity_bound, params = opts.position_bound, opts.velocity_bound, control.params  # locals:
+    # the loop reads them every step
     state(0, dt, B, a, n, nc)  # stage 0's state of the first step (then ``finish`` writes it for the next)
     i0 = 0  # the step the reference window starts at
     start = time.perf_counter()
@@ -302,14 +304,14 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
             if i % record_every == 0:  # sample r: the state at the start of the step, its first stage's torque
                 r = i // record_every
                 record(r)
-            if finish(dt, B, a, n, nc, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, r):
+            if finish(dt, B, a, n, nc, position_bound, velocity_bound, rec_x, rec_tau, r):
                 diverged = True  # X += dt/6 (k1 + 2 k2 + 2 k3 + k4) left the bounds
                 bad = _check_state(X, n, opts.position_bound, opts.velocity_bound)
                 message = (f"simulation diverged at t = {2 * n_done * (dt / 2):.4g} s "
                            f"({bad or 'non-finite control torque'}); stopped")
                 break
             if after is not None:  # the controller's discrete state, once per step (Kernel.after_step)
-                after(k, B, R, control.params)
+                after(k, B, R, params)
             if progress is not None and n_done % every_progress == 0:
                 progress(n_done / steps)
         if diverged:
@@ -669,7 +671,7 @@ def _entry(dispatcher, *args):
 def _stage_state(s, dt, B, a, n, nc):
     """:func:`~nf_pin.simulation.integrator.rk4_stage_state` on the stage buffers ``B`` (the first ``nc`` entries of
     the state integrated, the rest a controller's discrete state, held)."""
-    X, Xs, K, _, _ = stage_buffers(B, n)
+    X, Xs, K, _, _ = stage_buffers(borrowed(B), n)  # views without reference counting: B outlives the call
     rk4_stage_state(s, dt, X, K, a, Xs, n, nc)
 
 
@@ -723,7 +725,7 @@ def _finish(dt, B, a, n, nc, position_bound, velocity_bound, rec_x, rec_tau, r):
     """Record sample ``r`` (unless ``r < 0``: ``(q, q')`` at the start of the step, the first stage's
     torque), then :func:`~nf_pin.simulation.integrator.rk4_finish`; True when the run must stop.
     Then the next step's first stage state, as :func:`_stage_state` at ``s = 0`` writes it."""
-    X, Xs, K, U, _ = stage_buffers(B, n)
+    X, Xs, K, U, _ = stage_buffers(borrowed(B), n)
     if r >= 0:
         for j in range(2 * n):
             rec_x[r, j] = X[j]
