@@ -13,12 +13,15 @@ import pinocchio as pin
 import pytest
 
 from nf_pin import Arm
+from nf_pin.controllers.resolve import resolve
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.prior import LocalPrior, fit_prior_consequents, select_weight
 from nf_pin.identification import identify
-from nf_pin.identification.design import NDOF_DESIGN, PAPER_ARM_DESIGN
+from nf_pin.identification.design import NDOF_DESIGN, PAPER_ARM_DESIGN, identification_prior
 from nf_pin.identification.prior import nominal_prior
 from nf_pin.identification.verdict import model_verdict
+from nf_pin.league import LeagueSpec
+from nf_pin.tasks import make_suite
 
 
 def _spd(rng, n):
@@ -166,3 +169,26 @@ def test_two_link_with_the_prior_is_a_grey_box_model():
     v = model_verdict(res)
     assert v.checks["prior"]["kind"] == "nominal" and v.checks["g_inverse_vs_m"]["independent"] is False
     assert "grey-box" in v.line()
+
+
+def test_identification_prior_says_which_controllers_models_read_the_nominal_arm():
+    """The league's information column: nf-identified's model is grey-box on an n-DOF arm (the design's prior), a
+    data-only model on the paper's arm and with ``consequent_prior = "none"``; nf-paper's global fit never takes it."""
+    two_link, ur5 = Arm.load("two_link"), Arm.load("ur5")
+    ident = resolve("nf-identified", ur5).identify.to_dict()
+    assert identification_prior(ur5, ident) == "nominal"
+    assert identification_prior(two_link, resolve("nf-identified", two_link).identify.to_dict()) == "none"
+    assert identification_prior(ur5, resolve("nf-paper", ur5).identify.to_dict()) == "none"
+    assert identification_prior(ur5, {**ident, "consequent_prior": "none"}) == "none"
+    spec = LeagueSpec(arm="ur5", tasks=tuple(make_suite(ur5, "test", 1, 0)), controllers=("nf-identified", "nf-paper",
+                                                                                          "pd"), n=1)
+    assert spec.information() == {"nf-identified": "nominal", "nf-paper": "data", "pd": "data"}
+
+
+@pytest.mark.slow  # one n-DOF identification (about 10 s)
+def test_the_model_records_the_prior_identification_prior_predicts():
+    ur5 = Arm.load("ur5")
+    ident = resolve("nf-identified", ur5).identify.to_dict()
+    res = identify(ur5, **{k: v for k, v in ident.items() if k != "scenario"}, free_run_check=False, excitation=1.0)
+    assert res.settings["consequent_prior"] == identification_prior(ur5, ident) == "nominal"
+    assert "grey-box" in model_verdict(res).line()

@@ -23,10 +23,16 @@ settings a caller leaves unset (``None``) are resolved here, from the arm alone:
     :mod:`nf_pin.fuzzy.spd` when one of its G_i is not positive definite, unless the SPD fit's
     smallest validation VAF is below the free fit's by more than 0.05 (then the free fit is kept
     and the verdict says its G_i are not PD); global fits, the paper's Eq. (10), are never
-    constrained.
+    constrained;
+  - *consequent prior* (:data:`NDOF_CONSEQUENT_PRIOR`, ``"nominal"``): for local fits with b in the
+    forward form, each rule's consequents are pulled toward the nominal arm's local model at its
+    centre (:mod:`nf_pin.identification.prior`): a grey-box model, which reads the nominal arm's
+    dynamics. :func:`identification_prior` says whether an identification applies it (the league
+    labels such a controller's information ``nominal``); ``consequent_prior="none"`` gives the
+    data-only fit.
 
-None of it uses the arm's M(q): the design reads the arm's inverse dynamics only to scale the
-excitation torque, as the two-link default already does.
+Without the prior the design reads the arm's inverse dynamics only to scale the excitation
+torque, as the two-link default does.
 """
 
 from __future__ import annotations
@@ -36,8 +42,7 @@ from dataclasses import asdict, dataclass
 from nf_pin.controllers.gains import is_paper_arm
 
 __all__ = ["IdentificationDesign", "PAPER_ARM_DESIGN", "NDOF_DESIGN", "NDOF_EXCITATION", "NDOF_EXCITATION_CANDIDATES",
-           "design_for",
-           "resolve_design"]
+           "design_for", "resolve_design", "applied_prior", "identification_prior"]
 
 #: Excitation RMS of the n-DOF design, as a fraction of each joint's task-torque RMS.
 NDOF_EXCITATION = 1.0
@@ -83,3 +88,20 @@ def resolve_design(arm, *, excitation, clustering_space, consequent_constraint, 
             d.consequent_constraint if consequent_constraint is None else consequent_constraint,
             d.consequent_prior if consequent_prior is None else consequent_prior,
             d.name)
+
+
+def applied_prior(prior: str, *, given: bool, fit: str, bias: bool, fit_target: str) -> str:
+    """The consequent prior an identification applies: the design's ``"nominal"`` is for local fits with b in
+    the forward form (``"none"`` for any other fit); a prior the caller gives (``given``) stays as given."""
+    if prior == "nominal" and not given and (fit != "local" or not bias or fit_target != "forward"):
+        return "none"
+    return prior
+
+
+def identification_prior(arm, identify) -> str:
+    """``"nominal"`` when identifying with the settings ``identify`` (an ``IdentifySettings.to_dict()``) on
+    ``arm`` pulls the consequents toward the nominal arm (module docstring), else ``"none"``."""
+    given = identify.get("consequent_prior")
+    prior = design_for(arm).consequent_prior if given is None else given
+    return applied_prior(prior, given=given is not None, fit=identify.get("fit", "global"),
+                         bias=bool(identify.get("bias", False)), fit_target=identify.get("fit_target", "forward"))

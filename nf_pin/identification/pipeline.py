@@ -58,7 +58,7 @@ from nf_pin.fuzzy.spd import CONSEQUENT_CONSTRAINTS, fit_spd_consequents
 from nf_pin.fuzzy.ts_model import GInverseDeviation, GReport, TSModel
 from nf_pin.identification.closed_loop import closed_loop_run
 from nf_pin.identification.data import IdentificationData, collect_data
-from nf_pin.identification.design import design_for, resolve_design
+from nf_pin.identification.design import applied_prior, design_for, resolve_design
 from nf_pin.identification.prior import CONSEQUENT_PRIORS, nominal_prior
 from nf_pin.limits import IDENTIFICATION_SAMPLES
 from nf_pin.simulation.integrator import integrate
@@ -524,8 +524,8 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
         clustering_space=clustering_space, consequent_constraint=consequent_constraint,
         consequent_prior=consequent_prior)
     one_of(consequent_prior, "consequent_prior", CONSEQUENT_PRIORS)
-    if consequent_prior == "nominal" and not prior_given and (fit != "local" or not bias or fit_target != "forward"):
-        consequent_prior = "none"  # the design's prior is for local fits with b (as its "auto" constraint)
+    # the design's prior is for local fits with b (as its "auto" constraint)
+    consequent_prior = applied_prior(consequent_prior, given=prior_given, fit=fit, bias=bias, fit_target=fit_target)
     if consequent_prior == "nominal":
         if arm is None and isinstance(arm_or_data, IdentificationData):
             raise InvalidInputError("consequent_prior='nominal' needs the arm (pass arm=)")

@@ -32,6 +32,7 @@ import numpy as np
 from nf_pin.controllers.registry import CONTROLLERS
 from nf_pin.controllers.resolve import SHIPPED_PRESETS, SHIPPED_PRESETS_DIR, load_preset_file, preset_path, resolve
 from nf_pin.exceptions import InvalidInputError
+from nf_pin.identification.design import identification_prior
 from nf_pin.runner import DaskExecutor, Failure, Job, ProcessExecutor, Progress, nominal_arm, run_batch, run_job
 from nf_pin.runner.batch import where
 from nf_pin.sweep.models import sweep_models
@@ -282,6 +283,23 @@ class LeagueSpec:
             rows += [c] + [p.label for p in self.presets if p.controller == c]
         return tuple(rows) + tuple(p.label for p in self.presets if p.controller not in self.controllers)
 
+    def information(self) -> dict:
+        """Row label -> what the row's controller knows (:data:`INFORMATION`), on this arm with its settings: an NF
+        row whose identification pulls the consequents toward the nominal arm (the n-DOF design's prior,
+        :func:`~nf_pin.identification.design.identification_prior`) knows the nominal arm."""
+        arm = None
+        out = {}
+        entries = [(c, c, None) for c in self.controllers] + [(p.label, p.controller, dict(p.settings))
+                                                               for p in self.presets]
+        for label, c, preset in entries:
+            info = INFORMATION.get(c, "unknown")
+            if info == "data" and CONTROLLERS[c].needs_model:
+                arm = arm or nominal_arm(self.arm, tuple(self.lock_joints))
+                if identification_prior(arm, self._identification(c, preset) or {}) == "nominal":
+                    info = "nominal"
+            out[label] = info
+        return out
+
     def points(self) -> list[LeaguePoint]:
         """Every run of the league: each task x (each controller with its default settings, then each preset).
 
@@ -428,7 +446,7 @@ def _quantile(sorted_values: list, q: float) -> float:
     return a + (b - a) * (pos - lo)
 
 
-def summarise(rows: list[dict], controllers, tasks) -> list[dict]:
+def summarise(rows: list[dict], controllers, tasks, information: Mapping | None = None) -> list[dict]:
     """One row per controller (module docstring).
 
     Parameters
@@ -439,6 +457,8 @@ def summarise(rows: list[dict], controllers, tasks) -> list[dict]:
         The league's rows: registry names and preset labels, in the order given.
     tasks : sequence of str
         The tasks' names.
+    information : mapping, optional
+        Row label -> what it knows (:meth:`LeagueSpec.information`); default :data:`INFORMATION` by controller.
 
     Returns
     -------
@@ -458,7 +478,8 @@ def summarise(rows: list[dict], controllers, tasks) -> list[dict]:
         steps = [r["sim_wall_s"] / r["steps"] * 1e6 for r in runs if r.get("steps") and r.get("sim_wall_s")]
         beats = [run_error(by[(t, c)]) < pd_err[t] for t in tasks if (t, c) in by and t in pd_err]
         out.append({
-            "controller": c, "information": INFORMATION.get(c.split("@")[0], "unknown"), "runs": n, "tasks": len(tasks),
+            "controller": c, "information": (information or {}).get(c) or INFORMATION.get(c.split("@")[0], "unknown"),
+            "runs": n, "tasks": len(tasks),
             "tracking_fraction": sum(math.isfinite(e) for e in errs) / n if n else None,
             "diverged_fraction": sum(r["status"] == "diverged" for r in runs) / n if n else None,
             "failed_fraction": sum(r["status"] == "failed" for r in runs) / n if n else None,
@@ -637,7 +658,7 @@ def run_league(spec: LeagueSpec, out, *, workers: int = 2, scheduler: str | None
     table = store.consolidate(points)
     rows = table.to_pylist()
     task_names = [t.name for t in spec.tasks]
-    result = LeagueResult(out=store.out, controllers=summarise(rows, spec.rows, task_names),
+    result = LeagueResult(out=store.out, controllers=summarise(rows, spec.rows, task_names, spec.information()),
                           runs=_run_rows(rows), total=len(points), reused=len(done), computed=sum(counts.values()),
                           failed=sum(r["status"] == "failed" for r in rows),
                           pending=len(points) - sum(r["status"] in ("ok", "diverged") for r in rows),
