@@ -289,7 +289,8 @@ class LeagueSpec:
         :func:`~nf_pin.identification.design.identification_prior`) knows the nominal arm."""
         arm = None
         out = {}
-        entries = [(c, c, None) for c in self.controllers] + [(p.label, p.controller, dict(p.settings))
+        entries: list[tuple[str, str, dict | None]] = [(c, c, None) for c in self.controllers]
+        entries += [(p.label, p.controller, dict(p.settings))
                                                                for p in self.presets]
         for label, c, preset in entries:
             info = INFORMATION.get(c, "unknown")
@@ -313,9 +314,9 @@ class LeagueSpec:
         # settings, applied field by field over the controller's own default, as simulate --preset and the
         # tuner read a preset file: for a controller with shipped defaults (nf, nf-identified) they go as
         # ``preset``, so that no shipped preset is under them
-        entries = [(c, c, {}, None) for c in self.controllers] + \
-                  [(p.label, p.controller, _preset_options(p.controller, p.settings), dict(p.settings))
-                   for p in self.presets]
+        entries: list[tuple[str, str, dict, dict | None]] = [(c, c, {}, None) for c in self.controllers]
+        entries += [(p.label, p.controller, _preset_options(p.controller, p.settings), dict(p.settings))
+                    for p in self.presets]
         identify = {label: self._identification(c, preset) for label, c, _, preset in entries}
         for task in self.tasks:
             for label, c, options, _ in entries:
