@@ -290,8 +290,7 @@ class LeagueSpec:
         arm = None
         out = {}
         entries: list[tuple[str, str, dict | None]] = [(c, c, None) for c in self.controllers]
-        entries += [(p.label, p.controller, dict(p.settings))
-                                                               for p in self.presets]
+        entries += [(p.label, p.controller, dict(p.settings)) for p in self.presets]
         for label, c, preset in entries:
             info = INFORMATION.get(c, "unknown")
             if info == "data" and CONTROLLERS[c].needs_model:
