@@ -43,9 +43,12 @@ from pathlib import Path
 
 import pyarrow.parquet as pq  # the league store's table format (a dependency of nf-pin)
 
+from nf_pin.arm import Arm
 from nf_pin.atomic import write_atomically
 from nf_pin.controllers.registry import CONTROLLERS
+from nf_pin.controllers.resolve import resolve
 from nf_pin.controllers.search_space import TUNABLE
+from nf_pin.identification.design import identification_prior
 from nf_pin.league.league import run_error, summarise
 from nf_pin.serialize import dumps
 from nf_pin.tasks import shipped_task_path
@@ -367,6 +370,12 @@ def _listed(items, limit: int = 8) -> str:
     return ", ".join(items[:limit]) + (f" and {len(items) - limit} more" if len(items) > limit else "")
 
 
+def nf_identified_prior(arm: str) -> str:
+    """``"nominal"`` when ``nf-identified``'s identification on ``arm`` takes the nominal arm's consequent prior."""
+    a = Arm.load(arm)
+    return identification_prior(a, resolve("nf-identified", a).identify.to_dict())
+
+
 def criteria(arm: str, runs: list, *, paper_tasks=PAPER_TASKS, min_tasks: int = MIN_TEST_TASKS,
              expected_tasks: int | None = None) -> list:
     """The criteria of ``arm``'s league (the JSON's ``runs`` of ``nf-pin bench``), each a :class:`Criterion`.
@@ -377,6 +386,7 @@ def criteria(arm: str, runs: list, *, paper_tasks=PAPER_TASKS, min_tasks: int = 
     - ``nf`` beats PD (the default ``pd`` row) on every task (max-joint last-10 s RMS, strictly below);
     - ``nf``'s median below the tuned ``slotine-li``'s and ``slotine-li-composite``'s (their ``@`` rows);
     - ``nf``'s p90 within 2x of the better of those two's p90;
+    - ``nf-identified`` knows no nominal arm (its identification takes no consequent prior);
     - ``nf-identified`` beats PD on >= 95 % of the tasks;
     - ``nf-identified``'s median below ``rbf-nn``'s and ``dnn``'s (the tuned rows where they exist);
     - on the two-link arm, on ``fig2``, ``fig3``, ``fig4``: ``nf``'s RMS over the last 10 s <= 1e-3 rad on
@@ -441,6 +451,12 @@ def criteria(arm: str, runs: list, *, paper_tasks=PAPER_TASKS, min_tasks: int = 
         {"nf": nf_p90, "better": better, "absent": absent}))
 
     if "nf-identified" in rows:
+        nominal = nf_identified_prior(arm) == "nominal"
+        out.append(Criterion(
+            "nf-identified knows no nominal arm", not nominal,
+            "its T-S model takes the n-DOF design's consequent prior (each rule pulled toward the nominal arm's "
+            "local model): a grey-box model" if nominal else "its T-S model is fitted to the data alone",
+            {"consequent_prior": "nominal" if nominal else "none"}))
         nfi_err = {t: _error(by.get((t, "nf-identified"))) for t in tasks}
         beats = [t for t in tasks if nfi_err[t] < pd_err[t]]
         frac = len(beats) / len(tasks) if tasks else 0.0

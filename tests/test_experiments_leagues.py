@@ -79,7 +79,8 @@ def _by_start(verdicts: dict, start: str):
 
 def test_a_league_meeting_every_criterion_passes_each_and_compares_the_tuned_rows():
     v = _verdicts(_passing())
-    assert len(v) == 8 and all(c.passed for c in v.values()), {n: c.detail for n, c in v.items() if not c.passed}
+    assert len(v) == 9 and all(c.passed for c in v.values()), {n: c.detail for n, c in v.items() if not c.passed}
+    assert v["nf-identified knows no nominal arm"].numbers == {"consequent_prior": "none"}  # the paper's arm
     nfi = _by_start(v, "nf-identified beats PD")
     assert nfi.numbers["beats"] == 22 and nfi.numbers["tasks"] == 23
     rows = _by_start(v, "nf-identified median").numbers["rows"]
@@ -251,3 +252,13 @@ def test_a_tasks_folder_is_reused_only_when_it_holds_this_split(tmp_path):
         leagues.split_ready(folder, ARM, 2, 1, 20.0)  # another duration
     with pytest.raises(SystemExit, match="holds another test split"):
         leagues.split_ready(folder, ARM, 3, 1, 50.0)  # another size
+
+
+def test_nf_identified_on_an_n_dof_arm_is_judged_to_know_the_nominal_arm():
+    """Its identification takes the n-DOF design's consequent prior there (a grey-box model): criterion 3's
+    "no nominal arm anywhere" fails, whatever its errors."""
+    runs = [_run(t, c, 0.01 if c != "pd" else 0.1) for t in ("a", "b") for c in ("nf", "nf-identified", "pd")]
+    v = {c.name: c for c in leagues.criteria("ur5", runs, min_tasks=2)}
+    assert not v["nf-identified knows no nominal arm"].passed
+    assert "grey-box" in v["nf-identified knows no nominal arm"].detail
+    assert v["nf-identified beats PD on >= 95 % of the tasks"].passed
