@@ -172,23 +172,29 @@ def test_two_link_with_the_prior_is_a_grey_box_model():
 
 
 def test_identification_prior_says_which_controllers_models_read_the_nominal_arm():
-    """The league's information column: nf-identified's model is grey-box on an n-DOF arm (the design's prior), a
-    data-only model on the paper's arm and with ``consequent_prior = "none"``; nf-paper's global fit never takes it."""
+    """The league's information column: nf's model is grey-box on an n-DOF arm (the design's prior), data-only on
+    the paper's arm; nf-identified's is data-only everywhere (``consequent_prior = "none"``), and a preset that
+    asks for the prior makes it grey-box; nf-paper's global fit never takes it."""
     two_link, ur5 = Arm.load("two_link"), Arm.load("ur5")
-    ident = resolve("nf-identified", ur5).identify.to_dict()
+    ident = resolve("nf", ur5).identify.to_dict()
     assert identification_prior(ur5, ident) == "nominal"
-    assert identification_prior(two_link, resolve("nf-identified", two_link).identify.to_dict()) == "none"
-    assert identification_prior(ur5, resolve("nf-paper", ur5).identify.to_dict()) == "none"
-    assert identification_prior(ur5, {**ident, "consequent_prior": "none"}) == "none"
+    assert identification_prior(two_link, resolve("nf", two_link).identify.to_dict()) == "none"
+    for arm in (two_link, ur5):
+        assert identification_prior(arm, resolve("nf-identified", arm).identify.to_dict()) == "none"
+        assert identification_prior(arm, resolve("nf-paper", arm).identify.to_dict()) == "none"
+    grey = {"identify": {"consequent_prior": "nominal"}}
+    assert identification_prior(ur5, resolve("nf-identified", ur5, preset=grey).identify.to_dict()) == "nominal"
     spec = LeagueSpec(arm="ur5", tasks=tuple(make_suite(ur5, "test", 1, 0)), controllers=("nf-identified", "nf-paper",
                                                                                           "pd"), n=1)
-    assert spec.information() == {"nf-identified": "nominal", "nf-paper": "data", "pd": "data"}
+    assert spec.information() == {"nf-identified": "data", "nf-paper": "data", "pd": "data"}
 
 
 @pytest.mark.slow  # one n-DOF identification (about 10 s)
 def test_the_model_records_the_prior_identification_prior_predicts():
     ur5 = Arm.load("ur5")
-    ident = resolve("nf-identified", ur5).identify.to_dict()
-    res = identify(ur5, **{k: v for k, v in ident.items() if k != "scenario"}, free_run_check=False, excitation=1.0)
-    assert res.settings["consequent_prior"] == identification_prior(ur5, ident) == "nominal"
-    assert "grey-box" in model_verdict(res).line()
+    for name, prior in (("nf", "nominal"), ("nf-identified", "none")):
+        ident = resolve(name, ur5).identify.to_dict()
+        res = identify(ur5, **{k: v for k, v in ident.items() if k != "scenario"}, free_run_check=False,
+                       excitation=1.0)
+        assert res.settings["consequent_prior"] == identification_prior(ur5, ident) == prior
+        assert ("grey-box" in model_verdict(res).line()) == (prior == "nominal")

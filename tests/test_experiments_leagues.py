@@ -254,10 +254,13 @@ def test_a_tasks_folder_is_reused_only_when_it_holds_this_split(tmp_path):
         leagues.split_ready(folder, ARM, 3, 1, 50.0)  # another size
 
 
-def test_nf_identified_on_an_n_dof_arm_is_judged_to_know_the_nominal_arm():
-    """Its identification takes the n-DOF design's consequent prior there (a grey-box model): criterion 3's
-    "no nominal arm anywhere" fails, whatever its errors."""
+def test_nf_identified_with_the_prior_is_judged_to_know_the_nominal_arm(monkeypatch):
+    """Where nf-identified's identification takes the n-DOF design's consequent prior (a grey-box model, e.g. a
+    preset asking for it), criterion 3's "no nominal arm anywhere" fails, whatever its errors."""
     runs = [_run(t, c, 0.01 if c != "pd" else 0.1) for t in ("a", "b") for c in ("nf", "nf-identified", "pd")]
+    v = {c.name: c for c in leagues.criteria("ur5", runs, min_tasks=2)}
+    assert v["nf-identified knows no nominal arm"].passed  # its default: the data alone
+    monkeypatch.setattr(leagues, "nf_identified_prior", lambda arm: "nominal")
     v = {c.name: c for c in leagues.criteria("ur5", runs, min_tasks=2)}
     assert not v["nf-identified knows no nominal arm"].passed
     assert "grey-box" in v["nf-identified knows no nominal arm"].detail

@@ -49,11 +49,17 @@ def _small_model(arm: Arm, **info) -> TSModel:
 # ------------------------------------------------------------------ what a model is for
 def test_suited_controllers_reads_for_then_the_settings(two_link):
     assert suited_controllers(_small_model(two_link, **NF_PAPER["identify"])) == ("nf-paper",)
-    # nf-identified is identified as nf is: nf's model suits both
-    assert suited_controllers(_small_model(two_link, **NF_DEFAULT["identify"])) == ("nf", "nf-identified")
+    # nf-identified is identified as nf is, from the data alone: nf's model suits both where identify applied no
+    # consequent prior (the paper's arm), nf only where it pulled the rules toward the nominal arm (n-DOF design)
+    data_only = {**NF_DEFAULT["identify"], "consequent_prior": "none"}
+    assert suited_controllers(_small_model(two_link, **data_only)) == ("nf", "nf-identified")
+    assert suited_controllers(_small_model(two_link, **{**data_only, "consequent_prior": "nominal"})) == ("nf",)
+    assert suited_controllers(_small_model(two_link, **NF_DEFAULT["identify"])) == ("nf",)  # no record of it
     # a recorded "for" wins over the settings (identify --for nf --kappa 5)
-    assert suited_controllers(_small_model(two_link, **{**NF_DEFAULT["identify"], "kappa": 5.0}, **{"for": "nf"})) \
+    assert suited_controllers(_small_model(two_link, **{**data_only, "kappa": 5.0}, **{"for": "nf"})) \
         == ("nf", "nf-identified")
+    assert suited_controllers(_small_model(two_link, **{**data_only, "kappa": 5.0, "consequent_prior": "nominal"},
+                                           **{"for": "nf"})) == ("nf",)
     # custom settings, or no record at all: suited to no variant in particular
     assert suited_controllers(_small_model(two_link, **{**NF_DEFAULT["identify"], "kappa": 5.0})) == ()
     assert suited_controllers(_small_model(two_link)) == ()

@@ -57,8 +57,12 @@ PRESETS: dict[str, NFSettings] = {
         composite=Composite(lam=100.0, kappa=135.0, gamma="law", memory=1.5, onset=(1.0, 3.0), scale="warmup")),
 }
 #: ``nf``'s law with W(0) the identified model's weights (35) (no task-fitted W(0): that needs the nominal arm);
-#: its gains come from the identified model (:func:`nf_pin.controllers.gains.model_gain_rule`).
-PRESETS["nf-identified"] = replace(PRESETS["nf"].override({"initial_weights": False}), controller="nf-identified")
+#: its gains come from the identified model (:func:`nf_pin.controllers.gains.model_gain_rule`), and its model from
+#: the data alone (``consequent_prior = "none"``: not the n-DOF design's prior, which pulls each rule toward the
+#: nominal arm's local model, nf_pin.identification.design): it knows no nominal arm on any arm.
+PRESETS["nf-identified"] = replace(PRESETS["nf"].override({"initial_weights": False,
+                                                           "identify": {"consequent_prior": "none"}}),
+                                   controller="nf-identified")
 
 #: ``nf-paper``'s, ``nf``'s and ``nf-identified``'s ``{"identify": ..., "controller": ...}`` views.
 NF_PAPER = PRESETS["nf-paper"].variant_view()

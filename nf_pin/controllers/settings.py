@@ -367,7 +367,8 @@ class IdentifySettings(_Checked):
     prior_weight: float | None = None
 
     #: The fields that say which method a model was identified with (not the seed or the data size).
-    METHOD = ("rules", "kappa", "fit", "bias", "consequent_weights", "width_formula", "fit_target", "excitation")
+    METHOD = ("rules", "kappa", "fit", "bias", "consequent_weights", "width_formula", "fit_target", "excitation",
+              "consequent_prior")
 
     def method(self) -> dict:
         """The :data:`METHOD` fields that are set: what a model must record to suit these settings."""

@@ -286,7 +286,13 @@ class LeagueSpec:
     def information(self) -> dict:
         """Row label -> what the row's controller knows (:data:`INFORMATION`), on this arm with its settings: an NF
         row whose identification pulls the consequents toward the nominal arm (the n-DOF design's prior,
-        :func:`~nf_pin.identification.design.identification_prior`) knows the nominal arm."""
+        :func:`~nf_pin.identification.design.identification_prior`) knows the nominal arm.
+
+        Returns
+        -------
+        dict
+            ``{row label: "data" | "nominal" | "exact"}``, one entry per row of :attr:`rows`.
+        """
         arm = None
         out = {}
         entries: list[tuple[str, str, dict | None]] = [(c, c, None) for c in self.controllers]

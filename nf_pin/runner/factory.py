@@ -45,7 +45,9 @@ def _same(a, b) -> bool:
 def suited_controllers(ts) -> tuple[str, ...]:
     """The NF controllers a T-S model was identified for (empty: custom settings, or no record).
 
-    ``info["for"]`` when ``nf-pin identify --for NAME`` (or the caller) wrote it; else every NF
+    ``info["for"]`` when ``nf-pin identify --for NAME`` (or the caller) wrote it, with the variants whose
+    settings differ from NAME's only where the model records theirs (``nf``'s model on the paper's arm is
+    data-only, ``consequent_prior = "none"``: it suits ``nf-identified`` too); else every NF
     variant of the registry whose ``"identify"`` settings (:data:`~nf_pin.controllers.registry.NF_DEFAULT`,
     :data:`~nf_pin.controllers.registry.NF_PAPER`) all equal the model's recorded settings
     (``ts.info``, written by :func:`~nf_pin.identification.identify`; identify's defaults stand in
@@ -65,9 +67,13 @@ def suited_controllers(ts) -> tuple[str, ...]:
     """
     info = ts.info if isinstance(getattr(ts, "info", None), dict) else {}
     named = info.get("for")
-    if named in MODEL_CONTROLLERS:  # and the variants identified the same way (nf-identified: nf's model)
+    if named in MODEL_CONTROLLERS:  # and the variants identified the same way (nf-identified: nf's data-only model)
         method = (CONTROLLERS[named].variant or {})["identify"]
-        return tuple(n for n in MODEL_CONTROLLERS if n == named or (CONTROLLERS[n].variant or {})["identify"] == method)
+
+        def same_way(n: str) -> bool:  # what n asks beyond the named variant's method, the model records
+            extra = {k: v for k, v in (CONTROLLERS[n].variant or {})["identify"].items() if method.get(k) != v}
+            return n == named or all(_same(info.get(k, _IDENTIFY_DEFAULTS.get(k)), v) for k, v in extra.items())
+        return tuple(n for n in MODEL_CONTROLLERS if same_way(n))
     if not any(k in info for k in ("kappa", "fit", "rules", "bias")):  # no identification record
         return ()
     return tuple(name for name in MODEL_CONTROLLERS
