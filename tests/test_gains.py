@@ -10,7 +10,17 @@ import pytest
 
 from nf_pin import make_controller
 from nf_pin.arm import Arm
-from nf_pin.controllers.gains import RATIO, RK4_MARGIN, default_gains, default_learning_rates, gain_rule, is_paper_arm
+from nf_pin.controllers.gains import (
+    RATIO,
+    RK4_MARGIN,
+    _rule_from_inertia,
+    coupled_rate,
+    default_gains,
+    default_learning_rates,
+    gain_rule,
+    is_paper_arm,
+    nf_gain_rule,
+)
 from nf_pin.fuzzy import TSModel
 from nf_pin.simulation import paper_scenario, paper_trajectory, simulate, tracking_metrics
 
@@ -62,10 +72,11 @@ def test_two_link_gets_exactly_the_papers_gains_and_rates(arms):
         c = make_controller("nf-paper", arm, model=model, force=True)
         nf = make_controller("nf", arm, model=model, preset={})  # its own default, no shipped preset
     assert c.K.tolist() == [100.0, 80.0] and c.r.tolist() == [12.0, 12.0] and c.rates.tolist() == [222.5, 221.3]
-    # nf follows the rule on every arm, its paper's included (gain_rule(..., paper_override=False))
-    free = gain_rule(arm, paper_override=False)
+    # nf follows its rule on every arm, its paper's included (nf_gain_rule: a = 4 x 80 / 6.26, r = 36)
+    free = nf_gain_rule(arm)
     assert free.paper_arm and free.bound == ("", "")  # recognised, but not overridden
-    assert nf.K.tolist() == pytest.approx([RATIO * 35.02, 80.0]) and nf.r.tolist() == [12.0, 12.0]
+    assert nf.K.tolist() == pytest.approx([4 * 80.0 / 6.26 * 35.02, 320.0]) and nf.r.tolist() == [36.0, 36.0]
+    # the rates stay the paper's joint-2 rates per unit of the a = 80 / 6.26 stiffness
     np.testing.assert_allclose(nf.rates, [221.3 / 80.0 * RATIO * 35.02, 221.3], rtol=1e-12)
     ct = make_controller("computed-torque", arm)
     assert ct.kp.tolist() == [144.0, 144.0] and ct.kd.tolist() == [24.0, 24.0]
@@ -175,3 +186,64 @@ def test_floor_and_cap_bind_when_they_should(arms):
     assert rule.K[-1] > 0
     assert rule.bound[-1] == "cap"
     assert rule.K[-1] / rule.free_inertia[-1] * 1e-3 <= RK4_MARGIN * (1 + 1e-12)
+
+
+def _nf_rule_by_hand(M: np.ndarray) -> np.ndarray:
+    """The NF default's K from its formula (module docstring), written out again: a = 4 x 80 / 6.26, the
+    inertia floor 1e-3 of the largest M_jj, the cap 0.25 / (1 ms (M^-1)_jj)."""
+    d = np.diag(M)
+    cap = 0.25 / (1e-3 * np.diag(np.linalg.inv(M)))
+    return np.minimum(4.0 * 80.0 / 6.26 * np.maximum(d, 1e-3 * d.max()), cap)
+
+
+def test_the_nf_default_on_z1_is_its_formula():
+    """z1 (no shipped preset): K from the formula on Pinocchio's CRBA at home, r = 36, the rates of the
+    a = 80 / 6.26 rule; the caps bind on joints 3-4, the floor on the wrist; the coupled loop inside RK4."""
+    arm = Arm.load("z1")
+    home = paper_trajectory(arm).offset
+    data = arm.model.createData()
+    M = pin.crba(arm.model, data, np.asarray(home, dtype=float))
+    M = np.triu(M) + np.triu(M, 1).T
+    K = _nf_rule_by_hand(M)
+    rule = nf_gain_rule(arm)
+    np.testing.assert_allclose(rule.K, K, rtol=1e-10)
+    # pinned: 4.34, 16.9, 12.0 (capped), 2.18 (capped), 1.13, 0.042, 0.017 (floored wrist)
+    np.testing.assert_allclose(rule.K, [4.335, 16.895, 11.973, 2.184, 1.1333, 0.04175, 0.016895], rtol=2e-3)
+    assert rule.bound == ("", "", "cap", "cap", "", "", "floor") and rule.r.tolist() == [36.0] * 7
+    assert rule.coupled_rate == pytest.approx(coupled_rate(M, K), rel=1e-9) and 0.4 < rule.coupled_rate < 0.55
+    old = gain_rule(arm)  # the baselines' rule: a = 80 / 6.26, r = 12
+    np.testing.assert_allclose(rule.rates, old.rates, rtol=1e-12)
+    np.testing.assert_allclose(old.rates, 221.3 / 80.0 * old.K * old.trajectory_factor, rtol=1e-12)
+    assert old.r.tolist() == [12.0] * 7 and old.coupled_rate < 0.2
+    nf = make_controller("nf", arm, preset={})  # what the untuned default runs with
+    np.testing.assert_allclose(nf.K, K, rtol=1e-10)
+    assert nf.r.tolist() == [36.0] * 7
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda", "ur10", "kinova", "talos_arm", "xarm7", "z1"])
+def test_the_nf_rule_keeps_a_above_r_and_the_coupled_loop_inside_rk4(name):
+    arm = Arm.load(name)
+    rule = nf_gain_rule(arm)
+    M = arm.mass_matrix(rule.q_home)
+    np.testing.assert_allclose(rule.K, _nf_rule_by_hand(M), rtol=1e-10)  # no built-in arm needs the coupled cap
+    assert rule.ratio == pytest.approx(4 * RATIO) and rule.ratio > rule.r.max()  # K >= M r on unbounded joints
+    assert 0.1 < rule.coupled_rate <= 0.5 and coupled_rate(M, 4 * rule.K) < 2.0  # x4: the tuner's top factor
+    if name in ("ur5", "kinova", "z1"):  # x100 the inertia: x100 the gains, the same coupled rate
+        heavy = nf_gain_rule(_scaled(arm, 100.0))
+        np.testing.assert_allclose(heavy.K, 100.0 * rule.K, rtol=1e-6)
+        assert heavy.coupled_rate == pytest.approx(rule.coupled_rate, rel=1e-6)
+
+
+def test_the_coupled_cap_scales_every_joint_alike():
+    """An inertia whose free-joint caps leave the coupled loop above 1: one factor brings it to 1."""
+    traj = paper_trajectory(Arm.load("ur5"))
+    # six joints nearly locked together: M = I - (1 - eps) u u^T, u = 1 / sqrt(6); M^-1 nearly rank one, so that
+    # each joint at its own cap leaves the coupled rate near 6 x 0.25
+    u = np.full(6, 1.0 / np.sqrt(6.0))
+    M = np.eye(6) - (1.0 - 1e-3) * np.outer(u, u)
+    K = _nf_rule_by_hand(M)
+    assert 1.3 < coupled_rate(M, K) < 1.5
+    rule = _rule_from_inertia(M, traj, np.zeros(6), 1e-3, ratio=4 * RATIO, slope=36.0)
+    assert rule.coupled_rate == pytest.approx(1.0, rel=1e-9)
+    np.testing.assert_allclose(rule.K / K, rule.K[0] / K[0], rtol=1e-12)
+    assert all("coupled" in b or b == "cap" for b in rule.bound)

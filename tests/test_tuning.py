@@ -18,7 +18,7 @@ import tomllib
 
 from nf_pin import Arm, make_controller, simulate
 from nf_pin.cli.main import main
-from nf_pin.controllers.gains import gain_rule
+from nf_pin.controllers.gains import gain_rule, nf_gain_rule
 from nf_pin.controllers.registry import CONTROLLERS, controller_spec
 from nf_pin.controllers.resolve import baseline_option_names, resolve
 from nf_pin.controllers.search_space import SEARCH_SPACES, Switch, markdown_table, search_space
@@ -262,8 +262,8 @@ def test_every_factor_names_a_field_of_the_resolved_settings(two_link):
     space = search_space("nf")
     assert [f.option for f in space] == ["K", "r", "rate_scale", "composite.kappa", "sigma", "gamma", "composite"]
     defaults = resolved_defaults("nf", two_link, space)
-    k_rule = gain_rule(two_link, paper_override=False).K.tolist()  # nf: the rule, not the paper's (100, 80)
-    assert defaults == {"K": k_rule, "r": [12.0, 12.0], "rate_scale": 0.1, "composite.kappa": 135.0,
+    k_rule = nf_gain_rule(two_link).K.tolist()  # nf: its rule, not the paper's (100, 80)
+    assert defaults == {"K": k_rule, "r": [36.0, 36.0], "rate_scale": 0.1, "composite.kappa": 135.0,
                         "sigma": 1e-6, "gamma": True, "composite": True}
     defaults = {**defaults, "K": [100.0, 80.0]}
     settings = settings_for({"K": 2.0, "rate_scale": 0.5, "composite.kappa": 0.25, "gamma": False}, defaults)

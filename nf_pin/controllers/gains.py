@@ -48,6 +48,31 @@ inertia (``K_j`` to ``M_jj``, the cap to ``1/(M^{-1})_{jj}``) and therefore mono
 ``gain_rule(arm, paper_override=False)`` applies the rule on the paper's arm too (the ``nf``
 default's gains on every arm).
 
+**The NF default** (:func:`nf_gain_rule`). The same rule with ``\bar a =`` :data:`NF_RATIO` ``= 4 \cdot 12.78
+= 51.1 /s`` and ``r_j =`` :data:`NF_SLOPE` ``= 36 /s`` on every arm, the paper's included, and a second cap on
+the coupled velocity loop ``M \ddot e = -K \dot e`` at home:
+
+.. math::
+
+    K_j = \min\big(51.1 \max(M_{jj}(q_h), m_{min}),\ \rho / (h (M^{-1}(q_h))_{jj})\big), \qquad
+    \lambda_{max}(M^{-1}(q_h) K) h \le \rho_c = 1 \ \text{(else one factor on every } K_j\text{)}.
+
+- ``\bar a = 12.78 /s`` leaves the NF law's PD part too slow for the 6/7-DOF arms' train tasks: on z1's
+  train split PD at that ``a`` tracks none of 8 tasks and ``nf`` diverges on all 8 (the composite term, whose
+  bracket model is the identified one, drives it: with it off no task diverges, none tracks either);
+  every tuned ``nf`` preset chose ``K`` x3.4-4.0 and ``r`` x1.1-3.7 of that rule (``docs/controller.md``
+  Sec. 14). ``\bar a = 51.1 \ge r = 36`` keeps ``K \ge M r`` (the learning loop stable for any rate):
+  poles of ``\lambda^2 + \bar a \lambda + \bar a r`` at natural frequency 42.9 rad/s, damping 0.60.
+- The per-joint cap binds where ``51.1 M_jj`` is more than the joint's free-inertia limit (ur5's joint 3,
+  z1's joints 3 and 4, the Panda's joints 1-4). The coupled cap is a guard for a user's arm: on the eight
+  built-in arms the gains give ``\lambda_{max}(M^{-1} K) h`` = 0.14-0.50 (:attr:`GainRule.coupled_rate`),
+  and factors up to x4 on them (``nf-pin tune``'s range) at most 2.0, inside RK4's 2.785.
+- The learning rates are those of the ``\bar a = 12.78`` rule (below), whatever ``\bar a``: ``c_j`` stays
+  the paper's joint-2 rate per unit of ``12.78 M_jj`` (capped). A shipped preset stores ``K`` and ``r``
+  but not ``rates``, so it resolves to the same settings as before the NF rule's ``a`` changed.
+- The baselines (PD, Slotine-Li, the networks) keep the paper's joint-2 ``\bar a`` and ``r = 12``
+  (:func:`gain_rule`); :func:`model_gain_rule` (``nf-identified``) applies the NF values.
+
 **The identified model's inertia.** :func:`model_gain_rule` applies the same rule to the inertia
 of an identified T-S model, ``(\sum_i \theta_i(x_h) G_i)^{-1}`` at home, instead of the arm's
 ``M(q_h)``: the gains of a controller that knows no nominal arm (``nf-identified``).
@@ -97,7 +122,8 @@ from nf_pin.controllers.trajectory import paper_trajectory
 __all__ = ["GainRule", "default_gains", "default_learning_rates", "gain_rule", "model_gain_rule", "is_paper_arm",
            "paper_arm_dynamics", "arm_fingerprint", "fingerprint_matches", "PAPER_ARM", "FINGERPRINT_FRACTIONS",
            "FINGERPRINT_RTOL",
-           "RATIO", "RK4_MARGIN", "INERTIA_FLOOR", "DEFAULT_DT"]
+           "RATIO", "RK4_MARGIN", "INERTIA_FLOOR", "DEFAULT_DT", "NF_STIFFNESS", "NF_RATIO", "NF_SLOPE",
+           "COUPLED_MARGIN", "nf_gain_rule", "coupled_rate"]
 
 #: ``a = K / M`` of the paper's joint 2 (1/s), given to every joint of another arm.
 RATIO = 80.0 / 6.26
@@ -107,6 +133,14 @@ RK4_MARGIN = 0.25
 DEFAULT_DT = 1e-3
 #: ``m_min = INERTIA_FLOOR * max_k M_kk(q_home)``.
 INERTIA_FLOOR = 1e-3
+#: The NF default's ``a`` as a multiple of :data:`RATIO` (the tuned presets' ``K`` factor on the train splits).
+NF_STIFFNESS = 4.0
+#: ``a = K / M`` of the NF default (1/s): ``4 * 80 / 6.26 = 51.1``.
+NF_RATIO = NF_STIFFNESS * RATIO
+#: ``r`` of the NF default (1/s): three times the paper's 12, below ``NF_RATIO`` (``K >= M r``).
+NF_SLOPE = 36.0
+#: ``\lambda_{max}(M^{-1}(q_h) K) h <= COUPLED_MARGIN`` (the coupled velocity loop; RK4's real-axis limit 2.785).
+COUPLED_MARGIN = 1.0
 
 
 @dataclass(frozen=True)
@@ -128,6 +162,10 @@ class GainRule:
     q_home : the configuration the inertias are taken at.
     paper_arm : bool
         True for an arm with the paper's two-link dynamics (:func:`is_paper_arm`: the paper's gains).
+    ratio : float
+        The ``a = K_j / M_jj`` the rule asked (1/s) before the floor and the caps.
+    coupled_rate : float
+        ``\\lambda_{max}(M^{-1}(q_h) K) h`` of the gains (the coupled velocity loop's fastest rate times the step).
     """
 
     K: np.ndarray
@@ -141,6 +179,8 @@ class GainRule:
     trajectory_factor: float
     q_home: np.ndarray
     paper_arm: bool
+    ratio: float = RATIO
+    coupled_rate: float = 0.0
 
     def to_dict(self) -> dict:
         """JSON-ready dict of every field.
@@ -214,7 +254,8 @@ def is_paper_arm(arm) -> bool:
     return True
 
 
-def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True) -> GainRule:
+def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True, ratio: float = RATIO,
+              slope: float = float(PAPER_R[0])) -> GainRule:
     """The default gains of ``arm`` with the quantities behind them (module docstring).
 
     Parameters
@@ -226,6 +267,11 @@ def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True) -> Ga
     paper_override : bool
         True: an arm with the paper arm's dynamics (:func:`is_paper_arm`) gets the paper's gains
         (36)-(37); False: every arm, the paper's included, follows the rule.
+    ratio, slope : float
+        The rule's ``a = K_j / M_jj`` and ``r_j`` (1/s): the paper's joint 2 (:data:`RATIO`, 12) for the
+        baselines, :data:`NF_RATIO`, :data:`NF_SLOPE` for the NF default (:func:`nf_gain_rule`). The
+        learning rates are the paper's joint-2 rates per unit of the ``a =`` :data:`RATIO` stiffness
+        whatever ``ratio`` is.
 
     Returns
     -------
@@ -238,32 +284,58 @@ def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True) -> Ga
     if paper_override and is_paper_arm(arm):
         n = arm.n
         free = 1.0 / np.diag(np.linalg.inv(M))
-        return GainRule(K=np.array(PAPER_K, dtype=float), r=np.array(PAPER_R, dtype=float),
+        K = np.array(PAPER_K, dtype=float)
+        return GainRule(K=K, r=np.array(PAPER_R, dtype=float),
                         rates=np.array(PAPER_RATES, dtype=float), adaptation_scale=1.0, inertia=np.diag(M).copy(),
                         free_inertia=free, cap=RK4_MARGIN * free / float(dt), bound=("paper",) * n,
-                        trajectory_factor=1.0, q_home=q_home, paper_arm=True)
-    return _rule_from_inertia(M, traj, q_home, dt, paper_arm=is_paper_arm(arm))
+                        trajectory_factor=1.0, q_home=q_home, paper_arm=True, ratio=RATIO,
+                        coupled_rate=coupled_rate(M, K, dt))
+    return _rule_from_inertia(M, traj, q_home, dt, paper_arm=is_paper_arm(arm), ratio=ratio, slope=slope)
 
 
-def _rule_from_inertia(M: np.ndarray, traj, q_home: np.ndarray, dt: float, *, paper_arm: bool = False) -> GainRule:
+def nf_gain_rule(arm, *, dt: float = DEFAULT_DT) -> GainRule:
+    """The NF default's gains on ``arm``: the rule with ``a =`` :data:`NF_RATIO`, ``r =`` :data:`NF_SLOPE` on every
+    arm, the paper's included (module docstring, "The NF default")."""
+    return gain_rule(arm, dt=dt, paper_override=False, ratio=NF_RATIO, slope=NF_SLOPE)
+
+
+def coupled_rate(M: np.ndarray, K: np.ndarray, dt: float = DEFAULT_DT) -> float:
+    r"""``\lambda_{max}(M^{-1} K) h``: the coupled velocity loop's fastest rate (``M \ddot e = -K \dot e``), times
+    the step ``h``."""
+    return float(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(M, np.diag(np.asarray(K, dtype=float))))))) * float(dt)
+
+
+def _capped(K: np.ndarray, inertia: np.ndarray, cap: np.ndarray, m_min: float) -> tuple[np.ndarray, tuple]:
+    n = K.shape[0]
+    bound = tuple("cap" if K[j] > cap[j] else ("floor" if inertia[j] < m_min else "") for j in range(n))
+    return np.minimum(K, cap), bound
+
+
+def _rule_from_inertia(M: np.ndarray, traj, q_home: np.ndarray, dt: float, *, paper_arm: bool = False,
+                       ratio: float = RATIO, slope: float = float(PAPER_R[0])) -> GainRule:
     """The rule (module docstring) for the inertia matrix ``M`` at ``q_home`` and the trajectory ``traj``."""
     n = M.shape[0]
     inertia = np.diag(M).copy()
     free = 1.0 / np.diag(np.linalg.inv(M))
     cap = RK4_MARGIN * free / float(dt)
-    r = np.full(n, float(PAPER_R[0]))
+    r = np.full(n, float(slope))
     m_min = INERTIA_FLOOR * float(np.max(inertia))
-    K = RATIO * np.maximum(inertia, m_min)
-    bound = tuple("cap" if K[j] > cap[j] else ("floor" if inertia[j] < m_min else "") for j in range(n))
-    K = np.minimum(K, cap)
+    K, bound = _capped(float(ratio) * np.maximum(inertia, m_min), inertia, cap, m_min)
+    rate = coupled_rate(M, K, dt)
+    if rate > COUPLED_MARGIN:  # the coupled loop: one factor on every joint keeps the joints' ratios
+        K = K * (COUPLED_MARGIN / rate)
+        bound = tuple(b or "coupled" for b in bound)
+        rate = coupled_rate(M, K, dt)
+    K_learn, _ = _capped(RATIO * np.maximum(inertia, m_min), inertia, cap, m_min)
     factor = _paper_power() / _trajectory_power(traj)
-    rates = (PAPER_RATES[1] / PAPER_K[1]) * K * factor
+    rates = (PAPER_RATES[1] / PAPER_K[1]) * K_learn * factor
     return GainRule(K=K, r=r, rates=rates, adaptation_scale=float(np.min(K) / PAPER_K[1]), inertia=inertia,
                     free_inertia=free, cap=cap, bound=bound, trajectory_factor=float(factor), q_home=q_home,
-                    paper_arm=paper_arm)
+                    paper_arm=paper_arm, ratio=float(ratio), coupled_rate=rate)
 
 
-def model_gain_rule(model, arm, *, dt: float = DEFAULT_DT) -> GainRule:
+def model_gain_rule(model, arm, *, dt: float = DEFAULT_DT, ratio: float = NF_RATIO,
+                    slope: float = NF_SLOPE) -> GainRule:
     r"""The rule of :func:`gain_rule` with the identified T-S model's inertia instead of the arm's ``M(q)``.
 
     The model's lower block predicts ``\ddot q = \sum_i \theta_i (\bar A_i x + \bar B_i u + \bar b_i)``
@@ -284,7 +356,7 @@ def model_gain_rule(model, arm, *, dt: float = DEFAULT_DT) -> GainRule:
     inv_m = 0.5 * (inv_m + inv_m.T)
     w, v = np.linalg.eigh(inv_m)
     w = np.maximum(w, 1e-6 * float(np.max(np.abs(w))))
-    return _rule_from_inertia((v / w) @ v.T, traj, q_home, dt)
+    return _rule_from_inertia((v / w) @ v.T, traj, q_home, dt, ratio=ratio, slope=slope)
 
 
 #: Where :func:`arm_fingerprint` samples ``M(q)`` and ``G(q)``: each joint at these fractions of its range.

@@ -9,7 +9,8 @@ resolve to the same settings.
   (:data:`~nf_pin.controllers.presets.PRESETS`: ``nf-paper`` the literal reading of every open
   point, docs/readings.md; ``nf`` nf-pin's default, docs/controller.md; ``nf-identified`` the
   default law on the identified model only), the same structure on every arm; the gains ``K``,
-  ``r``, ``rates`` from the gain rule as the registry says (:attr:`ControllerSpec.gains
+  ``r``, ``rates`` from the gain rule as the registry says (``nf``: :func:`~nf_pin.controllers.gains.nf_gain_rule`;
+  :attr:`ControllerSpec.gains
   <nf_pin.controllers.registry.ControllerSpec.gains>`); with no preset given, for ``nf`` and
   ``nf-identified``, the ``[settings]`` of a shipped preset tuned on an arm of the same dynamics
   (:func:`matched_preset`: its ``[arm]`` fingerprint matches, never its name); then the preset
@@ -28,8 +29,7 @@ from pathlib import Path
 
 import tomllib
 
-from nf_pin.controllers.gains import fingerprint_matches, gain_rule
-from nf_pin.controllers.pd import PAPER_R
+from nf_pin.controllers.gains import NF_SLOPE, fingerprint_matches, gain_rule, nf_gain_rule
 from nf_pin.controllers.presets import PRESETS, preset_settings
 from nf_pin.controllers.registry import controller_spec
 from nf_pin.controllers.settings import TERMS, BaselineSettings, PaperLaw, check_setting_names, toml_text
@@ -197,7 +197,7 @@ def resolve(name: str, arm, scenario=None, preset=None, overrides: Mapping | Non
     :class:`~nf_pin.controllers.settings.BaselineSettings`.
     """
     spec = controller_spec(name)
-    rule = gain_rule(arm, paper_override=spec.gains == "paper")
+    rule = nf_gain_rule(arm) if spec.gains == "rule" else gain_rule(arm, paper_override=spec.gains == "paper")
     partial: list[Mapping] = []
     base_name = name
     if isinstance(preset, str):
@@ -213,8 +213,8 @@ def resolve(name: str, arm, scenario=None, preset=None, overrides: Mapping | Non
         if settings.controller != name:
             settings = replace(settings, controller=name)
         gains: dict = {}
-        if spec.gains == "model":  # K and rates from the identified model when built (registry); r is 12
-            gains["r"] = (float(PAPER_R[0]),) * int(arm.n)
+        if spec.gains == "model":  # K and rates from the identified model when built (registry); r the NF rule's
+            gains["r"] = (NF_SLOPE,) * int(arm.n)
         else:
             if spec.gain_names is not None:
                 gains.update(K=tuple(rule.K.tolist()), r=tuple(rule.r.tolist()))
