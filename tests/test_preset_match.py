@@ -15,8 +15,8 @@ from nf_pin.cli.main import main
 from nf_pin.controllers.gains import (
     arm_fingerprint,
     fingerprint_matches,
-    gain_rule,
     model_gain_rule,
+    nf_gain_rule,
     paper_arm_dynamics,
 )
 from nf_pin.controllers.presets import PRESETS
@@ -101,8 +101,7 @@ def test_a_shipped_preset_of_the_same_physics_is_the_default_and_another_arms_is
     s = resolve("nf", two_link)
     assert (s.law.sigma, s.law.rate_scale, s.composite.kappa) == (2e-6, 0.05, 70.0)
     assert s.source == REASON.format("nf-two_link") and s.to_dict()["source"] == s.source
-    assert s.composite.lam == PRESETS["nf"].composite.lam and s.law.K == tuple(gain_rule(two_link,
-                                                                                        paper_override=False).K)
+    assert s.composite.lam == PRESETS["nf"].composite.lam and s.law.K == tuple(nf_gain_rule(two_link).K)
     assert resolve("nf", _copy(tmp_path)) == s  # a URDF copy: the same default
     heavier = resolve("nf", _copy(tmp_path, "6.2501", "heavier.urdf"))
     assert heavier.source == "" and heavier.law.sigma == PRESETS["nf"].law.sigma and "source" not in heavier.to_dict()
@@ -154,12 +153,12 @@ def test_nf_is_one_law_on_every_arm(two_link):
     shapes = {}
     for arm in (two_link, Arm.load("ur5"), Arm.load("panda")):
         s = resolve("nf", arm, preset={})
-        rule = gain_rule(arm, paper_override=False)
+        rule = nf_gain_rule(arm)
         assert s.law.K == tuple(rule.K.tolist()) and s.law.rates == tuple(rule.rates.tolist())
         assert s.law.rate_factors is None
         shapes[arm.name] = s.override({"K": (1.0,), "r": (1.0,), "rates": (1.0,)})
     assert len(set(shapes.values())) == 1  # the same settings but the gain rule's numbers
-    assert resolve("nf", two_link, preset={}).law.K[0] == pytest.approx(80.0 / 6.26 * 35.02)  # not the paper's 100
+    assert resolve("nf", two_link, preset={}).law.K[0] == pytest.approx(4 * 80.0 / 6.26 * 35.02)  # not the paper's 100
 
 
 @pytest.mark.filterwarnings("ignore:the T-S model has no arm fingerprint")

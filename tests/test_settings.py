@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from nf_pin.arm import Arm
-from nf_pin.controllers.gains import gain_rule, is_paper_arm, paper_arm_dynamics
+from nf_pin.controllers.gains import gain_rule, is_paper_arm, nf_gain_rule, paper_arm_dynamics
 from nf_pin.controllers.nf_adaptive import (
     BIAS0_CHOICES,
     PREMISE_CHOICES,
@@ -210,14 +210,16 @@ def test_every_controller_resolves_the_same_settings_by_name_and_by_path(name, t
 
 def test_resolved_nf_settings_carry_the_arms_gains(two_link):
     ur5 = Arm.load("ur5")
-    rule = gain_rule(ur5)
+    rule = nf_gain_rule(ur5)
     s = resolve("nf", ur5, preset={})  # the rule; without preset={} the shipped nf-ur5 (tuned factors on it)
     np.testing.assert_array_equal(s.law.K, rule.K)
     np.testing.assert_array_equal(s.law.rates, rule.rates)
+    np.testing.assert_array_equal(s.law.rates, gain_rule(ur5).rates)  # the baselines' rule's rates
+    assert s.law.r == (36.0,) * 6
     assert s.terms == PRESETS["nf"].terms and s.law.rate_factors is None  # the same law as on the paper's arm
     p = resolve("nf", two_link, preset={})
-    free = gain_rule(two_link, paper_override=False)  # the rule, not the paper's (100, 80), on its own arm too
-    assert p.law.K == pytest.approx((80.0 / 6.26 * 35.02, 80.0)) and p.law.K == tuple(free.K.tolist())
+    free = nf_gain_rule(two_link)  # the rule, not the paper's (100, 80), on its own arm too
+    assert p.law.K == pytest.approx((4 * 80.0 / 6.26 * 35.02, 320.0)) and p.law.K == tuple(free.K.tolist())
     assert p.law.rates == tuple(free.rates.tolist()) and p.composite == PRESETS["nf"].composite
     assert resolve("nf-paper", two_link).law.K == (100.0, 80.0)  # nf-paper keeps the paper's gains
     # a preset table, then the caller's options, field by field
