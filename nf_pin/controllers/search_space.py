@@ -100,8 +100,8 @@ _NF_KAPPA = _NF_COMPOSITE.kappa if _NF_COMPOSITE is not None else 135.0
 #: The NF default's space: the gains, the rates, the composite's kappa, sigma and the two switchable terms. The
 #: gains' factors are on :func:`~nf_pin.controllers.gains.nf_gain_rule`'s ``K`` (``a`` = 51.1 /s, the RK4 caps
 #: applied) and ``r`` (36 /s): x0.25-x4 spans 1-16 times the paper's joint-2 ``a`` on a joint below its cap and
-#: keeps the coupled velocity loop's ``\lambda_{max}(M^{-1} K) h`` at most 2.0 on the eight built-in arms (RK4:
-#: 2.785), where factors on the paper-ratio rule reached 2.4 on z1 (diverging).
+#: keeps the coupled velocity loop's ``\lambda_{max}(M^{-1} K) h`` at most 2.0 on the eight built-in arms (RK4's
+#: real-axis limit: 2.785).
 _NF_SPACE: tuple[Factor | Switch, ...] = _gains("K", "r") + (
     Factor("rate_scale", 0.1, 10.0, NF_RATE_SCALE, "multiplier of the learning rates (37)"),
     Factor("composite.kappa", 0.25, 4.0, _NF_KAPPA,
