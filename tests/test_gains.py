@@ -188,29 +188,44 @@ def test_floor_and_cap_bind_when_they_should(arms):
     assert rule.K[-1] / rule.free_inertia[-1] * 1e-3 <= RK4_MARGIN * (1 + 1e-12)
 
 
-def _nf_rule_by_hand(M: np.ndarray) -> np.ndarray:
+def _crba(arm, q) -> np.ndarray:
+    M = pin.crba(arm.model, arm.model.createData(), np.asarray(q, dtype=float))
+    return np.triu(M) + np.triu(M, 1).T
+
+
+def _workspace_by_hand(arm) -> list:
+    """64 configurations uniform (numpy seed 0) in the middle half of each joint's range, written out again."""
+    lo, hi = (np.asarray(x, dtype=float) for x in arm.position_limits)
+    u = np.random.default_rng(0).uniform(size=(64, arm.n))
+    return [_crba(arm, lo + (hi - lo) / 4 + uk * (hi - lo) / 2) for uk in u]
+
+
+def _nf_rule_by_hand(M: np.ndarray, workspace=()) -> np.ndarray:
     """The NF default's K from its formula (module docstring), written out again: a = 4 x 80 / 6.26, the
-    inertia floor 1e-3 of the largest M_jj, the cap 0.25 / (1 ms (M^-1)_jj)."""
+    inertia floor 1e-3 of the largest M_jj(q_h), the cap 0.25 / (1 ms max_q (M^-1(q))_jj) over q_h and the
+    workspace configurations."""
     d = np.diag(M)
-    cap = 0.25 / (1e-3 * np.diag(np.linalg.inv(M)))
-    return np.minimum(4.0 * 80.0 / 6.26 * np.maximum(d, 1e-3 * d.max()), cap)
+    worst = np.max([np.diag(np.linalg.inv(Mq)) for Mq in [M, *workspace]], axis=0)
+    return np.minimum(4.0 * 80.0 / 6.26 * np.maximum(d, 1e-3 * d.max()), 0.25 / (1e-3 * worst))
 
 
 def test_the_nf_default_on_z1_is_its_formula():
-    """z1 (no shipped preset): K from the formula on Pinocchio's CRBA at home, r = 36, the rates of the
-    a = 80 / 6.26 rule; the caps bind on joints 3-4, the floor on the wrist; the coupled loop inside RK4."""
+    """z1 (no shipped preset): K from the formula on Pinocchio's CRBA at home and over the workspace, r = 36, the
+    rates of the a = 80 / 6.26 rule; the caps bind on joints 1, 3, 4, the floor on the wrist; the coupled loop
+    inside RK4."""
     arm = Arm.load("z1")
-    home = paper_trajectory(arm).offset
-    data = arm.model.createData()
-    M = pin.crba(arm.model, data, np.asarray(home, dtype=float))
-    M = np.triu(M) + np.triu(M, 1).T
-    K = _nf_rule_by_hand(M)
+    M = _crba(arm, paper_trajectory(arm).offset)
+    workspace = _workspace_by_hand(arm)
+    K = _nf_rule_by_hand(M, workspace)
     rule = nf_gain_rule(arm)
     np.testing.assert_allclose(rule.K, K, rtol=1e-10)
-    # pinned: 4.34, 16.9, 12.0 (capped), 2.18 (capped), 1.13, 0.042, 0.017 (floored wrist)
-    np.testing.assert_allclose(rule.K, [4.335, 16.895, 11.973, 2.184, 1.1333, 0.04175, 0.016895], rtol=2e-3)
-    assert rule.bound == ("", "", "cap", "cap", "", "", "floor") and rule.r.tolist() == [36.0] * 7
-    assert rule.coupled_rate == pytest.approx(coupled_rate(M, K), rel=1e-9) and 0.4 < rule.coupled_rate < 0.55
+    # pinned: 3.78 (capped), 16.9, 4.67 (capped), 1.53 (capped), 1.13, 0.042, 0.017 (floored wrist)
+    np.testing.assert_allclose(rule.K, [3.7817, 16.895, 4.6741, 1.5328, 1.1333, 0.04175, 0.016895], rtol=2e-3)
+    assert rule.bound == ("cap", "", "cap", "cap", "", "", "floor") and rule.r.tolist() == [36.0] * 7
+    worst = max(coupled_rate(Mq, K) for Mq in [M, *workspace])
+    assert rule.coupled_rate == pytest.approx(worst, rel=1e-9) and 0.4 < rule.coupled_rate < 0.6
+    # at home alone the caps would leave joint 3 at 12.0: 2.6 times what the workspace allows
+    assert _nf_rule_by_hand(M)[2] == pytest.approx(11.973, rel=2e-3)
     old = gain_rule(arm)  # the baselines' rule: a = 80 / 6.26, r = 12
     np.testing.assert_allclose(rule.rates, old.rates, rtol=1e-12)
     np.testing.assert_allclose(old.rates, 221.3 / 80.0 * old.K * old.trajectory_factor, rtol=1e-12)
@@ -225,9 +240,10 @@ def test_the_nf_rule_keeps_a_above_r_and_the_coupled_loop_inside_rk4(name):
     arm = Arm.load(name)
     rule = nf_gain_rule(arm)
     M = arm.mass_matrix(rule.q_home)
-    np.testing.assert_allclose(rule.K, _nf_rule_by_hand(M), rtol=1e-10)  # no built-in arm needs the coupled cap
+    # no built-in arm needs the coupled cap
+    np.testing.assert_allclose(rule.K, _nf_rule_by_hand(M, _workspace_by_hand(arm)), rtol=1e-10)
     assert rule.ratio == pytest.approx(4 * RATIO) and rule.ratio > rule.r.max()  # K >= M r on unbounded joints
-    assert 0.1 < rule.coupled_rate <= 0.5 and coupled_rate(M, 4 * rule.K) < 2.0  # x4: the tuner's top factor
+    assert 0.15 < rule.coupled_rate <= 0.65 and coupled_rate(M, 4 * rule.K) < 2.0  # x4: the tuner's top factor
     if name in ("ur5", "kinova", "z1"):  # x100 the inertia: x100 the gains, the same coupled rate
         heavy = nf_gain_rule(_scaled(arm, 100.0))
         np.testing.assert_allclose(heavy.K, 100.0 * rule.K, rtol=1e-6)

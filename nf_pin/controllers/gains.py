@@ -49,13 +49,19 @@ inertia (``K_j`` to ``M_jj``, the cap to ``1/(M^{-1})_{jj}``) and therefore mono
 default's gains on every arm).
 
 **The NF default** (:func:`nf_gain_rule`). The same rule with ``\bar a =`` :data:`NF_RATIO` ``= 4 \cdot 12.78
-= 51.1 /s`` and ``r_j =`` :data:`NF_SLOPE` ``= 36 /s`` on every arm, the paper's included, and a second cap on
-the coupled velocity loop ``M \ddot e = -K \dot e`` at home:
+= 51.1 /s`` and ``r_j =`` :data:`NF_SLOPE` ``= 36 /s`` on every arm, the paper's included, its caps taken over
+the workspace ``Q`` = ``q_h`` and :data:`WORKSPACE_SAMPLES` configurations uniform (seed 0) in the middle half of
+each joint's range (:func:`workspace_configurations`; where a task suite's references swing), and a second cap
+on the coupled velocity loop ``M \ddot e = -K \dot e``:
 
 .. math::
 
-    K_j = \min\big(51.1 \max(M_{jj}(q_h), m_{min}),\ \rho / (h (M^{-1}(q_h))_{jj})\big), \qquad
-    \lambda_{max}(M^{-1}(q_h) K) h \le \rho_c = 1 \ \text{(else one factor on every } K_j\text{)}.
+    K_j = \min\big(51.1 \max(M_{jj}(q_h), m_{min}),\ \rho / (h \max_{q \in Q} (M^{-1}(q))_{jj})\big), \qquad
+    \max_{q \in Q} \lambda_{max}(M^{-1}(q) K) h \le \rho_c = 1 \ \text{(else one factor on every } K_j\text{)}.
+
+- The caps at ``q_h`` alone do not hold where the arm starts: on kinova's train tasks ``(M^{-1}(q(0)))_{44}``
+  is up to 50 times its value at home (70 over ``Q``), ``\lambda_{max}(M^{-1}(q(0)) K) h`` reached 5.9 and 6 of 8 runs
+  diverged within 70 ms (PD alone too); over ``Q`` no run diverges in that transient.
 
 - ``\bar a = 12.78 /s`` leaves the NF law's PD part too slow for the 6/7-DOF arms' train tasks: on z1's
   train split PD at that ``a`` tracks none of 8 tasks and ``nf`` diverges on all 8 (the composite term, whose
@@ -63,15 +69,17 @@ the coupled velocity loop ``M \ddot e = -K \dot e`` at home:
   every tuned ``nf`` preset chose ``K`` x3.4-4.0 and ``r`` x1.1-3.7 of that rule (``docs/controller.md``
   Sec. 14). ``\bar a = 51.1 \ge r = 36`` keeps ``K \ge M r`` (the learning loop stable for any rate):
   poles of ``\lambda^2 + \bar a \lambda + \bar a r`` at natural frequency 42.9 rad/s, damping 0.60.
-- The per-joint cap binds where ``51.1 M_jj`` is more than the joint's free-inertia limit (ur5's joint 3,
-  z1's joints 3 and 4, the Panda's joints 1-4). The coupled cap is a guard for a user's arm: on the eight
-  built-in arms the gains give ``\lambda_{max}(M^{-1} K) h`` = 0.14-0.50 (:attr:`GainRule.coupled_rate`),
-  and factors up to x4 on them (``nf-pin tune``'s range) at most 2.0, inside RK4's 2.785.
+- The per-joint cap binds where ``51.1 M_jj`` is more than the joint's free-inertia limit over ``Q`` (z1's
+  joints 1, 3 and 4, the Panda's 1-4, every kinova joint). The coupled cap is a guard for a user's arm: on the
+  eight built-in arms the gains give ``\max_Q \lambda_{max}(M^{-1} K) h`` = 0.21-0.61 (two_link 0.33)
+  (:attr:`GainRule.coupled_rate`), and factors up to x4 on them (``nf-pin tune``'s range) at most 2.0 at home,
+  inside RK4's 2.785.
 - The learning rates are those of the ``\bar a = 12.78`` rule (below), whatever ``\bar a``: ``c_j`` stays
   the paper's joint-2 rate per unit of ``12.78 M_jj`` (capped). A shipped preset stores ``K`` and ``r``
   but not ``rates``, so it resolves to the same settings as before the NF rule's ``a`` changed.
-- The baselines (PD, Slotine-Li, the networks) keep the paper's joint-2 ``\bar a`` and ``r = 12``
-  (:func:`gain_rule`); :func:`model_gain_rule` (``nf-identified``) applies the NF values.
+- The baselines (PD, Slotine-Li, the networks) keep the paper's joint-2 ``\bar a``, ``r = 12`` and the caps
+  at ``q_h`` (:func:`gain_rule`); :func:`model_gain_rule` (``nf-identified``) applies the NF ``\bar a`` and
+  ``r`` with the caps at ``q_h`` (the model's inertia there).
 
 **The identified model's inertia.** :func:`model_gain_rule` applies the same rule to the inertia
 of an identified T-S model, ``(\sum_i \theta_i(x_h) G_i)^{-1}`` at home, instead of the arm's
@@ -123,7 +131,7 @@ __all__ = ["GainRule", "default_gains", "default_learning_rates", "gain_rule", "
            "paper_arm_dynamics", "arm_fingerprint", "fingerprint_matches", "PAPER_ARM", "FINGERPRINT_FRACTIONS",
            "FINGERPRINT_RTOL",
            "RATIO", "RK4_MARGIN", "INERTIA_FLOOR", "DEFAULT_DT", "NF_STIFFNESS", "NF_RATIO", "NF_SLOPE",
-           "COUPLED_MARGIN", "nf_gain_rule", "coupled_rate"]
+           "COUPLED_MARGIN", "WORKSPACE_SAMPLES", "nf_gain_rule", "coupled_rate", "workspace_configurations"]
 
 #: ``a = K / M`` of the paper's joint 2 (1/s), given to every joint of another arm.
 RATIO = 80.0 / 6.26
@@ -139,8 +147,11 @@ NF_STIFFNESS = 4.0
 NF_RATIO = NF_STIFFNESS * RATIO
 #: ``r`` of the NF default (1/s): three times the paper's 12, below ``NF_RATIO`` (``K >= M r``).
 NF_SLOPE = 36.0
-#: ``\lambda_{max}(M^{-1}(q_h) K) h <= COUPLED_MARGIN`` (the coupled velocity loop; RK4's real-axis limit 2.785).
+#: ``\lambda_{max}(M^{-1}(q) K) h <= COUPLED_MARGIN`` (the coupled velocity loop; RK4's real-axis limit 2.785).
 COUPLED_MARGIN = 1.0
+#: Configurations the NF rule's caps are taken over besides ``q_h``: uniform (seed 0) in the middle half of each
+#: joint's range, where a suite's references swing (``nf_pin.tasks.suite``).
+WORKSPACE_SAMPLES = 64
 
 
 @dataclass(frozen=True)
@@ -254,8 +265,16 @@ def is_paper_arm(arm) -> bool:
     return True
 
 
+def workspace_configurations(arm, samples: int = WORKSPACE_SAMPLES) -> np.ndarray:
+    """``(samples, n)`` configurations uniform (seed 0) in the middle half of each joint's range."""
+    lo, hi = (np.asarray(x, dtype=float) for x in arm.position_limits)
+    span = hi - lo
+    u = np.random.default_rng(0).uniform(size=(int(samples), int(arm.n)))
+    return lo + span / 4 + u * span / 2
+
+
 def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True, ratio: float = RATIO,
-              slope: float = float(PAPER_R[0])) -> GainRule:
+              slope: float = float(PAPER_R[0]), workspace: bool = False) -> GainRule:
     """The default gains of ``arm`` with the quantities behind them (module docstring).
 
     Parameters
@@ -272,6 +291,9 @@ def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True, ratio
         baselines, :data:`NF_RATIO`, :data:`NF_SLOPE` for the NF default (:func:`nf_gain_rule`). The
         learning rates are the paper's joint-2 rates per unit of the ``a =`` :data:`RATIO` stiffness
         whatever ``ratio`` is.
+    workspace : bool
+        True: the caps on ``K`` hold at :func:`workspace_configurations` too, not only at ``q_h`` (the NF
+        default); the rates keep the caps at ``q_h``.
 
     Returns
     -------
@@ -290,13 +312,15 @@ def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True, ratio
                         free_inertia=free, cap=RK4_MARGIN * free / float(dt), bound=("paper",) * n,
                         trajectory_factor=1.0, q_home=q_home, paper_arm=True, ratio=RATIO,
                         coupled_rate=coupled_rate(M, K, dt))
-    return _rule_from_inertia(M, traj, q_home, dt, paper_arm=is_paper_arm(arm), ratio=ratio, slope=slope)
+    extra = np.array([arm.mass_matrix(q) for q in workspace_configurations(arm)]) if workspace else None
+    return _rule_from_inertia(M, traj, q_home, dt, paper_arm=is_paper_arm(arm), ratio=ratio, slope=slope,
+                              workspace=extra)
 
 
 def nf_gain_rule(arm, *, dt: float = DEFAULT_DT) -> GainRule:
     """The NF default's gains on ``arm``: the rule with ``a =`` :data:`NF_RATIO`, ``r =`` :data:`NF_SLOPE` on every
     arm, the paper's included (module docstring, "The NF default")."""
-    return gain_rule(arm, dt=dt, paper_override=False, ratio=NF_RATIO, slope=NF_SLOPE)
+    return gain_rule(arm, dt=dt, paper_override=False, ratio=NF_RATIO, slope=NF_SLOPE, workspace=True)
 
 
 def coupled_rate(M: np.ndarray, K: np.ndarray, dt: float = DEFAULT_DT) -> float:
@@ -312,21 +336,25 @@ def _capped(K: np.ndarray, inertia: np.ndarray, cap: np.ndarray, m_min: float) -
 
 
 def _rule_from_inertia(M: np.ndarray, traj, q_home: np.ndarray, dt: float, *, paper_arm: bool = False,
-                       ratio: float = RATIO, slope: float = float(PAPER_R[0])) -> GainRule:
-    """The rule (module docstring) for the inertia matrix ``M`` at ``q_home`` and the trajectory ``traj``."""
+                       ratio: float = RATIO, slope: float = float(PAPER_R[0]),
+                       workspace: np.ndarray | None = None) -> GainRule:
+    """The rule (module docstring) for the inertia matrix ``M`` at ``q_home`` and the trajectory ``traj``;
+    ``workspace`` (``(m, n, n)`` inertia matrices, or None) adds configurations the caps on ``K`` hold at."""
     n = M.shape[0]
     inertia = np.diag(M).copy()
     free = 1.0 / np.diag(np.linalg.inv(M))
-    cap = RK4_MARGIN * free / float(dt)
+    home_cap = RK4_MARGIN * free / float(dt)
+    Ms = np.concatenate([M[None], workspace]) if workspace is not None else M[None]
+    cap = RK4_MARGIN / (float(dt) * np.max(np.diagonal(np.linalg.inv(Ms), axis1=1, axis2=2), axis=0))
     r = np.full(n, float(slope))
     m_min = INERTIA_FLOOR * float(np.max(inertia))
     K, bound = _capped(float(ratio) * np.maximum(inertia, m_min), inertia, cap, m_min)
-    rate = coupled_rate(M, K, dt)
+    rate = max(coupled_rate(Mq, K, dt) for Mq in Ms)
     if rate > COUPLED_MARGIN:  # the coupled loop: one factor on every joint keeps the joints' ratios
         K = K * (COUPLED_MARGIN / rate)
         bound = tuple(b or "coupled" for b in bound)
-        rate = coupled_rate(M, K, dt)
-    K_learn, _ = _capped(RATIO * np.maximum(inertia, m_min), inertia, cap, m_min)
+        rate = max(coupled_rate(Mq, K, dt) for Mq in Ms)
+    K_learn, _ = _capped(RATIO * np.maximum(inertia, m_min), inertia, home_cap, m_min)
     factor = _paper_power() / _trajectory_power(traj)
     rates = (PAPER_RATES[1] / PAPER_K[1]) * K_learn * factor
     return GainRule(K=K, r=r, rates=rates, adaptation_scale=float(np.min(K) / PAPER_K[1]), inertia=inertia,
