@@ -345,7 +345,8 @@ def _rule_from_inertia(M: np.ndarray, traj, q_home: np.ndarray, dt: float, *, pa
     free = 1.0 / np.diag(np.linalg.inv(M))
     home_cap = RK4_MARGIN * free / float(dt)
     Ms = np.concatenate([M[None], workspace]) if workspace is not None else M[None]
-    cap = RK4_MARGIN / (float(dt) * np.max(np.diagonal(np.linalg.inv(Ms), axis1=1, axis2=2), axis=0))
+    cap = home_cap if workspace is None else np.minimum(home_cap, RK4_MARGIN / (
+        float(dt) * np.max(np.diagonal(np.linalg.inv(workspace), axis1=1, axis2=2), axis=0)))
     r = np.full(n, float(slope))
     m_min = INERTIA_FLOOR * float(np.max(inertia))
     K, bound = _capped(float(ratio) * np.maximum(inertia, m_min), inertia, cap, m_min)
