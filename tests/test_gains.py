@@ -200,32 +200,35 @@ def _workspace_by_hand(arm) -> list:
     return [_crba(arm, lo + (hi - lo) / 4 + uk * (hi - lo) / 2) for uk in u]
 
 
-def _nf_rule_by_hand(M: np.ndarray, workspace=()) -> np.ndarray:
+def _nf_rule_by_hand(M: np.ndarray, workspace=(), margin: float = 1.0, coupled: float = 2.0) -> np.ndarray:
     """The NF default's K from its formula (module docstring), written out again: a = 4 x 80 / 6.26, the
-    inertia floor 1e-3 of the largest M_jj(q_h), the cap 0.25 / (1 ms max_q (M^-1(q))_jj) over q_h and the
-    workspace configurations."""
+    inertia floor 1e-3 of the largest M_jj(q_h), the cap 1 / (1 ms max_q (M^-1(q))_jj) over q_h and the
+    workspace configurations, then one factor on every joint if max_q lambda_max(M^-1(q) K) 1 ms > 2."""
     d = np.diag(M)
-    worst = np.max([np.diag(np.linalg.inv(Mq)) for Mq in [M, *workspace]], axis=0)
-    return np.minimum(4.0 * 80.0 / 6.26 * np.maximum(d, 1e-3 * d.max()), 0.25 / (1e-3 * worst))
+    Ms = [M, *workspace]
+    worst = np.max([np.diag(np.linalg.inv(Mq)) for Mq in Ms], axis=0)
+    K = np.minimum(4.0 * 80.0 / 6.26 * np.maximum(d, 1e-3 * d.max()), margin / (1e-3 * worst))
+    rate = max(float(np.max(np.abs(np.linalg.eigvals(np.linalg.inv(Mq) @ np.diag(K))))) * 1e-3 for Mq in Ms)
+    return K * min(1.0, coupled / rate)
 
 
 def test_the_nf_default_on_z1_is_its_formula():
     """z1 (no shipped preset): K from the formula on Pinocchio's CRBA at home and over the workspace, r = 36, the
-    rates of the a = 80 / 6.26 rule; the caps bind on joints 1, 3, 4, the floor on the wrist; the coupled loop
-    inside RK4."""
+    rates of the a = 80 / 6.26 rule; no cap binds, the floor does on the wrist; the coupled loop inside RK4."""
     arm = Arm.load("z1")
     M = _crba(arm, paper_trajectory(arm).offset)
     workspace = _workspace_by_hand(arm)
     K = _nf_rule_by_hand(M, workspace)
     rule = nf_gain_rule(arm)
     np.testing.assert_allclose(rule.K, K, rtol=1e-10)
-    # pinned: 3.78 (capped), 16.9, 4.67 (capped), 1.53 (capped), 1.13, 0.042, 0.017 (floored wrist)
-    np.testing.assert_allclose(rule.K, [3.7817, 16.895, 4.6741, 1.5328, 1.1333, 0.04175, 0.016895], rtol=2e-3)
-    assert rule.bound == ("cap", "", "cap", "cap", "", "", "floor") and rule.r.tolist() == [36.0] * 7
+    # pinned: 51.1 M_jj(q_h) = 4.34, 16.9, 15.4, 2.72, 1.13, 0.042, 0.017 (the floored wrist: 51.1 x 3.3e-4)
+    np.testing.assert_allclose(rule.K, [4.335, 16.895, 15.381, 2.7195, 1.1333, 0.04175, 0.016895], rtol=2e-3)
+    assert rule.bound == ("", "", "", "", "", "", "floor") and rule.r.tolist() == [36.0] * 7
     worst = max(coupled_rate(Mq, K) for Mq in [M, *workspace])
-    assert rule.coupled_rate == pytest.approx(worst, rel=1e-9) and 0.4 < rule.coupled_rate < 0.6
-    # at home alone the caps would leave joint 3 at 12.0: 2.6 times what the workspace allows
-    assert _nf_rule_by_hand(M)[2] == pytest.approx(11.973, rel=2e-3)
+    assert rule.coupled_rate == pytest.approx(worst, rel=1e-9) and 1.1 < rule.coupled_rate < 1.35
+    assert coupled_rate(M, K) == pytest.approx(0.605, abs=0.01)  # at home
+    # the baselines' caps (0.25 per joint, at home) would cut joints 3 and 4 (z1's rule of before: 12.0, 2.18)
+    assert _nf_rule_by_hand(M, margin=0.25)[2] == pytest.approx(11.973, rel=2e-3)
     old = gain_rule(arm)  # the baselines' rule: a = 80 / 6.26, r = 12
     np.testing.assert_allclose(rule.rates, old.rates, rtol=1e-12)
     np.testing.assert_allclose(old.rates, 221.3 / 80.0 * old.K * old.trajectory_factor, rtol=1e-12)
@@ -243,7 +246,7 @@ def test_the_nf_rule_keeps_a_above_r_and_the_coupled_loop_inside_rk4(name):
     # no built-in arm needs the coupled cap
     np.testing.assert_allclose(rule.K, _nf_rule_by_hand(M, _workspace_by_hand(arm)), rtol=1e-10)
     assert rule.ratio == pytest.approx(4 * RATIO) and rule.ratio > rule.r.max()  # K >= M r on unbounded joints
-    assert 0.15 < rule.coupled_rate <= 0.65 and coupled_rate(M, 4 * rule.K) < 2.0  # x4: the tuner's top factor
+    assert 0.2 < rule.coupled_rate <= 2.0 + 1e-9 and coupled_rate(M, rule.K) < 1.75  # at home
     if name in ("ur5", "kinova", "z1"):  # x100 the inertia: x100 the gains, the same coupled rate
         heavy = nf_gain_rule(_scaled(arm, 100.0))
         np.testing.assert_allclose(heavy.K, 100.0 * rule.K, rtol=1e-6)
@@ -257,9 +260,9 @@ def test_the_coupled_cap_scales_every_joint_alike():
     # each joint at its own cap leaves the coupled rate near 6 x 0.25
     u = np.full(6, 1.0 / np.sqrt(6.0))
     M = np.eye(6) - (1.0 - 1e-3) * np.outer(u, u)
-    K = _nf_rule_by_hand(M)
+    K = _nf_rule_by_hand(M, margin=0.25, coupled=np.inf)
     assert 1.3 < coupled_rate(M, K) < 1.5
-    rule = _rule_from_inertia(M, traj, np.zeros(6), 1e-3, ratio=4 * RATIO, slope=36.0)
+    rule = _rule_from_inertia(M, traj, np.zeros(6), 1e-3, ratio=4 * RATIO, slope=36.0, coupled=1.0)
     assert rule.coupled_rate == pytest.approx(1.0, rel=1e-9)
     np.testing.assert_allclose(rule.K / K, rule.K[0] / K[0], rtol=1e-12)
     assert all("coupled" in b or b == "cap" for b in rule.bound)

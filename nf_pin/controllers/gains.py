@@ -131,7 +131,8 @@ __all__ = ["GainRule", "default_gains", "default_learning_rates", "gain_rule", "
            "paper_arm_dynamics", "arm_fingerprint", "fingerprint_matches", "PAPER_ARM", "FINGERPRINT_FRACTIONS",
            "FINGERPRINT_RTOL",
            "RATIO", "RK4_MARGIN", "INERTIA_FLOOR", "DEFAULT_DT", "NF_STIFFNESS", "NF_RATIO", "NF_SLOPE",
-           "COUPLED_MARGIN", "WORKSPACE_SAMPLES", "nf_gain_rule", "coupled_rate", "workspace_configurations"]
+           "COUPLED_MARGIN", "NF_JOINT_MARGIN", "WORKSPACE_SAMPLES", "nf_gain_rule", "coupled_rate",
+           "workspace_configurations"]
 
 #: ``a = K / M`` of the paper's joint 2 (1/s), given to every joint of another arm.
 RATIO = 80.0 / 6.26
@@ -147,8 +148,11 @@ NF_STIFFNESS = 4.0
 NF_RATIO = NF_STIFFNESS * RATIO
 #: ``r`` of the NF default (1/s): three times the paper's 12, below ``NF_RATIO`` (``K >= M r``).
 NF_SLOPE = 36.0
-#: ``\lambda_{max}(M^{-1}(q) K) h <= COUPLED_MARGIN`` (the coupled velocity loop; RK4's real-axis limit 2.785).
-COUPLED_MARGIN = 1.0
+#: The NF default's per-joint cap ``K_j (M^{-1}(q))_{jj} h <= NF_JOINT_MARGIN`` over the workspace.
+NF_JOINT_MARGIN = 1.0
+#: The NF default's ``\lambda_{max}(M^{-1}(q) K) h <= COUPLED_MARGIN`` over the workspace (the coupled velocity
+#: loop; RK4's real-axis limit 2.785).
+COUPLED_MARGIN = 2.0
 #: Configurations the NF rule's caps are taken over besides ``q_h``: uniform (seed 0) in the middle half of each
 #: joint's range, where a suite's references swing (``nf_pin.tasks.suite``).
 WORKSPACE_SAMPLES = 64
@@ -292,8 +296,9 @@ def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True, ratio
         learning rates are the paper's joint-2 rates per unit of the ``a =`` :data:`RATIO` stiffness
         whatever ``ratio`` is.
     workspace : bool
-        True: the caps on ``K`` hold at :func:`workspace_configurations` too, not only at ``q_h`` (the NF
-        default); the rates keep the caps at ``q_h``.
+        True (the NF default): the caps on ``K`` are :data:`NF_JOINT_MARGIN` per joint and
+        :data:`COUPLED_MARGIN` on the coupled loop, at ``q_h`` and at :func:`workspace_configurations`;
+        False: :data:`RK4_MARGIN` per joint at ``q_h``, no coupled cap. The rates keep the latter.
 
     Returns
     -------
@@ -312,9 +317,11 @@ def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True, ratio
                         free_inertia=free, cap=RK4_MARGIN * free / float(dt), bound=("paper",) * n,
                         trajectory_factor=1.0, q_home=q_home, paper_arm=True, ratio=RATIO,
                         coupled_rate=coupled_rate(M, K, dt))
-    extra = np.array([arm.mass_matrix(q) for q in workspace_configurations(arm)]) if workspace else None
+    if not workspace:
+        return _rule_from_inertia(M, traj, q_home, dt, paper_arm=is_paper_arm(arm), ratio=ratio, slope=slope)
+    extra = np.array([arm.mass_matrix(q) for q in workspace_configurations(arm)])
     return _rule_from_inertia(M, traj, q_home, dt, paper_arm=is_paper_arm(arm), ratio=ratio, slope=slope,
-                              workspace=extra)
+                              workspace=extra, margin=NF_JOINT_MARGIN, coupled=COUPLED_MARGIN)
 
 
 def nf_gain_rule(arm, *, dt: float = DEFAULT_DT) -> GainRule:
@@ -337,25 +344,27 @@ def _capped(K: np.ndarray, inertia: np.ndarray, cap: np.ndarray, m_min: float) -
 
 def _rule_from_inertia(M: np.ndarray, traj, q_home: np.ndarray, dt: float, *, paper_arm: bool = False,
                        ratio: float = RATIO, slope: float = float(PAPER_R[0]),
-                       workspace: np.ndarray | None = None) -> GainRule:
+                       workspace: np.ndarray | None = None, margin: float = RK4_MARGIN,
+                       coupled: float | None = None) -> GainRule:
     """The rule (module docstring) for the inertia matrix ``M`` at ``q_home`` and the trajectory ``traj``;
-    ``workspace`` (``(m, n, n)`` inertia matrices, or None) adds configurations the caps on ``K`` hold at."""
+    ``workspace`` (``(m, n, n)`` inertia matrices, or None) adds configurations the caps on ``K`` hold at,
+    ``margin`` is the per-joint cap's, ``coupled`` the coupled loop's (None: no coupled cap)."""
     n = M.shape[0]
     inertia = np.diag(M).copy()
     free = 1.0 / np.diag(np.linalg.inv(M))
-    home_cap = RK4_MARGIN * free / float(dt)
+    home_cap = float(margin) * free / float(dt)
     Ms = np.concatenate([M[None], workspace]) if workspace is not None else M[None]
-    cap = home_cap if workspace is None else np.minimum(home_cap, RK4_MARGIN / (
+    cap = home_cap if workspace is None else np.minimum(home_cap, float(margin) / (
         float(dt) * np.max(np.diagonal(np.linalg.inv(workspace), axis1=1, axis2=2), axis=0)))
     r = np.full(n, float(slope))
     m_min = INERTIA_FLOOR * float(np.max(inertia))
     K, bound = _capped(float(ratio) * np.maximum(inertia, m_min), inertia, cap, m_min)
     rate = max(coupled_rate(Mq, K, dt) for Mq in Ms)
-    if rate > COUPLED_MARGIN:  # the coupled loop: one factor on every joint keeps the joints' ratios
-        K = K * (COUPLED_MARGIN / rate)
+    if coupled is not None and rate > coupled:  # the coupled loop: one factor on every joint keeps their ratios
+        K = K * (float(coupled) / rate)
         bound = tuple(b or "coupled" for b in bound)
         rate = max(coupled_rate(Mq, K, dt) for Mq in Ms)
-    K_learn, _ = _capped(RATIO * np.maximum(inertia, m_min), inertia, home_cap, m_min)
+    K_learn, _ = _capped(RATIO * np.maximum(inertia, m_min), inertia, RK4_MARGIN * free / float(dt), m_min)
     factor = _paper_power() / _trajectory_power(traj)
     rates = (PAPER_RATES[1] / PAPER_K[1]) * K_learn * factor
     return GainRule(K=K, r=r, rates=rates, adaptation_scale=float(np.min(K) / PAPER_K[1]), inertia=inertia,

@@ -35,7 +35,7 @@ from nf_pin.controllers.slotine_li import DEFAULT_GAMMA as SL_GAMMA
 from nf_pin.controllers.slotine_li_composite import DEFAULT_LAMBDA_F, DEFAULT_RHO
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["Factor", "Switch", "SEARCH_SPACES", "search_space", "TUNABLE", "markdown_table"]
+__all__ = ["Factor", "Switch", "SEARCH_SPACES", "search_space", "TUNABLE", "markdown_table", "NF_GAIN_HIGH"]
 
 
 @dataclass(frozen=True)
@@ -90,19 +90,24 @@ class Switch:
         return {"option": self.option, "switch": [True, False], "description": self.description}
 
 
-def _gains(k: str, r: str) -> tuple[Factor, Factor]:
-    return (Factor(k, 0.25, 4.0, PAPER_K, "PD part's stiffness (gain rule, per joint)"),
-            Factor(r, 0.25, 4.0, PAPER_R, "sliding-surface slope (gain rule, per joint)"))
+def _gains(k: str, r: str, high: float = 4.0) -> tuple[Factor, Factor]:
+    return (Factor(k, 0.25, high, PAPER_K, "PD part's stiffness (gain rule, per joint)"),
+            Factor(r, 0.25, high, PAPER_R, "sliding-surface slope (gain rule, per joint)"))
+
+
+#: The top of the NF default's ``K`` and ``r`` factors (module docstring of ``_NF_SPACE``).
+NF_GAIN_HIGH = 2.0
 
 
 _NF_COMPOSITE = PRESETS["nf"].composite
 _NF_KAPPA = _NF_COMPOSITE.kappa if _NF_COMPOSITE is not None else 135.0
 #: The NF default's space: the gains, the rates, the composite's kappa, sigma and the two switchable terms. The
-#: gains' factors are on :func:`~nf_pin.controllers.gains.nf_gain_rule`'s ``K`` (``a`` = 51.1 /s, the RK4 caps
-#: applied) and ``r`` (36 /s): x0.25-x4 spans 1-16 times the paper's joint-2 ``a`` on a joint below its cap and
-#: keeps the coupled velocity loop's ``\lambda_{max}(M^{-1} K) h`` at most 2.0 on the eight built-in arms (RK4's
-#: real-axis limit: 2.785).
-_NF_SPACE: tuple[Factor | Switch, ...] = _gains("K", "r") + (
+#: gains' factors are on :func:`~nf_pin.controllers.gains.nf_gain_rule`'s ``K`` (``a`` = 51.1 /s under its RK4
+#: caps: at most 1 per joint and 2 on the coupled velocity loop over the workspace) and ``r`` (36 /s), which are
+#: the tuned presets' values on the train splits (their ``K`` x3.4-4.0, ``r`` x1.1-3.7 of the paper-ratio rule):
+#: x0.25-x2 spans 1-8 times the paper's joint-2 ``a``. Above x2 the coupled loop's ``\lambda_{max}(M^{-1} K) h``
+#: at home passes RK4's real-axis limit 2.785 on the Panda (1.7 at x1).
+_NF_SPACE: tuple[Factor | Switch, ...] = _gains("K", "r", NF_GAIN_HIGH) + (
     Factor("rate_scale", 0.1, 10.0, NF_RATE_SCALE, "multiplier of the learning rates (37)"),
     Factor("composite.kappa", 0.25, 4.0, _NF_KAPPA,
            "composite term's gain kappa ([settings.composite]; where the term is on)"),
