@@ -22,7 +22,10 @@ from nf_pin.controllers.gains import (
     nf_gain_rule,
 )
 from nf_pin.fuzzy import TSModel
+from nf_pin.runner import run_job
 from nf_pin.simulation import paper_scenario, paper_trajectory, simulate, tracking_metrics
+from nf_pin.tuning.objective import run_error
+from nf_pin.tuning.tasks import task_job, train_tasks
 
 from conftest import REPO
 
@@ -266,3 +269,17 @@ def test_the_coupled_cap_scales_every_joint_alike():
     assert rule.coupled_rate == pytest.approx(1.0, rel=1e-9)
     np.testing.assert_allclose(rule.K / K, rule.K[0] / K[0], rtol=1e-12)
     assert all("coupled" in b or b == "cap" for b in rule.bound)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, index", [("z1", 0), ("z1", 3), ("kinova", 0), ("kinova", 1)])
+def test_the_untuned_nf_default_tracks_train_tasks_on_arms_without_a_preset(name, index):
+    """On train tasks (seed 0, 20 s) of the two arms without a shipped preset the generic default tracks, where
+    the gains of the paper-ratio rule (a = 12.78 /s, r = 12, the caps at home) on the same law do not."""
+    arm = Arm.load(name)
+    task = train_tasks(arm, n=8, seed=0, duration=20.0)[index]
+    new = run_error(run_job(task_job(task, name, "nf", {}, 20.0)))
+    old_rule = gain_rule(arm)
+    old = run_error(run_job(task_job(task, name, "nf", {"K": old_rule.K.tolist(), "r": old_rule.r.tolist()}, 20.0)))
+    assert new[1] == "tracking" and new[0] < 0.05, (name, index, new)
+    assert old[1] != "tracking" or old[0] > 3 * new[0], (name, index, old, new)
