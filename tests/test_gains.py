@@ -19,6 +19,7 @@ from nf_pin.controllers.gains import (
     default_learning_rates,
     gain_rule,
     is_paper_arm,
+    model_gain_rule,
     nf_gain_rule,
 )
 from nf_pin.fuzzy import TSModel
@@ -283,3 +284,17 @@ def test_the_untuned_nf_default_tracks_train_tasks_on_arms_without_a_preset(name
     old = run_error(run_job(task_job(task, name, "nf", {"K": old_rule.K.tolist(), "r": old_rule.r.tolist()}, 20.0)))
     assert new[1] == "tracking" and new[0] < 0.05, (name, index, new)
     assert old[1] != "tracking" or old[0] > 3 * new[0], (name, index, old, new)
+
+
+def test_the_identified_models_rule_has_the_nf_gains_and_the_old_rates(arms):
+    """nf-identified: K at a = 51.1 /s on the model's inertia (caps at home), r = 36; the rates of the a = 12.78 /s
+    rule on the same inertia, so that its shipped presets (K, r stored, rates not) resolve as before."""
+    arm = arms["two_link"]
+    rule = model_gain_rule(TSModel.load(REPO / "tests" / "data" / "reference_nf_model.npz"), arm)
+    d, free = rule.inertia, rule.free_inertia
+    floor = 1e-3 * d.max()
+    np.testing.assert_allclose(rule.K, np.minimum(4 * 80.0 / 6.26 * np.maximum(d, floor), 0.25 * free / 1e-3),
+                               rtol=1e-12)
+    old_K = np.minimum(80.0 / 6.26 * np.maximum(d, floor), 0.25 * free / 1e-3)
+    np.testing.assert_allclose(rule.rates, 221.3 / 80.0 * old_K * rule.trajectory_factor, rtol=1e-12)
+    assert rule.r.tolist() == [36.0, 36.0] and 0.0 < rule.coupled_rate < 0.5
