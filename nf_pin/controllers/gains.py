@@ -51,35 +51,32 @@ default's gains on every arm).
 **The NF default** (:func:`nf_gain_rule`). The same rule with ``\bar a =`` :data:`NF_RATIO` ``= 4 \cdot 12.78
 = 51.1 /s`` and ``r_j =`` :data:`NF_SLOPE` ``= 36 /s`` on every arm, the paper's included, its caps taken over
 the workspace ``Q`` = ``q_h`` and :data:`WORKSPACE_SAMPLES` configurations uniform (seed 0) in the middle half of
-each joint's range (:func:`workspace_configurations`; where a task suite's references swing), and a second cap
-on the coupled velocity loop ``M \ddot e = -K \dot e``:
+each joint's range (:func:`workspace_configurations`; where a task suite's references swing): per joint
+``\rho_{nf}`` = :data:`NF_JOINT_MARGIN` ``= 1``, and on the coupled velocity loop ``M \ddot e = -K \dot e``
+``\rho_c`` = :data:`COUPLED_MARGIN` ``= 2`` (RK4's real-axis limit: 2.785):
 
 .. math::
 
-    K_j = \min\big(51.1 \max(M_{jj}(q_h), m_{min}),\ \rho / (h \max_{q \in Q} (M^{-1}(q))_{jj})\big), \qquad
-    \max_{q \in Q} \lambda_{max}(M^{-1}(q) K) h \le \rho_c = 1 \ \text{(else one factor on every } K_j\text{)}.
+    K_j = \min\big(51.1 \max(M_{jj}(q_h), m_{min}),\ \rho_{nf} / (h \max_{q \in Q} (M^{-1}(q))_{jj})\big),
+    \qquad \max_{q \in Q} \lambda_{max}(M^{-1}(q) K) h \le \rho_c \ \text{(else one factor on every } K_j\text{)}.
 
-- The caps at ``q_h`` alone do not hold where the arm starts: on kinova's train tasks ``(M^{-1}(q(0)))_{44}``
-  is up to 50 times its value at home (70 over ``Q``), ``\lambda_{max}(M^{-1}(q(0)) K) h`` reached 5.9 and 6 of 8 runs
-  diverged within 70 ms (PD alone too); over ``Q`` no run diverges in that transient.
-
-- ``\bar a = 12.78 /s`` leaves the NF law's PD part too slow for the 6/7-DOF arms' train tasks: on z1's
-  train split PD at that ``a`` tracks none of 8 tasks and ``nf`` diverges on all 8 (the composite term, whose
-  bracket model is the identified one, drives it: with it off no task diverges, none tracks either);
-  every tuned ``nf`` preset chose ``K`` x3.4-4.0 and ``r`` x1.1-3.7 of that rule (``docs/controller.md``
-  Sec. 14). ``\bar a = 51.1 \ge r = 36`` keeps ``K \ge M r`` (the learning loop stable for any rate):
-  poles of ``\lambda^2 + \bar a \lambda + \bar a r`` at natural frequency 42.9 rad/s, damping 0.60.
-- The per-joint cap binds where ``51.1 M_jj`` is more than the joint's free-inertia limit over ``Q`` (z1's
-  joints 1, 3 and 4, the Panda's 1-4, every kinova joint). The coupled cap is a guard for a user's arm: on the
-  eight built-in arms the gains give ``\max_Q \lambda_{max}(M^{-1} K) h`` = 0.21-0.61 (two_link 0.33)
-  (:attr:`GainRule.coupled_rate`), and factors up to x4 on them (``nf-pin tune``'s range) at most 2.0 at home,
-  inside RK4's 2.785.
-- The learning rates are those of the ``\bar a = 12.78`` rule (below), whatever ``\bar a``: ``c_j`` stays
-  the paper's joint-2 rate per unit of ``12.78 M_jj`` (capped). A shipped preset stores ``K`` and ``r``
-  but not ``rates``, so it resolves to the same settings as before the NF rule's ``a`` changed.
+- ``\bar a = 12.78 /s`` leaves the PD part too slow for the 6/7-DOF arms' train tasks (z1: PD at it tracks
+  none of 8); every tuned ``nf`` preset runs ``K`` x3.4-4.0 and ``r`` x1.1-3.7 of that rule
+  (``docs/controller.md`` Sec. 14, where the train-split measurements are). ``\bar a = 51.1 \ge r = 36``
+  keeps ``K \ge M r`` on the joints no cap binds (the learning loop stable for any rate): poles of
+  ``\lambda^2 + \bar a \lambda + \bar a r`` at natural frequency 42.9 rad/s, damping 0.60.
+- The caps over ``Q``, not at ``q_h`` alone: a task starts away from home, and on kinova
+  ``(M^{-1}(q(0)))_{44}`` is up to 50 times its home value (70 over ``Q``). The margins are those of the tuned
+  presets (about 0.95 per joint, 1.9-2.0 coupled at home on the Panda and the xArm7). They bind on the Panda's
+  joints 1 and 3, the UR10's 1 and 6, kinova's 1 and 4, the xArm7's 1 and 3; ``\max_Q \lambda_{max}(M^{-1} K) h``
+  (:attr:`GainRule.coupled_rate`) is 0.21 (talos_arm) to 1.83 (Panda) on the eight built-in arms, so the
+  coupled cap binds on none of them: it is a guard for a user's arm.
+- The learning rates are those of the ``\bar a = 12.78`` rule (below) with its caps, whatever ``\bar a``:
+  ``c_j`` is the paper's joint-2 rate per unit of ``12.78 M_jj`` (capped at 0.25 per joint at ``q_h``). A
+  shipped preset stores ``K`` and ``r``, not the rates, and the rates do not depend on the NF ``\bar a``.
 - The baselines (PD, Slotine-Li, the networks) keep the paper's joint-2 ``\bar a``, ``r = 12`` and the caps
-  at ``q_h`` (:func:`gain_rule`); :func:`model_gain_rule` (``nf-identified``) applies the NF ``\bar a`` and
-  ``r`` with the caps at ``q_h`` (the model's inertia there).
+  of 0.25 at ``q_h`` (:func:`gain_rule`); :func:`model_gain_rule` (``nf-identified``) applies the NF ``\bar a``
+  and ``r`` with the caps of 0.25 at ``q_h`` (the model's inertia there; the model gives no other ``M(q)``).
 
 **The identified model's inertia.** :func:`model_gain_rule` applies the same rule to the inertia
 of an identified T-S model, ``(\sum_i \theta_i(x_h) G_i)^{-1}`` at home, instead of the arm's
