@@ -74,9 +74,10 @@ class ControllerSpec:
         ``"paper"`` / ``"default"`` / ``"identified"`` for the NF variants.
     gains : str
         Where the gains come from (:data:`GAIN_SOURCES`): ``"paper"`` the gain rule with the paper's
-        (36)-(37) on an arm with the paper arm's dynamics; ``"rule"`` the gain rule on every arm
-        (:func:`~nf_pin.controllers.gains.gain_rule` with ``paper_override=False``); ``"model"`` the
-        rule on the identified T-S model's inertia (:func:`~nf_pin.controllers.gains.model_gain_rule`),
+        (36)-(37) on an arm with the paper arm's dynamics; ``"rule"`` the NF gain rule on every arm
+        (:func:`~nf_pin.controllers.gains.nf_gain_rule`: ``a`` = 51.1 /s, ``r`` = 36, caps over the
+        workspace); ``"model"`` the NF rule on the identified T-S model's inertia
+        (:func:`~nf_pin.controllers.gains.model_gain_rule`),
         filled in when the controller is built: the arm's ``M(q)`` is never read.
     shipped_defaults : bool
         With no preset given, a shipped preset tuned on an arm of the same dynamics is the

@@ -95,7 +95,7 @@ def _gains(k: str, r: str, high: float = 4.0) -> tuple[Factor, Factor]:
             Factor(r, 0.25, high, PAPER_R, "sliding-surface slope (gain rule, per joint)"))
 
 
-#: The top of the NF default's ``K`` and ``r`` factors (module docstring of ``_NF_SPACE``).
+#: The top of the NF default's ``K`` and ``r`` factors (the comment above ``_NF_SPACE``).
 NF_GAIN_HIGH = 2.0
 
 
