@@ -10,9 +10,23 @@ import pytest
 
 from nf_pin import make_controller
 from nf_pin.arm import Arm
-from nf_pin.controllers.gains import RATIO, RK4_MARGIN, default_gains, default_learning_rates, gain_rule, is_paper_arm
+from nf_pin.controllers.gains import (
+    RATIO,
+    RK4_MARGIN,
+    _rule_from_inertia,
+    coupled_rate,
+    default_gains,
+    default_learning_rates,
+    gain_rule,
+    is_paper_arm,
+    model_gain_rule,
+    nf_gain_rule,
+)
 from nf_pin.fuzzy import TSModel
+from nf_pin.runner import run_job
 from nf_pin.simulation import paper_scenario, paper_trajectory, simulate, tracking_metrics
+from nf_pin.tuning.objective import run_error
+from nf_pin.tuning.tasks import task_job, train_tasks
 
 from conftest import REPO
 
@@ -62,10 +76,11 @@ def test_two_link_gets_exactly_the_papers_gains_and_rates(arms):
         c = make_controller("nf-paper", arm, model=model, force=True)
         nf = make_controller("nf", arm, model=model, preset={})  # its own default, no shipped preset
     assert c.K.tolist() == [100.0, 80.0] and c.r.tolist() == [12.0, 12.0] and c.rates.tolist() == [222.5, 221.3]
-    # nf follows the rule on every arm, its paper's included (gain_rule(..., paper_override=False))
-    free = gain_rule(arm, paper_override=False)
+    # nf follows its rule on every arm, its paper's included (nf_gain_rule: a = 4 x 80 / 6.26, r = 36)
+    free = nf_gain_rule(arm)
     assert free.paper_arm and free.bound == ("", "")  # recognised, but not overridden
-    assert nf.K.tolist() == pytest.approx([RATIO * 35.02, 80.0]) and nf.r.tolist() == [12.0, 12.0]
+    assert nf.K.tolist() == pytest.approx([4 * 80.0 / 6.26 * 35.02, 320.0]) and nf.r.tolist() == [36.0, 36.0]
+    # the rates stay the paper's joint-2 rates per unit of the a = 80 / 6.26 stiffness
     np.testing.assert_allclose(nf.rates, [221.3 / 80.0 * RATIO * 35.02, 221.3], rtol=1e-12)
     ct = make_controller("computed-torque", arm)
     assert ct.kp.tolist() == [144.0, 144.0] and ct.kd.tolist() == [24.0, 24.0]
@@ -175,3 +190,111 @@ def test_floor_and_cap_bind_when_they_should(arms):
     assert rule.K[-1] > 0
     assert rule.bound[-1] == "cap"
     assert rule.K[-1] / rule.free_inertia[-1] * 1e-3 <= RK4_MARGIN * (1 + 1e-12)
+
+
+def _crba(arm, q) -> np.ndarray:
+    M = pin.crba(arm.model, arm.model.createData(), np.asarray(q, dtype=float))
+    return np.triu(M) + np.triu(M, 1).T
+
+
+def _workspace_by_hand(arm) -> list:
+    """64 configurations uniform (numpy seed 0) in the middle half of each joint's range, written out again."""
+    lo, hi = (np.asarray(x, dtype=float) for x in arm.position_limits)
+    u = np.random.default_rng(0).uniform(size=(64, arm.n))
+    return [_crba(arm, lo + (hi - lo) / 4 + uk * (hi - lo) / 2) for uk in u]
+
+
+def _nf_rule_by_hand(M: np.ndarray, workspace=(), margin: float = 1.0, coupled: float = 2.0) -> np.ndarray:
+    """The NF default's K from its formula (module docstring), written out again: a = 4 x 80 / 6.26, the
+    inertia floor 1e-3 of the largest M_jj(q_h), the cap 1 / (1 ms max_q (M^-1(q))_jj) over q_h and the
+    workspace configurations, then one factor on every joint if max_q lambda_max(M^-1(q) K) 1 ms > 2."""
+    d = np.diag(M)
+    Ms = [M, *workspace]
+    worst = np.max([np.diag(np.linalg.inv(Mq)) for Mq in Ms], axis=0)
+    K = np.minimum(4.0 * 80.0 / 6.26 * np.maximum(d, 1e-3 * d.max()), margin / (1e-3 * worst))
+    rate = max(float(np.max(np.abs(np.linalg.eigvals(np.linalg.inv(Mq) @ np.diag(K))))) * 1e-3 for Mq in Ms)
+    return K * min(1.0, coupled / rate)
+
+
+def test_the_nf_default_on_z1_is_its_formula():
+    """z1 (no shipped preset): K from the formula on Pinocchio's CRBA at home and over the workspace, r = 36, the
+    rates of the a = 80 / 6.26 rule; no cap binds, the floor does on the wrist; the coupled loop inside RK4."""
+    arm = Arm.load("z1")
+    M = _crba(arm, paper_trajectory(arm).offset)
+    workspace = _workspace_by_hand(arm)
+    K = _nf_rule_by_hand(M, workspace)
+    rule = nf_gain_rule(arm)
+    np.testing.assert_allclose(rule.K, K, rtol=1e-10)
+    # pinned: 51.1 M_jj(q_h) = 4.34, 16.9, 15.4, 2.72, 1.13, 0.042, 0.017 (the floored wrist: 51.1 x 3.3e-4)
+    np.testing.assert_allclose(rule.K, [4.335, 16.895, 15.381, 2.7195, 1.1333, 0.04175, 0.016895], rtol=2e-3)
+    assert rule.bound == ("", "", "", "", "", "", "floor") and rule.r.tolist() == [36.0] * 7
+    worst = max(coupled_rate(Mq, K) for Mq in [M, *workspace])
+    assert rule.coupled_rate == pytest.approx(worst, rel=1e-9) and 1.1 < rule.coupled_rate < 1.35
+    assert coupled_rate(M, K) == pytest.approx(0.605, abs=0.01)  # at home
+    # the baselines' caps (0.25 per joint, at home) would cut joints 3 and 4 (z1's rule of before: 12.0, 2.18)
+    assert _nf_rule_by_hand(M, margin=0.25)[2] == pytest.approx(11.973, rel=2e-3)
+    old = gain_rule(arm)  # the baselines' rule: a = 80 / 6.26, r = 12
+    np.testing.assert_allclose(rule.rates, old.rates, rtol=1e-12)
+    np.testing.assert_allclose(old.rates, 221.3 / 80.0 * old.K * old.trajectory_factor, rtol=1e-12)
+    assert old.r.tolist() == [12.0] * 7 and old.coupled_rate < 0.2
+    nf = make_controller("nf", arm, preset={})  # what the untuned default runs with
+    np.testing.assert_allclose(nf.K, K, rtol=1e-10)
+    assert nf.r.tolist() == [36.0] * 7
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda", "ur10", "kinova", "talos_arm", "xarm7", "z1"])
+def test_the_nf_rule_keeps_a_above_r_and_the_coupled_loop_inside_rk4(name):
+    arm = Arm.load(name)
+    rule = nf_gain_rule(arm)
+    M = arm.mass_matrix(rule.q_home)
+    # no built-in arm needs the coupled cap
+    np.testing.assert_allclose(rule.K, _nf_rule_by_hand(M, _workspace_by_hand(arm)), rtol=1e-10)
+    assert rule.ratio == pytest.approx(4 * RATIO) and rule.ratio > rule.r.max()  # K >= M r on unbounded joints
+    assert 0.2 < rule.coupled_rate <= 2.0 + 1e-9 and coupled_rate(M, rule.K) < 1.75  # at home
+    if name in ("ur5", "kinova", "z1"):  # x100 the inertia: x100 the gains, the same coupled rate
+        heavy = nf_gain_rule(_scaled(arm, 100.0))
+        np.testing.assert_allclose(heavy.K, 100.0 * rule.K, rtol=1e-6)
+        assert heavy.coupled_rate == pytest.approx(rule.coupled_rate, rel=1e-6)
+
+
+def test_the_coupled_cap_scales_every_joint_alike():
+    """An inertia whose free-joint caps leave the coupled loop above 1: one factor brings it to 1."""
+    traj = paper_trajectory(Arm.load("ur5"))
+    # six joints nearly locked together: M = I - (1 - eps) u u^T, u = 1 / sqrt(6); M^-1 nearly rank one, so that
+    # each joint at its own cap leaves the coupled rate near 6 x 0.25
+    u = np.full(6, 1.0 / np.sqrt(6.0))
+    M = np.eye(6) - (1.0 - 1e-3) * np.outer(u, u)
+    K = _nf_rule_by_hand(M, margin=0.25, coupled=np.inf)
+    assert 1.3 < coupled_rate(M, K) < 1.5
+    rule = _rule_from_inertia(M, traj, np.zeros(6), 1e-3, ratio=4 * RATIO, slope=36.0, coupled=1.0)
+    assert rule.coupled_rate == pytest.approx(1.0, rel=1e-9)
+    np.testing.assert_allclose(rule.K / K, rule.K[0] / K[0], rtol=1e-12)
+    assert all("coupled" in b or b == "cap" for b in rule.bound)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, index", [("z1", 0), ("z1", 3), ("kinova", 0), ("kinova", 1)])
+def test_the_untuned_nf_default_tracks_train_tasks_on_arms_without_a_preset(name, index):
+    """On train tasks (seed 0, 20 s) of the two arms without a shipped preset the generic default tracks, where
+    the gains of the paper-ratio rule (a = 12.78 /s, r = 12, the caps at home) on the same law do not."""
+    arm = Arm.load(name)
+    task = train_tasks(arm, n=8, seed=0, duration=20.0)[index]
+    new = run_error(run_job(task_job(task, name, "nf", {}, 20.0)))
+    old_rule = gain_rule(arm)
+    old = run_error(run_job(task_job(task, name, "nf", {"K": old_rule.K.tolist(), "r": old_rule.r.tolist()}, 20.0)))
+    assert new[1] == "tracking" and new[0] < 0.05, (name, index, new)
+    assert old[1] != "tracking" or old[0] > 3 * new[0], (name, index, old, new)
+
+
+def test_the_identified_models_rule_has_the_nf_gains_and_the_old_rates(arms):
+    """nf-identified: K at a = 51.1 /s on the model's inertia (caps at home), r = 36; the rates of the a = 12.78 /s
+    rule on the same inertia, so that its shipped presets (K, r stored, rates not) resolve as before."""
+    arm = arms["two_link"]
+    rule = model_gain_rule(TSModel.load(REPO / "tests" / "data" / "reference_nf_model.npz"), arm)
+    d, free = rule.inertia, rule.free_inertia
+    floor = 1e-3 * d.max()
+    np.testing.assert_allclose(rule.K, np.minimum(4 * 80.0 / 6.26 * np.maximum(d, floor), 0.25 * free / 1e-3),
+                               rtol=1e-12)
+    old_K = np.minimum(80.0 / 6.26 * np.maximum(d, floor), 0.25 * free / 1e-3)
+    np.testing.assert_allclose(rule.rates, 221.3 / 80.0 * old_K * rule.trajectory_factor, rtol=1e-12)
+    assert rule.r.tolist() == [36.0, 36.0] and 0.0 < rule.coupled_rate < 0.5

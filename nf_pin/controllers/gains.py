@@ -48,6 +48,36 @@ inertia (``K_j`` to ``M_jj``, the cap to ``1/(M^{-1})_{jj}``) and therefore mono
 ``gain_rule(arm, paper_override=False)`` applies the rule on the paper's arm too (the ``nf``
 default's gains on every arm).
 
+**The NF default** (:func:`nf_gain_rule`). The same rule with ``\bar a =`` :data:`NF_RATIO` ``= 4 \cdot 12.78
+= 51.1 /s`` and ``r_j =`` :data:`NF_SLOPE` ``= 36 /s`` on every arm, the paper's included, its caps taken over
+the workspace ``Q`` = ``q_h`` and :data:`WORKSPACE_SAMPLES` configurations uniform (seed 0) in the middle half of
+each joint's range (:func:`workspace_configurations`; where a task suite's references swing): per joint
+``\rho_{nf}`` = :data:`NF_JOINT_MARGIN` ``= 1``, and on the coupled velocity loop ``M \ddot e = -K \dot e``
+``\rho_c`` = :data:`COUPLED_MARGIN` ``= 2`` (RK4's real-axis limit: 2.785):
+
+.. math::
+
+    K_j = \min\big(51.1 \max(M_{jj}(q_h), m_{min}),\ \rho_{nf} / (h \max_{q \in Q} (M^{-1}(q))_{jj})\big),
+    \qquad \max_{q \in Q} \lambda_{max}(M^{-1}(q) K) h \le \rho_c \ \text{(else one factor on every } K_j\text{)}.
+
+- ``\bar a = 12.78 /s`` leaves the PD part too slow for the 6/7-DOF arms' train tasks (z1: PD at it tracks
+  none of 8); every tuned ``nf`` preset runs ``K`` x3.4-4.0 and ``r`` x1.1-3.7 of that rule
+  (``docs/controller.md`` Sec. 14, where the train-split measurements are). ``\bar a = 51.1 \ge r = 36``
+  keeps ``K \ge M r`` on the joints no cap binds (the learning loop stable for any rate): poles of
+  ``\lambda^2 + \bar a \lambda + \bar a r`` at natural frequency 42.9 rad/s, damping 0.60.
+- The caps over ``Q``, not at ``q_h`` alone: a task starts away from home, and on kinova
+  ``(M^{-1}(q(0)))_{44}`` is up to 50 times its home value (70 over ``Q``). The margins are those of the tuned
+  presets (about 0.95 per joint, 1.9-2.0 coupled at home on the Panda and the xArm7). They bind on the Panda's
+  joints 1 and 3, the UR10's 1 and 6, kinova's 1 and 4, the xArm7's 1 and 3; ``\max_Q \lambda_{max}(M^{-1} K) h``
+  (:attr:`GainRule.coupled_rate`) is 0.21 (talos_arm) to 1.83 (Panda) on the eight built-in arms, so the
+  coupled cap binds on none of them: it is a guard for a user's arm.
+- The learning rates are those of the ``\bar a = 12.78`` rule (below) with its caps, whatever ``\bar a``:
+  ``c_j`` is the paper's joint-2 rate per unit of ``12.78 M_jj`` (capped at 0.25 per joint at ``q_h``). A
+  shipped preset stores ``K`` and ``r``, not the rates, and the rates do not depend on the NF ``\bar a``.
+- The baselines (PD, Slotine-Li, the networks) keep the paper's joint-2 ``\bar a``, ``r = 12`` and the caps
+  of 0.25 at ``q_h`` (:func:`gain_rule`); :func:`model_gain_rule` (``nf-identified``) applies the NF ``\bar a``
+  and ``r`` with the caps of 0.25 at ``q_h`` (the model's inertia there; the model gives no other ``M(q)``).
+
 **The identified model's inertia.** :func:`model_gain_rule` applies the same rule to the inertia
 of an identified T-S model, ``(\sum_i \theta_i(x_h) G_i)^{-1}`` at home, instead of the arm's
 ``M(q_h)``: the gains of a controller that knows no nominal arm (``nf-identified``).
@@ -97,7 +127,9 @@ from nf_pin.controllers.trajectory import paper_trajectory
 __all__ = ["GainRule", "default_gains", "default_learning_rates", "gain_rule", "model_gain_rule", "is_paper_arm",
            "paper_arm_dynamics", "arm_fingerprint", "fingerprint_matches", "PAPER_ARM", "FINGERPRINT_FRACTIONS",
            "FINGERPRINT_RTOL",
-           "RATIO", "RK4_MARGIN", "INERTIA_FLOOR", "DEFAULT_DT"]
+           "RATIO", "RK4_MARGIN", "INERTIA_FLOOR", "DEFAULT_DT", "NF_STIFFNESS", "NF_RATIO", "NF_SLOPE",
+           "COUPLED_MARGIN", "NF_JOINT_MARGIN", "WORKSPACE_SAMPLES", "nf_gain_rule", "coupled_rate",
+           "workspace_configurations"]
 
 #: ``a = K / M`` of the paper's joint 2 (1/s), given to every joint of another arm.
 RATIO = 80.0 / 6.26
@@ -107,6 +139,20 @@ RK4_MARGIN = 0.25
 DEFAULT_DT = 1e-3
 #: ``m_min = INERTIA_FLOOR * max_k M_kk(q_home)``.
 INERTIA_FLOOR = 1e-3
+#: The NF default's ``a`` as a multiple of :data:`RATIO` (the tuned presets' ``K`` factor on the train splits).
+NF_STIFFNESS = 4.0
+#: ``a = K / M`` of the NF default (1/s): ``4 * 80 / 6.26 = 51.1``.
+NF_RATIO = NF_STIFFNESS * RATIO
+#: ``r`` of the NF default (1/s): three times the paper's 12, below ``NF_RATIO`` (``K >= M r``).
+NF_SLOPE = 36.0
+#: The NF default's per-joint cap ``K_j (M^{-1}(q))_{jj} h <= NF_JOINT_MARGIN`` over the workspace.
+NF_JOINT_MARGIN = 1.0
+#: The NF default's ``\lambda_{max}(M^{-1}(q) K) h <= COUPLED_MARGIN`` over the workspace (the coupled velocity
+#: loop; RK4's real-axis limit 2.785).
+COUPLED_MARGIN = 2.0
+#: Configurations the NF rule's caps are taken over besides ``q_h``: uniform (seed 0) in the middle half of each
+#: joint's range, where a suite's references swing (``nf_pin.tasks.suite``).
+WORKSPACE_SAMPLES = 64
 
 
 @dataclass(frozen=True)
@@ -128,6 +174,10 @@ class GainRule:
     q_home : the configuration the inertias are taken at.
     paper_arm : bool
         True for an arm with the paper's two-link dynamics (:func:`is_paper_arm`: the paper's gains).
+    ratio : float
+        The ``a = K_j / M_jj`` the rule asked (1/s) before the floor and the caps.
+    coupled_rate : float
+        ``\\lambda_{max}(M^{-1}(q_h) K) h`` of the gains (the coupled velocity loop's fastest rate times the step).
     """
 
     K: np.ndarray
@@ -141,6 +191,8 @@ class GainRule:
     trajectory_factor: float
     q_home: np.ndarray
     paper_arm: bool
+    ratio: float = RATIO
+    coupled_rate: float = 0.0
 
     def to_dict(self) -> dict:
         """JSON-ready dict of every field.
@@ -214,7 +266,16 @@ def is_paper_arm(arm) -> bool:
     return True
 
 
-def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True) -> GainRule:
+def workspace_configurations(arm, samples: int = WORKSPACE_SAMPLES) -> np.ndarray:
+    """``(samples, n)`` configurations uniform (seed 0) in the middle half of each joint's range."""
+    lo, hi = (np.asarray(x, dtype=float) for x in arm.position_limits)
+    span = hi - lo
+    u = np.random.default_rng(0).uniform(size=(int(samples), int(arm.n)))
+    return lo + span / 4 + u * span / 2
+
+
+def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True, ratio: float = RATIO,
+              slope: float = float(PAPER_R[0]), workspace: bool = False) -> GainRule:
     """The default gains of ``arm`` with the quantities behind them (module docstring).
 
     Parameters
@@ -226,6 +287,15 @@ def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True) -> Ga
     paper_override : bool
         True: an arm with the paper arm's dynamics (:func:`is_paper_arm`) gets the paper's gains
         (36)-(37); False: every arm, the paper's included, follows the rule.
+    ratio, slope : float
+        The rule's ``a = K_j / M_jj`` and ``r_j`` (1/s): the paper's joint 2 (:data:`RATIO`, 12) for the
+        baselines, :data:`NF_RATIO`, :data:`NF_SLOPE` for the NF default (:func:`nf_gain_rule`). The
+        learning rates are the paper's joint-2 rates per unit of the ``a =`` :data:`RATIO` stiffness
+        whatever ``ratio`` is.
+    workspace : bool
+        True (the NF default): the caps on ``K`` are :data:`NF_JOINT_MARGIN` per joint and
+        :data:`COUPLED_MARGIN` on the coupled loop, at ``q_h`` and at :func:`workspace_configurations`;
+        False: :data:`RK4_MARGIN` per joint at ``q_h``, no coupled cap. The rates keep the latter.
 
     Returns
     -------
@@ -238,32 +308,69 @@ def gain_rule(arm, *, dt: float = DEFAULT_DT, paper_override: bool = True) -> Ga
     if paper_override and is_paper_arm(arm):
         n = arm.n
         free = 1.0 / np.diag(np.linalg.inv(M))
-        return GainRule(K=np.array(PAPER_K, dtype=float), r=np.array(PAPER_R, dtype=float),
+        K = np.array(PAPER_K, dtype=float)
+        return GainRule(K=K, r=np.array(PAPER_R, dtype=float),
                         rates=np.array(PAPER_RATES, dtype=float), adaptation_scale=1.0, inertia=np.diag(M).copy(),
                         free_inertia=free, cap=RK4_MARGIN * free / float(dt), bound=("paper",) * n,
-                        trajectory_factor=1.0, q_home=q_home, paper_arm=True)
-    return _rule_from_inertia(M, traj, q_home, dt, paper_arm=is_paper_arm(arm))
+                        trajectory_factor=1.0, q_home=q_home, paper_arm=True, ratio=RATIO,
+                        coupled_rate=coupled_rate(M, K, dt))
+    if not workspace:
+        return _rule_from_inertia(M, traj, q_home, dt, paper_arm=is_paper_arm(arm), ratio=ratio, slope=slope)
+    extra = np.array([arm.mass_matrix(q) for q in workspace_configurations(arm)])
+    return _rule_from_inertia(M, traj, q_home, dt, paper_arm=is_paper_arm(arm), ratio=ratio, slope=slope,
+                              workspace=extra, margin=NF_JOINT_MARGIN, coupled=COUPLED_MARGIN)
 
 
-def _rule_from_inertia(M: np.ndarray, traj, q_home: np.ndarray, dt: float, *, paper_arm: bool = False) -> GainRule:
-    """The rule (module docstring) for the inertia matrix ``M`` at ``q_home`` and the trajectory ``traj``."""
+def nf_gain_rule(arm, *, dt: float = DEFAULT_DT) -> GainRule:
+    """The NF default's gains on ``arm``: the rule with ``a =`` :data:`NF_RATIO`, ``r =`` :data:`NF_SLOPE` on every
+    arm, the paper's included (module docstring, "The NF default")."""
+    return gain_rule(arm, dt=dt, paper_override=False, ratio=NF_RATIO, slope=NF_SLOPE, workspace=True)
+
+
+def coupled_rate(M: np.ndarray, K: np.ndarray, dt: float = DEFAULT_DT) -> float:
+    r"""``\lambda_{max}(M^{-1} K) h``: the coupled velocity loop's fastest rate (``M \ddot e = -K \dot e``), times
+    the step ``h``."""
+    return float(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(M, np.diag(np.asarray(K, dtype=float))))))) * float(dt)
+
+
+def _capped(K: np.ndarray, inertia: np.ndarray, cap: np.ndarray, m_min: float) -> tuple[np.ndarray, tuple]:
+    n = K.shape[0]
+    bound = tuple("cap" if K[j] > cap[j] else ("floor" if inertia[j] < m_min else "") for j in range(n))
+    return np.minimum(K, cap), bound
+
+
+def _rule_from_inertia(M: np.ndarray, traj, q_home: np.ndarray, dt: float, *, paper_arm: bool = False,
+                       ratio: float = RATIO, slope: float = float(PAPER_R[0]),
+                       workspace: np.ndarray | None = None, margin: float = RK4_MARGIN,
+                       coupled: float | None = None) -> GainRule:
+    """The rule (module docstring) for the inertia matrix ``M`` at ``q_home`` and the trajectory ``traj``;
+    ``workspace`` (``(m, n, n)`` inertia matrices, or None) adds configurations the caps on ``K`` hold at,
+    ``margin`` is the per-joint cap's, ``coupled`` the coupled loop's (None: no coupled cap)."""
     n = M.shape[0]
     inertia = np.diag(M).copy()
     free = 1.0 / np.diag(np.linalg.inv(M))
-    cap = RK4_MARGIN * free / float(dt)
-    r = np.full(n, float(PAPER_R[0]))
+    home_cap = float(margin) * free / float(dt)
+    Ms = np.concatenate([M[None], workspace]) if workspace is not None else M[None]
+    cap = home_cap if workspace is None else np.minimum(home_cap, float(margin) / (
+        float(dt) * np.max(np.diagonal(np.linalg.inv(workspace), axis1=1, axis2=2), axis=0)))
+    r = np.full(n, float(slope))
     m_min = INERTIA_FLOOR * float(np.max(inertia))
-    K = RATIO * np.maximum(inertia, m_min)
-    bound = tuple("cap" if K[j] > cap[j] else ("floor" if inertia[j] < m_min else "") for j in range(n))
-    K = np.minimum(K, cap)
+    K, bound = _capped(float(ratio) * np.maximum(inertia, m_min), inertia, cap, m_min)
+    rate = max(coupled_rate(Mq, K, dt) for Mq in Ms)
+    if coupled is not None and rate > coupled:  # the coupled loop: one factor on every joint keeps their ratios
+        K = K * (float(coupled) / rate)
+        bound = tuple(b or "coupled" for b in bound)
+        rate = max(coupled_rate(Mq, K, dt) for Mq in Ms)
+    K_learn, _ = _capped(RATIO * np.maximum(inertia, m_min), inertia, RK4_MARGIN * free / float(dt), m_min)
     factor = _paper_power() / _trajectory_power(traj)
-    rates = (PAPER_RATES[1] / PAPER_K[1]) * K * factor
+    rates = (PAPER_RATES[1] / PAPER_K[1]) * K_learn * factor
     return GainRule(K=K, r=r, rates=rates, adaptation_scale=float(np.min(K) / PAPER_K[1]), inertia=inertia,
                     free_inertia=free, cap=cap, bound=bound, trajectory_factor=float(factor), q_home=q_home,
-                    paper_arm=paper_arm)
+                    paper_arm=paper_arm, ratio=float(ratio), coupled_rate=rate)
 
 
-def model_gain_rule(model, arm, *, dt: float = DEFAULT_DT) -> GainRule:
+def model_gain_rule(model, arm, *, dt: float = DEFAULT_DT, ratio: float = NF_RATIO,
+                    slope: float = NF_SLOPE) -> GainRule:
     r"""The rule of :func:`gain_rule` with the identified T-S model's inertia instead of the arm's ``M(q)``.
 
     The model's lower block predicts ``\ddot q = \sum_i \theta_i (\bar A_i x + \bar B_i u + \bar b_i)``
@@ -284,7 +391,7 @@ def model_gain_rule(model, arm, *, dt: float = DEFAULT_DT) -> GainRule:
     inv_m = 0.5 * (inv_m + inv_m.T)
     w, v = np.linalg.eigh(inv_m)
     w = np.maximum(w, 1e-6 * float(np.max(np.abs(w))))
-    return _rule_from_inertia((v / w) @ v.T, traj, q_home, dt)
+    return _rule_from_inertia((v / w) @ v.T, traj, q_home, dt, ratio=ratio, slope=slope)
 
 
 #: Where :func:`arm_fingerprint` samples ``M(q)`` and ``G(q)``: each joint at these fractions of its range.
