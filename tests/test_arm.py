@@ -280,3 +280,11 @@ def test_shipped_urdfs_are_package_data():
         assert any(fnmatch.fnmatch(rel, g) for g in globs), (name, rel, globs)
         link = root.parent / "urdf" / path.name
         assert link.resolve() == path.resolve(), f"urdf/{path.name} must link to {rel}"
+
+
+def test_a_folder_named_like_an_arm_does_not_shadow_its_name(tmp_path, monkeypatch):
+    """``Arm.load("z1")`` from a directory holding a folder ``z1`` (a user's output folder) is the built-in z1."""
+    (tmp_path / "ur5").mkdir()
+    monkeypatch.chdir(tmp_path)
+    arm = Arm.load("ur5")
+    assert arm.n == 6 and arm.effort_limits[0] == pytest.approx(150.0)

@@ -185,7 +185,7 @@ class Arm:
             arm = cls.from_urdf(SHIPPED_URDFS[key], name=key, locked_joints=extra)
             arm.builtin = key
             return arm
-        if key.endswith(".urdf") or Path(key).exists():
+        if key.endswith(".urdf") or Path(key).is_file():  # a folder named like an arm is not its URDF
             return cls.from_urdf(key, locked_joints=extra)
         import example_robot_data as erd
 
