@@ -12,6 +12,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 from nf_pin import Arm
@@ -30,11 +31,11 @@ from nf_pin.league import (
     summarise,
     write_league,
 )
-from nf_pin.league.league import SHIPPED_PRESETS_DIR
+from nf_pin.league.league import SHIPPED_PRESETS_DIR, _effort_ratio_after1
 from nf_pin.league.outputs import league_markdown
 from nf_pin.reproduce import DEFAULT_CONTROLLERS as REPRODUCE_CONTROLLERS
-from nf_pin.runner import SerialExecutor, make_controller
-from nf_pin.simulation import simulate, tracking_metrics
+from nf_pin.runner import SerialExecutor, make_controller, run_job
+from nf_pin.simulation import paper_scenario, simulate, tracking_metrics
 from nf_pin.tasks import SuiteOptions, load_task, make_suite
 
 REPO = Path(__file__).resolve().parents[1]
@@ -364,10 +365,6 @@ def test_a_controllers_preset_rows_stand_beside_its_default_row(tmp_path, two_li
 
 
 def test_the_effort_ratio_after_the_transient_is_the_torque_over_t_ge_1s_per_urdf_effort():
-    from nf_pin.league.league import _effort_ratio_after1
-    from nf_pin.simulation import paper_scenario, simulate
-    from nf_pin.simulation.metrics import tracking_metrics
-
     arm = Arm.load("ur5")
     sc = paper_scenario("fig3", arm, duration=2.0)  # the disturbance from 3 s is outside: the t = 0 spike dominates
     res = simulate(sc, make_controller("pd", arm))
@@ -380,3 +377,15 @@ def test_the_effort_ratio_after_the_transient_is_the_torque_over_t_ge_1s_per_urd
     assert expected < 0.5 * whole  # the initial transient's peak is not what the arm asks after it
     short = tracking_metrics(simulate(paper_scenario("fig2", arm, duration=0.5), make_controller("pd", arm)))
     assert _effort_ratio_after1(short) is None  # no sample after 1 s: unknown, not 0
+
+
+def test_the_league_store_keeps_the_effort_ratio_after_the_transient(tmp_path, two_link):
+    """The store's column (not dropped by its schema) equals the run's torque over t >= 1 s per URDF effort."""
+    tasks = tuple(make_suite(two_link, "train", 1, 0))
+    spec = LeagueSpec(arm="two_link", tasks=tasks, controllers=("pd",), n=1, duration=2.0)
+    res = run_league(spec, tmp_path / "l", executor=SerialExecutor(), progress=False)
+    (row,) = pq.read_table(res.out / "results.parquet").to_pylist()
+    m = tracking_metrics(run_job(spec.points()[0].job).result)
+    expected = max(a / e for a, e in zip(m.tau_peak_after1, two_link.effort_limits))
+    assert row["effort_ratio_after1_max"] == pytest.approx(expected, rel=1e-9)
+    assert row["effort_ratio_after1_max"] < row["effort_ratio_max"]

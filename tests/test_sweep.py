@@ -293,7 +293,9 @@ def test_failed_and_diverged_points_are_rows(tmp_path):
     for r in (r for r in rows if r["status"] != "failed"):
         assert r["tracking"] == ("diverged" if r["status"] == "diverged" else "not judged")  # 1 s: too short to judge
         assert r["effort_ratio_max"] == pytest.approx(max(t / lim for t, lim in zip(r["tau_max"], limits)))
+        assert r["effort_ratio_after1_max"] is None  # a 1 s run has no sample at t >= 1 s: unknown, not 0
     assert report.not_tracking == 0 and report.over_effort == 0
+    assert "effort_ratio_after1_max" in pq.read_schema(out / "results.parquet").names  # stored, not dropped
     # a re-run retries the failed points only
     again = run_sweep(spec, out, serial=True, progress=False, figure=False)
     assert (again.reused, again.computed, again.failed) == (4, 4, 4)

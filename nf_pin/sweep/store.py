@@ -40,7 +40,7 @@ _KEY_COLUMNS = ("point_id", "index", "controller", "status")
 #: Columns after the parameters: (name, type).
 _RESULT_COLUMNS = [
     ("status", pa.string()), ("message", pa.string()), ("tracking", pa.string()), ("tracking_reason", pa.string()),
-    ("effort_ratio_max", pa.float64()), ("saturated_fraction", pa.float64()),
+    ("effort_ratio_max", pa.float64()), ("effort_ratio_after1_max", pa.float64()), ("saturated_fraction", pa.float64()),
     ("rms_last10_norm", pa.float64()), ("rms_first10_norm", pa.float64()),
     ("rms_last10", _LIST), ("max_last10", _LIST), ("rms_first10", _LIST), ("max_first10", _LIST),
     ("tau_rms", _LIST), ("tau_max", _LIST), ("weights_norm_end", pa.float64()), ("neurons", pa.int64()),
