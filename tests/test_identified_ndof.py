@@ -1,4 +1,6 @@
-"""The T-S models ``nf-identified`` starts from on n-DOF arms: checks, inertia at home, premise coverage.
+"""The grey-box T-S models of n-DOF arms (``nf-identified``'s settings with the n-DOF design's consequent prior
+toward the nominal arm, ``consequent_prior = "nominal"``; ``nf-identified`` itself now fits the data alone):
+checks, inertia at home, premise coverage.
 
 Pins what docs/identification.md ("nf-identified on n-DOF arms") measures: on the UR10 the model is
 usable and its inertia at home is the arm's within a few per cent; on the Kinova every G_i is PD and
@@ -24,7 +26,7 @@ from nf_pin.tasks.suite import make_suite
 
 def _identified(name: str):
     arm = Arm.load(name)
-    return arm, identify(arm, free_run_check=False, **NF_IDENTIFIED["identify"])
+    return arm, identify(arm, free_run_check=False, **{**NF_IDENTIFIED["identify"], "consequent_prior": "nominal"})
 
 
 def _home_inertia(model, arm) -> tuple[np.ndarray, np.ndarray]:
