@@ -235,6 +235,23 @@ def test_a_step_outside_rk4s_region_is_refused_in_one_line(arm, capsys):
     assert code == 2 and "composite" in out.err and "Traceback" not in out.err
 
 
+def test_a_run_longer_than_the_window_the_controller_was_fitted_over_is_refused(arm):
+    """Built for 0.2 s of fig2 (no common period within it: the window is the run), the controller has seen 0.2 s
+    of its reference: a 2 s run with it is refused in one line (it diverged at 1.014 s); built for the 50 s fig2
+    (window one period, 2 pi s) any run length goes."""
+    short = make_controller("nf", arm, scenario=paper_scenario("fig2", arm, duration=0.2), preset={})
+    window = short.parameters()["accuracy"]["task_window"]
+    assert window["kind"] == "run" and window["window_s"] == pytest.approx(0.2)
+    with pytest.raises(InvalidInputError) as err:
+        simulate(paper_scenario("fig2", arm, duration=2.0), short)
+    assert "0.2 s" in str(err.value) and "2 s" in str(err.value) and "\n" not in str(err.value)
+    assert simulate(paper_scenario("fig2", arm, duration=0.2), short).steps == 200
+    full = make_controller("nf", arm, scenario=paper_scenario("fig2", arm), preset={})
+    assert full.parameters()["accuracy"]["task_window"]["kind"] == "period"
+    full.check_duration(1000.0)  # a periodic window holds for any run
+    make_controller("pd", arm).check_duration(1e9)
+
+
 @pytest.mark.slow  # a 30 s run of the default nf (~10 s)
 def test_the_default_nf_no_longer_diverges_on_the_slow_task(arm, task, run30):
     """With the [0, 2 pi) window it diverged at 6.93 s (docs/robust_nf_findings.md)."""

@@ -215,6 +215,22 @@ class Controller(ABC):
             raise InvalidInputError(f"dt = {dt:g} s is above controller {self.name!r}'s largest stable RK4 step "
                                     f"{limit:.3g} s: use a smaller --dt (at most {limit:.2g} s)")
 
+    def check_duration(self, duration: float) -> None:
+        """Refuse a run longer than what the controller's build fitted its task quantities over (none here).
+
+        Parameters
+        ----------
+        duration : float
+            The run's simulated seconds.
+
+        Raises
+        ------
+        InvalidInputError
+            In a controller whose build fits quantities over the run's reference (the NF controller's
+            task window): the run outlasts that window; the message says what to do.
+        """
+        return None  # nothing fitted over a window here
+
     def _evaluates_as(self, cls: type[Controller]) -> bool:
         """True when :meth:`evaluate` is ``cls``'s: a subclass with its own ``evaluate`` gets no compiled law."""
         return type(self).evaluate is cls.evaluate

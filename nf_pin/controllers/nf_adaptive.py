@@ -667,6 +667,31 @@ class NFAdaptiveController(Controller):
                 f"rate x dt = {st['composite_rate'] * dt:.3g} > {RK4_REAL_LIMIT} (RK4's limit): use --dt "
                 f"{limit:.2g} or smaller, or a smaller composite kappa")
 
+    def check_duration(self, duration: float) -> None:
+        """Refuse a run longer than the window the task quantities were fitted over, when that window is a run's.
+
+        The build fits the whitened Gamma, the task W(0) and the composite's Gamma_c over one common period of
+        the reference, or over the whole run when the reference has none within it
+        (:func:`nf_pin.controllers.nf_accuracy.task_window`): a controller built for a 0.2 s run of fig2 has
+        seen 0.2 s of its reference, and a 2 s run with it diverges at 1 s.
+
+        Parameters
+        ----------
+        duration : float
+            The run's simulated seconds.
+
+        Raises
+        ------
+        InvalidInputError
+            The window is a run's (``kind == "run"``) and ``duration`` exceeds it.
+        """
+        w = self.accuracy.get("task_window") or {}
+        if w.get("kind") == "run" and float(duration) > float(w["window_s"]) * (1 + 1e-9):
+            raise InvalidInputError(
+                f"controller {self.name!r} was fitted over the first {w['window_s']:g} s of its reference (the run "
+                f"it was built for), this run is {float(duration):g} s: build it for this run "
+                f"(make_controller(..., scenario=<this run's scenario>))")
+
     # ------------------------------------------------------------------ Controller interface
     @property
     def state_size(self) -> int:

@@ -236,6 +236,7 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
         raise InvalidInputError(f"dt = {dt} s is longer than the duration {T} s")
     check_steps(T, dt, allow_large=opts.allow_large)  # before the reference and record buffers are allocated
     controller.check_step(dt)  # a step outside RK4's stability region for the controller's own fastest mode
+    controller.check_duration(T)  # a run longer than what the controller's build fitted its task terms over
     steps = int(round(T / dt))
     record_every = opts.record_every
     hold = opts.hold
