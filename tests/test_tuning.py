@@ -308,16 +308,17 @@ def test_a_study_on_dask_is_the_study_on_processes(tmp_path):
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:the T-S model has no arm fingerprint")
 def test_an_nf_preset_from_tune_runs_in_simulate_and_bench(tmp_path, capsys, two_link):
-    """The NF acceptance run: `nf-pin tune nf two_link --trials 2 --split train --n 1 --duration 5`, then its preset
-    in `nf-pin simulate two_link --preset` (the preset's controller) and as a league row `nf@nf` (25 s)."""
+    """The NF acceptance run: `nf-pin tune nf two_link --trials 2 --split train --n 1 --duration 12`, then its preset
+    in `nf-pin simulate two_link --preset` (the preset's controller) and as a league row `nf@nf` (40 s). 12 s: the
+    last-10 s window leaves out the initial transient, which the CLI's 10 ms record would misjudge (5 s: 10 %)."""
     out = tmp_path / "nf.toml"
-    assert main(["tune", "nf", "two_link", "--trials", "2", "--split", "train", "--n", "1", "--duration", "5",
+    assert main(["tune", "nf", "two_link", "--trials", "2", "--split", "train", "--n", "1", "--duration", "12",
                  "--out", str(out), "--json"]) == 0
     study = json.loads(capsys.readouterr().out)
     data = tomllib.loads(out.read_text())
     assert data["controller"] == "nf" and data["settings"] == study["best"]["settings"]
     assert {"K", "r", "rate_scale", "composite"} <= set(data["settings"])  # composite.kappa in its table
-    assert main(["tasks", "two_link", "--split", "train", "--n", "1", "--seed", "0", "--duration", "5",
+    assert main(["tasks", "two_link", "--split", "train", "--n", "1", "--seed", "0", "--duration", "12",
                  "--out", str(tmp_path / "train")]) == 0
     capsys.readouterr()
     task = next((tmp_path / "train").glob("*.toml"))
