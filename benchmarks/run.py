@@ -121,7 +121,8 @@ def machine() -> dict:
 #: ``nf``: the NF law of Eq. (29) on the stored model (the step Issue 6/10 pin); ``nf-default``: the
 #: registry's default variant as ``nf-pin simulate --controller nf`` builds it (on two_link with the
 #: Issue 12 recipe: the regressor-side gain, the block leak, the warm-up).
-CONTROLLER_NAMES = ("nf", "nf-default", "pd", "pd-gravity", "computed-torque", "slotine-li", "rbf-nn", "dnn")
+CONTROLLER_NAMES = ("nf", "nf-default", "pd", "pd-gravity", "computed-torque", "slotine-li", "slotine-li-composite",
+                    "rbf-nn", "dnn")
 #: The baselines Issue 10 asks to cost no more than the NF step.
 BASELINES = ("pd", "pd-gravity", "computed-torque", "slotine-li")
 
@@ -386,8 +387,9 @@ def targets(res: dict) -> list[str]:
         d = rows.get("nf-default")
         if d is None:
             continue
+        # issue 26: every baseline of the league (slotine-li-composite, rbf-nn and dnn included)
         slower = [f"{name} ({r['us_per_step'] / d['us_per_step']:.2f}x)" for name, r in rows.items()
-                  if name in BASELINES and r["us_per_step"] > d["us_per_step"]]
+                  if name not in ("nf", "nf-default") and r["us_per_step"] > d["us_per_step"]]
         out.append(f"{arm_name} default nf step {d['us_per_step']:.1f} us = {d['x_floor']:.2f}x the floor (4 ABA) "
                    f"<= {limit:g}x: {mark(d['x_floor'] <= limit)}; every baseline's step <= the default nf's: "
                    f"{mark(not slower)}" + (f" (above: {', '.join(slower)})" if slower else ""))
