@@ -6,7 +6,7 @@ For each arm: the model of ``nf-identified`` (``NF_IDENTIFIED["identify"]``; the
 (every G_i PD, ``sum theta_i G_i^-1`` vs ``M(q)`` along the validation states, validation VAF per
 joint), and the excitation levels the design tried. Then the inertia the controller's gains are
 computed from, ``(sum_i theta_i(x_h) G_i)^-1`` at home (:func:`nf_pin.controllers.gains.model_gain_rule`),
-against the arm's ``M(q_h)`` (:func:`~nf_pin.controllers.gains.gain_rule`): per joint the ratio of
+against the arm's ``M(q_h)`` (:func:`~nf_pin.controllers.gains.nf_gain_rule`): per joint the ratio of
 ``M_jj`` (K's inertia), of ``1 / (M^-1)_jj`` (the free inertia that sets the RK4 cap on K) and of K.
 Last, the premise coverage on the train split (``nf-pin tasks ARM --split train --n 8 --seed 0``,
 never the test split): per joint, the share of each task's reference ``q_d(t)`` outside the range of
@@ -16,8 +16,13 @@ never the test split): per joint, the share of each task's reference ``q_d(t)`` 
 Writes ``experiments/out/identified_models/models.json``; ``docs/identification.md`` quotes the table.
 
     nice -n 10 .venv/bin/python experiments/identified_models.py [--arms z1 kinova xarm7 ur10] [--extra JSON]
+        [--tasks DIR] [--duration T] [--jobs K]
 
-``--extra '{"rules": 16}'`` overrides identification settings (the trials in docs/identification.md).
+``--extra '{"rules": 16}'`` overrides identification settings (the trials in docs/identification.md);
+``nf-identified`` fits its model to the data alone, and ``--extra '{"consequent_prior": "nominal"}'`` gives
+the grey-box models (the n-DOF design's prior) that docs/identification.md's n-DOF section measured.
+``--tasks DIR`` takes the coverage tasks from a folder of task files instead of the drawn train split,
+``--duration`` the length of reference they are judged over (20 s), ``--jobs`` measures arms in parallel.
 """
 
 from __future__ import annotations
@@ -25,19 +30,21 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from nf_pin.arm import Arm
 from nf_pin.atomic import write_atomically
-from nf_pin.controllers.gains import gain_rule, model_gain_rule
+from nf_pin.controllers.gains import model_gain_rule, nf_gain_rule
 from nf_pin.controllers.nf_accuracy import model_torque
 from nf_pin.controllers.presets import NF_IDENTIFIED
 from nf_pin.controllers.trajectory import SinusoidTrajectory
 from nf_pin.identification import identify
 from nf_pin.identification.verdict import model_verdict
 from nf_pin.serialize import dumps
+from nf_pin.tasks import load_tasks
 from nf_pin.tasks.suite import make_suite
 
 OUT = Path(__file__).parent / "out" / "identified_models"
@@ -49,17 +56,18 @@ def task_trajectory(task) -> SinusoidTrajectory:
                               omegas=np.array(r.omegas), phases=np.array(r.phases))
 
 
-def measure(name: str, extra: dict) -> dict:
+def measure(name: str, extra: dict, tasks_dir: Path | None = None, duration: float = 20.0) -> dict:
     arm = Arm.load(name)
     start = time.perf_counter()
     res = identify(arm, free_run_check=False, **{**NF_IDENTIFIED["identify"], **extra})
     wall = time.perf_counter() - start
     model, verdict = res.model, model_verdict(res)
-    rm, rt = model_gain_rule(model, arm), gain_rule(arm)
+    rm, rt = model_gain_rule(model, arm), nf_gain_rule(arm)  # the same NF ratio and slope on both sides
     q_lo, q_hi = res.data.q.min(axis=0), res.data.q.max(axis=0)
-    t = np.arange(0.0, 20.0, 0.02)
+    t = np.arange(0.0, duration, 0.02)
     outside, torque_err = [], []
-    for task in make_suite(arm, "train", 8, seed=0):
+    tasks = load_tasks(tasks_dir) if tasks_dir is not None else make_suite(arm, "train", 8, seed=0)
+    for task in tasks:
         qd, vd, ad = task_trajectory(task).evaluate(t)
         outside.append(np.mean((qd < q_lo) | (qd > q_hi), axis=0))
         tau = np.stack([arm.inverse_dynamics(qd[k], vd[k], ad[k]) for k in range(t.size)])
@@ -90,12 +98,16 @@ def main() -> None:
     p.add_argument("--arms", nargs="+", default=["z1", "kinova", "xarm7", "ur10"])
     p.add_argument("--extra", default="{}", help="identification settings overriding NF_IDENTIFIED's (JSON)")
     p.add_argument("--out", type=Path, default=OUT)
+    p.add_argument("--tasks", type=Path, default=None,
+                   help="task files for the coverage (default: nf-pin tasks ARM --split train --n 8 --seed 0)")
+    p.add_argument("--duration", type=float, default=20.0, help="seconds of each task's reference judged (20)")
+    p.add_argument("--jobs", type=int, default=1, help="arms measured in parallel processes (1)")
     args = p.parse_args()
     extra = json.loads(args.extra)
-    rows = []
-    for name in args.arms:
-        r = measure(name, extra)
-        rows.append(r)
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        rows = list(pool.map(measure, args.arms, [extra] * len(args.arms), [args.tasks] * len(args.arms),
+                             [args.duration] * len(args.arms)))
+    for name, r in zip(args.arms, rows):
         print(f"== {name} (n = {r['n']}, {r['rules']} rules, identified in {r['identify_s']:.0f} s): "
               f"{'usable' if r['usable'] else 'NOT usable'}; excitation {r['excitation']:g} "
               f"(selection {r['excitation_selection']}), prior weight {r['prior_weight']}")
