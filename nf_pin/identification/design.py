@@ -40,6 +40,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from nf_pin.controllers.gains import is_paper_arm
+from nf_pin.controllers.settings import IdentifySettings
 
 __all__ = ["IdentificationDesign", "PAPER_ARM_DESIGN", "NDOF_DESIGN", "NDOF_EXCITATION", "NDOF_EXCITATION_CANDIDATES",
            "design_for", "resolve_design", "applied_prior", "identification_prior"]
@@ -101,7 +102,8 @@ def applied_prior(prior: str, *, given: bool, fit: str, bias: bool, fit_target: 
 def identification_prior(arm, identify) -> str:
     """``"nominal"`` when identifying with the settings ``identify`` (an ``IdentifySettings.to_dict()``) on
     ``arm`` pulls the consequents toward the nominal arm (module docstring), else ``"none"``."""
-    given = identify.get("consequent_prior")
+    settings = {**IdentifySettings().to_dict(), **identify}  # what identify() takes for a setting left out
+    given = settings.get("consequent_prior")  # None (unset) is left out of to_dict()
     prior = design_for(arm).consequent_prior if given is None else given
-    return applied_prior(prior, given=given is not None, fit=identify.get("fit", "global"),
-                         bias=bool(identify.get("bias", False)), fit_target=identify.get("fit_target", "forward"))
+    return applied_prior(prior, given=given is not None, fit=settings["fit"], bias=bool(settings["bias"]),
+                         fit_target=settings["fit_target"])

@@ -295,9 +295,7 @@ class LeagueSpec:
         """
         arm = None
         out = {}
-        entries: list[tuple[str, str, dict | None]] = [(c, c, None) for c in self.controllers]
-        entries += [(p.label, p.controller, dict(p.settings)) for p in self.presets]
-        for label, c, preset in entries:
+        for label, c, _, preset in self._entries():
             info = INFORMATION.get(c, "unknown")
             if info == "data" and CONTROLLERS[c].needs_model:
                 arm = arm or nominal_arm(self.arm, tuple(self.lock_joints))
@@ -315,13 +313,7 @@ class LeagueSpec:
             The runs, task by task; a preset's settings are its job's options.
         """
         out: list[LeaguePoint] = []
-        # a preset's settings are the job's options: make_controller hands them to the resolver as partial
-        # settings, applied field by field over the controller's own default, as simulate --preset and the
-        # tuner read a preset file: for a controller with shipped defaults (nf, nf-identified) they go as
-        # ``preset``, so that no shipped preset is under them
-        entries: list[tuple[str, str, dict, dict | None]] = [(c, c, {}, None) for c in self.controllers]
-        entries += [(p.label, p.controller, _preset_options(p.controller, p.settings), dict(p.settings))
-                    for p in self.presets]
+        entries = self._entries()
         identify = {label: self._identification(c, preset) for label, c, _, preset in entries}
         for task in self.tasks:
             for label, c, options, _ in entries:
@@ -338,6 +330,17 @@ class LeagueSpec:
                                        model_key=None if ident is None else _hash(ident), identification=ident or {},
                                        arm=self.arm, lock_joints=tuple(self.lock_joints)))
         return out
+
+    def _entries(self) -> list[tuple[str, str, dict, dict | None]]:
+        """``(label, controller, make_controller options, preset settings or None)`` per row: each controller's
+        default row, then each preset's. A preset's settings are its job's options: make_controller hands them
+        to the resolver as partial settings, applied field by field over the controller's own default, as
+        simulate --preset and the tuner read a preset file (for a controller with shipped defaults, nf and
+        nf-identified, they go as ``preset``, so that no shipped preset is under them)."""
+        entries: list[tuple[str, str, dict, dict | None]] = [(c, c, {}, None) for c in self.controllers]
+        entries += [(p.label, p.controller, _preset_options(p.controller, p.settings), dict(p.settings))
+                    for p in self.presets]
+        return entries
 
     def _identification(self, controller: str, preset: dict | None) -> dict | None:
         """The identification settings of an NF row (its resolved ``identify`` table; ``preset``: a preset row's
