@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+import nf_pin.controllers.resolve as resolve_module
 from nf_pin import Arm
 from nf_pin.cli import bench
 from nf_pin.cli.main import main
@@ -31,7 +32,7 @@ from nf_pin.league import (
     summarise,
     write_league,
 )
-from nf_pin.league.league import SHIPPED_PRESETS_DIR, _effort_ratio_after1
+from nf_pin.league.league import SHIPPED_PRESETS_DIR, LeaguePreset, _effort_ratio_after1
 from nf_pin.league.outputs import league_markdown
 from nf_pin.reproduce import DEFAULT_CONTROLLERS as REPRODUCE_CONTROLLERS
 from nf_pin.runner import SerialExecutor, make_controller, run_job
@@ -389,3 +390,29 @@ def test_the_league_store_keeps_the_effort_ratio_after_the_transient(tmp_path, t
     expected = max(a / e for a, e in zip(m.tau_peak_after1, two_link.effort_limits))
     assert row["effort_ratio_after1_max"] == pytest.approx(expected, rel=1e-9)
     assert row["effort_ratio_after1_max"] < row["effort_ratio_max"]
+
+
+def test_a_runs_key_follows_the_settings_it_resolves_to_not_the_options_spelling(two_link, monkeypatch):
+    """A league run's key holds its row's resolved settings: when a default under an unchanged row changes (the
+    gain rule, a shipped preset), the run gets a new key and is redone, not reused from the store; a preset row
+    whose settings equal the default's is still its own run."""
+    tasks = tuple(make_suite(two_link, "test", 1, 0))
+    spec = LeagueSpec(arm="two_link", tasks=tasks, controllers=("pd", "slotine-li"), n=1)
+    before = {p.controller: p.point_id for p in spec.points()}
+    assert before == {p.controller: p.point_id for p in spec.points()}  # deterministic
+    rule = resolve_module.gain_rule
+
+    def stiffer(arm, **kw):
+        r = rule(arm, **kw)
+        return type(r)(**{**r.__dict__, "K": 2.0 * r.K})
+
+    monkeypatch.setattr(resolve_module, "gain_rule", stiffer)
+    after = {p.controller: p.point_id for p in spec.points()}
+    assert after["pd"] != before["pd"] and after["slotine-li"] != before["slotine-li"]
+    monkeypatch.undo()
+    same = dict(resolve("pd", two_link).to_dict())
+    same.pop("controller")
+    preset = LeaguePreset(label="pd@same", controller="pd", settings=same, source="same.toml")
+    spec2 = LeagueSpec(arm="two_link", tasks=tasks, controllers=("pd",), n=1, presets=(preset,))
+    ids = {p.controller: p.point_id for p in spec2.points()}
+    assert ids["pd"] == before["pd"] and ids["pd@same"] != ids["pd"]

@@ -315,15 +315,16 @@ class LeagueSpec:
         out: list[LeaguePoint] = []
         entries = self._entries()
         identify = {label: self._identification(c, preset) for label, c, _, preset in entries}
+        settings = {label: self._settings(c, options) for label, c, options, _ in entries}
         for task in self.tasks:
             for label, c, options, _ in entries:
                 job = Job(arm=self.arm, scenario=task.name, controller=c, options=dict(options),
                           duration=self.run_duration(task), dt=self.dt, lock_joints=tuple(self.lock_joints),
                           task=task.to_dict(), label=label if label != c else "")
-                key = {"arm": self.arm, "lock_joints": list(self.lock_joints), "controller": c,
-                       "task": task.to_dict(), "duration": job.duration, "dt": self.dt}
-                if options:
-                    key["options"] = options
+                # the row and its resolved settings: a run is redone when a default, a gain rule or a shipped
+                # preset under the row changes; two rows of equal settings stay two runs
+                key = {"arm": self.arm, "lock_joints": list(self.lock_joints), "controller": c, "row": label,
+                       "task": task.to_dict(), "duration": job.duration, "dt": self.dt, "settings": settings[label]}
                 pid = _hash(key)
                 ident = identify[label]
                 out.append(LeaguePoint(point_id=pid, index=len(out), task=task.name, controller=label, job=job,
@@ -341,6 +342,13 @@ class LeagueSpec:
         entries += [(p.label, p.controller, _preset_options(p.controller, p.settings), dict(p.settings))
                     for p in self.presets]
         return entries
+
+    def _settings(self, controller: str, options: Mapping) -> dict:
+        """The settings a row's runs use (``resolve``, as ``make_controller`` reads the row's options), in
+        ``to_dict()`` form: part of every run's key."""
+        arm = nominal_arm(self.arm, tuple(self.lock_joints))
+        opts = {k: v for k, v in options.items() if k not in ("preset", "cache")}
+        return resolve(controller, arm, preset=options.get("preset"), overrides=opts).to_dict()
 
     def _identification(self, controller: str, preset: dict | None) -> dict | None:
         """The identification settings of an NF row (its resolved ``identify`` table; ``preset``: a preset row's
