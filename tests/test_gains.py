@@ -91,8 +91,26 @@ def test_explicit_gains_override_the_defaults(arms):
     c = make_controller("pd", arm, K=3.0)
     assert c.K.tolist() == [3.0] * 6 and c.r.tolist() == [12.0] * 6
     sl = make_controller("slotine-li", arm, Lambda=5.0)
-    np.testing.assert_array_equal(sl.K_D, default_gains(arm)[0])
+    np.testing.assert_array_equal(sl.K_D, nf_gain_rule(arm).K)  # the Slotine-Li baselines: the NF rule's K
     assert sl.Lambda.tolist() == [5.0] * 6
+
+
+@pytest.mark.parametrize("name", ["slotine-li", "slotine-li-composite"])
+def test_the_slotine_li_baselines_take_the_nf_defaults_pd_part_and_the_paper_ratio_adaptation_gain(arms, name):
+    """On an arm other than the paper's, K_D and Lambda are the NF default's K and r (nf_gain_rule: the same
+    PD part as the controller they are compared with), Gamma = 0.1 x the adaptation scale of the a = 80 / 6.26
+    stiffness (min_j K_j / 80 of gain_rule, not of the 4x stiffer NF rule); on the paper's arm the paper's."""
+    ur5 = arms["ur5"]
+    c = make_controller(name, ur5)
+    nf = nf_gain_rule(ur5)
+    np.testing.assert_allclose(c.K_D, nf.K, rtol=1e-12)
+    np.testing.assert_allclose(c.Lambda, [36.0] * 6)
+    np.testing.assert_allclose(c.K_D, make_controller("nf", ur5, preset={}).K, rtol=1e-12)
+    scale = gain_rule(ur5).K.min() / 80.0
+    assert nf.adaptation_scale == pytest.approx(scale, rel=1e-12)
+    np.testing.assert_allclose(c.gamma, 0.1 * scale, rtol=1e-12)
+    paper = make_controller(name, arms["two_link"])
+    assert paper.K_D.tolist() == [100.0, 80.0] and paper.Lambda.tolist() == [12.0, 12.0]
 
 
 @pytest.mark.parametrize("name", ["ur5", "panda"])

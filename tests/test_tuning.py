@@ -80,7 +80,7 @@ def test_the_defaults_are_the_gain_rules(two_link):
     assert d == {"K": [100.0, 80.0], "r": [12.0, 12.0]}  # the paper's gains
     d = resolved_defaults("slotine-li", ur5, search_space("slotine-li"))
     rule = gain_rule(ur5)
-    np.testing.assert_allclose(d["K_D"], rule.K)
+    np.testing.assert_allclose(d["K_D"], nf_gain_rule(ur5).K)  # the Slotine-Li baselines: the NF rule's K
     np.testing.assert_allclose(d["gamma"], 0.1 * rule.adaptation_scale)  # the arm-scaled adaptation gain
     d = resolved_defaults("slotine-li-composite", two_link, search_space("slotine-li-composite"))
     assert d["gamma"] == 0.1 and d["lambda_f"] == 20.0 and d["R"] == 0.1

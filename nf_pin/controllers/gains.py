@@ -74,8 +74,14 @@ each joint's range (:func:`workspace_configurations`; where a task suite's refer
 - The learning rates are those of the ``\bar a = 12.78`` rule (below) with its caps, whatever ``\bar a``:
   ``c_j`` is the paper's joint-2 rate per unit of ``12.78 M_jj`` (capped at 0.25 per joint at ``q_h``). A
   shipped preset stores ``K`` and ``r``, not the rates, and the rates do not depend on the NF ``\bar a``.
-- The baselines (PD, Slotine-Li, the networks) keep the paper's joint-2 ``\bar a``, ``r = 12`` and the caps
-  of 0.25 at ``q_h`` (:func:`gain_rule`); :func:`model_gain_rule` (``nf-identified``) applies the NF ``\bar a``
+- The Slotine-Li baselines (``slotine-li``, ``slotine-li-composite``, the comparators an NF claim is judged
+  against) take this rule's ``K``, ``r`` as their ``K_D``, ``Lambda`` on every arm but the paper's: the same PD
+  part as ``nf``. Measured on the train splits (8 tasks, seed 0, 20 s): the default Slotine-Li tracks 100 % of
+  the tasks on ur5, panda, ur10 and talos_arm, 88 % on xarm7, 75 % on kinova and z1 with it, against 88, 88,
+  100, 12, 38, 38 and 25 % with the paper-ratio rule's (below), which no tuning trial made track z1. The other
+  baselines (PD, PD + gravity, the networks) keep the paper's joint-2 ``\bar a``, ``r = 12`` and the caps of
+  0.25 at ``q_h`` (:func:`gain_rule`). The adaptation scale (below) is that of the ``\bar a = 12.78`` rule
+  whatever ``\bar a``, as the rates. :func:`model_gain_rule` (``nf-identified``) applies the NF ``\bar a``
   and ``r`` with the caps of 0.25 at ``q_h`` (the model's inertia there; the model gives no other ``M(q)``).
 
 **The identified model's inertia.** :func:`model_gain_rule` applies the same rule to the inertia
@@ -364,7 +370,7 @@ def _rule_from_inertia(M: np.ndarray, traj, q_home: np.ndarray, dt: float, *, pa
     K_learn, _ = _capped(RATIO * np.maximum(inertia, m_min), inertia, RK4_MARGIN * free / float(dt), m_min)
     factor = _paper_power() / _trajectory_power(traj)
     rates = (PAPER_RATES[1] / PAPER_K[1]) * K_learn * factor
-    return GainRule(K=K, r=r, rates=rates, adaptation_scale=float(np.min(K) / PAPER_K[1]), inertia=inertia,
+    return GainRule(K=K, r=r, rates=rates, adaptation_scale=float(np.min(K_learn) / PAPER_K[1]), inertia=inertia,
                     free_inertia=free, cap=cap, bound=bound, trajectory_factor=float(factor), q_home=q_home,
                     paper_arm=paper_arm, ratio=float(ratio), coupled_rate=rate)
 

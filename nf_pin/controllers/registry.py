@@ -35,7 +35,7 @@ __all__ = ["ControllerSpec", "CONTROLLERS", "CONTROLLER_NAMES", "MODEL_CONTROLLE
            "NF_IDENTIFIED", "GAIN_SOURCES", "controller_spec"]
 
 #: Where a controller's gains ``K``, ``r``, ``rates`` come from (:attr:`ControllerSpec.gains`).
-GAIN_SOURCES = ("paper", "rule", "model")
+GAIN_SOURCES = ("paper", "rule", "rule-paper", "model")
 
 #: ``build(arm, scenario, model, settings)``: ``arm`` the nominal arm, ``scenario`` the run's
 #: scenario or None, ``model`` the T-S model (NF controllers only), ``settings`` the resolved
@@ -76,7 +76,9 @@ class ControllerSpec:
         Where the gains come from (:data:`GAIN_SOURCES`): ``"paper"`` the gain rule with the paper's
         (36)-(37) on an arm with the paper arm's dynamics; ``"rule"`` the NF gain rule on every arm
         (:func:`~nf_pin.controllers.gains.nf_gain_rule`: ``a`` = 51.1 /s, ``r`` = 36, caps over the
-        workspace); ``"model"`` the NF rule on the identified T-S model's inertia
+        workspace); ``"rule-paper"`` the NF gain rule on every arm but one with the paper arm's dynamics, which
+        gets the paper's (36)-(37) (the Slotine-Li baselines: the NF default's ``K``, ``r`` as their ``K_D``,
+        ``Lambda``); ``"model"`` the NF rule on the identified T-S model's inertia
         (:func:`~nf_pin.controllers.gains.model_gain_rule`),
         filled in when the controller is built: the arm's ``M(q)`` is never read.
     shipped_defaults : bool
@@ -170,12 +172,13 @@ _SPECS = (
     ControllerSpec("slotine-li", "Slotine-Li adaptive", "#CC79A7",
                    "Slotine-Li adaptive control from the nominal arm's parameters",
                    lambda arm, scenario, model, options: SlotineLiController(arm, **options),
-                   gain_names=("K_D", "Lambda"), adaptation_gain=SLOTINE_LI_GAMMA, constructor=SlotineLiController),
+                   gain_names=("K_D", "Lambda"), adaptation_gain=SLOTINE_LI_GAMMA, constructor=SlotineLiController,
+                   gains="rule-paper"),
     ControllerSpec("slotine-li-composite", "composite Slotine-Li adaptive", "#882255",
                    "Slotine-Li with the filtered-torque prediction error in the update (Slotine & Li 1989)",
                    lambda arm, scenario, model, options: SlotineLiCompositeController(arm, **options),
                    gain_names=("K_D", "Lambda"), adaptation_gain=SLOTINE_LI_GAMMA,
-                   constructor=SlotineLiCompositeController),
+                   constructor=SlotineLiCompositeController, gains="rule-paper"),
     ControllerSpec("rbf-nn", "RBF neural network", "#E69F00",
                    "a structured RBF network (142 neurons on two_link), zero initial weights", _rbf,
                    adaptation_gain=RBF_GAMMA, constructor=RBFNNController),

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import tomllib
 
-from nf_pin.controllers.gains import NF_SLOPE, fingerprint_matches, gain_rule, nf_gain_rule
+from nf_pin.controllers.gains import NF_SLOPE, fingerprint_matches, gain_rule, is_paper_arm, nf_gain_rule
 from nf_pin.controllers.presets import PRESETS, preset_settings
 from nf_pin.controllers.registry import controller_spec
 from nf_pin.controllers.settings import TERMS, BaselineSettings, PaperLaw, check_setting_names, toml_text
@@ -197,7 +197,10 @@ def resolve(name: str, arm, scenario=None, preset=None, overrides: Mapping | Non
     :class:`~nf_pin.controllers.settings.BaselineSettings`.
     """
     spec = controller_spec(name)
-    rule = nf_gain_rule(arm) if spec.gains == "rule" else gain_rule(arm, paper_override=spec.gains == "paper")
+    if spec.gains == "rule" or (spec.gains == "rule-paper" and not is_paper_arm(arm)):
+        rule = nf_gain_rule(arm)
+    else:
+        rule = gain_rule(arm, paper_override=spec.gains in ("paper", "rule-paper"))
     partial: list[Mapping] = []
     base_name = name
     if isinstance(preset, str):
