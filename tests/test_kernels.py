@@ -5,7 +5,7 @@
 - the NF kernel against ``nf_law`` at seeded random T-S models, states and weights (every term of
   Eqs. (20)-(29), (37) is switched on: sigma, W0 != W, per-joint rates, both premises), and
   against ``NFAdaptiveController.signals``;
-- the RBF-NN kernel against ``rbf_law``;
+- the RBF-NN kernel's stages and step (its weights a discrete state) against RK4 of ``rbf_law``;
 - the Slotine-Li kernel's two-regressor form against ``slotine_li_regressor``;
 - compiled runs against ``evaluate`` runs over short simulations, continuous and sampled-data.
 """
@@ -167,20 +167,65 @@ def test_signals_agree_with_the_kernel():
             np.testing.assert_allclose(sig["eta"][t], c.rate_scale * c.rates / (np.abs(Y).max() + RATE_OFFSET))
 
 
+def _rbf_rk4_step(c, dt, W, stage_states, R, ks, ran=4, held=None):
+    """One RK4 step of the weights as the simulator integrates ``rbf_law`` (``W_s = W + c_s k_{s-1}``, ``W + dt/6
+    (((k_0 + 2 k_1) + 2 k_2) + k_3)``) at the given stage states; the stages after ``ran`` hold the last ``k``
+    (sampled control), ``held`` (no stage ran) is the derivative held from before. Returns the stages' torques,
+    the step's end and the last derivative."""
+    cs = (0.0, 0.5 * dt, 0.5 * dt, dt)
+    us, ks_dot = [], []
+    for s in range(4):
+        if s >= ran:
+            ks_dot.append(ks_dot[-1] if ks_dot else held)
+            continue
+        Ws = W if s == 0 else W + cs[s] * ks_dot[-1]
+        q, v = stage_states[s]
+        r = R[ks[s]]
+        u, W_dot = rbf_law(q, v, r[0], r[1], r[2], Ws, c.centers, c.inv_width2, c.r, c.K, c.gamma, c.sigma)
+        us.append(u)
+        ks_dot.append(W_dot)
+    return us, W + dt / 6 * (((ks_dot[0] + 2 * ks_dot[1]) + 2 * ks_dot[2]) + ks_dot[3]), ks_dot[-1]
+
+
 def test_the_rbf_kernel_is_rbf_law():
+    """The compiled stages and ``after_step`` (the weights advanced once per step in closed form) against RK4 of
+    ``rbf_law``: every stage's torque and the step's weights, continuous, at a sampling instant and held."""
     rng = np.random.default_rng(11)
     for arm_name in ("two_link", "ur5"):
         arm = Arm.load(arm_name)
         n = arm.n
-        c = RBFNNController(arm, centers=rng.normal(size=(17, n)), width=rng.uniform(0.5, 2), gamma=30.0, sigma=0.01,
+        c = RBFNNController(arm, centers=rng.normal(size=(17, n)), width=rng.uniform(0.5, 2), gamma=30.0, sigma=0.3,
                             K=rng.uniform(1, 10, n), r=rng.uniform(1, 10, n))
-        for trial in range(4):
-            q, v, qd, vd, ad = (rng.normal(size=n) for _ in range(5))
+        dt = 0.01  # gamma dt and gamma sigma dt large enough that every coefficient of the closed form shows
+        ker = c.kernel()
+        assert ker.discrete == c.n * c.neurons * c.L
+        p = ker.with_dt(dt)
+        for trial in range(3):
             W = rng.normal(size=c.shape)
-            u, W_dot = rbf_law(q, v, qd, vd, ad, W, c.centers, c.inv_width2, c.r, c.K, c.gamma, c.sigma)
-            uk, dz, tau, internals, _ = kernel_evaluate(c, q, v, Reference(qd, vd, ad), W.ravel())
-            np.testing.assert_allclose(uk, u, rtol=1e-12, atol=1e-12 * np.abs(u).max(), err_msg=f"trial {trial}")
-            np.testing.assert_allclose(dz, W_dot.ravel(), rtol=1e-12, atol=1e-12 * np.abs(W_dot).max())
+            R = rng.normal(size=(3, 4, n))
+            ks = (0, 1, 1, 2)
+            states = [(rng.normal(size=n), rng.normal(size=n)) for _ in range(4)]
+            B = np.full(buffer_size(n, 2 * n + W.size), np.nan)
+            X, Xs, _, U, tau = stage_buffers(B, n)
+            X[:2 * n] = np.concatenate(states[0])
+            X[2 * n:] = W.ravel()
+            held = None
+            for ran in (4, 1, 0):  # continuous, the sampling instant of sampled control, a held step
+                us, W_end, held = _rbf_rk4_step(c, dt, W, states, R, ks, ran, held)
+                for s in range(ran):
+                    Xs[:2 * n] = np.concatenate(states[s])
+                    ker.law(s, ks[s], B, R, None, p)
+                    where = f"{arm_name}, trial {trial}, {ran} stages ran, stage {s}"
+                    np.testing.assert_allclose(U[s], us[s], rtol=1e-12, atol=1e-12 * np.abs(us[s]).max(),
+                                               err_msg=where)
+                    np.testing.assert_allclose(tau, us[s] + R[ks[s], 3], rtol=1e-12,
+                                               atol=1e-12 * np.abs(us[s]).max())
+                ker.after_step(2, B, R, p)
+                np.testing.assert_allclose(X[2 * n:], W_end.ravel(), rtol=1e-12, atol=1e-12 * np.abs(W_end).max(),
+                                           err_msg=f"{arm_name}, trial {trial}, {ran} stages ran: the step's weights")
+                W = W_end
+            internals = np.full(2, np.nan)
+            ker.internals(X, n, internals, ker.internal_params)
             np.testing.assert_allclose(internals, [np.linalg.norm(W)] * 2, rtol=1e-12)
 
 

@@ -36,7 +36,14 @@ from __future__ import annotations
 import numpy as np
 
 from nf_pin.controllers.base import Controller, Kernel, Reference
-from nf_pin.controllers.kernels.rbf import RBFParams, rbf_internals, rbf_stage
+from nf_pin.controllers.kernels.rbf import (
+    RBFParams,
+    rbf_after_step,
+    rbf_internals,
+    rbf_stage,
+    rbf_workspace_size,
+    rk4_coefficients,
+)
 from nf_pin.controllers.pd import PAPER_K, PAPER_R, gain_matrix
 from nf_pin.controllers.trajectory import paper_trajectory
 from nf_pin.exceptions import InvalidInputError
@@ -173,7 +180,9 @@ class RBFNNController(Controller):
         return u, W_dot.ravel()
 
     def kernel(self) -> Kernel | None:
-        """The compiled form of :meth:`evaluate` (:func:`nf_pin.controllers.kernels.rbf.rbf_law_into`, same law).
+        """The compiled form of :meth:`evaluate` (:func:`nf_pin.controllers.kernels.rbf.rbf_law_into`, same law), the
+        weights advanced once per step by :func:`~nf_pin.controllers.kernels.rbf.rbf_after_step` (RK4's step of
+        their linear law in closed form; ``params`` for the run's step from ``with_dt``).
 
         Returns
         -------
@@ -182,12 +191,18 @@ class RBFNNController(Controller):
         """
         if not self._evaluates_as(RBFNNController):
             return None
-        n, Nc = self.n, self.centers.shape[0]
-        params = RBFParams(centers=np.ascontiguousarray(self.centers, dtype=float), lam=self.r, K=self.K,
-                           inv_width2=self.inv_width2, gamma=self.gamma, sigma=self.sigma,
-                           work=np.zeros(2 * n + Nc + self.L))
-        return Kernel(law=rbf_stage, params=params, internals=rbf_internals,
-                      internal_names=("weights_norm", "weights_change"), internal_params=np.zeros(0))
+        n, Nc, L = self.n, self.centers.shape[0], self.L
+
+        def params(dt: float) -> RBFParams:
+            return RBFParams(centers=np.ascontiguousarray(self.centers, dtype=float), lam=self.r, K=self.K,
+                             inv_width2=self.inv_width2, gamma=self.gamma, sigma=self.sigma,
+                             rk4=rk4_coefficients(dt, self.gamma, self.sigma), stages=np.zeros((4, Nc + L + n + 1)),
+                             held=np.zeros(n * Nc * L), work=np.zeros(rbf_workspace_size(n, Nc)))
+
+        # the weights are the kernel's discrete state: rbf_after_step advances them once per step (RK4 exactly)
+        return Kernel(law=rbf_stage, params=params(np.nan), with_dt=params, after_step=rbf_after_step,
+                      discrete=n * Nc * L, internals=rbf_internals, internal_names=("weights_norm", "weights_change"),
+                      internal_params=np.zeros(0))
 
     def internals(self, z) -> dict[str, float]:
         """The size of the weights (zero at the start, so also how far they moved).

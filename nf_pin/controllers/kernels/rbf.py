@@ -1,6 +1,30 @@
-r"""The RBF-NN baseline's law compiled: :func:`nf_pin.controllers.rbf_nn.rbf_law`.
+r"""The RBF-NN baseline's law compiled: :func:`nf_pin.controllers.rbf_nn.rbf_law`, the weights advanced once per step.
 
-``tests/test_kernels.py`` checks it against ``rbf_law`` at seeded random states and weights.
+The weights ``\hat w`` (``n N L`` numbers: 56 658 on a 7-joint arm, against 14 for ``(q, \dot q)``) obey a linear
+law, ``\dot{\hat w} = a \hat w - \Gamma b``, ``a = -\Gamma \sigma``, driven by the rank-one ``b = s \otimes \phi
+\otimes \psi`` of the stage. So one RK4 step of them is, exactly (in exact arithmetic),
+
+.. math::
+    \hat w_s = \alpha_s \hat w + \sum_{m < s} \beta_{sm} b_m \ (\text{stage } s = 0..3), \qquad
+    \hat w \leftarrow \rho\, \hat w + \sum_{m=0}^{3} c_m b_m,
+
+with ``\alpha``, ``\beta``, ``\rho``, ``c`` polynomials in ``a h`` and ``\Gamma h`` (:func:`rk4_coefficients`).
+The weights are therefore the kernel's *discrete* state (``Kernel.discrete``: RK4 neither combines nor copies
+them), and a stage's torque needs one pass over them,
+
+.. math::
+    u_{s,j} = \alpha_s \sum_l \psi_{s,l} \sum_k \phi_{s,k} \hat w_{jkl}
+    + \sum_{m < s} \beta_{sm}\, s_{m,j}\, (\phi_m \cdot \phi_s)(\psi_m \cdot \psi_s) - K_j s_{s,j},
+
+where the straightforward stage (``\hat w_s`` formed, ``\dot{\hat w}`` written, RK4 combining both) takes about
+six. :func:`rbf_after_step` then applies the step's update in one more pass (the sums over ``k`` and the update
+run along ``l`` with the weights in place: loops the compiler vectorises). The numbers are ``rbf_law``'s
+integrated by the simulator's RK4 to rounding: the sums are associated otherwise (``tests/test_kernels.py``
+holds one step and whole runs equal to those of ``Controller.evaluate``).
+
+Under sampled control (the simulator calls the law at stage 0 of a sampling step only and holds its ``(u,
+\dot z)``) the held derivative ``\dot{\hat w}`` is formed at that stage (:func:`rbf_after_step` sees which
+stages ran) and applied as RK4 applies a constant derivative.
 """
 
 from __future__ import annotations
@@ -10,13 +34,14 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from nf_pin.controllers.kernels.layout import stage_buffers
+from nf_pin.controllers.kernels.layout import borrowed, stage_buffers
 
-__all__ = ["RBFParams", "rbf_law_into", "rbf_stage", "rbf_internals"]
+__all__ = ["RBFParams", "rk4_coefficients", "rbf_workspace_size", "rbf_law_into", "rbf_stage", "rbf_after_step",
+           "rbf_internals"]
 
 
 class RBFParams(NamedTuple):
-    """Parameters of :func:`rbf_law_into` (the arguments of ``rbf_law`` of the same names)."""
+    """Parameters of :func:`rbf_law_into` (the arguments of ``rbf_law`` of the same names) and its step's scratch."""
 
     centers: np.ndarray      #: (N, n) RBF centres
     lam: np.ndarray          #: (n,) the sliding-variable slope r
@@ -24,33 +49,66 @@ class RBFParams(NamedTuple):
     inv_width2: float        #: 1 / w^2
     gamma: float             #: adaptation gain
     sigma: float             #: sigma-modification
-    work: np.ndarray         #: (2n + N + L,) scratch
+    rk4: np.ndarray          #: (26,) :func:`rk4_coefficients` of the step (nan until the step is known)
+    stages: np.ndarray       #: (4, N + L + n + 1) per stage: phi, psi, s and whether the law ran at it
+    held: np.ndarray         #: (n N L,) the held derivative of the weights under sampled control
+    work: np.ndarray         #: (:func:`rbf_workspace_size`,) scratch
+
+
+def rbf_workspace_size(n: int, N: int) -> int:
+    """Scratch floats of :func:`rbf_law_into`: ``\\dot q_r`` (n), the sums over the centres (L)."""
+    return n + n + n * n + 1
+
+
+def rk4_coefficients(h: float, gamma: float, sigma: float) -> np.ndarray:
+    r"""``(\alpha_{0..3}, \beta (4 x 4, row-major), \rho, c_{0..3}, h)`` of one RK4 step ``h`` of ``\dot w = a w -
+    \Gamma b_s`` (module docstring), ``a = -\Gamma \sigma``: stage ``s``'s weights ``\alpha_s w + \sum_{m<s}
+    \beta_{sm} b_m``, the step's end ``\rho w + \sum_m c_m b_m``. RK4's stages: ``w_s = w + c_s k_{s-1}``
+    (``c = (0, h/2, h/2, h)``), ``k_s = a w_s - \Gamma b_s``, ``w + h/6 (k_0 + 2 k_1 + 2 k_2 + k_3)``."""
+    a = -float(gamma) * float(sigma)
+    g = float(gamma)
+    c = (0.0, 0.5 * h, 0.5 * h, h)
+    alpha = np.zeros(4)
+    beta = np.zeros((4, 4))
+    alpha[0] = 1.0
+    for s in range(1, 4):   # w_s = w + c_s (a w_{s-1} - gamma b_{s-1})
+        alpha[s] = 1.0 + c[s] * a * alpha[s - 1]
+        beta[s, :s - 1] = c[s] * a * beta[s - 1, :s - 1]
+        beta[s, s - 1] = -c[s] * g
+    weights = (1.0, 2.0, 2.0, 1.0)
+    rho = 1.0 + h / 6.0 * sum(wt * a * alpha[s] for s, wt in enumerate(weights))
+    cm = np.array([h / 6.0 * sum(wt * (a * beta[s, m] - (g if m == s else 0.0)) for s, wt in enumerate(weights))
+                   for m in range(4)])
+    return np.concatenate([alpha, beta.ravel(), [rho], cm, [h]])
 
 
 @nb.njit(cache=True)
-def rbf_law_into(x, ref, p, u, dz):
-    r"""``rbf_law`` of ``nf_pin.controllers.rbf_nn`` into buffers.
+def rbf_law_into(x, W, ref, p, s_stage, u):
+    r"""Stage ``s_stage`` of ``rbf_law`` (``nf_pin.controllers.rbf_nn``) into ``u``, the weights held (module
+    docstring).
 
-    ``e = q - q_d``, ``s = \dot e + r e``, ``\dot q_r = \dot q_d - r e``, ``\ddot q_r = \ddot q_d
-    - r \dot e``; ``\phi_k = \exp(-\|q - c_k\|^2 / w^2)``, ``\psi = (\ddot q_r, \dot q \otimes
-    \dot q_r, 1)``; ``u_j = \sum_{kl} \hat w_{jkl} \phi_k \psi_l - K_j s_j``, ``\dot{\hat w}_{jkl}
-    = -\Gamma (s_j \phi_k \psi_l + \sigma \hat w_{jkl})``.
+    ``e = q - q_d``, ``s = \dot e + r e``, ``\dot q_r = \dot q_d - r e``, ``\ddot q_r = \ddot q_d - r \dot e``;
+    ``\phi_k = \exp(-\|q - c_k\|^2 / w^2)``, ``\psi = (\ddot q_r, \dot q \otimes \dot q_r, 1)``;
+    ``u_j = \sum_{kl} \hat w_{s,jkl} \phi_k \psi_l - K_j s_j`` with the stage's weights ``\hat w_s = \alpha_s
+    \hat w + \sum_{m<s} \beta_{sm} b_m`` from the step's start ``W`` (``\hat w`` (n, N, L) row-major) and the
+    earlier stages' ``b_m = s_m \otimes \phi_m \otimes \psi_m`` (kept in ``p.stages``, where this stage's go).
 
-    ``x = (q, q', vec \hat w)`` (``\hat w`` (n, N, L) row-major), ``ref`` rows ``q_d, q_d',
-    q_d''``; writes ``u`` and ``dz = vec \dot{\hat w}``.
+    ``x = (q, q')``, ``ref`` rows ``q_d, q_d', q_d''``.
     """
     n = u.shape[0]
     centers = p.centers
     Nc = centers.shape[0]
     L = n + n * n + 1
     r, Kg = p.lam, p.K
-    inv_width2, gamma, sigma = p.inv_width2, p.gamma, p.sigma
+    inv_width2 = p.inv_width2
     work = p.work
+    st = p.stages
+    phi = st[s_stage, 0:Nc]
+    psi = st[s_stage, Nc:Nc + L]
+    s = st[s_stage, Nc + L:Nc + L + n]
+    vr = work[0:n]
+    G = np.empty(L)  # its own array (not a view of p's): the compiler then keeps the sums apart from the weights
     qd, vd, ad = ref[0], ref[1], ref[2]
-    s = work[0:n]
-    vr = work[n:2 * n]
-    phi = work[2 * n:2 * n + Nc]
-    psi = work[2 * n + Nc:2 * n + Nc + L]
     for j in range(n):
         e = x[j] - qd[j]
         ed = x[n + j] - vd[j]
@@ -67,31 +125,107 @@ def rbf_law_into(x, ref, p, u, dz):
             d = x[j] - centers[k, j]
             acc += d * d
         phi[k] = np.exp(-acc * inv_width2)
-    w0 = 2 * n
-    for j in range(n):
-        acc = 0.0
-        g = s[j]
+    rk = p.rk4
+    alpha = rk[s_stage]
+    for j in range(n):      # alpha_s sum_l psi_l sum_k phi_k w_jkl: the sums over k along l (vectorised)
+        for l in range(L):
+            G[l] = 0.0
         for k in range(Nc):
-            base = (j * Nc + k) * L
             pk = phi[k]
+            base = (j * Nc + k) * L
             for l in range(L):
-                b = pk * psi[l]
-                w = x[w0 + base + l]
-                acc += w * b
-                dz[base + l] = -gamma * (g * b + sigma * w)
-        u[j] = acc - Kg[j] * s[j]
+                G[l] += pk * W[base + l]
+        acc = 0.0
+        for l in range(L):
+            acc += psi[l] * G[l]
+        u[j] = alpha * acc
+    for m in range(s_stage):  # + beta_sm s_m (phi_m . phi_s)(psi_m . psi_s)
+        pp = 0.0
+        for k in range(Nc):
+            pp += st[m, k] * phi[k]
+        qq = 0.0
+        for l in range(L):
+            qq += st[m, Nc + l] * psi[l]
+        f = rk[4 + 4 * s_stage + m] * pp * qq
+        for j in range(n):
+            u[j] += f * st[m, Nc + L + j]
+    for j in range(n):
+        u[j] -= Kg[j] * s[j]
+    flag = Nc + L + n
+    if s_stage == 0:        # a step starts: the stages that ran (rbf_after_step reads them)
+        for m in range(1, 4):
+            st[m, flag] = 0.0
+    st[s_stage, flag] = 1.0
 
 
 @nb.njit(cache=True)
 def rbf_stage(s, k, B, R, dyn, p):
-    """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of the RBF-NN controller at RK4 stage ``s``."""
+    """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of the RBF-NN controller at RK4 stage ``s``: the stage
+    state's ``(q, q')``, the weights at the step's start (``X``: a discrete state, not copied into ``X_s``)."""
     n = R.shape[2]
-    _, x, K, U, tau = stage_buffers(B, n)
+    X, x, _, U, tau = stage_buffers(borrowed(B), n)  # views without reference counting: B outlives the call
     ref = R[k]
     u = U[s]
-    rbf_law_into(x, ref, p, u, K[s, 2 * n:])
+    rbf_law_into(x, X[2 * n:], ref, p, s, u)
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
+
+
+@nb.njit(cache=True)
+def rbf_after_step(k, B, R, p):
+    r"""The :class:`~nf_pin.controllers.base.Kernel` ``after_step``: the weights (``X[2n:]``) over the step.
+
+    The four stages ran: ``\hat w \leftarrow \rho \hat w + \sum_m c_m b_m`` (module docstring). Only stage 0 (the
+    sampling instant of sampled control, whose ``\dot{\hat w}`` the simulator holds over the step): the held
+    ``k_h = -\Gamma (b_0 + \sigma \hat w)`` formed and applied as RK4 applies a constant derivative, ``\hat w +
+    h/6 (((k_h + 2 k_h) + 2 k_h) + k_h)``; none (a held step): the same with the ``k_h`` kept.
+    """
+    n = R.shape[2]
+    X, _, _, _, _ = stage_buffers(borrowed(B), n)
+    W = X[2 * n:]
+    Nc = p.centers.shape[0]
+    L = n + n * n + 1
+    st = p.stages
+    flag = Nc + L + n
+    rk = p.rk4
+    ran = 0
+    for m in range(4):
+        if st[m, flag] != 0.0:
+            ran += 1
+    if ran == 4:
+        rho = rk[20]
+        c0, c1, c2, c3 = rk[21], rk[22], rk[23], rk[24]
+        P = np.empty((4, L))  # the stages' psi in an array of its own: the compiler keeps it apart from the weights
+        for m in range(4):
+            for l in range(L):
+                P[m, l] = st[m, Nc + l]
+        p0, p1, p2, p3 = P[0], P[1], P[2], P[3]
+        o = Nc + L
+        for j in range(n):
+            a0, a1, a2, a3 = c0 * st[0, o + j], c1 * st[1, o + j], c2 * st[2, o + j], c3 * st[3, o + j]
+            for kk in range(Nc):
+                t0, t1, t2, t3 = a0 * st[0, kk], a1 * st[1, kk], a2 * st[2, kk], a3 * st[3, kk]
+                base = (j * Nc + kk) * L
+                for l in range(L):
+                    W[base + l] = rho * W[base + l] + (((t0 * p0[l] + t1 * p1[l]) + t2 * p2[l]) + t3 * p3[l])
+    else:
+        held = p.held
+        if st[0, flag] != 0.0:  # the sampling instant: the derivative rbf_law gives at stage 0, held
+            gamma, sigma = p.gamma, p.sigma
+            phi, psi = st[0, 0:Nc], st[0, Nc:Nc + L]
+            for j in range(n):
+                g = st[0, Nc + L + j]
+                for kk in range(Nc):
+                    pk = phi[kk]
+                    base = (j * Nc + kk) * L
+                    for l in range(L):
+                        held[base + l] = -gamma * (g * (pk * psi[l]) + sigma * W[base + l])
+        h = rk[25] / 6.0
+        for i in range(W.shape[0]):
+            d = held[i]
+            W[i] = W[i] + h * (((d + 2 * d) + 2 * d) + d)
+    for m in range(4):
+        st[m, flag] = 0.0
 
 
 @nb.njit(cache=True)
