@@ -267,7 +267,7 @@ class DNNController(Controller):
             sigma=float(self.sigma), learn=float(self._learn), premise_plant=self.premise == "plant",
             offset=float(self.offset), rate_offset=RATE_OFFSET,
             work=np.zeros(dnn_workspace_size(self.n, self.V.shape[0], self.n_a)),
-            ebits=np.zeros(self.V.shape[0], dtype=np.int64))
+            ebits=np.zeros(self.V.shape[0], dtype=np.int64), zero_anchor=not np.any(self.W0))
         return Kernel(law=dnn_stage, params=params, internals=dnn_internals,
                       internal_names=("weights_norm", "weights_change"),
                       internal_params=np.ascontiguousarray(self.W_init, dtype=float))

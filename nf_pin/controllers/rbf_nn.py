@@ -37,9 +37,11 @@ import numpy as np
 
 from nf_pin.controllers.base import Controller, Kernel, Reference
 from nf_pin.controllers.kernels.rbf import (
+    SMALL_BASIS,
     RBFParams,
     rbf_after_step,
     rbf_internals,
+    rbf_pack,
     rbf_stage,
     rbf_workspace_size,
     rk4_coefficients,
@@ -193,11 +195,13 @@ class RBFNNController(Controller):
             return None
         n, Nc, L = self.n, self.centers.shape[0], self.L
 
-        def params(dt: float) -> RBFParams:
-            return RBFParams(centers=np.ascontiguousarray(self.centers, dtype=float), lam=self.r, K=self.K,
-                             inv_width2=self.inv_width2, gamma=self.gamma, sigma=self.sigma,
-                             rk4=rk4_coefficients(dt, self.gamma, self.sigma), stages=np.zeros((4, Nc + L + n + 1)),
-                             held=np.zeros(n * Nc * L), work=np.zeros(rbf_workspace_size(n, Nc)))
+        def params(dt: float) -> np.ndarray:
+            return rbf_pack(RBFParams(
+                centers=np.ascontiguousarray(self.centers, dtype=float), lam=self.r, K=self.K,
+                inv_width2=self.inv_width2, gamma=self.gamma, sigma=self.sigma,
+                rk4=rk4_coefficients(dt, self.gamma, self.sigma), stages=np.zeros((4, Nc + L + n + 1)),
+                basis=np.zeros((4, Nc * L if L < SMALL_BASIS else 0)), held=np.zeros(n * Nc * L),
+                work=np.zeros(rbf_workspace_size(n, Nc)), ebits=np.zeros(Nc, dtype=np.int64)))
 
         # the weights are the kernel's discrete state: rbf_after_step advances them once per step (RK4 exactly)
         return Kernel(law=rbf_stage, params=params(np.nan), with_dt=params, after_step=rbf_after_step,

@@ -19,9 +19,9 @@ cost", has the measurements):
 - ``\|Y\|_\infty`` in four interleaved running maxima (the maximum of a set does not depend on the
   order), and over the ``\phi \otimes \hat h`` block as ``\max_j \mathrm{fl}(\max_k |s_k| |\hat h_j|)``,
   equal to ``\max_{kj} |\mathrm{fl}(s_k \hat h_j)|`` (rounding is monotone);
-- ``u_j = -\sum_l \hat W_{jl} Y_l`` and Eq. (29)'s ``\dot{\hat W}`` in one pass over ``Y``, two rows
-  at a time (two independent sums in flight, each in order ``l = 0 .. n_a - 1``; the sums' latency
-  leaves room for the ``\dot{\hat W}`` arithmetic);
+- ``u_j = -\sum_l \hat W_{jl} Y_l`` summed in vectorised partial sums (reassociated: the same number to
+  rounding), Eq. (29)'s ``\dot{\hat W}`` beside it as it is (elementwise), with ``\sigma_m (W_0 - \hat W) =
+  -\sigma_m \hat W`` when ``W_0 = 0`` (the same number);
 - on the two-link arm (``n = 2``) the units' sums and the ``\phi \otimes \hat h`` block each have one
   loop instead of nested ones (the same operations).
 
@@ -35,7 +35,8 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from nf_pin.controllers.kernels.layout import stage_buffers
+from nf_pin.controllers.kernels.layout import EXP_FLOOR, LN2_HI, LN2_LO, LOG2E, dot, stage_buffers
+from nf_pin.controllers.kernels.layout import exp_poly as _exp_poly
 
 __all__ = ["DNNParams", "dnn_workspace_size", "dnn_law_into", "dnn_stage", "dnn_internals"]
 
@@ -54,27 +55,12 @@ class DNNParams(NamedTuple):
     rate_offset: float       #: Eq. (37)'s 0.5 (``nf_adaptive.RATE_OFFSET``)
     work: np.ndarray         #: (:func:`dnn_workspace_size`,) scratch
     ebits: np.ndarray        #: (L_2 + L_1,) int64 scratch (the exponents of 2^m in :func:`dnn_law_into`)
+    zero_anchor: bool = False  #: W0 is zero (Eq. (29)'s anchor at the "totally unknown" start)
 
 
 def dnn_workspace_size(n: int, n_units: int, n_a: int) -> int:
     """Scratch floats of :func:`dnn_law_into`: ``S_e``, ``\\hat h`` (2n), the units (L), ``Y`` (n_a), ``exp(r)`` (L)."""
     return 2 * n + 2 * n_units + n_a
-
-
-#: log2(e); ln 2 split in two (fdlibm's ln2_hi has 21 trailing zero bits: m ln2_hi is exact for |m| < 2^21)
-LOG2E = 1.4426950408889634
-LN2_HI = 6.93147180369123816490e-01
-LN2_LO = 1.90821492927058770002e-10
-#: exp(-|a|) below exp(-708) (< 3.3e-308, the edge of the normal doubles) is taken at exp(-708)
-EXP_FLOOR = -708.0
-
-
-@nb.njit(cache=True, inline="always")
-def _exp_poly(r):
-    """``exp(r)`` on ``|r| <= ln2 / 2``: Taylor to degree 13 (truncation < 5e-18 relative), Horner."""
-    return 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (
-        1.0 / 720.0 + r * (1.0 / 5040.0 + r * (1.0 / 40320.0 + r * (1.0 / 362880.0 + r * (
-            1.0 / 3628800.0 + r * (1.0 / 39916800.0 + r * (1.0 / 479001600.0 + r * (1.0 / 6227020800.0)))))))))))))
 
 
 @nb.njit(cache=True, inline="always")
@@ -189,38 +175,23 @@ def dnn_law_into(x, ref, p, u, dz):
     for j in range(n):
         ymax = max(ymax, smax * abs(work[n + j]))
 
-    # u = -W Y - K S_e (Eqs. (24), (25)) and Eq. (29) with the rates (37), in one pass over Y: two rows at
-    # a time, each u_j summed in order l = 0..n_a-1 (the sums' latency leaves room for the W' arithmetic)
+    # u = -W Y - K S_e (Eqs. (24), (25)) and Eq. (29) with the rates (37), row by row: the sum (vectorised) and
+    # the derivative (elementwise: the compiler vectorises it as it is)
     den = ymax + p.rate_offset
-    j = 0
-    while j + 1 < n:
-        ra, rb = w0 + j * na, w0 + (j + 1) * na
-        da, db = xh0 + j * na, xh0 + (j + 1) * na
-        aa, ab = j * na, (j + 1) * na
-        ga, gb = learn * (gains[3, j] / den), learn * (gains[3, j + 1] / den)
-        sa, sb = work[j], work[j + 1]
-        acc0 = 0.0
-        acc1 = 0.0
-        for l in range(na):
-            yl = Y[l]
-            wa, wb = x[ra + l], x[rb + l]
-            acc0 += wa * yl
-            acc1 += wb * yl
-            dz[da + l] = ga * (sa * yl + sigma * (W0[aa + l] - wa))
-            dz[db + l] = gb * (sb * yl + sigma * (W0[ab + l] - wb))
-        u[j] = -acc0 - gains[2, j] * sa
-        u[j + 1] = -acc1 - gains[2, j + 1] * sb
-        j += 2
-    if j < n:                               # an odd last row
+    zero_anchor = p.zero_anchor
+    for j in range(n):
         ra, da, aa = w0 + j * na, xh0 + j * na, j * na
         ga, sa = learn * (gains[3, j] / den), work[j]
-        acc0 = 0.0
-        for l in range(na):
-            yl = Y[l]
-            wa = x[ra + l]
-            acc0 += wa * yl
-            dz[da + l] = ga * (sa * yl + sigma * (W0[aa + l] - wa))
-        u[j] = -acc0 - gains[2, j] * sa
+        w = x[ra:ra + na]   # row views: indices from 0 (no negative-index test), loops the compiler vectorises
+        d = dz[da:da + na]
+        u[j] = -dot(w, Y, na) - gains[2, j] * sa
+        if zero_anchor:     # W_0 = 0: sigma (0 - w) = -sigma w, the same number
+            for l in range(na):
+                d[l] = ga * (sa * Y[l] - sigma * w[l])
+        else:
+            w_0 = W0[aa:aa + na]
+            for l in range(na):
+                d[l] = ga * (sa * Y[l] + sigma * (w_0[l] - w[l]))
 
 
 @nb.njit(cache=True)
@@ -235,18 +206,21 @@ def dnn_stage(s, k, B, R, dyn, p):
         tau[j] = u[j] + ref[3, j]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath={"reassoc", "contract"})
 def dnn_internals(X, n, out, W_init):
-    r"""``out = (\|\hat W\|_F, \|\hat W - \hat W(0)\|_F)`` from the state ``X`` (``W_init = \hat W(0)``)."""
+    r"""``out = (\|\hat W\|_F, \|\hat W - \hat W(0)\|_F)`` from the state ``X`` (``W_init = \hat W(0)``); the sums of
+    squares vectorised (reassociated: the simulator records them at every step by default)."""
     off = 4 * n
     s1 = 0.0
     s2 = 0.0
     na = W_init.shape[1]
     for j in range(W_init.shape[0]):
+        row = X[off + j * na:off + (j + 1) * na]     # row views: indices from 0 (no negative-index test)
+        w0 = W_init[j]
         for l in range(na):
-            w = X[off + j * na + l]
+            w = row[l]
             s1 += w * w
-            dw = w - W_init[j, l]
+            dw = w - w0[l]
             s2 += dw * dw
     out[0] = np.sqrt(s1)
     out[1] = np.sqrt(s2)

@@ -5,17 +5,20 @@ the stage state ``X_s`` (``N`` each, ``X = (q, q', z)``), the stage derivatives 
 the stage torques ``U`` (4, n) and the torque given to the arm ``\tau`` (n,). One array instead
 of five because handing an array to a compiled function costs about as much as a small law:
 the simulator passes ``B`` (and the reference table ``R``) to every stage.
+
+Also two loops several laws share: :func:`dot` (a vectorised sum) and :func:`exp_into` (a vectorised ``exp``).
 """
 
 from __future__ import annotations
 
 import numba as nb
+import numpy as np
 from numba.core import cgutils, types
 from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
-__all__ = ["buffer_size", "stage_buffers", "rows_view", "borrowed"]
+__all__ = ["buffer_size", "stage_buffers", "rows_view", "borrowed", "dot", "exp_poly", "exp_into"]
 
 
 def buffer_size(n: int, N: int) -> int:
@@ -80,3 +83,49 @@ def borrowed(typingctx, arr):
         return out._getvalue()
 
     return sig, codegen
+
+
+@nb.njit(cache=True, fastmath={"reassoc", "contract"})
+def dot(a, b, count):
+    """``\\sum_{l < count} a_l b_l`` with the sum reassociated into vectorised partial sums and the products fused:
+    the same number to rounding, several times faster than the sum in order (whose every addition waits for the
+    previous one). A function of its own, not inlined by numba: its flags stay on its loop alone."""
+    acc = 0.0
+    for l in range(count):
+        acc += a[l] * b[l]
+    return acc
+
+
+#: log2(e); ln 2 split in two (fdlibm's ln2_hi has 21 trailing zero bits: m ln2_hi is exact for |m| < 2^21)
+LOG2E = 1.4426950408889634
+LN2_HI = 6.93147180369123816490e-01
+LN2_LO = 1.90821492927058770002e-10
+#: exp(-|a|) below exp(-708) (< 3.3e-308, the edge of the normal doubles) is taken at exp(-708)
+EXP_FLOOR = -708.0
+
+
+@nb.njit(cache=True, inline="always")
+def exp_poly(r):
+    """``exp(r)`` on ``|r| <= ln2 / 2``: Taylor to degree 13 (truncation < 5e-18 relative), Horner."""
+    return 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (
+        1.0 / 720.0 + r * (1.0 / 5040.0 + r * (1.0 / 40320.0 + r * (1.0 / 362880.0 + r * (
+            1.0 / 3628800.0 + r * (1.0 / 39916800.0 + r * (1.0 / 479001600.0 + r * (1.0 / 6227020800.0)))))))))))))
+
+
+
+@nb.njit(cache=True)
+def exp_into(x, out, bits):
+    """``out_k = e^{x_k}`` for ``x_k <= 0`` (``x`` and ``out`` may be one array; ``bits`` int64 scratch of the same
+    length), without a call per number (the C library's ``exp``): ``2^m e^r``, ``m = round(x / ln 2)``, ``r = x - m
+    \\ln 2`` (two-part ``ln 2``, exact products), ``e^r`` by :func:`exp_poly`, ``2^m`` from its bits (both loops
+    vectorised). Within 3e-16 relative of ``numpy.exp`` (bitwise equal on most arguments); ``x`` below
+    :data:`EXP_FLOOR` is taken at it (``e^{-708}``, 3e-308, where a double stops being normal)."""
+    e2 = bits.view(np.float64)
+    for k in range(x.shape[0]):
+        xn = max(x[k], EXP_FLOOR)
+        m = np.floor(xn * LOG2E + 0.5)
+        r = (xn - m * LN2_HI) - m * LN2_LO
+        out[k] = exp_poly(r)
+        bits[k] = (np.int64(m) + 1023) << 52
+    for k in range(x.shape[0]):
+        out[k] = out[k] * e2[k]

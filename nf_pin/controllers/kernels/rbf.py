@@ -34,10 +34,10 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from nf_pin.controllers.kernels.layout import borrowed, stage_buffers
+from nf_pin.controllers.kernels.layout import borrowed, dot, exp_into, rows_view, stage_buffers
 
-__all__ = ["RBFParams", "rk4_coefficients", "rbf_workspace_size", "rbf_law_into", "rbf_stage", "rbf_after_step",
-           "rbf_internals"]
+__all__ = ["RBFParams", "SMALL_BASIS", "rk4_coefficients", "rbf_workspace_size", "rbf_pack", "rbf_unpack",
+           "rbf_law_into", "rbf_stage", "rbf_after_step", "rbf_internals"]
 
 
 class RBFParams(NamedTuple):
@@ -51,35 +51,85 @@ class RBFParams(NamedTuple):
     sigma: float             #: sigma-modification
     rk4: np.ndarray          #: (26,) :func:`rk4_coefficients` of the step (nan until the step is known)
     stages: np.ndarray       #: (4, N + L + n + 1) per stage: phi, psi, s and whether the law ran at it
+    basis: np.ndarray        #: (4, N L) per stage: phi (x) psi, when L < :data:`SMALL_BASIS` ((4, 0) otherwise)
     held: np.ndarray         #: (n N L,) the held derivative of the weights under sampled control
     work: np.ndarray         #: (:func:`rbf_workspace_size`,) scratch
+    ebits: np.ndarray        #: (N,) int64 scratch of :func:`~nf_pin.controllers.kernels.layout.exp_into`
 
 
 def rbf_workspace_size(n: int, N: int) -> int:
-    """Scratch floats of :func:`rbf_law_into`: ``\\dot q_r`` (n), the sums over the centres (L)."""
-    return n + n + n * n + 1
+    """Scratch floats of :func:`rbf_law_into`: ``\\dot q_r`` (n), the exponents of the RBFs (N)."""
+    return n + N
 
 
 def rk4_coefficients(h: float, gamma: float, sigma: float) -> np.ndarray:
-    r"""``(\alpha_{0..3}, \beta (4 x 4, row-major), \rho, c_{0..3}, h)`` of one RK4 step ``h`` of ``\dot w = a w -
-    \Gamma b_s`` (module docstring), ``a = -\Gamma \sigma``: stage ``s``'s weights ``\alpha_s w + \sum_{m<s}
+    r"""``(\alpha_{0..3} - 1, \beta (4 x 4, row-major), \rho - 1, c_{0..3}, h)`` of one RK4 step ``h`` of ``\dot w = a
+    w - \Gamma b_s`` (module docstring), ``a = -\Gamma \sigma``: stage ``s``'s weights ``\alpha_s w + \sum_{m<s}
     \beta_{sm} b_m``, the step's end ``\rho w + \sum_m c_m b_m``. RK4's stages: ``w_s = w + c_s k_{s-1}``
-    (``c = (0, h/2, h/2, h)``), ``k_s = a w_s - \Gamma b_s``, ``w + h/6 (k_0 + 2 k_1 + 2 k_2 + k_3)``."""
+    (``c = (0, h/2, h/2, h)``), ``k_s = a w_s - \Gamma b_s``, ``w + h/6 (k_0 + 2 k_1 + 2 k_2 + k_3)``.
+
+    ``\alpha - 1`` and ``\rho - 1`` (of the order of ``a h``) are formed without the 1 and applied as ``w + (\rho - 1)
+    w``: ``\rho`` rounded to a double would scale the weights by its rounding error (~1e-16) at every step, an
+    error that adds up over a run (the straightforward RK4 rounds only the small increments)."""
     a = -float(gamma) * float(sigma)
     g = float(gamma)
     c = (0.0, 0.5 * h, 0.5 * h, h)
-    alpha = np.zeros(4)
+    dalpha = np.zeros(4)    # alpha_s - 1
     beta = np.zeros((4, 4))
-    alpha[0] = 1.0
     for s in range(1, 4):   # w_s = w + c_s (a w_{s-1} - gamma b_{s-1})
-        alpha[s] = 1.0 + c[s] * a * alpha[s - 1]
+        dalpha[s] = c[s] * a * (1.0 + dalpha[s - 1])
         beta[s, :s - 1] = c[s] * a * beta[s - 1, :s - 1]
         beta[s, s - 1] = -c[s] * g
     weights = (1.0, 2.0, 2.0, 1.0)
-    rho = 1.0 + h / 6.0 * sum(wt * a * alpha[s] for s, wt in enumerate(weights))
+    drho = h / 6.0 * sum(wt * a * (1.0 + dalpha[s]) for s, wt in enumerate(weights))
     cm = np.array([h / 6.0 * sum(wt * (a * beta[s, m] - (g if m == s else 0.0)) for s, wt in enumerate(weights))
                    for m in range(4)])
-    return np.concatenate([alpha, beta.ravel(), [rho], cm, [h]])
+    return np.concatenate([dalpha, beta.ravel(), [drho], cm, [h]])
+
+
+#: Below this many basis functions per centre (L = n + n^2 + 1: 7 on the two-link arm, 13 on a 3-joint one, 43 on
+#: a 6-joint one) the rows of L weights are too short for vectorised loops: the stages form ``\\phi \\otimes \\psi``
+#: and take one dot product per joint (and the step one pass per joint) over ``N L`` numbers instead.
+SMALL_BASIS = 16
+
+
+def rbf_pack(p: RBFParams) -> np.ndarray:
+    """``p`` as one float array (copies of its arrays), as :func:`rbf_stage` and :func:`rbf_after_step` take it: handing
+    a compiled function one array costs about 0.1 us, :class:`RBFParams` (nine arrays) about 0.6 us, as much as a
+    two-link stage's law. Layout (:func:`rbf_unpack`): ``N``, the basis rows' length, ``1 / w^2``, ``\\Gamma``,
+    ``\\sigma``, then ``r``, ``K``, ``rk4``, the centres, ``stages``, ``basis``, ``held``, ``work`` and ``ebits`` (their
+    bits)."""
+    parts = [np.array([p.centers.shape[0], p.basis.shape[1], p.inv_width2, p.gamma, p.sigma], dtype=float), p.lam,
+             p.K, p.rk4, p.centers, p.stages, p.basis, p.held, p.work, np.ascontiguousarray(p.ebits).view(np.float64)]
+    return np.concatenate([np.ascontiguousarray(a, dtype=np.float64).ravel() for a in parts])
+
+
+@nb.njit(cache=True)
+def rbf_unpack(P, n):
+    """The :class:`RBFParams` of views of a packed array (:func:`rbf_pack`) for ``n`` joints."""
+    Nc = int(P[0])
+    nb_ = int(P[1])
+    L = n + n * n + 1
+    o = 5
+    lam = P[o:o + n]
+    o += n
+    K = P[o:o + n]
+    o += n
+    rk = P[o:o + 26]
+    o += 26
+    centers = rows_view(P[o:o + Nc * n], Nc, n)
+    o += Nc * n
+    w = Nc + L + n + 1
+    stages = rows_view(P[o:o + 4 * w], 4, w)
+    o += 4 * w
+    basis = rows_view(P[o:o + 4 * nb_], 4, nb_)
+    o += 4 * nb_
+    held = P[o:o + n * Nc * L]
+    o += n * Nc * L
+    work = P[o:o + n + Nc]     # rbf_workspace_size
+    o += n + Nc
+    ebits = P[o:o + Nc].view(np.int64)
+    return RBFParams(centers, lam, K, P[2], P[3], P[4], rk, stages, basis, held, work, ebits)
 
 
 @nb.njit(cache=True)
@@ -90,7 +140,7 @@ def rbf_law_into(x, W, ref, p, s_stage, u):
     ``e = q - q_d``, ``s = \dot e + r e``, ``\dot q_r = \dot q_d - r e``, ``\ddot q_r = \ddot q_d - r \dot e``;
     ``\phi_k = \exp(-\|q - c_k\|^2 / w^2)``, ``\psi = (\ddot q_r, \dot q \otimes \dot q_r, 1)``;
     ``u_j = \sum_{kl} \hat w_{s,jkl} \phi_k \psi_l - K_j s_j`` with the stage's weights ``\hat w_s = \alpha_s
-    \hat w + \sum_{m<s} \beta_{sm} b_m`` from the step's start ``W`` (``\hat w`` (n, N, L) row-major) and the
+    \hat w + \sum_{m<s} \beta_{sm} b_m`` from the step's start ``W`` (``\hat w`` (n, N, L) row-major; ``\alpha_s \hat w`` as ``\hat w + (\alpha_s - 1) \hat w``) and the
     earlier stages' ``b_m = s_m \otimes \phi_m \otimes \psi_m`` (kept in ``p.stages``, where this stage's go).
 
     ``x = (q, q')``, ``ref`` rows ``q_d, q_d', q_d''``.
@@ -107,7 +157,7 @@ def rbf_law_into(x, W, ref, p, s_stage, u):
     psi = st[s_stage, Nc:Nc + L]
     s = st[s_stage, Nc + L:Nc + L + n]
     vr = work[0:n]
-    G = np.empty(L)  # its own array (not a view of p's): the compiler then keeps the sums apart from the weights
+    arg = work[n:n + Nc]
     qd, vd, ad = ref[0], ref[1], ref[2]
     for j in range(n):
         e = x[j] - qd[j]
@@ -124,29 +174,36 @@ def rbf_law_into(x, W, ref, p, s_stage, u):
         for j in range(n):
             d = x[j] - centers[k, j]
             acc += d * d
-        phi[k] = np.exp(-acc * inv_width2)
+        arg[k] = -acc * inv_width2
+    exp_into(arg, phi, p.ebits)     # (from another array than phi's: the compiler then vectorises it)
     rk = p.rk4
-    alpha = rk[s_stage]
-    for j in range(n):      # alpha_s sum_l psi_l sum_k phi_k w_jkl: the sums over k along l (vectorised)
-        for l in range(L):
-            G[l] = 0.0
+    dalpha = rk[s_stage]    # alpha_s - 1
+    NL = Nc * L
+    if L < SMALL_BASIS:     # short rows: the basis b = phi (x) psi formed, u_j = alpha_s W_j . b, one vectorised sum
+        b = p.basis[s_stage]
         for k in range(Nc):
             pk = phi[k]
-            base = (j * Nc + k) * L
+            row = b[k * L:(k + 1) * L]
             for l in range(L):
-                G[l] += pk * W[base + l]
-        acc = 0.0
-        for l in range(L):
-            acc += psi[l] * G[l]
-        u[j] = alpha * acc
+                row[l] = pk * psi[l]
+        for j in range(n):
+            acc = dot(W[j * NL:(j + 1) * NL], b, NL)
+            u[j] = acc + dalpha * acc
+    else:
+        G = np.empty(L)  # its own array (not a view of p's): the compiler keeps the sums apart from the weights
+        for j in range(n):  # alpha_s sum_l psi_l sum_k phi_k w_jkl: the sums over k along l (vectorised)
+            for l in range(L):
+                G[l] = 0.0
+            for k in range(Nc):
+                pk = phi[k]
+                base = (j * Nc + k) * L
+                w = W[base:base + L]    # a row view: indices from 0, no negative-index test in the loop
+                for l in range(L):
+                    G[l] += pk * w[l]
+            acc = dot(psi, G, L)
+            u[j] = acc + dalpha * acc
     for m in range(s_stage):  # + beta_sm s_m (phi_m . phi_s)(psi_m . psi_s)
-        pp = 0.0
-        for k in range(Nc):
-            pp += st[m, k] * phi[k]
-        qq = 0.0
-        for l in range(L):
-            qq += st[m, Nc + l] * psi[l]
-        f = rk[4 + 4 * s_stage + m] * pp * qq
+        f = rk[4 + 4 * s_stage + m] * dot(st[m, 0:Nc], phi, Nc) * dot(st[m, Nc:Nc + L], psi, L)
         for j in range(n):
             u[j] += f * st[m, Nc + L + j]
     for j in range(n):
@@ -159,20 +216,21 @@ def rbf_law_into(x, W, ref, p, s_stage, u):
 
 
 @nb.njit(cache=True)
-def rbf_stage(s, k, B, R, dyn, p):
+def rbf_stage(s, k, B, R, dyn, P):
     """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of the RBF-NN controller at RK4 stage ``s``: the stage
-    state's ``(q, q')``, the weights at the step's start (``X``: a discrete state, not copied into ``X_s``)."""
+    state's ``(q, q')``, the weights at the step's start (``X``: a discrete state, not copied into ``X_s``); ``P`` the
+    packed :class:`RBFParams` (:func:`rbf_pack`)."""
     n = R.shape[2]
     X, x, _, U, tau = stage_buffers(borrowed(B), n)  # views without reference counting: B outlives the call
     ref = R[k]
     u = U[s]
-    rbf_law_into(x, X[2 * n:], ref, p, s, u)
+    rbf_law_into(x, X[2 * n:], ref, rbf_unpack(borrowed(P), n), s, u)
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
 
 
 @nb.njit(cache=True)
-def rbf_after_step(k, B, R, p):
+def rbf_after_step(k, B, R, P):
     r"""The :class:`~nf_pin.controllers.base.Kernel` ``after_step``: the weights (``X[2n:]``) over the step.
 
     The four stages ran: ``\hat w \leftarrow \rho \hat w + \sum_m c_m b_m`` (module docstring). Only stage 0 (the
@@ -181,6 +239,7 @@ def rbf_after_step(k, B, R, p):
     h/6 (((k_h + 2 k_h) + 2 k_h) + k_h)``; none (a held step): the same with the ``k_h`` kept.
     """
     n = R.shape[2]
+    p = rbf_unpack(borrowed(P), n)
     X, _, _, _, _ = stage_buffers(borrowed(B), n)
     W = X[2 * n:]
     Nc = p.centers.shape[0]
@@ -193,21 +252,32 @@ def rbf_after_step(k, B, R, p):
         if st[m, flag] != 0.0:
             ran += 1
     if ran == 4:
-        rho = rk[20]
+        drho = rk[20]       # rho - 1
         c0, c1, c2, c3 = rk[21], rk[22], rk[23], rk[24]
-        P = np.empty((4, L))  # the stages' psi in an array of its own: the compiler keeps it apart from the weights
-        for m in range(4):
-            for l in range(L):
-                P[m, l] = st[m, Nc + l]
-        p0, p1, p2, p3 = P[0], P[1], P[2], P[3]
         o = Nc + L
-        for j in range(n):
-            a0, a1, a2, a3 = c0 * st[0, o + j], c1 * st[1, o + j], c2 * st[2, o + j], c3 * st[3, o + j]
-            for kk in range(Nc):
-                t0, t1, t2, t3 = a0 * st[0, kk], a1 * st[1, kk], a2 * st[2, kk], a3 * st[3, kk]
-                base = (j * Nc + kk) * L
+        if L < SMALL_BASIS:     # the bases b_m = phi_m (x) psi_m the law formed: w_j <- rho w_j + sum_m c_m s_mj b_m
+            NL = Nc * L
+            bs = p.basis
+            b0, b1, b2, b3 = bs[0], bs[1], bs[2], bs[3]
+            for j in range(n):
+                a0, a1, a2, a3 = c0 * st[0, o + j], c1 * st[1, o + j], c2 * st[2, o + j], c3 * st[3, o + j]
+                w = W[j * NL:(j + 1) * NL]
+                for i in range(NL):
+                    w[i] = w[i] + (drho * w[i] + (((a0 * b0[i] + a1 * b1[i]) + a2 * b2[i]) + a3 * b3[i]))
+        else:
+            P = np.empty((4, L))  # the stages' psi in an array of its own: the compiler keeps it apart from the weights
+            for m in range(4):
                 for l in range(L):
-                    W[base + l] = rho * W[base + l] + (((t0 * p0[l] + t1 * p1[l]) + t2 * p2[l]) + t3 * p3[l])
+                    P[m, l] = st[m, Nc + l]
+            p0, p1, p2, p3 = P[0], P[1], P[2], P[3]
+            for j in range(n):
+                a0, a1, a2, a3 = c0 * st[0, o + j], c1 * st[1, o + j], c2 * st[2, o + j], c3 * st[3, o + j]
+                for kk in range(Nc):
+                    t0, t1, t2, t3 = a0 * st[0, kk], a1 * st[1, kk], a2 * st[2, kk], a3 * st[3, kk]
+                    base = (j * Nc + kk) * L
+                    w = W[base:base + L]
+                    for l in range(L):
+                        w[l] = w[l] + (drho * w[l] + (((t0 * p0[l] + t1 * p1[l]) + t2 * p2[l]) + t3 * p3[l]))
     else:
         held = p.held
         if st[0, flag] != 0.0:  # the sampling instant: the derivative rbf_law gives at stage 0, held
@@ -230,9 +300,9 @@ def rbf_after_step(k, B, R, p):
 
 @nb.njit(cache=True)
 def rbf_internals(X, n, out, ip):
-    r"""``out = (\|\hat w\|, \|\hat w\|)``: ``weights_norm``, ``weights_change`` (``\hat w(0) = 0``)."""
-    acc = 0.0
-    for j in range(2 * n, X.shape[0]):
-        acc += X[j] * X[j]
-    out[0] = np.sqrt(acc)
+    r"""``out = (\|\hat w\|, \|\hat w\|)``: ``weights_norm``, ``weights_change`` (``\hat w(0) = 0``); the sum of squares
+    vectorised (:func:`~nf_pin.controllers.kernels.layout.dot`: the simulator records it at every step by default,
+    over all ``n N L`` weights)."""
+    W = X[2 * n:]
+    out[0] = np.sqrt(dot(W, W, W.shape[0]))
     out[1] = out[0]
