@@ -140,8 +140,9 @@ def rbf_law_into(x, W, ref, p, s_stage, u):
     ``e = q - q_d``, ``s = \dot e + r e``, ``\dot q_r = \dot q_d - r e``, ``\ddot q_r = \ddot q_d - r \dot e``;
     ``\phi_k = \exp(-\|q - c_k\|^2 / w^2)``, ``\psi = (\ddot q_r, \dot q \otimes \dot q_r, 1)``;
     ``u_j = \sum_{kl} \hat w_{s,jkl} \phi_k \psi_l - K_j s_j`` with the stage's weights ``\hat w_s = \alpha_s
-    \hat w + \sum_{m<s} \beta_{sm} b_m`` from the step's start ``W`` (``\hat w`` (n, N, L) row-major; ``\alpha_s \hat w`` as ``\hat w + (\alpha_s - 1) \hat w``) and the
-    earlier stages' ``b_m = s_m \otimes \phi_m \otimes \psi_m`` (kept in ``p.stages``, where this stage's go).
+    \hat w + \sum_{m<s} \beta_{sm} b_m`` from the step's start ``W`` (``\hat w`` (n, N, L) row-major) and the
+    earlier stages' ``b_m = s_m \otimes \phi_m \otimes \psi_m`` (kept in ``p.stages``, where this stage's go);
+    ``\alpha_s \hat w`` as ``\hat w + (\alpha_s - 1) \hat w``.
 
     ``x = (q, q')``, ``ref`` rows ``q_d, q_d', q_d''``.
     """
