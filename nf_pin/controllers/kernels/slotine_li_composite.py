@@ -41,7 +41,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from nf_pin.controllers.kernels.layout import stage_buffers
+from nf_pin.controllers.kernels.layout import borrowed, rows_view, stage_buffers
 from nf_pin.controllers.kernels.regressor import (
     A2,
     REVOLUTE,
@@ -98,7 +98,8 @@ def slc_pack(p: SLCParams) -> np.ndarray:
 
 @nb.njit(cache=True)
 def _unpack(P, n):
-    """The :class:`SLCParams` of views of a packed array (:func:`slc_pack`) for ``n`` joints."""
+    """The :class:`SLCParams` of views of a packed array (:func:`slc_pack`) for ``n`` joints (2-D ones by
+    :func:`~nf_pin.controllers.kernels.layout.rows_view`: no reshape's check, which costs a C call)."""
     npar = 10 * n
     o = 1
     Lambda = P[o:o + n]
@@ -111,19 +112,19 @@ def _unpack(P, n):
     o += n
     eps = P[o:o + n]
     o += n
-    frames = P[o:o + 15 * n].reshape((n, 15))
+    frames = rows_view(P[o:o + 15 * n], n, 15)
     o += 15 * n
     base = P[o:o + 6]
     o += 6
     work = P[o:o + regressor_work_size(n)]
     o += regressor_work_size(n)
-    YM = P[o:o + n * npar].reshape((n, npar))
+    YM = rows_view(P[o:o + n * npar], n, npar)
     o += n * npar
-    Yh = P[o:o + n * npar].reshape((n, npar))
+    Yh = rows_view(P[o:o + n * npar], n, npar)
     o += n * npar
     axes = P[o:o + 12 * n * n].reshape((n, n, 12))
     o += 12 * n * n
-    joints = P[o:o + 3 * n].view(np.int64).reshape((n, 3))
+    joints = rows_view(P[o:o + 3 * n].view(np.int64), n, 3)
     tree = KinematicTree(joints, frames, base)
     return SLCParams(SLParams(Lambda, K_D, gamma, tree, work), P[0], R, YM, Yh, axes, eps)
 
@@ -266,8 +267,8 @@ def slc_stage(s, k, B, R, dyn, P):
     (``\Phi`` keeps it: it starts on it and is driven by ``Y_M`` and ``Y_h``). ``P``: the packed
     :class:`SLCParams` (:func:`slc_pack`)."""
     n = R.shape[2]
-    p = _unpack(P, n)
-    _, x, K, U, tau = stage_buffers(B, n)
+    p = _unpack(borrowed(P), n)   # views without reference counting: P and B outlive the call
+    _, x, K, U, tau = stage_buffers(borrowed(B), n)
     ref = R[k]
     u = U[s]
     npar = 10 * n
@@ -284,25 +285,26 @@ def slc_stage(s, k, B, R, dyn, P):
     lam = p.lambda_f
     t0 = z0 + npar          # tau_f
     f0 = t0 + n             # Phi, row-major
-    for c in range(f0, f0 + n * npar):
-        dz[c] = 0.0
+    dz[f0:f0 + n * npar] = 0.0
     for j in range(n):
         eps[j] = 0.0
     for i in range(n):      # the rows of Y_M, Y_h on the pattern (row jv, body i's block), used as formed
         ag = _body_axes(tree, W, p.axes, i)
         vi = load(W, i, V)
         o = 10 * i
+        pi_i = x[z0 + o:z0 + o + 10]    # (views: indices from 0, no negative-index test)
         j = i
         while j >= 0:
             jv = J[j, 2]
             m, yh = _pair_rows(p.axes, i, j, vi, ag)
             row = f0 + jv * npar + o
+            phi, d, w_row = x[row:row + 10], dz[row:row + 10], YM[jv, o:o + 10]
             e = eps[jv]
             for col in range(10):
-                w = lam * m[col] - x[row + col]         # W = lambda_f Y_M - Phi, kept in YM's place
-                YM[jv, o + col] = w
-                e += w * x[z0 + o + col]
-                dz[row + col] = lam * (w - yh[col])     # Phi' = lambda_f (lambda_f Y_M - Y_h - Phi)
+                w = lam * m[col] - phi[col]             # W = lambda_f Y_M - Phi, kept in YM's place
+                w_row[col] = w
+                e += w * pi_i[col]
+                d[col] = lam * (w - yh[col])            # Phi' = lambda_f (lambda_f Y_M - Y_h - Phi)
             eps[jv] = e
             j = J[j, 0]
     for j in range(n):
@@ -310,11 +312,16 @@ def slc_stage(s, k, B, R, dyn, P):
         dz[t0 + j] = lam * (u[j] - x[t0 + j])
         tau[j] = u[j] + ref[3, j]
     gamma = p.sl.gamma
+    dpi = dz[z0:z0 + npar]
     for i in range(n):      # - Gamma W^T R eps
+        o = 10 * i
+        g = gamma[o:o + 10]
+        d = dpi[o:o + 10]
         j = i
         while j >= 0:
             jv = J[j, 2]
             e = eps[jv]
-            for c in range(10 * i, 10 * i + 10):
-                dz[z0 + c] -= gamma[c] * YM[jv, c] * e
+            w = YM[jv, o:o + 10]
+            for c in range(10):
+                d[c] -= g[c] * w[c] * e
             j = J[j, 0]
