@@ -8,7 +8,8 @@ import pytest
 from nf_pin import Arm, InvalidInputError, Reference, make_controller, paper_scenario, simulate, tracking_metrics
 from nf_pin.controllers.dnn import DNNController, dnn_law, dnn_neurons
 from nf_pin.controllers.gains import gain_rule
-from nf_pin.controllers.kernels.dnn import DNNParams, dnn_law_into, dnn_workspace_size
+from nf_pin.controllers.kernels.dnn import dnn_after_step, dnn_params, dnn_stage
+from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
 from nf_pin.controllers.registry import controller_spec
 
 
@@ -46,33 +47,54 @@ def _ref(q):
 
 @pytest.mark.parametrize("seed", range(9))
 def test_kernel_equals_readable_law(seed):
+    """The compiled stages and ``after_step`` (the weights a discrete state, advanced once per step in closed form)
+    against RK4 of ``dnn_law`` at seeded random stage states: every stage's torque and x-hat', the step's weights;
+    continuous, at a sampling instant of sampled control (stage 0 alone) and on a held step."""
     rng = np.random.default_rng(seed)
     n = 2 if seed % 3 == 0 else int(rng.integers(1, 7))  # n = 2 has its own loops in the kernel
     L2, L1 = int(rng.integers(1, 9)), int(rng.integers(1, 9))
     na = dnn_neurons(n, L2, L1)
-    q, v, qd, vd, ad = (rng.normal(size=n) for _ in range(5))
-    xhat = rng.normal(size=2 * n)
-    W, W0 = rng.normal(size=(n, na)), rng.normal(size=(n, na))
+    W, W0 = rng.normal(size=(n, na)), rng.normal(size=(n, na)) * (seed % 4 != 0)  # W0 = 0 has its own loops
     V, c = rng.normal(size=(L2 + L1, 2 * n)) * 3, rng.normal(size=L2 + L1)
     r, r0, K, rates = (rng.uniform(0.1, 20, size=n) for _ in range(4))
-    sigma = float(rng.uniform(0, 0.1))
+    sigma = float(rng.uniform(0, 0.1)) if seed % 2 else float(rng.uniform(1, 5))
     plant = bool(seed % 2)
     offset = [0.0, 0.5, 0.3][seed % 3]
     learn = [1.0, -1.0, 0.0][seed % 3]
-    u_ref, xh_dot, W_dot = dnn_law(q, v, qd, vd, ad, xhat, W, W0, V, c, L2, r, r0, K, rates, sigma, plant,
-                                   offset, learn)
-    x = np.concatenate([q, v, xhat, W.ravel()])
-    ref = np.stack([qd, vd, ad, np.zeros(n)])
-    p = DNNParams(W0=W0.ravel(), VcT=np.ascontiguousarray(np.concatenate([V, c[:, None]], axis=1).T), hidden_phi=L2,
-                  gains=np.ascontiguousarray(np.stack([r, r0, K, rates])), sigma=sigma, learn=learn,
-                  premise_plant=plant, offset=offset, rate_offset=0.5,
-                  work=np.full(dnn_workspace_size(n, L1 + L2, na), np.nan), ebits=np.zeros(L1 + L2, dtype=np.int64))
-    u = np.full(n, np.nan)
-    dz = np.full(2 * n + n * na, np.nan)
-    dnn_law_into(x, ref, p, u, dz)
-    np.testing.assert_allclose(u, u_ref, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(dz[:2 * n], xh_dot, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(dz[2 * n:], W_dot.ravel(), rtol=1e-12, atol=1e-12)
+    dt = 0.02  # rates dt large enough that every coefficient of the closed form shows
+    P = dnn_params(W0, np.concatenate([V, c[:, None]], axis=1).T, L2, np.stack([r, r0, K, rates]), sigma, learn,
+                   plant, offset, 0.5, dt)
+    R = np.stack([np.stack([rng.normal(size=n) for _ in range(3)] + [np.zeros(n)]) for _ in range(3)])
+    ks = (0, 1, 1, 2)
+    cs = (0.0, 0.5 * dt, 0.5 * dt, dt)
+    states = [[rng.normal(size=n), rng.normal(size=n), rng.normal(size=2 * n)] for _ in range(4)]
+    B = np.full(buffer_size(n, 4 * n + n * na), np.nan)
+    X, Xs, Kb, U, _ = stage_buffers(B, n)
+    X[:4 * n] = np.concatenate(states[0])
+    X[4 * n:] = W.ravel()
+    held = None
+    for ran in (4, 1, 0):
+        kd = []
+        for s in range(4):
+            if s >= ran:
+                kd.append(kd[-1] if kd else held)
+                continue
+            q, v, xhat = states[s]
+            Ws = W if s == 0 else W + cs[s] * kd[-1]
+            qd, vd, ad = R[ks[s], :3]
+            u_ref, xh_dot, W_dot = dnn_law(q, v, qd, vd, ad, xhat, Ws, W0, V, c, L2, r, r0, K, rates, sigma, plant,
+                                           offset, learn)
+            kd.append(W_dot)
+            Xs[:4 * n] = np.concatenate(states[s])
+            dnn_stage(s, ks[s], B, R, None, P)
+            where = f"{ran} stages ran, stage {s}"
+            np.testing.assert_allclose(U[s], u_ref, rtol=1e-12, atol=1e-12 * max(np.abs(u_ref).max(), 1), err_msg=where)
+            np.testing.assert_allclose(Kb[s, 2 * n:4 * n], xh_dot, rtol=1e-12, atol=1e-12, err_msg=where)
+        held = kd[-1]
+        W = W + dt / 6 * (((kd[0] + 2 * kd[1]) + 2 * kd[2]) + kd[3])
+        dnn_after_step(2, B, R, P)
+        np.testing.assert_allclose(X[4 * n:], W.ravel(), rtol=1e-12, atol=1e-12 * np.abs(W).max(),
+                                   err_msg=f"{ran} stages ran: the step's weights")
 
 
 def test_readable_law_against_hand_computation():

@@ -66,7 +66,7 @@ import numpy as np
 
 from nf_pin.checks import number
 from nf_pin.controllers.base import Controller, Kernel, Reference
-from nf_pin.controllers.kernels.dnn import DNNParams, dnn_internals, dnn_stage, dnn_workspace_size
+from nf_pin.controllers.kernels.dnn import dnn_after_step, dnn_internals, dnn_params, dnn_stage
 from nf_pin.controllers.nf_adaptive import PAPER_R0, PAPER_RATES, RATE_OFFSET, XHAT0_CHOICES
 from nf_pin.controllers.pd import PAPER_K, PAPER_R, gain_matrix
 from nf_pin.controllers.trajectory import paper_trajectory
@@ -258,17 +258,18 @@ class DNNController(Controller):
 
     def kernel(self) -> Kernel:
         """The compiled form of :meth:`evaluate` (:func:`nf_pin.controllers.kernels.dnn.dnn_law_into`, same law),
-        on the parameters as they are now (``_learn`` included)."""
-        params = DNNParams(
-            W0=np.ascontiguousarray(self.W0, dtype=float).ravel(),
-            VcT=np.ascontiguousarray(np.concatenate([self.V, self.c[:, None]], axis=1).T),
-            hidden_phi=int(self.hidden_phi),
-            gains=np.ascontiguousarray(np.stack([self.r, self.r0, self.K, self.rate_scale * self.rates])),
-            sigma=float(self.sigma), learn=float(self._learn), premise_plant=self.premise == "plant",
-            offset=float(self.offset), rate_offset=RATE_OFFSET,
-            work=np.zeros(dnn_workspace_size(self.n, self.V.shape[0], self.n_a)),
-            ebits=np.zeros(self.V.shape[0], dtype=np.int64), zero_anchor=not np.any(self.W0))
-        return Kernel(law=dnn_stage, params=params, internals=dnn_internals,
+        on the parameters as they are now (``_learn`` included); the weights advanced once per step by
+        :func:`~nf_pin.controllers.kernels.dnn.dnn_after_step` (RK4's step of their linear law in closed form)."""
+        def params(dt: float) -> np.ndarray:
+            return dnn_params(W0=self.W0, VcT=np.concatenate([self.V, self.c[:, None]], axis=1).T,
+                              hidden_phi=self.hidden_phi,
+                              gains=np.stack([self.r, self.r0, self.K, self.rate_scale * self.rates]),
+                              sigma=self.sigma, learn=self._learn, premise_plant=self.premise == "plant",
+                              offset=self.offset, rate_offset=RATE_OFFSET, h=dt)
+
+        # the weights are the kernel's discrete state: dnn_after_step advances them once per step (RK4 exactly)
+        return Kernel(law=dnn_stage, params=params(np.nan), with_dt=params, after_step=dnn_after_step,
+                      discrete=self.n * self.n_a, internals=dnn_internals,
                       internal_names=("weights_norm", "weights_change"),
                       internal_params=np.ascontiguousarray(self.W_init, dtype=float))
 

@@ -35,10 +35,11 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from nf_pin.controllers.kernels.layout import EXP_FLOOR, LN2_HI, LN2_LO, LOG2E, dot, stage_buffers
+from nf_pin.controllers.kernels.layout import EXP_FLOOR, LN2_HI, LN2_LO, LOG2E, borrowed, dot, rows_view, stage_buffers
 from nf_pin.controllers.kernels.layout import exp_poly as _exp_poly
 
-__all__ = ["DNNParams", "dnn_workspace_size", "dnn_law_into", "dnn_stage", "dnn_internals"]
+__all__ = ["DNNParams", "dnn_params", "dnn_pack", "dnn_unpack", "dnn_workspace_size", "dnn_law_into", "dnn_stage",
+           "dnn_after_step", "dnn_internals"]
 
 
 class DNNParams(NamedTuple):
@@ -55,7 +56,63 @@ class DNNParams(NamedTuple):
     rate_offset: float       #: Eq. (37)'s 0.5 (``nf_adaptive.RATE_OFFSET``)
     work: np.ndarray         #: (:func:`dnn_workspace_size`,) scratch
     ebits: np.ndarray        #: (L_2 + L_1,) int64 scratch (the exponents of 2^m in :func:`dnn_law_into`)
-    zero_anchor: bool = False  #: W0 is zero (Eq. (29)'s anchor at the "totally unknown" start)
+    zero_anchor: bool        #: W0 is zero (Eq. (29)'s anchor at the "totally unknown" start)
+    h: float                 #: the RK4 step (nan until the run's step is known)
+    stages: np.ndarray       #: (4, n_a + 10 n + 1) per stage: Y, its per-row coefficients, whether the law ran at it
+    held: np.ndarray         #: (n n_a,) the held derivative of the weights under sampled control
+
+
+def dnn_params(W0, VcT, hidden_phi, gains, sigma, learn, premise_plant, offset, rate_offset, h) -> np.ndarray:
+    """The packed parameters (:func:`dnn_pack`) of the law for ``n`` = ``gains.shape[1]`` joints, with its scratch, for
+    the RK4 step ``h``: what :func:`dnn_stage` and :func:`dnn_after_step` take."""
+    n = gains.shape[1]
+    L = VcT.shape[1]
+    na = n * int(hidden_phi) + 2 * n + (L - int(hidden_phi))
+    W0 = np.ascontiguousarray(W0, dtype=float).ravel()
+    return dnn_pack(DNNParams(
+        W0=W0, VcT=np.ascontiguousarray(VcT, dtype=float), hidden_phi=int(hidden_phi),
+        gains=np.ascontiguousarray(gains, dtype=float), sigma=float(sigma), learn=float(learn),
+        premise_plant=bool(premise_plant), offset=float(offset), rate_offset=float(rate_offset),
+        work=np.zeros(dnn_workspace_size(n, L, na)), ebits=np.zeros(L, dtype=np.int64), zero_anchor=not np.any(W0),
+        h=float(h), stages=np.zeros((4, na + 10 * n + 1)), held=np.zeros(n * na)))
+
+
+def dnn_pack(p: DNNParams) -> np.ndarray:
+    """``p`` as one float array (copies), as the compiled functions take it (handing them one array costs about 0.1
+    us, :class:`DNNParams` about 0.4 us). Layout (:func:`dnn_unpack`): ``n``, ``L``, ``L_2``, ``\\sigma``, learn,
+    premise_plant, offset, rate_offset, zero_anchor, ``h``, then ``W0``, ``VcT``, ``gains``, ``work``, ``ebits`` (their
+    bits), ``stages``, ``held``."""
+    n, L = p.gains.shape[1], p.VcT.shape[1]
+    head = [n, L, p.hidden_phi, p.sigma, p.learn, float(p.premise_plant), p.offset, p.rate_offset,
+            float(p.zero_anchor), p.h]
+    parts = [np.array(head, dtype=float), p.W0, p.VcT, p.gains, p.work, np.ascontiguousarray(p.ebits).view(np.float64),
+             p.stages, p.held]
+    return np.concatenate([np.ascontiguousarray(a, dtype=np.float64).ravel() for a in parts])
+
+
+@nb.njit(cache=True)
+def dnn_unpack(P):
+    """The :class:`DNNParams` of views of a packed array (:func:`dnn_pack`)."""
+    n, L, L2 = int(P[0]), int(P[1]), int(P[2])
+    na = n * L2 + 2 * n + (L - L2)
+    o = 10
+    W0 = P[o:o + n * na]
+    o += n * na
+    VcT = rows_view(P[o:o + (2 * n + 1) * L], 2 * n + 1, L)
+    o += (2 * n + 1) * L
+    gains = rows_view(P[o:o + 4 * n], 4, n)
+    o += 4 * n
+    nw = 2 * n + 2 * L + na     # dnn_workspace_size
+    work = P[o:o + nw]
+    o += nw
+    ebits = P[o:o + L].view(np.int64)
+    o += L
+    w = na + 10 * n + 1
+    stages = rows_view(P[o:o + 4 * w], 4, w)
+    o += 4 * w
+    held = P[o:o + n * na]
+    return DNNParams(W0, VcT, L2, gains, P[3], P[4], P[5] != 0.0, P[6], P[7], work, ebits, P[8] != 0.0, P[9],
+                     stages, held)
 
 
 def dnn_workspace_size(n: int, n_units: int, n_a: int) -> int:
@@ -85,7 +142,7 @@ def _absmax(buf, start, stop):
 
 
 @nb.njit(cache=True, error_model="numpy")  # no ZeroDivisionError branch (no divisor can be 0): the loops vectorise
-def dnn_law_into(x, ref, p, u, dz):
+def dnn_law_into(x, Wh, ref, p, s_stage, u, dz):
     r"""One evaluation of the DNN controller into buffers: ``dnn_law`` of ``nf_pin.controllers.dnn``.
 
     ``S_0`` (Eq. (21)), ``\hat h`` (after Eq. (22)), ``S_e`` (Eq. (26)); the units
@@ -111,7 +168,8 @@ def dnn_law_into(x, ref, p, u, dz):
     sigma, learn, shift = p.sigma, p.learn, p.offset
     # S_e at work[0:n], h-hat at work[n:2n] (by index: a view costs a reference count in and out)
     s = work[2 * n:2 * n + L]
-    Y = work[2 * n + L:2 * n + L + na]
+    st = p.stages
+    Y = st[s_stage, 0:na]           # this stage's Y, kept for the later stages and the step
     pe = work[2 * n + L + na:2 * n + 2 * L + na]
     eb = p.ebits                    # the bits of 2^m, int64
     e2 = eb.view(np.float64)        # ... read as the float 2^m
@@ -175,33 +233,145 @@ def dnn_law_into(x, ref, p, u, dz):
     for j in range(n):
         ymax = max(ymax, smax * abs(work[n + j]))
 
-    # u = -W Y - K S_e (Eqs. (24), (25)) and Eq. (29) with the rates (37), row by row: the sum (vectorised) and
-    # the derivative (elementwise: the compiler vectorises it as it is)
+    # Eq. (29)'s rates (37) and the stage's weights W_s = alpha_s W + sum_{m<s} beta_sm Y_m + gamma_s W0 per row
+    # (module docstring), then u = -W_s Y - K S_e (Eqs. (24), (25))
     den = ymax + p.rate_offset
-    zero_anchor = p.zero_anchor
+    a_s, gsa, g_s = st[s_stage, na:na + n], st[s_stage, na + n:na + 2 * n], st[s_stage, na + 2 * n:na + 3 * n]
+    dal, gam = st[s_stage, na + 3 * n:na + 4 * n], st[s_stage, na + 4 * n:na + 5 * n]
+    beta, S_s = st[s_stage, na + 5 * n:na + 9 * n], st[s_stage, na + 9 * n:na + 10 * n]
+    c = 0.0 if s_stage == 0 else (p.h if s_stage == 3 else 0.5 * p.h)
     for j in range(n):
-        ra, da, aa = w0 + j * na, xh0 + j * na, j * na
         ga, sa = learn * (gains[3, j] / den), work[j]
-        w = x[ra:ra + na]   # row views: indices from 0 (no negative-index test), loops the compiler vectorises
-        d = dz[da:da + na]
-        u[j] = -dot(w, Y, na) - gains[2, j] * sa
-        if zero_anchor:     # W_0 = 0: sigma (0 - w) = -sigma w, the same number
-            for l in range(na):
-                d[l] = ga * (sa * Y[l] - sigma * w[l])
-        else:
-            w_0 = W0[aa:aa + na]
-            for l in range(na):
-                d[l] = ga * (sa * Y[l] + sigma * (w_0[l] - w[l]))
+        g_s[j] = ga
+        S_s[j] = sa
+        gsa[j] = ga * sa
+        a_s[j] = -ga * sigma
+        for m in range(4):
+            beta[m * n + j] = 0.0
+        if s_stage == 0:
+            dal[j] = 0.0
+            gam[j] = 0.0
+        else:               # W_s = W + c_s k_{s-1}, k_{s-1} = a_{s-1} W_{s-1} + g_{s-1} (S_{e,s-1} Y_{s-1} + sigma W0)
+            q = s_stage - 1
+            ap = st[q, na + j]
+            dal[j] = c * ap * (1.0 + st[q, na + 3 * n + j])
+            for m in range(q):
+                beta[m * n + j] = c * ap * st[q, na + 5 * n + m * n + j]
+            beta[q * n + j] = c * st[q, na + n + j]
+            gam[j] = c * (ap * st[q, na + 4 * n + j] + st[q, na + 2 * n + j] * sigma)
+        acc = dot(Wh[j * na:(j + 1) * na], Y, na)
+        u[j] = acc + dal[j] * acc
+    for m in range(s_stage):
+        f = dot(st[m, 0:na], Y, na)
+        for j in range(n):
+            u[j] += beta[m * n + j] * f
+    if not p.zero_anchor:
+        for j in range(n):
+            u[j] += gam[j] * dot(W0[j * na:(j + 1) * na], Y, na)
+    for j in range(n):
+        u[j] = -u[j] - gains[2, j] * work[j]
+    flag = na + 10 * n
+    if s_stage == 0:        # a step starts: the stages that ran (dnn_after_step reads them)
+        for m in range(1, 4):
+            st[m, flag] = 0.0
+    st[s_stage, flag] = 1.0
 
 
 @nb.njit(cache=True)
-def dnn_stage(s, k, B, R, dyn, p):
-    """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of the DNN controller at RK4 stage ``s``."""
+def dnn_after_step(k, B, R, P):
+    r"""The :class:`~nf_pin.controllers.base.Kernel` ``after_step``: the weights (``X[4n:]``) over the step.
+
+    The four stages ran: per row ``\hat W_j \leftarrow \hat W_j + (\rho_j - 1) \hat W_j + \sum_m c_{mj} Y_m +
+    c^0_j W_{0j}`` (module docstring). Only stage 0 (sampled control's sampling instant, whose derivative the
+    simulator holds over the step): the held ``k_h`` = Eq. (29) at stage 0, applied as RK4 applies a constant
+    derivative, ``\hat W + h/6 (((k_h + 2 k_h) + 2 k_h) + k_h)``; none (a held step): the same with the ``k_h`` kept.
+    """
     n = R.shape[2]
-    _, x, K, U, tau = stage_buffers(B, n)
+    p = dnn_unpack(borrowed(P))
+    X, _, _, _, _ = stage_buffers(borrowed(B), n)
+    W = X[4 * n:]
+    L = p.VcT.shape[1]
+    L2 = p.hidden_phi
+    na = n * L2 + 2 * n + (L - L2)
+    st = p.stages
+    flag = na + 10 * n
+    h = p.h
+    sigma = p.sigma
+    ran = 0
+    for m in range(4):
+        if st[m, flag] != 0.0:
+            ran += 1
+    if ran == 4:
+        Ys = np.empty((4, na))  # the stages' Y in an array of its own: the compiler keeps it apart from the weights
+        for m in range(4):
+            for l in range(na):
+                Ys[m, l] = st[m, l]
+        Y0, Y1, Y2, Y3 = Ys[0], Ys[1], Ys[2], Ys[3]
+        wt = (1.0, 2.0, 2.0, 1.0)
+        for j in range(n):
+            drho = 0.0
+            c0 = 0.0
+            c1 = 0.0
+            c2 = 0.0
+            c3 = 0.0
+            cw = 0.0
+            for s in range(4):  # h/6 (k_0 + 2 k_1 + 2 k_2 + k_3), k_s = a_s W_s + g_s (S_s Y_s + sigma W0)
+                a = st[s, na + j]
+                drho += wt[s] * a * (1.0 + st[s, na + 3 * n + j])
+                b = st[s, na + 5 * n:na + 9 * n]
+                c0 += wt[s] * a * b[j]
+                c1 += wt[s] * a * b[n + j]
+                c2 += wt[s] * a * b[2 * n + j]
+                c3 += wt[s] * a * b[3 * n + j]
+                cw += wt[s] * (a * st[s, na + 4 * n + j] + st[s, na + 2 * n + j] * sigma)
+            c0 += st[0, na + n + j]
+            c1 += 2.0 * st[1, na + n + j]
+            c2 += 2.0 * st[2, na + n + j]
+            c3 += st[3, na + n + j]
+            f = h / 6.0
+            drho, c0, c1, c2, c3, cw = f * drho, f * c0, f * c1, f * c2, f * c3, f * cw
+            w = W[j * na:(j + 1) * na]
+            if p.zero_anchor:
+                for l in range(na):
+                    w[l] = w[l] + (drho * w[l] + (((c0 * Y0[l] + c1 * Y1[l]) + c2 * Y2[l]) + c3 * Y3[l]))
+            else:
+                w_0 = p.W0[j * na:(j + 1) * na]
+                for l in range(na):
+                    w[l] = w[l] + (drho * w[l] + ((((c0 * Y0[l] + c1 * Y1[l]) + c2 * Y2[l]) + c3 * Y3[l])
+                                                  + cw * w_0[l]))
+    else:
+        held = p.held
+        if st[0, flag] != 0.0:  # the sampling instant: Eq. (29) at stage 0, held
+            Y0 = st[0, 0:na]
+            for j in range(n):
+                ga, sa = st[0, na + 2 * n + j], st[0, na + 9 * n + j]
+                w = W[j * na:(j + 1) * na]
+                d = held[j * na:(j + 1) * na]
+                if p.zero_anchor:   # W_0 = 0: sigma (0 - w) = -sigma w, the same number
+                    for l in range(na):
+                        d[l] = ga * (sa * Y0[l] - sigma * w[l])
+                else:
+                    w_0 = p.W0[j * na:(j + 1) * na]
+                    for l in range(na):
+                        d[l] = ga * (sa * Y0[l] + sigma * (w_0[l] - w[l]))
+        f = h / 6.0
+        for i in range(W.shape[0]):
+            d = held[i]
+            W[i] = W[i] + f * (((d + 2 * d) + 2 * d) + d)
+    for m in range(4):
+        st[m, flag] = 0.0
+
+
+@nb.njit(cache=True)
+def dnn_stage(s, k, B, R, dyn, P):
+    """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of the DNN controller at RK4 stage ``s``: the stage state's
+    ``(q, q', \\hat x)``, the weights at the step's start (``X``: a discrete state, not copied into ``X_s``); ``P`` the
+    packed :class:`DNNParams` (:func:`dnn_params`)."""
+    n = R.shape[2]
+    X, x, K, U, tau = stage_buffers(borrowed(B), n)  # views without reference counting: B and P outlive the call
     ref = R[k]
     u = U[s]
-    dnn_law_into(x, ref, p, u, K[s, 2 * n:])
+    dnn_law_into(x, X[4 * n:], ref, dnn_unpack(borrowed(P)), s, u, K[s, 2 * n:4 * n])
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
 
