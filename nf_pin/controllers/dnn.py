@@ -271,7 +271,8 @@ class DNNController(Controller):
         return Kernel(law=dnn_stage, params=params(np.nan), with_dt=params, after_step=dnn_after_step,
                       discrete=self.n * self.n_a, internals=dnn_internals,
                       internal_names=("weights_norm", "weights_change"),
-                      internal_params=np.ascontiguousarray(self.W_init, dtype=float))
+                      internal_params=np.ascontiguousarray(self.W_init if np.any(self.W_init) else np.zeros((0, 0)),
+                                                           dtype=float))
 
     def internals(self, z) -> dict[str, float]:
         _, W = self.split_state(z)

@@ -1,31 +1,41 @@
 r"""The DNN comparator's law compiled: :func:`nf_pin.controllers.dnn.dnn_law` (the paper's [18], docs/dnn.md).
 
-The law is ``dnn_law``'s, every sum in the same order; the work is arranged for speed (it has 100
-sigmoid units and 2 x 308 weights where the NF law has 8 rules and 2 x 112; docs/dnn.md, "Step
-cost", has the measurements):
+The law is ``dnn_law``'s, to rounding; the work is arranged for speed (it has 100 sigmoid units and
+2 x 308 weights where the NF law has 8 rules and 2 x 112; docs/dnn.md, "Step cost", has the measurements):
 
+- the weights ``\hat W`` (``n n_a`` numbers: 2 898 on a 7-joint arm, against 4n for ``(q, \dot q, \hat x)``) are
+  the kernel's *discrete* state (``Kernel.discrete``: RK4 neither combines nor copies them). Per row their law
+  is linear, ``\dot{\hat W}_j = a_{sj} \hat W_j + g_{sj} (S_{e,sj} Y_s + \sigma_m W_{0j})`` with the stage's rate
+  ``g_{sj} = \eta_j`` (Eq. (37)) and ``a_{sj} = -g_{sj} \sigma_m``, so RK4's stage weights are ``\hat W_{s,j} =
+  \alpha_{sj} \hat W_j + \sum_{m<s} \beta_{smj} Y_m + \gamma_{sj} W_{0j}`` (``\alpha``, ``\beta``, ``\gamma`` from the
+  earlier stages' rates and RK4's ``c_s``, :func:`dnn_law_into`) and the stage's ``u_j = -\hat W_{s,j} Y_s - K_j
+  S_{e,j}`` needs one product ``\hat W_j \cdot Y_s`` per row and the products ``Y_m \cdot Y_s`` of the stages before;
+  :func:`dnn_after_step` applies the step, ``\hat W_j \leftarrow \hat W_j + (\rho_j - 1) \hat W_j + \sum_m c_{mj}
+  Y_m + c^0_j W_{0j}``, in one pass (``\alpha - 1``, ``\rho - 1`` formed without the 1: no rounding of a factor
+  near 1 applied at every step). Under sampled control the held derivative (Eq. (29) at the sampling stage) is
+  formed and applied as RK4 applies a constant one;
 - the units' input weights are fixed: ``V`` and ``c`` are one table ``VcT`` (2n + 1, L), stored by
   input, so that ``a_k = ((V_{k0} z_0 + V_{k1} z_1) + ...) + c_k`` is summed for all units at once
   (the same sum per unit, in a loop the compiler vectorises);
 - ``e^{-|a|}`` is computed here, not by the C library (whose ``exp`` is a call per unit, 2/3 of
   the law's time): ``2^m e^r``, ``m = round(-|a| / ln 2)``, ``r = -|a| - m ln 2`` (two-part
   ``ln 2``, exact products), ``e^r`` by its Taylor polynomial to degree 13 (truncation below
-  5e-18 relative), ``2^m`` from its bits. The logistic computed from it equals the one from ``numpy.exp``
-  bitwise on 92 % of 200 000 test arguments, within 3e-16 relative on the others; ``e^{-|a|}`` is
-  floored at ``e^{-708}`` (3e-308), where a double stops being normal;
+  5e-18 relative), ``2^m`` from its bits (:func:`~nf_pin.controllers.kernels.layout.exp_poly`). The logistic
+  computed from it equals the one from ``numpy.exp`` bitwise on 92 % of 200 000 test arguments, within 3e-16
+  relative on the others; ``e^{-|a|}`` is floored at ``e^{-708}`` (3e-308), where a double stops being normal;
 - the logistic ``(1 \text{ or } e) / (1 + e)`` selects its numerator without a branch and the
   law is compiled with ``error_model="numpy"`` (no divisor can be 0: ``1 + e >= 1``,
   ``\|Y\|_\infty + 0.5 >= 0.5``), so that no ``ZeroDivisionError`` test keeps the loops scalar;
 - ``\|Y\|_\infty`` in four interleaved running maxima (the maximum of a set does not depend on the
   order), and over the ``\phi \otimes \hat h`` block as ``\max_j \mathrm{fl}(\max_k |s_k| |\hat h_j|)``,
   equal to ``\max_{kj} |\mathrm{fl}(s_k \hat h_j)|`` (rounding is monotone);
-- ``u_j = -\sum_l \hat W_{jl} Y_l`` summed in vectorised partial sums (reassociated: the same number to
-  rounding), Eq. (29)'s ``\dot{\hat W}`` beside it as it is (elementwise), with ``\sigma_m (W_0 - \hat W) =
-  -\sigma_m \hat W`` when ``W_0 = 0`` (the same number);
+- the products ``\hat W_j \cdot Y`` in vectorised partial sums (:func:`~nf_pin.controllers.kernels.layout.dot`,
+  reassociated: the same number to rounding);
 - on the two-link arm (``n = 2``) the units' sums and the ``\phi \otimes \hat h`` block each have one
   loop instead of nested ones (the same operations).
 
-``tests/test_dnn.py`` holds :func:`dnn_law_into` equal to ``dnn_law`` at seeded random inputs.
+``tests/test_dnn.py`` holds the stages and the step equal to RK4 of ``dnn_law`` at seeded random inputs, and a
+compiled run equal to an ``evaluate`` one.
 """
 
 from __future__ import annotations
@@ -143,21 +153,25 @@ def _absmax(buf, start, stop):
 
 @nb.njit(cache=True, error_model="numpy")  # no ZeroDivisionError branch (no divisor can be 0): the loops vectorise
 def dnn_law_into(x, Wh, ref, p, s_stage, u, dz):
-    r"""One evaluation of the DNN controller into buffers: ``dnn_law`` of ``nf_pin.controllers.dnn``.
+    r"""Stage ``s_stage`` of the DNN controller into buffers: ``dnn_law`` of ``nf_pin.controllers.dnn``, the weights
+    held (module docstring).
 
     ``S_0`` (Eq. (21)), ``\hat h`` (after Eq. (22)), ``S_e`` (Eq. (26)); the units
     ``s_k = logistic(V_k \cdot z + c_k) - offset``; ``Y = (\phi \otimes \hat h, \hat x, \sigma)``;
-    ``u = -\hat W Y - K S_e`` (Eqs. (24), (25)); ``\dot{\hat W} = \eta (S_e Y^T + \sigma_m (W_0 -
-    \hat W))``, ``\eta_j = c_j / (\|Y\|_\infty + 0.5)`` (Eqs. (29), (37)); ``\dot{\hat x} = (\hat q',
+    ``u = -\hat W_s Y - K S_e`` (Eqs. (24), (25)) with the stage's weights ``\hat W_s`` from the step's start and
+    the earlier stages' Eq. (29), ``\dot{\hat W} = \eta (S_e Y^T + \sigma_m (W_0 - \hat W))``, ``\eta_j = c_j /
+    (\|Y\|_\infty + 0.5)`` (Eq. (37)), whose terms this stage keeps in ``p.stages``; ``\dot{\hat x} = (\hat q',
     -\hat h)`` (Eqs. (20), (23)).
 
     Parameters
     ----------
-    x : (4n + n n_a,) the closed-loop state ``(q, q', \hat x, vec \hat W)`` (row-major).
+    x : (>= 4n,) the stage state ``(q, q', \hat x, ...)``.
+    Wh : (n n_a,) the weights at the step's start ``vec \hat W`` (row-major).
     ref : (>=3, n) rows ``q_d, q_d', q_d''``.
     p : :class:`DNNParams`.
+    s_stage : the RK4 stage (0-3).
     u : (n,) out: Eq. (25).
-    dz : (2n + n n_a,) out: ``z' = (\hat q', -\hat h, vec \dot{\hat W})``.
+    dz : (2n,) out: ``\dot{\hat x} = (\hat q', -\hat h)``.
     """
     n = u.shape[0]
     VcT, W0, gains, work = p.VcT, p.W0, p.gains, p.work
@@ -173,7 +187,7 @@ def dnn_law_into(x, Wh, ref, p, s_stage, u, dz):
     pe = work[2 * n + L + na:2 * n + 2 * L + na]
     eb = p.ebits                    # the bits of 2^m, int64
     e2 = eb.view(np.float64)        # ... read as the float 2^m
-    xh0, w0 = 2 * n, 4 * n
+    xh0 = 2 * n
 
     for j in range(n):
         rj = gains[0, j]
@@ -378,14 +392,20 @@ def dnn_stage(s, k, B, R, dyn, P):
 
 @nb.njit(cache=True, fastmath={"reassoc", "contract"})
 def dnn_internals(X, n, out, W_init):
-    r"""``out = (\|\hat W\|_F, \|\hat W - \hat W(0)\|_F)`` from the state ``X`` (``W_init = \hat W(0)``); the sums of
-    squares vectorised (reassociated: the simulator records them at every step by default)."""
+    r"""``out = (\|\hat W\|_F, \|\hat W - \hat W(0)\|_F)`` from the state ``X`` (``W_init = \hat W(0)``, or an empty
+    array when it is zero: then the two are one sum); the sums of squares vectorised (reassociated: the simulator
+    records them at every step by default)."""
     off = 4 * n
+    W = X[off:]
+    if W_init.shape[0] == 0:
+        out[0] = np.sqrt(dot(W, W, W.shape[0]))
+        out[1] = out[0]
+        return
     s1 = 0.0
     s2 = 0.0
     na = W_init.shape[1]
     for j in range(W_init.shape[0]):
-        row = X[off + j * na:off + (j + 1) * na]     # row views: indices from 0 (no negative-index test)
+        row = W[j * na:(j + 1) * na]     # row views: indices from 0 (no negative-index test)
         w0 = W_init[j]
         for l in range(na):
             w = row[l]
