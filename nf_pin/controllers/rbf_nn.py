@@ -37,7 +37,6 @@ import numpy as np
 
 from nf_pin.controllers.base import Controller, Kernel, Reference
 from nf_pin.controllers.kernels.rbf import (
-    SMALL_BASIS,
     RBFParams,
     rbf_after_step,
     rbf_internals,
@@ -200,7 +199,7 @@ class RBFNNController(Controller):
                 centers=np.ascontiguousarray(self.centers, dtype=float), lam=self.r, K=self.K,
                 inv_width2=self.inv_width2, gamma=self.gamma, sigma=self.sigma,
                 rk4=rk4_coefficients(dt, self.gamma, self.sigma), stages=np.zeros((4, Nc + L + n + 1)),
-                basis=np.zeros((4, Nc * L if L < SMALL_BASIS else 0)), held=np.zeros(n * Nc * L),
+                held=np.zeros(n * Nc * L),
                 work=np.zeros(rbf_workspace_size(n, Nc)), ebits=np.zeros(Nc, dtype=np.int64)))
 
         # the weights are the kernel's discrete state: rbf_after_step advances them once per step (RK4 exactly)

@@ -45,7 +45,18 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from nf_pin.controllers.kernels.layout import EXP_FLOOR, LN2_HI, LN2_LO, LOG2E, borrowed, dot, rows_view, stage_buffers
+from nf_pin.controllers.kernels.layout import (
+    EXP_FLOOR,
+    LN2_HI,
+    LN2_LO,
+    LOG2E,
+    borrowed,
+    dot,
+    held_step,
+    rank4_step,
+    rows_view,
+    stage_buffers,
+)
 from nf_pin.controllers.kernels.layout import exp_poly as _exp_poly
 
 __all__ = ["DNNParams", "dnn_params", "dnn_pack", "dnn_unpack", "dnn_workspace_size", "dnn_law_into", "dnn_stage",
@@ -320,7 +331,6 @@ def dnn_after_step(k, B, R, P):
         for m in range(4):
             for l in range(na):
                 Ys[m, l] = st[m, l]
-        Y0, Y1, Y2, Y3 = Ys[0], Ys[1], Ys[2], Ys[3]
         wt = (1.0, 2.0, 2.0, 1.0)
         for j in range(n):
             drho = 0.0
@@ -343,16 +353,13 @@ def dnn_after_step(k, B, R, P):
             c2 += 2.0 * st[2, na + n + j]
             c3 += st[3, na + n + j]
             f = h / 6.0
-            drho, c0, c1, c2, c3, cw = f * drho, f * c0, f * c1, f * c2, f * c3, f * cw
             w = W[j * na:(j + 1) * na]
-            if p.zero_anchor:
-                for l in range(na):
-                    w[l] = w[l] + (drho * w[l] + (((c0 * Y0[l] + c1 * Y1[l]) + c2 * Y2[l]) + c3 * Y3[l]))
-            else:
+            rank4_step(w, f * drho, f * c0, f * c1, f * c2, f * c3, Ys)
+            if not p.zero_anchor:   # + c0_j W0_j
+                cw = f * cw
                 w_0 = p.W0[j * na:(j + 1) * na]
                 for l in range(na):
-                    w[l] = w[l] + (drho * w[l] + ((((c0 * Y0[l] + c1 * Y1[l]) + c2 * Y2[l]) + c3 * Y3[l])
-                                                  + cw * w_0[l]))
+                    w[l] += cw * w_0[l]
     else:
         held = p.held
         if st[0, flag] != 0.0:  # the sampling instant: Eq. (29) at stage 0, held
@@ -368,10 +375,7 @@ def dnn_after_step(k, B, R, P):
                     w_0 = p.W0[j * na:(j + 1) * na]
                     for l in range(na):
                         d[l] = ga * (sa * Y0[l] + sigma * (w_0[l] - w[l]))
-        f = h / 6.0
-        for i in range(W.shape[0]):
-            d = held[i]
-            W[i] = W[i] + f * (((d + 2 * d) + 2 * d) + d)
+        held_step(W, held, h)
     for m in range(4):
         st[m, flag] = 0.0
 

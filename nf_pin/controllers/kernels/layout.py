@@ -6,7 +6,8 @@ the stage torques ``U`` (4, n) and the torque given to the arm ``\tau`` (n,). On
 of five because handing an array to a compiled function costs about as much as a small law:
 the simulator passes ``B`` (and the reference table ``R``) to every stage.
 
-Also two loops several laws share: :func:`dot` (a vectorised sum) and :func:`exp_into` (a vectorised ``exp``).
+Also loops several laws share: :func:`dot` (a vectorised sum), :func:`exp_into` (a vectorised ``exp``) and the
+closed-form RK4 steps of a linear discrete state (:func:`rank4_step`, :func:`held_step`; compiled once for all).
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
-__all__ = ["buffer_size", "stage_buffers", "rows_view", "borrowed", "dot", "exp_poly", "exp_into"]
+__all__ = ["buffer_size", "stage_buffers", "rows_view", "borrowed", "dot", "exp_poly", "exp_into", "rank4_step",
+           "held_step"]
 
 
 def buffer_size(n: int, N: int) -> int:
@@ -129,3 +131,23 @@ def exp_into(x, out, bits):
         bits[k] = (np.int64(m) + 1023) << 52
     for k in range(x.shape[0]):
         out[k] = out[k] * e2[k]
+
+
+@nb.njit(cache=True)
+def rank4_step(w, drho, c0, c1, c2, c3, V):
+    """``w \\leftarrow w + ((\\rho - 1) w + (((c_0 V_0 + c_1 V_1) + c_2 V_2) + c_3 V_3))``: one RK4 step of a row of
+    weights whose law is linear (``\\dot w = a_s w + \\text{(the stage's vector)}``), in closed form (``V`` (4, len
+    w), the stages' vectors). ``V`` must not overlap ``w``."""
+    V0, V1, V2, V3 = V[0], V[1], V[2], V[3]
+    for l in range(w.shape[0]):
+        w[l] = w[l] + (drho * w[l] + (((c0 * V0[l] + c1 * V1[l]) + c2 * V2[l]) + c3 * V3[l]))
+
+
+@nb.njit(cache=True)
+def held_step(w, d, h):
+    """``w \\leftarrow w + h/6 (((d + 2 d) + 2 d) + d)``: RK4's step ``h`` with the derivative ``d`` held at its four
+    stages (sampled control), as the simulator's ``rk4_finish`` combines them."""
+    f = h / 6.0
+    for i in range(w.shape[0]):
+        x = d[i]
+        w[i] = w[i] + f * (((x + 2 * x) + 2 * x) + x)

@@ -34,9 +34,9 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from nf_pin.controllers.kernels.layout import borrowed, dot, exp_into, rows_view, stage_buffers
+from nf_pin.controllers.kernels.layout import borrowed, dot, exp_into, held_step, rank4_step, rows_view, stage_buffers
 
-__all__ = ["RBFParams", "SMALL_BASIS", "rk4_coefficients", "rbf_workspace_size", "rbf_pack", "rbf_unpack",
+__all__ = ["RBFParams", "rk4_coefficients", "rbf_workspace_size", "rbf_pack", "rbf_unpack",
            "rbf_law_into", "rbf_stage", "rbf_after_step", "rbf_internals"]
 
 
@@ -51,7 +51,6 @@ class RBFParams(NamedTuple):
     sigma: float             #: sigma-modification
     rk4: np.ndarray          #: (26,) :func:`rk4_coefficients` of the step (nan until the step is known)
     stages: np.ndarray       #: (4, N + L + n + 1) per stage: phi, psi, s and whether the law ran at it
-    basis: np.ndarray        #: (4, N L) per stage: phi (x) psi, when L < :data:`SMALL_BASIS` ((4, 0) otherwise)
     held: np.ndarray         #: (n N L,) the held derivative of the weights under sampled control
     work: np.ndarray         #: (:func:`rbf_workspace_size`,) scratch
     ebits: np.ndarray        #: (N,) int64 scratch of :func:`~nf_pin.controllers.kernels.layout.exp_into`
@@ -87,20 +86,13 @@ def rk4_coefficients(h: float, gamma: float, sigma: float) -> np.ndarray:
     return np.concatenate([dalpha, beta.ravel(), [drho], cm, [h]])
 
 
-#: Below this many basis functions per centre (L = n + n^2 + 1: 7 on the two-link arm, 13 on a 3-joint one, 43 on
-#: a 6-joint one) the rows of L weights are too short for vectorised loops: the stages form ``\\phi \\otimes \\psi``
-#: and take one dot product per joint (and the step one pass per joint) over ``N L`` numbers instead.
-SMALL_BASIS = 16
-
-
 def rbf_pack(p: RBFParams) -> np.ndarray:
     """``p`` as one float array (copies of its arrays), as :func:`rbf_stage` and :func:`rbf_after_step` take it: handing
     a compiled function one array costs about 0.1 us, :class:`RBFParams` (nine arrays) about 0.6 us, as much as a
-    two-link stage's law. Layout (:func:`rbf_unpack`): ``N``, the basis rows' length, ``1 / w^2``, ``\\Gamma``,
-    ``\\sigma``, then ``r``, ``K``, ``rk4``, the centres, ``stages``, ``basis``, ``held``, ``work`` and ``ebits`` (their
-    bits)."""
-    parts = [np.array([p.centers.shape[0], p.basis.shape[1], p.inv_width2, p.gamma, p.sigma], dtype=float), p.lam,
-             p.K, p.rk4, p.centers, p.stages, p.basis, p.held, p.work, np.ascontiguousarray(p.ebits).view(np.float64)]
+    two-link stage's law. Layout (:func:`rbf_unpack`): ``N``, ``1 / w^2``, ``\\Gamma``, ``\\sigma``, then ``r``,
+    ``K``, ``rk4``, the centres, ``stages``, ``held``, ``work`` and ``ebits`` (their bits)."""
+    parts = [np.array([p.centers.shape[0], p.inv_width2, p.gamma, p.sigma], dtype=float), p.lam,
+             p.K, p.rk4, p.centers, p.stages, p.held, p.work, np.ascontiguousarray(p.ebits).view(np.float64)]
     return np.concatenate([np.ascontiguousarray(a, dtype=np.float64).ravel() for a in parts])
 
 
@@ -108,9 +100,8 @@ def rbf_pack(p: RBFParams) -> np.ndarray:
 def rbf_unpack(P, n):
     """The :class:`RBFParams` of views of a packed array (:func:`rbf_pack`) for ``n`` joints."""
     Nc = int(P[0])
-    nb_ = int(P[1])
     L = n + n * n + 1
-    o = 5
+    o = 4
     lam = P[o:o + n]
     o += n
     K = P[o:o + n]
@@ -122,14 +113,12 @@ def rbf_unpack(P, n):
     w = Nc + L + n + 1
     stages = rows_view(P[o:o + 4 * w], 4, w)
     o += 4 * w
-    basis = rows_view(P[o:o + 4 * nb_], 4, nb_)
-    o += 4 * nb_
     held = P[o:o + n * Nc * L]
     o += n * Nc * L
     work = P[o:o + n + Nc]     # rbf_workspace_size
     o += n + Nc
     ebits = P[o:o + Nc].view(np.int64)
-    return RBFParams(centers, lam, K, P[2], P[3], P[4], rk, stages, basis, held, work, ebits)
+    return RBFParams(centers, lam, K, P[1], P[2], P[3], rk, stages, held, work, ebits)
 
 
 @nb.njit(cache=True)
@@ -179,30 +168,18 @@ def rbf_law_into(x, W, ref, p, s_stage, u):
     exp_into(arg, phi, p.ebits)     # (from another array than phi's: the compiler then vectorises it)
     rk = p.rk4
     dalpha = rk[s_stage]    # alpha_s - 1
-    NL = Nc * L
-    if L < SMALL_BASIS:     # short rows: the basis b = phi (x) psi formed, u_j = alpha_s W_j . b, one vectorised sum
-        b = p.basis[s_stage]
+    G = np.empty(L)  # its own array (not a view of p's): the compiler keeps the sums apart from the weights
+    for j in range(n):  # alpha_s sum_l psi_l sum_k phi_k w_jkl: the sums over k along l (vectorised)
+        for l in range(L):
+            G[l] = 0.0
         for k in range(Nc):
             pk = phi[k]
-            row = b[k * L:(k + 1) * L]
+            base = (j * Nc + k) * L
+            w = W[base:base + L]    # a row view: indices from 0, no negative-index test in the loop
             for l in range(L):
-                row[l] = pk * psi[l]
-        for j in range(n):
-            acc = dot(W[j * NL:(j + 1) * NL], b, NL)
-            u[j] = acc + dalpha * acc
-    else:
-        G = np.empty(L)  # its own array (not a view of p's): the compiler keeps the sums apart from the weights
-        for j in range(n):  # alpha_s sum_l psi_l sum_k phi_k w_jkl: the sums over k along l (vectorised)
-            for l in range(L):
-                G[l] = 0.0
-            for k in range(Nc):
-                pk = phi[k]
-                base = (j * Nc + k) * L
-                w = W[base:base + L]    # a row view: indices from 0, no negative-index test in the loop
-                for l in range(L):
-                    G[l] += pk * w[l]
-            acc = dot(psi, G, L)
-            u[j] = acc + dalpha * acc
+                G[l] += pk * w[l]
+        acc = dot(psi, G, L)
+        u[j] = acc + dalpha * acc
     for m in range(s_stage):  # + beta_sm s_m (phi_m . phi_s)(psi_m . psi_s)
         f = rk[4 + 4 * s_stage + m] * dot(st[m, 0:Nc], phi, Nc) * dot(st[m, Nc:Nc + L], psi, L)
         for j in range(n):
@@ -256,29 +233,15 @@ def rbf_after_step(k, B, R, P):
         drho = rk[20]       # rho - 1
         c0, c1, c2, c3 = rk[21], rk[22], rk[23], rk[24]
         o = Nc + L
-        if L < SMALL_BASIS:     # the bases b_m = phi_m (x) psi_m the law formed: w_j <- rho w_j + sum_m c_m s_mj b_m
-            NL = Nc * L
-            bs = p.basis
-            b0, b1, b2, b3 = bs[0], bs[1], bs[2], bs[3]
-            for j in range(n):
-                a0, a1, a2, a3 = c0 * st[0, o + j], c1 * st[1, o + j], c2 * st[2, o + j], c3 * st[3, o + j]
-                w = W[j * NL:(j + 1) * NL]
-                for i in range(NL):
-                    w[i] = w[i] + (drho * w[i] + (((a0 * b0[i] + a1 * b1[i]) + a2 * b2[i]) + a3 * b3[i]))
-        else:
-            P = np.empty((4, L))  # the stages' psi in an array of its own: the compiler keeps it apart from the weights
-            for m in range(4):
-                for l in range(L):
-                    P[m, l] = st[m, Nc + l]
-            p0, p1, p2, p3 = P[0], P[1], P[2], P[3]
-            for j in range(n):
-                a0, a1, a2, a3 = c0 * st[0, o + j], c1 * st[1, o + j], c2 * st[2, o + j], c3 * st[3, o + j]
-                for kk in range(Nc):
-                    t0, t1, t2, t3 = a0 * st[0, kk], a1 * st[1, kk], a2 * st[2, kk], a3 * st[3, kk]
-                    base = (j * Nc + kk) * L
-                    w = W[base:base + L]
-                    for l in range(L):
-                        w[l] = w[l] + (drho * w[l] + (((t0 * p0[l] + t1 * p1[l]) + t2 * p2[l]) + t3 * p3[l]))
+        Psi = np.empty((4, L))  # the stages' psi in an array of its own: the compiler keeps it apart from the weights
+        for m in range(4):
+            for l in range(L):
+                Psi[m, l] = st[m, Nc + l]
+        for j in range(n):
+            a0, a1, a2, a3 = c0 * st[0, o + j], c1 * st[1, o + j], c2 * st[2, o + j], c3 * st[3, o + j]
+            for kk in range(Nc):
+                base = (j * Nc + kk) * L
+                rank4_step(W[base:base + L], drho, a0 * st[0, kk], a1 * st[1, kk], a2 * st[2, kk], a3 * st[3, kk], Psi)
     else:
         held = p.held
         if st[0, flag] != 0.0:  # the sampling instant: the derivative rbf_law gives at stage 0, held
@@ -291,10 +254,7 @@ def rbf_after_step(k, B, R, P):
                     base = (j * Nc + kk) * L
                     for l in range(L):
                         held[base + l] = -gamma * (g * (pk * psi[l]) + sigma * W[base + l])
-        h = rk[25] / 6.0
-        for i in range(W.shape[0]):
-            d = held[i]
-            W[i] = W[i] + h * (((d + 2 * d) + 2 * d) + d)
+        held_step(W, held, rk[25])
     for m in range(4):
         st[m, flag] = 0.0
 
