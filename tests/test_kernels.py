@@ -7,11 +7,13 @@
   against ``NFAdaptiveController.signals``;
 - the RBF-NN kernel's stages and step (its weights a discrete state) against RK4 of ``rbf_law``;
 - the Slotine-Li kernel's two-regressor form against ``slotine_li_regressor``;
-- compiled runs against ``evaluate`` runs over short simulations, continuous and sampled-data.
+- compiled runs against ``evaluate`` runs over short simulations, continuous and sampled-data;
+- the RBF-NN, DNN and composite Slotine-Li kernels' fig2 runs against those their previous kernels made.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -32,10 +34,12 @@ from nf_pin import (
     paper_scenario,
     simulate,
 )
+from nf_pin.controllers.dnn import DNNController
 from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
 from nf_pin.controllers.nf_adaptive import RATE_OFFSET, nf_law
 from nf_pin.controllers.rbf_nn import rbf_law
 from nf_pin.controllers.slotine_li import slotine_li_regressor, zero_gravity_model
+from nf_pin.controllers.slotine_li_composite import SlotineLiCompositeController
 
 from conftest import Evaluated
 
@@ -342,3 +346,26 @@ def test_a_subclass_with_its_own_evaluate_runs_through_it():
     sc = paper_scenario("fig2", arm, duration=0.05)
     full, half = simulate(sc, PDController(2)), simulate(sc, HalfPD(2))
     np.testing.assert_allclose(half.tau[0], 0.5 * full.tau[0], rtol=1e-12)
+
+
+PIN_CLASSES = {"rbf-nn": RBFNNController, "dnn": DNNController, "slotine-li-composite": SlotineLiCompositeController}
+
+
+@pytest.mark.parametrize("arm_name", ["two_link", "panda"])
+@pytest.mark.parametrize("name", list(PIN_CLASSES))
+def test_the_baseline_kernels_run_as_their_previous_kernels(name, arm_name):
+    """``tests/data/baseline_kernel_pins.npz``: fig2, 5 s, recorded (every 25 steps) with the kernels before their
+    weights became a discrete state advanced in closed form (``benchmarks/baseline_trajectories.py --pins``, commit
+    4bc38a7), from the controllers' resolved options stored beside the records. The runs agree to 1e-12 of each
+    quantity's largest magnitude (measured: <= 1.6e-15; composite Slotine-Li: equal)."""
+    pins = np.load(DATA / "baseline_kernel_pins.npz")
+    key = f"{arm_name}/{name}"
+    options = json.loads(str(pins[f"{key}/options"]))
+    arm = Arm.load(arm_name)
+    sc = paper_scenario("fig2", arm, duration=float(pins["duration"]))
+    res = simulate(sc, PIN_CLASSES[name](arm, **options), record_every=int(pins["every"]))
+    assert not res.diverged, res.message
+    for what in ("q", "v", "tau"):
+        ref = pins[f"{key}/{what}"]
+        rel = np.abs(getattr(res, what) - ref).max() / np.abs(ref).max()
+        assert rel <= 1e-12, f"{key} {what}: {rel:.2e} of its largest magnitude from the previous kernel's run"
