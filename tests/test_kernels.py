@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import json
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ from nf_pin import (
     Reference,
     SlotineLiController,
     TSModel,
+    make_controller,
     paper_scenario,
     simulate,
 )
@@ -40,6 +42,7 @@ from nf_pin.controllers.nf_adaptive import RATE_OFFSET, nf_law
 from nf_pin.controllers.rbf_nn import rbf_law
 from nf_pin.controllers.slotine_li import slotine_li_regressor, zero_gravity_model
 from nf_pin.controllers.slotine_li_composite import SlotineLiCompositeController
+from nf_pin.simulation import simulator
 
 from conftest import Evaluated
 
@@ -369,3 +372,25 @@ def test_the_baseline_kernels_run_as_their_previous_kernels(name, arm_name):
         ref = pins[f"{key}/{what}"]
         rel = np.abs(getattr(res, what) - ref).max() / np.abs(ref).max()
         assert rel <= 1e-12, f"{key} {what}: {rel:.2e} of its largest magnitude from the previous kernel's run"
+
+
+@pytest.mark.parametrize("name", ["rbf-nn", "dnn"])
+def test_the_closed_form_kernels_keep_memory_flat_in_run_length(name, two_link, monkeypatch):
+    """Their parameters depend on the step (``Kernel.with_dt``) but not on the time: the reference table stays a
+    window (``reads_time`` False), so the peak does not grow with the run (``tests/test_simulate_memory.py``'s
+    measure)."""
+    monkeypatch.setattr(simulator, "WINDOW_STEPS", 256)  # windows of 0.256 s: short runs show the growth
+    options = {"n_centers": 5} if name == "rbf-nn" else {"hidden": 4}
+    ctrl = make_controller(name, two_link, **options)
+    assert ctrl.kernel().with_dt is not None and not ctrl.kernel().reads_time
+    simulate(paper_scenario("fig3", two_link, duration=0.01), ctrl)  # compiled code loaded first
+    peaks = []
+    for T in (1.0, 4.0):
+        tracemalloc.start()
+        try:
+            simulate(paper_scenario("fig3", two_link, duration=T), ctrl, record_every=2000)
+            peaks.append(tracemalloc.get_traced_memory()[1])
+        finally:
+            tracemalloc.stop()
+    # one table of the whole run would grow by 6000 half-steps x 4 x 2 doubles = 384 kB
+    assert peaks[1] < peaks[0] + 60_000, f"peak {peaks[0] / 1e3:.0f} kB over 1 s, {peaks[1] / 1e3:.0f} kB over 4 s"

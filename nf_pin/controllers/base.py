@@ -62,8 +62,11 @@ class Kernel:
     internal_params : array
         What ``internals`` needs besides ``X`` (e.g. the initial weights).
     with_dt : callable or None
-        ``with_dt(dt) -> params`` for a law that reads the time ``k dt / 2`` (the NF rate warm-up);
+        ``with_dt(dt) -> params`` for a law that reads the time ``k dt / 2`` (the NF rate warm-up) or the step;
         the simulator calls it once with its step and uses what it returns as ``params``.
+    reads_time : bool
+        With ``with_dt``: the law reads the time from the half-step index ``k`` (the simulator then hands it the
+        whole run's reference table); False: it needs the step alone (``R`` stays a window, ``k`` within it).
     after_step : numba dispatcher or None
         ``after_step(k, B, R, params)`` once per RK4 step, after the stages are combined (``k`` the half-step
         index of the step's end): updates the controller's discrete state, the last ``discrete`` entries of
@@ -82,6 +85,7 @@ class Kernel:
     internal_names: tuple = ()
     internal_params: Any = None
     with_dt: Callable | None = None
+    reads_time: bool = True
     after_step: Any = None
     discrete: int = 0
 

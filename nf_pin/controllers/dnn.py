@@ -268,8 +268,8 @@ class DNNController(Controller):
                               offset=self.offset, rate_offset=RATE_OFFSET, h=dt)
 
         # the weights are the kernel's discrete state: dnn_after_step advances them once per step (RK4 exactly)
-        return Kernel(law=dnn_stage, params=params(np.nan), with_dt=params, after_step=dnn_after_step,
-                      discrete=self.n * self.n_a, internals=dnn_internals,
+        return Kernel(law=dnn_stage, params=params(np.nan), with_dt=params, reads_time=False,
+                      after_step=dnn_after_step, discrete=self.n * self.n_a, internals=dnn_internals,
                       internal_names=("weights_norm", "weights_change"),
                       internal_params=np.ascontiguousarray(self.W_init if np.any(self.W_init) else np.zeros((0, 0)),
                                                            dtype=float))

@@ -203,8 +203,9 @@ class RBFNNController(Controller):
                 work=np.zeros(rbf_workspace_size(n, Nc)), ebits=np.zeros(Nc, dtype=np.int64)))
 
         # the weights are the kernel's discrete state: rbf_after_step advances them once per step (RK4 exactly)
-        return Kernel(law=rbf_stage, params=params(np.nan), with_dt=params, after_step=rbf_after_step,
-                      discrete=n * Nc * L, internals=rbf_internals, internal_names=("weights_norm", "weights_change"),
+        return Kernel(law=rbf_stage, params=params(np.nan), with_dt=params, reads_time=False,
+                      after_step=rbf_after_step, discrete=n * Nc * L, internals=rbf_internals,
+                      internal_names=("weights_norm", "weights_change"),
                       internal_params=np.zeros(0))
 
     def internals(self, z) -> dict[str, float]:

@@ -34,7 +34,7 @@ without one integrate their whole state.
 The reference ``(q_d, q_d', q_d'', d)`` the stages read, and the measurement noise, are
 evaluated in windows of :data:`WINDOW_STEPS` steps (:class:`_ReferenceWindow`), so that memory
 does not grow with the run's length where nothing is recorded; a law that reads the time from the
-half-step index (``Kernel.with_dt``) gets the whole run's table.
+half-step index (``Kernel.with_dt`` with ``reads_time``) gets the whole run's table.
 
 The options of a run are one :class:`~nf_pin.simulation.RunOptions`. The compiled functions are
 called through their compiled entry points (:func:`_entry`), which skips numba's per-call type
@@ -275,7 +275,8 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     state = _entry(_stage_state, 0, dt, B, a, n, nc)
     finish = _entry(_finish, dt, B, a, n, nc, opts.position_bound, opts.velocity_bound, rec_x, rec_tau, 0)
     # a law that reads the time k dt / 2 (Kernel.with_dt) gets the whole run's table, any other a window
-    window = steps if kernel is not None and kernel.with_dt is not None else _window_steps(steps, hold)
+    reads_time = kernel is not None and kernel.with_dt is not None and kernel.reads_time
+    window = steps if reads_time else _window_steps(steps, hold)
     ref = _ReferenceWindow(scenario, dt, n, steps, window, opts.noise, opts.noise_seed)
     R, t_half = ref.R, ref.t
     control = _controller_stage(controller, kernel, dt, B, R, t_half, n, N)
