@@ -36,7 +36,7 @@ import numpy as np
 
 from nf_pin.controllers.kernels.layout import borrowed, dot, exp_into, held_step, rank4_step, rows_view, stage_buffers
 
-__all__ = ["RBFParams", "rk4_coefficients", "rbf_workspace_size", "rbf_pack", "rbf_unpack",
+__all__ = ["RBFParams", "SHORT_ROWS", "rk4_coefficients", "rbf_workspace_size", "rbf_pack", "rbf_unpack",
            "rbf_law_into", "rbf_stage", "rbf_after_step", "rbf_internals"]
 
 
@@ -54,6 +54,12 @@ class RBFParams(NamedTuple):
     held: np.ndarray         #: (n N L,) the held derivative of the weights under sampled control
     work: np.ndarray         #: (:func:`rbf_workspace_size`,) scratch
     ebits: np.ndarray        #: (N,) int64 scratch of :func:`~nf_pin.controllers.kernels.layout.exp_into`
+
+
+#: Rows of fewer weights than this (``L = n + n^2 + 1``: 7 on the two-link arm, 13 on a 3-joint one; 43 on a 6-joint
+#: one) are too short for the sums over the centres along them: a stage forms the basis ``\\phi \\otimes \\psi`` and
+#: takes one vectorised product per joint over its ``N L`` weights instead (the same sum, associated otherwise).
+SHORT_ROWS = 16
 
 
 def rbf_workspace_size(n: int, N: int) -> int:
@@ -168,18 +174,30 @@ def rbf_law_into(x, W, ref, p, s_stage, u):
     exp_into(arg, phi, p.ebits)     # (from another array than phi's: the compiler then vectorises it)
     rk = p.rk4
     dalpha = rk[s_stage]    # alpha_s - 1
-    G = np.empty(L)  # its own array (not a view of p's): the compiler keeps the sums apart from the weights
-    for j in range(n):  # alpha_s sum_l psi_l sum_k phi_k w_jkl: the sums over k along l (vectorised)
-        for l in range(L):
-            G[l] = 0.0
+    if L < SHORT_ROWS:      # the basis b = phi (x) psi formed: u_j = alpha_s W_j . b, one vectorised sum per joint
+        NL = Nc * L
+        b = np.empty(NL)
         for k in range(Nc):
             pk = phi[k]
-            base = (j * Nc + k) * L
-            w = W[base:base + L]    # a row view: indices from 0, no negative-index test in the loop
+            row = b[k * L:(k + 1) * L]
             for l in range(L):
-                G[l] += pk * w[l]
-        acc = dot(psi, G, L)
-        u[j] = acc + dalpha * acc
+                row[l] = pk * psi[l]
+        for j in range(n):
+            acc = dot(W[j * NL:(j + 1) * NL], b, NL)
+            u[j] = acc + dalpha * acc
+    else:                   # alpha_s sum_l psi_l sum_k phi_k w_jkl: the sums over k along l (vectorised), W read once
+        G = np.empty(L)     # its own array (not a view of p's): the compiler keeps the sums apart from the weights
+        for j in range(n):
+            for l in range(L):
+                G[l] = 0.0
+            for k in range(Nc):
+                pk = phi[k]
+                base = (j * Nc + k) * L
+                w = W[base:base + L]    # a row view: indices from 0, no negative-index test in the loop
+                for l in range(L):
+                    G[l] += pk * w[l]
+            acc = dot(psi, G, L)
+            u[j] = acc + dalpha * acc
     for m in range(s_stage):  # + beta_sm s_m (phi_m . phi_s)(psi_m . psi_s)
         f = rk[4 + 4 * s_stage + m] * dot(st[m, 0:Nc], phi, Nc) * dot(st[m, Nc:Nc + L], psi, L)
         for j in range(n):
