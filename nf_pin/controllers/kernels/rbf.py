@@ -17,10 +17,14 @@ them), and a stage's torque needs one pass over them,
     + \sum_{m < s} \beta_{sm}\, s_{m,j}\, (\phi_m \cdot \phi_s)(\psi_m \cdot \psi_s) - K_j s_{s,j},
 
 where the straightforward stage (``\hat w_s`` formed, ``\dot{\hat w}`` written, RK4 combining both) takes about
-six. :func:`rbf_after_step` then applies the step's update in one more pass (the sums over ``k`` and the update
-run along ``l`` with the weights in place: loops the compiler vectorises). The numbers are ``rbf_law``'s
-integrated by the simulator's RK4 to rounding: the sums are associated otherwise (``tests/test_kernels.py``
-holds one step and whole runs equal to those of ``Controller.evaluate``).
+six. :func:`rbf_after_step` then applies the step's update in one more pass, ``\hat w + ((\rho - 1) \hat w +
+\sum_m c_m b_m)`` (``\rho - 1`` and ``\alpha_s - 1`` formed without the 1: a factor near 1 rounded to a double
+would scale the weights by its rounding error at every step). The sums over ``k`` and the update run along ``l``
+with the weights in place (loops the compiler vectorises; rows shorter than :data:`SHORT_ROWS` use the formed
+basis ``\phi \otimes \psi`` instead); the exponentials are :func:`~nf_pin.controllers.kernels.layout.exp_into`'s.
+The numbers are ``rbf_law``'s integrated by the simulator's RK4 to rounding: the sums are associated otherwise
+(``tests/test_kernels.py`` holds one step to RK4 of ``rbf_law``, runs to ``Controller.evaluate``'s and fig2 runs
+to the previous kernel's).
 
 Under sampled control (the simulator calls the law at stage 0 of a sampling step only and holds its ``(u,
 \dot z)``) the held derivative ``\dot{\hat w}`` is formed at that stage (:func:`rbf_after_step` sees which
