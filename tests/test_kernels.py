@@ -5,13 +5,16 @@
 - the NF kernel against ``nf_law`` at seeded random T-S models, states and weights (every term of
   Eqs. (20)-(29), (37) is switched on: sigma, W0 != W, per-joint rates, both premises), and
   against ``NFAdaptiveController.signals``;
-- the RBF-NN kernel against ``rbf_law``;
+- the RBF-NN kernel's stages and step (its weights a discrete state) against RK4 of ``rbf_law``;
 - the Slotine-Li kernel's two-regressor form against ``slotine_li_regressor``;
-- compiled runs against ``evaluate`` runs over short simulations, continuous and sampled-data.
+- compiled runs against ``evaluate`` runs over short simulations, continuous and sampled-data;
+- the RBF-NN, DNN and composite Slotine-Li kernels' fig2 runs against those their previous kernels made.
 """
 
 from __future__ import annotations
 
+import json
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -29,13 +32,17 @@ from nf_pin import (
     Reference,
     SlotineLiController,
     TSModel,
+    make_controller,
     paper_scenario,
     simulate,
 )
+from nf_pin.controllers.dnn import DNNController
 from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
 from nf_pin.controllers.nf_adaptive import RATE_OFFSET, nf_law
 from nf_pin.controllers.rbf_nn import rbf_law
 from nf_pin.controllers.slotine_li import slotine_li_regressor, zero_gravity_model
+from nf_pin.controllers.slotine_li_composite import SlotineLiCompositeController
+from nf_pin.simulation import simulator
 
 from conftest import Evaluated
 
@@ -167,20 +174,65 @@ def test_signals_agree_with_the_kernel():
             np.testing.assert_allclose(sig["eta"][t], c.rate_scale * c.rates / (np.abs(Y).max() + RATE_OFFSET))
 
 
+def _rbf_rk4_step(c, dt, W, stage_states, R, ks, ran=4, held=None):
+    """One RK4 step of the weights as the simulator integrates ``rbf_law`` (``W_s = W + c_s k_{s-1}``, ``W + dt/6
+    (((k_0 + 2 k_1) + 2 k_2) + k_3)``) at the given stage states; the stages after ``ran`` hold the last ``k``
+    (sampled control), ``held`` (no stage ran) is the derivative held from before. Returns the stages' torques,
+    the step's end and the last derivative."""
+    cs = (0.0, 0.5 * dt, 0.5 * dt, dt)
+    us, ks_dot = [], []
+    for s in range(4):
+        if s >= ran:
+            ks_dot.append(ks_dot[-1] if ks_dot else held)
+            continue
+        Ws = W if s == 0 else W + cs[s] * ks_dot[-1]
+        q, v = stage_states[s]
+        r = R[ks[s]]
+        u, W_dot = rbf_law(q, v, r[0], r[1], r[2], Ws, c.centers, c.inv_width2, c.r, c.K, c.gamma, c.sigma)
+        us.append(u)
+        ks_dot.append(W_dot)
+    return us, W + dt / 6 * (((ks_dot[0] + 2 * ks_dot[1]) + 2 * ks_dot[2]) + ks_dot[3]), ks_dot[-1]
+
+
 def test_the_rbf_kernel_is_rbf_law():
+    """The compiled stages and ``after_step`` (the weights advanced once per step in closed form) against RK4 of
+    ``rbf_law``: every stage's torque and the step's weights, continuous, at a sampling instant and held."""
     rng = np.random.default_rng(11)
     for arm_name in ("two_link", "ur5"):
         arm = Arm.load(arm_name)
         n = arm.n
-        c = RBFNNController(arm, centers=rng.normal(size=(17, n)), width=rng.uniform(0.5, 2), gamma=30.0, sigma=0.01,
+        c = RBFNNController(arm, centers=rng.normal(size=(17, n)), width=rng.uniform(0.5, 2), gamma=30.0, sigma=0.3,
                             K=rng.uniform(1, 10, n), r=rng.uniform(1, 10, n))
-        for trial in range(4):
-            q, v, qd, vd, ad = (rng.normal(size=n) for _ in range(5))
+        dt = 0.01  # gamma dt and gamma sigma dt large enough that every coefficient of the closed form shows
+        ker = c.kernel()
+        assert ker.discrete == c.n * c.neurons * c.L
+        p = ker.with_dt(dt)
+        for trial in range(3):
             W = rng.normal(size=c.shape)
-            u, W_dot = rbf_law(q, v, qd, vd, ad, W, c.centers, c.inv_width2, c.r, c.K, c.gamma, c.sigma)
-            uk, dz, tau, internals, _ = kernel_evaluate(c, q, v, Reference(qd, vd, ad), W.ravel())
-            np.testing.assert_allclose(uk, u, rtol=1e-12, atol=1e-12 * np.abs(u).max(), err_msg=f"trial {trial}")
-            np.testing.assert_allclose(dz, W_dot.ravel(), rtol=1e-12, atol=1e-12 * np.abs(W_dot).max())
+            R = rng.normal(size=(3, 4, n))
+            ks = (0, 1, 1, 2)
+            states = [(rng.normal(size=n), rng.normal(size=n)) for _ in range(4)]
+            B = np.full(buffer_size(n, 2 * n + W.size), np.nan)
+            X, Xs, _, U, tau = stage_buffers(B, n)
+            X[:2 * n] = np.concatenate(states[0])
+            X[2 * n:] = W.ravel()
+            held = None
+            for ran in (4, 1, 0):  # continuous, the sampling instant of sampled control, a held step
+                us, W_end, held = _rbf_rk4_step(c, dt, W, states, R, ks, ran, held)
+                for s in range(ran):
+                    Xs[:2 * n] = np.concatenate(states[s])
+                    ker.law(s, ks[s], B, R, None, p)
+                    where = f"{arm_name}, trial {trial}, {ran} stages ran, stage {s}"
+                    np.testing.assert_allclose(U[s], us[s], rtol=1e-12, atol=1e-12 * np.abs(us[s]).max(),
+                                               err_msg=where)
+                    np.testing.assert_allclose(tau, us[s] + R[ks[s], 3], rtol=1e-12,
+                                               atol=1e-12 * np.abs(us[s]).max())
+                ker.after_step(2, B, R, p)
+                np.testing.assert_allclose(X[2 * n:], W_end.ravel(), rtol=1e-12, atol=1e-12 * np.abs(W_end).max(),
+                                           err_msg=f"{arm_name}, trial {trial}, {ran} stages ran: the step's weights")
+                W = W_end
+            internals = np.full(2, np.nan)
+            ker.internals(X, n, internals, ker.internal_params)
             np.testing.assert_allclose(internals, [np.linalg.norm(W)] * 2, rtol=1e-12)
 
 
@@ -297,3 +349,48 @@ def test_a_subclass_with_its_own_evaluate_runs_through_it():
     sc = paper_scenario("fig2", arm, duration=0.05)
     full, half = simulate(sc, PDController(2)), simulate(sc, HalfPD(2))
     np.testing.assert_allclose(half.tau[0], 0.5 * full.tau[0], rtol=1e-12)
+
+
+PIN_CLASSES = {"rbf-nn": RBFNNController, "dnn": DNNController, "slotine-li-composite": SlotineLiCompositeController}
+
+
+@pytest.mark.parametrize("arm_name", ["two_link", "panda"])
+@pytest.mark.parametrize("name", list(PIN_CLASSES))
+def test_the_baseline_kernels_run_as_their_previous_kernels(name, arm_name):
+    """``tests/data/baseline_kernel_pins.npz``: fig2, 5 s, recorded (every 25 steps) with the kernels before their
+    weights became a discrete state advanced in closed form (``benchmarks/baseline_trajectories.py --pins``, commit
+    4bc38a7), from the controllers' resolved options stored beside the records. The runs agree to 1e-12 of each
+    quantity's largest magnitude (measured: <= 1.6e-15; composite Slotine-Li: equal)."""
+    pins = np.load(DATA / "baseline_kernel_pins.npz")
+    key = f"{arm_name}/{name}"
+    options = json.loads(str(pins[f"{key}/options"]))
+    arm = Arm.load(arm_name)
+    sc = paper_scenario("fig2", arm, duration=float(pins["duration"]))
+    res = simulate(sc, PIN_CLASSES[name](arm, **options), record_every=int(pins["every"]))
+    assert not res.diverged, res.message
+    for what in ("q", "v", "tau"):
+        ref = pins[f"{key}/{what}"]
+        rel = np.abs(getattr(res, what) - ref).max() / np.abs(ref).max()
+        assert rel <= 1e-12, f"{key} {what}: {rel:.2e} of its largest magnitude from the previous kernel's run"
+
+
+@pytest.mark.parametrize("name", ["rbf-nn", "dnn"])
+def test_the_closed_form_kernels_keep_memory_flat_in_run_length(name, two_link, monkeypatch):
+    """Their parameters depend on the step (``Kernel.with_dt``) but not on the time: the reference table stays a
+    window (``reads_time`` False), so the peak does not grow with the run (``tests/test_simulate_memory.py``'s
+    measure)."""
+    monkeypatch.setattr(simulator, "WINDOW_STEPS", 256)  # windows of 0.256 s: short runs show the growth
+    options = {"n_centers": 5} if name == "rbf-nn" else {"hidden": 4}
+    ctrl = make_controller(name, two_link, **options)
+    assert ctrl.kernel().with_dt is not None and not ctrl.kernel().reads_time
+    simulate(paper_scenario("fig3", two_link, duration=0.01), ctrl)  # compiled code loaded first
+    peaks = []
+    for T in (1.0, 4.0):
+        tracemalloc.start()
+        try:
+            simulate(paper_scenario("fig3", two_link, duration=T), ctrl, record_every=2000)
+            peaks.append(tracemalloc.get_traced_memory()[1])
+        finally:
+            tracemalloc.stop()
+    # one table of the whole run would grow by 6000 half-steps x 4 x 2 doubles = 384 kB
+    assert peaks[1] < peaks[0] + 60_000, f"peak {peaks[0] / 1e3:.0f} kB over 1 s, {peaks[1] / 1e3:.0f} kB over 4 s"
