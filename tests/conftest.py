@@ -43,3 +43,6 @@ class Evaluated(Controller):
 
     def internals(self, z):
         return self.inner.internals(z)
+
+    def set_actuator_limits(self, limits):
+        self.inner.set_actuator_limits(limits)

@@ -30,6 +30,9 @@ from nf_pin import (
 from nf_pin.controllers.nf_accuracy import accuracy_settings, constructor_settings
 from nf_pin.controllers.nf_adaptive import composite_law, composite_sizes, firing_strengths, premise_rate
 from nf_pin.controllers.presets import PRESETS
+from nf_pin.controllers.slotine_li_composite import SlotineLiCompositeController
+
+from conftest import Evaluated
 
 DATA = Path(__file__).resolve().parent / "data"
 #: the default variant's controller settings (NF_DEFAULT["controller"] without the accuracy options)
@@ -269,3 +272,38 @@ def test_the_default_nf_reaches_the_issue_goal_on_every_scenario(arm):
         s = res.t >= 40.0
         last = np.sqrt(np.mean((res.q[s] - res.q_desired[s]) ** 2, axis=0))
         assert np.all(last < 1e-3) and np.all(last > 1e-6), (name, last)
+
+
+@pytest.mark.parametrize("law", ["nf", "slotine-li-composite"])
+def test_under_saturation_the_torque_filter_is_of_the_applied_torque(model, arm, law):
+    """With actuator limits that bind (fig4, 1.5 s, limits well below the initial transient's torques), the
+    composite law's filtered torque is H[tau] of the recorded torque, which is the applied (clipped) one, not of
+    the command: it stays inside the limits, matches an offline filter of the records, and the compiled run is
+    the readable one. (Filtering the command made the composite terms learn a torque the arm never got: on ur5
+    fig2 at the URDF's limits the default nf diverged at 9.7 s.)"""
+    sc = paper_scenario("fig4", arm, duration=1.5)
+    lam = 20.0
+    limits = np.array([150.0, 40.0])
+    if law == "nf":
+        c = NFAdaptiveController(model, **NF_SETTINGS, composite={"lam": lam, "kappa": 0.0, "bracket": "identified",
+                                                                  "memory": 1.5})
+        n, m, na = c.n, c.m, c.n_a
+        ends = np.cumsum(composite_sizes(n, m))
+        start, stop = 2 * n + n * na + ends[3], 2 * n + n * na + ends[4]
+    else:
+        c = SlotineLiCompositeController(sc.plant, lambda_f=lam)
+        n = 2
+        start, stop = 10 * n, 10 * n + n
+    res = simulate(sc, c, dt=1e-3, torque_limit=limits, record_controller_state=True)
+    clipped = np.abs(res.tau) >= limits * (1 - 1e-12)
+    assert clipped[:, 0].sum() > 20 and clipped[:, 1].sum() > 20, clipped.sum(axis=0)
+    Fu = res.controller_states[:, start:stop]
+    assert np.all(np.abs(Fu) <= limits * (1 + 1e-9)), np.abs(Fu).max(axis=0)
+    Hu = _filter(res.tau, lam, res.t[1] - res.t[0])
+    np.testing.assert_allclose(Fu[100:], Hu[100:], atol=2e-3 * np.abs(Hu).max())
+    slow = simulate(sc, Evaluated(c), dt=1e-3, torque_limit=limits, record_controller_state=True)
+    np.testing.assert_allclose(res.q, slow.q, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(res.controller_states[:, start:stop], slow.controller_states[:, start:stop],
+                               rtol=1e-8, atol=1e-8 * limits.max())
+    free = simulate(sc, c, dt=1e-3, record_controller_state=True)  # the ideal plant: the command unclipped
+    assert np.abs(free.controller_states[:, start:stop]).max(axis=0).max() > limits.max()

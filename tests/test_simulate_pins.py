@@ -17,7 +17,9 @@ saturation below what fig4 asks, viscous + Coulomb friction.
 
 The NF runs (``nf_fig3``, ``nf_fig4_real``, ``nf_fig4_real_eval``) hold the default ``nf`` as it resolves on the
 two-link arm now (the shipped preset nf-two_link, the composite memory advanced once per step): they were
-recorded again when the default changed, with every other run of the file bit-identical to its record.
+recorded again when the default changed, with every other run of the file bit-identical to its record; the two
+realistic ones again when the composite term's torque filter took the applied (saturated) torque instead of the
+command (``q`` over their first second unchanged: the term's onset is later; its filter states changed).
 The NF controller is built by :func:`nf_pin.runner.make_controller` on the stored T-S model
 (``reference_nf_model.npz``), so the run does not depend on identification; its task-fitted
 ``W(0)`` is a least-squares fit whose last digits depend on the CPU's BLAS (see

@@ -219,6 +219,26 @@ class Controller(ABC):
             raise InvalidInputError(f"dt = {dt:g} s is above controller {self.name!r}'s largest stable RK4 step "
                                     f"{limit:.3g} s: use a smaller --dt (at most {limit:.2g} s)")
 
+    #: The torque limits the plant's actuators saturate at ((n,), ``inf`` where none), or None: an ideal plant. The
+    #: simulator sets them before a run (:meth:`set_actuator_limits`); a law that filters its own torque (the
+    #: composite terms' ``H[u]``) filters the torque the actuators apply, the command clipped at them.
+    actuator_limits: np.ndarray | None = None
+
+    def set_actuator_limits(self, limits) -> None:
+        """Tell the controller the torque limits its actuators saturate at (the simulator does, before each run).
+
+        Parameters
+        ----------
+        limits : (n,) array or None
+            Per-joint limits (N m or N; ``inf``: unlimited), or None for an ideal plant.
+        """
+        self.actuator_limits = None if limits is None else np.array(limits, dtype=float)
+
+    def applied_torque(self, u: np.ndarray) -> np.ndarray:
+        """The torque the actuators apply for the command ``u``: ``u`` clipped at :attr:`actuator_limits`."""
+        lim = self.actuator_limits
+        return u if lim is None else np.clip(u, -lim, lim)
+
     def check_duration(self, duration: float) -> None:
         """Refuse a run longer than what the controller's build fitted its task quantities over (none here).
 

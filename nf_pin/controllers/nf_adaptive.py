@@ -801,8 +801,8 @@ class NFAdaptiveController(Controller):
         S0 = self.r * (xhat[:n] - ref.q) + (xhat[n:] - ref.v)
         hhat = self.r * (xhat[n:] - ref.v) + self.r0 * S0 - ref.a
         F = np.asarray(z)[2 * n + n * self.n_a:]
-        return composite_law(q, v, u, W, F, theta, theta_dot, hhat, xhat, c["lam"], c["kappa"], self.gamma_c,
-                             gain, self.W_c, c["memory"])
+        return composite_law(q, v, self.applied_torque(u), W, F, theta, theta_dot, hhat, xhat, c["lam"], c["kappa"],
+                             self.gamma_c, gain, self.W_c, c["memory"])
 
     def kernel(self) -> Kernel | None:
         r"""The compiled form of :meth:`evaluate` for the simulator (:class:`~nf_pin.controllers.base.Kernel`).
@@ -865,7 +865,8 @@ class NFAdaptiveController(Controller):
                        c_work=np.zeros(composite_workspace_size(self.n, self.m)), c_beta=c["memory"],
                        c_merge=shaped and self.gamma_c is self.gamma,  # one product with Gamma for both terms
                        **({"c_onset0": c["onset"][0], "c_onset1": c["onset"][1]} if c["onset"] else {}),
-                       c_Wc=np.ascontiguousarray(self.W_c))
+                       c_Wc=np.ascontiguousarray(self.W_c),
+                       c_ulim=np.zeros(0) if self.actuator_limits is None else self.actuator_limits.copy())
         return out
 
     def internals(self, z) -> dict[str, float]:

@@ -170,7 +170,7 @@ class SlotineLiCompositeController(SlotineLiController):
         W = lam * YM - Phi
         eps = W @ pi - tau_f
         dpi = -self.gamma * (Ys.T @ s + W.T @ (self.R * eps))
-        return u, np.concatenate([dpi, lam * (u - tau_f), (lam * (lam * YM - Yh - Phi)).ravel()])
+        return u, np.concatenate([dpi, lam * (self.applied_torque(u) - tau_f), (lam * (lam * YM - Yh - Phi)).ravel()])
 
     def kernel(self) -> Kernel | None:
         """The compiled form of :meth:`evaluate` (:mod:`nf_pin.controllers.kernels.slotine_li_composite`) on arms
@@ -184,7 +184,8 @@ class SlotineLiCompositeController(SlotineLiController):
         sl = SLParams(Lambda=self.Lambda, K_D=self.K_D, gamma=self.gamma, tree=tree,
                       work=np.zeros(regressor_work_size(n)))
         params = SLCParams(sl=sl, lambda_f=self.lambda_f, R=self.R, YM=np.zeros((n, p)), Yh=np.zeros((n, p)),
-                           axes=np.zeros((n, n, 12)), eps=np.zeros(n))
+                           axes=np.zeros((n, n, 12)), eps=np.zeros(n),
+                           ulim=np.full(n, np.inf) if self.actuator_limits is None else self.actuator_limits.copy())
         return Kernel(law=slc_stage, params=slc_pack(params), internals=sl_internals,  # packed: one array per stage
                       internal_names=("weights_norm", "weights_change"), internal_params=self.pi0)
 

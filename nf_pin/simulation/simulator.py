@@ -241,6 +241,7 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     record_every = opts.record_every
     hold = opts.hold
     lim = opts.torque_limits(n)
+    controller.set_actuator_limits(lim)  # a law that filters its own torque filters the applied one
     if hold > steps:
         raise InvalidInputError(f"control_period {hold * dt:g} s is longer than the run ({T:g} s): the controller "
                                 "would act once; give a period at most the duration")

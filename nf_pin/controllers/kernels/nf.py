@@ -74,6 +74,9 @@ class NFParams(NamedTuple):
     c_merge: bool = False                 #: Gamma_c is Gamma (and ``shaped``): the composite term joins the rows
                                           #: before the one product with Gamma (:func:`nf_law_into`)
     rows: np.ndarray = np.zeros((1, 1))   #: (n, n_a) scratch: the rows V before Gamma (``shaped``)
+    c_ulim: np.ndarray = np.zeros(0)      #: (n,) the actuators' torque limits (inf: none; read when ``composite``):
+                                          #: the composite's H[u] filters the applied torque, u clipped at them;
+                                          #: another size (the default, empty): no limits
 
 
 class NFPlainParams(NamedTuple):
@@ -454,8 +457,11 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
             dz[dx + l] = lam * (theta[i] * x[j] - x[fx + l])
         Yf[3 * nm + i] = x[ft + i]
         dz[dt_ + i] = lam * (theta[i] - x[ft + i])
-    for j in range(n):
-        dz[du + j] = lam * (u[j] - x[fu + j])
+    ulim = p.c_ulim
+    limited = ulim.shape[0] == n
+    for j in range(n):                     # H[u] of the applied torque: the command clipped at the actuators' limits
+        uj = min(max(u[j], -ulim[j]), ulim[j]) if limited else u[j]
+        dz[du + j] = lam * (uj - x[fu + j])
     for i in range(m):                     # the law's regressor (28), filtered: Y_l = (F_h, F_x-hat, F_theta)
         for j in range(n):
             l = i * n + j
@@ -683,7 +689,7 @@ _KINDS = {"W0": "mat", "centers": "mat", "inv_widths": "mat", "gains": "mat", "s
           "work": "vec", "shaped": "flag", "gamma": "mat", "leak": "vec", "warmup_time": "num",
           "warmup_phi0": "num", "half_dt": "num", "composite": "flag", "c_lam": "num", "c_kappa": "num",
           "c_gamma": "mat", "c_warmup": "flag", "c_work": "vec", "c_Wc": "mat", "c_beta": "num",
-          "c_onset0": "num", "c_onset1": "num", "c_merge": "flag", "rows": "mat"}
+          "c_onset0": "num", "c_onset1": "num", "c_merge": "flag", "rows": "mat", "c_ulim": "vec"}
 
 
 def nf_pack(p: NFParams | NFPlainParams) -> np.ndarray:
@@ -724,7 +730,7 @@ def _unpack_full(P):
     return NFParams(_mat(P, 0), _mat(P, 1), _mat(P, 2), _mat(P, 3), P[12], P[15], P[18] != 0.0, P[21], int(P[24]),
                     P[27] != 0.0, _vec(P, 10), _vec(P, 11), P[36] != 0.0, _mat(P, 13), _vec(P, 14), P[45], P[48],
                     P[51], P[54] != 0.0, P[57], P[60], _mat(P, 21), P[66] != 0.0, _vec(P, 23), _mat(P, 24), P[75],
-                    P[78], P[81], P[84] != 0.0, _mat(P, 29))
+                    P[78], P[81], P[84] != 0.0, _mat(P, 29), _vec(P, 30))
 
 
 @nb.njit(cache=True)

@@ -73,6 +73,7 @@ class SLCParams(NamedTuple):
     Yh: np.ndarray        #: (n, p) scratch: Y_h
     axes: np.ndarray      #: (n, n, 12) scratch: S_j and c_j of every ancestor j in body i's frame
     eps: np.ndarray       #: (n,) scratch: the prediction error
+    ulim: np.ndarray      #: (n,) the actuators' torque limits (inf: none): tau_f filters u clipped at them
 
 
 def slc_state_size(n: int) -> int:
@@ -86,13 +87,13 @@ def slc_pack(p: SLCParams) -> np.ndarray:
     one array costs about 0.1 us, :class:`SLCParams` with its nested tuples (twelve arrays) about 0.4 us.
 
     Layout for ``n`` joints (:func:`_unpack`): ``\lambda_f``, then ``\Lambda``, ``K_D``, ``\Gamma``'s diagonal, ``R``,
-    ``eps``, the tree's frames (15 n), its base acceleration (6), the tracking law's scratch, ``Y_M``, ``Y_h``, ``axes``
-    and the tree's joint table (3 n integers, their bits).
+    ``eps``, the actuators' limits, the tree's frames (15 n), its base acceleration (6), the tracking law's
+    scratch, ``Y_M``, ``Y_h``, ``axes`` and the tree's joint table (3 n integers, their bits).
     """
     sl, tree = p.sl, p.sl.tree
     joints = np.ascontiguousarray(tree.joints, dtype=np.int64).ravel().view(np.float64)
-    parts = [np.array([p.lambda_f]), sl.Lambda, sl.K_D, sl.gamma, p.R, p.eps, tree.frames, tree.base_acceleration,
-             sl.work, p.YM, p.Yh, p.axes, joints]
+    parts = [np.array([p.lambda_f]), sl.Lambda, sl.K_D, sl.gamma, p.R, p.eps, p.ulim, tree.frames,
+             tree.base_acceleration, sl.work, p.YM, p.Yh, p.axes, joints]
     return np.concatenate([np.ascontiguousarray(a, dtype=np.float64).ravel() for a in parts])
 
 
@@ -112,6 +113,8 @@ def _unpack(P, n):
     o += n
     eps = P[o:o + n]
     o += n
+    ulim = P[o:o + n]
+    o += n
     frames = rows_view(P[o:o + 15 * n], n, 15)
     o += 15 * n
     base = P[o:o + 6]
@@ -126,7 +129,7 @@ def _unpack(P, n):
     o += 12 * n * n
     joints = rows_view(P[o:o + 3 * n].view(np.int64), n, 3)
     tree = KinematicTree(joints, frames, base)
-    return SLCParams(SLParams(Lambda, K_D, gamma, tree, work), P[0], R, YM, Yh, axes, eps)
+    return SLCParams(SLParams(Lambda, K_D, gamma, tree, work), P[0], R, YM, Yh, axes, eps, ulim)
 
 
 @nb.njit(cache=True, inline="always")
@@ -309,7 +312,7 @@ def slc_stage(s, k, B, R, dyn, P):
             j = J[j, 0]
     for j in range(n):
         eps[j] = p.R[j] * (eps[j] - x[t0 + j])             # R (W pi - tau_f)
-        dz[t0 + j] = lam * (u[j] - x[t0 + j])
+        dz[t0 + j] = lam * (min(max(u[j], -p.ulim[j]), p.ulim[j]) - x[t0 + j])  # the applied torque
         tau[j] = u[j] + ref[3, j]
     gamma = p.sl.gamma
     dpi = dz[z0:z0 + npar]
