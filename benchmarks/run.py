@@ -131,7 +131,9 @@ def nf_controller(arm, scenario):
     model_file, gains = ARMS[arm.name]
     if model_file is not None:
         return NFAdaptiveController(TSModel.load(DATA / model_file), **gains)
-    return make_controller("nf", arm, scenario=scenario, **gains)  # identified once, then from the model cache
+    # identified once, then from the model cache; the law (29) terms only (the reference loop's law): a shipped
+    # preset's composite term and Gamma off
+    return make_controller("nf", arm, scenario=scenario, composite=False, gamma=False, **gains)
 
 
 def floor_per_step(arm, steps: int) -> float:
