@@ -28,18 +28,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from nf_step_profile import CALLS, DURATION, _loop_steps, best, floor_per_step, per_call  # noqa: E402
+from nf_step_profile import CALLS, DURATION, _loop_steps, best, floor_per_step, per_call, step_pieces  # noqa: E402
 
 from nf_pin import make_controller  # noqa: E402
 from nf_pin.arm import Arm  # noqa: E402
-from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers  # noqa: E402
 from nf_pin.simulation import paper_scenario, simulate  # noqa: E402
-from nf_pin.simulation import simulator as sim  # noqa: E402
 
 BASELINES = ("rbf-nn", "dnn", "slotine-li-composite")
 
@@ -66,36 +63,9 @@ def whole_steps(sc, ctrls: dict, repeats: int) -> dict[str, tuple[float, float]]
 def calls_of_a_step(sc, ctrl, repeats: int) -> list[tuple[str, float]]:
     """The calls one step of ``ctrl`` makes from Python, each timed alone (seconds per step), and the law in a
     compiled loop."""
-    arm = sc.plant
     res = simulate(sc, ctrl)
-    kern = ctrl.kernel()
-    dt, n = 1e-3, arm.n
-    X0 = np.array(res.final_state, dtype=float)
-    N = X0.size
-    nc = N - kern.discrete
-    B = np.zeros(buffer_size(n, N))
-    X, Xs, _, _, tau = stage_buffers(B, n)
-    X[:] = X0
-    Xs[:] = X0
-    saved = B.copy()
-    a = np.zeros(n)
-    p = kern.with_dt(dt) if kern.with_dt is not None else kern.params
-    ref = sim._ReferenceWindow(sc, dt, n, 100, 100, 0.0, 0)
-    R = ref.R
-    law = sim._entry(kern.law, 0, 0, B, R, None, p)
-    state = sim._entry(sim._stage_state, 0, dt, B, a, n, nc)
-    rec_x, rec_tau = np.empty((1, 2 * n)), np.empty((1, n))
-    finish = sim._entry(sim._finish, dt, B, a, n, nc, 1e3, 1e3, rec_x, rec_tau, 0)
-    after = None if kern.after_step is None else sim._entry(kern.after_step, 0, B, R, p)
-    model, data = arm.model, arm.data
-    qs, vs = Xs[:n], Xs[n:2 * n]
-    calls = [("4 laws (Kernel.law, from Python)", 4, lambda: law(1, 3, B, R, None, p)),
-             ("4 pin.aba on the stage state", 4, lambda: pin.aba(model, data, qs, vs, tau)),
-             ("3 stage states (rk4_stage_state)", 3, lambda: state(1, dt, B, a, n, nc)),
-             ("finish (rk4_finish, the checks, the next stage 0)", 1,
-              lambda: finish(dt, B, a, n, nc, 1e3, 1e3, rec_x, rec_tau, -1))]
-    if after is not None:
-        calls.append(("after_step", 1, lambda: after(2, B, R, p)))
+    st = step_pieces(sc, ctrl, res)
+    kern, B, R, p, saved, N, calls = st.kern, st.B, st.R, st.p, st.saved, st.N, st.calls
     rows = []
     for name, count, fn in calls:
         rows.append((f"  {name}", count * per_call(fn, repeats)))

@@ -32,6 +32,7 @@ import argparse
 import os
 import sys
 import time
+from types import SimpleNamespace
 
 import numba as nb
 import numpy as np
@@ -126,6 +127,39 @@ def whole_step(sc, ctrl, repeats: int) -> tuple[float, float]:
     return wall, (long_cpu - short_cpu) / (steps - steps // 10)
 
 
+def step_pieces(sc, ctrl, res, after_name: str = "after_step") -> SimpleNamespace:
+    """The buffers and compiled entry points of one simulator step of ``ctrl`` on ``sc``, at the state the run
+    ``res`` reached (as the simulator makes them), and the calls of a step: ``(name, count, fn)``."""
+    arm, kern = sc.plant, ctrl.kernel()
+    dt, n = 1e-3, arm.n
+    X0 = np.array(res.final_state, dtype=float)
+    N = X0.size
+    nc = N - kern.discrete
+    B = np.zeros(buffer_size(n, N))
+    X, Xs, _, _, tau = stage_buffers(B, n)
+    X[:] = X0
+    Xs[:] = X0
+    saved = B.copy()
+    a = np.zeros(n)
+    p = kern.with_dt(dt) if kern.with_dt is not None else kern.params
+    R = sim._ReferenceWindow(sc, dt, n, 100, 100, 0.0, 0).R
+    law = sim._entry(kern.law, 0, 0, B, R, None, p)
+    state = sim._entry(sim._stage_state, 0, dt, B, a, n, nc)
+    rec_x, rec_tau = np.empty((1, 2 * n)), np.empty((1, n))
+    finish = sim._entry(sim._finish, dt, B, a, n, nc, 1e3, 1e3, rec_x, rec_tau, 0)
+    after = None if kern.after_step is None else sim._entry(kern.after_step, 0, B, R, p)
+    model, data = arm.model, arm.data
+    qs, vs = Xs[:n], Xs[n:2 * n]
+    calls = [("4 laws (Kernel.law, from Python)", 4, lambda: law(1, 3, B, R, None, p)),
+             ("4 pin.aba on the stage state", 4, lambda: pin.aba(model, data, qs, vs, tau)),
+             ("3 stage states (rk4_stage_state)", 3, lambda: state(1, dt, B, a, n, nc)),
+             ("finish (rk4_finish, the checks, the next stage 0)", 1,
+              lambda: finish(dt, B, a, n, nc, 1e3, 1e3, rec_x, rec_tau, -1))]
+    if after is not None:
+        calls.append((after_name, 1, lambda: after(2, B, R, p)))
+    return SimpleNamespace(B=B, X=X, R=R, p=p, saved=saved, X0=X0, N=N, nc=nc, kern=kern, calls=calls)
+
+
 def profile(arm_name: str, repeats: int) -> list[tuple[str, float]]:
     """Rows (what, seconds per RK4 step; nan: a text line) for the default nf on ``arm_name``."""
     arm = Arm.load(arm_name)
@@ -143,34 +177,10 @@ def profile(arm_name: str, repeats: int) -> list[tuple[str, float]]:
              ("floor: 4 pin.aba from Python", floor)]
 
     # the calls of one step, as the simulator makes them, on its buffers at the state the run reached
-    X0 = np.array(res.final_state, dtype=float)
-    N = X0.size
-    nc = N - kern.discrete
-    B = np.zeros(buffer_size(n, N))
-    X, Xs, _, _, tau = stage_buffers(B, n)
-    X[:] = X0
-    Xs[:] = X0
-    saved = B.copy()
-    a = np.zeros(n)
-    p = kern.with_dt(dt) if kern.with_dt is not None else kern.params
-    ref = sim._ReferenceWindow(sc, dt, n, 100, 100, 0.0, 0)
-    R = ref.R
-    law = sim._entry(kern.law, 0, 0, B, R, None, p)
-    state = sim._entry(sim._stage_state, 0, dt, B, a, n, nc)
-    rec_x, rec_tau = np.empty((1, 2 * n)), np.empty((1, n))
-    finish = sim._entry(sim._finish, dt, B, a, n, nc, 1e3, 1e3, rec_x, rec_tau, 0)
-    after = None if kern.after_step is None else sim._entry(kern.after_step, 0, B, R, p)
-    record = sim._recording(ctrl, kern, X, n, 1, False).record
-    model, data = arm.model, arm.data
-    qs, vs = Xs[:n], Xs[n:2 * n]
-    calls = [("4 laws (Kernel.law, from Python)", 4, lambda: law(1, 3, B, R, None, p)),
-             ("4 pin.aba on the stage state", 4, lambda: pin.aba(model, data, qs, vs, tau)),
-             ("3 stage states (rk4_stage_state)", 3, lambda: state(1, dt, B, a, n, nc)),
-             ("finish (rk4_finish, the checks, the next stage 0)", 1,
-              lambda: finish(dt, B, a, n, nc, 1e3, 1e3, rec_x, rec_tau, -1))]
-    if after is not None:
-        calls.append(("after_step (the composite memory's update)", 1, lambda: after(2, B, R, p)))
-    calls.append(("record the internals (record_every = 1)", 1, lambda: record(0)))
+    st = step_pieces(sc, ctrl, res, "after_step (the composite memory's update)")
+    B, R, saved, X0, N, nc = st.B, st.R, st.saved, st.X0, st.N, st.nc
+    record = sim._recording(ctrl, kern, st.X, n, 1, False).record
+    calls = st.calls + [("record the internals (record_every = 1)", 1, lambda: record(0))]
     total = 0.0
     for name, count, fn in calls:
         sec = count * per_call(fn, repeats)

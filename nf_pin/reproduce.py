@@ -240,17 +240,27 @@ def _share(grids: dict, scenario: str, result) -> None:
 def _batches(config: ReproduceConfig, tmp: Path, bar: Progress) -> tuple:
     """Everything that runs on the workers, in two batches of :func:`~nf_pin.runner.run_batch`: the
     identifications (each compiling its controller's kernels, the longest compilations of a fresh
-    install, one controller per worker), the property checks and the runs without a T-S model; then
+    install: one identification per NF kernel first, one per worker, the others after the runs, when their
+    kernel is in numba's cache), the property checks and the runs without a T-S model; then
     the NF runs on the models just saved, their kernels in numba's cache. Returns the property
     report, the identification summaries and the jobs with their outcomes (in job order)."""
     lock = tuple(config.lock_joints)
     model_paths = {c: tmp / f"model_{c}.npz" for c in config.controllers if CONTROLLERS[c].needs_model}
     jobs = _jobs(config, model_paths)
     first_run = {c: next(j for j in jobs if j.controller == c) for c in model_paths}
-    first = ([("identify", (config.arm, lock, c, _options(config, c), path, first_run[c]))
-              for c, path in model_paths.items()]
+    identifications = {c: ("identify", (config.arm, lock, c, _options(config, c), path, first_run[c]))
+                       for c, path in model_paths.items()}
+    # one compilation per NF kernel (the law with optional terms, or without): an identification whose kernel an
+    # earlier one compiles goes after the runs, so that two workers do not compile the same kernel at once
+    arm = nominal_arm(config.arm, lock)
+    kernels: dict = {}
+    for c in model_paths:
+        kernels.setdefault(bool(resolve(c, arm, preset=_options(config, c)).terms), c)
+    leaders = set(kernels.values())
+    first = ([identifications[c] for c in model_paths if c in leaders]
              + [("verify", (config.arm, lock, config.verify_samples, config.seed))]
-             + [("run", j) for j in jobs if j.model is None])
+             + [("run", j) for j in jobs if j.model is None]
+             + [identifications[c] for c in model_paths if c not in leaders])
     second = [("run", j) for j in jobs if j.model is not None]
     by_job: dict = {}
     grids: dict = {}
@@ -275,8 +285,9 @@ def _batches(config: ReproduceConfig, tmp: Path, bar: Progress) -> tuple:
     values = run_batch(first, fn=_task, executor=ProcessExecutor(config.jobs), on_result=done(first))
     if second:
         run_batch(second, fn=_task, executor=ProcessExecutor(config.jobs), on_result=done(second))
-    report = values[len(model_paths)]
-    identification = dict(zip(model_paths, values[:len(model_paths)]))
+    by_call = {id(call): value for call, value in zip(first, values)}
+    report = by_call[id(first[len(leaders)])]
+    identification = {c: by_call[id(identifications[c])] for c in model_paths}
     return report, identification, jobs, [by_job[id(j)] for j in jobs]
 
 

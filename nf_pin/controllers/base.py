@@ -219,9 +219,9 @@ class Controller(ABC):
             raise InvalidInputError(f"dt = {dt:g} s is above controller {self.name!r}'s largest stable RK4 step "
                                     f"{limit:.3g} s: use a smaller --dt (at most {limit:.2g} s)")
 
-    #: The torque limits the plant's actuators saturate at ((n,), ``inf`` where none), or None: an ideal plant. The
-    #: simulator sets them before a run (:meth:`set_actuator_limits`); a law that filters its own torque (the
-    #: composite terms' ``H[u]``) filters the torque the actuators apply, the command clipped at them.
+    #: The torque limits the plant's actuators saturate at ((n,), ``inf`` where none), or None: an ideal plant.
+    #: The simulator sets them before a run (:meth:`Controller.set_actuator_limits`); a law that filters its own
+    #: torque (the composite terms' ``H[u]``) filters the torque the actuators apply, the command clipped at them.
     actuator_limits: np.ndarray | None = None
 
     def set_actuator_limits(self, limits) -> None:
@@ -235,7 +235,18 @@ class Controller(ABC):
         self.actuator_limits = None if limits is None else np.array(limits, dtype=float)
 
     def applied_torque(self, u: np.ndarray) -> np.ndarray:
-        """The torque the actuators apply for the command ``u``: ``u`` clipped at :attr:`actuator_limits`."""
+        """The torque the actuators apply for the command ``u``: ``u`` clipped at :attr:`actuator_limits`.
+
+        Parameters
+        ----------
+        u : (n,) array
+            The commanded torque.
+
+        Returns
+        -------
+        (n,) array
+            ``clip(u, -limits, limits)``, or ``u`` itself on an ideal plant.
+        """
         lim = self.actuator_limits
         return u if lim is None else np.clip(u, -lim, lim)
 

@@ -56,6 +56,7 @@ from nf_pin.controllers.kernels.layout import (
     rank4_step,
     rows_view,
     stage_buffers,
+    stages_ran,
 )
 from nf_pin.controllers.kernels.layout import exp_poly as _exp_poly
 
@@ -322,11 +323,7 @@ def dnn_after_step(k, B, R, P):
     flag = na + 10 * n
     h = p.h
     sigma = p.sigma
-    ran = 0
-    for m in range(4):
-        if st[m, flag] != 0.0:
-            ran += 1
-    if ran == 4:
+    if stages_ran(st, flag) == 4:
         Ys = np.empty((4, na))  # the stages' Y in an array of its own: the compiler keeps it apart from the weights
         for m in range(4):
             for l in range(na):

@@ -20,7 +20,7 @@ from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
 __all__ = ["buffer_size", "stage_buffers", "rows_view", "borrowed", "dot", "exp_poly", "exp_into", "rank4_step",
-           "held_step"]
+           "held_step", "stages_ran"]
 
 
 def buffer_size(n: int, N: int) -> int:
@@ -131,6 +131,17 @@ def exp_into(x, out, bits):
         bits[k] = (np.int64(m) + 1023) << 52
     for k in range(x.shape[0]):
         out[k] = out[k] * e2[k]
+
+
+@nb.njit(cache=True, inline="always")  # typed at each call site: no compile of its own
+def stages_ran(stages, flag):
+    """How many of an RK4 step's four stages ran their law (``stages[m, flag] != 0``: the flag a stage sets when
+    it stores its inputs for the discrete state's step)."""
+    ran = 0
+    for m in range(4):
+        if stages[m, flag] != 0.0:
+            ran += 1
+    return ran
 
 
 @nb.njit(cache=True)

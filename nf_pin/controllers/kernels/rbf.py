@@ -38,7 +38,16 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from nf_pin.controllers.kernels.layout import borrowed, dot, exp_into, held_step, rank4_step, rows_view, stage_buffers
+from nf_pin.controllers.kernels.layout import (
+    borrowed,
+    dot,
+    exp_into,
+    held_step,
+    rank4_step,
+    rows_view,
+    stage_buffers,
+    stages_ran,
+)
 
 __all__ = ["RBFParams", "SHORT_ROWS", "rk4_coefficients", "rbf_workspace_size", "rbf_pack", "rbf_unpack",
            "rbf_law_into", "rbf_stage", "rbf_after_step", "rbf_internals"]
@@ -247,11 +256,7 @@ def rbf_after_step(k, B, R, P):
     st = p.stages
     flag = Nc + L + n
     rk = p.rk4
-    ran = 0
-    for m in range(4):
-        if st[m, flag] != 0.0:
-            ran += 1
-    if ran == 4:
+    if stages_ran(st, flag) == 4:
         drho = rk[20]       # rho - 1
         c0, c1, c2, c3 = rk[21], rk[22], rk[23], rk[24]
         o = Nc + L
