@@ -317,6 +317,7 @@ def test_a_drawn_suite_is_drawn_for_the_runs_duration(two_link):
     assert default == make_suite(two_link, "test", 6, 1) and all(t.duration == 50.0 for t in default)
 
 
+@pytest.mark.slow  # loads every shipped preset's arm (11 s)
 def test_the_shipped_presets_were_tuned_with_one_budget_and_resolve_on_their_arm():
     """nf_pin/presets/CONTROLLER-ARM.toml: each says the command that made it, the same budget for every one, and
     its settings resolve on its arm; bench takes a shipped preset by name."""
