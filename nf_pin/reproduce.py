@@ -257,8 +257,8 @@ def _batches(config: ReproduceConfig, tmp: Path, bar: Progress) -> tuple:
     for c in model_paths:
         kernels.setdefault(bool(resolve(c, arm, preset=_options(config, c)).terms), c)
     leaders = set(kernels.values())
-    first = ([identifications[c] for c in model_paths if c in leaders]
-             + [("verify", (config.arm, lock, config.verify_samples, config.seed))]
+    verify = ("verify", (config.arm, lock, config.verify_samples, config.seed))
+    first = ([identifications[c] for c in model_paths if c in leaders] + [verify]
              + [("run", j) for j in jobs if j.model is None]
              + [identifications[c] for c in model_paths if c not in leaders])
     second = [("run", j) for j in jobs if j.model is not None]
@@ -286,7 +286,7 @@ def _batches(config: ReproduceConfig, tmp: Path, bar: Progress) -> tuple:
     if second:
         run_batch(second, fn=_task, executor=ProcessExecutor(config.jobs), on_result=done(second))
     by_call = {id(call): value for call, value in zip(first, values)}
-    report = by_call[id(first[len(leaders)])]
+    report = by_call[id(verify)]
     identification = {c: by_call[id(identifications[c])] for c in model_paths}
     return report, identification, jobs, [by_job[id(j)] for j in jobs]
 
