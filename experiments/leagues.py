@@ -13,6 +13,15 @@ Three steps, each resumable, each a plain call of the ``nf-pin`` command line (r
     the paper's cases are three test tasks), then ``nf-pin bench ARM --tasks OUT/tasks/ARM
     --controllers ... --preset OUT/presets/*-ARM.toml --duration 50 --out OUT/bench/ARM --json``
     (resumable through the league's store; its JSON kept as ``OUT/bench/ARM.json``).
+``confirm``
+    For each arm: the tuned presets against their one alternative on a larger train split, ``nf-pin
+    tasks ARM --split train --n 50 --seed 0 --duration 50`` (the train distribution, never a test task):
+    ``nf`` and ``nf-identified`` with the composite term on, the preset in the other form of the term
+    (``composite.memory``: the integral form's beta against 0, the gradient form), which the tuner's factors
+    do not reach; the Slotine-Li baselines, their preset against their defaults. The alternative wins when it
+    tracks more tasks, or as many with a lower p90 (then a lower median). ``--write`` puts a winning form into
+    the nf presets (one header line says so); a baseline whose defaults win is reported. Every tuned
+    controller gets the same two candidates on the same split (``OUT/confirm.json``).
 ``report``
     From the leagues' JSON: per arm the league table and the criteria of a default law that holds on
     tasks it was not tuned on (:func:`criteria`), each PASS or FAIL with its numbers, into
@@ -42,9 +51,11 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import pyarrow.parquet as pq  # the league store's table format (a dependency of nf-pin)
+import tomllib
 
 from nf_pin.arm import Arm
 from nf_pin.atomic import write_atomically
+from nf_pin.controllers.presets import PRESETS
 from nf_pin.controllers.registry import CONTROLLERS
 from nf_pin.controllers.resolve import resolve
 from nf_pin.controllers.search_space import TUNABLE
@@ -304,6 +315,145 @@ def judge(args) -> int:
         print(f"{arm}: bench exit {rc} in {wall:.1f} s ({entry['computed']} runs computed, {entry['reused']} reused)"
               + (f": {entry['message']}" if rc else ""), flush=True)
         code = max(code, 1 if rc else 0)
+    return code
+
+
+# ------------------------------------------------------------------------------ confirm
+@dataclass(frozen=True)
+class Confirmation:
+    """The confirming train split: more tasks and longer runs than the tuning's, the same distribution."""
+
+    n: int = 50
+    seed: int = 0
+    duration: float = 50.0
+
+    def command(self, arm: str, out: Path) -> list:
+        return ["tasks", arm, "--split", "train", "--n", self.n, "--seed", self.seed,
+                "--duration", f"{self.duration:g}", "--out", out]
+
+    def text(self, arm: str) -> str:
+        return f"nf-pin tasks {arm} --split train --n {self.n} --seed {self.seed} --duration {self.duration:g}"
+
+
+#: The NF laws whose composite term has two forms (``composite.memory``: beta > 0 the integral form, 0 the gradient).
+COMPOSITE_FORMS = ("nf", "nf-identified")
+#: The marker of the header line ``--write`` puts into a preset.
+CONFIRMED = "# composite form confirmed on the train split"
+
+
+def composite_memory(text: str) -> float | None:
+    """The composite term's ``memory`` (beta, 1/s) a preset's text runs with; None when the term is off."""
+    settings = tomllib.loads(text).get("settings", {})
+    comp = settings.get("composite", {})
+    law = PRESETS["nf"].composite
+    if comp is False or (law is None and not comp):
+        return None
+    return float(comp.get("memory", law.memory if law is not None else 0.0))
+
+
+def with_memory(text: str, memory: float) -> str:
+    """The preset's text with ``[settings.composite] memory = ...`` set (added to the table, or the value replaced)."""
+    lines = text.splitlines()
+    try:
+        start = lines.index("[settings.composite]")
+    except ValueError:
+        raise SystemExit("leagues.py: the preset has no [settings.composite] table to set the memory in") from None
+    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("[")), len(lines))
+    body = [ln for ln in lines[start + 1:end] if not ln.startswith("memory =")]
+    while body and not body[-1].strip():
+        body.pop()
+    new = lines[:start + 1] + body + [f"memory = {memory!r}", ""] + lines[end:]
+    return "\n".join(new).rstrip("\n") + "\n"
+
+
+def _score(summary: dict) -> tuple:
+    """Order of the candidates: more tasks tracked, then a lower p90, then a lower median."""
+    return (-(summary["tracking_fraction"] or 0.0), summary["p90"], summary["median"])
+
+
+def confirm(args) -> int:
+    out = Path(args.out)
+    exe = nf_pin_executable()
+    presets_dir = Path(args.presets) if args.presets else out / "presets"
+    split = Confirmation(n=args.n, seed=args.seed, duration=args.duration)
+    log_path = out / "confirm.json"
+    record = read_json(log_path) or {"split": {"n": split.n, "seed": split.seed, "duration": split.duration},
+                                     "arms": {}}
+    controllers = known(args.controllers)
+    code = 0
+    for arm in args.arms:
+        tasks = out / "confirm" / "tasks" / arm
+        if not sorted(tasks.glob(f"{arm}-train-*.toml")):
+            rc, _, _ = run_command([exe, *split.command(arm, tasks)], out / "logs" / f"confirm-tasks-{arm}.log")
+            if rc:
+                print(f"{arm}: {split.text(arm)} failed: {tail(out / 'logs' / f'confirm-tasks-{arm}.log')}",
+                      file=sys.stderr)
+                code = max(code, rc)
+                continue
+        pairs: dict = {}  # controller -> (preset row, alternative row, what the alternative is)
+        files: list = []
+        defaults: list = []
+        for c in controllers:
+            preset = presets_dir / f"{c}-{arm}.toml"
+            if not preset.is_file():
+                continue
+            text = preset.read_text(encoding="utf-8")
+            if c in COMPOSITE_FORMS:
+                beta = composite_memory(text)
+                if beta is None:
+                    print(f"{arm}: {c}: the preset's composite term is off: one form, nothing to confirm")
+                    continue
+                law = PRESETS["nf"].composite
+                other = 0.0 if beta > 0 else (law.memory if law is not None else 1.5)
+                alt = out / "confirm" / "candidates" / f"{c}-{arm}-memory{other:g}.toml"
+                save(alt, with_memory(text, other))
+                files += [preset, alt]
+                pairs[c] = (f"{c}@{preset.stem}", f"{c}@{alt.stem}", f"composite.memory = {other:g}",
+                            beta, other)
+            elif c in TUNABLE:
+                files.append(preset)
+                defaults.append(c)
+                pairs[c] = (f"{c}@{preset.stem}", c, "the defaults", None, None)
+        if not pairs:
+            print(f"{arm}: no tuned preset in {presets_dir} to confirm")
+            continue
+        bench_out = out / "confirm" / "bench" / arm
+        cmd = [exe, "bench", arm, "--tasks", tasks, "--controllers", *(defaults or ["pd"]), "--preset", *files,
+               "--out", bench_out, "--json", "--quiet", "--force"]
+        cmd += ["--scheduler", args.scheduler] if args.scheduler else ["--workers", args.jobs]
+        print(f"{arm}: {shown(cmd)}", flush=True)
+        rc, wall, stdout = run_command(cmd, out / "logs" / f"confirm-{arm}.log")
+        if rc or not stdout.strip():
+            print(f"{arm}: bench exit {rc}: {tail(out / 'logs' / f'confirm-{arm}.log')}", file=sys.stderr)
+            code = max(code, 1)
+            continue
+        runs = json.loads(stdout).get("runs") or []
+        summary = {s["controller"]: s for s in summarise(league_rows(runs), row_names(runs), task_names(runs))}
+        entry: dict = {"command": shown(cmd), "wall_s": wall, "split": split.text(arm), "controllers": {}}
+        for c, (mine, alt, what, beta, other) in pairs.items():
+            a, b = summary[mine], summary[alt]
+            wins = _score(b) < _score(a)
+            numbers = {row: {k: s[k] for k in ("tracking_fraction", "median", "p90", "worst")}
+                       for row, s in ((mine, a), (alt, b))}
+            entry["controllers"][c] = {"preset": mine, "alternative": alt, "what": what, "alternative_wins": wins,
+                                       "numbers": numbers}
+            line = (f"{arm}: {c}: preset tracks {a['tracking_fraction']:.0%}, p90 {_g(a['p90'])}, median "
+                    f"{_g(a['median'])}; {what}: {b['tracking_fraction']:.0%}, p90 {_g(b['p90'])}, median "
+                    f"{_g(b['median'])}: {'the alternative' if wins else 'the preset'} wins")
+            print(line, flush=True)
+            if wins and beta is not None and args.write:
+                preset = presets_dir / f"{c}-{arm}.toml"
+                text = with_memory(preset.read_text(encoding="utf-8"), other)
+                head = (f"{CONFIRMED} ({split.text(arm)}): composite.memory = {other:g} against {beta:g}: tracks "
+                        f"{b['tracking_fraction']:.0%} / {a['tracking_fraction']:.0%}, p90 {_g(b['p90'])} / "
+                        f"{_g(a['p90'])}, median {_g(b['median'])} / {_g(a['median'])}")
+                lines = [ln for ln in text.splitlines() if not ln.startswith(CONFIRMED)]
+                at = next(i for i, ln in enumerate(lines) if not ln.startswith("#"))
+                save(preset, "\n".join(lines[:at] + [head] + lines[at:]) + "\n")
+                entry["controllers"][c]["written"] = str(preset)
+                print(f"{arm}: {c}: wrote composite.memory = {other:g} into {preset}")
+        record["arms"][arm] = entry
+        write_json(log_path, record)
     return code
 
 
@@ -701,7 +851,7 @@ def _runs(p: argparse.ArgumentParser) -> None:
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="leagues.py", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest="command", required=True, metavar="tune|judge|report")
+    sub = p.add_subparsers(dest="command", required=True, metavar="tune|judge|confirm|report")
     t = sub.add_parser("tune", help="tune every controller of --tune on every arm's train split, one budget")
     _common(t, arms_default=list(ARMS))
     t.add_argument("--tune", nargs="+", default=list(TUNED), metavar="NAME", help=f"(default: {' '.join(TUNED)})")
@@ -724,6 +874,15 @@ def parser() -> argparse.ArgumentParser:
     j.add_argument("--force", action="store_true",
                    help="bench --force: take over the arm's league folder when the rows changed (finished runs reused)")
     _runs(j)
+    c = sub.add_parser("confirm", help="the tuned presets against their one alternative on a 50-task train split")
+    _common(c, arms_default=list(ARMS))
+    c.add_argument("--controllers", nargs="+", default=list(TUNED), metavar="NAME",
+                   help=f"(default: {' '.join(TUNED)})")
+    c.add_argument("--n", type=int, default=Confirmation.n, metavar="N", help=f"train tasks ({Confirmation.n})")
+    c.add_argument("--seed", type=int, default=Confirmation.seed, metavar="S", help="seed of the split (0)")
+    c.add_argument("--duration", type=float, default=Confirmation.duration, metavar="T", help="seconds per run (50)")
+    c.add_argument("--write", action="store_true", help="put a winning composite form into the nf presets")
+    _runs(c)
     r = sub.add_parser("report", help="the league tables and the criteria per arm; exit 1 when one fails")
     _common(r, arms_default=None)
     r.add_argument("--docs", action="store_true", help=f"also write {DOCS_PAGE.relative_to(REPO)}")
@@ -731,7 +890,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--min-tasks", type=int, default=MIN_TEST_TASKS, metavar="N",
                    help=f"test-split tasks a league needs to count ({MIN_TEST_TASKS})")
     p.epilog = "commands:\n" + "".join(f"  {s.format_usage().removeprefix('usage: ')}"
-                                       for s in (t, j, r)) + (
+                                       for s in (t, j, c, r)) + (
         "\njudge runs `nf-pin tasks ARM --split test ...` and `nf-pin bench ARM --tasks OUT/tasks/ARM ...`")
     return p
 
@@ -745,7 +904,7 @@ def main(argv=None) -> int:
     if getattr(args, "duration", 1.0) <= 0:
         print("leagues.py: --duration must be > 0", file=sys.stderr)
         return 2
-    return {"tune": tune, "judge": judge, "report": report}[args.command](args)
+    return {"tune": tune, "judge": judge, "confirm": confirm, "report": report}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -265,3 +265,35 @@ def test_nf_identified_with_the_prior_is_judged_to_know_the_nominal_arm(monkeypa
     assert not v["nf-identified knows no nominal arm"].passed
     assert "grey-box" in v["nf-identified knows no nominal arm"].detail
     assert v["nf-identified beats PD on >= 95 % of the tasks"].passed
+
+
+def test_confirm_reads_and_sets_the_composite_form_of_a_preset_and_orders_candidates_by_tracking_then_p90():
+    import tomllib
+
+    from nf_pin.controllers.presets import PRESETS
+
+    shipped = (REPO / "nf_pin" / "presets" / "nf-ur5.toml").read_text(encoding="utf-8")
+    before = tomllib.loads(shipped)
+    law = PRESETS["nf"].composite.memory
+    memory = before["settings"]["composite"].get("memory", law)
+    assert leagues.composite_memory(shipped) == memory
+    gradient = leagues.with_memory(shipped, 0.0)
+    after = tomllib.loads(gradient)
+    assert leagues.composite_memory(gradient) == 0.0
+    # every other value and table is the preset's: only the memory differs
+    after["settings"]["composite"].pop("memory")
+    before["settings"]["composite"].pop("memory", None)
+    assert after == before
+    assert leagues.composite_memory(leagues.with_memory(gradient, 1.5)) == 1.5
+    assert leagues.with_memory(leagues.with_memory(gradient, 1.5), 0.0) == gradient  # the value replaced, not added
+    off = "controller = \"nf\"\n\n[settings]\ncomposite = false\n"
+    assert leagues.composite_memory(off) is None
+    assert leagues.composite_memory("controller = \"nf\"\n") == law  # the law's own form
+    with pytest.raises(SystemExit, match="no \\[settings.composite\\] table"):
+        leagues.with_memory("controller = \"nf\"\n[settings]\nK = 1.0\n", 0.0)
+
+    def s(tracking, p90, median):
+        return {"tracking_fraction": tracking, "p90": p90, "median": median}
+    ranked = sorted([s(0.98, 1e-4, 1e-5), s(1.0, 5e-3, 1e-3), s(1.0, 5e-4, 2e-3), s(1.0, 5e-4, 1e-4)],
+                    key=leagues._score)
+    assert ranked == [s(1.0, 5e-4, 1e-4), s(1.0, 5e-4, 2e-3), s(1.0, 5e-3, 1e-3), s(0.98, 1e-4, 1e-5)]
