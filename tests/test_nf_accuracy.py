@@ -262,11 +262,11 @@ def test_compiled_and_evaluate_runs_agree_with_the_recipe(arm, extra):
 
 @pytest.mark.slow
 def test_the_default_nf_reaches_the_issue_goal_on_fig2(arm):
-    """Issue 12's goal, fig2: last-10 s RMS at most 1e-3 rad per joint (measured 5.7e-5 / 7.1e-5; the recipe of
-    Sec. 11 1.7e-4 / 6.5e-5), below slotine-li (4.4e-3 / 2.8e-3)."""
+    """Issue 12's goal, fig2: last-10 s RMS at most 1e-3 rad per joint (measured 7.3e-7 / 4.6e-7 with the preset
+    nf-two_link; the recipe of Sec. 11 1.7e-4 / 6.5e-5), below slotine-li (4.4e-3 / 2.8e-3)."""
     sc = paper_scenario("fig2", arm, duration=50.0)
     m = tracking_metrics(simulate(sc, make_controller("nf", arm, scenario=sc)))
-    assert max(m.rms_last10) < 1e-3 and min(m.rms_last10) > 1e-6
+    assert max(m.rms_last10) < 1e-3 and min(m.rms_last10) > 1e-8
 
 
 @pytest.mark.slow  # a 7 s NF run through the CLI

@@ -264,14 +264,15 @@ def test_the_composite_law_beats_the_recipe_on_fig4_in_12_s(model, arm):
 @pytest.mark.slow  # three 50 s runs
 def test_the_default_nf_reaches_the_issue_goal_on_every_scenario(arm):
     """Last-10 s RMS at most 1e-3 rad per joint on fig2, fig3, fig4 with the default (the preset nf-two_link, tuned
-    on train tasks only; measured (7.1e-6, 8.1e-6), (7.2e-6, 2.1e-5), (1.9e-5, 3.7e-5)), below rbf-nn's fig4
-    (0.0081, 0.0029)."""
+    on train tasks only, its composite term in the gradient form confirmed on the 50-task train split; measured
+    (7.3e-7, 4.6e-7), (2.4e-5, 1.3e-4), (4.5e-5, 1.3e-4)), below rbf-nn's fig4 (0.0081, 0.0029); above 1e-8 (the
+    controller does not know the plant)."""
     for name in ("fig2", "fig3", "fig4"):
         sc = paper_scenario(name, arm, duration=50.0)
         res = simulate(sc, make_controller("nf", arm, scenario=sc), record_every=10)
         s = res.t >= 40.0
         last = np.sqrt(np.mean((res.q[s] - res.q_desired[s]) ** 2, axis=0))
-        assert np.all(last < 1e-3) and np.all(last > 1e-6), (name, last)
+        assert np.all(last < 1e-3) and np.all(last > 1e-8), (name, last)
 
 
 @pytest.mark.parametrize("law", ["nf", "slotine-li-composite"])

@@ -133,8 +133,8 @@ def test_the_after_step_advances_the_memory_from_the_midpoint_stage():
 def _gap(dt: float):
     arm = Arm.load("two_link")
     sc = paper_scenario("fig4", arm, duration=2.0)
-    c = make_controller("nf", arm, scenario=sc)
-    assert c.composite is not None and c.composite["memory"] > 0
+    c = make_controller("nf", arm, scenario=sc, composite={"memory": 1.5})  # the integral form (the law's own)
+    assert c.composite is not None and c.composite["memory"] == 1.5
     a = simulate(sc, c, dt=dt)
     b = simulate(sc, Evaluated(c), dt=dt)
     assert not a.diverged and not b.diverged

@@ -12,9 +12,12 @@ import tracemalloc
 
 import pytest
 
+from nf_pin.arm import Arm
 from nf_pin.cli.main import main
+from nf_pin.fuzzy import TSModel
 from nf_pin.reproduce import _run
-from nf_pin.runner import Job, run_job
+from nf_pin.runner import Job, make_controller, run_job
+from nf_pin.simulation import paper_scenario
 
 EXPECTED = ["fig2.png", "fig3.png", "fig4.png", "comparison_fig2.png", "comparison_fig3.png",
             "comparison_fig4.png", "torques_fig2.png", "torques_fig3.png", "torques_fig4.png",
@@ -198,6 +201,9 @@ def test_default_nf_run_records_no_state_and_keeps_condition_30():
     assert mine["holds"] == recorded["holds"] and mine["K_m"] == recorded["K_m"]
     for key in ("V_max", "rhs", "margin", "M_G"):
         assert mine[key] == pytest.approx(recorded[key], rel=1e-10), key
-    # 1000 recorded samples of the composite law's 1946 state numbers: 15.6 MB
-    assert peaks[1] - peaks[0] > 10e6, peaks
+    # run_job records z at every one of the 1000 steps: at least 0.8 x 1000 x the state's numbers x 8 bytes more
+    # than the plain run (the default's 242 numbers on this arm: 1.9 MB; measured 3.4 MB)
+    arm = Arm.load("two_link")
+    nz = make_controller("nf", arm, model=TSModel.load(job.model), scenario=paper_scenario("fig3", arm)).state_size
+    assert peaks[1] - peaks[0] > 0.8 * 1000 * nz * 8, (peaks, nz)
     assert outcomes[0].result.controller_states is None

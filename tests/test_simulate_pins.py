@@ -16,10 +16,12 @@ plant and on the realistic one: measurement noise, sampled control held over 2 m
 saturation below what fig4 asks, viscous + Coulomb friction.
 
 The NF runs (``nf_fig3``, ``nf_fig4_real``, ``nf_fig4_real_eval``) hold the default ``nf`` as it resolves on the
-two-link arm now (the shipped preset nf-two_link, the composite memory advanced once per step): they were
+two-link arm now (the shipped preset nf-two_link): they were
 recorded again when the default changed, with every other run of the file bit-identical to its record; the two
 realistic ones again when the composite term's torque filter took the applied (saturated) torque instead of the
-command (``q`` over their first second unchanged: the term's onset is later; its filter states changed).
+command (``q`` over their first second unchanged: the term's onset is later; its filter states changed), and
+again when the preset took the composite term's gradient form (``composite.memory = 0``, confirmed on the
+50-task train split: ``experiments/leagues.py confirm``), every other run bit-identical.
 The NF controller is built by :func:`nf_pin.runner.make_controller` on the stored T-S model
 (``reference_nf_model.npz``), so the run does not depend on identification; its task-fitted
 ``W(0)`` is a least-squares fit whose last digits depend on the CPU's BLAS (see
