@@ -371,6 +371,36 @@ def _score(summary: dict) -> tuple:
     return (-(summary["tracking_fraction"] or 0.0), summary["p90"], summary["median"])
 
 
+def confirmed_defaults(record: dict, arm: str) -> frozenset:
+    """The baselines whose defaults beat their preset on ``arm`` in ``confirm`` (its ``confirm.json`` record)."""
+    entry = (record.get("arms") or {}).get(arm) or {}
+    return frozenset(c for c, x in (entry.get("controllers") or {}).items()
+                     if x.get("alternative_wins") and x.get("what") == "the defaults")
+
+
+def _inf(v):
+    """A quantile of the JSON: ``null`` is a non-finite one (a task not tracked)."""
+    return math.inf if v is None else v
+
+
+def confirmation_table(record: dict, arms) -> list:
+    """The lines of the report's table of ``confirm``: per arm and tuned controller, both candidates' numbers."""
+    split = record.get("split") or {}
+    lines = [f"Confirmation (`leagues.py confirm`): each tuned preset against its one alternative on the train "
+             f"split of {split.get('n')} tasks (seed {split.get('seed')}, {split.get('duration')} s); the chosen "
+             "candidate is the row the criteria judge (the NF forms are written into the presets).", "",
+             "| arm | controller | candidate | tracks | p90 | median | chosen |", "|---|---|---|---:|---:|---:|---|"]
+    for arm in arms:
+        for c, x in ((record["arms"].get(arm) or {}).get("controllers") or {}).items():
+            for row, v in x["numbers"].items():
+                chosen = (row == x["alternative"]) == bool(x["alternative_wins"])
+                tracks = v.get("tracking_fraction")
+                lines.append(f"| {arm} | {c} | {'preset' if row == x['preset'] else x['what']} | "
+                             f"{'-' if tracks is None else f'{100 * tracks:.0f} %'} | {_g(_inf(v.get('p90')))} | "
+                             f"{_g(_inf(v.get('median')))} | {'yes' if chosen else ''} |")
+    return lines + [""]
+
+
 def confirm(args) -> int:
     out = Path(args.out)
     exe = nf_pin_executable()
@@ -527,14 +557,15 @@ def nf_identified_prior(arm: str) -> str:
 
 
 def criteria(arm: str, runs: list, *, paper_tasks=PAPER_TASKS, min_tasks: int = MIN_TEST_TASKS,
-             expected_tasks: int | None = None) -> list:
+             expected_tasks: int | None = None, confirmed_defaults=frozenset()) -> list:
     """The criteria of ``arm``'s league (the JSON's ``runs`` of ``nf-pin bench``), each a :class:`Criterion`.
 
     - the league is complete (every row on every task, no failed run, ``expected_tasks`` test-split tasks
       when given: the split ``judge`` wrote) on >= ``min_tasks`` test tasks;
     - ``nf`` never diverges and tracks every task;
     - ``nf`` beats PD (the default ``pd`` row) on every task (max-joint last-10 s RMS, strictly below);
-    - ``nf``'s median below the tuned ``slotine-li``'s and ``slotine-li-composite``'s (their ``@`` rows);
+    - ``nf``'s median below the tuned ``slotine-li``'s and ``slotine-li-composite``'s (their ``@`` rows; the
+      default row of one in ``confirmed_defaults``, whose defaults beat its preset in ``confirm``);
     - ``nf``'s p90 within 2x of the better of those two's p90;
     - ``nf-identified`` knows no nominal arm (its identification takes no consequent prior);
     - ``nf-identified`` beats PD on >= 95 % of the tasks;
@@ -578,7 +609,8 @@ def criteria(arm: str, runs: list, *, paper_tasks=PAPER_TASKS, min_tasks: int = 
         {"not_beaten": not_beaten, "tasks": len(tasks)}))
 
     nf_row = table.get("nf", {})
-    sl = {c: tuned_row(rows, c, arm) for c in ("slotine-li", "slotine-li-composite")}
+    sl = {c: c if c in confirmed_defaults and c in rows else tuned_row(rows, c, arm)
+          for c in ("slotine-li", "slotine-li-composite")}  # a baseline whose defaults won `confirm`: them
     absent = [c for c, label in sl.items() if label is None]
     med = {c: table[label]["median"] for c, label in sl.items() if label is not None}
     p90 = {c: table[label]["p90"] for c, label in sl.items() if label is not None}
@@ -760,6 +792,7 @@ def report(args) -> int:
     out = Path(args.out)
     judged = read_json(out / "judge.json").get("arms", {})
     tuned = read_json(out / "tune.json")
+    confirmed = read_json(out / "confirm.json")
     arms = args.arms or list(judged)
     verdicts: dict = {}
     sections: list = []
@@ -772,7 +805,8 @@ def report(args) -> int:
             crit = [Criterion("league exists", False, f"no league output {out / 'bench' / f'{arm}.json'} "
                                                       "(run `judge`)")]
         else:
-            crit = criteria(arm, runs, min_tasks=args.min_tasks, expected_tasks=entry.get("n"))
+            crit = criteria(arm, runs, min_tasks=args.min_tasks, expected_tasks=entry.get("n"),
+                            confirmed_defaults=confirmed_defaults(confirmed, arm))
             crit.append(one_budget([Path(f) for f in entry.get("presets", [])], row_names(runs)))
             table = league_table(runs, effort_ratios(out / "bench" / arm))
         verdicts[arm] = crit
@@ -804,7 +838,8 @@ def report(args) -> int:
     if small:
         head += [f"**Not the full-size run** ({'; '.join(small)}): an example of the page, not a verdict.", ""]
     head += ["The criteria judge the `nf` row (what `nf` resolves to on the arm) and the tuned rows "
-             "`CONTROLLER@CONTROLLER-ARM` of Slotine-Li (the same budget); the other `@` rows are shown only.", ""]
+             "`CONTROLLER@CONTROLLER-ARM` of Slotine-Li (the same budget; the default row where its defaults beat "
+             "the preset in the confirmation below); the other `@` rows are shown only.", ""]
     if budget:
         b = Budget(**budget)
         head += [f"Tuning budget (every tuned controller, every arm): {b.text()}.", ""]
@@ -814,6 +849,8 @@ def report(args) -> int:
                  f"{v['wall_s']:.0f} s | `{v['command']}` |" for k, v in sorted(tuned["runs"].items())]
         head += [f"| total | | | {sum(v['wall_s'] for v in tuned['runs'].values()):.0f} s | |"]
         head.append("")
+    if confirmed.get("arms"):
+        head += confirmation_table(confirmed, arms)
     if judged:
         head += ["Judging commands:", "", "```sh"]
         head += [c for a in arms for c in judged.get(a, {}).get("commands", [])]

@@ -297,3 +297,26 @@ def test_confirm_reads_and_sets_the_composite_form_of_a_preset_and_orders_candid
     ranked = sorted([s(0.98, 1e-4, 1e-5), s(1.0, 5e-3, 1e-3), s(1.0, 5e-4, 2e-3), s(1.0, 5e-4, 1e-4)],
                     key=leagues._score)
     assert ranked == [s(1.0, 5e-4, 1e-4), s(1.0, 5e-4, 2e-3), s(1.0, 5e-3, 1e-3), s(0.98, 1e-4, 1e-5)]
+
+
+def test_a_baseline_whose_defaults_won_the_confirmation_is_compared_by_its_default_row():
+    values = _passing()
+    for t in SPLIT + PAPER:
+        values[(t, "slotine-li")] = 0.005  # the default row: below nf's 0.01-0.02
+    record = {"arms": {ARM: {"controllers": {
+        "slotine-li": {"alternative_wins": True, "what": "the defaults"},
+        "slotine-li-composite": {"alternative_wins": False, "what": "the defaults"},
+        "nf": {"alternative_wins": True, "what": "composite.memory = 0"}}}}}
+    assert leagues.confirmed_defaults(record, ARM) == {"slotine-li"}
+    assert leagues.confirmed_defaults(record, "ur5") == frozenset()
+    median = "nf median below"
+    assert _by_start(_verdicts(values), median).passed  # the tuned row (0.02) is above nf's median
+    crit = _by_start(_verdicts(values, confirmed_defaults=leagues.confirmed_defaults(record, ARM)), median)
+    assert not crit.passed and "slotine-li 0.005" in crit.detail, crit.detail
+    lines = leagues.confirmation_table({"split": {"n": 50, "seed": 0, "duration": 50.0}, "arms": {ARM: {"controllers": {
+        "slotine-li": {"preset": SL, "alternative": "slotine-li", "what": "the defaults", "alternative_wins": True,
+                       "numbers": {SL: {"tracking_fraction": 0.9, "median": 0.01, "p90": None},
+                                   "slotine-li": {"tracking_fraction": 1.0, "median": 0.02, "p90": 0.03}}}}}}},
+        [ARM])
+    assert "| two_link | slotine-li | preset | 90 % | inf | 0.01 |  |" in lines
+    assert "| two_link | slotine-li | the defaults | 100 % | 0.03 | 0.02 | yes |" in lines
