@@ -46,12 +46,12 @@ import shutil
 import subprocess
 import sys
 import time
+import tomllib
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pyarrow.parquet as pq  # the league store's table format (a dependency of nf-pin)
-import tomllib
 
 from nf_pin.arm import Arm
 from nf_pin.atomic import write_atomically
@@ -157,7 +157,7 @@ def write_json(path: Path, obj) -> None:
 
 
 def utc_now() -> str:
-    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def known(controllers, *, tunable: bool = False) -> list:

@@ -266,9 +266,8 @@ def test_shipped_urdfs_are_package_data():
     """The arms loaded by name live inside the package and match pyproject's package-data globs (a wheel,
     not only an editable install, carries them); the repository's urdf/ links to the same files."""
     import fnmatch
-    from pathlib import Path
-
     import tomllib
+    from pathlib import Path
 
     import nf_pin
     from nf_pin.arm.model import SHIPPED_URDFS

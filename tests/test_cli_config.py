@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import json
+import tomllib
 
 import pytest
-import tomllib
 
 from nf_pin.cli.main import main
 from nf_pin.controllers.presets import PRESETS

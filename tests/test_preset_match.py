@@ -3,11 +3,11 @@
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
-import tomllib
 
 import nf_pin.controllers.resolve as resolve_module
 from nf_pin.arm import Arm

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import json
 import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
-import tomllib
 
 from nf_pin import Arm, make_controller, simulate
 from nf_pin.cli.main import main

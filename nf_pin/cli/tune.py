@@ -16,7 +16,7 @@ import argparse
 import contextlib
 import shlex
 import sys
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
@@ -160,7 +160,7 @@ def run(args) -> int:
               f"{best.value:.4g}, statuses {', '.join(best.statuses)}): no preset written; give more --trials or "
               "check the controller on these tasks", file=sys.stderr)
         return 1
-    date = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    date = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     if args.tasks:
         where = f"--tasks {args.tasks}"
     else:

@@ -22,12 +22,11 @@ resolve to the same settings.
 from __future__ import annotations
 
 import inspect
+import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from functools import lru_cache
 from pathlib import Path
-
-import tomllib
 
 from nf_pin.controllers.gains import NF_SLOPE, fingerprint_matches, gain_rule, is_paper_arm, nf_gain_rule
 from nf_pin.controllers.presets import PRESETS, preset_settings

@@ -42,11 +42,11 @@ import hashlib
 import itertools
 import json
 import math
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import tomllib
 
 from nf_pin.arm import Arm
 from nf_pin.checks import is_number

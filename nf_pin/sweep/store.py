@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import csv
 import json
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pyarrow as pa
@@ -327,4 +327,4 @@ def _csv_cell(v):
 
 def utc_now() -> datetime:
     """The current time, for the ``finished_at`` column."""
-    return datetime.now(timezone.utc)
+    return datetime.now(UTC)

@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
-import tomllib
 
 from nf_pin.checks import is_number, suggest
 from nf_pin.controllers.trajectory import SinusoidTrajectory, paper_initial_state, paper_trajectory
