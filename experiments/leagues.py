@@ -16,9 +16,10 @@ Three steps, each resumable, each a plain call of the ``nf-pin`` command line (r
 ``confirm``
     For each arm: the tuned presets against their one alternative on a larger train split, ``nf-pin
     tasks ARM --split train --n 50 --seed 0 --duration 50`` (the train distribution, never a test task):
-    ``nf`` and ``nf-identified`` with the composite term on, the preset in the other form of the term
-    (``composite.memory``: the integral form's beta against 0, the gradient form), which the tuner's factors
-    do not reach; the Slotine-Li baselines, their preset against their defaults. The alternative wins when it
+    ``nf`` and ``nf-identified``, the preset in the other form of the composite term (``composite.memory``: the
+    integral form's beta against 0, the gradient form), which the tuner's factors do not reach, or with the
+    term on in the gradient form where the preset has it off; the Slotine-Li baselines, their preset against
+    their defaults. The alternative wins when it
     tracks more tasks, or as many with a lower p90 (then a lower median). ``--write`` puts a winning form into
     the nf presets (one header line says so); a baseline whose defaults win is reported. Every tuned
     controller gets the same two candidates on the same split (``OUT/confirm.json``).
@@ -354,16 +355,23 @@ def composite_memory(text: str) -> float | None:
 def with_memory(text: str, memory: float) -> str:
     """The preset's text with ``[settings.composite] memory = ...`` set (added to the table, or the value replaced)."""
     lines = text.splitlines()
-    try:
-        start = lines.index("[settings.composite]")
-    except ValueError:
-        raise SystemExit("leagues.py: the preset has no [settings.composite] table to set the memory in") from None
+    if "[settings.composite]" not in lines:  # the table, before the [arm] table (or at the end)
+        at = lines.index("[arm]") if "[arm]" in lines else len(lines)
+        lines = lines[:at] + ["[settings.composite]", ""] + lines[at:]
+    start = lines.index("[settings.composite]")
     end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("[")), len(lines))
     body = [ln for ln in lines[start + 1:end] if not ln.startswith("memory =")]
     while body and not body[-1].strip():
         body.pop()
     new = lines[:start + 1] + body + [f"memory = {memory!r}", ""] + lines[end:]
     return "\n".join(new).rstrip("\n") + "\n"
+
+
+def composite_on(text: str) -> str:
+    """The preset's text with its composite term on, in the gradient form (``composite = false`` dropped, ``memory
+    = 0``); its other values the law's (a switched-off term keeps none of its factors)."""
+    lines = [ln for ln in text.splitlines() if ln.strip() != "composite = false"]
+    return with_memory("\n".join(lines) + "\n", 0.0)
 
 
 def _score(summary: dict) -> tuple:
@@ -430,8 +438,11 @@ def confirm(args) -> int:
             text = preset.read_text(encoding="utf-8")
             if c in COMPOSITE_FORMS:
                 beta = composite_memory(text)
-                if beta is None:
-                    print(f"{arm}: {c}: the preset's composite term is off: one form, nothing to confirm")
+                if beta is None:  # the term off: the alternative is the term on, in the gradient form
+                    alt = out / "confirm" / "candidates" / f"{c}-{arm}-composite-on.toml"
+                    save(alt, composite_on(text))
+                    files += [preset, alt]
+                    pairs[c] = (f"{c}@{preset.stem}", f"{c}@{alt.stem}", "composite on, memory = 0", None, None)
                     continue
                 law = PRESETS["nf"].composite
                 other = 0.0 if beta > 0 else (law.memory if law is not None else 1.5)
@@ -471,17 +482,20 @@ def confirm(args) -> int:
                     f"{_g(a['median'])}; {what}: {b['tracking_fraction']:.0%}, p90 {_g(b['p90'])}, median "
                     f"{_g(b['median'])}: {'the alternative' if wins else 'the preset'} wins")
             print(line, flush=True)
-            if wins and beta is not None and args.write:
+            if wins and c in COMPOSITE_FORMS and args.write:
                 preset = presets_dir / f"{c}-{arm}.toml"
-                text = with_memory(preset.read_text(encoding="utf-8"), other)
-                head = (f"{CONFIRMED} ({split.text(arm)}): composite.memory = {other:g} against {beta:g}: tracks "
+                old_text = preset.read_text(encoding="utf-8")
+                text = with_memory(old_text, other) if beta is not None else composite_on(old_text)
+                against = f"composite.memory = {other:g} against {beta:g}" if beta is not None else \
+                    "the composite term on, composite.memory = 0, against off"
+                head = (f"{CONFIRMED} ({split.text(arm)}): {against}: tracks "
                         f"{b['tracking_fraction']:.0%} / {a['tracking_fraction']:.0%}, p90 {_g(b['p90'])} / "
                         f"{_g(a['p90'])}, median {_g(b['median'])} / {_g(a['median'])}")
                 lines = [ln for ln in text.splitlines() if not ln.startswith(CONFIRMED)]
                 at = next(i for i, ln in enumerate(lines) if not ln.startswith("#"))
                 save(preset, "\n".join(lines[:at] + [head] + lines[at:]) + "\n")
                 entry["controllers"][c]["written"] = str(preset)
-                print(f"{arm}: {c}: wrote composite.memory = {other:g} into {preset}")
+                print(f"{arm}: {c}: wrote {what} into {preset}")
         record["arms"][arm] = entry
         write_json(log_path, record)
     return code

@@ -289,8 +289,12 @@ def test_confirm_reads_and_sets_the_composite_form_of_a_preset_and_orders_candid
     off = "controller = \"nf\"\n\n[settings]\ncomposite = false\n"
     assert leagues.composite_memory(off) is None
     assert leagues.composite_memory("controller = \"nf\"\n") == law  # the law's own form
-    with pytest.raises(SystemExit, match="no \\[settings.composite\\] table"):
-        leagues.with_memory("controller = \"nf\"\n[settings]\nK = 1.0\n", 0.0)
+    # a preset with the term off: on, in the gradient form, the table added before [arm]; nothing else changes
+    off_preset = "controller = \"nf\"\n\n[settings]\nK = 1.0\ncomposite = false\n\n[arm]\njoints = 2\n"
+    on = leagues.composite_on(off_preset)
+    assert leagues.composite_memory(off_preset) is None and leagues.composite_memory(on) == 0.0
+    parsed = tomllib.loads(on)
+    assert parsed["settings"] == {"K": 1.0, "composite": {"memory": 0.0}} and parsed["arm"] == {"joints": 2}
 
     def s(tracking, p90, median):
         return {"tracking_fraction": tracking, "p90": p90, "median": median}
