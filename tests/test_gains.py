@@ -234,6 +234,7 @@ def _nf_rule_by_hand(M: np.ndarray, workspace=(), margin: float = 1.0, coupled: 
     return K * min(1.0, coupled / rate)
 
 
+@pytest.mark.slow  # 1.5 s: the rule over z1's workspace samples
 def test_the_nf_default_on_z1_is_its_formula():
     """z1 (no shipped preset): K from the formula on Pinocchio's CRBA at home and over the workspace, r = 36, the
     rates of the a = 80 / 6.26 rule; no cap binds, the floor does on the wrist; the coupled loop inside RK4."""

@@ -92,6 +92,7 @@ def _close(got, expected, rtol=1e-10, what=""):
     np.testing.assert_allclose(got, expected, rtol=0, atol=rtol * scale, err_msg=what)
 
 
+@pytest.mark.slow  # 1.4 s: loads every shipped arm
 def test_the_trees_cover_every_arm_and_refuse_other_joints():
     for label in MODEL_LABELS:
         model = model_of(label)

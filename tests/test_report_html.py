@@ -154,6 +154,7 @@ def test_kinematic_tree_refuses_multi_dof_joints(two_link):
 
 
 # ------------------------------------------------------------------------------------- browser
+@pytest.mark.slow  # 2.8 s in the browser; test_page_seeks_from_the_url keeps a browser test in the fast tier
 def test_page_renders_with_no_request_and_no_error(browser, page_path, tmp_path):
     url = page_path.as_uri()
     page = _open(browser, url + "#t=2&scenario=fig2")

@@ -157,6 +157,7 @@ def test_the_preset_text_is_toml_make_controller_takes(two_link):
     assert c.R.tolist() == [1e-3, 1e-3] and c.gamma[0] == 0.25
 
 
+@pytest.mark.slow  # 1.4 s: two studies of 3 trials
 def test_a_study_is_reproducible_and_its_default_trial_is_the_direct_run(two_link):
     """Three trials x two train tasks, 6 s: the same seed gives the same trials; trial 0 (the defaults) scores what
     the default PD scores when its runs are made directly (the task's scenario, make_controller, simulate)."""
