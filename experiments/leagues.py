@@ -19,10 +19,10 @@ Three steps, each resumable, each a plain call of the ``nf-pin`` command line (r
     ``nf`` and ``nf-identified``, the preset in the other form of the composite term (``composite.memory``: the
     integral form's beta against 0, the gradient form), which the tuner's factors do not reach, or with the
     term on in the gradient form where the preset has it off; the Slotine-Li baselines, their preset against
-    their defaults. The alternative wins when it
-    tracks more tasks, or as many with a lower p90 (then a lower median). ``--write`` puts a winning form into
-    the nf presets (one header line says so); a baseline whose defaults win is reported. Every tuned
-    controller gets the same two candidates on the same split (``OUT/confirm.json``).
+    their defaults. The alternative wins when it tracks more tasks, or as many with a lower p90 (then a lower
+    median). ``--write`` puts a winning form into the nf presets (one header line says so); a baseline whose
+    defaults win is judged by its default row (``report``). Every tuned controller gets two candidates on the
+    same split (``OUT/confirm.json``).
 ``report``
     From the leagues' JSON: per arm the league table and the criteria of a default law that holds on
     tasks it was not tuned on (:func:`criteria`), each PASS or FAIL with its numbers, into
