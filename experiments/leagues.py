@@ -338,6 +338,8 @@ class Confirmation:
 
 #: The NF laws whose composite term has two forms (``composite.memory``: beta > 0 the integral form, 0 the gradient).
 COMPOSITE_FORMS = ("nf", "nf-identified")
+#: What a baseline's alternative is (its row the registry name alone), as ``confirm.json`` records it.
+DEFAULTS = "the defaults"
 #: The marker of the header line ``--write`` puts into a preset.
 CONFIRMED = "# composite form confirmed on the train split"
 
@@ -383,7 +385,7 @@ def confirmed_defaults(record: dict, arm: str) -> frozenset:
     """The baselines whose defaults beat their preset on ``arm`` in ``confirm`` (its ``confirm.json`` record)."""
     entry = (record.get("arms") or {}).get(arm) or {}
     return frozenset(c for c, x in (entry.get("controllers") or {}).items()
-                     if x.get("alternative_wins") and x.get("what") == "the defaults")
+                     if x.get("alternative_wins") and x.get("what") == DEFAULTS)
 
 
 def _inf(v):
@@ -428,7 +430,7 @@ def confirm(args) -> int:
                       file=sys.stderr)
                 code = max(code, rc)
                 continue
-        pairs: dict = {}  # controller -> (preset row, alternative row, what the alternative is)
+        pairs: dict = {}  # controller -> (preset row, alternative row, what the alternative is, its preset text)
         files: list = []
         defaults: list = []
         for c in controllers:
@@ -439,22 +441,20 @@ def confirm(args) -> int:
             if c in COMPOSITE_FORMS:
                 beta = composite_memory(text)
                 if beta is None:  # the term off: the alternative is the term on, in the gradient form
-                    alt = out / "confirm" / "candidates" / f"{c}-{arm}-composite-on.toml"
-                    save(alt, composite_on(text))
-                    files += [preset, alt]
-                    pairs[c] = (f"{c}@{preset.stem}", f"{c}@{alt.stem}", "composite on, memory = 0", None, None)
-                    continue
-                law = PRESETS["nf"].composite
-                other = 0.0 if beta > 0 else (law.memory if law is not None else 1.5)
-                alt = out / "confirm" / "candidates" / f"{c}-{arm}-memory{other:g}.toml"
-                save(alt, with_memory(text, other))
+                    alt_text, stem = composite_on(text), f"{c}-{arm}-composite-on"
+                    what = "the composite term on, composite.memory = 0, against off"
+                else:
+                    law = PRESETS["nf"].composite
+                    other = 0.0 if beta > 0 else (law.memory if law is not None else 1.5)
+                    alt_text, stem = with_memory(text, other), f"{c}-{arm}-memory{other:g}"
+                    what = f"composite.memory = {other:g} against {beta:g}"
+                alt = save(out / "confirm" / "candidates" / f"{stem}.toml", alt_text)
                 files += [preset, alt]
-                pairs[c] = (f"{c}@{preset.stem}", f"{c}@{alt.stem}", f"composite.memory = {other:g}",
-                            beta, other)
+                pairs[c] = (f"{c}@{preset.stem}", f"{c}@{stem}", what, alt_text)
             elif c in TUNABLE:
                 files.append(preset)
                 defaults.append(c)
-                pairs[c] = (f"{c}@{preset.stem}", c, "the defaults", None, None)
+                pairs[c] = (f"{c}@{preset.stem}", c, DEFAULTS, None)
         if not pairs:
             print(f"{arm}: no tuned preset in {presets_dir} to confirm")
             continue
@@ -471,31 +471,25 @@ def confirm(args) -> int:
         runs = json.loads(stdout).get("runs") or []
         summary = {s["controller"]: s for s in summarise(league_rows(runs), row_names(runs), task_names(runs))}
         entry: dict = {"command": shown(cmd), "wall_s": wall, "split": split.text(arm), "controllers": {}}
-        for c, (mine, alt, what, beta, other) in pairs.items():
+        for c, (mine, alt, what, alt_text) in pairs.items():
             a, b = summary[mine], summary[alt]
             wins = _score(b) < _score(a)
             numbers = {row: {k: s[k] for k in ("tracking_fraction", "median", "p90", "worst")}
                        for row, s in ((mine, a), (alt, b))}
             entry["controllers"][c] = {"preset": mine, "alternative": alt, "what": what, "alternative_wins": wins,
                                        "numbers": numbers}
-            line = (f"{arm}: {c}: preset tracks {a['tracking_fraction']:.0%}, p90 {_g(a['p90'])}, median "
-                    f"{_g(a['median'])}; {what}: {b['tracking_fraction']:.0%}, p90 {_g(b['p90'])}, median "
-                    f"{_g(b['median'])}: {'the alternative' if wins else 'the preset'} wins")
-            print(line, flush=True)
-            if wins and c in COMPOSITE_FORMS and args.write:
-                preset = presets_dir / f"{c}-{arm}.toml"
-                old_text = preset.read_text(encoding="utf-8")
-                text = with_memory(old_text, other) if beta is not None else composite_on(old_text)
-                against = f"composite.memory = {other:g} against {beta:g}" if beta is not None else \
-                    "the composite term on, composite.memory = 0, against off"
-                head = (f"{CONFIRMED} ({split.text(arm)}): {against}: tracks "
+            print(f"{arm}: {c}: preset tracks {a['tracking_fraction']:.0%}, p90 {_g(a['p90'])}, median "
+                  f"{_g(a['median'])}; {what}: {b['tracking_fraction']:.0%}, p90 {_g(b['p90'])}, median "
+                  f"{_g(b['median'])}: {'the alternative' if wins else 'the preset'} wins", flush=True)
+            if wins and alt_text is not None and args.write:  # the candidate's text, with one header line
+                head = (f"{CONFIRMED} ({split.text(arm)}): {what}: tracks "
                         f"{b['tracking_fraction']:.0%} / {a['tracking_fraction']:.0%}, p90 {_g(b['p90'])} / "
                         f"{_g(a['p90'])}, median {_g(b['median'])} / {_g(a['median'])}")
-                lines = [ln for ln in text.splitlines() if not ln.startswith(CONFIRMED)]
+                lines = [ln for ln in alt_text.splitlines() if not ln.startswith(CONFIRMED)]
                 at = next(i for i, ln in enumerate(lines) if not ln.startswith("#"))
-                save(preset, "\n".join(lines[:at] + [head] + lines[at:]) + "\n")
+                preset = save(presets_dir / f"{c}-{arm}.toml", "\n".join(lines[:at] + [head] + lines[at:]) + "\n")
                 entry["controllers"][c]["written"] = str(preset)
-                print(f"{arm}: {c}: wrote {what} into {preset}")
+                print(f"{arm}: {c}: wrote the alternative into {preset}")
         record["arms"][arm] = entry
         write_json(log_path, record)
     return code

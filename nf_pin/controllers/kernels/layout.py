@@ -114,7 +114,6 @@ def exp_poly(r):
             1.0 / 3628800.0 + r * (1.0 / 39916800.0 + r * (1.0 / 479001600.0 + r * (1.0 / 6227020800.0)))))))))))))
 
 
-
 @nb.njit(cache=True)
 def exp_into(x, out, bits):
     """``out_k = e^{x_k}`` for ``x_k <= 0`` (``x`` and ``out`` may be one array; ``bits`` int64 scratch of the same
