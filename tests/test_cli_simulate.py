@@ -61,8 +61,9 @@ def test_human_output(capsys):
 
 
 def test_a_diverged_run_exits_1_and_still_prints_json(capsys):
-    # RK4 with 0.4 s steps cannot follow the PD loop: the state explodes in the first step
-    code, out, err = _run(capsys, "two_link", "--controller", "pd", "--duration", "5", "--dt", "0.4", "--json")
+    # RK4 with 0.4 s steps cannot follow the PD loop: the state explodes in the first step (no second run)
+    code, out, err = _run(capsys, "two_link", "--controller", "pd", "--duration", "5", "--dt", "0.4", "--json",
+                          "--refine", "1")
     assert code == 1
     data = json.loads(out)
     assert data["diverged"] is True and "diverged" in data["message"]

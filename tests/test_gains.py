@@ -165,9 +165,17 @@ def test_pd_with_default_gains_does_not_diverge_on_fig2(arms, name):
     assert not res.diverged, f"{name}: {res.message}"
     m = tracking_metrics(res)
     assert max(m.max_first10) < 3.0, f"{name}: max |e| = {m.max_first10}"
-    # the paper's gains diverge within a fraction of a second (the reason for default_gains)
-    bad = simulate(sc, make_controller("pd", arm, scenario=sc, K=(100.0, 80.0), r=12.0), duration=0.2)
-    assert bad.diverged, f"{name}: the paper's gains were expected to diverge"
+    # the paper's gains leave RK4's stability region at 1 ms within a fraction of a second (the reason for
+    # default_gains) ...
+    stiff = make_controller("pd", arm, scenario=sc, K=(100.0, 80.0), r=12.0)
+    bad = simulate(sc, stiff, duration=0.2, refine=1)
+    assert bad.diverged, f"{name}: the paper's gains were expected to diverge at 1 ms"
+    # ... the simulator integrates such a run again at dt / 4: on the UR5 a numerical blow-up (bounded at 0.25 ms with
+    # the same gains), on the Panda's lighter wrist still outside RK4's region
+    again = simulate(sc, stiff, duration=0.2)
+    assert again.diverged == (name == "panda") and again.dt == 2.5e-4
+    assert again.refined_from["dt"] == 1e-3 and 0 < again.refined_from["t_diverged"] <= 0.2
+    assert "integrated again at dt = 0.00025 s" in again.refinement
 
 
 @pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])

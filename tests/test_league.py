@@ -12,6 +12,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
@@ -105,6 +106,22 @@ def test_a_league_resumes_the_runs_it_has_not_done(tmp_path, two_link):
     res = run_league(spec, tmp_path / "l", executor=SerialExecutor(), progress=False, force=True, write=write_league)
     assert res.reused == 1 and res.computed == 1 and len(res.runs) == 2
     assert {f.name for f in res.files} >= {"league.md", "league.csv", "league.png"}
+
+
+def test_a_divergence_stored_before_the_second_run_at_a_smaller_step_is_computed_again(tmp_path, two_link):
+    """A ``diverged`` part without ``dt_run`` predates RunOptions.refine: not done (the loop may track at dt / 4);
+    an ``ok`` part without it is (a run that did not diverge is the same with any refine)."""
+    tasks = tuple(make_suite(two_link, "train", 2, 0))
+    spec = LeagueSpec(arm="two_link", tasks=tasks, controllers=("pd",), n=2, duration=0.5)
+    first = run_league(spec, tmp_path / "l", executor=SerialExecutor(), progress=False)
+    assert first.computed == 2 and all(r["dt_run"] == 1e-3 and r["refinement"] == "" for r in first.runs)
+    parts = sorted((tmp_path / "l" / "parts").glob("*.parquet"))
+    for path, status in zip(parts, ("diverged", "ok")):  # as an older nf-pin wrote them
+        t = pq.read_table(path).drop_columns(["dt_run", "refinement"])
+        t = t.set_column(t.column_names.index("status"), "status", pa.array([status]))
+        pq.write_table(t, path)
+    again = run_league(spec, tmp_path / "l", executor=SerialExecutor(), progress=False)
+    assert again.reused == 1 and again.computed == 1
 
 
 def _row(task, controller, status="ok", tracking="tracking", rms=(0.1, 0.2), steps=1000, wall=0.02):

@@ -8,7 +8,14 @@ import pytest
 from nf_pin.arm import Arm
 from nf_pin.controllers import ComputedTorqueController, Controller, PDController
 from nf_pin.exceptions import InvalidInputError
-from nf_pin.simulation import ConstantDisturbance, Scenario, SinusoidTrajectory, paper_scenario, simulate
+from nf_pin.simulation import (
+    ConstantDisturbance,
+    Scenario,
+    SinusoidTrajectory,
+    paper_scenario,
+    simulate,
+    tracking_metrics,
+)
 
 # A 1-DOF arm turning about the vertical axis: gravity does no work, q'' = u / I_zz exactly.
 _TURNTABLE = """<?xml version="1.0"?>
@@ -164,3 +171,61 @@ def test_control_period_must_be_a_multiple_of_dt():
     for bad in (0.0015, -0.02, 0.0, float("nan")):
         with pytest.raises(InvalidInputError, match="control_period"):
             simulate(sc, PDController(2), control_period=bad)
+
+
+def _stiff_pd_scenario(turntable, duration=1.0):
+    """PD on the turntable with ``a = K / I = 4000 /s``, ``r = 1``: poles near ``-a`` and ``-r``. RK4's real-axis
+    limit is ``|lambda| h = 2.785``: ``a h = 4`` at 1 ms leaves it, ``a h = 1`` at 0.25 ms is inside."""
+    sc = Scenario(name="stiff", plant=turntable, trajectory=_still_trajectory(1), q0=np.array([0.3]),
+                  v0=np.zeros(1), duration=duration)
+    return sc, PDController(1, K=4000.0 * _TURNTABLE_INERTIA, r=1.0)
+
+
+def test_a_run_outside_rk4s_region_is_integrated_again_at_a_quarter_step(turntable):
+    sc, pd = _stiff_pd_scenario(turntable)
+    once = simulate(sc, pd, dt=1e-3, record_every=10, refine=1)
+    assert once.diverged and once.refined_from is None and once.steps < 100
+    res = simulate(sc, pd, dt=1e-3, record_every=10)
+    assert not res.diverged and res.dt == 2.5e-4 and res.steps == 4000
+    assert res.refined_from == {"dt": 1e-3, "t_diverged": pytest.approx(once.steps * 1e-3), "message": once.message}
+    assert res.refinement.startswith("RK4 at dt = 0.001 s diverged at t = ")
+    # the second run is the run at dt / 4 with the same recording grid, bit for bit
+    direct = simulate(sc, pd, dt=2.5e-4, record_every=40, refine=1)
+    np.testing.assert_array_equal(res.q, direct.q)
+    np.testing.assert_array_equal(res.tau, direct.tau)
+    np.testing.assert_allclose(res.t, np.arange(101) * 1e-2, atol=1e-12)
+    # and the continuous-time loop's: e'' + a e' + a r e = 0 from e(0) = 0.3, e'(0) = 0 (closed form)
+    a, r = 4000.0, 1.0
+    l1, l2 = np.roots([1.0, a, a * r])
+    c1 = -l2 * 0.3 / (l1 - l2)
+    e = c1 * np.exp(l1 * res.t) + (0.3 - c1) * np.exp(l2 * res.t)
+    np.testing.assert_allclose(res.q[:, 0], e, atol=1e-7)
+    # the metrics say it
+    m = tracking_metrics(res)
+    assert m.dt == 2.5e-4 and "integrated again at dt = 0.00025 s" in m.refinement
+    assert "note: RK4 at dt = 0.001 s diverged" in m.summary()
+
+
+def test_a_run_inside_rk4s_region_is_the_same_with_any_refine(two_link):
+    sc = paper_scenario("fig2", two_link, duration=0.5)
+    one, four = simulate(sc, PDController(2), refine=1), simulate(sc, PDController(2))
+    assert one.refined_from is None and four.refined_from is None and four.dt == 1e-3
+    np.testing.assert_array_equal(one.q, four.q)
+
+
+def test_the_second_run_keeps_the_control_period(turntable):
+    sc, pd = _stiff_pd_scenario(turntable, duration=0.2)
+    res = simulate(sc, pd, dt=1e-3, control_period=2e-3)
+    direct = simulate(sc, pd, dt=2.5e-4, control_period=2e-3, refine=1)
+    assert res.refined_from is not None and res.dt == 2.5e-4
+    np.testing.assert_array_equal(res.q, direct.q[::4])
+    np.testing.assert_array_equal(res.tau, direct.tau[::4])
+
+
+def test_a_loop_that_diverges_at_the_smaller_step_too_is_a_divergence(two_link):
+    sc = paper_scenario("fig2", two_link, duration=5.0)
+    res = simulate(sc, _PositiveFeedback(), dt=1e-3)
+    assert res.diverged and res.dt == 2.5e-4 and res.refined_from["dt"] == 1e-3
+    assert "diverged" in res.message and "diverged" in res.refined_from["message"]
+    with pytest.raises(InvalidInputError, match="refine"):
+        simulate(sc, _PositiveFeedback(), refine=0)

@@ -151,7 +151,7 @@ def test_the_compiled_path_stops_a_diverging_run_as_the_evaluate_path_does(K):
     arm = Arm.load("two_link")
     sc = paper_scenario("fig2", arm, duration=1.0)
     c = NFAdaptiveController(TSModel.load(DATA / "reference_nf_model.npz"), K=K)
-    fast, slow = simulate(sc, c), simulate(sc, Evaluated(c))
+    fast, slow = simulate(sc, c, refine=1), simulate(sc, Evaluated(c), refine=1)  # the stop at 1 ms, not a second run
     assert fast.diverged and slow.diverged and fast.steps == slow.steps < 10
     assert fast.message == slow.message and "velocity bound" in fast.message
     np.testing.assert_allclose(fast.q, slow.q, rtol=RTOL, atol=ATOL)

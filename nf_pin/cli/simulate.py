@@ -44,6 +44,7 @@ from nf_pin.cli.common import (
     plant_json,
     plant_settings,
     positive_float,
+    positive_int,
     preset_controller,
     preset_from_arguments,
     print_json,
@@ -64,6 +65,7 @@ from nf_pin.runner import check_model, make_controller
 from nf_pin.simulation import SCENARIOS, paper_scenario, simulate, tracking_metrics
 from nf_pin.simulation.metrics import joint_limits, limit_notes, limits_broken, status_text, window_label
 from nf_pin.simulation.nf_analysis import RecordedRun, v_max_along
+from nf_pin.simulation.run_options import REFINE
 from nf_pin.simulation.scenarios import FIG3_SCALINGS, FIG4_SCALINGS
 
 __all__ = ["add_arguments", "run", "DEFAULT_CONTROLLER"]
@@ -90,6 +92,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=positive_float, default=None, metavar="T",
                         help="simulated seconds (default 50, or the task's)")
     parser.add_argument("--dt", type=positive_float, default=1e-3, metavar="DT", help="RK4 step in s (default 0.001)")
+    parser.add_argument("--refine", type=positive_int, default=REFINE, metavar="F",
+                        help=f"a run that diverges at --dt is integrated again at dt / F: RK4 outside its stability "
+                             f"region or the loop's own divergence (default {REFINE}; 1: no second run)")
     parser.add_argument("--model", metavar="PATH",
                         help="T-S model file from `nf-pin identify` for nf / nf-paper (default: identify one, cached)")
     parser.add_argument("--control-period", type=positive_float, default=None, metavar="TS",
@@ -137,6 +142,8 @@ def _print_text(fig: dict) -> None:
           f"({fig['scenario_description']})")
     print(f"  {fig['duration']:g} s, {fig['steps']} RK4 steps of {fig['dt']:g} s, {status}; "
           f"loop {fig['wall_s']:.1f} s wall; neurons {neurons}")
+    if fig.get("refinement"):
+        print(f"  note: {fig['refinement']}")
     print(" " * 28 + "  ".join(f"{'joint ' + str(j + 1):>10}" for j in range(len(fig["tau_rms"]))))
     rows = [(f"RMS |e|, first {w}", fig["rms_first10"], "rad"), (f"RMS |e|, last {w}", fig["rms_last10"], "rad"),
             (f"max |e|, last {w}", fig["max_last10"], "rad"), ("RMS torque, whole run", fig["tau_rms"], "N m"),
@@ -281,7 +288,7 @@ def run(args: argparse.Namespace) -> int:
         scenario, plant = plant_from_arguments(args, scenario)
     setup = time.perf_counter() - start
     result = simulate(scenario, controller, dt=args.dt, record_every=max(1, int(round(1e-2 / args.dt))),
-                      control_period=args.control_period,
+                      control_period=args.control_period, refine=args.refine,
                       record_controller_state=isinstance(controller, NFAdaptiveController), **plant)
     describe_model_source(controller)  # after the run: a bad input stays one line
     metrics = tracking_metrics(result, **joint_limits(scenario.plant))  # effort, velocity and range checks

@@ -130,7 +130,9 @@ def closed_loop_run(model, data: IdentificationData):
     # the model stands in for the arm: the simulator reads its forward dynamics, n and (no) friction
     scenario = dataclasses.replace(sc, plant=ModelPlant(model), duration=steps * h)  # type: ignore[arg-type]
     with np.errstate(all="ignore"):
-        res = simulate(scenario, ctrl, dt=h, record_every=per)
+        # at the run's own step, no second run at h / 4 (RunOptions.refine): the free run is checked against the
+        # identification's RK4 loop at h, and a model whose loop leaves RK4's region at h is reported there
+        res = simulate(scenario, ctrl, dt=h, record_every=per, refine=1)
     t, x = res.t[skip:], np.hstack([res.q, res.v])[skip:]
     if not res.diverged:
         return t, x, "", None

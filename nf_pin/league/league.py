@@ -427,7 +427,8 @@ def league_point_row(point: LeaguePoint, model=None) -> dict:
                weights_norm_end=m.weights_norm_end if m.weights_norm_end is not None
                and math.isfinite(m.weights_norm_end) else None,
                neurons=m.neurons, steps=m.steps, sim_wall_s=m.wall_s, wall_s=time.perf_counter() - start,
-               cpu_s=time.process_time() - cpu, worker=outcome.worker, finished_at=utc_now())
+               cpu_s=time.process_time() - cpu, worker=outcome.worker, finished_at=utc_now(),
+               dt_run=m.dt, refinement=m.refinement)
     return row
 
 
@@ -575,7 +576,8 @@ def _run_rows(rows: list[dict]) -> list[dict]:
         out.append({"task": r["scenario"], "controller": r["controller"], "status": r["status"],
                     "tracking": r.get("tracking"), "error": err, "rms_last10": r.get("rms_last10"),
                     "us_per_step": r["sim_wall_s"] / r["steps"] * 1e6 if r.get("steps") and r.get("sim_wall_s")
-                    else None, "message": r.get("message") or ""})
+                    else None, "message": r.get("message") or "", "dt_run": r.get("dt_run"),
+                    "refinement": r.get("refinement") or ""})
     return out
 
 

@@ -27,7 +27,7 @@ from nf_pin.visual.style import (
 __all__ = ["write_league", "league_csv", "league_markdown", "league_figure", "league_html", "CSV_COLUMNS"]
 
 CSV_COLUMNS = ("task", "controller", "information", "status", "tracking", "error", "rms_last10", "us_per_step",
-               "message")
+               "message", "dt_run")
 
 
 def _num(v) -> str:
@@ -47,7 +47,7 @@ def league_csv(result) -> str:
     for r in result.runs:
         w.writerow([r["task"], r["controller"], info.get(r["controller"], ""), r["status"], r.get("tracking") or "",
                     _num(r["error"]), json.dumps(r["rms_last10"]) if r.get("rms_last10") is not None else "",
-                    _num(r["us_per_step"]), r["message"]])
+                    _num(r["us_per_step"]), r["message"], _num(r.get("dt_run"))])
     return buf.getvalue()
 
 
@@ -111,6 +111,12 @@ def league_markdown(spec, result) -> str:
     if failed:
         lines += ["", f"**{len(failed)} run(s) failed** (an error, not a result): "
                       + "; ".join(f"{r['task']} / {r['controller']}: {r['message'][:120]}" for r in failed[:5])]
+    refined = [r for r in result.runs if r.get("refinement")]
+    if refined:
+        lines += ["", f"{len(refined)} run(s) diverged at dt = {spec.dt:g} s and were integrated again at "
+                      f"dt = {_fmt(refined[0].get('dt_run'))} s (RK4 outside its stability region for the loop; "
+                      "`RunOptions.refine`): " + ", ".join(f"{r['task']} / {r['controller']}" for r in refined[:8])
+                  + (f" and {len(refined) - 8} more" if len(refined) > 8 else "")]
     if result.pending:
         lines += ["", f"**{result.pending} of {result.total} runs are not done**: run the same command again."]
     lines += ["", "![per-task errors](league.png)", ""]

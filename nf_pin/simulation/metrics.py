@@ -86,6 +86,11 @@ class Metrics:
         joint without one, such as a continuous joint).
     position_limit_exceeded : dict or None
         None, or ``{"joints": [...], "max_excess": ...}``.
+    dt : float or None
+        The RK4 step the run was integrated at (s).
+    refinement : str
+        Empty, or why the run was integrated at a smaller step than asked
+        (:attr:`~nf_pin.simulation.SimulationResult.refinement`: RK4 diverged at the asked one).
     """
 
     scenario: str
@@ -121,6 +126,8 @@ class Metrics:
     velocity_limit_exceeded: dict | None = None
     position_excess: list | None = None
     position_limit_exceeded: dict | None = None
+    dt: float | None = None
+    refinement: str = ""
 
     def to_dict(self) -> dict:
         """The fields as a dict; a diverged run's windowed figures (:data:`WINDOWED`) are None.
@@ -164,6 +171,8 @@ class Metrics:
             lines.append(f"  RMS |e| first / last window: ({nums(self.rms_first10)}) / ({nums(self.rms_last10)}) rad")
         lines.append(f"  RMS / max |torque|: ({nums(self.tau_rms)}) / ({nums(self.tau_max)}) N m")
         lines += [f"  {note}" for note in limit_notes(self.to_dict())]
+        if self.refinement:
+            lines.append(f"  note: {self.refinement}")
         return "\n".join(lines)
 
 
@@ -426,6 +435,7 @@ def tracking_metrics(result, *, window: float = 10.0, effort_limits=None, veloci
         torque_limit=limit, saturated_fraction=sat_fraction, saturated_fraction_joints=sat_joints,
         velocity_ratio=v_ratio, velocity_limit_exceeded=v_exceeded,
         position_excess=q_excess, position_limit_exceeded=q_exceeded,
+        dt=float(result.dt), refinement=getattr(result, "refinement", ""),
     )
 
 

@@ -20,12 +20,14 @@ import numpy as np
 from nf_pin.checks import number, whole_number
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["RunOptions", "POSITION_BOUND", "VELOCITY_BOUND"]
+__all__ = ["RunOptions", "POSITION_BOUND", "VELOCITY_BOUND", "REFINE"]
 
 #: A run is declared diverged when any |q_j| exceeds this (rad or m) ...
 POSITION_BOUND = 100.0
 #: ... or any |q'_j| exceeds this (rad/s or m/s), or anything becomes non-finite.
 VELOCITY_BOUND = 1000.0
+#: A diverged run is integrated again at ``dt / REFINE`` (:attr:`RunOptions.refine`).
+REFINE = 4
 
 
 def _seconds(label: str, optional: bool = False) -> Callable[[Any], Any]:
@@ -105,6 +107,13 @@ class RunOptions:
     noise_seed : int
     allow_large : bool
         Run more than :data:`nf_pin.limits.STEPS` RK4 steps.
+    refine : int
+        When RK4 at ``dt`` leaves the bounds, the run is integrated again from ``t = 0`` at
+        ``dt / refine`` (the recording grid and the control period kept) and that run is the result
+        (:attr:`SimulationResult.refined_from` says so): a closed loop stiffer than RK4's stability
+        region at ``dt`` (``|lambda| dt > 2.785`` on the real axis) blows up numerically where the continuous-time loop
+        tracks. A loop that diverges at ``dt / refine`` too is the controller's divergence. 1: no
+        second run. A run that does not diverge is the same with any ``refine``.
     """
 
     dt: float = _rule(1e-3, _seconds("dt"))
@@ -118,6 +127,7 @@ class RunOptions:
     noise: float = _rule(0.0, _noise)
     noise_seed: int = _rule(0, lambda v: whole_number(v, "noise_seed"))
     allow_large: bool = _rule(False, _flag("allow_large"))
+    refine: int = _rule(REFINE, lambda v: whole_number(v, "refine", minimum=1))
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

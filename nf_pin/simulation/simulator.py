@@ -45,6 +45,7 @@ numbers to floating-point noise (``tests/test_speed_reference.py``).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -111,6 +112,9 @@ class SimulationResult:
     effort_limits : (n,) array or None
         The plant's URDF effort limits (N m or N), for the effort check of
         :func:`~nf_pin.simulation.tracking_metrics` (``effort_limit_exceeded``).
+    refined_from : dict or None
+        None, or the first run at the asked step that diverged, after which this run was integrated
+        at ``dt`` = that step / :attr:`RunOptions.refine`: ``{"dt": s, "t_diverged": s, "message": str}``.
     """
 
     t: np.ndarray
@@ -136,6 +140,16 @@ class SimulationResult:
     noise: float = 0.0
     noise_seed: int = 0
     effort_limits: np.ndarray | None = None
+    refined_from: dict | None = None
+
+    @property
+    def refinement(self) -> str:
+        """One line on a run integrated again at a smaller step after a divergence (empty otherwise)."""
+        if self.refined_from is None:
+            return ""
+        first = self.refined_from
+        return (f"RK4 at dt = {first['dt']:g} s diverged at t = {first['t_diverged']:.4g} s (outside its stability "
+                f"region for this closed loop); integrated again at dt = {self.dt:g} s")
 
     @property
     def error(self) -> np.ndarray:
@@ -182,6 +196,7 @@ class SimulationResult:
             "controller": self.controller, "scenario": self.scenario, "arm": self.arm,
             "dt": self.dt, "duration": self.duration, "steps": self.steps, "wall_s": self.wall_s,
             "diverged": self.diverged, "message": self.message, "neurons": self.neurons,
+            "refined_from": self.refined_from,
             "t": self.t.tolist(), "q": self.q.tolist(), "v": self.v.tolist(),
             "q_desired": self.q_desired.tolist(), "v_desired": self.v_desired.tolist(),
             "tau": self.tau.tolist(), "internals": {k: np.asarray(v).tolist() for k, v in self.internals.items()},
@@ -217,7 +232,9 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
     Returns
     -------
     SimulationResult
-        With ``diverged = True`` and a ``message`` if the run had to stop.
+        With ``diverged = True`` and a ``message`` if the run had to stop. A run that diverged at
+        ``dt`` is integrated again at ``dt / refine`` (:class:`RunOptions`), and that run is returned
+        with :attr:`~SimulationResult.refined_from` set, diverged or not.
 
     Raises
     ------
@@ -227,6 +244,25 @@ def simulate(scenario, controller: Controller, options: RunOptions | None = None
         the run, too many steps, or an initial state of the wrong size.
     """
     opts = RunOptions.of(options, **run_options)
+    result = _simulate(scenario, controller, opts, progress)
+    if not result.diverged or opts.refine == 1:
+        return result
+    # RK4 left its stability region, or the loop diverges: the same run at dt / refine tells which
+    fine_dt = opts.dt / opts.refine
+    try:
+        check_steps(result.duration, fine_dt, allow_large=opts.allow_large)
+    except InvalidInputError as exc:
+        result.message += f"; not integrated again at dt = {fine_dt:g} s ({exc})"
+        return result
+    fine = dataclasses.replace(opts, dt=fine_dt, record_every=opts.record_every * opts.refine, refine=1)
+    second = _simulate(scenario, controller, fine, progress)
+    second.refined_from = {"dt": opts.dt, "t_diverged": float(result.steps * opts.dt), "message": result.message}
+    second.wall_s += result.wall_s
+    return second
+
+
+def _simulate(scenario, controller: Controller, opts: RunOptions, progress) -> SimulationResult:
+    """One fixed-step RK4 run of :func:`simulate` at ``opts.dt`` (no second run)."""
     plant = scenario.plant
     n = plant.n
     dt = opts.dt

@@ -90,8 +90,9 @@ def run_point(point: SweepPoint, model=None) -> dict:
         the torque; null without URDF limits), ``saturated_fraction`` (with a torque limit),
         the metrics of :func:`~nf_pin.simulation.tracking_metrics`, their norms over
         the joints, ``sim_wall_s`` (integration loop), ``wall_s`` (the whole point),
-        ``cpu_s`` (CPU seconds of the worker process over the point), ``worker`` and
-        ``finished_at``.
+        ``cpu_s`` (CPU seconds of the worker process over the point), ``worker``,
+        ``finished_at``, ``dt_run`` (the RK4 step the run was integrated at) and ``refinement``
+        (why it is smaller than ``dt``: RK4 diverged at ``dt``; empty otherwise).
     """
     start, cpu = time.perf_counter(), time.process_time()
     try:
@@ -115,5 +116,5 @@ def run_point(point: SweepPoint, model=None) -> dict:
         weights_norm_end=None if w is None or not math.isfinite(w) else float(w), neurons=m.neurons,
         steps=m.steps, sim_wall_s=m.wall_s, wall_s=time.perf_counter() - start,
         cpu_s=time.process_time() - cpu, worker=worker,
-        finished_at=utc_now())
+        finished_at=utc_now(), dt_run=m.dt, refinement=m.refinement)
     return row

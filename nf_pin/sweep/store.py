@@ -46,6 +46,7 @@ _RESULT_COLUMNS = [
     ("tau_rms", _LIST), ("tau_max", _LIST), ("weights_norm_end", pa.float64()), ("neurons", pa.int64()),
     ("steps", pa.int64()), ("sim_wall_s", pa.float64()), ("wall_s", pa.float64()), ("cpu_s", pa.float64()),
     ("worker", pa.string()), ("finished_at", pa.timestamp("ms", tz="UTC")),
+    ("dt_run", pa.float64()), ("refinement", pa.string()),
 ]
 
 
@@ -242,7 +243,8 @@ class ResultStore:
     def done(self, points) -> dict[str, str]:
         """point_id -> status of the points of ``points`` already done (``ok`` or ``diverged``).
 
-        ``failed`` points are not done: a re-run computes them again.
+        ``failed`` points are not done: a re-run computes them again; nor is a ``diverged`` point
+        without ``dt_run`` (stored before a diverged run was integrated again at ``dt / refine``).
 
         Parameters
         ----------
@@ -261,7 +263,10 @@ class ResultStore:
                 t = self.read_part(p.point_id)
                 if t is not None:
                     status = t.column("status")[0].as_py()
-                    if status in ("ok", "diverged"):
+                    # a divergence stored without ``dt_run`` predates the second run at dt / refine
+                    # (RunOptions.refine): computed again, the loop may track at the smaller step
+                    stale = status == "diverged" and t.column("dt_run")[0].as_py() is None
+                    if status in ("ok", "diverged") and not stale:
                         out[p.point_id] = status
         return out
 
