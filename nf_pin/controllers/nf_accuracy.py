@@ -45,6 +45,7 @@ __all__ = ["TASK_SAMPLES", "TASK_STEP", "MAX_TASK_SAMPLES", "PERIOD_TOLERANCE", 
            "DEFAULT_RUN_DURATION", "REFERENCE_DT", "KAPPA_MARGIN", "INITIAL_WEIGHTS", "ACCURACY_KEYS",
            "reference_period", "task_window", "task_samples", "task_regressor", "memory_peak", "nominal_torque",
            "model_torque", "task_weights", "task_gamma", "block_values", "task_stiffness", "accuracy_settings",
+           "task_inertia", "routh_rate_factors", "RATE_CAP_SAMPLES",
            "regressor_condition", "constructor_settings", "build_nf_controller"]
 
 #: Spacing of the task samples (s), as near as a whole number of samples over the window allows.
@@ -69,7 +70,9 @@ KAPPA_MARGIN = 0.5
 #: of the identified model or of the nominal arm.
 INITIAL_WEIGHTS = ("identified", "task-model", "task-nominal")
 #: The settings :func:`accuracy_settings` resolves (the rest go to the constructor as they are).
-ACCURACY_KEYS = ("initial_weights", "task_ridge", "gamma", "gamma_eps", "gamma_bias", "leak")
+ACCURACY_KEYS = ("initial_weights", "task_ridge", "gamma", "gamma_eps", "gamma_bias", "leak", "rate_cap")
+#: Configurations along the task at which :func:`routh_rate_factors` reads the inertia (evenly spaced samples).
+RATE_CAP_SAMPLES = 500
 
 
 def reference_period(trajectory, horizon: float, *, tol: float = PERIOD_TOLERANCE) -> float | None:
@@ -252,6 +255,66 @@ def task_gamma(controller: NFAdaptiveController, Y: np.ndarray, *, eps: float = 
     return G + np.diag(block_values(controller, (0.0, 0.0, bias_gain)))
 
 
+def task_inertia(arm, model, qd: np.ndarray, vd: np.ndarray, *, samples: int = RATE_CAP_SAMPLES) -> np.ndarray:
+    r"""``M_jj`` at up to ``samples`` evenly spaced points of the task's reference, (S, n): the nominal ``arm``'s
+    ``M(q_d)`` (Pinocchio), or with ``arm`` None the identified ``model``'s ``(\sum_i \theta_i(x_d) \bar B_i)^{-1}``
+    (Eq. (7)'s input matrix inverted: the model's inertia); a point where the model's matrix is singular is left
+    out."""
+    step = max(1, int(math.ceil(len(qd) / samples)))
+    q, v = qd[::step], vd[::step]
+    if arm is not None:
+        return np.array([np.diag(arm.mass_matrix(qk)) for qk in q])
+    theta = model.firing(model.premise_of(np.concatenate([q, v], axis=1)))
+    B = np.einsum("ti,ijk->tjk", theta, model.B_bar)
+    out = []
+    for Bk in B:
+        try:
+            out.append(np.diag(np.linalg.inv(Bk)))
+        except np.linalg.LinAlgError:
+            continue
+    return np.array(out).reshape(-1, qd.shape[1])
+
+
+def routh_rate_factors(controller: NFAdaptiveController, Y: np.ndarray, inertia: np.ndarray, *,
+                       margin: float) -> tuple[np.ndarray, np.ndarray]:
+    r"""``(factors, ratio)``: per joint, the multiplier of the rates that keeps the learning loop ``margin`` inside its
+    Routh bound, and the bound's use before it (:class:`~nf_pin.controllers.settings.RateCap`).
+
+    Joint ``j`` alone (the others' coupling neglected) under ``u = -K S_e - \hat W Y``, ``S_e = e' + r e`` and Eq.
+    (29): ``\hat W Y`` integrates ``S_e`` at the gain ``k_I = \eta_j Y^T \Gamma Y``, ``\eta_j`` the rate (37)
+    (``c_j`` x ``rate_scale`` x the rate factor, over ``rate_norm``'s ``|Y| + 0.5``), so
+    ``M s^3 + K s^2 + (K r + k_I) s + k_I r``: Routh's condition ``K (K r + k_I) > M k_I r`` holds for every
+    ``k_I`` where ``K \ge M r``, else for ``k_I < B_j = K^2 r / (M r - K)``. ``ratio_j = \max_t k_I(t) / B_j``
+    along the task regressor ``Y`` ((T, n_a), at ``\hat x = x_d``) with ``M`` = the largest of ``inertia``'s
+    ``M_jj`` ((S, n), :func:`task_inertia`; 0 where ``K \ge M r``); ``factors_j = \min(1, margin / ratio_j)``.
+    The warm-up (which only lowers the rates) and the composite term are left out.
+    """
+    K = np.diag(controller.K) if np.ndim(controller.K) == 2 else np.atleast_1d(controller.K).astype(float)
+    r = np.diag(controller.r) if np.ndim(controller.r) == 2 else np.atleast_1d(controller.r).astype(float)
+    n = K.size
+    if inertia.size == 0 or Y.shape[0] == 0:
+        return np.ones(n), np.zeros(n)
+    G = controller.gamma
+    energy = np.einsum("ti,ti->t", Y, Y if G is None else Y @ G)  # Y^T Gamma Y per sample
+    if controller.rate_norm == "max_entry":
+        norm = np.max(np.abs(Y), axis=1)
+    else:  # "l2", or "sup" (Eq. (2)'s running maximum of |Y| along the task)
+        norm = np.sqrt(np.einsum("ti,ti->t", Y, Y))
+        if controller.rate_norm == "sup":
+            norm = np.maximum.accumulate(norm)
+    gain = float(np.max(energy / (norm + 0.5)))
+    eta = controller.rate_scale * np.asarray(controller.rates, dtype=float) * np.asarray(controller.rate_factors)
+    if eta.ndim == 2:
+        eta = np.diag(eta)
+    M = inertia.max(axis=0)
+    excess = M * r - K
+    with np.errstate(divide="ignore"):
+        bound = np.where(excess > 0, K ** 2 * r / np.where(excess > 0, excess, 1.0), np.inf)
+    ratio = np.where(np.isfinite(bound), eta * gain / bound, 0.0)
+    factors = np.where(ratio > margin, margin / np.where(ratio > 0, ratio, 1.0), 1.0)
+    return factors, ratio
+
+
 def memory_peak(Y: np.ndarray, gamma_c: np.ndarray | None, beta: float, window: float, *, periodic: bool,
                 every: float = 0.05, reads: int = 120) -> tuple[float, float]:
     r"""The composite memory's ``\max_t \lambda_{max}(R(t) \Gamma_c)`` and ``\lambda_{max}(\bar R \Gamma_c)``.
@@ -405,6 +468,14 @@ def accuracy_settings(model, arm, trajectory, settings: dict, *, duration: float
         # the composite law's own Gamma_c: the whitened task covariance without the bias-block gain
         settings["composite"] = {**comp, "gamma": task_gamma(base, Y, eps=spec.get("gamma_eps", 1e-3))}
         record["composite_gamma"] = "whiten"
+    cap = spec.get("rate_cap")
+    if cap is not None:
+        probe = NFAdaptiveController(model, **{k: v for k, v in settings.items() if k != "accuracy"})
+        inertia = task_inertia(arm if cap["inertia"] == "arm" else None, model, qd, vd)
+        factors, ratio = routh_rate_factors(probe, Y, inertia, margin=float(cap["margin"]))
+        settings["rate_factors"] = probe.rate_factors * factors
+        record["rate_cap"] = {"margin": float(cap["margin"]), "inertia": cap["inertia"], "ratio": ratio.tolist(),
+                              "factors": factors.tolist()}
     record["task"] = "paper trajectory" if trajectory is None else "scenario trajectory"
     record["task_window"] = window_record
     record.update(_stiffness_record(model, settings, Y, window, periodic=window_record["kind"] == "period"))
@@ -440,7 +511,8 @@ def constructor_settings(settings: NFSettings) -> dict:
     ``initial_weights = "task-" + target``, ``task_ridge``; :class:`~nf_pin.controllers.settings.RegressorGain`
     ``gamma``, ``gamma_eps``, ``gamma_bias``; :class:`~nf_pin.controllers.settings.LeakShaping` ``leak`` (three
     block values); :class:`~nf_pin.controllers.settings.Warmup` ``warmup = (T_w, phi_0)``;
-    :class:`~nf_pin.controllers.settings.Composite` the ``composite`` dict (``bracket = "identified"``).
+    :class:`~nf_pin.controllers.settings.Composite` the ``composite`` dict (``bracket = "identified"``);
+    :class:`~nf_pin.controllers.settings.RateCap` the ``rate_cap`` dict (``margin``, ``inertia``).
     """
     law = settings.law
     out: dict = {k: getattr(law, k) for k in ("rate_scale", "rate_norm", "xhat_dynamics", "xhat0", "premise", "sigma",
@@ -460,6 +532,8 @@ def constructor_settings(settings: NFSettings) -> dict:
     if c is not None:
         out["composite"] = {"lam": c.lam, "kappa": c.kappa, "gamma": c.gamma, "scale": c.scale,
                             "bracket": "identified", "memory": c.memory, "onset": c.onset}
+    if settings.rate_cap is not None:
+        out["rate_cap"] = {"margin": settings.rate_cap.margin, "inertia": settings.rate_cap.inertia}
     return out
 
 

@@ -20,6 +20,7 @@ from nf_pin.controllers.settings import (
     LeakShaping,
     NFSettings,
     PaperLaw,
+    RateCap,
     RegressorGain,
     TaskWeights,
     Warmup,
@@ -54,14 +55,16 @@ PRESETS: dict[str, NFSettings] = {
         identify=IdentifySettings(rules=8, kappa=4.0, fit="local", bias=True),
         initial_weights=TaskWeights(target="nominal", ridge=1e-6), gamma=RegressorGain("whiten", 1e-3, 30.0),
         leak=LeakShaping((1.0, 0.3, 1e-3)), warmup=Warmup(5.0, 0.01),
-        composite=Composite(lam=100.0, kappa=135.0, gamma="law", memory=1.5, onset=(1.0, 3.0), scale="warmup")),
+        composite=Composite(lam=100.0, kappa=135.0, gamma="law", memory=1.5, onset=(1.0, 3.0), scale="warmup"),
+        rate_cap=RateCap(margin=0.5, inertia="arm")),
 }
 #: ``nf``'s law with W(0) the identified model's weights (35) (no task-fitted W(0): that needs the nominal arm);
 #: its gains come from the identified model (:func:`nf_pin.controllers.gains.model_gain_rule`), and its model from
 #: the data alone (``consequent_prior = "none"``: not the n-DOF design's prior, which pulls each rule toward the
 #: nominal arm's local model, nf_pin.identification.design): it knows no nominal arm on any arm.
 PRESETS["nf-identified"] = replace(PRESETS["nf"].override({"initial_weights": False,
-                                                           "identify": {"consequent_prior": "none"}}),
+                                                           "identify": {"consequent_prior": "none"},
+                                                           "rate_cap": {"inertia": "model"}}),
                                    controller="nf-identified")
 
 #: ``nf-paper``'s, ``nf``'s and ``nf-identified``'s ``{"identify": ..., "controller": ...}`` views.

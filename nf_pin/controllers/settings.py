@@ -159,6 +159,7 @@ FIELD_RULES: dict[str, dict[str, Rule]] = {
     "composite": {"lam": _num(0.0, strict=True), "kappa": _num(0.0), "gamma": _choice("law", "identity", "whiten"),
                   "memory": _num(0.0), "onset": Rule("interval", low=0.0, optional=True),
                   "scale": _choice("warmup", "none")},
+    "rate_cap": {"margin": _num(0.0, strict=True), "inertia": _choice("arm", "model")},
     "identify": {
         "rules": Rule("whole", low=1), "kappa": _num(0.0, strict=True), "fit": _choice("global", "local"),
         "bias": Rule("bool"), "ridge": _num(0.0), "m": _num(1.0, strict=True), "seed": Rule("whole", low=0),
@@ -375,9 +376,26 @@ class IdentifySettings(_Checked):
         return {k: getattr(self, k) for k in self.METHOD if getattr(self, k) is not None}
 
 
+@dataclass(frozen=True)
+class RateCap(_Checked):
+    r"""The learning rates (37) capped per joint by the learning loop's Routh condition along the task.
+
+    Joint ``j`` under ``u = -K S_e - \hat W Y`` with Eq. (29) is ``M s^3 + K s^2 + (K r + k_I) s + k_I r`` with
+    ``k_I = \eta_j \max_t Y^T \Gamma Y`` (``\eta_j`` of Eq. (37) at ``Y_d``): stable for any ``k_I`` where
+    ``K \ge M r``, else for ``k_I < K^2 r / (M r - K)``. ``margin``: the largest ``k_I`` allowed as a fraction
+    of that bound, with ``M`` the joint's largest ``M_jj`` along the task's reference: the arm's (``inertia =
+    "arm"``, the nominal arm) or the identified model's ``(\sum_i \theta_i \bar B_i)^{-1}`` (``"model"``)
+    (:func:`nf_pin.controllers.nf_accuracy.routh_rate_factors`).
+    """
+
+    SECTION = "rate_cap"
+    margin: float = 0.5
+    inertia: str = "arm"
+
+
 #: The optional terms: field of :class:`NFSettings` -> its configuration class.
 TERMS: dict[str, Any] = {"initial_weights": TaskWeights, "gamma": RegressorGain, "leak": LeakShaping,
-                          "warmup": Warmup, "composite": Composite}
+                          "warmup": Warmup, "composite": Composite, "rate_cap": RateCap}
 
 
 @dataclass(frozen=True)
@@ -396,6 +414,7 @@ class NFSettings:
     leak: LeakShaping | None = None
     warmup: Warmup | None = None
     composite: Composite | None = None
+    rate_cap: RateCap | None = None
     #: Where the values come from when not the controller's own preset and gain rule (e.g. ``"preset nf-ur5:
     #: the arm's dynamics match"``); recorded in ``to_dict()`` when set, not a setting.
     source: str = ""
