@@ -21,8 +21,8 @@ def report(two_link, tmp_path_factory):
     for s, runs in plan:
         sc = paper_scenario(s, two_link, duration=12.0)
         scenarios[s] = sc
-        for c, dt in runs:  # pd on fig3 at 0.4 s steps diverges at once
-            results[(s, c)] = simulate(sc, make_controller(c, two_link, scenario=sc), dt=dt)
+        for c, dt in runs:  # pd on fig3 at 0.4 s steps diverges at once (no second run at 0.1 s)
+            results[(s, c)] = simulate(sc, make_controller(c, two_link, scenario=sc), dt=dt, refine=1)
     path = write_report_page(tmp_path_factory.mktemp("views") / "report.html", arm=two_link, results=results,
                              scenarios=scenarios, metrics=[tracking_metrics(r) for r in results.values()])
     with Chromium(find_chromium(), width=1280, height=1600, timeout=120) as browser:

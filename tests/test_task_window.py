@@ -197,7 +197,7 @@ def test_rk4s_edge_is_where_the_recorded_composite_rate_puts_it(arm):
             simulate(sc, c, dt=3.1 / rate)
         assert not simulate(sc, c, dt=2.3 / rate).diverged
         c.check_step = lambda dt: None  # past the refusal: the run it refuses does diverge
-        assert simulate(sc, c, dt=3.1 / rate).diverged
+        assert simulate(sc, c, dt=3.1 / rate, refine=1).diverged  # at that step (no second run)
 
 
 def test_kappa_is_capped_at_build_for_rk4_and_recorded(arm, task, run30):
