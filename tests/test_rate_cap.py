@@ -99,7 +99,7 @@ def test_routh_factors_are_one_below_the_margin(arm, model):
 
 def test_the_term_in_the_presets_and_its_checks():
     assert PRESETS["nf"].rate_cap == RateCap(margin=0.5, inertia="arm")
-    assert PRESETS["nf-identified"].rate_cap == RateCap(margin=0.5, inertia="model")
+    assert PRESETS["nf-identified"].rate_cap is None  # its model-inertia form lost panda's train tasks
     assert PRESETS["nf-paper"].rate_cap is None
     text = toml_text(PRESETS["nf"].to_dict())
     back = NFSettings.from_dict(tomllib.loads(text))

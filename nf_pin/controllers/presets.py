@@ -58,13 +58,14 @@ PRESETS: dict[str, NFSettings] = {
         composite=Composite(lam=100.0, kappa=135.0, gamma="law", memory=1.5, onset=(1.0, 3.0), scale="warmup"),
         rate_cap=RateCap(margin=0.5, inertia="arm")),
 }
-#: ``nf``'s law with W(0) the identified model's weights (35) (no task-fitted W(0): that needs the nominal arm);
+#: ``nf``'s law with W(0) the identified model's weights (35) (no task-fitted W(0): that needs the nominal arm) and
+#: without the Routh cap (its ``inertia = "model"`` form lost panda's train tasks: 7 of 50 tracked against 33);
 #: its gains come from the identified model (:func:`nf_pin.controllers.gains.model_gain_rule`), and its model from
 #: the data alone (``consequent_prior = "none"``: not the n-DOF design's prior, which pulls each rule toward the
 #: nominal arm's local model, nf_pin.identification.design): it knows no nominal arm on any arm.
 PRESETS["nf-identified"] = replace(PRESETS["nf"].override({"initial_weights": False,
                                                            "identify": {"consequent_prior": "none"},
-                                                           "rate_cap": {"inertia": "model"}}),
+                                                           "rate_cap": False}),
                                    controller="nf-identified")
 
 #: ``nf-paper``'s, ``nf``'s and ``nf-identified``'s ``{"identify": ..., "controller": ...}`` views.
