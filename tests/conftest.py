@@ -28,6 +28,14 @@ def two_link() -> Arm:
     return Arm.load("two_link")
 
 
+@pytest.fixture(scope="session")
+def reference_model():
+    """The T-S model of ``tests/data/reference_nf_model.npz`` (identified on the two-link arm)."""
+    from nf_pin.fuzzy import TSModel
+
+    return TSModel.load(REPO / "tests" / "data" / "reference_nf_model.npz")
+
+
 class Evaluated(Controller):
     """A controller seen only through ``evaluate`` / ``internals``: the simulator's other path
     (no compiled law), to hold the compiled path against."""

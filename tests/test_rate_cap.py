@@ -8,27 +8,24 @@ Pinocchio's and the model's matrices, and the term's settings through the preset
 from __future__ import annotations
 
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from nf_pin import Arm, InvalidInputError, TSModel, make_controller, paper_scenario
+from nf_pin import InvalidInputError, make_controller, paper_scenario
 from nf_pin.controllers.nf_accuracy import routh_rate_factors, task_inertia, task_regressor
 from nf_pin.controllers.presets import PRESETS
 from nf_pin.controllers.settings import NFSettings, RateCap, toml_text
 
-DATA = Path(__file__).resolve().parent / "data"
+
+@pytest.fixture(scope="module")
+def model(reference_model):
+    return reference_model
 
 
 @pytest.fixture(scope="module")
-def model():
-    return TSModel.load(DATA / "reference_nf_model.npz")
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return Arm.load("two_link")
+def arm(two_link):
+    return two_link
 
 
 def _diag(x):
