@@ -227,5 +227,6 @@ def test_a_loop_that_diverges_at_the_smaller_step_too_is_a_divergence(two_link):
     res = simulate(sc, _PositiveFeedback(), dt=1e-3)
     assert res.diverged and res.dt == 2.5e-4 and res.refined_from["dt"] == 1e-3
     assert "diverged" in res.message and "diverged" in res.refined_from["message"]
+    assert res.refinement.endswith("integrated again at dt = 0.00025 s, it diverges there too")
     with pytest.raises(InvalidInputError, match="refine"):
         simulate(sc, _PositiveFeedback(), refine=0)

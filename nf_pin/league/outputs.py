@@ -113,9 +113,11 @@ def league_markdown(spec, result) -> str:
                       + "; ".join(f"{r['task']} / {r['controller']}: {r['message'][:120]}" for r in failed[:5])]
     refined = [r for r in result.runs if r.get("refinement")]
     if refined:
+        again = sum(r["status"] == "diverged" for r in refined)
         lines += ["", f"{len(refined)} run(s) diverged at dt = {spec.dt:g} s and were integrated again at "
-                      f"dt = {_fmt(refined[0].get('dt_run'))} s (RK4 outside its stability region for the loop; "
-                      "`RunOptions.refine`): " + ", ".join(f"{r['task']} / {r['controller']}" for r in refined[:8])
+                      f"dt = {_fmt(refined[0].get('dt_run'))} s (`RunOptions.refine`; {again} of them diverge there "
+                      "too, the others left RK4's stability region at the larger step): "
+                      + ", ".join(f"{r['task']} / {r['controller']}" for r in refined[:8])
                   + (f" and {len(refined) - 8} more" if len(refined) > 8 else "")]
     if result.pending:
         lines += ["", f"**{result.pending} of {result.total} runs are not done**: run the same command again."]

@@ -148,6 +148,9 @@ class SimulationResult:
         if self.refined_from is None:
             return ""
         first = self.refined_from
+        if self.diverged:  # at the smaller step too: the loop's divergence, not the integrator's
+            return (f"RK4 at dt = {first['dt']:g} s diverged at t = {first['t_diverged']:.4g} s; integrated again at "
+                    f"dt = {self.dt:g} s, it diverges there too")
         return (f"RK4 at dt = {first['dt']:g} s diverged at t = {first['t_diverged']:.4g} s (outside its stability "
                 f"region for this closed loop); integrated again at dt = {self.dt:g} s")
 
