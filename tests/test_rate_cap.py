@@ -28,10 +28,6 @@ def arm(two_link):
     return two_link
 
 
-def _diag(x):
-    return np.diag(x) if np.ndim(x) == 2 else np.atleast_1d(x)
-
-
 def _loop_roots(M, K, r, kI):
     return np.roots([M, K, K * r + kI, kI * r])
 
@@ -54,10 +50,10 @@ def test_the_capped_rates_keep_each_joints_learning_loop_inside_its_routh_bound(
     G = c.gamma if c.gamma is not None else np.eye(Y.shape[1])
     gain = np.max(np.einsum("ti,ij,tj->t", Y, G, Y) / (np.abs(Y).max(axis=1) + 0.5))
     M = np.array([np.diag(arm.mass_matrix(q)) for q in qd]).max(axis=0)
-    eta_uncapped = c.rate_scale * np.asarray(c.rates)
+    eta_uncapped = c.rate_scale * c.rates
     for j in range(2):
         kI = eta_uncapped[j] * gain
-        K, r = float(_diag(c.K)[j]), float(_diag(c.r)[j])
+        K, r = float(c.K[j]), float(c.r[j])
         assert np.max(_loop_roots(M[j], K, r, kI).real) > 0  # the uncapped rate: unstable
         assert np.max(_loop_roots(M[j], K, r, kI * factors[j]).real) < 0  # capped: stable ...
         assert np.max(_loop_roots(M[j], K, r, kI * factors[j] / 0.5 * 0.98).real) < 0  # ... below the bound

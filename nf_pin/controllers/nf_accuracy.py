@@ -35,7 +35,7 @@ import math
 import numpy as np
 
 from nf_pin.controllers.base import RK4_REAL_LIMIT
-from nf_pin.controllers.nf_adaptive import NFAdaptiveController, regressor
+from nf_pin.controllers.nf_adaptive import NFAdaptiveController, rate_norm_value, regressor
 from nf_pin.controllers.settings import NFSettings
 from nf_pin.controllers.trajectory import paper_trajectory
 from nf_pin.exceptions import InvalidInputError
@@ -289,29 +289,23 @@ def routh_rate_factors(controller: NFAdaptiveController, Y: np.ndarray, inertia:
     ``M_jj`` ((S, n), :func:`task_inertia`; 0 where ``K \ge M r``); ``factors_j = \min(1, margin / ratio_j)``.
     The warm-up (which only lowers the rates) and the composite term are left out.
     """
-    K = np.diag(controller.K) if np.ndim(controller.K) == 2 else np.atleast_1d(controller.K).astype(float)
-    r = np.diag(controller.r) if np.ndim(controller.r) == 2 else np.atleast_1d(controller.r).astype(float)
+    K, r = controller.K, controller.r  # (n,) diagonal gains (pd.gain_matrix)
     n = K.size
     if inertia.size == 0 or Y.shape[0] == 0:
         return np.ones(n), np.zeros(n)
     G = controller.gamma
     energy = np.einsum("ti,ti->t", Y, Y if G is None else Y @ G)  # Y^T Gamma Y per sample
-    if controller.rate_norm == "max_entry":
-        norm = np.max(np.abs(Y), axis=1)
-    else:  # "l2", or "sup" (Eq. (2)'s running maximum of |Y| along the task)
-        norm = np.sqrt(np.einsum("ti,ti->t", Y, Y))
-        if controller.rate_norm == "sup":
-            norm = np.maximum.accumulate(norm)
+    y_sup = np.zeros(1)  # "sup": the running maximum along the task, as the law keeps it
+    norm = np.array([rate_norm_value(y, controller.rate_norm, y_sup) for y in Y])
     gain = float(np.max(energy / (norm + 0.5)))
-    eta = controller.rate_scale * np.asarray(controller.rates, dtype=float) * np.asarray(controller.rate_factors)
-    if eta.ndim == 2:
-        eta = np.diag(eta)
-    M = inertia.max(axis=0)
-    excess = M * r - K
-    with np.errstate(divide="ignore"):
-        bound = np.where(excess > 0, K ** 2 * r / np.where(excess > 0, excess, 1.0), np.inf)
-    ratio = np.where(np.isfinite(bound), eta * gain / bound, 0.0)
-    factors = np.where(ratio > margin, margin / np.where(ratio > 0, ratio, 1.0), 1.0)
+    eta = controller.rate_scale * controller.rates * controller.rate_factors
+    excess = inertia.max(axis=0) * r - K  # M r - K with the joint's largest M_jj
+    capped = excess > 0
+    ratio = np.zeros(n)
+    ratio[capped] = eta[capped] * gain / (K[capped] ** 2 * r[capped] / excess[capped])  # k_I / B_j
+    factors = np.ones(n)
+    over = ratio > margin
+    factors[over] = margin / ratio[over]
     return factors, ratio
 
 
