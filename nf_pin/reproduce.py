@@ -169,6 +169,12 @@ def _options(config: ReproduceConfig, c: str) -> dict:
     return options
 
 
+def _settings(config: ReproduceConfig, arm, c: str):
+    """Controller ``c``'s resolved settings in this run: what its job's ``make_controller(c, arm, **options)`` builds
+    (a shipped preset matching the arm under :func:`_options`), not the controller's own preset alone."""
+    return resolve(c, arm, overrides=_options(config, c))
+
+
 def _jobs(config: ReproduceConfig, model_paths: dict) -> list[Job]:
     tasks = {t.name: t.to_dict() for t in config.tasks}
     return [Job(arm=config.arm, lock_joints=tuple(config.lock_joints), scenario=s, controller=c,
@@ -219,7 +225,7 @@ def _task(kind: str, arg):
         return verify_properties(nominal_arm(spec, lock), samples=samples, seed=seed)
     spec, lock, c, options, path, job = arg
     arm = nominal_arm(spec, lock)
-    ident = identify(arm, settings=resolve(c, arm, preset=options).identify, free_run_check=False)
+    ident = identify(arm, settings=resolve(c, arm, overrides=options).identify, free_run_check=False)
     ident.model.save(path)
     _run(dataclasses.replace(job, duration=min(job.duration, max(COMPILE_RUN_S, 2 * job.dt))))
     return jsonable(_ident_summary(ident))
@@ -255,7 +261,7 @@ def _batches(config: ReproduceConfig, tmp: Path, bar: Progress) -> tuple:
     arm = nominal_arm(config.arm, lock)
     kernels: dict = {}
     for c in model_paths:
-        kernels.setdefault(bool(resolve(c, arm, preset=_options(config, c)).terms), c)
+        kernels.setdefault(bool(_settings(config, arm, c).terms), c)
     leaders = set(kernels.values())
     verify = ("verify", (config.arm, lock, config.verify_samples, config.seed))
     first = ([identifications[c] for c in model_paths if c in leaders] + [verify]
@@ -315,7 +321,7 @@ def reproduce(config: ReproduceConfig, *, progress: bool = True) -> ReproduceRes
         bar = Progress(n_runs + 1 + n_models, enabled=progress, desc="reproduce")
 
         report, identification, jobs, outcomes = _batches(config, tmp, bar)
-        settings = {c: resolve(c, arm, preset=_options(config, c)) for c in config.controllers}  # what each run used
+        settings = {c: _settings(config, arm, c) for c in config.controllers}  # what each run used
         results = {(j.scenario, j.controller): o.result for j, o in zip(jobs, outcomes)}
         extras = {(j.scenario, j.controller): {"parameters": o.parameters, "settings": settings[j.controller].to_dict(),
                                                **({"gain_condition": o.gain_condition} if j.gain_condition else {})}

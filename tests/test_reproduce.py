@@ -207,3 +207,18 @@ def test_default_nf_run_records_no_state_and_keeps_condition_30():
     nz = make_controller("nf", arm, model=TSModel.load(job.model), scenario=paper_scenario("fig3", arm)).state_size
     assert peaks[1] - peaks[0] > 0.8 * 1000 * nz * 8, (peaks, nz)
     assert outcomes[0].result.controller_states is None
+
+
+@pytest.mark.parametrize("controller", ["nf", "slotine-li"])
+def test_the_recorded_settings_are_what_the_run_builds(two_link, reference_model, controller):
+    """report.md's "settings" line: the job's make_controller(c, arm, **options) resolves the shipped preset of
+    the arm under the run's options (its values, e.g. nf-two_link's K and composite.memory = 0), not the
+    controller's own preset alone."""
+    from nf_pin.reproduce import ReproduceConfig, _options, _settings
+
+    config = ReproduceConfig(out="unused", controllers=(controller,))
+    built = make_controller(controller, two_link, scenario=paper_scenario("fig2", two_link, duration=1.0),
+                            model=reference_model if controller == "nf" else None, **_options(config, controller))
+    assert _settings(config, two_link, controller).to_dict() == built.resolved_settings.to_dict()
+    if controller == "nf":
+        assert _settings(config, two_link, controller).composite.memory == 0.0  # the preset's gradient form
