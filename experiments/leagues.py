@@ -14,15 +14,15 @@ Three steps, each resumable, each a plain call of the ``nf-pin`` command line (r
     --controllers ... --preset OUT/presets/*-ARM.toml --duration 50 --out OUT/bench/ARM --json``
     (resumable through the league's store; its JSON kept as ``OUT/bench/ARM.json``).
 ``confirm``
-    For each arm: the tuned presets against their one alternative on a larger train split, ``nf-pin
+    For each arm: the tuned presets against their alternatives on a larger train split, ``nf-pin
     tasks ARM --split train --n 50 --seed 0 --duration 50`` (the train distribution, never a test task):
-    ``nf`` and ``nf-identified``, the preset in the other form of the composite term (``composite.memory``: the
-    integral form's beta against 0, the gradient form), which the tuner's factors do not reach, or with the
-    term on in the gradient form where the preset has it off; the Slotine-Li baselines, their preset against
-    their defaults. The alternative wins when it tracks more tasks, or as many with a lower p90 (then a lower
-    median). ``--write`` puts a winning form into the nf presets (one header line says so); a baseline whose
-    defaults win is judged by its default row (``report``). Every tuned controller gets two candidates on the
-    same split (``OUT/confirm.json``).
+    ``nf`` and ``nf-identified``, the preset in the composite term's other two forms, which the tuner's factors
+    do not reach (:func:`composite_forms`: the term off, its gradient form ``composite.memory = 0`` and its
+    integral form, the law's beta; a form switched on keeps the preset's other values); the Slotine-Li
+    baselines, their preset against their defaults. The best candidate tracks the most tasks, then has the
+    lowest p90 (then the lowest median); the preset stays where it is as good as the best. ``--write`` puts a
+    winning form into the nf presets (one header line says so); a baseline whose defaults win is judged by its
+    default row (``report``). Every tuned controller's candidates run on the same split (``OUT/confirm.json``).
 ``report``
     From the leagues' JSON: per arm the league table and the criteria of a default law that holds on
     tasks it was not tuned on (:func:`criteria`), each PASS or FAIL with its numbers, into
@@ -336,7 +336,7 @@ class Confirmation:
         return f"nf-pin tasks {arm} --split train --n {self.n} --seed {self.seed} --duration {self.duration:g}"
 
 
-#: The NF laws whose composite term has two forms (``composite.memory``: beta > 0 the integral form, 0 the gradient).
+#: The NF laws whose composite term has three forms: off, gradient (``composite.memory = 0``), integral (beta > 0).
 COMPOSITE_FORMS = ("nf", "nf-identified")
 #: What a baseline's alternative is (its row the registry name alone), as ``confirm.json`` records it.
 DEFAULTS = "the defaults"
@@ -376,16 +376,88 @@ def composite_on(text: str) -> str:
     return with_memory("\n".join(lines) + "\n", 0.0)
 
 
+def composite_off(text: str) -> str:
+    """The preset's text with its composite term off (its ``[settings.composite]`` table dropped, ``composite =
+    false`` in ``[settings]``); every other value the preset's."""
+    out: list = []
+    inside = False
+    for ln in text.splitlines():
+        if ln.strip() == "[settings.composite]":
+            inside = True
+            continue
+        if inside and ln.startswith("["):
+            inside = False
+        if inside or ln.strip() == "composite = false":
+            continue
+        out.append(ln)
+        if ln.strip() == "[settings]":
+            out.append("composite = false")
+    while out and not out[-1].strip():
+        out.pop()
+    return "\n".join(out) + "\n"
+
+
+def _form(memory: float | None) -> str:
+    return "composite off" if memory is None else f"composite.memory = {memory:g}"
+
+
+def composite_forms(text: str, stem: str) -> list:
+    """The preset's other two forms of the composite term, ``(what, row stem, text)`` each, in the order off,
+    gradient (``memory = 0``), integral (the law's beta), the preset's own form left out. A form switched on from
+    off has the law's values but ``memory``; one of a preset with the term on keeps its ``kappa`` and the rest."""
+    law = PRESETS["nf"].composite
+    integral = law.memory if law is not None and law.memory > 0 else 1.5
+    mine = composite_memory(text)
+    on = text if mine is not None else composite_on(text)
+    out = []
+    forms = ((None, composite_off(text)), (0.0, with_memory(on, 0.0)), (integral, with_memory(on, integral)))
+    for memory, alt in forms:
+        same = memory == mine or (memory is not None and mine is not None and memory > 0 and mine > 0)
+        if same:
+            continue
+        tag = "composite-off" if memory is None else f"memory{memory:g}"
+        out.append((f"{_form(memory)} against {_form(mine)}", f"{stem}-{tag}", alt))
+    return out
+
+
+def _said(v: dict) -> str:
+    return f"tracks {v['tracking_fraction']:.0%}, p90 {_g(v['p90'])}, median {_g(v['median'])}"
+
+
+def _compared(summaries: list) -> str:
+    """``tracks a / b / c, p90 ..., median ...`` of the candidates in that order (the header ``--write`` adds)."""
+    tracks = " / ".join(f"{v['tracking_fraction']:.0%}" for v in summaries)
+    p90 = " / ".join(_g(v["p90"]) for v in summaries)
+    median = " / ".join(_g(v["median"]) for v in summaries)
+    return f"tracks {tracks}, p90 {p90}, median {median}"
+
+
 def _score(summary: dict) -> tuple:
     """Order of the candidates: more tasks tracked, then a lower p90, then a lower median."""
     return (-(summary["tracking_fraction"] or 0.0), summary["p90"], summary["median"])
 
 
+def chosen_row(entry: dict) -> str | None:
+    """The candidate ``confirm`` chose in one controller's record (``chosen``; a record of one alternative:
+    ``alternative`` where ``alternative_wins``, else ``preset``)."""
+    if entry.get("chosen"):
+        return entry["chosen"]
+    return entry.get("alternative") if entry.get("alternative_wins") else entry.get("preset")
+
+
+def candidate_label(entry: dict, row: str | None) -> str:
+    """What a candidate row of one controller's record is: ``preset``, or its ``what``."""
+    if row == entry.get("preset"):
+        return "preset"
+    return (entry.get("whats") or {}).get(row, entry.get("what", str(row)))
+
+
 def confirmed_defaults(record: dict, arm: str) -> frozenset:
     """The baselines whose defaults beat their preset on ``arm`` in ``confirm`` (its ``confirm.json`` record)."""
     entry = (record.get("arms") or {}).get(arm) or {}
-    return frozenset(c for c, x in (entry.get("controllers") or {}).items()
-                     if x.get("alternative_wins") and x.get("what") == DEFAULTS)
+    def defaults_won(c: str, x: dict) -> bool:  # the default row is the registry name; an older record says so
+        return x["chosen"] == c if "chosen" in x else bool(x.get("alternative_wins") and x.get("what") == DEFAULTS)
+    return frozenset(c for c, x in (entry.get("controllers") or {}).items() if defaults_won(c, x))
 
 
 def _inf(v):
@@ -396,18 +468,18 @@ def _inf(v):
 def confirmation_table(record: dict, arms) -> list:
     """The lines of the report's table of ``confirm``: per arm and tuned controller, both candidates' numbers."""
     split = record.get("split") or {}
-    lines = [f"Confirmation (`leagues.py confirm`): each tuned preset against its one alternative on the train "
+    lines = [f"Confirmation (`leagues.py confirm`): each tuned preset against its alternatives on the train "
              f"split of {split.get('n')} tasks (seed {split.get('seed')}, {split.get('duration')} s); the chosen "
              "candidate is the row the criteria judge (the NF forms are written into the presets).", "",
              "| arm | controller | candidate | tracks | p90 | median | chosen |", "|---|---|---|---:|---:|---:|---|"]
     for arm in arms:
         for c, x in ((record["arms"].get(arm) or {}).get("controllers") or {}).items():
+            chosen = chosen_row(x)
             for row, v in x["numbers"].items():
-                chosen = (row == x["alternative"]) == bool(x["alternative_wins"])
                 tracks = v.get("tracking_fraction")
-                lines.append(f"| {arm} | {c} | {'preset' if row == x['preset'] else x['what']} | "
+                lines.append(f"| {arm} | {c} | {candidate_label(x, row)} | "
                              f"{'-' if tracks is None else f'{100 * tracks:.0f} %'} | {_g(_inf(v.get('p90')))} | "
-                             f"{_g(_inf(v.get('median')))} | {'yes' if chosen else ''} |")
+                             f"{_g(_inf(v.get('median')))} | {'yes' if row == chosen else ''} |")
     return lines + [""]
 
 
@@ -430,7 +502,8 @@ def confirm(args) -> int:
                       file=sys.stderr)
                 code = max(code, rc)
                 continue
-        pairs: dict = {}  # controller -> (preset row, alternative row, what the alternative is, its preset text)
+        # controller -> (preset row, [(alternative row, what it is, its preset text or None)])
+        pairs: dict = {}
         files: list = []
         defaults: list = []
         for c in controllers:
@@ -439,22 +512,16 @@ def confirm(args) -> int:
                 continue
             text = preset.read_text(encoding="utf-8")
             if c in COMPOSITE_FORMS:
-                beta = composite_memory(text)
-                if beta is None:  # the term off: the alternative is the term on, in the gradient form
-                    alt_text, stem = composite_on(text), f"{c}-{arm}-composite-on"
-                    what = "the composite term on, composite.memory = 0, against off"
-                else:
-                    law = PRESETS["nf"].composite
-                    other = 0.0 if beta > 0 else (law.memory if law is not None else 1.5)
-                    alt_text, stem = with_memory(text, other), f"{c}-{arm}-memory{other:g}"
-                    what = f"composite.memory = {other:g} against {beta:g}"
-                alt = save(out / "confirm" / "candidates" / f"{stem}.toml", alt_text)
-                files += [preset, alt]
-                pairs[c] = (f"{c}@{preset.stem}", f"{c}@{stem}", what, alt_text)
+                files.append(preset)
+                alts = []
+                for what, stem, alt_text in composite_forms(text, preset.stem):
+                    files.append(save(out / "confirm" / "candidates" / f"{stem}.toml", alt_text))
+                    alts.append((f"{c}@{stem}", what, alt_text))
+                pairs[c] = (f"{c}@{preset.stem}", alts)
             elif c in TUNABLE:
                 files.append(preset)
                 defaults.append(c)
-                pairs[c] = (f"{c}@{preset.stem}", c, DEFAULTS, None)
+                pairs[c] = (f"{c}@{preset.stem}", [(c, DEFAULTS, None)])
         if not pairs:
             print(f"{arm}: no tuned preset in {presets_dir} to confirm")
             continue
@@ -471,25 +538,31 @@ def confirm(args) -> int:
         runs = json.loads(stdout).get("runs") or []
         summary = {s["controller"]: s for s in summarise(league_rows(runs), row_names(runs), task_names(runs))}
         entry: dict = {"command": shown(cmd), "wall_s": wall, "split": split.text(arm), "controllers": {}}
-        for c, (mine, alt, what, alt_text) in pairs.items():
-            a, b = summary[mine], summary[alt]
-            wins = _score(b) < _score(a)
-            numbers = {row: {k: s[k] for k in ("tracking_fraction", "median", "p90", "worst")}
-                       for row, s in ((mine, a), (alt, b))}
-            entry["controllers"][c] = {"preset": mine, "alternative": alt, "what": what, "alternative_wins": wins,
-                                       "numbers": numbers}
-            print(f"{arm}: {c}: preset tracks {a['tracking_fraction']:.0%}, p90 {_g(a['p90'])}, median "
-                  f"{_g(a['median'])}; {what}: {b['tracking_fraction']:.0%}, p90 {_g(b['p90'])}, median "
-                  f"{_g(b['median'])}: {'the alternative' if wins else 'the preset'} wins", flush=True)
-            if wins and alt_text is not None and args.write:  # the candidate's text, with one header line
-                head = (f"{CONFIRMED} ({split.text(arm)}): {what}: tracks "
-                        f"{b['tracking_fraction']:.0%} / {a['tracking_fraction']:.0%}, p90 {_g(b['p90'])} / "
-                        f"{_g(a['p90'])}, median {_g(b['median'])} / {_g(a['median'])}")
+        for c, (mine, alts) in pairs.items():
+            rows = [mine] + [row for row, _, _ in alts]
+            best = min(rows, key=lambda row: _score(summary[row]))  # min keeps the first of equals: the preset
+            whats = {row: what for row, what, _ in alts}
+            entry["controllers"][c] = {
+                "preset": mine, "candidates": rows[1:], "whats": whats, "chosen": best,
+                "numbers": {row: {k: summary[row][k] for k in ("tracking_fraction", "median", "p90", "worst")}
+                            for row in rows}}
+            print(f"{arm}: {c}: preset {_said(summary[mine])}; "
+                  + "; ".join(f"{w}: {_said(summary[r])}" for r, w, _ in alts)
+                  + f": {'the preset' if best == mine else whats[best]} wins", flush=True)
+            alt_text = next((t for row, _, t in alts if row == best), None)
+            if best != mine and alt_text is not None and args.write:  # the candidate's text, with one header line
+                order = [best] + [row for row in rows if row != best]
+                head = (f"{CONFIRMED} ({split.text(arm)}): {whats[best]}"
+                        + "".join(f", and {whats[r].split(' against ')[0]}" for r in order[1:] if r != mine)
+                        + ": " + _compared([summary[r] for r in order]))
                 lines = [ln for ln in alt_text.splitlines() if not ln.startswith(CONFIRMED)]
                 at = next(i for i, ln in enumerate(lines) if not ln.startswith("#"))
                 preset = save(presets_dir / f"{c}-{arm}.toml", "\n".join(lines[:at] + [head] + lines[at:]) + "\n")
                 entry["controllers"][c]["written"] = str(preset)
-                print(f"{arm}: {c}: wrote the alternative into {preset}")
+                print(f"{arm}: {c}: wrote {whats[best]} into {preset}")
+        old = (record["arms"].get(arm) or {}).get("controllers") or {}
+        entry["controllers"] = {**{c: x for c, x in old.items() if c not in entry["controllers"]},
+                                **entry["controllers"]}
         record["arms"][arm] = entry
         write_json(log_path, record)
     return code
@@ -919,7 +992,7 @@ def parser() -> argparse.ArgumentParser:
     j.add_argument("--force", action="store_true",
                    help="bench --force: take over the arm's league folder when the rows changed (finished runs reused)")
     _runs(j)
-    c = sub.add_parser("confirm", help="the tuned presets against their one alternative on a 50-task train split")
+    c = sub.add_parser("confirm", help="the tuned presets against their alternatives on a 50-task train split")
     _common(c, arms_default=list(ARMS))
     c.add_argument("--controllers", nargs="+", default=list(TUNED), metavar="NAME",
                    help=f"(default: {' '.join(TUNED)})")

@@ -296,6 +296,23 @@ def test_confirm_reads_and_sets_the_composite_form_of_a_preset_and_orders_candid
     parsed = tomllib.loads(on)
     assert parsed["settings"] == {"K": 1.0, "composite": {"memory": 0.0}} and parsed["arm"] == {"joints": 2}
 
+    # the three forms: a preset's other two, its own left out; every value but the form is the preset's
+    forms = {stem: (what, tomllib.loads(t)) for what, stem, t in leagues.composite_forms(gradient, "nf-ur5")}
+    assert list(forms) == ["nf-ur5-composite-off", "nf-ur5-memory1.5"]
+    off_form = forms["nf-ur5-composite-off"][1]
+    assert off_form["settings"]["composite"] is False
+    assert leagues.composite_memory(leagues.composite_off(gradient)) is None
+    off_form["settings"].pop("composite")
+    kept = tomllib.loads(gradient)
+    kept["settings"].pop("composite")
+    assert off_form == kept
+    assert forms["nf-ur5-memory1.5"][0] == "composite.memory = 1.5 against composite.memory = 0"
+    assert forms["nf-ur5-memory1.5"][1]["settings"]["composite"]["kappa"] == before["settings"]["composite"]["kappa"]
+    assert [stem for _, stem, _ in leagues.composite_forms(off_preset, "p")] == ["p-memory0", "p-memory1.5"]
+    assert [leagues.composite_memory(t) for *_, t in leagues.composite_forms(off_preset, "p")] == [0.0, 1.5]
+    assert [stem for _, stem, _ in leagues.composite_forms(shipped, "s")] == (
+        ["s-composite-off", "s-memory1.5"] if memory == 0 else ["s-composite-off", "s-memory0"])
+
     def s(tracking, p90, median):
         return {"tracking_fraction": tracking, "p90": p90, "median": median}
     ranked = sorted([s(0.98, 1e-4, 1e-5), s(1.0, 5e-3, 1e-3), s(1.0, 5e-4, 2e-3), s(1.0, 5e-4, 1e-4)],
@@ -324,3 +341,19 @@ def test_a_baseline_whose_defaults_won_the_confirmation_is_compared_by_its_defau
         [ARM])
     assert "| two_link | slotine-li | preset | 90 % | inf | 0.01 |  |" in lines
     assert "| two_link | slotine-li | the defaults | 100 % | 0.03 | 0.02 | yes |" in lines
+    # a record of three candidates: the chosen one marked, each labelled by what it is
+    nf = {"preset": "nf@nf-two_link", "candidates": ["nf@a", "nf@b"], "chosen": "nf@b",
+          "whats": {"nf@a": "composite off against composite.memory = 0",
+                    "nf@b": "composite.memory = 1.5 against composite.memory = 0"},
+          "numbers": {r: {"tracking_fraction": 1.0, "median": m, "p90": m} for r, m in
+                      (("nf@nf-two_link", 0.02), ("nf@a", 0.03), ("nf@b", 0.01))}}
+    lines = leagues.confirmation_table({"split": {}, "arms": {ARM: {"controllers": {"nf": nf}}}}, [ARM])
+    assert "| two_link | nf | preset | 100 % | 0.02 | 0.02 |  |" in lines
+    assert "| two_link | nf | composite off against composite.memory = 0 | 100 % | 0.03 | 0.03 |  |" in lines
+    assert ("| two_link | nf | composite.memory = 1.5 against composite.memory = 0 | 100 % | 0.01 | 0.01 | yes |"
+            in lines)
+    new_form = {"slotine-li": {"preset": SL, "candidates": ["slotine-li"], "chosen": "slotine-li"},
+                "slotine-li-composite": {"preset": "x", "candidates": ["slotine-li-composite"], "chosen": "x"}}
+    assert leagues.confirmed_defaults({"arms": {ARM: {"controllers": new_form}}}, ARM) == {"slotine-li"}
+    assert leagues.chosen_row(nf) == "nf@b" and leagues.confirmed_defaults({"arms": {ARM: {"controllers": {
+        "nf": nf}}}}, ARM) == frozenset()
