@@ -72,6 +72,7 @@ from nf_pin.fuzzy.clustering.reference import reference_gustafson_kessel  # noqa
 from nf_pin.identification import nf_model  # noqa: E402
 from nf_pin.runner import DaskExecutor, Failure, Job, run_batch  # noqa: E402
 from nf_pin.simulation import paper_scenario, simulate  # noqa: E402
+from nf_pin.tasks import SuiteOptions, make_suite  # noqa: E402
 
 DATA = REPO / "tests" / "data"
 ARMS = {  # arm -> (saved model or None, controller gains)
@@ -404,8 +405,9 @@ def targets(res: dict) -> list[str]:
                    f"{r['peak_over_Nc']:.1f} x (N c doubles), not growing with N or d (table: no N d term)")
     lg = res.get("league")
     if lg:
-        out.append(f"league on 2 local Dask workers {lg['speedup']:.2f}x faster than on 1 (>= 1.7x): "
-                   f"{mark(lg['speedup'] >= 1.7)}")
+        out.append(f"league of {lg['tasks']} test tasks x {lg['controllers']} controllers x {lg['duration_s']:g} s on "
+                   f"two_link: {lg['wall_2']:.0f} s on 2 local Dask workers <= 600 s: {mark(lg['wall_2'] <= 600)}; "
+                   f"{lg['speedup']:.2f}x faster than on 1 (>= 1.7x): {mark(lg['speedup'] >= 1.7)}")
     rep = res.get("reproduce")
     if rep:
         warm, fresh = rep["warm"], rep["fresh"]
@@ -483,22 +485,24 @@ def reproduce_table(rep: dict) -> list[str]:
 
 
 # --------------------------------------------------------------------------- league
-#: Controllers of the league: every controller of the registry.
+#: The league's controllers: the leagues' judged rows and PD + gravity (8).
+LEAGUE_CONTROLLERS = ("nf", "nf-identified", "pd", "pd-gravity", "slotine-li", "slotine-li-composite", "rbf-nn",
+                      "dnn")
 LEAGUE_SECONDS = 50.0
+#: The league's tasks: the two-link arm's test split, as `experiments/leagues.py judge` draws it.
+LEAGUE_TASKS, LEAGUE_SEED = 50, 1
 
 
-def league_jobs(model_paths: dict, duration: float) -> list:
-    """The league's jobs on two_link: (task x controller), each run ``duration`` s.
-
-    The tasks are the paper's three scenarios (fig2, fig3, fig4) for now. The task suites of
-    ``nf-pin bench`` plug in here: one ``Job(..., task=task.to_dict())`` per task of
-    ``nf_pin.tasks.make_suite(arm, "test", n, seed)`` instead of the three scenarios.
-    """
-    return [Job(arm="two_link", scenario=s, controller=c, duration=duration, model=model_paths.get(c))
-            for s in ("fig2", "fig3", "fig4") for c in REGISTRY_NAMES]
+def league_jobs(model_paths: dict, duration: float, n_tasks: int = LEAGUE_TASKS) -> list:
+    """The league's jobs on two_link: each of ``n_tasks`` test tasks (``nf-pin tasks two_link --split test --n N
+    --seed 1``) x each of :data:`LEAGUE_CONTROLLERS`, each run ``duration`` s."""
+    arm = Arm.load("two_link")
+    tasks = make_suite(arm, "test", n_tasks, LEAGUE_SEED, options=SuiteOptions(duration=duration))
+    return [Job(arm="two_link", scenario=t.name, controller=c, duration=duration, model=model_paths.get(c),
+                task=t.to_dict()) for t in tasks for c in LEAGUE_CONTROLLERS]
 
 
-def league_case(duration: float = LEAGUE_SECONDS) -> dict:
+def league_case(duration: float = LEAGUE_SECONDS, n_tasks: int = LEAGUE_TASKS) -> dict:
     """Wall time of the league on 1 and on 2 local Dask workers (one single-threaded worker process
     per core), through the batch runner, and the ratio. The T-S models are identified (or read from
     the model cache) once, before the clock starts; each cluster is started and warmed (every
@@ -507,15 +511,15 @@ def league_case(duration: float = LEAGUE_SECONDS) -> dict:
     out: dict = {"duration_s": duration, "load_start": os.getloadavg()[0]}
     with tempfile.TemporaryDirectory() as tmp:
         model_paths = {}
-        for c in REGISTRY_NAMES:
+        for c in LEAGUE_CONTROLLERS:
             spec = CONTROLLERS[c]
             if spec.needs_model:
                 path = Path(tmp) / f"model_{c}.npz"
                 nf_model(arm, **(spec.variant or {})["identify"]).save(path)
                 model_paths[c] = str(path)
-        jobs = league_jobs(model_paths, duration)
-        warm = league_jobs(model_paths, 0.01)
-        out.update(tasks=3, controllers=len(REGISTRY_NAMES), jobs=len(jobs))
+        jobs = league_jobs(model_paths, duration, n_tasks)
+        warm = league_jobs(model_paths, 0.01, 1)
+        out.update(tasks=n_tasks, controllers=len(LEAGUE_CONTROLLERS), jobs=len(jobs))
         for workers in (1, 2):
             with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                               worker_dashboard_address=None) as cluster, Client(cluster) as client:
@@ -535,7 +539,8 @@ def league_case(duration: float = LEAGUE_SECONDS) -> dict:
 
 
 def league_table(lg: dict) -> list[str]:
-    return ["", f"League on two_link ({lg['tasks']} tasks (fig2, fig3, fig4) x {lg['controllers']} controllers x "
+    return ["", f"League on two_link ({lg['tasks']} test tasks (`nf-pin tasks two_link --split test --n {lg['tasks']} "
+            f"--seed {LEAGUE_SEED}`) x {lg['controllers']} controllers ({', '.join(LEAGUE_CONTROLLERS)}) x "
             f"{lg['duration_s']:g} s = {lg['jobs']} runs, through the batch runner on a local Dask cluster of "
             "single-threaded worker processes):", "",
             "| workers | wall s | CPU s of the runs | speed-up |", "| --- | --- | --- | --- |",
@@ -576,6 +581,8 @@ def main(argv=None) -> int:
     ap.add_argument("--league", action="store_true",
                     help="also time a small league (3 tasks x every controller x 50 s on two_link) on 1 and 2 "
                          "local Dask workers (a few minutes)")
+    ap.add_argument("--league-tasks", type=int, default=LEAGUE_TASKS,
+                    help=f"test tasks of the league (default {LEAGUE_TASKS})")
     ap.add_argument("--league-seconds", type=float, default=LEAGUE_SECONDS,
                     help=f"simulated seconds per league run (default {LEAGUE_SECONDS:g})")
     ap.add_argument("--only", choices=("closed-loop", "gk", "league", "reproduce"), default=None,
@@ -590,7 +597,8 @@ def main(argv=None) -> int:
     res["closed_loop"] = closed_loop_cases(args.quick) if only in (None, "closed-loop") else []
     res["compile"] = None if (args.quick or only) else compile_case()
     res["gk"] = gk_cases(args.quick) if only in (None, "gk") else []
-    res["league"] = league_case(args.league_seconds) if (args.league or only == "league") else None
+    res["league"] = (league_case(args.league_seconds, args.league_tasks) if (args.league or only == "league")
+                     else None)
     res["reproduce"] = reproduce_case() if (args.reproduce or only == "reproduce") else None
     res["machine"]["loadavg_end"] = list(os.getloadavg())
     res["wall_s"] = time.perf_counter() - t0
