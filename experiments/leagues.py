@@ -551,10 +551,11 @@ def confirm(args) -> int:
                   + f": {'the preset' if best == mine else whats[best]} wins", flush=True)
             alt_text = next((t for row, _, t in alts if row == best), None)
             if best != mine and alt_text is not None and args.write:  # the candidate's text, with one header line
-                order = [best] + [row for row in rows if row != best]
-                head = (f"{CONFIRMED} ({split.text(arm)}): {whats[best]}"
-                        + "".join(f", and {whats[r].split(' against ')[0]}" for r in order[1:] if r != mine)
-                        + ": " + _compared([summary[r] for r in order]))
+                order = [best, mine] + [row for row in rows if row not in (best, mine)]
+                named = [whats[best].split(" against ")[0] + " (chosen)", whats[best].split(" against ")[1]
+                         + " (the preset)"] + [whats[r].split(" against ")[0] for r in order[2:]]
+                head = (f"{CONFIRMED} ({split.text(arm)}): {' / '.join(named)}: "
+                        + _compared([summary[r] for r in order]))
                 lines = [ln for ln in alt_text.splitlines() if not ln.startswith(CONFIRMED)]
                 at = next(i for i, ln in enumerate(lines) if not ln.startswith("#"))
                 preset = save(presets_dir / f"{c}-{arm}.toml", "\n".join(lines[:at] + [head] + lines[at:]) + "\n")
