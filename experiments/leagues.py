@@ -18,11 +18,13 @@ Three steps, each resumable, each a plain call of the ``nf-pin`` command line (r
     tasks ARM --split train --n 50 --seed 0 --duration 50`` (the train distribution, never a test task):
     ``nf`` and ``nf-identified``, the preset in the composite term's other two forms, which the tuner's factors
     do not reach (:func:`composite_forms`: the term off, its gradient form ``composite.memory = 0`` and its
-    integral form, the law's beta; a form switched on keeps the preset's other values); the Slotine-Li
-    baselines, their preset against their defaults. The best candidate tracks the most tasks, then has the
-    lowest p90 (then the lowest median); the preset stays where it is as good as the best. ``--write`` puts a
-    winning form into the nf presets (one header line says so); a baseline whose defaults win is judged by its
-    default row (``report``). Every tuned controller's candidates run on the same split (``OUT/confirm.json``).
+    integral form, the law's beta; a form switched on keeps the preset's other values), and the preset with the
+    regressor-side gain switched (:func:`gamma_flip`: the whitened ``Gamma`` or ``Gamma = I``), four candidates;
+    the Slotine-Li baselines, their preset against their defaults (two each, four for the family). The best
+    candidate tracks the most tasks, then has the lowest p90 (then the lowest median); the preset stays where it
+    is as good as the best. ``--write`` puts a winning form into the nf presets (one header line says so); a
+    baseline whose defaults win is judged by its default row (``report``). Every tuned controller's candidates
+    run on the same split (``OUT/confirm.json``).
 ``report``
     From the leagues' JSON: per arm the league table and the criteria of a default law that holds on
     tasks it was not tuned on (:func:`criteria`), each PASS or FAIL with its numbers, into
@@ -397,6 +399,32 @@ def composite_off(text: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def gamma_flip(text: str, stem: str) -> tuple:
+    """The preset with the regressor-side gain switched, ``(what, row stem, text)``: the whitened ``Gamma`` (the
+    law's, ``gamma = false`` dropped) where the preset has ``Gamma = I``, else ``gamma = false`` (``Gamma = I``; a
+    ``[settings.gamma]`` table dropped); every other value the preset's (the composite term's ``Gamma_c`` is the
+    law's ``Gamma``)."""
+    settings = tomllib.loads(text).get("settings", {})
+    off = settings.get("gamma") is False
+    out: list = []
+    inside = False
+    for ln in text.splitlines():
+        if ln.strip() == "[settings.gamma]":
+            inside = True
+            continue
+        if inside and ln.startswith("["):
+            inside = False
+        if inside or ln.strip() == "gamma = false":
+            continue
+        out.append(ln)
+        if ln.strip() == "[settings]" and not off:
+            out.append("gamma = false")
+    while out and not out[-1].strip():
+        out.pop()
+    what = "the whitened Gamma against Gamma = I" if off else "Gamma = I against the whitened Gamma"
+    return what, f"{stem}-gamma-{'whiten' if off else 'identity'}", "\n".join(out) + "\n"
+
+
 def _form(memory: float | None) -> str:
     return "composite off" if memory is None else f"composite.memory = {memory:g}"
 
@@ -514,7 +542,7 @@ def confirm(args) -> int:
             if c in COMPOSITE_FORMS:
                 files.append(preset)
                 alts = []
-                for what, stem, alt_text in composite_forms(text, preset.stem):
+                for what, stem, alt_text in composite_forms(text, preset.stem) + [gamma_flip(text, preset.stem)]:
                     files.append(save(out / "confirm" / "candidates" / f"{stem}.toml", alt_text))
                     alts.append((f"{c}@{stem}", what, alt_text))
                 pairs[c] = (f"{c}@{preset.stem}", alts)
@@ -527,7 +555,7 @@ def confirm(args) -> int:
             continue
         bench_out = out / "confirm" / "bench" / arm
         cmd = [exe, "bench", arm, "--tasks", tasks, "--controllers", *(defaults or ["pd"]), "--preset", *files,
-               "--out", bench_out, "--json", "--quiet", "--force"]
+               "--out", bench_out, "--json", "--quiet"] + ([] if args.resume else ["--force"])
         cmd += ["--scheduler", args.scheduler] if args.scheduler else ["--workers", args.jobs]
         print(f"{arm}: {shown(cmd)}", flush=True)
         rc, wall, stdout = run_command(cmd, out / "logs" / f"confirm-{arm}.log")
@@ -1000,7 +1028,10 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--n", type=int, default=Confirmation.n, metavar="N", help=f"train tasks ({Confirmation.n})")
     c.add_argument("--seed", type=int, default=Confirmation.seed, metavar="S", help="seed of the split (0)")
     c.add_argument("--duration", type=float, default=Confirmation.duration, metavar="T", help="seconds per run (50)")
-    c.add_argument("--write", action="store_true", help="put a winning composite form into the nf presets")
+    c.add_argument("--write", action="store_true", help="put a winning NF form into the nf presets")
+    c.add_argument("--resume", action="store_true",
+                   help="reuse the runs in OUT/confirm/bench/ARM of the same settings and task, from an earlier "
+                        "confirm with the same code (without it every candidate runs again)")
     _runs(c)
     r = sub.add_parser("report", help="the league tables and the criteria per arm; exit 1 when one fails")
     _common(r, arms_default=None)

@@ -313,6 +313,18 @@ def test_confirm_reads_and_sets_the_composite_form_of_a_preset_and_orders_candid
     assert [stem for _, stem, _ in leagues.composite_forms(shipped, "s")] == (
         ["s-composite-off", "s-memory1.5"] if memory == 0 else ["s-composite-off", "s-memory0"])
 
+    # the regressor-side gain switched, nothing else: Gamma = I where the preset whitens, and back
+    what, stem, identity = leagues.gamma_flip(shipped, "nf-ur5")
+    assert (what, stem) == ("Gamma = I against the whitened Gamma", "nf-ur5-gamma-identity")
+    flipped = tomllib.loads(identity)
+    assert flipped["settings"].pop("gamma") is False and flipped == tomllib.loads(shipped)
+    what, stem, whiten = leagues.gamma_flip(identity, "x")
+    assert (what, stem) == ("the whitened Gamma against Gamma = I", "x-gamma-whiten")
+    assert tomllib.loads(whiten) == tomllib.loads(shipped)
+    table = "controller = \"nf\"\n\n[settings]\nK = 1.0\n\n[settings.gamma]\neps = 0.01\n\n[arm]\njoints = 2\n"
+    assert tomllib.loads(leagues.gamma_flip(table, "t")[2]) == {"controller": "nf", "settings": {
+        "gamma": False, "K": 1.0}, "arm": {"joints": 2}}
+
     def s(tracking, p90, median):
         return {"tracking_fraction": tracking, "p90": p90, "median": median}
     ranked = sorted([s(0.98, 1e-4, 1e-5), s(1.0, 5e-3, 1e-3), s(1.0, 5e-4, 2e-3), s(1.0, 5e-4, 1e-4)],
