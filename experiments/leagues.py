@@ -555,7 +555,7 @@ def confirm(args) -> int:
             continue
         bench_out = out / "confirm" / "bench" / arm
         cmd = [exe, "bench", arm, "--tasks", tasks, "--controllers", *(defaults or ["pd"]), "--preset", *files,
-               "--out", bench_out, "--json", "--quiet"] + ([] if args.resume else ["--force"])
+               "--out", bench_out, "--json", "--quiet", "--force"]
         cmd += ["--scheduler", args.scheduler] if args.scheduler else ["--workers", args.jobs]
         print(f"{arm}: {shown(cmd)}", flush=True)
         rc, wall, stdout = run_command(cmd, out / "logs" / f"confirm-{arm}.log")
@@ -1029,9 +1029,6 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=int, default=Confirmation.seed, metavar="S", help="seed of the split (0)")
     c.add_argument("--duration", type=float, default=Confirmation.duration, metavar="T", help="seconds per run (50)")
     c.add_argument("--write", action="store_true", help="put a winning NF form into the nf presets")
-    c.add_argument("--resume", action="store_true",
-                   help="reuse the runs in OUT/confirm/bench/ARM of the same settings and task, from an earlier "
-                        "confirm with the same code (without it every candidate runs again)")
     _runs(c)
     r = sub.add_parser("report", help="the league tables and the criteria per arm; exit 1 when one fails")
     _common(r, arms_default=None)
