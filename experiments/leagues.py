@@ -343,7 +343,9 @@ COMPOSITE_FORMS = ("nf", "nf-identified")
 #: What a baseline's alternative is (its row the registry name alone), as ``confirm.json`` records it.
 DEFAULTS = "the defaults"
 #: The marker of the header line ``--write`` puts into a preset.
-CONFIRMED = "# composite form confirmed on the train split"
+CONFIRMED = "# NF form confirmed on the train split"
+#: The same line as ``--write`` put it before the regressor-side gain was a candidate (replaced like it).
+CONFIRMED_BEFORE = "# composite form confirmed on the train split"
 
 
 def composite_memory(text: str) -> float | None:
@@ -584,7 +586,7 @@ def confirm(args) -> int:
                          + " (the preset)"] + [whats[r].split(" against ")[0] for r in order[2:]]
                 head = (f"{CONFIRMED} ({split.text(arm)}): {' / '.join(named)}: "
                         + _compared([summary[r] for r in order]))
-                lines = [ln for ln in alt_text.splitlines() if not ln.startswith(CONFIRMED)]
+                lines = [ln for ln in alt_text.splitlines() if not ln.startswith((CONFIRMED, CONFIRMED_BEFORE))]
                 at = next(i for i, ln in enumerate(lines) if not ln.startswith("#"))
                 preset = save(presets_dir / f"{c}-{arm}.toml", "\n".join(lines[:at] + [head] + lines[at:]) + "\n")
                 entry["controllers"][c]["written"] = str(preset)
