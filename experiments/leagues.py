@@ -380,25 +380,31 @@ def composite_on(text: str) -> str:
     return with_memory("\n".join(lines) + "\n", 0.0)
 
 
-def composite_off(text: str) -> str:
-    """The preset's text with its composite term off (its ``[settings.composite]`` table dropped, ``composite =
-    false`` in ``[settings]``); every other value the preset's."""
+def term_off(text: str, term: str, *, off: bool = True) -> str:
+    """The preset's text with ``term``'s ``[settings.TERM]`` table and any ``TERM = false`` line dropped, and
+    (``off``) ``TERM = false`` put first in ``[settings]``: the term off, or (not ``off``) the law's own term;
+    every other value the preset's."""
     out: list = []
     inside = False
     for ln in text.splitlines():
-        if ln.strip() == "[settings.composite]":
+        if ln.strip() == f"[settings.{term}]":
             inside = True
             continue
         if inside and ln.startswith("["):
             inside = False
-        if inside or ln.strip() == "composite = false":
+        if inside or ln.strip() == f"{term} = false":
             continue
         out.append(ln)
-        if ln.strip() == "[settings]":
-            out.append("composite = false")
+        if ln.strip() == "[settings]" and off:
+            out.append(f"{term} = false")
     while out and not out[-1].strip():
         out.pop()
     return "\n".join(out) + "\n"
+
+
+def composite_off(text: str) -> str:
+    """The preset's text with its composite term off (:func:`term_off`)."""
+    return term_off(text, "composite")
 
 
 def gamma_flip(text: str, stem: str) -> tuple:
@@ -406,25 +412,9 @@ def gamma_flip(text: str, stem: str) -> tuple:
     law's, ``gamma = false`` dropped) where the preset has ``Gamma = I``, else ``gamma = false`` (``Gamma = I``; a
     ``[settings.gamma]`` table dropped); every other value the preset's (the composite term's ``Gamma_c`` is the
     law's ``Gamma``)."""
-    settings = tomllib.loads(text).get("settings", {})
-    off = settings.get("gamma") is False
-    out: list = []
-    inside = False
-    for ln in text.splitlines():
-        if ln.strip() == "[settings.gamma]":
-            inside = True
-            continue
-        if inside and ln.startswith("["):
-            inside = False
-        if inside or ln.strip() == "gamma = false":
-            continue
-        out.append(ln)
-        if ln.strip() == "[settings]" and not off:
-            out.append("gamma = false")
-    while out and not out[-1].strip():
-        out.pop()
+    off = tomllib.loads(text).get("settings", {}).get("gamma") is False
     what = "the whitened Gamma against Gamma = I" if off else "Gamma = I against the whitened Gamma"
-    return what, f"{stem}-gamma-{'whiten' if off else 'identity'}", "\n".join(out) + "\n"
+    return what, f"{stem}-gamma-{'whiten' if off else 'identity'}", term_off(text, "gamma", off=not off)
 
 
 def _form(memory: float | None) -> str:
