@@ -159,6 +159,16 @@ def write_json(path: Path, obj) -> None:
     save(path, dumps(obj) + "\n")
 
 
+def record_entry(path: Path, record: dict, section: str, key: str, value) -> None:
+    """``record[section][key] = value``, written to ``path`` over the file's current content: another command
+    writing the same record (a judge of another arm) keeps its entries."""
+    fresh = dict(read_json(path) or record)  # a copy: ``record`` is cleared below
+    fresh[section] = {**(fresh.get(section) or {}), key: value}
+    record.clear()
+    record.update(fresh)
+    write_json(path, record)
+
+
 def utc_now() -> str:
     return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
@@ -218,13 +228,13 @@ def tune(args) -> int:
             except ValueError:
                 result = {}
             objective = {k: (result.get(k) or {}).get("value") for k in ("best", "default")}
-            record["runs"][key] = {"controller": c, "arm": arm, "command": shown(cmd), "status": status,
-                                   "returncode": rc, "wall_s": wall, "preset": str(preset) if rc == 0 else None,
-                                   "study": str(study), "log": str(out / "logs" / f"tune-{key}.log"),
-                                   "message": "" if rc == 0 else tail(out / "logs" / f"tune-{key}.log"),
-                                   "train_p90": objective["best"], "train_p90_defaults": objective["default"],
-                                   "finished_at": utc_now()}
-            write_json(log_path, record)
+            record_entry(log_path, record, "runs", key, {
+                "controller": c, "arm": arm, "command": shown(cmd), "status": status, "returncode": rc,
+                "wall_s": wall, "preset": str(preset) if rc == 0 else None, "study": str(study),
+                "log": str(out / "logs" / f"tune-{key}.log"),
+                "message": "" if rc == 0 else tail(out / "logs" / f"tune-{key}.log"),
+                "train_p90": objective["best"], "train_p90_defaults": objective["default"],
+                "finished_at": utc_now()})
             print(f"{key}: {status} in {wall:.1f} s" + (f": {record['runs'][key]['message']}" if rc else ""),
                   flush=True)
             code = max(code, 1 if rc else 0)
@@ -313,8 +323,7 @@ def judge(args) -> int:
         data = read_json(out / "bench" / f"{arm}.json") if stdout.strip() else {}
         entry["computed"], entry["reused"], entry["compute_s"] = (data.get("computed"), data.get("reused"),
                                                                  data.get("compute_s"))
-        record["arms"][arm] = entry
-        write_json(log_path, record)
+        record_entry(log_path, record, "arms", arm, entry)
         print(f"{arm}: bench exit {rc} in {wall:.1f} s ({entry['computed']} runs computed, {entry['reused']} reused)"
               + (f": {entry['message']}" if rc else ""), flush=True)
         code = max(code, 1 if rc else 0)
@@ -581,11 +590,10 @@ def confirm(args) -> int:
                 preset = save(presets_dir / f"{c}-{arm}.toml", "\n".join(lines[:at] + [head] + lines[at:]) + "\n")
                 entry["controllers"][c]["written"] = str(preset)
                 print(f"{arm}: {c}: wrote {whats[best]} into {preset}")
-        old = (record["arms"].get(arm) or {}).get("controllers") or {}
+        old = ((read_json(log_path) or record).get("arms", {}).get(arm) or {}).get("controllers") or {}
         entry["controllers"] = {**{c: x for c, x in old.items() if c not in entry["controllers"]},
                                 **entry["controllers"]}
-        record["arms"][arm] = entry
-        write_json(log_path, record)
+        record_entry(log_path, record, "arms", arm, entry)
     return code
 
 

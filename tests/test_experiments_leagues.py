@@ -369,3 +369,12 @@ def test_a_baseline_whose_defaults_won_the_confirmation_is_compared_by_its_defau
     assert leagues.confirmed_defaults({"arms": {ARM: {"controllers": new_form}}}, ARM) == {"slotine-li"}
     assert leagues.chosen_row(nf) == "nf@b" and leagues.confirmed_defaults({"arms": {ARM: {"controllers": {
         "nf": nf}}}}, ARM) == frozenset()
+
+
+def test_a_record_entry_keeps_what_another_command_wrote_to_the_same_file_meanwhile(tmp_path):
+    path = tmp_path / "judge.json"
+    mine = {"arms": {}}
+    leagues.write_json(path, {"arms": {"panda": {"wall_s": 931.5}}})  # another judge, after this one read the file
+    leagues.record_entry(path, mine, "arms", "xarm7", {"wall_s": 3167.7})
+    assert leagues.read_json(path) == {"arms": {"panda": {"wall_s": 931.5}, "xarm7": {"wall_s": 3167.7}}}
+    assert mine == leagues.read_json(path)
