@@ -54,7 +54,7 @@ def kernel_evaluate(controller: Controller, q, v, ref: Reference, z, d=None):
     """One evaluation through the controller's kernel, as the simulator does it at stage 1, half-step 1."""
     ker = controller.kernel()
     n = q.size
-    x = np.concatenate([q, v, z])
+    x = np.concatenate([q, v, z if ker.encode is None else ker.encode(z)])  # the kernel's coordinates
     R = np.zeros((3, 4, n))
     R[1] = np.stack([ref.q, ref.v, ref.a, np.zeros(n) if d is None else d])
     B = np.full(buffer_size(n, x.size), np.nan)
@@ -73,7 +73,8 @@ def kernel_evaluate(controller: Controller, q, v, ref: Reference, z, d=None):
         internals = np.full(len(ker.internal_names), np.nan)
         ker.internals(x, n, internals, ker.internal_params)
     np.testing.assert_array_equal(Xs, x)  # the law leaves the stage state alone
-    return U[1].copy(), K[1, 2 * n:].copy(), tau.copy(), internals, ker
+    dz = K[1, 2 * n:].copy()
+    return U[1].copy(), dz if ker.decode is None else ker.decode(dz), tau.copy(), internals, ker
 
 
 def random_tsmodel(rng, n: int, m: int, premise: str = "x") -> TSModel:

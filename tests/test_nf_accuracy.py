@@ -72,14 +72,15 @@ def kernel_at(c: NFAdaptiveController, q, v, ref: Reference, z, k: int, dt: floa
     ker = c.kernel()
     p = ker.params if ker.with_dt is None else ker.with_dt(dt)
     n = q.size
-    x = np.concatenate([q, v, z])
+    x = np.concatenate([q, v, z if ker.encode is None else ker.encode(z)])  # the kernel's coordinates
     R = np.zeros((k + 2, 4, n))
     R[k] = np.stack([ref.q, ref.v, ref.a, np.zeros(n)])
     B = np.full(buffer_size(n, x.size), np.nan)
     _, Xs, K, U, _ = stage_buffers(B, n)
     Xs[:] = x
     ker.law(1, k, B, R, np.zeros(0), p)
-    return U[1].copy(), K[1, 2 * n:x.size - ker.discrete].copy()  # the discrete state (Kernel.discrete) has no z'
+    dz = K[1, 2 * n:x.size - ker.discrete].copy()  # the discrete state (Kernel.discrete) has no z'
+    return U[1].copy(), dz if ker.decode is None else ker.decode(dz)
 
 
 

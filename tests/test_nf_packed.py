@@ -97,9 +97,10 @@ def test_rows_gamma_is_the_matrix_product(n, na):
     np.testing.assert_array_equal(dz[2:].reshape(n, na), V)
 
 
-def test_the_merged_gamma_product_is_the_two_products():
+def test_the_merged_gamma_product_is_the_two_products(monkeypatch):
     """Gamma_c = Gamma: one product (rows + composite term) equals the kernel with Gamma_c a separate copy of Gamma
-    (two products), to rounding."""
+    (two products), to rounding (the kernel on the weights themselves, not in Gamma's basis)."""
+    monkeypatch.setattr(NFAdaptiveController, "uses_basis", lambda self: False)
     c = _controller(5)
     ker = c.kernel()
     p = ker.params._replace(half_dt=5e-4)

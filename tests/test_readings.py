@@ -212,14 +212,15 @@ def _kernel_once(c, q, v, ref, z, p):
     """One evaluation through the kernel ``law`` with the given (persistent) params, at stage 1, half-step 1."""
     ker = c.kernel()
     n = q.size
-    x = np.concatenate([q, v, z])
+    x = np.concatenate([q, v, z if ker.encode is None else ker.encode(z)])  # the kernel's coordinates
     R = np.zeros((3, 4, n))
     R[1] = np.stack([ref.q, ref.v, ref.a, np.zeros(n)])
     B = np.full(buffer_size(n, x.size), np.nan)
     _, Xs, K, U, _ = stage_buffers(B, n)
     Xs[:] = x
     ker.law(1, 1, B, R, np.zeros(0), p)
-    return U[1].copy(), K[1, 2 * n:].copy()
+    dz = K[1, 2 * n:].copy()
+    return U[1].copy(), dz if ker.decode is None else ker.decode(dz)
 
 
 def _reading_controllers():

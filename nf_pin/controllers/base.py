@@ -75,6 +75,12 @@ class Kernel:
     discrete : int
         How many of ``z``'s last entries are that discrete state: RK4 neither integrates them nor copies them
         into ``X_s`` (the law reads them held over the step's stages and writes no derivative for them).
+    encode, decode : callable or None
+        For a law that integrates its state in other coordinates (the NF weights in Gamma's basis): linear maps
+        ``z -> z_k`` and back, on (nz,) or (T, nz) arrays (returning new arrays). The simulator encodes ``z(0)``
+        before the first step and decodes the state it returns (``final_state``, the recorded states), so that
+        a run's results are in the controller's own coordinates; the law's ``z'`` is ``encode(z')``, and
+        ``internals`` reads the encoded state. None: the law runs on ``z`` itself.
     """
 
     law: Any = None
@@ -88,6 +94,8 @@ class Kernel:
     reads_time: bool = True
     after_step: Any = None
     discrete: int = 0
+    encode: Callable | None = None
+    decode: Callable | None = None
 
 
 class Reference:

@@ -77,6 +77,7 @@ from nf_pin.controllers.kernels.nf import (
     composite_workspace_size,
     nf_after_step,
     nf_internals,
+    nf_internals_basis,
     nf_pack,
     nf_plain_stage,
     nf_stage,
@@ -280,6 +281,34 @@ def shaped_bracket(Se, Y, W0, W, sigma: float, gamma=None, leak=None) -> np.ndar
     leak_term = W0 - W if leak is None else (W0 - W) * leak
     G = np.outer(Se, Y) + sigma * leak_term
     return G if gamma is None else G @ gamma
+
+
+def gamma_basis(gamma: np.ndarray, leak: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""``(T, T^{-1}, \Lambda)`` with ``\Sigma \Gamma = T \Lambda T^{-1}``: the basis in which Eq. (29)'s shaped law is
+    diagonal.
+
+    ``\Sigma^{1/2} \Gamma \Sigma^{1/2} = U \Lambda U^T`` (symmetric, eigen-decomposed), ``T = \Sigma^{1/2} U``,
+    ``T^{-1} = U^T \Sigma^{-1/2}``. With ``Z = \hat W T`` the law of :func:`shaped_bracket`,
+    ``\dot{\hat W}_j = g_j (S_{e,j} Y^T + \sigma (W_0 - \hat W)_j \Sigma - \kappa \epsilon_j Y_r^T) \Gamma``, reads
+    ``\dot Z_j = g_j (S_{e,j} \tilde Y^T + \sigma (Z_0 - Z)_j - \kappa \epsilon_j \tilde Y_r^T) \Lambda`` with
+    ``\tilde Y = T^{-1} Y`` (``\Gamma T = \Sigma^{-1} T \Lambda``), and ``\hat W Y = Z \tilde Y``: two products with
+    ``T^{-1}`` per evaluation (2 n_a^2) instead of the rows times ``\Gamma`` (n n_a^2). ``leak`` None: ``\Sigma = I``
+    (``T`` orthogonal).
+    """
+    G = np.asarray(gamma, dtype=float)
+    s = np.ones(G.shape[0]) if leak is None else np.sqrt(np.asarray(leak, dtype=float))
+    S = s[:, None] * G * s[None, :]
+    lam, U = np.linalg.eigh(0.5 * (S + S.T))
+    return s[:, None] * U, U.T / s[None, :], lam
+
+
+def basis_internal_params(T: np.ndarray, T_inv: np.ndarray, W_init: np.ndarray) -> np.ndarray:
+    r"""What :func:`~nf_pin.controllers.kernels.nf.nf_internals_basis` reads, packed: ``n_a``, ``L``
+    (``T^{-1} T^{-T} = L L^T``), ``\hat W(0) T``, ``\hat W(0) T^{-T}``, ``\|\hat W(0)\|_F^2``, 2 n n_a of scratch."""
+    na = T.shape[0]
+    L = np.linalg.cholesky(T_inv @ T_inv.T)
+    return np.concatenate([[float(na)], L.ravel(), (W_init @ T).ravel(), (W_init @ T_inv.T).ravel(),
+                           [float(np.sum(W_init * W_init))], np.zeros(2 * W_init.size)])
 
 
 def premise_rate(z: np.ndarray, zdot: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray):
@@ -841,12 +870,47 @@ class NFAdaptiveController(Controller):
             state=np.array([0.0, 1.0, 1.0, 0.0]),  # sup |Y| so far, phi(t), the composite onset's factor, the stage
             work=np.zeros(nf_workspace_size(self.n, self.m)), **self._accuracy_params())
         memory = self.composite is not None and self.composite["memory"] > 0  # (R, Q): discrete, once per step
-        return Kernel(law=nf_stage, params=params, internals=nf_internals,
+        internals, internal_params = nf_internals, np.ascontiguousarray(self.W_init, dtype=float)
+        encode = decode = None
+        if self.uses_basis():  # the weights in Gamma's basis, Z = W T (gamma_basis): 2 n_a^2 per stage, not n n_a^2
+            assert self.gamma is not None
+            T, T_inv, lam = gamma_basis(self.gamma, self.leak)
+            params = params._replace(basis=True, W0=np.ascontiguousarray(self.W0 @ T), gamma=np.eye(1),
+                                     leak=np.ones(self.n_a), c_gamma=np.eye(1), b_tinv=np.ascontiguousarray(T_inv),
+                                     b_lam=lam, b_work=np.zeros(2 * self.n_a))
+            internals, internal_params = nf_internals_basis, basis_internal_params(T, T_inv, self.W_init)
+            encode, decode = self._weights_map(T), self._weights_map(T_inv)
+        return Kernel(law=nf_stage, params=params, internals=internals,
                       after_step=nf_after_step if memory else None,
                       discrete=sum(composite_sizes(self.n, self.m, True)[7:]) if memory else 0,
                       with_dt=lambda dt: nf_pack(params._replace(half_dt=0.5 * float(dt))),  # packed: one array
-                      internal_names=("weights_norm", "weights_change"),
-                      internal_params=np.ascontiguousarray(self.W_init, dtype=float))
+                      internal_names=("weights_norm", "weights_change"), internal_params=internal_params,
+                      encode=encode, decode=decode)
+
+    def uses_basis(self) -> bool:
+        r"""Whether the kernel runs the weights in Gamma's basis (:func:`gamma_basis`, ``Z = \hat W T``).
+
+        It does where that is exact and cheaper: a dense ``\Gamma`` on an arm of 3 or more joints (two products
+        with ``T^{-1}`` instead of n), ``\hat x`` by Eq. (23) (Eq. (20) reads the weights' blocks), and the composite
+        term off or in its gradient form with ``\Gamma_c = \Gamma``.
+
+        Returns
+        -------
+        bool
+        """
+        c = self.composite
+        return (self.gamma is not None and self.n >= 3 and self.xhat_dynamics == "reference"
+                and (c is None or (c["memory"] == 0 and self.gamma_c is self.gamma)))
+
+    def _weights_map(self, T: np.ndarray):
+        """``z -> z`` with the weights' rows times ``T`` (for (..., nz) stacks; the other entries as they are)."""
+        lo, hi, n, na = 2 * self.n, 2 * self.n + self.n * self.n_a, self.n, self.n_a
+
+        def apply(z):
+            out = np.array(z, dtype=float)
+            out[..., lo:hi] = (out[..., lo:hi].reshape(out.shape[:-1] + (n, na)) @ T).reshape(out.shape[:-1] + (-1,))
+            return out
+        return apply
 
     def _accuracy_params(self) -> dict:
         """The :class:`NFParams` fields of the optional terms (their defaults: Eq. (29))."""

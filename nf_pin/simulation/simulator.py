@@ -309,6 +309,11 @@ def _simulate(scenario, controller: Controller, opts: RunOptions, progress) -> S
 
     # the compiled functions, resolved (compiled, or loaded from numba's cache) before the timed loop
     kernel = controller.kernel()
+    decode = None
+    if kernel is not None and kernel.encode is not None:  # a law that runs its state in other coordinates
+        X[2 * n:] = kernel.encode(X[2 * n:])
+        Xs[:] = X
+        decode = kernel.decode
     # RK4 integrates X[:nc]; a compiled law's discrete state (Kernel.discrete), the rest, is held over the
     # stages and advanced once per step by its after_step
     nc = N - (kernel.discrete if kernel is not None else 0)
@@ -323,7 +328,7 @@ def _simulate(scenario, controller: Controller, opts: RunOptions, progress) -> S
 
     step, stage = _stages(control, kernel, scenario, opts, ref, B, n, nc, aba, model, data, state)
     after = control.after
-    recording = _recording(controller, kernel, X, n, n_rec, opts.record_controller_state)
+    recording = _recording(controller, kernel, X, n, n_rec, opts.record_controller_state, decode)
     record = recording.record
 
     diverged, message = False, ""
@@ -378,7 +383,7 @@ def _simulate(scenario, controller: Controller, opts: RunOptions, progress) -> S
         q_desired=qd_rec, v_desired=vd_rec, tau=rec_tau[:n_rec_used].copy(),
         internals=recording.internals(n_rec_used), diverged=diverged, message=message, steps=n_done, wall_s=wall,
         dt=dt, duration=T, controller=controller.name, scenario=scenario.name, arm=plant.name,
-        neurons=controller.neurons, final_state=X.copy(), controller_states=recording.states(n_rec_used),
+        neurons=controller.neurons, final_state=_decoded(X, n, decode), controller_states=recording.states(n_rec_used),
         torque_limit=None if lim is None else lim.copy(), noise=opts.noise, noise_seed=opts.noise_seed,
         effort_limits=np.array(plant.effort_limits, dtype=float))
 
@@ -664,9 +669,18 @@ class _Recording(NamedTuple):
     states: Callable[[int], np.ndarray | None]
 
 
-def _recording(controller: Controller, kernel, X, n: int, n_rec: int, keep_state: bool) -> _Recording:
+def _decoded(X, n: int, decode) -> np.ndarray:
+    """A copy of the closed-loop state ``X`` with ``z`` in the controller's coordinates (``Kernel.decode``)."""
+    out = X.copy()
+    if decode is not None:
+        out[2 * n:] = decode(X[2 * n:])
+    return out
+
+
+def _recording(controller: Controller, kernel, X, n: int, n_rec: int, keep_state: bool, decode=None) -> _Recording:
     """The internals by the kernel's compiled ``internals`` into a preallocated table, else (the
-    ``evaluate`` path) by :meth:`Controller.internals`; the state ``z`` only with ``keep_state``."""
+    ``evaluate`` path) by :meth:`Controller.internals`; the state ``z`` only with ``keep_state`` (decoded at the end,
+    ``Kernel.decode``)."""
     rec_z = np.empty((n_rec, X.size - 2 * n)) if keep_state else None
     compiled = kernel is not None and kernel.internals is not None
     names = tuple(kernel.internal_names) if compiled else ()
@@ -692,7 +706,9 @@ def _recording(controller: Controller, kernel, X, n: int, n_rec: int, keep_state
         return {key: np.asarray(val[:used], dtype=float) for key, val in values.items()}
 
     def states(used: int) -> np.ndarray | None:
-        return None if rec_z is None else rec_z[:used].copy()
+        if rec_z is None:
+            return None
+        return rec_z[:used].copy() if decode is None else decode(rec_z[:used])
 
     return _Recording(record, recorded, states)
 

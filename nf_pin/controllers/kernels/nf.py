@@ -22,14 +22,14 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
-from nf_pin.controllers.kernels.layout import borrowed, rows_view, stage_buffers
+from nf_pin.controllers.kernels.layout import borrowed, dot, rows_view, stage_buffers
 
 #: numba's fastmath flags of the hot loops: sums may be reassociated (dot products vectorised) and
 #: multiply-adds fused; no assumption on NaN or infinity, so a diverging run still shows as non-finite.
 FASTMATH = {"reassoc", "contract"}
 
 __all__ = ["NFParams", "NFPlainParams", "nf_pack", "nf_workspace_size", "nf_law_into", "nf_plain_law_into", "nf_stage",
-           "nf_plain_stage", "nf_internals", "nf_rows_gamma",
+           "nf_plain_stage", "nf_internals", "nf_internals_basis", "nf_rows_gamma",
            "nf_gamma_y", "nf_composite_into", "nf_memory_into", "nf_memory_step", "nf_after_step", "onset_factor",
            "composite_workspace_size", "warmup_factor", "RATE_NORM_CODES"]
 
@@ -77,6 +77,11 @@ class NFParams(NamedTuple):
     c_ulim: np.ndarray = np.zeros(0)      #: (n,) the actuators' torque limits (inf: none; read when ``composite``):
                                           #: the composite's H[u] filters the applied torque, u clipped at them;
                                           #: another size (the default, empty): no limits
+    basis: bool = False                   #: the weights in Gamma's basis, ``Z = \hat W T`` (``nf_adaptive.nf_basis``):
+                                          #: the state holds ``vec Z``, ``W0`` is ``W_0 T``, ``leak`` ones
+    b_tinv: np.ndarray = np.eye(1)        #: (n_a, n_a) ``T^{-1}`` (read when ``basis``)
+    b_lam: np.ndarray = np.ones(1)        #: (n_a,) ``\Lambda``: ``\Sigma \Gamma = T \Lambda T^{-1}``
+    b_work: np.ndarray = np.zeros(1)      #: (2 n_a,) scratch: ``T^{-1} Y`` and ``T^{-1} Y_r``
 
 
 class NFPlainParams(NamedTuple):
@@ -296,6 +301,10 @@ def nf_law_into(x, ref, p, u, dz):
     uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
     xh0, w0, dw0 = 2 * n, 4 * n, 2 * n    # offsets of x-hat, vec W in x, of vec W' in dz
     ymax = _signals_into(x, ref, p.centers, p.inv_widths, gains, work, state, p.premise_plant, p.rate_norm, n)
+    if p.basis:                            # the weights are Z = W T: W Y = Z (T^{-1} Y), the rows along T^{-1} Y
+        Yt = p.b_work[0:na]
+        _matvec(p.b_tinv, Y, Yt)
+        Y = Yt
     leak, V = p.leak, p.rows
     rate_offset, warm = p.rate_offset, p.warmup_time > 0.0
     for j in range(n):
@@ -318,11 +327,33 @@ def nf_law_into(x, ref, p, u, dz):
     if p.ts_model:  # Eq. (20) driven by u_I: d/dt q-hat' = sum_i theta_i G_i (A_i x-hat + b_i + u_I)
         _ts_model_into(x, work, m, dz, n)
     if not p.c_merge:
-        nf_rows_gamma(V, p.gamma, dz, dw0, n)
+        _rows_out(V, p, dz, dw0, n)
     if p.composite:  # the torque-prediction-error term and its filters (into V when merged, else into dz)
         nf_composite_into(x, dz, u, theta, hhat, p, n)
     if p.c_merge:
-        nf_rows_gamma(V, p.gamma, dz, dw0, n)
+        _rows_out(V, p, dz, dw0, n)
+
+
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")  # into nf_law_into: its parameter tuple is not passed
+def _rows_out(V, p, dz, off, n):
+    r"""``\dot{\hat W}_j = V_j \Gamma`` (:func:`nf_rows_gamma`), or in Gamma's basis ``\dot Z_j = V_j \Lambda``."""
+    if not p.basis:
+        nf_rows_gamma(V, p.gamma, dz, off, n)
+        return
+    lam = p.b_lam
+    na = lam.shape[0]
+    for j in range(n):
+        out = dz[off + j * na:off + (j + 1) * na]
+        Vj = V[j]
+        for l in range(na):
+            out[l] = Vj[l] * lam[l]
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def _matvec(A, y, out):
+    """``out = A y`` (``A`` (k, k) row-major: a vectorised dot product per row)."""
+    for l in range(A.shape[0]):
+        out[l] = dot(A[l], y, y.shape[0])
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -476,12 +507,16 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
     for i in range(m):
         Yr[3 * nm + i] = x[ft + i]
     Wc = p.c_Wc
+    Yd = Yr                                # the direction W is read and moved along: Y_r, or T^{-1} Y_r in the basis
+    if p.basis:
+        Yd = p.b_work[na:2 * na]
+        _matvec(p.b_tinv, Yr, Yd)
     for j in range(n):
         Wj = x[w0 + j * na:w0 + (j + 1) * na]
         Wcj = Wc[j]
         acc = x[fu + j]
         for l in range(na):
-            acc += Wj[l] * Yr[l]
+            acc += Wj[l] * Yd[l]
         acc2 = 0.0
         for l in range(na):
             acc2 += Wcj[l] * (Yf[l] - Yr[l])
@@ -513,7 +548,7 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
             Vj = p.rows[j]
             gj = p.c_kappa * cg[j] * eps[j]
             for l in range(na):
-                Vj[l] -= gj * Yr[l]
+                Vj[l] -= gj * Yd[l]
         return
     nf_gamma_y(p.c_gamma, Yr, GY)          # the gradient form's direction Gamma_c Y_r
     for j in range(n):
@@ -689,7 +724,8 @@ _KINDS = {"W0": "mat", "centers": "mat", "inv_widths": "mat", "gains": "mat", "s
           "work": "vec", "shaped": "flag", "gamma": "mat", "leak": "vec", "warmup_time": "num",
           "warmup_phi0": "num", "half_dt": "num", "composite": "flag", "c_lam": "num", "c_kappa": "num",
           "c_gamma": "mat", "c_warmup": "flag", "c_work": "vec", "c_Wc": "mat", "c_beta": "num",
-          "c_onset0": "num", "c_onset1": "num", "c_merge": "flag", "rows": "mat", "c_ulim": "vec"}
+          "c_onset0": "num", "c_onset1": "num", "c_merge": "flag", "rows": "mat", "c_ulim": "vec", "basis": "flag",
+          "b_tinv": "mat", "b_lam": "vec", "b_work": "vec"}
 
 
 def nf_pack(p: NFParams | NFPlainParams) -> np.ndarray:
@@ -730,7 +766,8 @@ def _unpack_full(P):
     return NFParams(_mat(P, 0), _mat(P, 1), _mat(P, 2), _mat(P, 3), P[12], P[15], P[18] != 0.0, P[21], int(P[24]),
                     P[27] != 0.0, _vec(P, 10), _vec(P, 11), P[36] != 0.0, _mat(P, 13), _vec(P, 14), P[45], P[48],
                     P[51], P[54] != 0.0, P[57], P[60], _mat(P, 21), P[66] != 0.0, _vec(P, 23), _mat(P, 24), P[75],
-                    P[78], P[81], P[84] != 0.0, _mat(P, 29), _vec(P, 30))
+                    P[78], P[81], P[84] != 0.0, _mat(P, 29), _vec(P, 30), P[93] != 0.0, _mat(P, 32), _vec(P, 33),
+                    _vec(P, 34))
 
 
 @nb.njit(cache=True)
@@ -866,4 +903,43 @@ def nf_internals(X, n, out, W_init):
             dw = w - W_init[j, l]
             s2 += dw * dw
     out[0] = np.sqrt(s1)
+    out[1] = np.sqrt(s2)
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def nf_internals_basis(X, n, out, ip):
+    r""":func:`nf_internals` for a state whose weights are in Gamma's basis, ``Z = \hat W T``.
+
+    ``ip`` (``nf_adaptive.basis_internal_params``) packs ``n_a``, the lower-triangular ``L`` of
+    ``T^{-1} T^{-T} = L L^T`` (Cholesky, row-major), ``Z(0) = \hat W(0) T``, ``P = \hat W(0) T^{-T}``,
+    ``\|\hat W(0)\|_F^2`` and 2 n n_a numbers of scratch. ``D = Z - Z(0)``: ``\|\hat W - \hat W(0)\|_F^2 = \sum_j
+    \|D_j L\|^2`` (n n_a^2 / 2 products, the rows of ``L`` added to all ``n`` rows at once) and ``\|\hat W\|_F^2 =
+    \|\hat W - \hat W(0)\|_F^2 + 2 \langle D, P \rangle + \|\hat W(0)\|_F^2``."""
+    na = int(ip[0])
+    L = rows_view(ip[1:1 + na * na], na, na)
+    at = 1 + na * na
+    Z0 = ip[at:at + n * na]
+    P = ip[at + n * na:at + 2 * n * na]
+    c = ip[at + 2 * n * na]
+    D = rows_view(ip[at + 2 * n * na + 1:at + 3 * n * na + 1], n, na)    # scratch: D, then D L
+    DL = rows_view(ip[at + 3 * n * na + 1:at + 4 * n * na + 1], n, na)
+    off = 4 * n
+    cross = 0.0
+    for j in range(n):
+        Dj, DLj = D[j], DL[j]
+        for l in range(na):
+            Dj[l] = X[off + j * na + l] - Z0[j * na + l]
+            DLj[l] = 0.0
+        cross += dot(Dj, P[j * na:(j + 1) * na], na)
+    for l in range(na):                   # (D L)_k = sum_{l >= k} D_l L_lk: row l of L into every row of D L
+        Ll = L[l]
+        for j in range(n):
+            dl = D[j, l]
+            DLj = DL[j]
+            for k in range(l + 1):
+                DLj[k] += dl * Ll[k]
+    s2 = 0.0
+    for j in range(n):
+        s2 += dot(DL[j], DL[j], na)
+    out[0] = np.sqrt(max(s2 + 2.0 * cross + c, 0.0))
     out[1] = np.sqrt(s2)
