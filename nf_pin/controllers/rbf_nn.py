@@ -29,16 +29,27 @@ Centres lie on the desired path: ``N`` samples of ``q_d(t)`` over one period, so
 network covers where the arm is asked to go on any n-joint arm (a tensor grid would need
 ``N^{1/n}`` points per joint); width ``w`` defaults to twice the mean spacing of consecutive
 centres, at least 0.05.
+
+The Gaussians are cut off: ``\phi_k = 0`` where ``\|q - c_k\|^2 / w^2`` exceeds ``support``
+(:data:`DEFAULT_SUPPORT` = 30, so every value left out is below ``e^{-30} = 9.4e-14`` of a Gaussian's peak;
+``inf``: none), the same in :func:`rbf_law` and in the compiled kernel. Then a stage's torque and the
+weights' learning term involve only the centres near ``q`` (about 30 of the 142 over fig2's first 0.2 s,
+50-75 on average over 5 s, on the two-link arm, the UR5 and the Panda); the others' weights only leak
+(``\dot{\hat w}_{jk} = -\Gamma \sigma \hat w_{jk}``). A 5 s fig2 run with the cut-off is the run without it
+to 1e-13 of the largest ``q``, ``\dot q`` and torque on the two-link arm and the Panda
+(``tests/test_rbf_support.py``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from nf_pin.checks import number
 from nf_pin.controllers.base import Controller, Kernel, Reference
 from nf_pin.controllers.kernels.rbf import (
     RBFParams,
     rbf_after_step,
+    rbf_index_size,
     rbf_internals,
     rbf_pack,
     rbf_stage,
@@ -49,7 +60,8 @@ from nf_pin.controllers.pd import PAPER_K, PAPER_R, gain_matrix
 from nf_pin.controllers.trajectory import paper_trajectory
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["RBFNNController", "rbf_law", "path_centers", "DEFAULT_CENTERS", "DEFAULT_GAMMA", "DEFAULT_SIGMA"]
+__all__ = ["RBFNNController", "rbf_law", "path_centers", "DEFAULT_CENTERS", "DEFAULT_GAMMA", "DEFAULT_SIGMA",
+           "DEFAULT_SUPPORT"]
 
 #: Neurons of the paper's static NN controller [20].
 DEFAULT_CENTERS = 142
@@ -57,6 +69,10 @@ DEFAULT_CENTERS = 142
 #: choice, docs/controller.md) and sigma-modification.
 DEFAULT_GAMMA = 100.0
 DEFAULT_SIGMA = 1e-3
+#: The Gaussians' cut-off (module docstring): ``\phi_k = 0`` where ``\|q - c_k\|^2 / w^2 > 30``, so every value left
+#: out is below ``e^{-30} = 9.4e-14`` of a Gaussian's peak (1). The runs' difference from the uncut ones grows as
+#: ``e^{-support}``: 30 keeps 5 s fig2 runs within 1e-13 of them (at 28: 9e-13 of the two-link arm's torque).
+DEFAULT_SUPPORT = 30.0
 #: One period of the paper's trajectory (31) (integer angular frequencies).
 DEFAULT_SPAN = 2 * np.pi
 
@@ -68,15 +84,19 @@ def path_centers(trajectory, count: int, *, span: float = DEFAULT_SPAN) -> np.nd
     return np.asarray(q, dtype=float)
 
 
-def rbf_law(q, v, qd, vd, ad, W, centers, inv_width2, lam, K, gamma, sigma):
-    r"""One evaluation: torque and ``d/dt \hat W`` (W: (n, N, L)). Pure function over arrays."""
+def rbf_law(q, v, qd, vd, ad, W, centers, inv_width2, lam, K, gamma, sigma, support=DEFAULT_SUPPORT):
+    r"""One evaluation: torque and ``d/dt \hat W`` (W: (n, N, L)). Pure function over arrays.
+
+    ``\phi_k = 0`` where ``a_k = \|q - c_k\|^2 / w^2`` exceeds ``support`` (the cut-off, module docstring; ``inf``:
+    none)."""
     e = q - qd
     ed = v - vd
     s = ed + lam * e
     vr = vd - lam * e
     ar = ad - lam * ed
     d = q[None, :] - centers
-    phi = np.exp(-np.sum(d * d, axis=1) * inv_width2)               # (N,)
+    a = np.sum(d * d, axis=1) * inv_width2
+    phi = np.where(a <= support, np.exp(-a), 0.0)                    # (N,)
     psi = np.concatenate((ar, np.outer(v, vr).ravel(), np.ones(1)))  # (L,)
     basis = np.outer(phi, psi)                                       # (N, L)
     u = np.einsum("jkl,kl->j", W, basis) - K * s
@@ -101,12 +121,15 @@ class RBFNNController(Controller):
         Gaussian width ``w`` (rad).
     K, r : the paper's gains (100, 80) and (12, 12): ``-K s`` is the NF controller's PD part.
     gamma, sigma : adaptation gain and sigma-modification.
+    support : float
+        The Gaussians' cut-off (module docstring): ``\phi_k = 0`` where ``\|q - c_k\|^2 / w^2 > support``;
+        :data:`DEFAULT_SUPPORT` (30), ``inf`` for none.
     """
 
     name = "rbf-nn"
 
     def __init__(self, arm, *, centers=None, trajectory=None, n_centers: int = DEFAULT_CENTERS, width=None,
-                 K=PAPER_K, r=PAPER_R, gamma=DEFAULT_GAMMA, sigma=DEFAULT_SIGMA) -> None:
+                 K=PAPER_K, r=PAPER_R, gamma=DEFAULT_GAMMA, sigma=DEFAULT_SIGMA, support=DEFAULT_SUPPORT) -> None:
         n = arm.n
         self.n = n
         self.K = gain_matrix(K, n, "K")
@@ -133,6 +156,9 @@ class RBFNNController(Controller):
         self.sigma = float(sigma)
         if not (np.isfinite(self.gamma) and self.gamma >= 0 and np.isfinite(self.sigma) and self.sigma >= 0):
             raise InvalidInputError(f"gamma and sigma must be numbers >= 0, got {gamma!r}, {sigma!r}")
+        no_cut = isinstance(support, (float, np.floating)) and support == np.inf
+        self.support = np.inf if no_cut else number(support, "support (the Gaussians' cut-off; inf: none)",
+                                                    minimum=0.0, strict=True)
         self.L = n + n * n + 1
         self.neurons = int(centers.shape[0])
         self.shape = (n, self.neurons, self.L)
@@ -177,7 +203,7 @@ class RBFNNController(Controller):
         """
         W = z.reshape(self.shape)
         u, W_dot = rbf_law(q, v, ref.q, ref.v, ref.a, W, self.centers, self.inv_width2, self.r, self.K,
-                           self.gamma, self.sigma)
+                           self.gamma, self.sigma, self.support)
         return u, W_dot.ravel()
 
     def kernel(self) -> Kernel | None:
@@ -196,11 +222,11 @@ class RBFNNController(Controller):
 
         def params(dt: float) -> np.ndarray:
             return rbf_pack(RBFParams(
-                centers=np.ascontiguousarray(self.centers, dtype=float), lam=self.r, K=self.K,
-                inv_width2=self.inv_width2, gamma=self.gamma, sigma=self.sigma,
+                centers=np.ascontiguousarray(self.centers.T, dtype=float), lam=self.r, K=self.K,
+                inv_width2=self.inv_width2, gamma=self.gamma, sigma=self.sigma, support=self.support,
                 rk4=rk4_coefficients(dt, self.gamma, self.sigma), stages=np.zeros((4, Nc + L + n + 1)),
                 held=np.zeros(n * Nc * L),
-                work=np.zeros(rbf_workspace_size(n, Nc)), ebits=np.zeros(Nc, dtype=np.int64)))
+                work=np.zeros(rbf_workspace_size(n, Nc)), ibits=np.zeros(rbf_index_size(Nc), dtype=np.int64)))
 
         # the weights are the kernel's discrete state: rbf_after_step advances them once per step (RK4 exactly)
         return Kernel(law=rbf_stage, params=params(np.nan), with_dt=params, reads_time=False,
@@ -230,9 +256,9 @@ class RBFNNController(Controller):
         Returns
         -------
         dict
-            ``name``, ``K``, ``r``, ``neurons``, ``width``, ``gamma``, ``sigma``,
-            ``basis_per_neuron`` and the number of ``weights``.
+            ``name``, ``K``, ``r``, ``neurons``, ``width``, ``gamma``, ``sigma``, ``support`` (the cut-off;
+            ``inf``, written ``null`` in JSON: none), ``basis_per_neuron`` and the number of ``weights``.
         """
         return {"name": self.name, "K": self.K.tolist(), "r": self.r.tolist(), "neurons": self.neurons,
-                "width": self.width, "gamma": self.gamma, "sigma": self.sigma, "basis_per_neuron": self.L,
-                "weights": int(np.prod(self.shape))}
+                "width": self.width, "gamma": self.gamma, "sigma": self.sigma, "support": self.support,
+                "basis_per_neuron": self.L, "weights": int(np.prod(self.shape))}
