@@ -15,7 +15,7 @@ from test_nf_accuracy import random_spd, random_tsmodel
 
 from nf_pin import NFAdaptiveController
 from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
-from nf_pin.controllers.kernels.nf import NFParams, NFPlainParams, nf_pack, nf_rows_gamma
+from nf_pin.controllers.kernels.nf import NFBasisParams, NFParams, NFPlainParams, nf_pack, nf_rows_gamma
 
 #: The optional terms, one combination per case (the composite law's memory form and its gradient form, Gamma_c
 #: the law's Gamma or its own).
@@ -59,7 +59,7 @@ def _stage(ker, params, x, n, k):
 def test_the_packed_stage_is_the_namedtuple_stage(case):
     c = _controller(case)
     ker = c.kernel()
-    assert isinstance(ker.params, NFPlainParams if case == 0 else NFParams)
+    assert isinstance(ker.params, NFPlainParams if case == 0 else NFBasisParams if c.uses_basis() else NFParams)
     rng = np.random.default_rng(case)
     n = c.n
     for k in (0, 700, 2400):

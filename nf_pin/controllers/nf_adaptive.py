@@ -66,16 +66,20 @@ in closed form) need the simulator and live above it, in :mod:`nf_pin.simulation
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from nf_pin.checks import number
 from nf_pin.controllers.base import RK4_REAL_LIMIT, Controller, Kernel, Reference
 from nf_pin.controllers.kernels.nf import (
     RATE_NORM_CODES,
+    NFBasisParams,
     NFParams,
     NFPlainParams,
     composite_workspace_size,
     nf_after_step,
+    nf_basis_stage,
     nf_internals,
     nf_internals_basis,
     nf_pack,
@@ -862,7 +866,7 @@ class NFAdaptiveController(Controller):
                           with_dt=lambda dt: nf_pack(plain._replace(half_dt=0.5 * float(dt))),  # packed: one array
                           internal_names=("weights_norm", "weights_change"),
                           internal_params=np.ascontiguousarray(self.W_init, dtype=float))
-        params = NFParams(
+        params: Any = NFParams(
             W0=np.ascontiguousarray(self.W0, dtype=float), centers=self.centers, inv_widths=self.inv_widths,
             gains=np.stack([self.r, self.r0, self.K, self.rate_scale * self.rates * self.rate_factors]).astype(float),
             sigma=self.sigma, learn=float(self._learn), premise_plant=self.premise == "plant", rate_offset=RATE_OFFSET,
@@ -872,15 +876,17 @@ class NFAdaptiveController(Controller):
         memory = self.composite is not None and self.composite["memory"] > 0  # (R, Q): discrete, once per step
         internals, internal_params = nf_internals, np.ascontiguousarray(self.W_init, dtype=float)
         encode = decode = None
+        law = nf_stage
         if self.uses_basis():  # the weights in Gamma's basis, Z = W T (gamma_basis): 2 n_a^2 per stage, not n n_a^2
             assert self.gamma is not None
             T, T_inv, lam = gamma_basis(self.gamma, self.leak)
-            params = params._replace(basis=True, W0=np.ascontiguousarray(self.W0 @ T), gamma=np.eye(1),
-                                     leak=np.ones(self.n_a), c_gamma=np.eye(1), b_tinv=np.ascontiguousarray(T_inv),
-                                     b_lam=lam, b_work=np.zeros(2 * self.n_a))
+            params = NFBasisParams(*params._replace(W0=np.ascontiguousarray(self.W0 @ T), gamma=np.eye(1),
+                                                    leak=np.ones(1), c_gamma=np.eye(1)),
+                                   b_tinv=np.ascontiguousarray(T_inv), b_lam=lam, b_work=np.zeros(2 * self.n_a))
+            law = nf_basis_stage
             internals, internal_params = nf_internals_basis, basis_internal_params(T, T_inv, self.W_init)
             encode, decode = self._weights_map(T), self._weights_map(T_inv)
-        return Kernel(law=nf_stage, params=params, internals=internals,
+        return Kernel(law=law, params=params, internals=internals,
                       after_step=nf_after_step if memory else None,
                       discrete=sum(composite_sizes(self.n, self.m, True)[7:]) if memory else 0,
                       with_dt=lambda dt: nf_pack(params._replace(half_dt=0.5 * float(dt))),  # packed: one array

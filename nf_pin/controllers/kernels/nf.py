@@ -15,7 +15,8 @@ the memory (``tests/test_nf_memory_step.py`` holds the gap in bands). ``tests/te
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import collections
+from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
@@ -29,7 +30,7 @@ from nf_pin.controllers.kernels.layout import borrowed, dot, rows_view, stage_bu
 FASTMATH = {"reassoc", "contract"}
 
 __all__ = ["NFParams", "NFPlainParams", "nf_pack", "nf_workspace_size", "nf_law_into", "nf_plain_law_into", "nf_stage",
-           "nf_plain_stage", "nf_internals", "nf_internals_basis", "nf_rows_gamma",
+           "nf_plain_stage", "NFBasisParams", "nf_basis_stage", "nf_internals", "nf_internals_basis", "nf_rows_gamma",
            "nf_gamma_y", "nf_composite_into", "nf_memory_into", "nf_memory_step", "nf_after_step", "onset_factor",
            "composite_workspace_size", "warmup_factor", "RATE_NORM_CODES"]
 
@@ -77,11 +78,19 @@ class NFParams(NamedTuple):
     c_ulim: np.ndarray = np.zeros(0)      #: (n,) the actuators' torque limits (inf: none; read when ``composite``):
                                           #: the composite's H[u] filters the applied torque, u clipped at them;
                                           #: another size (the default, empty): no limits
-    basis: bool = False                   #: the weights in Gamma's basis, ``Z = \hat W T`` (``nf_adaptive.nf_basis``):
-                                          #: the state holds ``vec Z``, ``W0`` is ``W_0 T``, ``leak`` ones
-    b_tinv: np.ndarray = np.eye(1)        #: (n_a, n_a) ``T^{-1}`` (read when ``basis``)
-    b_lam: np.ndarray = np.ones(1)        #: (n_a,) ``\Lambda``: ``\Sigma \Gamma = T \Lambda T^{-1}``
-    b_work: np.ndarray = np.zeros(1)      #: (2 n_a,) scratch: ``T^{-1} Y`` and ``T^{-1} Y_r``
+
+
+#: :class:`NFParams` with the weights in Gamma's basis, ``Z = \hat W T`` (``nf_adaptive.gamma_basis``), for
+#: :func:`nf_basis_stage`: the state holds ``vec Z``, ``W0`` is ``W_0 T``; ``gamma``, ``c_gamma`` and ``leak`` are
+#: not read (``\Sigma`` and ``\Gamma`` are in ``T`` and ``\Lambda``). Then ``b_tinv`` (n_a, n_a) ``T^{-1}``,
+#: ``b_lam`` (n_a,) ``\Lambda`` (``\Sigma \Gamma = T \Lambda T^{-1}``) and ``b_work`` (2 n_a,), scratch for
+#: ``T^{-1} Y`` and ``T^{-1} Y_r``. A type of its own, so that the kernel on the weights (:func:`nf_stage`) compiles
+#: without the basis' code.
+def _basis_params_type() -> Any:
+    return collections.namedtuple("NFBasisParams", NFParams._fields + ("b_tinv", "b_lam", "b_work"))
+
+
+NFBasisParams = _basis_params_type()
 
 
 class NFPlainParams(NamedTuple):
@@ -290,7 +299,7 @@ def nf_law_into(x, ref, p, u, dz):
         _law29_into(x, ref, W0, p.centers, p.inv_widths, gains, work, state, p.sigma, learn, p.premise_plant,
                     p.rate_offset, p.rate_norm, p.ts_model, u, dz, state[1] if p.warmup_time > 0.0 else 1.0)
         if p.composite:
-            nf_composite_into(x, dz, u, theta, hhat, p, n)
+            nf_composite_into(x, dz, u, theta, hhat, p, n, p.rows[0:0], work)
         return
     # with Gamma and Sigma: the rows V_j (the warm-up in g_j), the composite term into them or after them, one
     # product with Gamma
@@ -301,10 +310,6 @@ def nf_law_into(x, ref, p, u, dz):
     uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
     xh0, w0, dw0 = 2 * n, 4 * n, 2 * n    # offsets of x-hat, vec W in x, of vec W' in dz
     ymax = _signals_into(x, ref, p.centers, p.inv_widths, gains, work, state, p.premise_plant, p.rate_norm, n)
-    if p.basis:                            # the weights are Z = W T: W Y = Z (T^{-1} Y), the rows along T^{-1} Y
-        Yt = p.b_work[0:na]
-        _matvec(p.b_tinv, Y, Yt)
-        Y = Yt
     leak, V = p.leak, p.rows
     rate_offset, warm = p.rate_offset, p.warmup_time > 0.0
     for j in range(n):
@@ -327,33 +332,80 @@ def nf_law_into(x, ref, p, u, dz):
     if p.ts_model:  # Eq. (20) driven by u_I: d/dt q-hat' = sum_i theta_i G_i (A_i x-hat + b_i + u_I)
         _ts_model_into(x, work, m, dz, n)
     if not p.c_merge:
-        _rows_out(V, p, dz, dw0, n)
+        nf_rows_gamma(V, p.gamma, dz, dw0, n)
     if p.composite:  # the torque-prediction-error term and its filters (into V when merged, else into dz)
-        nf_composite_into(x, dz, u, theta, hhat, p, n)
+        nf_composite_into(x, dz, u, theta, hhat, p, n, p.rows[0:0], work)
     if p.c_merge:
-        _rows_out(V, p, dz, dw0, n)
+        nf_rows_gamma(V, p.gamma, dz, dw0, n)
 
 
-@nb.njit(cache=True, fastmath=FASTMATH, inline="always")  # into nf_law_into: its parameter tuple is not passed
-def _rows_out(V, p, dz, off, n):
-    r"""``\dot{\hat W}_j = V_j \Gamma`` (:func:`nf_rows_gamma`), or in Gamma's basis ``\dot Z_j = V_j \Lambda``."""
-    if not p.basis:
-        nf_rows_gamma(V, p.gamma, dz, off, n)
-        return
-    lam = p.b_lam
-    na = lam.shape[0]
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")  # into nf_basis_stage, as nf_law_into into nf_stage
+def nf_basis_law_into(x, ref, p, u, dz):
+    r""":func:`nf_law_into` with the weights in Gamma's basis (:data:`NFBasisParams`; ``nf_adaptive.gamma_basis``).
+
+    ``x = (q, q', \hat x, vec Z, ...)``, ``Z = \hat W T``; with ``\tilde Y = T^{-1} Y``: ``u_I = -Z \tilde Y``,
+    ``V_j = g_j (S_{e,j} \tilde Y^T + \sigma (Z_0 - Z)_j)`` (the composite term's ``-\kappa g_j \epsilon_j
+    (T^{-1} Y_r)^T`` joins them) and ``\dot Z_j = V_j \Lambda``: two products with ``T^{-1}`` instead of ``V \Gamma``.
+    The x-hat of Eq. (23) (``uses_basis``: not Eq. (20), which reads the weights' blocks); the composite term in its
+    gradient form with ``\Gamma_c = \Gamma`` (merged) or off.
+    """
+    n = u.shape[0]
+    m = p.centers.shape[0]
+    na = (3 * n + 1) * m
+    work, learn, W0, gains, state = p.work, p.learn, p.W0, p.gains, p.state
+    theta = work[3 * n:3 * n + m]
+    hhat = work[n:2 * n]
+    Se = work[2 * n:3 * n]
+    Y = work[3 * n + m:3 * n + m + na]
+    uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
+    warm = p.warmup_time > 0.0
+    if p.composite:                                                       # the composite law's row gains
+        cg = p.c_work[2 * m + 2 * na + n:2 * m + 2 * na + 2 * n]
+        for j in range(n):
+            cg[j] = learn * state[1] if p.c_warmup and warm else learn
+            if p.c_onset1 > 0.0:
+                cg[j] = cg[j] * state[2]
+    Kg, rates = gains[2], gains[3]
+    sigma, rate_offset, V = p.sigma, p.rate_offset, p.rows
+    xh0, w0, dw0 = 2 * n, 4 * n, 2 * n
+    ymax = _signals_into(x, ref, p.centers, p.inv_widths, gains, work, state, p.premise_plant, p.rate_norm, n)
+    Yt = _basis_y(p.b_tinv, Y, p.b_work, 0)
     for j in range(n):
-        out = dz[off + j * na:off + (j + 1) * na]
+        Zj = x[w0 + j * na:w0 + (j + 1) * na]
+        acc = dot(Zj, Yt, na)
+        uI[j] = -acc                                                      # Eq. (24): W Y = Z T^-1 Y
+        u[j] = -acc - Kg[j] * Se[j]                                       # Eq. (25)
+        g = learn * (rates[j] / (ymax + rate_offset))                     # Eq. (37)
+        if warm:
+            g = g * state[1]
+        se = Se[j]
+        Z0j = W0[j]
+        Vj = V[j]
+        for l in range(na):
+            Vj[l] = g * (se * Yt[l] + sigma * (Z0j[l] - Zj[l]))
+        dz[j] = x[xh0 + n + j]                                            # Eq. (23)
+        dz[n + j] = -hhat[j]
+    if p.composite:
+        nf_composite_into(x, dz, u, theta, hhat, p, n, p.b_tinv, p.b_work)
+    lam = p.b_lam
+    for j in range(n):                                                    # Z'_j = V_j Lambda
+        out = dz[dw0 + j * na:dw0 + (j + 1) * na]
         Vj = V[j]
         for l in range(na):
             out[l] = Vj[l] * lam[l]
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def _matvec(A, y, out):
-    """``out = A y`` (``A`` (k, k) row-major: a vectorised dot product per row)."""
-    for l in range(A.shape[0]):
-        out[l] = dot(A[l], y, y.shape[0])
+def _basis_y(tinv, Y, work, at):
+    r"""``T^{-1} Y`` into ``work[at:at + n_a]`` (a vectorised dot product per row of ``T^{-1}``); ``Y`` itself for a
+    ``tinv`` of another size than n_a (the weights themselves, not Gamma's basis)."""
+    na = Y.shape[0]
+    if tinv.shape[0] != na:
+        return Y
+    out = work[at:at + na]
+    for l in range(na):
+        out[l] = dot(tinv[l], Y, na)
+    return out
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -430,7 +482,7 @@ def composite_workspace_size(n: int, m: int) -> int:
 
 @nb.njit(cache=True, fastmath=FASTMATH, inline="always")  # into its callers: its parameter tuple
 # of ~30 fields is not passed
-def nf_composite_into(x, dz, u, theta, hhat, p, n):
+def nf_composite_into(x, dz, u, theta, hhat, p, n, tinv, bwork):
     r"""The composite law (``nf_adaptive.composite_law``): add ``-\kappa g_j \epsilon_j (\Gamma_c Y_l)^T`` (or its
     integral form) to row ``j`` of ``\dot{\hat W}`` and write the filters' derivatives.
 
@@ -439,7 +491,9 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
     added there, without ``\Gamma_c = \Gamma``); ``theta`` the premise's firing strengths at ``\hat x``, ``hhat`` the
     law's ``\hat h``; the row gains ``g_j`` were written into ``p.c_work`` by :func:`nf_law_into`. The update runs
     along the law's regressor filtered, ``Y_r = Y_l``, with ``\epsilon = F_u + \hat W Y_l + W_c (Y_f - Y_l)``
-    (``W_c`` the bracket model).
+    (``W_c`` the bracket model). In Gamma's basis (``tinv`` = ``T^{-1}``, ``x`` holding ``Z = \hat W T``, the term
+    merged) the weights read and move along ``T^{-1} Y_r`` (into ``bwork[n_a:]``); a ``tinv`` of another size than
+    n_a: the weights themselves.
     """
     centers, inv_widths = p.centers, p.inv_widths
     m, pz = centers.shape
@@ -507,10 +561,7 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
     for i in range(m):
         Yr[3 * nm + i] = x[ft + i]
     Wc = p.c_Wc
-    Yd = Yr                                # the direction W is read and moved along: Y_r, or T^{-1} Y_r in the basis
-    if p.basis:
-        Yd = p.b_work[na:2 * na]
-        _matvec(p.b_tinv, Yr, Yd)
+    Yd = _basis_y(tinv, Yr, bwork, na)     # the direction the weights are read and moved along
     for j in range(n):
         Wj = x[w0 + j * na:w0 + (j + 1) * na]
         Wcj = Wc[j]
@@ -724,12 +775,13 @@ _KINDS = {"W0": "mat", "centers": "mat", "inv_widths": "mat", "gains": "mat", "s
           "work": "vec", "shaped": "flag", "gamma": "mat", "leak": "vec", "warmup_time": "num",
           "warmup_phi0": "num", "half_dt": "num", "composite": "flag", "c_lam": "num", "c_kappa": "num",
           "c_gamma": "mat", "c_warmup": "flag", "c_work": "vec", "c_Wc": "mat", "c_beta": "num",
-          "c_onset0": "num", "c_onset1": "num", "c_merge": "flag", "rows": "mat", "c_ulim": "vec", "basis": "flag",
-          "b_tinv": "mat", "b_lam": "vec", "b_work": "vec"}
+          "c_onset0": "num", "c_onset1": "num", "c_merge": "flag", "rows": "mat", "c_ulim": "vec", "b_tinv": "mat",
+          "b_lam": "vec", "b_work": "vec"}
 
 
-def nf_pack(p: NFParams | NFPlainParams) -> np.ndarray:
-    """``p`` as one float array (copies of its arrays; :func:`nf_stage` and :func:`nf_plain_stage` take either)."""
+def nf_pack(p) -> np.ndarray:
+    """``p`` (:class:`NFParams`, :class:`NFPlainParams` or :data:`NFBasisParams`) as one float array (copies of its
+    arrays; :func:`nf_stage`, :func:`nf_plain_stage` and :func:`nf_basis_stage` take either form)."""
     fields = p._fields
     head = np.zeros(3 * len(fields))
     chunks = []
@@ -766,8 +818,17 @@ def _unpack_full(P):
     return NFParams(_mat(P, 0), _mat(P, 1), _mat(P, 2), _mat(P, 3), P[12], P[15], P[18] != 0.0, P[21], int(P[24]),
                     P[27] != 0.0, _vec(P, 10), _vec(P, 11), P[36] != 0.0, _mat(P, 13), _vec(P, 14), P[45], P[48],
                     P[51], P[54] != 0.0, P[57], P[60], _mat(P, 21), P[66] != 0.0, _vec(P, 23), _mat(P, 24), P[75],
-                    P[78], P[81], P[84] != 0.0, _mat(P, 29), _vec(P, 30), P[93] != 0.0, _mat(P, 32), _vec(P, 33),
-                    _vec(P, 34))
+                    P[78], P[81], P[84] != 0.0, _mat(P, 29), _vec(P, 30))
+
+
+@nb.njit(cache=True)
+def _unpack_basis(P):
+    """The :data:`NFBasisParams` of views of a packed array (:func:`nf_pack`), fields in their order."""
+    return NFBasisParams(_mat(P, 0), _mat(P, 1), _mat(P, 2), _mat(P, 3), P[12], P[15], P[18] != 0.0, P[21],
+                         int(P[24]), P[27] != 0.0, _vec(P, 10), _vec(P, 11), P[36] != 0.0, _mat(P, 13), _vec(P, 14),
+                         P[45], P[48], P[51], P[54] != 0.0, P[57], P[60], _mat(P, 21), P[66] != 0.0, _vec(P, 23),
+                         _mat(P, 24), P[75], P[78], P[81], P[84] != 0.0, _mat(P, 29), _vec(P, 30), _mat(P, 31),
+                         _vec(P, 32), _vec(P, 33))
 
 
 @nb.njit(cache=True)
@@ -785,6 +846,17 @@ def _full_params(p):
 def _full_params_impl(p):
     if isinstance(p, types.Array):
         return lambda p: _unpack_full(borrowed(p))
+    return lambda p: p
+
+
+def _basis_params(p):
+    """``p`` as :data:`NFBasisParams`: the tuple itself, or the views of a packed array."""
+
+
+@overload(_basis_params)
+def _basis_params_impl(p):
+    if isinstance(p, types.Array):
+        return lambda p: _unpack_basis(borrowed(p))
     return lambda p: p
 
 
@@ -815,6 +887,23 @@ def nf_stage(s, k, B, R, dyn, p):
     if p.state.shape[0] > 3:
         p.state[3] = s                     # the stage: the memory keeps the input of stages 0 and 1
     nf_law_into(x, ref, p, u, K[s, 2 * n:])
+    for j in range(n):
+        tau[j] = u[j] + ref[3, j]
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)  # nf_basis_law_into is inlined here, with its flags
+def nf_basis_stage(s, k, B, R, dyn, p):
+    """:func:`nf_stage` with the weights in Gamma's basis; ``p`` an :data:`NFBasisParams` or its packed array."""
+    p = _basis_params(p)
+    n = R.shape[2]
+    _, x, K, U, tau = stage_buffers(borrowed(B), n)
+    ref = borrowed(R)[k]
+    u = U[s]
+    if p.warmup_time > 0.0:
+        p.state[1] = warmup_factor(k * p.half_dt, p.warmup_time, p.warmup_phi0)
+    if p.c_onset1 > 0.0:
+        p.state[2] = onset_factor(k * p.half_dt, p.c_onset0, p.c_onset1)
+    nf_basis_law_into(x, ref, p, u, K[s, 2 * n:])
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
 
