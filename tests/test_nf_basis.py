@@ -21,7 +21,9 @@ from test_nf_accuracy import kernel_at, random_spd, random_tsmodel
 from nf_pin import NFAdaptiveController, make_controller, paper_scenario, simulate
 from nf_pin.arm import Arm
 from nf_pin.controllers.base import Reference
+from nf_pin.controllers.kernels.nf import nf_stage
 from nf_pin.controllers.nf_adaptive import gamma_basis
+from nf_pin.tasks.suite import make_suite
 
 
 @settings(max_examples=30, deadline=None)
@@ -143,3 +145,27 @@ def test_where_the_basis_is_used(two_link, panda):
     assert not make_controller("nf-paper", panda).uses_basis()
     c = _controller(0)
     assert not NFAdaptiveController(c.model, gamma=c.gamma, xhat_dynamics="ts_model").uses_basis()
+
+
+@pytest.mark.slow
+def test_an_ill_conditioned_whitened_gamma_is_decomposed():
+    """z1's test task 028: numpy's eigh (LAPACK syevd) fails to converge on its whitened Gamma (eigenvalues 0.036
+    to 1.3e4); gamma_basis (scipy, syevr) decomposes it, and the kernel runs in the basis."""
+    z1 = Arm.load("z1")
+    task = next(t for t in make_suite(z1, "test", 50, 1) if t.name == "z1-test-s1-028")
+    c = make_controller("nf", z1, scenario=task.scenario(z1))
+    assert c.uses_basis()
+    T, T_inv, lam = gamma_basis(c.gamma, c.leak)
+    lhs = np.diag(c.leak) @ c.gamma @ T
+    np.testing.assert_allclose(lhs, T * lam[None, :], atol=1e-9 * np.abs(lhs).max())
+    assert c.kernel().encode is not None
+
+
+def test_without_a_decomposition_the_kernel_runs_on_the_weights(monkeypatch):
+    c = _controller(0)
+
+    def fails(*args, **kwargs):
+        raise np.linalg.LinAlgError("Eigenvalues did not converge")
+    monkeypatch.setattr("nf_pin.controllers.nf_adaptive.gamma_basis", fails)
+    ker = c.kernel()
+    assert c.uses_basis() and ker.encode is None and ker.law is nf_stage

@@ -69,6 +69,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from nf_pin.checks import number
 from nf_pin.controllers.base import RK4_REAL_LIMIT, Controller, Kernel, Reference
@@ -302,8 +303,8 @@ def gamma_basis(gamma: np.ndarray, leak: np.ndarray | None = None) -> tuple[np.n
     G = np.asarray(gamma, dtype=float)
     s = np.ones(G.shape[0]) if leak is None else np.sqrt(np.asarray(leak, dtype=float))
     S = s[:, None] * G * s[None, :]
-    lam, U = np.linalg.eigh(0.5 * (S + S.T))
-    return s[:, None] * U, U.T / s[None, :], lam
+    lam, U = scipy.linalg.eigh(0.5 * (S + S.T), driver="evr")  # numpy's (LAPACK syevd, OpenBLAS) fails to converge
+    return s[:, None] * U, U.T / s[None, :], lam                  # on some whitened Gammas (z1-test-s1-028's)
 
 
 def basis_internal_params(T: np.ndarray, T_inv: np.ndarray, W_init: np.ndarray) -> np.ndarray:
@@ -877,9 +878,15 @@ class NFAdaptiveController(Controller):
         internals, internal_params = nf_internals, np.ascontiguousarray(self.W_init, dtype=float)
         encode = decode = None
         law = nf_stage
+        basis = None
         if self.uses_basis():  # the weights in Gamma's basis, Z = W T (gamma_basis): 2 n_a^2 per stage, not n n_a^2
             assert self.gamma is not None
-            T, T_inv, lam = gamma_basis(self.gamma, self.leak)
+            try:
+                basis = gamma_basis(self.gamma, self.leak)
+            except np.linalg.LinAlgError:  # no eigen-decomposition: the same law on the weights themselves
+                basis = None
+        if basis is not None:
+            T, T_inv, lam = basis
             params = NFBasisParams(*params._replace(W0=np.ascontiguousarray(self.W0 @ T), gamma=np.eye(1),
                                                     leak=np.ones(1), c_gamma=np.eye(1)),
                                    b_tinv=np.ascontiguousarray(T_inv), b_lam=lam, b_work=np.zeros(2 * self.n_a))
