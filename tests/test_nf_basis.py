@@ -22,7 +22,7 @@ from nf_pin import NFAdaptiveController, make_controller, paper_scenario, simula
 from nf_pin.arm import Arm
 from nf_pin.controllers.base import Reference
 from nf_pin.controllers.kernels.nf import nf_stage
-from nf_pin.controllers.nf_adaptive import gamma_basis
+from nf_pin.controllers.nf_adaptive import BASIS_WEIGHT_LIMIT, gamma_basis
 from nf_pin.tasks.suite import make_suite
 
 
@@ -169,3 +169,13 @@ def test_without_a_decomposition_the_kernel_runs_on_the_weights(monkeypatch):
     monkeypatch.setattr("nf_pin.controllers.nf_adaptive.gamma_basis", fails)
     ker = c.kernel()
     assert c.uses_basis() and ker.encode is None and ker.law is nf_stage
+
+
+def test_weights_far_larger_than_a_run_has_stay_off_the_basis():
+    """W(0) with entries above BASIS_WEIGHT_LIMIT (a task W(0) on rules the task never fires: panda-test-s1-007's
+    1.6e24) would round in the basis at eps ||W|| ||T|| ||T^-1|| ||Y||: the kernel runs on the weights."""
+    c = _controller(0)
+    assert c.uses_basis()
+    big = NFAdaptiveController(c.model, gamma=c.gamma, leak=c.leak, initial_weights=c.W_init * 1e20)
+    assert np.abs(big.W_init).max() > BASIS_WEIGHT_LIMIT
+    assert not big.uses_basis() and big.kernel().encode is None

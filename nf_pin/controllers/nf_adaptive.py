@@ -288,6 +288,15 @@ def shaped_bracket(Se, Y, W0, W, sigma: float, gamma=None, leak=None) -> np.ndar
     return G if gamma is None else G @ gamma
 
 
+#: The largest entry of ``\hat W(0)`` and ``W_0`` with which the kernel runs in Gamma's basis
+#: (:meth:`NFAdaptiveController.uses_basis`). ``\hat W Y = Z (T^{-1} Y)`` rounds at ``eps \|\hat W\| \|T\| \|T^{-1}\|
+#: \|Y\|`` where ``\hat W Y`` itself rounds at ``eps \sum_l |\hat W_l Y_l|``: the same for weights of the size a
+#: tracking run has (``\|\hat W\|_F`` 10-10^3 on the arms here), not for a task ``W(0)`` whose rules the task never
+#: fires (``\theta_i = 0``): panda-test-s1-007's has entries of 1.6e24 on them, which ``T`` spreads over every column
+#: (its first torque 3e7 N m instead of 1e3).
+BASIS_WEIGHT_LIMIT = 1e6
+
+
 def gamma_basis(gamma: np.ndarray, leak: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""``(T, T^{-1}, \Lambda)`` with ``\Sigma \Gamma = T \Lambda T^{-1}``: the basis in which Eq. (29)'s shaped law is
     diagonal.
@@ -905,7 +914,8 @@ class NFAdaptiveController(Controller):
 
         It does where that is exact and cheaper: a dense ``\Gamma`` on an arm of 3 or more joints (two products
         with ``T^{-1}`` instead of n), ``\hat x`` by Eq. (23) (Eq. (20) reads the weights' blocks), and the composite
-        term off or in its gradient form with ``\Gamma_c = \Gamma``.
+        term off or in its gradient form with ``\Gamma_c = \Gamma``; and where it rounds as the weights do: no entry of
+        ``\hat W(0)`` or ``W_0`` above :data:`BASIS_WEIGHT_LIMIT`.
 
         Returns
         -------
@@ -913,7 +923,8 @@ class NFAdaptiveController(Controller):
         """
         c = self.composite
         return (self.gamma is not None and self.n >= 3 and self.xhat_dynamics == "reference"
-                and (c is None or (c["memory"] == 0 and self.gamma_c is self.gamma)))
+                and (c is None or (c["memory"] == 0 and self.gamma_c is self.gamma))
+                and max(float(np.abs(self.W_init).max()), float(np.abs(self.W0).max())) <= BASIS_WEIGHT_LIMIT)
 
     def _weights_map(self, T: np.ndarray):
         """``z -> z`` with the weights' rows times ``T`` (for (..., nz) stacks; the other entries as they are)."""
