@@ -198,8 +198,11 @@ def closed_loop_cases(quick: bool) -> list[dict]:
     for arm_name in ARMS:
         arm = Arm.load(arm_name)
         sc = paper_scenario("fig2", arm, duration=duration)
+        # built for the paper's 50 s run (the task window its whitened Gamma and task W(0) are fitted over, as
+        # in a real run), timed on its first 0.2 s
+        full = paper_scenario("fig2", arm)
         ctrls = {name: nf_controller(arm, sc) if name == "nf" else
-                 make_controller("nf" if name == "nf-default" else name, arm, scenario=sc)
+                 make_controller("nf" if name == "nf-default" else name, arm, scenario=full)
                  for name in CONTROLLER_NAMES}
         best = {name: np.inf for name in ("floor",) + CONTROLLER_NAMES}
         own = {name: np.inf for name in ("pd-gravity", "computed-torque", "slotine-li")}
@@ -223,7 +226,8 @@ def closed_loop_cases(quick: bool) -> list[dict]:
                    "us_per_step": us * 1e6, "floor_us": flo * 1e6, "x_floor": us / flo, "x_nf": us / nf,
                    "realtime_x": 1e-3 / us, "target_us": TARGETS_US.get(arm_name) if name == "nf" else None,
                    "reference_us": None, "speedup": None,
-                   "own_floor_us": own.get(name, flo) * 1e6, "x_own_floor": us / own.get(name, flo)}
+                   "own_floor_us": own.get(name, flo) * 1e6, "x_own_floor": us / own.get(name, flo),
+                   "basis": bool(getattr(ctrls[name], "uses_basis", lambda: False)()) if name == "nf-default" else None}
             if name == "nf":
                 row.update(reference_us=ref * 1e6, speedup=ref / us)
             rows.append(row)
@@ -314,7 +318,9 @@ def _fmt(x, spec=".1f") -> str:
 def tables(res: dict) -> str:
     lines = [] if not res["closed_loop"] else [
              "Closed loop, fig2, RK4 dt = 1 ms, every controller on the compiled path (per step; best of "
-             f"{'15' if res['quick'] else '60'} interleaved runs of 0.2 s):", "",
+             f"{'15' if res['quick'] else '60'} interleaved runs of 0.2 s; the controllers built for the paper's 50 s "
+             "run, so that the task quantities the default nf fits, its whitened Gamma and task W(0), are a run's; "
+             "nf-default in Gamma's basis where `NFAdaptiveController.uses_basis`, docs/controller.md Sec. 10):", "",
              "| arm | DOF | controller | us/step | x floor (4 ABA) | x NF | own floor us | x own floor | x real time "
              "| reference us | speed-up |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -322,7 +328,8 @@ def tables(res: dict) -> str:
         if r["controller"] == "nf":
             lines.append(f"| {r['arm']} | {r['dof']} | floor (4 ABA) | {r['floor_us']:.1f} | 1.00 | "
                          f"{r['floor_us'] / r['us_per_step']:.2f} | - | - | - | - | - |")
-        lines.append(f"| {r['arm']} | {r['dof']} | {r['controller']} | {r['us_per_step']:.1f} | {r['x_floor']:.2f} "
+        label = r["controller"] + (" (Γ basis)" if r.get("basis") else "")
+        lines.append(f"| {r['arm']} | {r['dof']} | {label} | {r['us_per_step']:.1f} | {r['x_floor']:.2f} "
                      f"| {r['x_nf']:.2f} | {r['own_floor_us']:.1f} | {r['x_own_floor']:.2f} | {r['realtime_x']:.0f}x "
                      f"| {_fmt(r['reference_us'])} "
                      f"| {_fmt(r['speedup'])}{'x' if r['speedup'] else ''} |")

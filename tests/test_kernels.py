@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from test_rbf_support import _rk4_step
 
 from nf_pin import (
     Arm,
@@ -39,7 +40,6 @@ from nf_pin import (
 from nf_pin.controllers.dnn import DNNController
 from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
 from nf_pin.controllers.nf_adaptive import RATE_OFFSET, nf_law
-from nf_pin.controllers.rbf_nn import rbf_law
 from nf_pin.controllers.slotine_li import slotine_li_regressor, zero_gravity_model
 from nf_pin.controllers.slotine_li_composite import SlotineLiCompositeController
 from nf_pin.simulation import simulator
@@ -176,23 +176,9 @@ def test_signals_agree_with_the_kernel():
 
 
 def _rbf_rk4_step(c, dt, W, stage_states, R, ks, ran=4, held=None):
-    """One RK4 step of the weights as the simulator integrates ``rbf_law`` (``W_s = W + c_s k_{s-1}``, ``W + dt/6
-    (((k_0 + 2 k_1) + 2 k_2) + k_3)``) at the given stage states; the stages after ``ran`` hold the last ``k``
-    (sampled control), ``held`` (no stage ran) is the derivative held from before. Returns the stages' torques,
-    the step's end and the last derivative."""
-    cs = (0.0, 0.5 * dt, 0.5 * dt, dt)
-    us, ks_dot = [], []
-    for s in range(4):
-        if s >= ran:
-            ks_dot.append(ks_dot[-1] if ks_dot else held)
-            continue
-        Ws = W if s == 0 else W + cs[s] * ks_dot[-1]
-        q, v = stage_states[s]
-        r = R[ks[s]]
-        u, W_dot = rbf_law(q, v, r[0], r[1], r[2], Ws, c.centers, c.inv_width2, c.r, c.K, c.gamma, c.sigma)
-        us.append(u)
-        ks_dot.append(W_dot)
-    return us, W + dt / 6 * (((ks_dot[0] + 2 * ks_dot[1]) + 2 * ks_dot[2]) + ks_dot[3]), ks_dot[-1]
+    """One RK4 step of the weights as the simulator integrates ``rbf_law`` (``test_rbf_support._rk4_step``, its
+    count of kept centres dropped): the stages' torques, the step's end and the last derivative."""
+    return _rk4_step(c, dt, W, stage_states, R, ks, ran, held)[:3]
 
 
 def test_the_rbf_kernel_is_rbf_law():
