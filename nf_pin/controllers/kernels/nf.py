@@ -8,7 +8,9 @@ evaluation reproduces the numpy one to floating-point noise. The composite law's
 kernel's discrete state (``Kernel.discrete``): held over the RK4 stages and advanced once per step by the exact
 exponential of its forgetting from the input of the step's midpoint stage (:func:`nf_after_step`,
 :func:`nf_memory_step`), where ``evaluate`` integrates it with RK4; the two closed loops differ at O(h) through
-the memory (``tests/test_nf_memory_step.py`` holds the gap in bands). ``tests/test_kernels.py``,
+the memory (``tests/test_nf_memory_step.py`` holds the gap in bands). :func:`nf_basis_stage` runs the same law with
+the weights in Gamma's basis (``Z = \hat W T``, :data:`NFBasisParams`, ``nf_adaptive.gamma_basis``; two products
+with ``T^{-1}`` per evaluation instead of the rows times Gamma; ``tests/test_nf_basis.py``). ``tests/test_kernels.py``,
 ``tests/test_nf_composite.py`` and ``tests/test_nf_packed.py`` hold it against ``nf_law`` and
 ``evaluate`` at seeded random models, states and weights.
 """
