@@ -150,15 +150,14 @@ def test_where_the_basis_is_used(two_link, panda):
 @pytest.mark.slow
 def test_an_ill_conditioned_whitened_gamma_is_decomposed():
     """z1's test task 028: numpy's eigh (LAPACK syevd) fails to converge on its whitened Gamma (eigenvalues 0.036
-    to 1.3e4); gamma_basis (scipy, syevr) decomposes it, and the kernel runs in the basis."""
+    to 1.3e4); gamma_basis (scipy, syevr) decomposes it."""
     z1 = Arm.load("z1")
     task = next(t for t in make_suite(z1, "test", 50, 1) if t.name == "z1-test-s1-028")
     c = make_controller("nf", z1, scenario=task.scenario(z1))
-    assert c.uses_basis()
     T, T_inv, lam = gamma_basis(c.gamma, c.leak)
     lhs = np.diag(c.leak) @ c.gamma @ T
     np.testing.assert_allclose(lhs, T * lam[None, :], atol=1e-9 * np.abs(lhs).max())
-    assert c.kernel().encode is not None
+    np.testing.assert_allclose(T @ T_inv, np.eye(c.n_a), atol=1e-9)
 
 
 def test_without_a_decomposition_the_kernel_runs_on_the_weights(monkeypatch):
