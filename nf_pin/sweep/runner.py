@@ -302,8 +302,12 @@ def _dask_client(scheduler, workers, client, timeout: float = DEFAULT_SCHEDULER_
     old = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() \
         else None
     try:
+        # the workers' own logs at CRITICAL: a point's failure reaches the sweep through its future (a row with
+        # the error), and a Ctrl-C that closes the scheduler while a worker's heartbeat is on its way makes that
+        # worker log "Failed to communicate with scheduler during heartbeat" at ERROR with a traceback (a race in
+        # distributed's shutdown, seen once in CI), which is not the user's business
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR)
+                               silence_logs=logging.CRITICAL)
     finally:
         if old is not None:
             signal.signal(signal.SIGINT, old)
