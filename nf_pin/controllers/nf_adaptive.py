@@ -893,7 +893,7 @@ class NFAdaptiveController(Controller):
             try:
                 basis = gamma_basis(self.gamma, self.leak)
             except np.linalg.LinAlgError:  # no eigen-decomposition: the same law on the weights themselves
-                basis = None
+                pass
         if basis is not None:
             T, T_inv, lam = basis
             params = NFBasisParams(*params._replace(W0=np.ascontiguousarray(self.W0 @ T), gamma=np.eye(1),
