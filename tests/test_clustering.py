@@ -187,6 +187,47 @@ def test_compiled_passes_match_the_reference_at_benchmark_shape_on_two_threads()
     np.testing.assert_array_equal(again.partition, res.partition)
 
 
+@pytest.mark.parametrize("d, c, m", [(1, 1, 2.0), (2, 3, 1.5), (5, 4, 2.0), (7, 5, 2.6), (9, 6, 2.0),
+                                     (14, 8, 2.0), (15, 9, 1.7), (16, 7, 2.0)])
+def test_fused_pass_is_the_formulas_for_every_remainder_of_its_unrolling(d, c, m):
+    # kernels.gk_pass against the formulas in NumPy: distances R_i (x - v_i) (two rows and four
+    # columns at a time), memberships, weights, objective, change, largest weights and the packed
+    # moments (four clusters and two products at a time) -- d, c and the block count chosen so
+    # that every remainder loop runs; one sample sits exactly on a centre (distance exactly 0)
+    from nf_pin.fuzzy.clustering.kernels import _BLOCK, gk_pass
+
+    rng = np.random.default_rng(10 * d + c)
+    n = 2 * _BLOCK + 37
+    Z = rng.normal(size=(n, d)) * rng.uniform(0.5, 3.0, size=d) + rng.normal(size=d)
+    mean = Z.mean(axis=0)
+    X = Z - mean
+    V = rng.normal(size=(c, d))
+    V[c - 1] = X[5]  # sample 5 lies on the last centre
+    R = np.triu(rng.normal(size=(c, d, d))) + 3.0 * np.eye(d)
+    R += np.tril(np.full((d, d), np.nan), -1)  # the lower triangle is never read
+    U0 = rng.random((c, n))
+    U0 /= U0.sum(axis=0)
+    lo, hi = 3, n  # a range not starting at a block boundary
+    U = U0.copy()
+    acc, wmax = np.zeros((c, (d + 1) * (d + 2) // 2)), np.zeros(c)
+    obj, delta = gk_pass(Z, mean, R, V, U, m, lo, hi, acc, wmax)
+
+    Rt = np.nan_to_num(R)  # the upper triangle
+    D2 = np.array([np.sum(((X[lo:hi] - V[i]) @ Rt[i].T) ** 2, axis=1) for i in range(c)])
+    assert D2[c - 1, 5 - lo] == 0.0
+    U_new = _memberships(D2, m)
+    W = U_new**m
+    np.testing.assert_array_equal(U[:, :lo], U0[:, :lo])  # outside the range: untouched
+    np.testing.assert_allclose(U[:, lo:], U_new, rtol=1e-12, atol=1e-15)
+    assert U[c - 1, 5] == 1.0 and np.all(U[: c - 1, 5] == 0.0)
+    np.testing.assert_allclose(obj, np.sum(W * D2), rtol=1e-12)
+    np.testing.assert_allclose(delta, np.max(np.abs(U_new - U0[:, lo:])), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(wmax, W.max(axis=1), rtol=1e-12)
+    A = np.c_[X[lo:hi], np.ones(hi - lo)]
+    rows, cols = np.triu_indices(d + 1)  # the packing: row by row, r <= j
+    np.testing.assert_allclose(acc, np.einsum("ik,kp->ip", W, A[:, rows] * A[:, cols]), rtol=1e-11, atol=1e-12)
+
+
 def test_cluster_of_tiny_weights_is_rescaled_not_lost():
     # cluster 1 starts with memberships 1e-60 everywhere (weights 1e-120, below the 1e-100 at which
     # the moments are recomputed from rescaled weights): the same centres and partition as the

@@ -130,7 +130,8 @@ class _Kernels:
         else:
             self.parts = [(0, n)]
         workers = min(len(self.parts), os.cpu_count() or 1)
-        self.pool = ThreadPoolExecutor(workers) if workers > 1 else None
+        # the calling thread runs the first part itself, the pool the others
+        self.pool = ThreadPoolExecutor(workers - 1) if workers > 1 else None
         d1 = d + 1
         self.n_prod = d1 * (d1 + 1) // 2  # products z~_j z~_l, j <= l, of the augmented sample
         self.offsets = np.r_[0, np.cumsum(np.arange(d1, 0, -1))]
@@ -148,8 +149,12 @@ class _Kernels:
     def _run(self, fn: Callable[[int], Any]) -> list[Any]:
         if self.pool is None:
             return [fn(j) for j in range(len(self.parts))]
-        futures = [self.pool.submit(fn, j) for j in range(len(self.parts))]
-        return [f.result() for f in futures]  # fixed order: deterministic sums
+        futures = [self.pool.submit(fn, j) for j in range(1, len(self.parts))]
+        try:
+            first = fn(0)
+        finally:
+            results = [f.result() for f in futures]
+        return [first, *results]  # fixed order: deterministic sums
 
     def _centred_block(self, j: int, a: int, b: int) -> np.ndarray:
         """``[Z[a:b] - mean, 1]^T``, (d+1, b-a), in part ``j``'s block buffer."""

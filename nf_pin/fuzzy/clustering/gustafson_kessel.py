@@ -76,17 +76,17 @@ def _regularise(F: np.ndarray, gamma: float, g0: float, beta: float, floor_abs: 
         F = Q \Lambda Q^T, \quad
         \lambda_j \leftarrow \max(\lambda_j, \lambda_{\max}/\beta)
 
-    (plus an absolute floor, see :func:`_abs_floor`).  Returns the clipped
-    eigenvalues (ascending) and the eigenvectors.
+    (plus an absolute floor, see :func:`_abs_floor`).  ``F`` is one (d, d) matrix or a stack
+    (c, d, d) of them.  Returns the clipped eigenvalues (ascending) and the eigenvectors.
     """
-    d = F.shape[0]
+    d = F.shape[-1]
     if gamma > 0.0:
         F = (1.0 - gamma) * F + (gamma * g0) * np.eye(d)
     lam, Q = np.linalg.eigh(F)
-    lam_max = lam[-1]
-    floor = lam_max / beta if (np.isfinite(lam_max) and lam_max > 0.0) else 0.0
-    floor = max(floor, floor_abs)
-    return np.maximum(lam, floor), Q
+    lam_max = lam[..., -1:]
+    with np.errstate(invalid="ignore"):
+        floor = np.where(np.isfinite(lam_max) & (lam_max > 0.0), lam_max / beta, 0.0)
+    return np.maximum(lam, np.maximum(floor, floor_abs)), Q
 
 
 
@@ -224,26 +224,26 @@ def gustafson_kessel(
     R = np.zeros((c, d, d))  # upper-triangular distance factors, A_i = R_i^T R_i
 
     def prototypes(S: np.ndarray, U: np.ndarray, scale: np.ndarray) -> None:
-        """Steps 1-3 and the distance factors from the moments ``S`` of ``(U**m) / scale``."""
-        for i in range(c):
-            s = float(S[i, d, d])  # sum of the weights
-            if s > 0.0 and np.isfinite(s):
-                v = S[i, :d, d] / s
-                F = S[i, :d, :d] / s - np.outer(v, v)
-                F = 0.5 * (F + F.T)
-                lam, Q = _regularise(F, gamma, g0, beta, floor_abs)
-                err = 64.0 * _EPS * (float(v @ v) + abs(float(np.trace(F))))
-                if err > _EXPANSION_RTOL * lam[0]:
-                    F = ker.centred_cov(_weights(U[i], m) / scale[i], v, s)
-                    lam, Q = _regularise(F, gamma, g0, beta, floor_abs)
-                Vg[i] = v
-            else:  # empty cluster: keep the previous centre, use the data covariance
-                lam, Q = _regularise(F0, gamma, g0, beta, floor_abs)
-            covs[i] = (Q * lam) @ Q.T
-            # A_i = (rho_i det F_i)^(1/d) F_i^-1 = M M^T with M = Q diag(sqrt(scale/lam)); the QR
-            # factorisation M^T = Q' R gives A_i = R^T R with R upper triangular, without forming A_i
-            M = Q * np.sqrt(np.exp(log_rho_d[i] + np.mean(np.log(lam))) / lam)
-            R[i] = np.linalg.qr(M.T, mode="r")
+        """Steps 1-3 and the distance factors from the moments ``S`` of ``(U**m) / scale``, all
+        clusters at once (stacked ``eigh`` and ``qr``)."""
+        s = S[:, d, d]  # sums of the weights
+        ok = (s > 0.0) & np.isfinite(s)  # the others are empty: keep the previous centre, use cov(Z)
+        s_ok = np.where(ok, s, 1.0)
+        S = np.where(ok[:, None, None], S, 0.0)
+        V = S[:, :d, d] / s_ok[:, None]
+        F = S[:, :d, :d] / s_ok[:, None, None] - V[:, :, None] * V[:, None, :]
+        F = np.where(ok[:, None, None], 0.5 * (F + F.transpose(0, 2, 1)), F0)
+        lam, Q = _regularise(F, gamma, g0, beta, floor_abs)
+        err = 64.0 * _EPS * (np.einsum("ij,ij->i", V, V) + np.abs(np.trace(F, axis1=1, axis2=2)))
+        for i in np.flatnonzero(ok & (err > _EXPANSION_RTOL * lam[:, 0])):
+            Fi = ker.centred_cov(_weights(U[i], m) / scale[i], V[i], float(s[i]))
+            lam[i], Q[i] = _regularise(Fi, gamma, g0, beta, floor_abs)
+        Vg[ok] = V[ok]
+        covs[:] = (Q * lam[:, None, :]) @ Q.transpose(0, 2, 1)
+        # A_i = (rho_i det F_i)^(1/d) F_i^-1 = M M^T with M = Q diag(sqrt(scale/lam)); the QR
+        # factorisation M^T = Q' R gives A_i = R^T R with R upper triangular, without forming A_i
+        M = Q * np.sqrt(np.exp(log_rho_d + np.mean(np.log(lam), axis=1))[:, None] / lam)[:, None, :]
+        R[:] = np.linalg.qr(M.transpose(0, 2, 1), mode="r")
 
     try:
         # the initial partition is a fresh array: the passes overwrite it with each new partition
