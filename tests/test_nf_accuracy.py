@@ -177,6 +177,45 @@ def test_the_nominal_task_fit_reproduces_rnea_along_x_d(model, arm):
     assert np.all(np.array(info1["unexplained_rms"]) < np.array(info1["unexplained_rms_anchor"]) / 10)
 
 
+def test_the_task_fit_floor_bounds_the_weight_of_a_column_the_task_hardly_fires(model, arm):
+    """A column of Y_d scaled by 1e-20 (a rule the task hardly fires): without the floor its weight is ~1e20 (the
+    unit-RMS scaling lets it carry torque); with the floor 1e-3 it stays near its anchor, the rest of the fit
+    unchanged in kind. Independent: the same ridge solved as an augmented least-squares problem."""
+    c = NFAdaptiveController(model)
+    qd, vd, ad, Y = task_regressor(c, paper_scenario("fig2", arm).trajectory)
+    tau = nominal_torque(arm, qd, vd, ad)
+    Y = Y.copy()
+    k = int(np.argmax(np.sqrt(np.mean(Y ** 2, axis=0))))
+    Y[:, k] *= 1e-20
+    W0, info0 = task_weights(c, Y, tau, ridge=1e-6, floor=0.0)
+    W3, info3 = task_weights(c, Y, tau, ridge=1e-6, floor=1e-3)
+    assert np.abs(W0[:, k]).max() > 1e15 and info0["columns_floored"] == 0
+    assert np.abs(W3).max() < 1e6 and info3["columns_floored"] == 1
+    # the augmented problem: rows [P; sqrt(ridge N) I] V^T = [-tau; sqrt(ridge N) (Wa D)^T], W = V / D
+    D = np.sqrt(np.mean(Y ** 2, axis=0))
+    D = np.maximum(D, 1e-3 * D.max())
+    N, na = Y.shape
+    g = np.sqrt(1e-6 * N)
+    A = np.vstack([Y / D, g * np.eye(na)])
+    b = np.vstack([-tau, g * (c.W_model * D).T])
+    V = np.linalg.lstsq(A, b, rcond=None)[0]
+    np.testing.assert_allclose(W3, V.T / D, rtol=1e-6, atol=1e-8 * np.abs(W3).max())
+    # on the paper's fig2 no column is under the floor: the floor changes nothing there
+    Yp = task_regressor(c, paper_scenario("fig2", arm).trajectory)[3]
+    Wa, ia = task_weights(c, Yp, tau, floor=0.0)
+    Wb, ib = task_weights(c, Yp, tau)
+    assert ib["floor"] == 1e-3 and ib["columns_floored"] == 0
+    np.testing.assert_array_equal(Wa, Wb)
+
+
+@pytest.mark.parametrize("bad", [-1e-3, 1.5, float("nan")])
+def test_a_bad_task_fit_floor_is_refused(model, arm, bad):
+    c = NFAdaptiveController(model)
+    Y = task_regressor(c, paper_scenario("fig2", arm).trajectory, samples=50)[3]
+    with pytest.raises(InvalidInputError, match="floor"):
+        task_weights(c, Y, np.zeros((Y.shape[0], 2)), floor=bad)
+
+
 def test_the_model_torque_inverts_the_ts_model(model, arm):
     """model_torque gives the u with which the T-S model's forward Eq. (7) predicts q_d''
     (independent: TSModel.acceleration)."""

@@ -36,7 +36,7 @@ import numpy as np
 
 from nf_pin.controllers.base import RK4_REAL_LIMIT
 from nf_pin.controllers.nf_adaptive import NFAdaptiveController, rate_norm_value, regressor
-from nf_pin.controllers.settings import NFSettings
+from nf_pin.controllers.settings import NFSettings, TaskWeights
 from nf_pin.controllers.trajectory import paper_trajectory
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.fuzzy.membership import firing_strengths
@@ -70,7 +70,7 @@ KAPPA_MARGIN = 0.5
 #: of the identified model or of the nominal arm.
 INITIAL_WEIGHTS = ("identified", "task-model", "task-nominal")
 #: The settings :func:`accuracy_settings` resolves (the rest go to the constructor as they are).
-ACCURACY_KEYS = ("initial_weights", "task_ridge", "gamma", "gamma_eps", "gamma_bias", "leak", "rate_cap")
+ACCURACY_KEYS = ("initial_weights", "task_ridge", "task_floor", "gamma", "gamma_eps", "gamma_bias", "leak", "rate_cap")
 #: Configurations along the task at which :func:`routh_rate_factors` reads the inertia (evenly spaced samples).
 RATE_CAP_SAMPLES = 500
 
@@ -194,21 +194,31 @@ def model_torque(model, qd, vd, ad) -> np.ndarray:
     return np.linalg.solve(Bsum, rhs[..., None])[..., 0]
 
 
-def task_weights(controller: NFAdaptiveController, Y: np.ndarray, tau: np.ndarray, *, ridge: float = 1e-6,
-                 anchor=None) -> tuple[np.ndarray, dict]:
+def task_weights(controller: NFAdaptiveController, Y: np.ndarray, tau: np.ndarray, *, ridge: float = TaskWeights.ridge,
+                 floor: float = TaskWeights.floor, anchor=None) -> tuple[np.ndarray, dict]:
     r"""The constant ``W`` nearest ``anchor`` (default the model's ``\hat W(0)``) with ``-W Y_d \approx \tau_d``.
 
     ``min_W \sum_k |W Y_d(t_k) + \tau_d(t_k)|^2 + \lambda N \|(W - W_a) D\|_F^2``, ``D`` the RMS of the
-    columns of ``Y_d`` (``ridge`` = ``\lambda`` is relative and scale-free). Returns ``(W, info)``;
-    ``info``: RMS torque and RMS unexplained torque per joint (of ``W`` and of the anchor),
-    ``\|W - W_a\| / \|W_a\|``, ``cond(Y_d)`` on unit-RMS columns.
+    columns of ``Y_d``, floored at ``floor`` times the largest (``ridge`` = ``\lambda`` is relative and
+    scale-free). The floor keeps the fit off the columns of rules the task hardly fires: on unit-RMS
+    columns alone (``floor = 0``) a rule whose firing along the task is 1e-24 gets a weight near
+    1e24 (measured on the UR5's train split: ``max |W|`` 1e10 to 1e100), the torque it does along the
+    task is ordinary and any state that fires the rule gets it multiplied; with ``floor = 1e-3`` such a
+    column's weight is penalised as if its RMS were 1e-3 of the largest (docs/controller.md Sec. 14).
+    Returns ``(W, info)``; ``info``: RMS torque and RMS unexplained torque per joint (of ``W`` and of
+    the anchor), ``\|W - W_a\| / \|W_a\|``, ``cond(Y_d)`` on the scaled columns, the columns floored.
     """
-    ridge = float(ridge)
+    ridge, floor = float(ridge), float(floor)
     if not np.isfinite(ridge) or ridge < 0:
         raise InvalidInputError(f"task_ridge must be a number >= 0, got {ridge}")
+    if not (np.isfinite(floor) and 0 <= floor <= 1):
+        raise InvalidInputError(f"the task fit's floor must be a number in [0, 1], got {floor}")
     Wa = controller.W_model if anchor is None else np.asarray(anchor, dtype=float)
     N = Y.shape[0]
     D = np.sqrt(np.mean(Y ** 2, axis=0))
+    top = float(D.max()) if D.size else 0.0
+    floored = int(np.count_nonzero(D < floor * top)) if top > 0 else 0
+    D = np.maximum(D, floor * top)
     D = np.where(D > 0, D, 1.0)
     P = Y / D
     # unknown V = W D: min |P V^T + tau|^2 + ridge N |V - Wa D|^2 (normal equations)
@@ -219,7 +229,8 @@ def task_weights(controller: NFAdaptiveController, Y: np.ndarray, tau: np.ndarra
             "unexplained_rms": np.sqrt(np.mean((Y @ W.T + tau) ** 2, axis=0)).tolist(),
             "unexplained_rms_anchor": np.sqrt(np.mean((Y @ Wa.T + tau) ** 2, axis=0)).tolist(),
             "distance": float(np.linalg.norm(W - Wa) / np.linalg.norm(Wa)),
-            "cond_task": float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"), "ridge": ridge}
+            "cond_task": float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"), "ridge": ridge,
+            "floor": floor, "columns_floored": floored}
     return W, info
 
 
@@ -433,10 +444,12 @@ def accuracy_settings(model, arm, trajectory, settings: dict, *, duration: float
         record["initial_weights"] = iw
         if iw != "identified":
             tau = nominal_torque(arm, qd, vd, ad) if iw == "task-nominal" else model_torque(model, qd, vd, ad)
-            W, info = task_weights(base, Y, tau, ridge=spec.get("task_ridge", 1e-6))
+            W, info = task_weights(base, Y, tau, ridge=spec.get("task_ridge", TaskWeights.ridge),
+                                   floor=spec.get("task_floor", TaskWeights.floor))
             settings["initial_weights"] = W
-            record.update(task_ridge=info["ridge"], task_fit_unexplained_rms=info["unexplained_rms"],
-                          task_fit_distance=info["distance"])
+            record.update(task_ridge=info["ridge"], task_floor=info["floor"],
+                          task_columns_floored=info["columns_floored"], task_max_weight=float(np.abs(W).max()),
+                          task_fit_unexplained_rms=info["unexplained_rms"], task_fit_distance=info["distance"])
     elif iw is not None:
         settings["initial_weights"], record["initial_weights"] = iw, "array"
     g = spec.get("gamma")
@@ -515,7 +528,8 @@ def constructor_settings(settings: NFSettings) -> dict:
         if getattr(law, k) is not None:
             out[k] = getattr(law, k)
     if settings.initial_weights is not None:
-        out.update(initial_weights=f"task-{settings.initial_weights.target}", task_ridge=settings.initial_weights.ridge)
+        out.update(initial_weights=f"task-{settings.initial_weights.target}", task_ridge=settings.initial_weights.ridge,
+                   task_floor=settings.initial_weights.floor)
     if settings.gamma is not None:
         out.update(gamma=settings.gamma.kind, gamma_eps=settings.gamma.eps, gamma_bias=settings.gamma.bias)
     if settings.leak is not None:

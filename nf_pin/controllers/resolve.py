@@ -58,7 +58,7 @@ def baseline_option_names(name: str) -> tuple[str, ...]:
 
 
 #: ``make_controller``'s NF options in the constructor's spelling that :func:`legacy_nf_options` folds into a term.
-_LEGACY_NF_NAMES = ("task_ridge", "gamma_eps", "gamma_bias")
+_LEGACY_NF_NAMES = ("task_ridge", "task_floor", "gamma_eps", "gamma_bias")
 
 
 def option_names(name: str) -> tuple[str, ...]:
@@ -142,10 +142,11 @@ def legacy_nf_options(options: Mapping) -> dict:
         else:
             raise InvalidInputError(f"setting initial_weights must be 'identified', 'task-nominal', 'task-model' or a "
                                     f"table, got {iw!r}")
-    if "task_ridge" in opts:
-        terms.setdefault("initial_weights", {})
-        if isinstance(terms["initial_weights"], dict):
-            terms["initial_weights"] = {**terms["initial_weights"], "ridge": opts.pop("task_ridge")}
+    for legacy, field_name in (("task_ridge", "ridge"), ("task_floor", "floor")):
+        if legacy in opts:
+            terms.setdefault("initial_weights", {})
+            if isinstance(terms["initial_weights"], dict):
+                terms["initial_weights"] = {**terms["initial_weights"], field_name: opts.pop(legacy)}
     if "gamma" in opts:
         g = opts.pop("gamma")
         terms["gamma"] = False if g in (None, False) else ({"kind": g} if isinstance(g, str) else g)

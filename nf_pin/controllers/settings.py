@@ -152,7 +152,7 @@ FIELD_RULES: dict[str, dict[str, Rule]] = {
         "rates": _vec(0.0, strict=True),               # Eq. (37): c_j; absent: the gain rule
         "rate_factors": _vec(0.0, strict=True),        # per-joint multipliers of the rates; absent: 1
     },
-    "initial_weights": {"target": _choice("nominal", "model"), "ridge": _num(0.0)},
+    "initial_weights": {"target": _choice("nominal", "model"), "ridge": _num(0.0), "floor": _num(0.0, 1.0)},
     "gamma": {"kind": _choice("whiten", "identity"), "eps": _num(0.0, strict=True), "bias": _num(0.0)},
     "leak": {"blocks": _vec(0.0, strict=True, optional=False, length=3)},
     "warmup": {"time": _num(0.0, strict=True), "phi0": _num(0.0, 1.0, strict=True)},
@@ -275,13 +275,15 @@ class PaperLaw(_Checked):
 class TaskWeights(_Checked):
     r"""``\hat W(0)`` fitted along the task to the torque of the nominal arm (``"nominal"``) or of the model.
 
-    ``min_W \sum_k |W Y_d(t_k) + \tau_d(t_k)|^2 + ridge N \|(W - \hat W_{(35)}) D\|_F^2``
+    ``min_W \sum_k |W Y_d(t_k) + \tau_d(t_k)|^2 + ridge N \|(W - \hat W_{(35)}) D\|_F^2``, ``D`` the RMS of
+    each column of ``Y_d`` along the task, floored at ``floor`` times the largest
     (:func:`nf_pin.controllers.nf_accuracy.task_weights`).
     """
 
     SECTION = "initial_weights"
     target: str = "nominal"
     ridge: float = 1e-6
+    floor: float = 1e-3
 
 
 @dataclass(frozen=True)
