@@ -246,8 +246,9 @@ def _share(grids: dict, scenario: str, result) -> None:
 def _batches(config: ReproduceConfig, tmp: Path, bar: Progress) -> tuple:
     """Everything that runs on the workers, in two batches of :func:`~nf_pin.runner.run_batch`: the
     identifications (each compiling its controller's kernels, the longest compilations of a fresh
-    install: one identification per NF kernel first, one per worker, the others after the runs, when their
-    kernel is in numba's cache), the property checks and the runs without a T-S model; then
+    install: one identification per NF kernel, the law with terms first, the other after the first
+    scenario's runs without a model, the others after all runs, when their kernel is in numba's cache),
+    the property checks and the runs without a T-S model; then
     the NF runs on the models just saved, their kernels in numba's cache. Returns the property
     report, the identification summaries and the jobs with their outcomes (in job order)."""
     lock = tuple(config.lock_joints)
@@ -257,16 +258,21 @@ def _batches(config: ReproduceConfig, tmp: Path, bar: Progress) -> tuple:
     identifications = {c: ("identify", (config.arm, lock, c, _options(config, c), path, first_run[c]))
                        for c, path in model_paths.items()}
     # one compilation per NF kernel (the law with optional terms, or without): an identification whose kernel an
-    # earlier one compiles goes after the runs, so that two workers do not compile the same kernel at once
+    # earlier one compiles goes after the runs, so that two workers do not compile the same kernel at once. On a
+    # fresh install the first call compiles the identification's kernels and the simulator's, then the longest NF
+    # kernel (the law with terms) and the law's parts the kernels share; the other workers start on the first
+    # scenario's runs without a model (their own kernels) and reach the other NF kernels' identifications after
+    # them, when what they share with the first is in numba's cache (not compiled twice, at once, in two workers)
     arm = nominal_arm(config.arm, lock)
     kernels: dict = {}
     for c in model_paths:
         kernels.setdefault(bool(_settings(config, arm, c).terms), c)
-    leaders = set(kernels.values())
+    leaders = [kernels[terms] for terms in sorted(kernels, reverse=True)]  # the law with terms first
     verify = ("verify", (config.arm, lock, config.verify_samples, config.seed))
-    first = ([identifications[c] for c in model_paths if c in leaders] + [verify]
-             + [("run", j) for j in jobs if j.model is None]
-             + [identifications[c] for c in model_paths if c not in leaders])
+    opening = [("run", j) for j in jobs if j.model is None and j.scenario == config.scenarios[0]]
+    rest = [("run", j) for j in jobs if j.model is None and j.scenario != config.scenarios[0]]
+    first = ([identifications[c] for c in leaders[:1]] + opening + [identifications[c] for c in leaders[1:]]
+             + [verify] + rest + [identifications[c] for c in model_paths if c not in leaders])
     second = [("run", j) for j in jobs if j.model is not None]
     by_job: dict = {}
     grids: dict = {}

@@ -27,7 +27,8 @@ sig = tuple(nb.typeof(v) for v in (0, 0, np.zeros(8), np.zeros((3, 4, 2)), None,
 nf.nf_stage.compile(sig)
 nf.nf_plain_stage.compile(sig)
 print(json.dumps({name: [str(s) for s in getattr(nf, name).overloads]
-                  for name in ("nf_plain_law_into", "_law29_into", "_signals_into", "_ts_model_into", "_mat", "_vec")}))
+                  for name in ("nf_plain_law_into", "_law29_into", "_signals_into", "_ts_model_into", "_mat", "_vec",
+                               "nf_law_into", "_law_rows_into", "nf_composite_into")}))
 """
 
 
@@ -41,3 +42,7 @@ def test_both_nf_stages_compile_the_plain_law_once(tmp_path):
         assert len(overloads[name]) == 1, f"{name} compiled for {len(overloads[name])} types: {overloads[name]}"
     # the packed parameters' field views are inlined where they are read, not compiled per field index
     assert overloads["_mat"] == [] and overloads["_vec"] == []
+    # the law and its two parts are inlined where they are called (kernels/nf.py: nf_stage inlines the parts apart),
+    # not compiled on their own
+    for name in ("nf_law_into", "_law_rows_into", "nf_composite_into"):
+        assert overloads[name] == [], f"{name} compiled on its own: {overloads[name]}"

@@ -222,3 +222,35 @@ def test_the_recorded_settings_are_what_the_run_builds(two_link, reference_model
     assert _settings(config, two_link, controller).to_dict() == built.resolved_settings.to_dict()
     if controller == "nf":
         assert _settings(config, two_link, controller).composite.memory == 0.0  # the preset's gradient form
+
+
+def test_the_first_batch_compiles_each_shared_kernel_in_one_worker(monkeypatch, tmp_path):
+    """The order of the first batch (a fresh install's compilations): the identification of the NF kernel with
+    terms first (it compiles the identification's kernels and the law's shared parts), then the first scenario's
+    runs without a model, then the other NF kernel's identification, then the rest; an identification whose kernel
+    an earlier one compiles after every run."""
+    import nf_pin.reproduce as rep
+
+    seen: list = []
+
+    class Stop(Exception):
+        pass
+
+    def capture(calls, **kw):
+        seen.extend(calls)
+        raise Stop
+
+    monkeypatch.setattr(rep, "run_batch", capture)
+    config = rep.ReproduceConfig(out=tmp_path / "out", duration=1.0)
+    with pytest.raises(Stop):
+        rep._batches(config, tmp_path, rep.Progress(1, enabled=False))
+    what = [(kind, arg.controller + "/" + arg.scenario if kind == "run" else (arg[2] if kind == "identify" else ""))
+            for kind, arg in seen]
+    first_free = [w for k, w in what if k == "run" and w.endswith("/" + config.scenarios[0])]
+    assert what[0] == ("identify", "nf")  # the default: the law with terms
+    assert [w for _, w in what[1:1 + len(first_free)]] == first_free
+    assert what[1 + len(first_free)] == ("identify", "nf-paper")  # the law without terms
+    assert what[-1] == ("identify", "nf-identified")  # nf's kernel, compiled by then
+    assert sum(k == "verify" for k, _ in what) == 1
+    assert len([w for k, w in what if k == "run"]) == len(config.scenarios) * sum(
+        not rep.CONTROLLERS[c].needs_model for c in config.controllers)

@@ -279,7 +279,25 @@ def nf_law_into(x, ref, p, u, dz):
     ``V_j = g_j (S_{e,j} Y^T + \sigma (W_0 - \hat W)_j \Sigma)`` are formed first and multiplied by ``\Gamma``
     once, all rows together (:func:`nf_rows_gamma`); with ``p.c_merge`` (``\Gamma_c = \Gamma``) the composite
     term joins ``V`` before that product, so that ``\Gamma`` is applied once per evaluation.
+
+    Two parts, each inlined (:func:`_law_rows_into`, then :func:`nf_composite_into`): numba copies an inlined
+    function's IR once per block with all its variables, so that two parts cost about half of one of both
+    (:func:`nf_stage` inlines them apart too).
     """
+    _law_rows_into(x, ref, p, u, dz)
+    n = u.shape[0]
+    if p.composite:  # the torque-prediction-error term and its filters (into V when merged, else into dz)
+        nf_composite_into(x, dz, u, p.work[3 * n:3 * n + p.centers.shape[0]], p.work[n:2 * n], p, n, p.rows[0:0],
+                          p.work)
+    if p.shaped and p.c_merge:  # the rows V, the composite term in them, times Gamma
+        nf_rows_gamma(p.rows, p.gamma, dz, 2 * n, n)
+
+
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")  # into its callers: its parameter tuple is not passed
+def _law_rows_into(x, ref, p, u, dz):
+    r""":func:`nf_law_into` but the composite term and, with ``p.c_merge``, the product with ``\Gamma``: the signals,
+    ``u``, ``\hat x'``, the rows of ``\dot{\hat W}`` (into ``dz``; with ``p.shaped``, ``V`` into ``p.rows`` and,
+    unless merged, ``V \Gamma`` into ``dz``) and the composite law's row gains (into ``p.c_work``)."""
     if not (p.shaped or p.composite or p.warmup_time > 0.0):
         _law29_into(x, ref, p.W0, p.centers, p.inv_widths, p.gains, p.work, p.state, p.sigma, p.learn,
                     p.premise_plant, p.rate_offset, p.rate_norm, p.ts_model, u, dz, 1.0)
@@ -288,7 +306,6 @@ def nf_law_into(x, ref, p, u, dz):
     m = p.centers.shape[0]
     na = (3 * n + 1) * m
     work, learn = p.work, p.learn
-    theta = work[3 * n:3 * n + m]
     hhat = work[n:2 * n]
     if p.composite:                                                       # the composite law's row gains
         cg = p.c_work[2 * m + 2 * na + n:2 * m + 2 * na + 2 * n]
@@ -300,45 +317,39 @@ def nf_law_into(x, ref, p, u, dz):
     if not p.shaped:                                                      # Eq. (29) rows, the warm-up phi(t)
         _law29_into(x, ref, W0, p.centers, p.inv_widths, gains, work, state, p.sigma, learn, p.premise_plant,
                     p.rate_offset, p.rate_norm, p.ts_model, u, dz, state[1] if p.warmup_time > 0.0 else 1.0)
-        if p.composite:
-            nf_composite_into(x, dz, u, theta, hhat, p, n, p.rows[0:0], work)
-        return
-    # with Gamma and Sigma: the rows V_j (the warm-up in g_j), the composite term into them or after them, one
-    # product with Gamma
-    Kg, rates = gains[2], gains[3]
-    sigma = p.sigma
-    Se = work[2 * n:3 * n]
-    Y = work[3 * n + m:3 * n + m + na]
-    uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
-    xh0, w0, dw0 = 2 * n, 4 * n, 2 * n    # offsets of x-hat, vec W in x, of vec W' in dz
-    ymax = _signals_into(x, ref, p.centers, p.inv_widths, gains, work, state, p.premise_plant, p.rate_norm, n)
-    leak, V = p.leak, p.rows
-    rate_offset, warm = p.rate_offset, p.warmup_time > 0.0
-    for j in range(n):
-        Wj = x[w0 + j * na:w0 + (j + 1) * na]
-        acc = 0.0
-        for l in range(na):
-            acc += Wj[l] * Y[l]
-        uI[j] = -acc                                                      # Eq. (24)
-        u[j] = -acc - Kg[j] * Se[j]                                       # Eq. (25)
-        g = learn * (rates[j] / (ymax + rate_offset))                     # Eq. (37)
-        se = Se[j]
-        if warm:                                                          # the warm-up phi(t)
-            g = g * state[1]
-        W0j = W0[j]
-        Vj = V[j]                                                         # Gamma, Sigma: V_j, times Gamma below
-        for l in range(na):
-            Vj[l] = g * (se * Y[l] + sigma * ((W0j[l] - Wj[l]) * leak[l]))
-        dz[j] = x[xh0 + n + j]                                            # Eqs. (20), (23)
-        dz[n + j] = -hhat[j]
-    if p.ts_model:  # Eq. (20) driven by u_I: d/dt q-hat' = sum_i theta_i G_i (A_i x-hat + b_i + u_I)
-        _ts_model_into(x, work, m, dz, n)
-    if not p.c_merge:
-        nf_rows_gamma(V, p.gamma, dz, dw0, n)
-    if p.composite:  # the torque-prediction-error term and its filters (into V when merged, else into dz)
-        nf_composite_into(x, dz, u, theta, hhat, p, n, p.rows[0:0], work)
-    if p.c_merge:
-        nf_rows_gamma(V, p.gamma, dz, dw0, n)
+    else:
+        # with Gamma and Sigma: the rows V_j (the warm-up in g_j), the composite term into them or after them, one
+        # product with Gamma
+        Kg, rates = gains[2], gains[3]
+        sigma = p.sigma
+        Se = work[2 * n:3 * n]
+        Y = work[3 * n + m:3 * n + m + na]
+        uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
+        xh0, w0, dw0 = 2 * n, 4 * n, 2 * n    # offsets of x-hat, vec W in x, of vec W' in dz
+        ymax = _signals_into(x, ref, p.centers, p.inv_widths, gains, work, state, p.premise_plant, p.rate_norm, n)
+        leak, V = p.leak, p.rows
+        rate_offset, warm = p.rate_offset, p.warmup_time > 0.0
+        for j in range(n):
+            Wj = x[w0 + j * na:w0 + (j + 1) * na]
+            acc = 0.0
+            for l in range(na):
+                acc += Wj[l] * Y[l]
+            uI[j] = -acc                                                  # Eq. (24)
+            u[j] = -acc - Kg[j] * Se[j]                                   # Eq. (25)
+            g = learn * (rates[j] / (ymax + rate_offset))                 # Eq. (37)
+            se = Se[j]
+            if warm:                                                      # the warm-up phi(t)
+                g = g * state[1]
+            W0j = W0[j]
+            Vj = V[j]                                                     # Gamma, Sigma: V_j, times Gamma below
+            for l in range(na):
+                Vj[l] = g * (se * Y[l] + sigma * ((W0j[l] - Wj[l]) * leak[l]))
+            dz[j] = x[xh0 + n + j]                                        # Eqs. (20), (23)
+            dz[n + j] = -hhat[j]
+        if p.ts_model:  # Eq. (20) driven by u_I: d/dt q-hat' = sum_i theta_i G_i (A_i x-hat + b_i + u_I)
+            _ts_model_into(x, work, m, dz, n)
+        if not p.c_merge:
+            nf_rows_gamma(V, p.gamma, dz, dw0, n)
 
 
 @nb.njit(cache=True, fastmath=FASTMATH, inline="always")  # into nf_basis_stage, as nf_law_into into nf_stage
@@ -873,7 +884,7 @@ def _plain_params_impl(p):
     return lambda p: p
 
 
-@nb.njit(cache=True, fastmath=FASTMATH)  # nf_law_into is inlined here, with its flags
+@nb.njit(cache=True, fastmath=FASTMATH)  # nf_law_into's parts are inlined here, with their flags
 def nf_stage(s, k, B, R, dyn, p):
     """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of the NF controller at RK4 stage ``s``; ``p`` an
     :class:`NFParams` or its packed array (:func:`nf_pack`)."""
@@ -888,7 +899,13 @@ def nf_stage(s, k, B, R, dyn, p):
         p.state[2] = onset_factor(k * p.half_dt, p.c_onset0, p.c_onset1)
     if p.state.shape[0] > 3:
         p.state[3] = s                     # the stage: the memory keeps the input of stages 0 and 1
-    nf_law_into(x, ref, p, u, K[s, 2 * n:])
+    dz = K[s, 2 * n:]
+    _law_rows_into(x, ref, p, u, dz)       # nf_law_into, its two parts inlined apart (one IR copy each)
+    if p.composite:
+        nf_composite_into(x, dz, u, p.work[3 * n:3 * n + p.centers.shape[0]], p.work[n:2 * n], p, n, p.rows[0:0],
+                          p.work)
+    if p.shaped and p.c_merge:
+        nf_rows_gamma(p.rows, p.gamma, dz, 2 * n, n)
     for j in range(n):
         tau[j] = u[j] + ref[3, j]
 
