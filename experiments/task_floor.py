@@ -6,8 +6,11 @@ split), through the one batch runner. Per floor: the runs below 0.05 rad, the me
 last-10 s RMS (a run that diverged counts as infinite), and the largest ``max |W(0)|`` of the tasks.
 docs/controller.md Sec. 14 ("The task fit's floor") quotes the table.
 
-    nice -n 10 .venv/bin/python experiments/task_floor.py ARM TRAIN_DIR [--floors 0 1e-4 1e-3] [--jobs 2]
-        [--json OUT]
+    nice -n 10 .venv/bin/python experiments/task_floor.py ARM --tasks TRAIN_DIR [--floors 0 1e-4 1e-3]
+        [--duration T] [--jobs 2] [--out DIR]
+
+Writes ``OUT/task_floor-ARM.json`` (per floor the summary and every task's error and ``max |W(0)|``); about
+10 minutes for 50 UR5 tasks x 2 floors of 50 s on 2 cores.
 """
 
 from __future__ import annotations
@@ -19,18 +22,20 @@ from pathlib import Path
 
 import numpy as np
 
+from nf_pin.atomic import write_atomically
 from nf_pin.runner import Failure, Job, ProcessExecutor, run_batch
 from nf_pin.tasks import load_task
 
 
-def floor_jobs(arm: str, folder: Path, floors) -> list[tuple]:
-    """One :class:`Job` per (task file, floor), in that order."""
+def floor_jobs(arm: str, folder: Path, floors, duration: float | None = None) -> list[tuple]:
+    """One :class:`Job` per (task file, floor), in that order; ``duration`` None: each task's own."""
     calls = []
     for path in sorted(folder.glob("*.toml")):
         task = load_task(path)
         for f in floors:
             calls.append((Job(arm=arm, scenario=task.name, controller="nf", options={"task_floor": float(f)},
-                              duration=float(task.duration), task=task.to_dict(), label=f"floor {f:g}"),))
+                              duration=float(duration or task.duration), task=task.to_dict(),
+                              label=f"floor {f:g}"),))
     return calls
 
 
@@ -56,12 +61,15 @@ def summary(outcomes, calls) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("arm")
-    ap.add_argument("tasks", type=Path, help="a folder of train task files")
+    ap.add_argument("--tasks", type=Path, required=True,
+                    help="a folder of train task files (nf-pin tasks ARM --split train ...)")
     ap.add_argument("--floors", type=float, nargs="+", default=[0.0, 1e-4, 1e-3])
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--json", type=Path, default=None, help="also write the per-task table here")
+    ap.add_argument("--duration", type=float, default=None, help="seconds per run (default: each task's own)")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes (2)")
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "out" / "task_floor",
+                    help="output folder (default experiments/out/task_floor)")
     args = ap.parse_args(argv)
-    calls = floor_jobs(args.arm, args.tasks, args.floors)
+    calls = floor_jobs(args.arm, args.tasks, args.floors, args.duration)
     if not calls:
         raise SystemExit(f"no task files in {args.tasks}: make them with `nf-pin tasks {args.arm} --split train ...`")
     outcomes = run_batch(calls, executor=ProcessExecutor(args.jobs))
@@ -70,8 +78,10 @@ def main(argv=None) -> int:
     for label, r in table.items():
         print(f"{label}: below 0.05 rad {r['below_0.05']}/{r['runs']}, median {r['median']:.3g}, p90 {r['p90']:.3g}, "
               f"largest max|W(0)| {r['max_weight']:.2g}")
-    if args.json is not None:
-        args.json.write_text(json.dumps(table, indent=1))
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / f"task_floor-{args.arm}.json"
+    write_atomically(path, json.dumps(table, indent=1))
+    print(f"wrote {path}")
     return 0
 
 

@@ -21,7 +21,9 @@ recorded again when the default changed, with every other run of the file bit-id
 realistic ones again when the composite term's torque filter took the applied (saturated) torque instead of the
 command (``q`` over their first second unchanged: the term's onset is later; its filter states changed), and
 again when the preset took the composite term's gradient form (``composite.memory = 0``, confirmed on the
-50-task train split: ``experiments/leagues.py confirm``), every other run bit-identical.
+50-task train split: ``experiments/leagues.py confirm``), every other run bit-identical; and again when the task
+fit of ``W(0)`` floored its columns' RMS (``[settings.initial_weights] floor``: over these runs' 1 s and 0.3 s
+windows 1 and 8 columns are under it, where the paper's 50 s runs have none), every other run bit-identical.
 The NF controller is built by :func:`nf_pin.runner.make_controller` on the stored T-S model
 (``reference_nf_model.npz``), so the run does not depend on identification; its task-fitted
 ``W(0)`` is a least-squares fit whose last digits depend on the CPU's BLAS (see
