@@ -108,10 +108,17 @@ def test_the_encoding_is_linear_and_inverted_by_the_decoding():
     np.testing.assert_allclose(ker.decode(ker.encode(Z)), Z, atol=1e-11)
     enc = ker.encode(Z)
     np.testing.assert_array_equal(enc[:, :2 * c.n], Z[:, :2 * c.n])             # x-hat untouched
-    np.testing.assert_array_equal(enc[:, 2 * c.n + c.n * c.n_a:], Z[:, 2 * c.n + c.n * c.n_a:])  # the filters
-    W = Z[0, 2 * c.n:2 * c.n + c.n * c.n_a].reshape(c.n, c.n_a)
-    T, _, _ = gamma_basis(c.gamma, c.leak)
-    np.testing.assert_allclose(enc[0, 2 * c.n:2 * c.n + c.n * c.n_a], (W @ T).ravel(), rtol=1e-13, atol=1e-13)
+    n, m, na = c.n, c.m, c.n_a
+    hi = 2 * n + n * na                   # the composite filters (F_1, F_2, F_x, F_theta, F_u, F_h, F_x-hat) from here
+    ft, fu = hi + 4 * n * m, hi + 4 * n * m + m
+    plant_side = np.r_[hi:ft, fu:fu + n]   # F_1, F_2, F_x, F_u: as they are
+    np.testing.assert_array_equal(enc[:, plant_side], Z[:, plant_side])
+    W = Z[0, 2 * n:hi].reshape(n, na)
+    T, T_inv, _ = gamma_basis(c.gamma, c.leak)
+    np.testing.assert_allclose(enc[0, 2 * n:hi], (W @ T).ravel(), rtol=1e-13, atol=1e-13)
+    # the law's filtered regressor Y_r = (F_h, F_x-hat, F_theta): T^-1 Y_r, where Y_r is
+    yr = np.r_[fu + n:fu + n + 3 * n * m, ft:ft + m]
+    np.testing.assert_allclose(enc[0, yr], T_inv @ Z[0, yr], rtol=1e-12, atol=1e-12 * np.abs(T_inv @ Z[0, yr]).max())
 
 
 @pytest.fixture(scope="module")

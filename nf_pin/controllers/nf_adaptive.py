@@ -305,9 +305,9 @@ def gamma_basis(gamma: np.ndarray, leak: np.ndarray | None = None) -> tuple[np.n
     ``T^{-1} = U^T \Sigma^{-1/2}``. With ``Z = \hat W T`` the law of :func:`shaped_bracket`,
     ``\dot{\hat W}_j = g_j (S_{e,j} Y^T + \sigma (W_0 - \hat W)_j \Sigma - \kappa \epsilon_j Y_r^T) \Gamma``, reads
     ``\dot Z_j = g_j (S_{e,j} \tilde Y^T + \sigma (Z_0 - Z)_j - \kappa \epsilon_j \tilde Y_r^T) \Lambda`` with
-    ``\tilde Y = T^{-1} Y`` (``\Gamma T = \Sigma^{-1} T \Lambda``), and ``\hat W Y = Z \tilde Y``: two products with
-    ``T^{-1}`` per evaluation (2 n_a^2) instead of the rows times ``\Gamma`` (n n_a^2). ``leak`` None: ``\Sigma = I``
-    (``T`` orthogonal).
+    ``\tilde Y = T^{-1} Y`` (``\Gamma T = \Sigma^{-1} T \Lambda``), and ``\hat W Y = Z \tilde Y``: one product with
+    ``T^{-1}`` per evaluation (n_a^2; ``\tilde Y_r = H[\tilde Y]``, the filter being linear, is held in the basis by
+    the kernel) instead of the rows times ``\Gamma`` (n n_a^2). ``leak`` None: ``\Sigma = I`` (``T`` orthogonal).
     """
     G = np.asarray(gamma, dtype=float)
     s = np.ones(G.shape[0]) if leak is None else np.sqrt(np.asarray(leak, dtype=float))
@@ -888,7 +888,7 @@ class NFAdaptiveController(Controller):
         encode = decode = None
         law = nf_stage
         basis = None
-        if self.uses_basis():  # the weights in Gamma's basis, Z = W T (gamma_basis): 2 n_a^2 per stage, not n n_a^2
+        if self.uses_basis():  # the weights in Gamma's basis, Z = W T (gamma_basis): n_a^2 per stage, not n n_a^2
             assert self.gamma is not None
             try:
                 basis = gamma_basis(self.gamma, self.leak)
@@ -896,12 +896,17 @@ class NFAdaptiveController(Controller):
                 pass
         if basis is not None:
             T, T_inv, lam = basis
+            wct = np.eye(1)
+            if self.composite is not None:  # W_c Y_r on the blocks of F_h, F_x-hat from T^-1 Y_r (its theta block 0)
+                assert self.W_c is not None
+                wct = np.ascontiguousarray(np.where(np.arange(self.n_a) < 3 * self.n * self.m, self.W_c, 0.0) @ T)
             params = NFBasisParams(*params._replace(W0=np.ascontiguousarray(self.W0 @ T), gamma=np.eye(1),
                                                     leak=np.ones(1), c_gamma=np.eye(1)),
-                                   b_tinv=np.ascontiguousarray(T_inv), b_lam=lam, b_work=np.zeros(2 * self.n_a))
+                                   b_tinv=np.ascontiguousarray(T_inv), b_lam=lam, b_work=np.zeros(2 * self.n_a),
+                                   b_wct=wct)
             law = nf_basis_stage
             internals, internal_params = nf_internals_basis, basis_internal_params(T, T_inv, self.W_init)
-            encode, decode = self._weights_map(T), self._weights_map(T_inv)
+            encode, decode = self._basis_map(T, T_inv.T), self._basis_map(T_inv, T.T)
         return Kernel(law=law, params=params, internals=internals,
                       after_step=nf_after_step if memory else None,
                       discrete=sum(composite_sizes(self.n, self.m, True)[7:]) if memory else 0,
@@ -912,10 +917,10 @@ class NFAdaptiveController(Controller):
     def uses_basis(self) -> bool:
         r"""Whether the kernel runs the weights in Gamma's basis (:func:`gamma_basis`, ``Z = \hat W T``).
 
-        It does where that is exact and cheaper: a dense ``\Gamma`` on an arm of 3 or more joints (two products
-        with ``T^{-1}`` instead of n), ``\hat x`` by Eq. (23) (Eq. (20) reads the weights' blocks), and the composite
-        term off or in its gradient form with ``\Gamma_c = \Gamma``; and where it rounds as the weights do: no entry of
-        ``\hat W(0)`` or ``W_0`` above :data:`BASIS_WEIGHT_LIMIT`.
+        It does where that is exact and cheaper: a dense ``\Gamma`` on an arm of 3 or more joints (one product
+        with ``T^{-1}`` per stage instead of n), ``\hat x`` by Eq. (23) (Eq. (20) reads the weights' blocks), and the
+        composite term off or in its gradient form with ``\Gamma_c = \Gamma``; and where it rounds as the weights do:
+        no entry of ``\hat W(0)`` or ``W_0`` above :data:`BASIS_WEIGHT_LIMIT`.
 
         Returns
         -------
@@ -926,13 +931,21 @@ class NFAdaptiveController(Controller):
                 and (c is None or (c["memory"] == 0 and self.gamma_c is self.gamma))
                 and max(float(np.abs(self.W_init).max()), float(np.abs(self.W0).max())) <= BASIS_WEIGHT_LIMIT)
 
-    def _weights_map(self, T: np.ndarray):
-        """``z -> z`` with the weights' rows times ``T`` (for (..., nz) stacks; the other entries as they are)."""
+    def _basis_map(self, T: np.ndarray, F: np.ndarray):
+        r"""``z -> z`` with the weights' rows times ``T`` and, with the composite term, the law's filtered regressor
+        ``Y_r = (F_h, F_{\hat x}, F_\theta)`` (gathered from where they are in ``z``, written back there) times ``F``
+        (for (..., nz) stacks; the other entries as they are). Into Gamma's basis: ``(T, T^{-T})``; back: ``(T^{-1},
+        T^T)`` (``kernels.nf._composite_basis_into``)."""
         lo, hi, n, na = 2 * self.n, 2 * self.n + self.n * self.n_a, self.n, self.n_a
+        nm, m = self.n * self.m, self.m
+        ft = hi + 4 * nm                   # F_theta in z, then F_u (n), then F_h, F_x-hat (3 nm)
+        yr = np.r_[ft + m + n:ft + m + n + 3 * nm, ft:ft + m]
 
         def apply(z):
             out = np.array(z, dtype=float)
             out[..., lo:hi] = (out[..., lo:hi].reshape(out.shape[:-1] + (n, na)) @ T).reshape(out.shape[:-1] + (-1,))
+            if self.composite is not None:
+                out[..., yr] = out[..., yr] @ F
             return out
         return apply
 

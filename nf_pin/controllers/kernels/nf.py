@@ -9,8 +9,9 @@ kernel's discrete state (``Kernel.discrete``): held over the RK4 stages and adva
 exponential of its forgetting from the input of the step's midpoint stage (:func:`nf_after_step`,
 :func:`nf_memory_step`), where ``evaluate`` integrates it with RK4; the two closed loops differ at O(h) through
 the memory (``tests/test_nf_memory_step.py`` holds the gap in bands). :func:`nf_basis_stage` runs the same law with
-the weights in Gamma's basis (``Z = \hat W T``, :data:`NFBasisParams`, ``nf_adaptive.gamma_basis``; two products
-with ``T^{-1}`` per evaluation instead of the rows times Gamma; ``tests/test_nf_basis.py``). ``tests/test_kernels.py``,
+the weights in Gamma's basis (``Z = \hat W T``, :data:`NFBasisParams`, ``nf_adaptive.gamma_basis``; one product
+with ``T^{-1}`` per evaluation instead of the rows times Gamma, the composite term's filtered regressor held in the
+basis; ``tests/test_nf_basis.py``). ``tests/test_kernels.py``,
 ``tests/test_nf_composite.py`` and ``tests/test_nf_packed.py`` hold it against ``nf_law`` and
 ``evaluate`` at seeded random models, states and weights.
 """
@@ -85,11 +86,12 @@ class NFParams(NamedTuple):
 #: :class:`NFParams` with the weights in Gamma's basis, ``Z = \hat W T`` (``nf_adaptive.gamma_basis``), for
 #: :func:`nf_basis_stage`: the state holds ``vec Z``, ``W0`` is ``W_0 T``; ``gamma``, ``c_gamma`` and ``leak`` are
 #: not read (``\Sigma`` and ``\Gamma`` are in ``T`` and ``\Lambda``). Then ``b_tinv`` (n_a, n_a) ``T^{-1}``,
-#: ``b_lam`` (n_a,) ``\Lambda`` (``\Sigma \Gamma = T \Lambda T^{-1}``) and ``b_work`` (2 n_a,), scratch for
-#: ``T^{-1} Y`` and ``T^{-1} Y_r``. A type of its own, so that the kernel on the weights (:func:`nf_stage`) compiles
-#: without the basis' code.
+#: ``b_lam`` (n_a,) ``\Lambda`` (``\Sigma \Gamma = T \Lambda T^{-1}``), ``b_work`` (2 n_a,), scratch for
+#: ``T^{-1} Y`` and ``T^{-1} Y_r``, and ``b_wct`` (n, n_a), the composite term's bracket model ``W_c`` with its
+#: ``\theta`` block 0, times ``T`` (:func:`_composite_basis_into`; 1 x 1 without the term). A type of its own, so
+#: that the kernel on the weights (:func:`nf_stage`) compiles without the basis' code.
 def _basis_params_type() -> Any:
-    return collections.namedtuple("NFBasisParams", NFParams._fields + ("b_tinv", "b_lam", "b_work"))
+    return collections.namedtuple("NFBasisParams", NFParams._fields + ("b_tinv", "b_lam", "b_work", "b_wct"))
 
 
 NFBasisParams = _basis_params_type()
@@ -287,8 +289,7 @@ def nf_law_into(x, ref, p, u, dz):
     _law_rows_into(x, ref, p, u, dz)
     n = u.shape[0]
     if p.composite:  # the torque-prediction-error term and its filters (into V when merged, else into dz)
-        nf_composite_into(x, dz, u, p.work[3 * n:3 * n + p.centers.shape[0]], p.work[n:2 * n], p, n, p.rows[0:0],
-                          p.work)
+        nf_composite_into(x, dz, u, p.work[3 * n:3 * n + p.centers.shape[0]], p.work[n:2 * n], p, n)
     if p.shaped and p.c_merge:  # the rows V, the composite term in them, times Gamma
         nf_rows_gamma(p.rows, p.gamma, dz, 2 * n, n)
 
@@ -358,7 +359,8 @@ def nf_basis_law_into(x, ref, p, u, dz):
 
     ``x = (q, q', \hat x, vec Z, ...)``, ``Z = \hat W T``; with ``\tilde Y = T^{-1} Y``: ``u_I = -Z \tilde Y``,
     ``V_j = g_j (S_{e,j} \tilde Y^T + \sigma (Z_0 - Z)_j)`` (the composite term's ``-\kappa g_j \epsilon_j
-    (T^{-1} Y_r)^T`` joins them) and ``\dot Z_j = V_j \Lambda``: two products with ``T^{-1}`` instead of ``V \Gamma``.
+    (T^{-1} Y_r)^T`` joins them) and ``\dot Z_j = V_j \Lambda``: one product with ``T^{-1}`` instead of ``V \Gamma``
+    (the composite term's filtered regressor is held in the basis, ``T^{-1} Y_r``: :func:`_composite_basis_into`).
     The x-hat of Eq. (23) (``uses_basis``: not Eq. (20), which reads the weights' blocks); the composite term in its
     gradient form with ``\Gamma_c = \Gamma`` (merged) or off.
     """
@@ -398,8 +400,9 @@ def nf_basis_law_into(x, ref, p, u, dz):
             Vj[l] = g * (se * Yt[l] + sigma * (Z0j[l] - Zj[l]))
         dz[j] = x[xh0 + n + j]                                            # Eq. (23)
         dz[n + j] = -hhat[j]
-    if p.composite:
-        nf_composite_into(x, dz, u, theta, hhat, p, n, p.b_tinv, p.b_work)
+    if p.composite:  # the gradient form, merged (uses_basis); its filtered regressor held in the basis
+        _composite_basis_into(x, dz, u, theta, Yt, p.centers, p.inv_widths, p.c_lam, p.c_kappa, p.c_work, p.c_ulim,
+                              p.c_Wc, p.b_wct, V, p.b_work[na:2 * na], n)
     lam = p.b_lam
     for j in range(n):                                                    # Z'_j = V_j Lambda
         out = dz[dw0 + j * na:dw0 + (j + 1) * na]
@@ -495,7 +498,7 @@ def composite_workspace_size(n: int, m: int) -> int:
 
 @nb.njit(cache=True, fastmath=FASTMATH, inline="always")  # into its callers: its parameter tuple
 # of ~30 fields is not passed
-def nf_composite_into(x, dz, u, theta, hhat, p, n, tinv, bwork):
+def nf_composite_into(x, dz, u, theta, hhat, p, n):
     r"""The composite law (``nf_adaptive.composite_law``): add ``-\kappa g_j \epsilon_j (\Gamma_c Y_l)^T`` (or its
     integral form) to row ``j`` of ``\dot{\hat W}`` and write the filters' derivatives.
 
@@ -504,17 +507,13 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n, tinv, bwork):
     added there, without ``\Gamma_c = \Gamma``); ``theta`` the premise's firing strengths at ``\hat x``, ``hhat`` the
     law's ``\hat h``; the row gains ``g_j`` were written into ``p.c_work`` by :func:`nf_law_into`. The update runs
     along the law's regressor filtered, ``Y_r = Y_l``, with ``\epsilon = F_u + \hat W Y_l + W_c (Y_f - Y_l)``
-    (``W_c`` the bracket model). In Gamma's basis (``tinv`` = ``T^{-1}``, ``x`` holding ``Z = \hat W T``, the term
-    merged) the weights read and move along ``T^{-1} Y_r`` (into ``bwork[n_a:]``); a ``tinv`` of another size than
-    n_a: the weights themselves.
+    (``W_c`` the bracket model). In Gamma's basis: :func:`_composite_basis_into`.
     """
-    centers, inv_widths = p.centers, p.inv_widths
-    m, pz = centers.shape
+    centers = p.centers
+    m = centers.shape[0]
     na = (3 * n + 1) * m
     nm = n * m
     cw = p.c_work
-    lmud = cw[0:m]
-    thd = cw[m:2 * m]
     Yr = cw[2 * m:2 * m + na]
     GY = cw[2 * m + na:2 * m + 2 * na]
     eps = cw[2 * m + 2 * na:2 * m + 2 * na + n]
@@ -522,44 +521,19 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n, tinv, bwork):
     Yf = cw[2 * m + 2 * na + 2 * n:2 * m + 3 * na + 2 * n]
     coef = cw[2 * m + 3 * na + 2 * n:2 * m + 3 * na + 3 * n]
     E = cw[2 * m + 3 * na + 3 * n:2 * m + 3 * na + 3 * n + n * na]
-    xh0, w0 = 2 * n, 4 * n
+    w0 = 4 * n
+    xh0 = 2 * n
     fo = 4 * n + n * na                    # offset of the filters in x
     dfo = 2 * n + n * na                   # ... and in dz
     lam = p.c_lam
-    # theta' from z' = x-hat' (the first pz entries of dz): theta_i (d log mu_i - sum_l theta_l d log mu_l)
-    mean = 0.0
-    for i in range(m):
-        acc = 0.0
-        for k in range(pz):
-            w = inv_widths[i, k]
-            acc += (x[xh0 + k] - centers[i, k]) * (w * w) * dz[k]
-        lmud[i] = -2.0 * acc
-        mean += theta[i] * lmud[i]
-    for i in range(m):
-        thd[i] = theta[i] * (lmud[i] - mean)
-    # Y_f = (-(lambda (P - F1) - F2), F_x, F_theta), P = theta (x) q'; filter derivatives
-    f1, f2, fx, ft, fu = fo, fo + nm, fo + 2 * nm, fo + 4 * nm, fo + 4 * nm + m
-    d1, d2, dx, dt_, du = dfo, dfo + nm, dfo + 2 * nm, dfo + 4 * nm, dfo + 4 * nm + m
+    _composite_filters_into(x, dz, u, theta, centers, p.inv_widths, lam, cw, p.c_ulim, n)
+    ft, fu = fo + 4 * nm, fo + 4 * nm + m
+    dt_, du = dfo + 4 * nm, dfo + 4 * nm + m
     fh, fxh = fu + n, fu + n + nm          # H[theta (x) h-hat], H[theta (x) x-hat]
     dh, dxh = du + n, du + n + nm
-    for i in range(m):
-        for j in range(n):
-            l = i * n + j
-            g1 = theta[i] * x[n + j] - x[f1 + l]
-            Yf[l] = -(lam * g1 - x[f2 + l])
-            dz[d1 + l] = lam * g1
-            dz[d2 + l] = lam * (thd[i] * x[n + j] - x[f2 + l])
-        for j in range(2 * n):
-            l = i * 2 * n + j
-            Yf[nm + l] = x[fx + l]
-            dz[dx + l] = lam * (theta[i] * x[j] - x[fx + l])
+    for i in range(m):                     # H[theta]: Y_f's last block (Y_f - Y_r is 0 there)
         Yf[3 * nm + i] = x[ft + i]
         dz[dt_ + i] = lam * (theta[i] - x[ft + i])
-    ulim = p.c_ulim
-    limited = ulim.shape[0] == n
-    for j in range(n):                     # H[u] of the applied torque: the command clipped at the actuators' limits
-        uj = min(max(u[j], -ulim[j]), ulim[j]) if limited else u[j]
-        dz[du + j] = lam * (uj - x[fu + j])
     for i in range(m):                     # the law's regressor (28), filtered: Y_l = (F_h, F_x-hat, F_theta)
         for j in range(n):
             l = i * n + j
@@ -574,7 +548,7 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n, tinv, bwork):
     for i in range(m):
         Yr[3 * nm + i] = x[ft + i]
     Wc = p.c_Wc
-    Yd = _basis_y(tinv, Yr, bwork, na)     # the direction the weights are read and moved along
+    Yd = Yr                                # the direction the weights are read and moved along
     for j in range(n):
         Wj = x[w0 + j * na:w0 + (j + 1) * na]
         Wcj = Wc[j]
@@ -620,6 +594,99 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n, tinv, bwork):
         dzj = dz[2 * n + j * na:2 * n + (j + 1) * na]
         for l in range(na):
             dzj[l] -= gj * GY[l]
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def _composite_filters_into(x, dz, u, theta, centers, inv_widths, lam, cw, ulim, n):
+    r"""The composite law's filters on the plant's side, both kernels' (:func:`nf_composite_into`,
+    :func:`_composite_basis_into`): ``\theta'`` from ``z' = \hat x'`` (the first ``p`` entries of ``dz``) into
+    ``cw``, ``Y_f``'s first two blocks ``(-(\lambda (P - F_1) - F_2), F_x)`` (``P = \theta \otimes q'``) into
+    ``cw``, and the derivatives of ``F_1, F_2, F_x`` and of ``F_u`` (the applied torque: the command clipped at
+    ``ulim``, an array of another size than n: no limits) into ``dz``."""
+    m, pz = centers.shape
+    na = (3 * n + 1) * m
+    nm = n * m
+    lmud = cw[0:m]
+    thd = cw[m:2 * m]
+    Yf = cw[2 * m + 2 * na + 2 * n:2 * m + 3 * na + 2 * n]
+    xh0 = 2 * n
+    fo = 4 * n + n * na                    # offset of the filters in x
+    dfo = 2 * n + n * na                   # ... and in dz
+    # theta' from z' = x-hat' (the first pz entries of dz): theta_i (d log mu_i - sum_l theta_l d log mu_l)
+    mean = 0.0
+    for i in range(m):
+        acc = 0.0
+        for k in range(pz):
+            w = inv_widths[i, k]
+            acc += (x[xh0 + k] - centers[i, k]) * (w * w) * dz[k]
+        lmud[i] = -2.0 * acc
+        mean += theta[i] * lmud[i]
+    for i in range(m):
+        thd[i] = theta[i] * (lmud[i] - mean)
+    # Y_f = (-(lambda (P - F1) - F2), F_x, F_theta), P = theta (x) q'; filter derivatives
+    f1, f2, fx, fu = fo, fo + nm, fo + 2 * nm, fo + 4 * nm + m
+    d1, d2, dx, du = dfo, dfo + nm, dfo + 2 * nm, dfo + 4 * nm + m
+    for i in range(m):
+        for j in range(n):
+            l = i * n + j
+            g1 = theta[i] * x[n + j] - x[f1 + l]
+            Yf[l] = -(lam * g1 - x[f2 + l])
+            dz[d1 + l] = lam * g1
+            dz[d2 + l] = lam * (thd[i] * x[n + j] - x[f2 + l])
+        for j in range(2 * n):
+            l = i * 2 * n + j
+            Yf[nm + l] = x[fx + l]
+            dz[dx + l] = lam * (theta[i] * x[j] - x[fx + l])
+    limited = ulim.shape[0] == n
+    for j in range(n):                     # H[u] of the applied torque: the command clipped at the actuators' limits
+        uj = min(max(u[j], -ulim[j]), ulim[j]) if limited else u[j]
+        dz[du + j] = lam * (uj - x[fu + j])
+
+
+@nb.njit(cache=True, fastmath=FASTMATH)
+def _composite_basis_into(x, dz, u, theta, Yt, centers, inv_widths, lam, kappa, cw, ulim, Wc, Wct, V, Ft, n):
+    r"""The composite law's gradient form in Gamma's basis (:func:`nf_basis_law_into`), merged into the rows ``V``:
+    ``V_j \mathrel{-}= \kappa g_j \epsilon_j \tilde Y_r^T``.
+
+    The law's regressor filtered, ``Y_r = H[Y]`` (the filters ``F_h, F_{\hat x}, F_\theta``), is linear in ``Y``:
+    the state holds it in the basis, ``\tilde F = T^{-1} Y_r = H[\tilde Y]`` (entries ``l < 3nm`` where ``F_h,
+    F_{\hat x}`` are, the last ``m`` where ``F_\theta`` is; ``Kernel.encode``), so that
+    ``\tilde F' = \lambda (\tilde Y - \tilde F)`` needs no product with ``T^{-1}`` (``Yt`` = ``\tilde Y`` the law
+    computed). ``\epsilon_j = F_{u,j} + Z_j \tilde F + W_{c,j} (Y_f - Y_r)``, where ``Y_f - Y_r`` is 0 on the
+    ``\theta`` block and ``W_c Y_r`` on the others is ``Wct \tilde F`` (``Wct`` = ``W_c`` with its ``\theta``
+    block 0, times ``T``). ``cw`` the composite scratch (the row gains ``g_j`` in it), ``Ft`` (n_a,) scratch for
+    ``\tilde F``."""
+    _composite_filters_into(x, dz, u, theta, centers, inv_widths, lam, cw, ulim, n)
+    m = centers.shape[0]
+    na = (3 * n + 1) * m
+    nm = n * m
+    eps = cw[2 * m + 2 * na:2 * m + 2 * na + n]
+    cg = cw[2 * m + 2 * na + n:2 * m + 2 * na + 2 * n]
+    Yf = cw[2 * m + 2 * na + 2 * n:2 * m + 3 * na + 2 * n]
+    w0 = 4 * n
+    fo = 4 * n + n * na                    # offset of the filters in x
+    dfo = 2 * n + n * na                   # ... and in dz
+    ft, fu = fo + 4 * nm, fo + 4 * nm + m
+    fh = fu + n
+    dt_, dh = dfo + 4 * nm, dfo + 4 * nm + m + n
+    for l in range(3 * nm):                # F~' = lambda (Y~ - F~)
+        Ft[l] = x[fh + l]
+        dz[dh + l] = lam * (Yt[l] - Ft[l])
+    for i in range(m):
+        Ft[3 * nm + i] = x[ft + i]
+        dz[dt_ + i] = lam * (Yt[3 * nm + i] - Ft[3 * nm + i])
+    for j in range(n):
+        Zj = x[w0 + j * na:w0 + (j + 1) * na]
+        Wcj = Wc[j]
+        acc2 = 0.0
+        for l in range(3 * nm):
+            acc2 += Wcj[l] * Yf[l]
+        eps[j] = (x[fu + j] + dot(Zj, Ft, na)) + (acc2 - dot(Wct[j], Ft, na))
+    for j in range(n):                     # -kappa g_j eps_j F~ joins the rows V before Lambda
+        Vj = V[j]
+        gj = kappa * cg[j] * eps[j]
+        for l in range(na):
+            Vj[l] -= gj * Ft[l]
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -789,7 +856,7 @@ _KINDS = {"W0": "mat", "centers": "mat", "inv_widths": "mat", "gains": "mat", "s
           "warmup_phi0": "num", "half_dt": "num", "composite": "flag", "c_lam": "num", "c_kappa": "num",
           "c_gamma": "mat", "c_warmup": "flag", "c_work": "vec", "c_Wc": "mat", "c_beta": "num",
           "c_onset0": "num", "c_onset1": "num", "c_merge": "flag", "rows": "mat", "c_ulim": "vec", "b_tinv": "mat",
-          "b_lam": "vec", "b_work": "vec"}
+          "b_lam": "vec", "b_work": "vec", "b_wct": "mat"}
 
 
 def nf_pack(p) -> np.ndarray:
@@ -841,7 +908,7 @@ def _unpack_basis(P):
                          int(P[24]), P[27] != 0.0, _vec(P, 10), _vec(P, 11), P[36] != 0.0, _mat(P, 13), _vec(P, 14),
                          P[45], P[48], P[51], P[54] != 0.0, P[57], P[60], _mat(P, 21), P[66] != 0.0, _vec(P, 23),
                          _mat(P, 24), P[75], P[78], P[81], P[84] != 0.0, _mat(P, 29), _vec(P, 30), _mat(P, 31),
-                         _vec(P, 32), _vec(P, 33))
+                         _vec(P, 32), _vec(P, 33), _mat(P, 34))
 
 
 @nb.njit(cache=True)
@@ -902,8 +969,7 @@ def nf_stage(s, k, B, R, dyn, p):
     dz = K[s, 2 * n:]
     _law_rows_into(x, ref, p, u, dz)       # nf_law_into, its two parts inlined apart (one IR copy each)
     if p.composite:
-        nf_composite_into(x, dz, u, p.work[3 * n:3 * n + p.centers.shape[0]], p.work[n:2 * n], p, n, p.rows[0:0],
-                          p.work)
+        nf_composite_into(x, dz, u, p.work[3 * n:3 * n + p.centers.shape[0]], p.work[n:2 * n], p, n)
     if p.shaped and p.c_merge:
         nf_rows_gamma(p.rows, p.gamma, dz, 2 * n, n)
     for j in range(n):
