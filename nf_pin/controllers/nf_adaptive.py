@@ -317,12 +317,13 @@ def gamma_basis(gamma: np.ndarray, leak: np.ndarray | None = None) -> tuple[np.n
 
 
 def basis_internal_params(T: np.ndarray, T_inv: np.ndarray, W_init: np.ndarray) -> np.ndarray:
-    r"""What :func:`~nf_pin.controllers.kernels.nf.nf_internals_basis` reads, packed: ``n_a``, ``L``
-    (``T^{-1} T^{-T} = L L^T``), ``\hat W(0) T``, ``\hat W(0) T^{-T}``, ``\|\hat W(0)\|_F^2``, 2 n n_a of scratch."""
+    r"""What :func:`~nf_pin.controllers.kernels.nf.nf_internals_basis` reads, packed: ``n_a``, the upper triangle of
+    ``L^T`` row by row (``T^{-1} T^{-T} = L L^T``), ``\hat W(0) T``, ``\hat W(0) T^{-T}``, ``\|\hat W(0)\|_F^2``,
+    n n_a of scratch."""
     na = T.shape[0]
     L = np.linalg.cholesky(T_inv @ T_inv.T)
-    return np.concatenate([[float(na)], L.ravel(), (W_init @ T).ravel(), (W_init @ T_inv.T).ravel(),
-                           [float(np.sum(W_init * W_init))], np.zeros(2 * W_init.size)])
+    return np.concatenate([[float(na)], L.T[np.triu_indices(na)], (W_init @ T).ravel(), (W_init @ T_inv.T).ravel(),
+                           [float(np.sum(W_init * W_init))], np.zeros(W_init.size)])
 
 
 def premise_rate(z: np.ndarray, zdot: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray):

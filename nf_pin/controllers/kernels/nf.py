@@ -1084,36 +1084,59 @@ def nf_internals(X, n, out, W_init):
 def nf_internals_basis(X, n, out, ip):
     r""":func:`nf_internals` for a state whose weights are in Gamma's basis, ``Z = \hat W T``.
 
-    ``ip`` (``nf_adaptive.basis_internal_params``) packs ``n_a``, the lower-triangular ``L`` of
-    ``T^{-1} T^{-T} = L L^T`` (Cholesky, row-major), ``Z(0) = \hat W(0) T``, ``P = \hat W(0) T^{-T}``,
-    ``\|\hat W(0)\|_F^2`` and 2 n n_a numbers of scratch. ``D = Z - Z(0)``: ``\|\hat W - \hat W(0)\|_F^2 = \sum_j
-    \|D_j L\|^2`` (n n_a^2 / 2 products, the rows of ``L`` added to all ``n`` rows at once) and ``\|\hat W\|_F^2 =
-    \|\hat W - \hat W(0)\|_F^2 + 2 \langle D, P \rangle + \|\hat W(0)\|_F^2``."""
+    ``ip`` (``nf_adaptive.basis_internal_params``) packs ``n_a``, the upper triangle of ``L^T`` row by row
+    (``T^{-1} T^{-T} = L L^T``, Cholesky; ``n_a (n_a + 1) / 2`` numbers), ``Z(0) = \hat W(0) T``,
+    ``P = \hat W(0) T^{-T}``, ``\|\hat W(0)\|_F^2`` and n n_a numbers of scratch. ``D = Z - Z(0)``:
+    ``\|\hat W - \hat W(0)\|_F^2 = \sum_j \|D_j L\|^2`` (n n_a^2 / 2 products: ``(D_j L)_k = D_{j, k:}
+    (L^T)_{k, k:}``, dot products over four rows of ``L^T`` at a time, each ``D_{jl}`` loaded once for the four) and
+    ``\|\hat W\|_F^2 = \|\hat W - \hat W(0)\|_F^2 + 2 \langle D, P \rangle + \|\hat W(0)\|_F^2``. The triangle
+    packed: half the numbers to stream from the cache per call."""
     na = int(ip[0])
-    L = rows_view(ip[1:1 + na * na], na, na)
-    at = 1 + na * na
+    npk = na * (na + 1) // 2
+    U = ip[1:1 + npk]                                                   # L^T's rows k, from column k
+    at = 1 + npk
     Z0 = ip[at:at + n * na]
     P = ip[at + n * na:at + 2 * n * na]
     c = ip[at + 2 * n * na]
-    D = rows_view(ip[at + 2 * n * na + 1:at + 3 * n * na + 1], n, na)    # scratch: D, then D L
-    DL = rows_view(ip[at + 3 * n * na + 1:at + 4 * n * na + 1], n, na)
+    D = rows_view(ip[at + 2 * n * na + 1:at + 3 * n * na + 1], n, na)    # scratch: D
     off = 4 * n
     cross = 0.0
     for j in range(n):
-        Dj, DLj = D[j], DL[j]
+        Dj = D[j]
         for l in range(na):
             Dj[l] = X[off + j * na + l] - Z0[j * na + l]
-            DLj[l] = 0.0
         cross += dot(Dj, P[j * na:(j + 1) * na], na)
-    for l in range(na):                   # (D L)_k = sum_{l >= k} D_l L_lk: row l of L into every row of D L
-        Ll = L[l]
-        for j in range(n):
-            dl = D[j, l]
-            DLj = DL[j]
-            for k in range(l + 1):
-                DLj[k] += dl * Ll[k]
     s2 = 0.0
-    for j in range(n):
-        s2 += dot(DL[j], DL[j], na)
+    kb = 0
+    o0 = 0                                # start of packed row kb
+    while kb + 4 <= na:                   # (D_j L)_k for k = kb..kb+3: the triangle's corner, then l >= kb + 3
+        o1 = o0 + na - kb
+        o2 = o1 + na - kb - 1
+        o3 = o2 + na - kb - 2
+        L3 = na - kb - 3
+        t0, t1, t2, t3 = U[o0 + 3:o0 + 3 + L3], U[o1 + 2:o1 + 2 + L3], U[o2 + 1:o2 + 1 + L3], U[o3:o3 + L3]
+        c00, c01, c02, c11, c12, c22 = U[o0], U[o0 + 1], U[o0 + 2], U[o1], U[o1 + 1], U[o2]
+        for j in range(n):
+            Dj = D[j]
+            d0, d1, d2 = Dj[kb], Dj[kb + 1], Dj[kb + 2]
+            a0 = d0 * c00 + d1 * c01 + d2 * c02
+            a1 = d1 * c11 + d2 * c12
+            a2 = d2 * c22
+            a3 = 0.0
+            Dt = Dj[kb + 3:]
+            for l in range(L3):           # slices from 0: indices known non-negative (the loop vectorises)
+                d = Dt[l]
+                a0 += d * t0[l]
+                a1 += d * t1[l]
+                a2 += d * t2[l]
+                a3 += d * t3[l]
+            s2 += ((a0 * a0 + a1 * a1) + a2 * a2) + a3 * a3
+        o0 = o3 + na - kb - 3
+        kb += 4
+    for k in range(kb, na):               # the last rows (n_a not a multiple of 4)
+        for j in range(n):
+            a = dot(D[j, k:], U[o0:o0 + na - k], na - k)
+            s2 += a * a
+        o0 += na - k
     out[0] = np.sqrt(max(s2 + 2.0 * cross + c, 0.0))
     out[1] = np.sqrt(s2)
