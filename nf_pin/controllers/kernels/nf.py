@@ -175,8 +175,16 @@ def _signals_into(x, ref, centers, inv_widths, gains, work, state, premise_plant
     # ||Y||_inf of (37), as nf_adaptive.rate_norm_value: largest entry (0), |Y| (1), running sup |Y| (2, Eq. (2))
     ymax = 0.0
     if rate_norm == 0:
-        for l in range(na):
-            ymax = max(ymax, abs(Y[l]))
+        # max_l |Y_l| = max_i theta_i * max(max_j |h-hat_j|, max_j |x-hat_j|, 1): theta_i >= 0 and rounding is
+        # monotone, so that the product of the two largest factors is the largest rounded product (the same number)
+        wmax = 1.0
+        for j in range(n):
+            wmax = max(wmax, abs(hhat[j]))
+        for j in range(2 * n):
+            wmax = max(wmax, abs(x[xh0 + j]))
+        for i in range(m):
+            ymax = max(ymax, theta[i])
+        ymax = ymax * wmax
     else:
         acc = 0.0
         for l in range(na):
