@@ -297,7 +297,7 @@ def nf_law_into(x, ref, p, u, dz):
     _law_rows_into(x, ref, p, u, dz)
     n = u.shape[0]
     if p.composite:  # the torque-prediction-error term and its filters (into V when merged, else into dz)
-        nf_composite_into(x, dz, u, p.work[3 * n:3 * n + p.centers.shape[0]], p.work[n:2 * n], p, n)
+        nf_composite_into(x, dz, u, p.work[3 * n:3 * n + p.centers.shape[0]], p, n)
     if p.shaped and p.c_merge:  # the rows V, the composite term in them, times Gamma
         nf_rows_gamma(p.rows, p.gamma, dz, 2 * n, n)
 
@@ -506,14 +506,15 @@ def composite_workspace_size(n: int, m: int) -> int:
 
 @nb.njit(cache=True, fastmath=FASTMATH, inline="always")  # into its callers: its parameter tuple
 # of ~30 fields is not passed
-def nf_composite_into(x, dz, u, theta, hhat, p, n):
+def nf_composite_into(x, dz, u, theta, p, n):
     r"""The composite law (``nf_adaptive.composite_law``): add ``-\kappa g_j \epsilon_j (\Gamma_c Y_l)^T`` (or its
     integral form) to row ``j`` of ``\dot{\hat W}`` and write the filters' derivatives.
 
     ``x = (q, q', \hat x, vec \hat W, F_1, F_2, F_x, F_\theta, F_u, F_h, F_{\hat x})``; ``dz`` holds ``\hat x'`` and
     the rows of Eq. (29) already (or, with ``p.c_merge``, ``p.rows`` holds them before ``\Gamma``: the term is then
-    added there, without ``\Gamma_c = \Gamma``); ``theta`` the premise's firing strengths at ``\hat x``, ``hhat`` the
-    law's ``\hat h``; the row gains ``g_j`` were written into ``p.c_work`` by :func:`nf_law_into`. The update runs
+    added there, without ``\Gamma_c = \Gamma``); ``theta`` the premise's firing strengths at ``\hat x`` (the law's
+    regressor ``Y`` read from ``p.work``, the input of ``F_h, F_{\hat x}, F_\theta``); the row gains ``g_j`` were
+    written into ``p.c_work`` by :func:`nf_law_into`. The update runs
     along the law's regressor filtered, ``Y_r = Y_l``, with ``\epsilon = F_u + \hat W Y_l + W_c (Y_f - Y_l)``
     (``W_c`` the bracket model). In Gamma's basis: :func:`_composite_basis_into`.
     """
@@ -530,31 +531,24 @@ def nf_composite_into(x, dz, u, theta, hhat, p, n):
     coef = cw[2 * m + 3 * na + 2 * n:2 * m + 3 * na + 3 * n]
     E = cw[2 * m + 3 * na + 3 * n:2 * m + 3 * na + 3 * n + n * na]
     w0 = 4 * n
-    xh0 = 2 * n
     fo = 4 * n + n * na                    # offset of the filters in x
     dfo = 2 * n + n * na                   # ... and in dz
     lam = p.c_lam
     _composite_filters_into(x, dz, u, theta, centers, p.inv_widths, lam, cw, p.c_ulim, n)
     ft, fu = fo + 4 * nm, fo + 4 * nm + m
     dt_, du = dfo + 4 * nm, dfo + 4 * nm + m
-    fh, fxh = fu + n, fu + n + nm          # H[theta (x) h-hat], H[theta (x) x-hat]
-    dh, dxh = du + n, du + n + nm
-    for i in range(m):                     # H[theta]: Y_f's last block (Y_f - Y_r is 0 there)
-        Yf[3 * nm + i] = x[ft + i]
-        dz[dt_ + i] = lam * (theta[i] - x[ft + i])
-    for i in range(m):                     # the law's regressor (28), filtered: Y_l = (F_h, F_x-hat, F_theta)
-        for j in range(n):
-            l = i * n + j
-            dz[dh + l] = lam * (theta[i] * hhat[j] - x[fh + l])
-        for j in range(2 * n):
-            l = i * 2 * n + j
-            dz[dxh + l] = lam * (theta[i] * x[xh0 + j] - x[fxh + l])
-    for l in range(nm):
-        Yr[l] = x[fh + l]
-    for l in range(2 * nm):
-        Yr[nm + l] = x[fxh + l]
-    for i in range(m):
-        Yr[3 * nm + i] = x[ft + i]
+    fh, dh = fu + n, du + n                # H[theta (x) h-hat], then H[theta (x) x-hat]
+    # the law's regressor (28) filtered, Y_r = Y_l = H[Y] = (F_h, F_x-hat, F_theta), from the law's Y (work): contiguous
+    # slices from 0 (the loops vectorise)
+    Y = p.work[3 * n + m:3 * n + m + na]
+    Fl, dFl, Ft, dFt = x[fh:fh + 3 * nm], dz[dh:dh + 3 * nm], x[ft:ft + m], dz[dt_:dt_ + m]
+    for l in range(3 * nm):
+        Yr[l] = Fl[l]
+        dFl[l] = lam * (Y[l] - Fl[l])
+    for i in range(m):                     # H[theta]; Y_f's last block is F_theta too (Y_f - Y_r is 0 there)
+        Yr[3 * nm + i] = Ft[i]
+        Yf[3 * nm + i] = Ft[i]
+        dFt[i] = lam * (Y[3 * nm + i] - Ft[i])
     Wc = p.c_Wc
     Yd = Yr                                # the direction the weights are read and moved along
     for j in range(n):
@@ -634,17 +628,21 @@ def _composite_filters_into(x, dz, u, theta, centers, inv_widths, lam, cw, ulim,
     # Y_f = (-(lambda (P - F1) - F2), F_x, F_theta), P = theta (x) q'; filter derivatives
     f1, f2, fx, fu = fo, fo + nm, fo + 2 * nm, fo + 4 * nm + m
     d1, d2, dx, du = dfo, dfo + nm, dfo + 2 * nm, dfo + 4 * nm + m
-    for i in range(m):
+    xp, v = x[0:2 * n], x[n:2 * n]         # the plant's (q, q') and q'
+    for i in range(m):                     # rule i's entries: slices from 0 (indices known non-negative)
+        th, thdi = theta[i], thd[i]
+        a, b = i * n, (i + 1) * n
+        F1, F2, Yfi, D1, D2 = x[f1 + a:f1 + b], x[f2 + a:f2 + b], Yf[a:b], dz[d1 + a:d1 + b], dz[d2 + a:d2 + b]
         for j in range(n):
-            l = i * n + j
-            g1 = theta[i] * x[n + j] - x[f1 + l]
-            Yf[l] = -(lam * g1 - x[f2 + l])
-            dz[d1 + l] = lam * g1
-            dz[d2 + l] = lam * (thd[i] * x[n + j] - x[f2 + l])
+            g1 = th * v[j] - F1[j]
+            Yfi[j] = -(lam * g1 - F2[j])
+            D1[j] = lam * g1
+            D2[j] = lam * (thdi * v[j] - F2[j])
+        a, b = 2 * a, 2 * b
+        Fx, Yfx, Dx = x[fx + a:fx + b], Yf[nm + a:nm + b], dz[dx + a:dx + b]
         for j in range(2 * n):
-            l = i * 2 * n + j
-            Yf[nm + l] = x[fx + l]
-            dz[dx + l] = lam * (theta[i] * x[j] - x[fx + l])
+            Yfx[j] = Fx[j]
+            Dx[j] = lam * (th * xp[j] - Fx[j])
     limited = ulim.shape[0] == n
     for j in range(n):                     # H[u] of the applied torque: the command clipped at the actuators' limits
         uj = min(max(u[j], -ulim[j]), ulim[j]) if limited else u[j]
@@ -977,7 +975,7 @@ def nf_stage(s, k, B, R, dyn, p):
     dz = K[s, 2 * n:]
     _law_rows_into(x, ref, p, u, dz)       # nf_law_into, its two parts inlined apart (one IR copy each)
     if p.composite:
-        nf_composite_into(x, dz, u, p.work[3 * n:3 * n + p.centers.shape[0]], p.work[n:2 * n], p, n)
+        nf_composite_into(x, dz, u, p.work[3 * n:3 * n + p.centers.shape[0]], p, n)
     if p.shaped and p.c_merge:
         nf_rows_gamma(p.rows, p.gamma, dz, 2 * n, n)
     for j in range(n):
