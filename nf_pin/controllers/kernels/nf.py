@@ -675,12 +675,14 @@ def _composite_basis_into(x, dz, u, theta, Yt, centers, inv_widths, lam, kappa, 
     ft, fu = fo + 4 * nm, fo + 4 * nm + m
     fh = fu + n
     dt_, dh = dfo + 4 * nm, dfo + 4 * nm + m + n
-    for l in range(3 * nm):                # F~' = lambda (Y~ - F~)
-        Ft[l] = x[fh + l]
-        dz[dh + l] = lam * (Yt[l] - Ft[l])
+    Fl, dFl, Fth, dFth = x[fh:fh + 3 * nm], dz[dh:dh + 3 * nm], x[ft:ft + m], dz[dt_:dt_ + m]
+    for l in range(3 * nm):                # F~' = lambda (Y~ - F~) (slices from 0: the loops vectorise)
+        Ft[l] = Fl[l]
+        dFl[l] = lam * (Yt[l] - Fl[l])
+    Ytt, Ftt = Yt[3 * nm:], Ft[3 * nm:]
     for i in range(m):
-        Ft[3 * nm + i] = x[ft + i]
-        dz[dt_ + i] = lam * (Yt[3 * nm + i] - Ft[3 * nm + i])
+        Ftt[i] = Fth[i]
+        dFth[i] = lam * (Ytt[i] - Fth[i])
     for j in range(n):
         Zj = x[w0 + j * na:w0 + (j + 1) * na]
         Wcj = Wc[j]
