@@ -900,7 +900,7 @@ def _mat(P, i):
     return rows_view(P[o:o + r * c], r, c)  # reshape without numba's C helper (~30 ns a matrix)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")  # into the stage: the fields it does not read are never built (~50 ns a call)
 def _unpack_full(P):
     """The :class:`NFParams` of views of a packed array (:func:`nf_pack`), fields in their order."""
     return NFParams(_mat(P, 0), _mat(P, 1), _mat(P, 2), _mat(P, 3), P[12], P[15], P[18] != 0.0, P[21], int(P[24]),
@@ -909,7 +909,7 @@ def _unpack_full(P):
                     P[78], P[81], P[84] != 0.0, _mat(P, 29), _vec(P, 30))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")  # as _unpack_full
 def _unpack_basis(P):
     """The :data:`NFBasisParams` of views of a packed array (:func:`nf_pack`), fields in their order."""
     return NFBasisParams(_mat(P, 0), _mat(P, 1), _mat(P, 2), _mat(P, 3), P[12], P[15], P[18] != 0.0, P[21],
@@ -919,7 +919,7 @@ def _unpack_basis(P):
                          _vec(P, 32), _vec(P, 33), _mat(P, 34))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")  # as _unpack_full
 def _unpack_plain(P):
     """The :class:`NFPlainParams` of views of a packed array (:func:`nf_pack`)."""
     return NFPlainParams(_mat(P, 0), _mat(P, 1), _mat(P, 2), _mat(P, 3), P[12], P[15], P[18] != 0.0, P[21],
@@ -930,7 +930,7 @@ def _full_params(p):
     """``p`` as :class:`NFParams`: the NamedTuple itself, or the views of a packed array."""
 
 
-@overload(_full_params)
+@overload(_full_params, inline="always")
 def _full_params_impl(p):
     if isinstance(p, types.Array):
         return lambda p: _unpack_full(borrowed(p))
@@ -941,7 +941,7 @@ def _basis_params(p):
     """``p`` as :data:`NFBasisParams`: the tuple itself, or the views of a packed array."""
 
 
-@overload(_basis_params)
+@overload(_basis_params, inline="always")
 def _basis_params_impl(p):
     if isinstance(p, types.Array):
         return lambda p: _unpack_basis(borrowed(p))
@@ -952,7 +952,7 @@ def _plain_params(p):
     """``p`` as :class:`NFPlainParams`: the NamedTuple itself, or the views of a packed array."""
 
 
-@overload(_plain_params)
+@overload(_plain_params, inline="always")
 def _plain_params_impl(p):
     if isinstance(p, types.Array):
         return lambda p: _unpack_plain(p)
