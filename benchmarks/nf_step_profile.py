@@ -49,7 +49,8 @@ CALLS = 2000
 DURATION = 0.2
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=False)  # not cached: numba's cache of a function taking dispatchers (law, after) breaks once the
+# kernels' source changes (KeyError / "underlying object has vanished" on loading or saving its index)
 def _loop_steps(law, after, B, R, p, steps):
     """``steps`` RK4 steps of the law alone: 4 stages (half-steps k, k + 1, k + 1, k + 2), then ``after``."""
     for i in range(steps):
