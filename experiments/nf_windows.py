@@ -1,0 +1,119 @@
+"""The default ``nf`` on a folder of train tasks, window by window: the error's growth along each run.
+
+The league judges the last 10 s of a run and the tuning budget runs 20 s, so a run whose error grows slowly
+(adaptation that drifts) can pass the tuning and fail the league. This script runs the arm's default ``nf``
+(its shipped preset, through ``make_controller``) with the options given on every task file of a folder
+(``nf-pin tasks ARM --split train --n 100 --seed 7 --duration 50 --out DIR``; never a test split) and prints,
+per task, the max-joint RMS error of ``q - q_d`` over each 10 s window and ``growth`` = last window / second
+window; then, per option set, the runs that track (last window below 0.05 rad and not diverged), the median and
+p90 of the last window and the runs whose growth exceeds 3. docs/controller.md Sec. 14 ("The xArm7's drift")
+quotes it.
+
+    nice -n 10 .venv/bin/python experiments/nf_windows.py ARM --tasks TRAIN_DIR
+        [--options '{}' '{"K_factor": 2}'] [--jobs 2] [--out DIR]
+
+``K_factor`` multiplies the resolved ``K`` (the preset's) on every joint; any other key is a ``make_controller``
+option (``sigma``, ``rate_scale``, ...). Writes ``OUT/nf_windows-ARM.json``; about 6 minutes per option set for
+100 xArm7 tasks of 50 s on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from nf_pin.atomic import write_atomically
+
+WINDOW = 10.0
+TRACKS_BELOW = 0.05
+GROWTH = 3.0
+
+
+def run_one(args: tuple) -> dict:
+    """One task with one option set: the per-window errors (rad) and whether the run diverged."""
+    path, options = args
+    from nf_pin import make_controller, simulate
+    from nf_pin.arm import Arm
+    from nf_pin.tasks import load_task
+
+    task = load_task(path)
+    arm = Arm.load(task.arm)
+    scenario = task.scenario(arm)
+    opts = dict(options)
+    factor = opts.pop("K_factor", None)
+    if factor is not None:
+        base = make_controller("nf", arm, scenario=scenario, **opts)
+        opts["K"] = [float(factor) * k for k in base.resolved_settings.to_dict()["K"]]
+    controller = make_controller("nf", arm, scenario=scenario, **opts)
+    result = simulate(scenario, controller, duration=task.duration)
+    e = result.q - result.q_desired
+    windows = []
+    for start in np.arange(0.0, result.t[-1] - 1e-9, WINDOW):
+        mask = (result.t >= start) & (result.t < start + WINDOW)
+        windows.append(float(np.sqrt(np.mean(e[mask] ** 2, axis=0)).max()) if mask.any() else float("nan"))
+    return {"task": task.name, "windows": windows, "diverged": bool(result.diverged)}
+
+
+def summary(rows: list) -> dict:
+    """Tracks / median / p90 of the last window and the count of runs whose error grows more than 3x."""
+    last = np.array([np.inf if r["diverged"] or not r["windows"] else r["windows"][-1] for r in rows])
+    growth = [r["windows"][-1] / r["windows"][1] if len(r["windows"]) > 1 and not r["diverged"] else np.inf
+              for r in rows]
+    return {"runs": len(rows), "tracks": int(np.sum(last < TRACKS_BELOW)), "median": float(np.median(last)),
+            "p90": float(np.quantile(last, 0.9)), "growing": int(np.sum(np.array(growth) > GROWTH)),
+            "not_tracked": [r["task"] for r, v in zip(rows, last) if not v < TRACKS_BELOW]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("arm")
+    ap.add_argument("--tasks", type=Path, required=True, help="a folder of train task files")
+    ap.add_argument("--options", nargs="+", default=["{}"], help="JSON option sets (default: the preset alone)")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes (2)")
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "out" / "nf_windows",
+                    help="output folder (default experiments/out/nf_windows)")
+    args = ap.parse_args(argv)
+    files = sorted(args.tasks.glob("*.toml"))
+    if not files:
+        raise SystemExit(f"no task files in {args.tasks}: make them with `nf-pin tasks {args.arm} --split train ...`")
+    if any(load_split(f) == "test" for f in files):
+        raise SystemExit(f"{args.tasks} holds test tasks: this script chooses settings, so it takes train tasks only")
+    try:
+        option_sets = [json.loads(o) for o in args.options]
+    except ValueError as exc:
+        raise SystemExit(f"--options: not JSON ({exc}): give e.g. '{{\"K_factor\": 2}}'") from None
+    table = {}
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for options in option_sets:
+            label = json.dumps(options, sort_keys=True)
+            rows = list(pool.map(run_one, [(str(f), options) for f in files]))
+            for r in rows:
+                w = r["windows"]
+                print(f"{label} {r['task']} {'diverged ' if r['diverged'] else ''}"
+                      + " ".join(f"{x:.2e}" for x in w) + (f" growth {w[-1] / w[1]:.2f}" if len(w) > 1 else ""),
+                      flush=True)
+            table[label] = {"summary": summary(rows), "tasks": rows}
+    for label, entry in table.items():
+        s = entry["summary"]
+        print(f"{args.arm} {label}: tracks {s['tracks']}/{s['runs']}, median {s['median']:.3g}, p90 {s['p90']:.3g}, "
+              f"growing > {GROWTH:g}x: {s['growing']}; not tracked: {', '.join(s['not_tracked']) or 'none'}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / f"nf_windows-{args.arm}.json"
+    write_atomically(path, json.dumps(table, indent=1))
+    print(f"wrote {path}")
+    return 0
+
+
+def load_split(path: Path) -> str:
+    """The ``[task] split`` of a task file."""
+    from nf_pin.tasks import load_task
+
+    return load_task(path).split
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
