@@ -10,7 +10,7 @@ p90 of the last window and the runs whose growth exceeds 3. docs/controller.md S
 quotes it.
 
     nice -n 10 .venv/bin/python experiments/nf_windows.py ARM --tasks TRAIN_DIR
-        [--options '{}' '{"K_factor": 2}'] [--jobs 2] [--out DIR]
+        [--options '{}' '{"K_factor": 2}'] [--duration T] [--jobs 2] [--out DIR]
 
 ``K_factor`` multiplies the resolved ``K`` (the preset's) on every joint; any other key is a ``make_controller``
 option (``sigma``, ``rate_scale``, ...). Writes ``OUT/nf_windows-ARM.json``; about 6 minutes per option set for
@@ -35,7 +35,7 @@ GROWTH = 3.0
 
 def run_one(args: tuple) -> dict:
     """One task with one option set: the per-window errors (rad) and whether the run diverged."""
-    path, options = args
+    path, options, duration = args
     from nf_pin import make_controller, simulate
     from nf_pin.arm import Arm
     from nf_pin.tasks import load_task
@@ -49,7 +49,7 @@ def run_one(args: tuple) -> dict:
         base = make_controller("nf", arm, scenario=scenario, **opts)
         opts["K"] = [float(factor) * k for k in base.resolved_settings.to_dict()["K"]]
     controller = make_controller("nf", arm, scenario=scenario, **opts)
-    result = simulate(scenario, controller, duration=task.duration)
+    result = simulate(scenario, controller, duration=float(duration or task.duration))
     e = result.q - result.q_desired
     windows = []
     for start in np.arange(0.0, result.t[-1] - 1e-9, WINDOW):
@@ -73,6 +73,7 @@ def main(argv=None) -> int:
     ap.add_argument("arm")
     ap.add_argument("--tasks", type=Path, required=True, help="a folder of train task files")
     ap.add_argument("--options", nargs="+", default=["{}"], help="JSON option sets (default: the preset alone)")
+    ap.add_argument("--duration", type=float, default=None, help="seconds per run (default: each task's own)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (2)")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "out" / "nf_windows",
                     help="output folder (default experiments/out/nf_windows)")
@@ -90,7 +91,7 @@ def main(argv=None) -> int:
     with ProcessPoolExecutor(args.jobs) as pool:
         for options in option_sets:
             label = json.dumps(options, sort_keys=True)
-            rows = list(pool.map(run_one, [(str(f), options) for f in files]))
+            rows = list(pool.map(run_one, [(str(f), options, args.duration) for f in files]))
             for r in rows:
                 w = r["windows"]
                 print(f"{label} {r['task']} {'diverged ' if r['diverged'] else ''}"
