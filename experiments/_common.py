@@ -179,7 +179,8 @@ def run_variants(variants, *, arm: str = "two_link", scenarios=SCENARIOS, durati
     def done(i: int, outcome) -> None:
         if isinstance(outcome, Failure):
             raise RuntimeError(f"{batch[i].scenario} {batch[i].name} failed: {outcome}")
-        state = f"diverged at {outcome.result.t[-1]:.3g} s" if outcome.result.diverged else f"{outcome.result.wall_s:.1f} s"
+        result = outcome.result
+        state = f"diverged at {result.t[-1]:.3g} s" if result.diverged else f"{result.wall_s:.1f} s"
         print(f"  [{time.perf_counter() - start:6.1f} s] {batch[i].scenario} {batch[i].name}: {state}", flush=True)
 
     outcomes = run_batch([(j,) for j in batch], executor=ProcessExecutor(jobs), on_result=done)
@@ -243,6 +244,15 @@ def write_variant_outputs(name: str, description: str, runs, quality: dict, out:
 #: Line colours of the variants in an ablation figure (Paul Tol's "bright" scheme): variants of
 #: one controller would otherwise share that controller's colour.
 VARIANT_COLORS = ("#4477AA", "#EE6677", "#228833", "#CCBB44", "#66CCEE", "#AA3377", "#BBBBBB", "#000000")
+
+
+def write_table(out: Path, stem: str, table: dict) -> Path:
+    """``OUT/STEM.json`` with ``table`` (indented), written atomically; prints and returns its path."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{stem}.json"
+    write_atomically(path, json.dumps(table, indent=1))
+    print(f"wrote {path}")
+    return path
 
 
 def plot_variants(series: dict, path: Path, *, title: str) -> Path:

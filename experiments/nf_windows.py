@@ -25,8 +25,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-
-from nf_pin.atomic import write_atomically
+from _common import write_table
 
 WINDOW = 10.0
 TRACKS_BELOW = 0.05
@@ -102,10 +101,7 @@ def main(argv=None) -> int:
         s = entry["summary"]
         print(f"{args.arm} {label}: tracks {s['tracks']}/{s['runs']}, median {s['median']:.3g}, p90 {s['p90']:.3g}, "
               f"growing > {GROWTH:g}x: {s['growing']}; not tracked: {', '.join(s['not_tracked']) or 'none'}")
-    args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / f"nf_windows-{args.arm}.json"
-    write_atomically(path, json.dumps(table, indent=1))
-    print(f"wrote {path}")
+    write_table(args.out, f"nf_windows-{args.arm}", table)
     return 0
 
 

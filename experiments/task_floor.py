@@ -16,13 +16,12 @@ Writes ``OUT/task_floor-ARM.json`` (per floor the summary and every task's error
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
 import numpy as np
+from _common import write_table
 
-from nf_pin.atomic import write_atomically
 from nf_pin.runner import Failure, Job, ProcessExecutor, run_batch
 from nf_pin.tasks import load_task
 
@@ -78,10 +77,7 @@ def main(argv=None) -> int:
     for label, r in table.items():
         print(f"{label}: below 0.05 rad {r['below_0.05']}/{r['runs']}, median {r['median']:.3g}, p90 {r['p90']:.3g}, "
               f"largest max|W(0)| {r['max_weight']:.2g}")
-    args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / f"task_floor-{args.arm}.json"
-    write_atomically(path, json.dumps(table, indent=1))
-    print(f"wrote {path}")
+    write_table(args.out, f"task_floor-{args.arm}", table)
     return 0
 
 
