@@ -392,7 +392,7 @@ def nf_basis_law_into(x, ref, p, u, dz):
     sigma, rate_offset, V = p.sigma, p.rate_offset, p.rows
     xh0, w0, dw0 = 2 * n, 4 * n, 2 * n
     ymax = _signals_into(x, ref, p.centers, p.inv_widths, gains, work, state, p.premise_plant, p.rate_norm, n)
-    Yt = _basis_y(p.b_tinv, Y, p.b_work, 0)
+    Yt = _basis_y(p.b_tinv, Y, p.b_work)
     for j in range(n):
         Zj = x[w0 + j * na:w0 + (j + 1) * na]
         acc = dot(Zj, Yt, na)
@@ -420,13 +420,10 @@ def nf_basis_law_into(x, ref, p, u, dz):
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def _basis_y(tinv, Y, work, at):
-    r"""``T^{-1} Y`` into ``work[at:at + n_a]`` (a vectorised dot product per row of ``T^{-1}``); ``Y`` itself for a
-    ``tinv`` of another size than n_a (the weights themselves, not Gamma's basis)."""
+def _basis_y(tinv, Y, work):
+    r"""``T^{-1} Y`` into ``work[:n_a]`` (a vectorised dot product per row of ``T^{-1}``)."""
     na = Y.shape[0]
-    if tinv.shape[0] != na:
-        return Y
-    out = work[at:at + na]
+    out = work[0:na]
     for l in range(na):
         out[l] = dot(tinv[l], Y, na)
     return out
