@@ -21,40 +21,48 @@ from __future__ import annotations
 
 import argparse
 import json
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 from _common import write_table
+
+from nf_pin.arm import Arm
+from nf_pin.controllers.resolve import resolve
+from nf_pin.runner import Failure, Job, ProcessExecutor, run_batch
+from nf_pin.tasks import load_task
 
 WINDOW = 10.0
 TRACKS_BELOW = 0.05
 GROWTH = 3.0
 
 
-def run_one(args: tuple) -> dict:
-    """One task with one option set: the per-window errors (rad) and whether the run diverged."""
-    path, options, duration = args
-    from nf_pin import make_controller, simulate
-    from nf_pin.arm import Arm
-    from nf_pin.tasks import load_task
+def window_jobs(arm: str, files, option_sets, duration: float | None = None) -> list[tuple]:
+    """One :class:`Job` per (option set, task file); ``K_factor`` becomes ``K`` = the factor times the resolved
+    ``K`` (the preset's: the same on every task of the arm)."""
+    nominal = Arm.load(arm)
+    calls = []
+    for options in option_sets:
+        opts = dict(options)
+        factor = opts.pop("K_factor", None)
+        if factor is not None:
+            opts["K"] = [float(factor) * k for k in resolve("nf", nominal).to_dict()["K"]]
+        label = json.dumps(options, sort_keys=True)
+        for path in files:
+            task = load_task(path)
+            calls.append((Job(arm=arm, scenario=task.name, controller="nf", options=opts,
+                              duration=float(duration or task.duration), task=task.to_dict(), label=label),))
+    return calls
 
-    task = load_task(path)
-    arm = Arm.load(task.arm)
-    scenario = task.scenario(arm)
-    opts = dict(options)
-    factor = opts.pop("K_factor", None)
-    if factor is not None:
-        base = make_controller("nf", arm, scenario=scenario, **opts)
-        opts["K"] = [float(factor) * k for k in base.resolved_settings.to_dict()["K"]]
-    controller = make_controller("nf", arm, scenario=scenario, **opts)
-    result = simulate(scenario, controller, duration=float(duration or task.duration))
+
+def windows_of(outcome) -> dict:
+    """The max-joint RMS of ``q - q_d`` over each 10 s window of one run (rad), and whether it diverged."""
+    result = outcome.result
     e = result.q - result.q_desired
     windows = []
     for start in np.arange(0.0, result.t[-1] - 1e-9, WINDOW):
         mask = (result.t >= start) & (result.t < start + WINDOW)
         windows.append(float(np.sqrt(np.mean(e[mask] ** 2, axis=0)).max()) if mask.any() else float("nan"))
-    return {"task": task.name, "windows": windows, "diverged": bool(result.diverged)}
+    return {"task": outcome.job.scenario, "windows": windows, "diverged": bool(result.diverged)}
 
 
 def summary(rows: list) -> dict:
@@ -80,36 +88,30 @@ def main(argv=None) -> int:
     files = sorted(args.tasks.glob("*.toml"))
     if not files:
         raise SystemExit(f"no task files in {args.tasks}: make them with `nf-pin tasks {args.arm} --split train ...`")
-    if any(load_split(f) == "test" for f in files):
+    if any(load_task(f).split == "test" for f in files):
         raise SystemExit(f"{args.tasks} holds test tasks: this script chooses settings, so it takes train tasks only")
     try:
         option_sets = [json.loads(o) for o in args.options]
     except ValueError as exc:
         raise SystemExit(f"--options: not JSON ({exc}): give e.g. '{{\"K_factor\": 2}}'") from None
-    table = {}
-    with ProcessPoolExecutor(args.jobs) as pool:
-        for options in option_sets:
-            label = json.dumps(options, sort_keys=True)
-            rows = list(pool.map(run_one, [(str(f), options, args.duration) for f in files]))
-            for r in rows:
-                w = r["windows"]
-                print(f"{label} {r['task']} {'diverged ' if r['diverged'] else ''}"
-                      + " ".join(f"{x:.2e}" for x in w) + (f" growth {w[-1] / w[1]:.2f}" if len(w) > 1 else ""),
-                      flush=True)
-            table[label] = {"summary": summary(rows), "tasks": rows}
+    calls = window_jobs(args.arm, files, option_sets, args.duration)
+    outcomes = run_batch(calls, executor=ProcessExecutor(args.jobs))
+    rows: dict = {}
+    for (job,), out in zip(calls, outcomes):
+        if isinstance(out, Failure):
+            raise SystemExit(f"{job.label} {job.scenario} failed: {out}")
+        r = windows_of(out)
+        w = r["windows"]
+        print(f"{job.label} {r['task']} {'diverged ' if r['diverged'] else ''}" + " ".join(f"{x:.2e}" for x in w)
+              + (f" growth {w[-1] / w[1]:.2f}" if len(w) > 1 else ""), flush=True)
+        rows.setdefault(job.label, []).append(r)
+    table = {label: {"summary": summary(r), "tasks": r} for label, r in rows.items()}
     for label, entry in table.items():
         s = entry["summary"]
         print(f"{args.arm} {label}: tracks {s['tracks']}/{s['runs']}, median {s['median']:.3g}, p90 {s['p90']:.3g}, "
               f"growing > {GROWTH:g}x: {s['growing']}; not tracked: {', '.join(s['not_tracked']) or 'none'}")
     write_table(args.out, f"nf_windows-{args.arm}", table)
     return 0
-
-
-def load_split(path: Path) -> str:
-    """The ``[task] split`` of a task file."""
-    from nf_pin.tasks import load_task
-
-    return load_task(path).split
 
 
 if __name__ == "__main__":
