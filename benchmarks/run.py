@@ -122,8 +122,13 @@ def machine() -> dict:
 #: ``nf``: the NF law of Eq. (29) on the stored model (the step Issue 6/10 pin); ``nf-default``: the
 #: registry's default variant as ``nf-pin simulate --controller nf`` builds it (on two_link with the
 #: Issue 12 recipe: the regressor-side gain, the block leak, the warm-up).
-CONTROLLER_NAMES = ("nf", "nf-default", "pd", "pd-gravity", "computed-torque", "slotine-li", "slotine-li-composite",
-                    "rbf-nn", "dnn")
+CONTROLLER_NAMES = ("nf", "nf-default", "nf-default+internals", "pd", "pd-gravity", "computed-torque", "slotine-li",
+                    "slotine-li-composite", "rbf-nn", "dnn")
+#: Rows timed with other run options than ``simulate``'s defaults: the default nf recording its two norms at every
+#: step (``record_internals``; off by default, when only their values at the end are computed).
+RUN_OPTIONS = {"nf-default+internals": {"record_internals": True}}
+#: The rows of the NF controller itself (not baselines).
+NF_ROWS = ("nf", "nf-default", "nf-default+internals")
 #: The baselines Issue 10 asks to cost no more than the NF step.
 BASELINES = ("pd", "pd-gravity", "computed-torque", "slotine-li")
 
@@ -202,13 +207,13 @@ def closed_loop_cases(quick: bool) -> list[dict]:
         # in a real run), timed on its first 0.2 s
         full = paper_scenario("fig2", arm)
         ctrls = {name: nf_controller(arm, sc) if name == "nf" else
-                 make_controller("nf" if name == "nf-default" else name, arm, scenario=full)
+                 make_controller("nf" if name.startswith("nf-default") else name, arm, scenario=full)
                  for name in CONTROLLER_NAMES}
         best = {name: np.inf for name in ("floor",) + CONTROLLER_NAMES}
         own = {name: np.inf for name in ("pd-gravity", "computed-torque", "slotine-li")}
         steps = int(round(duration / 1e-3))
         for name, c in ctrls.items():  # compile / load every kernel, and check the runs complete
-            res = simulate(sc, c)
+            res = simulate(sc, c, **RUN_OPTIONS.get(name, {}))
             if res.diverged:
                 raise RuntimeError(f"{name} on {arm_name}: {res.message}")
         for _ in range(reps):
@@ -216,7 +221,7 @@ def closed_loop_cases(quick: bool) -> list[dict]:
             for name in own:
                 own[name] = min(own[name], dynamics_floor_per_step(arm, name, steps))
             for name, c in ctrls.items():
-                res = simulate(sc, c)
+                res = simulate(sc, c, **RUN_OPTIONS.get(name, {}))
                 best[name] = min(best[name], res.wall_s / res.steps)
         ref = reference_per_step(sc, reference_loop.ReferenceNF(ctrls["nf"]), ref_reps)
         flo, nf = best["floor"], best["nf"]
@@ -227,7 +232,8 @@ def closed_loop_cases(quick: bool) -> list[dict]:
                    "realtime_x": 1e-3 / us, "target_us": TARGETS_US.get(arm_name) if name == "nf" else None,
                    "reference_us": None, "speedup": None,
                    "own_floor_us": own.get(name, flo) * 1e6, "x_own_floor": us / own.get(name, flo),
-                   "basis": bool(getattr(ctrls[name], "uses_basis", lambda: False)()) if name == "nf-default" else None}
+                   "basis": bool(getattr(ctrls[name], "uses_basis", lambda: False)())
+                   if name.startswith("nf-default") else None}
             if name == "nf":
                 row.update(reference_us=ref * 1e6, speedup=ref / us)
             rows.append(row)
@@ -320,7 +326,9 @@ def tables(res: dict) -> str:
              "Closed loop, fig2, RK4 dt = 1 ms, every controller on the compiled path (per step; best of "
              f"{'15' if res['quick'] else '60'} interleaved runs of 0.2 s; the controllers built for the paper's 50 s "
              "run, so that the task quantities the default nf fits, its whitened Gamma and task W(0), are a run's; "
-             "nf-default in Gamma's basis where `NFAdaptiveController.uses_basis`, docs/controller.md Sec. 10):", "",
+             "nf-default in Gamma's basis where `NFAdaptiveController.uses_basis`, docs/controller.md Sec. 10; every "
+             "run at `simulate`'s defaults, which compute the controller's internals (the NF weights' two norms) at "
+             "the end only, but the row \"internals recorded\": `record_internals=True`, at every step):", "",
              "| arm | DOF | controller | us/step | x floor (4 ABA) | x NF | own floor us | x own floor | x real time "
              "| reference us | speed-up |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -328,7 +336,7 @@ def tables(res: dict) -> str:
         if r["controller"] == "nf":
             lines.append(f"| {r['arm']} | {r['dof']} | floor (4 ABA) | {r['floor_us']:.1f} | 1.00 | "
                          f"{r['floor_us'] / r['us_per_step']:.2f} | - | - | - | - | - |")
-        label = r["controller"] + (" (Γ basis)" if r.get("basis") else "")
+        label = r["controller"].replace("+internals", ", internals recorded") + (" (Γ basis)" if r.get("basis") else "")
         lines.append(f"| {r['arm']} | {r['dof']} | {label} | {r['us_per_step']:.1f} | {r['x_floor']:.2f} "
                      f"| {r['x_nf']:.2f} | {r['own_floor_us']:.1f} | {r['x_own_floor']:.2f} | {r['realtime_x']:.0f}x "
                      f"| {_fmt(r['reference_us'])} "
@@ -399,7 +407,7 @@ def targets(res: dict) -> list[str]:
             continue
         # issue 26: every baseline of the league (slotine-li-composite, rbf-nn and dnn included)
         slower = [f"{name} ({r['us_per_step'] / d['us_per_step']:.2f}x)" for name, r in rows.items()
-                  if name not in ("nf", "nf-default") and r["us_per_step"] > d["us_per_step"]]
+                  if name not in NF_ROWS and r["us_per_step"] > d["us_per_step"]]
         out.append(f"{arm_name} default nf step {d['us_per_step']:.1f} us = {d['x_floor']:.2f}x the floor (4 ABA) "
                    f"<= {limit:g}x: {mark(d['x_floor'] <= limit)}; every baseline's step <= the default nf's: "
                    f"{mark(not slower)}" + (f" (above: {', '.join(slower)})" if slower else ""))

@@ -127,7 +127,7 @@ def test_compiled_run_equals_evaluate_run(two_link):
     fast = make_controller("dnn", two_link, scenario=sc)
     slow = make_controller("dnn", two_link, scenario=sc)
     slow.__class__ = _NoKernel
-    a, b = simulate(sc, fast), simulate(sc, slow)
+    a, b = simulate(sc, fast, record_internals=True), simulate(sc, slow, record_internals=True)
     np.testing.assert_allclose(a.q, b.q, rtol=1e-9, atol=1e-10)
     np.testing.assert_allclose(a.tau, b.tau, rtol=1e-9, atol=1e-8)
     np.testing.assert_allclose(a.internals["weights_norm"], b.internals["weights_norm"], rtol=1e-9, atol=1e-12)
@@ -183,7 +183,7 @@ def test_ur5_short_run_does_not_diverge_and_stays_near_pd():
 
     # measured: within 5 % of PD's per joint, 30-45 % better on joints 4 and 6
     assert np.all(rms(res) < 1.3 * rms(pd)), (rms(res), rms(pd))
-    assert res.internals["weights_change"][-1] > 0
+    assert res.final_internals["weights_change"] > 0
 
 
 def test_bad_options_are_one_clear_error(two_link):

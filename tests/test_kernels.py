@@ -296,8 +296,8 @@ def _run_pairs():
 def test_the_compiled_run_is_the_evaluate_run(tag, controller, scenario, control_period):
     """Short closed-loop runs (fig3: a disturbance; fig4: a payload the model does not know)."""
     sc = paper_scenario(scenario, Arm.load("two_link"), duration=0.3)
-    fast = simulate(sc, controller, record_every=5, control_period=control_period)
-    slow = simulate(sc, Evaluated(controller), record_every=5, control_period=control_period)
+    fast = simulate(sc, controller, record_every=5, control_period=control_period, record_internals=True)
+    slow = simulate(sc, Evaluated(controller), record_every=5, control_period=control_period, record_internals=True)
     # (rbf-nn held for 5 ms diverges: then both paths stop at the same step with the same message)
     assert fast.diverged == slow.diverged == (tag == "rbf-nn" and control_period is not None)
     assert fast.steps == slow.steps and fast.message == slow.message

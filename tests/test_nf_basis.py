@@ -130,9 +130,9 @@ def test_a_run_in_the_basis_is_the_run_on_the_weights(panda, monkeypatch):
     sc = paper_scenario("fig2", panda, duration=3.0)
     c = make_controller("nf", panda, scenario=sc)
     assert c.uses_basis()
-    a = simulate(sc, c, record_controller_state=True, record_every=50)
+    a = simulate(sc, c, record_controller_state=True, record_internals=True, record_every=50)
     monkeypatch.setattr(NFAdaptiveController, "uses_basis", lambda self: False)
-    b = simulate(sc, c, record_controller_state=True, record_every=50)
+    b = simulate(sc, c, record_controller_state=True, record_internals=True, record_every=50)
     assert not (a.diverged or b.diverged)
     err = np.abs(b.q - b.q_desired).max()
     assert 0 < np.abs(a.q - b.q).max() <= 1e-6 * err  # rounding apart, far below the tracking error

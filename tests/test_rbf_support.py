@@ -46,7 +46,8 @@ def test_a_run_with_the_cut_off_is_the_run_without_it(arm_name):
     Gaussian is below e^-30)."""
     arm = Arm.load(arm_name)
     sc = paper_scenario("fig2", arm, duration=5.0)
-    runs = [simulate(sc, make_controller("rbf-nn", arm, scenario=sc, support=support), record_every=25)
+    runs = [simulate(sc, make_controller("rbf-nn", arm, scenario=sc, support=support), record_every=25,
+                     record_internals=True)
             for support in (DEFAULT_SUPPORT, np.inf)]
     cut, full = runs
     assert not cut.diverged and not full.diverged, (cut.message, full.message)

@@ -110,7 +110,8 @@ def _run(tag, name, scenario, duration, realistic, evaluated, record_state):
         sc, options = ALONE[realistic].apply(sc)
         if realistic == "hold":
             options["control_period"] = HOLD
-    res = simulate(sc, ctrl, dt=1e-3, record_every=EVERY, record_controller_state=record_state, **options)
+    res = simulate(sc, ctrl, dt=1e-3, record_every=EVERY, record_controller_state=record_state,
+                   record_internals=True, **options)
     out = {"t": res.t, "q": res.q, "v": res.v, "tau": res.tau, "final_state": res.final_state,
            "steps": np.array([res.steps]), "diverged": np.array([res.diverged])}
     out.update({f"internal_{k}": v for k, v in res.internals.items()})

@@ -127,6 +127,32 @@ def test_recording_grid_and_internals(two_link):
     np.testing.assert_allclose(res.q_desired, sc.trajectory.evaluate(res.t)[0], atol=1e-12)
 
 
+@pytest.mark.parametrize("arm_name", ["two_link", "panda"])  # panda: the weights in Gamma's basis
+def test_the_internals_are_recorded_when_asked_and_at_the_end_always(arm_name):
+    """``record_internals`` off: no series, the norms of the final weights (decoded, recomputed here) at the end;
+    on: the series on the grid, its last sample the same numbers, and the run itself unchanged."""
+    from nf_pin import make_controller
+
+    arm = Arm.load(arm_name)
+    sc = paper_scenario("fig2", arm, duration=0.3)
+    c = make_controller("nf", arm, scenario=sc)
+    off = simulate(sc, c, record_every=10)
+    on = simulate(sc, c, record_every=10, record_internals=True)
+    assert off.internals == {} and set(on.internals) == {"weights_norm", "weights_change"}
+    assert len(on.internals["weights_norm"]) == len(on.t) == 31
+    np.testing.assert_array_equal(off.q, on.q)
+    np.testing.assert_array_equal(off.final_state, on.final_state)
+    W = c.split_state(off.final_state[2 * arm.n:])[1]
+    expect = {"weights_norm": np.linalg.norm(W), "weights_change": np.linalg.norm(W - c.W_init)}
+    assert expect["weights_change"] > 1e-6 * expect["weights_norm"]  # the weights moved
+    for k, v in expect.items():
+        np.testing.assert_allclose(off.final_internals[k], v, rtol=1e-9)
+        np.testing.assert_allclose(on.internals[k][-1], v, rtol=1e-9)
+        assert on.final_internals[k] == off.final_internals[k]
+    assert tracking_metrics(off).weights_norm_end == off.final_internals["weights_norm"]
+    assert off.to_dict()["final_internals"] == off.final_internals
+
+
 def test_a_diverging_run_is_detected_and_reported(two_link):
     sc = paper_scenario("fig2", two_link, duration=5.0)
     res = simulate(sc, _PositiveFeedback(), dt=1e-3)

@@ -154,8 +154,8 @@ def test_the_filtered_torque_is_predicted_exactly_on_the_exact_plant():
 def test_the_compiled_run_is_the_evaluate_run():
     sc = paper_scenario("fig3", Arm.load("two_link"), duration=0.3)
     c = SlotineLiCompositeController(sc.plant)
-    fast = simulate(sc, c, record_every=5)
-    slow = simulate(sc, Evaluated(c), record_every=5)
+    fast = simulate(sc, c, record_every=5, record_internals=True)
+    slow = simulate(sc, Evaluated(c), record_every=5, record_internals=True)
     for key in ("q", "v", "tau"):
         ref = getattr(slow, key)
         np.testing.assert_allclose(getattr(fast, key), ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max(), err_msg=key)

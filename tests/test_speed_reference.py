@@ -121,7 +121,7 @@ def _assert_close(tag, got, reference, what="run"):
 def test_the_simulator_reproduces_the_recorded_runs(run, reference):
     tag, *spec = run
     sc, c = _setup(*spec)
-    res = simulate(sc, c, dt=1e-3, record_every=EVERY)
+    res = simulate(sc, c, dt=1e-3, record_every=EVERY, record_internals=True)
     assert not res.diverged, res.message
     assert res.steps == int(round(spec[3] / 1e-3))
     assert len(res.t) == len(reference[f"{tag}_t"])
@@ -161,7 +161,7 @@ def test_the_compiled_path_stops_a_diverging_run_as_the_evaluate_path_does(K):
 def test_the_evaluate_path_reproduces_the_recorded_nf_run(reference):
     tag, *spec = RUNS[0]
     sc, c = _setup(*spec)
-    res = simulate(sc, Evaluated(c), dt=1e-3, record_every=EVERY)
+    res = simulate(sc, Evaluated(c), dt=1e-3, record_every=EVERY, record_internals=True)
     got = {"t": res.t, "q": res.q, "v": res.v, "tau": res.tau, "final_state": res.final_state, **res.internals}
     _assert_close(tag, got, reference, "evaluate-path run")
 

@@ -47,7 +47,8 @@ class Metrics:
         RMS and max of ``|u_j|`` per joint over the whole run (N m or N); the max is the t = 0
         spike of the initial error, the same in every scenario.
     weights_norm_end : float or None
-        The controller's ``weights_norm`` at the end, None when it records none.
+        The controller's ``weights_norm`` where the run ended (:attr:`SimulationResult.final_internals`), None when
+        it records none.
     message : str
         Why the run stopped early (empty when it completed).
     effort_ratio : list or None
@@ -409,7 +410,10 @@ def tracking_metrics(result, *, window: float = 10.0, effort_limits=None, veloci
     t_end = float(t[-1]) if len(t) else 0.0
     first = t < min(window, max(t_end, 1e-12)) if t_end > window else np.ones_like(t, dtype=bool)
     last = t >= t_end - window if t_end > window else np.ones_like(t, dtype=bool)
-    w = result.internals.get("weights_norm")
+    w_end = getattr(result, "final_internals", {}).get("weights_norm")
+    if w_end is None:  # a result without final internals: the last recorded sample
+        w = result.internals.get("weights_norm")
+        w_end = float(w[-1]) if w is not None and len(w) else None
     tau_max = _max(tau)
     if effort_limits is None:
         effort_limits = getattr(result, "effort_limits", None)
@@ -426,7 +430,7 @@ def tracking_metrics(result, *, window: float = 10.0, effort_limits=None, veloci
         rms_first10=_rms(e[first]), max_first10=_max(e[first]),
         rms_last10=_rms(e[last]), max_last10=_max(e[last]),
         tau_rms=_rms(tau), tau_max=tau_max,
-        weights_norm_end=float(w[-1]) if w is not None and len(w) else None, message=result.message,
+        weights_norm_end=w_end, message=result.message,
         effort_ratio=effort_ratio, effort_limit_exceeded=exceeded,
         status=status, status_reason=reason, tracking_ratio=ratio,
         window=min(float(window), float(result.duration) if result.duration else t_end),  # the planned run

@@ -95,6 +95,11 @@ class RunOptions:
     record_controller_state : bool
         Also record the controller's state ``z`` on the recording grid
         (:attr:`SimulationResult.controller_states`); off, nothing of ``z`` is kept.
+    record_internals : bool
+        Also record the controller's internals (``weights_norm``, ...) on the recording grid
+        (:attr:`SimulationResult.internals`); off, only their values where the run ended
+        (:attr:`SimulationResult.final_internals`), computed once. On the 7-DOF Panda the default
+        ``nf``'s two norms cost about a quarter of its RK4 step (``benchmarks/results.md``).
     torque_limit : tuple of float or None
         Actuator saturation, one limit or one per joint (N m or N; ``inf``: unlimited): the torque
         given to ABA is ``clip(u, -limit, limit) + d - F`` and the recorded ``tau`` the clipped
@@ -123,6 +128,7 @@ class RunOptions:
     velocity_bound: float = _rule(VELOCITY_BOUND, _positive("velocity_bound"))
     control_period: float | None = _rule(None, _seconds("control_period", optional=True))
     record_controller_state: bool = _rule(False, _flag("record_controller_state"))
+    record_internals: bool = _rule(False, _flag("record_internals"))
     torque_limit: tuple | None = _rule(None, _torque_limit)
     noise: float = _rule(0.0, _noise)
     noise_seed: int = _rule(0, lambda v: whole_number(v, "noise_seed"))

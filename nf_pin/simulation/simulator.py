@@ -83,7 +83,8 @@ class SimulationResult:
         Applied control torque ``u`` at the recorded times (disturbance not included; with a
         ``torque_limit``, the saturated torque the actuators applied).
     internals : dict of str -> (T,) array
-        Controller internals (e.g. ``weights_norm``), recorded on the same grid.
+        Controller internals (e.g. ``weights_norm``), recorded on the same grid, with
+        ``simulate(record_internals=True)`` (empty otherwise).
     diverged : bool
         True when the run had to stop early.
     message : str
@@ -102,6 +103,9 @@ class SimulationResult:
         The number of neurons of a neural controller, None for the others.
     final_state : (N,) array or None
         The integrated state ``(q, q', z)`` where the run ended.
+    final_internals : dict of str -> float
+        The controller's internals at ``final_state`` (every run; for a diverged run the state that left the
+        bounds, which may be non-finite).
     controller_states : (T, nz) array or None
         The controller's state ``z`` at the recorded times, with ``simulate(record_controller_state=True)``
         (None otherwise: nothing of ``z`` is kept).
@@ -135,6 +139,7 @@ class SimulationResult:
     arm: str = ""
     neurons: int | None = None
     final_state: np.ndarray | None = None
+    final_internals: dict = field(default_factory=dict)
     controller_states: np.ndarray | None = None
     torque_limit: np.ndarray | None = None
     noise: float = 0.0
@@ -193,7 +198,7 @@ class SimulationResult:
         dict
             The names, step, duration, step count, wall time, divergence flag and message, and the
             series ``t``, ``q``, ``v``, ``q_desired``, ``v_desired``, ``tau`` and ``internals`` as
-            lists.
+            lists, and ``final_internals``.
         """
         return {
             "controller": self.controller, "scenario": self.scenario, "arm": self.arm,
@@ -203,6 +208,7 @@ class SimulationResult:
             "t": self.t.tolist(), "q": self.q.tolist(), "v": self.v.tolist(),
             "q_desired": self.q_desired.tolist(), "v_desired": self.v_desired.tolist(),
             "tau": self.tau.tolist(), "internals": {k: np.asarray(v).tolist() for k, v in self.internals.items()},
+            "final_internals": {k: float(v) for k, v in self.final_internals.items()},
         }
 
 
@@ -328,8 +334,9 @@ def _simulate(scenario, controller: Controller, opts: RunOptions, progress) -> S
 
     step, stage = _stages(control, kernel, scenario, opts, ref, B, n, nc, aba, model, data, state)
     after = control.after
-    recording = _recording(controller, kernel, X, n, n_rec, opts.record_controller_state, decode)
-    record = recording.record
+    recording = _recording(controller, kernel, X, n, n_rec, opts.record_controller_state, opts.record_internals,
+                           decode)
+    record = recording.record  # None: nothing of z recorded on the grid
 
     diverged, message = False, ""
     n_done = 0
@@ -350,7 +357,8 @@ def _simulate(scenario, controller: Controller, opts: RunOptions, progress) -> S
             r = -1
             if i % record_every == 0:  # sample r: the state at the start of the step, its first stage's torque
                 r = i // record_every
-                record(r)
+                if record is not None:
+                    record(r)
             if finish(dt, B, a, n, nc, position_bound, velocity_bound, rec_x, rec_tau, r):
                 diverged = True  # X += dt/6 (k1 + 2 k2 + 2 k3 + k4) left the bounds
                 bad = _check_state(X, n, opts.position_bound, opts.velocity_bound)
@@ -371,7 +379,8 @@ def _simulate(scenario, controller: Controller, opts: RunOptions, progress) -> S
             stage(0, 2 * (steps - i0), a)
             r = steps // record_every
             rec_x[r], rec_tau[r] = X[:2 * n], U[0]
-            record(r)
+            if record is not None:
+                record(r)
             n_rec_used = steps // record_every + 1
         else:
             n_rec_used = (steps - 1) // record_every + 1
@@ -381,7 +390,8 @@ def _simulate(scenario, controller: Controller, opts: RunOptions, progress) -> S
     return SimulationResult(
         t=t_rec, q=rec_x[:n_rec_used, :n].copy(), v=rec_x[:n_rec_used, n:].copy(),
         q_desired=qd_rec, v_desired=vd_rec, tau=rec_tau[:n_rec_used].copy(),
-        internals=recording.internals(n_rec_used), diverged=diverged, message=message, steps=n_done, wall_s=wall,
+        internals=recording.internals(n_rec_used), final_internals=recording.final(), diverged=diverged,
+        message=message, steps=n_done, wall_s=wall,
         dt=dt, duration=T, controller=controller.name, scenario=scenario.name, arm=plant.name,
         neurons=controller.neurons, final_state=_decoded(X, n, decode), controller_states=recording.states(n_rec_used),
         torque_limit=None if lim is None else lim.copy(), noise=opts.noise, noise_seed=opts.noise_seed,
@@ -660,13 +670,14 @@ def _law_step(law_dispatcher, p, dt: float, B, R, n: int, nc: int, aba, model, d
 
 
 class _Recording(NamedTuple):
-    """``record(r)`` takes sample r of the controller's internals (and, when asked, its state) from
-    the state at the start of the step; ``internals(used)`` and ``states(used)`` give the first
-    ``used`` samples at the end of the run."""
+    """``record(r)`` takes sample r of what is asked of the controller (its internals, its state) from
+    the state at the start of the step (None: nothing asked); ``internals(used)`` and ``states(used)`` give the
+    first ``used`` samples at the end of the run, ``final()`` the internals of the state where the run ended."""
 
-    record: Callable[[int], None]
+    record: Callable[[int], None] | None
     internals: Callable[[int], dict]
     states: Callable[[int], np.ndarray | None]
+    final: Callable[[], dict]
 
 
 def _decoded(X, n: int, decode) -> np.ndarray:
@@ -677,16 +688,18 @@ def _decoded(X, n: int, decode) -> np.ndarray:
     return out
 
 
-def _recording(controller: Controller, kernel, X, n: int, n_rec: int, keep_state: bool, decode=None) -> _Recording:
-    """The internals by the kernel's compiled ``internals`` into a preallocated table, else (the
-    ``evaluate`` path) by :meth:`Controller.internals`; the state ``z`` only with ``keep_state`` (decoded at the end,
-    ``Kernel.decode``)."""
+def _recording(controller: Controller, kernel, X, n: int, n_rec: int, keep_state: bool, keep_internals: bool,
+               decode=None) -> _Recording:
+    """The internals by the kernel's compiled ``internals`` into a preallocated table, else (the ``evaluate`` path)
+    by :meth:`Controller.internals`, on the grid with ``keep_internals`` and once at the end in any case; the state
+    ``z`` only with ``keep_state`` (decoded at the end, ``Kernel.decode``)."""
     rec_z = np.empty((n_rec, X.size - 2 * n)) if keep_state else None
     compiled = kernel is not None and kernel.internals is not None
     names = tuple(kernel.internal_names) if compiled else ()
-    table = np.zeros((n_rec, len(names)))
+    table = np.zeros((n_rec if keep_internals else 0, len(names)))
     ip = kernel.internal_params if compiled else None
-    fn = _entry(kernel.internals, X, n, table[0], ip) if compiled else None
+    end = np.zeros(len(names))
+    fn = _entry(kernel.internals, X, n, end, ip) if compiled else None
     python = kernel is None  # a kernel without internals records none
     values: dict[str, list] = {}
     internals = controller.internals
@@ -694,6 +707,8 @@ def _recording(controller: Controller, kernel, X, n: int, n_rec: int, keep_state
     def record(r: int) -> None:
         if rec_z is not None:
             rec_z[r] = X[2 * n:]
+        if not keep_internals:
+            return
         if fn is not None:
             fn(X, n, table[r], ip)
         elif python:
@@ -701,6 +716,8 @@ def _recording(controller: Controller, kernel, X, n: int, n_rec: int, keep_state
                 values.setdefault(key, []).append(val)
 
     def recorded(used: int) -> dict:
+        if not keep_internals:
+            return {}
         if compiled:
             return {key: table[:used, j].copy() for j, key in enumerate(names)}
         return {key: np.asarray(val[:used], dtype=float) for key, val in values.items()}
@@ -710,7 +727,16 @@ def _recording(controller: Controller, kernel, X, n: int, n_rec: int, keep_state
             return None
         return rec_z[:used].copy() if decode is None else decode(rec_z[:used])
 
-    return _Recording(record, recorded, states)
+    def final() -> dict:
+        if fn is not None:
+            fn(X, n, end, ip)
+            return {key: float(end[j]) for j, key in enumerate(names)}
+        if python:
+            return {key: float(val) for key, val in internals(X[2 * n:].copy()).items()}
+        return {}
+
+    asked = keep_state or (keep_internals and (compiled or python))
+    return _Recording(record if asked else None, recorded, states, final)
 
 
 def _entry(dispatcher, *args):
