@@ -26,13 +26,17 @@ fit of ``W(0)`` floored its columns' RMS (``[settings.initial_weights] floor``: 
 windows 1 and 8 columns are under it, where the paper's 50 s runs have none), every other run bit-identical.
 The NF controller is built by :func:`nf_pin.runner.make_controller` on the stored T-S model
 (``reference_nf_model.npz``), so the run does not depend on identification; its task-fitted
-``W(0)`` is a least-squares fit whose last digits depend on the CPU's BLAS (see
-``tests/test_speed_reference.py``), so its record is exact on the machine that recorded it and
-within ~1e-13 in ``q`` elsewhere.
+``W(0)`` and its whitened ``Gamma`` are fits whose last digits depend on the CPU's BLAS kernels (see
+``tests/test_speed_reference.py``; measured 2026-12-25 on an AMD EPYC without AVX-512 against the record: ``W(0)``
+4.5e-9 of its largest entry apart, ``q`` 5e-16, ``tau`` 2.7e-12, past rtol 1e-12), so the record stores the two
+arrays of each NF run beside it (``TAG:fit/initial_weights``, ``TAG:fit/gamma``) and the run is built with them
+(:func:`_pinned_fit`: the resolver's other choices as they are, these two arrays the recorded ones): the pins hold
+the simulator and the law, not LAPACK's rounding. The NF runs were recorded so on 2026-12-25.
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import warnings
 from pathlib import Path
@@ -41,6 +45,7 @@ import numpy as np
 import pytest
 
 from nf_pin.arm import Arm
+from nf_pin.controllers import nf_accuracy
 from nf_pin.fuzzy import TSModel
 from nf_pin.runner import make_controller
 from nf_pin.simulation import PlantSettings, paper_scenario, simulate, simulator
@@ -94,12 +99,42 @@ RUNS = [
 ]
 
 
-def _run(tag, name, scenario, duration, realistic, evaluated, record_state):
-    """Run ``tag`` of :data:`RUNS`: its arrays by name."""
+#: The arrays of an NF run's settings that are BLAS-dependent fits (nf_accuracy.accuracy_settings' keys).
+FIT_KEYS = ("initial_weights", "gamma")
+
+
+@contextlib.contextmanager
+def _pinned_fit(fit: dict | None, used: dict):
+    """While open, :func:`nf_accuracy.accuracy_settings` resolves as it does, then (``fit`` given) its
+    :data:`FIT_KEYS` arrays are replaced by ``fit``'s (same shapes); what it finally returns is kept in ``used``."""
+    real = nf_accuracy.accuracy_settings
+
+    def pinned(*args, **kwargs):
+        out = real(*args, **kwargs)
+        for key in FIT_KEYS:
+            if out.get(key) is None:
+                continue
+            if fit is not None:
+                assert np.shape(out[key]) == fit[key].shape, f"{key}: {np.shape(out[key])}, recorded {fit[key].shape}"
+                out[key] = fit[key].copy()
+            used[key] = np.array(out[key], dtype=float)
+        return out
+
+    nf_accuracy.accuracy_settings = pinned
+    try:
+        yield
+    finally:
+        nf_accuracy.accuracy_settings = real
+
+
+def _run(tag, name, scenario, duration, realistic, evaluated, record_state, fit=None, used=None):
+    """Run ``tag`` of :data:`RUNS`: its arrays by name. An NF run is built with ``fit``'s arrays (:func:`_pinned_fit`;
+    None: this machine's own), the ones it used written into ``used``."""
     arm = Arm.load("two_link")
     sc = paper_scenario(scenario, arm, duration=duration)
     model = TSModel.load(DATA / "reference_nf_model.npz") if name == "nf" else None
-    ctrl = make_controller(name, arm, scenario=sc, model=model)
+    with _pinned_fit(fit, {} if used is None else used):
+        ctrl = make_controller(name, arm, scenario=sc, model=model)
     if evaluated:
         ctrl = Evaluated(ctrl)
     options: dict = {}
@@ -126,11 +161,17 @@ def pins():
         return {k: npz[k] for k in npz.files}
 
 
+def _fit(pins: dict, tag: str) -> dict | None:
+    """The recorded fit arrays of run ``tag`` (None for a run without them: a baseline)."""
+    fit = {key: pins[f"{tag}:fit/{key}"] for key in FIT_KEYS if f"{tag}:fit/{key}" in pins}
+    return fit or None
+
+
 @pytest.mark.parametrize("run", [pytest.param(r, id=r[0], marks=pytest.mark.slow if r[1] == "nf" else ())
                                  for r in RUNS])
 def test_simulate_reproduces_the_pinned_run(run, pins):
     tag = run[0]
-    got = _run(*run)
+    got = _run(*run, fit=_fit(pins, tag))
     recorded = sorted(k[len(tag) + 1:] for k in pins if k.startswith(tag + "/"))
     assert sorted(got) == recorded, f"{tag}: recorded {recorded}, got {sorted(got)}"
     for key, val in got.items():
@@ -152,7 +193,7 @@ def test_a_moving_reference_window_gives_the_same_runs(window, rows, with_nf, mo
     for run in RUNS:
         if run[1] == "nf" and not with_nf:
             continue
-        whole = _run(*run)
+        whole = _run(*run)  # this machine's fits, the same in both runs
         with monkeypatch.context() as patch:
             patch.setattr(simulator, "WINDOW_STEPS", window)
             patch.setattr(simulator, "_EVALUATE_ROWS", rows)
@@ -179,7 +220,10 @@ if __name__ == "__main__":  # python tests/test_simulate_pins.py --record
     warnings.filterwarnings("ignore", "the T-S model has no arm fingerprint")
     arrays = {}
     for run in RUNS:
-        for key, val in _run(*run).items():
+        used: dict = {}
+        for key, val in _run(*run, used=used).items():
             arrays[f"{run[0]}/{key}"] = val
+        for key, val in used.items():
+            arrays[f"{run[0]}:fit/{key}"] = val
     np.savez_compressed(PINS, **arrays)
     print(f"wrote {PINS} ({len(arrays)} arrays)")
