@@ -15,8 +15,9 @@ three ways:
    than it is divided by: the script refuses it);
 2. by the calls one step makes from Python, each called as the simulator calls it (the compiled entry points of
    ``simulator._entry`` on the simulator's own buffers): 4 ``pin.aba``, 4 laws (``Kernel.law``, the packed
-   parameters), 3 stage states, ``finish``, the kernel's ``after_step``, the recording of the internals; the
-   rest (whole less their sum) is the Python loop itself;
+   parameters), 3 stage states (none for a law that forms its own, ``Kernel.stage_state``), ``finish``, the
+   kernel's ``after_step``; the rest (whole less their sum) is the Python loop itself; apart, what recording the
+   internals at every step adds (``record_internals=True``; the default computes them once, at the end);
 3. the law by term, inside one compiled loop of whole steps (4 stages of ``Kernel.law`` and the ``after_step``:
    the law's own cost without a call from Python), its terms switched off one at a time on a copy of its
    parameters (``NFParams._replace``, then packed as the simulator packs them): the difference is what the
@@ -144,18 +145,21 @@ def step_pieces(sc, ctrl, res, after_name: str = "after_step") -> SimpleNamespac
     a = np.zeros(n)
     p = kern.with_dt(dt) if kern.with_dt is not None else kern.params
     R = sim._ReferenceWindow(sc, dt, n, 100, 100, 0.0, 0).R
-    law = sim._entry(kern.law, 0, 0, B, R, None, p)
+    own = kern.stage_state  # the law forms stages 1-3's state from the q'' it is handed (the simulator's step)
+    law = sim._entry(kern.law, 0, 0, B, R, a if own else None, p)
     state = sim._entry(sim._stage_state, 0, dt, B, a, n, nc)
     rec_x, rec_tau = np.empty((1, 2 * n)), np.empty((1, n))
     finish = sim._entry(sim._finish, dt, B, a, n, nc, 1e3, 1e3, rec_x, rec_tau, 0)
     after = None if kern.after_step is None else sim._entry(kern.after_step, 0, B, R, p)
     model, data = arm.model, arm.data
     qs, vs = Xs[:n], Xs[n:2 * n]
-    calls = [("4 laws (Kernel.law, from Python)", 4, lambda: law(1, 3, B, R, None, p)),
-             ("4 pin.aba on the stage state", 4, lambda: pin.aba(model, data, qs, vs, tau)),
-             ("3 stage states (rk4_stage_state)", 3, lambda: state(1, dt, B, a, n, nc)),
-             ("finish (rk4_finish, the checks, the next stage 0)", 1,
-              lambda: finish(dt, B, a, n, nc, 1e3, 1e3, rec_x, rec_tau, -1))]
+    calls = [("4 laws (Kernel.law, from Python" + (", each forming its stage state)" if own else ")"), 4,
+              lambda: law(1, 3, B, R, a if own else None, p)),
+             ("4 pin.aba on the stage state", 4, lambda: pin.aba(model, data, qs, vs, tau))]
+    if not own:
+        calls.append(("3 stage states (rk4_stage_state)", 3, lambda: state(1, dt, B, a, n, nc)))
+    calls.append(("finish (rk4_finish, the checks, the next stage 0)", 1,
+                  lambda: finish(dt, B, a, n, nc, 1e3, 1e3, rec_x, rec_tau, -1)))
     if after is not None:
         calls.append((after_name, 1, lambda: after(2, B, R, p)))
     return SimpleNamespace(B=B, X=X, R=R, p=p, saved=saved, X0=X0, N=N, nc=nc, kern=kern, calls=calls)
@@ -180,15 +184,16 @@ def profile(arm_name: str, repeats: int) -> list[tuple[str, float]]:
     # the calls of one step, as the simulator makes them, on its buffers at the state the run reached
     st = step_pieces(sc, ctrl, res, "after_step (the composite memory's update)")
     B, R, saved, X0, N, nc = st.B, st.R, st.saved, st.X0, st.N, st.nc
-    record = sim._recording(ctrl, kern, st.X, n, 1, False).record
-    calls = st.calls + [("record the internals (record_every = 1)", 1, lambda: record(0))]
+    record = sim._recording(ctrl, kern, st.X, n, 1, False, True).record
     total = 0.0
-    for name, count, fn in calls:
+    for name, count, fn in st.calls:
         sec = count * per_call(fn, repeats)
         B[:] = saved  # finish and after_step move the state: start every piece from the same one
         total += sec
         rows.append((f"  {name}", sec))
     rows.append(("  rest: the Python loop (whole CPU less the calls above)", cpu - total))
+    rows.append(("(not in the step: what record_internals=True adds, the internals at record_every = 1)",
+                 per_call(lambda: record(0), repeats)))
 
     # the law by term, in a compiled loop of whole steps
     pt = kern.params._replace(half_dt=0.5 * dt)

@@ -64,12 +64,12 @@ def _controller(case: int, n: int = 3) -> NFAdaptiveController:
                                 gamma=random_spd(rng, na), **opts)
 
 
+@pytest.mark.parametrize("n", [2, 3])
 @pytest.mark.parametrize("case", range(len(BASIS_TERMS)))
-def test_the_basis_kernel_is_the_kernel_on_the_weights(case, monkeypatch):
-    c = _controller(case)
+def test_the_basis_kernel_is_the_kernel_on_the_weights(case, n, monkeypatch):
+    c = _controller(case, n)
     assert c.uses_basis()
     rng = np.random.default_rng(case)
-    n = c.n
     runs = []
     for basis in (True, False):
         if not basis:
@@ -146,7 +146,7 @@ def test_a_run_in_the_basis_is_the_run_on_the_weights(panda, monkeypatch):
 
 def test_where_the_basis_is_used(two_link, panda):
     assert make_controller("nf", panda).uses_basis()
-    assert not make_controller("nf", two_link).uses_basis()  # n = 2: two products with T^-1 cost what V Gamma does
+    assert make_controller("nf", two_link).uses_basis()  # n = 2: one product with T^-1 against two with Gamma
     assert not make_controller("nf", panda, gamma=None).uses_basis()
     assert not make_controller("nf", panda, composite={"memory": 1.5}).uses_basis()  # the memory (R, Q) is W's
     assert not make_controller("nf-paper", panda).uses_basis()

@@ -23,7 +23,9 @@ command (``q`` over their first second unchanged: the term's onset is later; its
 again when the preset took the composite term's gradient form (``composite.memory = 0``, confirmed on the
 50-task train split: ``experiments/leagues.py confirm``), every other run bit-identical; and again when the task
 fit of ``W(0)`` floored its columns' RMS (``[settings.initial_weights] floor``: over these runs' 1 s and 0.3 s
-windows 1 and 8 columns are under it, where the paper's 50 s runs have none), every other run bit-identical.
+windows 1 and 8 columns are under it, where the paper's 50 s runs have none), every other run bit-identical; and
+again when the compiled law ran the two-link arm's weights in Gamma's basis (``NFAdaptiveController.uses_basis``
+from 2 joints: ``q`` 1e-15, ``tau`` 1.7e-12 of its largest from the previous record; the evaluate run unchanged).
 The NF controller is built by :func:`nf_pin.runner.make_controller` on the stored T-S model
 (``reference_nf_model.npz``), so the run does not depend on identification; its task-fitted
 ``W(0)`` and its whitened ``Gamma`` are fits whose last digits depend on the CPU's BLAS kernels (see

@@ -153,6 +153,41 @@ def test_the_internals_are_recorded_when_asked_and_at_the_end_always(arm_name):
     assert off.to_dict()["final_internals"] == off.final_internals
 
 
+@pytest.mark.parametrize("arm_name, options", [("two_link", {}), ("panda", {}),
+                                               ("two_link", {"noise": 1e-3, "torque_limit": 200.0})])
+def test_a_law_forming_its_own_stage_state_runs_as_the_simulator_forming_it(arm_name, options, monkeypatch):
+    """``Kernel.stage_state`` (the default nf: stages 1-3's state formed inside the law from the q'' it is handed)
+    against the same kernel with the simulator's own stage-state call: the same run to the bit, on the paper's
+    plant (the law's path) and with the plant options (whose stage forms the noisy state itself)."""
+    import dataclasses
+
+    from nf_pin import make_controller
+
+    arm = Arm.load(arm_name)
+    sc = paper_scenario("fig3", arm, duration=0.3)
+    c = make_controller("nf", arm, scenario=sc)
+    assert c.kernel().stage_state
+    own = simulate(sc, c, record_every=10, **options)
+    kernel = type(c).kernel
+    monkeypatch.setattr(c, "kernel", lambda: dataclasses.replace(kernel(c), stage_state=False))
+    apart = simulate(sc, c, record_every=10, **options)
+    assert not own.diverged and own.steps == apart.steps == 300
+    for key in ("q", "v", "tau", "final_state"):
+        np.testing.assert_array_equal(getattr(own, key), getattr(apart, key), err_msg=key)
+    W = c.split_state(own.final_state[2 * arm.n:])[1]
+    assert np.linalg.norm(W - c.W_init) > 1e-6 * np.linalg.norm(W)  # the weights learned along the run
+
+
+def test_only_a_law_without_discrete_state_or_pinocchio_calls_forms_its_stage_state():
+    from nf_pin.controllers.base import Kernel
+
+    law = object()
+    assert Kernel(law=law, stage_state=True).stage_state
+    for bad in ({"discrete": 3}, {"dynamics": abs}, {"prepare": law}, {"law": None}):
+        with pytest.raises(ValueError, match="stage_state"):
+            Kernel(**{"law": law, "stage_state": True, **bad})
+
+
 def test_a_diverging_run_is_detected_and_reported(two_link):
     sc = paper_scenario("fig2", two_link, duration=5.0)
     res = simulate(sc, _PositiveFeedback(), dt=1e-3)

@@ -75,6 +75,13 @@ class Kernel:
     discrete : int
         How many of ``z``'s last entries are that discrete state: RK4 neither integrates them nor copies them
         into ``X_s`` (the law reads them held over the step's stages and writes no derivative for them).
+    stage_state : bool
+        The law forms the state of stages 1-3 itself (a law without ``prepare``, ``dynamics`` and discrete state):
+        on the paper's plant the simulator then calls ``law(s, k, B, R, a, params)`` with ``a`` the ``q''`` of
+        stage ``s - 1`` (Pinocchio's ABA) in ``dyn``'s place, instead of a stage-state call of its own before it
+        (:func:`~nf_pin.controllers.kernels.layout.own_stage_state`: the integrator's
+        :func:`~nf_pin.controllers.kernels.layout.rk4_stage_state`, one Python-level call fewer per stage); an empty
+        ``a`` leaves ``X_s`` as the caller wrote it (the plant options' stage, which adds measurement noise to it).
     encode, decode : callable or None
         For a law that integrates its state in other coordinates (the NF weights in Gamma's basis): linear maps
         ``z -> z_k`` and back, on (nz,) or (T, nz) arrays (returning new arrays). The simulator encodes ``z(0)``
@@ -94,8 +101,15 @@ class Kernel:
     reads_time: bool = True
     after_step: Any = None
     discrete: int = 0
+    stage_state: bool = False
     encode: Callable | None = None
     decode: Callable | None = None
+
+    def __post_init__(self) -> None:
+        if self.stage_state and (self.law is None or self.prepare is not None or self.dynamics is not None
+                                 or self.discrete):
+            raise ValueError("Kernel.stage_state: only a law without prepare, dynamics and discrete state forms "
+                             "its own stage state")
 
 
 class Reference:

@@ -911,6 +911,7 @@ class NFAdaptiveController(Controller):
         return Kernel(law=law, params=params, internals=internals,
                       after_step=nf_after_step if memory else None,
                       discrete=sum(composite_sizes(self.n, self.m, True)[7:]) if memory else 0,
+                      stage_state=not memory,  # the memory's discrete state: the simulator forms the stage state
                       with_dt=lambda dt: nf_pack(params._replace(half_dt=0.5 * float(dt))),  # packed: one array
                       internal_names=("weights_norm", "weights_change"), internal_params=internal_params,
                       encode=encode, decode=decode)
@@ -918,8 +919,9 @@ class NFAdaptiveController(Controller):
     def uses_basis(self) -> bool:
         r"""Whether the kernel runs the weights in Gamma's basis (:func:`gamma_basis`, ``Z = \hat W T``).
 
-        It does where that is exact and cheaper: a dense ``\Gamma`` on an arm of 3 or more joints (one product
-        with ``T^{-1}`` per stage instead of n), ``\hat x`` by Eq. (23) (Eq. (20) reads the weights' blocks), and the
+        It does where that is exact and cheaper: a dense ``\Gamma`` on an arm of 2 or more joints (one product
+        with ``T^{-1}`` per stage instead of n products with ``\Gamma``; measured on the two-link arm's default
+        ``nf``, 15.5 -> 14.6 us per RK4 step), ``\hat x`` by Eq. (23) (Eq. (20) reads the weights' blocks), and the
         composite term off or in its gradient form with ``\Gamma_c = \Gamma``; and where it rounds as the weights do:
         no entry of ``\hat W(0)`` or ``W_0`` above :data:`BASIS_WEIGHT_LIMIT`.
 
@@ -928,7 +930,7 @@ class NFAdaptiveController(Controller):
         bool
         """
         c = self.composite
-        return (self.gamma is not None and self.n >= 3 and self.xhat_dynamics == "reference"
+        return (self.gamma is not None and self.n >= 2 and self.xhat_dynamics == "reference"
                 and (c is None or (c["memory"] == 0 and self.gamma_c is self.gamma))
                 and max(float(np.abs(self.W_init).max()), float(np.abs(self.W0).max())) <= BASIS_WEIGHT_LIMIT)
 

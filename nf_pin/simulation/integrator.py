@@ -15,6 +15,9 @@ Two forms of the same arithmetic (same association of sums and products):
 - :func:`rk4_stage_state`, :func:`rk4_stage_end`, :func:`rk4_finish`:
   the same stages compiled (numba) on preallocated buffers, which the closed-loop simulator
   (:func:`nf_pin.simulation.simulate`) composes with a controller's law and Pinocchio's ABA.
+  :func:`rk4_stage_state` is defined with those buffers (:mod:`nf_pin.controllers.kernels.layout`, imported
+  here), below the controllers, so that a compiled law can form its own stage state
+  (:attr:`~nf_pin.controllers.base.Kernel.stage_state`): one function for both callers.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
+
+from nf_pin.controllers.kernels.layout import rk4_stage_state
 
 __all__ = ["rk4_step", "integrate", "Integration", "rk4_stage_state", "rk4_stage_end", "rk4_finish"]
 
@@ -143,31 +148,6 @@ def _rk4_step_input(f, t, x, dt, u0, u1, u2):
 # RK4 integrates the first nc entries of X. The last N - nc (a controller's discrete state, e.g.
 # a memory updated once per step by its kernel's ``after_step``, Kernel.discrete) are held over
 # the stages: neither combined nor copied, so X_s keeps them as the after-step update wrote them.
-@nb.njit(cache=True)
-def rk4_stage_state(s, dt, X, K, a, Xs, n, nc):
-    r"""Stage ``s`` (0-3): ``K_{s-1}[n:2n] = a``, ``X_s = X + c_s K_{s-1}`` on the first ``nc`` entries, then
-    ``K_s[:n] = q'_s``.
-
-    ``c = (0, dt/2, dt/2, dt)`` and ``a`` is the ``q''`` (ABA) of stage ``s - 1``; as
-    :func:`rk4_step`: ``x + 0.5 dt k_1``, ``x + 0.5 dt k_2``, ``x + dt k_3``. The entries from ``nc`` on are
-    held (not written).
-    """
-    N = nc
-    if s == 0:
-        for j in range(N):
-            Xs[j] = X[j]
-    else:
-        prev = K[s - 1]
-        for j in range(n):
-            prev[n + j] = a[j]
-        c = dt if s == 3 else 0.5 * dt
-        for j in range(N):
-            Xs[j] = X[j] + c * prev[j]
-    row = K[s]
-    for j in range(n):
-        row[j] = Xs[n + j]
-
-
 @nb.njit(cache=True)
 def rk4_stage_end(s, k, K, u, dz, R, U, tau):
     r"""A controller's ``(u, z')`` into stage ``s``: ``K_s[2n:] = z'``, ``U_s = u``, ``\tau = u + R[k, 3]``.

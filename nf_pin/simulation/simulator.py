@@ -526,10 +526,12 @@ def _controller_stage(controller: Controller, kernel, dt: float, B, R, t_half, n
             apply_torque(s, k, B, dynamics(qs, vs), R, n)
         return _Control(control, p, prepare, after)
 
+    if kernel.stage_state:  # the stage state is the caller's here (the plant options' stage): an empty q''
+        dyn0 = _NO_ACCELERATION
     law = _entry(kernel.law, 0, 0, B, R, dyn0, p)
     if prepare is None and dynamics is None:
         def control(s: int, k: int) -> None:
-            law(s, k, B, R, None, p)
+            law(s, k, B, R, dyn0, p)
     elif prepare is None:
         def control(s: int, k: int) -> None:
             law(s, k, B, R, dynamics(qs, vs), p)
@@ -556,7 +558,7 @@ def _stages(control: _Control, kernel, scenario, opts: RunOptions, ref: _Referen
     if opts.acts_on_plant or scenario.plant.friction is not None:
         stage = _plant_stage(control, scenario.plant, opts, ref, B, n, nc, aba, model, data, state)
     elif kernel is not None and kernel.law is not None and kernel.prepare is None and kernel.dynamics is None:
-        return _law_step(kernel.law, control.params, dt, B, R, n, nc, aba, model, data, state)
+        return _law_step(kernel.law, control.params, dt, B, R, n, nc, aba, model, data, state, kernel.stage_state)
     elif kernel is not None and kernel.law is None and scenario.disturbance is None:
         dynamics, prepare, p = kernel.dynamics, control.prepare, control.params
         assert dynamics is not None, "a torque kernel (law None) gives its torque by `dynamics`"
@@ -639,19 +641,33 @@ def _plant_stage(control: _Control, plant, opts: RunOptions, ref: _ReferenceWind
     return stage
 
 
-def _law_step(law_dispatcher, p, dt: float, B, R, n: int, nc: int, aba, model, data, state):
+def _law_step(law_dispatcher, p, dt: float, B, R, n: int, nc: int, aba, model, data, state, own_state: bool):
     """A compiled law without Pinocchio calls on the paper's plant: ``(step, stage)``, the four
     stages of a step in one Python call (the first stage's state is the one the previous
-    ``finish``, or the start of the run, wrote) and one stage alone (for the final record)."""
+    ``finish``, or the start of the run, wrote) and one stage alone (for the final record).
+    ``own_state`` (``Kernel.stage_state``): the law forms stages 1-3's state from the ``q''`` it is given."""
     _, Xs, _, _, tau = stage_buffers(B, n)
     qs, vs = Xs[:n], Xs[n:2 * n]
-    law = _entry(law_dispatcher, 0, 0, B, R, None, p)
+    law = _entry(law_dispatcher, 0, 0, B, R, np.zeros(n) if own_state else None, p)
 
     def stage(s: int, k: int, a: np.ndarray) -> np.ndarray:
         """RK4 stage s at half-step k: stage state, the compiled law, then ABA; returns q''."""
         state(s, dt, B, a, n, nc)
-        law(s, k, B, R, None, p)
+        law(s, k, B, R, a if own_state else None, p)  # a law forming its state again writes the same numbers
         return aba(model, data, qs, vs, tau)
+
+    if own_state:
+        def own_step(k: int, a: np.ndarray) -> np.ndarray:
+            """The four stages of the step from half-step k, the law forming stages 1-3's state from ``a``."""
+            law(0, k, B, R, a, p)
+            a = aba(model, data, qs, vs, tau)
+            law(1, k + 1, B, R, a, p)
+            a = aba(model, data, qs, vs, tau)
+            law(2, k + 1, B, R, a, p)
+            a = aba(model, data, qs, vs, tau)
+            law(3, k + 2, B, R, a, p)
+            return aba(model, data, qs, vs, tau)
+        return own_step, stage
 
     def step(k: int, a: np.ndarray) -> np.ndarray:
         """The four stages of the step from half-step k."""
@@ -737,6 +753,10 @@ def _recording(controller: Controller, kernel, X, n: int, n_rec: int, keep_state
 
     asked = keep_state or (keep_internals and (compiled or python))
     return _Recording(record if asked else None, recorded, states, final)
+
+
+#: The ``q''`` handed to a law that forms its own stage state (``Kernel.stage_state``) where it must not: none.
+_NO_ACCELERATION = np.zeros(0)
 
 
 def _entry(dispatcher, *args):

@@ -20,7 +20,7 @@ from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
 __all__ = ["buffer_size", "stage_buffers", "rows_view", "borrowed", "dot", "exp_poly", "exp_into", "rank4_step",
-           "held_step", "stages_ran"]
+           "held_step", "stages_ran", "rk4_stage_state", "own_stage_state"]
 
 
 def buffer_size(n: int, N: int) -> int:
@@ -38,6 +38,43 @@ def stage_buffers(B, n):
     U = rows_view(B[6 * N:6 * N + 4 * n], 4, n)
     tau = B[6 * N + 4 * n:6 * N + 5 * n]
     return X, Xs, K, U, tau
+
+
+@nb.njit(cache=True)
+def rk4_stage_state(s, dt, X, K, a, Xs, n, nc):
+    r"""Stage ``s`` (0-3): ``K_{s-1}[n:2n] = a``, ``X_s = X + c_s K_{s-1}`` on the first ``nc`` entries, then
+    ``K_s[:n] = q'_s``.
+
+    ``c = (0, dt/2, dt/2, dt)`` and ``a`` is the ``q''`` (ABA) of stage ``s - 1``; as
+    :func:`~nf_pin.simulation.integrator.rk4_step`: ``x + 0.5 dt k_1``, ``x + 0.5 dt k_2``, ``x + dt k_3``. The
+    entries from ``nc`` on are held (not written). The integrator's (:mod:`nf_pin.simulation.integrator`), defined
+    here beside the buffers it works on so that a compiled law can call it
+    (:attr:`~nf_pin.controllers.base.Kernel.stage_state`).
+    """
+    N = nc
+    if s == 0:
+        for j in range(N):
+            Xs[j] = X[j]
+    else:
+        prev = K[s - 1]
+        for j in range(n):
+            prev[n + j] = a[j]
+        c = dt if s == 3 else 0.5 * dt
+        for j in range(N):
+            Xs[j] = X[j] + c * prev[j]
+    row = K[s]
+    for j in range(n):
+        row[j] = Xs[n + j]
+
+
+@nb.njit(cache=True, inline="always")  # into the laws that form their own stage state (Kernel.stage_state)
+def own_stage_state(s, dt, B, a, n):
+    """Stage ``s``'s state on the buffers ``B`` by :func:`rk4_stage_state` (every entry of the state integrated: a
+    law without discrete state) when ``s > 0`` and ``a`` is the previous stage's ``q''`` (n numbers); nothing for
+    ``s = 0`` (the simulator's ``finish`` wrote it) or an empty ``a`` (the caller wrote ``X_s``)."""
+    if s > 0 and a.shape[0] == n:
+        X, Xs, K, _, _ = stage_buffers(borrowed(B), n)
+        rk4_stage_state(s, dt, X, K, a, Xs, n, X.shape[0])
 
 
 @intrinsic

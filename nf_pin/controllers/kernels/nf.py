@@ -26,7 +26,7 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
-from nf_pin.controllers.kernels.layout import borrowed, dot, rows_view, stage_buffers
+from nf_pin.controllers.kernels.layout import borrowed, dot, own_stage_state, rows_view, stage_buffers
 
 #: numba's fastmath flags of the hot loops: sums may be reassociated (dot products vectorised) and
 #: multiply-adds fused; no assumption on NaN or infinity, so a diverging run still shows as non-finite.
@@ -959,9 +959,13 @@ def _plain_params_impl(p):
 @nb.njit(cache=True, fastmath=FASTMATH)  # nf_law_into's parts are inlined here, with their flags
 def nf_stage(s, k, B, R, dyn, p):
     """The :class:`~nf_pin.controllers.base.Kernel` ``law`` of the NF controller at RK4 stage ``s``; ``p`` an
-    :class:`NFParams` or its packed array (:func:`nf_pack`)."""
+    :class:`NFParams` or its packed array (:func:`nf_pack`). ``dyn``: the previous stage's ``q''`` when the law
+    forms its stage state (``Kernel.stage_state``: :func:`~nf_pin.controllers.kernels.layout.own_stage_state`),
+    else empty or None."""
     p = _full_params(p)
     n = R.shape[2]
+    if dyn is not None:
+        own_stage_state(s, 2.0 * p.half_dt, B, dyn, n)
     _, x, K, U, tau = stage_buffers(borrowed(B), n)  # views without reference counting (the call's own)
     ref = borrowed(R)[k]
     u = U[s]
@@ -986,6 +990,8 @@ def nf_basis_stage(s, k, B, R, dyn, p):
     """:func:`nf_stage` with the weights in Gamma's basis; ``p`` an :data:`NFBasisParams` or its packed array."""
     p = _basis_params(p)
     n = R.shape[2]
+    if dyn is not None:
+        own_stage_state(s, 2.0 * p.half_dt, B, dyn, n)
     _, x, K, U, tau = stage_buffers(borrowed(B), n)
     ref = borrowed(R)[k]
     u = U[s]
