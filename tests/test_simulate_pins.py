@@ -5,8 +5,8 @@ commit 96758d6 (two plant paths: the compiled-kernel stages and the ``evaluate``
 its own copy of the noise, hold, saturation and friction code), recorded with
 ``python tests/test_simulate_pins.py --record``. The simulator now has one stage for every
 controller kind; these tests hold it to those numbers at rtol 1e-12 (the arithmetic is the same
-operations in the same order, so the runs agree to the bit on one machine; NF through ``evaluate``,
-the readable law, at 1e-9: :data:`RTOL_OF`).
+operations in the same order, so the runs agree to the bit on one machine; NF's compiled law, compiled for
+each CPU, at 1e-10 and NF through ``evaluate``, the readable law, at 1e-9: :data:`RTOL_OF`).
 
 The runs cover each way a controller reaches the simulator: a compiled law without Pinocchio
 calls (PD), a compiled law with them (Slotine-Li's regressor; NF's default variant on the two-link
@@ -62,7 +62,15 @@ RTOL = 1e-12
 #: not a production path: its rounding may change with the law's own code (a vectorised rewrite),
 #: so its run is held at the tolerance of tests/test_speed_reference.py (the simulator's share of it is
 #: pinned to rtol 1e-12 by the PD and Slotine-Li runs through ``evaluate``).
-RTOL_OF = {"nf_fig4_real_eval": 1e-9}
+#:
+#: The compiled NF law is compiled for the CPU it runs on with fastmath (numba's ``cache`` keys on it): LLVM may
+#: reassociate its sums by the vector width (AVX2, AVX-512) and contract multiply-adds, so its runs agree to the
+#: bit on one machine and to the last digits across machines, through 10 s of adaptation: measured 2026-12-25, an
+#: Intel Xeon with AVX-512 against the record of an AMD EPYC without it, ``final_state`` 5e-12, the recorded
+#: states 1.8e-12, ``q`` and ``tau`` below 1e-12 of their largest entries; the two runs are held at 1e-10 (every
+#: baseline at 1e-12, bit-identical on both machines).
+RTOL_NF_COMPILED = 1e-10
+RTOL_OF = {"nf_fig4_real_eval": 1e-9, "nf_fig3": RTOL_NF_COMPILED, "nf_fig4_real": RTOL_NF_COMPILED}
 #: the stored model predates the arm fingerprint; it is the model, not the check, these runs need
 pytestmark = pytest.mark.filterwarnings("ignore:the T-S model has no arm fingerprint")
 EVERY = 25
