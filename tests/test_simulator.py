@@ -157,8 +157,10 @@ def test_the_internals_are_recorded_when_asked_and_at_the_end_always(arm_name):
                                                ("two_link", {"noise": 1e-3, "torque_limit": 200.0})])
 def test_a_law_forming_its_own_stage_state_runs_as_the_simulator_forming_it(arm_name, options, monkeypatch):
     """``Kernel.stage_state`` (the default nf: stages 1-3's state formed inside the law from the q'' it is handed)
-    against the same kernel with the simulator's own stage-state call: the same run to the bit, on the paper's
-    plant (the law's path) and with the plant options (whose stage forms the noisy state itself)."""
+    against the same kernel with the simulator's own stage-state call: the same run on the paper's plant (the law's
+    path) and with the plant options (whose stage forms the noisy state itself), to the last bits (the law is
+    compiled once per type of its q'' argument, an array or None, and the two compilations may fuse other
+    multiply-adds: 1e-16 measured)."""
     import dataclasses
 
     from nf_pin import make_controller
@@ -173,7 +175,8 @@ def test_a_law_forming_its_own_stage_state_runs_as_the_simulator_forming_it(arm_
     apart = simulate(sc, c, record_every=10, **options)
     assert not own.diverged and own.steps == apart.steps == 300
     for key in ("q", "v", "tau", "final_state"):
-        np.testing.assert_array_equal(getattr(own, key), getattr(apart, key), err_msg=key)
+        ref = getattr(apart, key)
+        np.testing.assert_allclose(getattr(own, key), ref, rtol=0, atol=1e-13 * np.abs(ref).max(), err_msg=key)
     W = c.split_state(own.final_state[2 * arm.n:])[1]
     assert np.linalg.norm(W - c.W_init) > 1e-6 * np.linalg.norm(W)  # the weights learned along the run
 

@@ -382,41 +382,44 @@ def nf_basis_law_into(x, ref, p, u, dz):
     Y = work[3 * n + m:3 * n + m + na]
     uI = work[3 * n + m + na + n * n + 2 * n:3 * n + m + na + n * n + 3 * n]
     warm = p.warmup_time > 0.0
+    cg = p.c_work[2 * m + 2 * na + n:2 * m + 2 * na + 2 * n]
     if p.composite:                                                       # the composite law's row gains
-        cg = p.c_work[2 * m + 2 * na + n:2 * m + 2 * na + 2 * n]
         for j in range(n):
             cg[j] = learn * state[1] if p.c_warmup and warm else learn
             if p.c_onset1 > 0.0:
                 cg[j] = cg[j] * state[2]
     Kg, rates = gains[2], gains[3]
-    sigma, rate_offset, V = p.sigma, p.rate_offset, p.rows
+    sigma, rate_offset = p.sigma, p.rate_offset
     xh0, w0, dw0 = 2 * n, 4 * n, 2 * n
     ymax = _signals_into(x, ref, p.centers, p.inv_widths, gains, work, state, p.premise_plant, p.rate_norm, n)
     Yt = _basis_y(p.b_tinv, Y, p.b_work)
     for j in range(n):
-        Zj = x[w0 + j * na:w0 + (j + 1) * na]
-        acc = dot(Zj, Yt, na)
+        acc = dot(x[w0 + j * na:w0 + (j + 1) * na], Yt, na)
         uI[j] = -acc                                                      # Eq. (24): W Y = Z T^-1 Y
         u[j] = -acc - Kg[j] * Se[j]                                       # Eq. (25)
+        dz[j] = x[xh0 + n + j]                                            # Eq. (23)
+        dz[n + j] = -hhat[j]
+    Ft = p.b_work[na:2 * na]
+    eps = p.c_work[2 * m + 2 * na:2 * m + 2 * na + n]
+    if p.composite:  # the gradient form, merged (uses_basis); its filtered regressor held in the basis
+        _composite_basis_into(x, dz, u, theta, Yt, p.centers, p.inv_widths, p.c_lam, p.c_work, p.c_ulim,
+                              p.c_Wc, p.b_wct, Ft, n)
+    lam = p.b_lam
+    for j in range(n):                     # Z'_j = V_j Lambda, V_j = g_j (S_e,j Y~ + sigma (Z_0 - Z)_j) - c_j F~
         g = learn * (rates[j] / (ymax + rate_offset))                     # Eq. (37)
         if warm:
             g = g * state[1]
         se = Se[j]
+        Zj = x[w0 + j * na:w0 + (j + 1) * na]
         Z0j = W0[j]
-        Vj = V[j]
-        for l in range(na):
-            Vj[l] = g * (se * Yt[l] + sigma * (Z0j[l] - Zj[l]))
-        dz[j] = x[xh0 + n + j]                                            # Eq. (23)
-        dz[n + j] = -hhat[j]
-    if p.composite:  # the gradient form, merged (uses_basis); its filtered regressor held in the basis
-        _composite_basis_into(x, dz, u, theta, Yt, p.centers, p.inv_widths, p.c_lam, p.c_kappa, p.c_work, p.c_ulim,
-                              p.c_Wc, p.b_wct, V, p.b_work[na:2 * na], n)
-    lam = p.b_lam
-    for j in range(n):                                                    # Z'_j = V_j Lambda
         out = dz[dw0 + j * na:dw0 + (j + 1) * na]
-        Vj = V[j]
-        for l in range(na):
-            out[l] = Vj[l] * lam[l]
+        if p.composite:
+            gc = p.c_kappa * cg[j] * eps[j]                              # -kappa g_j eps_j F~ (the composite term)
+            for l in range(na):
+                out[l] = (g * (se * Yt[l] + sigma * (Z0j[l] - Zj[l])) - gc * Ft[l]) * lam[l]
+        else:
+            for l in range(na):
+                out[l] = g * (se * Yt[l] + sigma * (Z0j[l] - Zj[l])) * lam[l]
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
@@ -647,9 +650,10 @@ def _composite_filters_into(x, dz, u, theta, centers, inv_widths, lam, cw, ulim,
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
-def _composite_basis_into(x, dz, u, theta, Yt, centers, inv_widths, lam, kappa, cw, ulim, Wc, Wct, V, Ft, n):
-    r"""The composite law's gradient form in Gamma's basis (:func:`nf_basis_law_into`), merged into the rows ``V``:
-    ``V_j \mathrel{-}= \kappa g_j \epsilon_j \tilde Y_r^T``.
+def _composite_basis_into(x, dz, u, theta, Yt, centers, inv_widths, lam, cw, ulim, Wc, Wct, Ft, n):
+    r"""The composite law's gradient form in Gamma's basis (:func:`nf_basis_law_into`): its filters' derivatives,
+    ``\tilde Y_r`` into ``Ft`` and the errors ``\epsilon_j`` into ``cw``, from which the law's rows take
+    ``-\kappa g_j \epsilon_j \tilde Y_r^T``.
 
     The law's regressor filtered, ``Y_r = H[Y]`` (the filters ``F_h, F_{\hat x}, F_\theta``), is linear in ``Y``:
     the state holds it in the basis, ``\tilde F = T^{-1} Y_r = H[\tilde Y]`` (entries ``l < 3nm`` where ``F_h,
@@ -664,7 +668,6 @@ def _composite_basis_into(x, dz, u, theta, Yt, centers, inv_widths, lam, kappa, 
     na = (3 * n + 1) * m
     nm = n * m
     eps = cw[2 * m + 2 * na:2 * m + 2 * na + n]
-    cg = cw[2 * m + 2 * na + n:2 * m + 2 * na + 2 * n]
     Yf = cw[2 * m + 2 * na + 2 * n:2 * m + 3 * na + 2 * n]
     w0 = 4 * n
     fo = 4 * n + n * na                    # offset of the filters in x
@@ -687,11 +690,6 @@ def _composite_basis_into(x, dz, u, theta, Yt, centers, inv_widths, lam, kappa, 
         for l in range(3 * nm):
             acc2 += Wcj[l] * Yf[l]
         eps[j] = (x[fu + j] + dot(Zj, Ft, na)) + (acc2 - dot(Wct[j], Ft, na))
-    for j in range(n):                     # -kappa g_j eps_j F~ joins the rows V before Lambda
-        Vj = V[j]
-        gj = kappa * cg[j] * eps[j]
-        for l in range(na):
-            Vj[l] -= gj * Ft[l]
 
 
 @nb.njit(cache=True, fastmath=FASTMATH)
