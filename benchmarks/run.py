@@ -5,7 +5,7 @@ Usage::
     .venv/bin/python benchmarks/run.py            # full run (a few minutes); writes benchmarks/results.md
     .venv/bin/python benchmarks/run.py --quick    # < 1 minute; writes nothing unless --out is given
     .venv/bin/python benchmarks/run.py --json     # also print the results as JSON
-    .venv/bin/python benchmarks/run.py --reproduce  # also time `nf-pin reproduce`, fresh and warm (~1.5 minutes more)
+    .venv/bin/python benchmarks/run.py --reproduce  # also time `nf-pin reproduce`, fresh and warm (~2.5 minutes more)
     .venv/bin/python benchmarks/run.py --only reproduce  # that alone
 
 Cases (all timings are best-of-k: the minimum over k repeats):
@@ -21,10 +21,10 @@ Cases (all timings are best-of-k: the minimum over k repeats):
   controllers (outside the timed loop), with an empty numba cache (compilation) and with the
   cache filled (loading).
 - **reproduce** (``--reproduce``): ``nf-pin reproduce`` at its defaults twice in a row with numba's
-  cache in a new empty folder (``NUMBA_CACHE_DIR``): the first run is a fresh install's (every
-  kernel compiled), the second loads what the first compiled (warm); wall time, CPU time and peak
-  resident set of each (``/usr/bin/time -v``), their wall ratio, and whether the two runs wrote the
-  same metrics.
+  cache in a new empty folder (``NUMBA_CACHE_DIR``), in two pairs: the first run of a pair is a fresh
+  install's (every kernel compiled), the second loads what the first compiled (warm); wall time, CPU time
+  and peak resident set of each (``/usr/bin/time -v``), the ratio of the best fresh wall to the best warm
+  one, and whether every run wrote the same metrics.
 - **GK**: Gustafson-Kessel per iteration, from a fixed initial partition, ``(T(11 iterations) -
   T(1 iteration)) / 10``; the peak extra memory of a whole call (k-means++ seeding and 3
   iterations) with tracemalloc; against N (5k, 20k, 50k; d = 14, c = 8) and d (4, 8, 14; N = 50k).
@@ -425,15 +425,15 @@ def targets(res: dict) -> list[str]:
                    f"{lg['speedup']:.2f}x faster than on 1 (>= 1.7x): {mark(lg['speedup'] >= 1.7)}")
     rep = res.get("reproduce")
     if rep:
-        warm, fresh = rep["warm"], rep["fresh"]
-        out.append(f"`nf-pin reproduce` (50 s, {len(REGISTRY_NAMES)} controllers x 3 scenarios, 2 jobs, warm compile "
-                   f"cache): {warm['wall_s']:.1f} s wall <= 40 s: {mark(warm['wall_s'] <= 40)}; peak resident set "
-                   f"{warm['max_rss_mb']:.0f} MB <= 600 MB: {mark(warm['max_rss_mb'] <= 600)}; {warm['cpu_s']:.1f} "
-                   f"CPU s (load average {warm['load_before']:.2f} before, {warm['load_after']:.2f} after; other "
-                   f"python processes at the start: {rep['other_python']})")
+        warm, fresh, k = rep["warm"], rep["fresh"], rep["pairs"]
+        out.append(f"`nf-pin reproduce` (50 s, {len(REGISTRY_NAMES)} controllers x 3 scenarios, 2 jobs, warm "
+                   f"compile cache, best of {k}): {warm['wall_s']:.1f} s wall <= 40 s: {mark(warm['wall_s'] <= 40)}; "
+                   f"peak resident set {warm['max_rss_mb']:.0f} MB <= 600 MB: {mark(warm['max_rss_mb'] <= 600)}; "
+                   f"{warm['cpu_s']:.1f} CPU s (load average {warm['load_before']:.2f} before, "
+                   f"{warm['load_after']:.2f} after; other python processes at the start: {rep['other_python']})")
         out.append(f"`nf-pin reproduce` on a fresh install (empty numba cache, the kernels compiled and cached by "
-                   f"this run): {fresh['wall_s']:.1f} s wall = {rep['ratio']:.2f}x the warm run's "
-                   f"{warm['wall_s']:.1f} s <= 2x: {mark(rep['ratio'] <= 2.0)}; same metrics as the warm run: "
+                   f"this run; best of {k}): {fresh['wall_s']:.1f} s wall = {rep['ratio']:.2f}x the best warm run's "
+                   f"{warm['wall_s']:.1f} s <= 2x: {mark(rep['ratio'] <= 2.0)}; the same metrics in every run: "
                    f"{mark(rep['same_metrics'])}")
     return out
 
@@ -467,35 +467,49 @@ def metrics_digest(metrics: dict) -> str:
     return hashlib.sha256(json.dumps(_without_timings(metrics), sort_keys=True).encode()).hexdigest()[:16]
 
 
-def reproduce_case() -> dict:
+#: Pairs of (fresh, warm) ``nf-pin reproduce`` runs; each kind's time is the best of its runs, as every timing here.
+REPRODUCE_PAIRS = 2
+
+
+def reproduce_case(pairs: int = REPRODUCE_PAIRS) -> dict:
     """``nf-pin reproduce`` at its defaults twice in a row, numba's cache in a new empty folder
-    (``NUMBA_CACHE_DIR``): ``fresh``, the first run on the empty cache (a fresh install: every
+    (``NUMBA_CACHE_DIR``), ``pairs`` times: ``fresh``, the first run on the empty cache (a fresh install: every
     kernel compiled and saved), then ``warm``, the same command loading those kernels; each timed by
-    :func:`_timed_reproduce`. ``ratio`` = fresh wall / warm wall; ``same_metrics``: the two
-    metrics.json are equal but for the timings; ``metrics_digest``: a hash of the warm run's (the timings
-    aside), to compare the results of two versions of the code run apart."""
+    :func:`_timed_reproduce`. ``runs``: every run in order; ``fresh`` and ``warm``: the run of least wall time of
+    each kind, with the largest peak resident set of that kind's runs (the machine's speed varies between runs by
+    10-35 %, so one pair's ratio is noisy: best of k, as every timing here). ``ratio`` = best fresh wall / best
+    warm wall; ``same_metrics``: every run's metrics.json is equal to the others' but for the timings;
+    ``metrics_digest``: a hash of the last warm run's (the timings aside), to compare the results of two versions
+    of the code run apart."""
     others = subprocess.run(["pgrep", "-c", "python"], capture_output=True, text=True).stdout.strip()
-    out: dict = {"other_python": max(0, int(others or 1) - 1)}
+    out: dict = {"other_python": max(0, int(others or 1) - 1), "pairs": pairs, "runs": []}
+    metrics = []
     with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba-cache"))
-        for kind in ("fresh", "warm"):
-            out[kind] = _timed_reproduce(Path(tmp) / kind, env)
-        fresh, warm = (json.loads((Path(tmp) / kind / "metrics.json").read_text()) for kind in ("fresh", "warm"))
-        out["same_metrics"] = _without_timings(fresh) == _without_timings(warm)
-        out["metrics_digest"] = metrics_digest(warm)
+        for k in range(pairs):
+            env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / f"numba-cache-{k}"))
+            for kind in ("fresh", "warm"):
+                folder = Path(tmp) / f"{kind}-{k}"
+                out["runs"].append({"kind": kind, "pair": k, **_timed_reproduce(folder, env)})
+                metrics.append(json.loads((folder / "metrics.json").read_text()))
+    out["same_metrics"] = all(_without_timings(m) == _without_timings(metrics[0]) for m in metrics[1:])
+    out["metrics_digest"] = metrics_digest(metrics[-1])
+    for kind in ("fresh", "warm"):
+        runs = [r for r in out["runs"] if r["kind"] == kind]
+        out[kind] = dict(min(runs, key=lambda r: r["wall_s"]), max_rss_mb=max(r["max_rss_mb"] for r in runs))
     out["ratio"] = out["fresh"]["wall_s"] / out["warm"]["wall_s"]
     return out
 
 
 def reproduce_table(rep: dict) -> list[str]:
     return ["", "`nf-pin reproduce --out DIR` at its defaults, twice in a row with numba's cache in a new empty "
-            "folder (`NUMBA_CACHE_DIR`): fresh = the first run (a fresh install: every kernel compiled and cached, "
-            "the NF kernels by the identification tasks, one per worker, while the other runs go on), warm = the "
-            "second (every kernel loaded):", "",
+            "folder (`NUMBA_CACHE_DIR`), in " + str(rep["pairs"]) + " pairs: fresh = the first run of a pair (a "
+            "fresh install: every kernel compiled and cached, the NF kernels by the identification tasks, one per "
+            "worker, while the other runs go on), warm = the second (every kernel loaded):", "",
             "| run | wall s | CPU s | peak RSS MB | load average before |", "| --- | --- | --- | --- | --- |"] + [
-            f"| {kind} | {rep[kind]['wall_s']:.1f} | {rep[kind]['cpu_s']:.1f} | {rep[kind]['max_rss_mb']:.0f} "
-            f"| {rep[kind]['load_before']:.2f} |" for kind in ("fresh", "warm")] + [
-            "", f"Fresh / warm wall: {rep['ratio']:.2f}x; the two runs' metrics.json "
+            f"| {r['kind']} {r['pair'] + 1} | {r['wall_s']:.1f} | {r['cpu_s']:.1f} | {r['max_rss_mb']:.0f} "
+            f"| {r['load_before']:.2f} |" for r in rep["runs"]] + [
+            "", f"Best fresh / best warm wall: {rep['fresh']['wall_s']:.1f} / {rep['warm']['wall_s']:.1f} s = "
+            f"{rep['ratio']:.2f}x; the runs' metrics.json "
             f"{'are equal' if rep['same_metrics'] else 'DIFFER'} (timings aside; digest {rep['metrics_digest']})."]
 
 
@@ -591,8 +605,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a < 1 minute version (fewer repeats, shorter runs)")
     ap.add_argument("--json", action="store_true", help="also print the results as JSON")
     ap.add_argument("--reproduce", action="store_true",
-                    help="also time `nf-pin reproduce` at its defaults, on an empty numba cache then warm "
-                         "(about 1.5 minutes)")
+                    help="also time `nf-pin reproduce` at its defaults, on an empty numba cache then warm, "
+                         "two pairs (about 2.5 minutes)")
     ap.add_argument("--league", action="store_true",
                     help="also time a small league (3 tasks x every controller x 50 s on two_link) on 1 and 2 "
                          "local Dask workers (a few minutes)")
