@@ -394,8 +394,8 @@ def dnn_stage(s, k, B, R, dyn, P):
 @nb.njit(cache=True, fastmath={"reassoc", "contract"})
 def dnn_internals(X, n, out, W_init):
     r"""``out = (\|\hat W\|_F, \|\hat W - \hat W(0)\|_F)`` from the state ``X`` (``W_init = \hat W(0)``, or an empty
-    array when it is zero: then the two are one sum); the sums of squares vectorised (reassociated: the simulator
-    records them at every step by default)."""
+    array when it is zero: then the two are one sum); the sums of squares vectorised (reassociated: with
+    ``record_internals`` the simulator takes them at every recorded step)."""
     off = 4 * n
     W = X[off:]
     if W_init.shape[0] == 0:

@@ -406,8 +406,8 @@ def rbf_after_step(k, B, R, P):
 @nb.njit(cache=True)
 def rbf_internals(X, n, out, ip):
     r"""``out = (\|\hat w\|, \|\hat w\|)``: ``weights_norm``, ``weights_change`` (``\hat w(0) = 0``); the sum of squares
-    vectorised (:func:`~nf_pin.controllers.kernels.layout.dot`: the simulator records it at every step by default,
-    over all ``n N L`` weights)."""
+    vectorised (:func:`~nf_pin.controllers.kernels.layout.dot`: with ``record_internals`` the simulator takes it at
+    every recorded step, over all ``n N L`` weights)."""
     W = X[2 * n:]
     out[0] = np.sqrt(dot(W, W, W.shape[0]))
     out[1] = out[0]
