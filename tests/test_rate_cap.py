@@ -41,9 +41,10 @@ def test_the_capped_rates_keep_each_joints_learning_loop_inside_its_routh_bound(
     # a low K (K < M r on both joints along fig2): the default rates would destabilise the learning loop
     sc, c = _build(arm, model, K=[20.0, 4.0], r=[36.0, 36.0], rate_scale=1.0)
     rec = c.accuracy["rate_cap"]
-    assert rec["margin"] == 0.5 and rec["inertia"] == "arm"
+    margin = 0.1
+    assert rec["margin"] == margin and rec["inertia"] == "arm"
     ratio, factors = np.array(rec["ratio"]), np.array(rec["factors"])
-    assert np.all(ratio > 0.5) and np.allclose(factors, 0.5 / ratio)
+    assert np.all(ratio > margin) and np.allclose(factors, margin / ratio)
     np.testing.assert_allclose(c.rate_factors, factors)
     # the loop's gain along the task, computed here from the law's definition (Eq. (29) with (37))
     qd, vd, _, Y = task_regressor(c, sc.trajectory, window=c.accuracy["task_window"]["window_s"])
@@ -56,8 +57,8 @@ def test_the_capped_rates_keep_each_joints_learning_loop_inside_its_routh_bound(
         K, r = float(c.K[j]), float(c.r[j])
         assert np.max(_loop_roots(M[j], K, r, kI).real) > 0  # the uncapped rate: unstable
         assert np.max(_loop_roots(M[j], K, r, kI * factors[j]).real) < 0  # capped: stable ...
-        assert np.max(_loop_roots(M[j], K, r, kI * factors[j] / 0.5 * 0.98).real) < 0  # ... below the bound
-        assert np.max(_loop_roots(M[j], K, r, kI * factors[j] / 0.5 * 1.02).real) > 0  # unstable above it
+        assert np.max(_loop_roots(M[j], K, r, kI * factors[j] / margin * 0.98).real) < 0  # ... below the bound
+        assert np.max(_loop_roots(M[j], K, r, kI * factors[j] / margin * 1.02).real) > 0  # unstable above it
 
 
 def test_no_cap_where_k_is_at_least_m_r(arm, model):
@@ -91,7 +92,7 @@ def test_routh_factors_are_one_below_the_margin(arm, model):
 
 
 def test_the_term_in_the_presets_and_its_checks():
-    assert PRESETS["nf"].rate_cap == RateCap(margin=0.5, inertia="arm")
+    assert PRESETS["nf"].rate_cap == RateCap(margin=0.1, inertia="arm")
     assert PRESETS["nf-identified"].rate_cap is None  # its model-inertia form lost panda's train tasks
     assert PRESETS["nf-paper"].rate_cap is None
     text = toml_text(PRESETS["nf"].to_dict())

@@ -56,7 +56,7 @@ PRESETS: dict[str, NFSettings] = {
         initial_weights=TaskWeights(target="nominal", ridge=1e-6), gamma=RegressorGain("whiten", 1e-3, 30.0),
         leak=LeakShaping((1.0, 0.3, 1e-3)), warmup=Warmup(5.0, 0.01),
         composite=Composite(lam=100.0, kappa=135.0, gamma="law", memory=1.5, onset=(1.0, 3.0), scale="warmup"),
-        rate_cap=RateCap(margin=0.5, inertia="arm")),
+        rate_cap=RateCap(margin=0.1, inertia="arm")),
 }
 #: ``nf``'s law with W(0) the identified model's weights (35) (no task-fitted W(0): that needs the nominal arm) and
 #: without the Routh cap (its ``inertia = "model"`` form lost panda's train tasks: 7 of 50 tracked against 33);

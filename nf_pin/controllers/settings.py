@@ -391,7 +391,7 @@ class RateCap(_Checked):
     """
 
     SECTION = "rate_cap"
-    margin: float = 0.5
+    margin: float = 0.1
     inertia: str = "arm"
 
 
