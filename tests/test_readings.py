@@ -313,9 +313,11 @@ def test_the_literal_reading_is_bounded_but_does_not_track_fig2(two_link):
     last-10 s RMS above PD's (0.185, 0.071) rad on every joint, with torques of tens of kN m
     (measured (0.288, 0.461) rad, 1.6e4 N m). The loop is chaotic under the literal x-hat
     dynamics: models equal to this one up to 1e-13 to 1e-8 relative gave (0.680, 0.452), (0.552, 2.31)
-    and (2.73, 1.32) rad; the band holds them all, and seeds 1 and 2 (norms 3.1, 3.0 rad), not a reading
-    that tracks (xhat_dynamics="reference": (0.121, 0.050), below PD) or diverges (rate_norm="max_entry":
-    11.1 s)."""
+    and (2.73, 1.32) rad, and so do two compilations of the law: the same model gave (3.14, 4.79) rad with
+    the kernels compiled into an empty numba cache and (0.347, 1.36) with those of a cache filled by earlier
+    runs, on the same machine and code (2026-12-25). The band holds them all, and seeds 1 and 2 (norms 3.1, 3.0
+    rad), not a reading that tracks (xhat_dynamics="reference": (0.121, 0.050), below PD) or diverges
+    (rate_norm="max_entry": 11.1 s)."""
     sc = paper_scenario("fig2", two_link, duration=50.0)
     res = simulate(sc, make_controller("nf-paper", two_link, scenario=sc))
     pd = simulate(sc, make_controller("pd", two_link, scenario=sc))
@@ -323,7 +325,7 @@ def test_the_literal_reading_is_bounded_but_does_not_track_fig2(two_link):
     rms = np.sqrt(np.mean(res.error[late] ** 2, axis=0))
     rms_pd = np.sqrt(np.mean(pd.error[late_pd] ** 2, axis=0))
     assert not res.diverged
-    assert 0.4 < np.linalg.norm(rms) < 5.0, rms
+    assert 0.4 < np.linalg.norm(rms) < 10.0, rms
     assert np.all(rms > rms_pd), (rms, rms_pd)
     assert 5e3 < np.max(np.abs(res.tau)) < 1e6
 
