@@ -36,9 +36,9 @@ TRACKS_BELOW = 0.05
 GROWTH = 3.0
 
 
-def window_jobs(arm: str, files, option_sets, duration: float | None = None) -> list[tuple]:
-    """One :class:`Job` per (option set, task file); ``K_factor`` becomes ``K`` = the factor times the resolved
-    ``K`` (the preset's: the same on every task of the arm)."""
+def window_jobs(arm: str, tasks, option_sets, duration: float | None = None) -> list[tuple]:
+    """One :class:`Job` per (option set, task); ``K_factor`` becomes ``K`` = the factor times the resolved ``K``
+    (the preset's: the same on every task of the arm)."""
     nominal = Arm.load(arm)
     calls = []
     for options in option_sets:
@@ -47,8 +47,7 @@ def window_jobs(arm: str, files, option_sets, duration: float | None = None) -> 
         if factor is not None:
             opts["K"] = [float(factor) * k for k in resolve("nf", nominal).to_dict()["K"]]
         label = json.dumps(options, sort_keys=True)
-        for path in files:
-            task = load_task(path)
+        for task in tasks:
             calls.append((Job(arm=arm, scenario=task.name, controller="nf", options=opts,
                               duration=float(duration or task.duration), task=task.to_dict(), label=label),))
     return calls
@@ -88,13 +87,14 @@ def main(argv=None) -> int:
     files = sorted(args.tasks.glob("*.toml"))
     if not files:
         raise SystemExit(f"no task files in {args.tasks}: make them with `nf-pin tasks {args.arm} --split train ...`")
-    if any(load_task(f).split == "test" for f in files):
+    tasks = [load_task(f) for f in files]
+    if any(task.split == "test" for task in tasks):
         raise SystemExit(f"{args.tasks} holds test tasks: this script chooses settings, so it takes train tasks only")
     try:
         option_sets = [json.loads(o) for o in args.options]
     except ValueError as exc:
         raise SystemExit(f"--options: not JSON ({exc}): give e.g. '{{\"K_factor\": 2}}'") from None
-    calls = window_jobs(args.arm, files, option_sets, args.duration)
+    calls = window_jobs(args.arm, tasks, option_sets, args.duration)
     outcomes = run_batch(calls, executor=ProcessExecutor(args.jobs))
     rows: dict = {}
     for (job,), out in zip(calls, outcomes):
