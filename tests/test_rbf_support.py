@@ -4,6 +4,8 @@
   the run without a cut-off (``support = inf``) to 1e-12 of each quantity's largest magnitude on two_link and panda;
 - the compiled stages and step against RK4 of ``rbf_law`` with a cut-off that leaves out about half the centres
   (the readable twin cuts the same Gaussians), continuous, at a sampling instant and held;
+- each stage's basis kept for the step and cleared at its next call: steps whose stages keep other centres, a
+  stage called twice, against RK4 of ``rbf_law``;
 - :func:`~nf_pin.controllers.kernels.rbf.union_runs` (the runs of centres some stage kept) against a set union;
 - a cut-off that is not a number > 0 is refused.
 """
@@ -124,6 +126,48 @@ def test_the_kernel_cuts_the_gaussians_rbf_law_cuts(arm_name):
         ker.after_step(2, B, R, p)
         np.testing.assert_allclose(X[2 * n:], W_end.ravel(), rtol=1e-12, atol=1e-12 * np.abs(W_end).max(),
                                    err_msg=f"{arm_name}, {ran} stages ran: the step's weights")
+        W = W_end
+
+
+def test_a_stages_basis_from_an_earlier_call_does_not_reach_the_step():
+    """Each stage keeps its basis ``phi_k psi`` for the step, zero on the centres it did not keep, and clears the
+    rows it wrote at its previous call. Seeded steps whose four stages sit at different points of a path (each keeps
+    other centres, their union wider than any one), a stage called twice in a step (the first call's centres not the
+    second's) and a held step between: every step's weights against RK4 of ``rbf_law`` to 1e-12 (rows a stale basis
+    reached would be off by the basis times ``c_m s_m``, of the order of the step's update)."""
+    rng = np.random.default_rng(5)
+    arm = Arm.load("two_link")
+    n = arm.n
+    t = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+    centers = np.stack([np.sin(t), np.cos(2 * t)], axis=1)
+    c = RBFNNController(arm, centers=centers, width=0.3, gamma=30.0, sigma=0.3, support=4.0)
+    dt = 0.01
+    ker = c.kernel()
+    p = ker.with_dt(dt)
+    R = rng.normal(size=(3, 4, n))
+    ks = (0, 1, 1, 2)
+    W = rng.normal(size=c.shape)
+    B = np.full(buffer_size(n, 2 * n + W.size), np.nan)
+    X, Xs, _, U, tau = stage_buffers(B, n)
+    X[2 * n:] = W.ravel()
+    held = None
+    for step, (where, ran) in enumerate(((0.3, 4), (2.0, 4), (4.0, 1), (4.5, 0), (1.0, 4))):
+        # the stages along the path: each keeps other centres
+        states = [(np.array([np.sin(where + 0.25 * s), np.cos(2 * (where + 0.25 * s))]), rng.normal(size=n))
+                  for s in range(4)]
+        us, W_end, held, kept = _rk4_step(c, dt, W, states, R, ks, ran, held)
+        X[:2 * n] = np.concatenate(states[0])
+        for s in range(ran):
+            if s == 1:  # stage 1 first at another point of the path (its centres left behind), then at its own
+                Xs[:2 * n] = np.concatenate(states[3] if step % 2 else states[0])
+                Xs[:n] += 0.4
+                ker.law(s, ks[s], B, R, None, p)
+            Xs[:2 * n] = np.concatenate(states[s])
+            ker.law(s, ks[s], B, R, None, p)
+            np.testing.assert_allclose(U[s], us[s], rtol=1e-12, atol=1e-12 * np.abs(us[s]).max())
+        ker.after_step(2, B, R, p)
+        np.testing.assert_allclose(X[2 * n:], W_end.ravel(), rtol=1e-12, atol=1e-12 * np.abs(W_end).max(),
+                                   err_msg=f"step {step}, {ran} stages ran: the step's weights")
         W = W_end
 
 

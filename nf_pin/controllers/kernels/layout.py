@@ -20,7 +20,7 @@ from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
 __all__ = ["buffer_size", "stage_buffers", "rows_view", "borrowed", "dot", "exp_poly", "exp_into", "rank4_step",
-           "held_step", "stages_ran", "rk4_stage_state", "own_stage_state"]
+           "rank4_rows", "held_step", "stages_ran", "rk4_stage_state", "own_stage_state"]
 
 
 def buffer_size(n: int, N: int) -> int:
@@ -185,7 +185,12 @@ def rank4_step(w, drho, c0, c1, c2, c3, V):
     """``w \\leftarrow w + ((\\rho - 1) w + (((c_0 V_0 + c_1 V_1) + c_2 V_2) + c_3 V_3))``: one RK4 step of a row of
     weights whose law is linear (``\\dot w = a_s w + \\text{(the stage's vector)}``), in closed form (``V`` (4, len
     w), the stages' vectors). ``V`` must not overlap ``w``."""
-    V0, V1, V2, V3 = V[0], V[1], V[2], V[3]
+    rank4_rows(w, drho, c0, c1, c2, c3, V[0], V[1], V[2], V[3])
+
+
+@nb.njit(cache=True, inline="always")  # typed at each call site: no compile of its own
+def rank4_rows(w, drho, c0, c1, c2, c3, V0, V1, V2, V3):
+    """:func:`rank4_step` with the four stage vectors as four arrays (each of ``len w``, none overlapping ``w``)."""
     for l in range(w.shape[0]):
         w[l] = w[l] + (drho * w[l] + (((c0 * V0[l] + c1 * V1[l]) + c2 * V2[l]) + c3 * V3[l]))
 

@@ -26,11 +26,13 @@ exceeds it, as in ``rbf_law``. A stage computes ``\|q_s - c_k\|^2`` for every ce
 centres are stored one row per joint), keeps the centres inside the cut-off in order, as runs of consecutive
 ones (centres sampled along a path: typically one to five runs), takes their exponentials
 (:func:`~nf_pin.controllers.kernels.layout.exp_into`), forms the basis ``\phi_{s,k} \psi_s`` on their rows and
-sums, per joint and run, one vectorised product of the run's rows of ``\hat w`` (contiguous) and the basis. The
-step's update is the rank-4 one (:func:`~nf_pin.controllers.kernels.layout.rank4_step`) on the runs of centres
-some stage kept (:func:`union_runs`), in chunks whose four basis rows stay in the level-1 cache (:data:`CHUNK`),
-and the leak alone, ``\hat w + (\rho - 1) \hat w`` (:func:`leak_step`), on the rows between them: every weight
-is written at every step, so the state the simulator reads (at recorded steps, at the end) is the step's. The
+sums, per joint and run, one vectorised product of the run's rows of ``\hat w`` (contiguous) and the basis. Each
+stage keeps its basis for the step, one row of ``L`` per centre (zero on the centres it did not keep: a stage
+clears the rows it wrote at the previous step before it writes its own). The step's update is the rank-4 one
+(:func:`~nf_pin.controllers.kernels.layout.rank4_rows`) on the runs of centres some stage kept
+(:func:`union_runs`), each run's rows of ``\hat w`` against the four stages' bases on it, as the stages formed
+them, and the leak alone, ``\hat w + (\rho - 1) \hat w`` (:func:`leak_step`), on the rows between them: every
+weight is written at every step, so the state the simulator reads (at recorded steps, at the end) is the step's. The
 numbers are ``rbf_law``'s integrated by the simulator's RK4 to rounding: the sums are associated otherwise
 (``tests/test_kernels.py`` holds one step to RK4 of ``rbf_law``, runs to ``Controller.evaluate``'s and fig2 runs
 to the previous kernel's; ``tests/test_rbf_support.py`` the same with centres cut).
@@ -52,14 +54,14 @@ from nf_pin.controllers.kernels.layout import (
     dot,
     exp_into,
     held_step,
-    rank4_step,
+    rank4_rows,
     rows_view,
     stage_buffers,
     stages_ran,
 )
 
-__all__ = ["RBFParams", "CHUNK", "rk4_coefficients", "chunk_rows", "rbf_workspace_size", "rbf_index_size", "rbf_pack",
-           "rbf_unpack", "leak_step", "union_runs", "rbf_law_into", "rbf_stage", "rbf_after_step", "rbf_internals"]
+__all__ = ["RBFParams", "rk4_coefficients", "rbf_workspace_size", "rbf_index_size", "rbf_pack", "rbf_unpack",
+           "leak_step", "union_runs", "rbf_law_into", "rbf_stage", "rbf_after_step", "rbf_internals"]
 
 
 class RBFParams(NamedTuple):
@@ -75,28 +77,16 @@ class RBFParams(NamedTuple):
     rk4: np.ndarray          #: (26,) :func:`rk4_coefficients` of the step (nan until the step is known)
     stages: np.ndarray       #: (4, N + L + n + 1) per stage: phi, psi, s and whether the law ran at it
     held: np.ndarray         #: (n N L,) the held derivative of the weights under sampled control
-    work: np.ndarray         #: (:func:`rbf_workspace_size`,) scratch
+    work: np.ndarray         #: (:func:`rbf_workspace_size`,) scratch: the stages' bases (zero where not written)
     ibits: np.ndarray        #: (:func:`rbf_index_size`,) int64 scratch: exp_into's bits, kept centres, their runs
-
-
-#: Numbers in :func:`rbf_after_step`'s chunk of the four stages' basis rows ``\\phi_{m,k} \\psi_m`` (16 kB): they
-#: stay in the level-1 cache while every joint's weights of the chunk's centres are stepped against them (a chunk
-#: of ``CHUNK // (4 L)`` centres: 73 on the two-link arm, 8 on a 7-joint one).
-CHUNK = 2048
-
-
-@nb.njit(cache=True, inline="always")
-def chunk_rows(L):
-    """Centres in a chunk of :func:`rbf_after_step` for rows of ``L`` weights: ``CHUNK // (4 L)``, at least 1."""
-    return max(CHUNK // (4 * L), 1)
 
 
 def rbf_workspace_size(n: int, N: int) -> int:
     """Scratch floats of :func:`rbf_law_into` and :func:`rbf_after_step`: ``\\dot q_r`` (n), the exponents and values
-    of the kept RBFs (2 N), the bases ``\\phi_k \\psi`` of the kept centres, one row of ``L = n + n^2 + 1`` each
-    (a stage's: N L; the step's four on a chunk of centres: 4 :func:`chunk_rows` L)."""
+    of the kept RBFs (2 N), each stage's basis ``\\phi_k \\psi``, one row of ``L = n + n^2 + 1`` per centre (4 N
+    L)."""
     L = n + n * n + 1
-    return n + 2 * N + max(N, 4 * chunk_rows(L)) * L
+    return n + 2 * N + 4 * N * L
 
 
 def rbf_index_size(N: int) -> int:
@@ -161,7 +151,7 @@ def rbf_unpack(P, n):
     o += 4 * w
     held = P[o:o + n * Nc * L]
     o += n * Nc * L
-    size = n + 2 * Nc + max(Nc, 4 * chunk_rows(L)) * L     # rbf_workspace_size
+    size = n + 2 * Nc + 4 * Nc * L     # rbf_workspace_size
     work = P[o:o + size]
     o += size
     ibits = P[o:o + 7 * Nc + 13].view(np.int64)   # rbf_index_size
@@ -238,10 +228,12 @@ def rbf_law_into(x, W, ref, p, s_stage, u):
     vr = work[0:n]
     arg = work[n:n + Nc]
     val = work[n + Nc:n + 2 * Nc]
-    b = work[n + 2 * Nc:n + 2 * Nc + Nc * L]
+    b = work[n + 2 * Nc + s_stage * Nc * L:n + 2 * Nc + (s_stage + 1) * Nc * L]   # this stage's basis, row k centre k
     ebits = p.ibits[0:Nc]
     kept = p.ibits[Nc:2 * Nc]       # the kept centres, in order
     sr = p.ibits[2 * Nc + s_stage * (Nc + 2):2 * Nc + (s_stage + 1) * (Nc + 2)]   # this stage's runs of them
+    for g in range(sr[0]):  # the rows this stage wrote at the previous step, cleared
+        b[sr[1 + 2 * g] * L:sr[2 + 2 * g] * L] = 0.0
     qd, vd, ad = ref[0], ref[1], ref[2]
     for j in range(n):
         e = x[j] - qd[j]
@@ -285,21 +277,20 @@ def rbf_law_into(x, W, ref, p, s_stage, u):
     exp_into(arg[0:m], val[0:m], ebits[0:m])
     for i in range(m):
         pk = val[i]
-        phi[kept[i]] = pk
-        row = b[i * L:(i + 1) * L]
+        kk = kept[i]
+        phi[kk] = pk
+        row = b[kk * L:(kk + 1) * L]
         for l in range(L):
             row[l] = pk * psi[l]
     rk = p.rk4
     dalpha = rk[s_stage]    # alpha_s - 1
     for j in range(n):      # alpha_s W_j . b over the runs of kept centres
         acc = 0.0
-        i0 = 0              # the run's first row in b
         for g in range(runs):
             k0, k1 = sr[1 + 2 * g], sr[2 + 2 * g]
             count = (k1 - k0) * L
             base = (j * Nc + k0) * L
-            acc += dot(W[base:base + count], b[i0 * L:i0 * L + count], count)
-            i0 += k1 - k0
+            acc += dot(W[base:base + count], b[k0 * L:k1 * L], count)
         u[j] = acc + dalpha * acc
     for mm in range(s_stage):  # + beta_sm s_m (phi_m . phi_s)(psi_m . psi_s)
         f = rk[4 + 4 * s_stage + mm] * dot(st[mm, 0:Nc], phi, Nc) * dot(st[mm, Nc:Nc + L], psi, L)
@@ -334,11 +325,11 @@ def rbf_after_step(k, B, R, P):
 
     The four stages ran: ``\hat w \leftarrow \rho \hat w + \sum_m c_m b_m`` (module docstring): on the runs of
     centres some stage kept (:func:`union_runs` of the stages' runs) by
-    :func:`~nf_pin.controllers.kernels.layout.rank4_step`, a chunk of centres at a time (:data:`CHUNK`), each
-    joint's rows of a chunk against the stages' basis ``\phi_{m,k} \psi_m`` on them; on the rows between the runs
-    (``b_m = 0`` there) by :func:`leak_step`, the same numbers. Only stage 0 (the sampling instant of sampled
-    control, whose ``\dot{\hat w}`` the simulator holds over the step): the held ``k_h = -\Gamma (b_0 + \sigma \hat
-    w)`` formed and applied as RK4 applies a constant derivative, ``\hat w + h/6 (((k_h + 2 k_h) + 2 k_h) +
+    :func:`~nf_pin.controllers.kernels.layout.rank4_rows`, each joint's rows of a run against the stages' bases
+    ``\phi_{m,k} \psi_m`` on it (as the stages formed them, zero on the centres a stage did not keep); on the rows
+    between the runs (``b_m = 0`` there) by :func:`leak_step`, the same numbers. Only stage 0 (the sampling instant
+    of sampled control, whose ``\dot{\hat w}`` the simulator holds over the step): the held ``k_h = -\Gamma (b_0 +
+    \sigma \hat w)`` formed and applied as RK4 applies a constant derivative, ``\hat w + h/6 (((k_h + 2 k_h) + 2 k_h) +
     k_h)``; none (a held step): the same with the ``k_h`` kept.
     """
     n = R.shape[2]
@@ -356,10 +347,8 @@ def rbf_after_step(k, B, R, P):
         o = Nc + L
         bounds = p.ibits[6 * Nc + 8:7 * Nc + 9]     # (start, stop) of each run of centres kept at some stage
         runs = union_runs(p.ibits[2 * Nc:6 * Nc + 8], Nc + 2, p.ibits[7 * Nc + 9:7 * Nc + 13], bounds)
-        # the runs in chunks of `rows` centres: the stages' phi_{m,k} psi_m on a chunk's rows formed once (a (4, rows
-        # L) block), then each joint's weights of the chunk stepped against it
-        rows = chunk_rows(L)
-        basis = p.work[n + 2 * Nc:n + 2 * Nc + 4 * rows * L]
+        b0 = n + 2 * Nc     # the stages' bases in p.work, Nc L each
+        size = Nc * L
         done = 0            # the centres before `done` are stepped
         for g in range(runs + 1):
             k0 = bounds[2 * g] if g < runs else Nc
@@ -369,22 +358,16 @@ def rbf_after_step(k, B, R, P):
             if g == runs:
                 break
             k1 = bounds[2 * g + 1]
-            for c_start in range(k0, k1, rows):
-                c_stop = min(c_start + rows, k1)
-                count = (c_stop - c_start) * L
-                V = rows_view(basis[0:4 * count], 4, count)
-                for m in range(4):
-                    psi = st[m, Nc:Nc + L]
-                    Vm = V[m]
-                    for kk in range(c_start, c_stop):
-                        pk = st[m, kk]
-                        row = Vm[(kk - c_start) * L:(kk - c_start + 1) * L]
-                        for l in range(L):
-                            row[l] = pk * psi[l]
-                for j in range(n):
-                    base = (j * Nc + c_start) * L
-                    rank4_step(W[base:base + count], drho, c0 * st[0, o + j], c1 * st[1, o + j], c2 * st[2, o + j],
-                               c3 * st[3, o + j], V)
+            count = (k1 - k0) * L
+            v = b0 + k0 * L
+            V0 = p.work[v:v + count]
+            V1 = p.work[v + size:v + size + count]
+            V2 = p.work[v + 2 * size:v + 2 * size + count]
+            V3 = p.work[v + 3 * size:v + 3 * size + count]
+            for j in range(n):
+                base = (j * Nc + k0) * L
+                rank4_rows(W[base:base + count], drho, c0 * st[0, o + j], c1 * st[1, o + j], c2 * st[2, o + j],
+                           c3 * st[3, o + j], V0, V1, V2, V3)
             done = k1
     else:
         held = p.held
