@@ -17,7 +17,7 @@ import pytest
 
 from nf_pin import Arm, RBFNNController, make_controller, paper_scenario, simulate
 from nf_pin.controllers.kernels.layout import buffer_size, stage_buffers
-from nf_pin.controllers.kernels.rbf import union_runs
+from nf_pin.controllers.kernels.rbf import clear_left, union_runs
 from nf_pin.controllers.rbf_nn import DEFAULT_SUPPORT, rbf_law
 from nf_pin.exceptions import InvalidInputError
 
@@ -192,6 +192,29 @@ def test_union_runs_is_the_union_of_the_stages_runs():
             covered[k0:k1] = True
         assert np.array_equal(covered, np.logical_or.reduce(sets)), f"trial {trial}"
         assert np.all(runs[:, 0] < runs[:, 1]) and np.all(runs[1:, 0] > runs[:-1, 1]), f"trial {trial}: {runs}"
+
+
+def _runs_of(keep: np.ndarray, size: int) -> np.ndarray:
+    """A kept set as :func:`rbf_law_into` lists it: the count of runs, then their ``(start, stop)``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], keep.astype(int), [0]])))
+    out = np.zeros(size, dtype=np.int64)
+    out[0] = edges.size // 2
+    out[1:1 + edges.size] = edges
+    return out
+
+
+def test_clear_left_zeroes_the_rows_of_the_old_runs_outside_the_new():
+    """Seeded pairs of kept sets of 41 centres (empty and full ones included), rows of 3: the rows of centres in the
+    old set and not in the new are zero, every other row untouched."""
+    rng = np.random.default_rng(8)
+    N, L = 41, 3
+    for trial in range(300):
+        old, new = (rng.random(N) < rng.choice([0.0, 0.3, 0.7, 1.0]) for _ in range(2))
+        b = rng.normal(size=N * L)
+        before = b.copy()
+        clear_left(b, _runs_of(old, N + 2), _runs_of(new, N + 2), L)
+        gone = np.repeat(old & ~new, L)
+        assert np.all(b[gone] == 0.0) and np.array_equal(b[~gone], before[~gone]), f"trial {trial}"
 
 
 @pytest.mark.parametrize("support", [0.0, -1.0, np.nan, "wide"])

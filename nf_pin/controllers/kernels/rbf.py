@@ -28,14 +28,16 @@ ones (centres sampled along a path: typically one to five runs), takes their exp
 (:func:`~nf_pin.controllers.kernels.layout.exp_into`), forms the basis ``\phi_{s,k} \psi_s`` on their rows and
 sums, per joint and run, one vectorised product of the run's rows of ``\hat w`` (contiguous) and the basis. Each
 stage keeps its basis for the step, one row of ``L`` per centre (zero on the centres it did not keep: a stage
-clears the rows it wrote at the previous step before it writes its own). The step's update is the rank-4 one
-(:func:`~nf_pin.controllers.kernels.layout.rank4_rows`) on the runs of centres some stage kept
+clears the rows it wrote at its previous call and does not write again, :func:`clear_left`). The step's update is
+the rank-4 one (:func:`~nf_pin.controllers.kernels.layout.rank4_rows`) on the runs of centres some stage kept
 (:func:`union_runs`), each run's rows of ``\hat w`` against the four stages' bases on it, as the stages formed
-them, and the leak alone, ``\hat w + (\rho - 1) \hat w`` (:func:`leak_step`), on the rows between them: every
-weight is written at every step, so the state the simulator reads (at recorded steps, at the end) is the step's. The
-numbers are ``rbf_law``'s integrated by the simulator's RK4 to rounding: the sums are associated otherwise
-(``tests/test_kernels.py`` holds one step to RK4 of ``rbf_law``, runs to ``Controller.evaluate``'s and fig2 runs
-to the previous kernel's; ``tests/test_rbf_support.py`` the same with centres cut).
+them, a chunk of centres at a time whose four basis rows stay in the level-1 cache while every joint's rows are
+stepped (:data:`CHUNK`), and the leak alone, ``\hat w + (\rho - 1) \hat w`` (:func:`leak_step`), on the rows
+between them: every weight is written at every step, so the state the simulator reads (at recorded steps, at the
+end) is the step's. The numbers are ``rbf_law``'s integrated by the simulator's RK4 to rounding: the sums are
+associated otherwise (``tests/test_kernels.py`` holds one step to RK4 of ``rbf_law``, runs to
+``Controller.evaluate``'s and fig2 runs to the previous kernel's; ``tests/test_rbf_support.py`` the same with
+centres cut).
 
 Under sampled control (the simulator calls the law at stage 0 of a sampling step only and holds its ``(u,
 \dot z)``) the held derivative ``\dot{\hat w}`` is formed at that stage (:func:`rbf_after_step` sees which
@@ -60,8 +62,9 @@ from nf_pin.controllers.kernels.layout import (
     stages_ran,
 )
 
-__all__ = ["RBFParams", "rk4_coefficients", "rbf_workspace_size", "rbf_index_size", "rbf_pack", "rbf_unpack",
-           "leak_step", "union_runs", "rbf_law_into", "rbf_stage", "rbf_after_step", "rbf_internals"]
+__all__ = ["RBFParams", "CHUNK", "chunk_rows", "rk4_coefficients", "rbf_workspace_size", "rbf_index_size", "rbf_pack",
+           "rbf_unpack", "leak_step", "union_runs", "clear_left", "rbf_law_into", "rbf_stage", "rbf_after_step",
+           "rbf_internals"]
 
 
 class RBFParams(NamedTuple):
@@ -89,12 +92,24 @@ def rbf_workspace_size(n: int, N: int) -> int:
     return n + 2 * N + 4 * N * L
 
 
+#: Numbers in :func:`rbf_after_step`'s chunk of the four stages' basis rows ``\\phi_{m,k} \\psi_m`` (16 kB): they
+#: stay in the level-1 cache while every joint's weights of the chunk's centres are stepped against them (a chunk
+#: of ``CHUNK // (4 L)`` centres: 73 on the two-link arm, 8 on a 7-joint one).
+CHUNK = 2048
+
+
+@nb.njit(cache=True, inline="always")
+def chunk_rows(L):
+    """Centres in a chunk of :func:`rbf_after_step` for rows of ``L`` weights: ``CHUNK // (4 L)``, at least 1."""
+    return max(CHUNK // (4 * L), 1)
+
+
 def rbf_index_size(N: int) -> int:
     """Scratch integers of :func:`rbf_law_into` and :func:`rbf_after_step`: the bits of
     :func:`~nf_pin.controllers.kernels.layout.exp_into` (N), a stage's kept centres (N), each stage's runs of them
     (4 (N + 2): their count, then ``(start, stop)`` of each, at most ``(N + 1) // 2``), the runs of their union (N
-    + 1) and :func:`union_runs`'s four cursors."""
-    return 7 * N + 13
+    + 1), :func:`union_runs`'s four cursors and a stage's runs at its previous call (N + 2)."""
+    return 8 * N + 15
 
 
 def rk4_coefficients(h: float, gamma: float, sigma: float) -> np.ndarray:
@@ -154,7 +169,7 @@ def rbf_unpack(P, n):
     size = n + 2 * Nc + 4 * Nc * L     # rbf_workspace_size
     work = P[o:o + size]
     o += size
-    ibits = P[o:o + 7 * Nc + 13].view(np.int64)   # rbf_index_size
+    ibits = P[o:o + 8 * Nc + 15].view(np.int64)   # rbf_index_size
     return RBFParams(centers, lam, K, P[1], P[2], P[3], P[4], rk, stages, held, work, ibits)
 
 
@@ -198,6 +213,29 @@ def union_runs(lists, stride, cursors, out):
 
 
 @nb.njit(cache=True, inline="always")
+def clear_left(b, old, new, L):
+    """Zero the rows ``[k L, (k + 1) L)`` of ``b`` for the centres ``k`` in a run of ``old`` and in none of ``new``
+    (two lists of sorted disjoint runs, as :func:`rbf_law_into` writes them: their count, then ``(start, stop)``
+    pairs): a stage's basis rows it wrote at its previous call and does not write at this one."""
+    for g in range(old[0]):
+        a0, a1 = old[1 + 2 * g], old[2 + 2 * g]
+        k = a0              # the rows before k are covered or cleared
+        for h in range(new[0]):
+            n0, n1 = new[1 + 2 * h], new[2 + 2 * h]
+            if n1 <= k:
+                continue
+            if n0 >= a1:
+                break
+            if n0 > k:
+                b[k * L:n0 * L] = 0.0
+            k = n1
+            if k >= a1:
+                break
+        if k < a1:
+            b[k * L:a1 * L] = 0.0
+
+
+@nb.njit(cache=True, inline="always")
 def rbf_law_into(x, W, ref, p, s_stage, u):
     r"""Stage ``s_stage`` of ``rbf_law`` (``nf_pin.controllers.rbf_nn``) into ``u``, the weights held (module
     docstring).
@@ -232,8 +270,8 @@ def rbf_law_into(x, W, ref, p, s_stage, u):
     ebits = p.ibits[0:Nc]
     kept = p.ibits[Nc:2 * Nc]       # the kept centres, in order
     sr = p.ibits[2 * Nc + s_stage * (Nc + 2):2 * Nc + (s_stage + 1) * (Nc + 2)]   # this stage's runs of them
-    for g in range(sr[0]):  # the rows this stage wrote at the previous step, cleared
-        b[sr[1 + 2 * g] * L:sr[2 + 2 * g] * L] = 0.0
+    old = p.ibits[7 * Nc + 13:8 * Nc + 15]   # this stage's runs at its previous call
+    old[0:1 + 2 * sr[0]] = sr[0:1 + 2 * sr[0]]
     qd, vd, ad = ref[0], ref[1], ref[2]
     for j in range(n):
         e = x[j] - qd[j]
@@ -274,6 +312,7 @@ def rbf_law_into(x, W, ref, p, s_stage, u):
         sr[2 + 2 * runs] = Nc
         runs += 1
     sr[0] = runs
+    clear_left(b, old, sr, L)   # the rows of centres this stage kept at its previous call and not now
     exp_into(arg[0:m], val[0:m], ebits[0:m])
     for i in range(m):
         pk = val[i]
@@ -326,7 +365,8 @@ def rbf_after_step(k, B, R, P):
     The four stages ran: ``\hat w \leftarrow \rho \hat w + \sum_m c_m b_m`` (module docstring): on the runs of
     centres some stage kept (:func:`union_runs` of the stages' runs) by
     :func:`~nf_pin.controllers.kernels.layout.rank4_rows`, each joint's rows of a run against the stages' bases
-    ``\phi_{m,k} \psi_m`` on it (as the stages formed them, zero on the centres a stage did not keep); on the rows
+    ``\phi_{m,k} \psi_m`` on it (as the stages formed them, zero on the centres a stage did not keep), a chunk of
+    centres at a time (:data:`CHUNK`); on the rows
     between the runs (``b_m = 0`` there) by :func:`leak_step`, the same numbers. Only stage 0 (the sampling instant
     of sampled control, whose ``\dot{\hat w}`` the simulator holds over the step): the held ``k_h = -\Gamma (b_0 +
     \sigma \hat w)`` formed and applied as RK4 applies a constant derivative, ``\hat w + h/6 (((k_h + 2 k_h) + 2 k_h) +
@@ -349,6 +389,7 @@ def rbf_after_step(k, B, R, P):
         runs = union_runs(p.ibits[2 * Nc:6 * Nc + 8], Nc + 2, p.ibits[7 * Nc + 9:7 * Nc + 13], bounds)
         b0 = n + 2 * Nc     # the stages' bases in p.work, Nc L each
         size = Nc * L
+        rows = chunk_rows(L)
         done = 0            # the centres before `done` are stepped
         for g in range(runs + 1):
             k0 = bounds[2 * g] if g < runs else Nc
@@ -358,16 +399,17 @@ def rbf_after_step(k, B, R, P):
             if g == runs:
                 break
             k1 = bounds[2 * g + 1]
-            count = (k1 - k0) * L
-            v = b0 + k0 * L
-            V0 = p.work[v:v + count]
-            V1 = p.work[v + size:v + size + count]
-            V2 = p.work[v + 2 * size:v + 2 * size + count]
-            V3 = p.work[v + 3 * size:v + 3 * size + count]
-            for j in range(n):
-                base = (j * Nc + k0) * L
-                rank4_rows(W[base:base + count], drho, c0 * st[0, o + j], c1 * st[1, o + j], c2 * st[2, o + j],
-                           c3 * st[3, o + j], V0, V1, V2, V3)
+            for c_start in range(k0, k1, rows):  # a chunk's four basis rows in the level-1 cache, every joint
+                count = (min(c_start + rows, k1) - c_start) * L
+                v = b0 + c_start * L
+                V0 = p.work[v:v + count]
+                V1 = p.work[v + size:v + size + count]
+                V2 = p.work[v + 2 * size:v + 2 * size + count]
+                V3 = p.work[v + 3 * size:v + 3 * size + count]
+                for j in range(n):
+                    base = (j * Nc + c_start) * L
+                    rank4_rows(W[base:base + count], drho, c0 * st[0, o + j], c1 * st[1, o + j],
+                               c2 * st[2, o + j], c3 * st[3, o + j], V0, V1, V2, V3)
             done = k1
     else:
         held = p.held
