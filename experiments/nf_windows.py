@@ -1,4 +1,4 @@
-"""The default ``nf`` on a folder of train tasks, window by window: the error's growth along each run.
+"""The default ``nf`` (or another controller) on a folder of train tasks, window by window: the error's growth.
 
 The league judges the last 10 s of a run and the tuning budget runs 20 s, so a run whose error grows slowly
 (adaptation that drifts) can pass the tuning and fail the league. This script runs the arm's default ``nf``
@@ -10,7 +10,11 @@ p90 of the last window and the runs whose growth exceeds 3. docs/controller.md S
 quotes it.
 
     nice -n 10 .venv/bin/python experiments/nf_windows.py ARM --tasks TRAIN_DIR
-        [--options '{}' '{"K_factor": 2}'] [--duration T] [--jobs 2] [--out DIR]
+        [--options '{}' '{"K_factor": 2}'] [--controller nf] [--duration T] [--jobs 2] [--out DIR]
+
+``--controller`` (default ``nf``) runs another registered controller the same way (its shipped preset where
+``make_controller`` picks one: ``nf-identified``), e.g. ``--controller nf-identified --options '{}'
+'{"identify": {"fit_target": "inverse"}}'``; ``--controller pd`` gives the row the league's "beats PD" compares.
 
 ``K_factor`` multiplies the resolved ``K`` (the preset's) on every joint; any other key is a ``make_controller``
 option (``sigma``, ``rate_scale``, ...). Writes ``OUT/nf_windows-ARM.json``; about 6 minutes per option set for
@@ -36,19 +40,19 @@ TRACKS_BELOW = 0.05
 GROWTH = 3.0
 
 
-def window_jobs(arm: str, tasks, option_sets, duration: float | None = None) -> list[tuple]:
-    """One :class:`Job` per (option set, task); ``K_factor`` becomes ``K`` = the factor times the resolved ``K``
-    (the preset's: the same on every task of the arm)."""
+def window_jobs(arm: str, tasks, option_sets, duration: float | None = None, controller: str = "nf") -> list[tuple]:
+    """One :class:`Job` of ``controller`` per (option set, task); ``K_factor`` becomes ``K`` = the factor times the
+    resolved ``K`` (the preset's: the same on every task of the arm)."""
     nominal = Arm.load(arm)
     calls = []
     for options in option_sets:
         opts = dict(options)
         factor = opts.pop("K_factor", None)
         if factor is not None:
-            opts["K"] = [float(factor) * k for k in resolve("nf", nominal).to_dict()["K"]]
+            opts["K"] = [float(factor) * k for k in resolve(controller, nominal).to_dict()["K"]]
         label = json.dumps(options, sort_keys=True)
         for task in tasks:
-            calls.append((Job(arm=arm, scenario=task.name, controller="nf", options=opts,
+            calls.append((Job(arm=arm, scenario=task.name, controller=controller, options=opts,
                               duration=float(duration or task.duration), task=task.to_dict(), label=label),))
     return calls
 
@@ -79,6 +83,7 @@ def main(argv=None) -> int:
     ap.add_argument("arm")
     ap.add_argument("--tasks", type=Path, required=True, help="a folder of train task files")
     ap.add_argument("--options", nargs="+", default=["{}"], help="JSON option sets (default: the preset alone)")
+    ap.add_argument("--controller", default="nf", help="the registered controller to run (default nf)")
     ap.add_argument("--duration", type=float, default=None, help="seconds per run (default: each task's own)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (2)")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "out" / "nf_windows",
@@ -94,7 +99,7 @@ def main(argv=None) -> int:
         option_sets = [json.loads(o) for o in args.options]
     except ValueError as exc:
         raise SystemExit(f"--options: not JSON ({exc}): give e.g. '{{\"K_factor\": 2}}'") from None
-    calls = window_jobs(args.arm, tasks, option_sets, args.duration)
+    calls = window_jobs(args.arm, tasks, option_sets, args.duration, args.controller)
     outcomes = run_batch(calls, executor=ProcessExecutor(args.jobs))
     rows: dict = {}
     for (job,), out in zip(calls, outcomes):
@@ -108,9 +113,10 @@ def main(argv=None) -> int:
     table = {label: {"summary": summary(r), "tasks": r} for label, r in rows.items()}
     for label, entry in table.items():
         s = entry["summary"]
-        print(f"{args.arm} {label}: tracks {s['tracks']}/{s['runs']}, median {s['median']:.3g}, p90 {s['p90']:.3g}, "
+        print(f"{args.arm} {args.controller} {label}: tracks {s['tracks']}/{s['runs']}, median {s['median']:.3g}, "
+              f"p90 {s['p90']:.3g}, "
               f"growing > {GROWTH:g}x: {s['growing']}; not tracked: {', '.join(s['not_tracked']) or 'none'}")
-    write_table(args.out, f"nf_windows-{args.arm}", table)
+    write_table(args.out, f"nf_windows-{args.arm}" + ("" if args.controller == "nf" else f"-{args.controller}"), table)
     return 0
 
 
