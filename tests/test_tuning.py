@@ -21,7 +21,7 @@ from nf_pin.cli.main import main
 from nf_pin.controllers.gains import gain_rule, nf_gain_rule
 from nf_pin.controllers.registry import CONTROLLERS, controller_spec
 from nf_pin.controllers.resolve import baseline_option_names, resolve
-from nf_pin.controllers.search_space import SEARCH_SPACES, Switch, markdown_table, search_space
+from nf_pin.controllers.search_space import SEARCH_SPACES, Choice, Switch, markdown_table, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.runner import DaskExecutor, Failure, ProcessExecutor, SerialExecutor, run_job
 from nf_pin.simulation import tracking_metrics
@@ -29,6 +29,7 @@ from nf_pin.tasks import SuiteOptions, make_suite, write_suite
 from nf_pin.tuning import (
     DEFAULT_DURATION,
     PENALTY,
+    factor_text,
     objective,
     preset_text,
     resolved_defaults,
@@ -50,7 +51,10 @@ def test_every_search_space_is_a_registry_controller_with_the_default_inside():
     for name, space in SEARCH_SPACES.items():
         assert len({f.option for f in space}) == len(space), name
         for f in space:
-            assert isinstance(f, Switch) or 0 < f.low < 1 < f.high, (name, f)
+            if isinstance(f, Choice):
+                assert len(set(f.choices)) == len(f.choices) >= 2, (name, f)
+            else:
+                assert isinstance(f, Switch) or 0 < f.low < 1 < f.high, (name, f)
     with pytest.raises(InvalidInputError, match="no search space.*pd, pd-gravity"):
         search_space("computed-torque")
 
@@ -260,6 +264,7 @@ def test_every_factor_names_a_field_of_the_resolved_settings(two_link):
             from_model = controller_spec(name).gains == "model" and key in ("K", "rates")  # filled in when built
             assert key in where or from_model or (not tables and key in baseline_option_names(name)), (name, f.option)
             assert not isinstance(f, Switch) or isinstance(where[key], dict), (name, f.option)  # a switch: a table
+            assert not isinstance(f, Choice) or where[key] == f.choices[0], (name, f.option)  # a choice: its default
     space = search_space("nf")
     assert [f.option for f in space] == ["K", "r", "rate_scale", "composite.kappa", "sigma", "gamma", "composite"]
     defaults = resolved_defaults("nf", two_link, space)
@@ -279,6 +284,23 @@ def test_every_factor_names_a_field_of_the_resolved_settings(two_link):
     assert resolve("nf", two_link).gamma is not None
     # one law on every arm: the terms are on, and searched, off the paper's arm too
     assert set(resolved_defaults("nf", Arm.load("ur5"), space)) == {f.option for f in space}
+
+
+def test_a_choice_lands_in_its_table_and_resolves(two_link):
+    """``nf-identified``'s ``identify.fit_target`` choice: its default is the resolved value (trial 0's), a trial's
+    value is written in its table of the preset (``[settings.identify]``), and the preset resolves to it."""
+    space = search_space("nf-identified")
+    choice = next(f for f in space if isinstance(f, Choice))
+    assert choice.option == "identify.fit_target" and choice.choices == ("forward", "inverse")
+    defaults = resolved_defaults("nf-identified", two_link, space)
+    assert defaults["identify.fit_target"] == "forward" == resolve("nf-identified", two_link).identify.fit_target
+    settings = settings_for({"rate_scale": 2.0, "identify.fit_target": "inverse"}, defaults)
+    assert settings == {"rate_scale": 2.0 * defaults["rate_scale"], "identify": {"fit_target": "inverse"}}
+    text = preset_text("nf-identified", settings)
+    assert '[settings.identify]\nfit_target = "inverse"\n' in text
+    resolved = resolve("nf-identified", two_link, preset=tomllib.loads(text)["settings"])
+    assert resolved.identify.fit_target == "inverse" and resolved.identify.fit == "local"  # the rest as resolved
+    assert factor_text({"K": 1.5, "identify.fit_target": "inverse"}) == "K x1.5, identify.fit_target inverse"
 
 
 def test_the_docs_list_the_search_spaces():

@@ -20,6 +20,10 @@ A :class:`Switch` is an optional term of a law searched as on (the resolved term
 (``term = false`` in the preset): a choice between the controller's own settings, not a new value.
 Like a nested field, it is searched only where the term is on by default (the NF terms are on by
 default on every arm). A switch off drops its table's factors from the trial's settings.
+
+A :class:`Choice` is a named option of the settings searched over its named values (``identify.fit_target``:
+``"forward"`` or ``"inverse"``, the two readings of Sec. 4.1's fit): the first is the controller's default,
+the value trial 0 runs.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ from nf_pin.controllers.slotine_li import DEFAULT_GAMMA as SL_GAMMA
 from nf_pin.controllers.slotine_li_composite import DEFAULT_LAMBDA_F, DEFAULT_RHO
 from nf_pin.exceptions import InvalidInputError
 
-__all__ = ["Factor", "Switch", "SEARCH_SPACES", "search_space", "TUNABLE", "markdown_table", "NF_GAIN_HIGH"]
+__all__ = ["Factor", "Switch", "Choice", "SEARCH_SPACES", "search_space", "TUNABLE", "markdown_table", "NF_GAIN_HIGH"]
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,36 @@ class Switch:
         return {"option": self.option, "switch": [True, False], "description": self.description}
 
 
+@dataclass(frozen=True)
+class Choice:
+    """One named option searched over its values: ``option = value`` in the preset (``[settings.table] field``
+    for ``table.field``).
+
+    Attributes
+    ----------
+    option : str
+        The settings key, as for :class:`Factor`.
+    choices : tuple of str
+        The values searched; the first is the default (trial 0's).
+    description : str
+    """
+
+    option: str
+    choices: tuple[str, ...]
+    description: str = ""
+
+    @property
+    def path(self) -> tuple[str, ...]:
+        return tuple(self.option.split("."))
+
+    def to_dict(self) -> dict:
+        return {"option": self.option, "choices": list(self.choices), "description": self.description}
+
+
+#: One tuned option of any kind.
+Option = Factor | Switch | Choice
+
+
 def _gains(k: str, r: str, high: float = 4.0) -> tuple[Factor, Factor]:
     return (Factor(k, 0.25, high, PAPER_K, "PD part's stiffness (gain rule, per joint)"),
             Factor(r, 0.25, high, PAPER_R, "sliding-surface slope (gain rule, per joint)"))
@@ -107,7 +141,7 @@ _NF_KAPPA = _NF_COMPOSITE.kappa if _NF_COMPOSITE is not None else 135.0
 #: the tuned presets' values on the train splits (their ``K`` x3.4-4.0, ``r`` x1.1-3.7 of the paper-ratio rule):
 #: x0.25-x2 spans 1-8 times the paper's joint-2 ``a``. Above x2 the coupled loop's ``\lambda_{max}(M^{-1} K) h``
 #: at home passes RK4's real-axis limit 2.785 on the Panda (1.7 at x1).
-_NF_SPACE: tuple[Factor | Switch, ...] = _gains("K", "r", NF_GAIN_HIGH) + (
+_NF_SPACE: tuple[Option, ...] = _gains("K", "r", NF_GAIN_HIGH) + (
     Factor("rate_scale", 0.1, 10.0, NF_RATE_SCALE, "multiplier of the learning rates (37)"),
     Factor("composite.kappa", 0.25, 4.0, _NF_KAPPA,
            "composite term's gain kappa ([settings.composite]; where the term is on)"),
@@ -116,7 +150,7 @@ _NF_SPACE: tuple[Factor | Switch, ...] = _gains("K", "r", NF_GAIN_HIGH) + (
     Switch("composite", "the composite term ([settings.composite]): on or off"))
 
 #: name -> the factors ``nf-pin tune`` searches (module docstring).
-SEARCH_SPACES: dict[str, tuple[Factor | Switch, ...]] = {
+SEARCH_SPACES: dict[str, tuple[Option, ...]] = {
     "pd": _gains("K", "r"),
     "pd-gravity": _gains("K", "r"),
     "slotine-li": _gains("K_D", "Lambda") + (
@@ -130,13 +164,19 @@ SEARCH_SPACES: dict[str, tuple[Factor | Switch, ...]] = {
     "dnn": _gains("K", "r") + (
         Factor("rate_scale", 0.1, 10.0, DNN_RATE_SCALE, "multiplier of the learning rates (37)"),),
     "nf": _NF_SPACE,
-    "nf-identified": _NF_SPACE,
+    # the data-only class also chooses how its model's consequents are fitted: forward (Eq. (7), G_i then
+    # inverted into W(0)) or inverse (Eq. (22) directly, the controller's weights): measured on train splits
+    # (16 tasks, seed 0, 50 s, the shipped presets): panda 8 -> 16 of 16 tracked with the inverse fit, kinova
+    # 13 -> 5 (docs/controller.md Sec. 14)
+    "nf-identified": _NF_SPACE + (
+        Choice("identify.fit_target", ("forward", "inverse"),
+               "the T-S model's consequents fitted forward (Eq. (7)) or inverse (Eq. (22), W(0) directly)"),),
 }
 #: The controllers ``nf-pin tune`` accepts.
 TUNABLE: tuple[str, ...] = tuple(SEARCH_SPACES)
 
 
-def search_space(name: str) -> tuple[Factor | Switch, ...]:
+def search_space(name: str) -> tuple[Option, ...]:
     """The factors of controller ``name``; a one-line :class:`InvalidInputError` naming the tunable ones."""
     try:
         return SEARCH_SPACES[name]
@@ -152,6 +192,9 @@ def markdown_table() -> str:
         for f in space:
             if isinstance(f, Switch):
                 rows.append(f"| {name} | `{f.option}` | on / off (a switch) | on | {f.description} |")
+            elif isinstance(f, Choice):
+                rows.append(f"| {name} | `{f.option}` | {' / '.join(f.choices)} (a choice) | {f.choices[0]} | "
+                            f"{f.description} |")
             else:
                 rows.append(f"| {name} | `{f.option}` | {f.low:g} - {f.high:g} | {f.fallback} | {f.description} |")
     return "\n".join(rows)

@@ -21,7 +21,7 @@ import numpy as np
 from nf_pin.controllers.gains import model_gain_rule
 from nf_pin.controllers.registry import controller_spec
 from nf_pin.controllers.resolve import resolve
-from nf_pin.controllers.search_space import Factor, Switch, search_space
+from nf_pin.controllers.search_space import Choice, Option, Switch, search_space
 from nf_pin.exceptions import InvalidInputError
 from nf_pin.identification.models import nf_model
 from nf_pin.runner import ProcessExecutor, nominal_arm, run_batch
@@ -91,7 +91,7 @@ class TuningResult:
         Simulated seconds of every run; None: each task's own.
     seed : int
         Seed of the TPE sampler.
-    space : tuple of Factor or Switch
+    space : tuple of Factor, Switch or Choice
         The factors searched: those of the declared space with a default on the arm.
     wall_s : float
         Wall-clock seconds of the search.
@@ -169,13 +169,14 @@ class TuningResult:
                          "trials": [t.to_dict() for t in self.trials], "trusted": self.trusted})
 
 
-def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) -> dict:
+def resolved_defaults(controller: str, arm, space: tuple[Option, ...]) -> dict:
     """Each tuned option's default on ``arm``, keyed by the factor's ``option``: the resolved settings'
     value (:func:`~nf_pin.controllers.resolve.resolve` with ``preset={}``: the controller's own default, not a
     shipped preset; ``to_dict()`` names; ``table.field`` read in its table; the gains of a controller whose
     gains come from its identified model, :func:`~nf_pin.controllers.gains.model_gain_rule`, from that model),
     or the factor's :attr:`~nf_pin.controllers.search_space.Factor.fallback` for a top-level option the
-    settings leave unset; a :class:`~nf_pin.controllers.search_space.Switch` is ``True`` (on). A nested option
+    settings leave unset; a :class:`~nf_pin.controllers.search_space.Switch` is ``True`` (on), a
+    :class:`~nf_pin.controllers.search_space.Choice` its resolved value. A nested option
     or a switch whose table is off on ``arm`` is left out: it is not searched.
 
     Parameters
@@ -184,7 +185,7 @@ def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) 
         The controller's registry name.
     arm : Arm
         The nominal arm the settings are resolved on.
-    space : tuple of Factor or Switch
+    space : tuple of Factor, Switch or Choice
         The declared search space.
 
     Returns
@@ -197,7 +198,7 @@ def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) 
     if spec.gains == "model" and (given.get("K") is None or given.get("rates") is None):
         rule = model_gain_rule(nf_model(arm, **(spec.variant or {})["identify"]), arm)  # as the builder does
         given = {**given, "K": rule.K.tolist(), "rates": rule.rates.tolist()}
-    out = {}
+    out: dict = {}
     for f in space:
         *tables, key = f.path
         where: object = given
@@ -208,6 +209,9 @@ def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) 
         if isinstance(f, Switch):
             if isinstance(where.get(key), dict):
                 out[f.option] = True
+            continue
+        if isinstance(f, Choice):  # the resolved value (the first choice where the settings name another)
+            out[f.option] = where.get(key) if where.get(key) in f.choices else f.choices[0]
             continue
         value = where.get(key)
         if value is None:
@@ -221,12 +225,13 @@ def resolved_defaults(controller: str, arm, space: tuple[Factor | Switch, ...]) 
 def settings_for(factors: dict, defaults: dict) -> dict:
     """The partial settings of the factors: ``factor * default`` (a list for a per-joint default, else a
     float), a ``table.field`` option in its nested table (the preset file's ``[settings.table]``); a switch
-    (a bool) off is ``table = false`` (its table's factors dropped), on leaves the term as resolved.
+    (a bool) off is ``table = false`` (its table's factors dropped), on leaves the term as resolved; a choice (a
+    str) is its value, in its table.
 
     Parameters
     ----------
     factors : dict
-        Option name -> its multiplier (float) or whether its term is on (bool).
+        Option name -> its multiplier (float), whether its term is on (bool) or its value (str, a choice).
     defaults : dict
         Option name -> its resolved default (:func:`resolved_defaults`).
 
@@ -245,10 +250,13 @@ def settings_for(factors: dict, defaults: dict) -> dict:
         *tables, key = name.split(".")
         if tables and tables[0] in off:
             continue
-        value = np.asarray(defaults[name], dtype=float) * float(f)
         where = out
         for t in tables:
             where = where.setdefault(t, {})
+        if isinstance(f, str):
+            where[key] = f
+            continue
+        value = np.asarray(defaults[name], dtype=float) * float(f)
         where[key] = value.tolist() if value.ndim else float(value)
     return out
 
@@ -269,13 +277,15 @@ def factor_text(factors: dict, digits: int = 3) -> str:
     str
         The factors in their order, comma-separated.
     """
-    return ", ".join(f"{k} {'on' if v else 'off'}" if isinstance(v, bool) else f"{k} x{v:.{digits}g}"
-                     for k, v in factors.items())
+    return ", ".join(f"{k} {'on' if v else 'off'}" if isinstance(v, bool) else f"{k} {v}" if isinstance(v, str)
+                     else f"{k} x{v:.{digits}g}" for k, v in factors.items())
 
 
-def _suggest(trial, f: Factor | Switch):
+def _suggest(trial, f: Option):
     if isinstance(f, Switch):
         return trial.suggest_categorical(f.option, [True, False])
+    if isinstance(f, Choice):
+        return trial.suggest_categorical(f.option, list(f.choices))
     return trial.suggest_float(f.option, f.low, f.high, log=True)
 
 
@@ -333,7 +343,8 @@ def tune(controller: str, arm: str, tasks: list[Task], *, trials: int, duration:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sampler = optuna.samplers.TPESampler(seed=int(seed), constant_liar=True)
     study = optuna.create_study(direction="minimize", sampler=sampler)
-    study.enqueue_trial({f.option: True if isinstance(f, Switch) else 1.0 for f in space})  # trial 0: the defaults
+    study.enqueue_trial({f.option: True if isinstance(f, Switch) else defaults[f.option] if isinstance(f, Choice)
+                         else 1.0 for f in space})  # trial 0: the defaults
     start = time.perf_counter()
     results: list[TrialResult] = []
     while len(results) < int(trials):
