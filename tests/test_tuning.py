@@ -18,11 +18,13 @@ import pytest
 
 from nf_pin import Arm, make_controller, simulate
 from nf_pin.cli.main import main
-from nf_pin.controllers.gains import gain_rule, nf_gain_rule
+from nf_pin.controllers.gains import gain_rule, model_gain_rule, nf_gain_rule
+from nf_pin.controllers.presets import PRESETS
 from nf_pin.controllers.registry import CONTROLLERS, controller_spec
 from nf_pin.controllers.resolve import baseline_option_names, resolve
 from nf_pin.controllers.search_space import SEARCH_SPACES, Choice, Switch, markdown_table, search_space
 from nf_pin.exceptions import InvalidInputError
+from nf_pin.identification.models import nf_model
 from nf_pin.runner import DaskExecutor, Failure, ProcessExecutor, SerialExecutor, run_job
 from nf_pin.simulation import tracking_metrics
 from nf_pin.tasks import SuiteOptions, make_suite, write_suite
@@ -301,6 +303,12 @@ def test_a_choice_lands_in_its_table_and_resolves(two_link):
     resolved = resolve("nf-identified", two_link, preset=tomllib.loads(text)["settings"])
     assert resolved.identify.fit_target == "inverse" and resolved.identify.fit == "local"  # the rest as resolved
     assert factor_text({"K": 1.5, "identify.fit_target": "inverse"}) == "K x1.5, identify.fit_target inverse"
+    # a trial's factors multiply the gains of the controller with its choice: the inverse-fitted model's rule
+    inverse = resolved_defaults("nf-identified", two_link, space, choices={"identify.fit_target": "inverse"})
+    identify = {**PRESETS["nf-identified"].identify.to_dict(), "fit_target": "inverse"}
+    assert inverse["identify.fit_target"] == "inverse"
+    np.testing.assert_allclose(inverse["K"], model_gain_rule(nf_model(two_link, **identify), two_link).K, rtol=1e-12)
+    assert not np.allclose(inverse["K"], defaults["K"])  # the forward-fitted model's rule differs
 
 
 def test_the_docs_list_the_search_spaces():

@@ -169,15 +169,19 @@ class TuningResult:
                          "trials": [t.to_dict() for t in self.trials], "trusted": self.trusted})
 
 
-def resolved_defaults(controller: str, arm, space: tuple[Option, ...]) -> dict:
+def resolved_defaults(controller: str, arm, space: tuple[Option, ...], choices: dict | None = None) -> dict:
     """Each tuned option's default on ``arm``, keyed by the factor's ``option``: the resolved settings'
     value (:func:`~nf_pin.controllers.resolve.resolve` with ``preset={}``: the controller's own default, not a
     shipped preset; ``to_dict()`` names; ``table.field`` read in its table; the gains of a controller whose
     gains come from its identified model, :func:`~nf_pin.controllers.gains.model_gain_rule`, from that model),
     or the factor's :attr:`~nf_pin.controllers.search_space.Factor.fallback` for a top-level option the
     settings leave unset; a :class:`~nf_pin.controllers.search_space.Switch` is ``True`` (on), a
-    :class:`~nf_pin.controllers.search_space.Choice` its resolved value. A nested option
+    :class:`~nf_pin.controllers.search_space.Choice` its resolved value, or its value in ``choices``. A nested option
     or a switch whose table is off on ``arm`` is left out: it is not searched.
+
+    With ``choices`` (a choice's option -> a value), the defaults are those of the controller with these values:
+    the gains of a controller whose gains come from its identified model are the rule of the model identified with
+    the chosen ``identify.*`` values (a factor multiplies what that controller would use).
 
     Parameters
     ----------
@@ -187,16 +191,21 @@ def resolved_defaults(controller: str, arm, space: tuple[Option, ...]) -> dict:
         The nominal arm the settings are resolved on.
     space : tuple of Factor, Switch or Choice
         The declared search space.
+    choices : dict, optional
+        Values of the space's choices (default: their resolved values).
 
     Returns
     -------
     dict
-        Option name -> its default (a list of floats, or a float) or ``True`` for a switch.
+        Option name -> its default (a list of floats, or a float), ``True`` for a switch, the value for a choice.
     """
+    choices = dict(choices or {})
     given = resolve(controller, arm, preset={}).to_dict()  # the controller's own default, no shipped preset
     spec = controller_spec(controller)
     if spec.gains == "model" and (given.get("K") is None or given.get("rates") is None):
-        rule = model_gain_rule(nf_model(arm, **(spec.variant or {})["identify"]), arm)  # as the builder does
+        identify = {**(spec.variant or {})["identify"],
+                    **{k.split(".", 1)[1]: v for k, v in choices.items() if k.startswith("identify.")}}
+        rule = model_gain_rule(nf_model(arm, **identify), arm)  # as the builder does
         given = {**given, "K": rule.K.tolist(), "rates": rule.rates.tolist()}
     out: dict = {}
     for f in space:
@@ -211,7 +220,7 @@ def resolved_defaults(controller: str, arm, space: tuple[Option, ...]) -> dict:
                 out[f.option] = True
             continue
         if isinstance(f, Choice):  # the resolved value (the first choice where the settings name another)
-            out[f.option] = where.get(key) if where.get(key) in f.choices else f.choices[0]
+            out[f.option] = choices.get(f.option, where.get(key) if where.get(key) in f.choices else f.choices[0])
             continue
         value = where.get(key)
         if value is None:
@@ -336,6 +345,16 @@ def tune(controller: str, arm: str, tasks: list[Task], *, trials: int, duration:
     nominal = nominal_arm(arm, lock_joints)
     defaults = resolved_defaults(controller, nominal, declared)
     space = tuple(f for f in declared if f.option in defaults)
+    chosen = [f.option for f in space if isinstance(f, Choice)]
+    by_choice = {tuple(defaults[o] for o in chosen): defaults}
+
+    def defaults_for(fac: dict) -> dict:
+        """The defaults a trial's factors multiply: those of the controller with the trial's choices."""
+        key = tuple(fac[o] for o in chosen)
+        if key not in by_choice:  # (identifies that model here, once, not in every worker)
+            by_choice[key] = resolved_defaults(controller, nominal, declared, choices=dict(zip(chosen, key)))
+        return by_choice[key]
+
     if spec.needs_model:  # identify once here (or find it in the cache), not in every worker at once
         nf_model(nominal, **(spec.variant or {})["identify"])
     executor = executor or ProcessExecutor(2)
@@ -350,7 +369,7 @@ def tune(controller: str, arm: str, tasks: list[Task], *, trials: int, duration:
     while len(results) < int(trials):
         batch = [study.ask() for _ in range(min(width, int(trials) - len(results)))]
         factors = [{f.option: _suggest(trial, f) for f in space} for trial in batch]
-        settings = [settings_for(fac, defaults) for fac in factors]
+        settings = [settings_for(fac, defaults_for(fac)) for fac in factors]
         calls = [(task_job(task, arm, controller, s, duration, lock_joints),) for s in settings for task in tasks]
         keys = [f"tune-{controller}-{trial.number}-{i}" for trial in batch for i in range(len(tasks))]
         outcomes = run_batch(calls, executor=executor, keys=keys)
