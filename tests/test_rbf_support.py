@@ -88,6 +88,19 @@ def _rk4_step(c, dt, W, stage_states, R, ks, ran, held):
     return us, W + dt / 6 * (((ks_dot[0] + 2 * ks_dot[1]) + 2 * ks_dot[2]) + ks_dot[3]), ks_dot[-1], kept
 
 
+def _stepped_kernel(c, dt, rng):
+    """The controller's compiled kernel for a step ``dt`` with seeded references and weights: ``(kernel, params,
+    R, the stages' reference rows, W, B)``, ``B`` NaN but the weights (``X[2n:]``)."""
+    n = c.n
+    ker = c.kernel()
+    p = ker.with_dt(dt)
+    R = rng.normal(size=(3, 4, n))
+    W = rng.normal(size=c.shape)
+    B = np.full(buffer_size(n, 2 * n + W.size), np.nan)
+    stage_buffers(B, n)[0][2 * n:] = W.ravel()
+    return ker, p, R, (0, 1, 1, 2), W, B
+
+
 @pytest.mark.parametrize("arm_name", ["two_link", "ur5"])
 def test_the_kernel_cuts_the_gaussians_rbf_law_cuts(arm_name):
     """Seeded centres on a path (runs of consecutive kept centres, gaps between them) and a cut-off at the median
@@ -104,15 +117,9 @@ def test_the_kernel_cuts_the_gaussians_rbf_law_cuts(arm_name):
     c = RBFNNController(arm, centers=centers, width=width, gamma=30.0, sigma=0.3, K=rng.uniform(1, 10, n),
                         r=rng.uniform(1, 10, n), support=support)
     dt = 0.01
-    ker = c.kernel()
-    p = ker.with_dt(dt)
-    R = rng.normal(size=(3, 4, n))
-    ks = (0, 1, 1, 2)
-    W = rng.normal(size=c.shape)
-    B = np.full(buffer_size(n, 2 * n + W.size), np.nan)
+    ker, p, R, ks, W, B = _stepped_kernel(c, dt, rng)
     X, Xs, _, U, tau = stage_buffers(B, n)
     X[:2 * n] = np.concatenate(states[0])
-    X[2 * n:] = W.ravel()
     held = None
     for ran in (4, 1, 0):  # continuous, the sampling instant of sampled control, a held step
         us, W_end, held, kept = _rk4_step(c, dt, W, states, R, ks, ran, held)
@@ -142,14 +149,8 @@ def test_a_stages_basis_from_an_earlier_call_does_not_reach_the_step():
     centers = np.stack([np.sin(t), np.cos(2 * t)], axis=1)
     c = RBFNNController(arm, centers=centers, width=0.3, gamma=30.0, sigma=0.3, support=4.0)
     dt = 0.01
-    ker = c.kernel()
-    p = ker.with_dt(dt)
-    R = rng.normal(size=(3, 4, n))
-    ks = (0, 1, 1, 2)
-    W = rng.normal(size=c.shape)
-    B = np.full(buffer_size(n, 2 * n + W.size), np.nan)
+    ker, p, R, ks, W, B = _stepped_kernel(c, dt, rng)
     X, Xs, _, U, tau = stage_buffers(B, n)
-    X[2 * n:] = W.ravel()
     held = None
     for step, (where, ran) in enumerate(((0.3, 4), (2.0, 4), (4.0, 1), (4.5, 0), (1.0, 4))):
         # the stages along the path: each keeps other centres
