@@ -7,7 +7,8 @@ go through :func:`run_batch` on one of three executors:
 
 - :class:`SerialExecutor`: one after another in this process;
 - :class:`ProcessExecutor`: a process pool on this machine (both cores by default); its workers
-  die with the parent (``PR_SET_PDEATHSIG`` on Linux), so a killed run leaves no process behind;
+  die with the parent (``PR_SET_PDEATHSIG`` on Linux), so a killed run leaves no process behind, and
+  an interrupted batch (Ctrl-C) stops them rather than waiting for their running calls;
 - :class:`DaskExecutor`: a ``dask.distributed`` client (a LocalCluster or any scheduler), with
   retries of tasks whose worker died.
 
@@ -305,6 +306,15 @@ def _die_with_parent() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
 
 
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGTERM the pool's worker processes: a worker inside a compiled call (a numba compilation takes up to
+    10 s) reads no signal until the call returns, and the pool's shutdown would wait for it. The workers write
+    nothing but their results (numba writes its cache through a temporary file and a rename)."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        if proc.is_alive():
+            proc.terminate()
+
+
 class SerialExecutor:
     """Run the calls one after another in this process."""
 
@@ -401,6 +411,7 @@ class ProcessExecutor:
             return
         with ProcessPoolExecutor(max_workers=min(self.workers, len(calls)), initializer=_die_with_parent) as pool:
             futures = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
+            finished = False
             try:
                 pending = set(futures)
                 while pending:
@@ -408,9 +419,10 @@ class ProcessExecutor:
                     for fut in done:
                         exc = fut.exception()
                         yield futures[fut], (Failure(f"{type(exc).__name__}: {exc}") if exc else fut.result())
+                finished = True
             finally:
-                for fut in futures:
-                    fut.cancel()
+                if not finished:  # interrupted (Ctrl-C) or abandoned: the running calls are not waited for (the
+                    _stop_workers(pool)  # pool then fails every call left, which nobody reads)
 
 
 class DaskExecutor:
