@@ -87,7 +87,9 @@ def test_interrupted_run_leaves_previous_results_intact(short_run):
         time.sleep(1.0)
         assert proc.poll() is None, "the run finished before it could be interrupted"
         os.killpg(proc.pid, signal.SIGINT)
-        proc.wait(timeout=60)
+        # measured on an idle 2-core machine: 0.7-0.8 s (an empty numba cache), 6 s before the workers were
+        # stopped rather than waited for; in the whole suite on a loaded machine the run twice outlived 60 s
+        proc.wait(timeout=180)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
