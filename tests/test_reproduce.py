@@ -74,9 +74,11 @@ def test_metrics_cover_every_scenario_and_controller(short_run):
 def test_interrupted_run_leaves_previous_results_intact(short_run):
     out, _ = short_run
     before = {p.name: (p.stat().st_mtime_ns, p.stat().st_size) for p in out.iterdir()}
+    # Ctrl-C as at a terminal: a suite started in the background by a non-interactive shell inherits SIGINT
+    # ignored, and an ignored SIGINT stays ignored in the child (Python then installs no KeyboardInterrupt)
     proc = subprocess.Popen([sys.executable, "-m", "nf_pin.cli.main", "reproduce", "--out", str(out),
                              "--duration", "200", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.time() + 120
         partial = []
@@ -87,9 +89,7 @@ def test_interrupted_run_leaves_previous_results_intact(short_run):
         time.sleep(1.0)
         assert proc.poll() is None, "the run finished before it could be interrupted"
         os.killpg(proc.pid, signal.SIGINT)
-        # measured on an idle 2-core machine: 0.7-0.8 s (an empty numba cache), 6 s before the workers were
-        # stopped rather than waited for; in the whole suite on a loaded machine the run twice outlived 60 s
-        proc.wait(timeout=180)
+        proc.wait(timeout=60)  # measured: 0.7-0.8 s with an empty numba cache
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
