@@ -208,6 +208,14 @@ def tune(args) -> int:
             entry = record["runs"].get(key, {})
             if preset.is_file():
                 print(f"{key}: preset {preset} exists: kept")
+                if key not in record["runs"]:  # a preset tuned elsewhere (a shipped one): its header is the record
+                    head = preset_header(preset)
+                    record_entry(log_path, record, "runs", key, {
+                        "controller": c, "arm": arm, "command": head.get("command", ""), "status": "kept",
+                        "returncode": 0, "wall_s": None, "preset": str(preset), "study": None, "log": None,
+                        "message": "tuned before this record: command and objective from the preset's header",
+                        "train_p90": head.get("best"), "train_p90_defaults": head.get("defaults"),
+                        "finished_at": head.get("date")})
                 continue
             if entry.get("status") == "untrusted" and not args.retry:
                 print(f"{key}: the same budget lost a train task before (no preset; seeded, so again): skipped; "
@@ -802,17 +810,36 @@ def criteria(arm: str, runs: list, *, paper_tasks=PAPER_TASKS, min_tasks: int = 
     return out
 
 
+def preset_header(path: Path) -> dict:
+    """What ``nf-pin tune`` writes on top of a preset: ``command``, ``budget``, ``date`` (text) and the objective's
+    ``best`` and ``defaults`` (floats); a key is absent where its line is (an unreadable file: empty)."""
+    out: dict = {}
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError:
+        return out
+    for line in lines:
+        if not line.startswith("#"):
+            break
+        key, _, value = line.removeprefix("#").strip().partition(":")
+        value = value.strip()
+        if key in ("command", "date"):
+            out[key] = value.split(";")[0].strip() if key == "date" else value
+        elif key == "trial budget":
+            out["budget"] = value
+        elif key == "objective":  # "p90 over ... = 100): 0.00306583 (trial 19); defaults 100"
+            best, _, defaults = value.rpartition(": ")[2].partition("; defaults ")
+            for name, text in (("best", best.split(" (")[0]), ("defaults", defaults)):
+                try:
+                    out[name] = float(text)
+                except ValueError:
+                    pass
+    return out
+
+
 def preset_budget(path: Path) -> str | None:
     """The ``# trial budget: ...`` line ``nf-pin tune`` writes on top of a preset, None when it has none."""
-    try:
-        for line in path.read_text(encoding="utf-8").splitlines():
-            if not line.startswith("#"):
-                break
-            if line.startswith("# trial budget:"):
-                return line.removeprefix("# trial budget:").strip()
-    except OSError:
-        return None
-    return None
+    return preset_header(path).get("budget")
 
 
 def one_budget(presets, rows) -> Criterion:
@@ -898,6 +925,10 @@ def league_table(runs: list, effort: dict | None = None) -> list:
     return lines
 
 
+def _wall(seconds) -> str:
+    return "-" if seconds is None else f"{seconds:.0f} s"
+
+
 def report(args) -> int:
     out = Path(args.out)
     judged = read_json(out / "judge.json").get("arms", {})
@@ -956,9 +987,14 @@ def report(args) -> int:
     if tuned.get("runs"):
         head += ["| tuned | status | train p90 (best / defaults) | wall time | command |", "|---|---|---|---:|---|"]
         head += [f"| {k} | {v['status']} | {_g(v.get('train_p90'))} / {_g(v.get('train_p90_defaults'))} | "
-                 f"{v['wall_s']:.0f} s | `{v['command']}` |" for k, v in sorted(tuned["runs"].items())]
-        head += [f"| total | | | {sum(v['wall_s'] for v in tuned['runs'].values()):.0f} s | |"]
-        head.append("")
+                 f"{_wall(v.get('wall_s'))} | `{v['command']}` |" for k, v in sorted(tuned["runs"].items())]
+        walls = [v["wall_s"] for v in tuned["runs"].values() if v.get("wall_s") is not None]
+        head += [f"| total | | | {sum(walls):.0f} s | |", ""]
+        kept = sorted(k for k, v in tuned["runs"].items() if v.get("status") == "kept")
+        if kept:
+            head += [f"{len(kept)} of these presets were tuned before this record (status `kept`): their command "
+                     "and objective are their headers'; the header keeps no wall time, so the total counts the "
+                     "tunings run for this page only.", ""]
     if confirmed.get("arms"):
         head += confirmation_table(confirmed, arms)
     if judged:

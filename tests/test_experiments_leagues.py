@@ -176,6 +176,42 @@ def test_one_budget_is_read_from_the_presets_headers(tmp_path):
     assert not leagues.one_budget(same[:1], ["nf", SL]).passed  # the composite's tuned row missing
 
 
+def test_every_shipped_presets_header_is_read_as_tune_writes_it():
+    import re
+
+    shipped = sorted((REPO / "nf_pin" / "presets").glob("*.toml"))
+    assert len(shipped) > 30
+    for path in shipped:
+        head, text = leagues.preset_header(path), path.read_text()
+        controller, arm = re.search(r'^# nf-pin tuned preset: (\S+) on (\S+)$', text, re.M).groups()
+        assert head["command"].startswith(f"nf-pin tune {controller} {arm} --trials 20"), path.name
+        assert f"--out nf_pin/presets/{path.name}" in head["command"]
+        assert head["budget"] == leagues.preset_budget(path) and head["budget"].startswith("20 trials")
+        assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", head["date"]), path.name
+        best, defaults = re.search(r"^# objective: .*: (\S+) \(trial \d+\); defaults (\S+)$", text, re.M).groups()
+        assert (head["best"], head["defaults"]) == (float(best), float(defaults)), path.name
+        assert 0 < head["best"] <= head["defaults"], path.name  # trial 0 is the defaults: the best is no worse
+    assert leagues.preset_header(REPO / "no-such.toml") == {}
+
+
+def test_tune_records_a_preset_tuned_elsewhere_from_its_header_and_the_page_says_so(tmp_path):
+    out = tmp_path / "lg"
+    (out / "presets").mkdir(parents=True)
+    shipped = REPO / "nf_pin" / "presets" / "slotine-li-z1.toml"
+    (out / "presets" / shipped.name).write_text(shipped.read_text())
+    assert leagues.main(["tune", "--arms", "z1", "--tune", "slotine-li", "--out", str(out)]) == 0  # nothing runs
+    entry = json.loads((out / "tune.json").read_text())["runs"]["slotine-li-z1"]
+    head = leagues.preset_header(shipped)
+    assert entry["status"] == "kept" and entry["wall_s"] is None
+    assert (entry["command"], entry["train_p90"], entry["train_p90_defaults"]) == (
+        head["command"], head["best"], head["defaults"])
+    _write_league(out, _passing())
+    leagues.main(["report", "--out", str(out), "--min-tasks", "20", "--arms", ARM])
+    text = (out / "report.md").read_text()
+    assert f"| slotine-li-z1 | kept | {head['best']:.3g} / 100 | - | `{head['command']}` |" in text
+    assert "1 of these presets were tuned before this record" in text
+
+
 def test_report_writes_the_page_and_its_exit_status_says_whether_every_criterion_holds(tmp_path, capsys):
     ok, bad = tmp_path / "ok", tmp_path / "bad"
     _write_league(ok, _passing())
