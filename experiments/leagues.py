@@ -502,8 +502,26 @@ def _inf(v):
     return math.inf if v is None else v
 
 
-def confirmation_table(record: dict, arms) -> list:
-    """The lines of the report's table of ``confirm``: per arm and tuned controller, both candidates' numbers."""
+def unconfirmed(record: dict, judged: dict, arms) -> list:
+    """The tuned presets the leagues of ``arms`` judge (``judged``: ``judge.json``'s arms) that the ``confirm``
+    record has no entry for, as ``(stem, whether the file's header carries an earlier confirmation)``."""
+    out = []
+    for arm in arms:
+        done = ((record.get("arms") or {}).get(arm) or {}).get("controllers") or {}
+        for f in map(Path, (judged.get(arm) or {}).get("presets") or []):
+            controller = f.stem.removesuffix(f"-{arm}")
+            if controller in TUNED and controller not in done:
+                try:
+                    head = [ln for ln in f.read_text(encoding="utf-8").splitlines() if ln.startswith("#")]
+                except OSError:
+                    head = []
+                out.append((f.stem, any(ln.startswith((CONFIRMED, CONFIRMED_BEFORE)) for ln in head)))
+    return out
+
+
+def confirmation_table(record: dict, arms, judged: dict | None = None) -> list:
+    """The lines of the report's table of ``confirm``: per arm and tuned controller, both candidates' numbers;
+    with ``judged`` (``judge.json``'s arms), a line naming the judged tuned presets the record does not confirm."""
     split = record.get("split") or {}
     lines = [f"Confirmation (`leagues.py confirm`): each tuned preset against its alternatives on the train "
              f"split of {split.get('n')} tasks (seed {split.get('seed')}, {split.get('duration')} s); the chosen "
@@ -517,6 +535,13 @@ def confirmation_table(record: dict, arms) -> list:
                 lines.append(f"| {arm} | {c} | {candidate_label(x, row)} | "
                              f"{'-' if tracks is None else f'{100 * tracks:.0f} %'} | {_g(_inf(v.get('p90')))} | "
                              f"{_g(_inf(v.get('median')))} | {'yes' if row == chosen else ''} |")
+    missing = unconfirmed(record, judged or {}, arms)
+    if missing:
+        earlier = [stem for stem, said in missing if said]
+        lines += ["", f"Not confirmed in this record ({len(missing)} tuned presets of the leagues): "
+                  + ", ".join(stem for stem, _ in missing) + "."
+                  + (f" An earlier confirmation's line heads {len(earlier)} of them ({', '.join(earlier)}: the "
+                     "NF form it chose is the preset's)." if earlier else "")]
     return lines + [""]
 
 
@@ -996,7 +1021,7 @@ def report(args) -> int:
                      "and objective are their headers'; the header keeps no wall time, so the total counts the "
                      "tunings run for this page only.", ""]
     if confirmed.get("arms"):
-        head += confirmation_table(confirmed, arms)
+        head += confirmation_table(confirmed, arms, judged)
     if judged:
         head += ["Judging commands:", "", "```sh"]
         head += [c for a in arms for c in judged.get(a, {}).get("commands", [])]

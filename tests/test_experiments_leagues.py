@@ -407,6 +407,23 @@ def test_a_baseline_whose_defaults_won_the_confirmation_is_compared_by_its_defau
         "nf": nf}}}}, ARM) == frozenset()
 
 
+def test_the_page_names_the_judged_tuned_presets_its_confirmation_record_does_not_hold(tmp_path):
+    confirmed = REPO / "nf_pin" / "presets" / "nf-two_link.toml"  # its header carries an earlier confirmation
+    assert leagues.CONFIRMED_BEFORE in confirmed.read_text()  # the older wording of the line
+    plain = _presets(tmp_path, {"slotine-li-composite-two_link": BUDGET, "dnn-two_link": BUDGET})
+    judged = {ARM: {"presets": [str(confirmed), *map(str, plain)]}}
+    record = {"split": {"n": 50, "seed": 0, "duration": 50.0}, "arms": {ARM: {"controllers": {"slotine-li": {
+        "preset": SL, "candidates": ["slotine-li"], "chosen": SL,
+        "numbers": {SL: {"tracking_fraction": 1.0, "median": 0.01, "p90": 0.02}}}}}}}
+    # dnn is not a tuned row of the leagues; slotine-li is in the record
+    assert leagues.unconfirmed(record, judged, [ARM]) == [("nf-two_link", True), ("slotine-li-composite-two_link",
+                                                                                   False)]
+    text = "\n".join(leagues.confirmation_table(record, [ARM], judged))
+    assert ("Not confirmed in this record (2 tuned presets of the leagues): nf-two_link, "
+            "slotine-li-composite-two_link. An earlier confirmation's line heads 1 of them (nf-two_link") in text
+    assert "Not confirmed" not in "\n".join(leagues.confirmation_table(record, [ARM]))
+
+
 def test_a_record_entry_keeps_what_another_command_wrote_to_the_same_file_meanwhile(tmp_path):
     path = tmp_path / "judge.json"
     mine = {"arms": {}}
