@@ -5,7 +5,8 @@ Three steps, each resumable, each a plain call of the ``nf-pin`` command line (r
 ``tune``
     For each arm and each controller of ``--tune``: ``nf-pin tune CONTROLLER ARM --trials 20 --split
     train --n 8 --seed 0 --duration 20 --out OUT/presets/CONTROLLER-ARM.toml`` (one budget for every
-    controller, recorded with the wall time in ``OUT/tune.json``). A preset already written is kept;
+    controller, recorded with the wall time in ``OUT/tune.json``). A preset already written is kept (one
+    tuned elsewhere, a shipped one with ``--presets nf_pin/presets``, is recorded from its header: status ``kept``);
     a controller the registry does not know (or has no search space) is skipped with a note.
 ``judge``
     For each arm: the test split ``nf-pin tasks ARM --split test --n 50 --seed 1 --duration 50 --out
