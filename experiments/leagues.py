@@ -512,11 +512,7 @@ def unconfirmed(record: dict, judged: dict, arms) -> list:
         for f in map(Path, (judged.get(arm) or {}).get("presets") or []):
             controller = f.stem.removesuffix(f"-{arm}")
             if controller in TUNED and controller not in done:
-                try:
-                    head = [ln for ln in f.read_text(encoding="utf-8").splitlines() if ln.startswith("#")]
-                except OSError:
-                    head = []
-                out.append((f.stem, any(ln.startswith((CONFIRMED, CONFIRMED_BEFORE)) for ln in head)))
+                out.append((f.stem, preset_header(f).get("confirmed", False)))
     return out
 
 
@@ -838,7 +834,8 @@ def criteria(arm: str, runs: list, *, paper_tasks=PAPER_TASKS, min_tasks: int = 
 
 def preset_header(path: Path) -> dict:
     """What ``nf-pin tune`` writes on top of a preset: ``command``, ``budget``, ``date`` (text) and the objective's
-    ``best`` and ``defaults`` (floats); a key is absent where its line is (an unreadable file: empty)."""
+    ``best`` and ``defaults`` (floats), and ``confirmed`` (True) where ``confirm --write`` added its line; a key is
+    absent where its line is (an unreadable file: empty)."""
     out: dict = {}
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
@@ -847,6 +844,8 @@ def preset_header(path: Path) -> dict:
     for line in lines:
         if not line.startswith("#"):
             break
+        if line.startswith((CONFIRMED, CONFIRMED_BEFORE)):
+            out["confirmed"] = True
         key, _, value = line.removeprefix("#").strip().partition(":")
         value = value.strip()
         if key in ("command", "date"):
@@ -1016,9 +1015,9 @@ def report(args) -> int:
                  f"{_wall(v.get('wall_s'))} | `{v['command']}` |" for k, v in sorted(tuned["runs"].items())]
         walls = [v["wall_s"] for v in tuned["runs"].values() if v.get("wall_s") is not None]
         head += [f"| total | | | {sum(walls):.0f} s | |", ""]
-        kept = sorted(k for k, v in tuned["runs"].items() if v.get("status") == "kept")
+        kept = sum(v.get("status") == "kept" for v in tuned["runs"].values())
         if kept:
-            head += [f"{len(kept)} of these presets were tuned before this record (status `kept`): their command "
+            head += [f"{kept} of these presets were tuned before this record (status `kept`): their command "
                      "and objective are their headers'; the header keeps no wall time, so the total counts the "
                      "tunings run for this page only.", ""]
     if confirmed.get("arms"):
