@@ -198,7 +198,7 @@ def test_nf_paper_is_the_literal_reading_and_nf_keeps_its_own(two_link):
         ("sup", "ts_model", "initial", "plant", 1.0, "zero")
     assert NF_PAPER["identify"] == {"rules": 8, "kappa": 9.8, "fit": "global", "bias": False,
                                     "consequent_weights": "gaussian", "width_formula": "printed",
-                                    "fit_target": "forward", "excitation": 0.0}
+                                    "fit_target": "forward", "excitation": 0.0, "excitation_signal": "multisine"}
     dflt = make_controller("nf", two_link, model=oracle, force=True)
     assert (dflt.rate_norm, dflt.xhat_dynamics) == ("max_entry", "reference")
     s = paper.settings()

@@ -167,7 +167,7 @@ def test_unknown_settings_and_terms_are_one_line_errors_listing_the_names():
 def test_presets_views_name_the_identification_method_and_the_readings():
     assert NF_PAPER["identify"] == {"rules": 8, "kappa": 9.8, "fit": "global", "bias": False,
                                     "consequent_weights": "gaussian", "width_formula": "printed",
-                                    "fit_target": "forward", "excitation": 0.0}
+                                    "fit_target": "forward", "excitation": 0.0, "excitation_signal": "multisine"}
     assert NF_PAPER["controller"] == {"rate_scale": 1.0, "rate_norm": "sup", "xhat_dynamics": "ts_model",
                                       "xhat0": "plant", "premise": "nf", "sigma": 1e-3, "W0": "initial",
                                       "bias0": "zero"}

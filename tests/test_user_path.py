@@ -84,6 +84,20 @@ def test_the_factory_refuses_the_other_variants_model(two_link):
         assert make_controller(name, two_link, model=custom).name == name
 
 
+def test_a_model_identified_as_the_resolved_settings_ask_suits_them(two_link):
+    """A preset that changes the identification (here the nominal prior) gets the model it asks for, even where
+    that model's record is another variant's method (nf's); without the preset the same model is refused."""
+    grey = _small_model(two_link, **{**NF_DEFAULT["identify"], "consequent_prior": "nominal"})
+    assert suited_controllers(grey) == ("nf",)
+    with pytest.raises(ModelMismatchError, match="not for nf-identified"):
+        make_controller("nf-identified", two_link, model=grey)
+    ctrl = make_controller("nf-identified", two_link, model=grey, preset={"identify": {"consequent_prior": "nominal"}})
+    assert ctrl.name == "nf-identified" and ctrl.resolved_settings.identify.consequent_prior == "nominal"
+    other_arm = Arm.load("two_link").with_payload(1.0)
+    with pytest.raises(ModelMismatchError, match="identified on another arm"):  # the arm is still checked
+        make_controller("nf-identified", other_arm, model=grey, preset={"identify": {"consequent_prior": "nominal"}})
+
+
 def _identify_args(*argv) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
     identify_cli.add_arguments(parser)

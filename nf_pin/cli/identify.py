@@ -33,7 +33,7 @@ from nf_pin.escape import terminal_text
 from nf_pin.fuzzy.fit import FITS, PAPER_KAPPA
 from nf_pin.fuzzy.spd import CONSEQUENT_CONSTRAINTS
 from nf_pin.identification import identify
-from nf_pin.identification.data import SIMULATION_DT
+from nf_pin.identification.data import EXCITATION_SIGNALS, SIMULATION_DT
 from nf_pin.identification.pipeline import CLUSTERING_SPACES
 from nf_pin.identification.prior import CONSEQUENT_PRIORS
 from nf_pin.identification.verdict import model_verdict, record_verdict
@@ -67,6 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--excitation", type=nonnegative_float, default=None,
                         help="excitation torque RMS as a fraction of the task torque RMS (default: 0.1 on the "
                              "paper's arm, the n-DOF design's on other arms; docs/identification.md)")
+    parser.add_argument("--excitation-signal", choices=EXCITATION_SIGNALS, default=None,
+                        help="the excitation torque's signal: a multisine in 0.1-5 Hz, or random levels held over "
+                             "each sampling period (default: the --for variant's; docs/identification.md)")
     parser.add_argument("--estimate-derivatives", action="store_true",
                         help="estimate q' and q'' from the sampled q (Savitzky-Golay) instead of the simulator's")
     parser.add_argument("--seed", type=int, default=0, help="seed of the excitation and of GK (default 0)")
@@ -93,12 +96,13 @@ def variant_settings(args: argparse.Namespace) -> dict:
     :data:`~nf_pin.cli.simulate.DEFAULT_CONTROLLER`), the flags given overriding them.
 
     Only flags without a default value (``None`` unless given) override: ``--rules``, ``--kappa``,
-    ``--fit``, ``--bias``, ``--excitation``, ``--clustering-space``, ``--consequent-constraint``,
-    ``--consequent-prior``, ``--prior-weight``.
+    ``--fit``, ``--bias``, ``--excitation``, ``--excitation-signal``, ``--clustering-space``,
+    ``--consequent-constraint``, ``--consequent-prior``, ``--prior-weight``.
     """
     settings = dict(CONTROLLERS[args.variant or DEFAULT_CONTROLLER].variant["identify"])  # type: ignore[index]
     given = {"rules": args.rules, "kappa": args.kappa, "fit": args.fit, "bias": args.bias,
-             "excitation": args.excitation, "clustering_space": args.clustering_space,
+             "excitation": args.excitation, "excitation_signal": args.excitation_signal,
+             "clustering_space": args.clustering_space,
              "consequent_constraint": args.consequent_constraint, "consequent_prior": args.consequent_prior,
              "prior_weight": args.prior_weight}
     settings.update({k: v for k, v in given.items() if v is not None})

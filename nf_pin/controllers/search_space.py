@@ -168,9 +168,14 @@ SEARCH_SPACES: dict[str, tuple[Option, ...]] = {
     # inverted into W(0)) or inverse (Eq. (22) directly, the controller's weights): measured on train splits
     # (16 tasks, seed 0, 50 s, the shipped presets): panda 8 -> 16 of 16 tracked with the inverse fit, kinova
     # 13 -> 5 (docs/controller.md Sec. 14)
+    # and how its identification data are excited: the multisine or levels held over each sampling period, which
+    # identify the light directions the PD loop answers before a sample sees the multisine (the xArm7's joints 1
+    # and 3: docs/identification.md, "Excitation signal"); on the train splits neither wins on every arm
     "nf-identified": _NF_SPACE + (
         Choice("identify.fit_target", ("forward", "inverse"),
-               "the T-S model's consequents fitted forward (Eq. (7)) or inverse (Eq. (22), W(0) directly)"),),
+               "the T-S model's consequents fitted forward (Eq. (7)) or inverse (Eq. (22), W(0) directly)"),
+        Choice("identify.excitation_signal", ("multisine", "steps"),
+               "the identification's excitation: a multisine, or random levels held over each sampling period")),
 }
 #: The controllers ``nf-pin tune`` accepts.
 TUNABLE: tuple[str, ...] = tuple(SEARCH_SPACES)

@@ -166,7 +166,8 @@ FIELD_RULES: dict[str, dict[str, Rule]] = {
         "samples": Rule("whole", low=1), "dt": _num(0.0, strict=True),
         "clustering_space": _choice("product", "premise", optional=True),
         "consequent_weights": _choice("gaussian", "partition"), "premise": _choice("x", "q"),
-        "excitation": _num(0.0, optional=True), "width_formula": _choice("root", "printed"),
+        "excitation": _num(0.0, optional=True), "excitation_signal": _choice("multisine", "steps"),
+        "width_formula": _choice("root", "printed"),
         "fit_target": _choice("forward", "inverse"),
         "consequent_constraint": _choice("none", "spd", "auto", optional=True),
         "estimate_derivatives": Rule("bool"), "scenario": _choice("fig2", "fig3", "fig4"),
@@ -361,6 +362,7 @@ class IdentifySettings(_Checked):
     consequent_weights: str = "gaussian"
     premise: str = "x"
     excitation: float | None = None
+    excitation_signal: str = "multisine"
     width_formula: str = "root"
     fit_target: str = "forward"
     consequent_constraint: str | None = None
@@ -371,7 +373,7 @@ class IdentifySettings(_Checked):
 
     #: The fields that say which method a model was identified with (not the seed or the data size).
     METHOD = ("rules", "kappa", "fit", "bias", "consequent_weights", "width_formula", "fit_target", "excitation",
-              "consequent_prior")
+              "excitation_signal", "consequent_prior")
 
     def method(self) -> dict:
         """The :data:`METHOD` fields that are set: what a model must record to suit these settings."""

@@ -51,7 +51,8 @@ _CACHE_VERSION = 3
 _CACHE_NAME = re.compile(r"ts-[A-Za-z0-9_-]{0,40}-[0-9a-f]{20}\.npz")
 #: The keyword options of :func:`~nf_pin.identification.identify` a cached model is keyed by.
 IDENTIFY_OPTIONS = ("rules", "kappa", "fit", "bias", "ridge", "m", "seed", "samples", "dt", "clustering_space",
-                    "consequent_weights", "premise", "consequent_constraint", "excitation", "estimate_derivatives",
+                    "consequent_weights", "premise", "consequent_constraint", "excitation", "excitation_signal",
+                    "estimate_derivatives",
                     "scenario", "width_formula", "fit_target", "consequent_prior", "prior_weight")
 
 

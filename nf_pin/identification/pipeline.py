@@ -57,7 +57,7 @@ from nf_pin.fuzzy.prior import fit_prior_consequents, select_weight
 from nf_pin.fuzzy.spd import CONSEQUENT_CONSTRAINTS, fit_spd_consequents
 from nf_pin.fuzzy.ts_model import GInverseDeviation, GReport, TSModel
 from nf_pin.identification.closed_loop import closed_loop_run
-from nf_pin.identification.data import IdentificationData, collect_data
+from nf_pin.identification.data import EXCITATION_SIGNALS, IdentificationData, collect_data
 from nf_pin.identification.design import applied_prior, design_for, resolve_design
 from nf_pin.identification.prior import CONSEQUENT_PRIORS, nominal_prior
 from nf_pin.limits import IDENTIFICATION_SAMPLES
@@ -402,7 +402,7 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
              bias: bool = False, ridge: float = 0.0, m: float = PAPER_FUZZIFIER, seed: int = 0,
              samples: int = 400, dt: float = 0.02, clustering_space: str | None = None,
              consequent_weights: str = "gaussian", premise: str = "x", excitation: float | None = None,
-             width_formula: str = "root", fit_target: str = "forward", consequent_constraint: str | None = None,
+             excitation_signal: str = "multisine", width_formula: str = "root", fit_target: str = "forward", consequent_constraint: str | None = None,
              estimate_derivatives: bool = False, scenario: str = "fig2", arm=None,
              validation_data: IdentificationData | None = None, free_run_check: bool = True,
              gk_options: dict | None = None, consequent_prior: str | None = None,
@@ -435,6 +435,11 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
     samples, dt, excitation, estimate_derivatives, scenario
         Passed to :func:`collect_data`; ``excitation=None`` (default): the arm's design (0.1 on the
         paper's arm, :data:`~nf_pin.identification.design.NDOF_EXCITATION` elsewhere).
+    excitation_signal : {"multisine", "steps"}
+        The excitation torque's signal (:func:`~nf_pin.identification.data.excitation_signal`): a
+        multisine in [0.1, 5] Hz (default), or random levels held over each sampling period, which
+        the PD loop has not yet answered when a sample is taken (the torque then varies
+        independently of the state at the samples; docs/identification.md, "Excitation signal").
     clustering_space : {"product", "premise"} or None
         Cluster ``[x, u, q'']`` or the premise ``z`` alone. None (default): the arm's design
         (:mod:`nf_pin.identification.design`: product on the paper's arm, premise on other arms).
@@ -524,6 +529,7 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
         clustering_space=clustering_space, consequent_constraint=consequent_constraint,
         consequent_prior=consequent_prior)
     one_of(consequent_prior, "consequent_prior", CONSEQUENT_PRIORS)
+    one_of(excitation_signal, "excitation_signal", EXCITATION_SIGNALS)
     # the design's prior is for local fits with b (as its "auto" constraint)
     consequent_prior = applied_prior(consequent_prior, given=prior_given, fit=fit, bias=bias, fit_target=fit_target)
     if consequent_prior == "nominal":
@@ -564,7 +570,7 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
         raise InvalidInputError(f"{N} samples are fewer than the {rules} rules to cluster")
     def collect(run_seed: int) -> IdentificationData:
         return collect_data(arm, seed=run_seed, samples=samples, dt=dt, excitation=excitation, scenario=scenario,
-                            estimate_derivatives=estimate_derivatives)
+                            estimate_derivatives=estimate_derivatives, excitation_signal_kind=excitation_signal)
 
     if data is None:
         data = collect(seed)
@@ -638,6 +644,7 @@ def identify(arm_or_data, *, rules: int = PAPER_RULES, kappa: float = PAPER_KAPP
                 "consequent_constraint": consequent_constraint, "spd_fit": bool(constrained), "design": design,
                 "consequent_prior": consequent_prior, **prior_info,
                 "premise": premise, "excitation": data.info.get("excitation", excitation),
+                "excitation_signal": data.info.get("excitation_signal", excitation_signal),
                 "estimate_derivatives": bool(data.estimated), "scenario": data.info.get("scenario", scenario),
                 "validation": validation_source}
     info = dict(used)

@@ -29,7 +29,7 @@ from nf_pin.controllers.settings import IdentifySettings, NFSettings
 from nf_pin.exceptions import InvalidInputError, ModelMismatchError
 from nf_pin.identification.models import arm_fingerprint, load_model, nf_model
 
-__all__ = ["make_controller", "default_options", "check_model", "suited_controllers"]
+__all__ = ["make_controller", "default_options", "check_model", "suited_controllers", "records_method"]
 
 
 #: identify()'s defaults: they stand in for a setting an older model file does not record.
@@ -40,6 +40,16 @@ def _same(a, b) -> bool:
     if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, (int, float)) or not isinstance(b, (int, float)):
         return a == b
     return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+
+
+def records_method(ts, method: dict) -> bool:
+    """True when the T-S model's record (``ts.info``) holds every setting of ``method`` (an
+    :meth:`~nf_pin.controllers.settings.IdentifySettings.method` dict) at its value; identify's defaults
+    stand in for a setting an older file lacks."""
+    info = ts.info if isinstance(getattr(ts, "info", None), dict) else {}
+    if not any(k in info for k in ("kappa", "fit", "rules", "bias")):  # no identification record
+        return False
+    return all(_same(info.get(k, _IDENTIFY_DEFAULTS.get(k)), v) for k, v in method.items())
 
 
 def suited_controllers(ts) -> tuple[str, ...]:
@@ -237,8 +247,9 @@ def make_controller(name: str, arm, *, scenario=None, model=None, force: bool = 
             ts = nf_model(arm, cache=cache, **settings.identify.to_dict())  # the same keys as identify(settings=...)
         if ts.n != arm.n:
             raise InvalidInputError(f"the T-S model has {ts.n} joints, arm '{arm.name}' has {arm.n}")
-        if model is not None:
-            check_model(ts, arm, controller=name, force=force)
+        if model is not None:  # a model identified as these settings ask suits them, whatever the variant's own
+            check_model(ts, arm, controller=None if records_method(ts, settings.identify.method()) else name,
+                        force=force)
         controller = spec.build(arm, scenario, ts, settings)
     else:
         if model is not None:
