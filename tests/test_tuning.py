@@ -128,6 +128,12 @@ def test_the_objective_is_the_90th_percentile_with_lost_runs_worst():
     assert objective([0.01, 0.02]) == pytest.approx(0.019)
     assert run_error(Failure("ValueError: boom")) == (PENALTY, "failed")
     assert objective([0.01, PENALTY]) > 0.5 * PENALTY  # one lost task of two dominates
+    # two or more of eight lost: ranked by how many, then by the tracked ones' median (not all worth 100)
+    two, three = [0.01] * 6 + [PENALTY] * 2, [0.01] * 5 + [PENALTY] * 3
+    assert objective(two) == pytest.approx(PENALTY * 1.25 + 0.01)
+    assert objective([0.01] * 7 + [PENALTY]) < PENALTY < objective(two) < objective(three) < objective([PENALTY] * 8)
+    assert objective([PENALTY] * 8) == 2 * PENALTY
+    assert objective([0.02] * 6 + [PENALTY] * 2) > objective(two)
 
 
 def _direct_errors(arm, tasks, controller: str, settings: dict, duration: float) -> list:

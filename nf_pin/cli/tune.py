@@ -96,6 +96,11 @@ def _executor(args):
         client.close()
 
 
+def _label(value: float) -> str:
+    """What a trial's value is: its p90 error, or (lost tasks ranked, nf_pin.tuning.objective) the objective."""
+    return f"p{PERCENTILE:g} error" if value < PENALTY else "objective"
+
+
 def _command(args) -> str:
     """The command line of this run, from its parsed arguments (every default spelled out)."""
     parts = ["nf-pin", "tune", args.controller, args.arm, "--trials", str(args.trials)]
@@ -145,7 +150,7 @@ def run(args) -> int:
     def report(trial) -> None:  # one line per trial on stderr (stdout keeps the JSON clean)
         fac = factor_text(trial.factors)
         lost = sum(s != "tracking" for s in trial.statuses)
-        print(f"trial {trial.number}: p{PERCENTILE:g} error {trial.value:.4g}"
+        print(f"trial {trial.number}: {_label(trial.value)} {trial.value:.4g}"
               f"{f' ({lost} task(s) lost)' if lost else ''} [{fac}]", file=sys.stderr, flush=True)
 
     with _executor(args) as executor:
@@ -156,7 +161,7 @@ def run(args) -> int:
     if args.json:
         print_json({**result.to_dict(), "command": command, "out": str(out) if result.trusted else None})
     if not result.trusted:
-        print(f"nf-pin tune: the best of {args.trials} trials still lost a train task (p{PERCENTILE:g} error "
+        print(f"nf-pin tune: the best of {args.trials} trials still lost a train task ({_label(best.value)} "
               f"{best.value:.4g}, statuses {', '.join(best.statuses)}): no preset written; give more --trials or "
               "check the controller on these tasks", file=sys.stderr)
         return 1
@@ -173,7 +178,9 @@ def run(args) -> int:
               f"trial budget: {args.trials} trials (TPE, seed {args.seed}; trial 0 the defaults) x {len(tasks)} train "
               f"tasks ({where}), {each}",
               f"objective: p{PERCENTILE:g} over the tasks of the max-joint last-10 s RMS error (rad; a run that did "
-              f"not track = {PENALTY:g}): {best.value:.6g} (trial {best.number}); defaults {default.value:.6g}",
+              f"not track = {PENALTY:g}; a p90 at {PENALTY:g} is {PENALTY:g} (1 + lost / n) + the tracked ones' "
+              "median): "
+              f"{best.value:.6g} (trial {best.number}); defaults {default.value:.6g}",
               "factors on the defaults: " + factor_text(best.factors, digits=4),
               f"date: {date}; nf-pin {_version()}"]
     write_preset(out, args.controller, best.settings, header, arm=arm_fingerprint(arm))

@@ -3,10 +3,13 @@
 Per run, the error is the largest joint's RMS tracking error over the last 10 s
 (``max_j Metrics.rms_last10[j]``, rad or m; the whole run when it is shorter). A run that diverged,
 failed (raised, or its worker died), failed to track or was not judged
-(:func:`~nf_pin.simulation.metrics.tracking_status`) scores :data:`PENALTY`: finite, so that the
-sampler can still rank trials by how many tasks they lose, and far above any tracking run (tracking
-needs the RMS error under 0.75 of the reference's amplitude, at most 0.5 rad on the paper's arms).
-A trial's value is :func:`objective` of its tasks' errors.
+(:func:`~nf_pin.simulation.metrics.tracking_status`) scores :data:`PENALTY`: finite, and far above any
+tracking run (tracking needs the RMS error under 0.75 of the reference's amplitude, at most 0.5 rad on the
+paper's arms). A trial's value is :func:`objective` of its tasks' errors: the 90th percentile, and where
+that is the penalty (more than a tenth of the tasks lost: two of eight) ``PENALTY (1 + lost / n)`` plus the
+median of the tracked tasks' errors, so that the sampler still ranks such trials by how many tasks they
+lose, then by how well they track the others (without it every trial that loses two of eight tasks is
+worth the same 100, and a search from defaults that lose them is a random one).
 """
 
 from __future__ import annotations
@@ -51,6 +54,13 @@ def run_error(outcome) -> tuple[float, str]:
 
 
 def objective(errors) -> float:
-    """The 90th percentile (numpy's linear interpolation) of the tasks' errors."""
+    """The 90th percentile (numpy's linear interpolation) of the tasks' errors; where that is
+    :data:`PENALTY`, ``PENALTY (1 + lost / n)`` plus the median error of the tracked tasks (module docstring)."""
     e = np.asarray(errors, dtype=float)
-    return float(np.percentile(e, PERCENTILE)) if e.size else PENALTY
+    if not e.size:
+        return PENALTY
+    p = float(np.percentile(e, PERCENTILE))
+    if p < PENALTY:
+        return p
+    tracked = e[e < PENALTY]
+    return PENALTY * (1.0 + float(np.sum(e >= PENALTY)) / e.size) + (float(np.median(tracked)) if tracked.size else 0.0)
