@@ -209,7 +209,8 @@ def tune(args) -> int:
             entry = record["runs"].get(key, {})
             if preset.is_file():
                 print(f"{key}: preset {preset} exists: kept")
-                if key not in record["runs"]:  # a preset tuned elsewhere (a shipped one): its header is the record
+                if entry.get("status") not in ("written", "kept"):  # a preset tuned elsewhere (a shipped one, also
+                    # where this record's own tuning found none): its header is the record
                     head = preset_header(preset)
                     record_entry(log_path, record, "runs", key, {
                         "controller": c, "arm": arm, "command": head.get("command", ""), "status": "kept",

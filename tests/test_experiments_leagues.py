@@ -210,6 +210,13 @@ def test_tune_records_a_preset_tuned_elsewhere_from_its_header_and_the_page_says
     text = (out / "report.md").read_text()
     assert f"| slotine-li-z1 | kept | {head['best']:.3g} / 100 | - | `{head['command']}` |" in text
     assert "1 of these presets were tuned before this record" in text
+    # where this record's own tuning found no preset and one is shipped since, the shipped one is recorded
+    log = json.loads((out / "tune.json").read_text())
+    log["runs"]["slotine-li-z1"] = {**entry, "status": "untrusted", "train_p90": 100.0, "wall_s": 12.0}
+    (out / "tune.json").write_text(json.dumps(log))
+    assert leagues.main(["tune", "--arms", "z1", "--tune", "slotine-li", "--out", str(out)]) == 0
+    again = json.loads((out / "tune.json").read_text())["runs"]["slotine-li-z1"]
+    assert (again["status"], again["train_p90"], again["wall_s"]) == ("kept", head["best"], None)
 
 
 def test_report_writes_the_page_and_its_exit_status_says_whether_every_criterion_holds(tmp_path, capsys):
