@@ -29,7 +29,7 @@ from nf_pin.controllers.settings import IdentifySettings, NFSettings
 from nf_pin.exceptions import InvalidInputError, ModelMismatchError
 from nf_pin.identification.models import arm_fingerprint, load_model, nf_model
 
-__all__ = ["make_controller", "default_options", "check_model", "suited_controllers", "records_method"]
+__all__ = ["make_controller", "default_options", "check_model", "suited_controllers"]
 
 
 #: identify()'s defaults: they stand in for a setting an older model file does not record.
@@ -42,14 +42,26 @@ def _same(a, b) -> bool:
     return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
 
 
-def records_method(ts, method: dict) -> bool:
-    """True when the T-S model's record (``ts.info``) holds every setting of ``method`` (an
-    :meth:`~nf_pin.controllers.settings.IdentifySettings.method` dict) at its value; identify's defaults
-    stand in for a setting an older file lacks."""
-    info = ts.info if isinstance(getattr(ts, "info", None), dict) else {}
-    if not any(k in info for k in ("kappa", "fit", "rules", "bias")):  # no identification record
-        return False
-    return all(_same(info.get(k, _IDENTIFY_DEFAULTS.get(k)), v) for k, v in method.items())
+def _info(ts) -> dict:
+    return ts.info if isinstance(getattr(ts, "info", None), dict) else {}
+
+
+def _identified(info: dict) -> bool:
+    """Whether ``info`` is an identification record (written by identify())."""
+    return any(k in info for k in ("kappa", "fit", "rules", "bias"))
+
+
+def _records(info: dict, settings: dict) -> bool:
+    """Whether the record holds every setting of ``settings`` at its value; identify's defaults stand in for
+    a setting an older file lacks."""
+    return all(_same(info.get(k, _IDENTIFY_DEFAULTS.get(k)), v) for k, v in settings.items())
+
+
+def _records_method(ts, method: dict) -> bool:
+    """True when the T-S model was identified (its record says so) as ``method`` (an
+    :meth:`~nf_pin.controllers.settings.IdentifySettings.method` dict) asks."""
+    info = _info(ts)
+    return _identified(info) and _records(info, method)
 
 
 def suited_controllers(ts) -> tuple[str, ...]:
@@ -75,20 +87,18 @@ def suited_controllers(ts) -> tuple[str, ...]:
         The names of the NF controllers of the registry the model suits, empty when the model
         records custom settings or no identification at all.
     """
-    info = ts.info if isinstance(getattr(ts, "info", None), dict) else {}
+    info = _info(ts)
     named = info.get("for")
     if named in MODEL_CONTROLLERS:  # and the variants identified the same way (nf-identified: nf's data-only model)
         method = (CONTROLLERS[named].variant or {})["identify"]
 
         def same_way(n: str) -> bool:  # what n asks beyond the named variant's method, the model records
             extra = {k: v for k, v in (CONTROLLERS[n].variant or {})["identify"].items() if method.get(k) != v}
-            return n == named or all(_same(info.get(k, _IDENTIFY_DEFAULTS.get(k)), v) for k, v in extra.items())
+            return n == named or _records(info, extra)
         return tuple(n for n in MODEL_CONTROLLERS if same_way(n))
-    if not any(k in info for k in ("kappa", "fit", "rules", "bias")):  # no identification record
+    if not _identified(info):
         return ()
-    return tuple(name for name in MODEL_CONTROLLERS
-                 if all(_same(info.get(k, _IDENTIFY_DEFAULTS.get(k)), v)
-                        for k, v in (CONTROLLERS[name].variant or {})["identify"].items()))
+    return tuple(name for name in MODEL_CONTROLLERS if _records(info, (CONTROLLERS[name].variant or {})["identify"]))
 
 
 def _settings_text(info: dict) -> str:
@@ -130,7 +140,7 @@ def check_model(ts, arm, *, controller: str | None = None, force: bool = False) 
         The model suits other NF variants only, or its arm fingerprint differs from ``arm``'s,
         and ``force`` is False.
     """
-    info = ts.info if isinstance(getattr(ts, "info", None), dict) else {}
+    info = _info(ts)
     suited = suited_controllers(ts)
     if controller is not None and suited and controller not in suited:
         what = (f"the T-S model was identified for {' / '.join(suited)} ({_settings_text(info)}), not for "
@@ -248,7 +258,7 @@ def make_controller(name: str, arm, *, scenario=None, model=None, force: bool = 
         if ts.n != arm.n:
             raise InvalidInputError(f"the T-S model has {ts.n} joints, arm '{arm.name}' has {arm.n}")
         if model is not None:  # a model identified as these settings ask suits them, whatever the variant's own
-            check_model(ts, arm, controller=None if records_method(ts, settings.identify.method()) else name,
+            check_model(ts, arm, controller=None if _records_method(ts, settings.identify.method()) else name,
                         force=force)
         controller = spec.build(arm, scenario, ts, settings)
     else:
